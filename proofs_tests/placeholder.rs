@@ -1,0 +1,1 @@
+//! Placeholder, removed once the first theorem-level test lands.

@@ -1,0 +1,1 @@
+//! Eq. (5): the estimate dynamics written with the estimation error.

@@ -1,0 +1,1 @@
+//! Eq. (7): the stacked prediction of the estimated state.

@@ -1,0 +1,1 @@
+//! Eq. (8): the stacked prediction of the estimation error.

@@ -1,0 +1,1 @@
+//! Eq. (9): the block lower-triangular Toeplitz matrices of the predictions.

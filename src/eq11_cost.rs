@@ -1,0 +1,1 @@
+//! Eq. (11): the condensed quadratic cost.

@@ -1,0 +1,1 @@
+//! Eq. (13): the chi-squared level `α` of the disturbance ellipsoid.

@@ -1,0 +1,1 @@
+//! Eq. (16): the covariance `Σ_E` of the stacked estimation error.

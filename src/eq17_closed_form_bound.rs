@@ -1,0 +1,1 @@
+//! Eq. (17): the closed-form tightening bound `b`.

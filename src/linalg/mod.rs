@@ -1,0 +1,12 @@
+//! Dense linear algebra that nalgebra does not provide: input validation,
+//! the discrete algebraic Riccati equation, the Stein (discrete Lyapunov)
+//! equation, spectral radius and positive-definiteness certificates.
+
+pub mod dare;
+pub mod stein;
+mod validate;
+
+pub use validate::{
+    check_finite, check_finite_vec, check_shape, check_square, check_symmetric, check_vec_len,
+    cholesky_certificate, spectral_radius, symmetrize, InputError, PdCertificate,
+};

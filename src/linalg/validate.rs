@@ -1,0 +1,351 @@
+//! Validation of user input and positive-definiteness certificates.
+
+use nalgebra::{DMatrix, DVector};
+use thiserror::Error;
+
+use crate::prec::{PD_MARGIN_FACTOR, SYMMETRY_REL};
+
+/// A malformed numerical input: the error every concern-specific error enum
+/// of the crate wraps when it is given a matrix or vector it cannot use.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[non_exhaustive]
+pub enum InputError {
+    /// An entry is NaN or infinite.
+    #[error("{name}[{row},{col}] = {value} is not finite")]
+    NonFinite {
+        /// The symbol of the offending matrix, as in the paper.
+        name: String,
+        /// Row of the offending entry.
+        row: usize,
+        /// Column of the offending entry (0 for a vector).
+        col: usize,
+        /// The entry itself.
+        value: f64,
+    },
+    /// The dimensions do not match what the equation needs.
+    #[error("{name} is {rows}×{cols}, expected {expected_rows}×{expected_cols}")]
+    Shape {
+        /// The symbol of the offending matrix.
+        name: String,
+        /// Rows found.
+        rows: usize,
+        /// Columns found.
+        cols: usize,
+        /// Rows expected.
+        expected_rows: usize,
+        /// Columns expected.
+        expected_cols: usize,
+    },
+    /// A matrix that must be square is not.
+    #[error("{name} is {rows}×{cols}, expected a square matrix")]
+    NotSquare {
+        /// The symbol of the offending matrix.
+        name: String,
+        /// Rows found.
+        rows: usize,
+        /// Columns found.
+        cols: usize,
+    },
+    /// A matrix that must be symmetric is not.
+    #[error(
+        "{name} is not symmetric: max |S - Sᵀ| = {asymmetry:e} exceeds {tolerance:e} \
+         (relative to max(1, max |S|))"
+    )]
+    NotSymmetric {
+        /// The symbol of the offending matrix.
+        name: String,
+        /// Largest entry of `|S − Sᵀ|`.
+        asymmetry: f64,
+        /// The absolute tolerance that was applied.
+        tolerance: f64,
+    },
+    /// A matrix that must be positive definite is not, to the certificate's
+    /// margin (see [`cholesky_certificate`]).
+    #[error(
+        "{name} is not positive definite: smallest eigenvalue {min_eigenvalue:e}, \
+         required > {margin:e} (= {factor} · dim · ε · ‖S‖₂)",
+        factor = PD_MARGIN_FACTOR
+    )]
+    NotPositiveDefinite {
+        /// The symbol of the offending matrix.
+        name: String,
+        /// Its smallest eigenvalue as computed.
+        min_eigenvalue: f64,
+        /// The margin it had to exceed.
+        margin: f64,
+    },
+    /// A scalar parameter lies outside its admissible range.
+    #[error("{name} = {value} is outside {expected}")]
+    OutOfRange {
+        /// The symbol of the parameter.
+        name: String,
+        /// The value given.
+        value: f64,
+        /// The admissible range, in words or interval notation.
+        expected: String,
+    },
+}
+
+/// Checks that every entry of `m` is finite.
+///
+/// # Errors
+/// [`InputError::NonFinite`] naming the first offending entry (column-major order).
+pub fn check_finite(name: &str, m: &DMatrix<f64>) -> Result<(), InputError> {
+    for c in 0..m.ncols() {
+        for r in 0..m.nrows() {
+            let v = m[(r, c)];
+            if !v.is_finite() {
+                return Err(InputError::NonFinite {
+                    name: name.to_owned(),
+                    row: r,
+                    col: c,
+                    value: v,
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Checks that every entry of `v` is finite.
+///
+/// # Errors
+/// [`InputError::NonFinite`] naming the first offending entry.
+pub fn check_finite_vec(name: &str, v: &DVector<f64>) -> Result<(), InputError> {
+    match v.iter().position(|x| !x.is_finite()) {
+        Some(i) => Err(InputError::NonFinite {
+            name: name.to_owned(),
+            row: i,
+            col: 0,
+            value: v[i],
+        }),
+        None => Ok(()),
+    }
+}
+
+/// Checks that `m` is `rows × cols`.
+///
+/// # Errors
+/// [`InputError::Shape`].
+pub fn check_shape(
+    name: &str,
+    m: &DMatrix<f64>,
+    rows: usize,
+    cols: usize,
+) -> Result<(), InputError> {
+    if m.nrows() == rows && m.ncols() == cols {
+        Ok(())
+    } else {
+        Err(InputError::Shape {
+            name: name.to_owned(),
+            rows: m.nrows(),
+            cols: m.ncols(),
+            expected_rows: rows,
+            expected_cols: cols,
+        })
+    }
+}
+
+/// Checks that `v` has `len` entries.
+///
+/// # Errors
+/// [`InputError::Shape`] (a vector is a `len × 1` matrix).
+pub fn check_vec_len(name: &str, v: &DVector<f64>, len: usize) -> Result<(), InputError> {
+    if v.len() == len {
+        Ok(())
+    } else {
+        Err(InputError::Shape {
+            name: name.to_owned(),
+            rows: v.len(),
+            cols: 1,
+            expected_rows: len,
+            expected_cols: 1,
+        })
+    }
+}
+
+/// Checks that `m` is square.
+///
+/// # Errors
+/// [`InputError::NotSquare`].
+pub fn check_square(name: &str, m: &DMatrix<f64>) -> Result<(), InputError> {
+    if m.is_square() {
+        Ok(())
+    } else {
+        Err(InputError::NotSquare {
+            name: name.to_owned(),
+            rows: m.nrows(),
+            cols: m.ncols(),
+        })
+    }
+}
+
+/// Checks that the square matrix `m` is symmetric to
+/// [`SYMMETRY_REL`](crate::prec::SYMMETRY_REL) relative to `max(1, max|m|)`.
+///
+/// # Errors
+/// [`InputError::NotSymmetric`], or [`InputError::NotSquare`].
+pub fn check_symmetric(name: &str, m: &DMatrix<f64>) -> Result<(), InputError> {
+    check_square(name, m)?;
+    let scale = m.amax().max(1.0);
+    let tolerance = SYMMETRY_REL * scale;
+    let mut asymmetry = 0.0_f64;
+    for c in 0..m.ncols() {
+        for r in 0..c {
+            asymmetry = asymmetry.max((m[(r, c)] - m[(c, r)]).abs());
+        }
+    }
+    if asymmetry <= tolerance {
+        Ok(())
+    } else {
+        Err(InputError::NotSymmetric {
+            name: name.to_owned(),
+            asymmetry,
+            tolerance,
+        })
+    }
+}
+
+/// Returns `(S + Sᵀ) / 2`, removing the rounding asymmetry of products such
+/// as `A Σ Aᵀ`.
+#[must_use]
+pub fn symmetrize(s: &DMatrix<f64>) -> DMatrix<f64> {
+    (s + s.transpose()) * 0.5
+}
+
+/// Proof that a symmetric matrix is positive definite beyond rounding.
+#[derive(Debug, Clone)]
+pub struct PdCertificate {
+    /// Lower-triangular Cholesky factor `L` with `S = L Lᵀ`.
+    pub cholesky_factor: DMatrix<f64>,
+    /// Smallest eigenvalue of `S`, from the symmetric eigensolver.
+    pub min_eigenvalue: f64,
+    /// Largest eigenvalue of `S` (its spectral norm).
+    pub max_eigenvalue: f64,
+    /// The margin `c · dim · ε · ‖S‖₂` that `min_eigenvalue` exceeds.
+    pub margin: f64,
+}
+
+impl PdCertificate {
+    /// Spectral condition number `λ_max / λ_min`.
+    #[must_use]
+    pub fn condition_number(&self) -> f64 {
+        self.max_eigenvalue / self.min_eigenvalue
+    }
+}
+
+/// Certifies that the symmetric matrix `s` is positive definite.
+///
+/// Two independent tests must both pass: the Cholesky factorisation exists
+/// (nalgebra's `cholesky()` returns `Some`), and the smallest eigenvalue from
+/// the symmetric eigensolver exceeds the rounding margin
+///
+/// $$ \lambda_{\min}(S) > c \cdot \dim(S) \cdot \varepsilon \cdot \|S\|_2, $$
+///
+/// with `c` = [`PD_MARGIN_FACTOR`](crate::prec::PD_MARGIN_FACTOR) and `ε` the
+/// machine epsilon. Backward-stable factorisations are exact for a matrix
+/// within a few `dim · ε · ‖S‖₂` of `S`; a smallest eigenvalue above the
+/// margin cannot be produced by rounding alone, and a matrix that is singular
+/// or indefinite in exact arithmetic fails the test instead of passing by
+/// luck.
+///
+/// # Errors
+/// [`InputError::NotSymmetric`], [`InputError::NonFinite`] or
+/// [`InputError::NotPositiveDefinite`] naming `name`.
+///
+/// # Example
+/// ```
+/// use nalgebra::DMatrix;
+/// let s = DMatrix::from_row_slice(2, 2, &[2.0, 1.0, 1.0, 2.0]);
+/// let cert = ccmpc::linalg::cholesky_certificate("S", &s).unwrap();
+/// assert!((cert.min_eigenvalue - 1.0).abs() < 1e-12);
+/// let singular = DMatrix::from_row_slice(2, 2, &[1.0, 1.0, 1.0, 1.0]);
+/// assert!(ccmpc::linalg::cholesky_certificate("S", &singular).is_err());
+/// ```
+pub fn cholesky_certificate(name: &str, s: &DMatrix<f64>) -> Result<PdCertificate, InputError> {
+    check_finite(name, s)?;
+    check_symmetric(name, s)?;
+    let s = symmetrize(s);
+    let dim = s.nrows();
+    let eig = s.clone().symmetric_eigenvalues();
+    let min_eigenvalue = eig.min();
+    let max_eigenvalue = eig.max();
+    let norm = eig.amax();
+    let margin = PD_MARGIN_FACTOR * dim as f64 * f64::EPSILON * norm;
+    let not_pd = || InputError::NotPositiveDefinite {
+        name: name.to_owned(),
+        min_eigenvalue,
+        margin,
+    };
+    if dim == 0 || min_eigenvalue <= margin {
+        return Err(not_pd());
+    }
+    let chol = s.cholesky().ok_or_else(not_pd)?;
+    Ok(PdCertificate {
+        cholesky_factor: chol.l(),
+        min_eigenvalue,
+        max_eigenvalue,
+        margin,
+    })
+}
+
+/// Spectral radius `ρ(A) = max |λ_i(A)|` of a square matrix, from the real
+/// Schur form.
+///
+/// # Errors
+/// [`InputError::NotSquare`] or [`InputError::NonFinite`].
+pub fn spectral_radius(name: &str, a: &DMatrix<f64>) -> Result<f64, InputError> {
+    check_square(name, a)?;
+    check_finite(name, a)?;
+    if a.nrows() == 0 {
+        return Ok(0.0);
+    }
+    let eig = a.complex_eigenvalues();
+    Ok(eig.iter().map(|z| z.norm()).fold(0.0, f64::max))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn certificate_rejects_indefinite_and_accepts_identity() {
+        let s = DMatrix::from_row_slice(2, 2, &[1.0, 2.0, 2.0, 1.0]);
+        let err = cholesky_certificate("S", &s).unwrap_err();
+        assert!(matches!(err, InputError::NotPositiveDefinite { .. }));
+        assert!(err.to_string().contains("smallest eigenvalue -1"));
+        let cert = cholesky_certificate("I", &DMatrix::identity(5, 5)).unwrap();
+        assert!((cert.condition_number() - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn certificate_rejects_rounding_level_eigenvalue() {
+        // diag(1, 1e-17): Cholesky succeeds, but 1e-17 is below the margin
+        // 16 · 2 · 2.2e-16 ≈ 7e-15, so positivity is not certified.
+        let s = DMatrix::from_diagonal(&DVector::from_vec(vec![1.0, 1e-17]));
+        assert!(s.clone().cholesky().is_some());
+        assert!(cholesky_certificate("S", &s).is_err());
+    }
+
+    #[test]
+    fn symmetry_and_shape_errors_name_the_matrix() {
+        let s = DMatrix::from_row_slice(2, 2, &[1.0, 0.5, 0.0, 1.0]);
+        let msg = check_symmetric("Sigma_d", &s).unwrap_err().to_string();
+        assert!(msg.starts_with("Sigma_d is not symmetric"), "{msg}");
+        let msg = check_shape("B", &s, 2, 3).unwrap_err().to_string();
+        assert_eq!(msg, "B is 2×2, expected 2×3");
+        let mut v = DVector::zeros(3);
+        v[1] = f64::NAN;
+        let msg = check_finite_vec("mu_d", &v).unwrap_err().to_string();
+        assert_eq!(msg, "mu_d[1,0] = NaN is not finite");
+    }
+
+    #[test]
+    fn spectral_radius_of_rotation_and_jordan_block() {
+        let (c, s) = (0.3_f64.cos(), 0.3_f64.sin());
+        let r = DMatrix::from_row_slice(2, 2, &[0.5 * c, -0.5 * s, 0.5 * s, 0.5 * c]);
+        assert!((spectral_radius("R", &r).unwrap() - 0.5).abs() < 1e-14);
+        let j = DMatrix::from_row_slice(2, 2, &[0.9, 1.0, 0.0, 0.9]);
+        assert!((spectral_radius("J", &j).unwrap() - 0.9).abs() < 1e-7);
+    }
+}

@@ -1,0 +1,50 @@
+//! Tolerances, in one place, each with the reason for its value.
+//!
+//! Every numerical judgement the crate makes at run time (is this matrix
+//! symmetric, is this Riccati solution converged, is this polygon convex)
+//! uses a constant from this module, so that a reader can audit them
+//! together. Test-only tolerances live beside the tests that use them and
+//! say why there.
+
+/// Relative asymmetry `‖S − Sᵀ‖_max / max(1, ‖S‖_max)` accepted for a
+/// matrix that must be symmetric (a covariance or a weight).
+///
+/// Covariances assembled by products such as `A Σ Aᵀ` are symmetric only up
+/// to rounding, a few units of `f64::EPSILON` times the entries' size; a
+/// user's hand-written matrix is either exactly symmetric or wrong by far
+/// more than this.
+pub const SYMMETRY_REL: f64 = 1e-10;
+
+/// Relative residual `‖R(P)‖_F / max(1, ‖P‖_F)` below which a solution of a
+/// discrete algebraic Riccati equation is accepted.
+///
+/// The doubling iteration converges quadratically and stops at rounding
+/// level, about `1e-14` relative for the well-conditioned problems of the
+/// paper; `1e-10` leaves four orders of margin for harder user data while
+/// still rejecting a non-converged iterate.
+pub const DARE_RESIDUAL_REL: f64 = 1e-10;
+
+/// Safety factor `c` in the positive-definiteness certificate
+/// `λ_min(S) > c · dim · ε · ‖S‖₂`.
+///
+/// A backward-stable Cholesky factorisation or symmetric eigensolver returns
+/// the exact answer for a matrix within `p(dim) · ε · ‖S‖₂` of `S` (Higham,
+/// *Accuracy and Stability of Numerical Algorithms*, 2nd ed., Thm. 10.3 and
+/// §10.1.1, with `p` linear for the eigenvalue bound); a smallest eigenvalue
+/// above that perturbation radius therefore cannot be an artefact of
+/// rounding. The factor 16 covers the constants in those bounds.
+pub const PD_MARGIN_FACTOR: f64 = 16.0;
+
+/// Relative tolerance for a rank decision (controllability, observability):
+/// a singular value `σ_i ≤ RANK_REL · σ_max` counts as zero.
+///
+/// `1e-10` is far above rounding in the Krylov matrices of the small models
+/// this crate targets (`n ≤ 20`) and far below any physically meaningful
+/// loss of controllability.
+pub const RANK_REL: f64 = 1e-10;
+
+/// Largest spectral radius of `A_L = A − L C` accepted as stable.
+///
+/// A radius within `1e-9` of one is numerically indistinguishable from a
+/// marginally stable observer, whose error covariance does not converge.
+pub const STABILITY_MARGIN: f64 = 1.0 - 1e-9;

@@ -1,0 +1,88 @@
+//! KKT conditions of a [`DenseQp`](super::DenseQp), checked by code that
+//! shares nothing with the back ends.
+//!
+//! For the convex QP `min ½ xᵀ P x + qᵀ x` s.t. `G x ≤ h`, a pair `(x, z)` is
+//! optimal iff (Nocedal & Wright, *Numerical Optimization*, 2nd ed.,
+//! Thm. 16.4)
+//!
+//! $$ P x + q + G^\top z = 0, \quad G x \le h, \quad z \ge 0, \quad
+//!    z_i (h - G x)_i = 0 . $$
+
+use nalgebra::DVector;
+
+use super::DenseQp;
+
+/// Residuals of the four KKT conditions at `(x, z)`, each scaled so that
+/// `1e-6` means "satisfied to a part in a million of the data's size".
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct KktReport {
+    /// `‖P x + q + Gᵀ z‖_∞ / (1 + ‖q‖_∞ + ‖P x‖_∞ + ‖Gᵀ z‖_∞)`.
+    pub stationarity: f64,
+    /// `max(0, max_i (G x − h)_i) / (1 + ‖h‖_∞)`.
+    pub primal_infeasibility: f64,
+    /// `max(0, −min_i z_i) / (1 + ‖z‖_∞)`.
+    pub dual_infeasibility: f64,
+    /// `max_i |z_i (h − G x)_i| / (1 + |objective|)`.
+    pub complementarity: f64,
+}
+
+impl KktReport {
+    /// Largest of the four residuals.
+    #[must_use]
+    pub fn max(&self) -> f64 {
+        self.stationarity
+            .max(self.primal_infeasibility)
+            .max(self.dual_infeasibility)
+            .max(self.complementarity)
+    }
+}
+
+/// Evaluates the KKT residuals of `qp` at the primal–dual pair `(x, z)`.
+///
+/// # Panics
+/// If `x` or `z` does not match the dimensions of `qp` (programmer misuse).
+#[must_use]
+pub fn kkt_residuals(qp: &DenseQp, x: &DVector<f64>, z: &DVector<f64>) -> KktReport {
+    assert_eq!(x.len(), qp.n_vars(), "x has the wrong length");
+    assert_eq!(z.len(), qp.n_constraints(), "z has the wrong length");
+    let px = &qp.P * x;
+    let gtz = qp.G.transpose() * z;
+    let grad = &px + &qp.q + &gtz;
+    let slack = &qp.h - &qp.G * x;
+    let inf = |v: &DVector<f64>| v.amax();
+    let stationarity = inf(&grad) / (1.0 + inf(&qp.q) + inf(&px) + inf(&gtz));
+    let primal_infeasibility = slack.iter().fold(0.0_f64, |a, &s| a.max(-s)) / (1.0 + inf(&qp.h));
+    let dual_infeasibility = z.iter().fold(0.0_f64, |a, &zi| a.max(-zi)) / (1.0 + inf(z));
+    let complementarity = z
+        .iter()
+        .zip(slack.iter())
+        .fold(0.0_f64, |a, (zi, si)| a.max((zi * si).abs()))
+        / (1.0 + qp.objective(x).abs());
+    KktReport {
+        stationarity,
+        primal_infeasibility,
+        dual_infeasibility,
+        complementarity,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::DMatrix;
+
+    #[test]
+    fn hand_solved_qp_passes_and_a_perturbed_one_fails() {
+        // min ½x² − 2x s.t. x ≤ 1: x* = 1, z* = 1 (by hand).
+        let qp = DenseQp {
+            P: DMatrix::identity(1, 1),
+            q: DVector::from_vec(vec![-2.0]),
+            G: DMatrix::identity(1, 1),
+            h: DVector::from_vec(vec![1.0]),
+        };
+        let good = kkt_residuals(&qp, &DVector::from_vec(vec![1.0]), &DVector::from_vec(vec![1.0]));
+        assert!(good.max() < 1e-15);
+        let bad = kkt_residuals(&qp, &DVector::from_vec(vec![1.0]), &DVector::from_vec(vec![-1.0]));
+        assert!(bad.stationarity > 0.1 && bad.dual_infeasibility > 0.1);
+    }
+}

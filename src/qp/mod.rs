@@ -1,0 +1,189 @@
+//! Quadratic programs in the dense form the condensed MPC problem (10)
+//! takes, the solver outcomes of the crate, and the back ends that solve
+//! them.
+//!
+//! $$ \min_x \tfrac12 x^\top P x + q^\top x \quad \text{s.t.} \quad G x \le h $$
+//!
+//! A solver outcome is data, not an exception: every back end maps its own
+//! statuses onto [`QpStatus`], and only [`QpStatus::Solved`] is an optimum.
+//! [`kkt`] checks an optimum against the KKT conditions with code that
+//! shares nothing with any back end.
+
+pub mod active_set;
+mod clarabel_backend;
+pub mod kkt;
+
+pub use clarabel_backend::{dense_to_csc, upper_triangle_csc, ClarabelBackend};
+
+use nalgebra::{DMatrix, DVector};
+use thiserror::Error;
+
+use crate::linalg::{
+    check_finite, check_finite_vec, check_shape, check_symmetric, check_vec_len, InputError,
+};
+
+/// A dense convex QP `min ½ xᵀ P x + qᵀ x` s.t. `G x ≤ h`, `P` symmetric
+/// positive semidefinite.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DenseQp {
+    /// Hessian `P` (`n × n`, symmetric).
+    pub P: DMatrix<f64>,
+    /// Linear term `q` (`n`).
+    pub q: DVector<f64>,
+    /// Constraint matrix `G` (`m × n`).
+    pub G: DMatrix<f64>,
+    /// Constraint bound `h` (`m`).
+    pub h: DVector<f64>,
+}
+
+impl DenseQp {
+    /// Number of decision variables `n`.
+    #[must_use]
+    pub fn n_vars(&self) -> usize {
+        self.q.len()
+    }
+
+    /// Number of inequality constraints `m`.
+    #[must_use]
+    pub fn n_constraints(&self) -> usize {
+        self.h.len()
+    }
+
+    /// Objective value `½ xᵀ P x + qᵀ x`.
+    #[must_use]
+    pub fn objective(&self, x: &DVector<f64>) -> f64 {
+        0.5 * x.dot(&(&self.P * x)) + self.q.dot(x)
+    }
+
+    /// Checks dimensions, finiteness and the symmetry of `P`.
+    ///
+    /// # Errors
+    /// [`InputError`] naming `P`, `q`, `G` or `h`.
+    pub fn validate(&self) -> Result<(), InputError> {
+        let n = self.q.len();
+        check_shape("P", &self.P, n, n)?;
+        check_shape("G", &self.G, self.h.len(), n)?;
+        check_vec_len("h", &self.h, self.G.nrows())?;
+        check_finite("P", &self.P)?;
+        check_finite_vec("q", &self.q)?;
+        check_finite("G", &self.G)?;
+        check_finite_vec("h", &self.h)?;
+        check_symmetric("P", &self.P)
+    }
+}
+
+/// Outcome of a QP solve, one variant per distinct conclusion a solver can
+/// reach. Only [`QpStatus::Solved`] carries an optimum to be trusted at the
+/// requested accuracy.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[non_exhaustive]
+pub enum QpStatus {
+    /// Optimal to the solver's tolerances.
+    Solved,
+    /// A point that meets the solver's relaxed tolerances only (clarabel's
+    /// `AlmostSolved`); never accepted silently as an optimum.
+    AlmostSolved,
+    /// The constraints admit no point: a certificate of primal
+    /// infeasibility was found.
+    Infeasible,
+    /// Infeasible to relaxed tolerances only.
+    AlmostInfeasible,
+    /// The objective is unbounded below (cannot happen for `P ≻ 0`).
+    Unbounded,
+    /// Unbounded to relaxed tolerances only.
+    AlmostUnbounded,
+    /// The iteration limit was reached first.
+    MaxIterations,
+    /// The time limit was reached first.
+    MaxTime,
+    /// The solver stopped on a numerical error (a singular factorisation, a
+    /// step that lost feasibility, a cycling active set).
+    NumericalError,
+    /// The solver stopped because it made no progress.
+    InsufficientProgress,
+    /// The solver did not run, or was stopped by a callback.
+    NotSolved,
+}
+
+impl QpStatus {
+    /// `true` only for [`QpStatus::Solved`].
+    #[must_use]
+    pub fn is_solved(self) -> bool {
+        self == QpStatus::Solved
+    }
+
+    /// `true` for a proven ([`QpStatus::Infeasible`]) or nearly proven
+    /// ([`QpStatus::AlmostInfeasible`]) primal infeasibility.
+    #[must_use]
+    pub fn is_infeasible(self) -> bool {
+        matches!(self, QpStatus::Infeasible | QpStatus::AlmostInfeasible)
+    }
+}
+
+impl std::fmt::Display for QpStatus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let s = match self {
+            QpStatus::Solved => "solved",
+            QpStatus::AlmostSolved => "almost_solved",
+            QpStatus::Infeasible => "infeasible",
+            QpStatus::AlmostInfeasible => "almost_infeasible",
+            QpStatus::Unbounded => "unbounded",
+            QpStatus::AlmostUnbounded => "almost_unbounded",
+            QpStatus::MaxIterations => "max_iterations",
+            QpStatus::MaxTime => "max_time",
+            QpStatus::NumericalError => "numerical_error",
+            QpStatus::InsufficientProgress => "insufficient_progress",
+            QpStatus::NotSolved => "not_solved",
+        };
+        f.write_str(s)
+    }
+}
+
+/// What a back end returns: a status and, whatever the status, the last
+/// iterate (meaningful as an optimum only when the status is
+/// [`QpStatus::Solved`]).
+#[derive(Debug, Clone)]
+pub struct QpSolution {
+    /// The outcome.
+    pub status: QpStatus,
+    /// Primal iterate `x`.
+    pub x: DVector<f64>,
+    /// Multipliers `z ≥ 0` of `G x ≤ h` at the last iterate.
+    pub z: DVector<f64>,
+    /// Objective `½ xᵀ P x + qᵀ x` at `x`.
+    pub objective: f64,
+    /// Iterations the back end took.
+    pub iterations: u32,
+}
+
+/// A QP that could not be handed to a back end at all.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[non_exhaustive]
+pub enum QpError {
+    /// The problem data are malformed.
+    #[error("invalid QP data: {0}")]
+    Input(#[from] InputError),
+    /// The back end refused the problem or its settings.
+    #[error("the {backend} back end refused the problem: {message}")]
+    Setup {
+        /// Name of the back end.
+        backend: &'static str,
+        /// The back end's own message.
+        message: String,
+    },
+}
+
+/// A solver for [`DenseQp`]. Two implementations exist: [`ClarabelBackend`]
+/// (interior point, the reference) and the dual active-set solver of
+/// [`active_set`].
+pub trait QpBackend {
+    /// Short name used in reports (`"clarabel"`, `"active_set"`).
+    fn name(&self) -> &'static str;
+
+    /// Solves `qp`. Infeasibility and every other solver conclusion are
+    /// reported through [`QpSolution::status`], not as an error.
+    ///
+    /// # Errors
+    /// [`QpError`] when the data are malformed or the back end refuses them.
+    fn solve(&mut self, qp: &DenseQp) -> Result<QpSolution, QpError>;
+}
