@@ -1,1 +1,106 @@
 //! Eq. (7): the stacked prediction of the estimated state.
+//!
+//! $$ \hat X_i(k) = F \hat x_i(k) + G_u U_i(k) + G_\varepsilon E_i(k) +
+//!    G_\gamma \Gamma_i(k) $$
+//!
+//! with `X̂(k) = [x̂(k+1); …; x̂(k+N_p)]` and `U, E, Γ` stacked from time `k`:
+//! `E(k) = [ε(k); …; ε(k+N_p−1)]` (NOTES.md, "stacked vectors"). It is (5),
+//! `x̂(k+1) = A x̂(k) + B u(k) + L C ε(k) + L γ(k)`, unrolled `N_p` times, so
+//! `F = [A; …; A^{N_p}]`, and `G_u`, `G_ε`, `G_γ` are the Toeplitz matrix (9)
+//! with `B`, `L C` and `L` in the place of `B`.
+
+use nalgebra::{DMatrix, DVector};
+
+use crate::eq09_block_toeplitz::{block_toeplitz, stacked_powers};
+use crate::linalg::{check_shape, check_vec_len, InputError};
+
+/// The matrices `F`, `G_u`, `G_ε`, `G_γ` of (7).
+#[derive(Debug, Clone, PartialEq)]
+pub struct EstimatePrediction {
+    /// `F = [A; A²; …; A^{N_p}]` (`n N_p × n`).
+    pub F: DMatrix<f64>,
+    /// `G_u`: (9) with `B` (`n N_p × m N_p`).
+    pub G_u: DMatrix<f64>,
+    /// `G_ε`: (9) with `B → L C` (`n N_p × n N_p`).
+    pub G_eps: DMatrix<f64>,
+    /// `G_γ`: (9) with `B → L` (`n N_p × p N_p`).
+    pub G_gamma: DMatrix<f64>,
+    /// The horizon `N_p`.
+    pub N_p: usize,
+}
+
+impl EstimatePrediction {
+    /// Builds (7) from the discrete model `(A, B, C)` and the observer gain
+    /// `L ∈ ℝ^{n×p}` (the paper's `ℝ^{n×m}` is a typo, `docs/errata.md`).
+    ///
+    /// Implements Eq. (7) with the blocks of Eq. (9).
+    ///
+    /// # Errors
+    /// [`InputError`] on inconsistent dimensions, non-finite entries or
+    /// `N_p = 0`.
+    ///
+    /// # Example
+    /// ```
+    /// use nalgebra::DMatrix;
+    /// use ccmpc::eq07_prediction::EstimatePrediction;
+    /// let (a, b) = (DMatrix::from_element(1, 1, 1.0), DMatrix::from_element(1, 1, 0.5));
+    /// let (c, l) = (DMatrix::from_element(1, 1, 1.0), DMatrix::from_element(1, 1, 0.2));
+    /// let pred = EstimatePrediction::new(&a, &b, &c, &l, 3).unwrap();
+    /// assert_eq!(pred.G_u.shape(), (3, 3));
+    /// assert_eq!(pred.G_gamma[(2, 0)], 0.2); // A² L with A = 1
+    /// ```
+    pub fn new(
+        A: &DMatrix<f64>,
+        B: &DMatrix<f64>,
+        C: &DMatrix<f64>,
+        L: &DMatrix<f64>,
+        N_p: usize,
+    ) -> Result<Self, InputError> {
+        let n = A.nrows();
+        check_shape("C", C, C.nrows(), n)?;
+        check_shape("L", L, n, C.nrows())?;
+        Ok(Self {
+            F: stacked_powers(A, N_p)?,
+            G_u: block_toeplitz(A, B, N_p)?,
+            G_eps: block_toeplitz(A, &(L * C), N_p)?,
+            G_gamma: block_toeplitz(A, L, N_p)?,
+            N_p,
+        })
+    }
+
+    /// State dimension `n`.
+    #[must_use]
+    pub fn n(&self) -> usize {
+        self.F.ncols()
+    }
+
+    /// Input dimension `m`.
+    #[must_use]
+    pub fn m(&self) -> usize {
+        self.G_u.ncols() / self.N_p
+    }
+
+    /// Output dimension `p`.
+    #[must_use]
+    pub fn p(&self) -> usize {
+        self.G_gamma.ncols() / self.N_p
+    }
+
+    /// `X̂(k) = F x̂(k) + G_u U + G_ε E + G_γ Γ`, Eq. (7).
+    ///
+    /// # Errors
+    /// [`InputError::Shape`] if a vector has the wrong length.
+    pub fn predict(
+        &self,
+        x_hat: &DVector<f64>,
+        U: &DVector<f64>,
+        E: &DVector<f64>,
+        Gamma: &DVector<f64>,
+    ) -> Result<DVector<f64>, InputError> {
+        check_vec_len("x_hat", x_hat, self.n())?;
+        check_vec_len("U", U, self.G_u.ncols())?;
+        check_vec_len("E", E, self.G_eps.ncols())?;
+        check_vec_len("Gamma", Gamma, self.G_gamma.ncols())?;
+        Ok(&self.F * x_hat + &self.G_u * U + &self.G_eps * E + &self.G_gamma * Gamma)
+    }
+}

@@ -1,1 +1,88 @@
 //! Eq. (8): the stacked prediction of the estimation error.
+//!
+//! $$ E_i(k+1) = F_\varepsilon \varepsilon_i(k) + G_\delta^\varepsilon \Delta_i(k) -
+//!    G_\gamma^\varepsilon \Gamma_i(k) $$
+//!
+//! It is (4), `ε(k+1) = A_L ε(k) + δ(k) − L γ(k)`, unrolled `N_p` times:
+//! `F_ε = [A_L; …; A_L^{N_p}]`, `G_δ^ε` is (9) with `A → A_L`, `B → I_n`,
+//! and `G_γ^ε` is (9) with `A → A_L`, `B → L`. The paper prints the second
+//! matrix as `G_ε^ε` in (8) and as `G_δ^ε` afterwards (`docs/errata.md`,
+//! NOTES.md item 1); it multiplies `Δ`, so `G_δ^ε` is the name used here.
+
+use nalgebra::{DMatrix, DVector};
+
+use crate::eq09_block_toeplitz::{block_toeplitz, stacked_powers};
+use crate::linalg::{check_shape, check_vec_len, InputError};
+
+/// The matrices `F_ε`, `G_δ^ε`, `G_γ^ε` of (8).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ErrorPrediction {
+    /// `F_ε = [A_L; …; A_L^{N_p}]` (`n N_p × n`).
+    pub F_eps: DMatrix<f64>,
+    /// `G_δ^ε`: (9) with `A → A_L`, `B → I_n` (`n N_p × n N_p`), unit
+    /// lower block-triangular.
+    pub G_delta_eps: DMatrix<f64>,
+    /// `G_γ^ε`: (9) with `A → A_L`, `B → L` (`n N_p × p N_p`).
+    pub G_gamma_eps: DMatrix<f64>,
+    /// The horizon `N_p`.
+    pub N_p: usize,
+}
+
+impl ErrorPrediction {
+    /// Builds (8) from `A_L = A − L C` and `L`.
+    ///
+    /// Implements Eq. (8) with the blocks of Eq. (9).
+    ///
+    /// # Errors
+    /// [`InputError`] on inconsistent dimensions, non-finite entries or
+    /// `N_p = 0`.
+    ///
+    /// # Example
+    /// ```
+    /// use nalgebra::DMatrix;
+    /// use ccmpc::eq08_error_prediction::ErrorPrediction;
+    /// let a_l = DMatrix::from_element(1, 1, 0.5);
+    /// let l = DMatrix::from_element(1, 1, 0.3);
+    /// let pred = ErrorPrediction::new(&a_l, &l, 2).unwrap();
+    /// assert_eq!(pred.F_eps.as_slice(), &[0.5, 0.25]);
+    /// assert_eq!(pred.G_delta_eps[(1, 0)], 0.5);
+    /// ```
+    pub fn new(A_L: &DMatrix<f64>, L: &DMatrix<f64>, N_p: usize) -> Result<Self, InputError> {
+        let n = A_L.nrows();
+        check_shape("L", L, n, L.ncols())?;
+        Ok(Self {
+            F_eps: stacked_powers(A_L, N_p)?,
+            G_delta_eps: block_toeplitz(A_L, &DMatrix::identity(n, n), N_p)?,
+            G_gamma_eps: block_toeplitz(A_L, L, N_p)?,
+            N_p,
+        })
+    }
+
+    /// State dimension `n`.
+    #[must_use]
+    pub fn n(&self) -> usize {
+        self.F_eps.ncols()
+    }
+
+    /// Output dimension `p`.
+    #[must_use]
+    pub fn p(&self) -> usize {
+        self.G_gamma_eps.ncols() / self.N_p
+    }
+
+    /// `E(k+1) = F_ε ε(k) + G_δ^ε Δ(k) − G_γ^ε Γ(k)`, Eq. (8).
+    ///
+    /// # Errors
+    /// [`InputError::Shape`] if a vector has the wrong length.
+    pub fn predict(
+        &self,
+        eps: &DVector<f64>,
+        Delta: &DVector<f64>,
+        Gamma: &DVector<f64>,
+    ) -> Result<DVector<f64>, InputError> {
+        check_vec_len("eps", eps, self.n())?;
+        check_vec_len("Delta", Delta, self.G_delta_eps.ncols())?;
+        check_vec_len("Gamma", Gamma, self.G_gamma_eps.ncols())?;
+        Ok(&self.F_eps * eps + &self.G_delta_eps * Delta - &self.G_gamma_eps * Gamma)
+    }
+}

@@ -1,1 +1,159 @@
 //! Eq. (9): the block lower-triangular Toeplitz matrices of the predictions.
+//!
+//! $$ G_u = \begin{bmatrix} B & 0 & \cdots & 0 \\ AB & B & \ddots & \vdots \\
+//!    \vdots & & \ddots & 0 \\ A^{N_p-1} B & \cdots & AB & B \end{bmatrix}, \qquad
+//!    F = \begin{bmatrix} A \\ A^2 \\ \vdots \\ A^{N_p} \end{bmatrix} $$
+//!
+//! Block `(l, j)` of the Toeplitz matrix (rows and columns counted from 1) is
+//! `A^{l−j} B` for `j ≤ l` and zero above the diagonal: the prediction
+//! `x(k+l)` depends on the inputs `u(k), …, u(k+l−1)`, and `u(k+j−1)` has
+//! passed through `l − j` transitions. The same builder gives `G_u`, `G_ε`,
+//! `G_γ` of (7) and `G_δ^ε`, `G_γ^ε` of (8) by the substitutions of §3.1.
+
+use nalgebra::DMatrix;
+
+use crate::linalg::{check_finite, check_shape, check_square, InputError};
+
+/// Checks `N_p ≥ 1`.
+pub(crate) fn check_horizon(N_p: usize) -> Result<(), InputError> {
+    if N_p >= 1 {
+        Ok(())
+    } else {
+        Err(InputError::OutOfRange {
+            name: "N_p".to_owned(),
+            value: 0.0,
+            expected: "a prediction horizon of at least 1 step".to_owned(),
+        })
+    }
+}
+
+/// The stacked powers `[A; A²; …; A^{N_p}]` (`n N_p × n`): the matrix `F`
+/// of (7), or `F_ε` of (8) with `A → A_L`.
+///
+/// # Errors
+/// [`InputError`] if `A` is not square or not finite, or `N_p = 0`.
+///
+/// # Example
+/// ```
+/// use nalgebra::DMatrix;
+/// let a = DMatrix::from_row_slice(1, 1, &[2.0]);
+/// let f = ccmpc::eq09_block_toeplitz::stacked_powers(&a, 3).unwrap();
+/// assert_eq!(f.as_slice(), &[2.0, 4.0, 8.0]);
+/// ```
+pub fn stacked_powers(A: &DMatrix<f64>, N_p: usize) -> Result<DMatrix<f64>, InputError> {
+    check_square("A", A)?;
+    check_finite("A", A)?;
+    check_horizon(N_p)?;
+    let n = A.nrows();
+    let mut F = DMatrix::zeros(n * N_p, n);
+    let mut power = A.clone();
+    for l in 0..N_p {
+        if l > 0 {
+            power = A * &power;
+        }
+        F.view_mut((l * n, 0), (n, n)).copy_from(&power);
+    }
+    Ok(F)
+}
+
+/// The block lower-triangular Toeplitz matrix (9): block `(l, j)` is
+/// `A^{l−j} B` for `j ≤ l`, zero otherwise (`n N_p × m N_p` for `B ∈ ℝ^{n×m}`).
+///
+/// Implements Eq. (9) and, by substitution, `G_ε` (`B → L C`), `G_γ`
+/// (`B → L`), `G_δ^ε` (`A → A_L`, `B → I_n`) and `G_γ^ε` (`A → A_L`,
+/// `B → L`).
+///
+/// # Errors
+/// [`InputError`] if `A` is not square, `B` has not `n` rows, an entry is
+/// not finite, or `N_p = 0`.
+///
+/// # Example
+/// ```
+/// use nalgebra::DMatrix;
+/// let a = DMatrix::from_row_slice(1, 1, &[2.0]);
+/// let b = DMatrix::from_row_slice(1, 1, &[1.0]);
+/// let g = ccmpc::eq09_block_toeplitz::block_toeplitz(&a, &b, 3).unwrap();
+/// // [[1,0,0],[2,1,0],[4,2,1]]
+/// assert_eq!(g, DMatrix::from_row_slice(3, 3, &[1., 0., 0., 2., 1., 0., 4., 2., 1.]));
+/// ```
+pub fn block_toeplitz(
+    A: &DMatrix<f64>,
+    B: &DMatrix<f64>,
+    N_p: usize,
+) -> Result<DMatrix<f64>, InputError> {
+    check_square("A", A)?;
+    check_finite("A", A)?;
+    check_shape("B", B, A.nrows(), B.ncols())?;
+    check_finite("B", B)?;
+    check_horizon(N_p)?;
+    let (n, m) = (A.nrows(), B.ncols());
+    // Column of blocks [B; AB; …; A^{N_p−1} B], then shifted copies.
+    let mut first = DMatrix::zeros(n * N_p, m);
+    let mut block = B.clone();
+    for l in 0..N_p {
+        if l > 0 {
+            block = A * &block;
+        }
+        first.view_mut((l * n, 0), (n, m)).copy_from(&block);
+    }
+    let mut G = DMatrix::zeros(n * N_p, m * N_p);
+    for j in 0..N_p {
+        let rows = n * (N_p - j);
+        G.view_mut((j * n, j * m), (rows, m))
+            .copy_from(&first.view((0, 0), (rows, m)));
+    }
+    Ok(G)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+
+    /// Block (l, j), 1-indexed, of a block matrix with `r × c` blocks.
+    fn block(g: &DMatrix<f64>, l: usize, j: usize, r: usize, c: usize) -> DMatrix<f64> {
+        g.view(((l - 1) * r, (j - 1) * c), (r, c)).into_owned()
+    }
+
+    #[test]
+    fn every_block_is_the_right_power_and_the_upper_part_is_zero() {
+        // A non-commuting, non-symmetric pair catches transposed blocks and
+        // AB versus BA mistakes; N_p = 4 catches an off-by-one in the power.
+        let a = DMatrix::from_row_slice(2, 2, &[0.9, 0.3, -0.2, 1.1]);
+        let b = DMatrix::from_row_slice(2, 3, &[1.0, 0.0, 2.0, -1.0, 0.5, 0.0]);
+        let n_p = 4;
+        let g = block_toeplitz(&a, &b, n_p).unwrap();
+        assert_eq!(g.shape(), (8, 12));
+        for l in 1..=n_p {
+            for j in 1..=n_p {
+                let expected = if j <= l {
+                    a.pow((l - j) as u32) * &b
+                } else {
+                    DMatrix::zeros(2, 3)
+                };
+                assert_relative_eq!(block(&g, l, j, 2, 3), expected, epsilon = 1e-14);
+            }
+        }
+        let f = stacked_powers(&a, n_p).unwrap();
+        for l in 1..=n_p {
+            assert_relative_eq!(block(&f, l, 1, 2, 2), a.pow(l as u32), epsilon = 1e-14);
+        }
+    }
+
+    #[test]
+    fn bad_inputs_are_errors() {
+        let a = DMatrix::<f64>::identity(2, 2);
+        let b = DMatrix::<f64>::zeros(3, 1);
+        assert_eq!(
+            block_toeplitz(&a, &b, 2).unwrap_err().to_string(),
+            "B is 3×1, expected 2×1"
+        );
+        assert!(stacked_powers(&a, 0)
+            .unwrap_err()
+            .to_string()
+            .contains("N_p = 0 is outside"));
+        let mut a_nan = a.clone();
+        a_nan[(1, 0)] = f64::INFINITY;
+        assert!(stacked_powers(&a_nan, 2).is_err());
+    }
+}

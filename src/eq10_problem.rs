@@ -1,1 +1,159 @@
 //! Eq. (10): the chance-constrained MPC problem as QP data, and the input set (10c).
+//!
+//! $$ \min_{U_i(k)} J(k) \quad \text{s.t.} \quad
+//!    \hat x_i(k+l) \in \mathbb V_{i,x}(k),\ l \in \overline{1, N_p}, \quad
+//!    U_i(k) \in \mathbb U_i $$
+//!
+//! with `J` the condensed cost (11), the state constraint (10b) replaced by
+//! its tightened form (12) with the bound (17), and the input set
+//! `𝕌_i = {U : |U| ≤ U_max}` element-wise (the paper writes `‖u‖`, but its
+//! notation section defines `|x|` as the element-wise absolute value and
+//! §4.2's `±30°` per angle confirms it; `docs/errata.md`). The objective
+//! point `(x⁰, u⁰)` of §2.2 is stacked as `X⁰ = 1_{N_p} ⊗ x⁰`,
+//! `U⁰ = 1_{N_p} ⊗ u⁰`.
+
+use nalgebra::{DMatrix, DVector};
+
+use crate::linalg::{check_finite_vec, check_shape, check_vec_len, InputError};
+use crate::qp::DenseQp;
+
+/// The input set (10c): `|U_j| ≤ (U_max)_j` for every entry of
+/// `U ∈ ℝ^{m N_p}`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct InputSet {
+    U_max: DVector<f64>,
+}
+
+impl InputSet {
+    /// The set with bound `U_max ∈ ℝ^{m N_p}`, all entries positive.
+    ///
+    /// # Errors
+    /// [`InputError::OutOfRange`] naming the first entry that is not a
+    /// positive finite number.
+    pub fn new(U_max: DVector<f64>) -> Result<Self, InputError> {
+        if let Some(j) = U_max.iter().position(|v| !(*v > 0.0 && v.is_finite())) {
+            return Err(InputError::OutOfRange {
+                name: format!("U_max[{j}]"),
+                value: U_max[j],
+                expected: "(0, ∞): every input bound must be positive and finite".to_owned(),
+            });
+        }
+        Ok(Self { U_max })
+    }
+
+    /// The same per-step bound `u_max ∈ ℝ^m` at every step:
+    /// `U_max = 1_{N_p} ⊗ u_max` (§4.2: `u_max = (π/6, π/6)`).
+    ///
+    /// # Errors
+    /// As [`InputSet::new`].
+    pub fn uniform(u_max: &DVector<f64>, N_p: usize) -> Result<Self, InputError> {
+        crate::eq09_block_toeplitz::check_horizon(N_p)?;
+        let m = u_max.len();
+        Self::new(DVector::from_fn(m * N_p, |j, _| u_max[j % m]))
+    }
+
+    /// The bound `U_max`.
+    #[must_use]
+    pub fn U_max(&self) -> &DVector<f64> {
+        &self.U_max
+    }
+
+    /// `true` if `|U| ≤ U_max + tol` element-wise.
+    #[must_use]
+    pub fn contains(&self, U: &DVector<f64>, tol: f64) -> bool {
+        U.len() == self.U_max.len()
+            && U.iter()
+                .zip(self.U_max.iter())
+                .all(|(u, b)| u.abs() <= b + tol)
+    }
+
+    /// `U` clipped element-wise to the set.
+    #[must_use]
+    pub fn clip(&self, U: &DVector<f64>) -> DVector<f64> {
+        U.zip_map(&self.U_max, |u, b| u.clamp(-b, b))
+    }
+}
+
+/// The objective point `(x⁰, u⁰)` of §2.2 and its stacking over the horizon.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ObjectivePoint {
+    /// The objective state `x⁰ ∈ ℝ^n`.
+    pub x0: DVector<f64>,
+    /// The objective input `u⁰ ∈ ℝ^m` (zero in the paper).
+    pub u0: DVector<f64>,
+}
+
+impl ObjectivePoint {
+    /// `X⁰ = 1_{N_p} ⊗ x⁰`.
+    #[must_use]
+    pub fn X0(&self, N_p: usize) -> DVector<f64> {
+        let n = self.x0.len();
+        DVector::from_fn(n * N_p, |i, _| self.x0[i % n])
+    }
+
+    /// `U⁰ = 1_{N_p} ⊗ u⁰`, or `None` when `u⁰ = 0`.
+    #[must_use]
+    pub fn U0(&self, N_p: usize) -> Option<DVector<f64>> {
+        if self.u0.iter().all(|v| *v == 0.0) {
+            return None;
+        }
+        let m = self.u0.len();
+        Some(DVector::from_fn(m * N_p, |i, _| self.u0[i % m]))
+    }
+
+    /// `x⁰ − (A x⁰ + B u⁰ + μ_δ)`: zero when `(x⁰, u⁰)` is an equilibrium of
+    /// the predicted mean dynamics (§2.2 asks `x⁰ = A x⁰ + B u⁰`; NOTES.md
+    /// item 10 discusses adding the known `μ_δ`).
+    ///
+    /// # Errors
+    /// [`InputError::Shape`] on mismatched dimensions.
+    pub fn equilibrium_residual(
+        &self,
+        A: &DMatrix<f64>,
+        B: &DMatrix<f64>,
+        mu_delta: &DVector<f64>,
+    ) -> Result<DVector<f64>, InputError> {
+        let n = self.x0.len();
+        check_shape("A", A, n, n)?;
+        check_shape("B", B, n, self.u0.len())?;
+        check_vec_len("mu_delta", mu_delta, n)?;
+        Ok(&self.x0 - (A * &self.x0 + B * &self.u0 + mu_delta))
+    }
+}
+
+/// Assembles (10) as the QP `min ½ Uᵀ P U + qᵀ U` s.t. `G U ≤ h`, with the
+/// rows of the tightened cell constraint (12) first and the `2 m N_p` rows
+/// `U ≤ U_max`, `−U ≤ U_max` of (10c) after them.
+///
+/// # Errors
+/// [`InputError`] on mismatched dimensions or non-finite bounds.
+pub fn assemble_qp(
+    P: &DMatrix<f64>,
+    q: &DVector<f64>,
+    G_cell: &DMatrix<f64>,
+    h_cell: &DVector<f64>,
+    input: &InputSet,
+) -> Result<DenseQp, InputError> {
+    let mN = q.len();
+    check_shape("P", P, mN, mN)?;
+    check_shape("H_u G_u", G_cell, h_cell.len(), mN)?;
+    check_vec_len("U_max", &input.U_max, mN)?;
+    check_finite_vec("h", h_cell)?;
+    let rows = G_cell.nrows();
+    let mut G = DMatrix::zeros(rows + 2 * mN, mN);
+    G.view_mut((0, 0), (rows, mN)).copy_from(G_cell);
+    let mut h = DVector::zeros(rows + 2 * mN);
+    h.rows_mut(0, rows).copy_from(h_cell);
+    for j in 0..mN {
+        G[(rows + j, j)] = 1.0;
+        G[(rows + mN + j, j)] = -1.0;
+        h[rows + j] = input.U_max[j];
+        h[rows + mN + j] = input.U_max[j];
+    }
+    Ok(DenseQp {
+        P: P.clone(),
+        q: q.clone(),
+        G,
+        h,
+    })
+}

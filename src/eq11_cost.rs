@@ -1,1 +1,150 @@
 //! Eq. (11): the condensed quadratic cost.
+//!
+//! $$ J(k) = U_i(k)^\top (G_u^\top Q G_u + R)\, U_i(k) +
+//!    2\,(F \hat x_i(k) + G_\varepsilon \mu_E(k) - X_i^0)^\top Q\, G_u U_i(k) $$
+//!
+//! It is the expectation (10a) with (7) substituted, less the terms that do
+//! not depend on `U` (the covariance terms among them). With a non-zero
+//! input target `u⁰` (§3.2) `U` is replaced by `U − U⁰` in the input term,
+//! which adds `−2 U⁰ᵀ R U`. In the form `½ Uᵀ P U + qᵀ U` of a QP solver,
+//!
+//! $$ P = 2\,(G_u^\top Q G_u + R), \qquad
+//!    q = 2\,G_u^\top Q\,(F\hat x + G_\varepsilon \mu_E - X^0) - 2 R U^0 , $$
+//!
+//! so that `J(k) = ½ Uᵀ P U + qᵀ U` exactly (NOTES.md, "cost (11)").
+
+use nalgebra::{DMatrix, DVector};
+use thiserror::Error;
+
+use crate::linalg::{
+    check_finite, check_finite_vec, check_shape, check_symmetric, check_vec_len,
+    cholesky_certificate, symmetrize, InputError,
+};
+
+/// Invalid cost weights.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[non_exhaustive]
+pub enum CostError {
+    /// A weight is malformed.
+    #[error("invalid cost weight: {0}")]
+    Input(#[from] InputError),
+    /// `Q` has a negative eigenvalue.
+    #[error("Q must be positive semidefinite, its smallest eigenvalue is {min_eigenvalue:e}")]
+    QNotPositiveSemidefinite {
+        /// The smallest eigenvalue of `Q`.
+        min_eigenvalue: f64,
+    },
+}
+
+/// The weights `Q ∈ ℝ^{n N_p × n N_p}` and `R ∈ ℝ^{m N_p × m N_p}` of (10a).
+///
+/// The paper asks for diagonal `Q, R ≻ 0`; any symmetric `Q ⪰ 0` and
+/// `R ≻ 0` is accepted (`R ≻ 0` makes the QP strictly convex).
+#[derive(Debug, Clone, PartialEq)]
+pub struct CostWeights {
+    /// State weight `Q` over the horizon.
+    pub Q: DMatrix<f64>,
+    /// Input weight `R` over the horizon.
+    pub R: DMatrix<f64>,
+}
+
+impl CostWeights {
+    /// Validates full weights.
+    ///
+    /// # Errors
+    /// [`CostError`] if a weight is not square, symmetric and finite, if
+    /// `R` is not positive definite or `Q` not positive semidefinite.
+    pub fn new(Q: DMatrix<f64>, R: DMatrix<f64>) -> Result<Self, CostError> {
+        for (name, m) in [("Q", &Q), ("R", &R)] {
+            check_finite(name, m)?;
+            check_symmetric(name, m)?;
+        }
+        cholesky_certificate("R", &R)?;
+        let min_eigenvalue = symmetrize(&Q).symmetric_eigenvalues().min();
+        if min_eigenvalue
+            < -crate::prec::PD_MARGIN_FACTOR * f64::EPSILON * Q.amax() * Q.nrows() as f64
+        {
+            return Err(CostError::QNotPositiveSemidefinite { min_eigenvalue });
+        }
+        Ok(Self { Q, R })
+    }
+
+    /// `Q = I_{N_p} ⊗ diag(q)`, `R = I_{N_p} ⊗ diag(r)`, as in §4.2
+    /// (`q = (10, 1, 10, 1)`, `r = (100, 100)`).
+    ///
+    /// # Errors
+    /// As [`CostWeights::new`].
+    pub fn block_diagonal(
+        q: &DVector<f64>,
+        r: &DVector<f64>,
+        N_p: usize,
+    ) -> Result<Self, CostError> {
+        crate::eq09_block_toeplitz::check_horizon(N_p)?;
+        let I = DMatrix::identity(N_p, N_p);
+        Self::new(
+            I.kronecker(&DMatrix::from_diagonal(q)),
+            I.kronecker(&DMatrix::from_diagonal(r)),
+        )
+    }
+}
+
+/// The condensed cost (11) as QP data; `P` and `2 G_uᵀ Q` are constant and
+/// computed once.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CondensedCost {
+    /// Hessian `P = 2 (G_uᵀ Q G_u + R)`.
+    pub P: DMatrix<f64>,
+    /// `2 G_uᵀ Q` (`m N_p × n N_p`).
+    pub QG2: DMatrix<f64>,
+    /// `2 R`.
+    pub R2: DMatrix<f64>,
+}
+
+impl CondensedCost {
+    /// Builds the constant parts of (11).
+    ///
+    /// Implements Eq. (11).
+    ///
+    /// # Errors
+    /// [`InputError::Shape`] if the weights do not match `G_u`.
+    pub fn new(G_u: &DMatrix<f64>, weights: &CostWeights) -> Result<Self, InputError> {
+        let (nN, mN) = G_u.shape();
+        check_shape("Q", &weights.Q, nN, nN)?;
+        check_shape("R", &weights.R, mN, mN)?;
+        let QG2 = G_u.transpose() * &weights.Q * 2.0;
+        let P = symmetrize(&(&QG2 * G_u + &weights.R * 2.0));
+        Ok(Self {
+            P,
+            QG2,
+            R2: &weights.R * 2.0,
+        })
+    }
+
+    /// The linear term `q = 2 G_uᵀ Q (F x̂ + G_ε μ_E − X⁰) − 2 R U⁰`, from the
+    /// predicted deviation `F x̂ + G_ε μ_E − X⁰` and the input target `U⁰`
+    /// (`None` for `U⁰ = 0`, the paper's case).
+    ///
+    /// # Errors
+    /// [`InputError`] on wrong lengths or non-finite entries.
+    pub fn linear_term(
+        &self,
+        deviation: &DVector<f64>,
+        U0: Option<&DVector<f64>>,
+    ) -> Result<DVector<f64>, InputError> {
+        check_vec_len("F x_hat + G_eps mu_E - X0", deviation, self.QG2.ncols())?;
+        check_finite_vec("F x_hat + G_eps mu_E - X0", deviation)?;
+        let mut q = &self.QG2 * deviation;
+        if let Some(U0) = U0 {
+            check_vec_len("U0", U0, self.R2.nrows())?;
+            check_finite_vec("U0", U0)?;
+            q -= &self.R2 * U0;
+        }
+        Ok(q)
+    }
+
+    /// `J(k) = ½ Uᵀ P U + qᵀ U`, the value of (11).
+    #[must_use]
+    pub fn value(&self, q: &DVector<f64>, U: &DVector<f64>) -> f64 {
+        0.5 * U.dot(&(&self.P * U)) + q.dot(U)
+    }
+}

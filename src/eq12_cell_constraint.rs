@@ -1,7 +1,7 @@
 //! Eq. (12): the Voronoi-cell constraint over the horizon, and the extended cell.
 //!
-//! $$ H_{i,u} G_u U_i(k) \le \theta_{i,u}(k) - H_{i,u} F \hat x_i(k)
-//!    - H_{i,u}\,(G_\varepsilon E_i(k) + G_\gamma \Gamma_i(k)), \qquad
+//! $$ H_{i,u} G_u U_i(k) \le \theta_{i,u}(k) - H_{i,u} F \hat x_i(k) -
+//!    H_{i,u}\,(G_\varepsilon E_i(k) + G_\gamma \Gamma_i(k)), \qquad
 //!    H_{i,u} = I_{N_p} \otimes H_i, \quad \theta_{i,u} = 1_{N_p} \otimes \theta_i $$
 //!
 //! The extended cell `H_i ∈ ℝ^{s×n}` (§2.2) is `H_{i,W} ∈ ℝ^{s×2}` with
@@ -9,10 +9,10 @@
 //! second, so that `H_i x = H_{i,W} [x; y]` for the layout
 //! [`StateLayout`].
 
-use nalgebra::DMatrix;
+use nalgebra::{DMatrix, DVector};
 
 use crate::eq01_continuous_model::StateLayout;
-use crate::linalg::{check_shape, InputError};
+use crate::linalg::{check_finite, check_finite_vec, check_shape, check_vec_len, InputError};
 
 /// The extended cell matrix `H_i` of §2.2 from the planar `H_{i,W}`.
 ///
@@ -37,4 +37,120 @@ pub fn extend_cell(H_W: &DMatrix<f64>, layout: StateLayout) -> Result<DMatrix<f6
     H.set_column(layout.x_index(), &H_W.column(0));
     H.set_column(layout.y_index(), &H_W.column(1));
     Ok(H)
+}
+
+/// The cell stacked over the horizon: `H_{i,u} = I_{N_p} ⊗ H_i` and
+/// `θ_{i,u} = 1_{N_p} ⊗ θ_i` of Eq. (12). `H_{i,u}` is block diagonal and
+/// is never formed densely: [`HorizonCell::apply`] multiplies by it block
+/// by block.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HorizonCell {
+    /// The extended cell `H_i` (`s × n`).
+    pub H: DMatrix<f64>,
+    /// Its right-hand side `θ_i` (`s`).
+    pub theta: DVector<f64>,
+    /// The horizon `N_p`.
+    pub N_p: usize,
+}
+
+impl HorizonCell {
+    /// Stacks the extended cell `(H_i, θ_i)` over `N_p` steps.
+    ///
+    /// # Errors
+    /// [`InputError`] if `theta` does not have one entry per row of `H`, an
+    /// entry is not finite, or `N_p = 0`.
+    pub fn new(H: DMatrix<f64>, theta: DVector<f64>, N_p: usize) -> Result<Self, InputError> {
+        crate::eq09_block_toeplitz::check_horizon(N_p)?;
+        check_vec_len("theta", &theta, H.nrows())?;
+        check_finite("H", &H)?;
+        check_finite_vec("theta", &theta)?;
+        Ok(Self { H, theta, N_p })
+    }
+
+    /// Number of facets `s` of the cell.
+    #[must_use]
+    pub fn s(&self) -> usize {
+        self.H.nrows()
+    }
+
+    /// `H_{i,u} = I_{N_p} ⊗ H_i`, formed densely (`s N_p × n N_p`); for tests
+    /// and small problems.
+    #[must_use]
+    pub fn H_u(&self) -> DMatrix<f64> {
+        DMatrix::identity(self.N_p, self.N_p).kronecker(&self.H)
+    }
+
+    /// `θ_{i,u} = 1_{N_p} ⊗ θ_i`.
+    #[must_use]
+    pub fn theta_u(&self) -> DVector<f64> {
+        let s = self.s();
+        DVector::from_fn(s * self.N_p, |r, _| self.theta[r % s])
+    }
+
+    /// `H_{i,u} X` for `X` with `n N_p` rows, block by block:
+    /// rows `l s … (l+1) s − 1` of the result are `H_i` times rows
+    /// `l n … (l+1) n − 1` of `X`.
+    ///
+    /// # Errors
+    /// [`InputError::Shape`] if `X` does not have `n N_p` rows.
+    pub fn apply(&self, X: &DMatrix<f64>) -> Result<DMatrix<f64>, InputError> {
+        let (s, n) = self.H.shape();
+        check_shape("X", X, n * self.N_p, X.ncols())?;
+        let mut out = DMatrix::zeros(s * self.N_p, X.ncols());
+        for l in 0..self.N_p {
+            out.view_mut((l * s, 0), (s, X.ncols())).gemm(
+                1.0,
+                &self.H,
+                &X.view((l * n, 0), (n, X.ncols())),
+                0.0,
+            );
+        }
+        Ok(out)
+    }
+
+    /// The disturbance map `M_i = H_{i,u} [G_ε  G_γ]` of §3.3, which
+    /// multiplies `Ξ = [E; Γ]` in (12).
+    ///
+    /// # Errors
+    /// [`InputError::Shape`] if `G_eps`, `G_gamma` do not have `n N_p` rows.
+    pub fn disturbance_map(
+        &self,
+        G_eps: &DMatrix<f64>,
+        G_gamma: &DMatrix<f64>,
+    ) -> Result<DMatrix<f64>, InputError> {
+        check_shape("G_gamma", G_gamma, G_eps.nrows(), G_gamma.ncols())?;
+        let mut G = DMatrix::zeros(G_eps.nrows(), G_eps.ncols() + G_gamma.ncols());
+        G.view_mut((0, 0), G_eps.shape()).copy_from(G_eps);
+        G.view_mut((0, G_eps.ncols()), G_gamma.shape())
+            .copy_from(G_gamma);
+        self.apply(&G)
+    }
+
+    /// The rows of the tightened constraint (12) with a bound `b`:
+    /// `H_{i,u} G_u U ≤ θ_{i,u} − H_{i,u} F x̂ + b`, returned as the pair
+    /// `(H_{i,u} G_u, θ_{i,u} − H_{i,u} F x̂ + b)`.
+    ///
+    /// Implements Eq. (12) with `−H_{i,u}(G_ε E + G_γ Γ)` replaced by its
+    /// bound `b ≤ −M_i Ξ` (§3.3).
+    ///
+    /// # Errors
+    /// [`InputError`] on mismatched dimensions or a non-finite entry.
+    pub fn tightened_rows(
+        &self,
+        G_u: &DMatrix<f64>,
+        F: &DMatrix<f64>,
+        x_hat: &DVector<f64>,
+        b: &DVector<f64>,
+    ) -> Result<(DMatrix<f64>, DVector<f64>), InputError> {
+        let rows = self.s() * self.N_p;
+        check_vec_len("x_hat", x_hat, self.H.ncols())?;
+        check_finite_vec("x_hat", x_hat)?;
+        check_vec_len("b", b, rows)?;
+        check_finite_vec("b", b)?;
+        let HG = self.apply(G_u)?;
+        let free = F * x_hat;
+        let Hfree = self.apply(&DMatrix::from_column_slice(free.len(), 1, free.as_slice()))?;
+        let h = self.theta_u() - Hfree.column(0) + b;
+        Ok((HG, h))
+    }
 }

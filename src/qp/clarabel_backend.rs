@@ -2,15 +2,14 @@
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
-    DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus,
-    SupportedConeT,
+    DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
 };
 use nalgebra::{DMatrix, DVector};
 
 use super::{DenseQp, QpBackend, QpError, QpSolution, QpStatus};
 
 /// Maps a clarabel status onto the crate's [`QpStatus`], one to one.
-pub(crate) fn map_status(status: SolverStatus) -> QpStatus {
+pub fn map_clarabel_status(status: SolverStatus) -> QpStatus {
     match status {
         SolverStatus::Solved => QpStatus::Solved,
         SolverStatus::AlmostSolved => QpStatus::AlmostSolved,
@@ -117,7 +116,7 @@ impl QpBackend for ClarabelBackend {
         let sol = &solver.solution;
         let x = DVector::from_column_slice(&sol.x);
         Ok(QpSolution {
-            status: map_status(sol.status),
+            status: map_clarabel_status(sol.status),
             objective: qp.objective(&x),
             z: DVector::from_column_slice(&sol.z),
             x,
