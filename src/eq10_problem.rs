@@ -157,3 +157,79 @@ pub fn assemble_qp(
         h,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn input_set_is_element_wise_and_validated() {
+        let set = InputSet::uniform(&DVector::from_vec(vec![0.5, 1.0]), 2).unwrap();
+        assert_eq!(set.U_max().as_slice(), &[0.5, 1.0, 0.5, 1.0]);
+        let u = DVector::from_vec(vec![0.6, -0.9, -0.7, 2.0]);
+        assert!(!set.contains(&u, 0.0));
+        assert_eq!(set.clip(&u).as_slice(), &[0.5, -0.9, -0.5, 1.0]);
+        let err = InputSet::new(DVector::from_vec(vec![1.0, 0.0])).unwrap_err();
+        assert!(
+            err.to_string()
+                .starts_with("U_max[1] = 0 is outside (0, ∞)"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn assembled_qp_has_cell_rows_then_input_rows() {
+        let set = InputSet::uniform(&DVector::from_vec(vec![0.5]), 2).unwrap();
+        let G_cell = DMatrix::from_row_slice(1, 2, &[1.0, 2.0]);
+        let qp = assemble_qp(
+            &DMatrix::identity(2, 2),
+            &DVector::zeros(2),
+            &G_cell,
+            &DVector::from_vec(vec![3.0]),
+            &set,
+        )
+        .unwrap();
+        let expected_G = DMatrix::from_row_slice(5, 2, &[1., 2., 1., 0., 0., 1., -1., 0., 0., -1.]);
+        assert_eq!(qp.G, expected_G);
+        assert_eq!(qp.h.as_slice(), &[3.0, 0.5, 0.5, 0.5, 0.5]);
+    }
+
+    #[test]
+    fn the_objective_point_of_section_4_is_an_equilibrium() {
+        // (18) with T_s = 0.2: x⁰ = (c_x, 0, c_y, 0), u⁰ = 0 is a fixed point.
+        let t = 0.2;
+        let g = 9.81;
+        let A = DMatrix::from_row_slice(
+            4,
+            4,
+            &[1., t, 0., 0., 0., 1., 0., 0., 0., 0., 1., t, 0., 0., 0., 1.],
+        );
+        let B = DMatrix::from_row_slice(
+            4,
+            2,
+            &[
+                0.,
+                g * t * t / 2.,
+                0.,
+                g * t,
+                -g * t * t / 2.,
+                0.,
+                -g * t,
+                0.,
+            ],
+        );
+        let obj = ObjectivePoint {
+            x0: DVector::from_vec(vec![5.0, 0.0, -5.0, 0.0]),
+            u0: DVector::zeros(2),
+        };
+        let r = obj
+            .equilibrium_residual(&A, &B, &DVector::zeros(4))
+            .unwrap();
+        assert!(r.amax() < 1e-15);
+        assert!(obj.U0(10).is_none());
+        assert_eq!(
+            obj.X0(2).as_slice(),
+            &[5.0, 0.0, -5.0, 0.0, 5.0, 0.0, -5.0, 0.0]
+        );
+    }
+}

@@ -148,3 +148,67 @@ impl CondensedCost {
         0.5 * U.dot(&(&self.P * U)) + q.dot(U)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+
+    /// The expectation (10a) computed from its definition,
+    /// `(X̄ − X⁰)ᵀ Q (X̄ − X⁰) + (U − U⁰)ᵀ R (U − U⁰)` with the mean prediction
+    /// `X̄ = F x̂ + G_u U + G_ε μ_E`, minus the covariance terms, which do not
+    /// depend on `U`. Differences of (10a) between two input sequences must
+    /// equal differences of (11): this catches a wrong factor 2, a sign or a
+    /// transpose in `P` or `q`.
+    #[test]
+    fn cost_differences_equal_those_of_the_definition() {
+        let (nN, mN) = (6, 4);
+        let G_u = DMatrix::from_fn(nN, mN, |i, j| ((i * 7 + j * 3) % 5) as f64 - 1.7);
+        let Q = DMatrix::from_diagonal(&DVector::from_fn(nN, |i, _| 1.0 + i as f64));
+        let R = DMatrix::from_diagonal(&DVector::from_fn(mN, |i, _| 0.5 + i as f64));
+        let weights = CostWeights::new(Q.clone(), R.clone()).unwrap();
+        let cost = CondensedCost::new(&G_u, &weights).unwrap();
+        let free = DVector::from_fn(nN, |i, _| (i as f64 * 0.37).sin()); // F x̂ + G_ε μ_E − X⁰
+        let U0 = DVector::from_fn(mN, |i, _| 0.1 * i as f64);
+        let q = cost.linear_term(&free, Some(&U0)).unwrap();
+        let definition = |U: &DVector<f64>| {
+            let e = &free + &G_u * U;
+            let du = U - &U0;
+            e.dot(&(&Q * &e)) + du.dot(&(&R * &du))
+        };
+        let U1 = DVector::from_fn(mN, |i, _| 0.3 - 0.2 * i as f64);
+        let U2 = DVector::from_fn(mN, |i, _| (i as f64).cos());
+        assert_relative_eq!(
+            cost.value(&q, &U1) - cost.value(&q, &U2),
+            definition(&U1) - definition(&U2),
+            max_relative = 1e-12
+        );
+        // Without U⁰ the linear term is the paper's 2 G_uᵀ Q (…).
+        let q0 = cost.linear_term(&free, None).unwrap();
+        assert_relative_eq!(q0, G_u.transpose() * &Q * &free * 2.0, max_relative = 1e-12);
+        assert_relative_eq!(
+            cost.P,
+            (G_u.transpose() * &Q * &G_u + &R) * 2.0,
+            max_relative = 1e-12
+        );
+    }
+
+    #[test]
+    fn weights_are_validated() {
+        let bad_r = CostWeights::new(DMatrix::identity(2, 2), DMatrix::zeros(2, 2));
+        assert!(bad_r
+            .unwrap_err()
+            .to_string()
+            .contains("R is not positive definite"));
+        let bad_q = CostWeights::new(
+            DMatrix::from_diagonal(&DVector::from_vec(vec![1.0, -1.0])),
+            DMatrix::identity(2, 2),
+        );
+        assert!(matches!(
+            bad_q,
+            Err(CostError::QNotPositiveSemidefinite { .. })
+        ));
+        let psd_q = CostWeights::new(DMatrix::zeros(2, 2), DMatrix::identity(2, 2));
+        assert!(psd_q.is_ok(), "Q = 0 is positive semidefinite");
+    }
+}

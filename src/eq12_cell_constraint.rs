@@ -154,3 +154,58 @@ impl HorizonCell {
         Ok((HG, h))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+
+    fn cell() -> HorizonCell {
+        // A triangle's three facets, extended for n = 4 (layout (1, 1)).
+        let H_W = DMatrix::from_row_slice(3, 2, &[1.0, 0.0, 0.0, 1.0, -0.6, -0.8]);
+        let H = extend_cell(&H_W, StateLayout::new(1, 1)).unwrap();
+        HorizonCell::new(H, DVector::from_vec(vec![2.0, 3.0, 1.0]), 3).unwrap()
+    }
+
+    #[test]
+    fn block_application_equals_the_kronecker_product() {
+        let c = cell();
+        let X = DMatrix::from_fn(12, 5, |i, j| ((i + 2 * j) as f64 * 0.7).sin());
+        assert_relative_eq!(c.apply(&X).unwrap(), c.H_u() * &X, epsilon = 1e-14);
+        assert_eq!(
+            c.theta_u().as_slice(),
+            &[2.0, 3.0, 1.0, 2.0, 3.0, 1.0, 2.0, 3.0, 1.0]
+        );
+    }
+
+    #[test]
+    fn tightened_rows_are_the_dense_formula_of_12() {
+        let c = cell();
+        let G_u = DMatrix::from_fn(12, 6, |i, j| {
+            if j <= i / 2 {
+                0.1 * (1 + i - j) as f64
+            } else {
+                0.0
+            }
+        });
+        let F = DMatrix::from_fn(12, 4, |i, j| ((i * 4 + j) as f64).cos());
+        let x_hat = DVector::from_vec(vec![0.5, -1.0, 0.25, 2.0]);
+        let b = DVector::from_fn(9, |i, _| -0.1 * i as f64);
+        let (G, h) = c.tightened_rows(&G_u, &F, &x_hat, &b).unwrap();
+        let H_u = c.H_u();
+        assert_relative_eq!(G, &H_u * &G_u, epsilon = 1e-14);
+        assert_relative_eq!(h, c.theta_u() - &H_u * &F * &x_hat + &b, epsilon = 1e-14);
+    }
+
+    #[test]
+    fn the_extended_cell_reads_the_position_only() {
+        // H_i x = H_{i,W} [x; y] for a layout with n₁ = 2, n₂ = 1.
+        let layout = StateLayout::new(2, 1);
+        let H_W = DMatrix::from_row_slice(2, 2, &[0.6, 0.8, -1.0, 0.0]);
+        let H = extend_cell(&H_W, layout).unwrap();
+        let x = DVector::from_vec(vec![1.5, 9.0, -7.0, 2.5, 4.0]);
+        let pos = DVector::from_vec(vec![x[layout.x_index()], x[layout.y_index()]]);
+        assert_relative_eq!(&H * &x, &H_W * pos, epsilon = 1e-15);
+        assert!(extend_cell(&DMatrix::zeros(2, 3), layout).is_err());
+    }
+}

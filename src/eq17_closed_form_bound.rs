@@ -71,3 +71,31 @@ pub fn closed_form_bound(
     }
     Ok(b)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+
+    #[test]
+    fn hand_derived_correlated_case() {
+        // Σ = [[2, 1], [1, 2]], μ = (1, −1), α = 4, rows M₁ = (1, 1),
+        // M₂ = (1, −1): M Σ Mᵀ = diag(6, 2), M μ = (0, 2), so
+        // b = (−√24, −√8 − 2) (by hand).
+        let M = DMatrix::from_row_slice(2, 2, &[1.0, 1.0, 1.0, -1.0]);
+        let S = DMatrix::from_row_slice(2, 2, &[2.0, 1.0, 1.0, 2.0]);
+        let mu = DVector::from_vec(vec![1.0, -1.0]);
+        let b = closed_form_bound(&M, &S, &mu, 4.0).unwrap();
+        assert_relative_eq!(b[0], -(24.0_f64).sqrt(), max_relative = 1e-14);
+        assert_relative_eq!(b[1], -(8.0_f64).sqrt() - 2.0, max_relative = 1e-14);
+    }
+
+    #[test]
+    fn an_indefinite_covariance_is_an_error_not_a_nan() {
+        let M = DMatrix::from_row_slice(1, 2, &[1.0, -1.0]);
+        let S = DMatrix::from_row_slice(2, 2, &[1.0, 2.0, 2.0, 1.0]);
+        let err = closed_form_bound(&M, &S, &DVector::zeros(2), 1.0).unwrap_err();
+        assert!(matches!(err, InputError::NotPositiveDefinite { .. }));
+        assert!(closed_form_bound(&M, &DMatrix::identity(2, 2), &DVector::zeros(2), 0.0).is_err());
+    }
+}
