@@ -48,3 +48,19 @@ pub const RANK_REL: f64 = 1e-10;
 /// A radius within `1e-9` of one is numerically indistinguishable from a
 /// marginally stable observer, whose error covariance does not converge.
 pub const STABILITY_MARGIN: f64 = 1.0 - 1e-9;
+
+// ---------------------------------------------------------------------------
+// Quadrotor simulation (src/sim)
+// ---------------------------------------------------------------------------
+
+/// Smallest `cos φ cos θ` for which the §4.3 thrust law
+/// `F = m(g + K₃ v_z + K₄(z_ref − z)) / (cos φ cos θ)` is evaluated.
+///
+/// Below `0.05` (a tilt beyond about 87°) the law asks for more than twenty
+/// times the hover thrust, which no quadrotor delivers, and the model is
+/// close to the Euler-angle singularity `cos θ = 0`; at zero or below the
+/// vehicle is on its side or inverted and the division flips the thrust's
+/// sign. The §4 references are saturated at ±30°, where the product is at
+/// least `cos² 30° = 0.75`, so the guard only trips for a user's wider limits
+/// or a diverging simulation.
+pub const THRUST_TILT_COS_MIN: f64 = 0.05;

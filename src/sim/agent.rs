@@ -1,0 +1,282 @@
+//! §4.2–§4.3 (Fig. 1): one agent advanced by one inner step `T_s^in`: rate
+//! limiter, inner loops, RK4 step of the nonlinear quadrotor, process noise,
+//! measurement.
+//!
+//! $$ r_k = \mathrm{RL}(u_{\mathrm{cmd}}), \quad
+//!    (F_k, \tau_k) = \kappa(s_k, r_k), \quad
+//!    s_{k+1} = \mathrm{RK4}_{T_s^{\mathrm{in}}}(s_k; F_k, \tau_k)
+//!      + P^\top \delta_k, \quad
+//!    y_{k+1} = [x, y]_{k+1}^\top + \gamma_{k+1} $$
+//!
+//! with `P` the selection of the position subsystem `[x, v_x, y, v_y]`
+//! (see [`POSITION_SUBSYSTEM`]). Thrust and torques are computed
+//! once from the state at the start of the step and held over it (a
+//! zero-order hold, as a 1 ms discrete controller would). The rate-limited
+//! references `r_k` are what the fast observer of Fig. 1 is driven by, so
+//! every step returns them.
+
+use nalgebra::{Vector2, Vector4};
+use rand::Rng;
+
+use super::inner_loop::{InnerLoop, InnerLoopParams};
+use super::noise::{MeasurementNoise, ProcessNoise};
+use super::quadrotor::{
+    check_state_finite, Actuation, QuadState, Quadrotor, QuadrotorParams, POSITION_SUBSYSTEM, VX,
+    VY, X, Y, Z,
+};
+use super::rate_limiter::RateLimiter;
+use super::{check_positive, SimError};
+use crate::linalg::InputError;
+
+/// Everything that defines one simulated agent; `Default` is §4.2–§4.3.
+///
+/// | field | value | source |
+/// |---|---|---|
+/// | `quadrotor` | `m = 1.4`, `I = diag(0.03, 0.03, 0.04)`, `g = 9.81` | §4.3 |
+/// | `inner_loop` | `K₁ = −200`, `K₂ = 100`, `K₃ = −3.6`, `K₄ = 4`, `z_ref = 5`, `ψ_ref = 0` | §4.3, §4.4 |
+/// | `rate_limit` | 100°/s (in rad/s) | §4.2 |
+/// | `angle_limit` | 30° = π/6 (in rad) | §4.2 |
+/// | `T_s_in` | 1 ms | §4.2 |
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct AgentParams {
+    /// Physical parameters.
+    pub quadrotor: QuadrotorParams,
+    /// Inner-loop gains and references.
+    pub inner_loop: InnerLoopParams,
+    /// Rate limit of the angle references, rad/s.
+    pub rate_limit: f64,
+    /// Saturation of the angle references, rad, in `(0, π/2)`.
+    pub angle_limit: f64,
+    /// Inner step `T_s^in`, s (the RK4 step and the sample time of the rate
+    /// limiter).
+    pub T_s_in: f64,
+}
+
+impl Default for AgentParams {
+    fn default() -> Self {
+        Self {
+            quadrotor: QuadrotorParams::default(),
+            inner_loop: InnerLoopParams::default(),
+            rate_limit: 100.0_f64.to_radians(),
+            angle_limit: std::f64::consts::FRAC_PI_6,
+            T_s_in: 1e-3,
+        }
+    }
+}
+
+impl AgentParams {
+    /// Checks every field.
+    ///
+    /// `angle_limit` must lie in `(0, π/2)`; a limit with
+    /// `cos² (angle_limit) <` [`THRUST_TILT_COS_MIN`](crate::prec::THRUST_TILT_COS_MIN)
+    /// (about 77°) is accepted, but then the references themselves can trip
+    /// [`SimError::TiltGuard`] during a run.
+    ///
+    /// # Errors
+    /// [`SimError::Input`] naming the first offending value.
+    ///
+    /// # Example
+    /// ```
+    /// use ccmpc::sim::AgentParams;
+    /// assert!(AgentParams::default().validate().is_ok());
+    /// let bad = AgentParams { angle_limit: 2.0, ..Default::default() };
+    /// assert!(bad.validate().unwrap_err().to_string().starts_with("angle_limit = 2 is outside"));
+    /// ```
+    pub fn validate(&self) -> Result<(), SimError> {
+        self.quadrotor.validate()?;
+        self.inner_loop.validate()?;
+        check_positive("rate_limit", self.rate_limit)?;
+        check_positive("T_s_in", self.T_s_in)?;
+        let a = self.angle_limit;
+        if !(a.is_finite() && a > 0.0 && a < std::f64::consts::FRAC_PI_2) {
+            return Err(InputError::OutOfRange {
+                name: "angle_limit".to_owned(),
+                value: a,
+                expected: "(0, π/2) rad".to_owned(),
+            }
+            .into());
+        }
+        Ok(())
+    }
+}
+
+/// What one inner step produced.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepRecord {
+    /// The rate-limited references `r_k = [φ_ref, θ_ref]` applied over the
+    /// step `[t_k, t_{k+1})` (the input of the fast observer at time `k`).
+    pub reference: Vector2<f64>,
+    /// Thrust and torques held over the step.
+    pub actuation: Actuation,
+    /// The process-noise sample `δ_k` added to `[x, v_x, y, v_y]`.
+    pub delta: Vector4<f64>,
+    /// The true state `s_{k+1}` at the end of the step.
+    pub state: QuadState,
+    /// The measurement `y_{k+1} = [x, y]_{k+1} + γ_{k+1}` of that state.
+    pub measurement: Vector2<f64>,
+}
+
+/// One simulated agent: the quadrotor, its inner loops and its rate limiter.
+///
+/// # Example
+/// ```
+/// use ccmpc::sim::{Agent, AgentParams, MeasurementNoise, ProcessNoise};
+/// use nalgebra::Vector2;
+/// use rand::SeedableRng;
+/// let mut agent = Agent::hovering(AgentParams::default(), 1.0, -1.0).unwrap();
+/// let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+/// let (w, v) = (ProcessNoise::none(), MeasurementNoise::none());
+/// // command a pitch of 1°: after 0.5 s the agent moves toward +x
+/// for _ in 0..500 {
+///     agent.step(&Vector2::new(0.0, 1f64.to_radians()), &w, &v, &mut rng).unwrap();
+/// }
+/// assert!(agent.position_state()[0] > 1.01 && agent.position_state()[1] > 0.05);
+/// ```
+#[derive(Debug, Clone, PartialEq)]
+pub struct Agent {
+    params: AgentParams,
+    quad: Quadrotor,
+    control: InnerLoop,
+    limiter: RateLimiter,
+    state: QuadState,
+    steps: u64,
+}
+
+impl Agent {
+    /// An agent starting from `state` with the rate limiter's output at
+    /// `reference`.
+    ///
+    /// # Errors
+    /// Those of [`AgentParams::validate`]; [`SimError::NonFiniteState`]
+    /// (step 0) for a non-finite initial state; [`SimError::Input`] when
+    /// `reference` lies outside `±angle_limit`.
+    pub fn new(
+        params: AgentParams,
+        state: QuadState,
+        reference: Vector2<f64>,
+    ) -> Result<Self, SimError> {
+        params.validate()?;
+        check_state_finite(&state, 0)?;
+        Ok(Self {
+            params,
+            quad: Quadrotor::new(params.quadrotor)?,
+            control: InnerLoop::new(params.inner_loop, params.quadrotor)?,
+            limiter: RateLimiter::new(
+                params.rate_limit,
+                params.angle_limit,
+                params.T_s_in,
+                reference,
+            )?,
+            state,
+            steps: 0,
+        })
+    }
+
+    /// An agent hovering at `(x, y, z_ref)`: level, at rest, references zero
+    /// (the §4.4 start).
+    ///
+    /// # Errors
+    /// As [`Agent::new`].
+    pub fn hovering(params: AgentParams, x: f64, y: f64) -> Result<Self, SimError> {
+        let mut s = QuadState::zeros();
+        s[X] = x;
+        s[Y] = y;
+        s[Z] = params.inner_loop.z_ref;
+        Self::new(params, s, Vector2::zeros())
+    }
+
+    /// Advances one inner step `T_s^in` under the held outer-loop command
+    /// `[φ_cmd, θ_cmd]` (module docs for the order of operations). Draws 4
+    /// standard normals for `δ_k`, then 2 for `γ_{k+1}`, from `rng`.
+    ///
+    /// On error the agent is left unchanged.
+    ///
+    /// # Errors
+    /// [`SimError::Input`] for a non-finite command,
+    /// [`SimError::TiltGuard`] when the current state is tilted past the
+    /// thrust guard, [`SimError::NonFiniteState`] when the step produced a
+    /// NaN or infinite entry.
+    pub fn step<R: Rng + ?Sized>(
+        &mut self,
+        command: &Vector2<f64>,
+        process: &ProcessNoise,
+        measurement: &MeasurementNoise,
+        rng: &mut R,
+    ) -> Result<StepRecord, SimError> {
+        let mut limiter = self.limiter;
+        let reference = limiter.step(command)?;
+        let actuation = self.control.actuation(&self.state, &reference)?;
+        let mut next = self
+            .quad
+            .rk4_step(&self.state, &actuation, self.params.T_s_in);
+        let delta = process.sample(rng);
+        for (d, &i) in delta.iter().zip(POSITION_SUBSYSTEM.iter()) {
+            next[i] += d;
+        }
+        check_state_finite(&next, self.steps + 1)?;
+        self.limiter = limiter;
+        self.state = next;
+        self.steps += 1;
+        Ok(StepRecord {
+            reference,
+            actuation,
+            delta,
+            state: next,
+            measurement: self.measure(measurement, rng),
+        })
+    }
+
+    /// A measurement `y = [x, y] + γ` of the current state (2 standard
+    /// normals from `rng`).
+    pub fn measure<R: Rng + ?Sized>(&self, noise: &MeasurementNoise, rng: &mut R) -> Vector2<f64> {
+        Vector2::new(self.state[X], self.state[Y]) + noise.sample(rng)
+    }
+
+    /// The true state `s_k`.
+    #[must_use]
+    pub fn state(&self) -> &QuadState {
+        &self.state
+    }
+
+    /// The paper's position subsystem `[x, v_x, y, v_y]` of the true state.
+    #[must_use]
+    pub fn position_state(&self) -> Vector4<f64> {
+        Vector4::new(self.state[X], self.state[VX], self.state[Y], self.state[VY])
+    }
+
+    /// The rate limiter's current output (the references of the last step).
+    #[must_use]
+    pub fn reference(&self) -> Vector2<f64> {
+        self.limiter.output()
+    }
+
+    /// Number of inner steps taken.
+    #[must_use]
+    pub fn steps(&self) -> u64 {
+        self.steps
+    }
+
+    /// Simulated time `steps · T_s^in`, s.
+    #[must_use]
+    pub fn time(&self) -> f64 {
+        self.steps as f64 * self.params.T_s_in
+    }
+
+    /// The parameters.
+    #[must_use]
+    pub fn params(&self) -> &AgentParams {
+        &self.params
+    }
+
+    /// The model used for integration.
+    #[must_use]
+    pub fn quadrotor(&self) -> &Quadrotor {
+        &self.quad
+    }
+
+    /// The inner-loop controllers.
+    #[must_use]
+    pub fn inner_loop(&self) -> &InnerLoop {
+        &self.control
+    }
+}

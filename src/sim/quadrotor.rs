@@ -1,0 +1,317 @@
+//! §4: the nonlinear 12-state quadrotor model (Chevet et al., 2020; Voos, 2009)
+//! and its classical fourth-order Runge–Kutta step.
+//!
+//! $$ \dot p = v, \qquad
+//!    m \dot v = R(\phi, \theta, \psi) \begin{bmatrix} 0 \\ 0 \\ F \end{bmatrix}
+//!    - m g e_z + f_{\mathrm{ext}}, $$
+//! $$ \begin{bmatrix} \dot\phi \\ \dot\theta \\ \dot\psi \end{bmatrix}
+//!    = W(\phi, \theta)\, \omega, \qquad
+//!    I \dot\omega = -\omega \times (I \omega) + \tau, \qquad
+//!    I = \operatorname{diag}(I_x, I_y, I_z). $$
+//!
+//! **State order** (indices are the constants of this module):
+//!
+//! | index | 0 | 1 | 2 | 3 | 4 | 5 | 6 | 7 | 8 | 9 | 10 | 11 |
+//! |---|---|---|---|---|---|---|---|---|---|---|---|---|
+//! | symbol | `x` | `y` | `z` | `v_x` | `v_y` | `v_z` | `φ` | `θ` | `ψ` | `ω_x` | `ω_y` | `ω_z` |
+//!
+//! Position `p` and velocity `v` are in the world frame (`z` up), `φ, θ, ψ`
+//! are ZYX Euler angles (roll, pitch, yaw: `R = R_z(ψ) R_y(θ) R_x(φ)` maps
+//! body to world), `ω` is the body angular rate. The thrust `F` acts along
+//! the body `z` axis and `τ` is the body torque.
+//!
+//! With `ψ = 0`, `F = m g` and small angles the horizontal accelerations are
+//! `ẍ ≈ g θ`, `ÿ ≈ −g φ`: the continuous form of the paper's position model
+//! (18), whose zero-order-hold discretisation is
+//! `B = ½ g T_s [[0, 1], [−1, 0]] ⊗ [T_s; 2]` for the state `[x, v_x, y, v_y]`
+//! and the input `[φ, θ]`.
+
+use nalgebra::{Matrix3, SVector, Vector3};
+
+use super::{check_positive, SimError};
+
+/// The 12-state vector `[x, y, z, v_x, v_y, v_z, φ, θ, ψ, ω_x, ω_y, ω_z]`.
+pub type QuadState = SVector<f64, 12>;
+
+/// Index of `x` in [`QuadState`].
+pub const X: usize = 0;
+/// Index of `y`.
+pub const Y: usize = 1;
+/// Index of `z` (altitude, up).
+pub const Z: usize = 2;
+/// Index of `v_x`.
+pub const VX: usize = 3;
+/// Index of `v_y`.
+pub const VY: usize = 4;
+/// Index of `v_z`.
+pub const VZ: usize = 5;
+/// Index of the roll angle `φ`.
+pub const PHI: usize = 6;
+/// Index of the pitch angle `θ`.
+pub const THETA: usize = 7;
+/// Index of the yaw angle `ψ`.
+pub const PSI: usize = 8;
+/// Index of the body rate `ω_x`.
+pub const WX: usize = 9;
+/// Index of the body rate `ω_y`.
+pub const WY: usize = 10;
+/// Index of the body rate `ω_z`.
+pub const WZ: usize = 11;
+
+/// Indices of the paper's position subsystem `[x, v_x, y, v_y]` (§4.1) in
+/// [`QuadState`].
+pub const POSITION_SUBSYSTEM: [usize; 4] = [X, VX, Y, VY];
+
+/// Physical parameters of the quadrotor; `Default` is §4.3 of the paper.
+///
+/// | field | §4.3 value |
+/// |---|---|
+/// | `m` | 1.4 kg |
+/// | `I_x`, `I_y` | 0.03 kg·m² |
+/// | `I_z` | 0.04 kg·m² |
+/// | `g` | 9.81 m·s⁻² |
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct QuadrotorParams {
+    /// Mass `m`, kg.
+    pub m: f64,
+    /// Moment of inertia about the body `x` axis, kg·m².
+    pub I_x: f64,
+    /// Moment of inertia about the body `y` axis, kg·m².
+    pub I_y: f64,
+    /// Moment of inertia about the body `z` axis, kg·m².
+    pub I_z: f64,
+    /// Gravitational acceleration `g`, m·s⁻².
+    pub g: f64,
+}
+
+impl Default for QuadrotorParams {
+    fn default() -> Self {
+        Self {
+            m: 1.4,
+            I_x: 0.03,
+            I_y: 0.03,
+            I_z: 0.04,
+            g: 9.81,
+        }
+    }
+}
+
+impl QuadrotorParams {
+    /// Checks that every parameter is finite and strictly positive.
+    ///
+    /// # Errors
+    /// [`SimError::Input`] with
+    /// [`InputError::OutOfRange`](crate::linalg::InputError::OutOfRange)
+    /// naming the first offending parameter.
+    ///
+    /// # Example
+    /// ```
+    /// use ccmpc::sim::QuadrotorParams;
+    /// assert!(QuadrotorParams::default().validate().is_ok());
+    /// let bad = QuadrotorParams { m: -1.0, ..Default::default() };
+    /// assert_eq!(bad.validate().unwrap_err().to_string(), "m = -1 is outside (0, ∞)");
+    /// ```
+    pub fn validate(&self) -> Result<(), SimError> {
+        check_positive("m", self.m)?;
+        check_positive("I_x", self.I_x)?;
+        check_positive("I_y", self.I_y)?;
+        check_positive("I_z", self.I_z)?;
+        check_positive("g", self.g)?;
+        Ok(())
+    }
+}
+
+/// The inputs held over one integration step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Actuation {
+    /// Total thrust `F` along the body `z` axis, N.
+    pub F: f64,
+    /// Body torque `τ = [τ_x, τ_y, τ_z]`, N·m.
+    pub tau: Vector3<f64>,
+    /// External force in the world frame, N (zero in the §4 experiment,
+    /// where the disturbance enters through the discrete noise sample of
+    /// [`ProcessNoise`](super::ProcessNoise) instead).
+    pub f_ext: Vector3<f64>,
+}
+
+impl Actuation {
+    /// Thrust `F` and torque `τ`, no external force.
+    #[must_use]
+    pub fn new(F: f64, tau: Vector3<f64>) -> Self {
+        Self {
+            F,
+            tau,
+            f_ext: Vector3::zeros(),
+        }
+    }
+}
+
+/// ZYX rotation matrix `R(φ, θ, ψ) = R_z(ψ) R_y(θ) R_x(φ)`, body to world.
+///
+/// $$ R = \begin{bmatrix}
+///   c_\theta c_\psi & s_\phi s_\theta c_\psi - c_\phi s_\psi & c_\phi s_\theta c_\psi + s_\phi s_\psi \\
+///   c_\theta s_\psi & s_\phi s_\theta s_\psi + c_\phi c_\psi & c_\phi s_\theta s_\psi - s_\phi c_\psi \\
+///   -s_\theta & s_\phi c_\theta & c_\phi c_\theta \end{bmatrix} $$
+///
+/// # Example
+/// ```
+/// use ccmpc::sim::quadrotor::rotation_matrix;
+/// let r = rotation_matrix(0.0, 0.0, std::f64::consts::FRAC_PI_2);
+/// // a yaw of 90° maps the body x axis onto the world y axis
+/// assert!((r[(1, 0)] - 1.0).abs() < 1e-15);
+/// ```
+#[must_use]
+pub fn rotation_matrix(phi: f64, theta: f64, psi: f64) -> Matrix3<f64> {
+    let (sf, cf) = phi.sin_cos();
+    let (st, ct) = theta.sin_cos();
+    let (sp, cp) = psi.sin_cos();
+    Matrix3::new(
+        ct * cp,
+        sf * st * cp - cf * sp,
+        cf * st * cp + sf * sp,
+        ct * sp,
+        sf * st * sp + cf * cp,
+        cf * st * sp - sf * cp,
+        -st,
+        sf * ct,
+        cf * ct,
+    )
+}
+
+/// ZYX Euler-angle kinematics matrix `W(φ, θ)` with `[φ̇, θ̇, ψ̇]ᵀ = W ω`.
+///
+/// $$ W = \begin{bmatrix}
+///   1 & s_\phi t_\theta & c_\phi t_\theta \\
+///   0 & c_\phi & -s_\phi \\
+///   0 & s_\phi / c_\theta & c_\phi / c_\theta \end{bmatrix} $$
+///
+/// Singular at `cos θ = 0` (gimbal lock), where entries are infinite.
+///
+/// # Example
+/// ```
+/// use ccmpc::sim::quadrotor::euler_rate_matrix;
+/// assert!((euler_rate_matrix(0.0, 0.0) - nalgebra::Matrix3::identity()).amax() < 1e-15);
+/// ```
+#[must_use]
+pub fn euler_rate_matrix(phi: f64, theta: f64) -> Matrix3<f64> {
+    let (sf, cf) = phi.sin_cos();
+    let (st, ct) = theta.sin_cos();
+    let tt = st / ct;
+    Matrix3::new(1.0, sf * tt, cf * tt, 0.0, cf, -sf, 0.0, sf / ct, cf / ct)
+}
+
+/// The quadrotor with validated parameters: right-hand side and RK4 step.
+///
+/// # Example
+/// ```
+/// use ccmpc::sim::quadrotor::{Actuation, QuadState, Quadrotor, Z};
+/// use ccmpc::sim::QuadrotorParams;
+/// let quad = Quadrotor::new(QuadrotorParams::default()).unwrap();
+/// let mut s = QuadState::zeros();
+/// s[Z] = 5.0;
+/// // hover: thrust m g, no torque, is an equilibrium
+/// let hover = Actuation::new(1.4 * 9.81, nalgebra::Vector3::zeros());
+/// let next = quad.rk4_step(&s, &hover, 1e-3);
+/// assert!((next - s).amax() < 1e-15);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Quadrotor {
+    params: QuadrotorParams,
+}
+
+impl Quadrotor {
+    /// A quadrotor with validated parameters.
+    ///
+    /// # Errors
+    /// Those of [`QuadrotorParams::validate`].
+    pub fn new(params: QuadrotorParams) -> Result<Self, SimError> {
+        params.validate()?;
+        Ok(Self { params })
+    }
+
+    /// The physical parameters.
+    #[must_use]
+    pub fn params(&self) -> &QuadrotorParams {
+        &self.params
+    }
+
+    /// The right-hand side `ṡ = f(s, F, τ, f_ext)` of the model (module docs).
+    #[must_use]
+    pub fn derivative(&self, s: &QuadState, u: &Actuation) -> QuadState {
+        let QuadrotorParams {
+            m,
+            I_x,
+            I_y,
+            I_z,
+            g,
+        } = self.params;
+        let (phi, theta, psi) = (s[PHI], s[THETA], s[PSI]);
+        let (wx, wy, wz) = (s[WX], s[WY], s[WZ]);
+        let (sf, cf) = phi.sin_cos();
+        let (st, ct) = theta.sin_cos();
+        let (sp, cp) = psi.sin_cos();
+        // third column of R: the body z axis in the world frame
+        let b3 = Vector3::new(cf * st * cp + sf * sp, cf * st * sp - sf * cp, cf * ct);
+        let acc = b3 * (u.F / m) + u.f_ext / m - Vector3::new(0.0, 0.0, g);
+        // W(φ, θ) ω
+        let tt = st / ct;
+        let phi_dot = wx + (sf * wy + cf * wz) * tt;
+        let theta_dot = cf * wy - sf * wz;
+        let psi_dot = (sf * wy + cf * wz) / ct;
+        // I ω̇ = −ω × (I ω) + τ, componentwise for diagonal I
+        let wx_dot = ((I_y - I_z) * wy * wz + u.tau[0]) / I_x;
+        let wy_dot = ((I_z - I_x) * wz * wx + u.tau[1]) / I_y;
+        let wz_dot = ((I_x - I_y) * wx * wy + u.tau[2]) / I_z;
+        QuadState::from([
+            s[VX], s[VY], s[VZ], acc[0], acc[1], acc[2], phi_dot, theta_dot, psi_dot, wx_dot,
+            wy_dot, wz_dot,
+        ])
+    }
+
+    /// One classical RK4 step of size `h` with the actuation held constant.
+    ///
+    /// $$ s_{k+1} = s_k + \tfrac{h}{6}(k_1 + 2 k_2 + 2 k_3 + k_4) $$
+    ///
+    /// The global error is `O(h⁴)`; no input is checked here (the caller,
+    /// [`Agent`](super::Agent), validates its data once).
+    #[must_use]
+    pub fn rk4_step(&self, s: &QuadState, u: &Actuation, h: f64) -> QuadState {
+        let k1 = self.derivative(s, u);
+        let k2 = self.derivative(&(s + k1 * (0.5 * h)), u);
+        let k3 = self.derivative(&(s + k2 * (0.5 * h)), u);
+        let k4 = self.derivative(&(s + k3 * h), u);
+        s + (k1 + (k2 + k3) * 2.0 + k4) * (h / 6.0)
+    }
+
+    /// Rotational kinetic energy `½ ωᵀ I ω` of a state.
+    #[must_use]
+    pub fn rotational_energy(&self, s: &QuadState) -> f64 {
+        let p = &self.params;
+        0.5 * (p.I_x * s[WX] * s[WX] + p.I_y * s[WY] * s[WY] + p.I_z * s[WZ] * s[WZ])
+    }
+
+    /// Body angular momentum `I ω` of a state.
+    #[must_use]
+    pub fn angular_momentum(&self, s: &QuadState) -> Vector3<f64> {
+        let p = &self.params;
+        Vector3::new(p.I_x * s[WX], p.I_y * s[WY], p.I_z * s[WZ])
+    }
+
+    /// The hover thrust `m g`.
+    #[must_use]
+    pub fn hover_thrust(&self) -> f64 {
+        self.params.m * self.params.g
+    }
+}
+
+/// Checks that every entry of a state is finite.
+pub(crate) fn check_state_finite(s: &QuadState, step: u64) -> Result<(), SimError> {
+    match s.iter().position(|v| !v.is_finite()) {
+        Some(index) => Err(SimError::NonFiniteState {
+            index,
+            value: s[index],
+            step,
+        }),
+        None => Ok(()),
+    }
+}
