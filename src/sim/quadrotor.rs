@@ -315,3 +315,143 @@ pub(crate) fn check_state_finite(s: &QuadState, step: u64) -> Result<(), SimErro
         None => Ok(()),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+    use nalgebra::Rotation3;
+
+    fn run(quad: &Quadrotor, s0: &QuadState, u: &Actuation, h: f64, n: usize) -> QuadState {
+        (0..n).fold(*s0, |s, _| quad.rk4_step(&s, u, h))
+    }
+
+    fn skew(w: &Vector3<f64>) -> Matrix3<f64> {
+        Matrix3::new(0.0, -w[2], w[1], w[2], 0.0, -w[0], -w[1], w[0], 0.0)
+    }
+
+    #[test]
+    fn rotation_matrix_is_nalgebras_roll_pitch_yaw() {
+        // Independent reference: nalgebra's `from_euler_angles(roll, pitch,
+        // yaw)` applies roll, then pitch, then yaw, i.e. R_z(ψ) R_y(θ) R_x(φ).
+        for (f, t, p) in [(0.3, -0.2, 1.1), (-1.0, 0.7, -2.5), (0.0, 0.0, 0.4)] {
+            let ours = rotation_matrix(f, t, p);
+            let theirs = Rotation3::from_euler_angles(f, t, p).into_inner();
+            assert_relative_eq!(ours, theirs, epsilon = 1e-15);
+        }
+    }
+
+    #[test]
+    fn euler_rate_matrix_is_consistent_with_rdot_equals_r_skew_omega() {
+        // Body-rate kinematics Ṙ = R [ω]×; differentiating R along the Euler
+        // rates W ω by central differences must give it (error O(ε²) ≈ 1e-10
+        // for ε = 1e-5 and angles/rates of order one; tolerance 1e-8).
+        let (f, t, p) = (0.4, -0.3, 0.9);
+        let w = Vector3::new(0.7, -1.2, 0.5);
+        let rates = euler_rate_matrix(f, t) * w;
+        let eps = 1e-5;
+        let rp = rotation_matrix(f + eps * rates[0], t + eps * rates[1], p + eps * rates[2]);
+        let rm = rotation_matrix(f - eps * rates[0], t - eps * rates[1], p - eps * rates[2]);
+        let rdot = (rp - rm) / (2.0 * eps);
+        assert_relative_eq!(rdot, rotation_matrix(f, t, p) * skew(&w), epsilon = 1e-8);
+    }
+
+    #[test]
+    fn constant_yaw_rate_gives_psi_equal_omega_z_t() {
+        // ω = (0, 0, ω_z) is a principal axis: ω × Iω = 0, so ω stays
+        // constant, and with φ = θ = 0, W = I, so ψ(t) = ω_z t. RK4 is exact
+        // for a linear-in-time ψ, so only rounding remains.
+        let quad = Quadrotor::new(QuadrotorParams::default()).unwrap();
+        let mut s = QuadState::zeros();
+        s[WZ] = 0.7;
+        let u = Actuation::new(quad.hover_thrust(), Vector3::zeros());
+        let end = run(&quad, &s, &u, 1e-3, 2000);
+        assert_relative_eq!(end[PSI], 0.7 * 2.0, max_relative = 1e-12);
+        assert!(end[PHI].abs() < 1e-15 && end[THETA].abs() < 1e-15);
+        // likewise a roll rate with θ = 0: φ(t) = ω_x t
+        let mut s = QuadState::zeros();
+        s[WX] = -0.4;
+        let end = run(&quad, &s, &u, 1e-3, 1000);
+        assert_relative_eq!(end[PHI], -0.4, max_relative = 1e-12);
+    }
+
+    #[test]
+    fn torque_free_rotation_conserves_energy_and_angular_momentum() {
+        // Euler's equations conserve ½ωᵀIω and |Iω|, and the world-frame
+        // momentum R(φ,θ,ψ) I ω. The first two hold for either sign of the
+        // gyroscopic term (ω × Iω ⟂ ω and ⟂ Iω); the third does not:
+        // d/dt(R I ω) = R(ω × Iω + I ω̇) is zero only for I ω̇ = −ω × Iω.
+        // Distinct inertias, so that the motion is not a mere precession.
+        let params = QuadrotorParams { I_x: 0.02, I_y: 0.03, I_z: 0.05, ..Default::default() };
+        let quad = Quadrotor::new(params).unwrap();
+        let mut s = QuadState::zeros();
+        s[WX] = 0.3;
+        s[WY] = -0.2;
+        s[WZ] = 2.0;
+        s[PHI] = 0.1;
+        let u = Actuation::new(3.0, Vector3::zeros()); // any thrust: it does not enter ω̇
+        let world = |s: &QuadState| rotation_matrix(s[PHI], s[THETA], s[PSI]) * quad.angular_momentum(s);
+        let (e0, h0, hw0) = (quad.rotational_energy(&s), quad.angular_momentum(&s).norm(), world(&s));
+        let mut max_theta = 0.0_f64;
+        let mut x = s;
+        for _ in 0..2000 {
+            x = quad.rk4_step(&x, &u, 1e-3);
+            max_theta = max_theta.max(x[THETA].abs());
+        }
+        assert!(max_theta < 1.0, "stayed away from the Euler singularity");
+        // the body momentum really moved (so the test is not vacuous)
+        assert!((quad.angular_momentum(&x) - quad.angular_momentum(&s)).norm() > 1e-3);
+        // RK4 at h = 1 ms with rates ≤ 2 rad/s: global error ≈ (h ω)⁴ ≈ 1.6e-11
+        // relative; 1e-9 leaves two orders of margin.
+        assert_relative_eq!(quad.rotational_energy(&x), e0, max_relative = 1e-9);
+        assert_relative_eq!(quad.angular_momentum(&x).norm(), h0, max_relative = 1e-9);
+        assert_relative_eq!(world(&x), hw0, epsilon = 1e-9 * hw0.norm());
+    }
+
+    #[test]
+    fn axisymmetric_body_precesses_with_the_closed_form_rate() {
+        // I_x = I_y (§4.3): ω_z is constant and ω_x + i ω_y rotates as
+        // e^{iλt} with λ = (I_z − I_x) ω_z / I_x (Euler's equations,
+        // Goldstein, Classical Mechanics, §5.6). A wrong gyroscopic sign
+        // reverses the direction of precession.
+        let quad = Quadrotor::new(QuadrotorParams::default()).unwrap();
+        let mut s = QuadState::zeros();
+        s[WX] = 0.5;
+        s[WZ] = 3.0;
+        let lambda: f64 = (0.04 - 0.03) / 0.03 * 3.0;
+        let u = Actuation::new(0.0, Vector3::zeros());
+        let end = run(&quad, &s, &u, 1e-3, 1500);
+        let t: f64 = 1.5;
+        assert_relative_eq!(end[WX], 0.5 * (lambda * t).cos(), epsilon = 1e-10);
+        assert_relative_eq!(end[WY], 0.5 * (lambda * t).sin(), epsilon = 1e-10);
+        assert_relative_eq!(end[WZ], 3.0, epsilon = 1e-12);
+    }
+
+    #[test]
+    fn rk4_global_error_is_fourth_order() {
+        // A smooth manoeuvre with every block active (thrust off hover,
+        // torques, gyroscopic coupling, tilt, yaw). Global error e(h) =
+        // C h⁴ (1 + O(h)); the rates here are about 1 s⁻¹, so at h = 1/50 s
+        // the O(h) correction is a few per cent, and e(h)/e(h/2) must lie
+        // within ±12.5 % of 2⁴ = 16 (a third-order method gives 8, a
+        // fifth-order one 32).
+        let quad = Quadrotor::new(QuadrotorParams::default()).unwrap();
+        let mut s = QuadState::zeros();
+        s[VX] = 1.0;
+        s[PHI] = 0.1;
+        s[THETA] = -0.1;
+        s[PSI] = 0.2;
+        s[WX] = 0.5;
+        s[WY] = -0.3;
+        s[WZ] = 0.8;
+        let u = Actuation::new(1.1 * quad.hover_thrust(), Vector3::new(0.01, -0.02, 0.005));
+        // reference: h = 1/6400; its own error is (1/128)⁴ ≈ 4e-9 of e(1/50)
+        let reference = run(&quad, &s, &u, 1.0 / 6400.0, 6400);
+        let err = |n: usize| (run(&quad, &s, &u, 1.0 / n as f64, n) - reference).norm();
+        let (e1, e2, e3) = (err(50), err(100), err(200));
+        assert!(e1 > 1e-9, "errors well above rounding: {e1}");
+        for ratio in [e1 / e2, e2 / e3] {
+            assert!((14.0..=18.0).contains(&ratio), "e(h)/e(h/2) = {ratio}");
+        }
+    }
+}
