@@ -382,7 +382,12 @@ mod tests {
         // gyroscopic term (ω × Iω ⟂ ω and ⟂ Iω); the third does not:
         // d/dt(R I ω) = R(ω × Iω + I ω̇) is zero only for I ω̇ = −ω × Iω.
         // Distinct inertias, so that the motion is not a mere precession.
-        let params = QuadrotorParams { I_x: 0.02, I_y: 0.03, I_z: 0.05, ..Default::default() };
+        let params = QuadrotorParams {
+            I_x: 0.02,
+            I_y: 0.03,
+            I_z: 0.05,
+            ..Default::default()
+        };
         let quad = Quadrotor::new(params).unwrap();
         let mut s = QuadState::zeros();
         s[WX] = 0.3;
@@ -390,8 +395,13 @@ mod tests {
         s[WZ] = 2.0;
         s[PHI] = 0.1;
         let u = Actuation::new(3.0, Vector3::zeros()); // any thrust: it does not enter ω̇
-        let world = |s: &QuadState| rotation_matrix(s[PHI], s[THETA], s[PSI]) * quad.angular_momentum(s);
-        let (e0, h0, hw0) = (quad.rotational_energy(&s), quad.angular_momentum(&s).norm(), world(&s));
+        let world =
+            |s: &QuadState| rotation_matrix(s[PHI], s[THETA], s[PSI]) * quad.angular_momentum(s);
+        let (e0, h0, hw0) = (
+            quad.rotational_energy(&s),
+            quad.angular_momentum(&s).norm(),
+            world(&s),
+        );
         let mut max_theta = 0.0_f64;
         let mut x = s;
         for _ in 0..2000 {
