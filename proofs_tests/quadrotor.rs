@@ -340,9 +340,9 @@ fn linear_chain(command: f64, steps: usize) -> f64 {
 fn small_angle_horizontal_response_matches_the_linear_double_integrator() {
     // Hold θ_cmd = 1° for 0.5 s: x follows ẍ = g θ (so +x for a positive
     // pitch), y stays put; hold φ_cmd = 1°: y follows ÿ = −g φ (so −y).
-    // Relative deviation O(angle²) (tan θ − θ, the thrust held over a step
-    // while θ moves, and the resulting small altitude motion): at 1°,
-    // angle² = 3e-4; tolerance 1e-3 relative.
+    // Relative deviation O(angle²): mainly tan θ − θ ≈ θ³/3, i.e. θ²/3
+    // relative, plus the thrust held over a step while θ moves and the
+    // resulting small altitude motion; tolerance θ² = 3.0e-4 at 1°.
     let (w, v) = no_noise();
     let mut rng = ChaCha8Rng::seed_from_u64(0);
     let reference = linear_chain(1.0 * DEG, 500);
@@ -357,7 +357,7 @@ fn small_angle_horizontal_response_matches_the_linear_double_integrator() {
             last = Some(agent.step(&cmd, &w, &v, &mut rng).unwrap());
         }
         let rec = last.unwrap();
-        assert_relative_eq!(rec.state[moving], sign * reference, max_relative = 1e-3);
+        assert_relative_eq!(rec.state[moving], sign * reference, max_relative = DEG * DEG);
         assert!(rec.state[still].abs() < 1e-15, "{}", rec.state[still]);
         // the references reached the command after 10 samples (0.1°/ms)
         assert_relative_eq!(rec.reference.amax(), 1.0 * DEG, max_relative = 1e-12);
