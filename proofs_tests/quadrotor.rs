@@ -357,7 +357,11 @@ fn small_angle_horizontal_response_matches_the_linear_double_integrator() {
             last = Some(agent.step(&cmd, &w, &v, &mut rng).unwrap());
         }
         let rec = last.unwrap();
-        assert_relative_eq!(rec.state[moving], sign * reference, max_relative = DEG * DEG);
+        assert_relative_eq!(
+            rec.state[moving],
+            sign * reference,
+            max_relative = DEG * DEG
+        );
         assert!(rec.state[still].abs() < 1e-15, "{}", rec.state[still]);
         // the references reached the command after 10 samples (0.1°/ms)
         assert_relative_eq!(rec.reference.amax(), 1.0 * DEG, max_relative = 1e-12);

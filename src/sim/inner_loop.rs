@@ -2,10 +2,10 @@
 //! Voos, 2009), formulas as printed except for the thrust's exponent
 //! (NOTES item 7).
 //!
-//! $$ \tau_x = (I_z - I_y)\,\omega_y \omega_z + I_x K_1 \omega_x + K_2 (\phi_{\mathrm{ref}} - \phi), $$
-//! $$ \tau_y = (I_x - I_z)\,\omega_z \omega_x + I_y K_1 \omega_y + K_2 (\theta_{\mathrm{ref}} - \theta), $$
-//! $$ \tau_z = (I_y - I_x)\,\omega_x \omega_y + I_z K_1 \omega_z + K_2 (\psi_{\mathrm{ref}} - \psi), $$
-//! $$ F = \frac{m\,\bigl(g + K_3 v_z + K_4 (z_{\mathrm{ref}} - z)\bigr)}{\cos\phi \cos\theta}. $$
+//! $$ \tau_x = (I_z - I_y) \omega_y \omega_z + I_x K_1 \omega_x + K_2 (\phi_{\mathrm{ref}} - \phi), $$
+//! $$ \tau_y = (I_x - I_z) \omega_z \omega_x + I_y K_1 \omega_y + K_2 (\theta_{\mathrm{ref}} - \theta), $$
+//! $$ \tau_z = (I_y - I_x) \omega_x \omega_y + I_z K_1 \omega_z + K_2 (\psi_{\mathrm{ref}} - \psi), $$
+//! $$ F = \frac{m \bigl(g + K_3 v_z + K_4 (z_{\mathrm{ref}} - z)\bigr)}{\cos\phi \cos\theta}. $$
 //!
 //! `τ_y, τ_z` are the cyclic permutations `(x, y, z) → (y, z, x)`,
 //! `(φ, θ, ψ) → (θ, ψ, φ)` of the printed `τ_x`, and `ψ_ref = 0` in §4.
@@ -183,8 +183,8 @@ impl InnerLoop {
     pub fn thrust(&self, s: &QuadState) -> Result<f64, SimError> {
         let (phi, theta) = (s[PHI], s[THETA]);
         let cos_product = phi.cos() * theta.cos();
-        // `!(a >= b)` also catches a NaN angle
-        if !(cos_product >= THRUST_TILT_COS_MIN) {
+        // a NaN angle gives a NaN product, which must not pass either
+        if cos_product.is_nan() || cos_product < THRUST_TILT_COS_MIN {
             return Err(SimError::TiltGuard {
                 phi,
                 theta,

@@ -1,10 +1,8 @@
 //! §4 (Chevet et al., 2020, after Voos, 2009): the nonlinear quadrotor that
 //! plays one agent, its inner loops and the 1 ms step of the closed loop.
 //!
-//! $$ m \dot v = R(\phi, \theta, \psi) \begin{bmatrix} 0 \\ 0 \\ F \end{bmatrix}
-//!    - m g e_z, \qquad
-//!    \begin{bmatrix} \dot\phi \\ \dot\theta \\ \dot\psi \end{bmatrix}
-//!    = W(\phi, \theta)\, \omega, \qquad
+//! $$ m \dot v = R(\phi, \theta, \psi) (0, 0, F)^\top - m g e_z, \qquad
+//!    (\dot\phi, \dot\theta, \dot\psi)^\top = W(\phi, \theta) \omega, \qquad
 //!    I \dot\omega = -\omega \times (I \omega) + \tau $$
 //!
 //! The pieces, each in its own file:

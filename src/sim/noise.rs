@@ -86,7 +86,7 @@ impl ProcessNoise {
     /// # Errors
     /// [`SimError::Input`]: wrong length or shape, a non-finite entry, or
     /// `Σ_δ` not symmetric positive definite (see
-    /// [`cholesky_certificate`](crate::linalg::cholesky_certificate)); a
+    /// [`cholesky_certificate`]); a
     /// singular covariance must be given through [`ProcessNoise::from_factor`].
     pub fn from_covariance(
         mu_delta: &DVector<f64>,

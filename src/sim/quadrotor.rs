@@ -2,10 +2,8 @@
 //! and its classical fourth-order Runge–Kutta step.
 //!
 //! $$ \dot p = v, \qquad
-//!    m \dot v = R(\phi, \theta, \psi) \begin{bmatrix} 0 \\ 0 \\ F \end{bmatrix}
-//!    - m g e_z + f_{\mathrm{ext}}, $$
-//! $$ \begin{bmatrix} \dot\phi \\ \dot\theta \\ \dot\psi \end{bmatrix}
-//!    = W(\phi, \theta)\, \omega, \qquad
+//!    m \dot v = R(\phi, \theta, \psi) (0, 0, F)^\top - m g e_z + f_{\mathrm{ext}}, $$
+//! $$ (\dot\phi, \dot\theta, \dot\psi)^\top = W(\phi, \theta) \omega, \qquad
 //!    I \dot\omega = -\omega \times (I \omega) + \tau, \qquad
 //!    I = \operatorname{diag}(I_x, I_y, I_z). $$
 //!
@@ -148,10 +146,15 @@ impl Actuation {
 
 /// ZYX rotation matrix `R(φ, θ, ψ) = R_z(ψ) R_y(θ) R_x(φ)`, body to world.
 ///
-/// $$ R = \begin{bmatrix}
-///   c_\theta c_\psi & s_\phi s_\theta c_\psi - c_\phi s_\psi & c_\phi s_\theta c_\psi + s_\phi s_\psi \\
-///   c_\theta s_\psi & s_\phi s_\theta s_\psi + c_\phi c_\psi & c_\phi s_\theta s_\psi - s_\phi c_\psi \\
-///   -s_\theta & s_\phi c_\theta & c_\phi c_\theta \end{bmatrix} $$
+/// $$ R = R_z(\psi) R_y(\theta) R_x(\phi), $$
+///
+/// entry by entry (`c_φ = cos φ`, `s_φ = sin φ`, …):
+///
+/// | | column 1 | column 2 | column 3 (thrust direction) |
+/// |---|---|---|---|
+/// | row 1 | `c_θ c_ψ` | `s_φ s_θ c_ψ − c_φ s_ψ` | `c_φ s_θ c_ψ + s_φ s_ψ` |
+/// | row 2 | `c_θ s_ψ` | `s_φ s_θ s_ψ + c_φ c_ψ` | `c_φ s_θ s_ψ − s_φ c_ψ` |
+/// | row 3 | `−s_θ` | `s_φ c_θ` | `c_φ c_θ` |
 ///
 /// # Example
 /// ```
@@ -180,10 +183,12 @@ pub fn rotation_matrix(phi: f64, theta: f64, psi: f64) -> Matrix3<f64> {
 
 /// ZYX Euler-angle kinematics matrix `W(φ, θ)` with `[φ̇, θ̇, ψ̇]ᵀ = W ω`.
 ///
-/// $$ W = \begin{bmatrix}
-///   1 & s_\phi t_\theta & c_\phi t_\theta \\
-///   0 & c_\phi & -s_\phi \\
-///   0 & s_\phi / c_\theta & c_\phi / c_\theta \end{bmatrix} $$
+/// $$ \dot\phi = \omega_x + (\sin\phi \ \omega_y + \cos\phi \ \omega_z) \tan\theta, \quad
+///    \dot\theta = \cos\phi \ \omega_y - \sin\phi \ \omega_z, \quad
+///    \dot\psi = (\sin\phi \ \omega_y + \cos\phi \ \omega_z) / \cos\theta $$
+///
+/// i.e. the rows `[1, s_φ t_θ, c_φ t_θ]`, `[0, c_φ, −s_φ]`,
+/// `[0, s_φ / c_θ, c_φ / c_θ]` (`t_θ = tan θ`).
 ///
 /// Singular at `cos θ = 0` (gimbal lock), where entries are infinite.
 ///
