@@ -1,4 +1,4 @@
-//! KKT conditions of a [`DenseQp`](super::DenseQp), checked by code that
+//! KKT conditions of a [`DenseQp`], checked by code that
 //! shares nothing with the back ends.
 //!
 //! For the convex QP `min ½ xᵀ P x + qᵀ x` s.t. `G x ≤ h`, a pair `(x, z)` is
