@@ -1,1 +1,405 @@
 //! Eq. (2): zero-order-hold discretisation, `Σ_δ` (Van Loan) and `μ_δ`.
+//!
+//! $$ x(k+1) = A x(k) + B u(k) + \delta(k), \qquad y(k) = C x(k) + \gamma(k), $$
+//! $$ A = e^{A_C T_s}, \quad B = \int_0^{T_s} e^{A_C \tau} d\tau \, B_C, \quad
+//!    \delta(k) = \int_0^{T_s} e^{A_C \tau} d\big((k+1) T_s - \tau\big) d\tau. $$
+//!
+//! With `Φ = ∫₀^{T_s} e^{A_C τ} dτ`, a known perturbation mean `μ_d` held
+//! constant over the sample gives `μ_δ = Φ μ_d`, and white noise of
+//! intensity `Σ_d` gives (Proposition 1's proof; Franklin et al., 1998)
+//!
+//! $$ \Sigma_\delta = \int_0^{T_s} e^{A_C \tau} \Sigma_d e^{A_C^\top \tau} d\tau . $$
+
+use nalgebra::{DMatrix, DVector};
+
+use crate::eq01_continuous_model::{
+    check_observable, check_sampling_period, ContinuousModel, ModelError, StateLayout, GRAVITY,
+};
+use crate::linalg::{
+    check_finite_vec, check_shape, check_vec_len, cholesky_certificate, symmetrize,
+};
+
+/// The sampled agent model (2): `A`, `B`, `C`, the integral `Φ` and `T_s`.
+///
+/// Implements Eq. (2). Built by [`DiscreteModel::from_continuous`] (zero-order
+/// hold of a [`ContinuousModel`]) or [`DiscreteModel::paper_model_18`] (the
+/// closed form printed in §4.1).
+#[derive(Debug, Clone, PartialEq)]
+pub struct DiscreteModel {
+    A: DMatrix<f64>,
+    B: DMatrix<f64>,
+    C: DMatrix<f64>,
+    Phi: DMatrix<f64>,
+    T_s: f64,
+    layout: StateLayout,
+}
+
+impl DiscreteModel {
+    /// Zero-order-hold discretisation of the model (1) with period `T_s`.
+    ///
+    /// Implements Eq. (2). One matrix exponential of an augmented matrix
+    /// gives both `A` and `Φ` (Van Loan, 1978, *IEEE TAC* 23(3), Thm. 1):
+    ///
+    /// $$ \exp\left( \begin{bmatrix} A_C & I_n \\ 0 & 0 \end{bmatrix} T_s \right)
+    ///    = \begin{bmatrix} e^{A_C T_s} & \Phi \\ 0 & I_n \end{bmatrix}, \qquad
+    ///    \Phi = \int_0^{T_s} e^{A_C \tau} d\tau, \quad B = \Phi B_C . $$
+    ///
+    /// The paper assumes `(A, C)` observable; sampling can destroy the
+    /// observability of `(A_C, C)` (an oscillator sampled at half its
+    /// period), so it is checked here.
+    ///
+    /// # Errors
+    /// [`ModelError::BadSamplingPeriod`] unless `T_s` is finite and positive;
+    /// [`ModelError::NotObservable`] if `(A, C)` is not observable;
+    /// [`ModelError::Input`] if the exponential overflows.
+    ///
+    /// # Example
+    /// ```
+    /// use ccmpc::eq01_continuous_model::{ContinuousModel, GRAVITY};
+    /// use ccmpc::eq02_discretisation::DiscreteModel;
+    /// let cont = ContinuousModel::quadrotor_position(GRAVITY).unwrap();
+    /// let zoh = DiscreteModel::from_continuous(&cont, 0.2).unwrap();
+    /// let printed = DiscreteModel::paper_model_18(0.2).unwrap();
+    /// assert!((zoh.B() - printed.B()).amax() < 1e-14);
+    /// assert!(DiscreteModel::from_continuous(&cont, -0.2).is_err());
+    /// ```
+    pub fn from_continuous(model: &ContinuousModel, T_s: f64) -> Result<Self, ModelError> {
+        check_sampling_period(T_s)?;
+        let n = model.n();
+        let mut M = DMatrix::zeros(2 * n, 2 * n);
+        M.view_mut((0, 0), (n, n)).copy_from(&(model.A_C() * T_s));
+        M.view_mut((0, n), (n, n))
+            .fill_diagonal(T_s);
+        let E = M.exp();
+        let A = E.view((0, 0), (n, n)).into_owned();
+        let Phi = E.view((0, n), (n, n)).into_owned();
+        crate::linalg::check_finite("A", &A)?;
+        crate::linalg::check_finite("Phi", &Phi)?;
+        let B = &Phi * model.B_C();
+        check_observable(&format!("(A, C) at T_s = {T_s}"), &A, model.C())?;
+        Ok(Self {
+            A,
+            B,
+            C: model.C().clone(),
+            Phi,
+            T_s,
+            layout: model.layout(),
+        })
+    }
+
+    /// The printed closed form (18) of §4.1 with `g` = [`GRAVITY`].
+    ///
+    /// $$ A = I_2 \otimes \begin{bmatrix} 1 & T_s \\ 0 & 1 \end{bmatrix}, \quad
+    ///    B = \tfrac12 g T_s \begin{bmatrix} 0 & 1 \\ -1 & 0 \end{bmatrix}
+    ///        \otimes \begin{bmatrix} T_s \\ 2 \end{bmatrix}, \quad
+    ///    C = I_2 \otimes [1 \; 0], \quad
+    ///    \Phi = I_2 \otimes \begin{bmatrix} T_s & T_s^2/2 \\ 0 & T_s \end{bmatrix}. $$
+    ///
+    /// Written out entry by entry, not through the matrix exponential, so
+    /// that a test can compare it with [`DiscreteModel::from_continuous`]
+    /// applied to [`ContinuousModel::quadrotor_position`]. `Φ` is the
+    /// per-axis integral `∫₀^{T_s} [[1, τ], [0, 1]] dτ`.
+    ///
+    /// # Errors
+    /// [`ModelError::BadSamplingPeriod`] unless `T_s` is finite and positive.
+    ///
+    /// # Example
+    /// ```
+    /// use ccmpc::eq02_discretisation::DiscreteModel;
+    /// let m = DiscreteModel::paper_model_18(0.2).unwrap();
+    /// // v_y(k+1) = v_y(k) − g T_s φ(k)
+    /// assert!((m.B()[(3, 0)] + 9.81 * 0.2).abs() < 1e-15);
+    /// assert!((m.A()[(0, 1)] - 0.2).abs() < 1e-15);
+    /// ```
+    pub fn paper_model_18(T_s: f64) -> Result<Self, ModelError> {
+        check_sampling_period(T_s)?;
+        let g = GRAVITY;
+        let t2 = T_s * T_s;
+        #[rustfmt::skip]
+        let A = DMatrix::from_row_slice(4, 4, &[
+            1.0, T_s, 0.0, 0.0,
+            0.0, 1.0, 0.0, 0.0,
+            0.0, 0.0, 1.0, T_s,
+            0.0, 0.0, 0.0, 1.0,
+        ]);
+        // ½ g T_s [[0, 1], [−1, 0]] ⊗ [T_s; 2]
+        #[rustfmt::skip]
+        let B = DMatrix::from_row_slice(4, 2, &[
+            0.0,              0.5 * g * t2,
+            0.0,              g * T_s,
+            -0.5 * g * t2,    0.0,
+            -g * T_s,         0.0,
+        ]);
+        #[rustfmt::skip]
+        let C = DMatrix::from_row_slice(2, 4, &[
+            1.0, 0.0, 0.0, 0.0,
+            0.0, 0.0, 1.0, 0.0,
+        ]);
+        #[rustfmt::skip]
+        let Phi = DMatrix::from_row_slice(4, 4, &[
+            T_s, 0.5 * t2, 0.0, 0.0,
+            0.0, T_s,      0.0, 0.0,
+            0.0, 0.0,      T_s, 0.5 * t2,
+            0.0, 0.0,      0.0, T_s,
+        ]);
+        Ok(Self {
+            A,
+            B,
+            C,
+            Phi,
+            T_s,
+            layout: StateLayout::new(1, 1),
+        })
+    }
+
+    /// State matrix `A = e^{A_C T_s}` (n×n).
+    #[must_use]
+    pub fn A(&self) -> &DMatrix<f64> {
+        &self.A
+    }
+
+    /// Input matrix `B = Φ B_C` (n×m).
+    #[must_use]
+    pub fn B(&self) -> &DMatrix<f64> {
+        &self.B
+    }
+
+    /// Output matrix `C` (p×n), unchanged by sampling.
+    #[must_use]
+    pub fn C(&self) -> &DMatrix<f64> {
+        &self.C
+    }
+
+    /// `Φ = ∫₀^{T_s} e^{A_C τ} dτ` (n×n), so that `B = Φ B_C` and `μ_δ = Φ μ_d`.
+    #[must_use]
+    pub fn Phi(&self) -> &DMatrix<f64> {
+        &self.Phi
+    }
+
+    /// The sampling period `T_s` in seconds.
+    #[must_use]
+    pub fn T_s(&self) -> f64 {
+        self.T_s
+    }
+
+    /// The state layout `(n₁, n₂)`.
+    #[must_use]
+    pub fn layout(&self) -> StateLayout {
+        self.layout
+    }
+
+    /// State dimension `n`.
+    #[must_use]
+    pub fn n(&self) -> usize {
+        self.A.nrows()
+    }
+
+    /// Input dimension `m`.
+    #[must_use]
+    pub fn m(&self) -> usize {
+        self.B.ncols()
+    }
+
+    /// Output dimension `p`.
+    #[must_use]
+    pub fn p(&self) -> usize {
+        self.C.nrows()
+    }
+
+    /// Mean of the sampled disturbance, `μ_δ = Φ μ_d`, for a known `μ_d`
+    /// constant over the sample (Assumption 1, NOTES "known perturbation").
+    ///
+    /// $$ \mu_\delta = \int_0^{T_s} e^{A_C \tau} d\tau \; \mu_d $$
+    ///
+    /// # Errors
+    /// [`ModelError::Input`] if `μ_d` does not have `n` finite entries.
+    ///
+    /// # Example
+    /// ```
+    /// use nalgebra::DVector;
+    /// use ccmpc::eq02_discretisation::DiscreteModel;
+    /// let m = DiscreteModel::paper_model_18(0.2).unwrap();
+    /// // The §4.4 gust: 2 m/s² on each velocity.
+    /// let mu = m.mu_delta(&DVector::from_vec(vec![0.0, 2.0, 0.0, 2.0])).unwrap();
+    /// assert!((mu[0] - 0.5 * 0.04 * 2.0).abs() < 1e-15 && (mu[1] - 0.4).abs() < 1e-15);
+    /// ```
+    pub fn mu_delta(&self, mu_d: &DVector<f64>) -> Result<DVector<f64>, ModelError> {
+        check_vec_len("mu_d", mu_d, self.n())?;
+        check_finite_vec("mu_d", mu_d)?;
+        Ok(&self.Phi * mu_d)
+    }
+}
+
+/// Covariance of the sampled process noise, by Van Loan's method.
+///
+/// Implements `Σ_δ` of Eq. (2) and Proposition 1's proof:
+///
+/// $$ \Sigma_\delta = \int_0^{T_s} e^{A_C \tau} \Sigma_d e^{A_C^\top \tau} d\tau, $$
+///
+/// from one exponential (Van Loan, 1978, *IEEE TAC* 23(3), Thm. 1(d)):
+///
+/// $$ \exp\left( \begin{bmatrix} -A_C & \Sigma_d \\ 0 & A_C^\top \end{bmatrix} T_s \right)
+///    = \begin{bmatrix} \cdot & F_{12} \\ 0 & F_{22} \end{bmatrix}, \qquad
+///    \Sigma_\delta = F_{22}^\top F_{12} . $$
+///
+/// The result is symmetrised (it is symmetric up to rounding).
+///
+/// # Errors
+/// [`ModelError::BadSamplingPeriod`]; [`ModelError::Input`] if `Σ_d` is not
+/// `n×n`, not finite, not symmetric or not positive definite
+/// (Assumption 1 requires `Σ_d ≻ 0`).
+///
+/// # Example
+/// ```
+/// use nalgebra::{DMatrix, DVector};
+/// use ccmpc::eq01_continuous_model::{ContinuousModel, GRAVITY};
+/// use ccmpc::eq02_discretisation::sigma_delta;
+/// let model = ContinuousModel::quadrotor_position(GRAVITY).unwrap();
+/// let sigma_d = DMatrix::from_diagonal(&DVector::from_vec(vec![0.001, 0.025, 0.001, 0.025]));
+/// let s = sigma_delta(&model, &sigma_d, 0.2).unwrap();
+/// // Velocity variance q_v T_s = 0.025 · 0.2 (closed form per axis).
+/// assert!((s[(1, 1)] - 0.005).abs() < 1e-15);
+/// ```
+pub fn sigma_delta(
+    model: &ContinuousModel,
+    Sigma_d: &DMatrix<f64>,
+    T_s: f64,
+) -> Result<DMatrix<f64>, ModelError> {
+    check_sampling_period(T_s)?;
+    let n = model.n();
+    check_shape("Sigma_d", Sigma_d, n, n)?;
+    cholesky_certificate("Sigma_d", Sigma_d)?;
+    let Sigma_d = symmetrize(Sigma_d);
+    let mut M = DMatrix::zeros(2 * n, 2 * n);
+    M.view_mut((0, 0), (n, n))
+        .copy_from(&(model.A_C() * (-T_s)));
+    M.view_mut((0, n), (n, n)).copy_from(&(&Sigma_d * T_s));
+    M.view_mut((n, n), (n, n))
+        .copy_from(&(model.A_C().transpose() * T_s));
+    let E = M.exp();
+    let F12 = E.view((0, n), (n, n));
+    let F22 = E.view((n, n), (n, n));
+    let S = F22.tr_mul(&F12);
+    crate::linalg::check_finite("Sigma_delta", &S)?;
+    Ok(symmetrize(&S))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+
+    #[test]
+    fn zoh_of_a_scalar_integrator_matches_hand_integration() {
+        // ẋ = a x + b u with layout needing n ≥ 2: use two decoupled first-order
+        // lags a₁ = −1, a₂ = 2 (diagonal A_C). Hand integration:
+        // A = e^{a T}, Φ = (e^{a T} − 1)/a.
+        let a = DMatrix::from_diagonal(&DVector::from_vec(vec![-1.0, 2.0]));
+        let b = DMatrix::identity(2, 2);
+        let c = DMatrix::identity(2, 2);
+        let model = ContinuousModel::new(a, b, c, StateLayout::new(0, 0)).unwrap();
+        let T = 0.3;
+        let d = DiscreteModel::from_continuous(&model, T).unwrap();
+        for (i, ai) in [-1.0_f64, 2.0].into_iter().enumerate() {
+            assert_relative_eq!(d.A()[(i, i)], (ai * T).exp(), max_relative = 1e-14);
+            assert_relative_eq!(
+                d.Phi()[(i, i)],
+                ((ai * T).exp() - 1.0) / ai,
+                max_relative = 1e-14
+            );
+        }
+        assert!(d.A()[(0, 1)].abs() < 1e-16 && d.Phi()[(1, 0)].abs() < 1e-16);
+    }
+
+    #[test]
+    fn van_loan_of_a_scalar_lag_matches_hand_integration() {
+        // ∫₀ᵀ e^{2aτ} q dτ = q (e^{2aT} − 1)/(2a) for each decoupled lag.
+        let a = DMatrix::from_diagonal(&DVector::from_vec(vec![-1.0, 0.5]));
+        let model = ContinuousModel::new(
+            a,
+            DMatrix::identity(2, 2),
+            DMatrix::identity(2, 2),
+            StateLayout::new(0, 0),
+        )
+        .unwrap();
+        let q = DMatrix::from_diagonal(&DVector::from_vec(vec![0.3, 2.0]));
+        let T = 0.7;
+        let s = sigma_delta(&model, &q, T).unwrap();
+        for (i, (ai, qi)) in [(-1.0_f64, 0.3), (0.5, 2.0)].into_iter().enumerate() {
+            let expected = qi * ((2.0 * ai * T).exp() - 1.0) / (2.0 * ai);
+            assert_relative_eq!(s[(i, i)], expected, max_relative = 1e-13);
+        }
+        assert!(s[(0, 1)].abs() < 1e-16);
+    }
+
+    #[test]
+    fn bad_sampling_periods_are_named() {
+        let model = ContinuousModel::quadrotor_position(GRAVITY).unwrap();
+        for T in [0.0, -0.2, f64::NAN, f64::INFINITY] {
+            let err = DiscreteModel::from_continuous(&model, T).unwrap_err();
+            assert_eq!(
+                err.to_string(),
+                format!("sampling period T_s = {T} is invalid, expected a finite T_s > 0")
+            );
+            assert!(DiscreteModel::paper_model_18(T).is_err());
+            let q = DMatrix::identity(4, 4);
+            assert!(matches!(
+                sigma_delta(&model, &q, T),
+                Err(ModelError::BadSamplingPeriod { .. })
+            ));
+        }
+    }
+
+    #[test]
+    fn sigma_d_must_be_positive_definite_symmetric_and_sized() {
+        let model = ContinuousModel::quadrotor_position(GRAVITY).unwrap();
+        let mut q = DMatrix::from_diagonal(&DVector::from_vec(vec![0.001, 0.025, 0.0, 0.025]));
+        let msg = sigma_delta(&model, &q, 0.2).unwrap_err().to_string();
+        assert!(
+            msg.starts_with("Sigma_d is not positive definite: smallest eigenvalue 0"),
+            "{msg}"
+        );
+        q[(2, 2)] = -1.0;
+        let msg = sigma_delta(&model, &q, 0.2).unwrap_err().to_string();
+        assert!(msg.contains("smallest eigenvalue -1"), "{msg}");
+        q[(2, 2)] = 1.0;
+        q[(0, 1)] = 0.5;
+        let msg = sigma_delta(&model, &q, 0.2).unwrap_err().to_string();
+        assert!(msg.starts_with("Sigma_d is not symmetric"), "{msg}");
+        let msg = sigma_delta(&model, &DMatrix::identity(3, 3), 0.2)
+            .unwrap_err()
+            .to_string();
+        assert_eq!(msg, "Sigma_d is 3×3, expected 4×4");
+    }
+
+    #[test]
+    fn mu_d_is_validated() {
+        let m = DiscreteModel::paper_model_18(0.2).unwrap();
+        let msg = m.mu_delta(&DVector::zeros(3)).unwrap_err().to_string();
+        assert_eq!(msg, "mu_d is 3×1, expected 4×1");
+        let mut v = DVector::zeros(4);
+        v[3] = f64::INFINITY;
+        let msg = m.mu_delta(&v).unwrap_err().to_string();
+        assert_eq!(msg, "mu_d[3,0] = inf is not finite");
+    }
+
+    #[test]
+    fn sampling_an_oscillator_at_half_its_period_loses_observability() {
+        // ẋ = [[0, ω], [−ω, 0]] x, y = x₁: observable in continuous time, but
+        // e^{A_C π/ω} = −I, so (A, C) has observability rank 1 (hand derivation).
+        let w = 2.0;
+        let a = DMatrix::from_row_slice(2, 2, &[0.0, w, -w, 0.0]);
+        let b = DMatrix::from_row_slice(2, 1, &[0.0, 1.0]);
+        let c = DMatrix::from_row_slice(1, 2, &[1.0, 0.0]);
+        let model = ContinuousModel::new(a, b, c, StateLayout::new(0, 0)).unwrap();
+        let T = std::f64::consts::PI / w;
+        let err = DiscreteModel::from_continuous(&model, T).unwrap_err();
+        let msg = err.to_string();
+        assert!(matches!(err, ModelError::NotObservable { rank: 1, n: 2, .. }));
+        assert!(
+            msg.starts_with(&format!("(A, C) at T_s = {T} is not observable")),
+            "{msg}"
+        );
+        assert!(DiscreteModel::from_continuous(&model, 0.5 * T).is_ok());
+    }
+}

@@ -48,3 +48,33 @@ pub const RANK_REL: f64 = 1e-10;
 /// A radius within `1e-9` of one is numerically indistinguishable from a
 /// marginally stable observer, whose error covariance does not converge.
 pub const STABILITY_MARGIN: f64 = 1.0 - 1e-9;
+
+// ---------------------------------------------------------------------------
+// Model, observer, Riccati and Stein equations (eq01–eq05, Proposition 1).
+// ---------------------------------------------------------------------------
+
+/// Relative residual `‖X − A X Aᵀ − Q‖_F / max(1, ‖X‖_F)` below which a
+/// solution of the Stein equation is accepted.
+///
+/// Smith's doubling sums `Σ_j A^j Q A^{jᵀ}` in `log₂` steps; each step is a
+/// couple of products whose rounding is a few `ε ‖X‖`, so the residual of a
+/// converged iterate is about `1e-15` relative. `1e-10` rejects a truncated
+/// series (a spectral radius so close to one that the iteration cap is hit)
+/// while leaving margin for ill-conditioned user data.
+pub const STEIN_RESIDUAL_REL: f64 = 1e-10;
+
+/// Relative change `‖X_{k+1} − X_k‖_F / ‖X_{k+1}‖_F` at which the doubling
+/// iterations (Riccati and Stein) stop.
+///
+/// Both converge quadratically, so once the change is at rounding level
+/// (a few `ε`) one more step adds nothing; `1e-15` is about `4.5 ε`. The
+/// accepted answer is judged by its residual, not by this.
+pub const DOUBLING_STEP_REL: f64 = 1e-15;
+
+/// Maximum number of doubling steps (Riccati and Stein).
+///
+/// After `k` steps the doubling iterations have summed `2^k` terms of a series
+/// whose ratio is `ρ²` (`ρ` the spectral radius of the closed loop); `2^64`
+/// terms exhaust any `ρ ≤` [`STABILITY_MARGIN`], so hitting the cap means
+/// the problem has no stabilising solution.
+pub const DOUBLING_MAX_ITER: usize = 64;

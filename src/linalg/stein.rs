@@ -1,2 +1,201 @@
-//! Stein (discrete Lyapunov) equation `X = A X Aᵀ + Q`. Owned by the
-//! model/observer work.
+//! Stein (discrete Lyapunov) equation `X = A X Aᵀ + Q`, by Smith's doubling.
+//!
+//! $$ X = A X A^\top + Q, \qquad \rho(A) < 1, \qquad
+//!    X = \sum_{j \ge 0} A^j Q A^{j\top} . $$
+//!
+//! Used for the steady state of the error-covariance recursion of
+//! Proposition 1 and for the Newton polish of the Riccati solver.
+
+use nalgebra::DMatrix;
+use thiserror::Error;
+
+use crate::linalg::{check_finite, check_shape, check_square, check_symmetric, spectral_radius};
+use crate::linalg::{symmetrize, InputError};
+use crate::prec::{DOUBLING_MAX_ITER, DOUBLING_STEP_REL, STABILITY_MARGIN, STEIN_RESIDUAL_REL};
+
+/// Why the Stein equation could not be solved.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[non_exhaustive]
+pub enum SteinError {
+    /// `A` or `Q` is malformed.
+    #[error(transparent)]
+    Input(#[from] InputError),
+    /// `ρ(A) ≥ 1`: the series does not converge and the solution, if any, is not the
+    /// steady-state covariance.
+    #[error("A has spectral radius {spectral_radius}, expected < {margin} for the Stein equation")]
+    NotStable {
+        /// `ρ(A)` as computed.
+        spectral_radius: f64,
+        /// The bound it had to stay below ([`STABILITY_MARGIN`]).
+        margin: f64,
+    },
+    /// The doubling iteration did not settle within [`DOUBLING_MAX_ITER`] steps.
+    #[error(
+        "Smith doubling did not converge in {iterations} steps (last relative change {relative_change:e})"
+    )]
+    NotConverged {
+        /// Steps taken.
+        iterations: usize,
+        /// Last relative change of the iterate.
+        relative_change: f64,
+    },
+    /// The converged iterate does not satisfy the equation to tolerance.
+    #[error(
+        "Stein residual ‖X − A X Aᵀ − Q‖_F / max(1, ‖X‖_F) = {relative_residual:e} exceeds {tolerance:e}"
+    )]
+    Residual {
+        /// The relative residual reached.
+        relative_residual: f64,
+        /// [`STEIN_RESIDUAL_REL`].
+        tolerance: f64,
+    },
+}
+
+/// Relative residual `‖X − A X Aᵀ − Q‖_F / max(1, ‖X‖_F)` of a candidate solution.
+#[must_use]
+pub fn stein_residual(A: &DMatrix<f64>, Q: &DMatrix<f64>, X: &DMatrix<f64>) -> f64 {
+    let mut R = X - Q;
+    R.quadform_tr(-1.0, A, X, 1.0);
+    R.norm() / X.norm().max(1.0)
+}
+
+/// Solves the Stein equation `X = A X Aᵀ + Q` for a stable `A` and symmetric `Q`.
+///
+/// Smith's doubling (Smith, 1968, *SIAM J. Appl. Math.* 16(1)):
+///
+/// $$ X_0 = Q,\; A_0 = A, \qquad X_{k+1} = X_k + A_k X_k A_k^\top,\; A_{k+1} = A_k^2, $$
+///
+/// so that `X_k = Σ_{j<2^k} A^j Q A^{jᵀ}`. It stops when the increment is at
+/// rounding level ([`DOUBLING_STEP_REL`]) and the answer is accepted only if
+/// its relative residual is below [`STEIN_RESIDUAL_REL`]. The solution is
+/// symmetric (symmetrised at each step); it is `⪰ 0` when `Q ⪰ 0`.
+///
+/// # Errors
+/// [`SteinError::Input`] if `A` is not square, `Q` not of its size,
+/// not finite or not symmetric; [`SteinError::NotStable`] if
+/// `ρ(A) ≥` [`STABILITY_MARGIN`]; [`SteinError::NotConverged`],
+/// [`SteinError::Residual`].
+///
+/// # Example
+/// ```
+/// use nalgebra::DMatrix;
+/// use ccmpc::linalg::stein::solve_stein;
+/// // Scalar: x = a² x + q  ⇒  x = q / (1 − a²).
+/// let x = solve_stein(&DMatrix::from_element(1, 1, 0.5), &DMatrix::from_element(1, 1, 3.0)).unwrap();
+/// assert!((x[(0, 0)] - 4.0).abs() < 1e-14);
+/// ```
+pub fn solve_stein(A: &DMatrix<f64>, Q: &DMatrix<f64>) -> Result<DMatrix<f64>, SteinError> {
+    check_square("A", A)?;
+    let n = A.nrows();
+    check_shape("Q", Q, n, n)?;
+    check_finite("A", A)?;
+    check_finite("Q", Q)?;
+    check_symmetric("Q", Q)?;
+    let rho = spectral_radius("A", A)?;
+    if rho >= STABILITY_MARGIN {
+        return Err(SteinError::NotStable {
+            spectral_radius: rho,
+            margin: STABILITY_MARGIN,
+        });
+    }
+    let mut X = symmetrize(Q);
+    let mut Ak = A.clone();
+    let mut increment = DMatrix::zeros(n, n);
+    let mut relative_change = f64::INFINITY;
+    let mut converged = false;
+    for _ in 0..DOUBLING_MAX_ITER {
+        increment.quadform_tr(1.0, &Ak, &X, 0.0);
+        X += &increment;
+        X = symmetrize(&X);
+        let scale = X.norm();
+        relative_change = if scale > 0.0 {
+            increment.norm() / scale
+        } else {
+            0.0
+        };
+        if !relative_change.is_finite() {
+            break;
+        }
+        if relative_change <= DOUBLING_STEP_REL {
+            converged = true;
+            break;
+        }
+        Ak = &Ak * &Ak;
+    }
+    if !converged {
+        return Err(SteinError::NotConverged {
+            iterations: DOUBLING_MAX_ITER,
+            relative_change,
+        });
+    }
+    let relative_residual = stein_residual(A, Q, &X);
+    if relative_residual.is_finite() && relative_residual <= STEIN_RESIDUAL_REL {
+        Ok(X)
+    } else {
+        Err(SteinError::Residual {
+            relative_residual,
+            tolerance: STEIN_RESIDUAL_REL,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+    use nalgebra::DVector;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    #[test]
+    fn diagonal_case_matches_closed_form() {
+        // X_ij = Q_ij / (1 − a_i a_j) for diagonal A (sum of the geometric series).
+        let a = [0.9, -0.5, 0.1];
+        let A = DMatrix::from_diagonal(&DVector::from_row_slice(&a));
+        let Q = DMatrix::from_row_slice(3, 3, &[2.0, 0.5, 0.1, 0.5, 1.0, 0.3, 0.1, 0.3, 4.0]);
+        let X = solve_stein(&A, &Q).unwrap();
+        for i in 0..3 {
+            for j in 0..3 {
+                assert_relative_eq!(X[(i, j)], Q[(i, j)] / (1.0 - a[i] * a[j]), max_relative = 1e-13);
+            }
+        }
+    }
+
+    #[test]
+    fn agrees_with_the_kronecker_linear_solve() {
+        // Independent route: vec(X) = (I − A ⊗ A)⁻¹ vec(Q) (column-major vec),
+        // solved by LU, for random stable non-normal A with n ≤ 5.
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        for n in 1..=5 {
+            let mut A = DMatrix::from_fn(n, n, |_, _| rng.random_range(-1.0..1.0));
+            let rho = spectral_radius("A", &A).unwrap();
+            A *= 0.95 / rho.max(1e-3);
+            let G = DMatrix::from_fn(n, n, |_, _| rng.random_range(-1.0..1.0));
+            let Q = &G * G.transpose();
+            let X = solve_stein(&A, &Q).unwrap();
+            let K = DMatrix::identity(n * n, n * n) - A.kronecker(&A);
+            let vecQ = DVector::from_column_slice(Q.as_slice());
+            let vecX = K.lu().solve(&vecQ).unwrap();
+            let X_ref = DMatrix::from_column_slice(n, n, vecX.as_slice());
+            assert_relative_eq!(X, X_ref, epsilon = 1e-10 * X_ref.amax().max(1.0));
+            assert!(stein_residual(&A, &Q, &X) < 1e-13);
+        }
+    }
+
+    #[test]
+    fn unstable_a_is_rejected_with_its_radius() {
+        let A = DMatrix::from_diagonal(&DVector::from_row_slice(&[1.5, 0.2]));
+        let err = solve_stein(&A, &DMatrix::identity(2, 2)).unwrap_err();
+        assert!(matches!(err, SteinError::NotStable { .. }));
+        assert!(err.to_string().starts_with("A has spectral radius 1.5"), "{err}");
+    }
+
+    #[test]
+    fn malformed_q_is_rejected() {
+        let A = DMatrix::identity(2, 2) * 0.5;
+        let err = solve_stein(&A, &DMatrix::identity(3, 3)).unwrap_err();
+        assert_eq!(err.to_string(), "Q is 3×3, expected 2×2");
+        let Q = DMatrix::from_row_slice(2, 2, &[1.0, 0.2, 0.0, 1.0]);
+        assert!(solve_stein(&A, &Q).unwrap_err().to_string().starts_with("Q is not symmetric"));
+    }
+}
