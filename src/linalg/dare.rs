@@ -1,2 +1,446 @@
 //! Discrete algebraic Riccati equation (filter form), solved by the
-//! structured doubling algorithm. Owned by the model/observer work.
+//! structured doubling algorithm.
+//!
+//! $$ P = A P A^\top - A P C^\top (C P C^\top + R)^{-1} C P A^\top + Q , $$
+//!
+//! whose stabilising solution gives the steady-state Kalman predictor gain
+//! `L = A P Cᵀ (C P Cᵀ + R)⁻¹` of the observer (3) (see
+//! [`crate::eq03_observer`]).
+
+use nalgebra::DMatrix;
+use thiserror::Error;
+
+use crate::linalg::stein::solve_stein;
+use crate::linalg::{
+    check_finite, check_shape, check_square, check_symmetric, cholesky_certificate,
+    spectral_radius, symmetrize, InputError,
+};
+use crate::prec::{
+    DARE_RESIDUAL_REL, DOUBLING_MAX_ITER, DOUBLING_STEP_REL, PD_MARGIN_FACTOR, STABILITY_MARGIN,
+};
+
+/// Most Newton (Hewer) steps tried to polish the doubling result; each is
+/// accepted only if it lowers the residual, and one normally suffices.
+const MAX_NEWTON_STEPS: usize = 3;
+
+/// The stabilising solution of the filter DARE and how it was obtained.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DareSolution {
+    /// The stabilising solution `P = Pᵀ ⪰ 0`.
+    pub P: DMatrix<f64>,
+    /// `‖R(P)‖_F / max(1, ‖P‖_F)` with `R(P)` the DARE residual (see [`dare_residual`]).
+    pub relative_residual: f64,
+    /// Doubling steps taken.
+    pub iterations: usize,
+    /// Newton (Hewer) polishing steps accepted after the doubling.
+    pub newton_steps: usize,
+}
+
+/// Why the filter DARE could not be solved.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[non_exhaustive]
+pub enum DareError {
+    /// A matrix is malformed (shape, NaN, symmetry, `R` not `≻ 0`).
+    #[error(transparent)]
+    Input(#[from] InputError),
+    /// `Q` has a negative eigenvalue beyond rounding.
+    #[error(
+        "Q is not positive semidefinite: smallest eigenvalue {min_eigenvalue:e}, \
+         required ≥ −{tolerance:e}"
+    )]
+    QNotPositiveSemidefinite {
+        /// Smallest eigenvalue of `Q`.
+        min_eigenvalue: f64,
+        /// The rounding allowance `c · n · ε · ‖Q‖₂`.
+        tolerance: f64,
+    },
+    /// `I + G_k H_k` became singular or an iterate stopped being finite: the
+    /// problem has no stabilising solution or is numerically too hard.
+    #[error("structured doubling broke down at step {iteration}: {reason}")]
+    Breakdown {
+        /// The doubling step at which it happened.
+        iteration: usize,
+        /// What happened.
+        reason: String,
+    },
+    /// The doubling did not settle within the iteration cap: typically
+    /// `(A, C)` is not detectable or `(A, Q^{1/2})` not stabilisable, so the
+    /// Hamiltonian pencil has eigenvalues on the unit circle.
+    #[error(
+        "structured doubling did not converge in {iterations} steps \
+         (last relative change {relative_change:e}); is (A, C) detectable and (A, Q^½) stabilisable?"
+    )]
+    NotConverged {
+        /// Steps taken.
+        iterations: usize,
+        /// Last relative change of `H_k`.
+        relative_change: f64,
+    },
+    /// The solution found does not stabilise `A − L C`.
+    #[error(
+        "the Riccati solution is not stabilising: A − L C has spectral radius {spectral_radius}, \
+         expected < {margin}"
+    )]
+    NotStabilising {
+        /// `ρ(A − L C)`.
+        spectral_radius: f64,
+        /// [`STABILITY_MARGIN`].
+        margin: f64,
+    },
+    /// The residual of the final iterate is too large.
+    #[error("DARE relative residual {relative_residual:e} exceeds {tolerance:e}")]
+    Residual {
+        /// The relative residual reached.
+        relative_residual: f64,
+        /// [`DARE_RESIDUAL_REL`].
+        tolerance: f64,
+    },
+}
+
+/// `S⁻¹ C P Aᵀ` with `S = C P Cᵀ + R`, i.e. the transpose of the predictor gain.
+fn gain_transpose(
+    A: &DMatrix<f64>,
+    C: &DMatrix<f64>,
+    R: &DMatrix<f64>,
+    P: &DMatrix<f64>,
+) -> Option<(DMatrix<f64>, DMatrix<f64>)> {
+    let CP = C * P;
+    let S = symmetrize(&(&CP * C.transpose() + R));
+    let CPAt = &CP * A.transpose();
+    let Z = S.cholesky()?.solve(&CPAt);
+    Some((Z, CPAt))
+}
+
+/// Steady-state Kalman predictor gain `L = A P Cᵀ (C P Cᵀ + R)⁻¹` for a given `P`.
+///
+/// This is the gain that multiplies the innovation in the predictor form (3);
+/// MATLAB's `dlqe` returns the filter gain `M = P Cᵀ (C P Cᵀ + R)⁻¹`, and
+/// `L = A M` (NOTES, "observer gain").
+///
+/// # Errors
+/// [`DareError::Input`] if the shapes do not match or `C P Cᵀ + R` is not
+/// positive definite.
+///
+/// # Example
+/// ```
+/// use nalgebra::DMatrix;
+/// use ccmpc::linalg::dare::predictor_gain;
+/// let one = DMatrix::from_element(1, 1, 1.0);
+/// // a = 2, c = 1, r = 1, p = 3: L = 2 · 3 / (3 + 1) = 1.5.
+/// let l = predictor_gain(&(&one * 2.0), &one, &one, &(&one * 3.0)).unwrap();
+/// assert!((l[(0, 0)] - 1.5).abs() < 1e-15);
+/// ```
+pub fn predictor_gain(
+    A: &DMatrix<f64>,
+    C: &DMatrix<f64>,
+    R: &DMatrix<f64>,
+    P: &DMatrix<f64>,
+) -> Result<DMatrix<f64>, DareError> {
+    check_square("A", A)?;
+    let n = A.nrows();
+    check_shape("C", C, C.nrows(), n)?;
+    let p = C.nrows();
+    check_shape("R", R, p, p)?;
+    check_shape("P", P, n, n)?;
+    let not_pd = || {
+        let S = symmetrize(&(C * P * C.transpose() + R));
+        match cholesky_certificate("C P Cᵀ + R", &S) {
+            Err(e) => DareError::Input(e),
+            Ok(_) => DareError::Breakdown {
+                iteration: 0,
+                reason: "Cholesky factorisation of C P Cᵀ + R failed".to_owned(),
+            },
+        }
+    };
+    let (Z, _) = gain_transpose(A, C, R, P).ok_or_else(not_pd)?;
+    Ok(Z.transpose())
+}
+
+/// Relative residual `‖A P Aᵀ − A P Cᵀ (C P Cᵀ + R)⁻¹ C P Aᵀ + Q − P‖_F / max(1, ‖P‖_F)`.
+///
+/// Returns `+∞` if `C P Cᵀ + R` is not positive definite (no Cholesky factor).
+#[must_use]
+pub fn dare_residual(
+    A: &DMatrix<f64>,
+    C: &DMatrix<f64>,
+    Q: &DMatrix<f64>,
+    R: &DMatrix<f64>,
+    P: &DMatrix<f64>,
+) -> f64 {
+    let Some((Z, CPAt)) = gain_transpose(A, C, R, P) else {
+        return f64::INFINITY;
+    };
+    let mut res = Q - P;
+    res.quadform_tr(1.0, A, P, 1.0);
+    res.gemm_tr(-1.0, &CPAt, &Z, 1.0);
+    res.norm() / P.norm().max(1.0)
+}
+
+/// Solves the filter DARE for its stabilising solution.
+///
+/// $$ P = A P A^\top - A P C^\top (C P C^\top + R)^{-1} C P A^\top + Q $$
+///
+/// by the structured doubling algorithm (SDA; Chu, Fan, Lin & Wang, 2004,
+/// *Linear Algebra Appl.* 396; convergence: Lin & Xu, 2006, *SIAM J. Matrix
+/// Anal. Appl.* 28(1), Thm. 3.1) applied to the dual (control-form) equation
+/// `P = 𝒜ᵀ P (I + G P)⁻¹ 𝒜 + Q` with `𝒜 = Aᵀ`, `G = Cᵀ R⁻¹ C`:
+///
+/// $$ \begin{aligned}
+///    \mathcal{A}_{k+1} &= \mathcal{A}_k (I + G_k H_k)^{-1} \mathcal{A}_k, \\
+///    G_{k+1} &= G_k + \mathcal{A}_k (I + G_k H_k)^{-1} G_k \mathcal{A}_k^\top, \\
+///    H_{k+1} &= H_k + \mathcal{A}_k^\top H_k (I + G_k H_k)^{-1} \mathcal{A}_k,
+///    \end{aligned} $$
+///
+/// from `𝒜₀ = Aᵀ`, `G₀ = Cᵀ R⁻¹ C`, `H₀ = Q`; `H_k → P` quadratically when
+/// `(A, C)` is detectable and `(A, Q^{1/2})` stabilisable. The result is
+/// then polished by at most three Newton (Hewer, 1971) steps
+/// `P ← solution of P = A_L P A_Lᵀ + Q + L R Lᵀ`, each kept only if it lowers
+/// the residual. The answer is accepted only if `ρ(A − L C) <`
+/// [`STABILITY_MARGIN`] and the relative residual is at most
+/// [`DARE_RESIDUAL_REL`].
+///
+/// # Errors
+/// [`DareError::Input`] for shapes, non-finite entries, an asymmetric `Q` or
+/// `R`, or `R` not `≻ 0`; [`DareError::QNotPositiveSemidefinite`];
+/// [`DareError::Breakdown`], [`DareError::NotConverged`],
+/// [`DareError::NotStabilising`], [`DareError::Residual`].
+///
+/// # Example
+/// ```
+/// use nalgebra::DMatrix;
+/// use ccmpc::linalg::dare::solve_filter_dare;
+/// // Scalar a = 2, c = 1, q = 1, r = 1: p² − 4p − 1 = 0, p = 2 + √5.
+/// let one = DMatrix::from_element(1, 1, 1.0);
+/// let sol = solve_filter_dare(&(&one * 2.0), &one, &one, &one).unwrap();
+/// assert!((sol.P[(0, 0)] - (2.0 + 5f64.sqrt())).abs() < 1e-13);
+/// assert!(sol.relative_residual < 1e-14);
+/// ```
+pub fn solve_filter_dare(
+    A: &DMatrix<f64>,
+    C: &DMatrix<f64>,
+    Q: &DMatrix<f64>,
+    R: &DMatrix<f64>,
+) -> Result<DareSolution, DareError> {
+    check_square("A", A)?;
+    let n = A.nrows();
+    check_shape("C", C, C.nrows(), n)?;
+    let p = C.nrows();
+    check_shape("Q", Q, n, n)?;
+    check_shape("R", R, p, p)?;
+    check_finite("A", A)?;
+    check_finite("C", C)?;
+    check_finite("Q", Q)?;
+    check_symmetric("Q", Q)?;
+    let Q = symmetrize(Q);
+    let R_cert = cholesky_certificate("R", R)?;
+    let R = symmetrize(R);
+    if n > 0 {
+        let eig = Q.clone().symmetric_eigenvalues();
+        let min_eigenvalue = eig.min();
+        let tolerance = PD_MARGIN_FACTOR * n as f64 * f64::EPSILON * eig.amax();
+        if min_eigenvalue < -tolerance {
+            return Err(DareError::QNotPositiveSemidefinite {
+                min_eigenvalue,
+                tolerance,
+            });
+        }
+    }
+
+    // G₀ = Cᵀ R⁻¹ C = (L_R⁻¹ C)ᵀ (L_R⁻¹ C) with R = L_R L_Rᵀ.
+    let W_R = R_cert
+        .cholesky_factor
+        .solve_lower_triangular(C)
+        .ok_or_else(|| DareError::Breakdown {
+            iteration: 0,
+            reason: "triangular solve with the Cholesky factor of R failed".to_owned(),
+        })?;
+    let mut Ak = A.transpose();
+    let mut G = W_R.tr_mul(&W_R);
+    let mut H = Q.clone();
+    let identity = DMatrix::<f64>::identity(n, n);
+    let mut rhs = DMatrix::zeros(n, 2 * n);
+    let mut iterations = 0;
+    let mut relative_change = f64::INFINITY;
+    let mut converged = false;
+    while iterations < DOUBLING_MAX_ITER {
+        iterations += 1;
+        let W = &identity + &G * &H;
+        rhs.view_mut((0, 0), (n, n)).copy_from(&Ak);
+        rhs.view_mut((0, n), (n, n)).copy_from(&G);
+        let Y = W.lu().solve(&rhs).ok_or_else(|| DareError::Breakdown {
+            iteration: iterations,
+            reason: "I + G_k H_k is singular".to_owned(),
+        })?;
+        let Y_A = Y.view((0, 0), (n, n));
+        let Y_G = Y.view((0, n), (n, n));
+        let G_next = symmetrize(&(&G + &Ak * Y_G * Ak.transpose()));
+        let H_step = Ak.tr_mul(&H) * Y_A;
+        let H_next = symmetrize(&(&H + &H_step));
+        let A_next = &Ak * Y_A;
+        let scale = H_next.norm();
+        relative_change = if scale > 0.0 {
+            (&H_next - &H).norm() / scale
+        } else {
+            0.0
+        };
+        if !(relative_change.is_finite() && G_next.iter().all(|v| v.is_finite())) {
+            return Err(DareError::Breakdown {
+                iteration: iterations,
+                reason: "an iterate is not finite".to_owned(),
+            });
+        }
+        Ak = A_next;
+        G = G_next;
+        H = H_next;
+        if relative_change <= DOUBLING_STEP_REL {
+            converged = true;
+            break;
+        }
+    }
+    if !converged {
+        return Err(DareError::NotConverged {
+            iterations,
+            relative_change,
+        });
+    }
+
+    let mut P = H;
+    let mut relative_residual = dare_residual(A, C, &Q, &R, &P);
+    let mut newton_steps = 0;
+    for _ in 0..MAX_NEWTON_STEPS {
+        if relative_residual <= f64::EPSILON {
+            break;
+        }
+        let Some(candidate) = newton_step(A, C, &Q, &R, &P) else {
+            break;
+        };
+        let candidate_residual = dare_residual(A, C, &Q, &R, &candidate);
+        if candidate_residual < relative_residual {
+            P = candidate;
+            relative_residual = candidate_residual;
+            newton_steps += 1;
+        } else {
+            break;
+        }
+    }
+
+    let L = predictor_gain(A, C, &R, &P)?;
+    let A_L = A - &L * C;
+    let rho = spectral_radius("A_L", &A_L)?;
+    if !(rho < STABILITY_MARGIN) {
+        return Err(DareError::NotStabilising {
+            spectral_radius: rho,
+            margin: STABILITY_MARGIN,
+        });
+    }
+    if !(relative_residual <= DARE_RESIDUAL_REL) {
+        return Err(DareError::Residual {
+            relative_residual,
+            tolerance: DARE_RESIDUAL_REL,
+        });
+    }
+    Ok(DareSolution {
+        P,
+        relative_residual,
+        iterations,
+        newton_steps,
+    })
+}
+
+/// One Newton (Hewer) step: the solution of `X = A_L X A_Lᵀ + Q + L R Lᵀ`
+/// for the gain `L` of `P`; `None` if `A_L` is not stable or the Stein
+/// solve fails.
+fn newton_step(
+    A: &DMatrix<f64>,
+    C: &DMatrix<f64>,
+    Q: &DMatrix<f64>,
+    R: &DMatrix<f64>,
+    P: &DMatrix<f64>,
+) -> Option<DMatrix<f64>> {
+    let (Z, _) = gain_transpose(A, C, R, P)?;
+    let L = Z.transpose();
+    let A_L = A - &L * C;
+    let mut rhs = Q.clone();
+    rhs.quadform_tr(1.0, &L, R, 1.0);
+    solve_stein(&A_L, &symmetrize(&rhs)).ok()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+    use nalgebra::DVector;
+
+    fn scalar(v: f64) -> DMatrix<f64> {
+        DMatrix::from_element(1, 1, v)
+    }
+
+    /// Positive root of c² p² + (r − q c² − a² r) p − q r = 0, the scalar DARE
+    /// multiplied out by (c² p + r) (hand derivation).
+    fn scalar_dare(a: f64, c: f64, q: f64, r: f64) -> f64 {
+        let b = r - q * c * c - a * a * r;
+        (-b + (b * b + 4.0 * c * c * q * r).sqrt()) / (2.0 * c * c)
+    }
+
+    #[test]
+    fn scalar_cases_match_the_closed_form() {
+        for &(a, c, q, r) in &[
+            (2.0, 1.0, 1.0, 1.0),
+            (0.5, 2.0, 0.1, 3.0),
+            (-1.3, 0.7, 5.0, 0.2),
+            (1.0, 1.0, 1e-3, 1.0),
+            (0.0, 1.0, 1.0, 1.0),
+        ] {
+            let sol = solve_filter_dare(&scalar(a), &scalar(c), &scalar(q), &scalar(r)).unwrap();
+            assert_relative_eq!(sol.P[(0, 0)], scalar_dare(a, c, q, r), max_relative = 1e-12);
+            assert!(sol.relative_residual < 1e-13);
+        }
+    }
+
+    #[test]
+    fn stable_system_with_zero_q_has_zero_solution() {
+        // Q = 0 and ρ(A) < 1: P = 0 is the stabilising solution (A − 0·C stable).
+        let A = DMatrix::from_diagonal(&DVector::from_row_slice(&[0.5, -0.2]));
+        let C = DMatrix::from_row_slice(1, 2, &[1.0, 1.0]);
+        let sol = solve_filter_dare(&A, &C, &DMatrix::zeros(2, 2), &scalar(1.0)).unwrap();
+        assert!(sol.P.amax() < 1e-300);
+    }
+
+    #[test]
+    fn undetectable_unstable_mode_is_an_error() {
+        // Mode 2 of A = diag(2, 0.5) is unstable and invisible to C = [0 1]:
+        // no gain can stabilise it.
+        let A = DMatrix::from_diagonal(&DVector::from_row_slice(&[2.0, 0.5]));
+        let C = DMatrix::from_row_slice(1, 2, &[0.0, 1.0]);
+        let err = solve_filter_dare(&A, &C, &DMatrix::identity(2, 2), &scalar(1.0)).unwrap_err();
+        assert!(
+            matches!(
+                err,
+                DareError::NotConverged { .. }
+                    | DareError::Breakdown { .. }
+                    | DareError::NotStabilising { .. }
+            ),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn bad_weights_are_rejected_with_their_values() {
+        let A = DMatrix::identity(2, 2);
+        let C = DMatrix::identity(2, 2);
+        let Q = DMatrix::from_diagonal(&DVector::from_row_slice(&[1.0, -0.5]));
+        let err = solve_filter_dare(&A, &C, &Q, &DMatrix::identity(2, 2)).unwrap_err();
+        assert!(
+            err.to_string()
+                .starts_with("Q is not positive semidefinite: smallest eigenvalue -5e-1"),
+            "{err}"
+        );
+        let R = DMatrix::from_diagonal(&DVector::from_row_slice(&[1.0, 0.0]));
+        let err = solve_filter_dare(&A, &C, &DMatrix::identity(2, 2), &R).unwrap_err();
+        assert!(err.to_string().starts_with("R is not positive definite"), "{err}");
+        let err =
+            solve_filter_dare(&A, &C, &DMatrix::identity(3, 3), &DMatrix::identity(2, 2))
+                .unwrap_err();
+        assert_eq!(err.to_string(), "Q is 3×3, expected 2×2");
+    }
+}
