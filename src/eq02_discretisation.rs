@@ -290,9 +290,9 @@ mod tests {
     use approx::assert_relative_eq;
 
     #[test]
-    fn zoh_of_a_scalar_integrator_matches_hand_integration() {
-        // ẋ = a x + b u with layout needing n ≥ 2: use two decoupled first-order
-        // lags a₁ = −1, a₂ = 2 (diagonal A_C). Hand integration:
+    fn zoh_of_decoupled_lags_matches_hand_integration() {
+        // Two decoupled first-order lags a₁ = −1, a₂ = 2 (diagonal A_C), the
+        // smallest layout (n = 2). Hand integration per lag:
         // A = e^{a T}, Φ = (e^{a T} − 1)/a.
         let a = DMatrix::from_diagonal(&DVector::from_vec(vec![-1.0, 2.0]));
         let b = DMatrix::identity(2, 2);

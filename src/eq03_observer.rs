@@ -1,1 +1,325 @@
 //! Eq. (3): the Luenberger predictor and its steady-state Kalman gain `L`.
+//!
+//! $$ \hat x(k+1) = A \hat x(k) + B u(k) + L \big(y(k) - \hat y(k)\big), \qquad
+//!    \hat y(k) = C \hat x(k), \qquad A_L = A - L C \text{ stable}. $$
+//!
+//! **Erratum** (NOTES item 2): §2.1 writes `L ∈ ℝ^{n×m}`; `L` multiplies
+//! the output error `y − ŷ ∈ ℝ^p`, so `L ∈ ℝ^{n×p}`. The two agree in §4
+//! only because `m = p = 2`. This crate checks `L` against `n×p`.
+//!
+//! **Choice of gain** (NOTES, "observer gain"): §4.2 says `L` is "a linear
+//! quadratic estimator" with weights `Q`, `R`. Because `L` multiplies the
+//! innovation in the *predictor* form (3), the matching gain is the
+//! steady-state Kalman predictor gain
+//!
+//! $$ L = A P C^\top (C P C^\top + R)^{-1}, \qquad
+//!    P = A P A^\top - A P C^\top (C P C^\top + R)^{-1} C P A^\top + Q, $$
+//!
+//! `P` the stabilising DARE solution. MATLAB's `dlqe` returns the *filter*
+//! gain `M = P Cᵀ (C P Cᵀ + R)⁻¹` of the measurement update; the predictor
+//! gain is `L = A M`; putting `M` in (3) would give a different observer.
+
+use nalgebra::{DMatrix, DVector};
+use thiserror::Error;
+
+use crate::eq02_discretisation::DiscreteModel;
+use crate::linalg::dare::{predictor_gain, solve_filter_dare, DareError, DareSolution};
+use crate::linalg::{check_finite, check_finite_vec, check_shape, check_vec_len, spectral_radius};
+use crate::linalg::InputError;
+use crate::prec::STABILITY_MARGIN;
+
+/// Weights of the linear quadratic estimator (§4.2): process weight `Q`
+/// (n×n, `⪰ 0`) and measurement weight `R` (p×p, `≻ 0`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LqeWeights {
+    /// Process-noise weight `Q ∈ ℝ^{n×n}`, symmetric `⪰ 0`.
+    pub Q: DMatrix<f64>,
+    /// Measurement-noise weight `R ∈ ℝ^{p×p}`, symmetric `≻ 0`.
+    pub R: DMatrix<f64>,
+}
+
+impl LqeWeights {
+    /// The weights of the prediction model's observer in §4.2:
+    /// `Q = 100 I₄`, `R = I₂` (used with (18) at `T_s = 0.2 s`).
+    #[must_use]
+    pub fn paper_prediction() -> Self {
+        Self {
+            Q: DMatrix::identity(4, 4) * 100.0,
+            R: DMatrix::identity(2, 2),
+        }
+    }
+
+    /// The weights of the fast observer of Fig. 1 in §4.2:
+    /// `Q = 10 I₄`, `R = I₂` (used with (18) at `T_s = 1 ms`).
+    #[must_use]
+    pub fn paper_fast_observer() -> Self {
+        Self {
+            Q: DMatrix::identity(4, 4) * 10.0,
+            R: DMatrix::identity(2, 2),
+        }
+    }
+}
+
+/// Why an observer could not be built or stepped.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[non_exhaustive]
+pub enum ObserverError {
+    /// A matrix or vector is malformed (shape, NaN).
+    #[error(transparent)]
+    Input(#[from] InputError),
+    /// The Riccati equation for the LQE gain could not be solved.
+    #[error("LQE Riccati equation: {0}")]
+    Riccati(#[from] DareError),
+    /// The observer is not stable: `ρ(A − L C) ≥` [`STABILITY_MARGIN`].
+    #[error("observer is not stable: A_L = A − L C has spectral radius {spectral_radius}, expected < {margin}")]
+    Unstable {
+        /// `ρ(A_L)`.
+        spectral_radius: f64,
+        /// [`STABILITY_MARGIN`].
+        margin: f64,
+    },
+}
+
+/// A stable Luenberger predictor (3): the gain `L ∈ ℝ^{n×p}`, `A_L = A − L C`
+/// and its spectral radius, and the Riccati solution when `L` is an LQE gain.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Observer {
+    L: DMatrix<f64>,
+    A_L: DMatrix<f64>,
+    spectral_radius: f64,
+    riccati: Option<DareSolution>,
+}
+
+impl Observer {
+    /// The steady-state Kalman predictor (linear quadratic estimator) of §4.2.
+    ///
+    /// Implements the gain of Eq. (3): `L = A P Cᵀ (C P Cᵀ + R)⁻¹` with `P`
+    /// the stabilising solution of the filter DARE
+    /// ([`solve_filter_dare`]); see the module docs for why this is the
+    /// predictor gain and not MATLAB's `dlqe` output `M` (`L = A M`).
+    ///
+    /// # Errors
+    /// [`ObserverError::Input`] if `Q` is not `n×n` or `R` not `p×p`;
+    /// [`ObserverError::Riccati`] if the DARE has no accepted stabilising
+    /// solution; [`ObserverError::Unstable`] (not expected once the DARE
+    /// solver has accepted `P`).
+    ///
+    /// # Example
+    /// ```
+    /// use ccmpc::eq02_discretisation::DiscreteModel;
+    /// use ccmpc::eq03_observer::{LqeWeights, Observer};
+    /// let model = DiscreteModel::paper_model_18(0.2).unwrap();
+    /// let obs = Observer::steady_state_lqe(&model, &LqeWeights::paper_prediction()).unwrap();
+    /// assert!(obs.spectral_radius() < 1.0);
+    /// assert_eq!(obs.L().shape(), (4, 2)); // n × p
+    /// assert!(obs.riccati().unwrap().relative_residual < 1e-10);
+    /// ```
+    pub fn steady_state_lqe(
+        model: &DiscreteModel,
+        weights: &LqeWeights,
+    ) -> Result<Self, ObserverError> {
+        let (n, p) = (model.n(), model.p());
+        check_shape("Q", &weights.Q, n, n)?;
+        check_shape("R", &weights.R, p, p)?;
+        let sol = solve_filter_dare(model.A(), model.C(), &weights.Q, &weights.R)?;
+        let L = predictor_gain(model.A(), model.C(), &weights.R, &sol.P)?;
+        let mut obs = Self::from_gain(model, L)?;
+        obs.riccati = Some(sol);
+        Ok(obs)
+    }
+
+    /// An observer (3) with a given gain `L ∈ ℝ^{n×p}`.
+    ///
+    /// Computes `A_L = A − L C` and checks that it is stable,
+    /// `ρ(A_L) <` [`STABILITY_MARGIN`].
+    ///
+    /// # Errors
+    /// [`ObserverError::Input`] if `L` is not `n×p` (NOTES erratum 2) or not
+    /// finite; [`ObserverError::Unstable`] naming `ρ(A_L)`.
+    ///
+    /// # Example
+    /// ```
+    /// use nalgebra::DMatrix;
+    /// use ccmpc::eq02_discretisation::DiscreteModel;
+    /// use ccmpc::eq03_observer::{Observer, ObserverError};
+    /// let model = DiscreteModel::paper_model_18(0.2).unwrap();
+    /// // L = 0 leaves the double integrator's eigenvalue 1: not stable.
+    /// let err = Observer::from_gain(&model, DMatrix::zeros(4, 2)).unwrap_err();
+    /// assert!(matches!(err, ObserverError::Unstable { .. }));
+    /// ```
+    pub fn from_gain(model: &DiscreteModel, L: DMatrix<f64>) -> Result<Self, ObserverError> {
+        check_shape("L", &L, model.n(), model.p())?;
+        check_finite("L", &L)?;
+        let A_L = model.A() - &L * model.C();
+        let rho = spectral_radius("A_L", &A_L)?;
+        if !(rho < STABILITY_MARGIN) {
+            return Err(ObserverError::Unstable {
+                spectral_radius: rho,
+                margin: STABILITY_MARGIN,
+            });
+        }
+        Ok(Self {
+            L,
+            A_L,
+            spectral_radius: rho,
+            riccati: None,
+        })
+    }
+
+    /// The observer gain `L ∈ ℝ^{n×p}`.
+    #[must_use]
+    pub fn L(&self) -> &DMatrix<f64> {
+        &self.L
+    }
+
+    /// The error-dynamics matrix `A_L = A − L C`.
+    #[must_use]
+    pub fn A_L(&self) -> &DMatrix<f64> {
+        &self.A_L
+    }
+
+    /// `ρ(A_L)`, below one.
+    #[must_use]
+    pub fn spectral_radius(&self) -> f64 {
+        self.spectral_radius
+    }
+
+    /// The DARE solution behind an LQE gain; `None` for [`Observer::from_gain`].
+    #[must_use]
+    pub fn riccati(&self) -> Option<&DareSolution> {
+        self.riccati.as_ref()
+    }
+
+    /// Checks that `model` has the observer's dimensions (`L` is `n×p`).
+    pub(crate) fn check_model(&self, model: &DiscreteModel) -> Result<(), InputError> {
+        check_shape("L", &self.L, model.n(), model.p())
+    }
+
+    /// One step of the predictor (3).
+    ///
+    /// Implements Eq. (3):
+    ///
+    /// $$ \hat x(k+1) = A \hat x(k) + B u(k) + L \big(y(k) - C \hat x(k)\big)
+    ///    = A_L \hat x(k) + B u(k) + L y(k), $$
+    ///
+    /// evaluated in the second form (one allocation).
+    ///
+    /// # Errors
+    /// [`ObserverError::Input`] if `model` does not have the observer's
+    /// dimensions or a vector has the wrong length or a non-finite entry.
+    ///
+    /// # Example
+    /// ```
+    /// use nalgebra::DVector;
+    /// use ccmpc::eq02_discretisation::DiscreteModel;
+    /// use ccmpc::eq03_observer::{LqeWeights, Observer};
+    /// let model = DiscreteModel::paper_model_18(0.2).unwrap();
+    /// let obs = Observer::steady_state_lqe(&model, &LqeWeights::paper_prediction()).unwrap();
+    /// // A hovering agent at rest at the origin, measured exactly: the estimate stays.
+    /// let x = obs.predict(&model, &DVector::zeros(4), &DVector::zeros(2), &DVector::zeros(2)).unwrap();
+    /// assert!(x.amax() < 1e-15);
+    /// ```
+    pub fn predict(
+        &self,
+        model: &DiscreteModel,
+        x_hat: &DVector<f64>,
+        u: &DVector<f64>,
+        y: &DVector<f64>,
+    ) -> Result<DVector<f64>, ObserverError> {
+        self.check_model(model)?;
+        check_vec_len("x_hat", x_hat, model.n())?;
+        check_vec_len("u", u, model.m())?;
+        check_vec_len("y", y, model.p())?;
+        check_finite_vec("x_hat", x_hat)?;
+        check_finite_vec("u", u)?;
+        check_finite_vec("y", y)?;
+        let mut next = &self.A_L * x_hat;
+        next.gemv(1.0, model.B(), u, 1.0);
+        next.gemv(1.0, &self.L, y, 1.0);
+        Ok(next)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+
+    #[test]
+    fn paper_observers_are_stable_with_small_residual() {
+        // §4.2: (18) at 0.2 s with Q = 100 I, R = I, and at 1 ms with Q = 10 I, R = I.
+        for (T, w) in [
+            (0.2, LqeWeights::paper_prediction()),
+            (1e-3, LqeWeights::paper_fast_observer()),
+        ] {
+            let model = DiscreteModel::paper_model_18(T).unwrap();
+            let obs = Observer::steady_state_lqe(&model, &w).unwrap();
+            let sol = obs.riccati().unwrap();
+            assert!(sol.relative_residual < 1e-10, "{}", sol.relative_residual);
+            assert!(obs.spectral_radius() < 1.0);
+        }
+    }
+
+    #[test]
+    fn gain_is_a_times_the_filter_gain() {
+        // L = A M with M = P Cᵀ (C P Cᵀ + R)⁻¹ (NOTES "observer gain"), M formed here by
+        // an explicit inverse, independent of the Cholesky solve in `predictor_gain`.
+        let model = DiscreteModel::paper_model_18(0.2).unwrap();
+        let w = LqeWeights::paper_prediction();
+        let obs = Observer::steady_state_lqe(&model, &w).unwrap();
+        let P = &obs.riccati().unwrap().P;
+        let C = model.C();
+        let S_inv = (C * P * C.transpose() + &w.R).try_inverse().unwrap();
+        let M = P * C.transpose() * S_inv;
+        assert_relative_eq!(obs.L(), &(model.A() * M), max_relative = 1e-12);
+    }
+
+    #[test]
+    fn unstable_gain_names_the_spectral_radius() {
+        let model = DiscreteModel::paper_model_18(0.2).unwrap();
+        let mut L = DMatrix::zeros(4, 2);
+        L[(0, 0)] = 3.0;
+        L[(2, 1)] = 0.5;
+        // Hand derivation: A_L is block diagonal; the x-axis block
+        // [[1 − 3, T], [0, 1]] is triangular with eigenvalues −2 and 1, the y-axis
+        // block [[0.5, T], [0, 1]] has 0.5 and 1, so ρ(A_L) = 2.
+        let err = Observer::from_gain(&model, L).unwrap_err();
+        let msg = err.to_string();
+        match err {
+            ObserverError::Unstable { spectral_radius, .. } => {
+                assert_relative_eq!(spectral_radius, 2.0, max_relative = 1e-12);
+            }
+            other => panic!("unexpected {other}"),
+        }
+        assert!(
+            msg.starts_with("observer is not stable: A_L = A − L C has spectral radius 2"),
+            "{msg}"
+        );
+    }
+
+    #[test]
+    fn gain_must_be_n_by_p() {
+        let model = DiscreteModel::paper_model_18(0.2).unwrap();
+        let err = Observer::from_gain(&model, DMatrix::zeros(2, 4)).unwrap_err();
+        assert_eq!(err.to_string(), "L is 2×4, expected 4×2");
+        let mut L = DMatrix::zeros(4, 2);
+        L[(1, 1)] = f64::NAN;
+        let err = Observer::from_gain(&model, L).unwrap_err();
+        assert_eq!(err.to_string(), "L[1,1] = NaN is not finite");
+    }
+
+    #[test]
+    fn predict_matches_the_innovation_form() {
+        // (3) as printed, A x̂ + B u + L (y − C x̂), against the A_L form used in `predict`.
+        let model = DiscreteModel::paper_model_18(0.2).unwrap();
+        let obs = Observer::steady_state_lqe(&model, &LqeWeights::paper_prediction()).unwrap();
+        let x = DVector::from_row_slice(&[1.0, -0.5, 2.0, 0.3]);
+        let u = DVector::from_row_slice(&[0.1, -0.2]);
+        let y = DVector::from_row_slice(&[0.9, 2.2]);
+        let expected = model.A() * &x + model.B() * &u + obs.L() * (&y - model.C() * &x);
+        let got = obs.predict(&model, &x, &u, &y).unwrap();
+        assert_relative_eq!(got, expected, epsilon = 1e-13);
+        let err = obs.predict(&model, &x, &y, &DVector::zeros(3)).unwrap_err();
+        assert_eq!(err.to_string(), "y is 3×1, expected 2×1");
+    }
+}
