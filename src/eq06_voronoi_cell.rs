@@ -1,1 +1,504 @@
 //! Eq. (6): the Voronoi cell of an agent as a polytope `H x ≤ θ`.
+//!
+//! $$ \mathbb{V}_i = \{ x \in \mathbb{W} \mid \|x_i^r - x\|_2 \le \|x_j^r - x\|_2
+//!    \ \forall j \ne i \}
+//!    = \{ x \in \mathbb{R}^2 \mid H_{i,\mathbb{W}}\, x \le \theta_i \} \qquad (6) $$
+//!
+//! Each bisector condition is the half-plane
+//!
+//! $$ n_{ij}^\top x \le n_{ij}^\top \tfrac{x_i^r + x_j^r}{2}, \qquad
+//!    n_{ij} = \frac{x_j^r - x_i^r}{\|x_j^r - x_i^r\|_2}, $$
+//!
+//! so `V_i` is `W` clipped by the `N − 1` bisectors of agent `i`:
+//! [`voronoi_cell`] does exactly that in `O(N · s)` for a cell of `s`
+//! sides. [`voronoi_cells`] computes all cells, clipping each only by its
+//! Delaunay neighbours (the `spade` crate): the agents whose bisector can
+//! bound the cell are exactly the Voronoi neighbours, which are the
+//! Delaunay neighbours, so the two routes give the same cells.
+//!
+//! Rows of `H_{i,W}` have unit norm, come one per edge of the cell in
+//! counter-clockwise order, and each supports an edge of positive length:
+//! redundant bisectors and redundant facets of `W` do not appear. When a
+//! bisector coincides with a facet of `W` or with another bisector, the row
+//! that clipped first keeps the facet: facets of `W` first, then
+//! neighbours in increasing index.
+
+use nalgebra::{DMatrix, DVector};
+use spade::{DelaunayTriangulation, Point2, Triangulation};
+
+use crate::eq01_continuous_model::StateLayout;
+use crate::eq12_cell_constraint::extend_cell;
+use crate::geometry::clip::{clip_labelled, dot, norm, simplify, sub};
+use crate::geometry::{chebyshev_centre, ChebyshevCentre, ConvexPolygon, GeometryError};
+use crate::linalg::InputError;
+use crate::prec::{
+    GEOM_AREA_REL, GEOM_COINCIDENT_REL, GEOM_CONTAINS_REL, GEOM_MERGE_REL, GEOM_ON_LINE_REL,
+};
+
+/// Where a facet (a row of `H_{i,W}`) of a Voronoi cell comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+pub enum FacetSource {
+    /// Edge `edge` of the region `W` (its index in
+    /// [`ConvexPolygon::vertices`] order).
+    Region {
+        /// The edge of `W`.
+        edge: usize,
+    },
+    /// The bisector between the cell's agent and agent `agent`.
+    Neighbour {
+        /// The neighbouring agent.
+        agent: usize,
+    },
+}
+
+/// The Voronoi cell `V_i` of eq. (6), in both representations.
+///
+/// Row `k` of `H_W`/`theta`, `sources[k]` and edge `k` of `polygon` (from
+/// vertex `k` to vertex `k + 1`) describe the same facet.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VoronoiCell {
+    /// The agent `i` whose cell this is.
+    pub agent: usize,
+    /// `H_{i,W} ∈ ℝ^{s×2}`, unit-norm rows, one per edge.
+    pub H_W: DMatrix<f64>,
+    /// `θ_i ∈ ℝ^s`.
+    pub theta: DVector<f64>,
+    /// The origin of each row.
+    pub sources: Vec<FacetSource>,
+    /// The cell as a polygon (vertices counter-clockwise).
+    pub polygon: ConvexPolygon,
+}
+
+impl VoronoiCell {
+    /// The extended cell `H_i ∈ ℝ^{s×n}` of §2.2 for the state layout
+    /// `(n₁, n₂)`: `H_{i,W}` with `n₁` zero columns after its first column
+    /// and `n₂` after its second, so that `H_i x ≤ θ_i` is the cell
+    /// constraint on the state. Delegates to [`extend_cell`], the one
+    /// implementation shared with the constraint (12).
+    ///
+    /// # Errors
+    /// None in practice ([`GeometryError::Input`] if `H_W` were not `s × 2`).
+    ///
+    /// # Example
+    /// ```
+    /// use ccmpc::eq01_continuous_model::StateLayout;
+    /// use ccmpc::eq06_voronoi_cell::voronoi_cell;
+    /// use ccmpc::geometry::ConvexPolygon;
+    /// let w = ConvexPolygon::rectangle(-10.0, 10.0, -10.0, 10.0).unwrap();
+    /// let cell = voronoi_cell(&w, &[[1.0, 1.0], [-1.0, 1.0]], 0).unwrap();
+    /// let H = cell.extended(StateLayout::new(1, 1)).unwrap();
+    /// assert_eq!(H.shape(), (cell.H_W.nrows(), 4));
+    /// assert_eq!(H.column(2), cell.H_W.column(1));
+    /// ```
+    pub fn extended(&self, layout: StateLayout) -> Result<DMatrix<f64>, GeometryError> {
+        Ok(extend_cell(&self.H_W, layout)?)
+    }
+
+    /// The cell's area.
+    #[must_use]
+    pub fn area(&self) -> f64 {
+        self.polygon.area()
+    }
+
+    /// The cell's centroid.
+    #[must_use]
+    pub fn centroid(&self) -> [f64; 2] {
+        self.polygon.centroid()
+    }
+
+    /// The cell's vertices, counter-clockwise.
+    #[must_use]
+    pub fn vertices(&self) -> &[[f64; 2]] {
+        self.polygon.vertices()
+    }
+
+    /// The agents whose bisector is a facet of the cell, in facet order.
+    pub fn neighbours(&self) -> impl Iterator<Item = usize> + '_ {
+        self.sources.iter().filter_map(|s| match s {
+            FacetSource::Neighbour { agent } => Some(*agent),
+            FacetSource::Region { .. } => None,
+        })
+    }
+
+    /// The Chebyshev centre of the cell, the target of §2.2, by
+    /// [`chebyshev_centre`] on `(H_W, theta)`.
+    ///
+    /// # Errors
+    /// As [`chebyshev_centre`].
+    pub fn chebyshev(&self) -> Result<ChebyshevCentre, GeometryError> {
+        chebyshev_centre(&self.H_W, &self.theta)
+    }
+}
+
+/// The label each edge carries through clipping: its source and its row.
+#[derive(Clone, Copy)]
+struct Facet {
+    source: FacetSource,
+    n: [f64; 2],
+    theta: f64,
+}
+
+/// Reusable buffers for clipping, so that computing many cells allocates
+/// only for the results.
+struct Workspace {
+    v: Vec<[f64; 2]>,
+    l: Vec<Facet>,
+    v2: Vec<[f64; 2]>,
+    l2: Vec<Facet>,
+}
+
+impl Workspace {
+    fn new() -> Self {
+        Self {
+            v: Vec::with_capacity(16),
+            l: Vec::with_capacity(16),
+            v2: Vec::with_capacity(16),
+            l2: Vec::with_capacity(16),
+        }
+    }
+}
+
+fn check_positions(positions: &[[f64; 2]]) -> Result<(), GeometryError> {
+    if positions.is_empty() {
+        return Err(GeometryError::NoAgents);
+    }
+    for (k, p) in positions.iter().enumerate() {
+        for (c, x) in p.iter().enumerate() {
+            if !x.is_finite() {
+                return Err(InputError::NonFinite {
+                    name: "positions".to_owned(),
+                    row: k,
+                    col: c,
+                    value: *x,
+                }
+                .into());
+            }
+        }
+    }
+    Ok(())
+}
+
+fn check_inside(region: &ConvexPolygon, positions: &[[f64; 2]], k: usize) -> Result<(), GeometryError> {
+    let p = positions[k];
+    let violation = region.violation(p);
+    let tolerance = GEOM_CONTAINS_REL * region.scale();
+    if violation > tolerance {
+        return Err(GeometryError::AgentOutsideRegion {
+            agent: k,
+            x: p[0],
+            y: p[1],
+            violation,
+            tolerance,
+        });
+    }
+    Ok(())
+}
+
+fn coincident(region: &ConvexPolygon, positions: &[[f64; 2]], i: usize, j: usize) -> Option<GeometryError> {
+    let distance = norm(sub(positions[j], positions[i]));
+    let tolerance = GEOM_COINCIDENT_REL * region.scale();
+    (distance <= tolerance).then(|| GeometryError::CoincidentAgents {
+        i: i.min(j),
+        j: i.max(j),
+        distance,
+        tolerance,
+    })
+}
+
+/// Clips `W` by the bisectors of agent `i` with the agents `others`
+/// (validated by the caller), in the order given.
+fn clip_cell(
+    region: &ConvexPolygon,
+    positions: &[[f64; 2]],
+    i: usize,
+    others: impl Iterator<Item = usize>,
+    ws: &mut Workspace,
+) -> Result<VoronoiCell, GeometryError> {
+    let scale = region.scale();
+    let eps = GEOM_ON_LINE_REL * scale;
+    ws.v.clear();
+    ws.l.clear();
+    ws.v.extend_from_slice(region.vertices());
+    for (edge, (n, t)) in region.normals().iter().zip(region.offsets()).enumerate() {
+        ws.l.push(Facet {
+            source: FacetSource::Region { edge },
+            n: *n,
+            theta: *t,
+        });
+    }
+    let pi = positions[i];
+    for j in others {
+        let pj = positions[j];
+        let d = sub(pj, pi);
+        let len = norm(d);
+        let n = [d[0] / len, d[1] / len];
+        let theta = dot(n, [0.5 * (pi[0] + pj[0]), 0.5 * (pi[1] + pj[1])]);
+        let label = Facet {
+            source: FacetSource::Neighbour { agent: j },
+            n,
+            theta,
+        };
+        if clip_labelled(&ws.v, &ws.l, n, theta, label, eps, &mut ws.v2, &mut ws.l2) {
+            std::mem::swap(&mut ws.v, &mut ws.v2);
+            std::mem::swap(&mut ws.l, &mut ws.l2);
+            simplify(&mut ws.v, &mut ws.l, GEOM_MERGE_REL * scale, eps);
+            if ws.v.len() < 3 {
+                break;
+            }
+        }
+    }
+    let area_tol = GEOM_AREA_REL * scale * scale;
+    let area = if ws.v.len() < 3 {
+        0.0
+    } else {
+        crate::geometry::clip::area_centroid(&ws.v).0
+    };
+    if area <= area_tol {
+        return Err(GeometryError::ZeroAreaCell {
+            agent: i,
+            area,
+            tolerance: area_tol,
+        });
+    }
+    let s = ws.v.len();
+    let H_W = DMatrix::from_fn(s, 2, |r, c| ws.l[r].n[c]);
+    let theta = DVector::from_iterator(s, ws.l.iter().map(|f| f.theta));
+    let sources = ws.l.iter().map(|f| f.source).collect();
+    let polygon = ConvexPolygon::from_parts(
+        ws.v.clone(),
+        ws.l.iter().map(|f| f.n).collect(),
+        ws.l.iter().map(|f| f.theta).collect(),
+    );
+    Ok(VoronoiCell {
+        agent: i,
+        H_W,
+        theta,
+        sources,
+        polygon,
+    })
+}
+
+/// The Voronoi cell of agent `i` (eq. 6) by direct clipping of `W` with
+/// the `N − 1` bisectors, in `O(N · s)`.
+///
+/// Implements eq. (6): `V_i = W ∩ ⋂_{j≠i} {x : n_ijᵀ x ≤ n_ijᵀ (x_i + x_j)/2}`.
+/// Only agent `i` must lie in `W` (within [`GEOM_CONTAINS_REL`] · scale of
+/// `W`; an agent on the boundary is inside); the others may be anywhere, as
+/// in a decentralised setting where agent `i` computes its own cell.
+///
+/// # Errors
+/// [`GeometryError::NoAgents`], [`GeometryError::AgentIndex`],
+/// [`GeometryError::Input`] for a non-finite position (named
+/// `positions[k, c]`), [`GeometryError::AgentOutsideRegion`] if agent `i`
+/// is outside `W`, [`GeometryError::CoincidentAgents`] naming `i` and the
+/// first agent within [`GEOM_COINCIDENT_REL`] · scale of it,
+/// [`GeometryError::ZeroAreaCell`] if the cell is (numerically) empty.
+///
+/// # Example
+/// ```
+/// use ccmpc::eq06_voronoi_cell::{voronoi_cell, FacetSource};
+/// use ccmpc::geometry::ConvexPolygon;
+/// // §4 start: agent 0 at (1, 1) gets the quadrant [0, 10]², area 100.
+/// let w = ConvexPolygon::rectangle(-10.0, 10.0, -10.0, 10.0).unwrap();
+/// let agents = [[1.0, 1.0], [1.0, -1.0], [-1.0, 1.0], [-1.0, -1.0]];
+/// let cell = voronoi_cell(&w, &agents, 0).unwrap();
+/// assert!((cell.area() - 100.0).abs() < 1e-9);
+/// assert!(cell.sources.contains(&FacetSource::Neighbour { agent: 1 }));
+/// assert!(!cell.sources.contains(&FacetSource::Neighbour { agent: 3 }));
+/// ```
+pub fn voronoi_cell(region: &ConvexPolygon, positions: &[[f64; 2]], i: usize) -> Result<VoronoiCell, GeometryError> {
+    check_positions(positions)?;
+    if i >= positions.len() {
+        return Err(GeometryError::AgentIndex {
+            i,
+            count: positions.len(),
+        });
+    }
+    check_inside(region, positions, i)?;
+    if let Some(e) = (0..positions.len())
+        .filter(|&j| j != i)
+        .find_map(|j| coincident(region, positions, i, j))
+    {
+        return Err(e);
+    }
+    let mut ws = Workspace::new();
+    clip_cell(region, positions, i, (0..positions.len()).filter(|&j| j != i), &mut ws)
+}
+
+/// The Delaunay neighbours of every agent (sorted, without repeats), from
+/// spade's triangulation of the positions. For collinear agents these are
+/// the adjacent agents along the line; for one agent, none.
+///
+/// # Errors
+/// [`GeometryError::NoAgents`], [`GeometryError::Input`] for a non-finite
+/// position, [`GeometryError::CoincidentAgents`] for two agents at exactly
+/// the same position (spade keeps one vertex for both),
+/// [`GeometryError::Delaunay`] if spade refuses a coordinate (beyond about
+/// `3e60` in magnitude).
+///
+/// # Example
+/// ```
+/// use ccmpc::eq06_voronoi_cell::delaunay_neighbours;
+/// let nb = delaunay_neighbours(&[[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]]).unwrap();
+/// assert_eq!(nb, vec![vec![1], vec![0, 2], vec![1]]);
+/// ```
+pub fn delaunay_neighbours(positions: &[[f64; 2]]) -> Result<Vec<Vec<usize>>, GeometryError> {
+    check_positions(positions)?;
+    let mut dt: DelaunayTriangulation<Point2<f64>> = DelaunayTriangulation::new();
+    let mut owner = Vec::with_capacity(positions.len());
+    for (k, p) in positions.iter().enumerate() {
+        let before = dt.num_vertices();
+        let h = dt
+            .insert(spade::mitigate_underflow(Point2::new(p[0], p[1])))
+            .map_err(|e| GeometryError::Delaunay {
+                agent: k,
+                message: e.to_string(),
+            })?;
+        if dt.num_vertices() == before {
+            let first: usize = owner[h.index()];
+            return Err(GeometryError::CoincidentAgents {
+                i: first,
+                j: k,
+                distance: norm(sub(positions[first], *p)),
+                tolerance: 0.0,
+            });
+        }
+        owner.push(k);
+    }
+    let mut nb = vec![Vec::new(); positions.len()];
+    for e in dt.undirected_edges() {
+        let [a, b] = e.vertices();
+        let (a, b) = (owner[a.fix().index()], owner[b.fix().index()]);
+        nb[a].push(b);
+        nb[b].push(a);
+    }
+    for list in &mut nb {
+        list.sort_unstable();
+        list.dedup();
+    }
+    Ok(nb)
+}
+
+/// All Voronoi cells, each clipped only by its Delaunay neighbours
+/// ([`delaunay_neighbours`]): `O(N log N)` for the triangulation and
+/// `O(s²)` per cell of `s` sides.
+///
+/// Gives the same cells as [`voronoi_cell`] for each agent (same rows, same
+/// sources, vertices equal to rounding), since a bisector bounds a cell
+/// only if the two agents are Voronoi, hence Delaunay, neighbours. Every
+/// agent must lie in `W`.
+///
+/// # Errors
+/// As [`voronoi_cell`] for every agent, and as [`delaunay_neighbours`].
+/// Coincident agents are found among Delaunay neighbours (the nearest
+/// other agent of each agent is one of them), so the first pair reported
+/// may differ from the direct route's.
+///
+/// # Example
+/// ```
+/// use ccmpc::eq06_voronoi_cell::voronoi_cells;
+/// use ccmpc::geometry::ConvexPolygon;
+/// let w = ConvexPolygon::rectangle(-10.0, 10.0, -10.0, 10.0).unwrap();
+/// let cells = voronoi_cells(&w, &[[1.0, 1.0], [1.0, -1.0], [-1.0, 1.0], [-1.0, -1.0]]).unwrap();
+/// let total: f64 = cells.iter().map(|c| c.area()).sum();
+/// assert!((total - 400.0).abs() < 1e-9);
+/// ```
+pub fn voronoi_cells(region: &ConvexPolygon, positions: &[[f64; 2]]) -> Result<Vec<VoronoiCell>, GeometryError> {
+    check_positions(positions)?;
+    for k in 0..positions.len() {
+        check_inside(region, positions, k)?;
+    }
+    let nb = delaunay_neighbours(positions)?;
+    for (i, list) in nb.iter().enumerate() {
+        if let Some(e) = list
+            .iter()
+            .filter(|&&j| j > i)
+            .find_map(|&j| coincident(region, positions, i, j))
+        {
+            return Err(e);
+        }
+    }
+    let mut ws = Workspace::new();
+    nb.iter()
+        .enumerate()
+        .map(|(i, list)| clip_cell(region, positions, i, list.iter().copied(), &mut ws))
+        .collect()
+}
+
+/// All Voronoi cells by the direct route, [`voronoi_cell`] for each agent
+/// (`O(N²)` in all): the reference [`voronoi_cells`] is tested against.
+///
+/// # Errors
+/// As [`voronoi_cell`], for the first agent that fails.
+pub fn voronoi_cells_direct(region: &ConvexPolygon, positions: &[[f64; 2]]) -> Result<Vec<VoronoiCell>, GeometryError> {
+    (0..positions.len().max(1))
+        .map(|i| voronoi_cell(region, positions, i))
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn square() -> ConvexPolygon {
+        ConvexPolygon::rectangle(-10.0, 10.0, -10.0, 10.0).unwrap()
+    }
+
+    #[test]
+    fn one_agent_owns_the_whole_region() {
+        let cell = voronoi_cell(&square(), &[[3.0, -2.0]], 0).unwrap();
+        assert!((cell.area() - 400.0).abs() < 1e-12);
+        let edges: Vec<_> = cell.sources.clone();
+        assert_eq!(edges, (0..4).map(|edge| FacetSource::Region { edge }).collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn errors_name_the_agents() {
+        let w = square();
+        let e = voronoi_cell(&w, &[[1.0, 1.0], [2.0, 2.0], [1.0, 1.0]], 2).unwrap_err();
+        assert!(matches!(e, GeometryError::CoincidentAgents { i: 0, j: 2, .. }), "{e}");
+        assert!(e.to_string().starts_with("agents 0 and 2 are at the same position"), "{e}");
+        let e = voronoi_cells(&w, &[[1.0, 1.0], [2.0, 2.0], [1.0, 1.0]]).unwrap_err();
+        assert!(matches!(e, GeometryError::CoincidentAgents { i: 0, j: 2, .. }), "{e}");
+        let e = voronoi_cell(&w, &[[11.0, 0.0], [0.0, 0.0]], 0).unwrap_err();
+        assert!(matches!(e, GeometryError::AgentOutsideRegion { agent: 0, .. }), "{e}");
+        assert!(e.to_string().contains("violates a facet by 1e0"), "{e}");
+        // The other agent outside W does not stop agent 1's own cell …
+        assert!(voronoi_cell(&w, &[[11.0, 0.0], [0.0, 0.0]], 1).is_ok());
+        // … but all cells need all agents inside.
+        let e = voronoi_cells(&w, &[[0.0, 0.0], [11.0, 0.0]]).unwrap_err();
+        assert!(matches!(e, GeometryError::AgentOutsideRegion { agent: 1, .. }), "{e}");
+        assert_eq!(voronoi_cell(&w, &[], 0).unwrap_err(), GeometryError::NoAgents);
+        let e = voronoi_cell(&w, &[[0.0, 0.0]], 1).unwrap_err();
+        assert_eq!(e.to_string(), "agent index 1 is out of range for 1 agents");
+        let e = voronoi_cell(&w, &[[0.0, f64::NAN]], 0).unwrap_err();
+        assert_eq!(e.to_string(), "positions[0,1] = NaN is not finite");
+    }
+
+    #[test]
+    fn two_agents_split_along_their_bisector() {
+        // Agents (−2, 0) and (4, 0): bisector x = 1 (by hand); agent 0 gets
+        // [−10, 1] × [−10, 10], area 220, and the row (1, 0)·x ≤ 1.
+        let cell = voronoi_cell(&square(), &[[-2.0, 0.0], [4.0, 0.0]], 0).unwrap();
+        assert!((cell.area() - 220.0).abs() < 1e-10);
+        let k = cell
+            .sources
+            .iter()
+            .position(|s| *s == FacetSource::Neighbour { agent: 1 })
+            .unwrap();
+        assert!((cell.H_W[(k, 0)] - 1.0).abs() < 1e-15 && cell.H_W[(k, 1)].abs() < 1e-15);
+        assert!((cell.theta[k] - 1.0).abs() < 1e-15);
+        // The right edge of W (edge 1) is no longer a facet.
+        assert!(!cell.sources.contains(&FacetSource::Region { edge: 1 }));
+        assert_eq!(cell.sources.len(), 4);
+    }
+
+    #[test]
+    fn a_far_agent_contributes_no_row() {
+        // Agent 2 at (−9, 0) is hidden behind agent 1 at (−5, 0) from agent
+        // 0 at (5, 0): agent 0's cell is x ≥ 0 only.
+        let cell = voronoi_cell(&square(), &[[5.0, 0.0], [-5.0, 0.0], [-9.0, 0.0]], 0).unwrap();
+        assert_eq!(cell.neighbours().collect::<Vec<_>>(), vec![1]);
+        assert!((cell.area() - 200.0).abs() < 1e-10);
+    }
+}

@@ -48,3 +48,105 @@ pub const RANK_REL: f64 = 1e-10;
 /// A radius within `1e-9` of one is numerically indistinguishable from a
 /// marginally stable observer, whose error covariance does not converge.
 pub const STABILITY_MARGIN: f64 = 1.0 - 1e-9;
+
+// ---------------------------------------------------------------------------
+// Geometry: polygons, Voronoi cells (eq. 6) and Chebyshev centres.
+//
+// Every geometric tolerance is relative to a length scale of the problem,
+// the diagonal of the bounding box of the region `W` (or of the polygon at
+// hand), so that the same decisions are taken in metres or in kilometres.
+// ---------------------------------------------------------------------------
+
+/// Smallest signed distance, relative to the polygon's scale, of a vertex
+/// from the line through its two neighbours for the vertex to count as a
+/// strict (convex) corner.
+///
+/// A vertex closer to that line than `1e-10 · scale` is rejected as
+/// collinear (it would give two rows of `H x ≤ θ` for one facet), one on
+/// the wrong side by more than that as reflex (the polygon is not convex).
+/// Vertices typed by hand or computed with `cos`/`sin` are exact to a few
+/// `1e-16 · scale`; `1e-10` leaves six orders of margin for rounding while
+/// a genuine corner or dent of a deployment region is many orders larger.
+pub const GEOM_CONVEXITY_REL: f64 = 1e-10;
+
+/// Area, relative to `scale²`, below which a polygon or a Voronoi cell
+/// counts as having zero area.
+///
+/// Clipping rounds vertices by a few `ε · scale`, so a degenerate cell comes
+/// out with an area of the order of `ε · scale²` rather than zero; `1e-12`
+/// is four orders above that and far below any cell an agent can occupy.
+pub const GEOM_AREA_REL: f64 = 1e-12;
+
+/// Distance, relative to the scale, within which a vertex counts as lying
+/// on a clipping line (neither kept as strictly inside nor cut off).
+///
+/// A vertex computed as the intersection of two lines is exact to a few
+/// `ε · scale / sin φ`, `φ` the angle between the lines; `1e-12 · scale`
+/// (about 4500 `ε`) covers angles down to about a milliradian, and a piece
+/// of cell thinner than this is below any physical meaning.
+pub const GEOM_ON_LINE_REL: f64 = 1e-12;
+
+/// Distance, relative to the scale, below which two consecutive vertices of
+/// a clipped cell are merged into one (the edge between them has no
+/// length).
+///
+/// Same reasoning as [`GEOM_ON_LINE_REL`]: a cell edge shorter than
+/// `1e-12 · scale` is rounding, and keeping it would give a row of
+/// `H x ≤ θ` whose facet has no length (a redundant row).
+pub const GEOM_MERGE_REL: f64 = 1e-12;
+
+/// Distance between two agents, relative to the scale of `W`, below which
+/// they count as coincident and their bisector as undefined.
+///
+/// The unit normal of the bisector of agents `d` apart has a relative
+/// rounding error of about `ε · scale / d`; at `d = 1e-9 · scale` that is
+/// `2e-7`, the largest error worth calling a bisector. Physically two
+/// agents `1e-9 · 20 m = 2e-8 m` apart are at the same place.
+pub const GEOM_COINCIDENT_REL: f64 = 1e-9;
+
+/// Distance outside `W`, relative to its scale, that an agent may have and
+/// still count as inside (an agent on the boundary is inside).
+///
+/// An agent placed on the boundary by computation (a projection, a
+/// simulator clamp) is off it by rounding, a few `ε · scale`; `1e-9` accepts
+/// that, and rejects any agent that is really outside.
+pub const GEOM_CONTAINS_REL: f64 = 1e-9;
+
+/// `|sin φ|` below which two unit normals count as parallel when lines are
+/// intersected in [`ConvexPolygon::from_halfplanes`](crate::geometry::polygon::ConvexPolygon::from_halfplanes)
+/// and in the Chebyshev refinement.
+///
+/// Two lines at an angle `φ` intersect at a point whose position has a
+/// rounding error of about `ε / |sin φ|` relative; below `1e-14` that error
+/// is of order one, so the intersection carries no information and the
+/// lines are treated as parallel (which they are, to rounding).
+pub const GEOM_PARALLEL_SIN: f64 = 1e-14;
+
+/// Width of the final bracket on the Chebyshev radius, relative to the
+/// scale, in the refinement that makes the centre unique (see
+/// [`chebyshev_centre`](crate::geometry::chebyshev::chebyshev_centre)).
+///
+/// The radius is bracketed by testing whether the inner parallel set
+/// `{c : h_jᵀ c ≤ θ_j − r}` is empty; that test is exact to a few
+/// `ε · scale`, so a bracket of `1e-13 · scale` is as fine as the test can
+/// resolve while the bisection stays at about 25 steps from the LP's
+/// `1e-6` start.
+pub const CHEBYSHEV_BRACKET_REL: f64 = 1e-13;
+
+/// Half-width of the bracket around the LP radius, relative to the scale,
+/// from which the refinement starts.
+///
+/// clarabel's default feasibility and gap tolerances are `1e-8`
+/// (relative), so its radius is within a few `1e-8 · scale` of the optimum;
+/// `1e-6` is two orders wider. If the bracket turns out not to bracket, the
+/// refinement falls back to `[0, scale]`.
+pub const CHEBYSHEV_LP_BRACKET_REL: f64 = 1e-6;
+
+/// Slack, relative to the scale, below which a facet counts as touching
+/// the Chebyshev disc (reported in `ChebyshevCentre::touching`).
+///
+/// The refined centre is exact to about `1e-12 · scale` (the bracket of
+/// [`CHEBYSHEV_BRACKET_REL`] divided by the sine of the angles at the
+/// optimum); `1e-9` is well above that and far below any gap between a
+/// disc and a facet that is not touching it in a cell of meaningful shape.
+pub const CHEBYSHEV_TOUCH_REL: f64 = 1e-9;

@@ -1,0 +1,278 @@
+//! §2.2: the Chebyshev centre of a Voronoi cell, the target of each agent,
+//! by linear programming, made unique.
+//!
+//! $$ (c^\star, r^\star) \in \arg\max_{c \in \mathbb{R}^2,\ r \ge 0} \; r
+//!    \quad \text{s.t.} \quad h_j^\top c + r \|h_j\|_2 \le \theta_j,
+//!    \quad j = 1, \dots, s $$
+//!
+//! The maximiser `c*` is not always unique (NOTES item 13): in a rectangle
+//! longer than it is wide, every point of a segment is the centre of a
+//! largest disc, and an LP solver returns some point of it that depends on
+//! the solver. [`chebyshev_centre`] therefore returns the **midpoint of the
+//! optimal set**
+//!
+//! $$ C^\star = \{ c \mid h_j^\top c + r^\star \|h_j\|_2 \le \theta_j \ \forall j \}, $$
+//!
+//! which is a point or a segment (it has no interior, else `r*` could grow).
+
+use nalgebra::{DMatrix, DVector};
+
+use super::clip::{bbox_diagonal, dot, halfplane_segments, norm, sub, HpOutcome, LineSegment};
+use super::polygon::unit_rows;
+use super::GeometryError;
+use crate::linalg::{check_finite, check_finite_vec, check_vec_len, InputError};
+use crate::prec::{
+    CHEBYSHEV_BRACKET_REL, CHEBYSHEV_LP_BRACKET_REL, CHEBYSHEV_TOUCH_REL, GEOM_ON_LINE_REL,
+};
+use crate::qp::{ClarabelBackend, DenseQp, QpBackend, QpError, QpStatus};
+
+/// The Chebyshev centre and radius of a polygon, with the LP's outcome.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ChebyshevCentre {
+    /// The centre: the midpoint of the optimal set when `status` is
+    /// [`QpStatus::Solved`], otherwise the LP's last iterate.
+    pub centre: [f64; 2],
+    /// The radius `min_j (θ_j − h_jᵀ c)/‖h_j‖` of the largest disc centred
+    /// at `centre` (when solved, the optimum `r*` to about
+    /// [`CHEBYSHEV_BRACKET_REL`] · scale), otherwise the LP's iterate.
+    pub radius: f64,
+    /// The LP's outcome, mapped from clarabel. Only
+    /// [`QpStatus::Solved`] makes `centre` and `radius` the optimum.
+    pub status: QpStatus,
+    /// The endpoints of the optimal set `C*` (equal up to rounding when the
+    /// centre is unique); `centre` is their midpoint. When not solved, both
+    /// are the LP's iterate.
+    pub optimal_set: [[f64; 2]; 2],
+    /// The centre clarabel returned (some point of `C*`).
+    pub lp_centre: [f64; 2],
+    /// The radius clarabel returned.
+    pub lp_radius: f64,
+    /// Rows `j` whose facet touches the disc:
+    /// `θ_j/‖h_j‖ − n_jᵀ c − r ≤` [`CHEBYSHEV_TOUCH_REL`] · scale. Empty
+    /// when not solved.
+    pub touching: Vec<usize>,
+}
+
+/// The Chebyshev centre of `{x : H_W x ≤ θ}`: the centre of the largest disc
+/// inside the polygon, and its radius.
+///
+/// Implements the LP of §2.2 (NOTES, "Chebyshev centre"):
+/// `max r` s.t. `h_jᵀ c + r ‖h_j‖₂ ≤ θ_j` for every row `j`, `r ≥ 0`,
+/// solved by clarabel through [`ClarabelBackend`] with `P = 0`; the status
+/// is mapped to [`QpStatus`] and returned, never hidden.
+///
+/// **Which centre.** When the LP is solved, the returned centre is the
+/// midpoint of the optimal set `C*`, computed without trusting the solver's
+/// point: the radius is bracketed by bisection on the emptiness of the inner
+/// parallel set `{c : n_jᵀ c ≤ θ_j/‖h_j‖ − r}` (each test an exact `O(s²)`
+/// line-interval computation), starting from the LP radius ±
+/// [`CHEBYSHEV_LP_BRACKET_REL`] · scale, down to a bracket of
+/// [`CHEBYSHEV_BRACKET_REL`] · scale; the inner set at the lower end is a
+/// sliver around `C*` and its two farthest vertices are the endpoints of
+/// `C*`. So a segment of centres gives its midpoint, a unique centre gives
+/// itself, and the answer does not depend on which optimal point the solver
+/// found. `scale` is the bounding-box diagonal of the polygon.
+///
+/// If the LP is not [`QpStatus::Solved`] (an empty polygon gives
+/// [`QpStatus::Infeasible`], an unbounded strip-free region
+/// [`QpStatus::Unbounded`], a numerical failure its own status), the LP's
+/// iterate is returned with that status and no refinement.
+///
+/// # Errors
+/// [`GeometryError::Input`] for a wrong shape or a non-finite entry,
+/// [`GeometryError::ZeroRow`] for a zero row of `H_W`, [`GeometryError::Lp`]
+/// if clarabel refuses the problem;
+/// when solved, [`GeometryError::Unbounded`] if the optimal set is
+/// unbounded (an infinite strip), [`GeometryError::ZeroArea`] if the
+/// optimal radius is zero (a degenerate polygon), [`GeometryError::Empty`]
+/// if the polygon is found empty in spite of the solver's claim.
+///
+/// # Example
+/// ```
+/// use ccmpc::geometry::{chebyshev_centre, ConvexPolygon};
+/// use ccmpc::qp::QpStatus;
+/// // A 10 × 2 rectangle has a segment of centres, y = 1, 1 ≤ x ≤ 9: the
+/// // midpoint (5, 1) is returned, radius 1.
+/// let (H, theta) = ConvexPolygon::rectangle(0.0, 10.0, 0.0, 2.0).unwrap().halfplanes();
+/// let c = chebyshev_centre(&H, &theta).unwrap();
+/// assert_eq!(c.status, QpStatus::Solved);
+/// assert!((c.centre[0] - 5.0).abs() < 1e-9 && (c.centre[1] - 1.0).abs() < 1e-9);
+/// assert!((c.radius - 1.0).abs() < 1e-9);
+/// ```
+pub fn chebyshev_centre(H_W: &DMatrix<f64>, theta: &DVector<f64>) -> Result<ChebyshevCentre, GeometryError> {
+    if H_W.ncols() != 2 {
+        return Err(InputError::Shape {
+            name: "H_W".to_owned(),
+            rows: H_W.nrows(),
+            cols: H_W.ncols(),
+            expected_rows: H_W.nrows(),
+            expected_cols: 2,
+        }
+        .into());
+    }
+    check_vec_len("theta", theta, H_W.nrows())?;
+    check_finite("H_W", H_W)?;
+    check_finite_vec("theta", theta)?;
+    let (normals, offsets) = unit_rows(H_W, theta)?;
+
+    // The LP in the form min ½ xᵀPx + qᵀx s.t. Gx ≤ h, x = (c_x, c_y, r).
+    let s = H_W.nrows();
+    let mut G = DMatrix::zeros(s + 1, 3);
+    let mut h = DVector::zeros(s + 1);
+    for j in 0..s {
+        G[(j, 0)] = H_W[(j, 0)];
+        G[(j, 1)] = H_W[(j, 1)];
+        G[(j, 2)] = H_W[(j, 0)].hypot(H_W[(j, 1)]);
+        h[j] = theta[j];
+    }
+    G[(s, 2)] = -1.0; // −r ≤ 0
+    let qp = DenseQp {
+        P: DMatrix::zeros(3, 3),
+        q: DVector::from_vec(vec![0.0, 0.0, -1.0]),
+        G,
+        h,
+    };
+    let sol = ClarabelBackend::default().solve(&qp).map_err(|e| match e {
+        QpError::Input(i) => GeometryError::Input(i),
+        other => GeometryError::Lp(other),
+    })?;
+    let lp_centre = [sol.x[0], sol.x[1]];
+    let lp_radius = sol.x[2];
+    let mut out = ChebyshevCentre {
+        centre: lp_centre,
+        radius: lp_radius,
+        status: sol.status,
+        optimal_set: [lp_centre, lp_centre],
+        lp_centre,
+        lp_radius,
+        touching: Vec::new(),
+    };
+    if sol.status != QpStatus::Solved {
+        return Ok(out);
+    }
+    refine(&normals, &offsets, &mut out)?;
+    Ok(out)
+}
+
+/// Midpoint of the optimal set, by bisection on the radius (see
+/// [`chebyshev_centre`]).
+fn refine(normals: &[[f64; 2]], offsets: &[f64], out: &mut ChebyshevCentre) -> Result<(), GeometryError> {
+    let mut seg: Vec<LineSegment> = Vec::with_capacity(normals.len());
+    let nonempty = |r: f64, seg: &mut Vec<LineSegment>| -> Result<bool, GeometryError> {
+        match halfplane_segments(normals, offsets, r, seg) {
+            HpOutcome::Unbounded => Err(GeometryError::Unbounded),
+            HpOutcome::Bounded => Ok(!seg.is_empty()),
+        }
+    };
+    if !nonempty(0.0, &mut seg)? {
+        return Err(GeometryError::Empty);
+    }
+    let ends: Vec<[f64; 2]> = seg.iter().flat_map(|s| [s.start, s.end]).collect();
+    let scale = bbox_diagonal(&ends);
+    let margin = CHEBYSHEV_LP_BRACKET_REL * scale;
+    let mut lo = (out.lp_radius - margin).max(0.0);
+    if !nonempty(lo, &mut seg)? {
+        lo = 0.0;
+    }
+    let mut hi = out.lp_radius.max(0.0) + margin;
+    if nonempty(hi, &mut seg)? {
+        // The inradius is at most half the diameter, which is at most the
+        // bounding-box diagonal.
+        hi = scale;
+    }
+    let width = CHEBYSHEV_BRACKET_REL * scale;
+    let mut steps = 0;
+    while hi - lo > width && steps < 200 {
+        let mid = 0.5 * (lo + hi);
+        if nonempty(mid, &mut seg)? {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+        steps += 1;
+    }
+    if lo <= GEOM_ON_LINE_REL * scale {
+        return Err(GeometryError::ZeroArea {
+            area: 0.0,
+            tolerance: crate::prec::GEOM_AREA_REL * scale * scale,
+        });
+    }
+    nonempty(lo, &mut seg)?;
+    // The two farthest vertices of the sliver are the ends of C*.
+    let mut best = (0.0, seg[0].start, seg[0].start);
+    let pts: Vec<[f64; 2]> = seg.iter().flat_map(|s| [s.start, s.end]).collect();
+    for (a, p) in pts.iter().enumerate() {
+        for q in &pts[a + 1..] {
+            let d = norm(sub(*p, *q));
+            if d > best.0 {
+                best = (d, *p, *q);
+            }
+        }
+    }
+    // Order the endpoints lexicographically so that the output does not
+    // depend on the order of the rows.
+    let (mut e0, mut e1) = (best.1, best.2);
+    if (e1[0], e1[1]) < (e0[0], e0[1]) {
+        std::mem::swap(&mut e0, &mut e1);
+    }
+    let c = [0.5 * (e0[0] + e1[0]), 0.5 * (e0[1] + e1[1])];
+    let slack = |j: usize| offsets[j] - dot(normals[j], c);
+    let radius = (0..normals.len()).map(slack).fold(f64::INFINITY, f64::min);
+    let touch = CHEBYSHEV_TOUCH_REL * scale;
+    out.touching = (0..normals.len()).filter(|&j| slack(j) - radius <= touch).collect();
+    out.centre = c;
+    out.radius = radius;
+    out.optimal_set = [e0, e1];
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rect(x0: f64, x1: f64, y0: f64, y1: f64) -> (DMatrix<f64>, DVector<f64>) {
+        let H = DMatrix::from_row_slice(4, 2, &[1., 0., -1., 0., 0., 1., 0., -1.]);
+        (H, DVector::from_vec(vec![x1, -x0, y1, -y0]))
+    }
+
+    #[test]
+    fn square_centre_radius_and_four_touching_facets() {
+        // [0, 1]²: centre (½, ½), radius ½, all four sides touch (by hand).
+        let (H, t) = rect(0.0, 1.0, 0.0, 1.0);
+        let c = chebyshev_centre(&H, &t).unwrap();
+        assert_eq!(c.status, QpStatus::Solved);
+        assert!((c.centre[0] - 0.5).abs() < 1e-12 && (c.centre[1] - 0.5).abs() < 1e-12);
+        assert!((c.radius - 0.5).abs() < 1e-12);
+        assert_eq!(c.touching, vec![0, 1, 2, 3]);
+    }
+
+    #[test]
+    fn empty_polygon_is_an_infeasible_status_not_an_error() {
+        let (H, t) = rect(1.0, -1.0, 0.0, 1.0); // x ≤ −1 and x ≥ 1
+        let c = chebyshev_centre(&H, &t).unwrap();
+        assert!(c.status.is_infeasible(), "{:?}", c.status);
+        assert!(c.touching.is_empty());
+    }
+
+    #[test]
+    fn infinite_strip_has_an_unbounded_optimal_set() {
+        // |y| ≤ 1 alone: r* = 1 but every (x, 0) is a centre.
+        let H = DMatrix::from_row_slice(2, 2, &[0., 1., 0., -1.]);
+        let t = DVector::from_vec(vec![1., 1.]);
+        match chebyshev_centre(&H, &t) {
+            Err(GeometryError::Unbounded) => {}
+            Ok(c) => assert!(!c.status.is_solved(), "{c:?}"),
+            Err(e) => panic!("unexpected {e}"),
+        }
+    }
+
+    #[test]
+    fn malformed_input_is_named() {
+        let e = chebyshev_centre(&DMatrix::zeros(3, 3), &DVector::zeros(3)).unwrap_err();
+        assert_eq!(e.to_string(), "H_W is 3×3, expected 3×2");
+        let (H, mut t) = rect(0.0, 1.0, 0.0, 1.0);
+        t[2] = f64::INFINITY;
+        let e = chebyshev_centre(&H, &t).unwrap_err();
+        assert_eq!(e.to_string(), "theta[2,0] = inf is not finite");
+    }
+}

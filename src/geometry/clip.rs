@@ -1,0 +1,318 @@
+//! Eq. (6) machinery: clipping a convex polygon by a half-plane, and the
+//! vertices of an intersection of half-planes.
+//!
+//! $$ P \cap \{ x \mid n^\top x \le \theta \}, \qquad
+//!    \bigcap_j \{ x \mid n_j^\top x \le \theta_j - r \} $$
+//!
+//! Internal to the geometry module; the public entry points are
+//! [`ConvexPolygon`](super::ConvexPolygon),
+//! [`voronoi_cell`](crate::eq06_voronoi_cell::voronoi_cell) and
+//! [`chebyshev_centre`](super::chebyshev_centre).
+
+use crate::prec::GEOM_PARALLEL_SIN;
+
+#[inline]
+pub(crate) fn dot(a: [f64; 2], b: [f64; 2]) -> f64 {
+    a[0] * b[0] + a[1] * b[1]
+}
+
+#[inline]
+pub(crate) fn cross(a: [f64; 2], b: [f64; 2]) -> f64 {
+    a[0] * b[1] - a[1] * b[0]
+}
+
+#[inline]
+pub(crate) fn sub(a: [f64; 2], b: [f64; 2]) -> [f64; 2] {
+    [a[0] - b[0], a[1] - b[1]]
+}
+
+#[inline]
+pub(crate) fn norm(a: [f64; 2]) -> f64 {
+    a[0].hypot(a[1])
+}
+
+/// Diagonal of the bounding box of `pts` (0 for an empty slice).
+pub(crate) fn bbox_diagonal(pts: &[[f64; 2]]) -> f64 {
+    let mut lo = [f64::INFINITY; 2];
+    let mut hi = [f64::NEG_INFINITY; 2];
+    for p in pts {
+        for c in 0..2 {
+            lo[c] = lo[c].min(p[c]);
+            hi[c] = hi[c].max(p[c]);
+        }
+    }
+    if pts.is_empty() {
+        0.0
+    } else {
+        (hi[0] - lo[0]).hypot(hi[1] - lo[1])
+    }
+}
+
+/// Shoelace area and centroid of a counter-clockwise polygon, with the
+/// origin moved to the first vertex to avoid cancellation far from `0`.
+pub(crate) fn area_centroid(v: &[[f64; 2]]) -> (f64, [f64; 2]) {
+    if v.len() < 3 {
+        return (0.0, v.first().copied().unwrap_or([0.0, 0.0]));
+    }
+    let o = v[0];
+    let (mut a2, mut cx, mut cy) = (0.0, 0.0, 0.0);
+    for k in 1..v.len() - 1 {
+        let p = sub(v[k], o);
+        let q = sub(v[k + 1], o);
+        let c = cross(p, q);
+        a2 += c;
+        cx += c * (p[0] + q[0]);
+        cy += c * (p[1] + q[1]);
+    }
+    let area = 0.5 * a2;
+    if a2.abs() > 0.0 {
+        (area, [o[0] + cx / (3.0 * a2), o[1] + cy / (3.0 * a2)])
+    } else {
+        (area, o)
+    }
+}
+
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Side {
+    In,
+    On,
+    Out,
+}
+
+#[inline]
+fn side(f: f64, eps: f64) -> Side {
+    if f < -eps {
+        Side::In
+    } else if f <= eps {
+        Side::On
+    } else {
+        Side::Out
+    }
+}
+
+/// Clips the counter-clockwise convex polygon `verts` (edge `k` runs from
+/// vertex `k` to vertex `k + 1` and carries `labels[k]`) by `nᵀx ≤ θ`,
+/// writing the result to `out_v`/`out_l`; the new edge along the line gets
+/// `label`. A vertex within `eps` of the line counts as on it: it is kept,
+/// and an edge lying on the line keeps its old label (the earlier facet
+/// wins a tie).
+///
+/// Returns `false`, leaving the outputs untouched, when no vertex is
+/// outside (nothing to cut).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn clip_labelled<L: Copy>(
+    verts: &[[f64; 2]],
+    labels: &[L],
+    n: [f64; 2],
+    theta: f64,
+    label: L,
+    eps: f64,
+    out_v: &mut Vec<[f64; 2]>,
+    out_l: &mut Vec<L>,
+) -> bool {
+    let m = verts.len();
+    if !verts.iter().any(|v| dot(n, *v) - theta > eps) {
+        return false;
+    }
+    out_v.clear();
+    out_l.clear();
+    for k in 0..m {
+        let a = verts[k];
+        let b = verts[(k + 1) % m];
+        let fa = dot(n, a) - theta;
+        let fb = dot(n, b) - theta;
+        let (sa, sb) = (side(fa, eps), side(fb, eps));
+        let cut = |fa: f64, fb: f64| {
+            let t = fa / (fa - fb);
+            [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])]
+        };
+        match (sa, sb) {
+            (Side::Out, Side::In) => {
+                out_v.push(cut(fa, fb));
+                out_l.push(labels[k]);
+            }
+            (Side::Out, _) => {}
+            (Side::In, Side::Out) => {
+                out_v.push(a);
+                out_l.push(labels[k]);
+                out_v.push(cut(fa, fb));
+                out_l.push(label);
+            }
+            (Side::On, Side::Out) => {
+                out_v.push(a);
+                out_l.push(label);
+            }
+            _ => {
+                out_v.push(a);
+                out_l.push(labels[k]);
+            }
+        }
+    }
+    true
+}
+
+/// Removes, in place, vertices closer than `merge` to the next one (a
+/// zero-length edge) and vertices within `on_line` of the line through
+/// their neighbours (two edges on one line); the surviving edge keeps the
+/// label of the earlier edge.
+pub(crate) fn simplify<L: Copy>(
+    v: &mut Vec<[f64; 2]>,
+    l: &mut Vec<L>,
+    merge: f64,
+    on_line: f64,
+) {
+    let mut changed = true;
+    while changed && v.len() >= 3 {
+        changed = false;
+        let m = v.len();
+        for k in 0..m {
+            let next = (k + 1) % m;
+            if norm(sub(v[next], v[k])) <= merge {
+                v.remove(k);
+                l.remove(k);
+                changed = true;
+                break;
+            }
+        }
+        if changed {
+            continue;
+        }
+        let m = v.len();
+        for k in 0..m {
+            let a = v[(k + m - 1) % m];
+            let b = v[(k + 1) % m];
+            let ab = sub(b, a);
+            let len = norm(ab);
+            if len > 0.0 && (cross(ab, sub(v[k], a)) / len).abs() <= on_line {
+                // Edge k − 1 (a → v_k) and edge k (v_k → b) lie on one line:
+                // drop v_k; a → b keeps the label of edge k − 1.
+                v.remove(k);
+                l.remove(k);
+                changed = true;
+                break;
+            }
+        }
+    }
+}
+
+/// One facet of `{x : n_jᵀx ≤ θ_j − shift}`: the row `j` and the segment
+/// `p + t d`, `t ∈ [t_lo, t_hi]`, `d = (−n_y, n_x)`, that it contributes.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct LineSegment {
+    pub row: usize,
+    pub start: [f64; 2],
+    pub end: [f64; 2],
+}
+
+/// What [`halfplane_segments`] found.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum HpOutcome {
+    /// Every facet segment is bounded (possibly none: the set is empty).
+    Bounded,
+    /// Some facet line has an unbounded feasible part.
+    Unbounded,
+}
+
+/// For each unit row `n_j`, the part of the line `n_jᵀx = θ_j − shift` that
+/// satisfies every other row (`O(s²)`), pushed to `out` when non-empty
+/// (`t_lo ≤ t_hi`). Of two identical rows only the first is kept. Lines
+/// whose normals are within [`GEOM_PARALLEL_SIN`] of parallel count as
+/// parallel.
+pub(crate) fn halfplane_segments(
+    normals: &[[f64; 2]],
+    offsets: &[f64],
+    shift: f64,
+    out: &mut Vec<LineSegment>,
+) -> HpOutcome {
+    out.clear();
+    let s = normals.len();
+    'rows: for j in 0..s {
+        let n = normals[j];
+        let th = offsets[j] - shift;
+        let p = [th * n[0], th * n[1]];
+        let d = [-n[1], n[0]];
+        let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
+        for k in 0..s {
+            if k == j {
+                continue;
+            }
+            let a = dot(normals[k], d);
+            let b = offsets[k] - shift - dot(normals[k], p);
+            if a.abs() <= GEOM_PARALLEL_SIN {
+                let same_direction = dot(normals[k], n) > 0.0;
+                if b < 0.0 || (same_direction && b <= 0.0 && k < j) {
+                    // Line j is outside row k, or duplicates an earlier row.
+                    continue 'rows;
+                }
+            } else if a > 0.0 {
+                hi = hi.min(b / a);
+            } else {
+                lo = lo.max(b / a);
+            }
+        }
+        if lo <= hi {
+            if !lo.is_finite() || !hi.is_finite() {
+                return HpOutcome::Unbounded;
+            }
+            out.push(LineSegment {
+                row: j,
+                start: [p[0] + lo * d[0], p[1] + lo * d[1]],
+                end: [p[0] + hi * d[0], p[1] + hi * d[1]],
+            });
+        }
+    }
+    HpOutcome::Bounded
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const SQUARE: [[f64; 2]; 4] = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]];
+
+    #[test]
+    fn clipping_the_unit_square_by_a_diagonal_labels_the_new_edge() {
+        // Cut x + y ≤ 1 (unit normal (1,1)/√2, θ = 1/√2): the triangle
+        // (0,0), (1,0), (0,1); edge 0 (bottom) keeps label 0, the new edge
+        // from (1,0) to (0,1) gets label 9, the left edge keeps label 3.
+        let r = std::f64::consts::FRAC_1_SQRT_2;
+        let (mut v, mut l) = (Vec::new(), Vec::new());
+        let cut = clip_labelled(&SQUARE, &[0, 1, 2, 3], [r, r], r, 9, 1e-12, &mut v, &mut l);
+        assert!(cut);
+        simplify(&mut v, &mut l, 1e-12, 1e-12);
+        assert_eq!(l, vec![0, 9, 3]);
+        let expect = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]];
+        for (p, q) in v.iter().zip(expect.iter()) {
+            assert!(norm(sub(*p, *q)) < 1e-15, "{p:?} vs {q:?}");
+        }
+    }
+
+    #[test]
+    fn a_line_along_an_edge_cuts_nothing_and_keeps_the_old_label() {
+        let (mut v, mut l) = (Vec::new(), Vec::new());
+        assert!(!clip_labelled(&SQUARE, &[0, 1, 2, 3], [1.0, 0.0], 1.0, 9, 1e-12, &mut v, &mut l));
+        // Cutting at x ≤ 0.5 replaces the right edge (label 1) by label 9.
+        assert!(clip_labelled(&SQUARE, &[0, 1, 2, 3], [1.0, 0.0], 0.5, 9, 1e-12, &mut v, &mut l));
+        simplify(&mut v, &mut l, 1e-12, 1e-12);
+        assert_eq!(l, vec![0, 9, 2, 3]);
+        let (area, c) = area_centroid(&v);
+        assert!((area - 0.5).abs() < 1e-15 && (c[0] - 0.25).abs() < 1e-15);
+    }
+
+    #[test]
+    fn segments_of_a_box_with_a_duplicate_and_a_redundant_row() {
+        // Unit square plus a duplicate of row 0 (kept once) and x ≤ 5
+        // (redundant, no segment).
+        let normals = [[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0], [1.0, 0.0], [1.0, 0.0]];
+        let offsets = [1.0, 1.0, 0.0, 0.0, 1.0, 5.0];
+        let mut out = Vec::new();
+        assert_eq!(halfplane_segments(&normals, &offsets, 0.0, &mut out), HpOutcome::Bounded);
+        let rows: Vec<usize> = out.iter().map(|s| s.row).collect();
+        assert_eq!(rows, vec![0, 1, 2, 3]);
+        // Without the lower bound y ≥ 0 the strip is unbounded.
+        assert_eq!(
+            halfplane_segments(&normals[..3], &offsets[..3], 0.0, &mut out),
+            HpOutcome::Unbounded
+        );
+    }
+}

@@ -1,0 +1,445 @@
+//! Eq. (6) support: the bounded convex polygon `W` (and every Voronoi cell)
+//! in both representations.
+//!
+//! $$ P = \operatorname{conv}\{v_0, \dots, v_{s-1}\}
+//!      = \{ x \in \mathbb{R}^2 \mid n_k^\top x \le \theta_k,\ k = 0, \dots, s-1 \},
+//!    \qquad \|n_k\|_2 = 1 $$
+//!
+//! Vertices are stored counter-clockwise; edge `k` runs from vertex `k` to
+//! vertex `k + 1` (cyclically) and row `k` of the H-representation is the
+//! outward unit normal `n_k` of that edge with `θ_k = n_kᵀ v_k`. Every row
+//! supports an edge of positive length, so the H-representation has no
+//! redundant row.
+
+use nalgebra::{DMatrix, DVector};
+
+use super::clip::{
+    area_centroid, bbox_diagonal, cross, dot, halfplane_segments, norm, sub, HpOutcome,
+};
+use super::GeometryError;
+use crate::linalg::{check_finite, check_finite_vec, check_vec_len, InputError};
+use crate::prec::{GEOM_AREA_REL, GEOM_CONVEXITY_REL, GEOM_MERGE_REL};
+
+/// A validated bounded convex polygon with non-zero area.
+///
+/// Built by [`ConvexPolygon::from_vertices`], [`ConvexPolygon::from_halfplanes`]
+/// or [`ConvexPolygon::rectangle`]; all three validate and none repairs its
+/// input.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ConvexPolygon {
+    vertices: Vec<[f64; 2]>,
+    normals: Vec<[f64; 2]>,
+    offsets: Vec<f64>,
+    area: f64,
+    centroid: [f64; 2],
+    scale: f64,
+}
+
+impl ConvexPolygon {
+    /// The polygon with the given vertices, in counter-clockwise order.
+    ///
+    /// Checks, in this order: at least three vertices, all finite, no two
+    /// consecutive vertices equal, counter-clockwise orientation, non-zero
+    /// area, every vertex a strict convex corner (its distance from the line
+    /// through its neighbours, on the outer side, exceeds
+    /// [`GEOM_CONVEXITY_REL`] times the bounding-box diagonal), and a
+    /// boundary that winds once. The H-representation is computed from the
+    /// edges.
+    ///
+    /// # Errors
+    /// [`GeometryError::TooFewVertices`], [`GeometryError::Input`] (a
+    /// non-finite coordinate, named `vertices[k, c]`),
+    /// [`GeometryError::RepeatedVertex`], [`GeometryError::Clockwise`],
+    /// [`GeometryError::ZeroArea`], [`GeometryError::NotConvex`],
+    /// [`GeometryError::CollinearVertex`], [`GeometryError::SelfIntersecting`].
+    ///
+    /// # Example
+    /// ```
+    /// use ccmpc::geometry::ConvexPolygon;
+    /// let t = ConvexPolygon::from_vertices(vec![[0.0, 0.0], [4.0, 0.0], [0.0, 3.0]]).unwrap();
+    /// assert!((t.area() - 6.0).abs() < 1e-12);
+    /// // Clockwise order is refused, not reversed.
+    /// assert!(ConvexPolygon::from_vertices(vec![[0.0, 0.0], [0.0, 3.0], [4.0, 0.0]]).is_err());
+    /// ```
+    pub fn from_vertices(vertices: Vec<[f64; 2]>) -> Result<Self, GeometryError> {
+        validate_vertices(&vertices)?;
+        let m = vertices.len();
+        let mut normals = Vec::with_capacity(m);
+        let mut offsets = Vec::with_capacity(m);
+        for k in 0..m {
+            let e = sub(vertices[(k + 1) % m], vertices[k]);
+            let len = norm(e);
+            let n = [e[1] / len, -e[0] / len];
+            normals.push(n);
+            offsets.push(dot(n, vertices[k]));
+        }
+        Ok(Self::from_parts(vertices, normals, offsets))
+    }
+
+    /// The polygon `{x : H x ≤ θ}` for `H ∈ ℝ^{s×2}`, `θ ∈ ℝ^s`.
+    ///
+    /// Rows are normalised to unit length (`θ` scaled with them); rows that
+    /// do not support an edge of positive length (redundant rows, repeated
+    /// rows) are dropped, and the remaining ones are ordered
+    /// counter-clockwise, so row `k` of [`ConvexPolygon::halfplanes`] is edge
+    /// `k` and generally not row `k` of the input. The set itself is never
+    /// changed: an unbounded, empty or zero-area intersection is an error.
+    ///
+    /// # Errors
+    /// [`GeometryError::Input`] (wrong shape or a non-finite entry of `H` or
+    /// `theta`), [`GeometryError::ZeroRow`], [`GeometryError::Unbounded`],
+    /// [`GeometryError::Empty`], [`GeometryError::ZeroArea`], or any error of
+    /// [`ConvexPolygon::from_vertices`] for the vertices found.
+    ///
+    /// # Example
+    /// ```
+    /// use nalgebra::{DMatrix, DVector};
+    /// use ccmpc::geometry::ConvexPolygon;
+    /// // |x| ≤ 10 element-wise (§4), plus a redundant row x + y ≤ 100.
+    /// let H = DMatrix::from_row_slice(5, 2, &[1., 0., 0., 1., -1., 0., 0., -1., 1., 1.]);
+    /// let theta = DVector::from_vec(vec![10., 10., 10., 10., 100.]);
+    /// let w = ConvexPolygon::from_halfplanes(&H, &theta).unwrap();
+    /// assert_eq!(w.vertices().len(), 4);
+    /// assert!((w.area() - 400.0).abs() < 1e-9);
+    /// ```
+    pub fn from_halfplanes(H: &DMatrix<f64>, theta: &DVector<f64>) -> Result<Self, GeometryError> {
+        if H.ncols() != 2 {
+            return Err(InputError::Shape {
+                name: "H".to_owned(),
+                rows: H.nrows(),
+                cols: H.ncols(),
+                expected_rows: H.nrows(),
+                expected_cols: 2,
+            }
+            .into());
+        }
+        check_vec_len("theta", theta, H.nrows())?;
+        check_finite("H", H)?;
+        check_finite_vec("theta", theta)?;
+        let (normals, offsets) = unit_rows(H, theta)?;
+        let mut segments = Vec::with_capacity(normals.len());
+        if halfplane_segments(&normals, &offsets, 0.0, &mut segments) == HpOutcome::Unbounded {
+            return Err(GeometryError::Unbounded);
+        }
+        if segments.is_empty() {
+            return Err(GeometryError::Empty);
+        }
+        let ends: Vec<[f64; 2]> = segments.iter().flat_map(|s| [s.start, s.end]).collect();
+        let scale = bbox_diagonal(&ends);
+        segments.retain(|s| norm(sub(s.end, s.start)) > GEOM_MERGE_REL * scale);
+        if segments.len() < 3 {
+            return Err(GeometryError::ZeroArea {
+                area: 0.0,
+                tolerance: GEOM_AREA_REL * scale * scale,
+            });
+        }
+        segments.sort_by(|a, b| {
+            let na = normals[a.row];
+            let nb = normals[b.row];
+            na[1].atan2(na[0]).total_cmp(&nb[1].atan2(nb[0]))
+        });
+        let vertices: Vec<[f64; 2]> = segments.iter().map(|s| s.start).collect();
+        validate_vertices(&vertices)?;
+        let n: Vec<[f64; 2]> = segments.iter().map(|s| normals[s.row]).collect();
+        let o: Vec<f64> = segments.iter().map(|s| offsets[s.row]).collect();
+        Ok(Self::from_parts(vertices, n, o))
+    }
+
+    /// The axis-aligned rectangle `[x_min, x_max] × [y_min, y_max]`.
+    ///
+    /// # Errors
+    /// As [`ConvexPolygon::from_vertices`]: non-finite bounds, or
+    /// `x_min ≥ x_max` / `y_min ≥ y_max` (a zero or negative width gives
+    /// [`GeometryError::RepeatedVertex`] or [`GeometryError::Clockwise`]).
+    ///
+    /// # Example
+    /// ```
+    /// use ccmpc::geometry::ConvexPolygon;
+    /// let w = ConvexPolygon::rectangle(-10.0, 10.0, -10.0, 10.0).unwrap();
+    /// assert!((w.area() - 400.0).abs() < 1e-12);
+    /// assert!(ConvexPolygon::rectangle(1.0, 1.0, 0.0, 1.0).is_err());
+    /// ```
+    pub fn rectangle(x_min: f64, x_max: f64, y_min: f64, y_max: f64) -> Result<Self, GeometryError> {
+        Self::from_vertices(vec![[x_min, y_min], [x_max, y_min], [x_max, y_max], [x_min, y_max]])
+    }
+
+    /// Assembles a polygon from parts known to be consistent (vertices
+    /// counter-clockwise, unit outward normals, one row per edge).
+    pub(crate) fn from_parts(vertices: Vec<[f64; 2]>, normals: Vec<[f64; 2]>, offsets: Vec<f64>) -> Self {
+        let (area, centroid) = area_centroid(&vertices);
+        let scale = bbox_diagonal(&vertices);
+        Self {
+            vertices,
+            normals,
+            offsets,
+            area,
+            centroid,
+            scale,
+        }
+    }
+
+    /// The vertices, counter-clockwise.
+    #[must_use]
+    pub fn vertices(&self) -> &[[f64; 2]] {
+        &self.vertices
+    }
+
+    /// Number of edges (= vertices = rows of the H-representation).
+    #[must_use]
+    pub fn len(&self) -> usize {
+        self.vertices.len()
+    }
+
+    /// Always `false`: a valid polygon has at least three edges.
+    #[must_use]
+    pub fn is_empty(&self) -> bool {
+        self.vertices.is_empty()
+    }
+
+    /// The area `½ Σ_k v_k × v_{k+1}` (shoelace formula).
+    #[must_use]
+    pub fn area(&self) -> f64 {
+        self.area
+    }
+
+    /// The centroid (centre of mass of the uniform polygon).
+    #[must_use]
+    pub fn centroid(&self) -> [f64; 2] {
+        self.centroid
+    }
+
+    /// The diagonal of the bounding box: the length scale every geometric
+    /// tolerance of the crate is relative to.
+    #[must_use]
+    pub fn scale(&self) -> f64 {
+        self.scale
+    }
+
+    /// Unit outward normals `n_k`, one per edge.
+    #[must_use]
+    pub fn normals(&self) -> &[[f64; 2]] {
+        &self.normals
+    }
+
+    /// Offsets `θ_k = n_kᵀ v_k`, one per edge.
+    #[must_use]
+    pub fn offsets(&self) -> &[f64] {
+        &self.offsets
+    }
+
+    /// The largest facet violation `max_k (n_kᵀ p − θ_k)`: negative inside
+    /// (minus the distance to the boundary), zero on it, positive outside.
+    #[must_use]
+    pub fn violation(&self, p: [f64; 2]) -> f64 {
+        self.normals
+            .iter()
+            .zip(&self.offsets)
+            .map(|(n, t)| dot(*n, p) - t)
+            .fold(f64::NEG_INFINITY, f64::max)
+    }
+
+    /// Whether `n_kᵀ p ≤ θ_k + tol` for every edge `k` (`tol` absolute, in
+    /// the polygon's length unit; `tol < 0` asks for a point at least
+    /// `|tol|` inside).
+    #[must_use]
+    pub fn contains(&self, p: [f64; 2], tol: f64) -> bool {
+        self.violation(p) <= tol
+    }
+
+    /// The H-representation `(H, θ)`: `H ∈ ℝ^{s×2}` with unit-norm rows,
+    /// row `k` the outward normal of edge `k`.
+    #[must_use]
+    pub fn halfplanes(&self) -> (DMatrix<f64>, DVector<f64>) {
+        let s = self.len();
+        let H = DMatrix::from_fn(s, 2, |r, c| self.normals[r][c]);
+        (H, DVector::from_column_slice(&self.offsets))
+    }
+}
+
+/// Normalised rows of `(H, θ)`.
+pub(crate) fn unit_rows(
+    H: &DMatrix<f64>,
+    theta: &DVector<f64>,
+) -> Result<(Vec<[f64; 2]>, Vec<f64>), GeometryError> {
+    let s = H.nrows();
+    let mut normals = Vec::with_capacity(s);
+    let mut offsets = Vec::with_capacity(s);
+    for j in 0..s {
+        let len = H[(j, 0)].hypot(H[(j, 1)]);
+        if len <= 0.0 {
+            return Err(GeometryError::ZeroRow { row: j });
+        }
+        normals.push([H[(j, 0)] / len, H[(j, 1)] / len]);
+        offsets.push(theta[j] / len);
+    }
+    Ok((normals, offsets))
+}
+
+fn validate_vertices(v: &[[f64; 2]]) -> Result<(), GeometryError> {
+    let m = v.len();
+    if m < 3 {
+        return Err(GeometryError::TooFewVertices { count: m });
+    }
+    for (k, p) in v.iter().enumerate() {
+        for (c, x) in p.iter().enumerate() {
+            if !x.is_finite() {
+                return Err(InputError::NonFinite {
+                    name: "vertices".to_owned(),
+                    row: k,
+                    col: c,
+                    value: *x,
+                }
+                .into());
+            }
+        }
+    }
+    let scale = bbox_diagonal(v);
+    for k in 0..m {
+        let j = (k + 1) % m;
+        if norm(sub(v[j], v[k])) <= GEOM_MERGE_REL * scale {
+            return Err(GeometryError::RepeatedVertex {
+                i: k,
+                j,
+                x: v[k][0],
+                y: v[k][1],
+            });
+        }
+    }
+    let (area, _) = area_centroid(v);
+    let area_tol = GEOM_AREA_REL * scale * scale;
+    if area < -area_tol {
+        return Err(GeometryError::Clockwise { signed_area: area });
+    }
+    if area <= area_tol {
+        return Err(GeometryError::ZeroArea {
+            area,
+            tolerance: area_tol,
+        });
+    }
+    let tol = GEOM_CONVEXITY_REL * scale;
+    let mut turning = 0.0;
+    for k in 0..m {
+        let a = v[(k + m - 1) % m];
+        let b = v[(k + 1) % m];
+        let ab = sub(b, a);
+        // Signed distance of v_k from the chord a → b, positive on the
+        // outer (right-hand) side, as a convex corner of a CCW polygon is.
+        let distance = -cross(ab, sub(v[k], a)) / norm(ab);
+        if distance < -tol {
+            return Err(GeometryError::NotConvex {
+                vertex: k,
+                distance: -distance,
+                tolerance: tol,
+            });
+        }
+        if distance <= tol {
+            return Err(GeometryError::CollinearVertex {
+                vertex: k,
+                distance,
+                tolerance: tol,
+            });
+        }
+        let e0 = sub(v[k], a);
+        let e1 = sub(b, v[k]);
+        turning += cross(e0, e1).atan2(dot(e0, e1));
+    }
+    let turns = turning / std::f64::consts::TAU;
+    if (turns - 1.0).abs() > 0.5 {
+        return Err(GeometryError::SelfIntersecting { turns });
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn square_halfplanes_are_the_outward_unit_normals() {
+        let w = ConvexPolygon::rectangle(-10.0, 10.0, -10.0, 10.0).unwrap();
+        let (H, theta) = w.halfplanes();
+        // Edge 0 is the bottom (normal (0,−1)), then right, top, left.
+        let expect = [[0.0, -1.0], [1.0, 0.0], [0.0, 1.0], [-1.0, 0.0]];
+        for (k, n) in expect.iter().enumerate() {
+            assert!((H[(k, 0)] - n[0]).abs() < 1e-15 && (H[(k, 1)] - n[1]).abs() < 1e-15);
+            assert!((theta[k] - 10.0).abs() < 1e-14);
+        }
+        assert!(w.contains([10.0, -10.0], 0.0) && !w.contains([10.0 + 1e-9, 0.0], 0.0));
+        assert!((w.violation([0.0, 3.0]) + 7.0).abs() < 1e-14);
+    }
+
+    #[test]
+    fn bad_vertex_lists_give_named_errors() {
+        let e = ConvexPolygon::from_vertices(vec![[0.0, 0.0], [1.0, 0.0]]).unwrap_err();
+        assert_eq!(e.to_string(), "a polygon needs at least 3 vertices, got 2");
+        let e = ConvexPolygon::from_vertices(vec![[0.0, 0.0], [f64::NAN, 0.0], [0.0, 1.0]]).unwrap_err();
+        assert_eq!(e.to_string(), "vertices[1,0] = NaN is not finite");
+        let e = ConvexPolygon::from_vertices(vec![[0.0, 0.0], [0.0, 1.0], [1.0, 0.0]]).unwrap_err();
+        assert!(matches!(e, GeometryError::Clockwise { .. }), "{e}");
+        // An L-shaped hexagon: reflex corner at vertex 3 = (1, 1).
+        let l = vec![[0.0, 0.0], [2.0, 0.0], [2.0, 1.0], [1.0, 1.0], [1.0, 2.0], [0.0, 2.0]];
+        let e = ConvexPolygon::from_vertices(l).unwrap_err();
+        assert!(matches!(e, GeometryError::NotConvex { vertex: 3, .. }), "{e}");
+        // A mid-edge vertex is refused, not silently dropped.
+        let m = vec![[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0]];
+        let e = ConvexPolygon::from_vertices(m).unwrap_err();
+        assert!(matches!(e, GeometryError::CollinearVertex { vertex: 1, .. }), "{e}");
+        let e = ConvexPolygon::from_vertices(vec![[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]]).unwrap_err();
+        assert!(matches!(e, GeometryError::ZeroArea { .. }), "{e}");
+        let r = vec![[0.0, 0.0], [1.0, 0.0], [1.0, 0.0], [0.0, 1.0]];
+        let e = ConvexPolygon::from_vertices(r).unwrap_err();
+        assert!(matches!(e, GeometryError::RepeatedVertex { i: 1, j: 2, .. }), "{e}");
+    }
+
+    #[test]
+    fn a_pentagram_turns_twice_and_is_refused() {
+        // Regular pentagon vertices visited with step 2: every corner turns
+        // left, the boundary winds twice.
+        let v: Vec<[f64; 2]> = (0..5)
+            .map(|k| {
+                let a = std::f64::consts::TAU * (2 * k) as f64 / 5.0;
+                [a.cos(), a.sin()]
+            })
+            .collect();
+        let e = ConvexPolygon::from_vertices(v).unwrap_err();
+        assert!(matches!(e, GeometryError::SelfIntersecting { .. }), "{e}");
+        assert!(e.to_string().contains("2.000 times"), "{e}");
+    }
+
+    #[test]
+    fn halfplane_errors_unbounded_empty_zero_area_and_zero_row() {
+        let h = DMatrix::from_row_slice(3, 2, &[1., 0., -1., 0., 0., 1.]);
+        let t = DVector::from_vec(vec![1., 1., 1.]);
+        assert_eq!(ConvexPolygon::from_halfplanes(&h, &t), Err(GeometryError::Unbounded));
+        let h = DMatrix::from_row_slice(4, 2, &[1., 0., -1., 0., 0., 1., 0., -1.]);
+        let t = DVector::from_vec(vec![-1., -1., 1., 1.]); // x ≤ −1 and x ≥ 1
+        assert_eq!(ConvexPolygon::from_halfplanes(&h, &t), Err(GeometryError::Empty));
+        let t = DVector::from_vec(vec![0., 0., 1., 1.]); // x = 0: a segment
+        let e = ConvexPolygon::from_halfplanes(&h, &t).unwrap_err();
+        assert!(matches!(e, GeometryError::ZeroArea { .. }), "{e}");
+        let h0 = DMatrix::from_row_slice(4, 2, &[1., 0., -1., 0., 0., 0., 0., -1.]);
+        let t = DVector::from_vec(vec![1., 1., 1., 1.]);
+        assert_eq!(ConvexPolygon::from_halfplanes(&h0, &t), Err(GeometryError::ZeroRow { row: 2 }));
+        let e = ConvexPolygon::from_halfplanes(&DMatrix::zeros(3, 3), &t).unwrap_err();
+        assert_eq!(e.to_string(), "H is 3×3, expected 3×2");
+    }
+
+    #[test]
+    fn halfplanes_round_trip_and_unnormalised_rows() {
+        // The triangle x ≥ 0, y ≥ 0, 3x + 4y ≤ 12 given with scaled rows:
+        // vertices (0,0), (4,0), (0,3), area 6 (by hand).
+        let h = DMatrix::from_row_slice(3, 2, &[-2., 0., 3., 4., 0., -5.]);
+        let t = DVector::from_vec(vec![0., 12., 0.]);
+        let p = ConvexPolygon::from_halfplanes(&h, &t).unwrap();
+        assert!((p.area() - 6.0).abs() < 1e-12);
+        let (H, theta) = p.halfplanes();
+        for k in 0..3 {
+            assert!((H.row(k).norm() - 1.0).abs() < 1e-15);
+        }
+        // The hypotenuse row is (3, 4)/5 with θ = 12/5.
+        let k = (0..3).find(|&k| H[(k, 0)] > 0.5).unwrap();
+        assert!((H[(k, 1)] - 0.8).abs() < 1e-15 && (theta[k] - 2.4).abs() < 1e-15);
+        let c = p.centroid();
+        assert!((c[0] - 4.0 / 3.0).abs() < 1e-12 && (c[1] - 1.0).abs() < 1e-12);
+    }
+}
