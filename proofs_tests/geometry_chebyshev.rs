@@ -16,13 +16,19 @@ use ccmpc::qp::QpStatus;
 use common::{instance, positively_span};
 use nalgebra::{DMatrix, DVector};
 use proptest::prelude::*;
+use proptest::test_runner::FileFailurePersistence;
 
 /// Checks, without the LP: the disc lies in the polygon (every facet at
 /// distance ≥ r from the centre, to `1e-9 · scale`), the facets at distance
 /// r (within `1e-7 · scale`) have unit normals that positively span the
 /// plane (the KKT condition of `max r`: `Σ λ_j n_j = 0`, `λ ≥ 0`,
 /// `Σ λ_j = 1`), so no disc is larger.
-fn certify(H: &DMatrix<f64>, theta: &DVector<f64>, c: &ChebyshevCentre, scale: f64) -> Result<(), String> {
+fn certify(
+    H: &DMatrix<f64>,
+    theta: &DVector<f64>,
+    c: &ChebyshevCentre,
+    scale: f64,
+) -> Result<(), String> {
     if c.status != QpStatus::Solved {
         return Err(format!("status {:?}", c.status));
     }
@@ -32,20 +38,31 @@ fn certify(H: &DMatrix<f64>, theta: &DVector<f64>, c: &ChebyshevCentre, scale: f
         let n = [H[(j, 0)] / len, H[(j, 1)] / len];
         let slack = theta[j] / len - n[0] * c.centre[0] - n[1] * c.centre[1];
         if slack < c.radius - 1e-9 * scale {
-            return Err(format!("facet {j} cuts the disc: slack {slack} < r = {}", c.radius));
+            return Err(format!(
+                "facet {j} cuts the disc: slack {slack} < r = {}",
+                c.radius
+            ));
         }
         if slack <= c.radius + 1e-7 * scale {
             touching.push(n);
         }
     }
     if !positively_span(&touching, 1e-6) {
-        return Err(format!("touching normals {touching:?} do not positively span the plane"));
+        return Err(format!(
+            "touching normals {touching:?} do not positively span the plane"
+        ));
     }
     Ok(())
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(48))]
+    #![proptest_config(ProptestConfig {
+        cases: 48,
+        failure_persistence: Some(Box::new(FileFailurePersistence::Direct(
+            "proptest-regressions/geometry_chebyshev.txt",
+        ))),
+        ..ProptestConfig::default()
+    })]
 
     /// Every cell of a random configuration: certified optimal disc, LP
     /// radius agrees with the refined one, and a unique optimum (generic
@@ -133,11 +150,23 @@ fn stripes_of_collinear_agents_have_midpoint_centres() {
         let c = cell.chebyshev().unwrap();
         certify(&cell.H_W, &cell.theta, &c, w.scale()).unwrap();
         let (xl, xr) = (edges[k], edges[k + 1]);
-        assert!((c.radius - 1.0).abs() < 1e-10, "stripe {k}: r = {}", c.radius);
-        assert!((c.centre[0] - 0.5 * (xl + xr)).abs() < 1e-10, "stripe {k}: {:?}", c.centre);
+        assert!(
+            (c.radius - 1.0).abs() < 1e-10,
+            "stripe {k}: r = {}",
+            c.radius
+        );
+        assert!(
+            (c.centre[0] - 0.5 * (xl + xr)).abs() < 1e-10,
+            "stripe {k}: {:?}",
+            c.centre
+        );
         assert!((c.centre[1] - 1.0).abs() < 1e-10);
         let [a, b] = c.optimal_set;
-        assert!((a[0] - (xl + 1.0)).abs() < 1e-9 && (b[0] - (xr - 1.0)).abs() < 1e-9, "{:?}", c.optimal_set);
+        assert!(
+            (a[0] - (xl + 1.0)).abs() < 1e-9 && (b[0] - (xr - 1.0)).abs() < 1e-9,
+            "{:?}",
+            c.optimal_set
+        );
     }
 }
 
@@ -152,6 +181,10 @@ fn midpoint_is_returned_whatever_point_the_lp_finds() {
     let theta = DVector::from_vec(vec![10., 0., 2., 0., 11.5]);
     let c = chebyshev_centre(&H, &theta).unwrap();
     certify(&H, &theta, &c, 10.2).unwrap();
-    assert!((c.centre[0] - 5.0).abs() < 1e-10 && (c.centre[1] - 1.0).abs() < 1e-10, "{:?}", c.centre);
+    assert!(
+        (c.centre[0] - 5.0).abs() < 1e-10 && (c.centre[1] - 1.0).abs() < 1e-10,
+        "{:?}",
+        c.centre
+    );
     assert!((c.lp_centre[1] - 1.0).abs() < 1e-6 && (1.0..=9.0 + 1e-6).contains(&c.lp_centre[0]));
 }

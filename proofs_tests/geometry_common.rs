@@ -29,7 +29,10 @@ pub fn random_region(rng: &mut ChaCha8Rng, m: usize) -> ConvexPolygon {
             .iter()
             .map(|&s| {
                 let (x, y) = (a * s.cos(), b * s.sin());
-                [cx + rot.cos() * x - rot.sin() * y, cy + rot.sin() * x + rot.cos() * y]
+                [
+                    cx + rot.cos() * x - rot.sin() * y,
+                    cy + rot.sin() * x + rot.cos() * y,
+                ]
             })
             .collect();
         // Points with a gap above π leave the centre outside but are still
@@ -51,7 +54,10 @@ pub fn random_point(rng: &mut ChaCha8Rng, region: &ConvexPolygon, margin: f64) -
         }
     }
     loop {
-        let p = [rng.random_range(lo[0]..hi[0]), rng.random_range(lo[1]..hi[1])];
+        let p = [
+            rng.random_range(lo[0]..hi[0]),
+            rng.random_range(lo[1]..hi[1]),
+        ];
         if region.contains(p, -margin) {
             return p;
         }

@@ -10,9 +10,12 @@
 #[path = "geometry_common.rs"]
 mod common;
 
-use ccmpc::eq06_voronoi_cell::{voronoi_cell, voronoi_cells, voronoi_cells_direct, FacetSource, VoronoiCell};
+use ccmpc::eq06_voronoi_cell::{
+    voronoi_cell, voronoi_cells, voronoi_cells_direct, FacetSource, VoronoiCell,
+};
 use common::{instance, intersection_area, random_point};
 use proptest::prelude::*;
+use proptest::test_runner::FileFailurePersistence;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -40,7 +43,9 @@ fn same_cell(a: &VoronoiCell, b: &VoronoiCell, tol: f64) -> Result<(), String> {
         let dh = (a.H_W[(r, 0)] - b.H_W[(rb, 0)]).abs() + (a.H_W[(r, 1)] - b.H_W[(rb, 1)]).abs();
         let dt = (a.theta[r] - b.theta[rb]).abs();
         if dv > tol || dh > 1e-15 || dt > tol {
-            return Err(format!("row {r}: vertex off by {dv:e}, normal {dh:e}, theta {dt:e}"));
+            return Err(format!(
+                "row {r}: vertex off by {dv:e}, normal {dh:e}, theta {dt:e}"
+            ));
         }
     }
     Ok(())
@@ -49,7 +54,8 @@ fn same_cell(a: &VoronoiCell, b: &VoronoiCell, tol: f64) -> Result<(), String> {
 fn check_partition(seed: u64, m: usize, n: usize) -> Result<(), TestCaseError> {
     let (w, agents) = instance(seed, m, n);
     let scale = w.scale();
-    let cells = voronoi_cells_direct(&w, &agents).map_err(|e| TestCaseError::fail(e.to_string()))?;
+    let cells =
+        voronoi_cells_direct(&w, &agents).map_err(|e| TestCaseError::fail(e.to_string()))?;
 
     // 1. Areas add up to area(W).
     let total: f64 = cells.iter().map(VoronoiCell::area).sum();
@@ -63,7 +69,10 @@ fn check_partition(seed: u64, m: usize, n: usize) -> Result<(), TestCaseError> {
     //    satisfies every row, every row is tight at both ends of its edge.
     let tol = 1e-9 * scale;
     for (i, c) in cells.iter().enumerate() {
-        prop_assert!(c.polygon.contains(agents[i], tol), "agent {i} outside its cell");
+        prop_assert!(
+            c.polygon.contains(agents[i], tol),
+            "agent {i} outside its cell"
+        );
         let s = c.H_W.nrows();
         prop_assert_eq!(c.vertices().len(), s);
         for r in 0..s {
@@ -73,7 +82,10 @@ fn check_partition(seed: u64, m: usize, n: usize) -> Result<(), TestCaseError> {
                 prop_assert!(nr[0] * v[0] + nr[1] * v[1] - c.theta[r] <= tol);
             }
             for v in [c.vertices()[r], c.vertices()[(r + 1) % s]] {
-                prop_assert!((nr[0] * v[0] + nr[1] * v[1] - c.theta[r]).abs() <= tol, "row {r} not tight");
+                prop_assert!(
+                    (nr[0] * v[0] + nr[1] * v[1] - c.theta[r]).abs() <= tol,
+                    "row {r} not tight"
+                );
             }
             // Non-redundant: the edge of row r has positive length.
             prop_assert!(dist(c.vertices()[r], c.vertices()[(r + 1) % s]) > 1e-12 * scale);
@@ -85,10 +97,16 @@ fn check_partition(seed: u64, m: usize, n: usize) -> Result<(), TestCaseError> {
                     prop_assert!((nw[0] - nr[0]).abs() + (nw[1] - nr[1]).abs() < 1e-15);
                 }
                 FacetSource::Neighbour { agent: j } => {
-                    let mid = [0.5 * (agents[i][0] + agents[j][0]), 0.5 * (agents[i][1] + agents[j][1])];
+                    let mid = [
+                        0.5 * (agents[i][0] + agents[j][0]),
+                        0.5 * (agents[i][1] + agents[j][1]),
+                    ];
                     prop_assert!((nr[0] * mid[0] + nr[1] * mid[1] - c.theta[r]).abs() <= tol);
                     let d = [agents[j][0] - agents[i][0], agents[j][1] - agents[i][1]];
-                    prop_assert!(nr[0] * d[0] + nr[1] * d[1] > 0.0, "bisector normal points the wrong way");
+                    prop_assert!(
+                        nr[0] * d[0] + nr[1] * d[1] > 0.0,
+                        "bisector normal points the wrong way"
+                    );
                 }
             }
         }
@@ -107,15 +125,25 @@ fn check_partition(seed: u64, m: usize, n: usize) -> Result<(), TestCaseError> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed);
     for _ in 0..40 {
         let x = random_point(&mut rng, &w, 0.0);
-        let mut d: Vec<(f64, usize)> = agents.iter().enumerate().map(|(k, p)| (dist(*p, x), k)).collect();
+        let mut d: Vec<(f64, usize)> = agents
+            .iter()
+            .enumerate()
+            .map(|(k, p)| (dist(*p, x), k))
+            .collect();
         d.sort_by(|a, b| a.0.total_cmp(&b.0));
         let best = d[0].1;
-        prop_assert!(cells[best].polygon.contains(x, tol), "point in W not in its nearest agent's cell");
+        prop_assert!(
+            cells[best].polygon.contains(x, tol),
+            "point in W not in its nearest agent's cell"
+        );
         for &(dk, k) in &d[1..] {
             // Distance of x beyond the bisector of best and k.
             let gap = (dk * dk - d[0].0 * d[0].0) / (2.0 * dist(agents[best], agents[k]));
             if gap > 1e-7 * scale {
-                prop_assert!(!cells[k].polygon.contains(x, 0.0), "point also in the cell of agent {k}");
+                prop_assert!(
+                    !cells[k].polygon.contains(x, 0.0),
+                    "point also in the cell of agent {k}"
+                );
             }
         }
     }
@@ -132,7 +160,13 @@ fn check_partition(seed: u64, m: usize, n: usize) -> Result<(), TestCaseError> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(96))]
+    #![proptest_config(ProptestConfig {
+        cases: 96,
+        failure_persistence: Some(Box::new(FileFailurePersistence::Direct(
+            "proptest-regressions/geometry_partition.txt",
+        ))),
+        ..ProptestConfig::default()
+    })]
 
     #[test]
     fn cells_partition_random_convex_regions(seed in any::<u64>(), m in 3usize..12, n in 1usize..30) {
@@ -146,7 +180,11 @@ fn partition_of_a_thousand_agents() {
     let (w, agents) = instance(7, 9, 1000);
     let cells = voronoi_cells(&w, &agents).unwrap();
     let total: f64 = cells.iter().map(VoronoiCell::area).sum();
-    assert!((total - w.area()).abs() <= AREA_REL * w.area(), "{total} vs {}", w.area());
+    assert!(
+        (total - w.area()).abs() <= AREA_REL * w.area(),
+        "{total} vs {}",
+        w.area()
+    );
     for (i, c) in cells.iter().enumerate() {
         assert!(c.polygon.contains(agents[i], 1e-9 * w.scale()));
     }

@@ -12,7 +12,9 @@ use ccmpc::geometry::{chebyshev_centre, ConvexPolygon, GeometryError};
 use ccmpc::qp::QpStatus;
 
 fn has_vertex(cell: &VoronoiCell, p: [f64; 2], tol: f64) -> bool {
-    cell.vertices().iter().any(|v| (v[0] - p[0]).hypot(v[1] - p[1]) <= tol)
+    cell.vertices()
+        .iter()
+        .any(|v| (v[0] - p[0]).hypot(v[1] - p[1]) <= tol)
 }
 
 #[test]
@@ -29,12 +31,23 @@ fn section_4_start_gives_four_quadrants_centred_at_five() {
     for (i, cell) in cells.iter().enumerate() {
         let (sx, sy) = (agents[i][0].signum(), agents[i][1].signum());
         assert_relative_eq!(cell.area(), 100.0, max_relative = 1e-12);
-        for corner in [[0.0, 0.0], [10.0 * sx, 0.0], [10.0 * sx, 10.0 * sy], [0.0, 10.0 * sy]] {
-            assert!(has_vertex(cell, corner, 1e-12), "cell {i} lacks {corner:?}: {:?}", cell.vertices());
+        for corner in [
+            [0.0, 0.0],
+            [10.0 * sx, 0.0],
+            [10.0 * sx, 10.0 * sy],
+            [0.0, 10.0 * sy],
+        ] {
+            assert!(
+                has_vertex(cell, corner, 1e-12),
+                "cell {i} lacks {corner:?}: {:?}",
+                cell.vertices()
+            );
         }
         assert_eq!(cell.sources.len(), 4);
         let diagonal = 3 - i; // (1,1)↔(−1,−1), (1,−1)↔(−1,1)
-        assert!(!cell.sources.contains(&FacetSource::Neighbour { agent: diagonal }));
+        assert!(!cell
+            .sources
+            .contains(&FacetSource::Neighbour { agent: diagonal }));
         assert_eq!(cell.neighbours().count(), 2);
         let c = cell.chebyshev().unwrap();
         assert_eq!(c.status, QpStatus::Solved);
@@ -50,7 +63,11 @@ fn section_4_start_gives_four_quadrants_centred_at_five() {
         assert_eq!(H.shape(), (4, 4));
         assert_eq!(H.column(0), cell.H_W.column(0));
         assert_eq!(H.column(2), cell.H_W.column(1));
-        assert!(H.column(1).iter().chain(H.column(3).iter()).all(|v| v.abs() == 0.0));
+        assert!(H
+            .column(1)
+            .iter()
+            .chain(H.column(3).iter())
+            .all(|v| v.abs() == 0.0));
         let x0 = nalgebra::DVector::from_vec(vec![c.centre[0], 0.0, c.centre[1], 0.0]);
         let slack = &cell.theta - &H * x0;
         assert!(slack.iter().all(|s| (s - 5.0).abs() < 1e-9), "{slack}");
@@ -67,7 +84,10 @@ fn triangle_incentre_and_inradius_in_closed_form() {
     let (a, b, c) = (d(B, C), d(C, A), d(A, B));
     let per = a + b + c;
     let area = 0.5 * ((B[0] - A[0]) * (C[1] - A[1]) - (B[1] - A[1]) * (C[0] - A[0]));
-    let incentre = [(a * A[0] + b * B[0] + c * C[0]) / per, (a * A[1] + b * B[1] + c * C[1]) / per];
+    let incentre = [
+        (a * A[0] + b * B[0] + c * C[0]) / per,
+        (a * A[1] + b * B[1] + c * C[1]) / per,
+    ];
     let t = ConvexPolygon::from_vertices(vec![A, B, C]).unwrap();
     assert_relative_eq!(t.area(), area, max_relative = 1e-14);
     let (H, theta) = t.halfplanes();
@@ -102,7 +122,12 @@ fn one_agent_in_a_regular_hexagon() {
     let hex = ConvexPolygon::from_vertices(v).unwrap();
     let cell = voronoi_cell(&hex, &[[3.0, 0.5]], 0).unwrap();
     assert_relative_eq!(cell.area(), 1.5 * 3f64.sqrt() * R * R, max_relative = 1e-13);
-    assert_eq!(cell.sources, (0..6).map(|edge| FacetSource::Region { edge }).collect::<Vec<_>>());
+    assert_eq!(
+        cell.sources,
+        (0..6)
+            .map(|edge| FacetSource::Region { edge })
+            .collect::<Vec<_>>()
+    );
     let c = cell.chebyshev().unwrap();
     assert_relative_eq!(c.radius, R * 3f64.sqrt() / 2.0, epsilon = 1e-10);
     assert_relative_eq!(c.centre[0], 2.0, epsilon = 1e-10);
@@ -151,11 +176,19 @@ fn nearly_collinear_agents_give_tilted_stripes() {
         for (i, cell) in cells.iter().enumerate() {
             assert_relative_eq!(cell.area(), 8.0, max_relative = 1e-12);
             let nb: Vec<usize> = cell.neighbours().collect();
-            assert_eq!(nb.len(), if i == 0 || i == 3 { 1 } else { 2 }, "cell {i}: {nb:?}");
+            assert_eq!(
+                nb.len(),
+                if i == 0 || i == 3 { 1 } else { 2 },
+                "cell {i}: {nb:?}"
+            );
         }
         let h = delta / 2.0;
         for p in [[-4.0 - h, -1.0], [h, -1.0], [-h, 1.0], [-4.0 + h, 1.0]] {
-            assert!(has_vertex(&cells[1], p, 1e-12), "δ = {delta}: {p:?} not in {:?}", cells[1].vertices());
+            assert!(
+                has_vertex(&cells[1], p, 1e-12),
+                "δ = {delta}: {p:?} not in {:?}",
+                cells[1].vertices()
+            );
         }
     }
 }
@@ -197,16 +230,27 @@ fn agent_on_the_boundary_and_at_a_corner() {
     // it is reported.
     assert!(voronoi_cell(&w, &[[10.0 + 1e-13, 0.0], [0.0, 0.0]], 0).is_ok());
     let e = voronoi_cell(&w, &[[10.001, 0.0], [0.0, 0.0]], 0).unwrap_err();
-    assert!(matches!(e, GeometryError::AgentOutsideRegion { agent: 0, .. }), "{e}");
+    assert!(
+        matches!(e, GeometryError::AgentOutsideRegion { agent: 0, .. }),
+        "{e}"
+    );
 }
 
 #[test]
 fn coincident_agents_are_named_by_both_routes() {
     let w = ConvexPolygon::rectangle(-10.0, 10.0, -10.0, 10.0).unwrap();
     let agents = [[0.0, 0.0], [3.0, 3.0], [5.0, 5.0], [3.0, 3.0 + 1e-12]];
-    for e in [voronoi_cell(&w, &agents, 1).unwrap_err(), voronoi_cells(&w, &agents).unwrap_err()] {
+    for e in [
+        voronoi_cell(&w, &agents, 1).unwrap_err(),
+        voronoi_cells(&w, &agents).unwrap_err(),
+    ] {
         match e {
-            GeometryError::CoincidentAgents { i: 1, j: 3, distance, .. } => assert!(distance < 2e-12),
+            GeometryError::CoincidentAgents {
+                i: 1,
+                j: 3,
+                distance,
+                ..
+            } => assert!(distance < 2e-12),
             other => panic!("expected agents 1 and 3, got {other}"),
         }
     }

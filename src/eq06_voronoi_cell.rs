@@ -178,7 +178,11 @@ fn check_positions(positions: &[[f64; 2]]) -> Result<(), GeometryError> {
     Ok(())
 }
 
-fn check_inside(region: &ConvexPolygon, positions: &[[f64; 2]], k: usize) -> Result<(), GeometryError> {
+fn check_inside(
+    region: &ConvexPolygon,
+    positions: &[[f64; 2]],
+    k: usize,
+) -> Result<(), GeometryError> {
     let p = positions[k];
     let violation = region.violation(p);
     let tolerance = GEOM_CONTAINS_REL * region.scale();
@@ -194,7 +198,12 @@ fn check_inside(region: &ConvexPolygon, positions: &[[f64; 2]], k: usize) -> Res
     Ok(())
 }
 
-fn coincident(region: &ConvexPolygon, positions: &[[f64; 2]], i: usize, j: usize) -> Option<GeometryError> {
+fn coincident(
+    region: &ConvexPolygon,
+    positions: &[[f64; 2]],
+    i: usize,
+    j: usize,
+) -> Option<GeometryError> {
     let distance = norm(sub(positions[j], positions[i]));
     let tolerance = GEOM_COINCIDENT_REL * region.scale();
     (distance <= tolerance).then(|| GeometryError::CoincidentAgents {
@@ -306,7 +315,11 @@ fn clip_cell(
 /// assert!(cell.sources.contains(&FacetSource::Neighbour { agent: 1 }));
 /// assert!(!cell.sources.contains(&FacetSource::Neighbour { agent: 3 }));
 /// ```
-pub fn voronoi_cell(region: &ConvexPolygon, positions: &[[f64; 2]], i: usize) -> Result<VoronoiCell, GeometryError> {
+pub fn voronoi_cell(
+    region: &ConvexPolygon,
+    positions: &[[f64; 2]],
+    i: usize,
+) -> Result<VoronoiCell, GeometryError> {
     check_positions(positions)?;
     if i >= positions.len() {
         return Err(GeometryError::AgentIndex {
@@ -322,7 +335,13 @@ pub fn voronoi_cell(region: &ConvexPolygon, positions: &[[f64; 2]], i: usize) ->
         return Err(e);
     }
     let mut ws = Workspace::new();
-    clip_cell(region, positions, i, (0..positions.len()).filter(|&j| j != i), &mut ws)
+    clip_cell(
+        region,
+        positions,
+        i,
+        (0..positions.len()).filter(|&j| j != i),
+        &mut ws,
+    )
 }
 
 /// The Delaunay neighbours of every agent (sorted, without repeats), from
@@ -403,7 +422,10 @@ pub fn delaunay_neighbours(positions: &[[f64; 2]]) -> Result<Vec<Vec<usize>>, Ge
 /// let total: f64 = cells.iter().map(|c| c.area()).sum();
 /// assert!((total - 400.0).abs() < 1e-9);
 /// ```
-pub fn voronoi_cells(region: &ConvexPolygon, positions: &[[f64; 2]]) -> Result<Vec<VoronoiCell>, GeometryError> {
+pub fn voronoi_cells(
+    region: &ConvexPolygon,
+    positions: &[[f64; 2]],
+) -> Result<Vec<VoronoiCell>, GeometryError> {
     check_positions(positions)?;
     for k in 0..positions.len() {
         check_inside(region, positions, k)?;
@@ -430,7 +452,10 @@ pub fn voronoi_cells(region: &ConvexPolygon, positions: &[[f64; 2]]) -> Result<V
 ///
 /// # Errors
 /// As [`voronoi_cell`], for the first agent that fails.
-pub fn voronoi_cells_direct(region: &ConvexPolygon, positions: &[[f64; 2]]) -> Result<Vec<VoronoiCell>, GeometryError> {
+pub fn voronoi_cells_direct(
+    region: &ConvexPolygon,
+    positions: &[[f64; 2]],
+) -> Result<Vec<VoronoiCell>, GeometryError> {
     (0..positions.len().max(1))
         .map(|i| voronoi_cell(region, positions, i))
         .collect()
@@ -449,26 +474,50 @@ mod tests {
         let cell = voronoi_cell(&square(), &[[3.0, -2.0]], 0).unwrap();
         assert!((cell.area() - 400.0).abs() < 1e-12);
         let edges: Vec<_> = cell.sources.clone();
-        assert_eq!(edges, (0..4).map(|edge| FacetSource::Region { edge }).collect::<Vec<_>>());
+        assert_eq!(
+            edges,
+            (0..4)
+                .map(|edge| FacetSource::Region { edge })
+                .collect::<Vec<_>>()
+        );
     }
 
     #[test]
     fn errors_name_the_agents() {
         let w = square();
         let e = voronoi_cell(&w, &[[1.0, 1.0], [2.0, 2.0], [1.0, 1.0]], 2).unwrap_err();
-        assert!(matches!(e, GeometryError::CoincidentAgents { i: 0, j: 2, .. }), "{e}");
-        assert!(e.to_string().starts_with("agents 0 and 2 are at the same position"), "{e}");
+        assert!(
+            matches!(e, GeometryError::CoincidentAgents { i: 0, j: 2, .. }),
+            "{e}"
+        );
+        assert!(
+            e.to_string()
+                .starts_with("agents 0 and 2 are at the same position"),
+            "{e}"
+        );
         let e = voronoi_cells(&w, &[[1.0, 1.0], [2.0, 2.0], [1.0, 1.0]]).unwrap_err();
-        assert!(matches!(e, GeometryError::CoincidentAgents { i: 0, j: 2, .. }), "{e}");
+        assert!(
+            matches!(e, GeometryError::CoincidentAgents { i: 0, j: 2, .. }),
+            "{e}"
+        );
         let e = voronoi_cell(&w, &[[11.0, 0.0], [0.0, 0.0]], 0).unwrap_err();
-        assert!(matches!(e, GeometryError::AgentOutsideRegion { agent: 0, .. }), "{e}");
+        assert!(
+            matches!(e, GeometryError::AgentOutsideRegion { agent: 0, .. }),
+            "{e}"
+        );
         assert!(e.to_string().contains("violates a facet by 1e0"), "{e}");
         // The other agent outside W does not stop agent 1's own cell …
         assert!(voronoi_cell(&w, &[[11.0, 0.0], [0.0, 0.0]], 1).is_ok());
         // … but all cells need all agents inside.
         let e = voronoi_cells(&w, &[[0.0, 0.0], [11.0, 0.0]]).unwrap_err();
-        assert!(matches!(e, GeometryError::AgentOutsideRegion { agent: 1, .. }), "{e}");
-        assert_eq!(voronoi_cell(&w, &[], 0).unwrap_err(), GeometryError::NoAgents);
+        assert!(
+            matches!(e, GeometryError::AgentOutsideRegion { agent: 1, .. }),
+            "{e}"
+        );
+        assert_eq!(
+            voronoi_cell(&w, &[], 0).unwrap_err(),
+            GeometryError::NoAgents
+        );
         let e = voronoi_cell(&w, &[[0.0, 0.0]], 1).unwrap_err();
         assert_eq!(e.to_string(), "agent index 1 is out of range for 1 agents");
         let e = voronoi_cell(&w, &[[0.0, f64::NAN]], 0).unwrap_err();

@@ -74,8 +74,8 @@ pub struct ChebyshevCentre {
 /// found. `scale` is the bounding-box diagonal of the polygon.
 ///
 /// If the LP is not [`QpStatus::Solved`] (an empty polygon gives
-/// [`QpStatus::Infeasible`], an unbounded strip-free region
-/// [`QpStatus::Unbounded`], a numerical failure its own status), the LP's
+/// [`QpStatus::Infeasible`], a region holding arbitrarily large discs
+/// (a half-plane) [`QpStatus::Unbounded`], a numerical failure its own status), the LP's
 /// iterate is returned with that status and no refinement.
 ///
 /// # Errors
@@ -99,7 +99,10 @@ pub struct ChebyshevCentre {
 /// assert!((c.centre[0] - 5.0).abs() < 1e-9 && (c.centre[1] - 1.0).abs() < 1e-9);
 /// assert!((c.radius - 1.0).abs() < 1e-9);
 /// ```
-pub fn chebyshev_centre(H_W: &DMatrix<f64>, theta: &DVector<f64>) -> Result<ChebyshevCentre, GeometryError> {
+pub fn chebyshev_centre(
+    H_W: &DMatrix<f64>,
+    theta: &DVector<f64>,
+) -> Result<ChebyshevCentre, GeometryError> {
     if H_W.ncols() != 2 {
         return Err(InputError::Shape {
             name: "H_W".to_owned(),
@@ -156,7 +159,11 @@ pub fn chebyshev_centre(H_W: &DMatrix<f64>, theta: &DVector<f64>) -> Result<Cheb
 
 /// Midpoint of the optimal set, by bisection on the radius (see
 /// [`chebyshev_centre`]).
-fn refine(normals: &[[f64; 2]], offsets: &[f64], out: &mut ChebyshevCentre) -> Result<(), GeometryError> {
+fn refine(
+    normals: &[[f64; 2]],
+    offsets: &[f64],
+    out: &mut ChebyshevCentre,
+) -> Result<(), GeometryError> {
     let mut seg: Vec<LineSegment> = Vec::with_capacity(normals.len());
     let nonempty = |r: f64, seg: &mut Vec<LineSegment>| -> Result<bool, GeometryError> {
         match halfplane_segments(normals, offsets, r, seg) {
@@ -219,7 +226,9 @@ fn refine(normals: &[[f64; 2]], offsets: &[f64], out: &mut ChebyshevCentre) -> R
     let slack = |j: usize| offsets[j] - dot(normals[j], c);
     let radius = (0..normals.len()).map(slack).fold(f64::INFINITY, f64::min);
     let touch = CHEBYSHEV_TOUCH_REL * scale;
-    out.touching = (0..normals.len()).filter(|&j| slack(j) - radius <= touch).collect();
+    out.touching = (0..normals.len())
+        .filter(|&j| slack(j) - radius <= touch)
+        .collect();
     out.centre = c;
     out.radius = radius;
     out.optimal_set = [e0, e1];
@@ -259,11 +268,18 @@ mod tests {
         // |y| ≤ 1 alone: r* = 1 but every (x, 0) is a centre.
         let H = DMatrix::from_row_slice(2, 2, &[0., 1., 0., -1.]);
         let t = DVector::from_vec(vec![1., 1.]);
-        match chebyshev_centre(&H, &t) {
-            Err(GeometryError::Unbounded) => {}
-            Ok(c) => assert!(!c.status.is_solved(), "{c:?}"),
-            Err(e) => panic!("unexpected {e}"),
-        }
+        // clarabel solves the LP (r* = 1 is finite); the refinement then
+        // finds the optimal set unbounded and says so.
+        assert_eq!(chebyshev_centre(&H, &t), Err(GeometryError::Unbounded));
+        // A quadrant holds discs of any radius: the LP itself is unbounded,
+        // reported as a status.
+        let H = DMatrix::from_row_slice(2, 2, &[1., 0., 0., 1.]);
+        let c = chebyshev_centre(&H, &DVector::zeros(2)).unwrap();
+        assert!(
+            matches!(c.status, QpStatus::Unbounded | QpStatus::AlmostUnbounded),
+            "{:?}",
+            c.status
+        );
     }
 
     #[test]

@@ -155,12 +155,7 @@ pub(crate) fn clip_labelled<L: Copy>(
 /// zero-length edge) and vertices within `on_line` of the line through
 /// their neighbours (two edges on one line); the surviving edge keeps the
 /// label of the earlier edge.
-pub(crate) fn simplify<L: Copy>(
-    v: &mut Vec<[f64; 2]>,
-    l: &mut Vec<L>,
-    merge: f64,
-    on_line: f64,
-) {
+pub(crate) fn simplify<L: Copy>(v: &mut Vec<[f64; 2]>, l: &mut Vec<L>, merge: f64, on_line: f64) {
     let mut changed = true;
     while changed && v.len() >= 3 {
         changed = false;
@@ -290,9 +285,27 @@ mod tests {
     #[test]
     fn a_line_along_an_edge_cuts_nothing_and_keeps_the_old_label() {
         let (mut v, mut l) = (Vec::new(), Vec::new());
-        assert!(!clip_labelled(&SQUARE, &[0, 1, 2, 3], [1.0, 0.0], 1.0, 9, 1e-12, &mut v, &mut l));
+        assert!(!clip_labelled(
+            &SQUARE,
+            &[0, 1, 2, 3],
+            [1.0, 0.0],
+            1.0,
+            9,
+            1e-12,
+            &mut v,
+            &mut l
+        ));
         // Cutting at x ≤ 0.5 replaces the right edge (label 1) by label 9.
-        assert!(clip_labelled(&SQUARE, &[0, 1, 2, 3], [1.0, 0.0], 0.5, 9, 1e-12, &mut v, &mut l));
+        assert!(clip_labelled(
+            &SQUARE,
+            &[0, 1, 2, 3],
+            [1.0, 0.0],
+            0.5,
+            9,
+            1e-12,
+            &mut v,
+            &mut l
+        ));
         simplify(&mut v, &mut l, 1e-12, 1e-12);
         assert_eq!(l, vec![0, 9, 2, 3]);
         let (area, c) = area_centroid(&v);
@@ -303,10 +316,20 @@ mod tests {
     fn segments_of_a_box_with_a_duplicate_and_a_redundant_row() {
         // Unit square plus a duplicate of row 0 (kept once) and x ≤ 5
         // (redundant, no segment).
-        let normals = [[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0], [1.0, 0.0], [1.0, 0.0]];
+        let normals = [
+            [1.0, 0.0],
+            [0.0, 1.0],
+            [-1.0, 0.0],
+            [0.0, -1.0],
+            [1.0, 0.0],
+            [1.0, 0.0],
+        ];
         let offsets = [1.0, 1.0, 0.0, 0.0, 1.0, 5.0];
         let mut out = Vec::new();
-        assert_eq!(halfplane_segments(&normals, &offsets, 0.0, &mut out), HpOutcome::Bounded);
+        assert_eq!(
+            halfplane_segments(&normals, &offsets, 0.0, &mut out),
+            HpOutcome::Bounded
+        );
         let rows: Vec<usize> = out.iter().map(|s| s.row).collect();
         assert_eq!(rows, vec![0, 1, 2, 3]);
         // Without the lower bound y ≥ 0 the strip is unbounded.

@@ -159,13 +159,27 @@ impl ConvexPolygon {
     /// assert!((w.area() - 400.0).abs() < 1e-12);
     /// assert!(ConvexPolygon::rectangle(1.0, 1.0, 0.0, 1.0).is_err());
     /// ```
-    pub fn rectangle(x_min: f64, x_max: f64, y_min: f64, y_max: f64) -> Result<Self, GeometryError> {
-        Self::from_vertices(vec![[x_min, y_min], [x_max, y_min], [x_max, y_max], [x_min, y_max]])
+    pub fn rectangle(
+        x_min: f64,
+        x_max: f64,
+        y_min: f64,
+        y_max: f64,
+    ) -> Result<Self, GeometryError> {
+        Self::from_vertices(vec![
+            [x_min, y_min],
+            [x_max, y_min],
+            [x_max, y_max],
+            [x_min, y_max],
+        ])
     }
 
     /// Assembles a polygon from parts known to be consistent (vertices
     /// counter-clockwise, unit outward normals, one row per edge).
-    pub(crate) fn from_parts(vertices: Vec<[f64; 2]>, normals: Vec<[f64; 2]>, offsets: Vec<f64>) -> Self {
+    pub(crate) fn from_parts(
+        vertices: Vec<[f64; 2]>,
+        normals: Vec<[f64; 2]>,
+        offsets: Vec<f64>,
+    ) -> Self {
         let (area, centroid) = area_centroid(&vertices);
         let scale = bbox_diagonal(&vertices);
         Self {
@@ -372,23 +386,40 @@ mod tests {
     fn bad_vertex_lists_give_named_errors() {
         let e = ConvexPolygon::from_vertices(vec![[0.0, 0.0], [1.0, 0.0]]).unwrap_err();
         assert_eq!(e.to_string(), "a polygon needs at least 3 vertices, got 2");
-        let e = ConvexPolygon::from_vertices(vec![[0.0, 0.0], [f64::NAN, 0.0], [0.0, 1.0]]).unwrap_err();
+        let e = ConvexPolygon::from_vertices(vec![[0.0, 0.0], [f64::NAN, 0.0], [0.0, 1.0]])
+            .unwrap_err();
         assert_eq!(e.to_string(), "vertices[1,0] = NaN is not finite");
         let e = ConvexPolygon::from_vertices(vec![[0.0, 0.0], [0.0, 1.0], [1.0, 0.0]]).unwrap_err();
         assert!(matches!(e, GeometryError::Clockwise { .. }), "{e}");
         // An L-shaped hexagon: reflex corner at vertex 3 = (1, 1).
-        let l = vec![[0.0, 0.0], [2.0, 0.0], [2.0, 1.0], [1.0, 1.0], [1.0, 2.0], [0.0, 2.0]];
+        let l = vec![
+            [0.0, 0.0],
+            [2.0, 0.0],
+            [2.0, 1.0],
+            [1.0, 1.0],
+            [1.0, 2.0],
+            [0.0, 2.0],
+        ];
         let e = ConvexPolygon::from_vertices(l).unwrap_err();
-        assert!(matches!(e, GeometryError::NotConvex { vertex: 3, .. }), "{e}");
+        assert!(
+            matches!(e, GeometryError::NotConvex { vertex: 3, .. }),
+            "{e}"
+        );
         // A mid-edge vertex is refused, not silently dropped.
         let m = vec![[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0]];
         let e = ConvexPolygon::from_vertices(m).unwrap_err();
-        assert!(matches!(e, GeometryError::CollinearVertex { vertex: 1, .. }), "{e}");
+        assert!(
+            matches!(e, GeometryError::CollinearVertex { vertex: 1, .. }),
+            "{e}"
+        );
         let e = ConvexPolygon::from_vertices(vec![[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]]).unwrap_err();
         assert!(matches!(e, GeometryError::ZeroArea { .. }), "{e}");
         let r = vec![[0.0, 0.0], [1.0, 0.0], [1.0, 0.0], [0.0, 1.0]];
         let e = ConvexPolygon::from_vertices(r).unwrap_err();
-        assert!(matches!(e, GeometryError::RepeatedVertex { i: 1, j: 2, .. }), "{e}");
+        assert!(
+            matches!(e, GeometryError::RepeatedVertex { i: 1, j: 2, .. }),
+            "{e}"
+        );
     }
 
     #[test]
@@ -410,16 +441,25 @@ mod tests {
     fn halfplane_errors_unbounded_empty_zero_area_and_zero_row() {
         let h = DMatrix::from_row_slice(3, 2, &[1., 0., -1., 0., 0., 1.]);
         let t = DVector::from_vec(vec![1., 1., 1.]);
-        assert_eq!(ConvexPolygon::from_halfplanes(&h, &t), Err(GeometryError::Unbounded));
+        assert_eq!(
+            ConvexPolygon::from_halfplanes(&h, &t),
+            Err(GeometryError::Unbounded)
+        );
         let h = DMatrix::from_row_slice(4, 2, &[1., 0., -1., 0., 0., 1., 0., -1.]);
         let t = DVector::from_vec(vec![-1., -1., 1., 1.]); // x ≤ −1 and x ≥ 1
-        assert_eq!(ConvexPolygon::from_halfplanes(&h, &t), Err(GeometryError::Empty));
+        assert_eq!(
+            ConvexPolygon::from_halfplanes(&h, &t),
+            Err(GeometryError::Empty)
+        );
         let t = DVector::from_vec(vec![0., 0., 1., 1.]); // x = 0: a segment
         let e = ConvexPolygon::from_halfplanes(&h, &t).unwrap_err();
         assert!(matches!(e, GeometryError::ZeroArea { .. }), "{e}");
         let h0 = DMatrix::from_row_slice(4, 2, &[1., 0., -1., 0., 0., 0., 0., -1.]);
         let t = DVector::from_vec(vec![1., 1., 1., 1.]);
-        assert_eq!(ConvexPolygon::from_halfplanes(&h0, &t), Err(GeometryError::ZeroRow { row: 2 }));
+        assert_eq!(
+            ConvexPolygon::from_halfplanes(&h0, &t),
+            Err(GeometryError::ZeroRow { row: 2 })
+        );
         let e = ConvexPolygon::from_halfplanes(&DMatrix::zeros(3, 3), &t).unwrap_err();
         assert_eq!(e.to_string(), "H is 3×3, expected 3×2");
     }
