@@ -51,4 +51,5 @@ pub mod eq17_closed_form_bound;
 pub mod prop2_positive_definite;
 
 pub mod controller;
+pub mod paper;
 pub mod sim;
