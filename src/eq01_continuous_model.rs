@@ -198,7 +198,7 @@ impl ContinuousModel {
     /// `B_C` with `n` rows and `C` with `n` columns, at least one input and
     /// one output, every entry finite, `(A_C, B_C)` controllable and
     /// `(A_C, C)` observable (rank of the Krylov matrices, threshold
-    /// [`RANK_REL`](crate::prec::RANK_REL)).
+    /// [`RANK_REL`]).
     ///
     /// # Errors
     /// [`ModelError::Input`] for a shape or a non-finite entry,
@@ -385,12 +385,12 @@ mod tests {
     fn wrong_dimensions_are_rejected_with_the_shape_in_the_text() {
         let (a, b, c) = double_integrator_pair();
         let b_bad = DMatrix::zeros(3, 2);
-        let err = ContinuousModel::new(a.clone(), b_bad, c.clone(), StateLayout::new(1, 1))
-            .unwrap_err();
+        let err =
+            ContinuousModel::new(a.clone(), b_bad, c.clone(), StateLayout::new(1, 1)).unwrap_err();
         assert_eq!(err.to_string(), "B_C is 3×2, expected 4×2");
         let c_bad = DMatrix::zeros(2, 5);
-        let err = ContinuousModel::new(a.clone(), b.clone(), c_bad, StateLayout::new(1, 1))
-            .unwrap_err();
+        let err =
+            ContinuousModel::new(a.clone(), b.clone(), c_bad, StateLayout::new(1, 1)).unwrap_err();
         assert_eq!(err.to_string(), "C is 2×5, expected 2×4");
         let err = ContinuousModel::new(a.clone(), b.clone(), c.clone(), StateLayout::new(2, 1))
             .unwrap_err();
@@ -398,8 +398,8 @@ mod tests {
             err.to_string(),
             "state layout (n1 = 2, n2 = 1) has n = n1 + n2 + 2 = 5, but A_C is 4×4"
         );
-        let err = ContinuousModel::new(DMatrix::zeros(4, 3), b, c, StateLayout::new(1, 1))
-            .unwrap_err();
+        let err =
+            ContinuousModel::new(DMatrix::zeros(4, 3), b, c, StateLayout::new(1, 1)).unwrap_err();
         assert_eq!(err.to_string(), "A_C is 4×3, expected a square matrix");
     }
 
@@ -418,7 +418,10 @@ mod tests {
         let b_x = DMatrix::from_row_slice(4, 1, &[0.0, 1.0, 0.0, 0.0]);
         let err = ContinuousModel::new(a.clone(), b_x, c, StateLayout::new(1, 1)).unwrap_err();
         let msg = err.to_string();
-        assert!(matches!(err, ModelError::NotControllable { rank: 2, n: 4, .. }));
+        assert!(matches!(
+            err,
+            ModelError::NotControllable { rank: 2, n: 4, .. }
+        ));
         assert!(msg.starts_with("(A_C, B_C) is not controllable"), "{msg}");
         assert!(msg.contains("numerical rank 2, expected n = 4"), "{msg}");
         // Only x measured: y and v_y are invisible.

@@ -68,8 +68,7 @@ impl DiscreteModel {
         let n = model.n();
         let mut M = DMatrix::zeros(2 * n, 2 * n);
         M.view_mut((0, 0), (n, n)).copy_from(&(model.A_C() * T_s));
-        M.view_mut((0, n), (n, n))
-            .fill_diagonal(T_s);
+        M.view_mut((0, n), (n, n)).fill_diagonal(T_s);
         let E = M.exp();
         let A = E.view((0, 0), (n, n)).into_owned();
         let Phi = E.view((0, n), (n, n)).into_owned();
@@ -395,7 +394,10 @@ mod tests {
         let T = std::f64::consts::PI / w;
         let err = DiscreteModel::from_continuous(&model, T).unwrap_err();
         let msg = err.to_string();
-        assert!(matches!(err, ModelError::NotObservable { rank: 1, n: 2, .. }));
+        assert!(matches!(
+            err,
+            ModelError::NotObservable { rank: 1, n: 2, .. }
+        ));
         assert!(
             msg.starts_with(&format!("(A, C) at T_s = {T} is not observable")),
             "{msg}"

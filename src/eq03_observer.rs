@@ -24,8 +24,8 @@ use thiserror::Error;
 
 use crate::eq02_discretisation::DiscreteModel;
 use crate::linalg::dare::{predictor_gain, solve_filter_dare, DareError, DareSolution};
-use crate::linalg::{check_finite, check_finite_vec, check_shape, check_vec_len, spectral_radius};
 use crate::linalg::InputError;
+use crate::linalg::{check_finite, check_finite_vec, check_shape, check_vec_len, spectral_radius};
 use crate::prec::STABILITY_MARGIN;
 
 /// Weights of the linear quadratic estimator (§4.2): process weight `Q`
@@ -152,7 +152,7 @@ impl Observer {
         check_finite("L", &L)?;
         let A_L = model.A() - &L * model.C();
         let rho = spectral_radius("A_L", &A_L)?;
-        if !(rho < STABILITY_MARGIN) {
+        if rho.is_nan() || rho >= STABILITY_MARGIN {
             return Err(ObserverError::Unstable {
                 spectral_radius: rho,
                 margin: STABILITY_MARGIN,
@@ -286,7 +286,9 @@ mod tests {
         let err = Observer::from_gain(&model, L).unwrap_err();
         let msg = err.to_string();
         match err {
-            ObserverError::Unstable { spectral_radius, .. } => {
+            ObserverError::Unstable {
+                spectral_radius, ..
+            } => {
                 assert_relative_eq!(spectral_radius, 2.0, max_relative = 1e-12);
             }
             other => panic!("unexpected {other}"),

@@ -75,8 +75,13 @@ mod tests {
     fn wrong_lengths_are_named() {
         let model = DiscreteModel::paper_model_18(0.2).unwrap();
         let obs = Observer::steady_state_lqe(&model, &LqeWeights::paper_prediction()).unwrap();
-        let err = error_step(&obs, &DVector::zeros(4), &DVector::zeros(4), &DVector::zeros(4))
-            .unwrap_err();
+        let err = error_step(
+            &obs,
+            &DVector::zeros(4),
+            &DVector::zeros(4),
+            &DVector::zeros(4),
+        )
+        .unwrap_err();
         assert_eq!(err.to_string(), "gamma is 4×1, expected 2×1");
     }
 }

@@ -1,7 +1,7 @@
 //! Proposition 1: `Σ_δ ≻ 0` and the recursions for `Σ_ε(k) ≻ 0` and `μ_ε(k)`.
 //!
-//! $$ \Sigma_\varepsilon(k) = A_L \Sigma_\varepsilon(k-1) A_L^\top + \Sigma_\delta
-//!    + L \Sigma_\gamma L^\top \succ 0, \qquad
+//! $$ \Sigma_\varepsilon(k) = A_L \Sigma_\varepsilon(k-1) A_L^\top + \Sigma_\delta +
+//!    L \Sigma_\gamma L^\top \succ 0, \qquad
 //!    \mu_\varepsilon(k) = A_L \mu_\varepsilon(k-1) + \mu_\delta . $$
 //!
 //! The covariance recursion is Proposition 1's proof; the mean recursion is
@@ -92,8 +92,8 @@ impl ErrorMoments {
     ///
     /// Implements Proposition 1:
     ///
-    /// $$ \Sigma_\varepsilon(k) = A_L \Sigma_\varepsilon(k-1) A_L^\top + \Sigma_\delta
-    ///    + L \Sigma_\gamma L^\top, \qquad
+    /// $$ \Sigma_\varepsilon(k) = A_L \Sigma_\varepsilon(k-1) A_L^\top + \Sigma_\delta +
+    ///    L \Sigma_\gamma L^\top, \qquad
     ///    \mu_\varepsilon(k) = A_L \mu_\varepsilon(k-1) + \mu_\delta . $$
     ///
     /// # Errors
@@ -169,8 +169,8 @@ pub fn certify_sigma_delta(Sigma_delta: &DMatrix<f64>) -> Result<PdCertificate, 
 
 /// The limit of the covariance recursion: the solution of the Stein equation
 ///
-/// $$ \Sigma_\varepsilon^\infty = A_L \Sigma_\varepsilon^\infty A_L^\top + \Sigma_\delta
-///    + L \Sigma_\gamma L^\top , $$
+/// $$ \Sigma_\varepsilon^\infty = A_L \Sigma_\varepsilon^\infty A_L^\top + \Sigma_\delta +
+///    L \Sigma_\gamma L^\top , $$
 ///
 /// which exists and is unique because `ρ(A_L) < 1` ([`solve_stein`]).
 ///
@@ -253,7 +253,8 @@ mod tests {
             )
             .unwrap_err();
         assert!(
-            err.to_string().starts_with("Sigma_eps(k) is not positive definite"),
+            err.to_string()
+                .starts_with("Sigma_eps(k) is not positive definite"),
             "{err}"
         );
     }
@@ -275,7 +276,12 @@ mod tests {
         let obs = paper_observer();
         let m0 = ErrorMoments::new(DMatrix::identity(4, 4), DVector::zeros(4)).unwrap();
         let err = m0
-            .step(&obs, &DMatrix::identity(4, 4), &DMatrix::identity(4, 4), &DVector::zeros(4))
+            .step(
+                &obs,
+                &DMatrix::identity(4, 4),
+                &DMatrix::identity(4, 4),
+                &DVector::zeros(4),
+            )
             .unwrap_err();
         assert_eq!(err.to_string(), "Sigma_gamma is 4×4, expected 2×2");
         let err = ErrorMoments::new(DMatrix::identity(4, 4), DVector::zeros(3)).unwrap_err();

@@ -10,7 +10,7 @@
 use nalgebra::DMatrix;
 use thiserror::Error;
 
-use crate::linalg::stein::solve_stein;
+use crate::linalg::stein::smith_doubling;
 use crate::linalg::{
     check_finite, check_shape, check_square, check_symmetric, cholesky_certificate,
     spectral_radius, symmetrize, InputError,
@@ -167,13 +167,26 @@ pub fn dare_residual(
     R: &DMatrix<f64>,
     P: &DMatrix<f64>,
 ) -> f64 {
-    let Some((Z, CPAt)) = gain_transpose(A, C, R, P) else {
-        return f64::INFINITY;
-    };
+    match residual_matrix(A, C, Q, R, P) {
+        Some(res) => res.norm() / P.norm().max(1.0),
+        None => f64::INFINITY,
+    }
+}
+
+/// The residual matrix `A P Aᵀ − A P Cᵀ (C P Cᵀ + R)⁻¹ C P Aᵀ + Q − P`;
+/// `None` if `C P Cᵀ + R` has no Cholesky factor.
+fn residual_matrix(
+    A: &DMatrix<f64>,
+    C: &DMatrix<f64>,
+    Q: &DMatrix<f64>,
+    R: &DMatrix<f64>,
+    P: &DMatrix<f64>,
+) -> Option<DMatrix<f64>> {
+    let (Z, CPAt) = gain_transpose(A, C, R, P)?;
     let mut res = Q - P;
     res.quadform_tr(1.0, A, P, 1.0);
     res.gemm_tr(-1.0, &CPAt, &Z, 1.0);
-    res.norm() / P.norm().max(1.0)
+    Some(symmetrize(&res))
 }
 
 /// Solves the filter DARE for its stabilising solution.
@@ -193,9 +206,9 @@ pub fn dare_residual(
 ///
 /// from `𝒜₀ = Aᵀ`, `G₀ = Cᵀ R⁻¹ C`, `H₀ = Q`; `H_k → P` quadratically when
 /// `(A, C)` is detectable and `(A, Q^{1/2})` stabilisable. The result is
-/// then polished by at most three Newton (Hewer, 1971) steps
-/// `P ← solution of P = A_L P A_Lᵀ + Q + L R Lᵀ`, each kept only if it lowers
-/// the residual. The answer is accepted only if `ρ(A − L C) <`
+/// then polished by at most three Newton (Hewer, 1971) steps in correction
+/// form, `P ← P + E` with `E = A_L E A_Lᵀ + 𝓡(P)` (`𝓡` the residual
+/// matrix), each kept only if it lowers the residual. The answer is accepted only if `ρ(A − L C) <`
 /// [`STABILITY_MARGIN`] and the relative residual is at most
 /// [`DARE_RESIDUAL_REL`].
 ///
@@ -327,13 +340,13 @@ pub fn solve_filter_dare(
     let L = predictor_gain(A, C, &R, &P)?;
     let A_L = A - &L * C;
     let rho = spectral_radius("A_L", &A_L)?;
-    if !(rho < STABILITY_MARGIN) {
+    if rho.is_nan() || rho >= STABILITY_MARGIN {
         return Err(DareError::NotStabilising {
             spectral_radius: rho,
             margin: STABILITY_MARGIN,
         });
     }
-    if !(relative_residual <= DARE_RESIDUAL_REL) {
+    if relative_residual.is_nan() || relative_residual > DARE_RESIDUAL_REL {
         return Err(DareError::Residual {
             relative_residual,
             tolerance: DARE_RESIDUAL_REL,
@@ -347,9 +360,13 @@ pub fn solve_filter_dare(
     })
 }
 
-/// One Newton (Hewer) step: the solution of `X = A_L X A_Lᵀ + Q + L R Lᵀ`
-/// for the gain `L` of `P`; `None` if `A_L` is not stable or the Stein
-/// solve fails.
+/// One Newton (Hewer) step in correction form: `P + E` with `E` the
+/// solution of `E = A_L E A_Lᵀ + 𝓡(P)`, `A_L = A − L C` for the gain `L`
+/// of `P` and `𝓡(P)` the residual matrix (the derivative of `𝓡` at `P` is
+/// `E ↦ A_L E A_Lᵀ − E`). Solving for the small correction rather than for
+/// the whole of `P` keeps the accuracy of `P`'s small eigenvalues. `None`
+/// if `A_L` is not stable or the doubling fails. The Stein residual is not
+/// tested here: the candidate is judged by the DARE residual it reaches.
 fn newton_step(
     A: &DMatrix<f64>,
     C: &DMatrix<f64>,
@@ -358,11 +375,14 @@ fn newton_step(
     P: &DMatrix<f64>,
 ) -> Option<DMatrix<f64>> {
     let (Z, _) = gain_transpose(A, C, R, P)?;
-    let L = Z.transpose();
-    let A_L = A - &L * C;
-    let mut rhs = Q.clone();
-    rhs.quadform_tr(1.0, &L, R, 1.0);
-    solve_stein(&A_L, &symmetrize(&rhs)).ok()
+    let A_L = A - Z.transpose() * C;
+    let rho = spectral_radius("A_L", &A_L).ok()?;
+    if rho.is_nan() || rho >= STABILITY_MARGIN {
+        return None;
+    }
+    let res = residual_matrix(A, C, Q, R, P)?;
+    let E = smith_doubling(&A_L, &res).ok()?;
+    Some(symmetrize(&(P + E)))
 }
 
 #[cfg(test)]
@@ -437,10 +457,12 @@ mod tests {
         );
         let R = DMatrix::from_diagonal(&DVector::from_row_slice(&[1.0, 0.0]));
         let err = solve_filter_dare(&A, &C, &DMatrix::identity(2, 2), &R).unwrap_err();
-        assert!(err.to_string().starts_with("R is not positive definite"), "{err}");
-        let err =
-            solve_filter_dare(&A, &C, &DMatrix::identity(3, 3), &DMatrix::identity(2, 2))
-                .unwrap_err();
+        assert!(
+            err.to_string().starts_with("R is not positive definite"),
+            "{err}"
+        );
+        let err = solve_filter_dare(&A, &C, &DMatrix::identity(3, 3), &DMatrix::identity(2, 2))
+            .unwrap_err();
         assert_eq!(err.to_string(), "Q is 3×3, expected 2×2");
     }
 }

@@ -59,6 +59,48 @@ pub fn stein_residual(A: &DMatrix<f64>, Q: &DMatrix<f64>, X: &DMatrix<f64>) -> f
     R.norm() / X.norm().max(1.0)
 }
 
+/// Smith's doubling without input checks or the residual test: the sum
+/// `Σ_{j<2^k} A^j Q A^{jᵀ}` once its increment is at rounding level.
+///
+/// # Errors
+/// [`SteinError::NotConverged`] if the increment does not settle within
+/// [`DOUBLING_MAX_ITER`] steps or stops being finite.
+pub(crate) fn smith_doubling(
+    A: &DMatrix<f64>,
+    Q: &DMatrix<f64>,
+) -> Result<DMatrix<f64>, SteinError> {
+    let n = A.nrows();
+    let mut X = symmetrize(Q);
+    let mut Ak = A.clone();
+    let mut increment = DMatrix::zeros(n, n);
+    let mut relative_change = f64::INFINITY;
+    for iteration in 1..=DOUBLING_MAX_ITER {
+        increment.quadform_tr(1.0, &Ak, &X, 0.0);
+        X += &increment;
+        X = symmetrize(&X);
+        let scale = X.norm();
+        relative_change = if scale > 0.0 {
+            increment.norm() / scale
+        } else {
+            0.0
+        };
+        if !relative_change.is_finite() {
+            return Err(SteinError::NotConverged {
+                iterations: iteration,
+                relative_change,
+            });
+        }
+        if relative_change <= DOUBLING_STEP_REL {
+            return Ok(X);
+        }
+        Ak = &Ak * &Ak;
+    }
+    Err(SteinError::NotConverged {
+        iterations: DOUBLING_MAX_ITER,
+        relative_change,
+    })
+}
+
 /// Solves the Stein equation `X = A X Aᵀ + Q` for a stable `A` and symmetric `Q`.
 ///
 /// Smith's doubling (Smith, 1968, *SIAM J. Appl. Math.* 16(1)):
@@ -98,36 +140,7 @@ pub fn solve_stein(A: &DMatrix<f64>, Q: &DMatrix<f64>) -> Result<DMatrix<f64>, S
             margin: STABILITY_MARGIN,
         });
     }
-    let mut X = symmetrize(Q);
-    let mut Ak = A.clone();
-    let mut increment = DMatrix::zeros(n, n);
-    let mut relative_change = f64::INFINITY;
-    let mut converged = false;
-    for _ in 0..DOUBLING_MAX_ITER {
-        increment.quadform_tr(1.0, &Ak, &X, 0.0);
-        X += &increment;
-        X = symmetrize(&X);
-        let scale = X.norm();
-        relative_change = if scale > 0.0 {
-            increment.norm() / scale
-        } else {
-            0.0
-        };
-        if !relative_change.is_finite() {
-            break;
-        }
-        if relative_change <= DOUBLING_STEP_REL {
-            converged = true;
-            break;
-        }
-        Ak = &Ak * &Ak;
-    }
-    if !converged {
-        return Err(SteinError::NotConverged {
-            iterations: DOUBLING_MAX_ITER,
-            relative_change,
-        });
-    }
+    let X = smith_doubling(A, Q)?;
     let relative_residual = stein_residual(A, Q, &X);
     if relative_residual.is_finite() && relative_residual <= STEIN_RESIDUAL_REL {
         Ok(X)
@@ -156,7 +169,11 @@ mod tests {
         let X = solve_stein(&A, &Q).unwrap();
         for i in 0..3 {
             for j in 0..3 {
-                assert_relative_eq!(X[(i, j)], Q[(i, j)] / (1.0 - a[i] * a[j]), max_relative = 1e-13);
+                assert_relative_eq!(
+                    X[(i, j)],
+                    Q[(i, j)] / (1.0 - a[i] * a[j]),
+                    max_relative = 1e-13
+                );
             }
         }
     }
@@ -187,7 +204,10 @@ mod tests {
         let A = DMatrix::from_diagonal(&DVector::from_row_slice(&[1.5, 0.2]));
         let err = solve_stein(&A, &DMatrix::identity(2, 2)).unwrap_err();
         assert!(matches!(err, SteinError::NotStable { .. }));
-        assert!(err.to_string().starts_with("A has spectral radius 1.5"), "{err}");
+        assert!(
+            err.to_string().starts_with("A has spectral radius 1.5"),
+            "{err}"
+        );
     }
 
     #[test]
@@ -196,6 +216,9 @@ mod tests {
         let err = solve_stein(&A, &DMatrix::identity(3, 3)).unwrap_err();
         assert_eq!(err.to_string(), "Q is 3×3, expected 2×2");
         let Q = DMatrix::from_row_slice(2, 2, &[1.0, 0.2, 0.0, 1.0]);
-        assert!(solve_stein(&A, &Q).unwrap_err().to_string().starts_with("Q is not symmetric"));
+        assert!(solve_stein(&A, &Q)
+            .unwrap_err()
+            .to_string()
+            .starts_with("Q is not symmetric"));
     }
 }
