@@ -80,17 +80,9 @@ mod tests {
             G: DMatrix::identity(1, 1),
             h: DVector::from_vec(vec![1.0]),
         };
-        let good = kkt_residuals(
-            &qp,
-            &DVector::from_vec(vec![1.0]),
-            &DVector::from_vec(vec![1.0]),
-        );
+        let good = kkt_residuals(&qp, &DVector::from_vec(vec![1.0]), &DVector::from_vec(vec![1.0]));
         assert!(good.max() < 1e-15);
-        let bad = kkt_residuals(
-            &qp,
-            &DVector::from_vec(vec![1.0]),
-            &DVector::from_vec(vec![-1.0]),
-        );
+        let bad = kkt_residuals(&qp, &DVector::from_vec(vec![1.0]), &DVector::from_vec(vec![-1.0]));
         assert!(bad.stationarity > 0.1 && bad.dual_infeasibility > 0.1);
     }
 }
