@@ -506,3 +506,37 @@ impl<B: QpBackend> Ccmpc<B> {
         })
     }
 }
+
+impl<B: QpBackend> Ccmpc<B> {
+    /// The minimiser of the cost (11) without the cell constraint (12),
+    /// `U = −P⁻¹ q`, clipped element-wise to the input set (10c): the
+    /// last-resort input of a caller whose step had no optimum (see
+    /// `experiment::InfeasiblePolicy`).
+    ///
+    /// # Errors
+    /// [`ControllerError`] for malformed input, as [`Ccmpc::step`].
+    pub fn clipped_unconstrained_plan(
+        &self,
+        input: &StepInput<'_>,
+    ) -> Result<DVector<f64>, ControllerError> {
+        let N_p = self.settings.N_p;
+        check_vec_len("x_hat", input.x_hat, self.model.n())?;
+        check_finite_vec("x_hat", input.x_hat)?;
+        let mu_Delta = constant_mu_Delta(&self.mu_delta(input.mu_d)?, N_p);
+        let mu_E = self.disturbance.mu_E(&input.moments_prev.mu_eps, &mu_Delta)?;
+        let pred = &self.prediction;
+        let deviation = &pred.F * input.x_hat + &pred.G_eps * mu_E - input.objective.X0(N_p);
+        let q = self.cost.linear_term(&deviation, input.objective.U0(N_p).as_ref())?;
+        let chol = cholesky_certificate("P", &self.cost.P)?;
+        let L = &chol.cholesky_factor;
+        let U = L
+            .solve_lower_triangular(&(-q))
+            .and_then(|w| L.transpose().solve_upper_triangular(&w))
+            .ok_or_else(|| InputError::NotPositiveDefinite {
+                name: "P".to_owned(),
+                min_eigenvalue: chol.min_eigenvalue,
+                margin: chol.margin,
+            })?;
+        Ok(self.input.clip(&U))
+    }
+}

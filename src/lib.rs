@@ -51,5 +51,6 @@ pub mod eq17_closed_form_bound;
 pub mod prop2_positive_definite;
 
 pub mod controller;
+pub mod experiment;
 pub mod paper;
 pub mod sim;

@@ -61,18 +61,20 @@ pub struct PositionSetup {
 }
 
 impl PositionSetup {
-    /// The position subsystem at `T_s` with observer weights `weights` and
-    /// noise `Σ_d = diag(sigma_d)`, `Σ_γ = sigma_gamma`.
+    /// The position subsystem at `T_s` for gravity `g`, with observer
+    /// weights `weights` and noise `Σ_d = diag(sigma_d)`,
+    /// `Σ_γ = diag(sigma_gamma)`.
     ///
     /// # Errors
     /// [`SetupError`] if the data are invalid.
     pub fn new(
         T_s: f64,
+        g: f64,
         weights: &LqeWeights,
         sigma_d: &DVector<f64>,
         sigma_gamma: &DVector<f64>,
     ) -> Result<Self, SetupError> {
-        let continuous = ContinuousModel::quadrotor_position(GRAVITY)?;
+        let continuous = ContinuousModel::quadrotor_position(g)?;
         let model = DiscreteModel::from_continuous(&continuous, T_s)?;
         let observer = Observer::steady_state_lqe(&model, weights)?;
         let Sigma_d = DMatrix::from_diagonal(sigma_d);
@@ -96,6 +98,7 @@ impl PositionSetup {
     pub fn paper_prediction() -> Result<Self, SetupError> {
         Self::new(
             T_OUT,
+            GRAVITY,
             &LqeWeights::paper_prediction(),
             &sigma_d(),
             &sigma_gamma(),
@@ -110,6 +113,7 @@ impl PositionSetup {
     pub fn paper_fast_observer() -> Result<Self, SetupError> {
         Self::new(
             T_IN,
+            GRAVITY,
             &LqeWeights::paper_fast_observer(),
             &sigma_d(),
             &sigma_gamma(),

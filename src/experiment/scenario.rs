@@ -1,0 +1,414 @@
+//! The experiment of §4.4 as data: a [`Scenario`] read from TOML, whose
+//! `Default` is the paper's experiment exactly.
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::sim::AgentParams;
+
+/// A scenario that cannot be run.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[non_exhaustive]
+pub enum ScenarioError {
+    /// The TOML text does not parse into a scenario.
+    #[error("cannot read the scenario: {0}")]
+    Parse(String),
+    /// A field has a value the experiment cannot use.
+    #[error("scenario field `{field}` = {value}: expected {expected}")]
+    Invalid {
+        /// The field, as a TOML path.
+        field: String,
+        /// The value found, printed.
+        value: String,
+        /// What was expected.
+        expected: String,
+    },
+}
+
+fn invalid(field: &str, value: impl std::fmt::Display, expected: &str) -> ScenarioError {
+    ScenarioError::Invalid {
+        field: field.to_owned(),
+        value: value.to_string(),
+        expected: expected.to_owned(),
+    }
+}
+
+/// Where an agent starts: hovering at `(x, y, altitude)` with planar
+/// velocity `(v_x, v_y)`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AgentStart {
+    /// Planar position `[x, y]`, m.
+    pub position: [f64; 2],
+    /// Planar velocity `[v_x, v_y]`, m/s.
+    #[serde(default)]
+    pub velocity: [f64; 2],
+    /// Altitude `z(0)`, m (§4.4: 5 m).
+    #[serde(default = "default_altitude")]
+    pub altitude: f64,
+}
+
+fn default_altitude() -> f64 {
+    5.0
+}
+
+/// How `μ_ε(k−1)`, the mean estimation error the controller assumes, is
+/// obtained (the paper does not say: NOTES.md item 14).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MuEpsPolicy {
+    /// Proposition 1's recursion `μ_ε(k) = A_L μ_ε(k−1) + μ_δ` with the
+    /// prediction model at `T_s^out` (the literal reading of §3).
+    Propagated,
+    /// The steady-state bias of the 1 ms observer that actually produces the
+    /// estimate, `(I − A_L^in)⁻¹ μ_δ^in`, for the current `μ_d`.
+    FastObserverSteadyState,
+    /// `μ_ε = 0`: the controller ignores the estimate's bias.
+    Zero,
+}
+
+/// The objective point `(x⁰, u⁰)` of each agent.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TargetPolicy {
+    /// §4.2: `x⁰ = [c_x, 0, c_y, 0]`, `u⁰ = 0`.
+    Paper,
+    /// NOTES.md item 10: `u⁰` solves `x⁰ = A x⁰ + B u⁰ + μ_δ` in the least-
+    /// squares sense for the known `μ_d`, clipped to the input set.
+    WindCompensated,
+}
+
+/// What the agent applies when its QP has no optimum.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InfeasiblePolicy {
+    /// The previous optimal plan shifted by one step while it lasts, else
+    /// the unconstrained optimum of (11) clipped to the input set (10c).
+    ShiftPreviousPlan,
+}
+
+/// The deployment region `W` as the vertices of a convex polygon.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Region {
+    /// Vertices `[x, y]` in order, m.
+    pub vertices: Vec<[f64; 2]>,
+}
+
+/// Simulation timing.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Timing {
+    /// Simulated time, s (§4.4: 30 s, the span of Fig. 3).
+    pub duration: f64,
+    /// Outer (CCMPC) period `T_s^out`, s (§4.2: 0.2 s).
+    pub T_out: f64,
+    /// Inner period `T_s^in`, s (§4.2: 1 ms); must divide `T_out`.
+    pub T_in: f64,
+}
+
+impl Default for Timing {
+    fn default() -> Self {
+        Self {
+            duration: 30.0,
+            T_out: 0.2,
+            T_in: 1e-3,
+        }
+    }
+}
+
+/// Noise levels and the seed of every draw.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Noise {
+    /// Diagonal of `Σ_d` (§4.1: `(0.001, 0.025, 0.001, 0.025)`).
+    pub Sigma_d: Vec<f64>,
+    /// Diagonal of `Σ_γ` (§4.1: `(0.0011, 0.0011)`).
+    pub Sigma_gamma: Vec<f64>,
+    /// `false` simulates without noise (the controller still assumes the
+    /// noise above).
+    pub enabled: bool,
+    /// Seed of the noise generator (ChaCha8).
+    pub seed: u64,
+}
+
+impl Default for Noise {
+    fn default() -> Self {
+        Self {
+            Sigma_d: vec![0.001, 0.025, 0.001, 0.025],
+            Sigma_gamma: vec![0.0011, 0.0011],
+            enabled: true,
+            seed: 2020,
+        }
+    }
+}
+
+/// The known perturbation: `μ_d = mu_d` for `start ≤ t < end`, zero
+/// otherwise.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Gust {
+    /// Start time, s (§4.4: 12 s).
+    pub start: f64,
+    /// End time, s (§4.4: 20 s).
+    pub end: f64,
+    /// `μ_d` during the gust (§4.4: `(0, 2, 0, 2)`).
+    pub mu_d: Vec<f64>,
+}
+
+impl Default for Gust {
+    fn default() -> Self {
+        Self {
+            start: 12.0,
+            end: 20.0,
+            mu_d: vec![0.0, 2.0, 0.0, 2.0],
+        }
+    }
+}
+
+impl Gust {
+    /// `μ_d(t)`.
+    #[must_use]
+    pub fn mu_d(&self, t: f64) -> Vec<f64> {
+        if t >= self.start && t < self.end {
+            self.mu_d.clone()
+        } else {
+            vec![0.0; self.mu_d.len()]
+        }
+    }
+}
+
+/// The controller and the two observers of §4.2.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControllerConfig {
+    /// Horizon `N_p` (10).
+    pub N_p: usize,
+    /// Chance level `P` (0.999).
+    pub P: f64,
+    /// Diagonal of the per-step state weight (`(10, 1, 10, 1)`).
+    pub Q_step: Vec<f64>,
+    /// Diagonal of the per-step input weight (`(100, 100)`).
+    pub R_step: Vec<f64>,
+    /// Bound on each angle command, degrees (30).
+    pub u_max_deg: f64,
+    /// Diagonal of the LQE weight `Q` of the prediction observer `L`
+    /// (`100 I₄`).
+    pub prediction_lqe_Q: Vec<f64>,
+    /// Diagonal of its `R` (`I₂`).
+    pub prediction_lqe_R: Vec<f64>,
+    /// Diagonal of the LQE weight `Q` of the 1 ms observer (`10 I₄`).
+    pub fast_lqe_Q: Vec<f64>,
+    /// Diagonal of its `R` (`I₂`).
+    pub fast_lqe_R: Vec<f64>,
+    /// How `μ_ε` is obtained.
+    pub mu_eps: MuEpsPolicy,
+    /// The objective point.
+    pub target: TargetPolicy,
+    /// What to apply when a QP has no optimum.
+    pub infeasible: InfeasiblePolicy,
+}
+
+impl Default for ControllerConfig {
+    fn default() -> Self {
+        Self {
+            N_p: 10,
+            P: 0.999,
+            Q_step: vec![10.0, 1.0, 10.0, 1.0],
+            R_step: vec![100.0, 100.0],
+            u_max_deg: 30.0,
+            prediction_lqe_Q: vec![100.0; 4],
+            prediction_lqe_R: vec![1.0; 2],
+            fast_lqe_Q: vec![10.0; 4],
+            fast_lqe_R: vec![1.0; 2],
+            mu_eps: MuEpsPolicy::Propagated,
+            target: TargetPolicy::Paper,
+            infeasible: InfeasiblePolicy::ShiftPreviousPlan,
+        }
+    }
+}
+
+/// A complete experiment. `Scenario::default()` is §4.4 of the paper.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// A name for reports.
+    #[serde(default = "default_name")]
+    pub name: String,
+    /// The region `W`.
+    #[serde(default = "default_region")]
+    pub region: Region,
+    /// The agents' starts, one entry per agent.
+    #[serde(default = "default_agents")]
+    pub agents: Vec<AgentStart>,
+    /// Timing.
+    #[serde(default)]
+    pub timing: Timing,
+    /// Noise.
+    #[serde(default)]
+    pub noise: Noise,
+    /// The gust.
+    #[serde(default)]
+    pub gust: Gust,
+    /// Controller and observers.
+    #[serde(default)]
+    pub controller: ControllerConfig,
+    /// The quadrotor, its inner loops and the reference limits
+    /// (`T_s_in` there is overridden by `timing.T_in`).
+    #[serde(default)]
+    pub quadrotor: AgentParams,
+}
+
+fn default_name() -> String {
+    "paper-4.4".to_owned()
+}
+
+fn default_region() -> Region {
+    Region {
+        vertices: vec![[-10.0, -10.0], [10.0, -10.0], [10.0, 10.0], [-10.0, 10.0]],
+    }
+}
+
+fn default_agents() -> Vec<AgentStart> {
+    [[1.0, 1.0], [1.0, -1.0], [-1.0, 1.0], [-1.0, -1.0]]
+        .iter()
+        .map(|&position| AgentStart {
+            position,
+            velocity: [0.0, 0.0],
+            altitude: 5.0,
+        })
+        .collect()
+}
+
+impl Default for Scenario {
+    fn default() -> Self {
+        Self {
+            name: default_name(),
+            region: default_region(),
+            agents: default_agents(),
+            timing: Timing::default(),
+            noise: Noise::default(),
+            gust: Gust::default(),
+            controller: ControllerConfig::default(),
+            quadrotor: AgentParams::default(),
+        }
+    }
+}
+
+impl Scenario {
+    /// Reads and validates a scenario from TOML text; absent fields take
+    /// their §4.4 values, unknown fields are an error.
+    ///
+    /// # Errors
+    /// [`ScenarioError::Parse`] for text that is not a scenario,
+    /// [`ScenarioError::Invalid`] for values [`Scenario::validate`] rejects.
+    ///
+    /// # Example
+    /// ```
+    /// use ccmpc::experiment::Scenario;
+    /// let s = Scenario::from_toml("name = \"short\"\n[timing]\nduration = 1.0\n").unwrap();
+    /// assert_eq!(s.agents.len(), 4);
+    /// assert!(Scenario::from_toml("[timing]\nduraton = 1.0\n").is_err()); // typo
+    /// ```
+    pub fn from_toml(text: &str) -> Result<Self, ScenarioError> {
+        let s: Scenario = toml::from_str(text).map_err(|e| ScenarioError::Parse(e.to_string()))?;
+        s.validate()?;
+        Ok(s)
+    }
+
+    /// Checks what the types cannot: positive times, `T_in` dividing
+    /// `T_out`, vector lengths, positive variances and weights, at least one
+    /// agent. Geometry (convexity of `W`, agents inside it and apart) is
+    /// checked when the run builds its polygon.
+    ///
+    /// # Errors
+    /// [`ScenarioError::Invalid`] naming the first offending field.
+    pub fn validate(&self) -> Result<(), ScenarioError> {
+        let t = &self.timing;
+        for (f, v) in [("timing.duration", t.duration), ("timing.T_out", t.T_out), ("timing.T_in", t.T_in)] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(invalid(f, v, "a positive finite time in seconds"));
+            }
+        }
+        let ratio = t.T_out / t.T_in;
+        if (ratio - ratio.round()).abs() > 1e-9 * ratio || ratio.round() < 1.0 {
+            return Err(invalid("timing.T_out", t.T_out, "an integer multiple of timing.T_in"));
+        }
+        if self.agents.is_empty() {
+            return Err(invalid("agents", "[]", "at least one agent"));
+        }
+        for (i, a) in self.agents.iter().enumerate() {
+            let all = a.position.iter().chain(a.velocity.iter()).chain(std::iter::once(&a.altitude));
+            if let Some(v) = all.copied().find(|v| !v.is_finite()) {
+                return Err(invalid(&format!("agents[{i}]"), v, "finite numbers"));
+            }
+        }
+        let c = &self.controller;
+        let lengths: [(&str, &[f64], usize); 9] = [
+            ("noise.Sigma_d", &self.noise.Sigma_d, 4),
+            ("noise.Sigma_gamma", &self.noise.Sigma_gamma, 2),
+            ("gust.mu_d", &self.gust.mu_d, 4),
+            ("controller.Q_step", &c.Q_step, 4),
+            ("controller.R_step", &c.R_step, 2),
+            ("controller.prediction_lqe_Q", &c.prediction_lqe_Q, 4),
+            ("controller.prediction_lqe_R", &c.prediction_lqe_R, 2),
+            ("controller.fast_lqe_Q", &c.fast_lqe_Q, 4),
+            ("controller.fast_lqe_R", &c.fast_lqe_R, 2),
+        ];
+        for (f, v, len) in lengths {
+            if v.len() != len {
+                return Err(invalid(f, format!("{} entries", v.len()), &format!("{len} entries")));
+            }
+            if f == "gust.mu_d" {
+                if let Some(x) = v.iter().find(|x| !x.is_finite()) {
+                    return Err(invalid(f, x, "finite numbers"));
+                }
+            } else if f == "controller.Q_step" {
+                if let Some(x) = v.iter().find(|x| !(x.is_finite() && **x >= 0.0)) {
+                    return Err(invalid(f, x, "non-negative finite weights"));
+                }
+            } else if let Some(x) = v.iter().find(|x| !(x.is_finite() && **x > 0.0)) {
+                return Err(invalid(f, x, "positive finite numbers"));
+            }
+        }
+        if !(c.u_max_deg > 0.0 && c.u_max_deg < 90.0) {
+            return Err(invalid("controller.u_max_deg", c.u_max_deg, "an angle in (0, 90) degrees"));
+        }
+        if !(self.gust.start <= self.gust.end) {
+            return Err(invalid("gust.end", self.gust.end, "a time not before gust.start"));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_default_is_section_4_4() {
+        let s = Scenario::default();
+        assert!(s.validate().is_ok());
+        assert_eq!(s.agents.len(), 4);
+        assert_eq!(s.agents[1].position, [1.0, -1.0]);
+        assert_eq!(s.gust.mu_d(11.9), vec![0.0; 4]);
+        assert_eq!(s.gust.mu_d(12.0), vec![0.0, 2.0, 0.0, 2.0]);
+        assert_eq!(s.gust.mu_d(20.0), vec![0.0; 4]);
+        // A TOML round trip keeps every field.
+        let text = toml::to_string(&s).unwrap();
+        assert_eq!(Scenario::from_toml(&text).unwrap(), s);
+    }
+
+    #[test]
+    fn bad_values_name_their_field() {
+        let err = Scenario::from_toml("[timing]\nT_in = 0.003\n").unwrap_err();
+        assert_eq!(
+            err.to_string(),
+            "scenario field `timing.T_out` = 0.2: expected an integer multiple of timing.T_in"
+        );
+        let err = Scenario::from_toml("[noise]\nSigma_gamma = [0.1]\n").unwrap_err();
+        assert!(err.to_string().contains("noise.Sigma_gamma"), "{err}");
+        let err = Scenario::from_toml("[controller]\nmu_eps = \"guess\"\n").unwrap_err();
+        assert!(matches!(err, ScenarioError::Parse(_)));
+    }
+}
