@@ -48,3 +48,38 @@ pub const RANK_REL: f64 = 1e-10;
 /// A radius within `1e-9` of one is numerically indistinguishable from a
 /// marginally stable observer, whose error covariance does not converge.
 pub const STABILITY_MARGIN: f64 = 1.0 - 1e-9;
+
+// ---------------------------------------------------------------------------
+// QP: the dual active-set back end (`crate::qp::active_set`).
+// ---------------------------------------------------------------------------
+
+/// Relative violation above which the active-set solver counts a
+/// constraint `g_iᵀ x ≤ h_i` as violated: `g_iᵀ x − h_i > tol · s_i` with
+/// the scale `s_i = 1 + |h_i| + ‖g_i‖₁ ‖x‖_∞`.
+///
+/// `s_i` bounds the magnitudes summed in `g_iᵀ x − h_i`, whose rounding
+/// error is at most about `n · ε · s_i ≈ 7e-15 · s_i` for `n = 30`; `1e-12`
+/// is two orders above that, so rounding never makes a satisfied
+/// constraint look violated, and three below the `1e-9` a KKT check of
+/// the answer demands.
+pub const ACTIVE_SET_FEASIBILITY_REL: f64 = 1e-12;
+
+/// Relative size `‖d₂‖ ≤ tol · ‖d‖` below which a constraint normal counts
+/// as linearly dependent on the active normals in the Goldfarb–Idnani
+/// method (`d = Jᵀ n⁺`, `d₂` its part outside the active span).
+///
+/// For an exactly dependent normal (a duplicated row, a vertex with more
+/// than `n` tight constraints) rounding leaves `‖d₂‖ / ‖d‖` at a few
+/// `ε · κ(L)`, about `1e-13` for a Hessian of condition `1e6`. Rows that
+/// differ by `1e-9` are independent and stay so (ratio about `1e-9`), at
+/// the price of an `R` with condition about `1e9`.
+pub const ACTIVE_SET_DEPENDENCE_REL: f64 = 1e-11;
+
+/// Relative stationarity residual `‖P x + q + Gᵀ z‖_∞ / (1 + ‖q‖_∞ +
+/// ‖P x‖_∞ + ‖Gᵀ z‖_∞)` above which the active-set solver refuses to call
+/// its answer solved and reports a numerical error.
+///
+/// The factor updates are backward stable, so a healthy solve ends near
+/// `1e-15`; `1e-10` flags a real loss of accuracy while staying below the
+/// `1e-9` of the crate's KKT check.
+pub const ACTIVE_SET_STATIONARITY_REL: f64 = 1e-10;

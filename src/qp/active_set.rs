@@ -1,2 +1,857 @@
-//! Dense dual active-set QP solver (Goldfarb–Idnani), warm-started from the
-//! previous active set. Owned by the benchmarks work (issue 6).
+//! The condensed QP of problem (10), solved by the dual active-set method of
+//! Goldfarb & Idnani, warm-started from the previous active set.
+//!
+//! $$ \min_x \tfrac12 x^\top P x + q^\top x \quad \text{s.t.} \quad G x \le h,
+//!    \qquad P \succ 0 . $$
+//!
+//! # Method
+//!
+//! D. Goldfarb and A. Idnani, *A numerically stable dual method for solving
+//! strictly convex quadratic programs*, Math. Programming 27 (1983) 1–33,
+//! algorithm of §3 with the factorisation of §4 (the method of R's
+//! `quadprog` and of `eiquadprog`). Row `i` is used in the paper's form
+//! `n_iᵀ x ≥ b_i` with `n_i = −g_i`, `b_i = −h_i`.
+//!
+//! The method starts at the unconstrained minimum `x = −P⁻¹ q`, which is
+//! optimal for the empty active set, and keeps a pair `(x, A)` such that
+//! `x` minimises the objective subject to the rows in `A` holding with
+//! equality, with multipliers `u ≥ 0` and the normals of `A` linearly
+//! independent. Each outer step picks the most violated row `p`
+//! (violation `g_pᵀx − h_p` divided by `‖g_p‖₂`), then moves along
+//!
+//! $$ z = J_2 J_2^\top n^+ \ \text{(primal)}, \qquad
+//!    r = R^{-1} J_1^\top n^+ \ \text{(dual)} $$
+//!
+//! (see the `factor` submodule for `J`, `R`) with step `t = min(t₁, t₂)`:
+//! `t₂ = −s_p / (zᵀ n⁺)` makes row `p` tight (a *full* step: `p` joins
+//! `A`), `t₁ = min_{r_j > 0} u_j / r_j` is the largest step that keeps the
+//! multipliers non-negative (a *partial* step: the blocking row leaves `A`
+//! and the step is recomputed for the same `p`). The dual objective rises
+//! at every step, so no active set repeats and the method terminates in
+//! exact arithmetic. Each add or drop is one iteration and costs `O(n² +
+//! n q)`; the violation scan costs `O(m n)`. DAQP (Arnström, Bemporad &
+//! Axehill, *A dual active-set solver for embedded quadratic
+//! programming using recursive LDLᵀ updates*, IEEE TAC 67 (2022)) is the
+//! same dual method with a different factorisation.
+//!
+//! # Warm start and caching
+//!
+//! When the previous solve of the same dimensions `(n, m)` ended
+//! [`QpStatus::Solved`], its active set `W` is tried first: the rows of `W`
+//! are added to the factorisation one by one (a row whose normal depends on
+//! those already added is skipped), the equality-constrained minimum
+//!
+//! $$ x = x_u + J_1 R^{-\top} w, \qquad u = R^{-1} R^{-\top} w, \qquad
+//!    w_j = g_{A_j}^\top x_u - h_{A_j}, \quad x_u = -P^{-1} q, $$
+//!
+//! is computed, and while some multiplier is negative the row with the most
+//! negative one is dropped and `(x, u)` recomputed. What is left is a valid
+//! starting pair for the dual method (its rows independent, `u ≥ 0`), from
+//! which the iteration continues; if nothing is left, that is a cold start.
+//! [`ActiveSetBackend::last_start`] reports what happened.
+//!
+//! The Cholesky factor of `P` (certified by
+//! [`cholesky_certificate`](crate::linalg::cholesky_certificate)) and
+//! `L⁻ᵀ` are cached: [`QpBackend::solve`] compares `P` with the stored copy
+//! and refactors only when it differs; [`ActiveSetBackend::set_hessian`]
+//! with [`ActiveSetBackend::solve_with`] skips even the comparison. All
+//! workspaces are sized by `(n, m)` and reused.
+//!
+//! # Status mapping
+//!
+//! - [`QpStatus::Solved`]: no row is violated beyond
+//!   [`ACTIVE_SET_FEASIBILITY_REL`], and the answer, recomputed from the
+//!   factorisation, passes a stationarity check at
+//!   [`ACTIVE_SET_STATIONARITY_REL`].
+//! - [`QpStatus::Infeasible`]: the violated row `p` cannot be made feasible:
+//!   its normal is a combination `n⁺ = N r` of the active normals with
+//!   `r ≤ 0`, so (Goldfarb & Idnani, Thm. 3) the rows `A ∪ {p}` admit no
+//!   common point. A zero row with `h_i < 0` is the special case `A = ∅`.
+//! - [`QpStatus::MaxIterations`]: [`ActiveSetSettings::max_iterations`]
+//!   adds and drops were made.
+//! - [`QpStatus::NumericalError`]: a non-finite iterate, or an answer whose
+//!   stationarity residual is above tolerance (loss of accuracy in the
+//!   factor updates).
+//!
+//! A `P` that is not positive definite, malformed dimensions and
+//! non-finite data are [`QpError`]s, not statuses.
+//!
+//! # Degeneracy
+//!
+//! - Duplicated, redundant and dependent rows: a row whose normal is
+//!   (numerically, [`ACTIVE_SET_DEPENDENCE_REL`]) in the span of the active
+//!   normals never enters the factorisation; the dual step alone runs until
+//!   a row of `A` leaves (or infeasibility is proved), as in Goldfarb &
+//!   Idnani, step 2(c)(ii). This covers `m > n` rows tight at one vertex.
+//! - Nearly parallel rows are independent and handled as such.
+//! - Zero rows: `0 ≤ h_i` is never violated; `0 ≤ h_i < 0` is infeasible.
+//! - Dual-degenerate steps (`t₁ = 0`) drop a row without moving.
+//! - Multipliers are clipped at zero after each step, and the final answer
+//!   is recomputed from the factorisation, so rounding in the step updates
+//!   does not accumulate into the result.
+
+mod factor;
+
+use nalgebra::{DMatrix, DVector};
+
+use super::{DenseQp, QpBackend, QpError, QpSolution, QpStatus};
+use crate::linalg::{
+    check_finite, check_finite_vec, check_shape, check_square, check_symmetric, check_vec_len,
+    cholesky_certificate, InputError,
+};
+use crate::prec::{
+    ACTIVE_SET_DEPENDENCE_REL, ACTIVE_SET_FEASIBILITY_REL, ACTIVE_SET_STATIONARITY_REL,
+};
+use factor::Factor;
+
+const BACKEND: &str = "active_set";
+
+/// Settings of the dual active-set back end.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ActiveSetSettings {
+    /// Most adds and drops of one solve (default 1000; a solve of an
+    /// MPC-sized QP, `n = 20`, `m = 120`, takes a few tens).
+    pub max_iterations: u32,
+    /// Relative primal and dual feasibility tolerance (default
+    /// [`ACTIVE_SET_FEASIBILITY_REL`]).
+    pub feasibility_tol: f64,
+    /// Relative linear-dependence tolerance (default
+    /// [`ACTIVE_SET_DEPENDENCE_REL`]).
+    pub dependence_tol: f64,
+    /// Relative stationarity tolerance of the final check (default
+    /// [`ACTIVE_SET_STATIONARITY_REL`]).
+    pub stationarity_tol: f64,
+    /// Whether to start from the last optimal active set (default `true`).
+    pub warm_start: bool,
+}
+
+impl Default for ActiveSetSettings {
+    fn default() -> Self {
+        Self {
+            max_iterations: 1000,
+            feasibility_tol: ACTIVE_SET_FEASIBILITY_REL,
+            dependence_tol: ACTIVE_SET_DEPENDENCE_REL,
+            stationarity_tol: ACTIVE_SET_STATIONARITY_REL,
+            warm_start: true,
+        }
+    }
+}
+
+impl ActiveSetSettings {
+    /// Sets [`ActiveSetSettings::max_iterations`].
+    #[must_use]
+    pub fn with_max_iterations(mut self, max_iterations: u32) -> Self {
+        self.max_iterations = max_iterations;
+        self
+    }
+
+    /// Sets [`ActiveSetSettings::warm_start`].
+    #[must_use]
+    pub fn with_warm_start(mut self, warm_start: bool) -> Self {
+        self.warm_start = warm_start;
+        self
+    }
+
+    /// Sets [`ActiveSetSettings::feasibility_tol`].
+    #[must_use]
+    pub fn with_feasibility_tol(mut self, tol: f64) -> Self {
+        self.feasibility_tol = tol;
+        self
+    }
+
+    /// Sets [`ActiveSetSettings::dependence_tol`].
+    #[must_use]
+    pub fn with_dependence_tol(mut self, tol: f64) -> Self {
+        self.dependence_tol = tol;
+        self
+    }
+
+    /// Sets [`ActiveSetSettings::stationarity_tol`].
+    #[must_use]
+    pub fn with_stationarity_tol(mut self, tol: f64) -> Self {
+        self.stationarity_tol = tol;
+        self
+    }
+
+    /// Checks that every tolerance lies in `(0, 1)` and that
+    /// `max_iterations ≥ 1`.
+    ///
+    /// # Errors
+    /// [`InputError::OutOfRange`] naming the setting.
+    pub fn validate(&self) -> Result<(), InputError> {
+        for (name, value) in [
+            ("feasibility_tol", self.feasibility_tol),
+            ("dependence_tol", self.dependence_tol),
+            ("stationarity_tol", self.stationarity_tol),
+        ] {
+            if !(value > 0.0 && value < 1.0) {
+                return Err(InputError::OutOfRange {
+                    name: name.to_owned(),
+                    value,
+                    expected: "(0, 1)".to_owned(),
+                });
+            }
+        }
+        if self.max_iterations == 0 {
+            return Err(InputError::OutOfRange {
+                name: "max_iterations".to_owned(),
+                value: 0.0,
+                expected: "[1, 2³²)".to_owned(),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// How the last solve started.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Start {
+    /// From the unconstrained minimum (no usable previous active set).
+    Cold,
+    /// From the previous optimal active set, of which `kept` rows out of
+    /// `offered` survived the independence and dual-feasibility checks.
+    Warm {
+        /// Rows of the previous active set that were kept.
+        kept: usize,
+        /// Size of the previous active set.
+        offered: usize,
+    },
+}
+
+/// Cached factorisation of the Hessian.
+#[derive(Debug, Clone)]
+struct Hessian {
+    /// The matrix as given.
+    P: DMatrix<f64>,
+    /// `L⁻ᵀ` with `P = L Lᵀ`.
+    J0: DMatrix<f64>,
+}
+
+/// Workspaces sized by `(n, m)`.
+#[derive(Debug, Clone)]
+struct Workspace {
+    factor: Factor,
+    x: DVector<f64>,
+    x_unc: DVector<f64>,
+    n_plus: DVector<f64>,
+    d: DVector<f64>,
+    z: DVector<f64>,
+    r: DVector<f64>,
+    w: DVector<f64>,
+    u: DVector<f64>,
+    px: DVector<f64>,
+    gtz: DVector<f64>,
+    gx: DVector<f64>,
+    norm1: Vec<f64>,
+    norm2: Vec<f64>,
+    active: Vec<usize>,
+    is_active: Vec<bool>,
+}
+
+impl Workspace {
+    fn new(n: usize, m: usize) -> Self {
+        Self {
+            factor: Factor::new(n),
+            x: DVector::zeros(n),
+            x_unc: DVector::zeros(n),
+            n_plus: DVector::zeros(n),
+            d: DVector::zeros(n),
+            z: DVector::zeros(n),
+            r: DVector::zeros(n),
+            w: DVector::zeros(n),
+            u: DVector::zeros(n),
+            px: DVector::zeros(n),
+            gtz: DVector::zeros(n),
+            gx: DVector::zeros(m),
+            norm1: vec![0.0; m],
+            norm2: vec![0.0; m],
+            active: Vec::with_capacity(n),
+            is_active: vec![false; m],
+        }
+    }
+
+    fn dims(&self) -> (usize, usize) {
+        (self.x.len(), self.gx.len())
+    }
+}
+
+/// The dense dual active-set (Goldfarb–Idnani) back end, warm-started from
+/// the previous optimal active set and caching the factorisation of `P`.
+///
+/// Solves `min ½ xᵀ P x + qᵀ x` s.t. `G x ≤ h` for `P ≻ 0`; see the
+/// [module documentation](self) for the method.
+///
+/// # Example
+/// ```
+/// use ccmpc::qp::{active_set::ActiveSetBackend, DenseQp, QpBackend, QpStatus};
+/// use nalgebra::{DMatrix, DVector};
+/// // min ½‖x − (2, −3)‖² s.t. |x_i| ≤ 1: the projection (1, −1).
+/// let qp = DenseQp {
+///     P: DMatrix::identity(2, 2),
+///     q: DVector::from_vec(vec![-2.0, 3.0]),
+///     G: DMatrix::from_row_slice(4, 2, &[1.0, 0.0, 0.0, 1.0, -1.0, 0.0, 0.0, -1.0]),
+///     h: DVector::from_element(4, 1.0),
+/// };
+/// let mut solver = ActiveSetBackend::default();
+/// let sol = solver.solve(&qp)?;
+/// assert_eq!(sol.status, QpStatus::Solved);
+/// assert!((sol.x[0] - 1.0).abs() < 1e-12 && (sol.x[1] + 1.0).abs() < 1e-12);
+/// assert!((sol.z[0] - 1.0).abs() < 1e-12 && (sol.z[3] - 2.0).abs() < 1e-12);
+/// # Ok::<(), ccmpc::qp::QpError>(())
+/// ```
+#[derive(Debug, Clone)]
+pub struct ActiveSetBackend {
+    settings: ActiveSetSettings,
+    hessian: Option<Hessian>,
+    ws: Workspace,
+    warm: Vec<usize>,
+    warm_dims: Option<(usize, usize)>,
+    last_start: Start,
+}
+
+impl Default for ActiveSetBackend {
+    fn default() -> Self {
+        Self::build(ActiveSetSettings::default())
+    }
+}
+
+impl ActiveSetBackend {
+    /// A back end with the given settings.
+    ///
+    /// # Errors
+    /// [`QpError::Input`] when the settings fail
+    /// [`ActiveSetSettings::validate`].
+    pub fn new(settings: ActiveSetSettings) -> Result<Self, QpError> {
+        settings.validate()?;
+        Ok(Self::build(settings))
+    }
+
+    fn build(settings: ActiveSetSettings) -> Self {
+        Self {
+            settings,
+            hessian: None,
+            ws: Workspace::new(0, 0),
+            warm: Vec::new(),
+            warm_dims: None,
+            last_start: Start::Cold,
+        }
+    }
+
+    /// The settings in use.
+    #[must_use]
+    pub fn settings(&self) -> &ActiveSetSettings {
+        &self.settings
+    }
+
+    /// The active set of the last solve that ended [`QpStatus::Solved`]
+    /// (row indices into `G`), the warm start of the next solve.
+    #[must_use]
+    pub fn active_set(&self) -> &[usize] {
+        &self.warm
+    }
+
+    /// How the last solve started.
+    #[must_use]
+    pub fn last_start(&self) -> Start {
+        self.last_start
+    }
+
+    /// Forgets the remembered active set: the next solve starts cold.
+    pub fn clear_warm_start(&mut self) {
+        self.warm.clear();
+        self.warm_dims = None;
+    }
+
+    /// Factors and stores the Hessian `P` for [`ActiveSetBackend::solve_with`]
+    /// (and for [`QpBackend::solve`] while its `P` equals this one).
+    ///
+    /// # Errors
+    /// [`QpError::Input`] when `P` is not square, not finite, not symmetric
+    /// or not positive definite
+    /// ([`InputError::NotPositiveDefinite`], from
+    /// [`cholesky_certificate`]). The stored Hessian is then cleared.
+    pub fn set_hessian(&mut self, P: &DMatrix<f64>) -> Result<(), QpError> {
+        self.hessian = None;
+        check_square("P", P)?;
+        check_finite("P", P)?;
+        check_symmetric("P", P)?;
+        let cert = cholesky_certificate("P", P)?;
+        let n = P.nrows();
+        let L_inv = cert
+            .cholesky_factor
+            .solve_lower_triangular(&DMatrix::identity(n, n))
+            .ok_or_else(|| QpError::Setup {
+                backend: BACKEND,
+                message: "the Cholesky factor of P is singular".to_owned(),
+            })?;
+        self.hessian = Some(Hessian {
+            P: P.clone(),
+            J0: L_inv.transpose(),
+        });
+        Ok(())
+    }
+
+    /// Solves the QP with the Hessian stored by
+    /// [`ActiveSetBackend::set_hessian`] and the given `q`, `G`, `h`.
+    ///
+    /// # Errors
+    /// [`QpError::Setup`] when no Hessian is stored; [`QpError::Input`] when
+    /// `q`, `G`, `h` do not match its dimension or are not finite.
+    ///
+    /// # Example
+    /// ```
+    /// use ccmpc::qp::{active_set::ActiveSetBackend, QpStatus};
+    /// use nalgebra::{DMatrix, DVector};
+    /// let mut solver = ActiveSetBackend::default();
+    /// solver.set_hessian(&DMatrix::identity(1, 1))?;
+    /// let G = DMatrix::from_row_slice(1, 1, &[1.0]);
+    /// let h = DVector::from_vec(vec![1.0]);
+    /// // min ½x² − 2x s.t. x ≤ 1: x = 1, z = 1 (by hand).
+    /// let sol = solver.solve_with(&DVector::from_vec(vec![-2.0]), &G, &h)?;
+    /// assert_eq!(sol.status, QpStatus::Solved);
+    /// assert!((sol.x[0] - 1.0).abs() < 1e-14 && (sol.z[0] - 1.0).abs() < 1e-14);
+    /// # Ok::<(), ccmpc::qp::QpError>(())
+    /// ```
+    pub fn solve_with(
+        &mut self,
+        q: &DVector<f64>,
+        G: &DMatrix<f64>,
+        h: &DVector<f64>,
+    ) -> Result<QpSolution, QpError> {
+        let Some(hess) = &self.hessian else {
+            return Err(QpError::Setup {
+                backend: BACKEND,
+                message: "no Hessian stored: call set_hessian first".to_owned(),
+            });
+        };
+        let n = hess.J0.nrows();
+        check_vec_len("q", q, n)?;
+        check_shape("G", G, h.len(), n)?;
+        check_finite_vec("q", q)?;
+        check_finite("G", G)?;
+        check_finite_vec("h", h)?;
+        Ok(self.run(q, G, h))
+    }
+
+    /// Runs the method on validated data with the stored Hessian.
+    fn run(&mut self, q: &DVector<f64>, G: &DMatrix<f64>, h: &DVector<f64>) -> QpSolution {
+        let Some(hess) = &self.hessian else {
+            unreachable!("run is called with a stored Hessian only");
+        };
+        let dims = (q.len(), h.len());
+        if self.ws.dims() != dims {
+            self.ws = Workspace::new(dims.0, dims.1);
+        }
+        let warm = if self.settings.warm_start && self.warm_dims == Some(dims) {
+            Some(self.warm.as_slice())
+        } else {
+            None
+        };
+        let (sol, start) = solve_core(&self.settings, hess, &mut self.ws, warm, q, G, h);
+        self.last_start = start;
+        if sol.status == QpStatus::Solved {
+            self.warm.clear();
+            self.warm.extend_from_slice(&self.ws.active);
+            self.warm_dims = Some(dims);
+        }
+        sol
+    }
+}
+
+impl QpBackend for ActiveSetBackend {
+    fn name(&self) -> &'static str {
+        BACKEND
+    }
+
+    /// Solves `qp`, refactoring `P` only when it differs from the stored
+    /// Hessian.
+    ///
+    /// # Errors
+    /// [`QpError::Input`] for malformed data (from [`DenseQp::validate`])
+    /// and for a `P` that is not positive definite.
+    fn solve(&mut self, qp: &DenseQp) -> Result<QpSolution, QpError> {
+        qp.validate()?;
+        if self.hessian.as_ref().is_none_or(|c| c.P != qp.P) {
+            self.set_hessian(&qp.P)?;
+        }
+        Ok(self.run(&qp.q, &qp.G, &qp.h))
+    }
+}
+
+/// `g_iᵀ x`.
+fn row_dot(G: &DMatrix<f64>, i: usize, x: &DVector<f64>) -> f64 {
+    (0..G.ncols()).map(|c| G[(i, c)] * x[c]).sum()
+}
+
+/// `n⁺ = −g_i`.
+fn load_normal(G: &DMatrix<f64>, i: usize, n_plus: &mut DVector<f64>) {
+    for c in 0..G.ncols() {
+        n_plus[c] = -G[(i, c)];
+    }
+}
+
+/// `‖d₂‖ ≤ tol ‖d‖`: the normal whose `d = Jᵀ n⁺` this is lies in the span
+/// of the active normals. Returns `(dependent, ‖d₂‖)`.
+fn dependence(f: &Factor, d: &DVector<f64>, tol: f64) -> (bool, f64) {
+    let n = f.n();
+    let q = f.q;
+    let d2 = if q < n { d.rows(q, n - q).norm() } else { 0.0 };
+    (d2 <= tol * d.norm(), d2)
+}
+
+/// The equality-constrained minimum on the current active set and its
+/// multipliers, from the factorisation: `x = x_u + J₁ R⁻ᵀ w`,
+/// `u = R⁻¹ R⁻ᵀ w`, `w_j = g_{A_j}ᵀ x_u − h_{A_j}`.
+fn eqp_point(ws: &mut Workspace, G: &DMatrix<f64>, h: &DVector<f64>) {
+    let q = ws.factor.q;
+    for j in 0..q {
+        let i = ws.active[j];
+        ws.w[j] = row_dot(G, i, &ws.x_unc) - h[i];
+    }
+    ws.factor.solve_rt_in_place(&mut ws.w);
+    ws.x.copy_from(&ws.x_unc);
+    if q > 0 {
+        ws.x
+            .gemv(1.0, &ws.factor.J.columns(0, q), &ws.w.rows(0, q), 1.0);
+    }
+    for j in 0..q {
+        ws.u[j] = ws.w[j];
+    }
+    ws.factor.solve_r_in_place(&mut ws.u);
+}
+
+/// Recomputes `(x, u)` from the factorisation and drops rows with a
+/// multiplier below `−tol (1 + ‖u‖_∞)` (the most negative first) until none
+/// is left; clips the rest at zero. Returns the number of rows dropped.
+fn recompute_and_prune(ws: &mut Workspace, G: &DMatrix<f64>, h: &DVector<f64>, tol: f64) -> usize {
+    let mut dropped = 0;
+    loop {
+        eqp_point(ws, G, h);
+        let q = ws.factor.q;
+        let scale = 1.0 + (0..q).fold(0.0_f64, |a, j| a.max(ws.u[j].abs()));
+        let worst = (0..q)
+            .filter(|&j| ws.u[j] < -tol * scale)
+            .min_by(|&a, &b| ws.u[a].total_cmp(&ws.u[b]));
+        match worst {
+            Some(k) => {
+                let i = ws.active.remove(k);
+                ws.is_active[i] = false;
+                ws.factor.drop(k);
+                dropped += 1;
+            }
+            None => {
+                for j in 0..q {
+                    ws.u[j] = ws.u[j].max(0.0);
+                }
+                return dropped;
+            }
+        }
+    }
+}
+
+/// Outcome of one solve, before it is packed into a [`QpSolution`].
+fn pack(
+    status: QpStatus,
+    ws: &Workspace,
+    P: &DMatrix<f64>,
+    q: &DVector<f64>,
+    m: usize,
+    iterations: u32,
+) -> QpSolution {
+    let mut z = DVector::zeros(m);
+    for (j, &i) in ws.active.iter().enumerate() {
+        z[i] = ws.u[j];
+    }
+    let x = ws.x.clone();
+    let objective = 0.5 * x.dot(&(P * &x)) + q.dot(&x);
+    QpSolution {
+        status,
+        x,
+        z,
+        objective,
+        iterations,
+    }
+}
+
+/// The Goldfarb–Idnani iteration (module docs) on validated data.
+fn solve_core(
+    s: &ActiveSetSettings,
+    hess: &Hessian,
+    ws: &mut Workspace,
+    warm: Option<&[usize]>,
+    q: &DVector<f64>,
+    G: &DMatrix<f64>,
+    h: &DVector<f64>,
+) -> (QpSolution, Start) {
+    let (n, m) = ws.dims();
+    let P = &hess.P;
+
+    // Row norms, for the scaled violation and the tolerances.
+    ws.norm1.fill(0.0);
+    ws.norm2.fill(0.0);
+    for c in 0..n {
+        for i in 0..m {
+            let g = G[(i, c)];
+            ws.norm1[i] += g.abs();
+            ws.norm2[i] += g * g;
+        }
+    }
+    for v in &mut ws.norm2 {
+        *v = v.sqrt();
+    }
+
+    // Unconstrained minimum x_u = −L⁻ᵀ L⁻¹ q, optimal for A = ∅.
+    ws.w.gemv_tr(1.0, &hess.J0, q, 0.0);
+    ws.x_unc.gemv(-1.0, &hess.J0, &ws.w, 0.0);
+    ws.factor.reset(&hess.J0);
+    ws.active.clear();
+    ws.is_active.fill(false);
+
+    let start = match warm {
+        Some(set) if !set.is_empty() => {
+            for &i in set {
+                if i >= m || ws.is_active[i] || ws.norm2[i] <= 0.0 {
+                    continue;
+                }
+                load_normal(G, i, &mut ws.n_plus);
+                ws.factor.project(&ws.n_plus, &mut ws.d);
+                if dependence(&ws.factor, &ws.d, s.dependence_tol).0 {
+                    continue;
+                }
+                ws.factor.add(&mut ws.d);
+                ws.active.push(i);
+                ws.is_active[i] = true;
+            }
+            recompute_and_prune(ws, G, h, s.feasibility_tol);
+            Start::Warm {
+                kept: ws.active.len(),
+                offered: set.len(),
+            }
+        }
+        _ => {
+            ws.x.copy_from(&ws.x_unc);
+            Start::Cold
+        }
+    };
+
+    let mut iterations = 0_u32;
+    // Whether (x, u) were last computed from the factorisation rather than
+    // by step updates.
+    let mut fresh = true;
+    loop {
+        if !ws.x.iter().all(|v| v.is_finite()) {
+            return (pack(QpStatus::NumericalError, ws, P, q, m, iterations), start);
+        }
+        // Step 1: the most violated row, by violation over ‖g_i‖₂.
+        ws.gx.gemv(1.0, G, &ws.x, 0.0);
+        let x_inf = ws.x.amax();
+        let mut best: Option<usize> = None;
+        let mut best_score = 0.0;
+        for i in 0..m {
+            if ws.is_active[i] {
+                continue;
+            }
+            let violation = ws.gx[i] - h[i];
+            let tol = s.feasibility_tol * (1.0 + h[i].abs() + ws.norm1[i] * x_inf);
+            if violation > tol {
+                if ws.norm2[i] <= 0.0 {
+                    // 0 ≤ h_i < 0: no point satisfies this row.
+                    return (pack(QpStatus::Infeasible, ws, P, q, m, iterations), start);
+                }
+                let score = violation / ws.norm2[i];
+                if score > best_score {
+                    best_score = score;
+                    best = Some(i);
+                }
+            }
+        }
+        let Some(p) = best else {
+            if !fresh {
+                fresh = true;
+                recompute_and_prune(ws, G, h, s.feasibility_tol);
+                continue;
+            }
+            let status = if stationary(ws, P, q, G, s.stationarity_tol) {
+                QpStatus::Solved
+            } else {
+                QpStatus::NumericalError
+            };
+            return (pack(status, ws, P, q, m, iterations), start);
+        };
+
+        // Step 2: make row p tight, dropping blocking rows on the way.
+        load_normal(G, p, &mut ws.n_plus);
+        let mut u_plus = 0.0;
+        loop {
+            if iterations >= s.max_iterations {
+                return (pack(QpStatus::MaxIterations, ws, P, q, m, iterations), start);
+            }
+            iterations += 1;
+            fresh = false;
+            let qa = ws.factor.q;
+            ws.factor.project(&ws.n_plus, &mut ws.d);
+            let (dependent, d2) = dependence(&ws.factor, &ws.d, s.dependence_tol);
+            ws.factor.dual_direction(&ws.d, &mut ws.r);
+            // Partial step t₁: the first multiplier to reach zero, over the
+            // coefficients r_j that are not zero to the dependence tolerance.
+            let mut t1 = f64::INFINITY;
+            let mut block = None;
+            for j in 0..qa {
+                if ws.r[j] * ws.norm2[ws.active[j]] > s.dependence_tol * ws.norm2[p] {
+                    let ratio = ws.u[j] / ws.r[j];
+                    if ratio < t1 {
+                        t1 = ratio;
+                        block = Some(j);
+                    }
+                }
+            }
+            // Full step t₂: makes row p tight (zᵀn⁺ = ‖d₂‖²).
+            let t2 = if dependent {
+                f64::INFINITY
+            } else {
+                let slack = h[p] - row_dot(G, p, &ws.x);
+                (-slack).max(0.0) / (d2 * d2)
+            };
+            let (t, block) = match block {
+                Some(k) if t1 < t2 => (t1, Some(k)),
+                _ if t2.is_finite() => (t2, None),
+                // n⁺ = N r with r ≤ 0: rows A ∪ {p} have no common point.
+                _ => return (pack(QpStatus::Infeasible, ws, P, q, m, iterations), start),
+            };
+            if !dependent {
+                ws.factor.primal_direction(&ws.d, &mut ws.z);
+                ws.x.axpy(t, &ws.z, 1.0);
+            }
+            for j in 0..qa {
+                ws.u[j] = (ws.u[j] - t * ws.r[j]).max(0.0);
+            }
+            u_plus += t;
+            match block {
+                None => {
+                    ws.factor.add(&mut ws.d);
+                    ws.active.push(p);
+                    ws.is_active[p] = true;
+                    ws.u[qa] = u_plus;
+                    break;
+                }
+                Some(k) => {
+                    let i = ws.active.remove(k);
+                    ws.is_active[i] = false;
+                    for j in k..qa - 1 {
+                        ws.u[j] = ws.u[j + 1];
+                    }
+                    ws.factor.drop(k);
+                }
+            }
+        }
+    }
+}
+
+/// Final check: `‖P x + q + Gᵀ z‖_∞ ≤ tol (1 + ‖q‖_∞ + ‖P x‖_∞ + ‖Gᵀ z‖_∞)`.
+fn stationary(
+    ws: &mut Workspace,
+    P: &DMatrix<f64>,
+    q: &DVector<f64>,
+    G: &DMatrix<f64>,
+    tol: f64,
+) -> bool {
+    ws.px.gemv(1.0, P, &ws.x, 0.0);
+    ws.gtz.fill(0.0);
+    for (j, &i) in ws.active.iter().enumerate() {
+        let uj = ws.u[j];
+        for c in 0..G.ncols() {
+            ws.gtz[c] += uj * G[(i, c)];
+        }
+    }
+    let mut residual = 0.0_f64;
+    for c in 0..q.len() {
+        residual = residual.max((ws.px[c] + q[c] + ws.gtz[c]).abs());
+    }
+    let scale = 1.0 + q.amax() + ws.px.amax() + ws.gtz.amax();
+    residual.is_finite() && residual <= tol * scale
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+
+    fn qp(P: DMatrix<f64>, q: &[f64], G: DMatrix<f64>, h: &[f64]) -> DenseQp {
+        DenseQp {
+            P,
+            q: DVector::from_row_slice(q),
+            G,
+            h: DVector::from_row_slice(h),
+        }
+    }
+
+    #[test]
+    fn one_dimensional_bound_is_hit_with_the_hand_multiplier() {
+        // min x² − 6x (P = 2, q = −6) s.t. x ≤ 1: x = 1, z = −(P x + q) = 4.
+        let p = qp(
+            DMatrix::from_element(1, 1, 2.0),
+            &[-6.0],
+            DMatrix::from_element(1, 1, 1.0),
+            &[1.0],
+        );
+        let sol = ActiveSetBackend::default().solve(&p).unwrap();
+        assert_eq!(sol.status, QpStatus::Solved);
+        assert_relative_eq!(sol.x[0], 1.0, epsilon = 1e-14);
+        assert_relative_eq!(sol.z[0], 4.0, epsilon = 1e-14);
+        assert_relative_eq!(sol.objective, -5.0, epsilon = 1e-14);
+    }
+
+    #[test]
+    fn opposite_rows_with_negative_sum_are_infeasible() {
+        // x ≤ −1 and −x ≤ −1: the second normal is −1 times the first.
+        let p = qp(
+            DMatrix::identity(1, 1),
+            &[0.0],
+            DMatrix::from_row_slice(2, 1, &[1.0, -1.0]),
+            &[-1.0, -1.0],
+        );
+        let sol = ActiveSetBackend::default().solve(&p).unwrap();
+        assert_eq!(sol.status, QpStatus::Infeasible);
+    }
+
+    #[test]
+    fn zero_rows_are_ignored_or_infeasible_by_the_sign_of_h() {
+        let G = DMatrix::from_row_slice(2, 2, &[0.0, 0.0, 1.0, 0.0]);
+        let ok = qp(DMatrix::identity(2, 2), &[-3.0, 0.0], G.clone(), &[0.0, 1.0]);
+        let sol = ActiveSetBackend::default().solve(&ok).unwrap();
+        assert_eq!(sol.status, QpStatus::Solved);
+        assert_relative_eq!(sol.x[0], 1.0, epsilon = 1e-14);
+        let bad = qp(DMatrix::identity(2, 2), &[-3.0, 0.0], G, &[-1e-3, 1.0]);
+        let sol = ActiveSetBackend::default().solve(&bad).unwrap();
+        assert_eq!(sol.status, QpStatus::Infeasible);
+    }
+
+    #[test]
+    fn iteration_cap_is_a_status() {
+        let p = qp(
+            DMatrix::identity(2, 2),
+            &[-2.0, 3.0],
+            DMatrix::from_row_slice(4, 2, &[1.0, 0.0, 0.0, 1.0, -1.0, 0.0, 0.0, -1.0]),
+            &[1.0; 4],
+        );
+        let settings = ActiveSetSettings::default().with_max_iterations(1);
+        let sol = ActiveSetBackend::new(settings).unwrap().solve(&p).unwrap();
+        assert_eq!(sol.status, QpStatus::MaxIterations);
+        assert_eq!(sol.iterations, 1);
+    }
+
+    #[test]
+    fn settings_out_of_range_are_rejected_by_name() {
+        let err = ActiveSetBackend::new(ActiveSetSettings::default().with_dependence_tol(0.0))
+            .unwrap_err();
+        assert_eq!(err.to_string(), "invalid QP data: dependence_tol = 0 is outside (0, 1)");
+    }
+
+    #[test]
+    fn solve_with_needs_a_hessian() {
+        let err = ActiveSetBackend::default()
+            .solve_with(&DVector::zeros(1), &DMatrix::zeros(0, 1), &DVector::zeros(0))
+            .unwrap_err();
+        assert!(matches!(err, QpError::Setup { .. }), "{err}");
+    }
+}
