@@ -19,11 +19,11 @@
 #![allow(non_snake_case)] // P, G, h as in the crate.
 
 use approx::assert_relative_eq;
-use clarabel::solver::DefaultSettingsBuilder;
 use ccmpc::linalg::InputError;
 use ccmpc::qp::active_set::{ActiveSetBackend, ActiveSetSettings, Start};
 use ccmpc::qp::kkt::kkt_residuals;
 use ccmpc::qp::{ClarabelBackend, DenseQp, QpBackend, QpError, QpSolution, QpStatus};
+use clarabel::solver::DefaultSettingsBuilder;
 use nalgebra::{DMatrix, DVector};
 use proptest::prelude::*;
 use rand::{Rng, SeedableRng};
@@ -103,7 +103,10 @@ fn assert_kkt(qp: &DenseQp, sol: &QpSolution) {
 fn assert_same_x(a: &DVector<f64>, b: &DVector<f64>, what: &str) {
     let scale = a.norm().max(1.0);
     let gap = (a - b).amax();
-    assert!(gap <= AGREE * scale, "{what}: ‖Δx‖_∞ = {gap:e}, scale {scale:e}");
+    assert!(
+        gap <= AGREE * scale,
+        "{what}: ‖Δx‖_∞ = {gap:e}, scale {scale:e}"
+    );
 }
 
 /// A QP built from its KKT conditions, with the optimum `x*` it was built
@@ -158,7 +161,10 @@ fn resolved(qp: &DenseQp, sol: &QpSolution) -> bool {
 /// less of the optimum; `1e-8` leaves room for `‖z‖ · infeasibility`.
 fn assert_same_objective(a: &QpSolution, b: &QpSolution) {
     let gap = (a.objective - b.objective).abs();
-    assert!(gap <= 1e-8 * (1.0 + a.objective.abs()), "objectives differ by {gap:e}");
+    assert!(
+        gap <= 1e-8 * (1.0 + a.objective.abs()),
+        "objectives differ by {gap:e}"
+    );
 }
 
 /// Active-set answer is solved and passes KKT; it matches clarabel's in
@@ -167,7 +173,12 @@ fn check_against_clarabel(qp: &DenseQp) -> QpSolution {
     let ours = cold(qp);
     assert_kkt(qp, &ours);
     let reference = clarabel(qp);
-    assert_eq!(reference.status, QpStatus::Solved, "clarabel: {}", reference.status);
+    assert_eq!(
+        reference.status,
+        QpStatus::Solved,
+        "clarabel: {}",
+        reference.status
+    );
     assert_same_objective(&ours, &reference);
     if resolved(qp, &reference) {
         assert_same_x(&ours.x, &reference.x, "active set vs clarabel");
@@ -182,9 +193,17 @@ fn check_against_constructed(qp: &DenseQp, x_star: &DVector<f64>) -> QpSolution 
     let ours = cold(qp);
     assert_kkt(qp, &ours);
     let gap = (&ours.x - x_star).amax();
-    assert!(gap <= 1e-9 * x_star.norm().max(1.0), "active set vs x*: {gap:e}");
+    assert!(
+        gap <= 1e-9 * x_star.norm().max(1.0),
+        "active set vs x*: {gap:e}"
+    );
     let reference = clarabel(qp);
-    assert_eq!(reference.status, QpStatus::Solved, "clarabel: {}", reference.status);
+    assert_eq!(
+        reference.status,
+        QpStatus::Solved,
+        "clarabel: {}",
+        reference.status
+    );
     assert_same_x(&reference.x, x_star, "clarabel vs x*");
     assert_same_x(&ours.x, &reference.x, "active set vs clarabel");
     ours
@@ -423,7 +442,10 @@ fn warm_start_tracks_a_box_projection_whose_active_set_changes_every_step() {
         let c = DVector::from_fn(n, |i, _| {
             2.0 * (theta + std::f64::consts::TAU * i as f64 / n as f64).sin()
         });
-        let qp = DenseQp { q: -c.component_mul(&d), ..base.clone() };
+        let qp = DenseQp {
+            q: -c.component_mul(&d),
+            ..base.clone()
+        };
         let mut expected_set: Vec<usize> = (0..n)
             .filter_map(|i| {
                 if c[i] > 1.0 {
@@ -437,7 +459,10 @@ fn warm_start_tracks_a_box_projection_whose_active_set_changes_every_step() {
             .collect();
         expected_set.sort_unstable();
         if let Some(p) = &previous {
-            assert_ne!(*p, expected_set, "test precondition: step {k} keeps the set");
+            assert_ne!(
+                *p, expected_set,
+                "test precondition: step {k} keeps the set"
+            );
         }
         let sol = solver.solve(&qp).expect("valid QP");
         assert_kkt(&qp, &sol);
@@ -473,10 +498,19 @@ fn warm_set_that_is_not_dual_feasible_is_pruned() {
     let first = solver.solve(&base).expect("valid QP");
     assert_eq!(first.status, QpStatus::Solved);
     assert_eq!(solver.active_set().len(), 2);
-    let next = DenseQp { q: DVector::from_vec(vec![3.0, -3.0]), ..base };
+    let next = DenseQp {
+        q: DVector::from_vec(vec![3.0, -3.0]),
+        ..base
+    };
     let sol = solver.solve(&next).expect("valid QP");
     assert_kkt(&next, &sol);
-    assert_eq!(solver.last_start(), Start::Warm { kept: 1, offered: 2 });
+    assert_eq!(
+        solver.last_start(),
+        Start::Warm {
+            kept: 1,
+            offered: 2
+        }
+    );
     assert_relative_eq!(sol.x, DVector::from_vec(vec![-3.0, 1.0]), epsilon = 1e-14);
     assert_relative_eq!(sol.z, DVector::from_vec(vec![0.0, 2.0]), epsilon = 1e-14);
 }
@@ -504,7 +538,13 @@ fn warm_set_that_became_dependent_is_thinned() {
     };
     let sol = solver.solve(&next).expect("valid QP");
     assert_kkt(&next, &sol);
-    assert_eq!(solver.last_start(), Start::Warm { kept: 1, offered: 2 });
+    assert_eq!(
+        solver.last_start(),
+        Start::Warm {
+            kept: 1,
+            offered: 2
+        }
+    );
     assert_relative_eq!(sol.x, DVector::from_vec(vec![1.0, 1.0]), epsilon = 1e-14);
     assert_same_x(&sol.x, &clarabel(&next).x, "active set vs clarabel");
 }
@@ -528,7 +568,11 @@ fn box_qp_has_its_projection_solution() {
     };
     let sol = cold(&qp);
     assert_kkt(&qp, &sol);
-    assert_relative_eq!(sol.x, DVector::from_vec(vec![1.0, -1.0, 0.25]), epsilon = 1e-14);
+    assert_relative_eq!(
+        sol.x,
+        DVector::from_vec(vec![1.0, -1.0, 0.25]),
+        epsilon = 1e-14
+    );
     let z = DVector::from_vec(vec![4.0, 0.0, 0.0, 0.0, 0.25, 0.0]);
     assert_relative_eq!(sol.z, z, epsilon = 1e-14);
 }
@@ -581,9 +625,17 @@ fn unconstrained_and_inactive_cases_return_the_newton_point() {
     let q = DVector::from_vec(vec![-2.0, 4.0]);
     for (G, h) in [
         (DMatrix::zeros(0, 2), DVector::zeros(0)),
-        (DMatrix::from_row_slice(1, 2, &[1.0, 1.0]), DVector::from_element(1, 5.0)),
+        (
+            DMatrix::from_row_slice(1, 2, &[1.0, 1.0]),
+            DVector::from_element(1, 5.0),
+        ),
     ] {
-        let qp = DenseQp { P: P.clone(), q: q.clone(), G, h };
+        let qp = DenseQp {
+            P: P.clone(),
+            q: q.clone(),
+            G,
+            h,
+        };
         let sol = cold(&qp);
         assert_kkt(&qp, &sol);
         assert_relative_eq!(sol.x, DVector::from_vec(vec![1.0, -1.0]), epsilon = 1e-15);
@@ -597,7 +649,10 @@ fn a_changed_hessian_is_refactored_and_a_stored_one_reused() {
     // QPs that differ only in P, and both answers must match clarabel.
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     let first = random_feasible(&mut rng, 10, 30);
-    let second = DenseQp { P: random_pd(&mut rng, 10), ..first.clone() };
+    let second = DenseQp {
+        P: random_pd(&mut rng, 10),
+        ..first.clone()
+    };
     let mut solver = ActiveSetBackend::default();
     for qp in [&first, &second, &first] {
         let sol = solver.solve(qp).expect("valid QP");
@@ -605,8 +660,12 @@ fn a_changed_hessian_is_refactored_and_a_stored_one_reused() {
         assert_same_x(&sol.x, &clarabel(qp).x, "active set vs clarabel");
     }
     // set_hessian + solve_with gives the answer of solve.
-    solver.set_hessian(&second.P).expect("P is positive definite");
-    let with = solver.solve_with(&second.q, &second.G, &second.h).expect("valid data");
+    solver
+        .set_hessian(&second.P)
+        .expect("P is positive definite");
+    let with = solver
+        .solve_with(&second.q, &second.G, &second.h)
+        .expect("valid data");
     assert_kkt(&second, &with);
     assert_same_x(&with.x, &cold(&second).x, "solve_with vs solve");
 }
@@ -618,13 +677,22 @@ fn hessian_that_is_not_positive_definite_is_an_error() {
         DMatrix::from_row_slice(2, 2, &[1.0, 2.0, 2.0, 1.0]), // eigenvalues 3, −1
         DMatrix::from_row_slice(2, 2, &[1.0, 1.0, 1.0, 1.0]), // eigenvalues 2, 0
     ] {
-        let qp = DenseQp { P, q: DVector::zeros(2), G: G.clone(), h: DVector::zeros(1) };
+        let qp = DenseQp {
+            P,
+            q: DVector::zeros(2),
+            G: G.clone(),
+            h: DVector::zeros(1),
+        };
         let err = ActiveSetBackend::default().solve(&qp).unwrap_err();
         assert!(
             matches!(err, QpError::Input(InputError::NotPositiveDefinite { .. })),
             "{err}"
         );
-        assert!(err.to_string().starts_with("invalid QP data: P is not positive definite"), "{err}");
+        assert!(
+            err.to_string()
+                .starts_with("invalid QP data: P is not positive definite"),
+            "{err}"
+        );
     }
 }
 
@@ -636,26 +704,45 @@ fn malformed_data_are_errors_naming_the_value() {
         G: DMatrix::zeros(1, 2),
         h: DVector::zeros(1),
     };
-    let wrong_g = DenseQp { G: DMatrix::zeros(1, 3), ..good.clone() };
+    let wrong_g = DenseQp {
+        G: DMatrix::zeros(1, 3),
+        ..good.clone()
+    };
     let err = ActiveSetBackend::default().solve(&wrong_g).unwrap_err();
     assert_eq!(err.to_string(), "invalid QP data: G is 1×3, expected 1×2");
     let mut nan_h = good.clone();
     nan_h.h[0] = f64::NAN;
     let err = ActiveSetBackend::default().solve(&nan_h).unwrap_err();
-    assert_eq!(err.to_string(), "invalid QP data: h[0,0] = NaN is not finite");
+    assert_eq!(
+        err.to_string(),
+        "invalid QP data: h[0,0] = NaN is not finite"
+    );
     let mut nan_p = good.clone();
     nan_p.P[(1, 0)] = f64::NAN;
     let err = ActiveSetBackend::default().solve(&nan_p).unwrap_err();
-    assert_eq!(err.to_string(), "invalid QP data: P[1,0] = NaN is not finite");
+    assert_eq!(
+        err.to_string(),
+        "invalid QP data: P[1,0] = NaN is not finite"
+    );
     // The same checks guard solve_with.
     let mut solver = ActiveSetBackend::default();
-    solver.set_hessian(&good.P).expect("identity is positive definite");
-    let err = solver.solve_with(&DVector::zeros(3), &good.G, &good.h).unwrap_err();
+    solver
+        .set_hessian(&good.P)
+        .expect("identity is positive definite");
+    let err = solver
+        .solve_with(&DVector::zeros(3), &good.G, &good.h)
+        .unwrap_err();
     assert_eq!(err.to_string(), "invalid QP data: q is 3×1, expected 2×1");
     let err = solver.solve_with(&good.q, &good.G, &nan_h.h).unwrap_err();
-    assert_eq!(err.to_string(), "invalid QP data: h[0,0] = NaN is not finite");
+    assert_eq!(
+        err.to_string(),
+        "invalid QP data: h[0,0] = NaN is not finite"
+    );
     let err = solver.set_hessian(&DMatrix::zeros(2, 3)).unwrap_err();
-    assert_eq!(err.to_string(), "invalid QP data: P is 2×3, expected a square matrix");
+    assert_eq!(
+        err.to_string(),
+        "invalid QP data: P is 2×3, expected a square matrix"
+    );
 }
 
 #[test]
@@ -663,10 +750,17 @@ fn iteration_cap_is_reported_not_solved() {
     let mut rng = ChaCha8Rng::seed_from_u64(11);
     let qp = random_feasible(&mut rng, 20, 60);
     let full = cold(&qp);
-    assert!(full.iterations > 2, "test precondition: more than two steps");
-    let settings = ActiveSetSettings::default().with_max_iterations(2).with_warm_start(false);
-    let capped = ActiveSetBackend::new(settings).expect("valid settings").solve(&qp).expect("valid QP");
+    assert!(
+        full.iterations > 2,
+        "test precondition: more than two steps"
+    );
+    let settings = ActiveSetSettings::default()
+        .with_max_iterations(2)
+        .with_warm_start(false);
+    let capped = ActiveSetBackend::new(settings)
+        .expect("valid settings")
+        .solve(&qp)
+        .expect("valid QP");
     assert_eq!(capped.status, QpStatus::MaxIterations);
     assert_eq!(capped.iterations, 2);
 }
-

@@ -81,12 +81,7 @@ impl Factor {
         let q = self.q;
         z.fill(0.0);
         if q < n {
-            z.gemv(
-                1.0,
-                &self.J.columns(q, n - q),
-                &d.rows(q, n - q),
-                0.0,
-            );
+            z.gemv(1.0, &self.J.columns(q, n - q), &d.rows(q, n - q), 0.0);
         }
     }
 
@@ -212,7 +207,11 @@ mod tests {
         let N = DMatrix::from_fn(n, 2, |r, c| kept[c][r]);
         let J1R = f.J.columns(0, 2) * f.R.view((0, 0), (2, 2));
         assert_relative_eq!(J1R, N, epsilon = 1e-12);
-        assert_relative_eq!(f.J.transpose() * &f.J, DMatrix::identity(n, n), epsilon = 1e-12);
+        assert_relative_eq!(
+            f.J.transpose() * &f.J,
+            DMatrix::identity(n, n),
+            epsilon = 1e-12
+        );
         assert!(f.R[(1, 0)].abs() < 1e-15, "R is not triangular");
     }
 }
