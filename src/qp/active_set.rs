@@ -555,6 +555,21 @@ mod tests {
     }
 
     #[test]
+    fn failed_final_check_is_a_numerical_error_not_solved() {
+        // A stationarity tolerance below rounding (1e-300) cannot be met:
+        // the answer must be reported as a numerical error.
+        let p = qp(
+            DMatrix::from_row_slice(2, 2, &[2.0, 0.3, 0.3, 1.0]),
+            &[-2.0, 3.0],
+            DMatrix::from_row_slice(2, 2, &[1.0, 0.7, -0.2, -1.0]),
+            &[0.5, 0.3],
+        );
+        let settings = ActiveSetSettings::default().with_stationarity_tol(1e-300);
+        let sol = ActiveSetBackend::new(settings).unwrap().solve(&p).unwrap();
+        assert_eq!(sol.status, QpStatus::NumericalError);
+    }
+
+    #[test]
     fn settings_out_of_range_are_rejected_by_name() {
         let err = ActiveSetBackend::new(ActiveSetSettings::default().with_dependence_tol(0.0))
             .unwrap_err();
