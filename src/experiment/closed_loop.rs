@@ -195,6 +195,9 @@ pub struct AgentSummary {
     pub inner_steps_outside_cell: usize,
     /// Largest distance outside that cell, m (0 if never outside).
     pub max_cell_violation: f64,
+    /// Outer steps at which the agent's estimate lay outside `W`, so that
+    /// its nearest point of `W` stood in for it in the tessellation.
+    pub outer_steps_estimate_outside_region: usize,
 }
 
 /// What a run measured: the answers to §4.4's claims.
@@ -268,10 +271,11 @@ struct AgentRun {
 ///
 /// # Errors
 /// [`ExperimentError`] for an invalid scenario, a model that cannot be
-/// built, an estimate that leaves `W` (the cells are then undefined), a
+/// built, cells that cannot be computed (two estimates at one point), a
 /// controller step that cannot be posed, or a failed nonlinear step. An
 /// infeasible QP is not an error: it is counted and handled by the
-/// scenario's policy.
+/// scenario's policy; an estimate outside `W` is counted
+/// ([`AgentSummary::outer_steps_estimate_outside_region`]).
 ///
 /// # Example
 /// ```
@@ -375,6 +379,7 @@ pub fn run(scenario: &Scenario) -> Result<RunResult, ExperimentError> {
     let mut err_sq = vec![0.0_f64; n_agents];
     let mut outside = vec![0_usize; n_agents];
     let mut violation = vec![0.0_f64; n_agents];
+    let mut estimate_outside = vec![0_usize; n_agents];
     let mut min_dist = (f64::INFINITY, 0.0);
     let fast_bias_map = (DMatrix::identity(4, 4) - fast.observer.A_L())
         .lu()
@@ -382,7 +387,22 @@ pub fn run(scenario: &Scenario) -> Result<RunResult, ExperimentError> {
 
     for k in 0..outer_steps {
         let time = k as f64 * t.T_out;
-        let positions: Vec<[f64; 2]> = agents.iter().map(|a| [a.x_hat[0], a.x_hat[2]]).collect();
+        // The tessellation needs every position in W. An estimate outside W
+        // (possible after infeasible steps) is replaced by its nearest point
+        // of W for the cells only, and counted.
+        let positions: Vec<[f64; 2]> = agents
+            .iter()
+            .enumerate()
+            .map(|(i, a)| {
+                let p = [a.x_hat[0], a.x_hat[2]];
+                if region.violation(p) > 0.0 {
+                    estimate_outside[i] += 1;
+                    region.nearest_point(p)
+                } else {
+                    p
+                }
+            })
+            .collect();
         let cells = voronoi_cells(&region, &positions)
             .map_err(|source| ExperimentError::Geometry { t: time, source })?;
         let mu_d = DVector::from_vec(scenario.gust.mu_d(time));
@@ -528,6 +548,7 @@ pub fn run(scenario: &Scenario) -> Result<RunResult, ExperimentError> {
                 final_centre,
                 (err_max[i], (err_sq[i] / inner_total).sqrt()),
                 (outside[i], violation[i]),
+                estimate_outside[i],
             )
         })
         .collect();
@@ -623,6 +644,7 @@ fn agent_summary(
     final_centre: [f64; 2],
     (max_estimation_error, rms_estimation_error): (f64, f64),
     (inner_steps_outside_cell, max_cell_violation): (usize, f64),
+    outer_steps_estimate_outside_region: usize,
 ) -> AgentSummary {
     let gust = &scenario.gust;
     let end = scenario.timing.duration;
@@ -674,6 +696,7 @@ fn agent_summary(
             .count(),
         inner_steps_outside_cell,
         max_cell_violation,
+        outer_steps_estimate_outside_region,
     }
 }
 

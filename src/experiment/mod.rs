@@ -11,7 +11,8 @@ mod closed_loop;
 mod scenario;
 
 pub use closed_loop::{
-    run, write_csv, AppliedInput, ExperimentError, FineSample, RunResult, StepRow, Summary,
+    run, write_csv, AgentSummary, AppliedInput, ExperimentError, FineSample, RunResult, StepRow,
+    Summary,
     CSV_HEADER,
 };
 pub use scenario::{

@@ -260,6 +260,38 @@ impl ConvexPolygon {
         self.violation(p) <= tol
     }
 
+    /// The point of the polygon nearest to `p` (`p` itself when inside):
+    /// the nearest of the projections of `p` onto the edges.
+    ///
+    /// # Example
+    /// ```
+    /// use ccmpc::geometry::ConvexPolygon;
+    /// let w = ConvexPolygon::rectangle(-1.0, 1.0, -1.0, 1.0).unwrap();
+    /// assert_eq!(w.nearest_point([3.0, 0.5]), [1.0, 0.5]);
+    /// assert_eq!(w.nearest_point([2.0, 2.0]), [1.0, 1.0]);
+    /// assert_eq!(w.nearest_point([0.2, 0.3]), [0.2, 0.3]);
+    /// ```
+    #[must_use]
+    pub fn nearest_point(&self, p: [f64; 2]) -> [f64; 2] {
+        if self.violation(p) <= 0.0 {
+            return p;
+        }
+        let v = &self.vertices;
+        let mut best = (f64::INFINITY, p);
+        for k in 0..v.len() {
+            let (a, b) = (v[k], v[(k + 1) % v.len()]);
+            let ab = [b[0] - a[0], b[1] - a[1]];
+            let t = (((p[0] - a[0]) * ab[0] + (p[1] - a[1]) * ab[1]) / (ab[0] * ab[0] + ab[1] * ab[1]))
+                .clamp(0.0, 1.0);
+            let q = [a[0] + t * ab[0], a[1] + t * ab[1]];
+            let d = (p[0] - q[0]).hypot(p[1] - q[1]);
+            if d < best.0 {
+                best = (d, q);
+            }
+        }
+        best.1
+    }
+
     /// The H-representation `(H, θ)`: `H ∈ ℝ^{s×2}` with unit-norm rows,
     /// row `k` the outward normal of edge `k`.
     #[must_use]

@@ -1,0 +1,163 @@
+//! The paper's experiment (§4.4): four quadrotors in a 20 m square, the
+//! CCMPC at 0.2 s, inner loops and observer at 1 ms, a gust from 12 s to
+//! 20 s.
+//!
+//! ```sh
+//! cargo run --release --example four_uav                      # scenarios/paper.toml → out/four_uav/
+//! cargo run --release --example four_uav -- --scenario scenarios/hexagon7.toml --out out/hexagon7
+//! ```
+//!
+//! Writes `trajectory.csv`, `summary.json`, `fig2.svg` (the partition at
+//! 9.8 s with the positions every 0.2 s, as Fig. 2 of the paper) and
+//! `fig3.svg` (agent 2's distance to its centre and estimation error, as
+//! Fig. 3), and prints a summary.
+
+use std::error::Error;
+use std::fs;
+use std::path::PathBuf;
+
+use ccmpc::experiment::{run, write_csv, RunResult, Scenario};
+use plotters::prelude::*;
+
+fn main() -> Result<(), Box<dyn Error>> {
+    let mut scenario_path = PathBuf::from("scenarios/paper.toml");
+    let mut out = PathBuf::from("out/four_uav");
+    let mut args = std::env::args().skip(1);
+    while let Some(a) = args.next() {
+        match a.as_str() {
+            "--scenario" => scenario_path = args.next().ok_or("--scenario needs a file")?.into(),
+            "--out" => out = args.next().ok_or("--out needs a directory")?.into(),
+            other => return Err(format!("unknown argument {other:?} (use --scenario FILE, --out DIR)").into()),
+        }
+    }
+    let text = fs::read_to_string(&scenario_path)
+        .map_err(|e| format!("cannot read {}: {e}", scenario_path.display()))?;
+    let scenario = Scenario::from_toml(&text)?;
+    let result = run(&scenario)?;
+    fs::create_dir_all(&out)?;
+    write_csv(&result.rows, fs::File::create(out.join("trajectory.csv"))?)?;
+    fs::write(out.join("summary.json"), serde_json::to_string_pretty(&result.summary)?)?;
+    fig2(&result, &scenario, &out.join("fig2.svg"))?;
+    fig3(&result, &out.join("fig3.svg"))?;
+    print_summary(&result, &scenario, &out);
+    Ok(())
+}
+
+fn print_summary(r: &RunResult, scenario: &Scenario, out: &std::path::Path) {
+    let s = &r.summary;
+    println!("scenario {} — {} agents, {} outer steps, seed {}", s.scenario, s.agents, s.outer_steps, s.seed);
+    println!("  wall time {:.3} s, alpha = {:.6}", s.wall_time_s, s.alpha);
+    println!("  QP outcomes: {:?} (infeasible: {})", s.status_counts, s.infeasible_steps);
+    println!(
+        "  min distance between agents {:.3} m at t = {:.3} s; inner steps with a true position outside its cell: {}",
+        s.min_inter_agent_distance, s.min_inter_agent_distance_t, s.inner_steps_outside_cell
+    );
+    println!(
+        "  estimation error: theory (1 ms observer, Stein) RMS {:.4} m; paper's bound {:.3} m",
+        s.fast_observer_theoretical_rms_error, s.paper_estimation_error_bound
+    );
+    for a in &s.per_agent {
+        println!(
+            "  agent {}: final ({:.3}, {:.3}), centre ({:.3}, {:.3}), dist {:.3} m; est. error max {:.4} rms {:.4}; \
+             within 0.1 m at {:?} s; gust offset {:?} m; infeasible {}",
+            a.agent + 1,
+            a.final_position[0],
+            a.final_position[1],
+            a.final_centre[0],
+            a.final_centre[1],
+            a.final_distance,
+            a.max_estimation_error,
+            a.rms_estimation_error,
+            a.first_within_0_1,
+            a.gust_offset_norm.map(|v| (v * 1000.0).round() / 1000.0),
+            a.status_counts.get("infeasible").copied().unwrap_or(0),
+        );
+    }
+    let _ = scenario;
+    println!("  written to {}", out.display());
+}
+
+/// Fig. 2: the partition at the last outer step at or before 9.8 s, with
+/// the true (blue) and estimated (red) positions and the centres (black)
+/// every 0.2 s up to then; the start positions as filled red discs.
+fn fig2(r: &RunResult, scenario: &Scenario, path: &std::path::Path) -> Result<(), Box<dyn Error>> {
+    let t_fig = 9.8 + 1e-9;
+    let xs: Vec<f64> = scenario.region.vertices.iter().map(|v| v[0]).collect();
+    let ys: Vec<f64> = scenario.region.vertices.iter().map(|v| v[1]).collect();
+    let (x0, x1) = (xs.iter().cloned().fold(f64::INFINITY, f64::min), xs.iter().cloned().fold(f64::NEG_INFINITY, f64::max));
+    let (y0, y1) = (ys.iter().cloned().fold(f64::INFINITY, f64::min), ys.iter().cloned().fold(f64::NEG_INFINITY, f64::max));
+    let root = SVGBackend::new(path, (800, 800)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption("Fig. 2: positions every 0.2 s and the partition at t = 9.8 s", ("sans-serif", 18))
+        .margin(15)
+        .x_label_area_size(35)
+        .y_label_area_size(45)
+        .build_cartesian_2d(x0 - 0.5..x1 + 0.5, y0 - 0.5..y1 + 0.5)?;
+    chart.configure_mesh().x_desc("x (m)").y_desc("y (m)").disable_mesh().draw()?;
+    let t_last = r.rows.iter().filter(|row| row.t <= t_fig).map(|row| row.t).fold(0.0, f64::max);
+    for row in r.rows.iter().filter(|row| (row.t - t_last).abs() < 1e-9) {
+        let mut poly: Vec<(f64, f64)> = row.cell.iter().map(|v| (v[0], v[1])).collect();
+        poly.push(poly[0]);
+        chart.draw_series(LineSeries::new(poly, BLACK.stroke_width(1)))?;
+    }
+    let upto = r.rows.iter().filter(|row| row.t <= t_fig);
+    chart
+        .draw_series(upto.clone().map(|row| Circle::new((row.state[0], row.state[2]), 3, BLUE.stroke_width(1))))?
+        .label("true position")
+        .legend(|(x, y)| Circle::new((x, y), 3, BLUE.stroke_width(1)));
+    chart
+        .draw_series(upto.clone().map(|row| Circle::new((row.x_hat[0], row.x_hat[2]), 2, RED.stroke_width(1))))?
+        .label("estimated position")
+        .legend(|(x, y)| Circle::new((x, y), 2, RED.stroke_width(1)));
+    chart
+        .draw_series(upto.clone().map(|row| Cross::new((row.centre[0], row.centre[1]), 4, BLACK.stroke_width(1))))?
+        .label("Chebyshev centre")
+        .legend(|(x, y)| Cross::new((x, y), 4, BLACK.stroke_width(1)));
+    chart.draw_series(scenario.agents.iter().map(|a| Circle::new((a.position[0], a.position[1]), 5, RED.filled())))?;
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperMiddle)
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()?;
+    root.present()?;
+    Ok(())
+}
+
+/// Fig. 3: agent 2's distance from its true position to its Chebyshev
+/// centre (top) and to its estimated position (bottom), every 10 ms.
+fn fig3(r: &RunResult, path: &std::path::Path) -> Result<(), Box<dyn Error>> {
+    let agent = 1.min(r.fine.len() - 1);
+    let fine = &r.fine[agent];
+    let t_end = fine.last().map_or(1.0, |s| s.t);
+    let root = SVGBackend::new(path, (900, 700)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let (top, bottom) = root.split_vertically(350);
+    let d_max = fine.iter().map(|s| s.distance_to_centre).fold(0.0, f64::max) * 1.05;
+    let mut c1 = ChartBuilder::on(&top)
+        .caption(format!("Fig. 3 (top): agent {}, distance to its Chebyshev centre", agent + 1), ("sans-serif", 16))
+        .margin(10)
+        .x_label_area_size(30)
+        .y_label_area_size(50)
+        .build_cartesian_2d(0.0..t_end, 0.0..d_max.max(1e-3))?;
+    c1.configure_mesh().x_desc("t (s)").y_desc("m").draw()?;
+    c1.draw_series(LineSeries::new(fine.iter().map(|s| (s.t, s.distance_to_centre)), BLUE))?;
+    let e_max = fine.iter().map(|s| s.estimation_error).fold(6e-3, f64::max) * 1.05;
+    let mut c2 = ChartBuilder::on(&bottom)
+        .caption("Fig. 3 (bottom): distance between true and estimated position", ("sans-serif", 16))
+        .margin(10)
+        .x_label_area_size(30)
+        .y_label_area_size(50)
+        .build_cartesian_2d(0.0..t_end, 0.0..e_max)?;
+    c2.configure_mesh().x_desc("t (s)").y_desc("m").draw()?;
+    c2.draw_series(LineSeries::new(fine.iter().map(|s| (s.t, s.estimation_error)), RED))?
+        .label("simulated")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 15, y)], RED));
+    c2.draw_series(LineSeries::new(vec![(0.0, 6e-3), (t_end, 6e-3)], BLACK.stroke_width(2)))?
+        .label("paper's bound 6e-3 m")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 15, y)], BLACK));
+    c2.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw()?;
+    root.present()?;
+    Ok(())
+}
