@@ -28,7 +28,9 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use super::scenario::{InfeasiblePolicy, MuEpsPolicy, Scenario, ScenarioError, TargetPolicy};
+use super::scenario::{
+    InfeasiblePolicy, MuEpsPolicy, QpBackendChoice, Scenario, ScenarioError, TargetPolicy,
+};
 use crate::controller::{Ccmpc, CcmpcSettings, ControllerError, StepInput, StepOutcome};
 use crate::eq03_observer::{LqeWeights, ObserverError};
 use crate::eq06_voronoi_cell::voronoi_cells;
@@ -36,7 +38,8 @@ use crate::eq10_problem::ObjectivePoint;
 use crate::geometry::{ConvexPolygon, GeometryError};
 use crate::paper::{PositionSetup, SetupError};
 use crate::prop1_error_covariance::{steady_state_error_covariance, ErrorMoments, Prop1Error};
-use crate::qp::QpStatus;
+use crate::qp::active_set::ActiveSetBackend;
+use crate::qp::{ClarabelBackend, QpError, QpStatus, SelectedBackend};
 use crate::sim::quadrotor::{QuadState, VX, VY, X, Y, Z};
 use crate::sim::{Agent, MeasurementNoise, ProcessNoise, SimError};
 
@@ -217,6 +220,8 @@ pub struct Summary {
     pub mu_eps_policy: MuEpsPolicy,
     /// The target policy.
     pub target_policy: TargetPolicy,
+    /// The QP back end.
+    pub qp_backend: QpBackendChoice,
     /// `α` of (13).
     pub alpha: f64,
     /// Outer steps per QP status, all agents.
@@ -260,7 +265,7 @@ struct AgentRun {
     plant: Agent,
     x_hat: DVector<f64>,
     y_prev: Vector2<f64>,
-    ctrl: Ccmpc,
+    ctrl: Ccmpc<SelectedBackend>,
     moments: ErrorMoments,
     command: Vector2<f64>,
     plan: Option<(DVector<f64>, usize)>,
@@ -323,7 +328,22 @@ pub fn run(scenario: &Scenario) -> Result<RunResult, ExperimentError> {
         R_step: diag(&c.R_step),
         u_max: DVector::from_element(2, c.u_max_deg.to_radians()),
     };
-    let ctrl = pred.controller(settings)?;
+    let backend = match c.qp_backend {
+        QpBackendChoice::Clarabel => SelectedBackend::Clarabel(ClarabelBackend::default()),
+        QpBackendChoice::ActiveSet => SelectedBackend::ActiveSet(
+            ActiveSetBackend::new(Default::default())
+                .map_err(|e: QpError| SetupError::Controller(e.into()))?,
+        ),
+    };
+    let ctrl = Ccmpc::with_backend(
+        &pred.model,
+        &pred.observer,
+        &pred.Sigma_delta,
+        &pred.Sigma_gamma,
+        settings,
+        backend,
+    )
+    .map_err(SetupError::Controller)?;
     let alpha = ctrl.alpha();
     let mut params = scenario.quadrotor;
     params.T_s_in = t.T_in;
@@ -562,6 +582,7 @@ pub fn run(scenario: &Scenario) -> Result<RunResult, ExperimentError> {
         noise_enabled: noisy,
         mu_eps_policy: c.mu_eps,
         target_policy: c.target,
+        qp_backend: c.qp_backend,
         alpha,
         status_counts,
         infeasible_steps,
@@ -593,7 +614,7 @@ fn wind_compensating_input(pred: &PositionSetup, mu_delta: &DVector<f64>, u_max:
 fn fallback(
     plan: &mut Option<(DVector<f64>, usize)>,
     command: &mut Vector2<f64>,
-    ctrl: &Ccmpc,
+    ctrl: &Ccmpc<SelectedBackend>,
     input: &StepInput<'_>,
     N_p: usize,
 ) -> Result<AppliedInput, ControllerError> {

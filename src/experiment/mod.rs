@@ -16,6 +16,7 @@ pub use closed_loop::{
     CSV_HEADER,
 };
 pub use scenario::{
-    AgentStart, ControllerConfig, Gust, InfeasiblePolicy, MuEpsPolicy, Noise, Region, Scenario,
+    AgentStart, ControllerConfig, Gust, InfeasiblePolicy, MuEpsPolicy, Noise, QpBackendChoice, Region,
+    Scenario,
     ScenarioError, TargetPolicy, Timing,
 };

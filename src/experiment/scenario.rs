@@ -78,6 +78,16 @@ pub enum TargetPolicy {
     WindCompensated,
 }
 
+/// Which QP back end solves (10).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum QpBackendChoice {
+    /// clarabel's interior-point method, the reference.
+    Clarabel,
+    /// The dual active-set method of `qp::active_set`, warm-started.
+    ActiveSet,
+}
+
 /// What the agent applies when its QP has no optimum.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -207,6 +217,8 @@ pub struct ControllerConfig {
     pub target: TargetPolicy,
     /// What to apply when a QP has no optimum.
     pub infeasible: InfeasiblePolicy,
+    /// The QP back end.
+    pub qp_backend: QpBackendChoice,
 }
 
 impl Default for ControllerConfig {
@@ -224,6 +236,7 @@ impl Default for ControllerConfig {
             mu_eps: MuEpsPolicy::Propagated,
             target: TargetPolicy::Paper,
             infeasible: InfeasiblePolicy::ShiftPreviousPlan,
+            qp_backend: QpBackendChoice::Clarabel,
         }
     }
 }

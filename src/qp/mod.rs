@@ -189,3 +189,29 @@ pub trait QpBackend {
     /// [`QpError`] when the data are malformed or the back end refuses them.
     fn solve(&mut self, qp: &DenseQp) -> Result<QpSolution, QpError>;
 }
+
+/// A back end chosen at run time (e.g. from a scenario file): one of the
+/// crate's two implementations, itself a [`QpBackend`].
+#[derive(Debug, Clone)]
+pub enum SelectedBackend {
+    /// clarabel, the reference.
+    Clarabel(ClarabelBackend),
+    /// The dual active-set solver.
+    ActiveSet(active_set::ActiveSetBackend),
+}
+
+impl QpBackend for SelectedBackend {
+    fn name(&self) -> &'static str {
+        match self {
+            SelectedBackend::Clarabel(b) => b.name(),
+            SelectedBackend::ActiveSet(b) => b.name(),
+        }
+    }
+
+    fn solve(&mut self, qp: &DenseQp) -> Result<QpSolution, QpError> {
+        match self {
+            SelectedBackend::Clarabel(b) => b.solve(qp),
+            SelectedBackend::ActiveSet(b) => b.solve(qp),
+        }
+    }
+}

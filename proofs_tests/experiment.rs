@@ -1,0 +1,209 @@
+//! The §4.4 experiment end to end: the claims of the paper that reproduce
+//! are asserted; those that do not are asserted as what is true, and
+//! `docs/reproduction.md` puts the two side by side. Golden snapshots pin
+//! the four trajectories every 0.2 s for the seeded noisy run and for a
+//! noise-free run.
+#![allow(non_snake_case)]
+
+use std::sync::OnceLock;
+
+use approx::assert_relative_eq;
+use ccmpc::experiment::{run, write_csv, AppliedInput, QpBackendChoice, RunResult, Scenario, CSV_HEADER};
+use ccmpc::qp::QpStatus;
+
+fn noisy() -> &'static RunResult {
+    static R: OnceLock<RunResult> = OnceLock::new();
+    R.get_or_init(|| run(&Scenario::default()).expect("the §4.4 run completes"))
+}
+
+fn noise_free() -> &'static RunResult {
+    static R: OnceLock<RunResult> = OnceLock::new();
+    R.get_or_init(|| {
+        let mut s = Scenario::default();
+        s.noise.enabled = false;
+        run(&s).expect("the noise-free run completes")
+    })
+}
+
+fn golden() -> insta::Settings {
+    let mut s = insta::Settings::clone_current();
+    s.set_snapshot_path("../golden");
+    s.set_prepend_module_to_snapshot(false);
+    s
+}
+
+/// The four trajectories every 0.2 s: positions to the millimetre and
+/// velocities to the millimetre per second, with each QP's status.
+///
+/// Why a millimetre: the same run solved by the two independent QP back ends
+/// (clarabel's interior point at 1e-8, the active-set method to rounding)
+/// differs by at most about 1e-6 m over the 30 s (`back_ends_give_the_same_trajectories`
+/// below, and `cargo run --release --example compare_backends`), so
+/// floating-point differences between machines, which are far smaller than
+/// a solver's tolerance, cannot move a value across a millimetre boundary
+/// except by a rare coincidence; and a millimetre is far below every effect
+/// the paper discusses (centimetre noise, decimetre offsets).
+fn table(r: &RunResult) -> String {
+    let mut out = String::from("t agent x vx y vy status\n");
+    for row in &r.rows {
+        out.push_str(&format!(
+            "{:.1} {} {:.3} {:.3} {:.3} {:.3} {}\n",
+            row.t,
+            row.agent + 1,
+            row.state[0],
+            row.state[1],
+            row.state[2],
+            row.state[3],
+            row.status
+        ));
+    }
+    out
+}
+
+#[test]
+fn golden_trajectories_of_the_seeded_noisy_run() {
+    golden().bind(|| insta::assert_snapshot!("four_uav_noisy_seed2020", table(noisy())));
+}
+
+#[test]
+fn golden_trajectories_of_the_noise_free_run() {
+    golden().bind(|| insta::assert_snapshot!("four_uav_noise_free", table(noise_free())));
+}
+
+/// §4.4 by symmetry: at t = 0 the cells are the four quadrants, the centres
+/// (±5, ±5) and the radii 5 m.
+#[test]
+fn the_start_is_the_four_quadrants() {
+    for row in noisy().rows.iter().filter(|r| r.t == 0.0) {
+        let s = Scenario::default().agents[row.agent].position;
+        assert_relative_eq!(row.centre[0], 5.0 * s[0].signum(), epsilon = 1e-9);
+        assert_relative_eq!(row.centre[1], 5.0 * s[1].signum(), epsilon = 1e-9);
+        assert_relative_eq!(row.radius, 5.0, epsilon = 1e-9);
+    }
+}
+
+/// "the distance between the real position of agent 2 and c₂ is close to
+/// 0 m after 2 s": agent 2 (index 1) is within 0.4 m of its centre at
+/// t = 2 s in both runs and first within 0.1 m by 3.3 s (the noise-free
+/// response overshoots by about 0.3 m at 2.2 s, see docs/reproduction.md).
+#[test]
+fn agent_2_reaches_its_centre_in_about_two_seconds() {
+    for r in [noisy(), noise_free()] {
+        let at2 = r.rows.iter().find(|row| row.agent == 1 && (row.t - 2.0).abs() < 1e-9).unwrap();
+        let d = (at2.state[0] - at2.centre[0]).hypot(at2.state[2] - at2.centre[1]);
+        assert!(d < 0.4, "distance at 2 s: {d}");
+        let first = r.summary.per_agent[1].first_within_0_1.unwrap();
+        assert!(first <= 3.3, "first within 0.1 m at {first} s");
+    }
+}
+
+/// "a static error appears while the system is perturbed. Without
+/// perturbation, the agent converges back": every agent's mean offset over
+/// the second half of the gust exceeds 0.3 m, and after the gust the
+/// distance falls below half of it. The offset points *against* the wind
+/// (NOTES.md item 14; docs/reproduction.md explains why).
+#[test]
+fn a_static_offset_appears_during_the_gust_and_shrinks_after_it() {
+    for r in [noisy(), noise_free()] {
+        for a in &r.summary.per_agent {
+            let off = a.gust_offset_norm.unwrap();
+            assert!(off > 0.3, "agent {}: offset {off}", a.agent + 1);
+            let rec = a.recovered_distance.unwrap();
+            assert!(rec < 0.5 * off, "agent {}: {rec} after the gust vs {off} during it", a.agent + 1);
+            let o = a.gust_offset.unwrap();
+            assert!(o[0] + o[1] < 0.0, "agent {}: offset {o:?} is not against the wind (+x, +y)", a.agent + 1);
+        }
+    }
+}
+
+/// "‖ε₂(k)‖₂ < 6·10⁻³" does not reproduce (NOTES.md item 15): with the stated
+/// noise the 1 ms observer's error is of the order of the measurement noise.
+/// What is true: its RMS equals the observer's own theoretical steady-state
+/// value (Stein equation) within 5 %, and its maximum exceeds the paper's
+/// bound. Without noise the bound holds.
+#[test]
+fn estimation_error_matches_the_observer_theory_not_the_papers_bound() {
+    let s = &noisy().summary;
+    let theory = s.fast_observer_theoretical_rms_error;
+    for a in &s.per_agent {
+        assert_relative_eq!(a.rms_estimation_error, theory, max_relative = 0.05);
+        assert!(a.max_estimation_error > s.paper_estimation_error_bound);
+    }
+    for a in &noise_free().summary.per_agent {
+        assert!(a.max_estimation_error < 6e-3, "noise-free error {}", a.max_estimation_error);
+    }
+}
+
+/// Constraint (10b) is on the estimate; whether a *true* position leaves its
+/// cell is separate (NOTES.md item 16). In both runs it never does, and the
+/// agents never come closer than 1.9 m.
+#[test]
+fn no_true_position_leaves_its_cell_and_agents_stay_apart() {
+    for r in [noisy(), noise_free()] {
+        assert_eq!(r.summary.inner_steps_outside_cell, 0);
+        assert!(r.summary.min_inter_agent_distance > 1.9);
+    }
+}
+
+/// Infeasible QPs happen (NOTES.md item 9) and are counted, never hidden:
+/// the count in the summary is the number of rows with that status, and
+/// every such row applied a fallback, not an optimum.
+#[test]
+fn infeasible_steps_are_counted_and_handled() {
+    for r in [noisy(), noise_free()] {
+        let rows = r.rows.iter().filter(|row| row.status.is_infeasible()).count();
+        assert_eq!(r.summary.infeasible_steps, rows);
+        for row in r.rows.iter().filter(|row| row.status != QpStatus::Solved) {
+            assert_ne!(row.applied, AppliedInput::Optimal);
+        }
+    }
+}
+
+/// The two QP back ends give the same closed loop to 1e-5 m (measured
+/// about 1e-6 m): the justification of the snapshots' millimetre.
+#[test]
+fn back_ends_give_the_same_trajectories() {
+    let mut s = Scenario::default();
+    s.noise.enabled = false;
+    s.timing.duration = 16.0;
+    s.controller.qp_backend = QpBackendChoice::ActiveSet;
+    let other = run(&s).unwrap();
+    for (a, b) in noise_free().rows.iter().zip(other.rows.iter()) {
+        assert!((a.state[0] - b.state[0]).abs() < 1e-5 && (a.state[2] - b.state[2]).abs() < 1e-5, "t = {}", a.t);
+        assert_eq!(a.status, b.status);
+    }
+}
+
+/// The seven-agent scenario runs to its end: every step of every agent is
+/// recorded and every infeasible step is counted.
+#[test]
+fn the_seven_agent_hexagon_runs_to_its_end() {
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/hexagon7.toml")).unwrap();
+    let s = Scenario::from_toml(&text).unwrap();
+    let r = run(&s).unwrap();
+    assert_eq!(r.rows.len(), 7 * 150);
+    let infeasible = r.rows.iter().filter(|row| row.status.is_infeasible()).count();
+    assert_eq!(r.summary.infeasible_steps, infeasible);
+    let total: usize = r.summary.status_counts.values().sum();
+    assert_eq!(total, 7 * 150);
+    assert_eq!(r.summary.inner_steps_outside_cell, 0);
+}
+
+/// The shipped `scenarios/paper.toml` is §4.4 exactly, i.e.
+/// `Scenario::default()`.
+#[test]
+fn the_shipped_paper_scenario_is_the_default() {
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/paper.toml")).unwrap();
+    assert_eq!(Scenario::from_toml(&text).unwrap(), Scenario::default());
+}
+
+#[test]
+fn the_csv_has_the_specified_header_and_one_row_per_agent_per_step() {
+    let mut buf = Vec::new();
+    write_csv(&noisy().rows, &mut buf).unwrap();
+    let text = String::from_utf8(buf).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(lines.next().unwrap(), "t,agent,x,vx,y,vy,z,x_hat,vx_hat,y_hat,vy_hat,cx,cy,radius,status,solve_us");
+    assert_eq!(CSV_HEADER.split(',').count(), 16);
+    assert_eq!(lines.count(), 4 * 150);
+}
