@@ -85,7 +85,7 @@ fn the_start_is_the_four_quadrants() {
 /// "the distance between the real position of agent 2 and c₂ is close to
 /// 0 m after 2 s": agent 2 (index 1) is within 0.4 m of its centre at
 /// t = 2 s in both runs and first within 0.1 m by 3.3 s (the noise-free
-/// response overshoots by about 0.3 m at 2.2 s, see docs/reproduction.md).
+/// response overshoots to 0.44 m at 2.4 s, see docs/reproduction.md).
 #[test]
 fn agent_2_reaches_its_centre_in_about_two_seconds() {
     for r in [noisy(), noise_free()] {
