@@ -8,7 +8,9 @@
 use ccmpc::experiment::{run, QpBackendChoice, Scenario};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let path = std::env::args().nth(1).unwrap_or_else(|| "scenarios/paper.toml".to_owned());
+    let path = std::env::args()
+        .nth(1)
+        .unwrap_or_else(|| "scenarios/paper.toml".to_owned());
     let base = Scenario::from_toml(&std::fs::read_to_string(&path)?)?;
     for noise in [true, false] {
         let mut a = base.clone();
@@ -19,7 +21,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let mut max_pos = 0.0_f64;
         let mut status_diff = 0;
         for (x, y) in ra.rows.iter().zip(rb.rows.iter()) {
-            max_pos = max_pos.max((x.state[0] - y.state[0]).abs()).max((x.state[2] - y.state[2]).abs());
+            max_pos = max_pos
+                .max((x.state[0] - y.state[0]).abs())
+                .max((x.state[2] - y.state[2]).abs());
             status_diff += usize::from(x.status != y.status);
         }
         println!(

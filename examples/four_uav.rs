@@ -27,7 +27,11 @@ fn main() -> Result<(), Box<dyn Error>> {
         match a.as_str() {
             "--scenario" => scenario_path = args.next().ok_or("--scenario needs a file")?.into(),
             "--out" => out = args.next().ok_or("--out needs a directory")?.into(),
-            other => return Err(format!("unknown argument {other:?} (use --scenario FILE, --out DIR)").into()),
+            other => {
+                return Err(
+                    format!("unknown argument {other:?} (use --scenario FILE, --out DIR)").into(),
+                )
+            }
         }
     }
     let text = fs::read_to_string(&scenario_path)
@@ -36,7 +40,10 @@ fn main() -> Result<(), Box<dyn Error>> {
     let result = run(&scenario)?;
     fs::create_dir_all(&out)?;
     write_csv(&result.rows, fs::File::create(out.join("trajectory.csv"))?)?;
-    fs::write(out.join("summary.json"), serde_json::to_string_pretty(&result.summary)?)?;
+    fs::write(
+        out.join("summary.json"),
+        serde_json::to_string_pretty(&result.summary)?,
+    )?;
     fig2(&result, &scenario, &out.join("fig2.svg"))?;
     fig3(&result, &out.join("fig3.svg"))?;
     print_summary(&result, &scenario, &out);
@@ -45,9 +52,15 @@ fn main() -> Result<(), Box<dyn Error>> {
 
 fn print_summary(r: &RunResult, scenario: &Scenario, out: &std::path::Path) {
     let s = &r.summary;
-    println!("scenario {} — {} agents, {} outer steps, seed {}", s.scenario, s.agents, s.outer_steps, s.seed);
+    println!(
+        "scenario {} — {} agents, {} outer steps, seed {}",
+        s.scenario, s.agents, s.outer_steps, s.seed
+    );
     println!("  wall time {:.3} s, alpha = {:.6}", s.wall_time_s, s.alpha);
-    println!("  QP outcomes: {:?} (infeasible: {})", s.status_counts, s.infeasible_steps);
+    println!(
+        "  QP outcomes: {:?} (infeasible: {})",
+        s.status_counts, s.infeasible_steps
+    );
     println!(
         "  min distance between agents {:.3} m at t = {:.3} s; inner steps with a true position outside its cell: {}",
         s.min_inter_agent_distance, s.min_inter_agent_distance_t, s.inner_steps_outside_cell
@@ -84,18 +97,37 @@ fn fig2(r: &RunResult, scenario: &Scenario, path: &std::path::Path) -> Result<()
     let t_fig = 9.8 + 1e-9;
     let xs: Vec<f64> = scenario.region.vertices.iter().map(|v| v[0]).collect();
     let ys: Vec<f64> = scenario.region.vertices.iter().map(|v| v[1]).collect();
-    let (x0, x1) = (xs.iter().cloned().fold(f64::INFINITY, f64::min), xs.iter().cloned().fold(f64::NEG_INFINITY, f64::max));
-    let (y0, y1) = (ys.iter().cloned().fold(f64::INFINITY, f64::min), ys.iter().cloned().fold(f64::NEG_INFINITY, f64::max));
+    let (x0, x1) = (
+        xs.iter().cloned().fold(f64::INFINITY, f64::min),
+        xs.iter().cloned().fold(f64::NEG_INFINITY, f64::max),
+    );
+    let (y0, y1) = (
+        ys.iter().cloned().fold(f64::INFINITY, f64::min),
+        ys.iter().cloned().fold(f64::NEG_INFINITY, f64::max),
+    );
     let root = SVGBackend::new(path, (800, 800)).into_drawing_area();
     root.fill(&WHITE)?;
     let mut chart = ChartBuilder::on(&root)
-        .caption("Fig. 2: positions every 0.2 s and the partition at t = 9.8 s", ("sans-serif", 18))
+        .caption(
+            "Fig. 2: positions every 0.2 s and the partition at t = 9.8 s",
+            ("sans-serif", 18),
+        )
         .margin(15)
         .x_label_area_size(35)
         .y_label_area_size(45)
         .build_cartesian_2d(x0 - 0.5..x1 + 0.5, y0 - 0.5..y1 + 0.5)?;
-    chart.configure_mesh().x_desc("x (m)").y_desc("y (m)").disable_mesh().draw()?;
-    let t_last = r.rows.iter().filter(|row| row.t <= t_fig).map(|row| row.t).fold(0.0, f64::max);
+    chart
+        .configure_mesh()
+        .x_desc("x (m)")
+        .y_desc("y (m)")
+        .disable_mesh()
+        .draw()?;
+    let t_last = r
+        .rows
+        .iter()
+        .filter(|row| row.t <= t_fig)
+        .map(|row| row.t)
+        .fold(0.0, f64::max);
     for row in r.rows.iter().filter(|row| (row.t - t_last).abs() < 1e-9) {
         let mut poly: Vec<(f64, f64)> = row.cell.iter().map(|v| (v[0], v[1])).collect();
         poly.push(poly[0]);
@@ -103,18 +135,32 @@ fn fig2(r: &RunResult, scenario: &Scenario, path: &std::path::Path) -> Result<()
     }
     let upto = r.rows.iter().filter(|row| row.t <= t_fig);
     chart
-        .draw_series(upto.clone().map(|row| Circle::new((row.state[0], row.state[2]), 3, BLUE.stroke_width(1))))?
+        .draw_series(
+            upto.clone()
+                .map(|row| Circle::new((row.state[0], row.state[2]), 3, BLUE.stroke_width(1))),
+        )?
         .label("true position")
         .legend(|(x, y)| Circle::new((x, y), 3, BLUE.stroke_width(1)));
     chart
-        .draw_series(upto.clone().map(|row| Circle::new((row.x_hat[0], row.x_hat[2]), 2, RED.stroke_width(1))))?
+        .draw_series(
+            upto.clone()
+                .map(|row| Circle::new((row.x_hat[0], row.x_hat[2]), 2, RED.stroke_width(1))),
+        )?
         .label("estimated position")
         .legend(|(x, y)| Circle::new((x, y), 2, RED.stroke_width(1)));
     chart
-        .draw_series(upto.clone().map(|row| Cross::new((row.centre[0], row.centre[1]), 4, BLACK.stroke_width(1))))?
+        .draw_series(
+            upto.clone()
+                .map(|row| Cross::new((row.centre[0], row.centre[1]), 4, BLACK.stroke_width(1))),
+        )?
         .label("Chebyshev centre")
         .legend(|(x, y)| Cross::new((x, y), 4, BLACK.stroke_width(1)));
-    chart.draw_series(scenario.agents.iter().map(|a| Circle::new((a.position[0], a.position[1]), 5, RED.filled())))?;
+    chart.draw_series(
+        scenario
+            .agents
+            .iter()
+            .map(|a| Circle::new((a.position[0], a.position[1]), 5, RED.filled())),
+    )?;
     chart
         .configure_series_labels()
         .position(SeriesLabelPosition::UpperMiddle)
@@ -134,30 +180,55 @@ fn fig3(r: &RunResult, path: &std::path::Path) -> Result<(), Box<dyn Error>> {
     let root = SVGBackend::new(path, (900, 700)).into_drawing_area();
     root.fill(&WHITE)?;
     let (top, bottom) = root.split_vertically(350);
-    let d_max = fine.iter().map(|s| s.distance_to_centre).fold(0.0, f64::max) * 1.05;
+    let d_max = fine
+        .iter()
+        .map(|s| s.distance_to_centre)
+        .fold(0.0, f64::max)
+        * 1.05;
     let mut c1 = ChartBuilder::on(&top)
-        .caption(format!("Fig. 3 (top): agent {}, distance to its Chebyshev centre", agent + 1), ("sans-serif", 16))
+        .caption(
+            format!(
+                "Fig. 3 (top): agent {}, distance to its Chebyshev centre",
+                agent + 1
+            ),
+            ("sans-serif", 16),
+        )
         .margin(10)
         .x_label_area_size(30)
         .y_label_area_size(50)
         .build_cartesian_2d(0.0..t_end, 0.0..d_max.max(1e-3))?;
     c1.configure_mesh().x_desc("t (s)").y_desc("m").draw()?;
-    c1.draw_series(LineSeries::new(fine.iter().map(|s| (s.t, s.distance_to_centre)), BLUE))?;
+    c1.draw_series(LineSeries::new(
+        fine.iter().map(|s| (s.t, s.distance_to_centre)),
+        BLUE,
+    ))?;
     let e_max = fine.iter().map(|s| s.estimation_error).fold(6e-3, f64::max) * 1.05;
     let mut c2 = ChartBuilder::on(&bottom)
-        .caption("Fig. 3 (bottom): distance between true and estimated position", ("sans-serif", 16))
+        .caption(
+            "Fig. 3 (bottom): distance between true and estimated position",
+            ("sans-serif", 16),
+        )
         .margin(10)
         .x_label_area_size(30)
         .y_label_area_size(50)
         .build_cartesian_2d(0.0..t_end, 0.0..e_max)?;
     c2.configure_mesh().x_desc("t (s)").y_desc("m").draw()?;
-    c2.draw_series(LineSeries::new(fine.iter().map(|s| (s.t, s.estimation_error)), RED))?
-        .label("simulated")
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 15, y)], RED));
-    c2.draw_series(LineSeries::new(vec![(0.0, 6e-3), (t_end, 6e-3)], BLACK.stroke_width(2)))?
-        .label("paper's bound 6e-3 m")
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 15, y)], BLACK));
-    c2.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw()?;
+    c2.draw_series(LineSeries::new(
+        fine.iter().map(|s| (s.t, s.estimation_error)),
+        RED,
+    ))?
+    .label("simulated")
+    .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 15, y)], RED));
+    c2.draw_series(LineSeries::new(
+        vec![(0.0, 6e-3), (t_end, 6e-3)],
+        BLACK.stroke_width(2),
+    ))?
+    .label("paper's bound 6e-3 m")
+    .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 15, y)], BLACK));
+    c2.configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()?;
     root.present()?;
     Ok(())
 }

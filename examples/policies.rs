@@ -10,7 +10,11 @@ use ccmpc::experiment::{run, MuEpsPolicy, Scenario, TargetPolicy};
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     println!("| μ_ε policy | target | noise | agent 2 gust offset (x, y) m | mean ‖offset‖ (4 agents) m | agent 2 recovered distance m | infeasible QPs | estimates outside W |");
     println!("|---|---|---|---|---|---|---|---|");
-    for mu in [MuEpsPolicy::Propagated, MuEpsPolicy::FastObserverSteadyState, MuEpsPolicy::Zero] {
+    for mu in [
+        MuEpsPolicy::Propagated,
+        MuEpsPolicy::FastObserverSteadyState,
+        MuEpsPolicy::Zero,
+    ] {
         for target in [TargetPolicy::Paper, TargetPolicy::WindCompensated] {
             for noise in [false, true] {
                 let mut s = Scenario::default();
@@ -20,9 +24,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 let r = run(&s)?;
                 let a2 = &r.summary.per_agent[1];
                 let off = a2.gust_offset.unwrap_or([f64::NAN; 2]);
-                let mean: f64 = r.summary.per_agent.iter().filter_map(|a| a.gust_offset_norm).sum::<f64>()
+                let mean: f64 = r
+                    .summary
+                    .per_agent
+                    .iter()
+                    .filter_map(|a| a.gust_offset_norm)
+                    .sum::<f64>()
                     / r.summary.agents as f64;
-                let outside: usize = r.summary.per_agent.iter().map(|a| a.outer_steps_estimate_outside_region).sum();
+                let outside: usize = r
+                    .summary
+                    .per_agent
+                    .iter()
+                    .map(|a| a.outer_steps_estimate_outside_region)
+                    .sum();
                 println!(
                     "| {mu:?} | {target:?} | {} | ({:+.3}, {:+.3}) | {mean:.3} | {:.3} | {} | {outside} |",
                     if noise { "seeded" } else { "off" },

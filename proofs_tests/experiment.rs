@@ -8,7 +8,9 @@
 use std::sync::OnceLock;
 
 use approx::assert_relative_eq;
-use ccmpc::experiment::{run, write_csv, AppliedInput, QpBackendChoice, RunResult, Scenario, CSV_HEADER};
+use ccmpc::experiment::{
+    run, write_csv, AppliedInput, QpBackendChoice, RunResult, Scenario, CSV_HEADER,
+};
 use ccmpc::qp::QpStatus;
 
 fn noisy() -> &'static RunResult {
@@ -89,7 +91,11 @@ fn the_start_is_the_four_quadrants() {
 #[test]
 fn agent_2_reaches_its_centre_in_about_two_seconds() {
     for r in [noisy(), noise_free()] {
-        let at2 = r.rows.iter().find(|row| row.agent == 1 && (row.t - 2.0).abs() < 1e-9).unwrap();
+        let at2 = r
+            .rows
+            .iter()
+            .find(|row| row.agent == 1 && (row.t - 2.0).abs() < 1e-9)
+            .unwrap();
         let d = (at2.state[0] - at2.centre[0]).hypot(at2.state[2] - at2.centre[1]);
         assert!(d < 0.4, "distance at 2 s: {d}");
         let first = r.summary.per_agent[1].first_within_0_1.unwrap();
@@ -109,9 +115,17 @@ fn a_static_offset_appears_during_the_gust_and_shrinks_after_it() {
             let off = a.gust_offset_norm.unwrap();
             assert!(off > 0.3, "agent {}: offset {off}", a.agent + 1);
             let rec = a.recovered_distance.unwrap();
-            assert!(rec < 0.5 * off, "agent {}: {rec} after the gust vs {off} during it", a.agent + 1);
+            assert!(
+                rec < 0.5 * off,
+                "agent {}: {rec} after the gust vs {off} during it",
+                a.agent + 1
+            );
             let o = a.gust_offset.unwrap();
-            assert!(o[0] + o[1] < 0.0, "agent {}: offset {o:?} is not against the wind (+x, +y)", a.agent + 1);
+            assert!(
+                o[0] + o[1] < 0.0,
+                "agent {}: offset {o:?} is not against the wind (+x, +y)",
+                a.agent + 1
+            );
         }
     }
 }
@@ -130,7 +144,11 @@ fn estimation_error_matches_the_observer_theory_not_the_papers_bound() {
         assert!(a.max_estimation_error > s.paper_estimation_error_bound);
     }
     for a in &noise_free().summary.per_agent {
-        assert!(a.max_estimation_error < 6e-3, "noise-free error {}", a.max_estimation_error);
+        assert!(
+            a.max_estimation_error < 6e-3,
+            "noise-free error {}",
+            a.max_estimation_error
+        );
     }
 }
 
@@ -151,7 +169,11 @@ fn no_true_position_leaves_its_cell_and_agents_stay_apart() {
 #[test]
 fn infeasible_steps_are_counted_and_handled() {
     for r in [noisy(), noise_free()] {
-        let rows = r.rows.iter().filter(|row| row.status.is_infeasible()).count();
+        let rows = r
+            .rows
+            .iter()
+            .filter(|row| row.status.is_infeasible())
+            .count();
         assert_eq!(r.summary.infeasible_steps, rows);
         for row in r.rows.iter().filter(|row| row.status != QpStatus::Solved) {
             assert_ne!(row.applied, AppliedInput::Optimal);
@@ -169,7 +191,11 @@ fn back_ends_give_the_same_trajectories() {
     s.controller.qp_backend = QpBackendChoice::ActiveSet;
     let other = run(&s).unwrap();
     for (a, b) in noise_free().rows.iter().zip(other.rows.iter()) {
-        assert!((a.state[0] - b.state[0]).abs() < 1e-5 && (a.state[2] - b.state[2]).abs() < 1e-5, "t = {}", a.t);
+        assert!(
+            (a.state[0] - b.state[0]).abs() < 1e-5 && (a.state[2] - b.state[2]).abs() < 1e-5,
+            "t = {}",
+            a.t
+        );
         assert_eq!(a.status, b.status);
     }
 }
@@ -178,11 +204,19 @@ fn back_ends_give_the_same_trajectories() {
 /// recorded and every infeasible step is counted.
 #[test]
 fn the_seven_agent_hexagon_runs_to_its_end() {
-    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/hexagon7.toml")).unwrap();
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/scenarios/hexagon7.toml"
+    ))
+    .unwrap();
     let s = Scenario::from_toml(&text).unwrap();
     let r = run(&s).unwrap();
     assert_eq!(r.rows.len(), 7 * 150);
-    let infeasible = r.rows.iter().filter(|row| row.status.is_infeasible()).count();
+    let infeasible = r
+        .rows
+        .iter()
+        .filter(|row| row.status.is_infeasible())
+        .count();
     assert_eq!(r.summary.infeasible_steps, infeasible);
     let total: usize = r.summary.status_counts.values().sum();
     assert_eq!(total, 7 * 150);
@@ -193,7 +227,9 @@ fn the_seven_agent_hexagon_runs_to_its_end() {
 /// `Scenario::default()`.
 #[test]
 fn the_shipped_paper_scenario_is_the_default() {
-    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/paper.toml")).unwrap();
+    let text =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/paper.toml"))
+            .unwrap();
     assert_eq!(Scenario::from_toml(&text).unwrap(), Scenario::default());
 }
 
@@ -203,7 +239,10 @@ fn the_csv_has_the_specified_header_and_one_row_per_agent_per_step() {
     write_csv(&noisy().rows, &mut buf).unwrap();
     let text = String::from_utf8(buf).unwrap();
     let mut lines = text.lines();
-    assert_eq!(lines.next().unwrap(), "t,agent,x,vx,y,vy,z,x_hat,vx_hat,y_hat,vy_hat,cx,cy,radius,status,solve_us");
+    assert_eq!(
+        lines.next().unwrap(),
+        "t,agent,x,vx,y,vy,z,x_hat,vx_hat,y_hat,vy_hat,cx,cy,radius,status,solve_us"
+    );
     assert_eq!(CSV_HEADER.split(',').count(), 16);
     assert_eq!(lines.count(), 4 * 150);
 }

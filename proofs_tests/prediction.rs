@@ -19,7 +19,13 @@ use proptest::prelude::*;
 
 /// A random controllable/observable continuous model with `n = n1 + n2 + 2`
 /// states, discretised at `T_s`, with its steady-state LQE predictor.
-fn random_agent(seed: u64, n1: usize, n2: usize, m: usize, p: usize) -> Option<(DiscreteModel, Observer)> {
+fn random_agent(
+    seed: u64,
+    n1: usize,
+    n2: usize,
+    m: usize,
+    p: usize,
+) -> Option<(DiscreteModel, Observer)> {
     let mut r = rng(seed);
     let n = n1 + n2 + 2;
     let A_C = gaussian_matrix(&mut r, n, n) * 0.5;
@@ -27,7 +33,10 @@ fn random_agent(seed: u64, n1: usize, n2: usize, m: usize, p: usize) -> Option<(
     let C = gaussian_matrix(&mut r, p, n);
     let cont = ContinuousModel::new(A_C, B_C, C, StateLayout::new(n1, n2)).ok()?;
     let model = DiscreteModel::from_continuous(&cont, 0.1).ok()?;
-    let w = LqeWeights { Q: random_spd(&mut r, n, 0.1), R: random_spd(&mut r, p, 0.1) };
+    let w = LqeWeights {
+        Q: random_spd(&mut r, n, 0.1),
+        R: random_spd(&mut r, p, 0.1),
+    };
     let obs = Observer::steady_state_lqe(&model, &w).ok()?;
     Some((model, obs))
 }
@@ -61,7 +70,11 @@ fn check(model: &DiscreteModel, obs: &Observer, N_p: usize, seed: u64) {
         )
         .unwrap();
         let scale = 1.0 + x.amax();
-        assert_relative_eq!(stacked.rows(l * n, n).into_owned(), x, epsilon = 1e-10 * scale);
+        assert_relative_eq!(
+            stacked.rows(l * n, n).into_owned(),
+            x,
+            epsilon = 1e-10 * scale
+        );
     }
 
     // (4) step by step: ε(k+l+1) from δ(k+l), γ(k+l).
@@ -71,9 +84,19 @@ fn check(model: &DiscreteModel, obs: &Observer, N_p: usize, seed: u64) {
         .unwrap();
     let mut e: DVector<f64> = eps0;
     for l in 0..N_p {
-        e = error_step(obs, &e, &Delta.rows(l * n, n).into_owned(), &Gamma.rows(l * p, p).into_owned()).unwrap();
+        e = error_step(
+            obs,
+            &e,
+            &Delta.rows(l * n, n).into_owned(),
+            &Gamma.rows(l * p, p).into_owned(),
+        )
+        .unwrap();
         let scale = 1.0 + e.amax();
-        assert_relative_eq!(stacked.rows(l * n, n).into_owned(), e, epsilon = 1e-10 * scale);
+        assert_relative_eq!(
+            stacked.rows(l * n, n).into_owned(),
+            e,
+            epsilon = 1e-10 * scale
+        );
     }
 }
 

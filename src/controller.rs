@@ -523,10 +523,14 @@ impl<B: QpBackend> Ccmpc<B> {
         check_vec_len("x_hat", input.x_hat, self.model.n())?;
         check_finite_vec("x_hat", input.x_hat)?;
         let mu_Delta = constant_mu_Delta(&self.mu_delta(input.mu_d)?, N_p);
-        let mu_E = self.disturbance.mu_E(&input.moments_prev.mu_eps, &mu_Delta)?;
+        let mu_E = self
+            .disturbance
+            .mu_E(&input.moments_prev.mu_eps, &mu_Delta)?;
         let pred = &self.prediction;
         let deviation = &pred.F * input.x_hat + &pred.G_eps * mu_E - input.objective.X0(N_p);
-        let q = self.cost.linear_term(&deviation, input.objective.U0(N_p).as_ref())?;
+        let q = self
+            .cost
+            .linear_term(&deviation, input.objective.U0(N_p).as_ref())?;
         let chol = cholesky_certificate("P", &self.cost.P)?;
         let L = &chol.cholesky_factor;
         let U = L

@@ -1,7 +1,7 @@
 //! Eq. (1): the continuous-time LTI agent model and its state layout.
 //!
-//! $$ \dot x_i(t) = A_C x_i(t) + B_C u_i(t) + d_i(t), \qquad
-//!    y_i(t) = C x_i(t) + \gamma_i(t) $$
+//! $$ \dot x\_i(t) = A\_C x\_i(t) + B\_C u\_i(t) + d\_i(t), \qquad
+//!    y\_i(t) = C x\_i(t) + \gamma\_i(t) $$
 
 use nalgebra::DMatrix;
 use thiserror::Error;
@@ -178,7 +178,7 @@ pub(crate) fn check_observable(
 ///
 /// Implements Eq. (1):
 ///
-/// $$ \dot x(t) = A_C x(t) + B_C u(t) + d(t), \qquad y(t) = C x(t) + \gamma(t), $$
+/// $$ \dot x(t) = A\_C x(t) + B\_C u(t) + d(t), \qquad y(t) = C x(t) + \gamma(t), $$
 ///
 /// with `A_C ∈ ℝ^{n×n}`, `B_C ∈ ℝ^{n×m}`, `C ∈ ℝ^{p×n}`, `(A_C, B_C)`
 /// controllable and `(A_C, C)` observable (§2.1), and the state ordered as
@@ -264,9 +264,9 @@ impl ContinuousModel {
     ///
     /// Per axis a double integrator driven by an attitude angle:
     ///
-    /// $$ A_C = I_2 \otimes \begin{bmatrix} 0 & 1 \\ 0 & 0 \end{bmatrix}, \quad
-    ///    B_C = \begin{bmatrix} 0 & 0 \\ 0 & g \\ 0 & 0 \\ -g & 0 \end{bmatrix}, \quad
-    ///    C = I_2 \otimes \begin{bmatrix} 1 & 0 \end{bmatrix}, $$
+    /// $$ A\_C = I\_2 \otimes \begin{bmatrix} 0 & 1 \\\\ 0 & 0 \end{bmatrix}, \quad
+    ///    B\_C = \begin{bmatrix} 0 & 0 \\\\ 0 & g \\\\ 0 & 0 \\\\ -g & 0 \end{bmatrix}, \quad
+    ///    C = I\_2 \otimes \begin{bmatrix} 1 & 0 \end{bmatrix}, $$
     ///
     /// state `[x, v_x, y, v_y]`, input `[φ, θ]`, layout `(1, 1)`:
     /// `v̇_x = g θ`, `v̇_y = −g φ`. Pass [`GRAVITY`] for the paper's value.

@@ -1,14 +1,14 @@
 //! Eq. (2): zero-order-hold discretisation, `Σ_δ` (Van Loan) and `μ_δ`.
 //!
 //! $$ x(k+1) = A x(k) + B u(k) + \delta(k), \qquad y(k) = C x(k) + \gamma(k), $$
-//! $$ A = e^{A_C T_s}, \quad B = \int_0^{T_s} e^{A_C \tau} d\tau \, B_C, \quad
-//!    \delta(k) = \int_0^{T_s} e^{A_C \tau} d\big((k+1) T_s - \tau\big) d\tau. $$
+//! $$ A = e^{A\_C T\_s}, \quad B = \int\_0^{T\_s} e^{A\_C \tau} d\tau \\, B\_C, \quad
+//!    \delta(k) = \int\_0^{T\_s} e^{A\_C \tau} d\big((k+1) T\_s - \tau\big) d\tau. $$
 //!
 //! With `Φ = ∫₀^{T_s} e^{A_C τ} dτ`, a known perturbation mean `μ_d` held
 //! constant over the sample gives `μ_δ = Φ μ_d`, and white noise of
 //! intensity `Σ_d` gives (Proposition 1's proof; Franklin et al., 1998)
 //!
-//! $$ \Sigma_\delta = \int_0^{T_s} e^{A_C \tau} \Sigma_d e^{A_C^\top \tau} d\tau . $$
+//! $$ \Sigma\_\delta = \int\_0^{T\_s} e^{A\_C \tau} \Sigma\_d e^{A\_C^\top \tau} d\tau . $$
 
 use nalgebra::{DMatrix, DVector};
 
@@ -40,9 +40,9 @@ impl DiscreteModel {
     /// Implements Eq. (2). One matrix exponential of an augmented matrix
     /// gives both `A` and `Φ` (Van Loan, 1978, *IEEE TAC* 23(3), Thm. 1):
     ///
-    /// $$ \exp\left( \begin{bmatrix} A_C & I_n \\ 0 & 0 \end{bmatrix} T_s \right)
-    ///    = \begin{bmatrix} e^{A_C T_s} & \Phi \\ 0 & I_n \end{bmatrix}, \qquad
-    ///    \Phi = \int_0^{T_s} e^{A_C \tau} d\tau, \quad B = \Phi B_C . $$
+    /// $$ \exp\left( \begin{bmatrix} A\_C & I\_n \\\\ 0 & 0 \end{bmatrix} T\_s \right)
+    ///    = \begin{bmatrix} e^{A\_C T\_s} & \Phi \\\\ 0 & I\_n \end{bmatrix}, \qquad
+    ///    \Phi = \int\_0^{T\_s} e^{A\_C \tau} d\tau, \quad B = \Phi B\_C . $$
     ///
     /// The paper assumes `(A, C)` observable; sampling can destroy the
     /// observability of `(A_C, C)` (an oscillator sampled at half its
@@ -88,11 +88,11 @@ impl DiscreteModel {
 
     /// The printed closed form (18) of §4.1 with `g` = [`GRAVITY`].
     ///
-    /// $$ A = I_2 \otimes \begin{bmatrix} 1 & T_s \\ 0 & 1 \end{bmatrix}, \quad
-    ///    B = \tfrac12 g T_s \begin{bmatrix} 0 & 1 \\ -1 & 0 \end{bmatrix}
-    ///        \otimes \begin{bmatrix} T_s \\ 2 \end{bmatrix}, \quad
-    ///    C = I_2 \otimes [1 \; 0], \quad
-    ///    \Phi = I_2 \otimes \begin{bmatrix} T_s & T_s^2/2 \\ 0 & T_s \end{bmatrix}. $$
+    /// $$ A = I\_2 \otimes \begin{bmatrix} 1 & T\_s \\\\ 0 & 1 \end{bmatrix}, \quad
+    ///    B = \tfrac12 g T\_s \begin{bmatrix} 0 & 1 \\\\ -1 & 0 \end{bmatrix}
+    ///        \otimes \begin{bmatrix} T\_s \\\\ 2 \end{bmatrix}, \quad
+    ///    C = I\_2 \otimes [1 \\; 0], \quad
+    ///    \Phi = I\_2 \otimes \begin{bmatrix} T\_s & T\_s^2/2 \\\\ 0 & T\_s \end{bmatrix}. $$
     ///
     /// Written out entry by entry, not through the matrix exponential, so
     /// that a test can compare it with [`DiscreteModel::from_continuous`]
@@ -208,7 +208,7 @@ impl DiscreteModel {
     /// Mean of the sampled disturbance, `μ_δ = Φ μ_d`, for a known `μ_d`
     /// constant over the sample (Assumption 1, NOTES "known perturbation").
     ///
-    /// $$ \mu_\delta = \int_0^{T_s} e^{A_C \tau} d\tau \; \mu_d $$
+    /// $$ \mu\_\delta = \int\_0^{T\_s} e^{A\_C \tau} d\tau \\; \mu\_d $$
     ///
     /// # Errors
     /// [`ModelError::Input`] if `μ_d` does not have `n` finite entries.
@@ -233,13 +233,13 @@ impl DiscreteModel {
 ///
 /// Implements `Σ_δ` of Eq. (2) and Proposition 1's proof:
 ///
-/// $$ \Sigma_\delta = \int_0^{T_s} e^{A_C \tau} \Sigma_d e^{A_C^\top \tau} d\tau, $$
+/// $$ \Sigma\_\delta = \int\_0^{T\_s} e^{A\_C \tau} \Sigma\_d e^{A\_C^\top \tau} d\tau, $$
 ///
 /// from one exponential (Van Loan, 1978, *IEEE TAC* 23(3), Thm. 1(d)):
 ///
-/// $$ \exp\left( \begin{bmatrix} -A_C & \Sigma_d \\ 0 & A_C^\top \end{bmatrix} T_s \right)
-///    = \begin{bmatrix} \cdot & F_{12} \\ 0 & F_{22} \end{bmatrix}, \qquad
-///    \Sigma_\delta = F_{22}^\top F_{12} . $$
+/// $$ \exp\left( \begin{bmatrix} -A\_C & \Sigma\_d \\\\ 0 & A\_C^\top \end{bmatrix} T\_s \right)
+///    = \begin{bmatrix} \cdot & F\_{12} \\\\ 0 & F\_{22} \end{bmatrix}, \qquad
+///    \Sigma\_\delta = F\_{22}^\top F\_{12} . $$
 ///
 /// The result is symmetrised (it is symmetric up to rounding).
 ///

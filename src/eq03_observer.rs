@@ -1,7 +1,7 @@
 //! Eq. (3): the Luenberger predictor and its steady-state Kalman gain `L`.
 //!
 //! $$ \hat x(k+1) = A \hat x(k) + B u(k) + L \big(y(k) - \hat y(k)\big), \qquad
-//!    \hat y(k) = C \hat x(k), \qquad A_L = A - L C \text{ stable}. $$
+//!    \hat y(k) = C \hat x(k), \qquad A\_L = A - L C \text{ stable}. $$
 //!
 //! **Erratum** (NOTES item 2): §2.1 writes `L ∈ ℝ^{n×m}`; `L` multiplies
 //! the output error `y − ŷ ∈ ℝ^p`, so `L ∈ ℝ^{n×p}`. The two agree in §4
@@ -200,7 +200,7 @@ impl Observer {
     /// Implements Eq. (3):
     ///
     /// $$ \hat x(k+1) = A \hat x(k) + B u(k) + L \big(y(k) - C \hat x(k)\big)
-    ///    = A_L \hat x(k) + B u(k) + L y(k), $$
+    ///    = A\_L \hat x(k) + B u(k) + L y(k), $$
     ///
     /// evaluated in the second form (one allocation).
     ///

@@ -1,7 +1,7 @@
 //! Eq. (4): the estimation-error dynamics `ε(k+1) = A_L ε(k) + δ(k) − L γ(k)`.
 //!
-//! $$ \varepsilon(k+1) = A_L \varepsilon(k) + \delta(k) - L \gamma(k), \qquad
-//!    \varepsilon(k) = x(k) - \hat x(k), \quad A_L = A - L C, $$
+//! $$ \varepsilon(k+1) = A\_L \varepsilon(k) + \delta(k) - L \gamma(k), \qquad
+//!    \varepsilon(k) = x(k) - \hat x(k), \quad A\_L = A - L C, $$
 //!
 //! obtained by subtracting the observer (3) from the sampled model (2).
 

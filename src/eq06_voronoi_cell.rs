@@ -1,13 +1,13 @@
 //! Eq. (6): the Voronoi cell of an agent as a polytope `H x ≤ θ`.
 //!
-//! $$ \mathbb{V}_i = \{ x \in \mathbb{W} \mid \|x_i^r - x\|_2 \le \|x_j^r - x\|_2
-//!    \ \forall j \ne i \}
-//!    = \{ x \in \mathbb{R}^2 \mid H_{i,\mathbb{W}}\, x \le \theta_i \} \qquad (6) $$
+//! $$ \mathbb{V}\_i = \\{ x \in \mathbb{W} \mid \\|x\_i^r - x\\|\_2 \le \\|x\_j^r - x\\|\_2
+//!    \ \forall j \ne i \\}
+//!    = \\{ x \in \mathbb{R}^2 \mid H\_{i,\mathbb{W}}\\, x \le \theta\_i \\} \qquad (6) $$
 //!
 //! Each bisector condition is the half-plane
 //!
-//! $$ n_{ij}^\top x \le n_{ij}^\top \tfrac{x_i^r + x_j^r}{2}, \qquad
-//!    n_{ij} = \frac{x_j^r - x_i^r}{\|x_j^r - x_i^r\|_2}, $$
+//! $$ n\_{ij}^\top x \le n\_{ij}^\top \tfrac{x\_i^r + x\_j^r}{2}, \qquad
+//!    n\_{ij} = \frac{x\_j^r - x\_i^r}{\\|x\_j^r - x\_i^r\\|\_2}, $$
 //!
 //! so `V_i` is `W` clipped by the `N − 1` bisectors of agent `i`:
 //! [`voronoi_cell`] does exactly that in `O(N · s)` for a cell of `s`

@@ -1,7 +1,7 @@
 //! Eq. (7): the stacked prediction of the estimated state.
 //!
-//! $$ \hat X_i(k) = F \hat x_i(k) + G_u U_i(k) + G_\varepsilon E_i(k) +
-//!    G_\gamma \Gamma_i(k) $$
+//! $$ \hat X\_i(k) = F \hat x\_i(k) + G\_u U\_i(k) + G\_\varepsilon E\_i(k) +
+//!    G\_\gamma \Gamma\_i(k) $$
 //!
 //! with `X̂(k) = [x̂(k+1); …; x̂(k+N_p)]` and `U, E, Γ` stacked from time `k`:
 //! `E(k) = [ε(k); …; ε(k+N_p−1)]` (NOTES.md, "stacked vectors"). It is (5),

@@ -1,7 +1,7 @@
 //! Eq. (8): the stacked prediction of the estimation error.
 //!
-//! $$ E_i(k+1) = F_\varepsilon \varepsilon_i(k) + G_\delta^\varepsilon \Delta_i(k) -
-//!    G_\gamma^\varepsilon \Gamma_i(k) $$
+//! $$ E\_i(k+1) = F\_\varepsilon \varepsilon\_i(k) + G\_\delta^\varepsilon \Delta\_i(k) -
+//!    G\_\gamma^\varepsilon \Gamma\_i(k) $$
 //!
 //! It is (4), `ε(k+1) = A_L ε(k) + δ(k) − L γ(k)`, unrolled `N_p` times:
 //! `F_ε = [A_L; …; A_L^{N_p}]`, `G_δ^ε` is (9) with `A → A_L`, `B → I_n`,

@@ -1,8 +1,8 @@
 //! Eq. (9): the block lower-triangular Toeplitz matrices of the predictions.
 //!
-//! $$ G_u = \begin{bmatrix} B & 0 & \cdots & 0 \\ AB & B & \ddots & \vdots \\
-//!    \vdots & & \ddots & 0 \\ A^{N_p-1} B & \cdots & AB & B \end{bmatrix}, \qquad
-//!    F = \begin{bmatrix} A \\ A^2 \\ \vdots \\ A^{N_p} \end{bmatrix} $$
+//! $$ G\_u = \begin{bmatrix} B & 0 & \cdots & 0 \\\\ AB & B & \ddots & \vdots \\\\
+//!    \vdots & & \ddots & 0 \\\\ A^{N\_p-1} B & \cdots & AB & B \end{bmatrix}, \qquad
+//!    F = \begin{bmatrix} A \\\\ A^2 \\\\ \vdots \\\\ A^{N\_p} \end{bmatrix} $$
 //!
 //! Block `(l, j)` of the Toeplitz matrix (rows and columns counted from 1) is
 //! `A^{l−j} B` for `j ≤ l` and zero above the diagonal: the prediction

@@ -1,8 +1,8 @@
 //! Eq. (10): the chance-constrained MPC problem as QP data, and the input set (10c).
 //!
-//! $$ \min_{U_i(k)} J(k) \quad \text{s.t.} \quad
-//!    \hat x_i(k+l) \in \mathbb V_{i,x}(k),\ l \in \overline{1, N_p}, \quad
-//!    U_i(k) \in \mathbb U_i $$
+//! $$ \min\_{U\_i(k)} J(k) \quad \text{s.t.} \quad
+//!    \hat x\_i(k+l) \in \mathbb V\_{i,x}(k),\ l \in \overline{1, N\_p}, \quad
+//!    U\_i(k) \in \mathbb U\_i $$
 //!
 //! with `J` the condensed cost (11), the state constraint (10b) replaced by
 //! its tightened form (12) with the bound (17), and the input set

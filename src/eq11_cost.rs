@@ -1,15 +1,15 @@
 //! Eq. (11): the condensed quadratic cost.
 //!
-//! $$ J(k) = U_i(k)^\top (G_u^\top Q G_u + R)\, U_i(k) +
-//!    2\,(F \hat x_i(k) + G_\varepsilon \mu_E(k) - X_i^0)^\top Q\, G_u U_i(k) $$
+//! $$ J(k) = U\_i(k)^\top (G\_u^\top Q G\_u + R)\\, U\_i(k) +
+//!    2\\,(F \hat x\_i(k) + G\_\varepsilon \mu\_E(k) - X\_i^0)^\top Q\\, G\_u U\_i(k) $$
 //!
 //! It is the expectation (10a) with (7) substituted, less the terms that do
 //! not depend on `U` (the covariance terms among them). With a non-zero
 //! input target `u⁰` (§3.2) `U` is replaced by `U − U⁰` in the input term,
 //! which adds `−2 U⁰ᵀ R U`. In the form `½ Uᵀ P U + qᵀ U` of a QP solver,
 //!
-//! $$ P = 2\,(G_u^\top Q G_u + R), \qquad
-//!    q = 2\,G_u^\top Q\,(F\hat x + G_\varepsilon \mu_E - X^0) - 2 R U^0 , $$
+//! $$ P = 2\\,(G\_u^\top Q G\_u + R), \qquad
+//!    q = 2\\,G\_u^\top Q\\,(F\hat x + G\_\varepsilon \mu\_E - X^0) - 2 R U^0 , $$
 //!
 //! so that `J(k) = ½ Uᵀ P U + qᵀ U` exactly (NOTES.md, "cost (11)").
 

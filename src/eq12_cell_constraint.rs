@@ -1,8 +1,8 @@
 //! Eq. (12): the Voronoi-cell constraint over the horizon, and the extended cell.
 //!
-//! $$ H_{i,u} G_u U_i(k) \le \theta_{i,u}(k) - H_{i,u} F \hat x_i(k) -
-//!    H_{i,u}\,(G_\varepsilon E_i(k) + G_\gamma \Gamma_i(k)), \qquad
-//!    H_{i,u} = I_{N_p} \otimes H_i, \quad \theta_{i,u} = 1_{N_p} \otimes \theta_i $$
+//! $$ H\_{i,u} G\_u U\_i(k) \le \theta\_{i,u}(k) - H\_{i,u} F \hat x\_i(k) -
+//!    H\_{i,u}\\,(G\_\varepsilon E\_i(k) + G\_\gamma \Gamma\_i(k)), \qquad
+//!    H\_{i,u} = I\_{N\_p} \otimes H\_i, \quad \theta\_{i,u} = 1\_{N\_p} \otimes \theta\_i $$
 //!
 //! The extended cell `H_i ∈ ℝ^{s×n}` (§2.2) is `H_{i,W} ∈ ℝ^{s×2}` with
 //! `n₁` zero columns inserted after its first column and `n₂` after its

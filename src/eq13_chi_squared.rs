@@ -1,7 +1,7 @@
 //! Eq. (13): the chi-squared level `α` of the disturbance ellipsoid.
 //!
-//! $$ Y_i(k) = (\Xi_i(k) - \mu_\Xi(k))^\top \Sigma_\Xi^{-1}(k)\,(\Xi_i(k) - \mu_\Xi(k))
-//!    \sim \chi^2((n+p)N_p), \qquad \mathbb P\big(\chi^2((n+p)N_p) \le \alpha\big) = P $$
+//! $$ Y\_i(k) = (\Xi\_i(k) - \mu\_\Xi(k))^\top \Sigma\_\Xi^{-1}(k)\\,(\Xi\_i(k) - \mu\_\Xi(k))
+//!    \sim \chi^2((n+p)N\_p), \qquad \mathbb P\big(\chi^2((n+p)N\_p) \le \alpha\big) = P $$
 //!
 //! `α` is the `P`-quantile of the chi-squared law with `(n + p) N_p`
 //! degrees of freedom, from statrs. For the §4 data (`n = 4`, `p = 2`,

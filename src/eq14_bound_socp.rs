@@ -1,15 +1,15 @@
 //! Eq. (14): the tightening bound solved numerically as a second-order-cone program.
 //!
-//! $$ (b_i(k))_l = \min_{\Xi} \; -(M_i)_l\, \Xi \quad \text{s.t.} \quad
-//!    (\Xi - \mu_\Xi)^\top \Sigma_\Xi^{-1} (\Xi - \mu_\Xi) \le \alpha $$
+//! $$ (b\_i(k))\_l = \min\_{\Xi} \\; -(M\_i)\_l\\, \Xi \quad \text{s.t.} \quad
+//!    (\Xi - \mu\_\Xi)^\top \Sigma\_\Xi^{-1} (\Xi - \mu\_\Xi) \le \alpha $$
 //!
 //! With the Cholesky factor `Σ_Ξ = L Lᵀ`, the constraint is the
 //! second-order cone `‖L⁻¹(Ξ − μ_Ξ)‖₂ ≤ √α`, handed to clarabel in its
 //! conic form `A Ξ + s = c`, `s ∈ K_soc`:
 //!
-//! $$ s = \begin{bmatrix} \sqrt\alpha \\ L^{-1}\Xi - L^{-1}\mu_\Xi \end{bmatrix}
-//!    \;\Longleftrightarrow\; A = \begin{bmatrix} 0 \\ -L^{-1} \end{bmatrix},\;
-//!    c = \begin{bmatrix} \sqrt\alpha \\ -L^{-1}\mu_\Xi \end{bmatrix}. $$
+//! $$ s = \begin{bmatrix} \sqrt\alpha \\\\ L^{-1}\Xi - L^{-1}\mu\_\Xi \end{bmatrix}
+//!    \\;\Longleftrightarrow\\; A = \begin{bmatrix} 0 \\\\ -L^{-1} \end{bmatrix},\\;
+//!    c = \begin{bmatrix} \sqrt\alpha \\\\ -L^{-1}\mu\_\Xi \end{bmatrix}. $$
 //!
 //! This route shares nothing with the closed form (17) beyond the data; the
 //! tests compare the two.

@@ -1,8 +1,8 @@
 //! Eq. (15): the covariance `Σ_Ξ` and the mean `μ_Ξ` of the disturbance vector `Ξ`.
 //!
-//! $$ \Sigma_\Xi(k) = \begin{bmatrix} \Sigma_E(k) & -G_\gamma^\varepsilon \Sigma_{\Gamma,L} \\
-//!    -\Sigma_{\Gamma,L}^\top G_\gamma^{\varepsilon\top} & \Sigma_\Gamma \end{bmatrix},
-//!    \qquad \mu_\Xi(k) = \begin{bmatrix} \mu_E(k) \\ 0 \end{bmatrix} $$
+//! $$ \Sigma\_\Xi(k) = \begin{bmatrix} \Sigma\_E(k) & -G\_\gamma^\varepsilon \Sigma\_{\Gamma,L} \\\\
+//!    -\Sigma\_{\Gamma,L}^\top G\_\gamma^{\varepsilon\top} & \Sigma\_\Gamma \end{bmatrix},
+//!    \qquad \mu\_\Xi(k) = \begin{bmatrix} \mu\_E(k) \\\\ 0 \end{bmatrix} $$
 //!
 //! with `Ξ(k) = [E(k); Γ(k)]`. The upper-right block is
 //! `Cov(E(k), Γ(k)) = −G_γ^ε Cov(Γ(k−1), Γ(k)) = −G_γ^ε Σ_{Γ,L}`, because

@@ -1,10 +1,10 @@
 //! Eq. (16): the covariance `Σ_E` of the stacked estimation error.
 //!
-//! $$ \Sigma_E(k) = F_\varepsilon \Sigma_\varepsilon(k-1) F_\varepsilon^\top +
-//!    G_\delta^\varepsilon \Sigma_\Delta G_\delta^{\varepsilon\top} +
-//!    G_\gamma^\varepsilon \Sigma_\Gamma G_\gamma^{\varepsilon\top}, \qquad
-//!    \Sigma_\Gamma = I_{N_p} \otimes \Sigma_\gamma, \quad
-//!    \Sigma_\Delta = I_{N_p} \otimes \Sigma_\delta $$
+//! $$ \Sigma\_E(k) = F\_\varepsilon \Sigma\_\varepsilon(k-1) F\_\varepsilon^\top +
+//!    G\_\delta^\varepsilon \Sigma\_\Delta G\_\delta^{\varepsilon\top} +
+//!    G\_\gamma^\varepsilon \Sigma\_\Gamma G\_\gamma^{\varepsilon\top}, \qquad
+//!    \Sigma\_\Gamma = I\_{N\_p} \otimes \Sigma\_\gamma, \quad
+//!    \Sigma\_\Delta = I\_{N\_p} \otimes \Sigma\_\delta $$
 //!
 //! It follows from (8) at time `k − 1`,
 //! `E(k) = F_ε ε(k−1) + G_δ^ε Δ(k−1) − G_γ^ε Γ(k−1)`, whose three terms are

@@ -1,7 +1,7 @@
 //! Eq. (17): the closed-form tightening bound `b`.
 //!
-//! $$ (b_i(k))_l = -\sqrt{\alpha\,(M_i)_l\, \Sigma_\Xi(k)\, (M_i)_l^\top} -
-//!    (M_i)_l\, \mu_\Xi(k) $$
+//! $$ (b\_i(k))\_l = -\sqrt{\alpha\\,(M\_i)\_l\\, \Sigma\_\Xi(k)\\, (M\_i)\_l^\top} -
+//!    (M\_i)\_l\\, \mu\_\Xi(k) $$
 //!
 //! It is the minimum of the linear function `−(M_i)_l Ξ` over the ellipsoid
 //! `(Ξ − μ_Ξ)ᵀ Σ_Ξ⁻¹ (Ξ − μ_Ξ) ≤ α` of (14): with `Ξ = μ_Ξ + Σ_Ξ^{1/2} z`,

@@ -4,7 +4,55 @@
 //! Y. Zhang, *Chance-Constrained MPC for Voronoi-based Multi-Agent System
 //! Deployment* (IFAC World Congress, 2020). Modules map one to one to the
 //! paper's equations; `docs/equations.md` maps each equation to its item and
-//! to the tests that check it.
+//! to the tests that check it, `docs/errata.md` lists where the paper is
+//! wrong or silent and what the crate does instead.
+//!
+//! ## The pipeline of one control step
+//!
+//! 1. **Model.** [`eq01_continuous_model::ContinuousModel`] (1) is
+//!    discretised by zero-order hold into
+//!    [`eq02_discretisation::DiscreteModel`] (2), with the noise covariance
+//!    `Σ_δ` by [`eq02_discretisation::sigma_delta`] (Van Loan).
+//! 2. **Observer.** [`eq03_observer::Observer`] (3) with the steady-state
+//!    LQE gain (a DARE, [`linalg::dare`]); its error (4) and estimate (5)
+//!    dynamics; the error moments `Σ_ε(k)`, `μ_ε(k)` of Proposition 1
+//!    ([`prop1_error_covariance::ErrorMoments`]).
+//! 3. **Cell.** [`eq06_voronoi_cell::voronoi_cells`] (6) and
+//!    [`geometry::chebyshev_centre`] give `H_{i,W} x ≤ θ_i` and the
+//!    objective point.
+//! 4. **Prediction.** (7)–(9): [`eq07_prediction::EstimatePrediction`],
+//!    [`eq08_error_prediction::ErrorPrediction`],
+//!    [`eq09_block_toeplitz`].
+//! 5. **Chance constraint.** `Σ_Ξ`, `μ_Ξ` (15)–(16)
+//!    ([`eq15_disturbance_covariance::DisturbanceModel`]), certified by
+//!    Proposition 2 ([`prop2_positive_definite::certify_sigma_Xi`]); the level
+//!    `α` (13) ([`eq13_chi_squared::alpha`]); the tightening `b` (17)
+//!    ([`eq17_closed_form_bound::closed_form_bound`]), checked against the
+//!    conic solve of (14) ([`eq14_bound_socp::socp_bound`]).
+//! 6. **QP.** Cost (11) ([`eq11_cost::CondensedCost`]), cell constraint
+//!    (12) ([`eq12_cell_constraint::HorizonCell`]), input set (10c) and the
+//!    problem (10) ([`eq10_problem::assemble_qp`]), solved by a
+//!    [`qp::QpBackend`]: clarabel or the dual active-set method.
+//!
+//! [`controller::Ccmpc::step`] runs steps 4–6 from an estimate, a cell and
+//! the moments, and returns an explicit [`controller::StepOutcome`].
+//! [`experiment`] closes the loop of §4 around the nonlinear quadrotors of
+//! [`sim`]; [`paper`] holds the §4 data.
+//!
+//! ## Equation index
+//!
+//! | eq. | module | eq. | module |
+//! |---|---|---|---|
+//! | (1) | [`eq01_continuous_model`] | (10) | [`eq10_problem`] |
+//! | (2) | [`eq02_discretisation`] | (11) | [`eq11_cost`] |
+//! | (3) | [`eq03_observer`], [`linalg::dare`] | (12) | [`eq12_cell_constraint`] |
+//! | (4) | [`eq04_error_dynamics`] | (13) | [`eq13_chi_squared`] |
+//! | (5) | [`eq05_estimate_dynamics`] | (14) | [`eq14_bound_socp`] |
+//! | Prop. 1 | [`prop1_error_covariance`] | (15) | [`eq15_disturbance_covariance`] |
+//! | (6) | [`eq06_voronoi_cell`], [`geometry`] | (16) | [`eq16_error_covariance`] |
+//! | (7) | [`eq07_prediction`] | (17) | [`eq17_closed_form_bound`] |
+//! | (8) | [`eq08_error_prediction`] | Prop. 2 | [`prop2_positive_definite`] |
+//! | (9) | [`eq09_block_toeplitz`] | (18) | [`paper`], [`eq02_discretisation::DiscreteModel::paper_model_18`] |
 //!
 //! ## Error policy
 //!
@@ -54,3 +102,8 @@ pub mod controller;
 pub mod experiment;
 pub mod paper;
 pub mod sim;
+
+/// The README's code examples, compiled and run as doctests.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+pub struct ReadmeDoctests;

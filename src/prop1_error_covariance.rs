@@ -1,8 +1,8 @@
 //! Proposition 1: `Σ_δ ≻ 0` and the recursions for `Σ_ε(k) ≻ 0` and `μ_ε(k)`.
 //!
-//! $$ \Sigma_\varepsilon(k) = A_L \Sigma_\varepsilon(k-1) A_L^\top + \Sigma_\delta +
-//!    L \Sigma_\gamma L^\top \succ 0, \qquad
-//!    \mu_\varepsilon(k) = A_L \mu_\varepsilon(k-1) + \mu_\delta . $$
+//! $$ \Sigma\_\varepsilon(k) = A\_L \Sigma\_\varepsilon(k-1) A\_L^\top + \Sigma\_\delta +
+//!    L \Sigma\_\gamma L^\top \succ 0, \qquad
+//!    \mu\_\varepsilon(k) = A\_L \mu\_\varepsilon(k-1) + \mu\_\delta . $$
 //!
 //! The covariance recursion is Proposition 1's proof; the mean recursion is
 //! NOTES "known perturbation": the observer (3) does not model the known
@@ -92,9 +92,9 @@ impl ErrorMoments {
     ///
     /// Implements Proposition 1:
     ///
-    /// $$ \Sigma_\varepsilon(k) = A_L \Sigma_\varepsilon(k-1) A_L^\top + \Sigma_\delta +
-    ///    L \Sigma_\gamma L^\top, \qquad
-    ///    \mu_\varepsilon(k) = A_L \mu_\varepsilon(k-1) + \mu_\delta . $$
+    /// $$ \Sigma\_\varepsilon(k) = A\_L \Sigma\_\varepsilon(k-1) A\_L^\top + \Sigma\_\delta +
+    ///    L \Sigma\_\gamma L^\top, \qquad
+    ///    \mu\_\varepsilon(k) = A\_L \mu\_\varepsilon(k-1) + \mu\_\delta . $$
     ///
     /// # Errors
     /// [`Prop1Error::Input`] if `Σ_δ` (n×n) or `Σ_γ` (p×p) is malformed or
@@ -169,8 +169,8 @@ pub fn certify_sigma_delta(Sigma_delta: &DMatrix<f64>) -> Result<PdCertificate, 
 
 /// The limit of the covariance recursion: the solution of the Stein equation
 ///
-/// $$ \Sigma_\varepsilon^\infty = A_L \Sigma_\varepsilon^\infty A_L^\top + \Sigma_\delta +
-///    L \Sigma_\gamma L^\top , $$
+/// $$ \Sigma\_\varepsilon^\infty = A\_L \Sigma\_\varepsilon^\infty A\_L^\top + \Sigma\_\delta +
+///    L \Sigma\_\gamma L^\top , $$
 ///
 /// which exists and is unique because `ρ(A_L) < 1` ([`solve_stein`]).
 ///

@@ -5,11 +5,11 @@
 //!
 //! The paper's proof takes the Schur complement of `Σ_Γ ≻ 0` in (15),
 //!
-//! $$ S(k) = \Sigma_E(k) - G_\gamma^\varepsilon \Sigma_{\Gamma,L} \Sigma_\Gamma^{-1}
-//!    \Sigma_{\Gamma,L}^\top G_\gamma^{\varepsilon\top}
-//!    = F_\varepsilon \Sigma_\varepsilon(k-1) F_\varepsilon^\top +
-//!    G_\delta^\varepsilon \Sigma_\Delta G_\delta^{\varepsilon\top} +
-//!    G_\gamma^\varepsilon \Sigma_{\Gamma,1} G_\gamma^{\varepsilon\top}, $$
+//! $$ S(k) = \Sigma\_E(k) - G\_\gamma^\varepsilon \Sigma\_{\Gamma,L} \Sigma\_\Gamma^{-1}
+//!    \Sigma\_{\Gamma,L}^\top G\_\gamma^{\varepsilon\top}
+//!    = F\_\varepsilon \Sigma\_\varepsilon(k-1) F\_\varepsilon^\top +
+//!    G\_\delta^\varepsilon \Sigma\_\Delta G\_\delta^{\varepsilon\top} +
+//!    G\_\gamma^\varepsilon \Sigma\_{\Gamma,1} G\_\gamma^{\varepsilon\top}, $$
 //!
 //! with `Σ_{Γ,1} = blkdiag(Σ_γ, 0_{p(N_p−1)})` (the paper prints the zero
 //! block's size as `(p−1)N_p`, NOTES.md item 5), and then claims that

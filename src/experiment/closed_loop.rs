@@ -330,10 +330,10 @@ pub fn run(scenario: &Scenario) -> Result<RunResult, ExperimentError> {
     };
     let backend = match c.qp_backend {
         QpBackendChoice::Clarabel => SelectedBackend::Clarabel(ClarabelBackend::default()),
-        QpBackendChoice::ActiveSet => SelectedBackend::ActiveSet(
+        QpBackendChoice::ActiveSet => SelectedBackend::ActiveSet(Box::new(
             ActiveSetBackend::new(Default::default())
                 .map_err(|e: QpError| SetupError::Controller(e.into()))?,
-        ),
+        )),
     };
     let ctrl = Ccmpc::with_backend(
         &pred.model,
@@ -353,13 +353,21 @@ pub fn run(scenario: &Scenario) -> Result<RunResult, ExperimentError> {
     } else {
         Ok(ProcessNoise::none())
     }
-    .map_err(|source| ExperimentError::Simulation { agent: 0, t: 0.0, source })?;
+    .map_err(|source| ExperimentError::Simulation {
+        agent: 0,
+        t: 0.0,
+        source,
+    })?;
     let measurement = if noisy {
         MeasurementNoise::from_covariance(&fast.Sigma_gamma)
     } else {
         Ok(MeasurementNoise::none())
     }
-    .map_err(|source| ExperimentError::Simulation { agent: 0, t: 0.0, source })?;
+    .map_err(|source| ExperimentError::Simulation {
+        agent: 0,
+        t: 0.0,
+        source,
+    })?;
 
     // Agents: true state, estimate initialised to it (§4.4), moments
     // Σ_ε(0) = Σ_δ, μ_ε(0) = 0 (NOTES.md).
@@ -371,8 +379,13 @@ pub fn run(scenario: &Scenario) -> Result<RunResult, ExperimentError> {
         s[Z] = start.altitude;
         s[VX] = start.velocity[0];
         s[VY] = start.velocity[1];
-        let plant = Agent::new(params, s, Vector2::zeros())
-            .map_err(|source| ExperimentError::Simulation { agent: i, t: 0.0, source })?;
+        let plant = Agent::new(params, s, Vector2::zeros()).map_err(|source| {
+            ExperimentError::Simulation {
+                agent: i,
+                t: 0.0,
+                source,
+            }
+        })?;
         let mut rng = ChaCha8Rng::seed_from_u64(scenario.noise.seed);
         rng.set_stream(i as u64);
         let y_prev = plant.measure(&measurement, &mut rng);
@@ -431,9 +444,17 @@ pub fn run(scenario: &Scenario) -> Result<RunResult, ExperimentError> {
                 .chebyshev()
                 .map_err(|source| ExperimentError::Geometry { t: time, source })?;
             if !cheb.status.is_solved() {
-                return Err(ExperimentError::Chebyshev { agent: i, t: time, status: cheb.status });
+                return Err(ExperimentError::Chebyshev {
+                    agent: i,
+                    t: time,
+                    status: cheb.status,
+                });
             }
-            let ctrl_err = |source| ExperimentError::Controller { agent: i, t: time, source };
+            let ctrl_err = |source| ExperimentError::Controller {
+                agent: i,
+                t: time,
+                source,
+            };
             let mu_delta = a.ctrl.mu_delta(&mu_d).map_err(|e| ctrl_err(e.into()))?;
             let x0 = DVector::from_vec(vec![cheb.centre[0], 0.0, cheb.centre[1], 0.0]);
             let u0 = match c.target {
@@ -480,7 +501,10 @@ pub fn run(scenario: &Scenario) -> Result<RunResult, ExperimentError> {
                     }
                 },
             };
-            a.moments = a.ctrl.advance_moments(&a.moments, &mu_d).map_err(ctrl_err)?;
+            a.moments = a
+                .ctrl
+                .advance_moments(&a.moments, &mu_d)
+                .map_err(ctrl_err)?;
             let p = a.plant.position_state();
             rows.push(StepRow {
                 t: time,
@@ -505,14 +529,23 @@ pub fn run(scenario: &Scenario) -> Result<RunResult, ExperimentError> {
                 .model
                 .mu_delta(&DVector::from_vec(scenario.gust.mu_d(t_in)))
                 .map_err(|e| ExperimentError::Setup(e.into()))?;
-            let process = process_base
-                .with_mean(&mu_in)
-                .map_err(|source| ExperimentError::Simulation { agent: 0, t: t_in, source })?;
+            let process =
+                process_base
+                    .with_mean(&mu_in)
+                    .map_err(|source| ExperimentError::Simulation {
+                        agent: 0,
+                        t: t_in,
+                        source,
+                    })?;
             for (i, a) in agents.iter_mut().enumerate() {
                 let rec = a
                     .plant
                     .step(&a.command, &process, &measurement, &mut a.rng)
-                    .map_err(|source| ExperimentError::Simulation { agent: i, t: t_in, source })?;
+                    .map_err(|source| ExperimentError::Simulation {
+                        agent: i,
+                        t: t_in,
+                        source,
+                    })?;
                 let r = DVector::from_column_slice(rec.reference.as_slice());
                 let y = DVector::from_column_slice(a.y_prev.as_slice());
                 a.x_hat = fast.observer.predict(&fast.model, &a.x_hat, &r, &y)?;
@@ -594,16 +627,26 @@ pub fn run(scenario: &Scenario) -> Result<RunResult, ExperimentError> {
         per_agent,
         wall_time_s: wall.elapsed().as_secs_f64(),
     };
-    Ok(RunResult { rows, fine, summary })
+    Ok(RunResult {
+        rows,
+        fine,
+        summary,
+    })
 }
 
 /// The input `u⁰` with `B u⁰ = −μ_δ` in the least-squares sense (NOTES.md
 /// item 10: it makes `(x⁰, u⁰)` an equilibrium of the mean dynamics), each
 /// entry clipped to `±u_max`.
-fn wind_compensating_input(pred: &PositionSetup, mu_delta: &DVector<f64>, u_max: f64) -> DVector<f64> {
+fn wind_compensating_input(
+    pred: &PositionSetup,
+    mu_delta: &DVector<f64>,
+    u_max: f64,
+) -> DVector<f64> {
     let B = pred.model.B();
     match (B.transpose() * B).cholesky() {
-        Some(ch) => ch.solve(&(-(B.transpose() * mu_delta))).map(|u| u.clamp(-u_max, u_max)),
+        Some(ch) => ch
+            .solve(&(-(B.transpose() * mu_delta)))
+            .map(|u| u.clamp(-u_max, u_max)),
         None => DVector::zeros(B.ncols()),
     }
 }
@@ -643,7 +686,10 @@ fn count_statuses<'a>(rows: impl Iterator<Item = &'a StepRow>) -> BTreeMap<Strin
 /// that lasts until `until`.
 fn band_times(fine: &[FineSample], band: f64, until: f64) -> (Option<f64>, Option<f64>) {
     let window: Vec<&FineSample> = fine.iter().filter(|s| s.t < until).collect();
-    let first = window.iter().find(|s| s.distance_to_centre < band).map(|s| s.t);
+    let first = window
+        .iter()
+        .find(|s| s.distance_to_centre < band)
+        .map(|s| s.t);
     let mut settled = None;
     for s in &window {
         if s.distance_to_centre < band {
@@ -690,7 +736,11 @@ fn agent_summary(
     };
     let recovered_distance = if has_gust && gust.end < end {
         let from = end - 0.25 * (end - gust.end);
-        let sel: Vec<f64> = fine.iter().filter(|s| s.t >= from).map(|s| s.distance_to_centre).collect();
+        let sel: Vec<f64> = fine
+            .iter()
+            .filter(|s| s.t >= from)
+            .map(|s| s.distance_to_centre)
+            .collect();
         (!sel.is_empty()).then(|| sel.iter().sum::<f64>() / sel.len() as f64)
     } else {
         None
@@ -699,7 +749,8 @@ fn agent_summary(
         agent,
         final_position,
         final_centre,
-        final_distance: (final_position[0] - final_centre[0]).hypot(final_position[1] - final_centre[1]),
+        final_distance: (final_position[0] - final_centre[0])
+            .hypot(final_position[1] - final_centre[1]),
         max_estimation_error,
         rms_estimation_error,
         first_within_0_1,
@@ -710,7 +761,10 @@ fn agent_summary(
         gust_offset,
         recovered_distance,
         status_counts: count_statuses(rows.iter().copied()),
-        shifted_plan_steps: rows.iter().filter(|r| matches!(r.applied, AppliedInput::ShiftedPlan(_))).count(),
+        shifted_plan_steps: rows
+            .iter()
+            .filter(|r| matches!(r.applied, AppliedInput::ShiftedPlan(_)))
+            .count(),
         clipped_unconstrained_steps: rows
             .iter()
             .filter(|r| r.applied == AppliedInput::ClippedUnconstrained)

@@ -12,11 +12,9 @@ mod scenario;
 
 pub use closed_loop::{
     run, write_csv, AgentSummary, AppliedInput, ExperimentError, FineSample, RunResult, StepRow,
-    Summary,
-    CSV_HEADER,
+    Summary, CSV_HEADER,
 };
 pub use scenario::{
-    AgentStart, ControllerConfig, Gust, InfeasiblePolicy, MuEpsPolicy, Noise, QpBackendChoice, Region,
-    Scenario,
-    ScenarioError, TargetPolicy, Timing,
+    AgentStart, ControllerConfig, Gust, InfeasiblePolicy, MuEpsPolicy, Noise, QpBackendChoice,
+    Region, Scenario, ScenarioError, TargetPolicy, Timing,
 };

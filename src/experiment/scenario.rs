@@ -338,20 +338,32 @@ impl Scenario {
     /// [`ScenarioError::Invalid`] naming the first offending field.
     pub fn validate(&self) -> Result<(), ScenarioError> {
         let t = &self.timing;
-        for (f, v) in [("timing.duration", t.duration), ("timing.T_out", t.T_out), ("timing.T_in", t.T_in)] {
+        for (f, v) in [
+            ("timing.duration", t.duration),
+            ("timing.T_out", t.T_out),
+            ("timing.T_in", t.T_in),
+        ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(invalid(f, v, "a positive finite time in seconds"));
             }
         }
         let ratio = t.T_out / t.T_in;
         if (ratio - ratio.round()).abs() > 1e-9 * ratio || ratio.round() < 1.0 {
-            return Err(invalid("timing.T_out", t.T_out, "an integer multiple of timing.T_in"));
+            return Err(invalid(
+                "timing.T_out",
+                t.T_out,
+                "an integer multiple of timing.T_in",
+            ));
         }
         if self.agents.is_empty() {
             return Err(invalid("agents", "[]", "at least one agent"));
         }
         for (i, a) in self.agents.iter().enumerate() {
-            let all = a.position.iter().chain(a.velocity.iter()).chain(std::iter::once(&a.altitude));
+            let all = a
+                .position
+                .iter()
+                .chain(a.velocity.iter())
+                .chain(std::iter::once(&a.altitude));
             if let Some(v) = all.copied().find(|v| !v.is_finite()) {
                 return Err(invalid(&format!("agents[{i}]"), v, "finite numbers"));
             }
@@ -370,7 +382,11 @@ impl Scenario {
         ];
         for (f, v, len) in lengths {
             if v.len() != len {
-                return Err(invalid(f, format!("{} entries", v.len()), &format!("{len} entries")));
+                return Err(invalid(
+                    f,
+                    format!("{} entries", v.len()),
+                    &format!("{len} entries"),
+                ));
             }
             if f == "gust.mu_d" {
                 if let Some(x) = v.iter().find(|x| !x.is_finite()) {
@@ -385,10 +401,18 @@ impl Scenario {
             }
         }
         if !(c.u_max_deg > 0.0 && c.u_max_deg < 90.0) {
-            return Err(invalid("controller.u_max_deg", c.u_max_deg, "an angle in (0, 90) degrees"));
+            return Err(invalid(
+                "controller.u_max_deg",
+                c.u_max_deg,
+                "an angle in (0, 90) degrees",
+            ));
         }
-        if !(self.gust.start <= self.gust.end) {
-            return Err(invalid("gust.end", self.gust.end, "a time not before gust.start"));
+        if self.gust.start.is_nan() || self.gust.end.is_nan() || self.gust.start > self.gust.end {
+            return Err(invalid(
+                "gust.end",
+                self.gust.end,
+                "a time not before gust.start",
+            ));
         }
         Ok(())
     }
@@ -403,7 +427,7 @@ mod tests {
         let s = Scenario::default();
         assert!(s.validate().is_ok());
         assert_eq!(s.agents.len(), 4);
-        assert_eq!(s.agents[1].position, [1.0, -1.0]);
+        assert_eq!(s.agents[1].position.map(|v| v.to_string()), ["1", "-1"]);
         assert_eq!(s.gust.mu_d(11.9), vec![0.0; 4]);
         assert_eq!(s.gust.mu_d(12.0), vec![0.0, 2.0, 0.0, 2.0]);
         assert_eq!(s.gust.mu_d(20.0), vec![0.0; 4]);

@@ -1,8 +1,8 @@
 //! §2.2: the Chebyshev centre of a Voronoi cell, the target of each agent,
 //! by linear programming, made unique.
 //!
-//! $$ (c^\star, r^\star) \in \arg\max_{c \in \mathbb{R}^2,\ r \ge 0} \; r
-//!    \quad \text{s.t.} \quad h_j^\top c + r \|h_j\|_2 \le \theta_j,
+//! $$ (c^\star, r^\star) \in \arg\max\_{c \in \mathbb{R}^2,\ r \ge 0} \\; r
+//!    \quad \text{s.t.} \quad h\_j^\top c + r \\|h\_j\\|\_2 \le \theta\_j,
 //!    \quad j = 1, \dots, s $$
 //!
 //! The maximiser `c*` is not always unique (NOTES item 13): in a rectangle
@@ -11,7 +11,7 @@
 //! the solver. [`chebyshev_centre`] therefore returns the **midpoint of the
 //! optimal set**
 //!
-//! $$ C^\star = \{ c \mid h_j^\top c + r^\star \|h_j\|_2 \le \theta_j \ \forall j \}, $$
+//! $$ C^\star = \\{ c \mid h\_j^\top c + r^\star \\|h\_j\\|\_2 \le \theta\_j \ \forall j \\}, $$
 //!
 //! which is a point or a segment (it has no interior, else `r*` could grow).
 

@@ -1,8 +1,8 @@
 //! Eq. (6) machinery: clipping a convex polygon by a half-plane, and the
 //! vertices of an intersection of half-planes.
 //!
-//! $$ P \cap \{ x \mid n^\top x \le \theta \}, \qquad
-//!    \bigcap_j \{ x \mid n_j^\top x \le \theta_j - r \} $$
+//! $$ P \cap \\{ x \mid n^\top x \le \theta \\}, \qquad
+//!    \bigcap\_j \\{ x \mid n\_j^\top x \le \theta\_j - r \\} $$
 //!
 //! Internal to the geometry module; the public entry points are
 //! [`ConvexPolygon`](super::ConvexPolygon),

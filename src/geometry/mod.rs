@@ -2,9 +2,9 @@
 //! Voronoi cells — convex polygons, half-plane clipping and Chebyshev
 //! centres (§2.2).
 //!
-//! $$ \mathbb{W} = \{ x \in \mathbb{R}^2 \mid H x \le \theta \}, \qquad
-//!    \max_{c,\, r \ge 0} \; r \quad \text{s.t.} \quad
-//!    h_j^\top c + r \|h_j\|_2 \le \theta_j \;\; \forall j $$
+//! $$ \mathbb{W} = \\{ x \in \mathbb{R}^2 \mid H x \le \theta \\}, \qquad
+//!    \max\_{c,\\, r \ge 0} \\; r \quad \text{s.t.} \quad
+//!    h\_j^\top c + r \\|h\_j\\|\_2 \le \theta\_j \\;\\; \forall j $$
 //!
 //! - [`polygon::ConvexPolygon`]: a validated bounded convex polygon, built
 //!   from vertices or from half-planes.

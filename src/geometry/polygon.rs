@@ -1,9 +1,9 @@
 //! Eq. (6) support: the bounded convex polygon `W` (and every Voronoi cell)
 //! in both representations.
 //!
-//! $$ P = \operatorname{conv}\{v_0, \dots, v_{s-1}\}
-//!      = \{ x \in \mathbb{R}^2 \mid n_k^\top x \le \theta_k,\ k = 0, \dots, s-1 \},
-//!    \qquad \|n_k\|_2 = 1 $$
+//! $$ P = \operatorname{conv}\\{v\_0, \dots, v\_{s-1}\\}
+//!      = \\{ x \in \mathbb{R}^2 \mid n\_k^\top x \le \theta\_k,\ k = 0, \dots, s-1 \\},
+//!    \qquad \\|n\_k\\|\_2 = 1 $$
 //!
 //! Vertices are stored counter-clockwise; edge `k` runs from vertex `k` to
 //! vertex `k + 1` (cyclically) and row `k` of the H-representation is the
@@ -281,7 +281,8 @@ impl ConvexPolygon {
         for k in 0..v.len() {
             let (a, b) = (v[k], v[(k + 1) % v.len()]);
             let ab = [b[0] - a[0], b[1] - a[1]];
-            let t = (((p[0] - a[0]) * ab[0] + (p[1] - a[1]) * ab[1]) / (ab[0] * ab[0] + ab[1] * ab[1]))
+            let t = (((p[0] - a[0]) * ab[0] + (p[1] - a[1]) * ab[1])
+                / (ab[0] * ab[0] + ab[1] * ab[1]))
                 .clamp(0.0, 1.0);
             let q = [a[0] + t * ab[0], a[1] + t * ab[1]];
             let d = (p[0] - q[0]).hypot(p[1] - q[1]);

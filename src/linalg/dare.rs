@@ -199,9 +199,9 @@ fn residual_matrix(
 /// `P = 𝒜ᵀ P (I + G P)⁻¹ 𝒜 + Q` with `𝒜 = Aᵀ`, `G = Cᵀ R⁻¹ C`:
 ///
 /// $$ \begin{aligned}
-///    \mathcal{A}_{k+1} &= \mathcal{A}_k (I + G_k H_k)^{-1} \mathcal{A}_k, \\
-///    G_{k+1} &= G_k + \mathcal{A}_k (I + G_k H_k)^{-1} G_k \mathcal{A}_k^\top, \\
-///    H_{k+1} &= H_k + \mathcal{A}_k^\top H_k (I + G_k H_k)^{-1} \mathcal{A}_k,
+///    \mathcal{A}\_{k+1} &= \mathcal{A}\_k (I + G\_k H\_k)^{-1} \mathcal{A}\_k, \\\\
+///    G\_{k+1} &= G\_k + \mathcal{A}\_k (I + G\_k H\_k)^{-1} G\_k \mathcal{A}\_k^\top, \\\\
+///    H\_{k+1} &= H\_k + \mathcal{A}\_k^\top H\_k (I + G\_k H\_k)^{-1} \mathcal{A}\_k,
 ///    \end{aligned} $$
 ///
 /// from `𝒜₀ = Aᵀ`, `G₀ = Cᵀ R⁻¹ C`, `H₀ = Q`; `H_k → P` quadratically when

@@ -1,7 +1,7 @@
 //! Stein (discrete Lyapunov) equation `X = A X Aᵀ + Q`, by Smith's doubling.
 //!
 //! $$ X = A X A^\top + Q, \qquad \rho(A) < 1, \qquad
-//!    X = \sum_{j \ge 0} A^j Q A^{j\top} . $$
+//!    X = \sum\_{j \ge 0} A^j Q A^{j\top} . $$
 //!
 //! Used for the steady state of the error-covariance recursion of
 //! Proposition 1 and for the Newton polish of the Riccati solver.
@@ -105,7 +105,7 @@ pub(crate) fn smith_doubling(
 ///
 /// Smith's doubling (Smith, 1968, *SIAM J. Appl. Math.* 16(1)):
 ///
-/// $$ X_0 = Q,\; A_0 = A, \qquad X_{k+1} = X_k + A_k X_k A_k^\top,\; A_{k+1} = A_k^2, $$
+/// $$ X\_0 = Q,\\; A\_0 = A, \qquad X\_{k+1} = X\_k + A\_k X\_k A\_k^\top,\\; A\_{k+1} = A\_k^2, $$
 ///
 /// so that `X_k = Σ_{j<2^k} A^j Q A^{jᵀ}`. It stops when the increment is at
 /// rounding level ([`DOUBLING_STEP_REL`]) and the answer is accepted only if

@@ -240,7 +240,7 @@ impl PdCertificate {
 /// (nalgebra's `cholesky()` returns `Some`), and the smallest eigenvalue from
 /// the symmetric eigensolver exceeds the rounding margin
 ///
-/// $$ \lambda_{\min}(S) > c \cdot \dim(S) \cdot \varepsilon \cdot \|S\|_2, $$
+/// $$ \lambda\_{\min}(S) > c \cdot \dim(S) \cdot \varepsilon \cdot \\|S\\|\_2, $$
 ///
 /// with `c` = [`PD_MARGIN_FACTOR`](crate::prec::PD_MARGIN_FACTOR) and `ε` the
 /// machine epsilon. Backward-stable factorisations are exact for a matrix

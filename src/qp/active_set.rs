@@ -1,7 +1,7 @@
 //! The condensed QP of problem (10), solved by the dual active-set method of
 //! Goldfarb & Idnani, warm-started from the previous active set.
 //!
-//! $$ \min_x \tfrac12 x^\top P x + q^\top x \quad \text{s.t.} \quad G x \le h,
+//! $$ \min\_x \tfrac12 x^\top P x + q^\top x \quad \text{s.t.} \quad G x \le h,
 //!    \qquad P \succ 0 . $$
 //!
 //! # Method
@@ -19,8 +19,8 @@
 //! independent. Each outer step picks the most violated row `p`
 //! (violation `g_pᵀx − h_p` divided by `‖g_p‖₂`), then moves along
 //!
-//! $$ z = J_2 J_2^\top n^+ \ \text{(primal)}, \qquad
-//!    r = R^{-1} J_1^\top n^+ \ \text{(dual)} $$
+//! $$ z = J\_2 J\_2^\top n^+ \ \text{(primal)}, \qquad
+//!    r = R^{-1} J\_1^\top n^+ \ \text{(dual)} $$
 //!
 //! (see the `factor` submodule for `J`, `R`) with step `t = min(t₁, t₂)`:
 //! `t₂ = −s_p / (zᵀ n⁺)` makes row `p` tight (a *full* step: `p` joins
@@ -41,8 +41,8 @@
 //! are added to the factorisation one by one (a row whose normal depends on
 //! those already added is skipped), the equality-constrained minimum
 //!
-//! $$ x = x_u + J_1 R^{-\top} w, \qquad u = R^{-1} R^{-\top} w, \qquad
-//!    w_j = g_{A_j}^\top x_u - h_{A_j}, \quad x_u = -P^{-1} q, $$
+//! $$ x = x\_u + J\_1 R^{-\top} w, \qquad u = R^{-1} R^{-\top} w, \qquad
+//!    w\_j = g\_{A\_j}^\top x\_u - h\_{A\_j}, \quad x\_u = -P^{-1} q, $$
 //!
 //! is computed, and while some multiplier is negative the row with the most
 //! negative one is dropped and `(x, u)` recomputed. What is left is a valid

@@ -6,7 +6,7 @@
 //! Thm. 16.4)
 //!
 //! $$ P x + q + G^\top z = 0, \quad G x \le h, \quad z \ge 0, \quad
-//!    z_i (h - G x)_i = 0 . $$
+//!    z\_i (h - G x)\_i = 0 . $$
 
 use nalgebra::DVector;
 

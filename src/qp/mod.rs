@@ -2,7 +2,7 @@
 //! takes, the solver outcomes of the crate, and the back ends that solve
 //! them.
 //!
-//! $$ \min_x \tfrac12 x^\top P x + q^\top x \quad \text{s.t.} \quad G x \le h $$
+//! $$ \min\_x \tfrac12 x^\top P x + q^\top x \quad \text{s.t.} \quad G x \le h $$
 //!
 //! A solver outcome is data, not an exception: every back end maps its own
 //! statuses onto [`QpStatus`], and only [`QpStatus::Solved`] is an optimum.
@@ -193,11 +193,13 @@ pub trait QpBackend {
 /// A back end chosen at run time (e.g. from a scenario file): one of the
 /// crate's two implementations, itself a [`QpBackend`].
 #[derive(Debug, Clone)]
+// One per agent, never stored in bulk: the size difference is irrelevant.
+#[allow(clippy::large_enum_variant)]
 pub enum SelectedBackend {
     /// clarabel, the reference.
     Clarabel(ClarabelBackend),
-    /// The dual active-set solver.
-    ActiveSet(active_set::ActiveSetBackend),
+    /// The dual active-set solver (boxed: its workspaces make it large).
+    ActiveSet(Box<active_set::ActiveSetBackend>),
 }
 
 impl QpBackend for SelectedBackend {

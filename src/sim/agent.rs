@@ -2,11 +2,11 @@
 //! limiter, inner loops, RK4 step of the nonlinear quadrotor, process noise,
 //! measurement.
 //!
-//! $$ r_k = \mathrm{RL}(u_{\mathrm{cmd}}), \quad
-//!    (F_k, \tau_k) = \kappa(s_k, r_k), \quad
-//!    s_{k+1} = \mathrm{RK4}_{T_s^{\mathrm{in}}}(s_k; F_k, \tau_k)
-//!      + P^\top \delta_k, \quad
-//!    y_{k+1} = [x, y]_{k+1}^\top + \gamma_{k+1} $$
+//! $$ r\_k = \mathrm{RL}(u\_{\mathrm{cmd}}), \quad
+//!    (F\_k, \tau\_k) = \kappa(s\_k, r\_k), \quad
+//!    s\_{k+1} = \mathrm{RK4}\_{T\_s^{\mathrm{in}}}(s\_k; F\_k, \tau\_k)
+//!      + P^\top \delta\_k, \quad
+//!    y\_{k+1} = [x, y]\_{k+1}^\top + \gamma\_{k+1} $$
 //!
 //! with `P` the selection of the position subsystem `[x, v_x, y, v_y]`
 //! (see [`POSITION_SUBSYSTEM`]). Thrust and torques are computed

@@ -2,10 +2,10 @@
 //! Voos, 2009), formulas as printed except for the thrust's exponent
 //! (NOTES item 7).
 //!
-//! $$ \tau_x = (I_z - I_y) \omega_y \omega_z + I_x K_1 \omega_x + K_2 (\phi_{\mathrm{ref}} - \phi), $$
-//! $$ \tau_y = (I_x - I_z) \omega_z \omega_x + I_y K_1 \omega_y + K_2 (\theta_{\mathrm{ref}} - \theta), $$
-//! $$ \tau_z = (I_y - I_x) \omega_x \omega_y + I_z K_1 \omega_z + K_2 (\psi_{\mathrm{ref}} - \psi), $$
-//! $$ F = \frac{m \bigl(g + K_3 v_z + K_4 (z_{\mathrm{ref}} - z)\bigr)}{\cos\phi \cos\theta}. $$
+//! $$ \tau\_x = (I\_z - I\_y) \omega\_y \omega\_z + I\_x K\_1 \omega\_x + K\_2 (\phi\_{\mathrm{ref}} - \phi), $$
+//! $$ \tau\_y = (I\_x - I\_z) \omega\_z \omega\_x + I\_y K\_1 \omega\_y + K\_2 (\theta\_{\mathrm{ref}} - \theta), $$
+//! $$ \tau\_z = (I\_y - I\_x) \omega\_x \omega\_y + I\_z K\_1 \omega\_z + K\_2 (\psi\_{\mathrm{ref}} - \psi), $$
+//! $$ F = \frac{m \bigl(g + K\_3 v\_z + K\_4 (z\_{\mathrm{ref}} - z)\bigr)}{\cos\phi \cos\theta}. $$
 //!
 //! `τ_y, τ_z` are the cyclic permutations `(x, y, z) → (y, z, x)`,
 //! `(φ, θ, ψ) → (θ, ψ, φ)` of the printed `τ_x`, and `ψ_ref = 0` in §4.

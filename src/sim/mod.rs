@@ -1,7 +1,7 @@
 //! §4 (Chevet et al., 2020, after Voos, 2009): the nonlinear quadrotor that
 //! plays one agent, its inner loops and the 1 ms step of the closed loop.
 //!
-//! $$ m \dot v = R(\phi, \theta, \psi) (0, 0, F)^\top - m g e_z, \qquad
+//! $$ m \dot v = R(\phi, \theta, \psi) (0, 0, F)^\top - m g e\_z, \qquad
 //!    (\dot\phi, \dot\theta, \dot\psi)^\top = W(\phi, \theta) \omega, \qquad
 //!    I \dot\omega = -\omega \times (I \omega) + \tau $$
 //!

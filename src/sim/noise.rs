@@ -1,9 +1,9 @@
 //! §4.1, §4.4: the additive process-noise sample on the position subsystem
 //! and the noisy position measurement of one agent.
 //!
-//! $$ [x, v_x, y, v_y]^\top_{k+1} \mathrel{+}= \delta_k, \quad
-//!    \delta_k \sim \mathcal N(\mu_\delta, \Sigma_\delta), \qquad
-//!    y_k = [x_k, y_k]^\top + \gamma_k, \quad \gamma_k \sim \mathcal N(0, \Sigma_\gamma). $$
+//! $$ [x, v\_x, y, v\_y]^\top\_{k+1} \mathrel{+}= \delta\_k, \quad
+//!    \delta\_k \sim \mathcal N(\mu\_\delta, \Sigma\_\delta), \qquad
+//!    y\_k = [x\_k, y\_k]^\top + \gamma\_k, \quad \gamma\_k \sim \mathcal N(0, \Sigma\_\gamma). $$
 //!
 //! `Σ_δ` and `μ_δ` are those of one inner step `T_s^in` (the caller computes
 //! them from `Σ_d`, `μ_d` by the discretisation of the crate, NOTES

@@ -2,10 +2,10 @@
 //! and its classical fourth-order Runge–Kutta step.
 //!
 //! $$ \dot p = v, \qquad
-//!    m \dot v = R(\phi, \theta, \psi) (0, 0, F)^\top - m g e_z + f_{\mathrm{ext}}, $$
+//!    m \dot v = R(\phi, \theta, \psi) (0, 0, F)^\top - m g e\_z + f\_{\mathrm{ext}}, $$
 //! $$ (\dot\phi, \dot\theta, \dot\psi)^\top = W(\phi, \theta) \omega, \qquad
 //!    I \dot\omega = -\omega \times (I \omega) + \tau, \qquad
-//!    I = \operatorname{diag}(I_x, I_y, I_z). $$
+//!    I = \operatorname{diag}(I\_x, I\_y, I\_z). $$
 //!
 //! **State order** (indices are the constants of this module):
 //!
@@ -146,7 +146,7 @@ impl Actuation {
 
 /// ZYX rotation matrix `R(φ, θ, ψ) = R_z(ψ) R_y(θ) R_x(φ)`, body to world.
 ///
-/// $$ R = R_z(\psi) R_y(\theta) R_x(\phi), $$
+/// $$ R = R\_z(\psi) R\_y(\theta) R\_x(\phi), $$
 ///
 /// entry by entry (`c_φ = cos φ`, `s_φ = sin φ`, …):
 ///
@@ -183,9 +183,9 @@ pub fn rotation_matrix(phi: f64, theta: f64, psi: f64) -> Matrix3<f64> {
 
 /// ZYX Euler-angle kinematics matrix `W(φ, θ)` with `[φ̇, θ̇, ψ̇]ᵀ = W ω`.
 ///
-/// $$ \dot\phi = \omega_x + (\sin\phi \ \omega_y + \cos\phi \ \omega_z) \tan\theta, \quad
-///    \dot\theta = \cos\phi \ \omega_y - \sin\phi \ \omega_z, \quad
-///    \dot\psi = (\sin\phi \ \omega_y + \cos\phi \ \omega_z) / \cos\theta $$
+/// $$ \dot\phi = \omega\_x + (\sin\phi \ \omega\_y + \cos\phi \ \omega\_z) \tan\theta, \quad
+///    \dot\theta = \cos\phi \ \omega\_y - \sin\phi \ \omega\_z, \quad
+///    \dot\psi = (\sin\phi \ \omega\_y + \cos\phi \ \omega\_z) / \cos\theta $$
 ///
 /// i.e. the rows `[1, s_φ t_θ, c_φ t_θ]`, `[0, c_φ, −s_φ]`,
 /// `[0, s_φ / c_θ, c_φ / c_θ]` (`t_θ = tan θ`).
@@ -275,7 +275,7 @@ impl Quadrotor {
 
     /// One classical RK4 step of size `h` with the actuation held constant.
     ///
-    /// $$ s_{k+1} = s_k + \tfrac{h}{6}(k_1 + 2 k_2 + 2 k_3 + k_4) $$
+    /// $$ s\_{k+1} = s\_k + \tfrac{h}{6}(k\_1 + 2 k\_2 + 2 k\_3 + k\_4) $$
     ///
     /// The global error is `O(h⁴)`; no input is checked here (the caller,
     /// [`Agent`](super::Agent), validates its data once).

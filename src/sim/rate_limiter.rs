@@ -2,9 +2,9 @@
 //! references sent to the inner loop, as a discrete block stepping at
 //! `T_s^in`.
 //!
-//! $$ r_{k+1} = r_k + \operatorname{clamp}\bigl(\operatorname{sat}_{\bar u}(u_k) - r_k,
-//!    \ {-\dot r_{\max} T}, \ \dot r_{\max} T\bigr),
-//!    \qquad \operatorname{sat}_{\bar u}(u) = \operatorname{clamp}(u, -\bar u, \bar u), $$
+//! $$ r\_{k+1} = r\_k + \operatorname{clamp}\bigl(\operatorname{sat}\_{\bar u}(u\_k) - r\_k,
+//!    \ {-\dot r\_{\max} T}, \ \dot r\_{\max} T\bigr),
+//!    \qquad \operatorname{sat}\_{\bar u}(u) = \operatorname{clamp}(u, -\bar u, \bar u), $$
 //!
 //! element-wise, the discrete rate limiter of Simulink (the output moves
 //! toward its input by at most `ṙ_max T` per sample). The command is

@@ -4,8 +4,8 @@
 //! With `P = L Lᵀ` (Cholesky) and `N` the `n × q` matrix whose columns are
 //! the normals of the active constraints, the method keeps
 //!
-//! $$ L^{-1} N = Q \begin{bmatrix} R \\ 0 \end{bmatrix}, \qquad
-//!    J = L^{-\top} Q = \begin{bmatrix} J_1 & J_2 \end{bmatrix}, $$
+//! $$ L^{-1} N = Q \begin{bmatrix} R \\\\ 0 \end{bmatrix}, \qquad
+//!    J = L^{-\top} Q = \begin{bmatrix} J\_1 & J\_2 \end{bmatrix}, $$
 //!
 //! `Q` orthogonal, `R` upper triangular (`q × q`), `J_1` the first `q`
 //! columns of `J`. Then the reduced inverse Hessian is `J_2 J_2ᵀ` and the

@@ -1,8 +1,8 @@
 //! The Goldfarb–Idnani iteration (Goldfarb & Idnani 1983, §3, steps 0–2)
 //! on validated data, in the preallocated workspace of the back end.
 //!
-//! $$ x \leftarrow x + t z, \qquad u^+ \leftarrow u^+ + t \begin{bmatrix} -r \\ 1
-//!    \end{bmatrix}, \qquad t = \min(t_1, t_2) . $$
+//! $$ x \leftarrow x + t z, \qquad u^+ \leftarrow u^+ + t \begin{bmatrix} -r \\\\ 1
+//!    \end{bmatrix}, \qquad t = \min(t\_1, t\_2) . $$
 
 use nalgebra::{DMatrix, DVector};
 
