@@ -17,7 +17,19 @@
 //!
 //! Everything that does not change between steps (the prediction matrices,
 //! the Hessian, the noise part of `Σ_E`, `α`) is computed once in
-//! [`Ccmpc::new`].
+//! [`Ccmpc::new`] and shared, read-only, by every clone of the controller
+//! (one per agent of a fleet).
+//!
+//! **Cost of a step** (`docs/performance.md`). The tightening (17) is
+//! computed by the block route of [`crate::eq17_closed_form_bound`]: the
+//! 2×2 position covariances `P_l` are derived from `Σ_Ξ` once per
+//! covariance update, together with its certificate, and cached while
+//! `Σ_ε(k−1)` is unchanged; each step then costs `O(s N_p)` for `b`. The QP
+//! (10) is written into a buffer kept between steps: the cell rows
+//! `H_{i,u} G_u` block by block from the position rows of `G_u` (`H_i` reads
+//! the position only), the input rows once.
+
+use std::sync::Arc;
 
 use nalgebra::{DMatrix, DVector};
 use thiserror::Error;
@@ -26,20 +38,20 @@ use crate::eq02_discretisation::DiscreteModel;
 use crate::eq03_observer::Observer;
 use crate::eq07_prediction::EstimatePrediction;
 use crate::eq08_error_prediction::ErrorPrediction;
-use crate::eq10_problem::{assemble_qp, InputSet, ObjectivePoint};
+use crate::eq10_problem::{InputSet, ObjectivePoint};
 use crate::eq11_cost::{CondensedCost, CostError, CostWeights};
-use crate::eq12_cell_constraint::{extend_cell, HorizonCell};
 use crate::eq13_chi_squared::{alpha, degrees_of_freedom, ChanceError};
 use crate::eq15_disturbance_covariance::{constant_mu_Delta, DisturbanceModel};
 use crate::eq16_error_covariance::StackedNoise;
-use crate::eq17_closed_form_bound::closed_form_bound;
-use crate::geometry::{chebyshev_centre, GeometryError};
+use crate::eq17_closed_form_bound::{block_bound, PositionRows};
+use crate::geometry::chebyshev::chebyshev_centre_fast;
+use crate::geometry::GeometryError;
 use crate::linalg::{
     check_finite, check_finite_vec, check_shape, check_vec_len, cholesky_certificate, InputError,
 };
 use crate::prop1_error_covariance::{ErrorMoments, Prop1Error};
 use crate::prop2_positive_definite::{certify_sigma_Xi, Prop2Error};
-use crate::qp::{ClarabelBackend, QpBackend, QpError, QpStatus};
+use crate::qp::{ClarabelBackend, DenseQp, QpBackend, QpError, QpStatus};
 
 /// The controller's design parameters (§4.2 by default).
 #[derive(Debug, Clone, PartialEq)]
@@ -244,8 +256,23 @@ pub struct StepReport {
 
 /// The chance-constrained MPC of one agent, with its constant data
 /// precomputed, generic over the QP back end (clarabel by default).
+///
+/// Cloning is cheap: the constant data are shared (an [`Arc`]); each clone
+/// has its own back end, covariance cache and QP buffer.
 #[derive(Debug, Clone)]
 pub struct Ccmpc<B: QpBackend = ClarabelBackend> {
+    data: Arc<Constant>,
+    backend: B,
+    /// The covariance-derived data of the last `Σ_ε(k−1)`: the moments
+    /// converge, so consecutive steps usually share them.
+    cache: Option<CovarianceCache>,
+    /// The QP of the last step, overwritten in place.
+    qp: DenseQp,
+}
+
+/// What a controller computes once.
+#[derive(Debug)]
+struct Constant {
     model: DiscreteModel,
     settings: CcmpcSettings,
     alpha: f64,
@@ -257,10 +284,22 @@ pub struct Ccmpc<B: QpBackend = ClarabelBackend> {
     Sigma_delta: DMatrix<f64>,
     Sigma_gamma: DMatrix<f64>,
     observer: Observer,
-    backend: B,
-    /// `Σ_ε(k−1)` of the last step and the `Σ_Ξ`, `λ_min` it gave: the
-    /// moments converge, so consecutive steps usually share them.
-    cache: Option<(DMatrix<f64>, DMatrix<f64>, f64)>,
+    /// Position rows of `[G_ε G_γ]` (17).
+    disturbance_rows: PositionRows,
+    /// Position rows of `G_u` (`2 N_p × m N_p`): row `2l` (`2l + 1`) is the
+    /// `x` (`y`) row of block `l`.
+    G_u_pos: DMatrix<f64>,
+}
+
+/// `Σ_ε(k−1)` and what Proposition 2 and (17) derive from the `Σ_Ξ(k)` it
+/// gives.
+#[derive(Debug, Clone)]
+struct CovarianceCache {
+    Sigma_eps_prev: DMatrix<f64>,
+    /// `P_l`, the position covariances of (17).
+    P_blocks: Vec<[[f64; 2]; 2]>,
+    /// `λ_min(Σ_Ξ(k))`.
+    min_eigenvalue: f64,
 }
 
 impl Ccmpc<ClarabelBackend> {
@@ -321,57 +360,71 @@ impl<B: QpBackend> Ccmpc<B> {
         let weights =
             CostWeights::new(I.kronecker(&settings.Q_step), I.kronecker(&settings.R_step))?;
         let cost = CondensedCost::new(&prediction.G_u, &weights)?;
-        Ok(Self {
+        let layout = model.layout();
+        let disturbance_rows = PositionRows::new(&prediction.G_eps, &prediction.G_gamma, layout)?;
+        let G_u_pos = DMatrix::from_fn(2 * N_p, m * N_p, |r, c| {
+            let idx = [layout.x_index(), layout.y_index()][r % 2];
+            prediction.G_u[((r / 2) * n + idx, c)]
+        });
+        let input = InputSet::uniform(&settings.u_max, N_p)?;
+        let data = Constant {
             alpha: alpha(degrees_of_freedom(n, p, N_p), settings.P)?,
             Phi: model.Phi().clone(),
-            input: InputSet::uniform(&settings.u_max, N_p)?,
             model: model.clone(),
             settings,
             prediction,
             disturbance,
             cost,
+            input,
             Sigma_delta: Sigma_delta.clone(),
             Sigma_gamma: Sigma_gamma.clone(),
             observer: observer.clone(),
+            disturbance_rows,
+            G_u_pos,
+        };
+        let qp = qp_buffer(&data, 0);
+        Ok(Self {
+            data: Arc::new(data),
             backend,
             cache: None,
+            qp,
         })
     }
 
     /// The level `α` of (13).
     #[must_use]
     pub fn alpha(&self) -> f64 {
-        self.alpha
+        self.data.alpha
     }
 
     /// The settings.
     #[must_use]
     pub fn settings(&self) -> &CcmpcSettings {
-        &self.settings
+        &self.data.settings
     }
 
     /// The prediction model (7).
     #[must_use]
     pub fn prediction(&self) -> &EstimatePrediction {
-        &self.prediction
+        &self.data.prediction
     }
 
     /// The disturbance statistics (15)–(16).
     #[must_use]
     pub fn disturbance(&self) -> &DisturbanceModel {
-        &self.disturbance
+        &self.data.disturbance
     }
 
     /// The condensed cost (11).
     #[must_use]
     pub fn cost(&self) -> &CondensedCost {
-        &self.cost
+        &self.data.cost
     }
 
     /// The input set (10c).
     #[must_use]
     pub fn input_set(&self) -> &InputSet {
-        &self.input
+        &self.data.input
     }
 
     /// The QP back end.
@@ -385,9 +438,9 @@ impl<B: QpBackend> Ccmpc<B> {
     /// # Errors
     /// [`InputError`] if `mu_d` has not `n` finite entries.
     pub fn mu_delta(&self, mu_d: &DVector<f64>) -> Result<DVector<f64>, InputError> {
-        check_vec_len("mu_d", mu_d, self.model.n())?;
+        check_vec_len("mu_d", mu_d, self.data.model.n())?;
         check_finite_vec("mu_d", mu_d)?;
-        Ok(&self.Phi * mu_d)
+        Ok(&self.data.Phi * mu_d)
     }
 
     /// `Σ_ε(k)`, `μ_ε(k)` from `Σ_ε(k−1)`, `μ_ε(k−1)` and the known `μ_d`,
@@ -403,29 +456,38 @@ impl<B: QpBackend> Ccmpc<B> {
         mu_d: &DVector<f64>,
     ) -> Result<ErrorMoments, ControllerError> {
         let mu_delta = self.mu_delta(mu_d)?;
-        Ok(prev.step(
-            &self.observer,
-            &self.Sigma_delta,
-            &self.Sigma_gamma,
-            &mu_delta,
-        )?)
+        let d = &self.data;
+        Ok(prev.step(&d.observer, &d.Sigma_delta, &d.Sigma_gamma, &mu_delta)?)
     }
 
-    /// `Σ_Ξ(k)` and its smallest eigenvalue, certified (Proposition 2),
-    /// reusing the last step's when `Σ_ε(k−1)` is unchanged.
-    fn certified_sigma_Xi(
+    /// The QP (10) of the last step, as handed to the back end (empty
+    /// before the first step): `min ½ Uᵀ P U + qᵀ U` s.t. the `s N_p` cell
+    /// rows (12) with (17), then the `2 m N_p` input rows (10c).
+    #[must_use]
+    pub fn last_qp(&self) -> &DenseQp {
+        &self.qp
+    }
+
+    /// The position covariances `P_l` of (17) and `λ_min(Σ_Ξ(k))`, from
+    /// `Σ_Ξ(k)` (15)–(16) certified by Proposition 2: the cached ones when
+    /// `Σ_ε(k−1)` equals the cached `Σ_ε(k−1)` exactly, else computed anew.
+    fn covariance_blocks(
         &mut self,
         Sigma_eps_prev: &DMatrix<f64>,
-    ) -> Result<(DMatrix<f64>, f64), ControllerError> {
-        if let Some((prev, sigma, lmin)) = &self.cache {
-            if prev == Sigma_eps_prev {
-                return Ok((sigma.clone(), *lmin));
+    ) -> Result<CovarianceCache, ControllerError> {
+        if let Some(c) = self.cache.take() {
+            if &c.Sigma_eps_prev == Sigma_eps_prev {
+                return Ok(c);
             }
         }
-        let sigma = self.disturbance.sigma_Xi(Sigma_eps_prev)?;
-        let cert = certify_sigma_Xi(&sigma)?;
-        self.cache = Some((Sigma_eps_prev.clone(), sigma.clone(), cert.min_eigenvalue));
-        Ok((sigma, cert.min_eigenvalue))
+        let d = &self.data;
+        let Sigma_Xi = d.disturbance.sigma_Xi(Sigma_eps_prev)?;
+        let cert = certify_sigma_Xi(&Sigma_Xi)?;
+        Ok(CovarianceCache {
+            Sigma_eps_prev: Sigma_eps_prev.clone(),
+            P_blocks: d.disturbance_rows.covariances(&Sigma_Xi)?,
+            min_eigenvalue: cert.min_eigenvalue,
+        })
     }
 
     /// One control step: builds and solves (10) with the bound (17).
@@ -436,55 +498,81 @@ impl<B: QpBackend> Ccmpc<B> {
     /// refuses the problem. An infeasible QP is an outcome, not an error:
     /// see [`StepOutcome`].
     pub fn step(&mut self, input: &StepInput<'_>) -> Result<StepReport, ControllerError> {
-        let (n, N_p) = (self.model.n(), self.settings.N_p);
+        let data = Arc::clone(&self.data);
+        let d = &*data;
+        let (n, m, N_p) = (d.model.n(), d.model.m(), d.settings.N_p);
+        let s = input.H_W.nrows();
         check_vec_len("x_hat", input.x_hat, n)?;
         check_finite_vec("x_hat", input.x_hat)?;
-        check_shape("H_W", input.H_W, input.H_W.nrows(), 2)?;
-        check_vec_len("theta", input.theta, input.H_W.nrows())?;
+        check_shape("H_W", input.H_W, s, 2)?;
+        check_vec_len("theta", input.theta, s)?;
         check_finite("H_W", input.H_W)?;
         check_finite_vec("theta", input.theta)?;
         check_vec_len("x0", &input.objective.x0, n)?;
-        check_vec_len("u0", &input.objective.u0, self.model.m())?;
+        check_vec_len("u0", &input.objective.u0, m)?;
         check_finite_vec("x0", &input.objective.x0)?;
         check_finite_vec("u0", &input.objective.u0)?;
         let moments = input.moments_prev;
         check_vec_len("mu_eps", &moments.mu_eps, n)?;
 
-        // (15)–(16) and Proposition 2.
-        let (Sigma_Xi, lmin) = self.certified_sigma_Xi(&moments.Sigma_eps)?;
+        // (15)–(16) and Proposition 2, once per covariance.
+        let cov = self.covariance_blocks(&moments.Sigma_eps)?;
+        let lmin = cov.min_eigenvalue;
         let mu_Delta = constant_mu_Delta(&self.mu_delta(input.mu_d)?, N_p);
-        let mu_Xi = self.disturbance.mu_Xi(&moments.mu_eps, &mu_Delta)?;
+        let mu_Xi = d.disturbance.mu_Xi(&moments.mu_eps, &mu_Delta)?;
 
-        // (12) with (17).
-        let H = extend_cell(input.H_W, self.model.layout())?;
-        let cell = HorizonCell::new(H, input.theta.clone(), N_p)?;
-        let pred = &self.prediction;
-        let M = cell.disturbance_map(&pred.G_eps, &pred.G_gamma)?;
-        let b = closed_form_bound(&M, &Sigma_Xi, &mu_Xi, self.alpha)?;
-        let (G_cell, h_cell) = cell.tightened_rows(&pred.G_u, &pred.F, input.x_hat, &b)?;
+        // (17) by the block route: G μ_Ξ = G_ε μ_E (μ_Γ = 0).
+        let nN = n * N_p;
+        let G_eps_mu = &d.prediction.G_eps * mu_Xi.rows(0, nN);
+        let layout = d.model.layout();
+        let (ix, iy) = (layout.x_index(), layout.y_index());
+        let means: Vec<[f64; 2]> = (0..N_p)
+            .map(|l| [G_eps_mu[l * n + ix], G_eps_mu[l * n + iy]])
+            .collect();
+        let b = block_bound(input.H_W, &cov.P_blocks, &means, d.alpha)?;
+        self.cache = Some(cov);
 
         // (11): q = 2 G_uᵀ Q (F x̂ + G_ε μ_E − X⁰) − 2 R U⁰.
-        let nN = n * N_p;
-        let mu_E = mu_Xi.rows(0, nN);
-        let deviation = &pred.F * input.x_hat + &pred.G_eps * mu_E - input.objective.X0(N_p);
-        let q = self
+        let free = &d.prediction.F * input.x_hat;
+        let mut deviation = &free + &G_eps_mu;
+        for (i, v) in deviation.iter_mut().enumerate() {
+            *v -= input.objective.x0[i % n];
+        }
+        let q = d
             .cost
             .linear_term(&deviation, input.objective.U0(N_p).as_ref())?;
 
-        // (10).
-        let qp = assemble_qp(&self.cost.P, &q, &G_cell, &h_cell, &self.input)?;
-        let sol = self.backend.solve(&qp)?;
-        let m = self.model.m();
+        // (10) with (12): H_{i,u} G_u U ≤ θ_{i,u} − H_{i,u} F x̂ + b.
+        let rows = s * N_p;
+        if self.qp.h.len() != rows + 2 * m * N_p {
+            self.qp = qp_buffer(d, s);
+        }
+        let qp = &mut self.qp;
+        qp.q.copy_from(&q);
+        for l in 0..N_p {
+            let (gx, gy) = (d.G_u_pos.row(2 * l), d.G_u_pos.row(2 * l + 1));
+            let (fx, fy) = (free[l * n + ix], free[l * n + iy]);
+            for j in 0..s {
+                let (hx, hy) = (input.H_W[(j, 0)], input.H_W[(j, 1)]);
+                let r = l * s + j;
+                for c in 0..m * N_p {
+                    qp.G[(r, c)] = hx * gx[c] + hy * gy[c];
+                }
+                qp.h[r] = input.theta[j] - (hx * fx + hy * fy) + b[r];
+            }
+        }
+        check_finite_vec("h", &qp.h)?;
+        let sol = self.backend.solve(&self.qp)?;
         let outcome = match sol.status {
             QpStatus::Solved => StepOutcome::Optimal(Plan {
                 u: sol.x.rows(0, m).into_owned(),
-                cost: self.cost.value(&q, &sol.x),
+                cost: d.cost.value(&q, &sol.x),
                 U: sol.x,
             }),
             status if status.is_infeasible() => {
                 // Is the cell itself empty (a caller's error), or only its
                 // tightened version (an outcome)? The Chebyshev LP decides.
-                let cheb = chebyshev_centre(input.H_W, input.theta)?;
+                let cheb = chebyshev_centre_fast(input.H_W, input.theta)?;
                 if cheb.status.is_infeasible() {
                     return Err(ControllerError::EmptyCell {
                         status: cheb.status,
@@ -500,9 +588,32 @@ impl<B: QpBackend> Ccmpc<B> {
         Ok(StepReport {
             outcome,
             tightening: b,
-            cell_rhs: h_cell,
+            cell_rhs: self.qp.h.rows(0, rows).into_owned(),
             iterations: sol.iterations,
             sigma_Xi_min_eigenvalue: lmin,
         })
+    }
+}
+
+/// A QP buffer for cells of `s` facets: `P` of (11), zero cell rows, and the
+/// input rows `U ≤ U_max`, `−U ≤ U_max` of (10c) after them (the layout of
+/// [`crate::eq10_problem::assemble_qp`]).
+fn qp_buffer(d: &Constant, s: usize) -> DenseQp {
+    let mN = d.cost.P.nrows();
+    let rows = s * d.settings.N_p;
+    let mut G = DMatrix::zeros(rows + 2 * mN, mN);
+    let mut h = DVector::zeros(rows + 2 * mN);
+    let U_max = d.input.U_max();
+    for j in 0..mN {
+        G[(rows + j, j)] = 1.0;
+        G[(rows + mN + j, j)] = -1.0;
+        h[rows + j] = U_max[j];
+        h[rows + mN + j] = U_max[j];
+    }
+    DenseQp {
+        P: d.cost.P.clone(),
+        q: DVector::zeros(mN),
+        G,
+        h,
     }
 }

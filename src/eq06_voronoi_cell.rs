@@ -447,6 +447,56 @@ pub fn voronoi_cells(
         .collect()
 }
 
+/// All Voronoi cells as [`voronoi_cells`] computes them (Delaunay
+/// neighbours), the cells clipped in parallel with rayon, one workspace
+/// per worker.
+///
+/// The triangulation and the checks are those of [`voronoi_cells`] and run
+/// first, sequentially; each cell is then an independent `O(s²)` clip, so
+/// the result (and its order, agent by agent) is the same as
+/// [`voronoi_cells`]'s, and so is the error: the first failing agent in
+/// index order.
+///
+/// # Errors
+/// As [`voronoi_cells`].
+///
+/// # Example
+/// ```
+/// use ccmpc::eq06_voronoi_cell::{voronoi_cells, voronoi_cells_par};
+/// use ccmpc::geometry::ConvexPolygon;
+/// let w = ConvexPolygon::rectangle(-10.0, 10.0, -10.0, 10.0).unwrap();
+/// let agents = [[1.0, 1.0], [1.0, -1.0], [-1.0, 1.0], [-1.0, -1.0]];
+/// assert_eq!(voronoi_cells_par(&w, &agents).unwrap(), voronoi_cells(&w, &agents).unwrap());
+/// ```
+pub fn voronoi_cells_par(
+    region: &ConvexPolygon,
+    positions: &[[f64; 2]],
+) -> Result<Vec<VoronoiCell>, GeometryError> {
+    use rayon::prelude::*;
+    check_positions(positions)?;
+    for k in 0..positions.len() {
+        check_inside(region, positions, k)?;
+    }
+    let nb = delaunay_neighbours(positions)?;
+    for (i, list) in nb.iter().enumerate() {
+        if let Some(e) = list
+            .iter()
+            .filter(|&&j| j > i)
+            .find_map(|&j| coincident(region, positions, i, j))
+        {
+            return Err(e);
+        }
+    }
+    let cells: Vec<Result<VoronoiCell, GeometryError>> = nb
+        .par_iter()
+        .enumerate()
+        .map_init(Workspace::new, |ws, (i, list)| {
+            clip_cell(region, positions, i, list.iter().copied(), ws)
+        })
+        .collect();
+    cells.into_iter().collect()
+}
+
 /// All Voronoi cells by the direct route, [`voronoi_cell`] for each agent
 /// (`O(N²)` in all): the reference [`voronoi_cells`] is tested against.
 ///

@@ -1,7 +1,7 @@
 //! Eq. (17): the closed-form tightening bound `b`.
 //!
-//! $$ (b_i(k))_l = -\sqrt{\alpha\,(M_i)_l\, \Sigma_\Xi(k)\, (M_i)_l^\top} -
-//!    (M_i)_l\, \mu_\Xi(k) $$
+//! $$ (b_i(k))_l = -\sqrt{\alpha\\,(M_i)_l\\, \Sigma_\Xi(k)\\, (M_i)_l^\top} -
+//!    (M_i)_l\\, \mu_\Xi(k) $$
 //!
 //! It is the minimum of the linear function `−(M_i)_l Ξ` over the ellipsoid
 //! `(Ξ − μ_Ξ)ᵀ Σ_Ξ⁻¹ (Ξ − μ_Ξ) ≤ α` of (14): with `Ξ = μ_Ξ + Σ_Ξ^{1/2} z`,
@@ -10,9 +10,28 @@
 //! paper's bold `α` in (17) is the scalar of (13) (`docs/errata.md`).
 //! [`crate::eq14_bound_socp`] solves (14) numerically as an independent
 //! check of this formula.
+//!
+//! **Two routes.** [`closed_form_bound`] evaluates (17) densely from
+//! `M = H_{i,u} [G_ε G_γ]` (`O(s N_p d²)`, `d = (n+p) N_p`). The fast route
+//! uses the structure of `M`: since `H_{i,u} = I_{N_p} ⊗ H_i` and `H_i`
+//! reads the position only, row `l s + j` of `M` is
+//! `h_jᵀ G_{pos,l}` with `h_j` the `j`-th row of `H_{i,W}` and `G_{pos,l}`
+//! the two position rows (layout `x_index`, `y_index`) of row block `l` of
+//! `G = [G_ε G_γ]`. So
+//!
+//! $$ (b_i)_{l s + j} = -\sqrt{\alpha\\, h_j^\top P_l h_j} - h_j^\top m_l,
+//!    \qquad P_l = G_{pos,l}\\, \Sigma_\Xi\\, G_{pos,l}^\top, \quad
+//!    m_l = G_{pos,l}\\, \mu_\Xi , $$
+//!
+//! where `P_l` (2×2) is the position block of `(G Σ_Ξ Gᵀ)_{ll}` and `m_l` the
+//! position part of `(G μ_Ξ)_l`. [`PositionRows`] holds `G_{pos}`,
+//! [`PositionRows::covariances`] computes the `P_l` once per covariance
+//! update (`O(N_p d²)`) and [`block_bound`] the bound in `O(s N_p)`.
+//! `proofs_tests/fast_routes.rs` checks the two routes against each other.
 
 use nalgebra::{DMatrix, DVector};
 
+use crate::eq01_continuous_model::StateLayout;
 use crate::linalg::{check_finite, check_finite_vec, check_shape, check_vec_len, InputError};
 
 /// The bound `b` of Eq. (17), one entry per row of `M`, by the dense
@@ -49,13 +68,7 @@ pub fn closed_form_bound(
     check_finite("M", M)?;
     check_finite("Sigma_Xi", Sigma_Xi)?;
     check_finite_vec("mu_Xi", mu_Xi)?;
-    if !(alpha > 0.0 && alpha.is_finite()) {
-        return Err(InputError::OutOfRange {
-            name: "alpha".to_owned(),
-            value: alpha,
-            expected: "(0, ∞)".to_owned(),
-        });
-    }
+    check_alpha(alpha)?;
     let MS = M * Sigma_Xi;
     let mut b = -(M * mu_Xi);
     for l in 0..M.nrows() {
@@ -70,6 +83,176 @@ pub fn closed_form_bound(
         b[l] -= (alpha * q).sqrt();
     }
     Ok(b)
+}
+
+/// The position rows `G_{pos}` (`2 N_p × d`) of `G = [G_ε G_γ]`: row `2l`
+/// is row `l n + x_index` of `G`, row `2l + 1` is row `l n + y_index`, for
+/// every horizon block `l = 0, …, N_p − 1` (see the module docs).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PositionRows {
+    /// `G_{pos}` (`2 N_p × d`).
+    pub G_pos: DMatrix<f64>,
+    /// The horizon `N_p`.
+    pub N_p: usize,
+}
+
+impl PositionRows {
+    /// Picks the position rows of `[G_ε G_γ]` for the state layout `layout`
+    /// (`G_ε`, `G_γ` with `n N_p` rows, `n = layout.n()`).
+    ///
+    /// # Errors
+    /// [`InputError::Shape`] if `G_eps`, `G_gamma` do not have `n N_p` rows
+    /// for some `N_p ≥ 1`.
+    ///
+    /// # Example
+    /// ```
+    /// use nalgebra::DMatrix;
+    /// use ccmpc::eq01_continuous_model::StateLayout;
+    /// use ccmpc::eq17_closed_form_bound::PositionRows;
+    /// // n = 4 (layout (1, 1)), N_p = 2: rows 0, 2, 4, 6 of [G_ε G_γ].
+    /// let g_eps = DMatrix::from_fn(8, 8, |i, j| (10 * i + j) as f64);
+    /// let g_gam = DMatrix::from_fn(8, 4, |i, j| -((10 * i + j) as f64));
+    /// let rows = PositionRows::new(&g_eps, &g_gam, StateLayout::new(1, 1)).unwrap();
+    /// assert_eq!(rows.G_pos.shape(), (4, 12));
+    /// assert_eq!(rows.G_pos[(1, 0)], 20.0); // row 2 of G_ε
+    /// assert_eq!(rows.G_pos[(3, 9)], -61.0); // row 6 of G_γ, column 1
+    /// ```
+    pub fn new(
+        G_eps: &DMatrix<f64>,
+        G_gamma: &DMatrix<f64>,
+        layout: StateLayout,
+    ) -> Result<Self, InputError> {
+        let n = layout.n();
+        let rows = G_eps.nrows();
+        if rows == 0 || rows % n != 0 {
+            return Err(InputError::Shape {
+                name: "G_eps".to_owned(),
+                rows,
+                cols: G_eps.ncols(),
+                expected_rows: n * (rows / n).max(1),
+                expected_cols: G_eps.ncols(),
+            });
+        }
+        check_shape("G_gamma", G_gamma, rows, G_gamma.ncols())?;
+        let N_p = rows / n;
+        let (de, dg) = (G_eps.ncols(), G_gamma.ncols());
+        let mut G_pos = DMatrix::zeros(2 * N_p, de + dg);
+        for l in 0..N_p {
+            for (a, idx) in [layout.x_index(), layout.y_index()].into_iter().enumerate() {
+                let r = l * n + idx;
+                G_pos.view_mut((2 * l + a, 0), (1, de)).copy_from(&G_eps.row(r));
+                G_pos.view_mut((2 * l + a, de), (1, dg)).copy_from(&G_gamma.row(r));
+            }
+        }
+        Ok(Self { G_pos, N_p })
+    }
+
+    /// The position covariances `P_l = G_{pos,l} Σ_Ξ G_{pos,l}ᵀ`,
+    /// `l = 0, …, N_p − 1`, each `[[p_xx, p_xy], [p_xy, p_yy]]`: one
+    /// `2 N_p × d` by `d × d` product, done once per covariance update.
+    ///
+    /// # Errors
+    /// [`InputError`] if `Sigma_Xi` is not a finite `d × d` matrix.
+    pub fn covariances(&self, Sigma_Xi: &DMatrix<f64>) -> Result<Vec<[[f64; 2]; 2]>, InputError> {
+        let d = self.G_pos.ncols();
+        check_shape("Sigma_Xi", Sigma_Xi, d, d)?;
+        check_finite("Sigma_Xi", Sigma_Xi)?;
+        let W = &self.G_pos * Sigma_Xi;
+        Ok((0..self.N_p)
+            .map(|l| {
+                let (gx, gy) = (self.G_pos.row(2 * l), self.G_pos.row(2 * l + 1));
+                let xx = W.row(2 * l).dot(&gx);
+                // The two off-diagonal products agree to rounding; their mean
+                // keeps P_l exactly symmetric.
+                let xy = 0.5 * (W.row(2 * l).dot(&gy) + W.row(2 * l + 1).dot(&gx));
+                let yy = W.row(2 * l + 1).dot(&gy);
+                [[xx, xy], [xy, yy]]
+            })
+            .collect())
+    }
+
+    /// The position means `m_l = G_{pos,l} μ_Ξ`, `l = 0, …, N_p − 1`.
+    ///
+    /// # Errors
+    /// [`InputError`] if `mu_Xi` is not a finite vector of length `d`.
+    pub fn means(&self, mu_Xi: &DVector<f64>) -> Result<Vec<[f64; 2]>, InputError> {
+        check_vec_len("mu_Xi", mu_Xi, self.G_pos.ncols())?;
+        check_finite_vec("mu_Xi", mu_Xi)?;
+        let g = &self.G_pos * mu_Xi;
+        Ok((0..self.N_p).map(|l| [g[2 * l], g[2 * l + 1]]).collect())
+    }
+}
+
+/// The bound `b` of Eq. (17) from the position blocks, in `O(s N_p)`.
+///
+/// Implements Eq. (17) through the structure `M = (I_{N_p} ⊗ H_i) [G_ε G_γ]`
+/// (module docs): entry `l s + j` is
+/// `−√(α h_jᵀ P_l h_j) − h_jᵀ m_l`, `h_j` row `j` of `H_W` (`s × 2`), the
+/// same ordering as [`closed_form_bound`] on
+/// [`HorizonCell::disturbance_map`](crate::eq12_cell_constraint::HorizonCell::disturbance_map).
+///
+/// # Errors
+/// [`InputError`] if `H_W` is not `s × 2` and finite, `covariances` and
+/// `means` do not have one entry per horizon step, `α ≤ 0`, or a quadratic
+/// form `h_jᵀ P_l h_j` is negative (`Σ_Ξ` not positive semidefinite).
+///
+/// # Example
+/// ```
+/// use nalgebra::DMatrix;
+/// use ccmpc::eq17_closed_form_bound::block_bound;
+/// // One facet x ≤ θ, one step, P = diag(4, 1), m = (0.5, 0), α = 9:
+/// // b = −√(9·4) − 0.5 = −6.5 (by hand).
+/// let h = DMatrix::from_row_slice(1, 2, &[1.0, 0.0]);
+/// let b = block_bound(&h, &[[[4.0, 0.0], [0.0, 1.0]]], &[[0.5, 0.0]], 9.0).unwrap();
+/// assert!((b[0] + 6.5).abs() < 1e-12);
+/// ```
+pub fn block_bound(
+    H_W: &DMatrix<f64>,
+    covariances: &[[[f64; 2]; 2]],
+    means: &[[f64; 2]],
+    alpha: f64,
+) -> Result<DVector<f64>, InputError> {
+    let s = H_W.nrows();
+    check_shape("H_W", H_W, s, 2)?;
+    check_finite("H_W", H_W)?;
+    if means.len() != covariances.len() {
+        return Err(InputError::Shape {
+            name: "means".to_owned(),
+            rows: means.len(),
+            cols: 2,
+            expected_rows: covariances.len(),
+            expected_cols: 2,
+        });
+    }
+    check_alpha(alpha)?;
+    let mut b = DVector::zeros(s * covariances.len());
+    for (l, (P, m)) in covariances.iter().zip(means).enumerate() {
+        for j in 0..s {
+            let (hx, hy) = (H_W[(j, 0)], H_W[(j, 1)]);
+            let q = hx * (P[0][0] * hx + P[0][1] * hy) + hy * (P[1][0] * hx + P[1][1] * hy);
+            if q < 0.0 || !q.is_finite() {
+                return Err(InputError::NotPositiveDefinite {
+                    name: "Sigma_Xi".to_owned(),
+                    min_eigenvalue: q / (hx * hx + hy * hy),
+                    margin: 0.0,
+                });
+            }
+            b[l * s + j] = -(alpha * q).sqrt() - (hx * m[0] + hy * m[1]);
+        }
+    }
+    Ok(b)
+}
+
+fn check_alpha(alpha: f64) -> Result<(), InputError> {
+    if alpha > 0.0 && alpha.is_finite() {
+        Ok(())
+    } else {
+        Err(InputError::OutOfRange {
+            name: "alpha".to_owned(),
+            value: alpha,
+            expected: "(0, ∞)".to_owned(),
+        })
+    }
 }
 
 #[cfg(test)]
@@ -97,5 +280,31 @@ mod tests {
         let err = closed_form_bound(&M, &S, &DVector::zeros(2), 1.0).unwrap_err();
         assert!(matches!(err, InputError::NotPositiveDefinite { .. }));
         assert!(closed_form_bound(&M, &DMatrix::identity(2, 2), &DVector::zeros(2), 0.0).is_err());
+    }
+
+    #[test]
+    fn block_bound_matches_the_hand_derived_correlated_case() {
+        // The case above in block form: one step, H_W = [[1, 1], [1, −1]],
+        // P = [[2, 1], [1, 2]], m = (1, −1), α = 4: b = (−√24, −√8 − 2).
+        let H = DMatrix::from_row_slice(2, 2, &[1.0, 1.0, 1.0, -1.0]);
+        let b = block_bound(&H, &[[[2.0, 1.0], [1.0, 2.0]]], &[[1.0, -1.0]], 4.0).unwrap();
+        assert_relative_eq!(b[0], -(24.0_f64).sqrt(), max_relative = 1e-14);
+        assert_relative_eq!(b[1], -(8.0_f64).sqrt() - 2.0, max_relative = 1e-14);
+        let bad = block_bound(&H, &[[[1.0, 2.0], [2.0, 1.0]]], &[[0.0, 0.0]], 4.0);
+        assert!(matches!(bad, Err(InputError::NotPositiveDefinite { .. })));
+        assert!(block_bound(&H, &[[[1.0, 0.0], [0.0, 1.0]]], &[], 4.0).is_err());
+    }
+
+    #[test]
+    fn position_rows_follow_the_layout() {
+        // Layout (2, 1): n = 5, x at 0, y at 3; N_p = 2.
+        let g_eps = DMatrix::from_fn(10, 10, |i, j| (100 * i + j) as f64);
+        let g_gam = DMatrix::from_fn(10, 2, |i, j| -((100 * i + j) as f64));
+        let rows = PositionRows::new(&g_eps, &g_gam, StateLayout::new(2, 1)).unwrap();
+        let picked: Vec<f64> = (0..4).map(|r| rows.G_pos[(r, 0)]).collect();
+        assert_eq!(picked, vec![0.0, 300.0, 500.0, 800.0]);
+        // An exact copy: any tolerance would do.
+        assert_relative_eq!(rows.G_pos[(3, 11)], -801.0, max_relative = 1e-15);
+        assert!(PositionRows::new(&DMatrix::zeros(9, 3), &g_gam, StateLayout::new(2, 1)).is_err());
     }
 }

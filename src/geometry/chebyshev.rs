@@ -157,6 +157,120 @@ pub fn chebyshev_centre(
     Ok(out)
 }
 
+/// Largest number of rows for which [`chebyshev_centre_fast`] enumerates
+/// facet triples (`O(s⁴)`); above it the clarabel route is used.
+pub const FAST_ROUTE_MAX_ROWS: usize = 24;
+
+/// The Chebyshev centre of `{x : H_W x ≤ θ}` as [`chebyshev_centre`] defines
+/// it (the midpoint of the optimal set), with the LP solved exactly by
+/// enumerating facet triples instead of by clarabel.
+///
+/// The LP `max r` s.t. `n_jᵀ c + r ≤ o_j` (unit normals `n_j`, offsets
+/// `o_j = θ_j/‖h_j‖`) over a bounded polygon of positive area is a bounded
+/// three-variable LP whose optimum has `r* > 0`, so `r ≥ 0` is inactive there
+/// and an optimal vertex is the solution of three active facet rows:
+///
+/// $$ r^\star = \max \\{\\, r : n_k^\top c + r = o_k \\ (k = a, b, c),
+///    \\ n_j^\top c + r \le o_j \\ \forall j \\,\\} $$
+///
+/// over the triples `a < b < c` with an invertible system (`O(s⁴)` in all).
+/// That radius replaces clarabel's in the same refinement, so the centre
+/// is defined exactly as in [`chebyshev_centre`]. Whenever the enumeration
+/// cannot decide (a polygon that is empty, unbounded, of zero area, with
+/// more than [`FAST_ROUTE_MAX_ROWS`] rows, or no feasible triple), the
+/// clarabel route is called instead, so the outcome and the statuses are
+/// those of [`chebyshev_centre`]. `lp_centre`, `lp_radius` hold the optimal
+/// vertex of the enumeration.
+///
+/// # Errors
+/// As [`chebyshev_centre`].
+///
+/// # Example
+/// ```
+/// use ccmpc::geometry::chebyshev::chebyshev_centre_fast;
+/// use ccmpc::geometry::ConvexPolygon;
+/// use ccmpc::qp::QpStatus;
+/// let (H, theta) = ConvexPolygon::rectangle(0.0, 10.0, 0.0, 2.0).unwrap().halfplanes();
+/// let c = chebyshev_centre_fast(&H, &theta).unwrap();
+/// assert_eq!(c.status, QpStatus::Solved);
+/// assert!((c.centre[0] - 5.0).abs() < 1e-9 && (c.centre[1] - 1.0).abs() < 1e-9);
+/// assert!((c.radius - 1.0).abs() < 1e-9);
+/// ```
+pub fn chebyshev_centre_fast(
+    H_W: &DMatrix<f64>,
+    theta: &DVector<f64>,
+) -> Result<ChebyshevCentre, GeometryError> {
+    if H_W.ncols() != 2 || theta.len() != H_W.nrows() || H_W.nrows() > FAST_ROUTE_MAX_ROWS {
+        return chebyshev_centre(H_W, theta);
+    }
+    check_finite("H_W", H_W)?;
+    check_finite_vec("theta", theta)?;
+    let (normals, offsets) = unit_rows(H_W, theta)?;
+    // Bounded and non-empty, decided exactly by the polygon's edges.
+    let mut seg: Vec<LineSegment> = Vec::with_capacity(normals.len());
+    if matches!(
+        halfplane_segments(&normals, &offsets, 0.0, &mut seg),
+        HpOutcome::Unbounded
+    ) || seg.is_empty()
+    {
+        return chebyshev_centre(H_W, theta);
+    }
+    let ends: Vec<[f64; 2]> = seg.iter().flat_map(|s| [s.start, s.end]).collect();
+    let scale = bbox_diagonal(&ends);
+    let Some((c, r)) = best_vertex(&normals, &offsets, scale) else {
+        return chebyshev_centre(H_W, theta);
+    };
+    if r <= GEOM_ON_LINE_REL * scale {
+        return chebyshev_centre(H_W, theta);
+    }
+    let mut out = ChebyshevCentre {
+        centre: c,
+        radius: r,
+        status: QpStatus::Solved,
+        optimal_set: [c, c],
+        lp_centre: c,
+        lp_radius: r,
+        touching: Vec::new(),
+    };
+    refine(&normals, &offsets, &mut out)?;
+    Ok(out)
+}
+
+/// The vertex of largest radius of the LP of [`chebyshev_centre_fast`]:
+/// every triple of rows with an invertible system, kept when feasible to
+/// [`CHEBYSHEV_TOUCH_REL`] · `scale` (the refinement then brackets the
+/// radius exactly).
+fn best_vertex(normals: &[[f64; 2]], offsets: &[f64], scale: f64) -> Option<([f64; 2], f64)> {
+    let s = normals.len();
+    let tol = CHEBYSHEV_TOUCH_REL * scale;
+    let mut best: Option<([f64; 2], f64)> = None;
+    for a in 0..s {
+        for b in a + 1..s {
+            for c in b + 1..s {
+                // Rows (n_k, 1) (x, y, r) = o_k; subtract row a to eliminate r.
+                let (na, nb, nc) = (normals[a], normals[b], normals[c]);
+                let m = [[nb[0] - na[0], nb[1] - na[1]], [nc[0] - na[0], nc[1] - na[1]]];
+                let rhs = [offsets[b] - offsets[a], offsets[c] - offsets[a]];
+                let det = m[0][0] * m[1][1] - m[0][1] * m[1][0];
+                if det.abs() <= crate::prec::GEOM_PARALLEL_SIN {
+                    continue;
+                }
+                let x = (rhs[0] * m[1][1] - rhs[1] * m[0][1]) / det;
+                let y = (m[0][0] * rhs[1] - m[1][0] * rhs[0]) / det;
+                let r = offsets[a] - (na[0] * x + na[1] * y);
+                if best.is_some_and(|(_, rb)| r <= rb) || r < 0.0 {
+                    continue;
+                }
+                let feasible = (0..s).all(|k| dot(normals[k], [x, y]) + r <= offsets[k] + tol);
+                if feasible {
+                    best = Some(([x, y], r));
+                }
+            }
+        }
+    }
+    best
+}
+
 /// Midpoint of the optimal set, by bisection on the radius (see
 /// [`chebyshev_centre`]).
 fn refine(

@@ -1,0 +1,271 @@
+//! One agent's CCMPC step on the §4 data, part by part and whole, and the
+//! step for several horizons.
+//!
+//! The parts are those of a control step of agent 2 of §4.4 (at `(1, −1)`,
+//! the other agents at `(±1, ±1)`): its Voronoi cell (6), the Chebyshev
+//! centre (clarabel route and exact fast route), the moment update of
+//! Proposition 1 with `Σ_Ξ` (15)–(16) and its certificate (Proposition 2),
+//! the tightening (17) by the dense and the block route, the QP assembly
+//! and the QP solve alone; then the whole step (cell, centre, moments,
+//! [`Ccmpc::step`]) with converged moments (the cached covariance, the usual
+//! case) and with a new `Σ_ε(k−1)` at every step.
+//!
+//! Generic over [`QpBackend`]: `backends()` lists the back ends compared;
+//! adding one is one line there.
+#![allow(non_snake_case)]
+
+use std::hint::black_box;
+use std::time::Duration;
+
+use ccmpc::controller::{Ccmpc, CcmpcSettings, StepInput};
+use ccmpc::eq06_voronoi_cell::voronoi_cell;
+use ccmpc::eq10_problem::ObjectivePoint;
+use ccmpc::eq12_cell_constraint::{extend_cell, HorizonCell};
+use ccmpc::eq15_disturbance_covariance::constant_mu_Delta;
+use ccmpc::eq17_closed_form_bound::{block_bound, closed_form_bound, PositionRows};
+use ccmpc::geometry::chebyshev::chebyshev_centre_fast;
+use ccmpc::geometry::{chebyshev_centre, ConvexPolygon};
+use ccmpc::paper::PositionSetup;
+use ccmpc::prop1_error_covariance::ErrorMoments;
+use ccmpc::prop2_positive_definite::certify_sigma_Xi;
+use ccmpc::qp::{ClarabelBackend, QpBackend};
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use nalgebra::DVector;
+
+/// The §4.4 start.
+const AGENTS: [[f64; 2]; 4] = [[1.0, 1.0], [1.0, -1.0], [-1.0, 1.0], [-1.0, -1.0]];
+/// Agent 2 of the paper (index 1).
+const AGENT: usize = 1;
+
+/// The back ends compared: one line per back end.
+fn backends() -> Vec<(&'static str, ClarabelBackend)> {
+    vec![("clarabel", ClarabelBackend::default())]
+}
+
+fn region() -> ConvexPolygon {
+    ConvexPolygon::rectangle(-10.0, 10.0, -10.0, 10.0).expect("W of §4.4")
+}
+
+/// The moments after `k` steps of Proposition 1 from `Σ_ε(0) = Σ_δ`; with
+/// `k = 200` they have converged to their fixed point in floating point
+/// (`converged_moments` checks that the next step changes nothing).
+fn moments_after<B: QpBackend>(ctrl: &Ccmpc<B>, k: usize) -> ErrorMoments {
+    let setup = PositionSetup::paper_prediction().expect("§4 data");
+    let mu_d = DVector::zeros(4);
+    let mut m = ErrorMoments::with_default_initial(&setup.Sigma_delta).expect("Σ_δ ≻ 0");
+    for _ in 0..k {
+        m = ctrl.advance_moments(&m, &mu_d).expect("Proposition 1");
+    }
+    m
+}
+
+fn converged_moments<B: QpBackend>(ctrl: &Ccmpc<B>) -> ErrorMoments {
+    let m = moments_after(ctrl, 200);
+    let next = ctrl
+        .advance_moments(&m, &DVector::zeros(4))
+        .expect("Proposition 1");
+    assert!(
+        next.Sigma_eps == m.Sigma_eps,
+        "Σ_ε has not reached its floating-point fixed point in 200 steps"
+    );
+    m
+}
+
+/// Cell, centre, moments and step: what one agent does per control period.
+fn whole_step<B: QpBackend>(
+    ctrl: &mut Ccmpc<B>,
+    w: &ConvexPolygon,
+    x_hat: &DVector<f64>,
+    moments: &ErrorMoments,
+) -> ErrorMoments {
+    let mu_d = DVector::zeros(4);
+    let cell = voronoi_cell(w, &AGENTS, AGENT).expect("cell");
+    let c = chebyshev_centre_fast(&cell.H_W, &cell.theta).expect("centre");
+    let objective = ObjectivePoint {
+        x0: DVector::from_vec(vec![c.centre[0], 0.0, c.centre[1], 0.0]),
+        u0: DVector::zeros(2),
+    };
+    let report = ctrl
+        .step(&StepInput {
+            x_hat,
+            H_W: &cell.H_W,
+            theta: &cell.theta,
+            objective: &objective,
+            mu_d: &mu_d,
+            moments_prev: moments,
+        })
+        .expect("step");
+    black_box(&report);
+    ctrl.advance_moments(moments, &mu_d).expect("moments")
+}
+
+fn parts(c: &mut Criterion) {
+    let setup = PositionSetup::paper_prediction().expect("§4 data");
+    let w = region();
+    let x_hat = DVector::from_vec(vec![1.0, 0.0, -1.0, 0.0]);
+    for (name, backend) in backends() {
+        let mut ctrl = Ccmpc::with_backend(
+            &setup.model,
+            &setup.observer,
+            &setup.Sigma_delta,
+            &setup.Sigma_gamma,
+            CcmpcSettings::default(),
+            backend,
+        )
+        .expect("controller");
+        let moments = converged_moments(&ctrl);
+        let cell = voronoi_cell(&w, &AGENTS, AGENT).expect("cell");
+        let mut g = c.benchmark_group(format!("step_parts/{name}"));
+        g.bench_function("cell", |b| {
+            b.iter(|| voronoi_cell(black_box(&w), &AGENTS, AGENT))
+        });
+        g.bench_function("chebyshev_clarabel", |b| {
+            b.iter(|| chebyshev_centre(black_box(&cell.H_W), &cell.theta))
+        });
+        g.bench_function("chebyshev_fast", |b| {
+            b.iter(|| chebyshev_centre_fast(black_box(&cell.H_W), &cell.theta))
+        });
+        let mu_d = DVector::zeros(4);
+        g.bench_function("moments_update", |b| {
+            b.iter(|| ctrl.advance_moments(black_box(&moments), &mu_d))
+        });
+        let dist = ctrl.disturbance().clone();
+        let pred = ctrl.prediction().clone();
+        let rows =
+            PositionRows::new(&pred.G_eps, &pred.G_gamma, setup.model.layout()).expect("rows");
+        g.bench_function("sigma_Xi_certified_blocks", |b| {
+            b.iter(|| {
+                let S = dist.sigma_Xi(black_box(&moments.Sigma_eps)).expect("Σ_Ξ");
+                let cert = certify_sigma_Xi(&S).expect("Proposition 2");
+                (cert.min_eigenvalue, rows.covariances(&S).expect("blocks"))
+            })
+        });
+        // The tightening (17), dense and by blocks, from the same Σ_Ξ, μ_Ξ.
+        let Sigma_Xi = dist.sigma_Xi(&moments.Sigma_eps).expect("Σ_Ξ");
+        let mu_Delta = constant_mu_Delta(&ctrl.mu_delta(&mu_d).expect("μ_δ"), 10);
+        let mu_Xi = dist.mu_Xi(&moments.mu_eps, &mu_Delta).expect("μ_Ξ");
+        let alpha = ctrl.alpha();
+        let layout = setup.model.layout();
+        // Dense (17) given M, and with M built from the cell; blocks given
+        // P_l and m_l (derived once per covariance update), and the means
+        // m_l alone (per step).
+        let H = extend_cell(&cell.H_W, layout).expect("H_i");
+        let hc = HorizonCell::new(H, cell.theta.clone(), 10).expect("cell");
+        let M = hc.disturbance_map(&pred.G_eps, &pred.G_gamma).expect("M");
+        g.bench_function("tightening_dense", |b| {
+            b.iter(|| closed_form_bound(black_box(&M), &Sigma_Xi, &mu_Xi, alpha))
+        });
+        g.bench_function("tightening_dense_with_M", |b| {
+            b.iter(|| {
+                let H = extend_cell(black_box(&cell.H_W), layout).expect("H_i");
+                let hc = HorizonCell::new(H, cell.theta.clone(), 10).expect("cell");
+                let M = hc
+                    .disturbance_map(&pred.G_eps, &pred.G_gamma)
+                    .expect("M");
+                closed_form_bound(&M, &Sigma_Xi, &mu_Xi, alpha)
+            })
+        });
+        let P = rows.covariances(&Sigma_Xi).expect("blocks");
+        let means = rows.means(&mu_Xi).expect("means");
+        g.bench_function("tightening_blocks", |b| {
+            b.iter(|| block_bound(black_box(&cell.H_W), &P, &means, alpha))
+        });
+        g.bench_function("position_means", |b| b.iter(|| rows.means(black_box(&mu_Xi))));
+        // The assembled QP of this step, then its solve alone.
+        let objective = ObjectivePoint {
+            x0: DVector::from_vec(vec![5.0, 0.0, -5.0, 0.0]),
+            u0: DVector::zeros(2),
+        };
+        let input = StepInput {
+            x_hat: &x_hat,
+            H_W: &cell.H_W,
+            theta: &cell.theta,
+            objective: &objective,
+            mu_d: &mu_d,
+            moments_prev: &moments,
+        };
+        let _ = ctrl.step(&input).expect("step");
+        let qp = ctrl.last_qp().clone();
+        let mut solver = ctrl.backend().clone();
+        g.bench_function("qp_solve", |b| b.iter(|| solver.solve(black_box(&qp))));
+        g.bench_function("ccmpc_step", |b| b.iter(|| ctrl.step(black_box(&input))));
+        let mut m = moments.clone();
+        g.bench_function("whole_step_converged", |b| {
+            b.iter(|| m = whole_step(&mut ctrl, &w, &x_hat, &m))
+        });
+        // A new Σ_ε(k−1) at every step (the transient of Proposition 1):
+        // two covariances that differ by a factor 1 + 1e-12, alternated, so
+        // that the cache never hits.
+        let fresh = moments_after(&ctrl, 3);
+        let mut other = fresh.clone();
+        other.Sigma_eps *= 1.0 + 1e-12;
+        let pair = [fresh, other];
+        let mut k = 0usize;
+        g.bench_function("whole_step_new_covariance", |b| {
+            b.iter(|| {
+                k += 1;
+                whole_step(&mut ctrl, &w, &x_hat, &pair[k % 2])
+            })
+        });
+        g.finish();
+    }
+}
+
+fn horizons(c: &mut Criterion) {
+    let setup = PositionSetup::paper_prediction().expect("§4 data");
+    let w = region();
+    let x_hat = DVector::from_vec(vec![1.0, 0.0, -1.0, 0.0]);
+    let cell = voronoi_cell(&w, &AGENTS, AGENT).expect("cell");
+    let mu_d = DVector::zeros(4);
+    let objective = ObjectivePoint {
+        x0: DVector::from_vec(vec![5.0, 0.0, -5.0, 0.0]),
+        u0: DVector::zeros(2),
+    };
+    for (name, backend) in backends() {
+        let mut g = c.benchmark_group(format!("step_horizon/{name}"));
+        for N_p in [5usize, 10, 20, 40] {
+            let mut ctrl = Ccmpc::with_backend(
+                &setup.model,
+                &setup.observer,
+                &setup.Sigma_delta,
+                &setup.Sigma_gamma,
+                CcmpcSettings::default().with_horizon(N_p),
+                backend.clone(),
+            )
+            .expect("controller");
+            let moments = converged_moments(&ctrl);
+            let input = StepInput {
+                x_hat: &x_hat,
+                H_W: &cell.H_W,
+                theta: &cell.theta,
+                objective: &objective,
+                mu_d: &mu_d,
+                moments_prev: &moments,
+            };
+            let _ = ctrl.step(&input).expect("step");
+            let qp = ctrl.last_qp().clone();
+            let mut solver = ctrl.backend().clone();
+            g.bench_with_input(BenchmarkId::new("ccmpc_step", N_p), &N_p, |b, _| {
+                b.iter(|| ctrl.step(black_box(&input)))
+            });
+            g.bench_with_input(BenchmarkId::new("qp_solve", N_p), &N_p, |b, _| {
+                b.iter(|| solver.solve(black_box(&qp)))
+            });
+        }
+        g.finish();
+    }
+}
+
+fn short() -> Criterion {
+    Criterion::default()
+        .warm_up_time(Duration::from_millis(300))
+        .measurement_time(Duration::from_secs(1))
+        .sample_size(20)
+}
+
+criterion_group! {
+    name = benches;
+    config = short();
+    targets = parts, horizons
+}
+criterion_main!(benches);
