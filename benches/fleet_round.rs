@@ -98,7 +98,9 @@ fn agents<B: QpBackend + Clone>(ctrl: &Ccmpc<B>, positions: &[[f64; 2]]) -> Vec<
     let setup = PositionSetup::paper_prediction().expect("§4 data");
     let mut m = ErrorMoments::with_default_initial(&setup.Sigma_delta).expect("Σ_δ ≻ 0");
     for _ in 0..200 {
-        m = ctrl.advance_moments(&m, &DVector::zeros(4)).expect("moments");
+        m = ctrl
+            .advance_moments(&m, &DVector::zeros(4))
+            .expect("moments");
     }
     positions
         .iter()

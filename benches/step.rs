@@ -159,9 +159,7 @@ fn parts(c: &mut Criterion) {
             b.iter(|| {
                 let H = extend_cell(black_box(&cell.H_W), layout).expect("H_i");
                 let hc = HorizonCell::new(H, cell.theta.clone(), 10).expect("cell");
-                let M = hc
-                    .disturbance_map(&pred.G_eps, &pred.G_gamma)
-                    .expect("M");
+                let M = hc.disturbance_map(&pred.G_eps, &pred.G_gamma).expect("M");
                 closed_form_bound(&M, &Sigma_Xi, &mu_Xi, alpha)
             })
         });
@@ -170,7 +168,9 @@ fn parts(c: &mut Criterion) {
         g.bench_function("tightening_blocks", |b| {
             b.iter(|| block_bound(black_box(&cell.H_W), &P, &means, alpha))
         });
-        g.bench_function("position_means", |b| b.iter(|| rows.means(black_box(&mu_Xi))));
+        g.bench_function("position_means", |b| {
+            b.iter(|| rows.means(black_box(&mu_Xi)))
+        });
         // The assembled QP of this step, then its solve alone.
         let objective = ObjectivePoint {
             x0: DVector::from_vec(vec![5.0, 0.0, -5.0, 0.0]),

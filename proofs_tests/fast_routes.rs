@@ -193,9 +193,15 @@ fn the_controller_qp_equals_the_dense_assembly() {
         assert_eq!(got.G.shape(), qp.G.shape(), "step {k}");
         assert!((&got.G - &qp.G).amax() <= tol, "step {k}: G differs");
         assert!((&got.h - &qp.h).amax() <= tol * 10.0, "step {k}: h differs");
-        assert!((&got.q - &qp.q).amax() <= tol * qp.q.amax().max(1.0), "step {k}: q differs");
+        assert!(
+            (&got.q - &qp.q).amax() <= tol * qp.q.amax().max(1.0),
+            "step {k}: q differs"
+        );
         assert!((&got.P - &qp.P).amax() <= 0.0, "step {k}: P differs");
-        assert!((&report.tightening - &b).amax() <= tol * 10.0, "step {k}: b differs");
+        assert!(
+            (&report.tightening - &b).amax() <= tol * 10.0,
+            "step {k}: b differs"
+        );
     }
 }
 
@@ -255,7 +261,10 @@ fn exact_chebyshev_route_on_degenerate_cells() {
     assert!((c.centre[0] - 5.0).abs() < 1e-9 && (c.centre[1] - 1.0).abs() < 1e-9);
     assert!((c.optimal_set[0][0] - 1.0).abs() < 1e-6 && (c.optimal_set[1][0] - 9.0).abs() < 1e-6);
     let (H, t) = rectangle(1.0, -1.0, 0.0, 1.0);
-    assert!(chebyshev_centre_fast(&H, &t).unwrap().status.is_infeasible());
+    assert!(chebyshev_centre_fast(&H, &t)
+        .unwrap()
+        .status
+        .is_infeasible());
     let quadrant = DMatrix::from_row_slice(2, 2, &[1., 0., 0., 1.]);
     let q = chebyshev_centre_fast(&quadrant, &DVector::zeros(2)).unwrap();
     assert_eq!(q, chebyshev_centre(&quadrant, &DVector::zeros(2)).unwrap());
@@ -273,7 +282,11 @@ fn exact_chebyshev_route_on_degenerate_cells() {
 fn parallel_voronoi_cells_equal_the_sequential_ones() {
     for seed in 0..10u64 {
         let (w, agents) = instance(100 + seed, 5, 10 + 5 * seed as usize);
-        assert_eq!(voronoi_cells_par(&w, &agents), voronoi_cells(&w, &agents), "seed {seed}");
+        assert_eq!(
+            voronoi_cells_par(&w, &agents),
+            voronoi_cells(&w, &agents),
+            "seed {seed}"
+        );
     }
     // Errors too: two coincident agents.
     let w = ConvexPolygon::rectangle(-10.0, 10.0, -10.0, 10.0).unwrap();

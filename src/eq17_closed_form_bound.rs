@@ -140,8 +140,12 @@ impl PositionRows {
         for l in 0..N_p {
             for (a, idx) in [layout.x_index(), layout.y_index()].into_iter().enumerate() {
                 let r = l * n + idx;
-                G_pos.view_mut((2 * l + a, 0), (1, de)).copy_from(&G_eps.row(r));
-                G_pos.view_mut((2 * l + a, de), (1, dg)).copy_from(&G_gamma.row(r));
+                G_pos
+                    .view_mut((2 * l + a, 0), (1, de))
+                    .copy_from(&G_eps.row(r));
+                G_pos
+                    .view_mut((2 * l + a, de), (1, dg))
+                    .copy_from(&G_gamma.row(r));
             }
         }
         Ok(Self { G_pos, N_p })

@@ -249,7 +249,10 @@ fn best_vertex(normals: &[[f64; 2]], offsets: &[f64], scale: f64) -> Option<([f6
             for c in b + 1..s {
                 // Rows (n_k, 1) (x, y, r) = o_k; subtract row a to eliminate r.
                 let (na, nb, nc) = (normals[a], normals[b], normals[c]);
-                let m = [[nb[0] - na[0], nb[1] - na[1]], [nc[0] - na[0], nc[1] - na[1]]];
+                let m = [
+                    [nb[0] - na[0], nb[1] - na[1]],
+                    [nc[0] - na[0], nc[1] - na[1]],
+                ];
                 let rhs = [offsets[b] - offsets[a], offsets[c] - offsets[a]];
                 let det = m[0][0] * m[1][1] - m[0][1] * m[1][0];
                 if det.abs() <= crate::prec::GEOM_PARALLEL_SIN {
