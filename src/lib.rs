@@ -53,3 +53,4 @@ pub mod prop2_positive_definite;
 pub mod controller;
 pub mod paper;
 pub mod sim;
+pub mod verification;
