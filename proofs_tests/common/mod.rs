@@ -82,3 +82,39 @@ pub fn max_covariance_z(sample: &DMatrix<f64>, truth: &DMatrix<f64>, n: usize) -
     }
     z
 }
+
+/// A random continuous-time system `(A_C, B_C, C)` with `n` states, `m`
+/// inputs and `p` outputs: independent standard normal entries, `A_C`
+/// scaled by `1/√n` so that its eigenvalues lie in a disc of radius about
+/// one (Girko's circular law), whatever `n`. Controllability and
+/// observability hold with probability one; the caller checks them (the
+/// crate's constructor refuses the rare draw that fails).
+pub fn random_system(
+    rng: &mut impl Rng,
+    n: usize,
+    m: usize,
+    p: usize,
+) -> (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>) {
+    let A_C = gaussian_matrix(rng, n, n) / (n as f64).sqrt();
+    let B_C = gaussian_matrix(rng, n, m);
+    let C = gaussian_matrix(rng, p, n);
+    (A_C, B_C, C)
+}
+
+/// `‖X‖₂ ≤ √(‖X‖₁ ‖X‖_∞)` (Hölder; Higham, *Accuracy and Stability*, 2nd
+/// ed., §6.3): an upper bound on the spectral norm from the largest
+/// absolute column and row sums, without an SVD.
+pub fn spectral_norm_upper(x: &DMatrix<f64>) -> f64 {
+    let one = (0..x.ncols())
+        .map(|j| x.column(j).iter().map(|v| v.abs()).sum::<f64>())
+        .fold(0.0, f64::max);
+    let inf = (0..x.nrows())
+        .map(|i| x.row(i).iter().map(|v| v.abs()).sum::<f64>())
+        .fold(0.0, f64::max);
+    (one * inf).sqrt()
+}
+
+/// The spectral norm `‖X‖₂`, the largest singular value.
+pub fn spectral_norm(x: &DMatrix<f64>) -> f64 {
+    x.singular_values().max()
+}
