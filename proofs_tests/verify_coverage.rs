@@ -19,8 +19,8 @@ use ccmpc::eq16_error_covariance::StackedNoise;
 use ccmpc::eq17_closed_form_bound::closed_form_bound;
 use ccmpc::paper::PositionSetup;
 use ccmpc::verification::{
-    chi_squared_fit, joint_coverage, joint_coverage_bounds, quantile_bound,
-    row_miss_probabilities, BinomialCount, Gaussian,
+    chi_squared_fit, joint_coverage, joint_coverage_bounds, quantile_bound, row_miss_probabilities,
+    BinomialCount, Gaussian,
 };
 use common::*;
 use nalgebra::{DMatrix, DVector};
@@ -51,7 +51,10 @@ fn instance(seed: u64, d: usize, r: usize) -> (DMatrix<f64>, DMatrix<f64>, DVect
 #[test]
 fn the_joint_event_of_17_holds_with_frequency_at_least_P() {
     let samples = 4000;
-    for (case, (d, r)) in [(5, 3), (12, 8), (30, 12), (60, 20)].into_iter().enumerate() {
+    for (case, (d, r)) in [(5, 3), (12, 8), (30, 12), (60, 20)]
+        .into_iter()
+        .enumerate()
+    {
         let (M, sigma, mu) = instance(100 + case as u64, d, r);
         let law = Gaussian::new(mu.clone(), &sigma).unwrap();
         for P in [0.5, 0.9, 0.999] {
@@ -60,13 +63,22 @@ fn the_joint_event_of_17_holds_with_frequency_at_least_P() {
             let mut g = rng(1000 + case as u64);
             let cov = joint_coverage(&M, &law, &b, samples, &mut g).unwrap();
             let pv = cov.joint.p_value_at_least(P).unwrap();
-            assert!(pv >= FALSE_ALARM, "d {d}, r {r}, P {P}: {:?}, p-value {pv:e}", cov.joint);
+            assert!(
+                pv >= FALSE_ALARM,
+                "d {d}, r {r}, P {P}: {:?}, p-value {pv:e}",
+                cov.joint
+            );
             // Every row of (17) misses with probability 1 − Φ(√α).
             let miss = row_miss_probabilities(&M, &sigma, &mu, &b).unwrap();
             let per_row = Normal::standard().sf(a.sqrt());
-            assert!(miss.iter().all(|m| (m - per_row).abs() <= 1e-9 * per_row + 1e-300));
+            assert!(miss
+                .iter()
+                .all(|m| (m - per_row).abs() <= 1e-9 * per_row + 1e-300));
             let bounds = joint_coverage_bounds(&miss);
-            assert!(bounds.lower >= P, "the Fréchet lower bound already exceeds P");
+            assert!(
+                bounds.lower >= P,
+                "the Fréchet lower bound already exceeds P"
+            );
             if bounds.lower < 1.0 {
                 assert!(cov.joint.p_value_at_least(bounds.lower).unwrap() >= FALSE_ALARM);
             }
@@ -115,8 +127,8 @@ fn toy(seed: u64, n: usize, p: usize, N_p: usize) -> Toy {
 
 fn section_4_toy() -> Toy {
     let s = PositionSetup::paper_prediction().unwrap();
-    let moments = ccmpc::prop1_error_covariance::ErrorMoments::with_default_initial(&s.Sigma_delta)
-        .unwrap();
+    let moments =
+        ccmpc::prop1_error_covariance::ErrorMoments::with_default_initial(&s.Sigma_delta).unwrap();
     Toy {
         A_L: s.observer.A_L().clone(),
         L: s.observer.L().clone(),
@@ -129,10 +141,20 @@ fn section_4_toy() -> Toy {
 
 /// Draws of `Ξ(k) = [E(k); Γ(k)]` by running (4) from
 /// `ε(k−1) ∼ N(μ_ε, Σ_ε)` with `δ ∼ N(μ_δ, Σ_δ)`, `γ ∼ N(0, Σ_γ)`.
-fn simulate_xi(t: &Toy, mu_eps: &DVector<f64>, mu_delta: &DVector<f64>, samples: usize, seed: u64) -> Vec<DVector<f64>> {
+fn simulate_xi(
+    t: &Toy,
+    mu_eps: &DVector<f64>,
+    mu_delta: &DVector<f64>,
+    samples: usize,
+    seed: u64,
+) -> Vec<DVector<f64>> {
     let (n, p, np) = (t.A_L.nrows(), t.L.ncols(), t.N_p);
     let mut r = rng(seed);
-    let (ce, cd, cg) = (chol(&t.Sigma_eps), chol(&t.Sigma_delta), chol(&t.Sigma_gamma));
+    let (ce, cd, cg) = (
+        chol(&t.Sigma_eps),
+        chol(&t.Sigma_delta),
+        chol(&t.Sigma_gamma),
+    );
     let zero_p = DVector::zeros(p);
     (0..samples)
         .map(|_| {
@@ -169,7 +191,9 @@ fn check_chi_squared(t: &Toy, samples: usize, seed: u64) -> (Vec<f64>, Vec<f64>)
     let (n, dof) = (t.A_L.nrows(), dm.dim());
     let mu_eps = DVector::from_fn(n, |i, _| 0.1 * (i as f64 + 1.0));
     let mu_delta = DVector::from_fn(n, |i, _| 0.05 * (n - i) as f64);
-    let mu = dm.mu_Xi(&mu_eps, &constant_mu_Delta(&mu_delta, t.N_p)).unwrap();
+    let mu = dm
+        .mu_Xi(&mu_eps, &constant_mu_Delta(&mu_delta, t.N_p))
+        .unwrap();
     let sigma = dm.sigma_Xi(&t.Sigma_eps).unwrap();
     let law = Gaussian::new(mu.clone(), &sigma).unwrap();
     let mut no_cross = sigma.clone();
@@ -191,8 +215,14 @@ fn check_chi_squared(t: &Toy, samples: usize, seed: u64) -> (Vec<f64>, Vec<f64>)
         let hits = y.iter().filter(|v| **v <= a).count() as u64;
         let c = BinomialCount::new(hits, samples as u64).unwrap();
         eprintln!("  P(Y ≤ α) at P = {P}: {:.4}", c.frequency().unwrap());
-        assert!(c.p_value_at_least(P).unwrap() >= FALSE_ALARM / 2.0, "{c:?} at P = {P}");
-        assert!(c.p_value_at_most(P).unwrap() >= FALSE_ALARM / 2.0, "{c:?} at P = {P}");
+        assert!(
+            c.p_value_at_least(P).unwrap() >= FALSE_ALARM / 2.0,
+            "{c:?} at P = {P}"
+        );
+        assert!(
+            c.p_value_at_most(P).unwrap() >= FALSE_ALARM / 2.0,
+            "{c:?} at P = {P}"
+        );
     }
     (y, y_wrong)
 }
@@ -206,7 +236,10 @@ fn statistic_13_of_simulated_Xi_is_chi_squared_on_a_random_system() {
     let (y, y_wrong) = check_chi_squared(&t, 20_000, 32);
     assert!(!chi_squared_fit(&y, 21, FALSE_ALARM).unwrap().passes());
     let fit = chi_squared_fit(&y_wrong, 20, FALSE_ALARM).unwrap();
-    assert!(!fit.passes(), "dropping the cross block must be caught: {fit:?}");
+    assert!(
+        !fit.passes(),
+        "dropping the cross block must be caught: {fit:?}"
+    );
 }
 
 /// (13) on the §4 data, 60 degrees of freedom, `Σ_ε(k−1)` one step from
@@ -286,5 +319,9 @@ fn conservatism_of_the_ellipsoidal_bound_on_the_section_4_data() {
     assert!(report[1].1.lower >= P - 1e-12);
     assert!(report[1].2.p_value_at_least(P).unwrap() >= FALSE_ALARM);
     // Per-row quantile: the measured joint coverage is below P.
-    assert!(report[2].2.p_value_at_least(P).unwrap() < FALSE_ALARM, "{:?}", report[2].2);
+    assert!(
+        report[2].2.p_value_at_least(P).unwrap() < FALSE_ALARM,
+        "{:?}",
+        report[2].2
+    );
 }

@@ -38,8 +38,8 @@ use statrs::function::beta::checked_beta_reg;
 use thiserror::Error;
 
 use crate::eq02_discretisation::DiscreteModel;
-use crate::eq12_cell_constraint::extend_cell;
 use crate::eq03_observer::Observer;
+use crate::eq12_cell_constraint::extend_cell;
 use crate::linalg::{
     check_finite, check_finite_vec, check_shape, check_vec_len, cholesky_certificate, InputError,
 };
@@ -334,9 +334,7 @@ fn beta_reg(a: f64, b: f64, x: f64) -> Result<f64, VerificationError> {
 
 /// The root in `[0, 1]` of an increasing function, by bisection to the
 /// resolution of `f64`.
-fn bisect(
-    g: impl Fn(f64) -> Result<f64, VerificationError>,
-) -> Result<f64, VerificationError> {
+fn bisect(g: impl Fn(f64) -> Result<f64, VerificationError>) -> Result<f64, VerificationError> {
     let (mut lo, mut hi) = (0.0_f64, 1.0_f64);
     for _ in 0..200 {
         let mid = 0.5 * (lo + hi);
@@ -891,8 +889,16 @@ mod tests {
         // 2 misses in 5 trials at P = 0.5: P(Bin(5, ½) ≥ 2) = 1 − (1 + 5)/32
         // = 26/32 (by hand); hits ≥ 3 at P = ½: (10 + 5 + 1)/32.
         let c = BinomialCount::new(3, 5).unwrap();
-        assert_relative_eq!(c.p_value_at_least(0.5).unwrap(), 26.0 / 32.0, max_relative = 1e-12);
-        assert_relative_eq!(c.p_value_at_most(0.5).unwrap(), 16.0 / 32.0, max_relative = 1e-12);
+        assert_relative_eq!(
+            c.p_value_at_least(0.5).unwrap(),
+            26.0 / 32.0,
+            max_relative = 1e-12
+        );
+        assert_relative_eq!(
+            c.p_value_at_most(0.5).unwrap(),
+            16.0 / 32.0,
+            max_relative = 1e-12
+        );
         // 1 miss in 4 trials at P = 0.9: 1 − 0.9⁴.
         let c = BinomialCount::new(3, 4).unwrap();
         assert_relative_eq!(
@@ -947,7 +953,11 @@ mod tests {
     fn ks_statistic_of_a_uniform_grid() {
         // The points (i − ½)/N of [0, 1] have D = 1/(2N) against U(0, 1).
         let x: Vec<f64> = (0..100).map(|i| (i as f64 + 0.5) / 100.0).collect();
-        assert_relative_eq!(ks_statistic(&x, |v| v).unwrap(), 0.005, max_relative = 1e-12);
+        assert_relative_eq!(
+            ks_statistic(&x, |v| v).unwrap(),
+            0.005,
+            max_relative = 1e-12
+        );
     }
 
     #[test]
