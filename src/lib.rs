@@ -102,6 +102,7 @@ pub mod controller;
 pub mod experiment;
 pub mod paper;
 pub mod sim;
+pub mod verification;
 
 /// The README's code examples, compiled and run as doctests.
 #[cfg(doctest)]

@@ -140,8 +140,28 @@ pub fn solve_stein(A: &DMatrix<f64>, Q: &DMatrix<f64>) -> Result<DMatrix<f64>, S
             margin: STABILITY_MARGIN,
         });
     }
-    let X = smith_doubling(A, Q)?;
-    let relative_residual = stein_residual(A, Q, &X);
+    let mut X = smith_doubling(A, Q)?;
+    let mut relative_residual = stein_residual(A, Q, &X);
+    // Iterative refinement: the correction D solves D = A D Aᵀ + R with the
+    // residual R = A X Aᵀ + Q − X, the same (linear) equation, so one or
+    // two passes bring a near-marginally stable case down to rounding.
+    for _ in 0..2 {
+        if !(relative_residual > STEIN_RESIDUAL_REL * 1e-3) {
+            break;
+        }
+        let mut R = Q - &X;
+        R.quadform_tr(1.0, A, &X, 1.0);
+        let R = crate::linalg::symmetrize(&R);
+        let D = smith_doubling(A, &R)?;
+        let candidate = crate::linalg::symmetrize(&(&X + D));
+        let r = stein_residual(A, Q, &candidate);
+        if r < relative_residual {
+            X = candidate;
+            relative_residual = r;
+        } else {
+            break;
+        }
+    }
     if relative_residual.is_finite() && relative_residual <= STEIN_RESIDUAL_REL {
         Ok(X)
     } else {
