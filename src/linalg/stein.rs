@@ -146,7 +146,7 @@ pub fn solve_stein(A: &DMatrix<f64>, Q: &DMatrix<f64>) -> Result<DMatrix<f64>, S
     // residual R = A X Aᵀ + Q − X, the same (linear) equation, so one or
     // two passes bring a near-marginally stable case down to rounding.
     for _ in 0..2 {
-        if !(relative_residual > STEIN_RESIDUAL_REL * 1e-3) {
+        if relative_residual.is_nan() || relative_residual <= STEIN_RESIDUAL_REL * 1e-3 {
             break;
         }
         let mut R = Q - &X;
