@@ -20,7 +20,7 @@ use ccmpc::geometry::chebyshev::chebyshev_centre_fast;
 use ccmpc::geometry::ConvexPolygon;
 use ccmpc::paper::PositionSetup;
 use ccmpc::prop1_error_covariance::ErrorMoments;
-use ccmpc::qp::{ClarabelBackend, QpBackend};
+use ccmpc::qp::{ClarabelBackend, QpBackend, SelectedBackend};
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use nalgebra::DVector;
 use rand::{Rng, SeedableRng};
@@ -33,8 +33,14 @@ const SPACING: f64 = 10.0;
 const SEED: u64 = 6;
 
 /// The back ends compared: one line per back end.
-fn backends() -> Vec<(&'static str, ClarabelBackend)> {
-    vec![("clarabel", ClarabelBackend::default())]
+fn backends() -> Vec<(&'static str, SelectedBackend)> {
+    vec![
+        (
+            "clarabel",
+            SelectedBackend::Clarabel(ClarabelBackend::default()),
+        ),
+        ("active_set", SelectedBackend::ActiveSet(Box::default())),
+    ]
 }
 
 struct Agent<B: QpBackend> {

@@ -28,7 +28,7 @@ use ccmpc::geometry::{chebyshev_centre, ConvexPolygon};
 use ccmpc::paper::PositionSetup;
 use ccmpc::prop1_error_covariance::ErrorMoments;
 use ccmpc::prop2_positive_definite::certify_sigma_Xi;
-use ccmpc::qp::{ClarabelBackend, QpBackend};
+use ccmpc::qp::{ClarabelBackend, QpBackend, SelectedBackend};
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use nalgebra::DVector;
 
@@ -38,8 +38,14 @@ const AGENTS: [[f64; 2]; 4] = [[1.0, 1.0], [1.0, -1.0], [-1.0, 1.0], [-1.0, -1.0
 const AGENT: usize = 1;
 
 /// The back ends compared: one line per back end.
-fn backends() -> Vec<(&'static str, ClarabelBackend)> {
-    vec![("clarabel", ClarabelBackend::default())]
+fn backends() -> Vec<(&'static str, SelectedBackend)> {
+    vec![
+        (
+            "clarabel",
+            SelectedBackend::Clarabel(ClarabelBackend::default()),
+        ),
+        ("active_set", SelectedBackend::ActiveSet(Box::default())),
+    ]
 }
 
 fn region() -> ConvexPolygon {
