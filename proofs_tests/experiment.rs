@@ -246,3 +246,52 @@ fn the_csv_has_the_specified_header_and_one_row_per_agent_per_step() {
     assert_eq!(CSV_HEADER.split(',').count(), 16);
     assert_eq!(lines.count(), 4 * 150);
 }
+
+/// Issue 5, item 4, with the quadrotor: the §4.4 run over many seeds,
+/// counting true positions outside their cells and infeasible QPs. Long:
+/// `cargo test --release --test experiment -- --ignored --nocapture`.
+/// The chance constraint acts on the estimate (NOTES.md item 16), so a true
+/// position *can* leave its cell: on seeds 1000–1019 one run (seed 1017)
+/// had 487 of its 120 000 agent-inner-steps outside (docs/verification.md).
+/// The test asserts that every run completes and that the per-agent counts
+/// add up; the counts are printed.
+#[test]
+#[ignore = "long: 20 full closed-loop runs"]
+fn quadrotor_closed_loop_over_many_seeds() {
+    let (mut outside, mut infeasible, mut steps, mut worst) = (0, 0, 0, 0.0_f64);
+    for seed in 0..20 {
+        let mut s = Scenario::default();
+        s.noise.seed = 1000 + seed;
+        s.controller.qp_backend = QpBackendChoice::ActiveSet;
+        let r = run(&s).unwrap();
+        let per_agent: usize = r
+            .summary
+            .per_agent
+            .iter()
+            .map(|a| a.inner_steps_outside_cell)
+            .sum();
+        assert_eq!(per_agent, r.summary.inner_steps_outside_cell);
+        assert_eq!(r.rows.len(), 600);
+        worst = r
+            .summary
+            .per_agent
+            .iter()
+            .map(|a| a.max_cell_violation)
+            .fold(worst, f64::max);
+        outside += r.summary.inner_steps_outside_cell;
+        infeasible += r.summary.infeasible_steps;
+        steps += r.rows.len();
+        println!(
+            "seed {}: infeasible {} of {}, inner steps outside a cell {}, min distance {:.3} m",
+            s.noise.seed,
+            r.summary.infeasible_steps,
+            r.rows.len(),
+            r.summary.inner_steps_outside_cell,
+            r.summary.min_inter_agent_distance
+        );
+    }
+    println!(
+        "total: infeasible {infeasible} of {steps} QPs, agent-inner-steps outside a cell {outside} of {}, largest distance outside {worst:.4} m",
+        20 * 4 * 30_000
+    );
+}
