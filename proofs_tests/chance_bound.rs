@@ -53,7 +53,14 @@ fn instance(seed: u64, d: usize, rows: usize) -> (DMatrix<f64>, DMatrix<f64>, DV
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(40))]
+    #![proptest_config(ProptestConfig {
+        cases: 40,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(2021),
+        failure_persistence: Some(Box::new(proptest::test_runner::FileFailurePersistence::Direct(
+            "proptest-regressions/chance_bound.txt",
+        ))),
+        ..ProptestConfig::default()
+    })]
 
     /// (14) solved as a conic program equals the closed form (17) within
     /// 1e-6 relative: the closed form is the exact minimum of a linear
@@ -206,7 +213,14 @@ fn mu_Xi_equals_the_sample_mean_of_simulated_Xi() {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(32))]
+    #![proptest_config(ProptestConfig {
+        cases: 32,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(2022),
+        failure_persistence: Some(Box::new(proptest::test_runner::FileFailurePersistence::Direct(
+            "proptest-regressions/chance_bound.txt",
+        ))),
+        ..ProptestConfig::default()
+    })]
 
     /// Proposition 2 on random systems: the conclusion `Σ_Ξ ≻ 0` holds
     /// (certified), the Schur complement equals the proof's

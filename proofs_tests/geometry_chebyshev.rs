@@ -57,6 +57,7 @@ fn certify(
 
 proptest! {
     #![proptest_config(ProptestConfig {
+        rng_seed: proptest::test_runner::RngSeed::Fixed(2021),
         cases: 48,
         failure_persistence: Some(Box::new(FileFailurePersistence::Direct(
             "proptest-regressions/geometry_chebyshev.txt",

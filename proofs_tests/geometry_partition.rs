@@ -161,6 +161,7 @@ fn check_partition(seed: u64, m: usize, n: usize) -> Result<(), TestCaseError> {
 
 proptest! {
     #![proptest_config(ProptestConfig {
+        rng_seed: proptest::test_runner::RngSeed::Fixed(2021),
         cases: 96,
         failure_persistence: Some(Box::new(FileFailurePersistence::Direct(
             "proptest-regressions/geometry_partition.txt",

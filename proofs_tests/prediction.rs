@@ -110,7 +110,14 @@ fn section_4_model_predictions_equal_step_by_step_runs() {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(48))]
+    #![proptest_config(ProptestConfig {
+        cases: 48,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(2021),
+        failure_persistence: Some(Box::new(proptest::test_runner::FileFailurePersistence::Direct(
+            "proptest-regressions/prediction.txt",
+        ))),
+        ..ProptestConfig::default()
+    })]
 
     /// Random sizes (`n ≤ 7`, `m, p ≤ 3`, `N_p ≤ 15`) and data.
     #[test]

@@ -221,7 +221,14 @@ fn constructed_dims() -> impl Strategy<Value = (usize, usize, usize, u64)> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(48))]
+    #![proptest_config(ProptestConfig {
+        cases: 48,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(2021),
+        failure_persistence: Some(Box::new(proptest::test_runner::FileFailurePersistence::Direct(
+            "proptest-regressions/qp_backends.txt",
+        ))),
+        ..ProptestConfig::default()
+    })]
 
     #[test]
     fn random_feasible_qps_agree_with_clarabel((n, m, seed) in dims()) {
