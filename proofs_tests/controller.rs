@@ -315,3 +315,60 @@ fn a_nonzero_input_target_gives_the_hand_derived_unconstrained_optimum() {
     assert_relative_eq!(plan.U, expected, epsilon = 1e-7);
     assert!(plan.U.amax() > 1e-3, "the target moves the plan");
 }
+
+/// Proposition 2 at run time: the controller certifies `Σ_Ξ(k)` through
+/// `λ_min(Σ_Ξ(k)) ≥ λ_min(Σ_Ξ at Σ_ε(k−1) = 0)` (Weyl). The reported bound
+/// is positive and never above the smallest eigenvalue of the dense
+/// `Σ_Ξ(k)` computed independently by the symmetric eigensolver; an
+/// indefinite `Σ_ε(k−1)` (the fields of `ErrorMoments` are public) is an
+/// error, not a certificate.
+#[test]
+fn the_run_time_certificate_bounds_the_smallest_eigenvalue() {
+    let setup = PositionSetup::paper_prediction().unwrap();
+    let mut ctrl = setup.controller(CcmpcSettings::default()).unwrap();
+    let (H_W, theta) = rectangle(0.0, 10.0, -10.0, 0.0);
+    let x_hat = DVector::from_vec(vec![1.0, 0.0, -1.0, 0.0]);
+    for scale in [0.0, 1.0, 10.0, 1e3] {
+        let W = DMatrix::from_fn(4, 4, |i, j| ((i * 4 + j) as f64 * 0.61).sin());
+        let Sigma_prev = &setup.Sigma_delta + &W * W.transpose() * scale;
+        let moments = ErrorMoments::new(Sigma_prev.clone(), DVector::zeros(4)).unwrap();
+        let report = ctrl
+            .step(&StepInput {
+                x_hat: &x_hat,
+                H_W: &H_W,
+                theta: &theta,
+                objective: &objective(5.0, -5.0),
+                mu_d: &DVector::zeros(4),
+                moments_prev: &moments,
+            })
+            .unwrap();
+        let exact = ctrl
+            .disturbance()
+            .sigma_Xi(&Sigma_prev)
+            .unwrap()
+            .symmetric_eigenvalues()
+            .min();
+        let bound = report.sigma_Xi_min_eigenvalue_bound;
+        assert!(
+            bound > 0.0 && bound <= exact * (1.0 + 1e-12),
+            "bound {bound} vs λ_min {exact}"
+        );
+    }
+    let mut bad = ErrorMoments::with_default_initial(&setup.Sigma_delta).unwrap();
+    bad.Sigma_eps[(0, 0)] = -1.0;
+    let err = ctrl
+        .step(&StepInput {
+            x_hat: &x_hat,
+            H_W: &H_W,
+            theta: &theta,
+            objective: &objective(5.0, -5.0),
+            mu_d: &DVector::zeros(4),
+            moments_prev: &bad,
+        })
+        .unwrap_err();
+    assert!(
+        err.to_string()
+            .contains("Sigma_eps is not positive definite"),
+        "{err}"
+    );
+}

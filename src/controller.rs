@@ -20,11 +20,21 @@
 //! [`Ccmpc::new`] and shared, read-only, by every clone of the controller
 //! (one per agent of a fleet).
 //!
+//! **Proposition 2 at run time.** `Σ_Ξ(k) = C + F̃ Σ_ε(k−1) F̃ᵀ`, with
+//! `C` the value of (15)–(16) at `Σ_ε(k−1) = 0` and `F̃ = [F_ε; 0]`. `C` is
+//! certified positive definite once, in [`Ccmpc::new`]; each step certifies
+//! `Σ_ε(k−1) ≻ 0` (a 4 × 4 factorisation), and then
+//! `λ_min(Σ_Ξ(k)) ≥ λ_min(C)` by Weyl's monotonicity theorem (Horn &
+//! Johnson 1990, Cor. 4.3.3), checked against the rounding margin of
+//! [`cholesky_certificate`] for a matrix of norm `‖C‖₂ + ‖F_ε‖₂² ‖Σ_ε‖₂`.
+//! This is Proposition 2's own argument (the conclusion does not need
+//! `Σ_ε(k−1)`), made numerical.
+//!
 //! **Cost of a step** (`docs/performance.md`). The tightening (17) is
 //! computed by the block route of [`crate::eq17_closed_form_bound`]: the
-//! 2×2 position covariances `P_l` are derived from `Σ_Ξ` once per
-//! covariance update, together with its certificate, and cached while
-//! `Σ_ε(k−1)` is unchanged; each step then costs `O(s N_p)` for `b`. The QP
+//! 2×2 position covariances split like `Σ_Ξ`, `P_l = P_l(C) + K_l Σ_ε K_lᵀ`
+//! with `K = G_pos F̃`, so a covariance update costs `O(n² N_p)`, and each
+//! step `O(s N_p)` for `b`. The QP
 //! (10) is written into a buffer kept between steps: the cell rows
 //! `H_{i,u} G_u` block by block from the position rows of `G_u` (`H_i` reads
 //! the position only), the input rows once.
@@ -250,8 +260,10 @@ pub struct StepReport {
     pub cell_rhs: DVector<f64>,
     /// The back end's iteration count.
     pub iterations: u32,
-    /// The smallest eigenvalue of `Σ_Ξ(k)` (Proposition 2's certificate).
-    pub sigma_Xi_min_eigenvalue: f64,
+    /// A certified lower bound on the smallest eigenvalue of `Σ_Ξ(k)`
+    /// (Proposition 2): `λ_min` of `Σ_Ξ` at `Σ_ε(k−1) = 0`, which bounds it
+    /// for every `Σ_ε(k−1) ⪰ 0` (module docs).
+    pub sigma_Xi_min_eigenvalue_bound: f64,
 }
 
 /// The chance-constrained MPC of one agent, with its constant data
@@ -284,11 +296,92 @@ struct Constant {
     Sigma_delta: DMatrix<f64>,
     Sigma_gamma: DMatrix<f64>,
     observer: Observer,
-    /// Position rows of `[G_ε G_γ]` (17).
-    disturbance_rows: PositionRows,
     /// Position rows of `G_u` (`2 N_p × m N_p`): row `2l` (`2l + 1`) is the
     /// `x` (`y`) row of block `l`.
     G_u_pos: DMatrix<f64>,
+    /// The split of `Σ_Ξ(k) = C + F̃ Σ_ε(k−1) F̃ᵀ`, `F̃ = [F_ε; 0]`.
+    split: CovarianceSplit,
+}
+
+/// `Σ_Ξ(k) = C + F̃ Σ_ε(k−1) F̃ᵀ` with `C` the value of (15)–(16) at
+/// `Σ_ε(k−1) = 0` and `F̃ = [F_ε; 0]`: `C` is certified once, and since the
+/// second term is positive semidefinite for every admissible `Σ_ε(k−1)`,
+/// `λ_min(Σ_Ξ(k)) ≥ λ_min(C)` (Weyl's monotonicity theorem, Horn & Johnson
+/// 1990, Cor. 4.3.3). The position blocks `P_l` split the same way.
+#[derive(Debug)]
+struct CovarianceSplit {
+    /// `λ_min(C)`, from its certificate.
+    min_eigenvalue_C: f64,
+    /// `‖C‖₂`.
+    norm_C: f64,
+    /// `‖F_ε‖₂²`.
+    norm_F_sq: f64,
+    /// The `P_l` of `C`.
+    P_blocks_C: Vec<[[f64; 2]; 2]>,
+    /// `K = G_pos F̃` (`2 N_p × n`): row pair `l` maps `ε(k−1)` to the
+    /// position part of block `l` of `[G_ε G_γ] Ξ`.
+    K: DMatrix<f64>,
+    /// Size `(n + p) N_p` of `Ξ`.
+    dim_Xi: usize,
+}
+
+impl CovarianceSplit {
+    fn new(disturbance: &DisturbanceModel, rows: &PositionRows) -> Result<Self, ControllerError> {
+        let n = disturbance.pred.n();
+        let C = disturbance.sigma_Xi(&DMatrix::zeros(n, n))?;
+        let cert = certify_sigma_Xi(&C)?;
+        let F = &disturbance.pred.F_eps;
+        let norm_F = F.clone().singular_values().max();
+        Ok(Self {
+            min_eigenvalue_C: cert.min_eigenvalue,
+            norm_C: cert.max_eigenvalue,
+            norm_F_sq: norm_F * norm_F,
+            P_blocks_C: rows.covariances(&C)?,
+            K: rows.G_pos.columns(0, F.nrows()) * F,
+            dim_Xi: C.nrows(),
+        })
+    }
+
+    /// The certified lower bound on `λ_min(Σ_Ξ(k))` and the blocks `P_l`
+    /// for `Σ_ε(k−1)`.
+    ///
+    /// The bound counts only if it exceeds the rounding margin of
+    /// [`cholesky_certificate`] for a matrix of norm
+    /// `‖C‖₂ + ‖F_ε‖₂² ‖Σ_ε‖₂ ≥ ‖Σ_Ξ(k)‖₂`.
+    fn update(
+        &self,
+        Sigma_eps_prev: &DMatrix<f64>,
+    ) -> Result<(f64, Vec<[[f64; 2]; 2]>), ControllerError> {
+        let cert_eps =
+            cholesky_certificate("Sigma_eps", Sigma_eps_prev).map_err(Prop1Error::from)?;
+        let dim = self.dim_Xi;
+        let norm = self.norm_C + self.norm_F_sq * cert_eps.max_eigenvalue;
+        let margin = crate::prec::PD_MARGIN_FACTOR * dim as f64 * f64::EPSILON * norm;
+        if self.min_eigenvalue_C <= margin {
+            return Err(
+                Prop2Error::NotPositiveDefinite(InputError::NotPositiveDefinite {
+                    name: "Sigma_Xi".to_owned(),
+                    min_eigenvalue: self.min_eigenvalue_C,
+                    margin,
+                })
+                .into(),
+            );
+        }
+        let KS = &self.K * Sigma_eps_prev;
+        let blocks = self
+            .P_blocks_C
+            .iter()
+            .enumerate()
+            .map(|(l, c)| {
+                let (kx, ky) = (self.K.row(2 * l), self.K.row(2 * l + 1));
+                let xx = KS.row(2 * l).dot(&kx);
+                let xy = 0.5 * (KS.row(2 * l).dot(&ky) + KS.row(2 * l + 1).dot(&kx));
+                let yy = KS.row(2 * l + 1).dot(&ky);
+                [[c[0][0] + xx, c[0][1] + xy], [c[1][0] + xy, c[1][1] + yy]]
+            })
+            .collect();
+        Ok((self.min_eigenvalue_C, blocks))
+    }
 }
 
 /// `Σ_ε(k−1)` and what Proposition 2 and (17) derive from the `Σ_Ξ(k)` it
@@ -367,6 +460,7 @@ impl<B: QpBackend> Ccmpc<B> {
             prediction.G_u[((r / 2) * n + idx, c)]
         });
         let input = InputSet::uniform(&settings.u_max, N_p)?;
+        let split = CovarianceSplit::new(&disturbance, &disturbance_rows)?;
         let data = Constant {
             alpha: alpha(degrees_of_freedom(n, p, N_p), settings.P)?,
             Phi: model.Phi().clone(),
@@ -379,8 +473,8 @@ impl<B: QpBackend> Ccmpc<B> {
             Sigma_delta: Sigma_delta.clone(),
             Sigma_gamma: Sigma_gamma.clone(),
             observer: observer.clone(),
-            disturbance_rows,
             G_u_pos,
+            split,
         };
         let qp = qp_buffer(&data, 0);
         Ok(Self {
@@ -468,9 +562,10 @@ impl<B: QpBackend> Ccmpc<B> {
         &self.qp
     }
 
-    /// The position covariances `P_l` of (17) and `λ_min(Σ_Ξ(k))`, from
-    /// `Σ_Ξ(k)` (15)–(16) certified by Proposition 2: the cached ones when
-    /// `Σ_ε(k−1)` equals the cached `Σ_ε(k−1)` exactly, else computed anew.
+    /// The position covariances `P_l` of (17) and a certified lower bound on
+    /// `λ_min(Σ_Ξ(k))` (Proposition 2): the cached ones when `Σ_ε(k−1)`
+    /// equals the cached `Σ_ε(k−1)` exactly, else from the split
+    /// `Σ_Ξ(k) = C + F̃ Σ_ε(k−1) F̃ᵀ` with `C` certified once (module docs).
     fn covariance_blocks(
         &mut self,
         Sigma_eps_prev: &DMatrix<f64>,
@@ -480,13 +575,13 @@ impl<B: QpBackend> Ccmpc<B> {
                 return Ok(c);
             }
         }
-        let d = &self.data;
-        let Sigma_Xi = d.disturbance.sigma_Xi(Sigma_eps_prev)?;
-        let cert = certify_sigma_Xi(&Sigma_Xi)?;
+        let n = self.data.model.n();
+        check_shape("Sigma_eps", Sigma_eps_prev, n, n)?;
+        let (min_eigenvalue, P_blocks) = self.data.split.update(Sigma_eps_prev)?;
         Ok(CovarianceCache {
             Sigma_eps_prev: Sigma_eps_prev.clone(),
-            P_blocks: d.disturbance_rows.covariances(&Sigma_Xi)?,
-            min_eigenvalue: cert.min_eigenvalue,
+            P_blocks,
+            min_eigenvalue,
         })
     }
 
@@ -590,7 +685,7 @@ impl<B: QpBackend> Ccmpc<B> {
             tightening: b,
             cell_rhs: self.qp.h.rows(0, rows).into_owned(),
             iterations: sol.iterations,
-            sigma_Xi_min_eigenvalue: lmin,
+            sigma_Xi_min_eigenvalue_bound: lmin,
         })
     }
 }
