@@ -303,6 +303,9 @@ struct Constant {
     split: CovarianceSplit,
 }
 
+/// A 2 × 2 position covariance `P_l` of (17).
+type PositionBlock = [[f64; 2]; 2];
+
 /// `Σ_Ξ(k) = C + F̃ Σ_ε(k−1) F̃ᵀ` with `C` the value of (15)–(16) at
 /// `Σ_ε(k−1) = 0` and `F̃ = [F_ε; 0]`: `C` is certified once, and since the
 /// second term is positive semidefinite for every admissible `Σ_ε(k−1)`,
@@ -351,7 +354,7 @@ impl CovarianceSplit {
     fn update(
         &self,
         Sigma_eps_prev: &DMatrix<f64>,
-    ) -> Result<(f64, Vec<[[f64; 2]; 2]>), ControllerError> {
+    ) -> Result<(f64, Vec<PositionBlock>), ControllerError> {
         let cert_eps =
             cholesky_certificate("Sigma_eps", Sigma_eps_prev).map_err(Prop1Error::from)?;
         let dim = self.dim_Xi;
