@@ -398,6 +398,30 @@ pub fn delaunay_neighbours(positions: &[[f64; 2]]) -> Result<Vec<Vec<usize>>, Ge
     Ok(nb)
 }
 
+/// The checks shared by [`voronoi_cells`] and [`voronoi_cells_par`] (every
+/// agent inside `W`, no two Delaunay neighbours at one point), then the
+/// Delaunay neighbour lists.
+fn checked_neighbours(
+    region: &ConvexPolygon,
+    positions: &[[f64; 2]],
+) -> Result<Vec<Vec<usize>>, GeometryError> {
+    check_positions(positions)?;
+    for k in 0..positions.len() {
+        check_inside(region, positions, k)?;
+    }
+    let nb = delaunay_neighbours(positions)?;
+    for (i, list) in nb.iter().enumerate() {
+        if let Some(e) = list
+            .iter()
+            .filter(|&&j| j > i)
+            .find_map(|&j| coincident(region, positions, i, j))
+        {
+            return Err(e);
+        }
+    }
+    Ok(nb)
+}
+
 /// All Voronoi cells, each clipped only by its Delaunay neighbours
 /// ([`delaunay_neighbours`]): `O(N log N)` for the triangulation and
 /// `O(s²)` per cell of `s` sides.
@@ -426,20 +450,7 @@ pub fn voronoi_cells(
     region: &ConvexPolygon,
     positions: &[[f64; 2]],
 ) -> Result<Vec<VoronoiCell>, GeometryError> {
-    check_positions(positions)?;
-    for k in 0..positions.len() {
-        check_inside(region, positions, k)?;
-    }
-    let nb = delaunay_neighbours(positions)?;
-    for (i, list) in nb.iter().enumerate() {
-        if let Some(e) = list
-            .iter()
-            .filter(|&&j| j > i)
-            .find_map(|&j| coincident(region, positions, i, j))
-        {
-            return Err(e);
-        }
-    }
+    let nb = checked_neighbours(region, positions)?;
     let mut ws = Workspace::new();
     nb.iter()
         .enumerate()
@@ -473,20 +484,7 @@ pub fn voronoi_cells_par(
     positions: &[[f64; 2]],
 ) -> Result<Vec<VoronoiCell>, GeometryError> {
     use rayon::prelude::*;
-    check_positions(positions)?;
-    for k in 0..positions.len() {
-        check_inside(region, positions, k)?;
-    }
-    let nb = delaunay_neighbours(positions)?;
-    for (i, list) in nb.iter().enumerate() {
-        if let Some(e) = list
-            .iter()
-            .filter(|&&j| j > i)
-            .find_map(|&j| coincident(region, positions, i, j))
-        {
-            return Err(e);
-        }
-    }
+    let nb = checked_neighbours(region, positions)?;
     let cells: Vec<Result<VoronoiCell, GeometryError>> = nb
         .par_iter()
         .enumerate()
