@@ -295,3 +295,68 @@ fn quadrotor_closed_loop_over_many_seeds() {
         20 * 4 * 30_000
     );
 }
+
+/// Issue 5, item 4, on the nonlinear run itself: at sampled outer steps of
+/// the seeded §4.4 run before the gust (`2 ≤ t < 12` s, where `μ_ε = 0`
+/// and `Σ_ε` has converged to its Stein fixed point), the plan `U*(k)` is
+/// replayed open loop through the prediction model (5) over 2000 draws of
+/// `ε(k)`, `δ`, `γ` (`verification::PlanReplay`), and every predicted
+/// estimate `x̂(k+l)`, `l = 1 … N_p`, must stay in the cell the plan was
+/// made for, jointly, with frequency at least `P = 0.999`: judged by the
+/// one-sided binomial test at false-alarm rate 1e-6 (so a pass is not
+/// luck, and a false failure has probability below 1e-6 per sampled step).
+#[test]
+fn plans_of_the_nonlinear_run_keep_their_promise_in_the_prediction_model() {
+    use ccmpc::geometry::ConvexPolygon;
+    use ccmpc::paper::PositionSetup;
+    use ccmpc::prop1_error_covariance::{steady_state_error_covariance, ErrorMoments};
+    use ccmpc::verification::{PlanReplay, ReplayInput};
+    use nalgebra::DVector;
+    use rand::SeedableRng;
+
+    let setup = PositionSetup::paper_prediction().unwrap();
+    let replay = PlanReplay::new(
+        &setup.model,
+        &setup.observer,
+        &setup.Sigma_delta,
+        &setup.Sigma_gamma,
+    )
+    .unwrap();
+    let Sigma_eps =
+        steady_state_error_covariance(&setup.observer, &setup.Sigma_delta, &setup.Sigma_gamma)
+            .unwrap();
+    let eps = ErrorMoments::new(Sigma_eps, DVector::zeros(4)).unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(44);
+    let mut replayed = 0;
+    for row in noisy()
+        .rows
+        .iter()
+        .filter(|r| r.t >= 2.0 && r.t < 12.0)
+        .step_by(7)
+    {
+        let Some(plan) = &row.plan else { continue };
+        let (H_W, theta) = ConvexPolygon::from_vertices(row.cell.clone())
+            .unwrap()
+            .halfplanes();
+        let input = ReplayInput {
+            x_hat: &DVector::from_column_slice(&row.x_hat),
+            U: &DVector::from_column_slice(plan),
+            H_W: &H_W,
+            theta: &theta,
+            eps: &eps,
+            mu_delta: &DVector::zeros(4),
+        };
+        let c = replay.coverage(&input, 2000, &mut rng).unwrap();
+        let p = c.estimate_joint.p_value_at_least(0.999).unwrap();
+        assert!(
+            p > 1e-6,
+            "t = {}, agent {}: {}/{} joint, p = {p:e}",
+            row.t,
+            row.agent + 1,
+            c.estimate_joint.hits,
+            c.estimate_joint.trials
+        );
+        replayed += 1;
+    }
+    assert!(replayed >= 20, "only {replayed} plans replayed");
+}

@@ -139,6 +139,8 @@ pub struct StepRow {
     pub applied: AppliedInput,
     /// The command `[φ, θ]` applied over the step, rad.
     pub command: [f64; 2],
+    /// The optimal plan `U*(k)` when the step was solved (`m N_p`).
+    pub plan: Option<Vec<f64>>,
     /// Wall time of the controller step, µs (not reproducible; excluded
     /// from golden snapshots).
     pub solve_us: f64,
@@ -488,6 +490,7 @@ pub fn run(scenario: &Scenario) -> Result<RunResult, ExperimentError> {
             let report = a.ctrl.step(&input).map_err(ctrl_err)?;
             let solve_us = started.elapsed().as_secs_f64() * 1e6;
             let status = report.outcome.status();
+            let plan = report.outcome.plan().map(|p| p.U.as_slice().to_vec());
             let applied = match &report.outcome {
                 StepOutcome::Optimal(plan) => {
                     a.command = Vector2::new(plan.u[0], plan.u[1]);
@@ -517,6 +520,7 @@ pub fn run(scenario: &Scenario) -> Result<RunResult, ExperimentError> {
                 status,
                 applied,
                 command: [a.command[0], a.command[1]],
+                plan,
                 solve_us,
                 cell: cell.vertices().to_vec(),
             });
