@@ -660,7 +660,9 @@ impl<B: QpBackend> Ccmpc<B> {
             }
         }
         check_finite_vec("h", &qp.h)?;
-        let sol = self.backend.solve(&self.qp)?;
+        // The QP is assembled here from validated inputs (finite, the right
+        // shapes, P symmetric by construction).
+        let sol = self.backend.solve_validated(&self.qp)?;
         let outcome = match sol.status {
             QpStatus::Solved => StepOutcome::Optimal(Plan {
                 u: sol.x.rows(0, m).into_owned(),

@@ -473,6 +473,10 @@ impl QpBackend for ActiveSetBackend {
     /// and for a `P` that is not positive definite.
     fn solve(&mut self, qp: &DenseQp) -> Result<QpSolution, QpError> {
         qp.validate()?;
+        self.solve_validated(qp)
+    }
+
+    fn solve_validated(&mut self, qp: &DenseQp) -> Result<QpSolution, QpError> {
         if self.hessian.as_ref().is_none_or(|c| c.P != qp.P) {
             self.set_hessian(&qp.P)?;
         }

@@ -97,6 +97,10 @@ impl QpBackend for ClarabelBackend {
 
     fn solve(&mut self, qp: &DenseQp) -> Result<QpSolution, QpError> {
         qp.validate()?;
+        self.solve_validated(qp)
+    }
+
+    fn solve_validated(&mut self, qp: &DenseQp) -> Result<QpSolution, QpError> {
         let p = upper_triangle_csc(&qp.P);
         let a = dense_to_csc(&qp.G);
         let cones = [SupportedConeT::NonnegativeConeT(qp.n_constraints())];

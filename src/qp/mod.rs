@@ -188,6 +188,18 @@ pub trait QpBackend {
     /// # Errors
     /// [`QpError`] when the data are malformed or the back end refuses them.
     fn solve(&mut self, qp: &DenseQp) -> Result<QpSolution, QpError>;
+
+    /// Solves a QP whose data are already known to be well formed (the
+    /// right shapes, finite, `P` symmetric): [`DenseQp::validate`] is
+    /// skipped. The controller uses it for the QP it assembles from
+    /// validated inputs; a malformed `qp` gives an unspecified (but
+    /// memory-safe) result. The default forwards to [`QpBackend::solve`].
+    ///
+    /// # Errors
+    /// As [`QpBackend::solve`], less the validation.
+    fn solve_validated(&mut self, qp: &DenseQp) -> Result<QpSolution, QpError> {
+        self.solve(qp)
+    }
 }
 
 /// A back end chosen at run time (e.g. from a scenario file): one of the
@@ -214,6 +226,13 @@ impl QpBackend for SelectedBackend {
         match self {
             SelectedBackend::Clarabel(b) => b.solve(qp),
             SelectedBackend::ActiveSet(b) => b.solve(qp),
+        }
+    }
+
+    fn solve_validated(&mut self, qp: &DenseQp) -> Result<QpSolution, QpError> {
+        match self {
+            SelectedBackend::Clarabel(b) => b.solve_validated(qp),
+            SelectedBackend::ActiveSet(b) => b.solve_validated(qp),
         }
     }
 }
