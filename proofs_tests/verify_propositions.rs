@@ -27,12 +27,11 @@
 
 mod common;
 
-use ccmpc::controller::{CcmpcSettings, ControllerError, StepInput};
+use ccmpc::controller::{CcmpcSettings, ControllerError};
 use ccmpc::eq01_continuous_model::{ContinuousModel, ModelError, StateLayout};
 use ccmpc::eq02_discretisation::{sigma_delta, DiscreteModel};
 use ccmpc::eq03_observer::{LqeWeights, Observer, ObserverError};
 use ccmpc::eq08_error_prediction::ErrorPrediction;
-use ccmpc::eq10_problem::ObjectivePoint;
 use ccmpc::eq15_disturbance_covariance::DisturbanceModel;
 use ccmpc::eq16_error_covariance::StackedNoise;
 use ccmpc::linalg::{cholesky_certificate, InputError};
@@ -529,42 +528,28 @@ fn section_4_sigma_Xi_is_certified_above_the_horizon_free_bound() {
 }
 
 /// A nearly singular `Σ_γ = diag(0.0011, 1e-15)`: `Σ_γ` itself passes its
-/// certificate (margin `16 · 2 · ε · 0.0011 ≈ 7.8e-18`), so the controller
-/// is built, but `Σ_Ξ` has `λ_min ≤ 1e-15` (its `Σ_Γ` block is a principal
-/// submatrix, Cauchy interlacing) against a margin
-/// `16 · 60 · ε · ‖Σ_Ξ‖₂ ≈ 2e-13 ‖Σ_Ξ‖₂`. Positive in exact arithmetic
-/// (the quantitative bound is `1e-15/κ² > 0`), but within rounding of
-/// singular; the step must fail with Proposition 2's typed error, not
-/// return a plan computed from a meaningless `Σ_Ξ⁻¹`.
+/// certificate (margin `16 · 2 · ε · 0.0011 ≈ 7.8e-18`), but `Σ_Ξ` has
+/// `λ_min ≤ 1e-15` (its `Σ_Γ` block is a principal submatrix, Cauchy
+/// interlacing) against a margin `16 · 60 · ε · ‖Σ_Ξ‖₂ ≈ 2e-13 ‖Σ_Ξ‖₂`.
+/// Positive in exact arithmetic (the quantitative bound is `1e-15/κ² > 0`),
+/// but within rounding of singular. The controller certifies `Σ_Ξ` at
+/// `Σ_ε(k−1) = 0` when it is built (a lower bound for every later step, by
+/// Weyl's monotonicity), so it refuses to be built, with Proposition 2's
+/// typed error, rather than return plans computed from a meaningless
+/// `Σ_Ξ⁻¹`.
 #[test]
-fn a_nearly_singular_sigma_gamma_makes_the_step_fail_loudly() {
+fn a_nearly_singular_sigma_gamma_makes_the_controller_fail_loudly() {
     let s = PositionSetup::paper_prediction().unwrap();
     let Sigma_gamma = DMatrix::from_diagonal(&DVector::from_vec(vec![0.0011, 1e-15]));
     assert!(cholesky_certificate("Sigma_gamma", &Sigma_gamma).is_ok());
-    let mut ctrl = ccmpc::controller::Ccmpc::new(
+    let err = ccmpc::controller::Ccmpc::new(
         &s.model,
         &s.observer,
         &s.Sigma_delta,
         &Sigma_gamma,
         CcmpcSettings::default(),
     )
-    .unwrap();
-    let H_W = DMatrix::from_row_slice(4, 2, &[1.0, 0.0, -1.0, 0.0, 0.0, 1.0, 0.0, -1.0]);
-    let theta = DVector::from_vec(vec![10.0, 0.0, 0.0, 10.0]);
-    let moments = ErrorMoments::with_default_initial(&s.Sigma_delta).unwrap();
-    let err = ctrl
-        .step(&StepInput {
-            x_hat: &DVector::from_vec(vec![1.0, 0.0, -1.0, 0.0]),
-            H_W: &H_W,
-            theta: &theta,
-            objective: &ObjectivePoint {
-                x0: DVector::from_vec(vec![5.0, 0.0, -5.0, 0.0]),
-                u0: DVector::zeros(2),
-            },
-            mu_d: &DVector::zeros(4),
-            moments_prev: &moments,
-        })
-        .unwrap_err();
+    .unwrap_err();
     let msg = err.to_string();
     eprintln!("{msg}");
     assert!(
