@@ -301,6 +301,9 @@ struct Constant {
     G_u_pos: DMatrix<f64>,
     /// The split of `Σ_Ξ(k) = C + F̃ Σ_ε(k−1) F̃ᵀ`, `F̃ = [F_ε; 0]`.
     split: CovarianceSplit,
+    /// Cholesky factorisation of the Hessian `P` of (11) (certified in
+    /// [`Ccmpc::new`]), for the unconstrained optimum.
+    P_cholesky: nalgebra::Cholesky<f64, nalgebra::Dyn>,
 }
 
 /// A 2 × 2 position covariance `P_l` of (17).
@@ -464,6 +467,16 @@ impl<B: QpBackend> Ccmpc<B> {
         });
         let input = InputSet::uniform(&settings.u_max, N_p)?;
         let split = CovarianceSplit::new(&disturbance, &disturbance_rows)?;
+        cholesky_certificate("P", &cost.P)?;
+        let P_cholesky =
+            cost.P
+                .clone()
+                .cholesky()
+                .ok_or_else(|| InputError::NotPositiveDefinite {
+                    name: "P".to_owned(),
+                    min_eigenvalue: f64::NAN,
+                    margin: 0.0,
+                })?;
         let data = Constant {
             alpha: alpha(degrees_of_freedom(n, p, N_p), settings.P)?,
             Phi: model.Phi().clone(),
@@ -478,6 +491,7 @@ impl<B: QpBackend> Ccmpc<B> {
             observer: observer.clone(),
             G_u_pos,
             split,
+            P_cholesky,
         };
         let qp = qp_buffer(&data, 0);
         Ok(Self {
@@ -616,12 +630,9 @@ impl<B: QpBackend> Ccmpc<B> {
         // (15)–(16) and Proposition 2, once per covariance.
         let cov = self.covariance_blocks(&moments.Sigma_eps)?;
         let lmin = cov.min_eigenvalue;
-        let mu_Delta = constant_mu_Delta(&self.mu_delta(input.mu_d)?, N_p);
-        let mu_Xi = d.disturbance.mu_Xi(&moments.mu_eps, &mu_Delta)?;
+        let PredictionTerms { free, G_eps_mu, q } = self.prediction_terms(input)?;
 
         // (17) by the block route: G μ_Ξ = G_ε μ_E (μ_Γ = 0).
-        let nN = n * N_p;
-        let G_eps_mu = &d.prediction.G_eps * mu_Xi.rows(0, nN);
         let layout = d.model.layout();
         let (ix, iy) = (layout.x_index(), layout.y_index());
         let means: Vec<[f64; 2]> = (0..N_p)
@@ -629,16 +640,6 @@ impl<B: QpBackend> Ccmpc<B> {
             .collect();
         let b = block_bound(input.H_W, &cov.P_blocks, &means, d.alpha)?;
         self.cache = Some(cov);
-
-        // (11): q = 2 G_uᵀ Q (F x̂ + G_ε μ_E − X⁰) − 2 R U⁰.
-        let free = &d.prediction.F * input.x_hat;
-        let mut deviation = &free + &G_eps_mu;
-        for (i, v) in deviation.iter_mut().enumerate() {
-            *v -= input.objective.x0[i % n];
-        }
-        let q = d
-            .cost
-            .linear_term(&deviation, input.objective.U0(N_p).as_ref())?;
 
         // (10) with (12): H_{i,u} G_u U ≤ θ_{i,u} − H_{i,u} F x̂ + b.
         let rows = s * N_p;
@@ -696,6 +697,26 @@ impl<B: QpBackend> Ccmpc<B> {
 }
 
 impl<B: QpBackend> Ccmpc<B> {
+    /// The terms of the step shared by (11) and (17): the free response
+    /// `F x̂`, the mean `G_ε μ_E(k)` with `μ_E = F_ε μ_ε(k−1) + G_δ^ε μ_Δ`,
+    /// and the linear term `q = 2 G_uᵀ Q (F x̂ + G_ε μ_E − X⁰) − 2 R U⁰`.
+    fn prediction_terms(&self, input: &StepInput<'_>) -> Result<PredictionTerms, ControllerError> {
+        let d = &*self.data;
+        let (n, N_p) = (d.model.n(), d.settings.N_p);
+        let mu_Delta = constant_mu_Delta(&self.mu_delta(input.mu_d)?, N_p);
+        let mu_E = d.disturbance.mu_E(&input.moments_prev.mu_eps, &mu_Delta)?;
+        let G_eps_mu = &d.prediction.G_eps * mu_E;
+        let free = &d.prediction.F * input.x_hat;
+        let mut deviation = &free + &G_eps_mu;
+        for (i, v) in deviation.iter_mut().enumerate() {
+            *v -= input.objective.x0[i % n];
+        }
+        let q = d
+            .cost
+            .linear_term(&deviation, input.objective.U0(N_p).as_ref())?;
+        Ok(PredictionTerms { free, G_eps_mu, q })
+    }
+
     /// The minimiser of the cost (11) without the cell constraint (12),
     /// `U = −P⁻¹ q`, clipped element-wise to the input set (10c): the
     /// last-resort input of a caller whose step had no optimum (see
@@ -708,28 +729,22 @@ impl<B: QpBackend> Ccmpc<B> {
         input: &StepInput<'_>,
     ) -> Result<DVector<f64>, ControllerError> {
         let d = &*self.data;
-        let N_p = d.settings.N_p;
         check_vec_len("x_hat", input.x_hat, d.model.n())?;
         check_finite_vec("x_hat", input.x_hat)?;
-        let mu_Delta = constant_mu_Delta(&self.mu_delta(input.mu_d)?, N_p);
-        let mu_E = d.disturbance.mu_E(&input.moments_prev.mu_eps, &mu_Delta)?;
-        let pred = &d.prediction;
-        let deviation = &pred.F * input.x_hat + &pred.G_eps * mu_E - input.objective.X0(N_p);
-        let q = d
-            .cost
-            .linear_term(&deviation, input.objective.U0(N_p).as_ref())?;
-        let chol = cholesky_certificate("P", &d.cost.P)?;
-        let L = &chol.cholesky_factor;
-        let U = L
-            .solve_lower_triangular(&(-q))
-            .and_then(|w| L.transpose().solve_upper_triangular(&w))
-            .ok_or_else(|| InputError::NotPositiveDefinite {
-                name: "P".to_owned(),
-                min_eigenvalue: chol.min_eigenvalue,
-                margin: chol.margin,
-            })?;
+        let q = self.prediction_terms(input)?.q;
+        let U = d.P_cholesky.solve(&(-q));
         Ok(d.input.clip(&U))
     }
+}
+
+/// What [`Ccmpc`]'s `prediction_terms` computes for a step.
+struct PredictionTerms {
+    /// `F x̂(k)`.
+    free: DVector<f64>,
+    /// `G_ε μ_E(k)`.
+    G_eps_mu: DVector<f64>,
+    /// The linear term `q` of (11).
+    q: DVector<f64>,
 }
 
 /// A QP buffer for cells of `s` facets: `P` of (11), zero cell rows, and the
