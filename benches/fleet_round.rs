@@ -20,7 +20,7 @@ use ccmpc::geometry::chebyshev::chebyshev_centre_fast;
 use ccmpc::geometry::ConvexPolygon;
 use ccmpc::paper::PositionSetup;
 use ccmpc::prop1_error_covariance::ErrorMoments;
-use ccmpc::qp::{ClarabelBackend, QpBackend, SelectedBackend};
+use ccmpc::qp::{QpBackend, SelectedBackend};
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use nalgebra::DVector;
 use rand::{Rng, SeedableRng};
@@ -32,15 +32,9 @@ const SPACING: f64 = 10.0;
 /// Seed of the grid jitter.
 const SEED: u64 = 6;
 
-/// The back ends compared: one line per back end.
+/// The back ends compared.
 fn backends() -> Vec<(&'static str, SelectedBackend)> {
-    vec![
-        (
-            "clarabel",
-            SelectedBackend::Clarabel(ClarabelBackend::default()),
-        ),
-        ("active_set", SelectedBackend::ActiveSet(Box::default())),
-    ]
+    SelectedBackend::both()
 }
 
 struct Agent<B: QpBackend> {

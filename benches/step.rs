@@ -10,8 +10,8 @@
 //! [`Ccmpc::step`]) with converged moments (the cached covariance, the usual
 //! case) and with a new `Σ_ε(k−1)` at every step.
 //!
-//! Generic over [`QpBackend`]: `backends()` lists the back ends compared;
-//! adding one is one line there.
+//! Generic over [`QpBackend`]: `backends()` lists the back ends compared
+//! (both of the crate's, [`SelectedBackend::both`]).
 #![allow(non_snake_case)]
 
 use std::hint::black_box;
@@ -28,7 +28,7 @@ use ccmpc::geometry::{chebyshev_centre, ConvexPolygon};
 use ccmpc::paper::PositionSetup;
 use ccmpc::prop1_error_covariance::ErrorMoments;
 use ccmpc::prop2_positive_definite::certify_sigma_Xi;
-use ccmpc::qp::{ClarabelBackend, QpBackend, SelectedBackend};
+use ccmpc::qp::{QpBackend, SelectedBackend};
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use nalgebra::DVector;
 
@@ -37,15 +37,9 @@ const AGENTS: [[f64; 2]; 4] = [[1.0, 1.0], [1.0, -1.0], [-1.0, 1.0], [-1.0, -1.0
 /// Agent 2 of the paper (index 1).
 const AGENT: usize = 1;
 
-/// The back ends compared: one line per back end.
+/// The back ends compared.
 fn backends() -> Vec<(&'static str, SelectedBackend)> {
-    vec![
-        (
-            "clarabel",
-            SelectedBackend::Clarabel(ClarabelBackend::default()),
-        ),
-        ("active_set", SelectedBackend::ActiveSet(Box::default())),
-    ]
+    SelectedBackend::both()
 }
 
 fn region() -> ConvexPolygon {

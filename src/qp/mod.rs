@@ -214,6 +214,21 @@ pub enum SelectedBackend {
     ActiveSet(Box<active_set::ActiveSetBackend>),
 }
 
+impl SelectedBackend {
+    /// Both back ends with their default settings, named as in reports:
+    /// what the benchmarks compare.
+    #[must_use]
+    pub fn both() -> Vec<(&'static str, SelectedBackend)> {
+        vec![
+            (
+                "clarabel",
+                SelectedBackend::Clarabel(ClarabelBackend::default()),
+            ),
+            ("active_set", SelectedBackend::ActiveSet(Box::default())),
+        ]
+    }
+}
+
 impl QpBackend for SelectedBackend {
     fn name(&self) -> &'static str {
         match self {
