@@ -103,6 +103,7 @@ fn check_partition(seed: u64, m: usize, n: usize) -> Result<(), TestCaseError> {
                         "bisector normal points the wrong way"
                     );
                 }
+                other => prop_assert!(false, "{other:?} in a cell of distinct agents"),
             }
         }
     }

@@ -9,6 +9,7 @@
 mod common;
 
 mod chance_bound;
+mod coincident_generators;
 mod controller;
 mod deployment;
 mod experiment;

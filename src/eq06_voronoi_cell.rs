@@ -35,8 +35,12 @@ use crate::prec::{
     GEOM_AREA_REL, GEOM_COINCIDENT_REL, GEOM_CONTAINS_REL, GEOM_MERGE_REL, GEOM_ON_LINE_REL,
 };
 
+mod ties;
+pub use ties::{voronoi_partition, Partition, TieGroup};
+
 /// Where a facet (a row of `H_{i,W}`) of a Voronoi cell comes from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[non_exhaustive]
 pub enum FacetSource {
     /// Edge `edge` of the region `W` (its index in
     /// [`ConvexPolygon::vertices`] order).
@@ -47,6 +51,13 @@ pub enum FacetSource {
     /// The bisector between the cell's agent and agent `agent`.
     Neighbour {
         /// The neighbouring agent.
+        agent: usize,
+    },
+    /// A cut between the cell's agent and agent `agent`, whose generators
+    /// coincide: the tie-break rule of [`voronoi_partition`] (beyond the
+    /// paper; `docs/robustness.md#coincident-generators`).
+    Tie {
+        /// The agent on the other side of the cut.
         agent: usize,
     },
 }
@@ -112,10 +123,11 @@ impl VoronoiCell {
         self.polygon.vertices()
     }
 
-    /// The agents whose bisector is a facet of the cell, in facet order.
+    /// The agents whose bisector (or, for tied generators, whose tie-break
+    /// cut, [`FacetSource::Tie`]) is a facet of the cell, in facet order.
     pub fn neighbours(&self) -> impl Iterator<Item = usize> + '_ {
         self.sources.iter().filter_map(|s| match s {
-            FacetSource::Neighbour { agent } => Some(*agent),
+            FacetSource::Neighbour { agent } | FacetSource::Tie { agent } => Some(*agent),
             FacetSource::Region { .. } => None,
         })
     }
@@ -256,11 +268,22 @@ fn clip_cell(
             }
         }
     }
+    finish_cell(i, &ws.v, &ws.l, scale)
+}
+
+/// The cell of agent `i` from its clipped vertices and facet labels, or
+/// [`GeometryError::ZeroAreaCell`] if it is (numerically) empty.
+fn finish_cell(
+    i: usize,
+    v: &[[f64; 2]],
+    l: &[Facet],
+    scale: f64,
+) -> Result<VoronoiCell, GeometryError> {
     let area_tol = GEOM_AREA_REL * scale * scale;
-    let area = if ws.v.len() < 3 {
+    let area = if v.len() < 3 {
         0.0
     } else {
-        crate::geometry::clip::area_centroid(&ws.v).0
+        crate::geometry::clip::area_centroid(v).0
     };
     if area <= area_tol {
         return Err(GeometryError::ZeroAreaCell {
@@ -269,14 +292,14 @@ fn clip_cell(
             tolerance: area_tol,
         });
     }
-    let s = ws.v.len();
-    let H_W = DMatrix::from_fn(s, 2, |r, c| ws.l[r].n[c]);
-    let theta = DVector::from_iterator(s, ws.l.iter().map(|f| f.theta));
-    let sources = ws.l.iter().map(|f| f.source).collect();
+    let s = v.len();
+    let H_W = DMatrix::from_fn(s, 2, |r, c| l[r].n[c]);
+    let theta = DVector::from_iterator(s, l.iter().map(|f| f.theta));
+    let sources = l.iter().map(|f| f.source).collect();
     let polygon = ConvexPolygon::from_parts(
-        ws.v.clone(),
-        ws.l.iter().map(|f| f.n).collect(),
-        ws.l.iter().map(|f| f.theta).collect(),
+        v.to_vec(),
+        l.iter().map(|f| f.n).collect(),
+        l.iter().map(|f| f.theta).collect(),
     );
     Ok(VoronoiCell {
         agent: i,
@@ -363,8 +386,29 @@ pub fn voronoi_cell(
 /// ```
 pub fn delaunay_neighbours(positions: &[[f64; 2]]) -> Result<Vec<Vec<usize>>, GeometryError> {
     check_positions(positions)?;
+    let (nb, duplicates) = triangulate(positions)?;
+    if let Some(&(first, k)) = duplicates.first() {
+        return Err(GeometryError::CoincidentAgents {
+            i: first,
+            j: k,
+            distance: norm(sub(positions[first], positions[k])),
+            tolerance: 0.0,
+        });
+    }
+    Ok(nb)
+}
+
+/// Spade's triangulation of the (checked, finite) positions: the Delaunay
+/// neighbours of every agent (sorted, without repeats), and the pairs
+/// `(first, k)` of an agent `k` at exactly the position of an earlier
+/// agent `first` (spade keeps one vertex for both, so `k` has no
+/// neighbours of its own).
+fn triangulate(
+    positions: &[[f64; 2]],
+) -> Result<(Vec<Vec<usize>>, Vec<(usize, usize)>), GeometryError> {
     let mut dt: DelaunayTriangulation<Point2<f64>> = DelaunayTriangulation::new();
     let mut owner = Vec::with_capacity(positions.len());
+    let mut duplicates = Vec::new();
     for (k, p) in positions.iter().enumerate() {
         let before = dt.num_vertices();
         let h = dt
@@ -374,15 +418,10 @@ pub fn delaunay_neighbours(positions: &[[f64; 2]]) -> Result<Vec<Vec<usize>>, Ge
                 message: e.to_string(),
             })?;
         if dt.num_vertices() == before {
-            let first: usize = owner[h.index()];
-            return Err(GeometryError::CoincidentAgents {
-                i: first,
-                j: k,
-                distance: norm(sub(positions[first], *p)),
-                tolerance: 0.0,
-            });
+            duplicates.push((owner[h.index()], k));
+        } else {
+            owner.push(k);
         }
-        owner.push(k);
     }
     let mut nb = vec![Vec::new(); positions.len()];
     for e in dt.undirected_edges() {
@@ -395,7 +434,7 @@ pub fn delaunay_neighbours(positions: &[[f64; 2]]) -> Result<Vec<Vec<usize>>, Ge
         list.sort_unstable();
         list.dedup();
     }
-    Ok(nb)
+    Ok((nb, duplicates))
 }
 
 /// The checks shared by [`voronoi_cells`] and [`voronoi_cells_par`] (every
@@ -483,8 +522,18 @@ pub fn voronoi_cells_par(
     region: &ConvexPolygon,
     positions: &[[f64; 2]],
 ) -> Result<Vec<VoronoiCell>, GeometryError> {
-    use rayon::prelude::*;
     let nb = checked_neighbours(region, positions)?;
+    clip_all_par(region, positions, &nb)
+}
+
+/// Every agent's cell clipped by its neighbours `nb[i]`, in parallel, one
+/// workspace per worker; the first failing agent in index order.
+fn clip_all_par(
+    region: &ConvexPolygon,
+    positions: &[[f64; 2]],
+    nb: &[Vec<usize>],
+) -> Result<Vec<VoronoiCell>, GeometryError> {
+    use rayon::prelude::*;
     let cells: Vec<Result<VoronoiCell, GeometryError>> = nb
         .par_iter()
         .enumerate()
@@ -510,87 +559,4 @@ pub fn voronoi_cells_direct(
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn square() -> ConvexPolygon {
-        ConvexPolygon::rectangle(-10.0, 10.0, -10.0, 10.0).unwrap()
-    }
-
-    #[test]
-    fn one_agent_owns_the_whole_region() {
-        let cell = voronoi_cell(&square(), &[[3.0, -2.0]], 0).unwrap();
-        assert!((cell.area() - 400.0).abs() < 1e-12);
-        let edges: Vec<_> = (0..4).map(|edge| FacetSource::Region { edge }).collect();
-        assert_eq!(cell.sources, edges);
-    }
-
-    #[test]
-    fn errors_name_the_agents() {
-        let w = square();
-        let e = voronoi_cell(&w, &[[1.0, 1.0], [2.0, 2.0], [1.0, 1.0]], 2).unwrap_err();
-        assert!(
-            matches!(e, GeometryError::CoincidentAgents { i: 0, j: 2, .. }),
-            "{e}"
-        );
-        assert!(
-            e.to_string()
-                .starts_with("agents 0 and 2 are at the same position"),
-            "{e}"
-        );
-        let e = voronoi_cells(&w, &[[1.0, 1.0], [2.0, 2.0], [1.0, 1.0]]).unwrap_err();
-        assert!(
-            matches!(e, GeometryError::CoincidentAgents { i: 0, j: 2, .. }),
-            "{e}"
-        );
-        let e = voronoi_cell(&w, &[[11.0, 0.0], [0.0, 0.0]], 0).unwrap_err();
-        assert!(
-            matches!(e, GeometryError::AgentOutsideRegion { agent: 0, .. }),
-            "{e}"
-        );
-        assert!(e.to_string().contains("violates a facet by 1e0"), "{e}");
-        // The other agent outside W does not stop agent 1's own cell …
-        assert!(voronoi_cell(&w, &[[11.0, 0.0], [0.0, 0.0]], 1).is_ok());
-        // … but all cells need all agents inside.
-        let e = voronoi_cells(&w, &[[0.0, 0.0], [11.0, 0.0]]).unwrap_err();
-        assert!(
-            matches!(e, GeometryError::AgentOutsideRegion { agent: 1, .. }),
-            "{e}"
-        );
-        assert_eq!(
-            voronoi_cell(&w, &[], 0).unwrap_err(),
-            GeometryError::NoAgents
-        );
-        let e = voronoi_cell(&w, &[[0.0, 0.0]], 1).unwrap_err();
-        assert_eq!(e.to_string(), "agent index 1 is out of range for 1 agents");
-        let e = voronoi_cell(&w, &[[0.0, f64::NAN]], 0).unwrap_err();
-        assert_eq!(e.to_string(), "positions[0,1] = NaN is not finite");
-    }
-
-    #[test]
-    fn two_agents_split_along_their_bisector() {
-        // Agents (−2, 0) and (4, 0): bisector x = 1 (by hand); agent 0 gets
-        // [−10, 1] × [−10, 10], area 220, and the row (1, 0)·x ≤ 1.
-        let cell = voronoi_cell(&square(), &[[-2.0, 0.0], [4.0, 0.0]], 0).unwrap();
-        assert!((cell.area() - 220.0).abs() < 1e-10);
-        let k = cell
-            .sources
-            .iter()
-            .position(|s| *s == FacetSource::Neighbour { agent: 1 })
-            .unwrap();
-        assert!((cell.H_W[(k, 0)] - 1.0).abs() < 1e-15 && cell.H_W[(k, 1)].abs() < 1e-15);
-        assert!((cell.theta[k] - 1.0).abs() < 1e-15);
-        // The right edge of W (edge 1) is no longer a facet.
-        assert!(!cell.sources.contains(&FacetSource::Region { edge: 1 }));
-        assert_eq!(cell.sources.len(), 4);
-    }
-
-    #[test]
-    fn a_far_agent_contributes_no_row() {
-        // Agent 2 at (−9, 0) is hidden behind agent 1 at (−5, 0) from agent
-        // 0 at (5, 0): agent 0's cell is x ≥ 0 only.
-        let cell = voronoi_cell(&square(), &[[5.0, 0.0], [-5.0, 0.0], [-9.0, 0.0]], 0).unwrap();
-        assert_eq!(cell.neighbours().collect::<Vec<_>>(), vec![1]);
-        assert!((cell.area() - 200.0).abs() < 1e-10);
-    }
-}
+mod tests;

@@ -7,7 +7,7 @@ use rayon::prelude::*;
 use thiserror::Error;
 
 use super::agent::{AgentError, AgentStep, DeploymentAgent};
-use crate::eq06_voronoi_cell::{voronoi_cells_par, VoronoiCell};
+use crate::eq06_voronoi_cell::{voronoi_partition, TieGroup, VoronoiCell};
 use crate::geometry::{ConvexPolygon, GeometryError};
 use crate::linalg::{check_finite_vec, check_vec_len, InputError};
 use crate::qp::{ClarabelBackend, QpBackend};
@@ -35,8 +35,8 @@ pub enum FleetError {
         /// What is wrong with it.
         source: InputError,
     },
-    /// The cells could not be computed (for example two estimates at one
-    /// point).
+    /// The cells could not be computed (a cell numerically empty, or a
+    /// coordinate the triangulation refuses).
     #[error(transparent)]
     Geometry(#[from] GeometryError),
     /// An agent's control step could not be taken.
@@ -59,6 +59,11 @@ pub struct FleetRound {
     /// Per agent: its estimated position lay outside `W`, so the nearest
     /// point of `W` stood in for it in the tessellation.
     pub estimate_outside_region: Vec<bool>,
+    /// The groups of agents whose generators coincided (for example two
+    /// estimates outside `W` with the same nearest point), whose common
+    /// cell was split by the tie-break rule of [`voronoi_partition`]
+    /// (beyond the paper); empty in an ordinary round.
+    pub ties: Vec<TieGroup>,
 }
 
 /// A fleet deployed in the region `W`: one [`DeploymentAgent`] per vehicle.
@@ -117,7 +122,10 @@ impl<B: QpBackend + Send> Fleet<B> {
     ///    its nearest point of `W`, and flagged
     ///    ([`FleetRound::estimate_outside_region`]).
     /// 2. The cells (6) by the Delaunay route, clipped in parallel
-    ///    ([`voronoi_cells_par`]).
+    ///    ([`voronoi_partition`]); generators that coincide (to
+    ///    `GEOM_COINCIDENT_REL · scale(W)`) share their cell by its
+    ///    documented tie-break rule, reported in [`FleetRound::ties`],
+    ///    so that the cells always partition `W`.
     /// 3. Every agent's [`DeploymentAgent::control`] with its own estimate
     ///    and cell, agents in parallel. The agents are independent, so the
     ///    result does not depend on the number of threads.
@@ -155,7 +163,8 @@ impl<B: QpBackend + Send> Fleet<B> {
                 positions.push(p);
             }
         }
-        let cells = voronoi_cells_par(&self.region, &positions)?;
+        let partition = voronoi_partition(&self.region, &positions)?;
+        let cells = partition.cells;
         let prepared: Vec<Result<_, AgentError>> = self
             .agents
             .par_iter_mut()
@@ -177,6 +186,7 @@ impl<B: QpBackend + Send> Fleet<B> {
             cells,
             steps,
             estimate_outside_region,
+            ties: partition.ties,
         })
     }
 }

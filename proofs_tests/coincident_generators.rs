@@ -1,0 +1,224 @@
+//! Coincident generators (beyond the paper): `voronoi_partition`'s
+//! tie-break rule still partitions `W`, on random regions with agents
+//! repeated exactly, repeated to within the tolerance, and piled onto a
+//! corner of `W` (the fleet's nearest-point replacement of estimates
+//! outside `W`); without a tie it is eq. (6) bit for bit; and a fleet whose
+//! estimates collapse onto one corner completes its round.
+//!
+//! $$ \mathbb{W} = \bigcup_i \mathbb{V}_i, \qquad
+//!    \operatorname{area}(\mathbb{V}_i \cap \mathbb{V}_j) = 0 \ (i \ne j),
+//!    \qquad \operatorname{area}(\mathbb{V}_i) > 0 $$
+
+use crate::common::geometry::{instance, intersection_area, random_point};
+use crate::common::proptest_config;
+use ccmpc::eq06_voronoi_cell::{
+    voronoi_cells, voronoi_cells_par, voronoi_partition, FacetSource, VoronoiCell,
+};
+use ccmpc::geometry::{ConvexPolygon, GeometryError};
+use ccmpc::nalgebra::DVector;
+use ccmpc::prec::GEOM_COINCIDENT_REL;
+use ccmpc::{DeploymentAgent, Fleet};
+use proptest::prelude::*;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// A random instance with ties forced in: agents copied exactly onto
+/// earlier ones, moved to within `0.4 τ` of earlier ones, and copies of a
+/// vertex of `W`.
+fn tied_instance(seed: u64, m: usize, n: usize) -> (ConvexPolygon, Vec<[f64; 2]>) {
+    let (w, mut agents) = instance(seed, m, n);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x71e5);
+    let tau = GEOM_COINCIDENT_REL * w.scale();
+    let corner = w.vertices()[rng.random_range(0..w.vertices().len())];
+    for k in 1..n {
+        match rng.random_range(0..4) {
+            0 => {
+                let j = rng.random_range(0..k);
+                agents[k] = agents[j];
+            }
+            1 => {
+                let j = rng.random_range(0..k);
+                let a: f64 = rng.random_range(0.0..std::f64::consts::TAU);
+                let p = [
+                    agents[j][0] + 0.4 * tau * a.cos(),
+                    agents[j][1] + 0.4 * tau * a.sin(),
+                ];
+                if w.contains(p, 0.0) {
+                    agents[k] = p;
+                }
+            }
+            2 => {
+                agents[k] = corner;
+            }
+            _ => {}
+        }
+    }
+    (w, agents)
+}
+
+fn check_tied_partition(seed: u64, m: usize, n: usize) -> Result<usize, TestCaseError> {
+    let (w, agents) = tied_instance(seed, m, n);
+    let p = voronoi_partition(&w, &agents).map_err(|e| TestCaseError::fail(e.to_string()))?;
+    prop_assert_eq!(p.cells.len(), n);
+
+    // 1. One cell per agent, of positive area; the areas add up to W's.
+    let mut total = 0.0;
+    for (i, c) in p.cells.iter().enumerate() {
+        prop_assert_eq!(c.agent, i);
+        prop_assert!(c.area() > 0.0, "cell {} is empty", i);
+        total += c.area();
+    }
+    prop_assert!(
+        (total - w.area()).abs() <= 1e-9 * w.area(),
+        "areas add up to {total}, W has {}",
+        w.area()
+    );
+
+    // 2. Pairwise overlaps of zero area.
+    for i in 0..n {
+        for j in i + 1..n {
+            let a = intersection_area(p.cells[i].vertices(), p.cells[j].vertices());
+            prop_assert!(a <= 1e-10 * w.area(), "cells {i} and {j} overlap by {a:e}");
+        }
+    }
+
+    // 3. Every random point of W is in some cell, every cell is in W.
+    let tol = 1e-9 * w.scale();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xc0de);
+    for _ in 0..40 {
+        let x = random_point(&mut rng, &w, 0.0);
+        prop_assert!(p.cells.iter().any(|c| c.polygon.contains(x, tol)));
+    }
+    for c in &p.cells {
+        prop_assert!(c.vertices().iter().all(|v| w.contains(*v, tol)));
+    }
+
+    // 4. The groups are exactly the classes of "within τ", closed under
+    //    chains (checked against all pairs, not the Delaunay graph).
+    let tau = GEOM_COINCIDENT_REL * w.scale();
+    let mut group_of = vec![usize::MAX; n];
+    for (g, t) in p.ties.iter().enumerate() {
+        prop_assert!(t.agents.len() >= 2 && t.agents.windows(2).all(|a| a[0] < a[1]));
+        for &a in &t.agents {
+            prop_assert_eq!(group_of[a], usize::MAX, "agent {} in two groups", a);
+            group_of[a] = g;
+        }
+    }
+    for i in 0..n {
+        for j in i + 1..n {
+            let d = (agents[i][0] - agents[j][0]).hypot(agents[i][1] - agents[j][1]);
+            if d <= tau {
+                prop_assert!(
+                    group_of[i] != usize::MAX && group_of[i] == group_of[j],
+                    "agents {i} and {j} are {d:e} apart but not grouped"
+                );
+            }
+        }
+    }
+
+    // 5. Every facet's source is consistent: a tie cut only between two
+    //    agents of one group, and its row an axis direction.
+    for c in &p.cells {
+        for (r, s) in c.sources.iter().enumerate() {
+            if let FacetSource::Tie { agent } = *s {
+                prop_assert!(group_of[c.agent] != usize::MAX);
+                prop_assert_eq!(group_of[agent], group_of[c.agent]);
+                let axis = p.ties[group_of[agent]].axis;
+                prop_assert_eq!(c.H_W[(r, 1 - axis)], 0.0);
+                prop_assert_eq!(c.H_W[(r, axis)].abs(), 1.0);
+            }
+        }
+    }
+    Ok(p.ties.len())
+}
+
+proptest! {
+    #![proptest_config(proptest_config(64, 2024))]
+
+    #[test]
+    fn tied_generators_still_partition_w(seed in any::<u64>(), m in 3usize..10, n in 2usize..25) {
+        check_tied_partition(seed, m, n)?;
+    }
+
+    #[test]
+    fn without_ties_the_partition_is_eq6(seed in any::<u64>(), m in 3usize..10, n in 1usize..25) {
+        let (w, agents) = instance(seed, m, n);
+        let p = voronoi_partition(&w, &agents).map_err(|e| TestCaseError::fail(e.to_string()))?;
+        prop_assert!(p.ties.is_empty());
+        prop_assert_eq!(p.cells, voronoi_cells_par(&w, &agents).unwrap());
+    }
+}
+
+#[test]
+fn the_property_test_meets_ties() {
+    // The generator above really produces groups (else the property test
+    // would check nothing about the rule).
+    let groups: usize = (0..20)
+        .map(|seed| check_tied_partition(seed, 5, 12).unwrap())
+        .sum();
+    assert!(groups >= 20, "{groups} groups in 20 instances");
+}
+
+#[test]
+fn three_agents_at_one_point_get_three_equal_slabs() {
+    // By hand: agents 0, 1, 2 at (2, 3) alone in W = [0, 6] × [0, 4]: the
+    // common cell is W, wider in x, cut at x = 2 and x = 4 into three
+    // 2 × 4 slabs, agent 0 left, agent 2 right.
+    let w = ConvexPolygon::rectangle(0.0, 6.0, 0.0, 4.0).unwrap();
+    let p = voronoi_partition(&w, &[[2.0, 3.0]; 3]).unwrap();
+    assert_eq!(p.ties.len(), 1);
+    assert_eq!((p.ties[0].agents.clone(), p.ties[0].axis), (vec![0, 1, 2], 0));
+    for (i, c) in p.cells.iter().enumerate() {
+        assert!((c.area() - 8.0).abs() < 1e-12, "agent {i}: {}", c.area());
+        let mid = 1.0 + 2.0 * i as f64;
+        assert!(c.polygon.contains([mid, 2.0], 0.0));
+        assert!(!c.polygon.contains([mid + 1.5, 2.0], 0.0));
+    }
+    // The middle slab is bounded by both cuts, named after its neighbours.
+    let nb: Vec<usize> = p.cells[1].neighbours().collect();
+    assert_eq!(nb.len(), 2);
+    assert!(nb.contains(&0) && nb.contains(&2));
+    // Eq. (6) itself has no partition for these generators.
+    assert!(matches!(
+        voronoi_cells(&w, &[[2.0, 3.0]; 3]),
+        Err(GeometryError::CoincidentAgents { i: 0, j: 1, .. })
+    ));
+}
+
+#[test]
+fn a_third_agent_sees_the_group_as_its_representative() {
+    // Agents 1 and 2 at (5, 0), agent 0 at (−5, 0) in [−10, 10]²: agent 0's
+    // cell is the half x ≤ 0 of eq. (6) with agent 1 alone (by hand), its
+    // bisector row named after the representative, agent 1.
+    let w = ConvexPolygon::rectangle(-10.0, 10.0, -10.0, 10.0).unwrap();
+    let p = voronoi_partition(&w, &[[-5.0, 0.0], [5.0, 0.0], [5.0, 0.0]]).unwrap();
+    let alone = voronoi_cells(&w, &[[-5.0, 0.0], [5.0, 0.0]]).unwrap();
+    assert_eq!(p.cells[0], alone[0]);
+    assert_eq!(p.cells[0].neighbours().collect::<Vec<_>>(), vec![1]);
+    let area: f64 = p.cells.iter().map(VoronoiCell::area).sum();
+    assert!((area - 400.0).abs() < 1e-9);
+}
+
+#[test]
+fn estimates_blown_past_one_corner_do_not_stop_the_round() {
+    // Two estimates beyond the corner (10, 10) of W both stand in at the
+    // corner: before the tie-break rule the round failed with "agents 0
+    // and 1 are at the same position".
+    let w = ConvexPolygon::rectangle(-10.0, 10.0, -10.0, 10.0).unwrap();
+    let agent = DeploymentAgent::paper().unwrap();
+    let mut fleet = Fleet::new(w.clone(), vec![agent; 4]).unwrap();
+    let estimates: Vec<DVector<f64>> = [[11.0, 12.0], [13.0, 10.5], [-5.0, 5.0], [-5.0, -5.0]]
+        .iter()
+        .map(|p| DVector::from_vec(vec![p[0], 0.0, p[1], 0.0]))
+        .collect();
+    let round = fleet.round(&estimates, &DVector::zeros(4)).unwrap();
+    assert_eq!(round.estimate_outside_region, vec![true, true, false, false]);
+    assert_eq!(round.ties.len(), 1);
+    assert_eq!(round.ties[0].agents, vec![0, 1]);
+    let area: f64 = round.cells.iter().map(VoronoiCell::area).sum();
+    assert!((area - w.area()).abs() < 1e-9 * w.area());
+    // Each tied agent is driven to the centre of its own slab, so the two
+    // targets differ and the agents separate.
+    let (c0, c1) = (round.steps[0].centre.centre, round.steps[1].centre.centre);
+    assert!((c0[0] - c1[0]).hypot(c0[1] - c1[1]) > 1.0, "{c0:?} {c1:?}");
+}
