@@ -13,6 +13,7 @@ mod coincident_generators;
 mod controller;
 mod deployment;
 mod experiment;
+mod fuzz;
 mod fast_routes;
 mod geometry_chebyshev;
 mod geometry_partition;
