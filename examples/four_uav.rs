@@ -10,16 +10,39 @@
 //! Writes `trajectory.csv`, `summary.json`, `fig2.svg` (the partition at
 //! 9.8 s with the positions every 0.2 s, as Fig. 2 of the paper) and
 //! `fig3.svg` (agent 2's distance to its centre and estimation error, as
-//! Fig. 3), and prints a summary.
+//! Fig. 3), and prints a summary. The files are staged beside the output
+//! folder and replace it together at the end. A run that stops mid-way
+//! (e.g. the quadrotor's tilt guard) writes the same files for the part
+//! simulated, `summary.json`'s `stopped` saying why, and exits with code 2;
+//! any other error writes nothing and exits with code 1.
 
 use std::error::Error;
-use std::fs;
-use std::path::PathBuf;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
 
-use ccmpc::experiment::{run, write_csv, RunResult, Scenario};
+use ccmpc::experiment::{
+    error_chain, load_scenario, quiet_broken_pipe, run, ExperimentError, OutputDir, RunResult,
+    Scenario, EXIT_ERROR, EXIT_STOPPED,
+};
 use plotters::prelude::*;
 
-fn main() -> Result<(), Box<dyn Error>> {
+/// Exit code 0: a complete run, its outputs written; [`EXIT_STOPPED`]: a
+/// run that stopped mid-way, its partial outputs written; [`EXIT_ERROR`]:
+/// nothing written. Errors print as one line on stderr, `error: ` and the
+/// message of each cause, the scenario file first.
+fn main() -> ExitCode {
+    match four_uav() {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {}", error_chain(&*e));
+            ExitCode::from(EXIT_ERROR)
+        }
+    }
+}
+
+/// `--scenario FILE`, `--out DIR`.
+fn arguments() -> Result<(PathBuf, PathBuf), String> {
     let mut scenario_path = PathBuf::from("scenarios/paper.toml");
     let mut out = PathBuf::from("out/four_uav");
     let mut args = std::env::args().skip(1);
@@ -28,50 +51,78 @@ fn main() -> Result<(), Box<dyn Error>> {
             "--scenario" => scenario_path = args.next().ok_or("--scenario needs a file")?.into(),
             "--out" => out = args.next().ok_or("--out needs a directory")?.into(),
             other => {
-                return Err(
-                    format!("unknown argument {other:?} (use --scenario FILE, --out DIR)").into(),
-                )
+                return Err(format!(
+                    "unknown argument {other:?} (use --scenario FILE, --out DIR)"
+                ))
             }
         }
     }
-    let text = fs::read_to_string(&scenario_path)
-        .map_err(|e| format!("cannot read {}: {e}", scenario_path.display()))?;
-    let scenario = Scenario::from_toml(&text)?;
-    let result = run(&scenario)?;
-    fs::create_dir_all(&out)?;
-    write_csv(&result.rows, fs::File::create(out.join("trajectory.csv"))?)?;
-    fs::write(
-        out.join("summary.json"),
-        serde_json::to_string_pretty(&result.summary)?,
-    )?;
-    fig2(&result, &scenario, &out.join("fig2.svg"))?;
-    fig3(&result, &out.join("fig3.svg"))?;
-    print_summary(&result, &scenario, &out);
-    Ok(())
+    Ok((scenario_path, out))
 }
 
-fn print_summary(r: &RunResult, scenario: &Scenario, out: &std::path::Path) {
+fn four_uav() -> Result<ExitCode, Box<dyn Error>> {
+    let (scenario_path, out) = arguments()?;
+    let scenario = load_scenario(&scenario_path)?;
+    // Refuses an --out that cannot be created before simulating.
+    let staged = OutputDir::prepare(&out)?;
+    let (result, stop) = match run(&scenario) {
+        Ok(result) => (result, None),
+        Err(e) => {
+            let message = format!("{}: {}", scenario_path.display(), error_chain(&e));
+            match e {
+                ExperimentError::Stopped { partial, .. } => (*partial, Some(message)),
+                _ => return Err(message.into()),
+            }
+        }
+    };
+    staged.write_run(&result)?;
+    fig2(&result, &scenario, &staged.file("fig2.svg"))
+        .map_err(|e| format!("fig2.svg: {}", error_chain(&*e)))?;
+    fig3(&result, &staged.file("fig3.svg"))
+        .map_err(|e| format!("fig3.svg: {}", error_chain(&*e)))?;
+    let out = staged.commit()?;
+    quiet_broken_pipe(print_summary(&result, &out))?;
+    Ok(match stop {
+        None => ExitCode::SUCCESS,
+        Some(message) => {
+            eprintln!("error: {message}; what it computed is in {}", out.display());
+            ExitCode::from(EXIT_STOPPED)
+        }
+    })
+}
+
+fn print_summary(r: &RunResult, out: &Path) -> std::io::Result<()> {
     let s = &r.summary;
-    println!(
+    let mut w = std::io::stdout().lock();
+    writeln!(
+        w,
         "scenario {} — {} agents, {} outer steps, seed {}",
         s.scenario, s.agents, s.outer_steps, s.seed
-    );
-    println!("  wall time {:.3} s, alpha = {:.6}", s.wall_time_s, s.alpha);
-    println!(
+    )?;
+    writeln!(
+        w,
+        "  wall time {:.3} s, alpha = {:.6}",
+        s.wall_time_s, s.alpha
+    )?;
+    writeln!(
+        w,
         "  QP outcomes: {:?} (infeasible: {})",
         s.status_counts, s.infeasible_steps
-    );
-    println!(
+    )?;
+    writeln!(
+        w,
         "  min distance between agents {:.3} m at t = {:.3} s; inner steps with a true position outside its cell: {}",
         s.min_inter_agent_distance, s.min_inter_agent_distance_t, s.inner_steps_outside_cell
-    );
-    println!(
+    )?;
+    writeln!(
+        w,
         "  estimation error: theory (1 ms observer, Stein) RMS {:.4} m; paper's claim {:.3} m",
         s.fast_observer_theoretical_rms_error,
         ccmpc::paper::ESTIMATION_ERROR_CLAIM
-    );
+    )?;
     for a in &s.per_agent {
-        println!(
+        writeln!(
+            w,
             "  agent {}: final ({:.3}, {:.3}), centre ({:.3}, {:.3}), dist {:.3} m; est. error max {:.4} rms {:.4}; \
              within 0.1 m at {:?} s; gust offset {:?} m; infeasible {}",
             a.agent + 1,
@@ -85,16 +136,19 @@ fn print_summary(r: &RunResult, scenario: &Scenario, out: &std::path::Path) {
             a.first_within_0_1,
             a.gust_offset_norm.map(|v| (v * 1000.0).round() / 1000.0),
             a.status_counts.get("infeasible").copied().unwrap_or(0),
-        );
+        )?;
     }
-    let _ = scenario;
-    println!("  written to {}", out.display());
+    if let Some(stop) = &s.stopped {
+        writeln!(w, "  STOPPED at t = {} s: {}", stop.t, stop.reason)?;
+    }
+    writeln!(w, "  written to {}", out.display())?;
+    w.flush()
 }
 
 /// Fig. 2: the partition at the last outer step at or before 9.8 s, with
 /// the true (blue) and estimated (red) positions and the centres (black)
 /// every 0.2 s up to then; the start positions as filled red discs.
-fn fig2(r: &RunResult, scenario: &Scenario, path: &std::path::Path) -> Result<(), Box<dyn Error>> {
+fn fig2(r: &RunResult, scenario: &Scenario, path: &Path) -> Result<(), Box<dyn Error>> {
     let t_fig = 9.8 + 1e-9;
     let xs: Vec<f64> = scenario.region.vertices.iter().map(|v| v[0]).collect();
     let ys: Vec<f64> = scenario.region.vertices.iter().map(|v| v[1]).collect();
@@ -174,7 +228,7 @@ fn fig2(r: &RunResult, scenario: &Scenario, path: &std::path::Path) -> Result<()
 
 /// Fig. 3: agent 2's distance from its true position to its Chebyshev
 /// centre (top) and to its estimated position (bottom), every 10 ms.
-fn fig3(r: &RunResult, path: &std::path::Path) -> Result<(), Box<dyn Error>> {
+fn fig3(r: &RunResult, path: &Path) -> Result<(), Box<dyn Error>> {
     let agent = 1.min(r.fine.len() - 1);
     let fine = &r.fine[agent];
     let t_end = fine.last().map_or(1.0, |s| s.t);

@@ -21,6 +21,8 @@ mod prediction;
 mod prop2_degenerate_edges;
 mod qp_backends;
 mod quadrotor;
+mod runner;
+mod scenario_inputs;
 mod soft_constraints;
 mod soft_policy;
 mod tightening;

@@ -280,3 +280,17 @@ pub const SOFT_MULTIPLIER_KKT_REL: f64 = 1e-6;
 /// receives or gives up some risk: the budget `Σ δ ≤ 1 − P`, and with it
 /// the guarantee, does not depend on this tolerance.
 pub const ACTIVE_ROW_SLACK: f64 = 1e-6;
+
+// ---------------------------------------------------------------------------
+// Scenarios (`crate::experiment`).
+// ---------------------------------------------------------------------------
+
+/// Relative distance `|r − round(r)| / r` below which a ratio of times `r`
+/// (`duration / T_out`, `T_out / T_in`) counts as a whole number of steps.
+///
+/// Times written in decimal are not exact in binary: `0.2 · 7` is
+/// `1.4000000000000001` and `1.4 / 0.2` is `6.999999999999999`, off by a
+/// few `ε · r`; `1e-9` accepts that, and refuses any time that is really
+/// not a whole number of steps (`1.05 s` of `0.2 s` steps is off by `0.25`
+/// steps), for any run shorter than a million steps.
+pub const WHOLE_STEPS_REL: f64 = 1e-9;

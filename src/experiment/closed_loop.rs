@@ -20,7 +20,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use thiserror::Error;
 
-use super::report::{summarise, AgentMetrics, FineSample, RunResult, StepRow};
+use super::report::{summarise, AgentMetrics, Extent, FineSample, RunResult, RunStop, StepRow};
 use super::scenario::{Scenario, ScenarioError};
 use crate::deployment::{AgentError, DeploymentAgent, Fleet, FleetError};
 use crate::eq03_observer::ObserverError;
@@ -73,6 +73,24 @@ pub enum ExperimentError {
         /// What failed.
         source: SimError,
     },
+    /// The run started but could not go on: `cause` says why, and
+    /// `partial` keeps every row, 10 ms sample and a summary of the part
+    /// simulated (its [`Summary::stopped`](super::Summary::stopped) says
+    /// why, when and which agent).
+    #[error("the run stopped at t = {t} s, after {outer_steps} outer steps")]
+    Stopped {
+        /// The simulated time of the failure, s.
+        t: f64,
+        /// The outer steps recorded before it.
+        outer_steps: usize,
+        /// What failed: a [`ExperimentError::Round`],
+        /// [`ExperimentError::Simulation`], [`ExperimentError::Observer`]
+        /// or [`ExperimentError::Setup`] of the disturbance's mean.
+        #[source]
+        cause: Box<ExperimentError>,
+        /// What was computed up to then.
+        partial: Box<RunResult>,
+    },
 }
 
 /// One simulated vehicle: the nonlinear quadrotor with its inner loops, its
@@ -90,12 +108,46 @@ fn sim_error(agent: usize, t: f64) -> impl Fn(SimError) -> ExperimentError {
     move |source| ExperimentError::Simulation { agent, t, source }
 }
 
+/// A failure of the loop: what failed, when, and which agent's.
+struct Failure {
+    error: ExperimentError,
+    t: f64,
+    agent: Option<usize>,
+}
+
+impl Failure {
+    fn at(t: f64, agent: Option<usize>) -> impl Fn(ExperimentError) -> Failure {
+        move |error| Failure { error, t, agent }
+    }
+}
+
+/// What the loop has recorded so far: kept when it stops.
+struct Record {
+    rows: Vec<StepRow>,
+    fine: Vec<Vec<FineSample>>,
+    metrics: Vec<AgentMetrics>,
+    min_dist: (f64, f64),
+    inner_steps: usize,
+}
+
+/// What the loop runs on, built once before the first step.
+struct Setup<'a> {
+    scenario: &'a Scenario,
+    fast: PositionSetup,
+    process_base: ProcessNoise,
+    measurement: MeasurementNoise,
+}
+
 /// Simulates `scenario`.
 ///
 /// # Errors
-/// [`ExperimentError`] for an invalid scenario, a model that cannot be
-/// built, a round that cannot be completed (two estimates at one point, a
-/// controller step that cannot be posed), or a failed nonlinear step. An
+/// [`ExperimentError`] for an invalid scenario or a model, observer,
+/// controller or fleet that cannot be built: nothing was simulated. A run
+/// that cannot go on after it started (a round that cannot be completed:
+/// two estimates at one point, a controller step that cannot be posed; a
+/// failed nonlinear or observer step, such as the quadrotor's tilt guard)
+/// is [`ExperimentError::Stopped`], which keeps everything computed up to
+/// then, its summary saying why ([`super::Summary::stopped`]). An
 /// infeasible QP is not an error: it is counted and handled by the
 /// scenario's policy; an estimate outside `W` is counted
 /// ([`super::AgentSummary::outer_steps_estimate_outside_region`]).
@@ -108,6 +160,7 @@ fn sim_error(agent: usize, t: f64) -> impl Fn(SimError) -> ExperimentError {
 /// let r = run(&s).unwrap();
 /// assert_eq!(r.rows.len(), 2 * 4);
 /// assert_eq!(r.summary.infeasible_steps, 0);
+/// assert_eq!(r.summary.stopped, None);
 /// ```
 pub fn run(scenario: &Scenario) -> Result<RunResult, ExperimentError> {
     scenario.validate()?;
@@ -120,112 +173,173 @@ pub fn run(scenario: &Scenario) -> Result<RunResult, ExperimentError> {
     let mut fleet = fleet(scenario, region, &pred, &fast)?;
     let (process_base, measurement) = noise(scenario, &fast)?;
     let mut vehicles = vehicles(scenario, &measurement)?;
-    let layout = fast.plant.model().layout();
-    let (ix, iy) = (layout.x_index(), layout.y_index());
+    let ss = fast.plant.steady_state_error_covariance()?;
 
     let n_agents = vehicles.len();
-    let ratio = (t.T_out / t.T_in).round() as usize;
     let outer_steps = (t.duration / t.T_out).round() as usize;
-    let fine_every = ((0.01 / t.T_in).round() as usize).max(1);
-    let mut rows = Vec::with_capacity(outer_steps * n_agents);
-    let mut fine: Vec<Vec<FineSample>> = vec![Vec::new(); n_agents];
-    let mut metrics = vec![AgentMetrics::default(); n_agents];
-    let mut min_dist = (f64::INFINITY, 0.0);
-    for k in 0..outer_steps {
-        let time = k as f64 * t.T_out;
-        let mu_d = DVector::from_vec(scenario.gust.mu_d(time));
-        let estimates: Vec<DVector<f64>> = vehicles.iter().map(|v| v.x_hat.clone()).collect();
-        let round = fleet
-            .round(&estimates, &mu_d)
-            .map_err(|source| ExperimentError::Round { t: time, source })?;
-        for (i, v) in vehicles.iter_mut().enumerate() {
-            let step = &round.steps[i];
-            v.command = Vector2::from_column_slice(step.u.as_slice());
-            metrics[i].estimate_outside += usize::from(round.estimate_outside_region[i]);
-            let p = v.plant.position_state();
-            rows.push(StepRow {
-                t: time,
-                agent: i,
-                state: p.into(),
-                z: v.plant.state()[Z],
-                x_hat: Vector4::from_column_slice(v.x_hat.as_slice()).into(),
-                centre: step.centre.centre,
-                radius: step.centre.radius,
-                status: step.report.outcome.status(),
-                label: step.report.outcome.label().to_owned(),
-                applied: step.applied,
-                command: [v.command[0], v.command[1]],
-                plan: step.plan().map(|p| p.U.as_slice().to_vec()),
-                solve_us: step.solve_time.as_secs_f64() * 1e6,
-                cell: round.cells[i].vertices().to_vec(),
-            });
-        }
+    let mut record = Record {
+        rows: Vec::with_capacity(outer_steps * n_agents),
+        fine: vec![Vec::new(); n_agents],
+        metrics: vec![AgentMetrics::default(); n_agents],
+        min_dist: (f64::INFINITY, 0.0),
+        inner_steps: 0,
+    };
+    let setup = Setup {
+        scenario,
+        fast,
+        process_base,
+        measurement,
+    };
+    let failure = (0..outer_steps)
+        .try_for_each(|k| outer_step(&setup, k, &mut fleet, &mut vehicles, &mut record))
+        .err();
 
-        // Inner loop: T_out / T_in steps of every vehicle.
-        for j in 0..ratio {
-            let t_in = time + j as f64 * t.T_in;
-            let mu_in = fast
-                .plant
-                .model()
-                .mu_delta(&DVector::from_vec(scenario.gust.mu_d(t_in)))
-                .map_err(|e| ExperimentError::Setup(e.into()))?;
-            let process = process_base.with_mean(&mu_in).map_err(sim_error(0, t_in))?;
-            for (i, v) in vehicles.iter_mut().enumerate() {
-                let rec = v
-                    .plant
-                    .step(&v.command, &process, &measurement, &mut v.rng)
-                    .map_err(sim_error(i, t_in))?;
-                let r = DVector::from_column_slice(rec.reference.as_slice());
-                let y = DVector::from_column_slice(v.y_prev.as_slice());
-                let model = fast.plant.model();
-                v.x_hat = fast.plant.observer().predict(model, &v.x_hat, &r, &y)?;
-                v.y_prev = rec.measurement;
-                let pos = [rec.state[X], rec.state[Y]];
-                let e = (pos[0] - v.x_hat[ix]).hypot(pos[1] - v.x_hat[iy]);
-                metrics[i].record(e, round.cells[i].polygon.violation(pos));
-                if (j + 1) % fine_every == 0 {
-                    let centre = round.steps[i].centre.centre;
-                    fine[i].push(FineSample {
-                        t: t_in + t.T_in,
-                        distance_to_centre: (pos[0] - centre[0]).hypot(pos[1] - centre[1]),
-                        estimation_error: e,
-                    });
-                }
-            }
-            for i in 0..n_agents {
-                for l in i + 1..n_agents {
-                    let (a, b) = (vehicles[i].plant.state(), vehicles[l].plant.state());
-                    let d = (a[X] - b[X]).hypot(a[Y] - b[Y]);
-                    if d < min_dist.0 {
-                        min_dist = (d, t_in + t.T_in);
-                    }
-                }
-            }
-        }
-    }
-
-    let ss = fast.plant.steady_state_error_covariance()?;
     let finals: Vec<[f64; 2]> = vehicles
         .iter()
         .map(|v| [v.plant.state()[X], v.plant.state()[Y]])
         .collect();
+    let stopped = failure.as_ref().map(|f| RunStop {
+        reason: f.error.to_string(),
+        t: f.t,
+        agent: f.agent,
+    });
+    let extent = Extent {
+        inner_steps: record.inner_steps,
+        end: failure.as_ref().map_or(t.duration, |f| f.t),
+        stopped,
+    };
     let summary = summarise(
         scenario,
-        &rows,
-        &fine,
-        &metrics,
+        &record.rows,
+        &record.fine,
+        &record.metrics,
         &finals,
         fleet.agents()[0].controller().alpha(),
-        min_dist,
+        record.min_dist,
         (ss[(0, 0)] + ss[(2, 2)]).sqrt(),
-        (outer_steps * ratio).max(1),
+        extent,
         wall.elapsed().as_secs_f64(),
     );
-    Ok(RunResult {
-        rows,
-        fine,
+    let result = RunResult {
+        rows: record.rows,
+        fine: record.fine,
         summary,
-    })
+    };
+    match failure {
+        None => Ok(result),
+        Some(f) => Err(ExperimentError::Stopped {
+            t: f.t,
+            outer_steps: result.summary.outer_steps,
+            cause: Box::new(f.error),
+            partial: Box::new(result),
+        }),
+    }
+}
+
+/// Outer step `k`: one round of the fleet, its rows, then `T_out / T_in`
+/// inner steps of every vehicle.
+fn outer_step(
+    setup: &Setup<'_>,
+    k: usize,
+    fleet: &mut Fleet<SelectedBackend>,
+    vehicles: &mut [Vehicle],
+    record: &mut Record,
+) -> Result<(), Failure> {
+    let Setup {
+        scenario,
+        fast,
+        process_base,
+        measurement,
+    } = setup;
+    let t = &scenario.timing;
+    let layout = fast.plant.model().layout();
+    let (ix, iy) = (layout.x_index(), layout.y_index());
+    let ratio = (t.T_out / t.T_in).round() as usize;
+    let fine_every = ((0.01 / t.T_in).round() as usize).max(1);
+    let n_agents = vehicles.len();
+
+    let time = k as f64 * t.T_out;
+    let mu_d = DVector::from_vec(scenario.gust.mu_d(time));
+    let estimates: Vec<DVector<f64>> = vehicles.iter().map(|v| v.x_hat.clone()).collect();
+    let round = fleet
+        .round(&estimates, &mu_d)
+        .map_err(|source| ExperimentError::Round { t: time, source })
+        .map_err(Failure::at(time, None))?;
+    for (i, v) in vehicles.iter_mut().enumerate() {
+        let step = &round.steps[i];
+        v.command = Vector2::from_column_slice(step.u.as_slice());
+        record.metrics[i].estimate_outside += usize::from(round.estimate_outside_region[i]);
+        let p = v.plant.position_state();
+        record.rows.push(StepRow {
+            t: time,
+            agent: i,
+            state: p.into(),
+            z: v.plant.state()[Z],
+            x_hat: Vector4::from_column_slice(v.x_hat.as_slice()).into(),
+            centre: step.centre.centre,
+            radius: step.centre.radius,
+            status: step.report.outcome.status(),
+            label: step.report.outcome.label().to_owned(),
+            applied: step.applied,
+            command: [v.command[0], v.command[1]],
+            plan: step.plan().map(|p| p.U.as_slice().to_vec()),
+            solve_us: step.solve_time.as_secs_f64() * 1e6,
+            cell: round.cells[i].vertices().to_vec(),
+        });
+    }
+
+    // Inner loop: T_out / T_in steps of every vehicle.
+    for j in 0..ratio {
+        let t_in = time + j as f64 * t.T_in;
+        let mu_in = fast
+            .plant
+            .model()
+            .mu_delta(&DVector::from_vec(scenario.gust.mu_d(t_in)))
+            .map_err(|e| ExperimentError::Setup(e.into()))
+            .map_err(Failure::at(t_in, None))?;
+        let process = process_base
+            .with_mean(&mu_in)
+            .map_err(sim_error(0, t_in))
+            .map_err(Failure::at(t_in, None))?;
+        for (i, v) in vehicles.iter_mut().enumerate() {
+            let rec = v
+                .plant
+                .step(&v.command, &process, measurement, &mut v.rng)
+                .map_err(sim_error(i, t_in))
+                .map_err(Failure::at(t_in, Some(i)))?;
+            let r = DVector::from_column_slice(rec.reference.as_slice());
+            let y = DVector::from_column_slice(v.y_prev.as_slice());
+            let model = fast.plant.model();
+            v.x_hat = fast
+                .plant
+                .observer()
+                .predict(model, &v.x_hat, &r, &y)
+                .map_err(|e| Failure::at(t_in, Some(i))(e.into()))?;
+            v.y_prev = rec.measurement;
+            let pos = [rec.state[X], rec.state[Y]];
+            let e = (pos[0] - v.x_hat[ix]).hypot(pos[1] - v.x_hat[iy]);
+            record.metrics[i].record(e, round.cells[i].polygon.violation(pos));
+            if (j + 1) % fine_every == 0 {
+                let centre = round.steps[i].centre.centre;
+                record.fine[i].push(FineSample {
+                    t: t_in + t.T_in,
+                    distance_to_centre: (pos[0] - centre[0]).hypot(pos[1] - centre[1]),
+                    estimation_error: e,
+                });
+            }
+        }
+        record.inner_steps += 1;
+        for i in 0..n_agents {
+            for l in i + 1..n_agents {
+                let (a, b) = (vehicles[i].plant.state(), vehicles[l].plant.state());
+                let d = (a[X] - b[X]).hypot(a[Y] - b[Y]);
+                if d < record.min_dist.0 {
+                    record.min_dist = (d, t_in + t.T_in);
+                }
+            }
+        }
+    }
+    Ok(())
 }
 
 /// One [`DeploymentAgent`] per vehicle, each with the scenario's

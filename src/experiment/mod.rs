@@ -4,17 +4,31 @@
 //!
 //! [`Scenario`] holds the data (its `Default` is §4.4), [`run`] simulates
 //! it with a [`crate::Fleet`] and returns every sample and a [`Summary`] of
-//! the paper's claims; [`write_csv`] and [`Summary`]'s serde form are what
-//! `cargo run --release --example four_uav` writes to disk.
+//! the paper's claims (or, for a run that stopped mid-way,
+//! [`ExperimentError::Stopped`] with what it computed); [`write_csv`] and
+//! [`Summary`]'s serde form are what
+//! `cargo run --release --example four_uav` writes to disk, through an
+//! [`OutputDir`] that is checked before the run and filled atomically, and
+//! [`load_scenario`] and [`error_chain`] are its messages for people.
 
 mod closed_loop;
+mod output;
 mod report;
+mod runner;
 mod scenario;
+mod validate;
 
 #[doc(no_inline)]
 pub use crate::deployment::{AppliedInput, InfeasiblePolicy, MuEpsPolicy, TargetPolicy};
 pub use closed_loop::{run, ExperimentError};
-pub use report::{write_csv, AgentSummary, FineSample, RunResult, StepRow, Summary, CSV_HEADER};
+pub use output::{OutputDir, OutputError};
+pub use report::{
+    write_csv, AgentSummary, FineSample, RunResult, RunStop, StepRow, Summary, CSV_HEADER,
+};
+pub use runner::{
+    error_chain, load_scenario, quiet_broken_pipe, LoadError, LoadErrorKind, EXIT_ERROR,
+    EXIT_STOPPED,
+};
 pub use scenario::{
     AgentStart, ControllerConfig, Gust, Noise, QpBackendChoice, Region, Scenario, ScenarioError,
     Timing,

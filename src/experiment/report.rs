@@ -157,6 +157,22 @@ pub struct Summary {
     pub per_agent: Vec<AgentSummary>,
     /// Wall time of the run, s (not reproducible).
     pub wall_time_s: f64,
+    /// Why the run stopped before the end of the scenario, when it did
+    /// ([`super::ExperimentError::Stopped`]); `null` in `summary.json` for
+    /// a complete run. The other fields then describe the part simulated.
+    pub stopped: Option<RunStop>,
+}
+
+/// Why, when and where a run stopped before its end.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunStop {
+    /// What failed, as its message reads.
+    pub reason: String,
+    /// The simulated time of the failure, s.
+    pub t: f64,
+    /// The agent whose simulation failed, if the failure was one agent's
+    /// (0-based, as [`StepRow::agent`]).
+    pub agent: Option<usize>,
 }
 
 /// Everything a run produced.
@@ -198,9 +214,17 @@ impl AgentMetrics {
     }
 }
 
+/// How far a run went: the inner steps taken, the simulated time reached
+/// (`duration` for a complete run) and why it stopped, if it did.
+pub(crate) struct Extent {
+    pub(crate) inner_steps: usize,
+    pub(crate) end: f64,
+    pub(crate) stopped: Option<RunStop>,
+}
+
 /// The summary of a run: per agent from its rows (grouped in one pass),
 /// its 10 ms samples, its metrics and its final position, and the fleet's
-/// totals.
+/// totals, over the part of the run that `extent` says was simulated.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn summarise(
     scenario: &Scenario,
@@ -211,9 +235,10 @@ pub(crate) fn summarise(
     alpha: f64,
     min_dist: (f64, f64),
     fast_observer_rms: f64,
-    inner_steps: usize,
+    extent: Extent,
     wall_time_s: f64,
 ) -> Summary {
+    let inner_steps = extent.inner_steps.max(1);
     let n_agents = final_positions.len();
     let mut by_agent: Vec<Vec<&StepRow>> = vec![Vec::new(); n_agents];
     for r in rows {
@@ -226,6 +251,7 @@ pub(crate) fn summarise(
             agent_summary(
                 i,
                 scenario,
+                extent.end,
                 &fine[i],
                 &by_agent[i],
                 final_positions[i],
@@ -256,6 +282,7 @@ pub(crate) fn summarise(
         fast_observer_theoretical_rms_error: fast_observer_rms,
         per_agent,
         wall_time_s,
+        stopped: extent.stopped,
     }
 }
 
@@ -290,6 +317,7 @@ fn band_times(fine: &[FineSample], band: f64, until: f64) -> (Option<f64>, Optio
 fn agent_summary(
     agent: usize,
     scenario: &Scenario,
+    end: f64,
     fine: &[FineSample],
     rows: &[&StepRow],
     final_position: [f64; 2],
@@ -299,7 +327,6 @@ fn agent_summary(
     outer_steps_estimate_outside_region: usize,
 ) -> AgentSummary {
     let gust = &scenario.gust;
-    let end = scenario.timing.duration;
     let has_gust = gust.start < end && gust.end > gust.start;
     let until = if has_gust { gust.start } else { end };
     let (first_within_0_1, settled_within_0_1) = band_times(fine, 0.1, until);

@@ -22,11 +22,20 @@ use crate::sim::AgentParams;
 #[derive(Debug, Clone, PartialEq, Error)]
 #[non_exhaustive]
 pub enum ScenarioError {
-    /// The TOML text does not parse into a scenario.
+    /// The TOML text does not parse into a scenario (toml's message, with
+    /// the line and column).
     #[error("cannot read the scenario: {0}")]
     Parse(String),
-    /// A field has a value the experiment cannot use.
-    #[error("scenario field `{field}` = {value}: expected {expected}")]
+    /// The text sets no field at all (empty, or only comments): refused
+    /// rather than run as §4.4, which is what every absent field means.
+    #[error(
+        "the scenario sets no field (the file is empty or only comments); \
+         to run §4.4 as it is, use scenarios/paper.toml"
+    )]
+    Empty,
+    /// A field has a value the experiment cannot use: reads
+    /// `field = value: expected …`.
+    #[error("{field} = {value}: expected {expected}")]
     Invalid {
         /// The field, as a TOML path.
         field: String,
@@ -37,27 +46,58 @@ pub enum ScenarioError {
     },
 }
 
-fn invalid(field: &str, value: impl std::fmt::Display, expected: &str) -> ScenarioError {
-    ScenarioError::Invalid {
-        field: field.to_owned(),
-        value: value.to_string(),
-        expected: expected.to_owned(),
-    }
-}
-
 /// Where an agent starts: hovering at `(x, y, altitude)` with planar
 /// velocity `(v_x, v_y)`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct AgentStart {
     /// Planar position `[x, y]`, m.
+    #[serde(deserialize_with = "pair::one")]
     pub position: [f64; 2],
     /// Planar velocity `[v_x, v_y]`, m/s.
-    #[serde(default)]
+    #[serde(default, deserialize_with = "pair::one")]
     pub velocity: [f64; 2],
     /// Altitude `z(0)`, m (§4.4: 5 m).
     #[serde(default = "default_altitude")]
     pub altitude: f64,
+}
+
+/// toml's error on one line: `line L, column C: message` (toml's own
+/// `Display` spans several lines, with the offending line quoted).
+fn parse_error(text: &str, e: &toml::de::Error) -> ScenarioError {
+    let message = e.message().trim_end();
+    ScenarioError::Parse(match e.span() {
+        Some(span) => {
+            let before = &text[..span.start.min(text.len())];
+            let line = before.matches('\n').count() + 1;
+            let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+            format!("line {line}, column {column}: {message}")
+        }
+        None => message.to_owned(),
+    })
+}
+
+/// Planar points `[x, y]` read from TOML with exactly two values (serde's
+/// own `[f64; 2]` would drop a third one silently).
+mod pair {
+    use serde::de::{Deserializer, Error};
+    use serde::Deserialize;
+
+    fn exact<E: Error>(v: Vec<f64>) -> Result<[f64; 2], E> {
+        <[f64; 2]>::try_from(v.as_slice())
+            .map_err(|_| E::invalid_length(v.len(), &"2 values [x, y]"))
+    }
+
+    pub(super) fn one<'de, D: Deserializer<'de>>(d: D) -> Result<[f64; 2], D::Error> {
+        exact(Vec::<f64>::deserialize(d)?)
+    }
+
+    pub(super) fn many<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<[f64; 2]>, D::Error> {
+        Vec::<Vec<f64>>::deserialize(d)?
+            .into_iter()
+            .map(exact)
+            .collect()
+    }
 }
 
 fn default_altitude() -> f64 {
@@ -79,6 +119,7 @@ pub enum QpBackendChoice {
 #[serde(deny_unknown_fields)]
 pub struct Region {
     /// Vertices `[x, y]` in order, m.
+    #[serde(deserialize_with = "pair::many")]
     pub vertices: Vec<[f64; 2]>,
 }
 
@@ -408,7 +449,9 @@ impl Scenario {
     /// their §4.4 values, unknown fields are an error.
     ///
     /// # Errors
-    /// [`ScenarioError::Parse`] for text that is not a scenario,
+    /// [`ScenarioError::Parse`] for text that is not a scenario (an unknown
+    /// field, a position without exactly two values, …),
+    /// [`ScenarioError::Empty`] for text that sets no field,
     /// [`ScenarioError::Invalid`] for values [`Scenario::validate`] rejects.
     ///
     /// # Example
@@ -419,115 +462,12 @@ impl Scenario {
     /// assert!(Scenario::from_toml("[timing]\nduraton = 1.0\n").is_err()); // typo
     /// ```
     pub fn from_toml(text: &str) -> Result<Self, ScenarioError> {
-        let s: Scenario = toml::from_str(text).map_err(|e| ScenarioError::Parse(e.to_string()))?;
+        let s: Scenario = toml::from_str(text).map_err(|e| parse_error(text, &e))?;
+        if toml::from_str::<toml::Table>(text).is_ok_and(|t| t.is_empty()) {
+            return Err(ScenarioError::Empty);
+        }
         s.validate()?;
         Ok(s)
-    }
-
-    /// Checks what the types cannot: positive times, `T_in` dividing
-    /// `T_out`, vector lengths, positive variances and weights, at least one
-    /// agent. Geometry (convexity of `W`, agents inside it and apart) is
-    /// checked when the run builds its polygon.
-    ///
-    /// # Errors
-    /// [`ScenarioError::Invalid`] naming the first offending field.
-    pub fn validate(&self) -> Result<(), ScenarioError> {
-        let t = &self.timing;
-        for (f, v) in [
-            ("timing.duration", t.duration),
-            ("timing.T_out", t.T_out),
-            ("timing.T_in", t.T_in),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(invalid(f, v, "a positive finite time in seconds"));
-            }
-        }
-        let ratio = t.T_out / t.T_in;
-        if (ratio - ratio.round()).abs() > 1e-9 * ratio || ratio.round() < 1.0 {
-            return Err(invalid(
-                "timing.T_out",
-                t.T_out,
-                "an integer multiple of timing.T_in",
-            ));
-        }
-        if self.agents.is_empty() {
-            return Err(invalid("agents", "[]", "at least one agent"));
-        }
-        for (i, a) in self.agents.iter().enumerate() {
-            let all = a
-                .position
-                .iter()
-                .chain(a.velocity.iter())
-                .chain(std::iter::once(&a.altitude));
-            if let Some(v) = all.copied().find(|v| !v.is_finite()) {
-                return Err(invalid(&format!("agents[{i}]"), v, "finite numbers"));
-            }
-        }
-        let c = &self.controller;
-        let lengths: [(&str, &[f64], usize); 9] = [
-            ("noise.Sigma_d", &self.noise.Sigma_d, 4),
-            ("noise.Sigma_gamma", &self.noise.Sigma_gamma, 2),
-            ("gust.mu_d", &self.gust.mu_d, 4),
-            ("controller.Q_step", &c.Q_step, 4),
-            ("controller.R_step", &c.R_step, 2),
-            ("controller.prediction_lqe_Q", &c.prediction_lqe_Q, 4),
-            ("controller.prediction_lqe_R", &c.prediction_lqe_R, 2),
-            ("controller.fast_lqe_Q", &c.fast_lqe_Q, 4),
-            ("controller.fast_lqe_R", &c.fast_lqe_R, 2),
-        ];
-        for (f, v, len) in lengths {
-            if v.len() != len {
-                return Err(invalid(
-                    f,
-                    format!("{} entries", v.len()),
-                    &format!("{len} entries"),
-                ));
-            }
-            if f == "gust.mu_d" {
-                if let Some(x) = v.iter().find(|x| !x.is_finite()) {
-                    return Err(invalid(f, x, "finite numbers"));
-                }
-            } else if f == "controller.Q_step" {
-                if let Some(x) = v.iter().find(|x| !(x.is_finite() && **x >= 0.0)) {
-                    return Err(invalid(f, x, "non-negative finite weights"));
-                }
-            } else if let Some(x) = v.iter().find(|x| !(x.is_finite() && **x > 0.0)) {
-                return Err(invalid(f, x, "positive finite numbers"));
-            }
-        }
-        if !(c.u_max_deg > 0.0 && c.u_max_deg < 90.0) {
-            return Err(invalid(
-                "controller.u_max_deg",
-                c.u_max_deg,
-                "an angle in (0, 90) degrees",
-            ));
-        }
-        if !(c.soften_weight.is_finite() && c.soften_weight > 0.0) {
-            return Err(invalid(
-                "controller.soften_weight",
-                c.soften_weight,
-                "a positive finite L1 weight",
-            ));
-        }
-        if let Err(e) = c.risk_allocation.validate() {
-            let value = match &e {
-                crate::linalg::InputError::OutOfRange { value, .. } => value.to_string(),
-                other => other.to_string(),
-            };
-            return Err(invalid(
-                "controller.risk_allocation",
-                value,
-                &format!("valid settings ({e})"),
-            ));
-        }
-        if self.gust.start.is_nan() || self.gust.end.is_nan() || self.gust.start > self.gust.end {
-            return Err(invalid(
-                "gust.end",
-                self.gust.end,
-                "a time not before gust.start",
-            ));
-        }
-        Ok(())
     }
 }
 
@@ -562,7 +502,7 @@ mod tests {
         let err = Scenario::from_toml("[timing]\nT_in = 0.003\n").unwrap_err();
         assert_eq!(
             err.to_string(),
-            "scenario field `timing.T_out` = 0.2: expected an integer multiple of timing.T_in"
+            "timing.T_out = 0.2: expected a whole number of timing.T_in = 0.003 s"
         );
         let err = Scenario::from_toml("[noise]\nSigma_gamma = [0.1]\n").unwrap_err();
         assert!(err.to_string().contains("noise.Sigma_gamma"), "{err}");

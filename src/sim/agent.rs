@@ -37,7 +37,12 @@ use crate::linalg::InputError;
 /// | `rate_limit` | 100°/s (in rad/s) | §4.2 |
 /// | `angle_limit` | 30° = π/6 (in rad) | §4.2 |
 /// | `T_s_in` | 1 ms | §4.2 |
+///
+/// Read with serde (a scenario's `[quadrotor]` tables), an absent field
+/// takes its value above and an unknown field is refused, as in every
+/// other table of a scenario.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct AgentParams {
     /// Physical parameters.
     pub quadrotor: QuadrotorParams,

@@ -52,6 +52,7 @@ use crate::prec::THRUST_TILT_COS_MIN;
 /// | `z_ref` | 5 m | §4.4 (agents hover at `z = 5 m`) |
 /// | `psi_ref` | 0 | §4.3 |
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct InnerLoopParams {
     /// Rate-feedback gain `K₁` of the attitude loops, s⁻¹ (must be `< 0`).
     pub K_1: f64,

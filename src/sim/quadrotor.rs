@@ -69,6 +69,7 @@ pub const POSITION_SUBSYSTEM: [usize; 4] = [X, VX, Y, VY];
 /// | `I_z` | 0.04 kg·m² |
 /// | `g` | 9.81 m·s⁻² |
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct QuadrotorParams {
     /// Mass `m`, kg.
     pub m: f64,

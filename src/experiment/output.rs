@@ -1,0 +1,209 @@
+//! Where a run's files go: an output folder checked before the run and
+//! written atomically.
+//!
+//! [`OutputDir::prepare`] creates a staging folder beside the target
+//! (`<out>.tmp-<pid>`) before anything is simulated, so that an `--out`
+//! that cannot be created is refused at once, by name. Every file is
+//! written there; [`OutputDir::commit`] then renames it onto the target,
+//! replacing an old one. A staging folder dropped without a commit is
+//! removed: a failure never leaves a `trajectory.csv` and a `summary.json`
+//! that look complete beside a missing figure.
+
+use std::fs;
+use std::io;
+use std::path::{Path, PathBuf};
+
+use thiserror::Error;
+
+use super::report::{write_csv, RunResult};
+
+/// An output folder that cannot be prepared, written or put in place.
+#[derive(Debug, Error)]
+#[non_exhaustive]
+pub enum OutputError {
+    /// The folder (or its staging folder beside it) cannot be created.
+    #[error("cannot create the output folder {}", path.display())]
+    Create {
+        /// The output folder asked for.
+        path: PathBuf,
+        /// Why.
+        source: io::Error,
+    },
+    /// The path exists and is not a folder, or names none (`/`, `..`).
+    #[error("the output path {} is not a folder", path.display())]
+    NotAFolder {
+        /// The path.
+        path: PathBuf,
+    },
+    /// A file of the run cannot be written.
+    #[error("cannot write {}", path.display())]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: io::Error,
+    },
+    /// The staged folder cannot be moved onto the output folder.
+    #[error("cannot move {} onto {}", from.display(), to.display())]
+    Commit {
+        /// The staging folder.
+        from: PathBuf,
+        /// The output folder.
+        to: PathBuf,
+        /// Why.
+        source: io::Error,
+    },
+}
+
+/// A staging folder beside an output folder: files are written into it
+/// ([`OutputDir::path`], [`OutputDir::file`], [`OutputDir::write_run`]) and
+/// appear in the output folder together at [`OutputDir::commit`]; dropped
+/// without a commit, it is removed and the output folder is left as it was.
+///
+/// # Example
+/// ```
+/// use ccmpc::experiment::OutputDir;
+/// let out = std::env::temp_dir().join(format!("ccmpc-doc-output-{}", std::process::id()));
+/// let staged = OutputDir::prepare(&out)?;
+/// std::fs::write(staged.file("notes.txt"), "hello")?;
+/// assert!(!out.exists()); // nothing there before the commit
+/// staged.commit()?;
+/// assert_eq!(std::fs::read_to_string(out.join("notes.txt"))?, "hello");
+/// std::fs::remove_dir_all(&out)?;
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+#[derive(Debug)]
+pub struct OutputDir {
+    target: PathBuf,
+    staging: PathBuf,
+    committed: bool,
+}
+
+/// `<dir>/<name><suffix>-<pid>`: a sibling of `target` for this process.
+fn sibling(target: &Path, suffix: &str) -> Option<PathBuf> {
+    let name = target.file_name()?.to_str()?;
+    let pid = std::process::id();
+    Some(target.with_file_name(format!("{name}{suffix}-{pid}")))
+}
+
+impl OutputDir {
+    /// Checks that `out` can be the output folder and creates its staging
+    /// folder `<out>.tmp-<pid>` beside it (and `out`'s parent folders).
+    ///
+    /// # Errors
+    /// [`OutputError::NotAFolder`] when `out` exists and is not a folder or
+    /// names none, [`OutputError::Create`] when the folders cannot be
+    /// created (a path under a regular file, no permission); both name
+    /// `out`.
+    pub fn prepare(out: &Path) -> Result<Self, OutputError> {
+        let not_a_folder = || OutputError::NotAFolder {
+            path: out.to_owned(),
+        };
+        if out.exists() && !out.is_dir() {
+            return Err(not_a_folder());
+        }
+        let staging = sibling(out, ".tmp").ok_or_else(not_a_folder)?;
+        let create = |source: io::Error| OutputError::Create {
+            path: out.to_owned(),
+            source: match out.ancestors().skip(1).find(|a| a.is_file()) {
+                Some(file) => io::Error::other(format!("{} is a file", file.display())),
+                None => source,
+            },
+        };
+        if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
+            fs::create_dir_all(parent).map_err(create)?;
+        }
+        if staging.exists() {
+            fs::remove_dir_all(&staging).map_err(create)?;
+        }
+        fs::create_dir(&staging).map_err(create)?;
+        Ok(Self {
+            target: out.to_owned(),
+            staging,
+            committed: false,
+        })
+    }
+
+    /// The staging folder, where the files are written before the commit.
+    #[must_use]
+    pub fn path(&self) -> &Path {
+        &self.staging
+    }
+
+    /// The path of the file `name` in the staging folder.
+    #[must_use]
+    pub fn file(&self, name: &str) -> PathBuf {
+        self.staging.join(name)
+    }
+
+    /// Writes `trajectory.csv` ([`write_csv`]) and `summary.json` (the
+    /// summary's serde form, with `stopped`) of `result` into the staging
+    /// folder.
+    ///
+    /// # Errors
+    /// [`OutputError::Write`] naming the file.
+    pub fn write_run(&self, result: &RunResult) -> Result<(), OutputError> {
+        let csv = self.file("trajectory.csv");
+        let write = |path: &Path| {
+            let path = path.to_owned();
+            move |source| OutputError::Write { path, source }
+        };
+        let file = fs::File::create(&csv).map_err(write(&csv))?;
+        let mut buf = io::BufWriter::new(file);
+        write_csv(&result.rows, &mut buf).map_err(write(&csv))?;
+        io::Write::flush(&mut buf).map_err(write(&csv))?;
+        let json = self.file("summary.json");
+        let text = serde_json::to_string_pretty(&result.summary)
+            .map_err(|e| io::Error::new(io::ErrorKind::InvalidData, e))
+            .map_err(write(&json))?;
+        fs::write(&json, text).map_err(write(&json))
+    }
+
+    /// Puts the staged files in place: the staging folder is renamed onto
+    /// the output folder, an old output folder being moved aside first and
+    /// then removed. Returns the output folder.
+    ///
+    /// # Errors
+    /// [`OutputError::Commit`] when a rename fails (the old folder is then
+    /// put back where possible).
+    pub fn commit(mut self) -> Result<PathBuf, OutputError> {
+        let fail = |source| OutputError::Commit {
+            from: self.staging.clone(),
+            to: self.target.clone(),
+            source,
+        };
+        let old = if self.target.exists() {
+            let old = sibling(&self.target, ".old").ok_or_else(|| OutputError::NotAFolder {
+                path: self.target.clone(),
+            })?;
+            if old.exists() {
+                fs::remove_dir_all(&old).map_err(fail)?;
+            }
+            fs::rename(&self.target, &old).map_err(fail)?;
+            Some(old)
+        } else {
+            None
+        };
+        if let Err(e) = fs::rename(&self.staging, &self.target) {
+            if let Some(old) = &old {
+                let _ = fs::rename(old, &self.target);
+            }
+            return Err(fail(e));
+        }
+        self.committed = true;
+        if let Some(old) = old {
+            // The new folder is in place; an old one that cannot be removed
+            // is left beside it rather than failing the run.
+            let _ = fs::remove_dir_all(old);
+        }
+        Ok(self.target.clone())
+    }
+}
+
+impl Drop for OutputDir {
+    fn drop(&mut self) {
+        if !self.committed {
+            let _ = fs::remove_dir_all(&self.staging);
+        }
+    }
+}
