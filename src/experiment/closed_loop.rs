@@ -116,8 +116,8 @@ struct Failure {
 }
 
 impl Failure {
-    fn at(t: f64, agent: Option<usize>) -> impl Fn(ExperimentError) -> Failure {
-        move |error| Failure { error, t, agent }
+    fn at(t: f64, agent: Option<usize>) -> impl Fn(ExperimentError) -> Box<Failure> {
+        move |error| Box::new(Failure { error, t, agent })
     }
 }
 
@@ -244,7 +244,7 @@ fn outer_step(
     fleet: &mut Fleet<SelectedBackend>,
     vehicles: &mut [Vehicle],
     record: &mut Record,
-) -> Result<(), Failure> {
+) -> Result<(), Box<Failure>> {
     let Setup {
         scenario,
         fast,
