@@ -127,6 +127,21 @@ fn quadrotor_tables_refuse_unknown_keys_and_default_absent_ones() {
     assert_eq!(s.quadrotor.angle_limit, d.quadrotor.angle_limit);
 }
 
+/// The quadrotor's parameters are checked with the scenario and named by
+/// their path (they used to be accepted, and the run then failed with
+/// `agent 0 at t = 0 s: m = -1 is outside (0, ∞)`).
+#[test]
+fn quadrotor_parameters_are_named_by_their_path() {
+    assert_eq!(
+        refusal("[quadrotor.quadrotor]\nm = -1.0\n"),
+        "quadrotor.quadrotor.m = -1: expected a value in (0, ∞)"
+    );
+    assert!(refusal("[quadrotor.inner_loop]\nK_1 = 1.0\n")
+        .starts_with("quadrotor.inner_loop.K_1 = 1: expected a value in (-∞, 0)"));
+    assert!(refusal("[quadrotor]\nangle_limit = 2.0\n")
+        .starts_with("quadrotor.angle_limit = 2: expected a value in (0, π/2)"));
+}
+
 /// The controller's bound cannot exceed what the vehicle's own reference
 /// saturation lets through.
 #[test]

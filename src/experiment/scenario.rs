@@ -127,7 +127,8 @@ pub struct Region {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Timing {
-    /// Simulated time, s (§4.4: 30 s, the span of Fig. 3).
+    /// Simulated time, s (§4.4: 30 s, the span of Fig. 3); a whole number
+    /// (at least one) of `T_out`.
     pub duration: f64,
     /// Outer (CCMPC) period `T_s^out`, s (§4.2: 0.2 s).
     pub T_out: f64,
