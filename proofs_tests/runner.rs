@@ -168,6 +168,8 @@ fn an_output_folder_that_cannot_be_created_is_refused_naming_it() {
         );
     }
     assert_eq!(entries(&dir), vec!["a_file".to_owned()]);
+    let msg = error_chain(&OutputDir::prepare(&dir.join("..")).unwrap_err());
+    assert!(msg.contains("names no folder"), "{msg}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

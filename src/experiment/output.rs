@@ -29,9 +29,15 @@ pub enum OutputError {
         /// Why.
         source: io::Error,
     },
-    /// The path exists and is not a folder, or names none (`/`, `..`).
+    /// The path exists and is not a folder.
     #[error("the output path {} is not a folder", path.display())]
     NotAFolder {
+        /// The path.
+        path: PathBuf,
+    },
+    /// The path names no folder that can be replaced (`/`, `.`, `..`).
+    #[error("the output path {} names no folder that can be replaced; give one such as out/run1", path.display())]
+    Unnamed {
         /// The path.
         path: PathBuf,
     },
@@ -91,18 +97,19 @@ impl OutputDir {
     /// folder `<out>.tmp-<pid>` beside it (and `out`'s parent folders).
     ///
     /// # Errors
-    /// [`OutputError::NotAFolder`] when `out` exists and is not a folder or
-    /// names none, [`OutputError::Create`] when the folders cannot be
-    /// created (a path under a regular file, no permission); both name
-    /// `out`.
+    /// [`OutputError::NotAFolder`] when `out` exists and is not a folder,
+    /// [`OutputError::Unnamed`] when it names none (`/`, `.`, `..`),
+    /// [`OutputError::Create`] when the folders cannot be created (a path
+    /// under a regular file, no permission); each names `out`.
     pub fn prepare(out: &Path) -> Result<Self, OutputError> {
-        let not_a_folder = || OutputError::NotAFolder {
-            path: out.to_owned(),
-        };
         if out.exists() && !out.is_dir() {
-            return Err(not_a_folder());
+            return Err(OutputError::NotAFolder {
+                path: out.to_owned(),
+            });
         }
-        let staging = sibling(out, ".tmp").ok_or_else(not_a_folder)?;
+        let staging = sibling(out, ".tmp").ok_or_else(|| OutputError::Unnamed {
+            path: out.to_owned(),
+        })?;
         let create = |source: io::Error| OutputError::Create {
             path: out.to_owned(),
             source: match out.ancestors().skip(1).find(|a| a.is_file()) {
@@ -173,7 +180,7 @@ impl OutputDir {
             source,
         };
         let old = if self.target.exists() {
-            let old = sibling(&self.target, ".old").ok_or_else(|| OutputError::NotAFolder {
+            let old = sibling(&self.target, ".old").ok_or_else(|| OutputError::Unnamed {
                 path: self.target.clone(),
             })?;
             if old.exists() {
