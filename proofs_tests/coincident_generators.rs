@@ -17,6 +17,7 @@ use ccmpc::eq06_voronoi_cell::{
 use ccmpc::geometry::{ConvexPolygon, GeometryError};
 use ccmpc::nalgebra::DVector;
 use ccmpc::prec::GEOM_COINCIDENT_REL;
+use ccmpc::experiment::{run, Scenario};
 use ccmpc::{DeploymentAgent, Fleet};
 use proptest::prelude::*;
 use rand::{Rng, SeedableRng};
@@ -221,4 +222,40 @@ fn estimates_blown_past_one_corner_do_not_stop_the_round() {
     // targets differ and the agents separate.
     let (c0, c1) = (round.steps[0].centre.centre, round.steps[1].centre.centre);
     assert!((c0[0] - c1[0]).hypot(c0[1] - c1[1]) > 1.0, "{c0:?} {c1:?}");
+}
+
+#[test]
+fn a_fleet_blown_out_of_w_keeps_flying_and_counts_its_ties() {
+    // The issue's case: a gust of 6 m/s², more than a 30° tilt holds
+    // (g tan 30° = 5.66 m/s²), pushes the whole fleet past the corner
+    // (10, 10); the estimates outside W all stand in at the corner. Before
+    // the tie-break rule the run stopped there ("agents 0 and 1 are at the
+    // same position") and kept nothing.
+    let mut s = Scenario::default();
+    s.noise.enabled = false;
+    s.timing.duration = 16.0;
+    s.gust.start = 0.0;
+    s.gust.end = 16.0;
+    s.gust.mu_d = vec![0.0, 6.0, 0.0, 6.0];
+    let r = run(&s).unwrap();
+    assert!(r.summary.stopped.is_none());
+    assert_eq!(r.rows.len(), 80 * 4);
+    assert!(r.summary.rounds_with_ties > 0, "{:?}", r.summary.rounds_with_ties);
+    let tied: usize = r.summary.per_agent.iter().map(|a| a.outer_steps_tied).sum();
+    // Each round with ties has at least two tied agents.
+    assert!(tied >= 2 * r.summary.rounds_with_ties);
+    // Every agent ends outside W: the ties were real, not a side effect.
+    let w = ConvexPolygon::from_vertices(s.region.vertices.clone()).unwrap();
+    for a in &r.summary.per_agent {
+        assert!(a.outer_steps_estimate_outside_region > 0);
+        assert!(!w.contains(a.final_position, 0.0), "{:?}", a.final_position);
+    }
+    // In every row the cells of one instant partition W.
+    for k in 0..80 {
+        let area: f64 = r.rows[4 * k..4 * k + 4]
+            .iter()
+            .map(|row| ConvexPolygon::from_vertices(row.cell.clone()).unwrap().area())
+            .sum();
+        assert!((area - w.area()).abs() < 1e-9 * w.area(), "step {k}: {area}");
+    }
 }

@@ -128,6 +128,7 @@ struct Record {
     metrics: Vec<AgentMetrics>,
     min_dist: (f64, f64),
     inner_steps: usize,
+    rounds_with_ties: usize,
 }
 
 /// What the loop runs on, built once before the first step.
@@ -183,6 +184,7 @@ pub fn run(scenario: &Scenario) -> Result<RunResult, ExperimentError> {
         metrics: vec![AgentMetrics::default(); n_agents],
         min_dist: (f64::INFINITY, 0.0),
         inner_steps: 0,
+        rounds_with_ties: 0,
     };
     let setup = Setup {
         scenario,
@@ -207,6 +209,7 @@ pub fn run(scenario: &Scenario) -> Result<RunResult, ExperimentError> {
         inner_steps: record.inner_steps,
         end: failure.as_ref().map_or(t.duration, |f| f.t),
         stopped,
+        rounds_with_ties: record.rounds_with_ties,
     };
     let summary = summarise(
         scenario,
@@ -265,6 +268,12 @@ fn outer_step(
         .round(&estimates, &mu_d)
         .map_err(|source| ExperimentError::Round { t: time, source })
         .map_err(Failure::at(time, None))?;
+    record.rounds_with_ties += usize::from(!round.ties.is_empty());
+    for tie in &round.ties {
+        for &i in &tie.agents {
+            record.metrics[i].tied += 1;
+        }
+    }
     for (i, v) in vehicles.iter_mut().enumerate() {
         let step = &round.steps[i];
         v.command = Vector2::from_column_slice(step.u.as_slice());

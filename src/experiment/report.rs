@@ -112,6 +112,11 @@ pub struct AgentSummary {
     /// Outer steps at which the agent's estimate lay outside `W`, so that
     /// its nearest point of `W` stood in for it in the tessellation.
     pub outer_steps_estimate_outside_region: usize,
+    /// Outer steps at which the agent's generator coincided with another's
+    /// (to `GEOM_COINCIDENT_REL · scale(W)`), so that their common cell was
+    /// split by the tie-break rule (beyond the paper;
+    /// `docs/robustness.md#coincident-generators`).
+    pub outer_steps_tied: usize,
 }
 
 /// What a run measured: the answers to §4.4's claims.
@@ -148,6 +153,10 @@ pub struct Summary {
     pub min_inter_agent_distance_t: f64,
     /// Inner steps, all agents, with a true position outside its cell.
     pub inner_steps_outside_cell: usize,
+    /// Outer steps (rounds) with at least one group of coincident
+    /// generators, whose cell the tie-break rule split
+    /// (`docs/robustness.md#coincident-generators`).
+    pub rounds_with_ties: usize,
     /// The fast observer's theoretical steady-state RMS position error
     /// `√(Σ_xx + Σ_yy)` from its discrete Lyapunov (Stein) equation, m
     /// (`docs/errata.md#e15`; the paper's claim is
@@ -199,6 +208,8 @@ pub(crate) struct AgentMetrics {
     pub(crate) violation: f64,
     /// Outer steps with the estimate outside `W`.
     pub(crate) estimate_outside: usize,
+    /// Outer steps in a tie group.
+    pub(crate) tied: usize,
 }
 
 impl AgentMetrics {
@@ -220,6 +231,7 @@ pub(crate) struct Extent {
     pub(crate) inner_steps: usize,
     pub(crate) end: f64,
     pub(crate) stopped: Option<RunStop>,
+    pub(crate) rounds_with_ties: usize,
 }
 
 /// The summary of a run: per agent from its rows (grouped in one pass),
@@ -258,7 +270,7 @@ pub(crate) fn summarise(
                 final_centre,
                 (m.err_max, (m.err_sq / inner_steps as f64).sqrt()),
                 (m.outside, m.violation),
-                m.estimate_outside,
+                (m.estimate_outside, m.tied),
             )
         })
         .collect();
@@ -279,6 +291,7 @@ pub(crate) fn summarise(
         min_inter_agent_distance: min_dist.0,
         min_inter_agent_distance_t: min_dist.1,
         inner_steps_outside_cell: metrics.iter().map(|m| m.outside).sum(),
+        rounds_with_ties: extent.rounds_with_ties,
         fast_observer_theoretical_rms_error: fast_observer_rms,
         per_agent,
         wall_time_s,
@@ -324,7 +337,7 @@ fn agent_summary(
     final_centre: [f64; 2],
     (max_estimation_error, rms_estimation_error): (f64, f64),
     (inner_steps_outside_cell, max_cell_violation): (usize, f64),
-    outer_steps_estimate_outside_region: usize,
+    (outer_steps_estimate_outside_region, outer_steps_tied): (usize, usize),
 ) -> AgentSummary {
     let gust = &scenario.gust;
     let has_gust = gust.start < end && gust.end > gust.start;
@@ -388,6 +401,7 @@ fn agent_summary(
         inner_steps_outside_cell,
         max_cell_violation,
         outer_steps_estimate_outside_region,
+        outer_steps_tied,
     }
 }
 
