@@ -16,6 +16,7 @@ mod fast_routes;
 mod geometry_chebyshev;
 mod geometry_partition;
 mod geometry_reference;
+mod library_inputs;
 mod model_observer;
 mod prediction;
 mod prop2_degenerate_edges;

@@ -81,12 +81,14 @@ pub enum ObserverError {
 }
 
 /// A stable Luenberger predictor (3): the gain `L ∈ ℝ^{n×p}`, `A_L = A − L C`
-/// and its spectral radius, and the Riccati solution when `L` is an LQE gain.
+/// and its spectral radius, the sampling time `T_s` of the model it was
+/// designed for, and the Riccati solution when `L` is an LQE gain.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Observer {
     L: DMatrix<f64>,
     A_L: DMatrix<f64>,
     spectral_radius: f64,
+    T_s: f64,
     riccati: Option<DareSolution>,
 }
 
@@ -131,7 +133,8 @@ impl Observer {
     /// An observer (3) with a given gain `L ∈ ℝ^{n×p}`.
     ///
     /// Computes `A_L = A − L C` and checks that it is stable,
-    /// `ρ(A_L) <` [`STABILITY_MARGIN`].
+    /// `ρ(A_L) <` [`STABILITY_MARGIN`]; records `model`'s sampling time
+    /// ([`Observer::T_s`]).
     ///
     /// # Errors
     /// [`ObserverError::Input`] if `L` is not `n×p` (`docs/errata.md#e2`) or not
@@ -162,6 +165,7 @@ impl Observer {
             L,
             A_L,
             spectral_radius: rho,
+            T_s: model.T_s(),
             riccati: None,
         })
     }
@@ -182,6 +186,22 @@ impl Observer {
     #[must_use]
     pub fn spectral_radius(&self) -> f64 {
         self.spectral_radius
+    }
+
+    /// The sampling time `T_s` of the model the observer was designed for
+    /// (its `A_L = A − L C` holds for that model's `A`, `C` only).
+    ///
+    /// # Example
+    /// ```
+    /// use ccmpc::eq02_discretisation::DiscreteModel;
+    /// use ccmpc::eq03_observer::{LqeWeights, Observer};
+    /// let fast = DiscreteModel::paper_model_18(1e-3).unwrap();
+    /// let obs = Observer::steady_state_lqe(&fast, &LqeWeights::paper_fast_observer()).unwrap();
+    /// assert_eq!(obs.T_s(), fast.T_s());
+    /// ```
+    #[must_use]
+    pub fn T_s(&self) -> f64 {
+        self.T_s
     }
 
     /// The DARE solution behind an LQE gain; `None` for [`Observer::from_gain`].

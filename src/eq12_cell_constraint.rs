@@ -242,6 +242,38 @@ pub fn write_position_rows(
     Ok(())
 }
 
+/// A direction `d ≠ 0` with `H_W d ≤ 0` row by row, along which the planar
+/// cell `{x : H_W x ≤ θ}` is unbounded whenever it is not empty; `None`
+/// when the rows' normals positively span the plane, i.e. when every
+/// non-empty cell with these rows is bounded.
+///
+/// The cone `K = {d : H_W d ≤ 0}` is `{0}` exactly when the rows bound the
+/// cell. Otherwise `K` has a non-zero boundary point, where some non-zero
+/// row `h_j` is active (`h_jᵀ d = 0`), so `d` is a positive multiple of
+/// `(−h_{j,y}, h_{j,x})` or of its opposite: these `2 s` candidates decide.
+/// With no non-zero row (no rows at all) every direction is one, and
+/// `(1, 0)` is returned. The test is exact for the candidate's own row
+/// (`h_jᵀ d` rounds to 0 exactly); a nearly parallel pair of rows is
+/// decided by the sign of its rounded cross product.
+pub(crate) fn recession_direction(H_W: &DMatrix<f64>) -> Option<[f64; 2]> {
+    let row = |j: usize| [H_W[(j, 0)], H_W[(j, 1)]];
+    let in_cone =
+        |d: [f64; 2]| (0..H_W.nrows()).all(|k| row(k)[0] * d[0] + row(k)[1] * d[1] <= 0.0);
+    let mut any_row = false;
+    for h in (0..H_W.nrows()).map(row) {
+        if h[0] == 0.0 && h[1] == 0.0 {
+            continue;
+        }
+        any_row = true;
+        for d in [[-h[1], h[0]], [h[1], -h[0]]] {
+            if in_cone(d) {
+                return Some(d);
+            }
+        }
+    }
+    (!any_row).then_some([1.0, 0.0])
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -197,8 +197,9 @@ impl PositionRows {
 ///
 /// # Errors
 /// [`InputError`] if `H_W` is not `s × 2` and finite, `covariances` and
-/// `means` do not have one entry per horizon step, `α ≤ 0`, or a quadratic
-/// form `h_jᵀ P_l h_j` is negative (`Σ_Ξ` not positive semidefinite).
+/// `means` do not have one entry per horizon step, `α ≤ 0`, a quadratic
+/// form `h_jᵀ P_l h_j` is negative (`Σ_Ξ` not positive semidefinite), or
+/// one overflows ([`InputError::Overflow`] naming row `j` of `H_W`).
 ///
 /// # Example
 /// ```
@@ -229,8 +230,9 @@ pub fn block_bound(
 /// form is written once.
 ///
 /// # Errors
-/// [`InputError`] for a malformed `H_W`, slices of different lengths, or a
-/// negative or non-finite `q` (`Σ_Ξ` not positive semidefinite).
+/// [`InputError`] for a malformed `H_W`, slices of different lengths, a
+/// negative `q` (`Σ_Ξ` not positive semidefinite), or a `q` that overflows
+/// ([`InputError::Overflow`] naming the row of `H_W`).
 pub(crate) fn row_forms(
     H_W: &DMatrix<f64>,
     covariances: &[[[f64; 2]; 2]],
@@ -254,7 +256,17 @@ pub(crate) fn row_forms(
         for j in 0..s {
             let (hx, hy) = (H_W[(j, 0)], H_W[(j, 1)]);
             let v = hx * (P[0][0] * hx + P[0][1] * hy) + hy * (P[1][0] * hx + P[1][1] * hy);
-            if v < 0.0 || !v.is_finite() {
+            // P_l is finite (certified): a non-finite form is the row's
+            // overflow, not an eigenvalue.
+            if !v.is_finite() {
+                return Err(InputError::Overflow {
+                    name: "H_W".to_owned(),
+                    row: j,
+                    quantity: format!("h_{j}ᵀ P_{} h_{j}", l + 1),
+                    value: v,
+                });
+            }
+            if v < 0.0 {
                 return Err(InputError::NotPositiveDefinite {
                     name: "Sigma_Xi".to_owned(),
                     min_eigenvalue: v / (hx * hx + hy * hy),

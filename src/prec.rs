@@ -149,6 +149,39 @@ pub const GEOM_MERGE_REL: f64 = 1e-12;
 /// agents `1e-9 · 20 m = 2e-8 m` apart are at the same place.
 pub const GEOM_COINCIDENT_REL: f64 = 1e-9;
 
+/// Largest magnitude of a polygon's coordinates, and of a row's distance
+/// `|θ_j| / ‖h_j‖₂` from the origin in the Chebyshev LP, in the length unit
+/// (m in §4): larger ones are refused with
+/// [`InputError::OutOfRange`](crate::linalg::InputError::OutOfRange), by
+/// [`ConvexPolygon`](crate::geometry::ConvexPolygon)'s constructors and by
+/// both Chebyshev routes.
+///
+/// clarabel's tolerances are absolute, so its Chebyshev LP degrades with
+/// the magnitude of the data while the exact route of
+/// [`chebyshev_centre_fast`](crate::geometry::chebyshev::chebyshev_centre_fast)
+/// does not: measured on a quadrilateral of size `k` at the origin, clarabel
+/// stops short from `k = 10⁹` (insufficient progress) and calls the LP
+/// unbounded from `k = 10¹³`, where the exact route solves. `10⁶` m is five
+/// orders beyond the 20 m region of §4; the test
+/// `library_inputs::the_two_chebyshev_routes_agree_within_the_admitted_range`
+/// samples the admitted range.
+pub const GEOM_MAX_COORD: f64 = 1e6;
+
+/// Largest distance `|θ_j| / ‖h_j‖₂` of a row from the origin, relative to
+/// the bounding-box diagonal of the polygon, that the Chebyshev routes
+/// accept: a polygon much smaller than its distance from the origin is
+/// refused with
+/// [`InputError::OutOfRange`](crate::linalg::InputError::OutOfRange).
+///
+/// Measured on 8000 seeded random polygons (diagonals `10⁻³ … 10⁹`,
+/// translations `1 … 10⁶`): clarabel gave almost solved or insufficient
+/// progress, where the exact route solved, only for polygons whose
+/// diagonal was below `1.6 · 10⁻⁵` times their distance from the origin;
+/// `10³` (a diagonal of at least `10⁻³` times that distance) leaves almost
+/// two orders of margin. In the 20 m region of §4 it admits every cell of
+/// diagonal above 3 cm.
+pub const GEOM_OFFSET_REL: f64 = 1e3;
+
 /// Distance outside `W`, relative to its scale, that an agent may have and
 /// still count as inside (an agent on the boundary is inside).
 ///

@@ -142,8 +142,11 @@ impl ErrorMoments {
     /// # Errors
     /// [`Prop1Error::Input`] if `Σ_δ` (n×n) or `Σ_γ` (p×p) is malformed or
     /// asymmetric, `μ_δ` is not of length `n` and finite, `self` does not
-    /// match the observer's `n`, or the new `Σ_ε(k)` fails the
-    /// positive-definiteness certificate (message names `Sigma_eps(k)`).
+    /// match the observer's `n`, the new `Σ_ε(k)` fails the
+    /// positive-definiteness certificate (message names `Sigma_eps(k)`), or
+    /// the recursion overflows ([`InputError::NonFinite`] naming
+    /// `Sigma_eps(k)` or `mu_eps(k)`), so that the result keeps the
+    /// invariant of [`ErrorMoments`].
     ///
     /// # Example
     /// ```
@@ -186,9 +189,13 @@ impl ErrorMoments {
         Sigma_eps.quadform_tr(1.0, observer.A_L(), &self.Sigma_eps, 1.0);
         Sigma_eps.quadform_tr(1.0, observer.L(), Sigma_gamma, 1.0);
         let Sigma_eps = symmetrize(&Sigma_eps);
+        // Finite inputs can overflow (entries near f64::MAX): the result is
+        // refused by name rather than returned with inf or NaN entries.
+        check_finite("Sigma_eps(k)", &Sigma_eps)?;
         cholesky_certificate("Sigma_eps(k)", &Sigma_eps)?;
         let mut mu_eps = mu_delta.clone();
         mu_eps.gemv(1.0, observer.A_L(), &self.mu_eps, 1.0);
+        check_finite_vec("mu_eps(k)", &mu_eps)?;
         Ok(ErrorMoments { Sigma_eps, mu_eps })
     }
 }

@@ -56,7 +56,7 @@ use crate::eq07_prediction::EstimatePrediction;
 use crate::eq08_error_prediction::ErrorPrediction;
 use crate::eq10_problem::{qp_with_input_rows, InputSet};
 use crate::eq11_cost::{CondensedCost, CostWeights};
-use crate::eq12_cell_constraint::{position_rows, write_position_rows};
+use crate::eq12_cell_constraint::{position_rows, recession_direction, write_position_rows};
 use crate::eq13_chi_squared::{alpha, degrees_of_freedom};
 use crate::eq15_disturbance_covariance::{constant_mu_Delta, DisturbanceModel};
 use crate::eq16_error_covariance::StackedNoise;
@@ -314,7 +314,9 @@ impl<B: QpBackend> Ccmpc<B> {
     ///
     /// # Errors
     /// [`ControllerError`] for malformed input (wrong dimensions, non-finite
-    /// values), an uncertified `Σ_Ξ`, an empty cell, or a back end that
+    /// values), a cell that is not bounded
+    /// ([`ControllerError::UnboundedCell`]: no rows, one half-plane, …), an
+    /// uncertified `Σ_Ξ`, an empty cell, or a back end that
     /// refuses the problem (the softened one included). An infeasible QP
     /// is an outcome, not an error: see [`StepOutcome`]. With
     /// [`CcmpcSettings::soften`], an infeasible QP whose cell is not empty
@@ -332,6 +334,9 @@ impl<B: QpBackend> Ccmpc<B> {
         check_vec_len("theta", input.theta, s)?;
         check_finite("H_W", input.H_W)?;
         check_finite_vec("theta", input.theta)?;
+        if let Some(direction) = recession_direction(input.H_W) {
+            return Err(ControllerError::UnboundedCell { rows: s, direction });
+        }
         check_vec_len("x0", &input.objective.x0, n)?;
         check_vec_len("u0", &input.objective.u0, m)?;
         check_finite_vec("x0", &input.objective.x0)?;
@@ -422,6 +427,12 @@ impl<B: QpBackend> Ccmpc<B> {
                     }
                 }
             }
+            // Every other status is a failure of the back end, never a
+            // verdict on the problem: in particular the Hessian P of (11)
+            // is certified ≻ 0 and (10c) bounds U, so the QP always has a
+            // minimiser when feasible, and an "unbounded" status can only
+            // be numerical (clarabel's is mapped to NumericalError, see
+            // `qp::clarabel_backend`).
             status => StepOutcome::SolverFailed {
                 status,
                 last_iterate: sol.x,

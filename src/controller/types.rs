@@ -45,6 +45,22 @@ pub enum ControllerError {
         /// The Chebyshev LP's status.
         status: QpStatus,
     },
+    /// The cell `H_{i,W} x ≤ θ_i` is not a bounded polygon: no rows, one
+    /// half-plane, a strip or a wedge leave a direction `d ≠ 0` with
+    /// `H_W d ≤ 0`, along which the cell is unbounded (when not empty), so
+    /// (12) would not keep the agent in a cell of the partition (6).
+    #[error(
+        "H_W has {rows} rows that do not bound the cell: H_W d <= 0 for d = ({}, {}); \
+         expected a bounded cell (at least 3 rows whose normals positively span the plane)",
+        direction[0],
+        direction[1]
+    )]
+    UnboundedCell {
+        /// The number of rows of `H_W`.
+        rows: usize,
+        /// A direction `d ≠ 0` with `H_W d ≤ 0` (`(1, 0)` for no rows).
+        direction: [f64; 2],
+    },
     /// The cell could not be examined.
     #[error(transparent)]
     Geometry(#[from] GeometryError),

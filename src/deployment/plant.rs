@@ -24,6 +24,16 @@ pub enum PlantError {
     /// definite (the message names it: `L`, `Sigma_delta`, `Sigma_gamma`).
     #[error("plant: {0}")]
     Input(#[from] InputError),
+    /// The observer was designed for a model sampled at another period than
+    /// the plant's model: its `A_L = A − L C` is not the error dynamics of
+    /// this model.
+    #[error("plant: the observer was designed for T_s = {observer} s but the model is sampled at T_s = {model} s; expected the same sampling time")]
+    SamplingTimeMismatch {
+        /// The model's sampling period [`DiscreteModel::T_s`], s.
+        model: f64,
+        /// The period the observer was designed for, [`Observer::T_s`], s.
+        observer: f64,
+    },
     /// `I − A_L` could not be factorised, so the error mean has no computed
     /// steady state.
     #[error("plant: I - A_L is numerically singular (spectral radius of A_L = {spectral_radius}): the estimation error's mean has no steady state")]
@@ -50,12 +60,14 @@ pub struct Plant {
 impl Plant {
     /// The plant `(model, observer, Σ_δ, Σ_γ)`.
     ///
-    /// Checks: the observer's `L` is `n × p` for the model; `Σ_δ` is
+    /// Checks: the observer's `L` is `n × p` for the model and the observer
+    /// was designed for the model's sampling time (equal `T_s`); `Σ_δ` is
     /// `n × n`, `Σ_γ` is `p × p`, both finite, symmetric and certified
     /// positive definite ([`cholesky_certificate`]).
     ///
     /// # Errors
-    /// [`PlantError::Input`] naming the first offending matrix.
+    /// [`PlantError::Input`] naming the first offending matrix;
+    /// [`PlantError::SamplingTimeMismatch`] naming both sampling times.
     ///
     /// # Example
     /// ```
@@ -81,6 +93,15 @@ impl Plant {
     ) -> Result<Self, PlantError> {
         let (n, p) = (model.n(), model.p());
         check_shape("L", observer.L(), n, p)?;
+        // The same period, to the bit: the observer's A_L was computed from
+        // a model built with exactly this T_s.
+        #[allow(clippy::float_cmp)]
+        if observer.T_s() != model.T_s() {
+            return Err(PlantError::SamplingTimeMismatch {
+                model: model.T_s(),
+                observer: observer.T_s(),
+            });
+        }
         for (name, S, size) in [
             ("Sigma_delta", &Sigma_delta, n),
             ("Sigma_gamma", &Sigma_gamma, p),
@@ -138,7 +159,10 @@ impl Plant {
     /// ([`ErrorMoments::step`]).
     ///
     /// # Errors
-    /// As [`ErrorMoments::step`].
+    /// As [`ErrorMoments::step`]: a non-finite `μ_δ`, or moments that
+    /// overflow to non-finite values, are refused with
+    /// [`InputError::NonFinite`] naming `mu_delta`, `mu_eps(k)` or
+    /// `Sigma_eps(k)`.
     pub fn advance_moments(
         &self,
         prev: &ErrorMoments,

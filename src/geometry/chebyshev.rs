@@ -22,7 +22,8 @@ use super::polygon::unit_rows;
 use super::GeometryError;
 use crate::linalg::{check_finite, check_finite_vec, check_vec_len, InputError};
 use crate::prec::{
-    CHEBYSHEV_BRACKET_REL, CHEBYSHEV_LP_BRACKET_REL, CHEBYSHEV_TOUCH_REL, GEOM_ON_LINE_REL,
+    CHEBYSHEV_BRACKET_REL, CHEBYSHEV_LP_BRACKET_REL, CHEBYSHEV_TOUCH_REL, GEOM_MAX_COORD,
+    GEOM_OFFSET_REL, GEOM_ON_LINE_REL,
 };
 use crate::qp::{ClarabelBackend, DenseQp, QpBackend, QpError, QpStatus};
 
@@ -58,7 +59,9 @@ pub struct ChebyshevCentre {
 ///
 /// Implements the LP of §2.2 (`docs/errata.md#c8`):
 /// `max r` s.t. `h_jᵀ c + r ‖h_j‖₂ ≤ θ_j` for every row `j`, `r ≥ 0`,
-/// solved by clarabel through [`ClarabelBackend`] with `P = 0`; the status
+/// solved by clarabel through [`ClarabelBackend`] with `P = 0`, each row
+/// and its `θ_j` scaled by an exact power of two to a norm within `√2` of
+/// one (a no-op for unit rows, see the source of `equilibration`); the status
 /// is mapped to [`QpStatus`] and returned, never hidden.
 ///
 /// **Which centre.** When the LP is solved, the returned centre is the
@@ -80,7 +83,11 @@ pub struct ChebyshevCentre {
 ///
 /// # Errors
 /// [`GeometryError::Input`] for a wrong shape or a non-finite entry,
-/// [`GeometryError::ZeroRow`] for a zero row of `H_W`, [`GeometryError::Lp`]
+/// [`GeometryError::ZeroRow`] for a zero row of `H_W`,
+/// [`InputError::OutOfRange`] for a row farther than [`GEOM_MAX_COORD`]
+/// from the origin, or than [`GEOM_OFFSET_REL`] times the polygon's
+/// diagonal (where clarabel and [`chebyshev_centre_fast`] were measured to
+/// disagree), [`GeometryError::Lp`]
 /// if clarabel refuses the problem;
 /// when solved, [`GeometryError::Unbounded`] if the optimal set is
 /// unbounded (an infinite strip), [`GeometryError::ZeroArea`] if the
@@ -117,16 +124,19 @@ pub fn chebyshev_centre(
     check_finite("H_W", H_W)?;
     check_finite_vec("theta", theta)?;
     let (normals, offsets) = unit_rows(H_W, theta)?;
+    check_lp_range(&normals, &offsets)?;
 
     // The LP in the form min ½ xᵀPx + qᵀx s.t. Gx ≤ h, x = (c_x, c_y, r).
     let s = H_W.nrows();
     let mut G = DMatrix::zeros(s + 1, 3);
     let mut h = DVector::zeros(s + 1);
     for j in 0..s {
-        G[(j, 0)] = H_W[(j, 0)];
-        G[(j, 1)] = H_W[(j, 1)];
-        G[(j, 2)] = H_W[(j, 0)].hypot(H_W[(j, 1)]);
-        h[j] = theta[j];
+        let f = equilibration(H_W[(j, 0)].hypot(H_W[(j, 1)]));
+        let (hx, hy) = (H_W[(j, 0)] * f.0 * f.1, H_W[(j, 1)] * f.0 * f.1);
+        G[(j, 0)] = hx;
+        G[(j, 1)] = hy;
+        G[(j, 2)] = hx.hypot(hy);
+        h[j] = theta[j] * f.0 * f.1;
     }
     G[(s, 2)] = -1.0; // −r ≤ 0
     let qp = DenseQp {
@@ -155,6 +165,67 @@ pub fn chebyshev_centre(
     }
     refine(&normals, &offsets, &mut out)?;
     Ok(out)
+}
+
+/// The exact scale factor `2^{−e} = f.0 · f.1` of a row of norm `len > 0`
+/// for the LP of [`chebyshev_centre`], `e = round(log₂ len)`, so that the
+/// scaled row has a norm in `[2^{−1/2}, 2^{1/2}]`.
+///
+/// clarabel's tolerances are absolute, so rows of very different norms
+/// (measured: norms spread over a factor 20 with coordinates near 10⁵)
+/// made it stop short (almost solved, insufficient progress) where the
+/// exact route of [`chebyshev_centre_fast`] solves. A power of two scales
+/// without rounding, and `e = 0` for every row within a factor `√2` of
+/// unit length: the rows of every [`super::ConvexPolygon`] (unit normals),
+/// so the LP the crate poses for its polygons, the paper's run included,
+/// is bit for bit the unscaled one. Two factors keep each power of two in
+/// the range of `f64` for any positive finite `len`.
+fn equilibration(len: f64) -> (f64, f64) {
+    // |log₂ len| ≤ 1075 for positive finite len: the cast is exact.
+    #[allow(clippy::cast_possible_truncation)]
+    let e = len.log2().round() as i32;
+    (2f64.powi(-(e / 2)), 2f64.powi(-(e - e / 2)))
+}
+
+/// Refuses the data outside the range where the clarabel route and the
+/// exact route agree (measured, see [`GEOM_MAX_COORD`] and
+/// [`GEOM_OFFSET_REL`]): a row at distance `|θ_j| / ‖h_j‖₂` from the origin
+/// beyond [`GEOM_MAX_COORD`], or, for a bounded non-empty polygon, beyond
+/// [`GEOM_OFFSET_REL`] times its bounding-box diagonal (a polygon far
+/// smaller than its distance from the origin). An empty or unbounded set
+/// has no size and is left to the routes, which agree on it.
+fn check_lp_range(normals: &[[f64; 2]], offsets: &[f64]) -> Result<(), InputError> {
+    let Some((j, far)) = offsets
+        .iter()
+        .map(|o| o.abs())
+        .enumerate()
+        .max_by(|a, b| a.1.total_cmp(&b.1))
+    else {
+        return Ok(());
+    };
+    let refuse = |expected: String| InputError::OutOfRange {
+        name: format!("|theta[{j}]| / ‖H_W[{j}]‖₂"),
+        value: far,
+        expected,
+    };
+    if far > GEOM_MAX_COORD {
+        return Err(refuse(format!(
+            "[0, {GEOM_MAX_COORD:e}] (prec::GEOM_MAX_COORD)"
+        )));
+    }
+    let mut seg: Vec<LineSegment> = Vec::with_capacity(normals.len());
+    if halfplane_segments(normals, offsets, 0.0, &mut seg) == HpOutcome::Bounded && !seg.is_empty()
+    {
+        let ends: Vec<[f64; 2]> = seg.iter().flat_map(|s| [s.start, s.end]).collect();
+        let scale = bbox_diagonal(&ends);
+        if far > GEOM_OFFSET_REL * scale {
+            return Err(refuse(format!(
+                "[0, {:e}] ({GEOM_OFFSET_REL:e} times the polygon's diagonal {scale:e}, prec::GEOM_OFFSET_REL)",
+                GEOM_OFFSET_REL * scale
+            )));
+        }
+    }
+    Ok(())
 }
 
 /// Largest number of rows for which [`chebyshev_centre_fast`] enumerates
@@ -206,6 +277,7 @@ pub fn chebyshev_centre_fast(
     check_finite("H_W", H_W)?;
     check_finite_vec("theta", theta)?;
     let (normals, offsets) = unit_rows(H_W, theta)?;
+    check_lp_range(&normals, &offsets)?;
     // Bounded and non-empty, decided exactly by the polygon's edges.
     let mut seg: Vec<LineSegment> = Vec::with_capacity(normals.len());
     if matches!(

@@ -74,6 +74,22 @@ pub enum InputError {
         /// The margin it had to exceed.
         margin: f64,
     },
+    /// A quantity computed from one row of finite entries overflowed the
+    /// range of `f64` (the row's entries are too large for it).
+    #[error(
+        "{name} row {row}: {quantity} = {value} overflows f64; expected entries small enough \
+         for it to be finite (scale the row and its right-hand side down together)"
+    )]
+    Overflow {
+        /// The symbol of the matrix whose row it is.
+        name: String,
+        /// The offending row.
+        row: usize,
+        /// What overflowed, in the paper's notation.
+        quantity: String,
+        /// The value computed (infinite or NaN).
+        value: f64,
+    },
     /// A scalar parameter lies outside its admissible range.
     #[error("{name} = {value} is outside {expected}")]
     OutOfRange {

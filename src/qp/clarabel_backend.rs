@@ -7,8 +7,11 @@ use clarabel::solver::{
 use nalgebra::{DMatrix, DVector};
 
 use super::{DenseQp, QpBackend, QpError, QpSolution, QpStatus};
+use crate::linalg::cholesky_certificate;
 
-/// Maps a clarabel status onto the crate's [`QpStatus`], one to one.
+/// Maps a clarabel status onto the crate's [`QpStatus`], one to one (the
+/// back end then corrects a dual-infeasibility verdict on a QP with
+/// `P ≻ 0`, [`status_for_hessian`]).
 pub(crate) fn map_clarabel_status(status: SolverStatus) -> QpStatus {
     match status {
         SolverStatus::Solved => QpStatus::Solved,
@@ -22,6 +25,25 @@ pub(crate) fn map_clarabel_status(status: SolverStatus) -> QpStatus {
         SolverStatus::NumericalError => QpStatus::NumericalError,
         SolverStatus::InsufficientProgress => QpStatus::InsufficientProgress,
         SolverStatus::Unsolved | SolverStatus::CallbackTerminated => QpStatus::NotSolved,
+    }
+}
+
+/// `status` corrected for what the Hessian `P` rules out: with `P ≻ 0` the
+/// objective `½ xᵀ P x + qᵀ x` grows without bound in every direction, so
+/// over a non-empty feasible set it has a minimiser and the QP cannot be
+/// unbounded below. A dual-infeasibility verdict ([`QpStatus::Unbounded`],
+/// [`QpStatus::AlmostUnbounded`]) on such a QP — clarabel gives one when the
+/// minimiser is very far out, e.g. `P = 10⁻⁸ I`, `q = −10⁸ 1`, `x ≥ 0` with
+/// `x* = 10¹⁶ 1` — is then a numerical failure, [`QpStatus::NumericalError`],
+/// not a property of the problem. `P ≻ 0` is decided by
+/// [`cholesky_certificate`] and only when that verdict is given, so no
+/// other solve pays for it; for an LP (`P = 0`) the verdict stands.
+pub(crate) fn status_for_hessian(status: QpStatus, P: &DMatrix<f64>) -> QpStatus {
+    match status {
+        QpStatus::Unbounded | QpStatus::AlmostUnbounded if cholesky_certificate("P", P).is_ok() => {
+            QpStatus::NumericalError
+        }
+        other => other,
     }
 }
 
@@ -120,7 +142,7 @@ impl QpBackend for ClarabelBackend {
         let sol = &solver.solution;
         let x = DVector::from_column_slice(&sol.x);
         Ok(QpSolution {
-            status: map_clarabel_status(sol.status),
+            status: status_for_hessian(map_clarabel_status(sol.status), &qp.P),
             objective: qp.objective(&x),
             z: DVector::from_column_slice(&sol.z),
             x,

@@ -1,0 +1,346 @@
+//! Inputs a fuzzing user tried on the library (issue 11, item 6): each
+//! gives a typed error or a consistent outcome, never a silent `Optimal`,
+//! a NaN message or a verdict that contradicts another route. One test per
+//! input; each failed before its fix.
+
+use ccmpc::controller::ControllerError;
+use ccmpc::eq02_discretisation::DiscreteModel;
+use ccmpc::eq03_observer::{LqeWeights, Observer};
+use ccmpc::eq17_closed_form_bound::block_bound;
+use ccmpc::geometry::chebyshev::{chebyshev_centre, chebyshev_centre_fast};
+use ccmpc::geometry::{ConvexPolygon, GeometryError};
+use ccmpc::linalg::InputError;
+use ccmpc::paper::{PositionSetup, SetupError};
+use ccmpc::prec::{GEOM_MAX_COORD, GEOM_OFFSET_REL};
+use ccmpc::prop1_error_covariance::{ErrorMoments, Prop1Error};
+use ccmpc::qp::{ClarabelBackend, DenseQp, QpBackend, QpStatus};
+use ccmpc::{Plant, PlantError, StepOutcome};
+use nalgebra::{DMatrix, DVector};
+use rand::Rng;
+
+use crate::common::geometry::random_region;
+use crate::common::rng;
+use crate::common::section4::{
+    default_moments, objective, paper_controller, paper_setup, rectangle, step_input,
+};
+
+/// Item 1: a point with a NaN or infinite coordinate lies in no polygon,
+/// whatever the tolerance, and `violation` (NaN there) agrees with
+/// `contains`. Before: `f64::max` skipped the NaN rows, so `[NaN, 0]` was
+/// inside with violation −∞.
+#[test]
+fn a_non_finite_point_is_in_no_polygon() {
+    let w = ConvexPolygon::rectangle(-1.0, 1.0, -1.0, 1.0).unwrap();
+    let bad = [
+        [f64::NAN, 0.0],
+        [0.0, f64::NAN],
+        [f64::INFINITY, 0.0],
+        [f64::NEG_INFINITY, f64::INFINITY],
+    ];
+    for p in bad {
+        for tol in [0.0, 1.0, 1e300, f64::INFINITY] {
+            assert!(!w.contains(p, tol), "{p:?} contained at tol {tol}");
+            assert_eq!(w.contains(p, tol), w.violation(p) <= tol, "{p:?}");
+        }
+        assert!(w.violation(p).is_nan(), "{p:?}: {}", w.violation(p));
+    }
+    // Finite points keep their signed distance: −1 at the centre, +1 one
+    // unit outside an edge.
+    assert!((w.violation([0.0, 0.0]) + 1.0).abs() < 1e-15);
+    assert!((w.violation([2.0, 0.0]) - 1.0).abs() < 1e-15);
+}
+
+/// Item 2: a cell that is not a bounded polygon (no rows, one half-plane,
+/// a strip, a wedge, three rows in one half-plane) is refused by the step
+/// with [`ControllerError::UnboundedCell`], whose direction `d ≠ 0` has
+/// `H_W d ≤ 0`. Before: an `Optimal` plan with no cell constraint.
+#[test]
+fn a_cell_that_is_not_bounded_is_refused_by_the_step() {
+    let setup = paper_setup();
+    let mut ctl = paper_controller(&setup);
+    let m = default_moments(&setup);
+    let x = DVector::from_vec(vec![1.0, 0.0, -1.0, 0.0]);
+    let o = objective(1.0, -1.0);
+    let cells: [(usize, Vec<f64>); 5] = [
+        (0, vec![]),
+        (1, vec![1.0, 0.0]),
+        (2, vec![0.0, 1.0, 0.0, -1.0]),
+        (2, vec![1.0, 0.0, 0.0, 1.0]),
+        (3, vec![1.0, 0.0, 1.0, 1.0, 0.0, 1.0]),
+    ];
+    for (s, rows) in cells {
+        let H = DMatrix::from_row_slice(s, 2, &rows);
+        let theta = DVector::from_element(s, 5.0);
+        let err = ctl
+            .step(&step_input(&x, (&H, &theta), &o, &m))
+            .map(|r| r.outcome.label())
+            .unwrap_err();
+        let msg = err.to_string();
+        let ControllerError::UnboundedCell { rows, direction } = err else {
+            panic!("{s} rows: {err:?}");
+        };
+        assert_eq!(rows, s);
+        assert!(direction != [0.0, 0.0]);
+        for j in 0..s {
+            assert!(H[(j, 0)] * direction[0] + H[(j, 1)] * direction[1] <= 0.0);
+        }
+        assert!(
+            msg.contains("H_W has") && msg.contains("expected a bounded cell"),
+            "{msg}"
+        );
+    }
+    // A triangle bounds the cell: the step runs.
+    let H = DMatrix::from_row_slice(3, 2, &[-1.0, 0.0, 0.0, -1.0, 1.0, 1.0]);
+    let theta = DVector::from_vec(vec![5.0, 5.0, 5.0]);
+    let r = ctl.step(&step_input(&x, (&H, &theta), &o, &m)).unwrap();
+    assert!(
+        matches!(r.outcome, StepOutcome::Optimal(_)),
+        "{}",
+        r.outcome.label()
+    );
+}
+
+/// Item 3: cell rows so large that `h_jᵀ P_l h_j` overflows give
+/// [`InputError::Overflow`] naming the row, not "smallest eigenvalue NaN".
+#[test]
+fn rows_whose_quadratic_form_overflows_are_named() {
+    let setup = paper_setup();
+    let mut ctl = paper_controller(&setup);
+    let m = default_moments(&setup);
+    let x = DVector::from_vec(vec![1.0, 0.0, -1.0, 0.0]);
+    let o = objective(5.0, -5.0);
+    let (H, t) = rectangle(0.0, 10.0, -10.0, 0.0);
+    let (H, t) = (H * 1e200, t * 1e200);
+    let err = ctl
+        .step(&step_input(&x, (&H, &t), &o, &m))
+        .map(|r| r.outcome.label())
+        .unwrap_err();
+    let msg = err.to_string();
+    assert!(!msg.contains("NaN"), "{msg}");
+    assert!(
+        matches!(&err, ControllerError::Input(InputError::Overflow { name, row: 0, .. }) if name == "H_W"),
+        "{err:?}"
+    );
+    // The block route itself names the first row that overflows (row 2).
+    let h = DMatrix::from_row_slice(3, 2, &[1.0, 0.0, 0.0, 1.0, 1e200, 0.0]);
+    let err = block_bound(&h, &[[[1.0, 0.0], [0.0, 1.0]]], &[[0.0, 0.0]], 9.0).unwrap_err();
+    assert!(
+        matches!(err, InputError::Overflow { row: 2, .. }),
+        "{err:?}"
+    );
+    assert!(err.to_string().starts_with("H_W row 2: "), "{err}");
+}
+
+/// Item 4: Proposition 1's recursion on finite but huge moments overflows;
+/// the result is refused by name instead of carrying inf or NaN entries
+/// (which the next step would turn into NaN everywhere), and a NaN `μ_δ`
+/// is refused.
+#[test]
+fn moments_that_overflow_are_refused_not_returned() {
+    let setup = paper_setup();
+    let m = default_moments(&setup);
+    for sign in [1.0, -1.0] {
+        let prev = ErrorMoments::new(
+            m.Sigma_eps().clone(),
+            DVector::from_vec(vec![f64::MAX, -sign * f64::MAX, sign * f64::MAX, f64::MAX]),
+        )
+        .unwrap();
+        let r = setup
+            .plant
+            .advance_moments(&prev, &DVector::from_element(4, sign * f64::MAX));
+        match r {
+            Ok(next) => panic!("returned {:?}", next.mu_eps().as_slice()),
+            Err(Prop1Error::Input(InputError::NonFinite { name, .. })) => {
+                assert_eq!(name, "mu_eps(k)");
+            }
+            Err(e) => panic!("{e:?}"),
+        }
+    }
+    let err = setup
+        .plant
+        .advance_moments(&m, &DVector::from_element(4, f64::NAN))
+        .unwrap_err();
+    assert!(err.to_string().starts_with("mu_delta[0,0] = NaN"), "{err}");
+}
+
+/// Item 5: `PositionSetup::new` refuses negative (or zero) variances in
+/// `Σ_γ` and `Σ_d` with the crate's positive-definiteness validation,
+/// naming the matrix. (This held already on this branch: the constructor
+/// builds its `Plant` with `Plant::new`, and `Σ_δ` from a certified `Σ_d`.)
+#[test]
+fn negative_noise_variances_are_refused_by_name() {
+    let w = LqeWeights::paper_prediction();
+    let sd = DVector::from_vec(vec![0.001, 0.025, 0.001, 0.025]);
+    let sg = DVector::from_vec(vec![0.0011, 0.0011]);
+    for g in [[-0.0011, 0.0011], [0.0011, -1e-30], [-0.0, 0.0011]] {
+        let err = PositionSetup::new(0.2, 9.81, &w, &sd, &DVector::from_row_slice(&g)).unwrap_err();
+        assert!(
+            matches!(&err, SetupError::Plant(PlantError::Input(InputError::NotPositiveDefinite { name, .. })) if name == "Sigma_gamma"),
+            "{err:?}"
+        );
+    }
+    for d in [[-0.001, 0.025, 0.001, 0.025], [0.001, 0.025, 0.001, -1e-30]] {
+        let err = PositionSetup::new(0.2, 9.81, &w, &DVector::from_row_slice(&d), &sg).unwrap_err();
+        assert!(
+            err.to_string()
+                .starts_with("Sigma_d is not positive definite"),
+            "{err}"
+        );
+    }
+}
+
+/// Item 6: an observer designed at 1 ms is refused for a model sampled at
+/// 0.2 s, by `Plant::new`, with both times named. Before: accepted, and
+/// `Ccmpc::new` built a controller on the wrong `A_L`.
+#[test]
+fn an_observer_for_another_sampling_time_is_refused() {
+    let setup = paper_setup();
+    let model = DiscreteModel::paper_model_18(0.2).unwrap();
+    let fast = DiscreteModel::paper_model_18(1e-3).unwrap();
+    let obs = Observer::steady_state_lqe(&fast, &LqeWeights::paper_fast_observer()).unwrap();
+    let err = Plant::new(
+        model,
+        obs,
+        setup.plant.Sigma_delta().clone(),
+        setup.plant.Sigma_gamma().clone(),
+    )
+    .unwrap_err();
+    assert_eq!(
+        err,
+        PlantError::SamplingTimeMismatch {
+            model: 0.2,
+            observer: 1e-3
+        }
+    );
+    let msg = err.to_string();
+    assert!(
+        msg.contains("T_s = 0.001 s") && msg.contains("T_s = 0.2 s"),
+        "{msg}"
+    );
+    // The observer of the model's own period is accepted.
+    assert_eq!(setup.plant.observer().T_s(), setup.plant.model().T_s());
+}
+
+/// A quadrilateral of size `k` translated by `t` along `(1, 1)`, as raw
+/// unit rows and offsets.
+fn quad(k: f64, t: f64) -> (DMatrix<f64>, DVector<f64>) {
+    let v = vec![[0.0, 0.0], [3.0, 0.2], [1.0, 2.5], [-0.7, 1.1]];
+    let (H, theta) = ConvexPolygon::from_vertices(v).unwrap().halfplanes();
+    let theta = DVector::from_fn(theta.len(), |j, _| {
+        theta[j] * k + t * (H[(j, 0)] + H[(j, 1)])
+    });
+    (H, theta)
+}
+
+/// Item 7: beyond the admitted range (a row farther than
+/// [`GEOM_MAX_COORD`] from the origin, or than [`GEOM_OFFSET_REL`] times
+/// the polygon's diagonal) both Chebyshev routes refuse the data with the
+/// same error, and a polygon beyond it is refused at construction; rows of
+/// any norm are equilibrated, so both routes solve them alike. Before:
+/// clarabel said unbounded (size 10¹³ and up, rows scaled by 10²⁰) or
+/// almost solved (rows scaled by 10⁻¹⁰) where the exact route solved.
+#[test]
+fn the_chebyshev_routes_refuse_alike_beyond_the_admitted_range() {
+    for (H, t) in [
+        quad(1e13, 0.0),
+        quad(1e300, 0.0),
+        quad(1.0, 1e12),
+        quad(1e-3, 1e5),
+    ] {
+        let lp = chebyshev_centre(&H, &t).map(|c| c.status);
+        let fast = chebyshev_centre_fast(&H, &t).map(|c| c.status);
+        assert_eq!(lp, fast);
+        assert!(
+            matches!(lp, Err(GeometryError::Input(InputError::OutOfRange { .. }))),
+            "{lp:?}"
+        );
+    }
+    let (H, t) = quad(1.0, 0.0);
+    let unit = chebyshev_centre(&H, &t).unwrap();
+    for f in [1e20, 1e-10, 1e-300] {
+        let (H, t) = (&H * f, &t * f);
+        for c in [
+            chebyshev_centre(&H, &t).unwrap(),
+            chebyshev_centre_fast(&H, &t).unwrap(),
+        ] {
+            assert_eq!(c.status, QpStatus::Solved, "rows scaled by {f:e}");
+            let d = (c.centre[0] - unit.centre[0]).hypot(c.centre[1] - unit.centre[1]);
+            assert!(d < 1e-9, "rows scaled by {f:e}: centre {d:e} away");
+        }
+    }
+    let err = ConvexPolygon::rectangle(-1e300, 1e300, -1.0, 1.0).unwrap_err();
+    let msg = err.to_string();
+    assert!(
+        msg.starts_with("vertices[0,0] = -1") && msg.contains("is outside [-1e6, 1e6]"),
+        "{msg}"
+    );
+    assert!(ConvexPolygon::rectangle(-GEOM_MAX_COORD, GEOM_MAX_COORD, -1.0, 1.0).is_ok());
+}
+
+/// Item 7, the other half: within the admitted range the two routes agree
+/// (both solved, the same centre to `10⁻⁶` diagonals) on seeded random
+/// polygons of diagonals `10⁻³ … 10⁶`, translated as far as the range
+/// allows, with rows scaled by `10⁻⁶ … 10⁶`.
+#[test]
+fn the_two_chebyshev_routes_agree_within_the_admitted_range() {
+    let mut r = rng(0x11_06_07);
+    for case in 0..400 {
+        let m = r.random_range(3..9);
+        let p = random_region(&mut r, m);
+        // Centred on its centroid, scaled to diagonal `target`, shifted.
+        let target = 10f64.powf(r.random_range(-3.0..6.0));
+        let size = target / p.scale();
+        // Every row within GEOM_MAX_COORD of the origin and within
+        // GEOM_OFFSET_REL diagonals of it (the triangle inequality:
+        // distance ≤ |shift| + target).
+        let reach = (GEOM_MAX_COORD - target).min((GEOM_OFFSET_REL - 1.0) * target);
+        let room = 0.999 * reach / std::f64::consts::SQRT_2;
+        let shift = [r.random_range(-room..room), r.random_range(-room..room)];
+        let c = p.centroid();
+        let (H, t) = p.halfplanes();
+        let theta = DVector::from_fn(t.len(), |j, _| {
+            let (hx, hy) = (H[(j, 0)], H[(j, 1)]);
+            (t[j] - hx * c[0] - hy * c[1]) * size + hx * shift[0] + hy * shift[1]
+        });
+        let scales = DVector::from_fn(t.len(), |_, _| {
+            10f64.powf(r.random_range(-6.0..6.0_f64.next_down()))
+        });
+        let H = DMatrix::from_fn(H.nrows(), 2, |j, c| H[(j, c)] * scales[j]);
+        let theta = theta.component_mul(&scales);
+        let lp = chebyshev_centre(&H, &theta)
+            .unwrap_or_else(|e| panic!("case {case} {target:e} {shift:?}: {e}"));
+        let fast = chebyshev_centre_fast(&H, &theta).unwrap();
+        assert_eq!(
+            (lp.status, fast.status),
+            (QpStatus::Solved, QpStatus::Solved),
+            "case {case}"
+        );
+        let d = (lp.centre[0] - fast.centre[0]).hypot(lp.centre[1] - fast.centre[1]);
+        assert!(d <= 1e-6 * target, "case {case}: centres {d:e} apart");
+    }
+}
+
+/// Item 8: clarabel's dual-infeasibility verdict on a QP with `P ≻ 0` (here
+/// `P = 10⁻⁸ I`, `q = −10⁸ 1`, `x ≥ 0`, whose minimiser `10¹⁶ 1` exists)
+/// is a numerical failure: such a QP cannot be unbounded. An LP's verdict
+/// stands (a quadrant holds discs of any radius).
+#[test]
+fn clarabel_unbounded_on_a_pd_qp_is_a_numerical_error() {
+    for (eps, q) in [(1e-8, 1e8), (1e-12, 1e12)] {
+        let qp = DenseQp {
+            P: DMatrix::identity(2, 2) * eps,
+            q: DVector::from_vec(vec![-q, -q]),
+            G: DMatrix::from_row_slice(2, 2, &[-1.0, 0.0, 0.0, -1.0]),
+            h: DVector::zeros(2),
+        };
+        let sol = ClarabelBackend::default().solve(&qp).unwrap();
+        assert_eq!(sol.status, QpStatus::NumericalError, "eps {eps:e}");
+    }
+    let H = DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 0.0, 1.0]);
+    let c = chebyshev_centre(&H, &DVector::zeros(2)).unwrap();
+    assert!(
+        matches!(c.status, QpStatus::Unbounded | QpStatus::AlmostUnbounded),
+        "{:?}",
+        c.status
+    );
+}
