@@ -23,6 +23,8 @@ use ccmpc::DeploymentAgent;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+use crate::common::geometry::random_region;
+
 const PAPER_TOML: &str = include_str!("../scenarios/paper.toml");
 
 /// What the cases of one fuzz test got, by kind, printed at the end.
@@ -113,6 +115,16 @@ fn scenario_text(rng: &mut ChaCha8Rng) -> String {
                 lines.truncate(cut);
             }
             3 => return ["", "# only a comment", "\n\n"][rng.random_range(0..3)].to_owned(),
+            4..=6 => {
+                // Scale a number of a `key = value` line.
+                let candidates: Vec<usize> = (0..lines.len())
+                    .filter(|&i| lines[i].contains(" = ") && !lines[i].starts_with('#'))
+                    .collect();
+                if let Some(&i) = candidates.get(rng.random_range(0..candidates.len().max(1))) {
+                    let f = [0.0, -1.0, 0.5, 2.0, 10.0, 1e-3][rng.random_range(0..6)];
+                    lines[i] = scale_numbers(&lines[i], f);
+                }
+            }
             _ => {
                 // Replace the value of a `key = value` line.
                 let candidates: Vec<usize> = (0..lines.len())
@@ -126,6 +138,31 @@ fn scenario_text(rng: &mut ChaCha8Rng) -> String {
         }
     }
     lines.join("\n")
+}
+
+/// The line with every number after ` = ` multiplied by `f`.
+fn scale_numbers(line: &str, f: f64) -> String {
+    let Some((key, rest)) = line.split_once(" = ") else {
+        return line.to_owned();
+    };
+    let rest = rest.split('#').next().unwrap_or("");
+    let mut out = String::new();
+    let mut number = String::new();
+    for ch in rest.chars().chain(std::iter::once(' ')) {
+        if ch.is_ascii_digit() || ch == '.' || ch == '-' || ch == 'e' {
+            number.push(ch);
+        } else {
+            if !number.is_empty() {
+                match number.parse::<f64>() {
+                    Ok(v) => out.push_str(&format!("{:?}", v * f)),
+                    Err(_) => out.push_str(&number),
+                }
+                number.clear();
+            }
+            out.push(ch);
+        }
+    }
+    format!("{key} = {}", out.trim_end())
 }
 
 /// One scenario case: parsed, validated, and if accepted run for at most
@@ -167,9 +204,21 @@ fn scenario_case(rng: &mut ChaCha8Rng, tally: &mut Tally) {
     }
 }
 
-/// A polygon from up to seven vertices of the pool, or a rectangle.
+/// A random convex polygon scaled to a diagonal of `10⁻⁴ … 10⁵` and
+/// shifted, a rectangle of pool values, or up to seven pool vertices.
 fn polygon(rng: &mut ChaCha8Rng) -> Result<ConvexPolygon, String> {
-    let r = if rng.random_bool(0.3) {
+    let r = if rng.random_bool(0.5) {
+        let m = rng.random_range(3..9);
+        let p = random_region(rng, m);
+        let size = 10f64.powf(rng.random_range(-4.0..5.0)) / p.scale();
+        let shift = [mostly(rng, 0.1, -1e3..1e3), mostly(rng, 0.1, -1e3..1e3)];
+        ConvexPolygon::from_vertices(
+            p.vertices()
+                .iter()
+                .map(|v| [v[0] * size + shift[0], v[1] * size + shift[1]])
+                .collect(),
+        )
+    } else if rng.random_bool(0.3) {
         let (a, b) = (value(rng), value(rng));
         ConvexPolygon::rectangle(a.min(b), a.max(b), -value(rng).abs(), value(rng).abs())
     } else {
@@ -224,8 +273,18 @@ fn geometry_case(rng: &mut ChaCha8Rng, tally: &mut Tally) {
         .collect();
     match voronoi_partition(&w, &positions) {
         Ok(p) => {
+            // Coordinates carry rounding of |x| ε, so each cell's area is
+            // off by about its perimeter times that: relative to area(W),
+            // n · R ε / diagonal for a polygon at distance R (factor 100
+            // for the clipping's several operations per vertex).
             let total: f64 = p.cells.iter().map(|c| c.area()).sum();
-            assert!((total - w.area()).abs() <= 1e-8 * w.area(), "{total} vs {}", w.area());
+            let far = w.vertices().iter().flatten().fold(0.0f64, |m, x| m.max(x.abs()));
+            let rel = 1e-9 + 100.0 * n as f64 * f64::EPSILON * far / w.scale();
+            assert!(
+                (total - w.area()).abs() <= rel * w.area(),
+                "{total} vs {} (relative tolerance {rel:e})",
+                w.area()
+            );
             tally.add("partition");
         }
         Err(e) => {
@@ -240,10 +299,25 @@ fn geometry_case(rng: &mut ChaCha8Rng, tally: &mut Tally) {
 fn controller_case(rng: &mut ChaCha8Rng, agent: &DeploymentAgent, tally: &mut Tally) {
     let n_x = if rng.random_bool(0.9) { 4 } else { rng.random_range(0..6) };
     let x_hat = DVector::from_fn(n_x, |_, _| mostly(rng, 0.03, -5.0..5.0));
-    let s = rng.random_range(0..7);
-    let cols = if rng.random_bool(0.95) { 2 } else { 3 };
-    let H = DMatrix::from_fn(s, cols, |_, _| mostly(rng, 0.03, -1.0..1.0));
-    let theta = DVector::from_fn(s, |_, _| mostly(rng, 0.03, 0.0..10.0));
+    let (H, theta) = if rng.random_bool(0.7) {
+        // A cell about the estimate's neighbourhood, perhaps not holding it.
+        let m = rng.random_range(3..9);
+        let p = random_region(rng, m);
+        let (H, t) = p.halfplanes();
+        let (size, c) = (rng.random_range(0.1..20.0) / p.scale(), p.centroid());
+        let shift = [rng.random_range(-3.0..3.0), rng.random_range(-3.0..3.0)];
+        let theta = DVector::from_fn(t.len(), |j, _| {
+            let (hx, hy) = (H[(j, 0)], H[(j, 1)]);
+            let row = (t[j] - hx * c[0] - hy * c[1]) * size + hx * shift[0] + hy * shift[1];
+            if rng.random_bool(0.02) { value(rng) } else { row }
+        });
+        (H, theta)
+    } else {
+        let s = rng.random_range(0..7);
+        let cols = if rng.random_bool(0.95) { 2 } else { 3 };
+        let H = DMatrix::from_fn(s, cols, |_, _| mostly(rng, 0.03, -1.0..1.0));
+        (H, DVector::from_fn(s, |_, _| mostly(rng, 0.03, 0.0..10.0)))
+    };
     let mu_d = DVector::from_fn(4, |_, _| mostly(rng, 0.03, -2.0..2.0));
     let mut ctrl = agent.controller().clone();
     let objective = ObjectivePoint {

@@ -233,10 +233,11 @@ fn quad(k: f64, t: f64) -> (DMatrix<f64>, DVector<f64>) {
 }
 
 /// Item 7: beyond the admitted range (a row farther than
-/// [`GEOM_MAX_COORD`] from the origin, or than [`GEOM_OFFSET_REL`] times
-/// the polygon's diagonal) both Chebyshev routes refuse the data with the
-/// same error, and a polygon beyond it is refused at construction; rows of
-/// any norm are equilibrated, so both routes solve them alike. Before:
+/// [`GEOM_MAX_COORD`] from the origin) both Chebyshev routes refuse the
+/// data with the same error; a polygon farther than [`GEOM_OFFSET_REL`]
+/// times its diagonal is solved by both; a polygon beyond the range is
+/// refused at construction; rows of any norm are equilibrated, so both
+/// routes solve them alike. Before:
 /// clarabel said unbounded (size 10¹³ and up, rows scaled by 10²⁰) or
 /// almost solved (rows scaled by 10⁻¹⁰) where the exact route solved.
 #[test]
@@ -245,7 +246,6 @@ fn the_chebyshev_routes_refuse_alike_beyond_the_admitted_range() {
         quad(1e13, 0.0),
         quad(1e300, 0.0),
         quad(1.0, 1e12),
-        quad(1e-3, 1e5),
     ] {
         let lp = chebyshev_centre(&H, &t).map(|c| c.status);
         let fast = chebyshev_centre_fast(&H, &t).map(|c| c.status);
@@ -255,6 +255,17 @@ fn the_chebyshev_routes_refuse_alike_beyond_the_admitted_range() {
             "{lp:?}"
         );
     }
+    // A small polygon far from the origin: the clarabel route poses its LP
+    // about the polygon (before, it stopped short where the exact route
+    // solved); both routes solve, at the same centre.
+    let (H, t) = quad(1e-3, 1e5);
+    let (lp, fast) = (
+        chebyshev_centre(&H, &t).unwrap(),
+        chebyshev_centre_fast(&H, &t).unwrap(),
+    );
+    assert_eq!((lp.status, fast.status), (QpStatus::Solved, QpStatus::Solved));
+    let d = (lp.centre[0] - fast.centre[0]).hypot(lp.centre[1] - fast.centre[1]);
+    assert!(d < 1e-9, "{:?} vs {:?}", lp.centre, fast.centre);
     let (H, t) = quad(1.0, 0.0);
     let unit = chebyshev_centre(&H, &t).unwrap();
     for f in [1e20, 1e-10, 1e-300] {
@@ -290,10 +301,10 @@ fn the_two_chebyshev_routes_agree_within_the_admitted_range() {
         // Centred on its centroid, scaled to diagonal `target`, shifted.
         let target = 10f64.powf(r.random_range(-3.0..6.0));
         let size = target / p.scale();
-        // Every row within GEOM_MAX_COORD of the origin and within
-        // GEOM_OFFSET_REL diagonals of it (the triangle inequality:
-        // distance ≤ |shift| + target).
-        let reach = (GEOM_MAX_COORD - target).min((GEOM_OFFSET_REL - 1.0) * target);
+        // Every row within GEOM_MAX_COORD of the origin (the triangle
+        // inequality: distance ≤ |shift| + target), however small the
+        // polygon is beside its distance (GEOM_OFFSET_REL).
+        let reach = GEOM_MAX_COORD - target;
         let room = 0.999 * reach / std::f64::consts::SQRT_2;
         let shift = [r.random_range(-room..room), r.random_range(-room..room)];
         let c = p.centroid();

@@ -167,19 +167,18 @@ pub const GEOM_COINCIDENT_REL: f64 = 1e-9;
 /// samples the admitted range.
 pub const GEOM_MAX_COORD: f64 = 1e6;
 
-/// Largest distance `|θ_j| / ‖h_j‖₂` of a row from the origin, relative to
-/// the bounding-box diagonal of the polygon, that the Chebyshev routes
-/// accept: a polygon much smaller than its distance from the origin is
-/// refused with
-/// [`InputError::OutOfRange`](crate::linalg::InputError::OutOfRange).
+/// Distance `|θ_j| / ‖h_j‖₂` of a row from the origin, relative to the
+/// bounding-box diagonal of the polygon, beyond which the clarabel route of
+/// [`chebyshev_centre`](crate::geometry::chebyshev_centre) poses its LP
+/// about the centre of the polygon's bounding box instead of the origin.
 ///
 /// Measured on 8000 seeded random polygons (diagonals `10⁻³ … 10⁹`,
-/// translations `1 … 10⁶`): clarabel gave almost solved or insufficient
-/// progress, where the exact route solved, only for polygons whose
-/// diagonal was below `1.6 · 10⁻⁵` times their distance from the origin;
-/// `10³` (a diagonal of at least `10⁻³` times that distance) leaves almost
-/// two orders of margin. In the 20 m region of §4 it admits every cell of
-/// diagonal above 3 cm.
+/// translations `1 … 10⁶`): posed about the origin, clarabel gave almost
+/// solved or insufficient progress, where the exact route solved, only for
+/// polygons whose diagonal was below `1.6 · 10⁻⁵` times their distance from
+/// the origin; `10³` leaves almost two orders of margin, and no polygon of
+/// the §4 region (a diagonal of at least 3 cm) is moved, so the paper's LPs
+/// are posed as before.
 pub const GEOM_OFFSET_REL: f64 = 1e3;
 
 /// Distance outside `W`, relative to its scale, that an agent may have and

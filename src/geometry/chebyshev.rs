@@ -61,7 +61,9 @@ pub struct ChebyshevCentre {
 /// `max r` s.t. `h_jᵀ c + r ‖h_j‖₂ ≤ θ_j` for every row `j`, `r ≥ 0`,
 /// solved by clarabel through [`ClarabelBackend`] with `P = 0`, each row
 /// and its `θ_j` scaled by an exact power of two to a norm within `√2` of
-/// one (a no-op for unit rows, see the source of `equilibration`); the status
+/// one (a no-op for unit rows, see the source of `equilibration`), and, for
+/// a polygon farther than [`GEOM_OFFSET_REL`] diagonals from the origin,
+/// posed about the centre of its bounding box; the status
 /// is mapped to [`QpStatus`] and returned, never hidden.
 ///
 /// **Which centre.** When the LP is solved, the returned centre is the
@@ -85,9 +87,8 @@ pub struct ChebyshevCentre {
 /// [`GeometryError::Input`] for a wrong shape or a non-finite entry,
 /// [`GeometryError::ZeroRow`] for a zero row of `H_W`,
 /// [`InputError::OutOfRange`] for a row farther than [`GEOM_MAX_COORD`]
-/// from the origin, or than [`GEOM_OFFSET_REL`] times the polygon's
-/// diagonal (where clarabel and [`chebyshev_centre_fast`] were measured to
-/// disagree), [`GeometryError::Lp`]
+/// from the origin (where clarabel and [`chebyshev_centre_fast`] were
+/// measured to disagree), [`GeometryError::Lp`]
 /// if clarabel refuses the problem;
 /// when solved, [`GeometryError::Unbounded`] if the optimal set is
 /// unbounded (an infinite strip), [`GeometryError::ZeroArea`] if the
@@ -124,7 +125,8 @@ pub fn chebyshev_centre(
     check_finite("H_W", H_W)?;
     check_finite_vec("theta", theta)?;
     let (normals, offsets) = unit_rows(H_W, theta)?;
-    check_lp_range(&normals, &offsets)?;
+    let frame = lp_frame(&normals, &offsets)?;
+    let p0 = frame.unwrap_or([0.0, 0.0]);
 
     // The LP in the form min ½ xᵀPx + qᵀx s.t. Gx ≤ h, x = (c_x, c_y, r).
     let s = H_W.nrows();
@@ -136,7 +138,10 @@ pub fn chebyshev_centre(
         G[(j, 0)] = hx;
         G[(j, 1)] = hy;
         G[(j, 2)] = hx.hypot(hy);
-        h[j] = theta[j] * f.0 * f.1;
+        h[j] = match frame {
+            None => theta[j] * f.0 * f.1,
+            Some(p) => (theta[j] - H_W[(j, 0)] * p[0] - H_W[(j, 1)] * p[1]) * f.0 * f.1,
+        };
     }
     G[(s, 2)] = -1.0; // −r ≤ 0
     let qp = DenseQp {
@@ -149,7 +154,7 @@ pub fn chebyshev_centre(
         QpError::Input(i) => GeometryError::Input(i),
         other => GeometryError::Lp(other),
     })?;
-    let lp_centre = [sol.x[0], sol.x[1]];
+    let lp_centre = [sol.x[0] + p0[0], sol.x[1] + p0[1]];
     let lp_radius = sol.x[2];
     let mut out = ChebyshevCentre {
         centre: lp_centre,
@@ -187,45 +192,48 @@ fn equilibration(len: f64) -> (f64, f64) {
     (2f64.powi(-(e / 2)), 2f64.powi(-(e - e / 2)))
 }
 
-/// Refuses the data outside the range where the clarabel route and the
-/// exact route agree (measured, see [`GEOM_MAX_COORD`] and
-/// [`GEOM_OFFSET_REL`]): a row at distance `|θ_j| / ‖h_j‖₂` from the origin
-/// beyond [`GEOM_MAX_COORD`], or, for a bounded non-empty polygon, beyond
-/// [`GEOM_OFFSET_REL`] times its bounding-box diagonal (a polygon far
-/// smaller than its distance from the origin). An empty or unbounded set
-/// has no size and is left to the routes, which agree on it.
-fn check_lp_range(normals: &[[f64; 2]], offsets: &[f64]) -> Result<(), InputError> {
+/// Refuses a row at distance `|θ_j| / ‖h_j‖₂` from the origin beyond
+/// [`GEOM_MAX_COORD`] (where the clarabel route was measured to stop short
+/// of the exact one), and returns the frame the clarabel LP is posed in:
+/// `None` (the data as given) for a polygon within [`GEOM_OFFSET_REL`]
+/// times its bounding-box diagonal of the origin, every polygon of the
+/// crate's own regions and cells in practice; otherwise the centre `p₀` of
+/// its bounding box, the LP then being posed in `x − p₀`. An empty or
+/// unbounded set has no size and is posed as given.
+fn lp_frame(normals: &[[f64; 2]], offsets: &[f64]) -> Result<Option<[f64; 2]>, InputError> {
     let Some((j, far)) = offsets
         .iter()
         .map(|o| o.abs())
         .enumerate()
         .max_by(|a, b| a.1.total_cmp(&b.1))
     else {
-        return Ok(());
-    };
-    let refuse = |expected: String| InputError::OutOfRange {
-        name: format!("|theta[{j}]| / ‖H_W[{j}]‖₂"),
-        value: far,
-        expected,
+        return Ok(None);
     };
     if far > GEOM_MAX_COORD {
-        return Err(refuse(format!(
-            "[0, {GEOM_MAX_COORD:e}] (prec::GEOM_MAX_COORD)"
-        )));
+        return Err(InputError::OutOfRange {
+            name: format!("|theta[{j}]| / ‖H_W[{j}]‖₂"),
+            value: far,
+            expected: format!("[0, {GEOM_MAX_COORD:e}] (prec::GEOM_MAX_COORD)"),
+        });
     }
     let mut seg: Vec<LineSegment> = Vec::with_capacity(normals.len());
     if halfplane_segments(normals, offsets, 0.0, &mut seg) == HpOutcome::Bounded && !seg.is_empty()
     {
         let ends: Vec<[f64; 2]> = seg.iter().flat_map(|s| [s.start, s.end]).collect();
-        let scale = bbox_diagonal(&ends);
-        if far > GEOM_OFFSET_REL * scale {
-            return Err(refuse(format!(
-                "[0, {:e}] ({GEOM_OFFSET_REL:e} times the polygon's diagonal {scale:e}, prec::GEOM_OFFSET_REL)",
-                GEOM_OFFSET_REL * scale
-            )));
+        if far > GEOM_OFFSET_REL * bbox_diagonal(&ends) {
+            let (lo, hi) = ends.iter().fold(
+                ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]),
+                |(lo, hi), p| {
+                    (
+                        [lo[0].min(p[0]), lo[1].min(p[1])],
+                        [hi[0].max(p[0]), hi[1].max(p[1])],
+                    )
+                },
+            );
+            return Ok(Some([0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1])]));
         }
     }
-    Ok(())
+    Ok(None)
 }
 
 /// Largest number of rows for which [`chebyshev_centre_fast`] enumerates
@@ -277,7 +285,7 @@ pub fn chebyshev_centre_fast(
     check_finite("H_W", H_W)?;
     check_finite_vec("theta", theta)?;
     let (normals, offsets) = unit_rows(H_W, theta)?;
-    check_lp_range(&normals, &offsets)?;
+    lp_frame(&normals, &offsets)?;
     // Bounded and non-empty, decided exactly by the polygon's edges.
     let mut seg: Vec<LineSegment> = Vec::with_capacity(normals.len());
     if matches!(
