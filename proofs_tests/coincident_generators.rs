@@ -14,10 +14,10 @@ use crate::common::proptest_config;
 use ccmpc::eq06_voronoi_cell::{
     voronoi_cells, voronoi_cells_par, voronoi_partition, FacetSource, VoronoiCell,
 };
+use ccmpc::experiment::{run, Scenario};
 use ccmpc::geometry::{ConvexPolygon, GeometryError};
 use ccmpc::nalgebra::DVector;
 use ccmpc::prec::GEOM_COINCIDENT_REL;
-use ccmpc::experiment::{run, Scenario};
 use ccmpc::{DeploymentAgent, Fleet};
 use proptest::prelude::*;
 use rand::{Rng, SeedableRng};
@@ -168,7 +168,10 @@ fn three_agents_at_one_point_get_three_equal_slabs() {
     let w = ConvexPolygon::rectangle(0.0, 6.0, 0.0, 4.0).unwrap();
     let p = voronoi_partition(&w, &[[2.0, 3.0]; 3]).unwrap();
     assert_eq!(p.ties.len(), 1);
-    assert_eq!((p.ties[0].agents.clone(), p.ties[0].axis), (vec![0, 1, 2], 0));
+    assert_eq!(
+        (p.ties[0].agents.clone(), p.ties[0].axis),
+        (vec![0, 1, 2], 0)
+    );
     for (i, c) in p.cells.iter().enumerate() {
         assert!((c.area() - 8.0).abs() < 1e-12, "agent {i}: {}", c.area());
         let mid = 1.0 + 2.0 * i as f64;
@@ -213,7 +216,10 @@ fn estimates_blown_past_one_corner_do_not_stop_the_round() {
         .map(|p| DVector::from_vec(vec![p[0], 0.0, p[1], 0.0]))
         .collect();
     let round = fleet.round(&estimates, &DVector::zeros(4)).unwrap();
-    assert_eq!(round.estimate_outside_region, vec![true, true, false, false]);
+    assert_eq!(
+        round.estimate_outside_region,
+        vec![true, true, false, false]
+    );
     assert_eq!(round.ties.len(), 1);
     assert_eq!(round.ties[0].agents, vec![0, 1]);
     let area: f64 = round.cells.iter().map(VoronoiCell::area).sum();
@@ -240,7 +246,11 @@ fn a_fleet_blown_out_of_w_keeps_flying_and_counts_its_ties() {
     let r = run(&s).unwrap();
     assert!(r.summary.stopped.is_none());
     assert_eq!(r.rows.len(), 80 * 4);
-    assert!(r.summary.rounds_with_ties > 0, "{:?}", r.summary.rounds_with_ties);
+    assert!(
+        r.summary.rounds_with_ties > 0,
+        "{:?}",
+        r.summary.rounds_with_ties
+    );
     let tied: usize = r.summary.per_agent.iter().map(|a| a.outer_steps_tied).sum();
     // Each round with ties has at least two tied agents.
     assert!(tied >= 2 * r.summary.rounds_with_ties);
@@ -254,8 +264,15 @@ fn a_fleet_blown_out_of_w_keeps_flying_and_counts_its_ties() {
     for k in 0..80 {
         let area: f64 = r.rows[4 * k..4 * k + 4]
             .iter()
-            .map(|row| ConvexPolygon::from_vertices(row.cell.clone()).unwrap().area())
+            .map(|row| {
+                ConvexPolygon::from_vertices(row.cell.clone())
+                    .unwrap()
+                    .area()
+            })
             .sum();
-        assert!((area - w.area()).abs() < 1e-9 * w.area(), "step {k}: {area}");
+        assert!(
+            (area - w.area()).abs() < 1e-9 * w.area(),
+            "step {k}: {area}"
+        );
     }
 }

@@ -11,9 +11,9 @@ use std::collections::BTreeMap;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
 use ccmpc::controller::StepInput;
-use ccmpc::eq10_problem::ObjectivePoint;
 use ccmpc::eq03_observer::LqeWeights;
 use ccmpc::eq06_voronoi_cell::voronoi_partition;
+use ccmpc::eq10_problem::ObjectivePoint;
 use ccmpc::experiment::{run, Scenario};
 use ccmpc::geometry::chebyshev::chebyshev_centre_fast;
 use ccmpc::geometry::{chebyshev_centre, ConvexPolygon};
@@ -182,7 +182,8 @@ fn scenario_case(rng: &mut ChaCha8Rng, tally: &mut Tally) {
         }
     };
     let ratio = s.timing.T_out / s.timing.T_in;
-    if s.agents.len() > 12 || !(1.0..=1000.0).contains(&ratio) {
+    // Dense QPs grow as N_p³: a horizon of hundreds is valid but slow.
+    if s.agents.len() > 12 || !(1.0..=1000.0).contains(&ratio) || s.controller.N_p > 40 {
         tally.add("accepted, too long to run");
         return;
     }
@@ -194,7 +195,10 @@ fn scenario_case(rng: &mut ChaCha8Rng, tally: &mut Tally) {
     match result {
         Ok(r) => {
             assert_eq!(r.rows.len(), 2 * s.agents.len(), "{text}");
-            assert!(r.rows.iter().all(|row| row.centre.iter().all(|c| c.is_finite())));
+            assert!(r
+                .rows
+                .iter()
+                .all(|row| row.centre.iter().all(|c| c.is_finite())));
             tally.add("ran");
         }
         Err(e) => {
@@ -249,14 +253,20 @@ fn geometry_case(rng: &mut ChaCha8Rng, tally: &mut Tally) {
         assert_eq!(inside, violation <= 0.0, "{p:?}: violation {violation}");
     }
     let (H, theta) = w.halfplanes();
-    match (chebyshev_centre(&H, &theta), chebyshev_centre_fast(&H, &theta)) {
+    match (
+        chebyshev_centre(&H, &theta),
+        chebyshev_centre_fast(&H, &theta),
+    ) {
         (Ok(a), Ok(b)) => {
             let tol = 1e-6 * w.scale();
             assert!((a.radius - b.radius).abs() <= tol, "{a:?} vs {b:?}");
             tally.add("centre by both routes");
         }
         (Err(_), Err(_)) => tally.add("centre refused by both routes"),
-        (a, b) => panic!("routes disagree on {:?}: LP {a:?}, fast {b:?}", w.vertices()),
+        (a, b) => panic!(
+            "routes disagree on {:?}: LP {a:?}, fast {b:?}",
+            w.vertices()
+        ),
     }
     let n = rng.random_range(0..6);
     let positions: Vec<[f64; 2]> = (0..n)
@@ -278,7 +288,11 @@ fn geometry_case(rng: &mut ChaCha8Rng, tally: &mut Tally) {
             // n · R ε / diagonal for a polygon at distance R (factor 100
             // for the clipping's several operations per vertex).
             let total: f64 = p.cells.iter().map(|c| c.area()).sum();
-            let far = w.vertices().iter().flatten().fold(0.0f64, |m, x| m.max(x.abs()));
+            let far = w
+                .vertices()
+                .iter()
+                .flatten()
+                .fold(0.0f64, |m, x| m.max(x.abs()));
             let rel = 1e-9 + 100.0 * n as f64 * f64::EPSILON * far / w.scale();
             assert!(
                 (total - w.area()).abs() <= rel * w.area(),
@@ -297,7 +311,11 @@ fn geometry_case(rng: &mut ChaCha8Rng, tally: &mut Tally) {
 /// One controller case: the §4 agent's step with a generated estimate,
 /// cell rows and disturbance mean (rows of wrong sizes included).
 fn controller_case(rng: &mut ChaCha8Rng, agent: &DeploymentAgent, tally: &mut Tally) {
-    let n_x = if rng.random_bool(0.9) { 4 } else { rng.random_range(0..6) };
+    let n_x = if rng.random_bool(0.9) {
+        4
+    } else {
+        rng.random_range(0..6)
+    };
     let x_hat = DVector::from_fn(n_x, |_, _| mostly(rng, 0.03, -5.0..5.0));
     let (H, theta) = if rng.random_bool(0.7) {
         // A cell about the estimate's neighbourhood, perhaps not holding it.
@@ -309,7 +327,11 @@ fn controller_case(rng: &mut ChaCha8Rng, agent: &DeploymentAgent, tally: &mut Ta
         let theta = DVector::from_fn(t.len(), |j, _| {
             let (hx, hy) = (H[(j, 0)], H[(j, 1)]);
             let row = (t[j] - hx * c[0] - hy * c[1]) * size + hx * shift[0] + hy * shift[1];
-            if rng.random_bool(0.02) { value(rng) } else { row }
+            if rng.random_bool(0.02) {
+                value(rng)
+            } else {
+                row
+            }
         });
         (H, theta)
     } else {
@@ -338,6 +360,8 @@ fn controller_case(rng: &mut ChaCha8Rng, agent: &DeploymentAgent, tally: &mut Ta
         Ok(Ok(report)) => {
             if let Some(plan) = report.outcome.plan() {
                 assert!(plan.U.iter().all(|u| u.is_finite()));
+                // A plan is only ever made for a bounded cell.
+                assert!(H.nrows() >= 3, "a plan for a cell of {} rows", H.nrows());
             }
             tally.add(format!("step {}", report.outcome.label()));
         }
@@ -352,7 +376,11 @@ fn controller_case(rng: &mut ChaCha8Rng, agent: &DeploymentAgent, tally: &mut Ta
 /// weights and noise diagonals, and one step of Proposition 1's moments.
 fn setup_case(rng: &mut ChaCha8Rng, tally: &mut Tally) {
     let diag = |rng: &mut ChaCha8Rng, n: usize| {
-        let n = if rng.random_bool(0.9) { n } else { rng.random_range(0..6) };
+        let n = if rng.random_bool(0.9) {
+            n
+        } else {
+            rng.random_range(0..6)
+        };
         DVector::from_fn(n, |_, _| mostly(rng, 0.03, 1e-4..1.0))
     };
     let T_s = mostly(rng, 0.05, 1e-3..0.5);
@@ -412,7 +440,9 @@ fn fuzz_geometry() {
 #[test]
 fn fuzz_controller_steps() {
     let agent = DeploymentAgent::paper().unwrap();
-    fuzz("fuzz_controller_steps", 300, 13, |rng, t| controller_case(rng, &agent, t));
+    fuzz("fuzz_controller_steps", 300, 13, |rng, t| {
+        controller_case(rng, &agent, t)
+    });
 }
 
 #[test]
@@ -436,6 +466,8 @@ fn fuzz_geometry_long() {
 #[ignore = "long: 20 000 generated controller steps and set-ups"]
 fn fuzz_controller_and_setups_long() {
     let agent = DeploymentAgent::paper().unwrap();
-    fuzz("fuzz_controller_long", 10_000, 23, |rng, t| controller_case(rng, &agent, t));
+    fuzz("fuzz_controller_long", 10_000, 23, |rng, t| {
+        controller_case(rng, &agent, t)
+    });
     fuzz("fuzz_setups_long", 10_000, 24, setup_case);
 }

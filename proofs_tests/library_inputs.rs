@@ -11,7 +11,7 @@ use ccmpc::geometry::chebyshev::{chebyshev_centre, chebyshev_centre_fast};
 use ccmpc::geometry::{ConvexPolygon, GeometryError};
 use ccmpc::linalg::InputError;
 use ccmpc::paper::{PositionSetup, SetupError};
-use ccmpc::prec::{GEOM_MAX_COORD, GEOM_OFFSET_REL};
+use ccmpc::prec::GEOM_MAX_COORD;
 use ccmpc::prop1_error_covariance::{ErrorMoments, Prop1Error};
 use ccmpc::qp::{ClarabelBackend, DenseQp, QpBackend, QpStatus};
 use ccmpc::{Plant, PlantError, StepOutcome};
@@ -183,7 +183,7 @@ fn negative_noise_variances_are_refused_by_name() {
         let err = PositionSetup::new(0.2, 9.81, &w, &DVector::from_row_slice(&d), &sg).unwrap_err();
         assert!(
             err.to_string()
-                .starts_with("Sigma_d is not positive definite"),
+                .starts_with("the model: Sigma_d is not positive definite"),
             "{err}"
         );
     }
@@ -234,7 +234,7 @@ fn quad(k: f64, t: f64) -> (DMatrix<f64>, DVector<f64>) {
 
 /// Item 7: beyond the admitted range (a row farther than
 /// [`GEOM_MAX_COORD`] from the origin) both Chebyshev routes refuse the
-/// data with the same error; a polygon farther than [`GEOM_OFFSET_REL`]
+/// data with the same error; a polygon farther than `prec::GEOM_OFFSET_REL`
 /// times its diagonal is solved by both; a polygon beyond the range is
 /// refused at construction; rows of any norm are equilibrated, so both
 /// routes solve them alike. Before:
@@ -242,11 +242,7 @@ fn quad(k: f64, t: f64) -> (DMatrix<f64>, DVector<f64>) {
 /// almost solved (rows scaled by 10⁻¹⁰) where the exact route solved.
 #[test]
 fn the_chebyshev_routes_refuse_alike_beyond_the_admitted_range() {
-    for (H, t) in [
-        quad(1e13, 0.0),
-        quad(1e300, 0.0),
-        quad(1.0, 1e12),
-    ] {
+    for (H, t) in [quad(1e13, 0.0), quad(1e300, 0.0), quad(1.0, 1e12)] {
         let lp = chebyshev_centre(&H, &t).map(|c| c.status);
         let fast = chebyshev_centre_fast(&H, &t).map(|c| c.status);
         assert_eq!(lp, fast);
@@ -263,7 +259,10 @@ fn the_chebyshev_routes_refuse_alike_beyond_the_admitted_range() {
         chebyshev_centre(&H, &t).unwrap(),
         chebyshev_centre_fast(&H, &t).unwrap(),
     );
-    assert_eq!((lp.status, fast.status), (QpStatus::Solved, QpStatus::Solved));
+    assert_eq!(
+        (lp.status, fast.status),
+        (QpStatus::Solved, QpStatus::Solved)
+    );
     let d = (lp.centre[0] - fast.centre[0]).hypot(lp.centre[1] - fast.centre[1]);
     assert!(d < 1e-9, "{:?} vs {:?}", lp.centre, fast.centre);
     let (H, t) = quad(1.0, 0.0);

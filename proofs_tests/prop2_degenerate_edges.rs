@@ -35,7 +35,7 @@ fn a_nearly_singular_sigma_gamma_makes_the_controller_fail_loudly() {
     let msg = err.to_string();
     eprintln!("{msg}");
     assert!(
-        msg.starts_with("Proposition 2 fails: Sigma_Xi is not positive definite"),
+        msg.starts_with("the controller: Proposition 2 fails: Sigma_Xi is not positive definite"),
         "{msg}"
     );
     match err {

@@ -398,14 +398,15 @@ pub fn delaunay_neighbours(positions: &[[f64; 2]]) -> Result<Vec<Vec<usize>>, Ge
     Ok(nb)
 }
 
+/// The Delaunay neighbour lists and the exact repeats `(first, k)`.
+type Triangulated = (Vec<Vec<usize>>, Vec<(usize, usize)>);
+
 /// Spade's triangulation of the (checked, finite) positions: the Delaunay
 /// neighbours of every agent (sorted, without repeats), and the pairs
 /// `(first, k)` of an agent `k` at exactly the position of an earlier
 /// agent `first` (spade keeps one vertex for both, so `k` has no
 /// neighbours of its own).
-fn triangulate(
-    positions: &[[f64; 2]],
-) -> Result<(Vec<Vec<usize>>, Vec<(usize, usize)>), GeometryError> {
+fn triangulate(positions: &[[f64; 2]]) -> Result<Triangulated, GeometryError> {
     let mut dt: DelaunayTriangulation<Point2<f64>> = DelaunayTriangulation::new();
     let mut owner = Vec::with_capacity(positions.len());
     let mut duplicates = Vec::new();

@@ -115,16 +115,16 @@ pub const ESTIMATION_ERROR_CLAIM: f64 = 6e-3;
 #[non_exhaustive]
 pub enum SetupError {
     /// The model or `Σ_δ`.
-    #[error(transparent)]
+    #[error("the model: {0}")]
     Model(#[from] ModelError),
     /// The observer.
-    #[error(transparent)]
+    #[error("the observer: {0}")]
     Observer(#[from] ObserverError),
     /// The plant (model, observer and covariances together).
     #[error(transparent)]
     Plant(#[from] PlantError),
     /// The controller.
-    #[error(transparent)]
+    #[error("the controller: {0}")]
     Controller(#[from] ControllerError),
 }
 

@@ -129,7 +129,9 @@ pub fn voronoi_partition(
     }
     let mut ties = Vec::with_capacity(groups.len());
     for agents in groups {
-        let common = cells[agents[0]].take().expect("a representative has a cell");
+        let common = cells[agents[0]]
+            .take()
+            .expect("a representative has a cell");
         let (axis, slabs) = split(&common, &agents, region.scale())?;
         for (&a, slab) in agents.iter().zip(slabs) {
             cells[a] = Some(slab);
@@ -195,9 +197,10 @@ fn split(
 ) -> Result<(usize, Vec<VoronoiCell>), GeometryError> {
     let v = common.vertices();
     let range = |c: usize| {
-        v.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
-            (lo.min(p[c]), hi.max(p[c]))
-        })
+        v.iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+                (lo.min(p[c]), hi.max(p[c]))
+            })
     };
     let (rx, ry) = (range(0), range(1));
     let axis = usize::from(ry.1 - ry.0 > rx.1 - rx.0);
