@@ -91,7 +91,7 @@ pub enum InputError {
         value: f64,
     },
     /// A scalar parameter lies outside its admissible range.
-    #[error("{name} = {value} is outside {expected}")]
+    #[error("{name} = {} is outside {expected}", Readable(*value))]
     OutOfRange {
         /// The symbol of the parameter.
         name: String,
@@ -100,6 +100,22 @@ pub enum InputError {
         /// The admissible range, in words or interval notation.
         expected: String,
     },
+}
+
+/// A number as a person reads it in a message: as written for magnitudes
+/// in `[10⁻⁴, 10¹⁵)` (and zero), in scientific notation otherwise, so that
+/// `1e300` is not printed as its 301 decimal digits.
+struct Readable(f64);
+
+impl std::fmt::Display for Readable {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let a = self.0.abs();
+        if a == 0.0 || !a.is_finite() || (1e-4..1e15).contains(&a) {
+            write!(f, "{}", self.0)
+        } else {
+            write!(f, "{:e}", self.0)
+        }
+    }
 }
 
 /// Checks that every entry of `m` is finite.
@@ -323,6 +339,23 @@ pub fn spectral_radius(name: &str, a: &DMatrix<f64>) -> Result<f64, InputError> 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn out_of_range_values_read_short() {
+        let e = |value| {
+            InputError::OutOfRange {
+                name: "x".to_owned(),
+                value,
+                expected: "[0, 1]".to_owned(),
+            }
+            .to_string()
+        };
+        assert_eq!(e(1e300), "x = 1e300 is outside [0, 1]");
+        assert_eq!(e(-2.5e-7), "x = -2.5e-7 is outside [0, 1]");
+        assert_eq!(e(1.5), "x = 1.5 is outside [0, 1]");
+        assert_eq!(e(0.0), "x = 0 is outside [0, 1]");
+        assert_eq!(e(f64::NAN), "x = NaN is outside [0, 1]");
+    }
 
     #[test]
     fn certificate_rejects_indefinite_and_accepts_identity() {
