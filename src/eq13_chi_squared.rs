@@ -32,13 +32,24 @@ pub const fn degrees_of_freedom(n: usize, p: usize, N_p: usize) -> usize {
     (n + p) * N_p
 }
 
+/// Whether Newton runs on the lower tail (`cdf(x) − P`) rather than the
+/// upper one (`(1 − P) − sf(x)`): the smaller one, which keeps the digits of
+/// its probability. At `P = ½` the two are equally accurate (`1 − ½` is
+/// exact), so `<` and `≤` are the same rule (the one mutant excluded from
+/// this module's mutation tests, `.cargo/mutants.toml`).
+fn lower_tail(P: f64) -> bool {
+    P < 0.5
+}
+
 /// The level `α` with `P(χ²(dof) ≤ α) = P`.
 ///
 /// Implements the quantile below Eq. (13). statrs' `inverse_cdf` stops at a
 /// relative accuracy of about `1e-11`; two to three Newton steps on the
 /// smaller tail (statrs' `cdf` for `P < ½`, its `sf` for `P ≥ ½`, whose
-/// relative accuracy does not degrade as `P → 1`) bring `α` to a few units
-/// in the last place.
+/// relative accuracy does not degrade as `P → 1`) bring `α` to the
+/// accuracy of those evaluations: measured against mpmath, `1e-15 … 1e-14`
+/// relative (a few to some 40 units in the last place), from `P = 10⁻¹⁵`
+/// to `0.999`.
 ///
 /// # Errors
 /// [`ChanceError::ProbabilityOutOfRange`] unless `0 < P < 1` (NaN
@@ -62,7 +73,7 @@ pub fn alpha(dof: usize, P: f64) -> Result<f64, ChanceError> {
     // Newton on the smaller tail: g(x) = cdf(x) − P or (1 − P) − sf(x),
     // g'(x) = pdf(x). 1 − P is exact in f64 for P ≥ ½ (Sterbenz).
     for _ in 0..8 {
-        let g = if P < 0.5 {
+        let g = if lower_tail(P) {
             law.cdf(x) - P
         } else {
             (1.0 - P) - law.sf(x)
@@ -108,6 +119,32 @@ mod tests {
         ];
         for (k, p, expected) in cases {
             assert_relative_eq!(alpha(k, p).unwrap(), expected, max_relative = 1e-12);
+        }
+    }
+
+    #[test]
+    fn quantiles_are_exact_to_the_accuracy_of_the_cdf_on_both_tails() {
+        // Reference values: mpmath 1.3.0 at 60 digits, bisection (400
+        // halvings) on gammainc(k/2, 0, a/2, regularized=True) − P with P
+        // the f64 given (not its decimal), rounded to f64. Asked to 5e-14
+        // relative: the accuracy of statrs' cdf and sf (measured errors
+        // 1e-15 … 1e-14 here), which statrs' own quantile (about 1e-11)
+        // does not reach. Levels far in the lower tail tell the tail
+        // switch apart (1 − P loses the digits of P: at P = 1e-12 the
+        // upper tail is off by 4e-6), and χ²(3) at 1e-15, where statrs'
+        // starting point needs several Newton steps, tells a stopping test
+        // that stops after the first one.
+        let cases = [
+            (60, 1e-6, 21.421_717_301_517_69),
+            (60, 1e-12, 11.545_987_640_581_318),
+            (10, 1e-9, 0.083_152_274_485_530_96),
+            (3, 1e-15, 2.417_987_931_141_638e-10),
+            (60, 0.5, 59.334_666_276_442_46),
+            (60, 0.999, 99.607_233_069_849_37),
+        ];
+        for (k, p, expected) in cases {
+            let a = alpha(k, p).unwrap();
+            assert_relative_eq!(a, expected, max_relative = 5e-14);
         }
     }
 

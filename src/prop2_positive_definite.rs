@@ -256,6 +256,59 @@ mod tests {
     use crate::CcmpcSettings;
     use approx::assert_relative_eq;
 
+    /// The rounding margin of [`SigmaXiSplit::update`] is that of a matrix
+    /// of norm `‖C‖₂ + ‖F_ε‖₂² ‖Σ_ε(k−1)‖₂`: with `Σ_ε(k−1) = s I` the
+    /// update is refused exactly beyond `s* = (λ_min(C) / (16 · dim · ε) −
+    /// ‖C‖₂) / ‖F_ε‖₂²`, computed here from `C`'s eigenvalues and `F_ε`'s
+    /// singular values (nalgebra, not the split's certificate).
+    #[test]
+    fn the_update_margin_grows_with_the_error_covariance() {
+        let setup = PositionSetup::paper_prediction().unwrap();
+        let ctrl = setup.controller(CcmpcSettings::default()).unwrap();
+        let pred = ctrl.prediction();
+        let rows =
+            PositionRows::new(&pred.G_eps, &pred.G_gamma, setup.plant.model().layout()).unwrap();
+        let split = SigmaXiSplit::new(ctrl.disturbance(), &rows).unwrap();
+        let C = ctrl.disturbance().sigma_Xi(&DMatrix::zeros(4, 4)).unwrap();
+        let eig = C.clone().symmetric_eigenvalues();
+        let (lmin, lmax) = (eig.min(), eig.max());
+        let f = ctrl
+            .disturbance()
+            .pred
+            .F_eps
+            .clone()
+            .singular_values()
+            .max()
+            .powi(2);
+        let dim = C.nrows() as f64;
+        let s_star = (lmin / (crate::prec::PD_MARGIN_FACTOR * dim * f64::EPSILON) - lmax) / f;
+        assert!(
+            s_star > 0.0 && (f - 1.0).abs() > 0.2,
+            "s* {s_star:e}, ‖F‖² {f}"
+        );
+        let at = |s: f64| split.update(&(DMatrix::identity(4, 4) * s));
+        let below = at(0.9 * s_star).unwrap();
+        assert_relative_eq!(below.min_eigenvalue_bound, lmin, max_relative = 1e-9);
+        assert!(matches!(
+            at(1.1 * s_star),
+            Err(Prop2Error::NotPositiveDefinite(_))
+        ));
+    }
+
+    #[test]
+    fn sigma_Gamma_1_has_the_block_of_the_first_step_only() {
+        let g = DMatrix::from_row_slice(2, 2, &[2.0, 0.5, 0.5, 1.0]);
+        for N_p in [0, 1, 3] {
+            let S = sigma_Gamma_1(&g, N_p);
+            assert_eq!(S.shape(), (2 * N_p, 2 * N_p));
+            let mut expected = DMatrix::zeros(2 * N_p, 2 * N_p);
+            if N_p > 0 {
+                expected.view_mut((0, 0), (2, 2)).copy_from(&g);
+            }
+            assert_eq!(S, expected);
+        }
+    }
+
     /// The split against the dense route on the §4 data: `P_l` from
     /// `Σ_Ξ(k)` formed by (15)–(16) and its position rows, and the bound
     /// `λ_min(C) ≤ λ_min(Σ_Ξ(k))` against the eigenvalues of the formed
