@@ -282,9 +282,11 @@ mod tests {
             .powi(2);
         let dim = C.nrows() as f64;
         let s_star = (lmin / (crate::prec::PD_MARGIN_FACTOR * dim * f64::EPSILON) - lmax) / f;
+        // Neither norm near 1, so that a sum and a product of the two terms
+        // give different margins (the test tells them apart).
         assert!(
-            s_star > 0.0 && (f - 1.0).abs() > 0.2,
-            "s* {s_star:e}, ‖F‖² {f}"
+            s_star > 0.0 && (f - 1.0).abs() > 0.2 && (lmax - 1.0).abs() > 0.2,
+            "s* {s_star:e}, ‖F‖² {f}, ‖C‖ {lmax}"
         );
         let at = |s: f64| split.update(&(DMatrix::identity(4, 4) * s));
         let below = at(0.9 * s_star).unwrap();
