@@ -256,6 +256,17 @@ mod tests {
     use crate::CcmpcSettings;
     use approx::assert_relative_eq;
 
+    /// The §4 prediction controller, its position rows and its split.
+    fn section_4_split() -> (crate::Ccmpc, PositionRows, SigmaXiSplit) {
+        let setup = PositionSetup::paper_prediction().unwrap();
+        let ctrl = setup.controller(CcmpcSettings::default()).unwrap();
+        let pred = ctrl.prediction();
+        let rows =
+            PositionRows::new(&pred.G_eps, &pred.G_gamma, setup.plant.model().layout()).unwrap();
+        let split = SigmaXiSplit::new(ctrl.disturbance(), &rows).unwrap();
+        (ctrl, rows, split)
+    }
+
     /// The rounding margin of [`SigmaXiSplit::update`] is that of a matrix
     /// of norm `‖C‖₂ + ‖F_ε‖₂² ‖Σ_ε(k−1)‖₂`: with `Σ_ε(k−1) = s I` the
     /// update is refused exactly beyond `s* = (λ_min(C) / (16 · dim · ε) −
@@ -263,12 +274,7 @@ mod tests {
     /// singular values (nalgebra, not the split's certificate).
     #[test]
     fn the_update_margin_grows_with_the_error_covariance() {
-        let setup = PositionSetup::paper_prediction().unwrap();
-        let ctrl = setup.controller(CcmpcSettings::default()).unwrap();
-        let pred = ctrl.prediction();
-        let rows =
-            PositionRows::new(&pred.G_eps, &pred.G_gamma, setup.plant.model().layout()).unwrap();
-        let split = SigmaXiSplit::new(ctrl.disturbance(), &rows).unwrap();
+        let (ctrl, _, split) = section_4_split();
         let C = ctrl.disturbance().sigma_Xi(&DMatrix::zeros(4, 4)).unwrap();
         let eig = C.clone().symmetric_eigenvalues();
         let (lmin, lmax) = (eig.min(), eig.max());
@@ -317,12 +323,7 @@ mod tests {
     /// matrix, for a `Σ_ε(k−1)` far from zero.
     #[test]
     fn the_split_equals_the_dense_route_and_bounds_the_spectrum() {
-        let setup = PositionSetup::paper_prediction().unwrap();
-        let ctrl = setup.controller(CcmpcSettings::default()).unwrap();
-        let pred = ctrl.prediction();
-        let rows =
-            PositionRows::new(&pred.G_eps, &pred.G_gamma, setup.plant.model().layout()).unwrap();
-        let split = SigmaXiSplit::new(ctrl.disturbance(), &rows).unwrap();
+        let (ctrl, rows, split) = section_4_split();
         let Sigma_eps = DMatrix::from_fn(4, 4, |i, j| if i == j { 0.5 + i as f64 } else { 0.1 });
         let up = split.update(&Sigma_eps).unwrap();
         let Sigma_Xi = ctrl.disturbance().sigma_Xi(&Sigma_eps).unwrap();
