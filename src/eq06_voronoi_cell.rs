@@ -210,6 +210,13 @@ fn check_inside(
     Ok(())
 }
 
+/// Every position finite and inside `W` (the checks of the all-cells
+/// routes).
+fn check_all_inside(region: &ConvexPolygon, positions: &[[f64; 2]]) -> Result<(), GeometryError> {
+    check_positions(positions)?;
+    (0..positions.len()).try_for_each(|k| check_inside(region, positions, k))
+}
+
 fn coincident(
     region: &ConvexPolygon,
     positions: &[[f64; 2]],
@@ -445,10 +452,7 @@ fn checked_neighbours(
     region: &ConvexPolygon,
     positions: &[[f64; 2]],
 ) -> Result<Vec<Vec<usize>>, GeometryError> {
-    check_positions(positions)?;
-    for k in 0..positions.len() {
-        check_inside(region, positions, k)?;
-    }
+    check_all_inside(region, positions)?;
     let nb = delaunay_neighbours(positions)?;
     for (i, list) in nb.iter().enumerate() {
         if let Some(e) = list

@@ -34,10 +34,10 @@
 //! cells against a group name its representative.
 
 use super::{
-    check_inside, check_positions, clip_all_par, finish_cell, triangulate, voronoi_cells_par,
-    Facet, FacetSource, VoronoiCell,
+    check_all_inside, clip_all_par, finish_cell, triangulate, voronoi_cells_par, Facet,
+    FacetSource, VoronoiCell,
 };
-use crate::geometry::clip::{clip_labelled, norm, simplify, sub};
+use crate::geometry::clip::{bbox, clip_labelled, norm, simplify, sub};
 use crate::geometry::{ConvexPolygon, GeometryError};
 use crate::prec::{GEOM_COINCIDENT_REL, GEOM_MERGE_REL, GEOM_ON_LINE_REL};
 
@@ -95,10 +95,7 @@ pub fn voronoi_partition(
     region: &ConvexPolygon,
     positions: &[[f64; 2]],
 ) -> Result<Partition, GeometryError> {
-    check_positions(positions)?;
-    for k in 0..positions.len() {
-        check_inside(region, positions, k)?;
-    }
+    check_all_inside(region, positions)?;
     let (nb, duplicates) = triangulate(positions)?;
     let groups = tie_groups(region, positions, &nb, &duplicates);
     if groups.is_empty() {
@@ -196,15 +193,9 @@ fn split(
     scale: f64,
 ) -> Result<(usize, Vec<VoronoiCell>), GeometryError> {
     let v = common.vertices();
-    let range = |c: usize| {
-        v.iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
-                (lo.min(p[c]), hi.max(p[c]))
-            })
-    };
-    let (rx, ry) = (range(0), range(1));
-    let axis = usize::from(ry.1 - ry.0 > rx.1 - rx.0);
-    let (a, b) = if axis == 0 { rx } else { ry };
+    let (lo, hi) = bbox(v).expect("a cell has vertices");
+    let axis = usize::from(hi[1] - lo[1] > hi[0] - lo[0]);
+    let (a, b) = (lo[axis], hi[axis]);
     let k = agents.len();
     let w = (b - a) / k as f64;
     let mut e = [0.0; 2];

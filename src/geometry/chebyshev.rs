@@ -17,7 +17,9 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use super::clip::{bbox_diagonal, dot, halfplane_segments, norm, sub, HpOutcome, LineSegment};
+use super::clip::{
+    bbox, bbox_diagonal, dot, halfplane_segments, norm, sub, HpOutcome, LineSegment,
+};
 use super::polygon::unit_rows;
 use super::GeometryError;
 use crate::linalg::{check_finite, check_finite_vec, check_vec_len, InputError};
@@ -220,17 +222,10 @@ fn lp_frame(normals: &[[f64; 2]], offsets: &[f64]) -> Result<Option<[f64; 2]>, I
     if halfplane_segments(normals, offsets, 0.0, &mut seg) == HpOutcome::Bounded && !seg.is_empty()
     {
         let ends: Vec<[f64; 2]> = seg.iter().flat_map(|s| [s.start, s.end]).collect();
-        if far > GEOM_OFFSET_REL * bbox_diagonal(&ends) {
-            let (lo, hi) = ends.iter().fold(
-                ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]),
-                |(lo, hi), p| {
-                    (
-                        [lo[0].min(p[0]), lo[1].min(p[1])],
-                        [hi[0].max(p[0]), hi[1].max(p[1])],
-                    )
-                },
-            );
-            return Ok(Some([0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1])]));
+        if let Some((lo, hi)) = bbox(&ends) {
+            if far > GEOM_OFFSET_REL * (hi[0] - lo[0]).hypot(hi[1] - lo[1]) {
+                return Ok(Some([0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1])]));
+            }
         }
     }
     Ok(None)

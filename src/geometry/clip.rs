@@ -31,8 +31,11 @@ pub(crate) fn norm(a: [f64; 2]) -> f64 {
     a[0].hypot(a[1])
 }
 
-/// Diagonal of the bounding box of `pts` (0 for an empty slice).
-pub(crate) fn bbox_diagonal(pts: &[[f64; 2]]) -> f64 {
+/// The bounding box `(lo, hi)` of `pts`, or `None` for an empty slice.
+pub(crate) fn bbox(pts: &[[f64; 2]]) -> Option<([f64; 2], [f64; 2])> {
+    if pts.is_empty() {
+        return None;
+    }
     let mut lo = [f64::INFINITY; 2];
     let mut hi = [f64::NEG_INFINITY; 2];
     for p in pts {
@@ -41,11 +44,12 @@ pub(crate) fn bbox_diagonal(pts: &[[f64; 2]]) -> f64 {
             hi[c] = hi[c].max(p[c]);
         }
     }
-    if pts.is_empty() {
-        0.0
-    } else {
-        (hi[0] - lo[0]).hypot(hi[1] - lo[1])
-    }
+    Some((lo, hi))
+}
+
+/// Diagonal of the bounding box of `pts` (0 for an empty slice).
+pub(crate) fn bbox_diagonal(pts: &[[f64; 2]]) -> f64 {
+    bbox(pts).map_or(0.0, |(lo, hi)| (hi[0] - lo[0]).hypot(hi[1] - lo[1]))
 }
 
 /// Shoelace area and centroid of a counter-clockwise polygon, with the
