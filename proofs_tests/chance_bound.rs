@@ -55,6 +55,7 @@ proptest! {
         let (m, sigma, mu, a) = instance(seed, d, rows);
         let closed = closed_form_bound(&m, &sigma, &mu, a).unwrap();
         let conic = socp_bound(&m, &sigma, &mu, a).unwrap();
+        prop_assert_eq!(conic.len(), rows, "one program per row of M");
         for (l, row) in conic.iter().enumerate() {
             prop_assert!(row.status.is_solved(), "row {l}: {:?}", row.status);
             prop_assert!((row.b - closed[l]).abs() <= 1e-6 * closed[l].abs().max(1.0),
@@ -74,10 +75,34 @@ fn conic_and_closed_form_agree_at_the_paper_size() {
     let (m, sigma, mu, _) = instance(7, 60, 6);
     let a = alpha(60, 0.999).unwrap();
     let closed = closed_form_bound(&m, &sigma, &mu, a).unwrap();
-    for (l, row) in socp_bound(&m, &sigma, &mu, a).unwrap().iter().enumerate() {
+    let conic = socp_bound(&m, &sigma, &mu, a).unwrap();
+    assert_eq!(conic.len(), 6, "one program per row of M");
+    for (l, row) in conic.iter().enumerate() {
         assert!(row.status.is_solved());
         assert_relative_eq!(row.b, closed[l], max_relative = 1e-6);
     }
+}
+
+/// (13) gives a level `α > 0`, and only such a level defines the ellipsoid
+/// of (14): both routes refuse `α ∈ {−1, 0, ∞, NaN}` with a message naming
+/// `alpha`, and accept the smallest positive normal number.
+#[test]
+fn both_routes_refuse_a_level_outside_0_inf() {
+    let (m, sigma, mu, _) = instance(3, 2, 1);
+    for a in [-1.0, 0.0, f64::INFINITY, f64::NAN] {
+        let conic = socp_bound(&m, &sigma, &mu, a).unwrap_err().to_string();
+        let closed = closed_form_bound(&m, &sigma, &mu, a)
+            .unwrap_err()
+            .to_string();
+        for msg in [conic, closed] {
+            assert!(
+                msg.contains("alpha") && msg.contains("(0, ∞)"),
+                "α = {a}: {msg}"
+            );
+        }
+    }
+    assert!(socp_bound(&m, &sigma, &mu, f64::MIN_POSITIVE).is_ok());
+    assert!(closed_form_bound(&m, &sigma, &mu, f64::MIN_POSITIVE).is_ok());
 }
 
 /// A small system (`n = 2`, `p = 1`, `N_p = 3`) on which (15) can be

@@ -6,7 +6,7 @@
 use nalgebra::DMatrix;
 use thiserror::Error;
 
-use crate::linalg::{check_finite, check_shape, check_square, InputError};
+use crate::linalg::{check_finite, check_positive, check_shape, check_square, InputError};
 use crate::prec::RANK_REL;
 
 /// Where the planar position sits in the state vector (§2.2):
@@ -282,14 +282,7 @@ impl ContinuousModel {
     /// assert!(ContinuousModel::quadrotor_position(-1.0).is_err());
     /// ```
     pub fn quadrotor_position(g: f64) -> Result<Self, ModelError> {
-        if !(g.is_finite() && g > 0.0) {
-            return Err(InputError::OutOfRange {
-                name: "g".to_owned(),
-                value: g,
-                expected: "(0, ∞)".to_owned(),
-            }
-            .into());
-        }
+        check_positive("g", g)?;
         #[rustfmt::skip]
         let A_C = DMatrix::from_row_slice(4, 4, &[
             0.0, 1.0, 0.0, 0.0,

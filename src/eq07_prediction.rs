@@ -74,18 +74,6 @@ impl EstimatePrediction {
         self.F.ncols()
     }
 
-    /// Input dimension `m`.
-    #[must_use]
-    pub fn m(&self) -> usize {
-        self.G_u.ncols() / self.N_p
-    }
-
-    /// Output dimension `p`.
-    #[must_use]
-    pub fn p(&self) -> usize {
-        self.G_gamma.ncols() / self.N_p
-    }
-
     /// `X̂(k) = F x̂(k) + G_u U + G_ε E + G_γ Γ`, Eq. (7).
     ///
     /// # Errors

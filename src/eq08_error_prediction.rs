@@ -65,12 +65,6 @@ impl ErrorPrediction {
         self.F_eps.ncols()
     }
 
-    /// Output dimension `p`.
-    #[must_use]
-    pub fn p(&self) -> usize {
-        self.G_gamma_eps.ncols() / self.N_p
-    }
-
     /// `E(k+1) = F_ε ε(k) + G_δ^ε Δ(k) − G_γ^ε Γ(k)`, Eq. (8).
     ///
     /// # Errors

@@ -20,7 +20,8 @@ use nalgebra::{DMatrix, DVector};
 use thiserror::Error;
 
 use crate::linalg::{
-    check_finite, check_finite_vec, check_shape, check_vec_len, cholesky_certificate, InputError,
+    check_finite, check_finite_vec, check_positive, check_shape, check_vec_len,
+    cholesky_certificate, InputError,
 };
 use crate::qp::{dense_to_csc, QpStatus};
 
@@ -82,14 +83,7 @@ pub fn socp_bound(
     check_vec_len("mu_Xi", mu_Xi, d)?;
     check_finite("M", M)?;
     check_finite_vec("mu_Xi", mu_Xi)?;
-    if !(alpha > 0.0 && alpha.is_finite()) {
-        return Err(InputError::OutOfRange {
-            name: "alpha".to_owned(),
-            value: alpha,
-            expected: "(0, ∞)".to_owned(),
-        }
-        .into());
-    }
+    check_positive("alpha", alpha)?;
     let cert = cholesky_certificate("Sigma_Xi", Sigma_Xi)?;
     let L_inv = cert
         .cholesky_factor

@@ -32,7 +32,9 @@
 use nalgebra::{DMatrix, DVector};
 
 use crate::eq01_continuous_model::StateLayout;
-use crate::linalg::{check_finite, check_finite_vec, check_shape, check_vec_len, InputError};
+use crate::linalg::{
+    check_finite, check_finite_vec, check_positive, check_shape, check_vec_len, InputError,
+};
 
 /// The bound `b` of Eq. (17), one entry per row of `M`, by the dense
 /// formula: `q_l = M_l Σ_Ξ M_lᵀ` from the product `M Σ_Ξ`.
@@ -68,7 +70,7 @@ pub fn closed_form_bound(
     check_finite("M", M)?;
     check_finite("Sigma_Xi", Sigma_Xi)?;
     check_finite_vec("mu_Xi", mu_Xi)?;
-    check_alpha(alpha)?;
+    check_positive("alpha", alpha)?;
     let MS = M * Sigma_Xi;
     let mut b = -(M * mu_Xi);
     for l in 0..M.nrows() {
@@ -217,7 +219,7 @@ pub fn block_bound(
     means: &[[f64; 2]],
     alpha: f64,
 ) -> Result<DVector<f64>, InputError> {
-    check_alpha(alpha)?;
+    check_positive("alpha", alpha)?;
     let (q, mean) = row_forms(H_W, covariances, means)?;
     Ok(q.zip_map(&mean, |q, m| -(alpha * q).sqrt() - m))
 }
@@ -280,18 +282,6 @@ pub(crate) fn row_forms(
     Ok((q, mean))
 }
 
-fn check_alpha(alpha: f64) -> Result<(), InputError> {
-    if alpha > 0.0 && alpha.is_finite() {
-        Ok(())
-    } else {
-        Err(InputError::OutOfRange {
-            name: "alpha".to_owned(),
-            value: alpha,
-            expected: "(0, ∞)".to_owned(),
-        })
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -330,6 +320,38 @@ mod tests {
         let bad = block_bound(&H, &[[[1.0, 2.0], [2.0, 1.0]]], &[[0.0, 0.0]], 4.0);
         assert!(matches!(bad, Err(InputError::NotPositiveDefinite { .. })));
         assert!(block_bound(&H, &[[[1.0, 0.0], [0.0, 1.0]]], &[], 4.0).is_err());
+    }
+
+    /// A direction without variance (`M_l Σ M_lᵀ = 0`, `Σ` semidefinite)
+    /// gets no tightening, `b_l = −M_l μ` exactly, on both routes; a
+    /// direction of negative variance is refused with its Rayleigh quotient
+    /// `M_l Σ M_lᵀ / ‖M_l‖²`, the eigenvalue itself when the row is an
+    /// eigenvector. The row is scaled by 3 so that the quotient (−2) differs
+    /// from the form (−18).
+    #[test]
+    fn semidefinite_directions_and_the_reported_eigenvalue() {
+        let row = DMatrix::from_row_slice(1, 2, &[0.0, 3.0]);
+        let mu = DVector::from_vec(vec![1.0, 2.0]);
+        let psd = DMatrix::from_diagonal(&DVector::from_vec(vec![1.0, 0.0]));
+        // Exact in floating point: any tolerance would do.
+        let b = closed_form_bound(&row, &psd, &mu, 4.0).unwrap();
+        assert_relative_eq!(b[0], -6.0, max_relative = 1e-15);
+        let P = [[1.0, 0.0], [0.0, 0.0]];
+        let b = block_bound(&row, &[P], &[[1.0, 2.0]], 4.0).unwrap();
+        assert_relative_eq!(b[0], -6.0, max_relative = 1e-15);
+        let indefinite = DMatrix::from_diagonal(&DVector::from_vec(vec![1.0, -2.0]));
+        let P = [[1.0, 0.0], [0.0, -2.0]];
+        for err in [
+            closed_form_bound(&row, &indefinite, &mu, 4.0).unwrap_err(),
+            block_bound(&row, &[P], &[[1.0, 2.0]], 4.0).unwrap_err(),
+        ] {
+            match err {
+                InputError::NotPositiveDefinite { min_eigenvalue, .. } => {
+                    assert_relative_eq!(min_eigenvalue, -2.0, max_relative = 1e-15);
+                }
+                other => panic!("expected NotPositiveDefinite, got {other}"),
+            }
+        }
     }
 
     #[test]

@@ -7,7 +7,7 @@ pub mod stein;
 mod validate;
 
 pub(crate) use validate::{
-    check_finite, check_finite_vec, check_shape, check_square, check_symmetric, check_vec_len,
-    symmetrize,
+    check_finite, check_finite_vec, check_positive, check_shape, check_square, check_symmetric,
+    check_vec_len, symmetrize,
 };
 pub use validate::{cholesky_certificate, spectral_radius, InputError, PdCertificate};

@@ -118,6 +118,22 @@ impl std::fmt::Display for Readable {
     }
 }
 
+/// Checks that a scalar parameter is finite and strictly positive.
+///
+/// # Errors
+/// [`InputError::OutOfRange`] with the expected range `(0, ∞)`.
+pub(crate) fn check_positive(name: &str, value: f64) -> Result<(), InputError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(InputError::OutOfRange {
+            name: name.to_owned(),
+            value,
+            expected: "(0, ∞)".to_owned(),
+        })
+    }
+}
+
 /// Checks that every entry of `m` is finite.
 ///
 /// # Errors

@@ -73,18 +73,7 @@ pub enum SimError {
     },
 }
 
-/// Checks that a scalar parameter is finite and strictly positive.
-pub(crate) fn check_positive(name: &str, value: f64) -> Result<(), InputError> {
-    if value.is_finite() && value > 0.0 {
-        Ok(())
-    } else {
-        Err(InputError::OutOfRange {
-            name: name.to_owned(),
-            value,
-            expected: "(0, ∞)".to_owned(),
-        })
-    }
-}
+pub(crate) use crate::linalg::check_positive;
 
 /// Checks that a scalar parameter is finite.
 pub(crate) fn check_finite_scalar(name: &str, value: f64) -> Result<(), InputError> {
