@@ -20,6 +20,7 @@ mod geometry_partition;
 mod geometry_reference;
 mod library_inputs;
 mod model_observer;
+mod offset_free;
 mod prediction;
 mod prop2_degenerate_edges;
 mod qp_backends;

@@ -8,8 +8,8 @@ use ccmpc::eq01_continuous_model::{ContinuousModel, StateLayout};
 use ccmpc::eq02_discretisation::DiscreteModel;
 use ccmpc::eq03_observer::{LqeWeights, Observer};
 use ccmpc::eq04_error_dynamics::error_step;
-use ccmpc::eq05_estimate_dynamics::estimate_step;
-use ccmpc::eq07_prediction::EstimatePrediction;
+use ccmpc::eq05_estimate_dynamics::{estimate_step, estimate_step_feedforward};
+use ccmpc::eq07_prediction::{feedforward_matrix, EstimatePrediction};
 use ccmpc::eq08_error_prediction::ErrorPrediction;
 use nalgebra::DVector;
 use proptest::prelude::*;
@@ -97,12 +97,57 @@ fn check(model: &DiscreteModel, obs: &Observer, N_p: usize, seed: u64) {
     }
 }
 
+/// Extension beyond the paper (`feedforward`): the stacked prediction (7)
+/// plus `G_δ M_Δ`, `M_Δ = 1_{N_p} ⊗ μ_δ`, against a step-by-step run of
+/// the estimate dynamics with the mean in the observer, for random `U`,
+/// `E`, `Γ` and `μ_δ`. The paper's (7) alone misses the run by the
+/// accumulated mean, which the last assertion checks (the test would
+/// notice a dropped term).
+fn check_feedforward(model: &DiscreteModel, obs: &Observer, N_p: usize, seed: u64) {
+    let (n, m, p) = (model.n(), model.m(), model.p());
+    let mut r = rng(seed);
+    let x0 = gaussian_vector(&mut r, n);
+    let U = gaussian_vector(&mut r, m * N_p);
+    let E = gaussian_vector(&mut r, n * N_p);
+    let Gamma = gaussian_vector(&mut r, p * N_p);
+    let mu_delta = gaussian_vector(&mut r, n);
+    let paper = EstimatePrediction::new(model.A(), model.B(), model.C(), obs.L(), N_p)
+        .unwrap()
+        .predict(&x0, &U, &E, &Gamma)
+        .unwrap();
+    let M_Delta = DVector::from_iterator(n * N_p, (0..n * N_p).map(|i| mu_delta[i % n]));
+    let stacked = &paper + feedforward_matrix(model.A(), N_p).unwrap() * M_Delta;
+    let mut x = x0;
+    for l in 0..N_p {
+        x = estimate_step_feedforward(
+            model,
+            obs,
+            &x,
+            &U.rows(l * m, m).into_owned(),
+            &E.rows(l * n, n).into_owned(),
+            &Gamma.rows(l * p, p).into_owned(),
+            &mu_delta,
+        )
+        .unwrap();
+        let scale = 1.0 + x.amax();
+        assert_relative_eq!(
+            stacked.rows(l * n, n).into_owned(),
+            x,
+            epsilon = 1e-10 * scale
+        );
+    }
+    // After the first step the paper's prediction is off by at least μ_δ.
+    let last = (N_p - 1) * n;
+    assert!((paper.rows(last, n) - &x).amax() > 1e-6 * mu_delta.amax());
+}
+
 #[test]
 fn section_4_model_predictions_equal_step_by_step_runs() {
     let model = DiscreteModel::paper_model_18(0.2).unwrap();
     let obs = Observer::steady_state_lqe(&model, &LqeWeights::paper_prediction()).unwrap();
     for seed in 0..5 {
         check(&model, &obs, 10, seed);
+        check_feedforward(&model, &obs, 10, seed);
     }
 }
 
@@ -120,5 +165,6 @@ proptest! {
         prop_assume!(agent.is_some());
         let (model, obs) = agent.unwrap();
         check(&model, &obs, n_p, seed ^ 0x5eed);
+        check_feedforward(&model, &obs, n_p, seed ^ 0xfeed);
     }
 }

@@ -259,6 +259,23 @@ impl ContinuousModel {
         })
     }
 
+    /// A model whose `(A_C, B_C)` is not required to be controllable: the
+    /// augmented model of an extension ([`crate::ext_offset_free`]), whose
+    /// disturbance states no input reaches. Validated by its caller.
+    pub(crate) fn uncontrollable(
+        A_C: DMatrix<f64>,
+        B_C: DMatrix<f64>,
+        C: DMatrix<f64>,
+        layout: StateLayout,
+    ) -> Self {
+        Self {
+            A_C,
+            B_C,
+            C,
+            layout,
+        }
+    }
+
     /// The continuous position subsystem of §4.1 whose zero-order hold is (18).
     ///
     /// Per axis a double integrator driven by an attitude angle:

@@ -258,6 +258,27 @@ impl Observer {
         next.gemv(1.0, &self.L, y, 1.0);
         Ok(next)
     }
+
+    /// Extension beyond the paper (`crate::ext_offset_free`, policy
+    /// `feedforward`): the predictor with the known disturbance mean
+    /// `μ_δ = Φ μ_d` added, `x̂(k+1) = A_L x̂ + B u + L y + μ_δ`, so that the
+    /// error's disturbance `δ − μ_δ` has mean 0.
+    ///
+    /// # Errors
+    /// As [`Observer::predict`], and [`ObserverError::Input`] if `mu_delta`
+    /// has not `n` finite entries.
+    pub fn predict_feedforward(
+        &self,
+        model: &DiscreteModel,
+        x_hat: &DVector<f64>,
+        u: &DVector<f64>,
+        y: &DVector<f64>,
+        mu_delta: &DVector<f64>,
+    ) -> Result<DVector<f64>, ObserverError> {
+        check_vec_len("mu_delta", mu_delta, model.n())?;
+        check_finite_vec("mu_delta", mu_delta)?;
+        Ok(self.predict(model, x_hat, u, y)? + mu_delta)
+    }
 }
 
 #[cfg(test)]

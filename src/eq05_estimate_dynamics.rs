@@ -61,6 +61,31 @@ pub fn estimate_step(
     Ok(next)
 }
 
+/// Extension beyond the paper (`crate::ext_offset_free`, policies
+/// `feedforward` and `estimated`): (5) of the observer that adds the known
+/// mean `μ_δ` to its prediction,
+/// `x̂(k+1) = A x̂ + B u + μ_δ + L (y − C x̂)`:
+///
+/// $$ \hat x\_i(k+1) = A \hat x\_i(k) + B u\_i(k) + L C \varepsilon\_i(k) +
+///    L \gamma\_i(k) + \mu\_\delta . $$
+///
+/// # Errors
+/// As [`estimate_step`], and [`ObserverError::Input`] if `mu_delta` has not
+/// `n` finite entries.
+pub fn estimate_step_feedforward(
+    model: &DiscreteModel,
+    observer: &Observer,
+    x_hat: &DVector<f64>,
+    u: &DVector<f64>,
+    eps: &DVector<f64>,
+    gamma: &DVector<f64>,
+    mu_delta: &DVector<f64>,
+) -> Result<DVector<f64>, ObserverError> {
+    check_vec_len("mu_delta", mu_delta, model.n())?;
+    check_finite_vec("mu_delta", mu_delta)?;
+    Ok(estimate_step(model, observer, x_hat, u, eps, gamma)? + mu_delta)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -92,3 +92,30 @@ impl EstimatePrediction {
         Ok(&self.F * x_hat + &self.G_u * U + &self.G_eps * E + &self.G_gamma * Gamma)
     }
 }
+
+/// Extension beyond the paper (`crate::ext_offset_free`, policies
+/// `feedforward` and `estimated`): `G_δ`, the Toeplitz matrix (9) of
+/// `(A, I_n)` (`n N_p × n N_p`), with which the stacked prediction (7) of
+/// the estimate dynamics with the mean in the observer,
+/// `x̂(k+1) = A x̂ + B u + L C ε + L γ + μ_δ`
+/// ([`crate::eq05_estimate_dynamics::estimate_step_feedforward`]), becomes
+///
+/// $$ \hat X\_i(k) = F \hat x\_i(k) + G\_u U\_i(k) + G\_\varepsilon E\_i(k) +
+///    G\_\gamma \Gamma\_i(k) + G\_\delta M\_\Delta, \qquad
+///    M\_\Delta = \mathbf 1\_{N\_p} \otimes \mu\_\delta . $$
+///
+/// # Errors
+/// [`InputError`] if `A` is not square and finite, or `N_p = 0`.
+///
+/// # Example
+/// ```
+/// use nalgebra::DMatrix;
+/// use ccmpc::eq07_prediction::feedforward_matrix;
+/// // A = 2, N_p = 3: block (l, j) = A^{l−j} for j ≤ l.
+/// let g = feedforward_matrix(&DMatrix::from_element(1, 1, 2.0), 3).unwrap();
+/// assert_eq!(g.row(2).iter().copied().collect::<Vec<_>>(), vec![4.0, 2.0, 1.0]);
+/// ```
+pub fn feedforward_matrix(A: &DMatrix<f64>, N_p: usize) -> Result<DMatrix<f64>, InputError> {
+    let n = A.nrows();
+    block_toeplitz(A, &DMatrix::identity(n, n), N_p)
+}

@@ -339,17 +339,22 @@ mod tests {
         let P = [[1.0, 0.0], [0.0, 0.0]];
         let b = block_bound(&row, &[P], &[[1.0, 2.0]], 4.0).unwrap();
         assert_relative_eq!(b[0], -6.0, max_relative = 1e-15);
-        let indefinite = DMatrix::from_diagonal(&DVector::from_vec(vec![1.0, -2.0]));
-        let P = [[1.0, 0.0], [0.0, -2.0]];
-        for err in [
-            closed_form_bound(&row, &indefinite, &mu, 4.0).unwrap_err(),
-            block_bound(&row, &[P], &[[1.0, 2.0]], 4.0).unwrap_err(),
-        ] {
-            match err {
-                InputError::NotPositiveDefinite { min_eigenvalue, .. } => {
-                    assert_relative_eq!(min_eigenvalue, -2.0, max_relative = 1e-15);
+        // Each axis in turn (a zero entry of the row would hide a wrong
+        // square of that entry).
+        for (h, d) in [([0.0, 3.0], [1.0, -2.0]), ([3.0, 0.0], [-2.0, 1.0])] {
+            let row = DMatrix::from_row_slice(1, 2, &h);
+            let indefinite = DMatrix::from_diagonal(&DVector::from_column_slice(&d));
+            let P = [[d[0], 0.0], [0.0, d[1]]];
+            for err in [
+                closed_form_bound(&row, &indefinite, &mu, 4.0).unwrap_err(),
+                block_bound(&row, &[P], &[[1.0, 2.0]], 4.0).unwrap_err(),
+            ] {
+                match err {
+                    InputError::NotPositiveDefinite { min_eigenvalue, .. } => {
+                        assert_relative_eq!(min_eigenvalue, -2.0, max_relative = 1e-15);
+                    }
+                    other => panic!("expected NotPositiveDefinite, got {other}"),
                 }
-                other => panic!("expected NotPositiveDefinite, got {other}"),
             }
         }
     }

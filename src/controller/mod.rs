@@ -52,7 +52,7 @@ use nalgebra::{DMatrix, DVector};
 
 use crate::deployment::Plant;
 use crate::eq01_continuous_model::StateLayout;
-use crate::eq07_prediction::EstimatePrediction;
+use crate::eq07_prediction::{feedforward_matrix, EstimatePrediction};
 use crate::eq08_error_prediction::ErrorPrediction;
 use crate::eq10_problem::{qp_with_input_rows, InputSet};
 use crate::eq11_cost::{CondensedCost, CostWeights};
@@ -61,6 +61,7 @@ use crate::eq13_chi_squared::{alpha, degrees_of_freedom};
 use crate::eq15_disturbance_covariance::{constant_mu_Delta, DisturbanceModel};
 use crate::eq16_error_covariance::StackedNoise;
 use crate::eq17_closed_form_bound::{block_bound, PositionRows};
+use crate::ext_offset_free::DisturbancePolicy;
 use crate::ext_soft_constraints::{SoftWeights, SoftenedQp};
 use crate::ext_tightening::bonferroni::KappaCache;
 use crate::ext_tightening::risk_allocation::{allocate, Trial};
@@ -111,6 +112,10 @@ struct Constant {
     /// Cholesky factorisation of the Hessian `P` of (11) (certified in
     /// [`Ccmpc::new`]), for the unconstrained optimum.
     P_cholesky: nalgebra::Cholesky<f64, nalgebra::Dyn>,
+    /// Extension: `G_δ` of [`feedforward_matrix`] under
+    /// [`DisturbancePolicy::Feedforward`] ([`crate::ext_offset_free`]),
+    /// else `None`.
+    G_delta: Option<DMatrix<f64>>,
 }
 
 /// `Σ_ε(k−1)` and what Proposition 2 and (17) derive from the `Σ_Ξ(k)` it
@@ -184,7 +189,15 @@ impl<B: QpBackend> Ccmpc<B> {
             Tightening::Individual => Some(individual::kappa(settings.P)?),
             _ => None,
         };
+        // Under `estimated` the disturbance is a state of the plant's model
+        // (ext_offset_free::augmented_setup): the paper's prediction holds.
+        let G_delta = if settings.disturbance == DisturbancePolicy::Feedforward {
+            Some(feedforward_matrix(model.A(), N_p)?)
+        } else {
+            None
+        };
         let data = Constant {
+            G_delta,
             fixed_kappa,
             alpha: alpha(degrees_of_freedom(n, model.p(), N_p), settings.P)?,
             plant: plant.clone(),
@@ -267,7 +280,10 @@ impl<B: QpBackend> Ccmpc<B> {
 
     /// `Σ_ε(k)`, `μ_ε(k)` from `Σ_ε(k−1)`, `μ_ε(k−1)` and the known `μ_d`,
     /// by Proposition 1's recursion with the controller's `A_L`, `L`, `Σ_δ`
-    /// and `Σ_γ`.
+    /// and `Σ_γ`. Under [`DisturbancePolicy::Feedforward`]
+    /// ([`crate::ext_offset_free`]) the observer adds `μ_δ` itself, the
+    /// error's disturbance `δ − μ_δ` has mean 0, and the mean recursion is
+    /// `μ_ε(k) = A_L μ_ε(k−1)`.
     ///
     /// # Errors
     /// [`ControllerError`] if the moments are malformed or `Σ_ε(k)` is not
@@ -277,8 +293,19 @@ impl<B: QpBackend> Ccmpc<B> {
         prev: &ErrorMoments,
         mu_d: &DVector<f64>,
     ) -> Result<ErrorMoments, ControllerError> {
-        let mu_delta = self.mu_delta(mu_d)?;
+        let mu_delta = self.error_mu_delta(mu_d)?;
         Ok(self.data.plant.advance_moments(prev, &mu_delta)?)
+    }
+
+    /// The mean of the error's disturbance: `μ_δ`, or 0 under
+    /// [`DisturbancePolicy::Feedforward`] (the observer subtracts it).
+    fn error_mu_delta(&self, mu_d: &DVector<f64>) -> Result<DVector<f64>, InputError> {
+        let mu_delta = self.mu_delta(mu_d)?;
+        Ok(if self.data.G_delta.is_some() {
+            DVector::zeros(mu_delta.len())
+        } else {
+            mu_delta
+        })
     }
 
     /// The QP (10) of the last step, as handed to the back end (empty
@@ -519,13 +546,26 @@ impl<B: QpBackend> Ccmpc<B> {
     /// The terms of the step shared by (11) and (17): the free response
     /// `F x̂`, the mean `G_ε μ_E(k)` with `μ_E = F_ε μ_ε(k−1) + G_δ^ε μ_Δ`,
     /// and the linear term `q = 2 G_uᵀ Q (F x̂ + G_ε μ_E − X⁰) − 2 R U⁰`.
+    /// Under [`DisturbancePolicy::Feedforward`] (extension,
+    /// [`crate::ext_offset_free`]): the free response is `F x̂ + G_δ M_Δ`
+    /// and `μ_E = F_ε μ_ε(k−1)`.
     fn prediction_terms(&self, input: &StepInput<'_>) -> Result<PredictionTerms, ControllerError> {
         let d = &*self.data;
         let (n, N_p) = (d.plant.model().n(), d.settings.N_p);
-        let mu_Delta = constant_mu_Delta(&self.mu_delta(input.mu_d)?, N_p);
-        let mu_E = d.disturbance.mu_E(input.moments_prev.mu_eps(), &mu_Delta)?;
+        let mu_delta = self.mu_delta(input.mu_d)?;
+        let mu_Delta = constant_mu_Delta(&mu_delta, N_p);
+        let mut free = &d.prediction.F * input.x_hat;
+        // Feedforward (extension): the mean drives the estimate, G_δ M_Δ,
+        // and not the error, whose μ_Δ is then 0.
+        let mu_E = match &d.G_delta {
+            None => d.disturbance.mu_E(input.moments_prev.mu_eps(), &mu_Delta)?,
+            Some(G_delta) => {
+                free.gemv(1.0, G_delta, &mu_Delta, 1.0);
+                let zero = DVector::zeros(mu_Delta.len());
+                d.disturbance.mu_E(input.moments_prev.mu_eps(), &zero)?
+            }
+        };
         let G_eps_mu = &d.prediction.G_eps * mu_E;
-        let free = &d.prediction.F * input.x_hat;
         let mut deviation = &free + &G_eps_mu;
         for (i, v) in deviation.iter_mut().enumerate() {
             *v -= input.objective.x0[i % n];
@@ -572,7 +612,7 @@ fn stacked_positions(v: &DVector<f64>, layout: StateLayout, N_p: usize) -> Vec<[
 
 /// What [`Ccmpc`]'s `prediction_terms` computes for a step.
 struct PredictionTerms {
-    /// `F x̂(k)`.
+    /// `F x̂(k)` (feedforward: `F x̂(k) + G_δ M_Δ`).
     free: DVector<f64>,
     /// `G_ε μ_E(k)`.
     G_eps_mu: DVector<f64>,

@@ -6,6 +6,7 @@ use super::ControllerError;
 use crate::eq10_problem::InputSet;
 use crate::eq11_cost::CostWeights;
 use crate::eq13_chi_squared::alpha;
+use crate::ext_offset_free::DisturbancePolicy;
 use crate::ext_soft_constraints::SoftWeights;
 use crate::ext_tightening::{RiskAllocationSettings, Tightening};
 use crate::linalg::{check_shape, check_vec_len};
@@ -36,6 +37,10 @@ pub struct CcmpcSettings {
     /// ([`crate::ext_soft_constraints`]); `None` (the default, the paper)
     /// reports such a step as [`StepOutcome::Infeasible`](super::StepOutcome::Infeasible).
     pub soften: Option<SoftWeights>,
+    /// Extension beyond the paper: how a constant disturbance's mean
+    /// enters the prediction ([`crate::ext_offset_free`]; default
+    /// [`DisturbancePolicy::Paper`], through `μ_Δ` of (15) only).
+    pub disturbance: DisturbancePolicy,
 }
 
 impl Default for CcmpcSettings {
@@ -50,6 +55,7 @@ impl Default for CcmpcSettings {
             tightening: Tightening::Paper,
             risk_allocation: RiskAllocationSettings::default(),
             soften: None,
+            disturbance: DisturbancePolicy::Paper,
         }
     }
 }
@@ -121,6 +127,22 @@ impl CcmpcSettings {
     #[must_use]
     pub fn with_softening(mut self, weights: SoftWeights) -> Self {
         self.soften = Some(weights);
+        self
+    }
+
+    /// Extension beyond the paper: sets how a constant disturbance's mean
+    /// enters the prediction ([`crate::ext_offset_free`]).
+    ///
+    /// # Example
+    /// ```
+    /// use ccmpc::{ext_offset_free::DisturbancePolicy, CcmpcSettings};
+    /// let s = CcmpcSettings::default().with_disturbance(DisturbancePolicy::Feedforward);
+    /// assert!(s.disturbance.is_offset_free());
+    /// assert_eq!(CcmpcSettings::default().disturbance, DisturbancePolicy::Paper);
+    /// ```
+    #[must_use]
+    pub fn with_disturbance(mut self, disturbance: DisturbancePolicy) -> Self {
+        self.disturbance = disturbance;
         self
     }
 

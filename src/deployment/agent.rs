@@ -20,8 +20,11 @@ use crate::controller::{
     Ccmpc, CcmpcSettings, ControllerError, Plan, StepInput, StepOutcome, StepReport,
 };
 use crate::eq03_observer::ObserverError;
-use crate::eq05_estimate_dynamics::estimate_step;
+use crate::eq05_estimate_dynamics::{estimate_step, estimate_step_feedforward};
 use crate::eq10_problem::ObjectivePoint;
+use crate::ext_offset_free::{
+    AugmentedMean, DisturbancePolicy, OffsetFreeError, SteadyStateTarget, TargetMap,
+};
 use crate::geometry::{chebyshev_centre, ChebyshevCentre, ConvexPolygon, GeometryError};
 use crate::linalg::check_vec_len;
 use crate::paper::{PositionSetup, SetupError};
@@ -74,6 +77,27 @@ pub enum AgentError {
     /// settings do not soften ([`CcmpcSettings::soften`] is `None`).
     #[error("the infeasible policy `soften` needs a controller that softens: build it with CcmpcSettings::with_softening (found soften = None)")]
     SofteningDisabled,
+    /// Extension beyond the paper: an offset-free disturbance policy computes
+    /// its own objective point (a steady-state target), so it cannot be
+    /// combined with [`TargetPolicy::WindCompensated`].
+    #[error("the disturbance policy `{disturbance}` computes its own steady-state target; expected target = paper, found wind_compensated")]
+    TargetConflict {
+        /// The controller's disturbance policy.
+        disturbance: DisturbancePolicy,
+    },
+    /// Extension beyond the paper: the steady-state target of an
+    /// offset-free policy cannot be built for this model.
+    #[error(transparent)]
+    OffsetFree(#[from] OffsetFreeError),
+    /// Extension beyond the paper: disturbance states were declared
+    /// ([`DeploymentAgent::with_disturbance_states`]) for a controller whose
+    /// policy is not `estimated`, or a controller with `estimated` was used
+    /// without declaring them.
+    #[error("disturbance states: the controller's disturbance policy is `{disturbance}`; expected `estimated` with DeploymentAgent::with_disturbance_states")]
+    DisturbanceStates {
+        /// The controller's disturbance policy.
+        disturbance: DisturbancePolicy,
+    },
     /// The estimator's plant does not have the controller's state size.
     #[error("the estimator's plant has {found} states, the controller's has {expected}")]
     EstimatorSize {
@@ -103,8 +127,13 @@ pub struct AgentStep {
     pub solve_time: Duration,
     /// `x̂(k+1)` by (5) with the applied `u(k)` and `ε(k)`, `γ(k)` at their
     /// means `μ_ε(k)` (Proposition 1) and 0: the estimate's expected next
-    /// value under the prediction model.
+    /// value under the prediction model (offset-free: with `μ_δ` added,
+    /// [`estimate_step_feedforward`]).
     pub predicted_estimate: DVector<f64>,
+    /// Extension beyond the paper: the steady-state target of an
+    /// offset-free disturbance policy, whose `(x_s, u_s)` is
+    /// [`AgentStep::objective`] (`None` under the paper's policy).
+    pub steady_state: Option<SteadyStateTarget>,
 }
 
 impl AgentStep {
@@ -138,6 +167,8 @@ pub struct DeploymentAgent<B: QpBackend = ClarabelBackend> {
     estimator_bias: DMatrix<f64>,
     /// The Cholesky factor of `Bᵀ B` ([`TargetPolicy::WindCompensated`]).
     wind_factor: Option<nalgebra::Cholesky<f64, nalgebra::Dyn>>,
+    /// The steady-state target map of an offset-free disturbance policy.
+    target_map: Option<TargetMap>,
 }
 
 impl DeploymentAgent<ClarabelBackend> {
@@ -182,6 +213,15 @@ impl<B: QpBackend> DeploymentAgent<B> {
             return Err(AgentError::SofteningDisabled);
         }
         let plant = ctrl.plant();
+        let disturbance = ctrl.settings().disturbance;
+        if disturbance.is_offset_free() && policies.target == TargetPolicy::WindCompensated {
+            return Err(AgentError::TargetConflict { disturbance });
+        }
+        // `estimated` waits for `with_disturbance_states`.
+        let target_map = match disturbance {
+            DisturbancePolicy::Feedforward => Some(TargetMap::new(plant.model())?),
+            _ => None,
+        };
         let moments = plant.initial_moments()?;
         let estimator_bias = plant.steady_state_bias_map()?;
         let wind_factor = match policies.target {
@@ -205,6 +245,7 @@ impl<B: QpBackend> DeploymentAgent<B> {
             policies,
             estimator_bias,
             wind_factor,
+            target_map,
         })
     }
 
@@ -221,6 +262,25 @@ impl<B: QpBackend> DeploymentAgent<B> {
             return Err(AgentError::EstimatorSize { expected, found });
         }
         self.estimator_bias = estimator.steady_state_bias_map()?;
+        Ok(self)
+    }
+
+    /// Extension beyond the paper, for a controller with
+    /// [`DisturbancePolicy::Estimated`] on an augmented plant
+    /// ([`crate::ext_offset_free::augmented_setup`]): the last `n_d` states
+    /// of the plant's model are the disturbance, and the objective point is
+    /// `(x_s, d̂)`, `u_s` of [`TargetMap::augmented`].
+    ///
+    /// # Errors
+    /// [`AgentError::OffsetFree`] if the target map cannot be built for
+    /// `n_d`; [`AgentError::DisturbanceStates`] if the controller's policy
+    /// is not `estimated`.
+    pub fn with_disturbance_states(mut self, n_d: usize) -> Result<Self, AgentError> {
+        let disturbance = self.ctrl.settings().disturbance;
+        if disturbance != DisturbancePolicy::Estimated {
+            return Err(AgentError::DisturbanceStates { disturbance });
+        }
+        self.target_map = Some(TargetMap::augmented(self.ctrl.plant().model(), n_d)?);
         Ok(self)
     }
 
@@ -331,6 +391,10 @@ impl<B: QpBackend> DeploymentAgent<B> {
         cell: &ConvexPolygon,
         mu_d: &DVector<f64>,
     ) -> Result<(AgentStep, Pending), AgentError> {
+        let disturbance = self.ctrl.settings().disturbance;
+        if disturbance == DisturbancePolicy::Estimated && self.target_map.is_none() {
+            return Err(AgentError::DisturbanceStates { disturbance });
+        }
         let (H_W, theta) = cell.halfplanes();
         let centre = chebyshev_centre(&H_W, &theta)?;
         if !centre.status.is_solved() {
@@ -339,9 +403,15 @@ impl<B: QpBackend> DeploymentAgent<B> {
             });
         }
         let mu_delta = self.ctrl.mu_delta(mu_d).map_err(ControllerError::from)?;
-        let objective = self.objective(&centre, &mu_delta);
+        let (objective, steady_state) = self.objective(&centre, x_hat, &mu_delta)?;
         let moments_prev = match self.policies.mu_eps {
             MuEpsPolicy::Propagated => self.moments.clone(),
+            // A feedforward estimator adds μ_δ itself: no bias.
+            MuEpsPolicy::FastObserverSteadyState
+                if disturbance == DisturbancePolicy::Feedforward =>
+            {
+                self.moments.with_mu_eps(DVector::zeros(mu_d.len()))?
+            }
             MuEpsPolicy::FastObserverSteadyState => {
                 self.moments.with_mu_eps(&self.estimator_bias * mu_d)?
             }
@@ -378,14 +448,21 @@ impl<B: QpBackend> DeploymentAgent<B> {
         };
         let moments = self.ctrl.advance_moments(&self.moments, mu_d)?;
         let plant = self.ctrl.plant();
-        let predicted_estimate = estimate_step(
-            plant.model(),
-            plant.observer(),
-            x_hat,
-            &u,
-            moments.mu_eps(),
-            &DVector::zeros(plant.model().p()),
-        )?;
+        let gamma = DVector::zeros(plant.model().p());
+        let (model, observer) = (plant.model(), plant.observer());
+        let predicted_estimate = if disturbance == DisturbancePolicy::Feedforward {
+            estimate_step_feedforward(
+                model,
+                observer,
+                x_hat,
+                &u,
+                moments.mu_eps(),
+                &gamma,
+                &mu_delta,
+            )?
+        } else {
+            estimate_step(model, observer, x_hat, &u, moments.mu_eps(), &gamma)?
+        };
         let step = AgentStep {
             u,
             applied,
@@ -394,6 +471,7 @@ impl<B: QpBackend> DeploymentAgent<B> {
             report,
             solve_time,
             predicted_estimate,
+            steady_state,
         };
         Ok((step, Pending { moments, last_plan }))
     }
@@ -406,8 +484,40 @@ impl<B: QpBackend> DeploymentAgent<B> {
 
     /// The objective point of the [`TargetPolicy`] at the centre `c`:
     /// `x⁰` with the position coordinates (the model's layout) at `c` and
-    /// every other coordinate 0, and `u⁰`.
-    fn objective(&self, centre: &ChebyshevCentre, mu_delta: &DVector<f64>) -> ObjectivePoint {
+    /// every other coordinate 0, and `u⁰`; or, with an offset-free
+    /// disturbance policy, the steady-state target `(x_s, u_s)` of
+    /// [`TargetMap`] (under `estimated`, for `μ_δ = B_d d̂` and with
+    /// `x⁰ = (x_s, d̂)`), returned too.
+    fn objective(
+        &self,
+        centre: &ChebyshevCentre,
+        x_hat: &DVector<f64>,
+        mu_delta: &DVector<f64>,
+    ) -> Result<(ObjectivePoint, Option<SteadyStateTarget>), ControllerError> {
+        if let Some(map) = &self.target_map {
+            let u_max = &self.ctrl.settings().u_max;
+            let (t, x0) = match map.augmented_mean(x_hat)? {
+                // Estimated: the mean B_d d̂, and x⁰ = (x_s, d̂).
+                Some(AugmentedMean { mean, d_hat }) => {
+                    let t = map.target(&mean, centre.centre, u_max)?;
+                    let x0 = DVector::from_iterator(
+                        t.x_s.len() + d_hat.len(),
+                        t.x_s.iter().chain(d_hat.iter()).copied(),
+                    );
+                    (t, x0)
+                }
+                None => {
+                    let t = map.target(mu_delta, centre.centre, u_max)?;
+                    let x0 = t.x_s.clone();
+                    (t, x0)
+                }
+            };
+            let objective = ObjectivePoint {
+                x0,
+                u0: t.u_s.clone(),
+            };
+            return Ok((objective, Some(t)));
+        }
         let model = self.ctrl.plant().model();
         let layout = model.layout();
         let mut x0 = DVector::zeros(model.n());
@@ -422,7 +532,7 @@ impl<B: QpBackend> DeploymentAgent<B> {
                 u.zip_map(u_max, |v, b| v.clamp(-b, b))
             }
         };
-        ObjectivePoint { x0, u0 }
+        Ok((ObjectivePoint { x0, u0 }, None))
     }
 }
 

@@ -24,6 +24,9 @@ use super::report::{summarise, AgentMetrics, Extent, FineSample, RunResult, RunS
 use super::scenario::{Scenario, ScenarioError};
 use crate::deployment::{AgentError, DeploymentAgent, Fleet, FleetError};
 use crate::eq03_observer::ObserverError;
+use crate::ext_offset_free::{
+    augmented_setup, planar_acceleration, DisturbancePolicy, OffsetFreeError,
+};
 use crate::geometry::{ConvexPolygon, GeometryError};
 use crate::paper::{PositionSetup, SetupError};
 use crate::prop1_error_covariance::Prop1Error;
@@ -47,6 +50,10 @@ pub enum ExperimentError {
     /// The region `W` is not a valid polygon.
     #[error("the region: {0}")]
     Region(GeometryError),
+    /// Extension beyond the paper: the augmented plants of
+    /// `disturbance = "estimated"` could not be built.
+    #[error("disturbance = \"estimated\": {0}")]
+    OffsetFree(#[from] OffsetFreeError),
     /// The fast observer could not be stepped.
     #[error(transparent)]
     Observer(#[from] ObserverError),
@@ -98,6 +105,7 @@ pub enum ExperimentError {
 /// its own stream of the seeded noise generator.
 struct Vehicle {
     plant: Agent,
+    /// `x̂` (`[x̂; d̂]` under `disturbance = "estimated"`).
     x_hat: DVector<f64>,
     y_prev: Vector2<f64>,
     command: Vector2<f64>,
@@ -137,6 +145,9 @@ struct Setup<'a> {
     fast: PositionSetup,
     process_base: ProcessNoise,
     measurement: MeasurementNoise,
+    /// The 1 ms augmented plant of `disturbance = "estimated"`, whose
+    /// observer produces `[x̂; d̂]`.
+    estimator: Option<PositionSetup>,
 }
 
 /// Simulates `scenario`.
@@ -171,9 +182,20 @@ pub fn run(scenario: &Scenario) -> Result<RunResult, ExperimentError> {
         .map_err(ExperimentError::Region)?;
     let pred = scenario.position_setup(t.T_out, &c.prediction_weights())?;
     let fast = scenario.position_setup(t.T_in, &c.fast_weights())?;
-    let mut fleet = fleet(scenario, region, &pred, &fast)?;
+    // Under `estimated` the controller and the 1 ms observer run on the
+    // augmented plants; the simulation's noise stays that of `fast`.
+    let (pred, estimator) = match c.disturbance {
+        DisturbancePolicy::Estimated => {
+            let (pred_a, fast_a) = augmented(scenario, &pred, &fast)?;
+            (pred_a, Some(fast_a))
+        }
+        _ => (pred, None),
+    };
+    let estimating = estimator.as_ref().unwrap_or(&fast);
+    let mut fleet = fleet(scenario, region, &pred, estimating)?;
     let (process_base, measurement) = noise(scenario, &fast)?;
-    let mut vehicles = vehicles(scenario, &measurement)?;
+    let n_d = estimating.plant.model().n() - fast.plant.model().n();
+    let mut vehicles = vehicles(scenario, &measurement, n_d)?;
     let ss = fast.plant.steady_state_error_covariance()?;
 
     let n_agents = vehicles.len();
@@ -191,6 +213,7 @@ pub fn run(scenario: &Scenario) -> Result<RunResult, ExperimentError> {
         fast,
         process_base,
         measurement,
+        estimator,
     };
     let failure = (0..outer_steps)
         .try_for_each(|k| outer_step(&setup, k, &mut fleet, &mut vehicles, &mut record))
@@ -253,6 +276,7 @@ fn outer_step(
         fast,
         process_base,
         measurement,
+        estimator,
     } = setup;
     let t = &scenario.timing;
     let layout = fast.plant.model().layout();
@@ -264,6 +288,12 @@ fn outer_step(
     let time = k as f64 * t.T_out;
     let mu_d = DVector::from_vec(scenario.gust.mu_d(time));
     let estimates: Vec<DVector<f64>> = vehicles.iter().map(|v| v.x_hat.clone()).collect();
+    // Under `estimated` the gust is not known: the controller's plant has
+    // the disturbance as a state and no known mean.
+    let mu_d = match estimator {
+        None => mu_d,
+        Some(e) => DVector::zeros(e.plant.model().n()),
+    };
     let round = fleet
         .round(&estimates, &mu_d)
         .map_err(|source| ExperimentError::Round { t: time, source })
@@ -284,7 +314,7 @@ fn outer_step(
             agent: i,
             state: p.into(),
             z: v.plant.state()[Z],
-            x_hat: Vector4::from_column_slice(v.x_hat.as_slice()).into(),
+            x_hat: Vector4::from_column_slice(&v.x_hat.as_slice()[..4]).into(),
             centre: step.centre.centre,
             radius: step.centre.radius,
             status: step.report.outcome.status(),
@@ -318,12 +348,7 @@ fn outer_step(
                 .map_err(Failure::at(t_in, Some(i)))?;
             let r = DVector::from_column_slice(rec.reference.as_slice());
             let y = DVector::from_column_slice(v.y_prev.as_slice());
-            let model = fast.plant.model();
-            v.x_hat = fast
-                .plant
-                .observer()
-                .predict(model, &v.x_hat, &r, &y)
-                .map_err(|e| Failure::at(t_in, Some(i))(e.into()))?;
+            observe(setup, v, &r, &y, &mu_in).map_err(Failure::at(t_in, Some(i)))?;
             v.y_prev = rec.measurement;
             let pos = [rec.state[X], rec.state[Y]];
             let e = (pos[0] - v.x_hat[ix]).hypot(pos[1] - v.x_hat[iy]);
@@ -351,6 +376,61 @@ fn outer_step(
     Ok(())
 }
 
+/// One step of a vehicle's 1 ms observer with the reference `r` and the
+/// measurement `y`: (3) under the paper's policy, with the gust's mean
+/// `μ_δ^in` added under `feedforward`, the augmented predictor under
+/// `estimated` ([`crate::ext_offset_free`]).
+fn observe(
+    setup: &Setup<'_>,
+    v: &mut Vehicle,
+    r: &DVector<f64>,
+    y: &DVector<f64>,
+    mu_in: &DVector<f64>,
+) -> Result<(), ExperimentError> {
+    let (model, observer) = (setup.fast.plant.model(), setup.fast.plant.observer());
+    v.x_hat = match (&setup.estimator, setup.scenario.controller.disturbance) {
+        (Some(e), _) => e
+            .plant
+            .observer()
+            .predict(e.plant.model(), &v.x_hat, r, y)?,
+        (None, DisturbancePolicy::Feedforward) => {
+            observer.predict_feedforward(model, &v.x_hat, r, y, mu_in)?
+        }
+        (None, _) => observer.predict(model, &v.x_hat, r, y)?,
+    };
+    Ok(())
+}
+
+/// The augmented prediction and 1 ms plants of `disturbance = "estimated"`
+/// ([`augmented_setup`] with [`planar_acceleration`]): the scenario's
+/// observer weights with `Q_d` = `prediction_disturbance_lqe_Q`,
+/// `fast_disturbance_lqe_Q`, and the random walk `Σ_w` = `disturbance_walk`.
+fn augmented(
+    scenario: &Scenario,
+    pred: &PositionSetup,
+    fast: &PositionSetup,
+) -> Result<(PositionSetup, PositionSetup), ExperimentError> {
+    let c = &scenario.controller;
+    let diag = |v: &[f64]| nalgebra::DMatrix::from_diagonal(&DVector::from_column_slice(v));
+    let (B_dC, C_d) = planar_acceleration();
+    let walk = diag(&c.disturbance_walk);
+    let pred_a = augmented_setup(
+        pred,
+        &c.prediction_weights(),
+        (&B_dC, &C_d),
+        &diag(&c.prediction_disturbance_lqe_Q),
+        &walk,
+    )?;
+    let fast_a = augmented_setup(
+        fast,
+        &c.fast_weights(),
+        (&B_dC, &C_d),
+        &diag(&c.fast_disturbance_lqe_Q),
+        &walk,
+    )?;
+    Ok((pred_a, fast_a))
+}
+
 /// One [`DeploymentAgent`] per vehicle, each with the scenario's
 /// controller, back end and policies, and the fast observer as its
 /// estimator.
@@ -365,9 +445,23 @@ fn fleet(
         .qp_backend
         .backend()
         .map_err(|e| SetupError::Controller(e.into()))?;
-    let ctrl = pred.controller_with_backend(c.settings(), backend)?;
+    // The disturbance states of `estimated`, after the 4 of (18); the cost
+    // gives them no weight (no input moves them).
+    let n = pred.plant.model().n();
+    let n_d = n - 4;
+    let mut settings = c.settings();
+    if n_d > 0 {
+        let mut Q = nalgebra::DMatrix::zeros(n, n);
+        Q.view_mut((0, 0), (4, 4)).copy_from(&settings.Q_step);
+        settings.Q_step = Q;
+    }
+    let ctrl = pred.controller_with_backend(settings, backend)?;
     let agent = DeploymentAgent::new(ctrl, c.policies())
         .and_then(|a| a.with_estimator(&fast.plant))
+        .and_then(|a| match c.disturbance {
+            DisturbancePolicy::Estimated => a.with_disturbance_states(n_d),
+            _ => Ok(a),
+        })
         .map_err(ExperimentError::Agent)?;
     Fleet::new(region, vec![agent; scenario.agents.len()])
         .map_err(|source| ExperimentError::Round { t: 0.0, source })
@@ -395,7 +489,9 @@ fn noise(
 fn vehicles(
     scenario: &Scenario,
     measurement: &MeasurementNoise,
+    n_d: usize,
 ) -> Result<Vec<Vehicle>, ExperimentError> {
+    // The disturbance estimate d̂ starts at 0.
     let mut params = scenario.quadrotor;
     params.T_s_in = scenario.timing.T_in;
     scenario
@@ -414,7 +510,14 @@ fn vehicles(
             rng.set_stream(i as u64);
             let y_prev = plant.measure(measurement, &mut rng);
             Ok(Vehicle {
-                x_hat: DVector::from_column_slice(plant.position_state().as_slice()),
+                x_hat: DVector::from_iterator(
+                    4 + n_d,
+                    plant
+                        .position_state()
+                        .iter()
+                        .copied()
+                        .chain(std::iter::repeat_n(0.0, n_d)),
+                ),
                 y_prev,
                 plant,
                 command: Vector2::zeros(),

@@ -11,6 +11,7 @@ use crate::deployment::AgentPolicies;
 #[doc(no_inline)]
 pub use crate::deployment::{InfeasiblePolicy, MuEpsPolicy, TargetPolicy};
 use crate::eq03_observer::LqeWeights;
+use crate::ext_offset_free::DisturbancePolicy;
 use crate::ext_soft_constraints::SoftWeights;
 use crate::ext_tightening::{RiskAllocationSettings, Tightening};
 use crate::paper::{self, PositionSetup, SetupError};
@@ -207,6 +208,15 @@ impl Gust {
     }
 }
 
+/// The default diagonal entry of
+/// [`ControllerConfig::prediction_disturbance_lqe_Q`] (extension beyond the
+/// paper; `docs/offset_free.md` says how it was chosen).
+pub const DEFAULT_PREDICTION_DISTURBANCE_LQE_Q: f64 = 0.01;
+/// The default diagonal entry of [`ControllerConfig::fast_disturbance_lqe_Q`].
+pub const DEFAULT_FAST_DISTURBANCE_LQE_Q: f64 = 1000.0;
+/// The default diagonal entry of [`ControllerConfig::disturbance_walk`].
+pub const DEFAULT_DISTURBANCE_WALK: f64 = 1e-6;
+
 /// The controller and the two observers of §4.2.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -249,6 +259,22 @@ pub struct ControllerConfig {
     /// [`crate::ext_soft_constraints::DEFAULT_RHO`]; ignored by the other
     /// policies).
     pub soften_weight: f64,
+    /// Extension beyond the paper: how the gust's mean enters the
+    /// controller and the observers (`"paper"` by default, `"feedforward"`,
+    /// `"estimated"`; [`crate::ext_offset_free`]).
+    pub disturbance: DisturbancePolicy,
+    /// Extension beyond the paper, `disturbance = "estimated"`: diagonal of
+    /// the LQE weight `Q_d` of the disturbance in the augmented prediction
+    /// observer (with `prediction_lqe_Q`, `prediction_lqe_R`;
+    /// [`crate::ext_offset_free::augmented_setup`]).
+    pub prediction_disturbance_lqe_Q: Vec<f64>,
+    /// The same for the augmented 1 ms observer (with `fast_lqe_Q`,
+    /// `fast_lqe_R`).
+    pub fast_disturbance_lqe_Q: Vec<f64>,
+    /// Diagonal of `Σ_w`, the intensity of the random walk the augmented
+    /// model allows the disturbance, (m/s²)²/s: it enters `Σ_δ` of the
+    /// augmented plants, hence Proposition 1 and (15)–(16).
+    pub disturbance_walk: Vec<f64>,
 }
 
 impl ControllerConfig {
@@ -281,6 +307,7 @@ impl ControllerConfig {
             risk_allocation: self.risk_allocation,
             soften: (self.infeasible == InfeasiblePolicy::Soften)
                 .then(|| SoftWeights::default().with_rho(self.soften_weight)),
+            disturbance: self.disturbance,
         }
     }
 
@@ -353,6 +380,10 @@ impl Default for ControllerConfig {
             tightening: Tightening::Paper,
             risk_allocation: RiskAllocationSettings::default(),
             soften_weight: SoftWeights::default().rho,
+            disturbance: DisturbancePolicy::Paper,
+            prediction_disturbance_lqe_Q: vec![DEFAULT_PREDICTION_DISTURBANCE_LQE_Q; 2],
+            fast_disturbance_lqe_Q: vec![DEFAULT_FAST_DISTURBANCE_LQE_Q; 2],
+            disturbance_walk: vec![DEFAULT_DISTURBANCE_WALK; 2],
         }
     }
 }

@@ -1,0 +1,71 @@
+//! The §4.4 gust under the disturbance policies (extension beyond the
+//! paper, `ccmpc::ext_offset_free`): each agent's gust offset, the mean of
+//! position − centre over a window of the gust, noise-free and seeded, and
+//! the stationary offset of a gust held from 12 s to 60 s (mean over
+//! 50–60 s). Prints the markdown tables of `docs/offset_free.md`.
+//!
+//! ```sh
+//! cargo run --release --example offset_free
+//! ```
+use ccmpc::experiment::{run, RunResult, Scenario};
+use ccmpc::ext_offset_free::DisturbancePolicy;
+
+/// ‖mean(position − centre)‖ of each agent over `from ≤ t < to`.
+fn offsets(r: &RunResult, from: f64, to: f64) -> Vec<f64> {
+    (0..r.summary.agents)
+        .map(|agent| {
+            let sel: Vec<_> = r
+                .rows
+                .iter()
+                .filter(|row| row.agent == agent && row.t >= from - 1e-9 && row.t < to - 1e-9)
+                .collect();
+            let n = sel.len() as f64;
+            let dx = sel.iter().map(|r| r.state[0] - r.centre[0]).sum::<f64>() / n;
+            let dy = sel.iter().map(|r| r.state[2] - r.centre[1]).sum::<f64>() / n;
+            dx.hypot(dy)
+        })
+        .collect()
+}
+
+fn list(v: &[f64]) -> String {
+    v.iter()
+        .map(|x| format!("{x:.3}"))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    println!("| disturbance | noise | window s | gust offset per agent m | max m | infeasible QPs | α | offset, gust held to 60 s (50–60 s) per agent m |");
+    println!("|---|---|---|---|---|---|---|---|");
+    for policy in [
+        DisturbancePolicy::Paper,
+        DisturbancePolicy::Feedforward,
+        DisturbancePolicy::Estimated,
+    ] {
+        for noise in [false, true] {
+            let mut s = Scenario::default();
+            s.noise.enabled = noise;
+            s.controller.disturbance = policy;
+            let r = run(&s)?;
+            let from = if policy == DisturbancePolicy::Estimated {
+                17.0
+            } else {
+                16.0
+            };
+            let o = offsets(&r, from, 20.0);
+            let max = o.iter().copied().fold(0.0, f64::max);
+            s.timing.duration = 60.0;
+            s.gust.end = 60.0;
+            let long = run(&s)?;
+            println!(
+                "| {policy} | {} | {from}–20 | {} | {max:.3} | {} | {:.2} | {} |",
+                if noise { "seeded" } else { "off" },
+                list(&o),
+                r.summary.infeasible_steps,
+                r.summary.alpha,
+                list(&offsets(&long, 50.0, 60.0)),
+            );
+        }
+    }
+    Ok(())
+}
