@@ -67,5 +67,31 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             );
         }
     }
+    println!();
+    println!("| estimated: Q_d (0.2 s observer) | Σ_w (m/s²)²/s | Q_d (1 ms observer) | noise | gust offset 17–20 s, max m | infeasible QPs |");
+    println!("|---|---|---|---|---|---|");
+    for (q_pred, walk, q_fast) in [
+        (0.01, 1e-6, 1e3),
+        (10.0, 1e-6, 1e3),
+        (0.01, 1e-4, 1e3),
+        (10.0, 1e-2, 1e3),
+        (0.01, 1e-6, 10.0),
+    ] {
+        for noise in [false, true] {
+            let mut s = Scenario::default();
+            s.noise.enabled = noise;
+            s.controller.disturbance = DisturbancePolicy::Estimated;
+            s.controller.prediction_disturbance_lqe_Q = vec![q_pred; 2];
+            s.controller.disturbance_walk = vec![walk; 2];
+            s.controller.fast_disturbance_lqe_Q = vec![q_fast; 2];
+            let r = run(&s)?;
+            let max = offsets(&r, 17.0, 20.0).into_iter().fold(0.0, f64::max);
+            println!(
+                "| {q_pred} | {walk:e} | {q_fast} | {} | {max:.3} | {} |",
+                if noise { "seeded" } else { "off" },
+                r.summary.infeasible_steps,
+            );
+        }
+    }
     Ok(())
 }

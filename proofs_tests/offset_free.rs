@@ -511,3 +511,52 @@ fn the_disturbance_policy_is_read_from_the_scenario() {
     let err = Scenario::from_toml("[controller]\ndisturbance = \"guess\"\n").unwrap_err();
     assert!(err.to_string().contains("unknown variant `guess`"), "{err}");
 }
+
+/// Under `feedforward` the error's disturbance `δ − μ_δ` has mean 0:
+/// Proposition 1's mean recursion is `μ_ε(k) = A_L μ_ε(k−1)`, where the
+/// paper's adds `μ_δ`; the covariance recursion is the same; and the 1 ms
+/// observer's prediction moves by exactly `μ_δ`.
+#[test]
+fn feedforward_moves_the_mean_from_the_error_to_the_estimate() {
+    let pred = PositionSetup::paper_prediction().unwrap();
+    let paper = pred.controller(CcmpcSettings::default()).unwrap();
+    let ff = pred
+        .controller(CcmpcSettings::default().with_disturbance(DisturbancePolicy::Feedforward))
+        .unwrap();
+    let v = DVector::from_vec(vec![0.1, -0.2, 0.3, 0.05]);
+    let prev = pred
+        .plant
+        .initial_moments()
+        .unwrap()
+        .with_mu_eps(v.clone())
+        .unwrap();
+    let (m_paper, m_ff) = (
+        paper.advance_moments(&prev, &gust()).unwrap(),
+        ff.advance_moments(&prev, &gust()).unwrap(),
+    );
+    let A_L = pred.plant.observer().A_L();
+    let mu_delta = pred.plant.model().mu_delta(&gust()).unwrap();
+    assert_relative_eq!(m_ff.mu_eps().clone(), A_L * &v, epsilon = 1e-15);
+    assert_relative_eq!(
+        m_paper.mu_eps().clone(),
+        A_L * &v + &mu_delta,
+        epsilon = 1e-15
+    );
+    assert_relative_eq!(
+        m_ff.Sigma_eps().clone(),
+        m_paper.Sigma_eps().clone(),
+        epsilon = 0.0
+    );
+
+    let fast = PositionSetup::paper_fast_observer().unwrap();
+    let (model, obs) = (fast.plant.model(), fast.plant.observer());
+    let mu_in = model.mu_delta(&gust()).unwrap();
+    let (x, u, y) = (
+        v.clone(),
+        DVector::from_vec(vec![0.1, -0.1]),
+        DVector::from_vec(vec![0.2, 0.1]),
+    );
+    let step = obs.predict_feedforward(model, &x, &u, &y, &mu_in).unwrap()
+        - obs.predict(model, &x, &u, &y).unwrap();
+    assert_relative_eq!(step, mu_in, epsilon = 1e-15);
+}

@@ -11,7 +11,7 @@ use crate::deployment::AgentPolicies;
 #[doc(no_inline)]
 pub use crate::deployment::{InfeasiblePolicy, MuEpsPolicy, TargetPolicy};
 use crate::eq03_observer::LqeWeights;
-use crate::ext_offset_free::DisturbancePolicy;
+use crate::ext_offset_free::{self, DisturbancePolicy};
 use crate::ext_soft_constraints::SoftWeights;
 use crate::ext_tightening::{RiskAllocationSettings, Tightening};
 use crate::paper::{self, PositionSetup, SetupError};
@@ -208,15 +208,6 @@ impl Gust {
     }
 }
 
-/// The default diagonal entry of
-/// [`ControllerConfig::prediction_disturbance_lqe_Q`] (extension beyond the
-/// paper; `docs/offset_free.md` says how it was chosen).
-pub const DEFAULT_PREDICTION_DISTURBANCE_LQE_Q: f64 = 0.01;
-/// The default diagonal entry of [`ControllerConfig::fast_disturbance_lqe_Q`].
-pub const DEFAULT_FAST_DISTURBANCE_LQE_Q: f64 = 1000.0;
-/// The default diagonal entry of [`ControllerConfig::disturbance_walk`].
-pub const DEFAULT_DISTURBANCE_WALK: f64 = 1e-6;
-
 /// The controller and the two observers of §4.2.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -266,14 +257,16 @@ pub struct ControllerConfig {
     /// Extension beyond the paper, `disturbance = "estimated"`: diagonal of
     /// the LQE weight `Q_d` of the disturbance in the augmented prediction
     /// observer (with `prediction_lqe_Q`, `prediction_lqe_R`;
-    /// [`crate::ext_offset_free::augmented_setup`]).
+    /// [`crate::ext_offset_free::augmented_setup`]; default
+    /// [`ext_offset_free::DEFAULT_PREDICTION_Q_D`] per axis).
     pub prediction_disturbance_lqe_Q: Vec<f64>,
     /// The same for the augmented 1 ms observer (with `fast_lqe_Q`,
-    /// `fast_lqe_R`).
+    /// `fast_lqe_R`; default [`ext_offset_free::DEFAULT_FAST_Q_D`]).
     pub fast_disturbance_lqe_Q: Vec<f64>,
     /// Diagonal of `Σ_w`, the intensity of the random walk the augmented
     /// model allows the disturbance, (m/s²)²/s: it enters `Σ_δ` of the
-    /// augmented plants, hence Proposition 1 and (15)–(16).
+    /// augmented plants, hence Proposition 1 and (15)–(16) (default
+    /// [`ext_offset_free::DEFAULT_DISTURBANCE_WALK`]).
     pub disturbance_walk: Vec<f64>,
 }
 
@@ -381,9 +374,9 @@ impl Default for ControllerConfig {
             risk_allocation: RiskAllocationSettings::default(),
             soften_weight: SoftWeights::default().rho,
             disturbance: DisturbancePolicy::Paper,
-            prediction_disturbance_lqe_Q: vec![DEFAULT_PREDICTION_DISTURBANCE_LQE_Q; 2],
-            fast_disturbance_lqe_Q: vec![DEFAULT_FAST_DISTURBANCE_LQE_Q; 2],
-            disturbance_walk: vec![DEFAULT_DISTURBANCE_WALK; 2],
+            prediction_disturbance_lqe_Q: vec![ext_offset_free::DEFAULT_PREDICTION_Q_D; 2],
+            fast_disturbance_lqe_Q: vec![ext_offset_free::DEFAULT_FAST_Q_D; 2],
+            disturbance_walk: vec![ext_offset_free::DEFAULT_DISTURBANCE_WALK; 2],
         }
     }
 }

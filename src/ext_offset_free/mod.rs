@@ -64,6 +64,21 @@ use crate::paper::SetupError;
 pub use augmented::{augmented_model, augmented_setup, check_detectable, planar_acceleration};
 pub use target::{AugmentedMean, SteadyStateTarget, TargetMap};
 
+/// The default per-axis `Q_d` of the augmented 0.2 s prediction observer of
+/// `estimated` (`docs/offset_free.md#estimated-the-mean-is-not-known`
+/// tabulates the choices: larger values make the tightened cell empty at
+/// most steps).
+pub const DEFAULT_PREDICTION_Q_D: f64 = 0.01;
+/// The default per-axis `Q_d` of the augmented 1 ms observer of
+/// `estimated`: the augmented observer's slowest mode has a time constant
+/// of 0.44 s (1.15 s at `Q_d = 10`, with which the fleet drifts by metres
+/// before the estimate catches the §4.4 gust).
+pub const DEFAULT_FAST_Q_D: f64 = 1000.0;
+/// The default per-axis intensity `Σ_w` of the random walk the augmented
+/// model allows the disturbance, (m/s²)²/s; positive, as Proposition 2 on
+/// the augmented plant needs.
+pub const DEFAULT_DISTURBANCE_WALK: f64 = 1e-6;
+
 /// Extension beyond the paper: how a constant disturbance's mean enters the
 /// controller (module docs). `Paper` by default.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -78,7 +93,7 @@ pub enum DisturbancePolicy {
     /// the objective point (a steady-state target).
     Feedforward,
     /// As `Feedforward`, with the mean estimated by an augmented observer
-    /// ([`DisturbanceEstimator`]) instead of known.
+    /// ([`augmented_setup`]) instead of known.
     Estimated,
 }
 
