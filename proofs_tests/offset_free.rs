@@ -560,3 +560,31 @@ fn feedforward_moves_the_mean_from_the_error_to_the_estimate() {
         - obs.predict(model, &x, &u, &y).unwrap();
     assert_relative_eq!(step, mu_in, epsilon = 1e-15);
 }
+
+/// A gust beyond the input bound (6 m/s² needs a tilt of 0.55 rad, the
+/// bound is 30° = 0.52 rad): every step of it has a saturated target, and
+/// the summary counts them; the paper's policy counts none.
+#[test]
+fn saturated_targets_are_counted() {
+    let mut s = Scenario::default();
+    s.noise.enabled = false;
+    s.timing.duration = 13.0;
+    s.gust.mu_d = vec![0.0, 6.0, 0.0, 0.0];
+    s.controller.disturbance = DisturbancePolicy::Feedforward;
+    let r = match run(&s) {
+        Ok(r) => r,
+        Err(ccmpc::experiment::ExperimentError::Stopped { partial, .. }) => *partial,
+        Err(e) => panic!("{e}"),
+    };
+    assert_eq!(r.summary.disturbance, DisturbancePolicy::Feedforward);
+    for a in &r.summary.per_agent {
+        // Outer steps at 12.0, 12.2, …, 12.8 s.
+        assert_eq!(a.outer_steps_target_saturated, 5, "agent {}", a.agent + 1);
+    }
+    let paper = gust_run(DisturbancePolicy::Paper, false);
+    assert!(paper
+        .summary
+        .per_agent
+        .iter()
+        .all(|a| a.outer_steps_target_saturated == 0));
+}

@@ -308,6 +308,8 @@ fn outer_step(
         let step = &round.steps[i];
         v.command = Vector2::from_column_slice(step.u.as_slice());
         record.metrics[i].estimate_outside += usize::from(round.estimate_outside_region[i]);
+        record.metrics[i].target_saturated +=
+            usize::from(step.steady_state.as_ref().is_some_and(|t| t.saturated));
         let p = v.plant.position_state();
         record.rows.push(StepRow {
             t: time,

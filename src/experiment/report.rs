@@ -117,6 +117,12 @@ pub struct AgentSummary {
     /// split by the tie-break rule (beyond the paper;
     /// `docs/robustness.md#coincident-generators`).
     pub outer_steps_tied: usize,
+    /// Outer steps whose steady-state target (extension beyond the paper,
+    /// `disturbance = "feedforward"` or `"estimated"`) needed an input
+    /// outside (10c) and was clipped
+    /// ([`crate::ext_offset_free::SteadyStateTarget::saturated`]); 0 under
+    /// the paper's policy.
+    pub outer_steps_target_saturated: usize,
 }
 
 /// What a run measured: the answers to §4.4's claims.
@@ -140,6 +146,9 @@ pub struct Summary {
     pub qp_backend: QpBackendChoice,
     /// The tightening policy (extension beyond the paper; `paper` for §4).
     pub tightening: crate::ext_tightening::Tightening,
+    /// How the gust's mean enters the controller (extension beyond the
+    /// paper, [`crate::ext_offset_free`]; `paper` for §4).
+    pub disturbance: crate::ext_offset_free::DisturbancePolicy,
     /// `α` of (13).
     pub alpha: f64,
     /// Outer steps per outcome label, all agents (as
@@ -210,6 +219,8 @@ pub(crate) struct AgentMetrics {
     pub(crate) estimate_outside: usize,
     /// Outer steps in a tie group.
     pub(crate) tied: usize,
+    /// Outer steps with a saturated steady-state target.
+    pub(crate) target_saturated: usize,
 }
 
 impl AgentMetrics {
@@ -270,7 +281,7 @@ pub(crate) fn summarise(
                 final_centre,
                 (m.err_max, (m.err_sq / inner_steps as f64).sqrt()),
                 (m.outside, m.violation),
-                (m.estimate_outside, m.tied),
+                (m.estimate_outside, m.tied, m.target_saturated),
             )
         })
         .collect();
@@ -285,6 +296,7 @@ pub(crate) fn summarise(
         target_policy: c.target,
         qp_backend: c.qp_backend,
         tightening: c.tightening,
+        disturbance: c.disturbance,
         alpha,
         status_counts: count_statuses(rows.iter()),
         infeasible_steps: rows.iter().filter(|r| r.status.is_infeasible()).count(),
@@ -337,7 +349,11 @@ fn agent_summary(
     final_centre: [f64; 2],
     (max_estimation_error, rms_estimation_error): (f64, f64),
     (inner_steps_outside_cell, max_cell_violation): (usize, f64),
-    (outer_steps_estimate_outside_region, outer_steps_tied): (usize, usize),
+    (outer_steps_estimate_outside_region, outer_steps_tied, outer_steps_target_saturated): (
+        usize,
+        usize,
+        usize,
+    ),
 ) -> AgentSummary {
     let gust = &scenario.gust;
     let has_gust = gust.start < end && gust.end > gust.start;
@@ -402,6 +418,7 @@ fn agent_summary(
         max_cell_violation,
         outer_steps_estimate_outside_region,
         outer_steps_tied,
+        outer_steps_target_saturated,
     }
 }
 

@@ -48,7 +48,8 @@ pub struct SteadyStateTarget {
     /// admissible input holds this centre still against the disturbance
     /// (when `m = 2`; with more inputs, the least-norm one does not). The
     /// target is then `x_s` with `u_s` clipped entry-wise: the agent pushes
-    /// as hard as it may and drifts. Counted per agent in the run's summary.
+    /// as hard as it may and drifts. Counted per agent in a run's summary
+    /// (`AgentSummary::outer_steps_target_saturated`).
     pub saturated: bool,
 }
 
