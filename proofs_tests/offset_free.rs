@@ -151,20 +151,16 @@ fn the_augmented_observer_converges_for_a_constant_disturbance() {
     assert_relative_eq!(x_hat.rows(0, 4).into_owned(), x, epsilon = 1e-9);
 }
 
-/// Proposition 2 on the augmented prediction plant: the controller's
-/// constructor certifies `C = Σ_Ξ|_{Σ_ε = 0}`, and `Σ_Ξ` itself has a
-/// Cholesky certificate at the stationary `Σ_ε` of the augmented
-/// observer, whose disturbance block is the estimate's error covariance.
-#[test]
-fn proposition_2_holds_on_the_augmented_plant() {
-    let pred = PositionSetup::paper_prediction().unwrap();
+/// The 0.2 s plant `pred` augmented as `estimated` does it (the default
+/// weights), and the §4.2 controller on it with no weight on `d̂`.
+fn estimated_controller(pred: &PositionSetup) -> (PositionSetup, Ccmpc) {
     let (b_dc, c_d) = planar_acceleration();
     let aug = augmented_setup(
-        &pred,
+        pred,
         &LqeWeights::paper_prediction(),
         (&b_dc, &c_d),
-        &(DMatrix::identity(2, 2) * 0.01),
-        &(DMatrix::identity(2, 2) * 1e-6),
+        &(DMatrix::identity(2, 2) * ccmpc::ext_offset_free::DEFAULT_PREDICTION_Q_D),
+        &(DMatrix::identity(2, 2) * ccmpc::ext_offset_free::DEFAULT_DISTURBANCE_WALK),
     )
     .unwrap();
     let mut Q = DMatrix::zeros(6, 6);
@@ -174,6 +170,16 @@ fn proposition_2_holds_on_the_augmented_plant() {
         .with_weights(Q, CcmpcSettings::default().R_step)
         .with_disturbance(DisturbancePolicy::Estimated);
     let ctrl = Ccmpc::new(&aug.plant, settings).unwrap();
+    (aug, ctrl)
+}
+
+/// Proposition 2 on the augmented prediction plant: the controller's
+/// constructor certifies `C = Σ_Ξ|_{Σ_ε = 0}`, and `Σ_Ξ` itself has a
+/// Cholesky certificate at the stationary `Σ_ε` of the augmented
+/// observer, whose disturbance block is the estimate's error covariance.
+#[test]
+fn proposition_2_holds_on_the_augmented_plant() {
+    let (aug, ctrl) = estimated_controller(&PositionSetup::paper_prediction().unwrap());
     let Sigma_eps = aug.plant.steady_state_error_covariance().unwrap();
     assert!(Sigma_eps[(4, 4)] > 0.0 && Sigma_eps[(5, 5)] > 0.0);
     let cert = certify_sigma_Xi(&ctrl.disturbance().sigma_Xi(&Sigma_eps).unwrap()).unwrap();
@@ -321,26 +327,8 @@ fn the_unconstrained_closed_loop_has_no_stationary_offset() {
     assert_relative_eq!(x_hat, x, epsilon = 1e-9);
 
     // Estimated: the augmented plant, the target of d̂, nothing known.
-    let (b_dc, c_d) = planar_acceleration();
-    let aug = augmented_setup(
-        &pred,
-        &LqeWeights::paper_prediction(),
-        (&b_dc, &c_d),
-        &(DMatrix::identity(2, 2) * 0.01),
-        &(DMatrix::identity(2, 2) * 1e-6),
-    )
-    .unwrap();
+    let (aug, est) = estimated_controller(&pred);
     let (model_a, obs_a) = (aug.plant.model(), aug.plant.observer());
-    let mut Q = DMatrix::zeros(6, 6);
-    Q.view_mut((0, 0), (4, 4))
-        .copy_from(&CcmpcSettings::default().Q_step);
-    let est = Ccmpc::new(
-        &aug.plant,
-        CcmpcSettings::default()
-            .with_weights(Q, CcmpcSettings::default().R_step)
-            .with_disturbance(DisturbancePolicy::Estimated),
-    )
-    .unwrap();
     let map = TargetMap::augmented(model_a, 2).unwrap();
     let objective = |x_hat: &DVector<f64>| {
         let a = map.augmented_mean(x_hat).unwrap().unwrap();

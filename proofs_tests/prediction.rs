@@ -40,13 +40,25 @@ fn random_agent(
 
 /// Runs (5) and (4) step by step and compares with (7) and (8), for
 /// `N_p` steps of random `U`, `E`, `Γ`, `Δ`.
+/// A random start `x̂(k)` and stacked `U`, `E`, `Γ` for `N_p` steps.
+fn draws(
+    r: &mut rand_chacha::ChaCha8Rng,
+    model: &DiscreteModel,
+    N_p: usize,
+) -> (DVector<f64>, DVector<f64>, DVector<f64>, DVector<f64>) {
+    let (n, m, p) = (model.n(), model.m(), model.p());
+    (
+        gaussian_vector(r, n),
+        gaussian_vector(r, m * N_p),
+        gaussian_vector(r, n * N_p),
+        gaussian_vector(r, p * N_p),
+    )
+}
+
 fn check(model: &DiscreteModel, obs: &Observer, N_p: usize, seed: u64) {
     let (n, m, p) = (model.n(), model.m(), model.p());
     let mut r = rng(seed);
-    let x0 = gaussian_vector(&mut r, n);
-    let U = gaussian_vector(&mut r, m * N_p);
-    let E = gaussian_vector(&mut r, n * N_p);
-    let Gamma = gaussian_vector(&mut r, p * N_p);
+    let (x0, U, E, Gamma) = draws(&mut r, model, N_p);
     let Delta = gaussian_vector(&mut r, n * N_p);
     let eps0 = gaussian_vector(&mut r, n);
 
@@ -106,10 +118,7 @@ fn check(model: &DiscreteModel, obs: &Observer, N_p: usize, seed: u64) {
 fn check_feedforward(model: &DiscreteModel, obs: &Observer, N_p: usize, seed: u64) {
     let (n, m, p) = (model.n(), model.m(), model.p());
     let mut r = rng(seed);
-    let x0 = gaussian_vector(&mut r, n);
-    let U = gaussian_vector(&mut r, m * N_p);
-    let E = gaussian_vector(&mut r, n * N_p);
-    let Gamma = gaussian_vector(&mut r, p * N_p);
+    let (x0, U, E, Gamma) = draws(&mut r, model, N_p);
     let mu_delta = gaussian_vector(&mut r, n);
     let paper = EstimatePrediction::new(model.A(), model.B(), model.C(), obs.L(), N_p)
         .unwrap()
