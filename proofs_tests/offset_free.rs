@@ -576,3 +576,23 @@ fn saturated_targets_are_counted() {
         .iter()
         .all(|a| a.outer_steps_target_saturated == 0));
 }
+
+/// The shipped scenarios of the extension are §4.4 with only the
+/// disturbance policy (and the name) changed; the estimated one writes out
+/// the defaults of its modelling choices.
+#[test]
+fn the_shipped_offset_free_scenarios_are_section_4_4_with_one_change() {
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/");
+    for (file, policy) in [
+        ("paper_feedforward.toml", DisturbancePolicy::Feedforward),
+        ("paper_estimated.toml", DisturbancePolicy::Estimated),
+    ] {
+        let text = std::fs::read_to_string(format!("{dir}{file}")).unwrap();
+        let mut s = Scenario::from_toml(&text).unwrap();
+        assert_eq!(s.controller.disturbance, policy, "{file}");
+        let mut expected = Scenario::default();
+        expected.controller.disturbance = policy;
+        s.name = expected.name.clone();
+        assert_eq!(s, expected, "{file}");
+    }
+}
