@@ -407,7 +407,8 @@ fn max_offset(r: &RunResult, from: f64, to: f64) -> f64 {
 /// (halving the gust divides it by about 8, where a linear cause would
 /// halve it); `estimated` estimates that error too, and its stationary
 /// offset is below 1 mm, while over 17–20 s it is still the fleet's
-/// transient.
+/// transient (one agent alone, whose centre does not move, is within
+/// 0.01 m over 17–20 s).
 #[test]
 fn the_gust_offset_under_each_policy() {
     let paper = max_offset(&gust_run(DisturbancePolicy::Paper, false), 16.0, 20.0);
@@ -428,6 +429,14 @@ fn the_gust_offset_under_each_policy() {
     assert_eq!(est.summary.infeasible_steps, 0);
     let est_long = max_offset(&gust_run(DisturbancePolicy::Estimated, true), 50.0, 60.0);
     assert!(est_long < 1e-3, "stationary offset {est_long}");
+    // One agent alone: its cell is W and its centre does not move, so the
+    // 17–20 s window sees the estimator and not the fleet.
+    let mut s = Scenario::default();
+    s.noise.enabled = false;
+    s.controller.disturbance = DisturbancePolicy::Estimated;
+    s.agents.truncate(1);
+    let alone = max_offset(&run(&s).unwrap(), 17.0, 20.0);
+    assert!(alone <= 0.01, "one agent: {alone}");
 }
 
 /// Refusals a user can meet: one input cannot hold two coordinates
