@@ -44,8 +44,8 @@ impl LqeWeights {
     #[must_use]
     pub fn paper_prediction() -> Self {
         Self {
-            Q: DMatrix::identity(4, 4) * crate::paper::PREDICTION_LQE_Q,
-            R: DMatrix::identity(2, 2) * crate::paper::PREDICTION_LQE_R,
+            Q: DMatrix::from_diagonal_element(4, 4, crate::paper::PREDICTION_LQE_Q),
+            R: DMatrix::from_diagonal_element(2, 2, crate::paper::PREDICTION_LQE_R),
         }
     }
 
@@ -54,8 +54,8 @@ impl LqeWeights {
     #[must_use]
     pub fn paper_fast_observer() -> Self {
         Self {
-            Q: DMatrix::identity(4, 4) * crate::paper::FAST_LQE_Q,
-            R: DMatrix::identity(2, 2) * crate::paper::FAST_LQE_R,
+            Q: DMatrix::from_diagonal_element(4, 4, crate::paper::FAST_LQE_Q),
+            R: DMatrix::from_diagonal_element(2, 2, crate::paper::FAST_LQE_R),
         }
     }
 }
@@ -285,6 +285,26 @@ impl Observer {
 mod tests {
     use super::*;
     use approx::assert_relative_eq;
+
+    #[test]
+    fn the_spectral_radius_is_that_of_a_l() {
+        // Independently: the largest modulus of A_L's complex eigenvalues.
+        for (T_s, w) in [
+            (0.2, LqeWeights::paper_prediction()),
+            (0.001, LqeWeights::paper_fast_observer()),
+        ] {
+            let model = DiscreteModel::paper_model_18(T_s).unwrap();
+            let obs = Observer::steady_state_lqe(&model, &w).unwrap();
+            let rho = obs
+                .A_L()
+                .complex_eigenvalues()
+                .iter()
+                .map(|z| z.norm())
+                .fold(0.0, f64::max);
+            assert_relative_eq!(obs.spectral_radius(), rho, max_relative = 1e-12);
+            assert!(rho > 0.5 && rho < 1.0, "T_s = {T_s}: {rho}");
+        }
+    }
 
     #[test]
     fn paper_observers_are_stable_with_small_residual() {
