@@ -605,3 +605,62 @@ fn the_shipped_offset_free_scenarios_are_section_4_4_with_one_change() {
         assert_eq!(s, expected, "{file}");
     }
 }
+
+/// The chance constraint of `estimated` in its own model: a plan of the
+/// augmented controller for an agent pushed towards a facet by an estimated
+/// gust, with a tightened cell row (nearly) active, replayed open loop
+/// through the augmented
+/// error and estimate dynamics (`verification::PlanReplay`, which uses none
+/// of the stacked matrices), keeps every predicted estimate in the cell in
+/// at least the fraction `P` of the draws (exact one-sided binomial test at
+/// false alarm 1e-6).
+#[test]
+fn plans_of_the_estimated_controller_keep_their_promise() {
+    use rand::SeedableRng;
+    let (aug, ctrl) = estimated_controller(&PositionSetup::paper_prediction().unwrap());
+    let mut agent = DeploymentAgent::new(ctrl, AgentPolicies::default())
+        .unwrap()
+        .with_disturbance_states(2)
+        .unwrap();
+    let cell = ConvexPolygon::rectangle(0.0, 10.0, 0.0, 10.0).unwrap();
+    // Near x = 10, moving towards it, with an estimated push along +x.
+    // Towards x = 10 at 1.8 m/s with an estimated push of 2 m/s² along
+    // +x: the fastest approach (on a grid of starts) whose QP is feasible.
+    let x_hat = DVector::from_vec(vec![8.0, 1.8, 5.0, 0.0, 2.0, 0.0]);
+    let step = agent.control(&x_hat, &cell, &DVector::zeros(6)).unwrap();
+    let plan = step.plan().expect("the step is solved").U.clone();
+    let qp = agent.controller().last_qp();
+    let rows = step.report.tightening.len();
+    let slack = qp.h.rows(0, rows) - qp.G.rows(0, rows) * &plan;
+    // A tightened row within 2 cm of active: on this grid the QP goes from
+    // slack to infeasible without an exactly active row.
+    assert!(
+        slack.min() < 0.02,
+        "a cell row must be nearly active: {}",
+        slack.min()
+    );
+    let (H_W, theta) = cell.halfplanes();
+    let input = ccmpc::verification::ReplayInput {
+        x_hat: &x_hat,
+        U: &plan,
+        H_W: &H_W,
+        theta: &theta,
+        eps: agent.moments(),
+        mu_delta: &DVector::zeros(6),
+    };
+    let replay = ccmpc::verification::PlanReplay::new(&aug.plant).unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(12);
+    let cov = replay.coverage(&input, 4000, &mut rng).unwrap();
+    let p = cov.estimate_joint.p_value_at_least(0.999).unwrap();
+    println!(
+        "estimated plan replay: {} of 4000 draws left the cell (estimate), {} (true state); smallest slack {:.4} m",
+        cov.estimate_joint.misses(),
+        cov.true_joint.misses(),
+        slack.min()
+    );
+    assert!(
+        p > 1e-6,
+        "{} misses of 4000 (p = {p})",
+        cov.estimate_joint.misses()
+    );
+}
