@@ -20,6 +20,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use thiserror::Error;
 
+use super::proximity::Proximity;
 use super::report::{summarise, AgentMetrics, Extent, FineSample, RunResult, RunStop, StepRow};
 use super::scenario::{Scenario, ScenarioError};
 use crate::deployment::{AgentError, DeploymentAgent, Fleet, FleetError};
@@ -134,7 +135,10 @@ struct Record {
     rows: Vec<StepRow>,
     fine: Vec<Vec<FineSample>>,
     metrics: Vec<AgentMetrics>,
-    min_dist: (f64, f64),
+    /// The running minimum distance between agents.
+    proximity: Proximity,
+    /// The true positions of the last inner step (a buffer).
+    positions: Vec<[f64; 2]>,
     inner_steps: usize,
     rounds_with_ties: usize,
 }
@@ -204,7 +208,8 @@ pub fn run(scenario: &Scenario) -> Result<RunResult, ExperimentError> {
         rows: Vec::with_capacity(outer_steps * n_agents),
         fine: vec![Vec::new(); n_agents],
         metrics: vec![AgentMetrics::default(); n_agents],
-        min_dist: (f64::INFINITY, 0.0),
+        proximity: Proximity::new(),
+        positions: Vec::with_capacity(n_agents),
         inner_steps: 0,
         rounds_with_ties: 0,
     };
@@ -241,7 +246,7 @@ pub fn run(scenario: &Scenario) -> Result<RunResult, ExperimentError> {
         &record.metrics,
         &finals,
         fleet.agents()[0].controller().alpha(),
-        record.min_dist,
+        record.proximity.best(),
         (ss[(0, 0)] + ss[(2, 2)]).sqrt(),
         extent,
         wall.elapsed().as_secs_f64(),
@@ -283,7 +288,6 @@ fn outer_step(
     let (ix, iy) = (layout.x_index(), layout.y_index());
     let ratio = (t.T_out / t.T_in).round() as usize;
     let fine_every = ((0.01 / t.T_in).round() as usize).max(1);
-    let n_agents = vehicles.len();
 
     let time = k as f64 * t.T_out;
     let mu_d = DVector::from_vec(scenario.gust.mu_d(time));
@@ -365,15 +369,15 @@ fn outer_step(
             }
         }
         record.inner_steps += 1;
-        for i in 0..n_agents {
-            for l in i + 1..n_agents {
-                let (a, b) = (vehicles[i].plant.state(), vehicles[l].plant.state());
-                let d = (a[X] - b[X]).hypot(a[Y] - b[Y]);
-                if d < record.min_dist.0 {
-                    record.min_dist = (d, t_in + t.T_in);
-                }
-            }
-        }
+        // The smallest distance between agents, exact, in O(N) per step
+        // (a Verlet list: experiment::proximity).
+        record.positions.clear();
+        record.positions.extend(
+            vehicles
+                .iter()
+                .map(|v| [v.plant.state()[X], v.plant.state()[Y]]),
+        );
+        record.proximity.observe(&record.positions, t_in + t.T_in);
     }
     Ok(())
 }

@@ -13,6 +13,7 @@
 
 mod closed_loop;
 mod output;
+mod proximity;
 mod report;
 mod runner;
 mod scenario;
