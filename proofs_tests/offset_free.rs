@@ -664,3 +664,37 @@ fn plans_of_the_estimated_controller_keep_their_promise() {
         cov.estimate_joint.misses()
     );
 }
+
+/// §2.2 asks the objective point to be an equilibrium of the predicted
+/// mean dynamics, `x⁰ = A x⁰ + B u⁰ + μ_δ`
+/// (`ObjectivePoint::equilibrium_residual`): the steady-state target is one
+/// under the gust, the paper's `(c, 0)` with `u⁰ = 0` is not (its residual
+/// is `−μ_δ`), and without a gust both are.
+#[test]
+fn the_steady_state_target_is_an_equilibrium_and_the_papers_is_not_under_the_gust() {
+    let model = DiscreteModel::paper_model_18(0.2).unwrap();
+    let (A, B) = (model.A(), model.B());
+    let mu = model.mu_delta(&gust()).unwrap();
+    let t = TargetMap::new(&model)
+        .unwrap()
+        .target(&mu, [4.0, -1.0], &DVector::from_element(2, 1.0))
+        .unwrap();
+    let target = ObjectivePoint {
+        x0: t.x_s,
+        u0: t.u_s,
+    };
+    assert!(target.equilibrium_residual(A, B, &mu).unwrap().amax() < 1e-12);
+    let paper = ObjectivePoint {
+        x0: DVector::from_vec(vec![4.0, 0.0, -1.0, 0.0]),
+        u0: DVector::zeros(2),
+    };
+    assert_relative_eq!(
+        paper.equilibrium_residual(A, B, &mu).unwrap(),
+        -&mu,
+        epsilon = 1e-15
+    );
+    let zero = DVector::zeros(4);
+    assert!(paper.equilibrium_residual(A, B, &zero).unwrap().amax() < 1e-15);
+    // The target's u⁰ is not zero: B u⁰ = −μ_δ at rest.
+    assert_relative_eq!(B * &target.u0, -&mu, epsilon = 1e-12);
+}

@@ -199,6 +199,17 @@ mod tests {
         let u = DVector::from_vec(vec![0.6, -0.9, -0.7, 2.0]);
         assert!(!set.contains(&u, 0.0));
         assert_eq!(set.clip(&u).as_slice(), &[0.5, -0.9, -0.5, 1.0]);
+        // contains(U, tol) ⟺ max |U − clip(U)| ≤ tol: U is 1.0 beyond the
+        // bound at most (entry 4); the clipped U lies on the bound.
+        for tol in [0.0, 0.5, 0.99, 1.0, 1.5] {
+            let beyond = (&u - set.clip(&u)).amax();
+            assert_eq!(set.contains(&u, tol), beyond <= tol, "tol {tol}");
+            assert!(set.contains(&set.clip(&u), tol));
+        }
+        assert!(
+            !set.contains(&DVector::zeros(3), 1.0),
+            "a plan of another length"
+        );
         let err = InputSet::new(DVector::from_vec(vec![1.0, 0.0])).unwrap_err();
         assert!(
             err.to_string()
