@@ -345,3 +345,38 @@ fn plans_of_the_nonlinear_run_keep_their_promise_in_the_prediction_model() {
     }
     assert!(replayed >= 20, "only {replayed} plans replayed");
 }
+
+/// The vehicles' inner loops run in parallel between two rounds (each
+/// draws from its own stream of the seeded generator) and the rounds' agents
+/// too: a noisy seven-agent run on one thread and on two gives the same
+/// rows and summary, bit for bit, apart from the wall times.
+#[test]
+fn results_do_not_depend_on_the_thread_count() {
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/scenarios/hexagon7.toml"
+    ))
+    .unwrap();
+    let mut s = Scenario::from_toml(&text).unwrap();
+    s.timing.duration = 2.0;
+    let on = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        let mut r = pool.install(|| run(&s)).unwrap();
+        r.summary.wall_time_s = 0.0;
+        for row in &mut r.rows {
+            row.solve_us = 0.0;
+        }
+        r
+    };
+    let (one, two) = (on(1), on(2));
+    assert_eq!(one.rows, two.rows);
+    assert_eq!(one.fine, two.fine);
+    assert_eq!(
+        serde_json::to_string(&one.summary).unwrap(),
+        serde_json::to_string(&two.summary).unwrap()
+    );
+    assert!(one.summary.min_inter_agent_distance.is_finite());
+}

@@ -18,6 +18,7 @@ use std::time::Instant;
 use nalgebra::{DVector, Vector2, Vector4};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
 use thiserror::Error;
 
 use super::proximity::Proximity;
@@ -333,53 +334,104 @@ fn outer_step(
         });
     }
 
-    // Inner loop: T_out / T_in steps of every vehicle.
+    // Inner loop: T_out / T_in steps of every vehicle. Between two rounds
+    // the vehicles are independent (each draws from its own stream of the
+    // seeded generator), so they run in parallel and the result does not
+    // depend on the number of threads.
+    let mut laws = Vec::with_capacity(ratio);
+    let mut law_failure = None;
     for j in 0..ratio {
         let t_in = time + j as f64 * t.T_in;
-        let mu_in = fast
+        let law = fast
             .plant
             .model()
             .mu_delta(&DVector::from_vec(scenario.gust.mu_d(t_in)))
             .map_err(|e| ExperimentError::Setup(e.into()))
-            .map_err(Failure::at(t_in, None))?;
-        let process = process_base
-            .with_mean(&mu_in)
-            .map_err(sim_error(0, t_in))
-            .map_err(Failure::at(t_in, None))?;
-        for (i, v) in vehicles.iter_mut().enumerate() {
-            let rec = v
-                .plant
-                .step(&v.command, &process, measurement, &mut v.rng)
-                .map_err(sim_error(i, t_in))
-                .map_err(Failure::at(t_in, Some(i)))?;
-            let r = DVector::from_column_slice(rec.reference.as_slice());
-            let y = DVector::from_column_slice(v.y_prev.as_slice());
-            observe(setup, v, &r, &y, &mu_in).map_err(Failure::at(t_in, Some(i)))?;
-            v.y_prev = rec.measurement;
-            let pos = [rec.state[X], rec.state[Y]];
-            let e = (pos[0] - v.x_hat[ix]).hypot(pos[1] - v.x_hat[iy]);
-            record.metrics[i].record(e, round.cells[i].polygon.violation(pos));
-            if (j + 1) % fine_every == 0 {
-                let centre = round.steps[i].centre.centre;
-                record.fine[i].push(FineSample {
-                    t: t_in + t.T_in,
-                    distance_to_centre: (pos[0] - centre[0]).hypot(pos[1] - centre[1]),
-                    estimation_error: e,
-                });
+            .and_then(|mu_in| {
+                let process = process_base.with_mean(&mu_in).map_err(sim_error(0, t_in))?;
+                Ok((t_in, mu_in, process))
+            });
+        match law {
+            Ok(law) => laws.push(law),
+            Err(e) => {
+                law_failure = Some(Failure::at(t_in, None)(e));
+                break;
             }
         }
-        record.inner_steps += 1;
-        // The smallest distance between agents, exact, in O(N) per step
-        // (a Verlet list: experiment::proximity).
+    }
+    let cells = &round.cells;
+    let steps = &round.steps;
+    let paths: Vec<(Vec<[f64; 2]>, Option<Box<Failure>>)> = vehicles
+        .par_iter_mut()
+        .zip(record.metrics.par_iter_mut())
+        .zip(record.fine.par_iter_mut())
+        .enumerate()
+        .map(|(i, ((v, metrics), fine))| {
+            let mut path = Vec::with_capacity(laws.len());
+            for (j, (t_in, mu_in, process)) in laws.iter().enumerate() {
+                let t_in = *t_in;
+                let step = v
+                    .plant
+                    .step(&v.command, process, measurement, &mut v.rng)
+                    .map_err(sim_error(i, t_in))
+                    .and_then(|rec| {
+                        let r = DVector::from_column_slice(rec.reference.as_slice());
+                        let y = DVector::from_column_slice(v.y_prev.as_slice());
+                        observe(setup, v, &r, &y, mu_in)?;
+                        Ok(rec)
+                    });
+                let rec = match step {
+                    Ok(rec) => rec,
+                    Err(e) => return (path, Some(Failure::at(t_in, Some(i))(e))),
+                };
+                v.y_prev = rec.measurement;
+                let pos = [rec.state[X], rec.state[Y]];
+                let e = (pos[0] - v.x_hat[ix]).hypot(pos[1] - v.x_hat[iy]);
+                metrics.record(e, cells[i].polygon.violation(pos));
+                if (j + 1) % fine_every == 0 {
+                    let centre = steps[i].centre.centre;
+                    fine.push(FineSample {
+                        t: t_in + t.T_in,
+                        distance_to_centre: (pos[0] - centre[0]).hypot(pos[1] - centre[1]),
+                        estimation_error: e,
+                    });
+                }
+                path.push([v.plant.state()[X], v.plant.state()[Y]]);
+            }
+            (path, None)
+        })
+        .collect();
+    // The inner steps every vehicle completed, in time order: the smallest
+    // distance between agents, exact, in O(N) per step (a Verlet list:
+    // experiment::proximity).
+    let done = paths.iter().map(|(p, _)| p.len()).min().unwrap_or(0);
+    for (j, (t_in, _, _)) in laws.iter().enumerate().take(done) {
         record.positions.clear();
-        record.positions.extend(
-            vehicles
-                .iter()
-                .map(|v| [v.plant.state()[X], v.plant.state()[Y]]),
-        );
+        record.positions.extend(paths.iter().map(|(p, _)| p[j]));
         record.proximity.observe(&record.positions, t_in + t.T_in);
     }
-    Ok(())
+    record.inner_steps += done;
+    // The first failure in (time, agent) order, as a sequential loop would
+    // meet it.
+    let failure = paths
+        .into_iter()
+        .enumerate()
+        .filter_map(|(i, (p, f))| f.map(|f| (p.len(), i, f)))
+        .min_by_key(|&(j, i, _)| (j, i))
+        .map(|(_, _, f)| f)
+        .or(law_failure);
+    match failure {
+        Some(f) => {
+            // The other vehicles ran on to the end of the outer step: their
+            // 10 ms samples after the failure are dropped, so the record
+            // ends where the run stopped (their metrics keep those steps).
+            for fine in &mut record.fine {
+                fine.retain(|sample| sample.t <= f.t + t.T_in);
+            }
+            Err(f)
+        }
+        None => Ok(()),
+    }
 }
 
 /// One step of a vehicle's 1 ms observer with the reference `r` and the
