@@ -131,6 +131,13 @@ impl Failure {
     }
 }
 
+/// One vehicle's inner steps of an outer step: its positions after each,
+/// and the failure that ended them early, if one did.
+struct VehiclePath {
+    path: Vec<[f64; 2]>,
+    failure: Option<Box<Failure>>,
+}
+
 /// What the loop has recorded so far: kept when it stops.
 struct Record {
     rows: Vec<StepRow>,
@@ -361,7 +368,7 @@ fn outer_step(
     }
     let cells = &round.cells;
     let steps = &round.steps;
-    let paths: Vec<(Vec<[f64; 2]>, Option<Box<Failure>>)> = vehicles
+    let paths: Vec<VehiclePath> = vehicles
         .par_iter_mut()
         .zip(record.metrics.par_iter_mut())
         .zip(record.fine.par_iter_mut())
@@ -382,7 +389,10 @@ fn outer_step(
                     });
                 let rec = match step {
                     Ok(rec) => rec,
-                    Err(e) => return (path, Some(Failure::at(t_in, Some(i))(e))),
+                    Err(e) => {
+                        let failure = Some(Failure::at(t_in, Some(i))(e));
+                        return VehiclePath { path, failure };
+                    }
                 };
                 v.y_prev = rec.measurement;
                 let pos = [rec.state[X], rec.state[Y]];
@@ -398,16 +408,19 @@ fn outer_step(
                 }
                 path.push([v.plant.state()[X], v.plant.state()[Y]]);
             }
-            (path, None)
+            VehiclePath {
+                path,
+                failure: None,
+            }
         })
         .collect();
     // The inner steps every vehicle completed, in time order: the smallest
     // distance between agents, exact, in O(N) per step (a Verlet list:
     // experiment::proximity).
-    let done = paths.iter().map(|(p, _)| p.len()).min().unwrap_or(0);
+    let done = paths.iter().map(|p| p.path.len()).min().unwrap_or(0);
     for (j, (t_in, _, _)) in laws.iter().enumerate().take(done) {
         record.positions.clear();
-        record.positions.extend(paths.iter().map(|(p, _)| p[j]));
+        record.positions.extend(paths.iter().map(|p| p.path[j]));
         record.proximity.observe(&record.positions, t_in + t.T_in);
     }
     record.inner_steps += done;
@@ -416,7 +429,7 @@ fn outer_step(
     let failure = paths
         .into_iter()
         .enumerate()
-        .filter_map(|(i, (p, f))| f.map(|f| (p.len(), i, f)))
+        .filter_map(|(i, p)| p.failure.map(|f| (p.path.len(), i, f)))
         .min_by_key(|&(j, i, _)| (j, i))
         .map(|(_, _, f)| f)
         .or(law_failure);
