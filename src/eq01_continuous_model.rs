@@ -147,7 +147,9 @@ pub(crate) fn krylov_rank(A: &DMatrix<f64>, B: &DMatrix<f64>) -> (usize, f64, f6
     sv.sort_by(|a, b| b.total_cmp(a));
     let sigma_max = sv.first().copied().unwrap_or(0.0);
     let threshold = RANK_REL * sigma_max;
-    let rank = sv.iter().filter(|&&s| s > threshold && s > 0.0).count();
+    // threshold ≥ 0, so a zero singular value never counts (with B = 0,
+    // threshold = 0 and the rank is 0).
+    let rank = sv.iter().filter(|&&s| s > threshold).count();
     let sigma_n = sv.get(n.saturating_sub(1)).copied().unwrap_or(0.0);
     (rank, sigma_n, threshold)
 }
@@ -454,5 +456,43 @@ mod tests {
         let (a, b, _) = double_integrator_pair();
         let (rank, _, _) = krylov_rank(&(a * 1e6), &b);
         assert_eq!(rank, 4);
+        // Distinct eigenvalues 1e4 · (1, 2, 3, 4), every mode actuated:
+        // controllable in any unit of time. Unscaled, the blocks A^j B span
+        // twelve orders of magnitude and the last singular value falls below
+        // RANK_REL · σ_max; scaled by ‖A‖_F they are a well-conditioned
+        // Vandermonde matrix.
+        let a = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![1e4, 2e4, 3e4, 4e4]));
+        let b = DMatrix::from_element(4, 1, 1.0);
+        assert_eq!(krylov_rank(&a, &b).0, 4);
+        assert_eq!(krylov_rank(&(a * 1e-8), &b).0, 4);
+        // A = 0 is not scaled (0 / 0): every direction actuated directly.
+        let (rank, sigma_n, _) = krylov_rank(&DMatrix::zeros(4, 4), &DMatrix::identity(4, 4));
+        assert_eq!((rank, sigma_n), (4, 1.0));
+    }
+
+    #[test]
+    fn the_rank_threshold_is_relative_to_the_largest_singular_value() {
+        // The x-axis-only pair (rank 2 of 4) in rotated coordinates, so that
+        // the uncontrollable directions have rounding-level singular values
+        // instead of exact zeros, and with B scaled by 1e6 and 1e-6: the
+        // rank stays 2, whatever the units of the input.
+        let (a, _, _) = double_integrator_pair();
+        let b_x = DMatrix::from_row_slice(4, 1, &[0.0, 1.0, 0.0, 0.0]);
+        let (c, s) = (0.6_f64, 0.8_f64);
+        #[rustfmt::skip]
+        let t = DMatrix::from_row_slice(4, 4, &[
+            c, 0.0, -s, 0.0,
+            0.0, c, 0.0, -s,
+            s, 0.0, c, 0.0,
+            0.0, s, 0.0, c,
+        ]);
+        let a_rot = &t * a * t.transpose();
+        for scale in [1.0, 1e6, 1e-6] {
+            let b_rot = &t * &b_x * scale;
+            assert_eq!(krylov_rank(&a_rot, &b_rot).0, 2, "scale {scale}");
+        }
+        // No input at all: rank 0, not n (no zero singular value counts).
+        let (rank, sigma_n, threshold) = krylov_rank(&a_rot, &DMatrix::zeros(4, 1));
+        assert_eq!((rank, sigma_n, threshold), (0, 0.0, 0.0));
     }
 }
