@@ -21,6 +21,7 @@ mod geometry_reference;
 mod library_inputs;
 mod model_observer;
 mod offset_free;
+mod offset_free_runs;
 mod prediction;
 mod prop2_degenerate_edges;
 mod qp_backends;

@@ -40,29 +40,30 @@
 //! of the layout of (10) ([`crate::eq10_problem::qp_with_input_rows`]) kept
 //! between steps.
 
+mod parts;
 mod settings;
 mod types;
 
 pub use settings::CcmpcSettings;
 pub use types::{ControllerError, Plan, StepInput, StepOutcome, StepReport};
 
+use parts::{stacked_positions, CellBound, PredictionTerms};
+
 use std::sync::Arc;
 
 use nalgebra::{DMatrix, DVector};
 
 use crate::deployment::Plant;
-use crate::eq01_continuous_model::StateLayout;
 use crate::eq07_prediction::{feedforward_matrix, EstimatePrediction};
 use crate::eq08_error_prediction::ErrorPrediction;
 use crate::eq10_problem::{qp_with_input_rows, InputSet};
 use crate::eq11_cost::{CondensedCost, CostWeights};
-use crate::eq12_cell_constraint::{position_rows, recession_direction, write_position_rows};
+use crate::eq12_cell_constraint::{position_rows, recession_direction};
 use crate::eq13_chi_squared::{alpha, degrees_of_freedom};
-use crate::eq15_disturbance_covariance::{constant_mu_Delta, DisturbanceModel};
+use crate::eq15_disturbance_covariance::DisturbanceModel;
 use crate::eq16_error_covariance::StackedNoise;
 use crate::eq17_closed_form_bound::{block_bound, PositionRows};
 use crate::ext_offset_free::DisturbancePolicy;
-use crate::ext_soft_constraints::{SoftWeights, SoftenedQp};
 use crate::ext_tightening::bonferroni::KappaCache;
 use crate::ext_tightening::risk_allocation::{allocate, Trial};
 use crate::ext_tightening::{individual, positions, RowMoments, Tightening};
@@ -72,7 +73,7 @@ use crate::linalg::{
 };
 use crate::prop1_error_covariance::ErrorMoments;
 use crate::prop2_positive_definite::{PositionCovariance, SigmaXiSplit};
-use crate::qp::{ClarabelBackend, DenseQp, QpBackend, QpSolution, QpStatus};
+use crate::qp::{ClarabelBackend, DenseQp, QpBackend, QpStatus};
 
 /// The chance-constrained MPC of one agent, with its constant data
 /// precomputed, generic over the QP back end (clarabel by default).
@@ -474,148 +475,4 @@ impl<B: QpBackend> Ccmpc<B> {
             risk_allocation,
         })
     }
-}
-
-impl<B: QpBackend> Ccmpc<B> {
-    /// Extension beyond the paper: the QP buffer (10), found infeasible,
-    /// with its cell rows softened by `weights`
-    /// ([`SoftenedQp::problem_10`]), solved by the controller's back end:
-    /// [`StepOutcome::Softened`] with `plan.cost` the value of (11) at the
-    /// softened `U`, or [`StepOutcome::SolverFailed`] with the softened
-    /// solve's status; and the softened solve's iterations. The buffer
-    /// itself keeps the hard QP ([`Ccmpc::last_qp`]).
-    fn soften(
-        &mut self,
-        weights: SoftWeights,
-        q: &DVector<f64>,
-    ) -> Result<(StepOutcome, u32), ControllerError> {
-        let m = self.data.plant.model().m();
-        let soft = SoftenedQp::problem_10(&self.qp, weights)?;
-        let sol = soft.solve(&mut self.backend)?;
-        let outcome = match sol.status {
-            QpStatus::Solved => StepOutcome::Softened {
-                max_slack: sol.max_slack(),
-                plan: Plan {
-                    u: sol.U.rows(0, m).into_owned(),
-                    cost: self.data.cost.value(q, &sol.U),
-                    U: sol.U,
-                },
-            },
-            status => StepOutcome::SolverFailed {
-                status,
-                last_iterate: sol.U,
-            },
-        };
-        Ok((outcome, sol.iterations))
-    }
-
-    /// Writes the cell rows (12) with the tightening `b` into the QP buffer.
-    fn write_cell(
-        &mut self,
-        input: &StepInput<'_>,
-        free_pos: &[[f64; 2]],
-        b: &DVector<f64>,
-    ) -> Result<(), ControllerError> {
-        let qp = &mut self.qp;
-        write_position_rows(
-            input.H_W,
-            input.theta,
-            &self.data.G_u_pos,
-            free_pos,
-            b,
-            &mut qp.G,
-            &mut qp.h,
-        )?;
-        check_finite_vec("h", &qp.h)?;
-        Ok(())
-    }
-
-    /// Writes the cell rows with `b` and solves the QP.
-    fn solve_cell(
-        &mut self,
-        input: &StepInput<'_>,
-        free_pos: &[[f64; 2]],
-        b: &DVector<f64>,
-    ) -> Result<QpSolution, ControllerError> {
-        self.write_cell(input, free_pos, b)?;
-        // The QP is assembled here from validated inputs (finite, the right
-        // shapes, P symmetric by construction).
-        Ok(self.backend.solve_validated(&self.qp)?)
-    }
-
-    /// The terms of the step shared by (11) and (17): the free response
-    /// `F x̂`, the mean `G_ε μ_E(k)` with `μ_E = F_ε μ_ε(k−1) + G_δ^ε μ_Δ`,
-    /// and the linear term `q = 2 G_uᵀ Q (F x̂ + G_ε μ_E − X⁰) − 2 R U⁰`.
-    /// Under [`DisturbancePolicy::Feedforward`] (extension,
-    /// [`crate::ext_offset_free`]): the free response is `F x̂ + G_δ M_Δ`
-    /// and `μ_E = F_ε μ_ε(k−1)`.
-    fn prediction_terms(&self, input: &StepInput<'_>) -> Result<PredictionTerms, ControllerError> {
-        let d = &*self.data;
-        let (n, N_p) = (d.plant.model().n(), d.settings.N_p);
-        let mu_delta = self.mu_delta(input.mu_d)?;
-        let mu_Delta = constant_mu_Delta(&mu_delta, N_p);
-        let mut free = &d.prediction.F * input.x_hat;
-        // Feedforward (extension): the mean drives the estimate, G_δ M_Δ,
-        // and not the error, whose μ_Δ is then 0.
-        let mu_E = match &d.G_delta {
-            None => d.disturbance.mu_E(input.moments_prev.mu_eps(), &mu_Delta)?,
-            Some(G_delta) => {
-                free.gemv(1.0, G_delta, &mu_Delta, 1.0);
-                let zero = DVector::zeros(mu_Delta.len());
-                d.disturbance.mu_E(input.moments_prev.mu_eps(), &zero)?
-            }
-        };
-        let G_eps_mu = &d.prediction.G_eps * mu_E;
-        let mut deviation = &free + &G_eps_mu;
-        for (i, v) in deviation.iter_mut().enumerate() {
-            *v -= input.objective.x0[i % n];
-        }
-        let q = d
-            .cost
-            .linear_term(&deviation, input.objective.U0(N_p).as_ref())?;
-        Ok(PredictionTerms { free, G_eps_mu, q })
-    }
-
-    /// The minimiser of the cost (11) without the cell constraint (12),
-    /// `U = −P⁻¹ q`, clipped element-wise to the input set (10c): the
-    /// last-resort input of a caller whose step had no optimum (see
-    /// [`crate::InfeasiblePolicy`]).
-    ///
-    /// # Errors
-    /// [`ControllerError`] for malformed input, as [`Ccmpc::step`].
-    pub fn clipped_unconstrained_plan(
-        &self,
-        input: &StepInput<'_>,
-    ) -> Result<DVector<f64>, ControllerError> {
-        let d = &*self.data;
-        check_vec_len("x_hat", input.x_hat, d.plant.model().n())?;
-        check_finite_vec("x_hat", input.x_hat)?;
-        let q = self.prediction_terms(input)?.q;
-        let U = d.P_cholesky.solve(&(-q));
-        Ok(d.input.clip(&U))
-    }
-}
-
-/// How a step tightens its cell rows: one bound `b`, or the iterative risk
-/// allocation on the row statistics.
-enum CellBound {
-    Fixed(DVector<f64>),
-    Allocated(RowMoments),
-}
-
-/// The planar position `[x, y]` of each of the `N_p` blocks of a stacked
-/// state vector (`n N_p` entries, the model's layout).
-fn stacked_positions(v: &DVector<f64>, layout: StateLayout, N_p: usize) -> Vec<[f64; 2]> {
-    let (n, ix, iy) = (layout.n(), layout.x_index(), layout.y_index());
-    (0..N_p).map(|l| [v[l * n + ix], v[l * n + iy]]).collect()
-}
-
-/// What [`Ccmpc`]'s `prediction_terms` computes for a step.
-struct PredictionTerms {
-    /// `F x̂(k)` (feedforward: `F x̂(k) + G_δ M_Δ`).
-    free: DVector<f64>,
-    /// `G_ε μ_E(k)`.
-    G_eps_mu: DVector<f64>,
-    /// The linear term `q` of (11).
-    q: DVector<f64>,
 }
