@@ -23,7 +23,7 @@ use thiserror::Error;
 
 use super::proximity::Proximity;
 use super::report::{summarise, AgentMetrics, Extent, FineSample, RunResult, RunStop, StepRow};
-use super::scenario::{Scenario, ScenarioError};
+use super::scenario::{diag, Scenario, ScenarioError};
 use crate::deployment::{AgentError, DeploymentAgent, Fleet, FleetError};
 use crate::eq03_observer::ObserverError;
 use crate::ext_offset_free::{
@@ -482,7 +482,6 @@ fn augmented(
     fast: &PositionSetup,
 ) -> Result<(PositionSetup, PositionSetup), ExperimentError> {
     let c = &scenario.controller;
-    let diag = |v: &[f64]| nalgebra::DMatrix::from_diagonal(&DVector::from_column_slice(v));
     let (B_dC, C_d) = planar_acceleration();
     let walk = diag(&c.disturbance_walk);
     let pred_a = augmented_setup(

@@ -333,7 +333,8 @@ impl ControllerConfig {
     }
 }
 
-fn diag(v: &[f64]) -> DMatrix<f64> {
+/// The diagonal matrix of a scenario's diagonal entries (the weights).
+pub(crate) fn diag(v: &[f64]) -> DMatrix<f64> {
     DMatrix::from_diagonal(&DVector::from_column_slice(v))
 }
 
