@@ -276,3 +276,80 @@ fn a_fleet_blown_out_of_w_keeps_flying_and_counts_its_ties() {
         );
     }
 }
+
+/// The bounding box `(lo, hi)` of a cell's vertices.
+fn bounds(c: &ccmpc::eq06_voronoi_cell::VoronoiCell) -> ([f64; 2], [f64; 2]) {
+    let mut lo = [f64::INFINITY; 2];
+    let mut hi = [f64::NEG_INFINITY; 2];
+    for v in c.vertices() {
+        for d in 0..2 {
+            lo[d] = lo[d].min(v[d]);
+            hi[d] = hi[d].max(v[d]);
+        }
+    }
+    (lo, hi)
+}
+
+/// `k` agents at one point alone in the rectangle `[x0, x0 + wx] × [y0, y0
+/// + wy]`: by the rule (by hand), the cut axis is `y` exactly when `wy >
+/// wx`, and agent `m` gets the rectangle whose range along that axis is
+/// `[a + m w, a + (m + 1) w]`, `w = (b − a)/k`, and whose other range is
+/// the region's.
+fn check_slabs(x0: f64, y0: f64, wx: f64, wy: f64, k: usize) -> Result<(), TestCaseError> {
+    let w = ConvexPolygon::rectangle(x0, x0 + wx, y0, y0 + wy).unwrap();
+    let point = [x0 + 0.3 * wx, y0 + 0.6 * wy];
+    let p =
+        voronoi_partition(&w, &vec![point; k]).map_err(|e| TestCaseError::fail(e.to_string()))?;
+    let axis = usize::from(wy > wx);
+    prop_assert_eq!(p.ties.len(), 1);
+    prop_assert_eq!(p.ties[0].axis, axis);
+    let (lo, hi) = ([x0, y0], [x0 + wx, y0 + wy]);
+    let step = (hi[axis] - lo[axis]) / k as f64;
+    let tol = 1e-12 * w.scale();
+    for (m, c) in p.cells.iter().enumerate() {
+        let (clo, chi) = bounds(c);
+        let (want_lo, want_hi) = (lo[axis] + m as f64 * step, lo[axis] + (m + 1) as f64 * step);
+        prop_assert!(
+            (clo[axis] - want_lo).abs() <= tol,
+            "slab {m} starts at {}, not {want_lo}",
+            clo[axis]
+        );
+        prop_assert!(
+            (chi[axis] - want_hi).abs() <= tol,
+            "slab {m} ends at {}, not {want_hi}",
+            chi[axis]
+        );
+        let other = 1 - axis;
+        prop_assert!(
+            (clo[other] - lo[other]).abs() <= tol && (chi[other] - hi[other]).abs() <= tol
+        );
+        prop_assert!((c.area() - step * (hi[other] - lo[other])).abs() <= 1e-10 * w.area());
+        prop_assert_eq!(c.vertices().len(), 4, "slab {} is not a rectangle", m);
+    }
+    Ok(())
+}
+
+proptest! {
+    #![proptest_config(proptest_config(64, 2025))]
+
+    #[test]
+    fn slabs_are_cut_along_the_wider_axis_at_equal_widths(
+        exp in -4i32..=4, ox in -1.0f64..1.0, oy in -1.0f64..1.0,
+        wx in 0.1f64..10.0, wy in 0.1f64..10.0, k in 2usize..6,
+    ) {
+        // Scales 1e-4 … 1e4 and offsets up to 10 widths, so that the
+        // tolerances' scaling with the region is exercised too.
+        let s = 10f64.powi(exp);
+        check_slabs(10.0 * s * ox, 10.0 * s * oy, s * wx, s * wy, k)?;
+    }
+}
+
+#[test]
+fn a_square_common_cell_is_cut_along_x() {
+    // The rule's tie case, by hand: a square, anywhere, is cut along x.
+    for (x0, y0, side) in [(0.0, 0.0, 4.0), (-7.0, 120.0, 0.5), (3e3, -2e3, 10.0)] {
+        check_slabs(x0, y0, side, side, 3).unwrap();
+    }
+    // And a slightly taller one along y.
+    check_slabs(5.0, 5.0, 2.0, 2.0 * (1.0 + 1e-9), 2).unwrap();
+}

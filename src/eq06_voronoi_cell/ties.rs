@@ -170,8 +170,10 @@ fn tie_groups(
     for &(a, b) in duplicates {
         join(a, b);
     }
+    // Each Delaunay edge is met from both ends; joining it twice is
+    // harmless, and cheaper than a test that no result depends on.
     for (i, list) in nb.iter().enumerate() {
-        for &j in list.iter().filter(|&&j| j > i) {
+        for &j in list {
             if norm(sub(positions[j], positions[i])) <= tol {
                 join(i, j);
             }
