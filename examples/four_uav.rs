@@ -10,7 +10,13 @@
 //! Writes `trajectory.csv`, `summary.json`, `fig2.svg` (the partition at
 //! 9.8 s with the positions every 0.2 s, as Fig. 2 of the paper) and
 //! `fig3.svg` (agent 2's distance to its centre and estimation error, as
-//! Fig. 3), and prints a summary. The files are staged beside the output
+//! Fig. 3), and prints a summary. The run is streamed
+//! ([`ccmpc::experiment::run_with`]): `trajectory.csv` is written as it
+//! goes, and only what the figures need is kept. Beyond
+//! [`LARGE_FLEET`] agents (an extension for large fleets), `fig2.svg` draws
+//! each agent's true path as one polyline, decimated to the picture's
+//! pixels, and the partition, and the printed summary lists the first
+//! agents only. The files are staged beside the output
 //! folder and replace it together at the end. A run that stops mid-way
 //! (e.g. the quadrotor's tilt guard) writes the same files for the part
 //! simulated, `summary.json`'s `stopped` saying why, and exits with code 2;
@@ -22,10 +28,24 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use ccmpc::experiment::{
-    error_chain, load_scenario, quiet_broken_pipe, run, ExperimentError, OutputDir, RunResult,
-    Scenario, EXIT_ERROR, EXIT_STOPPED,
+    error_chain, load_scenario, quiet_broken_pipe, run_with, CsvSink, ExperimentError, FineSample,
+    OutputDir, RunSink, Scenario, StepRow, Summary, EXIT_ERROR, EXIT_STOPPED,
 };
 use plotters::prelude::*;
+
+/// Beyond this many agents `fig2.svg` draws paths as polylines and the
+/// printed summary lists the first [`PRINTED_AGENTS`] agents.
+const LARGE_FLEET: usize = 32;
+
+/// The agents listed in the printed summary of a large fleet.
+const PRINTED_AGENTS: usize = 8;
+
+/// The time of Fig. 2, s (the partition at the last outer step at or
+/// before it).
+const T_FIG: f64 = 9.8 + 1e-9;
+
+/// Fig. 2's picture, in pixels.
+const FIG2_PX: u32 = 800;
 
 /// Exit code 0: a complete run, its outputs written; [`EXIT_STOPPED`]: a
 /// run that stopped mid-way, its partial outputs written; [`EXIT_ERROR`]:
@@ -65,23 +85,29 @@ fn four_uav() -> Result<ExitCode, Box<dyn Error>> {
     let scenario = load_scenario(&scenario_path)?;
     // Refuses an --out that cannot be created before simulating.
     let staged = OutputDir::prepare(&out)?;
-    let (result, stop) = match run(&scenario) {
-        Ok(result) => (result, None),
+    let mut recorder = Recorder {
+        csv: staged.trajectory()?,
+        figures: Figures::new(&scenario),
+    };
+    let (summary, stop) = match run_with(&scenario, &mut recorder) {
+        Ok(summary) => (summary, None),
         Err(e) => {
             let message = format!("{}: {}", scenario_path.display(), error_chain(&e));
             match e {
-                ExperimentError::Stopped { partial, .. } => (*partial, Some(message)),
+                ExperimentError::Stopped { partial, .. } => (partial.summary, Some(message)),
                 _ => return Err(message.into()),
             }
         }
     };
-    staged.write_run(&result)?;
-    fig2(&result, &scenario, &staged.file("fig2.svg"))
+    let Recorder { csv, figures } = recorder;
+    staged.finish_trajectory(csv)?;
+    staged.write_summary(&summary)?;
+    fig2(&figures, &scenario, &staged.file("fig2.svg"))
         .map_err(|e| format!("fig2.svg: {}", error_chain(&*e)))?;
-    fig3(&result, &staged.file("fig3.svg"))
+    fig3(&figures, &staged.file("fig3.svg"))
         .map_err(|e| format!("fig3.svg: {}", error_chain(&*e)))?;
     let out = staged.commit()?;
-    quiet_broken_pipe(print_summary(&result, &out))?;
+    quiet_broken_pipe(print_summary(&summary, &out))?;
     Ok(match stop {
         None => ExitCode::SUCCESS,
         Some(message) => {
@@ -91,8 +117,114 @@ fn four_uav() -> Result<ExitCode, Box<dyn Error>> {
     })
 }
 
-fn print_summary(r: &RunResult, out: &Path) -> std::io::Result<()> {
-    let s = &r.summary;
+/// Where the run's rows and samples go: `trajectory.csv`, and what the
+/// figures draw.
+struct Recorder {
+    csv: CsvSink<std::io::BufWriter<std::fs::File>>,
+    figures: Figures,
+}
+
+impl RunSink for Recorder {
+    fn row(&mut self, row: StepRow) -> std::io::Result<()> {
+        self.figures.row(&row);
+        self.csv
+            .row(row)
+            .map_err(|e| std::io::Error::new(e.kind(), format!("trajectory.csv: {e}")))
+    }
+    fn fine(&mut self, agent: usize, sample: FineSample) -> std::io::Result<()> {
+        if agent == self.figures.fig3_agent {
+            self.figures.fig3.push(sample);
+        }
+        Ok(())
+    }
+}
+
+/// One agent at one outer step, as Fig. 2 draws it: true and estimated
+/// positions and the centre.
+struct Marker {
+    truth: (f64, f64),
+    estimate: (f64, f64),
+    centre: (f64, f64),
+}
+
+/// What the figures need of a run, kept as it goes: up to [`T_FIG`], the
+/// markers (a small fleet) or each agent's decimated path (a large one),
+/// and the cells of the last outer step; agent 2's 10 ms samples.
+struct Figures {
+    large: bool,
+    /// Fig. 2's pixel in metres: a large fleet's paths keep a point only
+    /// once it is a pixel away from the last one kept.
+    pixel: f64,
+    markers: Vec<Marker>,
+    paths: Vec<Vec<(f64, f64)>>,
+    t_last: f64,
+    cells: Vec<Vec<[f64; 2]>>,
+    fig3_agent: usize,
+    fig3: Vec<FineSample>,
+}
+
+impl Figures {
+    fn new(scenario: &Scenario) -> Self {
+        let n = scenario.agents.len();
+        let ((x0, x1), (y0, y1)) = extent(scenario);
+        Self {
+            large: n > LARGE_FLEET,
+            pixel: (x1 - x0).max(y1 - y0) / f64::from(FIG2_PX),
+            markers: Vec::new(),
+            paths: vec![Vec::new(); if n > LARGE_FLEET { n } else { 0 }],
+            t_last: 0.0,
+            cells: Vec::new(),
+            fig3_agent: 1.min(n.saturating_sub(1)),
+            fig3: Vec::new(),
+        }
+    }
+
+    fn row(&mut self, row: &StepRow) {
+        if row.t > T_FIG {
+            return;
+        }
+        let truth = (row.state[0], row.state[2]);
+        if self.large {
+            let path = &mut self.paths[row.agent];
+            let far = path
+                .last()
+                .is_none_or(|p| (p.0 - truth.0).hypot(p.1 - truth.1) >= self.pixel);
+            if far {
+                path.push(truth);
+            }
+        } else {
+            self.markers.push(Marker {
+                truth,
+                estimate: (row.x_hat[0], row.x_hat[2]),
+                centre: (row.centre[0], row.centre[1]),
+            });
+        }
+        if row.t > self.t_last + 1e-9 {
+            self.t_last = row.t;
+            self.cells.clear();
+        }
+        if (row.t - self.t_last).abs() < 1e-9 {
+            self.cells.push(row.cell.clone());
+        }
+    }
+}
+
+/// The region's bounding box `((x0, x1), (y0, y1))`.
+fn extent(scenario: &Scenario) -> ((f64, f64), (f64, f64)) {
+    let range = |d: usize| {
+        scenario
+            .region
+            .vertices
+            .iter()
+            .map(|v| v[d])
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| {
+                (lo.min(x), hi.max(x))
+            })
+    };
+    (range(0), range(1))
+}
+
+fn print_summary(s: &Summary, out: &Path) -> std::io::Result<()> {
     let mut w = std::io::stdout().lock();
     writeln!(
         w,
@@ -120,7 +252,12 @@ fn print_summary(r: &RunResult, out: &Path) -> std::io::Result<()> {
         s.fast_observer_theoretical_rms_error,
         ccmpc::paper::ESTIMATION_ERROR_CLAIM
     )?;
-    for a in &s.per_agent {
+    let listed = if s.agents > LARGE_FLEET {
+        PRINTED_AGENTS
+    } else {
+        s.agents
+    };
+    for a in s.per_agent.iter().take(listed) {
         writeln!(
             w,
             "  agent {}: final ({:.3}, {:.3}), centre ({:.3}, {:.3}), dist {:.3} m; est. error max {:.4} rms {:.4}; \
@@ -138,6 +275,13 @@ fn print_summary(r: &RunResult, out: &Path) -> std::io::Result<()> {
             a.status_counts.get("infeasible").copied().unwrap_or(0),
         )?;
     }
+    if listed < s.per_agent.len() {
+        writeln!(
+            w,
+            "  … and {} more agents (summary.json has every one)",
+            s.per_agent.len() - listed
+        )?;
+    }
     if let Some(stop) = &s.stopped {
         writeln!(w, "  STOPPED at t = {} s: {}", stop.t, stop.reason)?;
     }
@@ -147,26 +291,20 @@ fn print_summary(r: &RunResult, out: &Path) -> std::io::Result<()> {
 
 /// Fig. 2: the partition at the last outer step at or before 9.8 s, with
 /// the true (blue) and estimated (red) positions and the centres (black)
-/// every 0.2 s up to then; the start positions as filled red discs.
-fn fig2(r: &RunResult, scenario: &Scenario, path: &Path) -> Result<(), Box<dyn Error>> {
-    let t_fig = 9.8 + 1e-9;
-    let xs: Vec<f64> = scenario.region.vertices.iter().map(|v| v[0]).collect();
-    let ys: Vec<f64> = scenario.region.vertices.iter().map(|v| v[1]).collect();
-    let (x0, x1) = (
-        xs.iter().cloned().fold(f64::INFINITY, f64::min),
-        xs.iter().cloned().fold(f64::NEG_INFINITY, f64::max),
-    );
-    let (y0, y1) = (
-        ys.iter().cloned().fold(f64::INFINITY, f64::min),
-        ys.iter().cloned().fold(f64::NEG_INFINITY, f64::max),
-    );
-    let root = SVGBackend::new(path, (800, 800)).into_drawing_area();
+/// every 0.2 s up to then; the start positions as filled red discs. For a
+/// large fleet, each agent's true path up to then as one blue polyline
+/// instead of the markers.
+fn fig2(f: &Figures, scenario: &Scenario, path: &Path) -> Result<(), Box<dyn Error>> {
+    let ((x0, x1), (y0, y1)) = extent(scenario);
+    let root = SVGBackend::new(path, (FIG2_PX, FIG2_PX)).into_drawing_area();
     root.fill(&WHITE)?;
+    let caption = if f.large {
+        "Fig. 2: paths and the partition at t = 9.8 s"
+    } else {
+        "Fig. 2: positions every 0.2 s and the partition at t = 9.8 s"
+    };
     let mut chart = ChartBuilder::on(&root)
-        .caption(
-            "Fig. 2: positions every 0.2 s and the partition at t = 9.8 s",
-            ("sans-serif", 18),
-        )
+        .caption(caption, ("sans-serif", 18))
         .margin(15)
         .x_label_area_size(35)
         .y_label_area_size(45)
@@ -177,36 +315,39 @@ fn fig2(r: &RunResult, scenario: &Scenario, path: &Path) -> Result<(), Box<dyn E
         .y_desc("y (m)")
         .disable_mesh()
         .draw()?;
-    let t_last = r
-        .rows
-        .iter()
-        .filter(|row| row.t <= t_fig)
-        .map(|row| row.t)
-        .fold(0.0, f64::max);
-    for row in r.rows.iter().filter(|row| (row.t - t_last).abs() < 1e-9) {
-        let mut poly: Vec<(f64, f64)> = row.cell.iter().map(|v| (v[0], v[1])).collect();
+    for cell in &f.cells {
+        let mut poly: Vec<(f64, f64)> = cell.iter().map(|v| (v[0], v[1])).collect();
         poly.push(poly[0]);
         chart.draw_series(LineSeries::new(poly, BLACK.stroke_width(1)))?;
     }
-    let upto = r.rows.iter().filter(|row| row.t <= t_fig);
+    if f.large {
+        for p in f.paths.iter().filter(|p| p.len() > 1) {
+            chart.draw_series(LineSeries::new(p.iter().copied(), BLUE.stroke_width(1)))?;
+        }
+        root.present()?;
+        return Ok(());
+    }
     chart
         .draw_series(
-            upto.clone()
-                .map(|row| Circle::new((row.state[0], row.state[2]), 3, BLUE.stroke_width(1))),
+            f.markers
+                .iter()
+                .map(|m| Circle::new(m.truth, 3, BLUE.stroke_width(1))),
         )?
         .label("true position")
         .legend(|(x, y)| Circle::new((x, y), 3, BLUE.stroke_width(1)));
     chart
         .draw_series(
-            upto.clone()
-                .map(|row| Circle::new((row.x_hat[0], row.x_hat[2]), 2, RED.stroke_width(1))),
+            f.markers
+                .iter()
+                .map(|m| Circle::new(m.estimate, 2, RED.stroke_width(1))),
         )?
         .label("estimated position")
         .legend(|(x, y)| Circle::new((x, y), 2, RED.stroke_width(1)));
     chart
         .draw_series(
-            upto.clone()
-                .map(|row| Cross::new((row.centre[0], row.centre[1]), 4, BLACK.stroke_width(1))),
+            f.markers
+                .iter()
+                .map(|m| Cross::new(m.centre, 4, BLACK.stroke_width(1))),
         )?
         .label("Chebyshev centre")
         .legend(|(x, y)| Cross::new((x, y), 4, BLACK.stroke_width(1)));
@@ -228,9 +369,8 @@ fn fig2(r: &RunResult, scenario: &Scenario, path: &Path) -> Result<(), Box<dyn E
 
 /// Fig. 3: agent 2's distance from its true position to its Chebyshev
 /// centre (top) and to its estimated position (bottom), every 10 ms.
-fn fig3(r: &RunResult, path: &Path) -> Result<(), Box<dyn Error>> {
-    let agent = 1.min(r.fine.len() - 1);
-    let fine = &r.fine[agent];
+fn fig3(f: &Figures, path: &Path) -> Result<(), Box<dyn Error>> {
+    let (agent, fine) = (f.fig3_agent, &f.fig3);
     let t_end = fine.last().map_or(1.0, |s| s.t);
     let root = SVGBackend::new(path, (900, 700)).into_drawing_area();
     root.fill(&WHITE)?;

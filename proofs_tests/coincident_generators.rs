@@ -290,11 +290,11 @@ fn bounds(c: &ccmpc::eq06_voronoi_cell::VoronoiCell) -> ([f64; 2], [f64; 2]) {
     (lo, hi)
 }
 
-/// `k` agents at one point alone in the rectangle `[x0, x0 + wx] × [y0, y0
-/// + wy]`: by the rule (by hand), the cut axis is `y` exactly when `wy >
-/// wx`, and agent `m` gets the rectangle whose range along that axis is
-/// `[a + m w, a + (m + 1) w]`, `w = (b − a)/k`, and whose other range is
-/// the region's.
+/// `k` agents at one point alone in the rectangle `[x0, x0 + wx] ×
+/// [y0, y0 + wy]`: by the rule (by hand), the cut axis is `y` exactly when
+/// `wy > wx`, and agent `m` gets the rectangle whose range along that axis
+/// is `[a + m w, a + (m + 1) w]`, `w = (b − a)/k`, and whose other range
+/// is the region's.
 fn check_slabs(x0: f64, y0: f64, wx: f64, wy: f64, k: usize) -> Result<(), TestCaseError> {
     let w = ConvexPolygon::rectangle(x0, x0 + wx, y0, y0 + wy).unwrap();
     let point = [x0 + 0.3 * wx, y0 + 0.6 * wy];
@@ -352,4 +352,64 @@ fn a_square_common_cell_is_cut_along_x() {
     }
     // And a slightly taller one along y.
     check_slabs(5.0, 5.0, 2.0, 2.0 * (1.0 + 1e-9), 2).unwrap();
+}
+
+/// The slab cuts keep a vertex of the common cell that lies just off a
+/// cut, at every scale: three agents at one point of the "house"
+/// `(0, 0), (6, 0), (6, 4), (2 + δ, 6), (0, 4)` (times `s`), whose apex is
+/// `δ = 6e-6` (relative) beside the first cut `x = 2` — far above the
+/// on-line tolerance `GEOM_ON_LINE_REL · scale`, so the middle slab has
+/// the apex as a vertex; at `s = 1e-4` the apex is `6e-10` from the cut,
+/// within a tolerance that would not scale with the region. By hand (shoelace), with the roof `y_l(x) = 4 +
+/// 2x/(2 + δ)` left of the apex and `y_r(x) = 6 − 2(x − 2 − δ)/(4 − δ)`
+/// right of it, the slabs are `[0, 2]`, `[2, 4]`, `[4, 6]` under the roof.
+#[test]
+fn a_vertex_just_off_a_cut_is_kept_at_every_scale() {
+    let d = 6e-6;
+    let left = |x: f64| 4.0 + 2.0 * x / (2.0 + d);
+    let right = |x: f64| 6.0 - 2.0 * (x - 2.0 - d) / (4.0 - d);
+    let shoelace = |v: &[[f64; 2]]| {
+        let n = v.len();
+        0.5 * (0..n)
+            .map(|i| v[i][0] * v[(i + 1) % n][1] - v[(i + 1) % n][0] * v[i][1])
+            .sum::<f64>()
+    };
+    let slabs: [Vec<[f64; 2]>; 3] = [
+        vec![[0.0, 0.0], [2.0, 0.0], [2.0, left(2.0)], [0.0, 4.0]],
+        vec![
+            [2.0, 0.0],
+            [4.0, 0.0],
+            [4.0, right(4.0)],
+            [2.0 + d, 6.0],
+            [2.0, left(2.0)],
+        ],
+        vec![[4.0, 0.0], [6.0, 0.0], [6.0, 4.0], [4.0, right(4.0)]],
+    ];
+    for s in [1e-4, 1.0, 1e4] {
+        let w = ConvexPolygon::from_vertices(
+            [
+                [0.0, 0.0],
+                [6.0, 0.0],
+                [6.0, 4.0],
+                [2.0 + d, 6.0],
+                [0.0, 4.0],
+            ]
+            .iter()
+            .map(|v| [s * v[0], s * v[1]])
+            .collect(),
+        )
+        .unwrap();
+        let p = voronoi_partition(&w, &[[s, s]; 3]).unwrap();
+        assert_eq!(p.ties[0].axis, 0, "scale {s}");
+        for (m, want) in slabs.iter().enumerate() {
+            let c = &p.cells[m];
+            let area = s * s * shoelace(want);
+            assert!(
+                (c.area() - area).abs() <= 1e-12 * area,
+                "scale {s}, slab {m}: area {} instead of {area}",
+                c.area()
+            );
+            assert_eq!(c.vertices().len(), want.len(), "scale {s}, slab {m}");
+        }
+    }
 }

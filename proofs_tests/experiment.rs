@@ -174,6 +174,50 @@ fn infeasible_steps_are_counted_and_handled() {
     }
 }
 
+/// The centre route `centre_lp = "enumeration"` (an extension for speed)
+/// against clarabel's LP, both on the active set, in closed loop. The
+/// seeded §4.4 run: the same trajectories to `1e-8` m (measured `2.3e-10`)
+/// and the same outcomes. The noise-free run is identical before the gust;
+/// after it the four cells are nearly rectangular, the midpoint of their
+/// segment of centres is ill-conditioned, and the `1e-12`-level difference
+/// of the two routes' radii grows to `1.5e-4` m (measured): still below the
+/// snapshots' millimetre, with the same outcomes
+/// (`docs/performance.md#centre-route`).
+#[test]
+fn the_centre_routes_give_the_same_closed_loop() {
+    let compare = |noise: bool, duration: f64| {
+        let mut s = Scenario::default();
+        s.noise.enabled = noise;
+        s.timing.duration = duration;
+        s.controller.qp_backend = QpBackendChoice::ActiveSet;
+        let lp = run(&s).unwrap();
+        s.controller.centre_lp = ccmpc::CentreRoute::Enumeration;
+        let enumerated = run(&s).unwrap();
+        assert_eq!(
+            enumerated.summary.centre_lp,
+            ccmpc::CentreRoute::Enumeration
+        );
+        let (mut before, mut after) = (0.0f64, 0.0f64);
+        for (a, b) in lp.rows.iter().zip(&enumerated.rows) {
+            let d = (a.state[0] - b.state[0])
+                .abs()
+                .max((a.state[2] - b.state[2]).abs());
+            if a.t < s.gust.start {
+                before = before.max(d);
+            } else {
+                after = after.max(d);
+            }
+            assert_eq!(a.label, b.label, "t = {}", a.t);
+        }
+        (before, after)
+    };
+    let (before, after) = compare(true, 30.0);
+    assert!(before.max(after) <= 1e-8, "seeded: {before:e}, {after:e}");
+    let (before, after) = compare(false, 16.0);
+    assert!(before <= 1e-12, "noise-free before the gust: {before:e}");
+    assert!(after < 1e-3, "noise-free after the gust: {after:e}");
+}
+
 /// The two QP back ends give the same closed loop to 1e-5 m (measured
 /// about 1e-6 m): the justification of the snapshots' millimetre.
 #[test]

@@ -247,16 +247,44 @@ impl Observer {
         y: &DVector<f64>,
     ) -> Result<DVector<f64>, ObserverError> {
         self.check_model(model)?;
+        let mut next = DVector::zeros(model.n());
+        self.predict_into(model, x_hat, u, y, None, &mut next)?;
+        Ok(next)
+    }
+
+    /// [`Observer::predict`] (with `μ_δ` added when given, as
+    /// [`Observer::predict_feedforward`]) into `next`, which must have `n`
+    /// entries: no allocation, for the simulation's 1 ms loop. The same
+    /// checks and the same arithmetic (`next ← A_L x̂`, then `+ B u`, `+ L y`,
+    /// `+ μ_δ`), so the same bits.
+    pub(crate) fn predict_into(
+        &self,
+        model: &DiscreteModel,
+        x_hat: &DVector<f64>,
+        u: &DVector<f64>,
+        y: &DVector<f64>,
+        mu_delta: Option<&DVector<f64>>,
+        next: &mut DVector<f64>,
+    ) -> Result<(), ObserverError> {
+        self.check_model(model)?;
         check_vec_len("x_hat", x_hat, model.n())?;
         check_vec_len("u", u, model.m())?;
         check_vec_len("y", y, model.p())?;
         check_finite_vec("x_hat", x_hat)?;
         check_finite_vec("u", u)?;
         check_finite_vec("y", y)?;
-        let mut next = &self.A_L * x_hat;
+        if let Some(mu) = mu_delta {
+            check_vec_len("mu_delta", mu, model.n())?;
+            check_finite_vec("mu_delta", mu)?;
+        }
+        check_vec_len("next", next, model.n())?;
+        next.gemv(1.0, &self.A_L, x_hat, 0.0);
         next.gemv(1.0, model.B(), u, 1.0);
         next.gemv(1.0, &self.L, y, 1.0);
-        Ok(next)
+        if let Some(mu) = mu_delta {
+            *next += mu;
+        }
+        Ok(())
     }
 
     /// Extension beyond the paper (`crate::ext_offset_free`, policy
@@ -275,9 +303,9 @@ impl Observer {
         y: &DVector<f64>,
         mu_delta: &DVector<f64>,
     ) -> Result<DVector<f64>, ObserverError> {
-        check_vec_len("mu_delta", mu_delta, model.n())?;
-        check_finite_vec("mu_delta", mu_delta)?;
-        Ok(self.predict(model, x_hat, u, y)? + mu_delta)
+        let mut next = DVector::zeros(model.n());
+        self.predict_into(model, x_hat, u, y, Some(mu_delta), &mut next)?;
+        Ok(next)
     }
 }
 

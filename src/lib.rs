@@ -141,8 +141,8 @@ pub use nalgebra;
 
 pub use controller::{Ccmpc, CcmpcSettings, ControllerError, Plan, StepOutcome, StepReport};
 pub use deployment::{
-    AgentError, AgentPolicies, AgentStep, AppliedInput, DeploymentAgent, Fleet, FleetError,
-    FleetRound, InfeasiblePolicy, MuEpsPolicy, Plant, PlantError, TargetPolicy,
+    AgentError, AgentPolicies, AgentStep, AppliedInput, CentreRoute, DeploymentAgent, Fleet,
+    FleetError, FleetRound, InfeasiblePolicy, MuEpsPolicy, Plant, PlantError, TargetPolicy,
 };
 pub use eq06_voronoi_cell::VoronoiCell;
 pub use geometry::{ChebyshevCentre, ConvexPolygon, GeometryError};

@@ -14,7 +14,9 @@ use std::time::{Duration, Instant};
 use nalgebra::{DMatrix, DVector};
 use thiserror::Error;
 
-use super::policy::{AgentPolicies, AppliedInput, InfeasiblePolicy, MuEpsPolicy, TargetPolicy};
+use super::policy::{
+    AgentPolicies, AppliedInput, CentreRoute, InfeasiblePolicy, MuEpsPolicy, TargetPolicy,
+};
 use super::{Plant, PlantError};
 use crate::controller::{
     Ccmpc, CcmpcSettings, ControllerError, Plan, StepInput, StepOutcome, StepReport,
@@ -25,6 +27,7 @@ use crate::eq10_problem::ObjectivePoint;
 use crate::ext_offset_free::{
     AugmentedMean, DisturbancePolicy, OffsetFreeError, SteadyStateTarget, TargetMap,
 };
+use crate::geometry::chebyshev::chebyshev_centre_fast;
 use crate::geometry::{chebyshev_centre, ChebyshevCentre, ConvexPolygon, GeometryError};
 use crate::linalg::check_vec_len;
 use crate::paper::{PositionSetup, SetupError};
@@ -396,7 +399,10 @@ impl<B: QpBackend> DeploymentAgent<B> {
             return Err(AgentError::DisturbanceStates { disturbance });
         }
         let (H_W, theta) = cell.halfplanes();
-        let centre = chebyshev_centre(&H_W, &theta)?;
+        let centre = match self.policies.centre {
+            CentreRoute::Clarabel => chebyshev_centre(&H_W, &theta)?,
+            CentreRoute::Enumeration => chebyshev_centre_fast(&H_W, &theta)?,
+        };
         if !centre.status.is_solved() {
             return Err(AgentError::NoCentre {
                 status: centre.status,

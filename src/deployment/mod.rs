@@ -23,4 +23,6 @@ mod policy;
 pub use agent::{AgentError, AgentStep, DeploymentAgent};
 pub use fleet::{Fleet, FleetError, FleetRound};
 pub use plant::{Plant, PlantError};
-pub use policy::{AgentPolicies, AppliedInput, InfeasiblePolicy, MuEpsPolicy, TargetPolicy};
+pub use policy::{
+    AgentPolicies, AppliedInput, CentreRoute, InfeasiblePolicy, MuEpsPolicy, TargetPolicy,
+};

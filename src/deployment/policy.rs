@@ -57,8 +57,30 @@ pub enum InfeasiblePolicy {
     Soften,
 }
 
-/// The three policies of one agent; `Default` is the crate's reading of
-/// the paper (propagated `μ_ε`, §4.2's objective point, shifted plan).
+/// How an agent computes its cell's Chebyshev centre, the objective point
+/// of §2.2.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CentreRoute {
+    /// clarabel's LP ([`crate::geometry::chebyshev_centre`]), the
+    /// reference.
+    #[default]
+    Clarabel,
+    /// Extension beyond the paper, for speed (large fleets, with the
+    /// active-set back end: no interior-point solve in a step): the vertex
+    /// enumeration ([`crate::geometry::chebyshev::chebyshev_centre_fast`]),
+    /// which defines the centre by the same refinement and falls back to
+    /// clarabel where it cannot decide. The two agree to `1e-9 · scale` on
+    /// random cells (`proofs_tests/fast_routes.rs`), but the midpoint of a
+    /// nearly rectangular cell's optimal segment is ill-conditioned: in
+    /// the noise-free §4.4 run the closed loops part by up to `1.3e-4` m
+    /// after the gust (`docs/performance.md#centre-route`).
+    Enumeration,
+}
+
+/// The policies of one agent; `Default` is the crate's reading of the
+/// paper (propagated `μ_ε`, §4.2's objective point, shifted plan, the
+/// centre by clarabel's LP).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct AgentPolicies {
     /// How `μ_ε(k−1)` is obtained.
@@ -67,6 +89,9 @@ pub struct AgentPolicies {
     pub target: TargetPolicy,
     /// What to apply when a QP has no optimum.
     pub infeasible: InfeasiblePolicy,
+    /// How the Chebyshev centre is computed.
+    #[serde(default)]
+    pub centre: CentreRoute,
 }
 
 /// What an agent applied over a control step, and why.

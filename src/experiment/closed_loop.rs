@@ -22,8 +22,10 @@ use rayon::prelude::*;
 use thiserror::Error;
 
 use super::proximity::Proximity;
-use super::report::{summarise, AgentMetrics, Extent, FineSample, RunResult, RunStop, StepRow};
+use super::report::{Collected, FineSample, RunResult, RunSink, RunStop, StepRow};
+use super::runner::error_chain;
 use super::scenario::{diag, Scenario, ScenarioError};
+use super::tally::{Extent, Tally, Totals};
 use crate::deployment::{AgentError, DeploymentAgent, Fleet, FleetError};
 use crate::eq03_observer::ObserverError;
 use crate::ext_offset_free::{
@@ -100,6 +102,15 @@ pub enum ExperimentError {
         /// What was computed up to then.
         partial: Box<RunResult>,
     },
+    /// A [`super::RunSink`] could not take a row or sample
+    /// ([`super::run_with`]).
+    #[error("writing the run's output at t = {t} s: {message}")]
+    Output {
+        /// The simulated time of the outer step, s.
+        t: f64,
+        /// Why (the I/O error's message).
+        message: String,
+    },
 }
 
 /// One simulated vehicle: the nonlinear quadrotor with its inner loops, its
@@ -112,6 +123,11 @@ struct Vehicle {
     y_prev: Vector2<f64>,
     command: Vector2<f64>,
     rng: ChaCha8Rng,
+    /// The observer's inputs `r`, `y` and its next estimate (buffers, so
+    /// that an inner step allocates nothing).
+    r: DVector<f64>,
+    y: DVector<f64>,
+    next: DVector<f64>,
 }
 
 fn sim_error(agent: usize, t: f64) -> impl Fn(SimError) -> ExperimentError {
@@ -139,10 +155,13 @@ struct VehiclePath {
 }
 
 /// What the loop has recorded so far: kept when it stops.
-struct Record {
-    rows: Vec<StepRow>,
+struct Record<'s> {
+    /// Where the rows and samples go.
+    sink: &'s mut dyn RunSink,
+    /// The summary so far.
+    tally: Tally,
+    /// Per agent, the 10 ms samples of the current outer step (a buffer).
     fine: Vec<Vec<FineSample>>,
-    metrics: Vec<AgentMetrics>,
     /// The running minimum distance between agents.
     proximity: Proximity,
     /// The true positions of the last inner step (a buffer).
@@ -162,7 +181,8 @@ struct Setup<'a> {
     estimator: Option<PositionSetup>,
 }
 
-/// Simulates `scenario`.
+/// Simulates `scenario`, and returns every row and sample with the
+/// summary.
 ///
 /// # Errors
 /// [`ExperimentError`] for an invalid scenario or a model, observer,
@@ -187,6 +207,66 @@ struct Setup<'a> {
 /// assert_eq!(r.summary.stopped, None);
 /// ```
 pub fn run(scenario: &Scenario) -> Result<RunResult, ExperimentError> {
+    let mut kept = Collected::default();
+    let result = simulate(scenario, &mut kept);
+    let n_agents = scenario.agents.len();
+    kept.fine.resize_with(n_agents, Vec::new);
+    let whole = |summary| RunResult {
+        rows: kept.rows,
+        fine: kept.fine,
+        summary,
+    };
+    match result {
+        Ok(summary) => Ok(whole(summary)),
+        Err(ExperimentError::Stopped {
+            t,
+            outer_steps,
+            cause,
+            partial,
+        }) => Err(ExperimentError::Stopped {
+            t,
+            outer_steps,
+            cause,
+            partial: Box::new(whole(partial.summary)),
+        }),
+        Err(e) => Err(e),
+    }
+}
+
+/// Simulates `scenario`, handing each row and 10 ms sample to `sink` as it
+/// is computed, and returns the summary: the same run and the same summary
+/// as [`run`], in memory that does not grow with the rows (an extension
+/// beyond the paper, for long runs and large fleets; the summary keeps
+/// per agent only what its windows still need).
+///
+/// # Errors
+/// As [`run`]; a sink that fails stops the run
+/// ([`ExperimentError::Stopped`] with [`ExperimentError::Output`] as its
+/// cause), and the partial result of a stop has the summary only (its rows
+/// and samples went to the sink).
+///
+/// # Example
+/// ```
+/// use ccmpc::experiment::{run, run_with, CsvSink, Scenario};
+/// let mut s = Scenario::default();
+/// s.timing.duration = 0.4;
+/// let mut csv = CsvSink::new(std::io::sink()).unwrap();
+/// let mut streamed = run_with(&s, &mut csv).unwrap();
+/// let mut kept = run(&s).unwrap().summary;
+/// (streamed.wall_time_s, kept.wall_time_s) = (0.0, 0.0);
+/// assert_eq!(streamed, kept);
+/// ```
+pub fn run_with(
+    scenario: &Scenario,
+    sink: &mut dyn RunSink,
+) -> Result<super::Summary, ExperimentError> {
+    simulate(scenario, sink)
+}
+
+fn simulate(
+    scenario: &Scenario,
+    sink: &mut dyn RunSink,
+) -> Result<super::Summary, ExperimentError> {
     scenario.validate()?;
     let wall = Instant::now();
     let (c, t) = (&scenario.controller, &scenario.timing);
@@ -213,9 +293,9 @@ pub fn run(scenario: &Scenario) -> Result<RunResult, ExperimentError> {
     let n_agents = vehicles.len();
     let outer_steps = (t.duration / t.T_out).round() as usize;
     let mut record = Record {
-        rows: Vec::with_capacity(outer_steps * n_agents),
+        sink,
+        tally: Tally::new(scenario, n_agents),
         fine: vec![Vec::new(); n_agents],
-        metrics: vec![AgentMetrics::default(); n_agents],
         proximity: Proximity::new(),
         positions: Vec::with_capacity(n_agents),
         inner_steps: 0,
@@ -232,7 +312,7 @@ pub fn run(scenario: &Scenario) -> Result<RunResult, ExperimentError> {
         .try_for_each(|k| outer_step(&setup, k, &mut fleet, &mut vehicles, &mut record))
         .err();
 
-    let finals: Vec<[f64; 2]> = vehicles
+    let final_positions: Vec<[f64; 2]> = vehicles
         .iter()
         .map(|v| [v.plant.state()[X], v.plant.state()[Y]])
         .collect();
@@ -241,36 +321,31 @@ pub fn run(scenario: &Scenario) -> Result<RunResult, ExperimentError> {
         t: f.t,
         agent: f.agent,
     });
-    let extent = Extent {
-        inner_steps: record.inner_steps,
-        end: failure.as_ref().map_or(t.duration, |f| f.t),
-        stopped,
-        rounds_with_ties: record.rounds_with_ties,
+    let totals = Totals {
+        final_positions,
+        alpha: fleet.agents()[0].controller().alpha(),
+        min_dist: record.proximity.best(),
+        fast_observer_rms: (ss[(0, 0)] + ss[(2, 2)]).sqrt(),
+        extent: Extent {
+            inner_steps: record.inner_steps,
+            end: failure.as_ref().map_or(t.duration, |f| f.t),
+            stopped,
+            rounds_with_ties: record.rounds_with_ties,
+        },
+        wall_time_s: wall.elapsed().as_secs_f64(),
     };
-    let summary = summarise(
-        scenario,
-        &record.rows,
-        &record.fine,
-        &record.metrics,
-        &finals,
-        fleet.agents()[0].controller().alpha(),
-        record.proximity.best(),
-        (ss[(0, 0)] + ss[(2, 2)]).sqrt(),
-        extent,
-        wall.elapsed().as_secs_f64(),
-    );
-    let result = RunResult {
-        rows: record.rows,
-        fine: record.fine,
-        summary,
-    };
+    let summary = record.tally.finish(scenario, totals);
     match failure {
-        None => Ok(result),
+        None => Ok(summary),
         Some(f) => Err(ExperimentError::Stopped {
             t: f.t,
-            outer_steps: result.summary.outer_steps,
+            outer_steps: summary.outer_steps,
             cause: Box::new(f.error),
-            partial: Box::new(result),
+            partial: Box::new(RunResult {
+                rows: Vec::new(),
+                fine: Vec::new(),
+                summary,
+            }),
         }),
     }
 }
@@ -282,7 +357,7 @@ fn outer_step(
     k: usize,
     fleet: &mut Fleet<SelectedBackend>,
     vehicles: &mut [Vehicle],
-    record: &mut Record,
+    record: &mut Record<'_>,
 ) -> Result<(), Box<Failure>> {
     let Setup {
         scenario,
@@ -310,20 +385,27 @@ fn outer_step(
         .round(&estimates, &mu_d)
         .map_err(|source| ExperimentError::Round { t: time, source })
         .map_err(Failure::at(time, None))?;
+    record.tally.round(time);
     record.rounds_with_ties += usize::from(!round.ties.is_empty());
+    let metrics = &mut record.tally.metrics;
     for tie in &round.ties {
         for &i in &tie.agents {
-            record.metrics[i].tied += 1;
+            metrics[i].tied += 1;
         }
     }
+    let output = |e: std::io::Error| {
+        let message = error_chain(&e);
+        Failure::at(time, None)(ExperimentError::Output { t: time, message })
+    };
     for (i, v) in vehicles.iter_mut().enumerate() {
         let step = &round.steps[i];
         v.command = Vector2::from_column_slice(step.u.as_slice());
-        record.metrics[i].estimate_outside += usize::from(round.estimate_outside_region[i]);
-        record.metrics[i].target_saturated +=
+        let metrics = &mut record.tally.metrics;
+        metrics[i].estimate_outside += usize::from(round.estimate_outside_region[i]);
+        metrics[i].target_saturated +=
             usize::from(step.steady_state.as_ref().is_some_and(|t| t.saturated));
         let p = v.plant.position_state();
-        record.rows.push(StepRow {
+        let row = StepRow {
             t: time,
             agent: i,
             state: p.into(),
@@ -338,9 +420,12 @@ fn outer_step(
             plan: step.plan().map(|p| p.U.as_slice().to_vec()),
             solve_us: step.solve_time.as_secs_f64() * 1e6,
             cell: round.cells[i].vertices().to_vec(),
-        });
+        };
+        record.tally.row(&row);
+        record.sink.row(row).map_err(output)?;
     }
 
+    eprintln!();
     // Inner loop: T_out / T_in steps of every vehicle. Between two rounds
     // the vehicles are independent (each draws from its own stream of the
     // seeded generator), so they run in parallel and the result does not
@@ -370,7 +455,7 @@ fn outer_step(
     let steps = &round.steps;
     let paths: Vec<VehiclePath> = vehicles
         .par_iter_mut()
-        .zip(record.metrics.par_iter_mut())
+        .zip(record.tally.metrics.par_iter_mut())
         .zip(record.fine.par_iter_mut())
         .enumerate()
         .map(|(i, ((v, metrics), fine))| {
@@ -382,9 +467,9 @@ fn outer_step(
                     .step(&v.command, process, measurement, &mut v.rng)
                     .map_err(sim_error(i, t_in))
                     .and_then(|rec| {
-                        let r = DVector::from_column_slice(rec.reference.as_slice());
-                        let y = DVector::from_column_slice(v.y_prev.as_slice());
-                        observe(setup, v, &r, &y, mu_in)?;
+                        v.r.copy_from_slice(rec.reference.as_slice());
+                        v.y.copy_from_slice(v.y_prev.as_slice());
+                        observe(setup, v, mu_in)?;
                         Ok(rec)
                     });
                 let rec = match step {
@@ -424,6 +509,7 @@ fn outer_step(
         record.proximity.observe(&record.positions, t_in + t.T_in);
     }
     record.inner_steps += done;
+    eprintln!();
     // The first failure in (time, agent) order, as a sequential loop would
     // meet it.
     let failure = paths
@@ -433,42 +519,50 @@ fn outer_step(
         .min_by_key(|&(j, i, _)| (j, i))
         .map(|(_, _, f)| f)
         .or(law_failure);
-    match failure {
-        Some(f) => {
-            // The other vehicles ran on to the end of the outer step: their
-            // 10 ms samples after the failure are dropped, so the record
-            // ends where the run stopped (their metrics keep those steps).
-            for fine in &mut record.fine {
-                fine.retain(|sample| sample.t <= f.t + t.T_in);
-            }
-            Err(f)
+    if let Some(f) = &failure {
+        // The other vehicles ran on to the end of the outer step: their
+        // 10 ms samples after the failure are dropped, so the record ends
+        // where the run stopped (their metrics keep those steps).
+        for fine in &mut record.fine {
+            fine.retain(|sample| sample.t <= f.t + t.T_in);
         }
-        None => Ok(()),
     }
+    for (i, fine) in record.fine.iter_mut().enumerate() {
+        for sample in fine.drain(..) {
+            record.tally.fine(i, sample);
+            if let Err(e) = record.sink.fine(i, sample) {
+                // The failure that stopped the inner steps comes first.
+                return Err(failure.unwrap_or_else(|| output(e)));
+            }
+        }
+    }
+    failure.map_or(Ok(()), Err)
 }
 
-/// One step of a vehicle's 1 ms observer with the reference `r` and the
-/// measurement `y`: (3) under the paper's policy, with the gust's mean
+/// One step of a vehicle's 1 ms observer with its reference `v.r` and
+/// measurement `v.y`: (3) under the paper's policy, with the gust's mean
 /// `μ_δ^in` added under `feedforward`, the augmented predictor under
 /// `estimated` ([`crate::ext_offset_free`]).
 fn observe(
     setup: &Setup<'_>,
     v: &mut Vehicle,
-    r: &DVector<f64>,
-    y: &DVector<f64>,
     mu_in: &DVector<f64>,
 ) -> Result<(), ExperimentError> {
-    let (model, observer) = (setup.fast.plant.model(), setup.fast.plant.observer());
-    v.x_hat = match (&setup.estimator, setup.scenario.controller.disturbance) {
-        (Some(e), _) => e
-            .plant
-            .observer()
-            .predict(e.plant.model(), &v.x_hat, r, y)?,
-        (None, DisturbancePolicy::Feedforward) => {
-            observer.predict_feedforward(model, &v.x_hat, r, y, mu_in)?
-        }
-        (None, _) => observer.predict(model, &v.x_hat, r, y)?,
+    let (model, observer) = match &setup.estimator {
+        Some(e) => (e.plant.model(), e.plant.observer()),
+        None => (setup.fast.plant.model(), setup.fast.plant.observer()),
     };
+    let feedforward = setup.estimator.is_none()
+        && setup.scenario.controller.disturbance == DisturbancePolicy::Feedforward;
+    observer.predict_into(
+        model,
+        &v.x_hat,
+        &v.r,
+        &v.y,
+        feedforward.then_some(mu_in),
+        &mut v.next,
+    )?;
+    std::mem::swap(&mut v.x_hat, &mut v.next);
     Ok(())
 }
 
@@ -592,6 +686,9 @@ fn vehicles(
                 plant,
                 command: Vector2::zeros(),
                 rng,
+                r: DVector::zeros(2),
+                y: DVector::zeros(2),
+                next: DVector::zeros(4 + n_d),
             })
         })
         .collect()

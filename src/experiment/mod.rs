@@ -17,14 +17,16 @@ mod proximity;
 mod report;
 mod runner;
 mod scenario;
+mod tally;
 mod validate;
 
 #[doc(no_inline)]
 pub use crate::deployment::{AppliedInput, InfeasiblePolicy, MuEpsPolicy, TargetPolicy};
-pub use closed_loop::{run, ExperimentError};
+pub use closed_loop::{run, run_with, ExperimentError};
 pub use output::{OutputDir, OutputError};
 pub use report::{
-    write_csv, AgentSummary, FineSample, RunResult, RunStop, StepRow, Summary, CSV_HEADER,
+    write_csv, AgentSummary, CsvSink, FineSample, RunResult, RunSink, RunStop, StepRow, Summary,
+    CSV_HEADER,
 };
 pub use runner::{
     error_chain, load_scenario, quiet_broken_pipe, LoadError, LoadErrorKind, EXIT_ERROR,

@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 
 use thiserror::Error;
 
-use super::report::{write_csv, RunResult};
+use super::report::{CsvSink, RunResult, RunSink, Summary};
 
 /// An output folder that cannot be prepared, written or put in place.
 #[derive(Debug, Error)]
@@ -143,27 +143,66 @@ impl OutputDir {
         self.staging.join(name)
     }
 
-    /// Writes `trajectory.csv` ([`write_csv`]) and `summary.json` (the
+    /// Writes `trajectory.csv` ([`super::write_csv`]) and `summary.json` (the
     /// summary's serde form, with `stopped`) of `result` into the staging
     /// folder.
     ///
     /// # Errors
     /// [`OutputError::Write`] naming the file.
     pub fn write_run(&self, result: &RunResult) -> Result<(), OutputError> {
-        let csv = self.file("trajectory.csv");
-        let write = |path: &Path| {
-            let path = path.to_owned();
-            move |source| OutputError::Write { path, source }
-        };
-        let file = fs::File::create(&csv).map_err(write(&csv))?;
-        let mut buf = io::BufWriter::new(file);
-        write_csv(&result.rows, &mut buf).map_err(write(&csv))?;
-        io::Write::flush(&mut buf).map_err(write(&csv))?;
-        let json = self.file("summary.json");
-        let text = serde_json::to_string_pretty(&result.summary)
+        let mut csv = self.trajectory()?;
+        result
+            .rows
+            .iter()
+            .try_for_each(|r| csv.row(r.clone()))
+            .map_err(|source| self.write_error("trajectory.csv", source))?;
+        self.finish_trajectory(csv)?;
+        self.write_summary(&result.summary)
+    }
+
+    /// `trajectory.csv` in the staging folder, as a sink that writes it
+    /// as a run goes ([`super::run_with`]). End it with
+    /// [`OutputDir::finish_trajectory`].
+    ///
+    /// # Errors
+    /// [`OutputError::Write`] when the file cannot be created.
+    pub fn trajectory(&self) -> Result<CsvSink<io::BufWriter<fs::File>>, OutputError> {
+        let fail = |source| self.write_error("trajectory.csv", source);
+        let file = fs::File::create(self.file("trajectory.csv")).map_err(fail)?;
+        CsvSink::new(io::BufWriter::new(file)).map_err(fail)
+    }
+
+    /// Flushes a [`OutputDir::trajectory`] sink.
+    ///
+    /// # Errors
+    /// [`OutputError::Write`] naming the file.
+    pub fn finish_trajectory(
+        &self,
+        csv: CsvSink<io::BufWriter<fs::File>>,
+    ) -> Result<(), OutputError> {
+        csv.finish()
+            .map(drop)
+            .map_err(|source| self.write_error("trajectory.csv", source))
+    }
+
+    /// Writes `summary.json` (the summary's serde form, with `stopped`)
+    /// into the staging folder.
+    ///
+    /// # Errors
+    /// [`OutputError::Write`] naming the file.
+    pub fn write_summary(&self, summary: &Summary) -> Result<(), OutputError> {
+        let text = serde_json::to_string_pretty(summary)
             .map_err(|e| io::Error::new(io::ErrorKind::InvalidData, e))
-            .map_err(write(&json))?;
-        fs::write(&json, text).map_err(write(&json))
+            .map_err(|source| self.write_error("summary.json", source))?;
+        fs::write(self.file("summary.json"), text)
+            .map_err(|source| self.write_error("summary.json", source))
+    }
+
+    fn write_error(&self, name: &str, source: io::Error) -> OutputError {
+        OutputError::Write {
+            path: self.file(name),
+            source,
+        }
     }
 
     /// Puts the staged files in place: the staging folder is renamed onto

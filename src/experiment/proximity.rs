@@ -20,7 +20,10 @@
 //! The distance of a pair is computed as before (`hypot` of the coordinate
 //! differences of the lower index minus the higher), so the minimum and the
 //! time it is reached are bit-identical to the all-pairs scan
-//! (`proximity::tests`).
+//! (`proximity::tests`). Per step, a candidate's squared distance is
+//! compared first, and only a pair that may beat the best so far has its
+//! `hypot` taken; `D` is one square root of the largest squared
+//! displacement, rounded up.
 
 use std::collections::HashMap;
 
@@ -42,6 +45,12 @@ pub(crate) struct Proximity {
 /// The distance the summary reports for agents `i < j`.
 fn distance(a: [f64; 2], b: [f64; 2]) -> f64 {
     (a[0] - b[0]).hypot(a[1] - b[1])
+}
+
+/// `‖a − b‖²`, a filter before [`distance`].
+fn squared(a: [f64; 2], b: [f64; 2]) -> f64 {
+    let (dx, dy) = (a[0] - b[0], a[1] - b[1]);
+    dx * dx + dy * dy
 }
 
 /// The grid cell of `p` for cell size `s`.
@@ -137,19 +146,28 @@ impl Proximity {
         } else {
             // best is finite here: the first call found the closest pair
             // among its candidates.
-            let moved = positions
+            // D from the largest squared displacement, one square root,
+            // rounded up by a few ulps so that it is never below the exact
+            // displacement (the bound needs only D ≥ the true one).
+            let moved_sq = positions
                 .iter()
                 .zip(&self.anchor)
-                .map(|(&p, &a)| distance(p, a))
+                .map(|(&p, &a)| squared(p, a))
                 .fold(0.0, f64::max);
+            let moved = moved_sq.sqrt() * (1.0 + 8.0 * f64::EPSILON);
             if self.radius - 2.0 * moved < self.best.0 {
                 let d = self.best.0;
                 self.rebuild(positions, d);
             }
         }
+        // Only a pair that can beat the best so far needs its distance: its
+        // squared distance is at most best² to rounding (a relative 1e-9
+        // covers the few ulps between the two computations).
+        let cutoff = self.best.0 * self.best.0 * (1.0 + 1e-9);
         let step_min = self
             .pairs
             .iter()
+            .filter(|&&(i, j)| squared(positions[i], positions[j]) <= cutoff)
             .map(|&(i, j)| distance(positions[i], positions[j]))
             .fold(f64::INFINITY, f64::min);
         if step_min < self.best.0 {

@@ -1,13 +1,14 @@
 //! What a run of the §4 closed loop reports: one row per agent per outer
 //! step (`trajectory.csv`), a sample every 10 ms per agent (Fig. 3), and the
-//! summary of §4.4's claims (`summary.json`), built in one pass per agent.
+//! summary of §4.4's claims (`summary.json`, built as the run goes:
+//! `tally.rs`), and the sinks that take rows as they come ([`RunSink`]).
 
 use std::collections::BTreeMap;
 use std::io::Write;
 
 use serde::{Deserialize, Serialize};
 
-use super::scenario::{MuEpsPolicy, QpBackendChoice, Scenario, TargetPolicy};
+use super::scenario::{MuEpsPolicy, QpBackendChoice, TargetPolicy};
 use crate::deployment::AppliedInput;
 use crate::qp::QpStatus;
 
@@ -144,6 +145,9 @@ pub struct Summary {
     pub target_policy: TargetPolicy,
     /// The QP back end.
     pub qp_backend: QpBackendChoice,
+    /// How the Chebyshev centres were computed ([`crate::CentreRoute`]).
+    #[serde(default)]
+    pub centre_lp: crate::CentreRoute,
     /// The tightening policy (extension beyond the paper; `paper` for §4).
     pub tightening: crate::ext_tightening::Tightening,
     /// How the gust's mean enters the controller (extension beyond the
@@ -193,7 +197,9 @@ pub struct RunStop {
     pub agent: Option<usize>,
 }
 
-/// Everything a run produced.
+/// Everything a run produced ([`super::run`]). The partial result of a
+/// run streamed to a [`RunSink`] ([`super::run_with`]) that stopped has
+/// neither rows nor samples: they went to the sink.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RunResult {
     /// One row per agent per outer step, in time then agent order.
@@ -204,221 +210,118 @@ pub struct RunResult {
     pub summary: Summary,
 }
 
-/// What the inner steps measure of one agent, accumulated as the run goes.
-#[derive(Debug, Clone, Default)]
-pub(crate) struct AgentMetrics {
-    /// Largest estimation error, m.
-    pub(crate) err_max: f64,
-    /// Sum of squared estimation errors, m².
-    pub(crate) err_sq: f64,
-    /// Inner steps with the true position outside the current cell.
-    pub(crate) outside: usize,
-    /// Largest distance outside the cell, m.
-    pub(crate) violation: f64,
-    /// Outer steps with the estimate outside `W`.
-    pub(crate) estimate_outside: usize,
-    /// Outer steps in a tie group.
-    pub(crate) tied: usize,
-    /// Outer steps with a saturated steady-state target.
-    pub(crate) target_saturated: usize,
+/// Where a run puts its rows and its 10 ms samples as it computes them
+/// ([`super::run_with`]), so that a long run or a large fleet need not
+/// hold them (an extension beyond the paper's experiment; [`super::run`]
+/// collects them into a [`RunResult`]).
+///
+/// Each outer step hands over its rows, agent by agent, then the 10 ms
+/// samples of the inner steps that follow it, agent by agent and in time
+/// order for each agent. An error stops the run
+/// ([`super::ExperimentError::Output`], inside
+/// [`super::ExperimentError::Stopped`]).
+pub trait RunSink {
+    /// One agent at one outer step.
+    ///
+    /// # Errors
+    /// Whatever keeps the sink from taking it (an I/O error).
+    fn row(&mut self, row: StepRow) -> std::io::Result<()>;
+
+    /// One 10 ms sample of `agent`.
+    ///
+    /// # Errors
+    /// Whatever keeps the sink from taking it (an I/O error).
+    fn fine(&mut self, agent: usize, sample: FineSample) -> std::io::Result<()>;
 }
 
-impl AgentMetrics {
-    /// One inner step: estimation error `e`, cell violation `v` of the true
-    /// position (positive outside).
-    pub(crate) fn record(&mut self, e: f64, v: f64) {
-        self.err_max = self.err_max.max(e);
-        self.err_sq += e * e;
-        if v > 0.0 {
-            self.outside += 1;
-            self.violation = self.violation.max(v);
+impl<S: RunSink + ?Sized> RunSink for &mut S {
+    fn row(&mut self, row: StepRow) -> std::io::Result<()> {
+        (**self).row(row)
+    }
+    fn fine(&mut self, agent: usize, sample: FineSample) -> std::io::Result<()> {
+        (**self).fine(agent, sample)
+    }
+}
+
+/// Both sinks, the first given a copy of each row.
+impl<A: RunSink, B: RunSink> RunSink for (A, B) {
+    fn row(&mut self, row: StepRow) -> std::io::Result<()> {
+        self.0.row(row.clone())?;
+        self.1.row(row)
+    }
+    fn fine(&mut self, agent: usize, sample: FineSample) -> std::io::Result<()> {
+        self.0.fine(agent, sample)?;
+        self.1.fine(agent, sample)
+    }
+}
+
+/// The sink that keeps everything, for [`super::run`]'s [`RunResult`].
+#[derive(Debug, Default)]
+pub(crate) struct Collected {
+    pub(crate) rows: Vec<StepRow>,
+    pub(crate) fine: Vec<Vec<FineSample>>,
+}
+
+impl RunSink for Collected {
+    fn row(&mut self, row: StepRow) -> std::io::Result<()> {
+        self.rows.push(row);
+        Ok(())
+    }
+    fn fine(&mut self, agent: usize, sample: FineSample) -> std::io::Result<()> {
+        if self.fine.len() <= agent {
+            self.fine.resize_with(agent + 1, Vec::new);
         }
+        self.fine[agent].push(sample);
+        Ok(())
     }
 }
 
-/// How far a run went: the inner steps taken, the simulated time reached
-/// (`duration` for a complete run) and why it stopped, if it did.
-pub(crate) struct Extent {
-    pub(crate) inner_steps: usize,
-    pub(crate) end: f64,
-    pub(crate) stopped: Option<RunStop>,
-    pub(crate) rounds_with_ties: usize,
+/// `trajectory.csv` written as the run goes: [`CSV_HEADER`] when made,
+/// then one line per row ([`write_csv`]'s format); the 10 ms samples are
+/// not written.
+///
+/// # Example
+/// ```
+/// use ccmpc::experiment::{run_with, CsvSink, Scenario, CSV_HEADER};
+/// let mut s = Scenario::default();
+/// s.timing.duration = 0.4;
+/// let mut csv = CsvSink::new(Vec::new()).unwrap();
+/// let summary = run_with(&s, &mut csv).unwrap();
+/// let text = String::from_utf8(csv.finish().unwrap()).unwrap();
+/// assert!(text.starts_with(CSV_HEADER));
+/// assert_eq!(text.lines().count(), 1 + summary.outer_steps * summary.agents);
+/// ```
+#[derive(Debug)]
+pub struct CsvSink<W: Write> {
+    out: W,
 }
 
-/// The summary of a run: per agent from its rows (grouped in one pass),
-/// its 10 ms samples, its metrics and its final position, and the fleet's
-/// totals, over the part of the run that `extent` says was simulated.
-#[allow(clippy::too_many_arguments)]
-pub(crate) fn summarise(
-    scenario: &Scenario,
-    rows: &[StepRow],
-    fine: &[Vec<FineSample>],
-    metrics: &[AgentMetrics],
-    final_positions: &[[f64; 2]],
-    alpha: f64,
-    min_dist: (f64, f64),
-    fast_observer_rms: f64,
-    extent: Extent,
-    wall_time_s: f64,
-) -> Summary {
-    let inner_steps = extent.inner_steps.max(1);
-    let n_agents = final_positions.len();
-    let mut by_agent: Vec<Vec<&StepRow>> = vec![Vec::new(); n_agents];
-    for r in rows {
-        by_agent[r.agent].push(r);
+impl<W: Write> CsvSink<W> {
+    /// A sink writing to `out`, the header written.
+    ///
+    /// # Errors
+    /// Any I/O error of `out`.
+    pub fn new(mut out: W) -> std::io::Result<Self> {
+        writeln!(out, "{CSV_HEADER}")?;
+        Ok(Self { out })
     }
-    let per_agent = (0..n_agents)
-        .map(|i| {
-            let m = &metrics[i];
-            let final_centre = by_agent[i].last().map_or([f64::NAN; 2], |r| r.centre);
-            agent_summary(
-                i,
-                scenario,
-                extent.end,
-                &fine[i],
-                &by_agent[i],
-                final_positions[i],
-                final_centre,
-                (m.err_max, (m.err_sq / inner_steps as f64).sqrt()),
-                (m.outside, m.violation),
-                (m.estimate_outside, m.tied, m.target_saturated),
-            )
-        })
-        .collect();
-    let c = &scenario.controller;
-    Summary {
-        scenario: scenario.name.clone(),
-        agents: n_agents,
-        outer_steps: by_agent.first().map_or(0, Vec::len),
-        seed: scenario.noise.seed,
-        noise_enabled: scenario.noise.enabled,
-        mu_eps_policy: c.mu_eps,
-        target_policy: c.target,
-        qp_backend: c.qp_backend,
-        tightening: c.tightening,
-        disturbance: c.disturbance,
-        alpha,
-        status_counts: count_statuses(rows.iter()),
-        infeasible_steps: rows.iter().filter(|r| r.status.is_infeasible()).count(),
-        min_inter_agent_distance: min_dist.0,
-        min_inter_agent_distance_t: min_dist.1,
-        inner_steps_outside_cell: metrics.iter().map(|m| m.outside).sum(),
-        rounds_with_ties: extent.rounds_with_ties,
-        fast_observer_theoretical_rms_error: fast_observer_rms,
-        per_agent,
-        wall_time_s,
-        stopped: extent.stopped,
+
+    /// Flushes and returns the writer.
+    ///
+    /// # Errors
+    /// Any I/O error of the flush.
+    pub fn finish(mut self) -> std::io::Result<W> {
+        self.out.flush()?;
+        Ok(self.out)
     }
 }
 
-fn count_statuses<'a>(rows: impl Iterator<Item = &'a StepRow>) -> BTreeMap<String, usize> {
-    let mut m = BTreeMap::new();
-    for r in rows {
-        *m.entry(r.label.clone()).or_insert(0) += 1;
+impl<W: Write> RunSink for CsvSink<W> {
+    fn row(&mut self, row: StepRow) -> std::io::Result<()> {
+        write_row(&row, &mut self.out)
     }
-    m
-}
-
-/// First time within `band`, and the start of the last stretch within it
-/// that lasts until `until`.
-fn band_times(fine: &[FineSample], band: f64, until: f64) -> (Option<f64>, Option<f64>) {
-    let window: Vec<&FineSample> = fine.iter().filter(|s| s.t < until).collect();
-    let first = window
-        .iter()
-        .find(|s| s.distance_to_centre < band)
-        .map(|s| s.t);
-    let mut settled = None;
-    for s in &window {
-        if s.distance_to_centre < band {
-            settled.get_or_insert(s.t);
-        } else {
-            settled = None;
-        }
-    }
-    (first, settled)
-}
-
-#[allow(clippy::too_many_arguments)]
-fn agent_summary(
-    agent: usize,
-    scenario: &Scenario,
-    end: f64,
-    fine: &[FineSample],
-    rows: &[&StepRow],
-    final_position: [f64; 2],
-    final_centre: [f64; 2],
-    (max_estimation_error, rms_estimation_error): (f64, f64),
-    (inner_steps_outside_cell, max_cell_violation): (usize, f64),
-    (outer_steps_estimate_outside_region, outer_steps_tied, outer_steps_target_saturated): (
-        usize,
-        usize,
-        usize,
-    ),
-) -> AgentSummary {
-    let gust = &scenario.gust;
-    let has_gust = gust.start < end && gust.end > gust.start;
-    let until = if has_gust { gust.start } else { end };
-    let (first_within_0_1, settled_within_0_1) = band_times(fine, 0.1, until);
-    let (first_within_0_01, settled_within_0_01) = band_times(fine, 0.01, until);
-    let mean_offset = |from: f64, to: f64| -> Option<[f64; 2]> {
-        let sel: Vec<&&StepRow> = rows.iter().filter(|r| r.t >= from && r.t < to).collect();
-        if sel.is_empty() {
-            return None;
-        }
-        let n = sel.len() as f64;
-        let dx = sel.iter().map(|r| r.state[0] - r.centre[0]).sum::<f64>() / n;
-        let dy = sel.iter().map(|r| r.state[2] - r.centre[1]).sum::<f64>() / n;
-        Some([dx, dy])
-    };
-    let gust_offset = if has_gust {
-        mean_offset(0.5 * (gust.start + gust.end.min(end)), gust.end.min(end))
-    } else {
-        None
-    };
-    let recovered_distance = if has_gust && gust.end < end {
-        let from = end - 0.25 * (end - gust.end);
-        let sel: Vec<f64> = fine
-            .iter()
-            .filter(|s| s.t >= from)
-            .map(|s| s.distance_to_centre)
-            .collect();
-        (!sel.is_empty()).then(|| sel.iter().sum::<f64>() / sel.len() as f64)
-    } else {
-        None
-    };
-    AgentSummary {
-        agent,
-        final_position,
-        final_centre,
-        final_distance: (final_position[0] - final_centre[0])
-            .hypot(final_position[1] - final_centre[1]),
-        max_estimation_error,
-        rms_estimation_error,
-        first_within_0_1,
-        settled_within_0_1,
-        first_within_0_01,
-        settled_within_0_01,
-        gust_offset_norm: gust_offset.map(|o| o[0].hypot(o[1])),
-        gust_offset,
-        recovered_distance,
-        status_counts: count_statuses(rows.iter().copied()),
-        softened_steps: rows
-            .iter()
-            .filter(|r| r.applied == AppliedInput::Softened)
-            .count(),
-        shifted_plan_steps: rows
-            .iter()
-            .filter(|r| matches!(r.applied, AppliedInput::ShiftedPlan(_)))
-            .count(),
-        clipped_unconstrained_steps: rows
-            .iter()
-            .filter(|r| r.applied == AppliedInput::ClippedUnconstrained)
-            .count(),
-        inner_steps_outside_cell,
-        max_cell_violation,
-        outer_steps_estimate_outside_region,
-        outer_steps_tied,
-        outer_steps_target_saturated,
+    fn fine(&mut self, _agent: usize, _sample: FineSample) -> std::io::Result<()> {
+        Ok(())
     }
 }
 
@@ -429,27 +332,29 @@ fn agent_summary(
 /// Any I/O error of `out`.
 pub fn write_csv(rows: &[StepRow], mut out: impl Write) -> std::io::Result<()> {
     writeln!(out, "{CSV_HEADER}")?;
-    for r in rows {
-        writeln!(
-            out,
-            "{:.3},{},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{},{:.1}",
-            r.t,
-            r.agent,
-            r.state[0],
-            r.state[1],
-            r.state[2],
-            r.state[3],
-            r.z,
-            r.x_hat[0],
-            r.x_hat[1],
-            r.x_hat[2],
-            r.x_hat[3],
-            r.centre[0],
-            r.centre[1],
-            r.radius,
-            r.label,
-            r.solve_us
-        )?;
-    }
-    Ok(())
+    rows.iter().try_for_each(|r| write_row(r, &mut out))
+}
+
+/// One line of `trajectory.csv`.
+fn write_row(r: &StepRow, out: &mut impl Write) -> std::io::Result<()> {
+    writeln!(
+        out,
+        "{:.3},{},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{},{:.1}",
+        r.t,
+        r.agent,
+        r.state[0],
+        r.state[1],
+        r.state[2],
+        r.state[3],
+        r.z,
+        r.x_hat[0],
+        r.x_hat[1],
+        r.x_hat[2],
+        r.x_hat[3],
+        r.centre[0],
+        r.centre[1],
+        r.radius,
+        r.label,
+        r.solve_us
+    )
 }

@@ -9,7 +9,7 @@ use nalgebra::{DMatrix, DVector};
 use crate::controller::CcmpcSettings;
 use crate::deployment::AgentPolicies;
 #[doc(no_inline)]
-pub use crate::deployment::{InfeasiblePolicy, MuEpsPolicy, TargetPolicy};
+pub use crate::deployment::{CentreRoute, InfeasiblePolicy, MuEpsPolicy, TargetPolicy};
 use crate::eq03_observer::LqeWeights;
 use crate::ext_offset_free::{self, DisturbancePolicy};
 use crate::ext_soft_constraints::SoftWeights;
@@ -239,6 +239,10 @@ pub struct ControllerConfig {
     pub infeasible: InfeasiblePolicy,
     /// The QP back end.
     pub qp_backend: QpBackendChoice,
+    /// How each agent computes its Chebyshev centre (`"clarabel"` by
+    /// default; `"enumeration"` is an extension for speed:
+    /// [`crate::CentreRoute`]).
+    pub centre_lp: CentreRoute,
     /// Extension beyond the paper: the tightening policy
     /// (`"paper"` by default; [`crate::ext_tightening`]).
     pub tightening: Tightening,
@@ -329,6 +333,7 @@ impl ControllerConfig {
             mu_eps: self.mu_eps,
             target: self.target,
             infeasible: self.infeasible,
+            centre: self.centre_lp,
         }
     }
 }
@@ -371,6 +376,7 @@ impl Default for ControllerConfig {
             target: TargetPolicy::Paper,
             infeasible: InfeasiblePolicy::ShiftPreviousPlan,
             qp_backend: QpBackendChoice::Clarabel,
+            centre_lp: CentreRoute::Clarabel,
             tightening: Tightening::Paper,
             risk_allocation: RiskAllocationSettings::default(),
             soften_weight: SoftWeights::default().rho,
