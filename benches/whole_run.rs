@@ -1,15 +1,15 @@
 //! The whole §4.4 simulation (30 s, four agents, 1 ms inner loops, CCMPC at
 //! 0.2 s), with each QP back end, in one criterion group so that the ratio
 //! can be read; and a fleet-size axis (4, 64, 1 024 agents on a jittered
-//! 10 m grid, 2 s simulated, the active-set back end), whose throughput in
+//! 10 m grid, 2 s simulated, the active-set back end and the enumeration's
+//! centres), whose throughput in
 //! agents per second should stay flat if a run costs linear time in the
 //! number of agents: `cargo bench --bench whole_run`.
 
 use std::time::Duration;
 
-use ccmpc::experiment::{run, AgentStart, QpBackendChoice, Region, Scenario};
+use ccmpc::experiment::{run, QpBackendChoice, Scenario};
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use rand::{Rng, SeedableRng};
 
 fn whole_run(c: &mut Criterion) {
     let mut group = c.benchmark_group("whole_run_4_4");
@@ -29,29 +29,19 @@ fn whole_run(c: &mut Criterion) {
     group.finish();
 }
 
-/// `k × k` agents at the centres of a 10 m grid over `[0, 10k]²`, each moved
-/// by up to 2 m along each axis (seeded), the §4.4 settings otherwise, 2 s
-/// simulated, the active-set back end.
+/// `k × k` agents on a jittered 10 m grid (`Scenario::with_grid` with the
+/// §4.4 seed), the §4.4 settings otherwise, 2 s simulated, the active-set back end
+/// and the enumeration's Chebyshev centres (no clarabel in a step).
 fn grid_fleet(k: usize) -> Scenario {
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(17);
-    let side = 10.0 * k as f64;
-    let mut s = Scenario::default();
+    let s = Scenario::default();
+    let seed = s.noise.seed;
+    let mut s = s
+        .with_grid(k, seed)
+        .expect("a grid within the admitted coordinates");
     s.name = format!("grid-{}", k * k);
-    s.region = Region {
-        vertices: vec![[0.0, 0.0], [side, 0.0], [side, side], [0.0, side]],
-    };
-    s.agents = (0..k * k)
-        .map(|a| {
-            let (i, j) = ((a / k) as f64, (a % k) as f64);
-            let mut jitter = || 4.0 * (rng.random::<f64>() - 0.5);
-            AgentStart {
-                position: [5.0 + 10.0 * i + jitter(), 5.0 + 10.0 * j + jitter()],
-                ..s.agents[0]
-            }
-        })
-        .collect();
     s.timing.duration = 2.0;
     s.controller.qp_backend = QpBackendChoice::ActiveSet;
+    s.controller.centre_lp = ccmpc::CentreRoute::Enumeration;
     s
 }
 

@@ -5,7 +5,14 @@
 //! ```sh
 //! cargo run --release --example four_uav                      # scenarios/paper.toml → out/four_uav/
 //! cargo run --release --example four_uav -- --scenario scenarios/hexagon7.toml --out out/hexagon7
+//! cargo run --release --example four_uav -- --scenario scenarios/large_fleet.toml --grid 100 --out out/grid10000
 //! ```
+//!
+//! `--duration S` overrides `timing.duration`; `--grid K` replaces the
+//! scenario's region and agents by `K × K` agents
+//! on a jittered 10 m grid ([`ccmpc::experiment::Scenario::with_grid`],
+//! the scenario's seed), for the large-fleet measurements of
+//! `docs/performance.md#large-fleets`.
 //!
 //! Writes `trajectory.csv`, `summary.json`, `fig2.svg` (the partition at
 //! 9.8 s with the positions every 0.2 s, as Fig. 2 of the paper) and
@@ -61,28 +68,70 @@ fn main() -> ExitCode {
     }
 }
 
-/// `--scenario FILE`, `--out DIR`.
-fn arguments() -> Result<(PathBuf, PathBuf), String> {
-    let mut scenario_path = PathBuf::from("scenarios/paper.toml");
-    let mut out = PathBuf::from("out/four_uav");
+/// `--scenario FILE`, `--out DIR`, `--grid K`, `--duration S`.
+struct Arguments {
+    scenario: PathBuf,
+    out: PathBuf,
+    grid: Option<usize>,
+    duration: Option<f64>,
+}
+
+fn arguments() -> Result<Arguments, String> {
+    let mut a = Arguments {
+        scenario: PathBuf::from("scenarios/paper.toml"),
+        out: PathBuf::from("out/four_uav"),
+        grid: None,
+        duration: None,
+    };
     let mut args = std::env::args().skip(1);
-    while let Some(a) = args.next() {
-        match a.as_str() {
-            "--scenario" => scenario_path = args.next().ok_or("--scenario needs a file")?.into(),
-            "--out" => out = args.next().ok_or("--out needs a directory")?.into(),
+    while let Some(arg) = args.next() {
+        match arg.as_str() {
+            "--scenario" => a.scenario = args.next().ok_or("--scenario needs a file")?.into(),
+            "--out" => a.out = args.next().ok_or("--out needs a directory")?.into(),
+            "--grid" => {
+                let k = args.next().ok_or("--grid needs a number of agents per side")?;
+                let k = k
+                    .parse()
+                    .map_err(|_| format!("--grid {k:?}: expected a number of agents per side"))?;
+                a.grid = Some(k);
+            }
+            "--duration" => {
+                let d = args.next().ok_or("--duration needs a time in seconds")?;
+                let d = d
+                    .parse()
+                    .map_err(|_| format!("--duration {d:?}: expected a time in seconds"))?;
+                a.duration = Some(d);
+            }
             other => {
                 return Err(format!(
-                    "unknown argument {other:?} (use --scenario FILE, --out DIR)"
+                    "unknown argument {other:?} (use --scenario FILE, --out DIR, --grid K, --duration S)"
                 ))
             }
         }
     }
-    Ok((scenario_path, out))
+    Ok(a)
 }
 
 fn four_uav() -> Result<ExitCode, Box<dyn Error>> {
-    let (scenario_path, out) = arguments()?;
-    let scenario = load_scenario(&scenario_path)?;
+    let Arguments {
+        scenario: scenario_path,
+        out,
+        grid,
+        duration,
+    } = arguments()?;
+    let mut scenario = load_scenario(&scenario_path)?;
+    if let Some(d) = duration {
+        scenario.timing.duration = d;
+        scenario
+            .validate()
+            .map_err(|e| format!("--duration {d}: {}", error_chain(&e)))?;
+    }
+    if let Some(k) = grid {
+        let seed = scenario.noise.seed;
+        scenario = scenario
+            .with_grid(k, seed)
+            .map_err(|e| format!("--grid {k}: {}", error_chain(&e)))?;
+    }
     // Refuses an --out that cannot be created before simulating.
     let staged = OutputDir::prepare(&out)?;
     let mut recorder = Recorder {

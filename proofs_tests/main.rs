@@ -18,6 +18,7 @@ mod fuzz;
 mod geometry_chebyshev;
 mod geometry_partition;
 mod geometry_reference;
+mod large_fleets;
 mod library_inputs;
 mod model_observer;
 mod offset_free;

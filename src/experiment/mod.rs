@@ -12,6 +12,7 @@
 //! [`load_scenario`] and [`error_chain`] are its messages for people.
 
 mod closed_loop;
+mod grid;
 mod output;
 mod proximity;
 mod report;
@@ -23,6 +24,7 @@ mod validate;
 #[doc(no_inline)]
 pub use crate::deployment::{AppliedInput, InfeasiblePolicy, MuEpsPolicy, TargetPolicy};
 pub use closed_loop::{run, run_with, ExperimentError};
+pub use grid::{GRID_JITTER, GRID_SPACING};
 pub use output::{OutputDir, OutputError};
 pub use report::{
     write_csv, AgentSummary, CsvSink, FineSample, RunResult, RunSink, RunStop, StepRow, Summary,
