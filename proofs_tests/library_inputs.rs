@@ -354,3 +354,87 @@ fn clarabel_unbounded_on_a_pd_qp_is_a_numerical_error() {
         c.status
     );
 }
+
+/// "Inside `W`" is to `GEOM_CONTAINS_REL · scale(W)` at every scale: an
+/// agent half that distance beyond the edge of the square `[0, s]²` is
+/// accepted by every route of eq. (6), one twice that distance beyond is
+/// refused, with the tolerance reported (by hand: `scale = s√2`).
+#[test]
+fn the_inside_tolerance_scales_with_the_region() {
+    use ccmpc::eq06_voronoi_cell::{voronoi_cells, voronoi_cells_par, voronoi_partition};
+    use ccmpc::prec::GEOM_CONTAINS_REL;
+    for s in [1e-4, 1.0, 1e4] {
+        let w = ConvexPolygon::rectangle(0.0, s, 0.0, s).unwrap();
+        let tol = GEOM_CONTAINS_REL * s * std::f64::consts::SQRT_2;
+        let at = |out: f64| vec![[0.25 * s, 0.5 * s], [s + out, 0.5 * s]];
+        assert!(voronoi_cells(&w, &at(0.5 * tol)).is_ok(), "scale {s}");
+        assert!(voronoi_cells_par(&w, &at(0.5 * tol)).is_ok(), "scale {s}");
+        assert!(voronoi_partition(&w, &at(0.5 * tol)).is_ok(), "scale {s}");
+        for result in [
+            voronoi_cells(&w, &at(2.0 * tol)).map(drop),
+            voronoi_cells_par(&w, &at(2.0 * tol)).map(drop),
+            voronoi_partition(&w, &at(2.0 * tol)).map(drop),
+        ] {
+            match result {
+                Err(GeometryError::AgentOutsideRegion {
+                    agent: 1,
+                    tolerance,
+                    ..
+                }) => assert!((tolerance - tol).abs() <= 1e-12 * tol, "scale {s}"),
+                other => panic!("scale {s}: {other:?}"),
+            }
+        }
+    }
+}
+
+/// The edge of "inside" is itself inside: an agent exactly
+/// `GEOM_CONTAINS_REL · scale(W)` beyond the edge `x = 0` of `[0, s]²`
+/// (a violation computed exactly: the edge's row is `−x ≤ 0`) is accepted,
+/// the next float beyond refused.
+#[test]
+fn an_agent_exactly_at_the_inside_tolerance_is_inside() {
+    use ccmpc::eq06_voronoi_cell::voronoi_cells;
+    use ccmpc::prec::GEOM_CONTAINS_REL;
+    for s in [1e-4, 1.0, 1e4] {
+        let w = ConvexPolygon::rectangle(0.0, s, 0.0, s).unwrap();
+        let tol = GEOM_CONTAINS_REL * w.scale();
+        assert_eq!(w.violation([-tol, 0.5 * s]), tol, "the row is exact");
+        assert!(voronoi_cells(&w, &[[-tol, 0.5 * s], [0.5 * s, 0.5 * s]]).is_ok());
+        let beyond = -tol.next_up();
+        assert!(matches!(
+            voronoi_cells(&w, &[[beyond, 0.5 * s], [0.5 * s, 0.5 * s]]),
+            Err(GeometryError::AgentOutsideRegion { agent: 0, .. })
+        ));
+    }
+}
+
+/// "At one point" is to `GEOM_COINCIDENT_REL · scale(W)` at every scale:
+/// two agents half that distance apart are refused by eq. (6)
+/// (`CoincidentAgents`, the tolerance reported, by hand `τ = 1e-9 · s√2`),
+/// twice that distance apart they have their two cells.
+#[test]
+fn the_coincidence_tolerance_scales_with_the_region() {
+    use ccmpc::eq06_voronoi_cell::voronoi_cells;
+    use ccmpc::prec::GEOM_COINCIDENT_REL;
+    for s in [1e-4, 1.0, 1e4] {
+        let w = ConvexPolygon::rectangle(0.0, s, 0.0, s).unwrap();
+        let tau = GEOM_COINCIDENT_REL * s * std::f64::consts::SQRT_2;
+        let pair = |d: f64| vec![[0.5 * s, 0.5 * s], [0.5 * s + d, 0.5 * s]];
+        match voronoi_cells(&w, &pair(0.5 * tau)) {
+            Err(GeometryError::CoincidentAgents {
+                i: 0,
+                j: 1,
+                tolerance,
+                ..
+            }) => {
+                assert!((tolerance - tau).abs() <= 1e-12 * tau, "scale {s}");
+            }
+            other => panic!("scale {s}: {other:?}"),
+        }
+        assert_eq!(
+            voronoi_cells(&w, &pair(2.0 * tau)).unwrap().len(),
+            2,
+            "scale {s}"
+        );
+    }
+}
