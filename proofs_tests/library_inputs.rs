@@ -438,3 +438,60 @@ fn the_coincidence_tolerance_scales_with_the_region() {
         );
     }
 }
+
+/// The bisector clips keep a vertex of `W` that lies just off a bisector,
+/// at every scale (the on-line and merge tolerances are relative to
+/// `scale(W)`): two agents at `(1, 2)` and `(3, 2)` (times `s`) in the
+/// "house" `(0, 0), (6, 0), (6, 4), (2 + δ, 6), (0, 4)`, `δ = 6e-6`, whose
+/// apex is `δ s` beyond their bisector `x = 2` — `6e-10` at `s = 1e-4`. By
+/// hand (shoelace, roof `y_l(x) = 4 + 2x/(2 + δ)`): agent 0's cell is the
+/// house left of `x = 2`, agent 1's the rest, apex included.
+#[test]
+fn a_region_vertex_just_off_a_bisector_is_kept_at_every_scale() {
+    use ccmpc::eq06_voronoi_cell::{voronoi_cells, voronoi_cells_par};
+    let d = 6e-6;
+    let left = |x: f64| 4.0 + 2.0 * x / (2.0 + d);
+    let shoelace = |v: &[[f64; 2]]| {
+        let n = v.len();
+        0.5 * (0..n)
+            .map(|i| v[i][0] * v[(i + 1) % n][1] - v[(i + 1) % n][0] * v[i][1])
+            .sum::<f64>()
+    };
+    let house = [
+        [0.0, 0.0],
+        [6.0, 0.0],
+        [6.0, 4.0],
+        [2.0 + d, 6.0],
+        [0.0, 4.0],
+    ];
+    let cells = [
+        vec![[0.0, 0.0], [2.0, 0.0], [2.0, left(2.0)], [0.0, 4.0]],
+        vec![
+            [2.0, 0.0],
+            [6.0, 0.0],
+            [6.0, 4.0],
+            [2.0 + d, 6.0],
+            [2.0, left(2.0)],
+        ],
+    ];
+    for s in [1e-4, 1.0, 1e4] {
+        let w = ConvexPolygon::from_vertices(house.iter().map(|v| [s * v[0], s * v[1]]).collect())
+            .unwrap();
+        let agents = [[s, 2.0 * s], [3.0 * s, 2.0 * s]];
+        for (route, got) in [
+            ("eq. (6)", voronoi_cells(&w, &agents).unwrap()),
+            ("Delaunay", voronoi_cells_par(&w, &agents).unwrap()),
+        ] {
+            for (c, want) in got.iter().zip(&cells) {
+                let area = s * s * shoelace(want);
+                assert!(
+                    (c.area() - area).abs() <= 1e-12 * area,
+                    "{route}, scale {s}, agent {}: area {} instead of {area}",
+                    c.agent,
+                    c.area()
+                );
+                assert_eq!(c.vertices().len(), want.len(), "{route}, scale {s}");
+            }
+        }
+    }
+}
