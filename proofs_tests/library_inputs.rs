@@ -495,3 +495,40 @@ fn a_region_vertex_just_off_a_bisector_is_kept_at_every_scale() {
         }
     }
 }
+
+/// "Numerically empty" is an area of at most `GEOM_AREA_REL · scale(W)²`
+/// at every scale: with agent 0 at the corner `(0, 0)` of `[0, s]²` and
+/// agent 1 at `(a, a)`, agent 0's cell is the triangle `x + y ≤ a` of area
+/// `a²/2` (by hand). At `a²/2 = 100 · GEOM_AREA_REL · scale²` it is a cell;
+/// at `0.01 · GEOM_AREA_REL · scale²` it is `ZeroAreaCell`, reporting that
+/// tolerance.
+#[test]
+fn the_empty_cell_tolerance_scales_with_the_area() {
+    use ccmpc::eq06_voronoi_cell::voronoi_cells;
+    use ccmpc::prec::GEOM_AREA_REL;
+    for s in [1e-4, 1.0, 1e4] {
+        let w = ConvexPolygon::rectangle(0.0, s, 0.0, s).unwrap();
+        let area_tol = GEOM_AREA_REL * w.scale() * w.scale();
+        let side = |area: f64| (2.0 * area).sqrt();
+        let a = side(100.0 * area_tol);
+        let cells = voronoi_cells(&w, &[[0.0, 0.0], [a, a]]).unwrap();
+        assert!(
+            (cells[0].area() - 0.5 * a * a).abs() <= 1e-6 * a * a,
+            "scale {s}"
+        );
+        let a = side(0.01 * area_tol);
+        match voronoi_cells(&w, &[[0.0, 0.0], [a, a]]) {
+            Err(GeometryError::ZeroAreaCell {
+                agent: 0,
+                tolerance,
+                ..
+            }) => {
+                assert!(
+                    (tolerance - 2e-12 * s * s).abs() <= 1e-12 * tolerance,
+                    "scale {s}"
+                );
+            }
+            other => panic!("scale {s}: {other:?}"),
+        }
+    }
+}
