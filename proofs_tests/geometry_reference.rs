@@ -254,3 +254,27 @@ fn coincident_agents_are_named_by_both_routes() {
         }
     }
 }
+
+/// With two coincident pairs, both all-cells routes name the one with the
+/// lowest index: agents 0 and 4 rather than 1 and 3.
+#[test]
+fn of_two_coincident_pairs_the_lowest_is_named() {
+    use ccmpc::eq06_voronoi_cell::voronoi_cells_par;
+    let w = ConvexPolygon::rectangle(-10.0, 10.0, -10.0, 10.0).unwrap();
+    let agents = [
+        [0.0, 0.0],
+        [3.0, 3.0],
+        [5.0, 5.0],
+        [3.0, 3.0 + 1e-12],
+        [1e-12, 0.0],
+    ];
+    for e in [
+        voronoi_cells(&w, &agents).unwrap_err(),
+        voronoi_cells_par(&w, &agents).unwrap_err(),
+    ] {
+        assert!(
+            matches!(e, GeometryError::CoincidentAgents { i: 0, j: 4, .. }),
+            "{e}"
+        );
+    }
+}

@@ -454,10 +454,12 @@ fn checked_neighbours(
 ) -> Result<Vec<Vec<usize>>, GeometryError> {
     check_all_inside(region, positions)?;
     let nb = delaunay_neighbours(positions)?;
+    // Each pair is met from both ends; the first found is the one with the
+    // lowest index (the agents are scanned in order and none below it is
+    // coincident with anything), as a scan of `j > i` only would find it.
     for (i, list) in nb.iter().enumerate() {
         if let Some(e) = list
             .iter()
-            .filter(|&&j| j > i)
             .find_map(|&j| coincident(region, positions, i, j))
         {
             return Err(e);
