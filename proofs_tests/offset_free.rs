@@ -162,12 +162,7 @@ pub(crate) fn estimated_controller(pred: &PositionSetup) -> (PositionSetup, Ccmp
         &(DMatrix::identity(2, 2) * ccmpc::ext_offset_free::DEFAULT_DISTURBANCE_WALK),
     )
     .unwrap();
-    let mut Q = DMatrix::zeros(6, 6);
-    Q.view_mut((0, 0), (4, 4))
-        .copy_from(&CcmpcSettings::default().Q_step);
-    let settings = CcmpcSettings::default()
-        .with_weights(Q, CcmpcSettings::default().R_step)
-        .with_disturbance(DisturbancePolicy::Estimated);
+    let settings = ccmpc::ext_offset_free::augmented_settings(CcmpcSettings::default(), 2);
     let ctrl = Ccmpc::new(&aug.plant, settings).unwrap();
     (aug, ctrl)
 }

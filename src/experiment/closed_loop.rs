@@ -29,7 +29,7 @@ use super::tally::{Extent, Tally, Totals};
 use crate::deployment::{AgentError, DeploymentAgent, Fleet, FleetError};
 use crate::eq03_observer::ObserverError;
 use crate::ext_offset_free::{
-    augmented_setup, planar_acceleration, DisturbancePolicy, OffsetFreeError,
+    augmented_settings, augmented_setup, planar_acceleration, DisturbancePolicy, OffsetFreeError,
 };
 use crate::geometry::{ConvexPolygon, GeometryError};
 use crate::paper::{PositionSetup, SetupError};
@@ -284,9 +284,11 @@ fn simulate(
         _ => (pred, None),
     };
     let estimating = estimator.as_ref().unwrap_or(&fast);
-    let mut fleet = fleet(scenario, region, &pred, estimating)?;
-    let (process_base, measurement) = noise(scenario, &fast)?;
+    // The disturbance states of `estimated` (0 otherwise), after the 4 of
+    // (18).
     let n_d = estimating.plant.model().n() - fast.plant.model().n();
+    let mut fleet = fleet(scenario, region, (&pred, estimating), n_d)?;
+    let (process_base, measurement) = noise(scenario, &fast)?;
     let mut vehicles = vehicles(scenario, &measurement, n_d)?;
     let ss = fast.plant.steady_state_error_covariance()?;
 
@@ -597,28 +599,22 @@ fn augmented(
 
 /// One [`DeploymentAgent`] per vehicle, each with the scenario's
 /// controller, back end and policies, and the fast observer as its
-/// estimator.
+/// estimator (and `n_d` disturbance states under `estimated`).
 fn fleet(
     scenario: &Scenario,
     region: ConvexPolygon,
-    pred: &PositionSetup,
-    fast: &PositionSetup,
+    (pred, fast): (&PositionSetup, &PositionSetup),
+    n_d: usize,
 ) -> Result<Fleet<SelectedBackend>, ExperimentError> {
     let c = &scenario.controller;
     let backend = c
         .qp_backend
         .backend()
         .map_err(|e| SetupError::Controller(e.into()))?;
-    // The disturbance states of `estimated`, after the 4 of (18); the cost
-    // gives them no weight (no input moves them).
-    let n = pred.plant.model().n();
-    let n_d = n - 4;
-    let mut settings = c.settings();
-    if n_d > 0 {
-        let mut Q = nalgebra::DMatrix::zeros(n, n);
-        Q.view_mut((0, 0), (4, 4)).copy_from(&settings.Q_step);
-        settings.Q_step = Q;
-    }
+    let settings = match c.disturbance {
+        DisturbancePolicy::Estimated => augmented_settings(c.settings(), n_d),
+        _ => c.settings(),
+    };
     let ctrl = pred.controller_with_backend(settings, backend)?;
     let agent = DeploymentAgent::new(ctrl, c.policies())
         .and_then(|a| a.with_estimator(&fast.plant))

@@ -4,6 +4,7 @@
 use nalgebra::DMatrix;
 
 use super::{numerical_rank, OffsetFreeError};
+use crate::controller::CcmpcSettings;
 use crate::deployment::Plant;
 use crate::eq01_continuous_model::{check_observable, ContinuousModel, StateLayout};
 use crate::eq02_discretisation::{sigma_delta, DiscreteModel};
@@ -198,4 +199,37 @@ pub fn augmented_setup(
         Sigma_d,
         plant,
     })
+}
+
+/// `settings` for the controller of the augmented plant of
+/// [`augmented_setup`] with `n_d` disturbance states: `Q_step` (`n × n`,
+/// for the states of the unaugmented plant) padded with zero rows and
+/// columns for the disturbance states, which no input moves and the cost
+/// therefore does not weigh, and the policy
+/// [`DisturbancePolicy::Estimated`](super::DisturbancePolicy::Estimated).
+/// A `Q_step` that is not square is left as it is, for the controller's
+/// checks to refuse by name.
+///
+/// # Example
+/// ```
+/// use ccmpc::CcmpcSettings;
+/// use ccmpc::ext_offset_free::{augmented_settings, DisturbancePolicy};
+/// let s = augmented_settings(CcmpcSettings::default(), 2);
+/// assert_eq!(s.Q_step.shape(), (6, 6));
+/// assert_eq!(s.Q_step[(0, 0)], CcmpcSettings::default().Q_step[(0, 0)]);
+/// assert_eq!(s.Q_step.view((4, 0), (2, 6)).abs().max(), 0.0);
+/// assert_eq!(s.disturbance, DisturbancePolicy::Estimated);
+/// ```
+#[must_use]
+pub fn augmented_settings(settings: CcmpcSettings, n_d: usize) -> CcmpcSettings {
+    let settings = settings.with_disturbance(super::DisturbancePolicy::Estimated);
+    if !settings.Q_step.is_square() {
+        // Left as it is, for the controller's check to name it.
+        return settings;
+    }
+    let n = settings.Q_step.nrows();
+    let mut Q = DMatrix::zeros(n + n_d, n + n_d);
+    Q.view_mut((0, 0), (n, n)).copy_from(&settings.Q_step);
+    let R = settings.R_step.clone();
+    settings.with_weights(Q, R)
 }

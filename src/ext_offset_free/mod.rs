@@ -61,7 +61,9 @@ use thiserror::Error;
 use crate::linalg::InputError;
 use crate::paper::SetupError;
 
-pub use augmented::{augmented_model, augmented_setup, check_detectable, planar_acceleration};
+pub use augmented::{
+    augmented_model, augmented_settings, augmented_setup, check_detectable, planar_acceleration,
+};
 pub use target::{AugmentedMean, SteadyStateTarget, TargetMap};
 
 /// The default per-axis `Q_d` of the augmented 0.2 s prediction observer of
