@@ -129,6 +129,7 @@ pub mod prop2_positive_definite;
 pub mod ext_offset_free;
 pub mod ext_soft_constraints;
 
+pub mod campaign;
 pub mod controller;
 pub mod deployment;
 pub mod experiment;

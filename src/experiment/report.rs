@@ -135,6 +135,9 @@ pub struct Summary {
     pub agents: usize,
     /// Outer steps simulated.
     pub outer_steps: usize,
+    /// Inner steps simulated (each taken by every agent).
+    #[serde(default)]
+    pub inner_steps: usize,
     /// The noise seed.
     pub seed: u64,
     /// Whether noise was simulated.

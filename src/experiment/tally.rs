@@ -348,6 +348,7 @@ impl Tally {
             scenario: scenario.name.clone(),
             agents: per_agent.len(),
             outer_steps,
+            inner_steps: extent.inner_steps,
             seed: scenario.noise.seed,
             noise_enabled: scenario.noise.enabled,
             mu_eps_policy: c.mu_eps,

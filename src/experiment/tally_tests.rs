@@ -52,6 +52,7 @@ fn summarise(
         scenario: scenario.name.clone(),
         agents: n_agents,
         outer_steps: by_agent.first().map_or(0, Vec::len),
+        inner_steps: extent.inner_steps,
         seed: scenario.noise.seed,
         noise_enabled: scenario.noise.enabled,
         mu_eps_policy: c.mu_eps,

@@ -1,0 +1,217 @@
+//! Random fleets for campaigns: a random convex region and random starts
+//! inside it, drawn from the trial's generator.
+
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+use super::CampaignError;
+use crate::experiment::{AgentStart, Region, Scenario};
+use crate::geometry::ConvexPolygon;
+
+/// How the agents' starts are drawn inside the region.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Starts {
+    /// Uniform in the region.
+    #[default]
+    Uniform,
+    /// Around one point drawn uniformly in the region: each start is that
+    /// point plus a normal deviate of standard deviation
+    /// [`CLUSTER_SPREAD`] times the diameter along each axis, redrawn until
+    /// it falls in the region.
+    Clustered,
+}
+
+/// The standard deviation of a clustered start about its cluster's point,
+/// as a fraction of the region's diameter.
+pub const CLUSTER_SPREAD: f64 = 0.05;
+
+/// The draws a start may take before the fleet is refused
+/// ([`CampaignError::Placement`]).
+pub const PLACEMENT_ATTEMPTS: usize = 10_000;
+
+/// A random fleet: the number of agents, the region and the starts.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RandomFleet {
+    /// The number of agents, `[min, max]`, drawn uniformly.
+    pub agents: [usize; 2],
+    /// The number of sides of the region (at least 3).
+    pub sides: usize,
+    /// The diameter of the circle the region is inscribed in, m.
+    pub diameter: f64,
+    /// How the starts are drawn.
+    #[serde(default)]
+    pub starts: Starts,
+    /// The smallest distance between two starts, m.
+    #[serde(default = "default_separation")]
+    pub min_separation: f64,
+}
+
+fn default_separation() -> f64 {
+    1.0
+}
+
+impl RandomFleet {
+    /// Checks the fleet's parameters.
+    ///
+    /// # Errors
+    /// [`CampaignError::Invalid`] naming the field: `agents` not `1 ≤ min ≤
+    /// max`, `sides < 3`, a `diameter` or `min_separation` that is not
+    /// positive and finite. (Whether the starts fit is found when they are
+    /// drawn: [`CampaignError::Placement`] for that trial.)
+    pub fn validate(&self, field: &str) -> Result<(), CampaignError> {
+        let invalid = |name: &str, value: String, expected: &str| CampaignError::Invalid {
+            field: format!("{field}.{name}"),
+            value,
+            expected: expected.to_owned(),
+        };
+        let [lo, hi] = self.agents;
+        if lo == 0 || lo > hi {
+            return Err(invalid(
+                "agents",
+                format!("[{lo}, {hi}]"),
+                "[min, max] with 1 ≤ min ≤ max",
+            ));
+        }
+        if self.sides < 3 {
+            return Err(invalid("sides", self.sides.to_string(), "at least 3"));
+        }
+        for (name, v) in [
+            ("diameter", self.diameter),
+            ("min_separation", self.min_separation),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(invalid(
+                    name,
+                    v.to_string(),
+                    "a positive finite length in m",
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// A random convex region with [`RandomFleet::sides`] vertices on the
+    /// circle of diameter [`RandomFleet::diameter`] about the origin: the
+    /// vertices' angles are drawn uniformly and sorted, and redrawn while
+    /// two neighbours are less than half the regular spacing `2π/s` apart
+    /// (so that no side is degenerate). Points on a circle in angular order
+    /// are in convex position, so the polygon is convex.
+    ///
+    /// # Errors
+    /// [`CampaignError::Placement`] if no such angles are drawn in
+    /// [`PLACEMENT_ATTEMPTS`] tries.
+    pub fn region<R: Rng + ?Sized>(&self, rng: &mut R) -> Result<ConvexPolygon, CampaignError> {
+        let tau = std::f64::consts::TAU;
+        let gap = 0.5 * tau / self.sides as f64;
+        let r = 0.5 * self.diameter;
+        for _ in 0..PLACEMENT_ATTEMPTS {
+            let mut angles: Vec<f64> = (0..self.sides)
+                .map(|_| rng.random_range(0.0..tau))
+                .collect();
+            angles.sort_by(f64::total_cmp);
+            let wrap = angles[0] + tau - angles[self.sides - 1];
+            if wrap < gap || angles.windows(2).any(|w| w[1] - w[0] < gap) {
+                continue;
+            }
+            let vertices = angles.iter().map(|a| [r * a.cos(), r * a.sin()]).collect();
+            return ConvexPolygon::from_vertices(vertices)
+                .map_err(|e| CampaignError::Placement(format!("the region: {e}")));
+        }
+        Err(CampaignError::Placement(format!(
+            "no {} angles at least {gap} rad apart in {PLACEMENT_ATTEMPTS} draws",
+            self.sides
+        )))
+    }
+
+    /// `base` with a random fleet: the number of agents, the region
+    /// ([`RandomFleet::region`]) and the starts ([`Starts`]; each start at
+    /// least [`RandomFleet::min_separation`] from the others and from the
+    /// region's edges by half of it), all from `rng`; the starts hover at
+    /// `base`'s first agent's altitude and velocity.
+    ///
+    /// # Errors
+    /// [`CampaignError::Placement`] when a start cannot be placed in
+    /// [`PLACEMENT_ATTEMPTS`] draws.
+    pub fn scenario<R: Rng + ?Sized>(
+        &self,
+        base: &Scenario,
+        rng: &mut R,
+    ) -> Result<Scenario, CampaignError> {
+        let n = rng.random_range(self.agents[0]..=self.agents[1]);
+        let region = self.region(rng)?;
+        let (lo, hi) = bounds(region.vertices());
+        let uniform = |rng: &mut R| {
+            [
+                rng.random_range(lo[0]..hi[0]),
+                rng.random_range(lo[1]..hi[1]),
+            ]
+        };
+        let sigma = CLUSTER_SPREAD * self.diameter;
+        let centre = loop {
+            let p = uniform(rng);
+            if region.contains(p, 0.0) {
+                break p;
+            }
+        };
+        let template = base.agents.first().copied().unwrap_or(AgentStart {
+            position: [0.0; 2],
+            velocity: [0.0; 2],
+            altitude: crate::paper::ALTITUDE,
+        });
+        let edge = -0.5 * self.min_separation;
+        let mut starts: Vec<[f64; 2]> = Vec::with_capacity(n);
+        for k in 0..n {
+            let placed = (0..PLACEMENT_ATTEMPTS).find_map(|_| {
+                let p = match self.starts {
+                    Starts::Uniform => uniform(rng),
+                    Starts::Clustered => {
+                        let z: [f64; 2] = [
+                            rng.sample(rand_distr::StandardNormal),
+                            rng.sample(rand_distr::StandardNormal),
+                        ];
+                        [centre[0] + sigma * z[0], centre[1] + sigma * z[1]]
+                    }
+                };
+                let apart = starts
+                    .iter()
+                    .all(|q| (p[0] - q[0]).hypot(p[1] - q[1]) >= self.min_separation);
+                (region.contains(p, edge) && apart).then_some(p)
+            });
+            match placed {
+                Some(p) => starts.push(p),
+                None => {
+                    return Err(CampaignError::Placement(format!(
+                        "start {k} of {n}: no point {} m from the others and inside the region in {PLACEMENT_ATTEMPTS} draws",
+                        self.min_separation
+                    )))
+                }
+            }
+        }
+        let mut s = base.clone();
+        s.region = Region {
+            vertices: region.vertices().to_vec(),
+        };
+        s.agents = starts
+            .into_iter()
+            .map(|position| AgentStart {
+                position,
+                ..template
+            })
+            .collect();
+        Ok(s)
+    }
+}
+
+fn bounds(v: &[[f64; 2]]) -> ([f64; 2], [f64; 2]) {
+    let mut lo = [f64::INFINITY; 2];
+    let mut hi = [f64::NEG_INFINITY; 2];
+    for p in v {
+        for d in 0..2 {
+            lo[d] = lo[d].min(p[d]);
+            hi[d] = hi[d].max(p[d]);
+        }
+    }
+    (lo, hi)
+}

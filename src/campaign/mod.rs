@@ -1,0 +1,322 @@
+//! Monte Carlo campaigns (an extension beyond the paper; issue "Monte
+//! Carlo campaigns", in progress): many seeded runs of the closed loop over
+//! fleets and a grid of policies, the evidence a probabilistic guarantee
+//! needs.
+//!
+//! What exists so far: the campaign file ([`Campaign`], TOML), random
+//! fleets ([`RandomFleet`]), the derivation of every trial's generator from
+//! `(campaign seed, fleet, trial index)` ([`trial_rng`]) so that a trial's
+//! result depends on nothing else (not the thread count, not the other
+//! trials), and one trial run to its record ([`run_trial`],
+//! [`TrialRecord`]). The runner (parallel trials appended to `trials.csv`,
+//! `--resume`, progress), the statistics with their Clopper–Pearson
+//! intervals, the plots and `docs/campaigns.md` are to come.
+//!
+//! The trial `k` of every policy cell of one fleet draws the same fleet and
+//! the same noise (common random numbers), so that policies are compared
+//! on the same draws.
+
+mod fleet;
+mod trial;
+
+use std::path::{Path, PathBuf};
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+pub use fleet::{RandomFleet, Starts, CLUSTER_SPREAD, PLACEMENT_ATTEMPTS};
+pub use trial::{run_trial, TrialOutcome, TrialRecord};
+
+use crate::experiment::{load_scenario, InfeasiblePolicy, Scenario};
+use crate::ext_offset_free::DisturbancePolicy;
+use crate::ext_tightening::Tightening;
+
+/// A campaign that cannot be read or run.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[non_exhaustive]
+pub enum CampaignError {
+    /// The TOML text does not parse into a campaign.
+    #[error("cannot read the campaign: {0}")]
+    Parse(String),
+    /// A field has a value the campaign cannot use.
+    #[error("{field} = {value}: expected {expected}")]
+    Invalid {
+        /// The field, as a TOML path.
+        field: String,
+        /// The value found.
+        value: String,
+        /// What was expected.
+        expected: String,
+    },
+    /// A random fleet could not be drawn (a trial's failure, recorded as
+    /// such).
+    #[error("cannot place the random fleet: {0}")]
+    Placement(String),
+}
+
+/// One fleet of a campaign file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "snake_case")]
+pub enum FleetSpec {
+    /// A scenario file, relative to the campaign file: run as it is, with
+    /// the trial's noise seed.
+    Scenario(PathBuf),
+    /// A random fleet drawn per trial, with the §4.4 settings otherwise.
+    Random(RandomFleet),
+}
+
+/// A fleet ready to run: its scenario read, or its random fleet with the
+/// scenario whose settings it takes.
+#[derive(Debug, Clone, PartialEq)]
+pub enum FleetSource {
+    /// A scenario, its noise seed replaced per trial.
+    Scenario(Box<Scenario>),
+    /// A random fleet on `base`'s settings.
+    Random {
+        /// The settings (§4.4's).
+        base: Box<Scenario>,
+        /// The fleet's law.
+        fleet: RandomFleet,
+    },
+}
+
+impl FleetSource {
+    /// A short name for reports: the scenario's name, or
+    /// `random-<sides>gon-<min>-<max>`.
+    #[must_use]
+    pub fn name(&self) -> String {
+        match self {
+            FleetSource::Scenario(s) => s.name.clone(),
+            FleetSource::Random { fleet, .. } => format!(
+                "random-{}gon-{}-{}",
+                fleet.sides, fleet.agents[0], fleet.agents[1]
+            ),
+        }
+    }
+}
+
+/// The grid of policies: every combination is a cell.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PolicyGrid {
+    /// The tightenings ([`Tightening`]).
+    pub tightening: Vec<Tightening>,
+    /// The infeasibility policies ([`InfeasiblePolicy`]).
+    pub infeasible: Vec<InfeasiblePolicy>,
+    /// The disturbance policies ([`DisturbancePolicy`]).
+    pub disturbance: Vec<DisturbancePolicy>,
+}
+
+impl Default for PolicyGrid {
+    /// The paper's policies only: one cell.
+    fn default() -> Self {
+        Self {
+            tightening: vec![Tightening::Paper],
+            infeasible: vec![InfeasiblePolicy::ShiftPreviousPlan],
+            disturbance: vec![DisturbancePolicy::Paper],
+        }
+    }
+}
+
+/// One cell of the grid.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Policy {
+    /// The tightening.
+    pub tightening: Tightening,
+    /// The infeasibility policy.
+    pub infeasible: InfeasiblePolicy,
+    /// The disturbance policy.
+    pub disturbance: DisturbancePolicy,
+}
+
+impl PolicyGrid {
+    /// The cells, tightening slowest, disturbance fastest.
+    #[must_use]
+    pub fn cells(&self) -> Vec<Policy> {
+        let mut out = Vec::new();
+        for &tightening in &self.tightening {
+            for &infeasible in &self.infeasible {
+                for &disturbance in &self.disturbance {
+                    out.push(Policy {
+                        tightening,
+                        infeasible,
+                        disturbance,
+                    });
+                }
+            }
+        }
+        out
+    }
+}
+
+impl Policy {
+    /// `scenario` with this cell's policies.
+    #[must_use]
+    pub fn apply(&self, mut scenario: Scenario) -> Scenario {
+        scenario.controller.tightening = self.tightening;
+        scenario.controller.infeasible = self.infeasible;
+        scenario.controller.disturbance = self.disturbance;
+        scenario
+    }
+}
+
+/// A campaign: fleets × a grid of policies × seeded trials.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Campaign {
+    /// A name for reports.
+    pub name: String,
+    /// The campaign seed: every trial's generator derives from it
+    /// ([`trial_rng`]).
+    pub seed: u64,
+    /// Trials per cell (fleet × policy).
+    pub trials: usize,
+    /// Overrides every fleet's `timing.duration`, s.
+    #[serde(default)]
+    pub duration: Option<f64>,
+    /// The fleets.
+    pub fleets: Vec<FleetSpec>,
+    /// The grid of policies.
+    #[serde(default)]
+    pub grid: PolicyGrid,
+}
+
+impl Campaign {
+    /// Reads and checks a campaign from TOML text.
+    ///
+    /// # Errors
+    /// [`CampaignError::Parse`] for text that is not a campaign (with
+    /// toml's line and column), [`CampaignError::Invalid`] for values
+    /// [`Campaign::validate`] refuses.
+    pub fn from_toml(text: &str) -> Result<Self, CampaignError> {
+        let c: Campaign = toml::from_str(text)
+            .map_err(|e| CampaignError::Parse(e.to_string().trim().to_owned()))?;
+        c.validate()?;
+        Ok(c)
+    }
+
+    /// Checks the campaign.
+    ///
+    /// # Errors
+    /// [`CampaignError::Invalid`] naming the field: no trials, no fleets,
+    /// an empty axis of the grid, a random fleet's parameters
+    /// ([`RandomFleet::validate`]), a duration that is not positive (the
+    /// scenario files are checked when read: [`Campaign::fleet_sources`]).
+    pub fn validate(&self) -> Result<(), CampaignError> {
+        let invalid = |field: &str, value: String, expected: &str| CampaignError::Invalid {
+            field: field.to_owned(),
+            value,
+            expected: expected.to_owned(),
+        };
+        if self.trials == 0 {
+            return Err(invalid(
+                "trials",
+                "0".to_owned(),
+                "at least 1 trial per cell",
+            ));
+        }
+        if self.fleets.is_empty() {
+            return Err(invalid("fleets", "[]".to_owned(), "at least one fleet"));
+        }
+        let g = &self.grid;
+        for (name, len) in [
+            ("grid.tightening", g.tightening.len()),
+            ("grid.infeasible", g.infeasible.len()),
+            ("grid.disturbance", g.disturbance.len()),
+        ] {
+            if len == 0 {
+                return Err(invalid(name, "[]".to_owned(), "at least one policy"));
+            }
+        }
+        for (i, f) in self.fleets.iter().enumerate() {
+            if let FleetSpec::Random(r) = f {
+                r.validate(&format!("fleets[{i}].random"))?;
+            }
+        }
+        if let Some(d) = self.duration {
+            if !(d.is_finite() && d > 0.0) {
+                return Err(invalid(
+                    "duration",
+                    d.to_string(),
+                    "a positive finite time in s",
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// The fleets ready to run: scenario files read relative to `dir` (the
+    /// campaign file's folder), `duration` applied, each scenario
+    /// validated.
+    ///
+    /// # Errors
+    /// [`CampaignError::Invalid`] naming the fleet for a scenario file that
+    /// cannot be read or is not valid (with its message), or a duration the
+    /// scenario refuses.
+    pub fn fleet_sources(&self, dir: &Path) -> Result<Vec<FleetSource>, CampaignError> {
+        self.fleets
+            .iter()
+            .enumerate()
+            .map(|(i, f)| {
+                let fail =
+                    |value: String, e: &(dyn std::error::Error + 'static)| CampaignError::Invalid {
+                        field: format!("fleets[{i}]"),
+                        value,
+                        expected: format!(
+                            "a scenario that can be run ({})",
+                            crate::experiment::error_chain(e)
+                        ),
+                    };
+                let (mut base, fleet) = match f {
+                    FleetSpec::Scenario(path) => {
+                        let full = dir.join(path);
+                        let s = load_scenario(&full)
+                            .map_err(|e| fail(path.display().to_string(), &e))?;
+                        (s, None)
+                    }
+                    FleetSpec::Random(r) => (Scenario::default(), Some(r.clone())),
+                };
+                if let Some(d) = self.duration {
+                    base.timing.duration = d;
+                }
+                base.validate().map_err(|e| fail(base.name.clone(), &e))?;
+                Ok(match fleet {
+                    None => FleetSource::Scenario(Box::new(base)),
+                    Some(fleet) => FleetSource::Random {
+                        base: Box::new(base),
+                        fleet,
+                    },
+                })
+            })
+            .collect()
+    }
+}
+
+/// The generator of trial `k` of fleet `fleet` in the campaign seeded
+/// `seed`: ChaCha8 keyed by the three numbers (the key's bytes are `seed`,
+/// `fleet` and `k`, little-endian, then zeros), so that every trial has
+/// its own stream, whatever the order or the thread the trials run in.
+///
+/// # Example
+/// ```
+/// use ccmpc::campaign::trial_rng;
+/// use rand::RngCore;
+/// let a = trial_rng(7, 0, 3).next_u64();
+/// assert_eq!(a, trial_rng(7, 0, 3).next_u64());
+/// assert_ne!(a, trial_rng(7, 0, 4).next_u64());
+/// assert_ne!(a, trial_rng(7, 1, 3).next_u64());
+/// assert_ne!(a, trial_rng(8, 0, 3).next_u64());
+/// ```
+#[must_use]
+pub fn trial_rng(seed: u64, fleet: usize, k: usize) -> ChaCha8Rng {
+    let mut key = [0u8; 32];
+    key[..8].copy_from_slice(&seed.to_le_bytes());
+    key[8..16].copy_from_slice(&(fleet as u64).to_le_bytes());
+    key[16..24].copy_from_slice(&(k as u64).to_le_bytes());
+    ChaCha8Rng::from_seed(key)
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,246 @@
+//! The campaign file, the random fleets and one trial.
+
+use std::path::Path;
+
+use super::*;
+use crate::experiment::error_chain;
+use crate::geometry::ConvexPolygon;
+
+const CAMPAIGN: &str = r#"
+name = "test"
+seed = 11
+trials = 3
+duration = 1.0
+
+[[fleets]]
+scenario = "scenarios/paper.toml"
+
+[[fleets]]
+random = { agents = [5, 8], sides = 6, diameter = 60.0, starts = "clustered" }
+
+[grid]
+tightening = ["paper", "bonferroni"]
+infeasible = ["shift_previous_plan", "soften"]
+"#;
+
+fn repo() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+#[test]
+fn a_campaign_file_reads_and_resolves() {
+    let c = Campaign::from_toml(CAMPAIGN).unwrap();
+    assert_eq!((c.name.as_str(), c.seed, c.trials), ("test", 11, 3));
+    assert_eq!(c.grid.cells().len(), 4);
+    assert_eq!(c.grid.disturbance, vec![DisturbancePolicy::Paper]);
+    let cells = c.grid.cells();
+    assert_eq!(
+        (cells[1].tightening, cells[1].infeasible),
+        (Tightening::Paper, InfeasiblePolicy::Soften)
+    );
+    let fleets = c.fleet_sources(repo()).unwrap();
+    match &fleets[0] {
+        FleetSource::Scenario(s) => {
+            assert_eq!(s.name, "paper-4.4");
+            assert!((s.timing.duration - 1.0).abs() < 1e-15);
+        }
+        other => panic!("{other:?}"),
+    }
+    assert_eq!(fleets[1].name(), "random-6gon-5-8");
+}
+
+#[test]
+fn bad_campaigns_are_refused_by_field() {
+    let cases = [
+        (
+            CAMPAIGN.replace("trials = 3", "trials = 0"),
+            "trials = 0: expected",
+        ),
+        (
+            CAMPAIGN.replace("agents = [5, 8]", "agents = [8, 5]"),
+            "fleets[1].random.agents = [8, 5]: expected",
+        ),
+        (
+            CAMPAIGN.replace("sides = 6", "sides = 2"),
+            "fleets[1].random.sides = 2: expected at least 3",
+        ),
+        (
+            CAMPAIGN.replace(
+                "tightening = [\"paper\", \"bonferroni\"]",
+                "tightening = []",
+            ),
+            "grid.tightening = []: expected",
+        ),
+        (
+            CAMPAIGN.replace("duration = 1.0", "duration = -1.0"),
+            "duration = -1: expected",
+        ),
+        (
+            CAMPAIGN.replace("seed = 11", "sed = 11"),
+            "cannot read the campaign: ",
+        ),
+    ];
+    for (text, start) in cases {
+        let msg = error_chain(&Campaign::from_toml(&text).unwrap_err());
+        assert!(msg.starts_with(start), "{msg}");
+    }
+    let missing = CAMPAIGN.replace("scenarios/paper.toml", "scenarios/none.toml");
+    let msg = error_chain(
+        &Campaign::from_toml(&missing)
+            .unwrap()
+            .fleet_sources(repo())
+            .unwrap_err(),
+    );
+    assert!(
+        msg.starts_with("fleets[0] = scenarios/none.toml: expected a scenario that can be run ("),
+        "{msg}"
+    );
+    assert!(msg.contains("none.toml"), "{msg}");
+}
+
+fn random_fleet(starts: Starts) -> RandomFleet {
+    RandomFleet {
+        agents: [5, 12],
+        sides: 7,
+        diameter: 80.0,
+        starts,
+        min_separation: 2.0,
+    }
+}
+
+/// Regions: `sides` vertices on the circle of the given diameter, no two
+/// neighbours closer than half the regular spacing (so convex and not
+/// degenerate); starts: as many as drawn, inside by half the separation,
+/// pairwise at least the separation apart.
+#[test]
+fn random_fleets_keep_their_law() {
+    let base = Scenario::default();
+    let mut spread = [0.0; 2];
+    for (s, starts) in [Starts::Uniform, Starts::Clustered].into_iter().enumerate() {
+        let f = random_fleet(starts);
+        let mut counts = std::collections::BTreeSet::new();
+        for k in 0..60 {
+            let mut rng = trial_rng(3, 0, k);
+            let sc = f.scenario(&base, &mut rng).unwrap();
+            let w = ConvexPolygon::from_vertices(sc.region.vertices.clone()).unwrap();
+            assert_eq!(w.vertices().len(), 7);
+            for v in w.vertices() {
+                assert!((v[0].hypot(v[1]) - 40.0).abs() < 1e-9);
+            }
+            let n = sc.agents.len();
+            assert!((5..=12).contains(&n));
+            counts.insert(n);
+            for (i, a) in sc.agents.iter().enumerate() {
+                assert!(
+                    w.contains(a.position, -1.0 + 1e-9),
+                    "start {i} too near an edge"
+                );
+                assert!((a.altitude - base.agents[0].altitude).abs() < 1e-15);
+                for b in &sc.agents[i + 1..] {
+                    let d = (a.position[0] - b.position[0]).hypot(a.position[1] - b.position[1]);
+                    assert!(d >= 2.0, "{d}");
+                }
+            }
+            let c = sc.agents.iter().fold([0.0; 2], |c, a| {
+                [
+                    c[0] + a.position[0] / n as f64,
+                    c[1] + a.position[1] / n as f64,
+                ]
+            });
+            spread[s] += sc
+                .agents
+                .iter()
+                .map(|a| (a.position[0] - c[0]).hypot(a.position[1] - c[1]))
+                .sum::<f64>()
+                / n as f64;
+            assert!(sc.validate().is_ok());
+        }
+        assert!(counts.len() >= 6, "agent counts drawn: {counts:?}");
+    }
+    // Clustered starts lie closer to their mean than uniform ones.
+    assert!(spread[1] < 0.5 * spread[0], "{spread:?}");
+}
+
+#[test]
+fn a_fleet_that_cannot_be_placed_is_a_failed_trial_with_its_reason() {
+    let f = RandomFleet {
+        min_separation: 30.0,
+        ..random_fleet(Starts::Uniform)
+    };
+    let src = FleetSource::Random {
+        base: Box::new(Scenario::default()),
+        fleet: f,
+    };
+    let r = run_trial(1, 0, &src, PolicyGrid::default().cells()[0], 0);
+    match &r.outcome {
+        TrialOutcome::Failed(reason) => {
+            assert!(
+                reason.starts_with("cannot place the random fleet: start "),
+                "{reason}"
+            );
+        }
+        other => panic!("{other:?}"),
+    }
+    assert_eq!((r.outer_steps, r.agent_inner_steps), (0, 0));
+}
+
+fn short_paper() -> FleetSource {
+    let mut s = Scenario::default();
+    s.timing.duration = 1.0;
+    FleetSource::Scenario(Box::new(s))
+}
+
+/// A trial depends on its `(seed, fleet, k)` only; every policy cell's
+/// trial `k` runs the same noise; its counts add up.
+#[test]
+fn a_trial_is_reproducible_and_its_counts_add_up() {
+    let cells = PolicyGrid {
+        tightening: vec![Tightening::Paper, Tightening::Bonferroni],
+        ..PolicyGrid::default()
+    }
+    .cells();
+    let src = short_paper();
+    let strip = |mut r: TrialRecord| {
+        (r.solve_us_p50, r.solve_us_p99) = (None, None);
+        r
+    };
+    let a = strip(run_trial(5, 0, &src, cells[0], 2));
+    assert_eq!(a, strip(run_trial(5, 0, &src, cells[0], 2)));
+    let b = run_trial(5, 0, &src, cells[1], 2);
+    assert_eq!(a.seed, b.seed, "common random numbers across cells");
+    assert_ne!(a.seed, run_trial(5, 0, &src, cells[0], 3).seed);
+    assert_eq!(a.outcome, TrialOutcome::Complete);
+    assert_eq!(a.agents, 4);
+    assert_eq!(a.outer_steps, 5);
+    assert_eq!(a.agent_inner_steps, 4 * 1000);
+    assert_eq!(a.optimal_steps + a.softened_steps + a.fallback_steps, 4 * 5);
+    assert!(a.settled_distance.is_some_and(|d| d > 0.0));
+    assert_eq!(a.gust_offset, None, "no gust within 1 s");
+}
+
+/// A run that stops is a record of what it simulated, saying why.
+#[test]
+fn a_stopped_run_is_a_stopped_trial() {
+    let mut s = Scenario::default();
+    s.timing.duration = 2.0;
+    s.quadrotor.angle_limit = 88f64.to_radians();
+    s.controller.u_max_deg = 87.0;
+    s.gust.start = 0.0;
+    s.gust.end = 2.0;
+    s.gust.mu_d = vec![0.0, 30.0, 0.0, 30.0];
+    let r = run_trial(
+        1,
+        0,
+        &FleetSource::Scenario(Box::new(s)),
+        PolicyGrid::default().cells()[0],
+        0,
+    );
+    match &r.outcome {
+        TrialOutcome::Stopped(reason) => {
+            assert!(reason.contains("thrust law undefined"), "{reason}")
+        }
+        other => panic!("{other:?}"),
+    }
+    assert!(r.outer_steps > 0 && r.outer_steps < 10);
+    assert!(r.agent_inner_steps > 0 && r.agent_inner_steps < 4 * 2000);
+}
