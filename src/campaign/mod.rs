@@ -7,16 +7,19 @@
 //! fleets ([`RandomFleet`]), the derivation of every trial's generator from
 //! `(campaign seed, fleet, trial index)` ([`trial_rng`]) so that a trial's
 //! result depends on nothing else (not the thread count, not the other
-//! trials), and one trial run to its record ([`run_trial`],
-//! [`TrialRecord`]). The runner (parallel trials appended to `trials.csv`,
-//! `--resume`, progress), the statistics with their Clopper–Pearson
-//! intervals, the plots and `docs/campaigns.md` are to come.
+//! trials), one trial run to its record ([`run_trial`], [`TrialRecord`]),
+//! and the runner ([`run_campaign`]: trials in parallel, each appended to
+//! `trials.csv` as it finishes, a resumed campaign running only what the
+//! file lacks). The statistics with their Clopper–Pearson intervals, the
+//! summary files and plots, the command-line runner with its progress bar,
+//! the shipped campaigns and `docs/campaigns.md` are to come.
 //!
 //! The trial `k` of every policy cell of one fleet draws the same fleet and
 //! the same noise (common random numbers), so that policies are compared
 //! on the same draws.
 
 mod fleet;
+mod runner;
 mod trial;
 
 use std::path::{Path, PathBuf};
@@ -27,6 +30,7 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 pub use fleet::{RandomFleet, Starts, CLUSTER_SPREAD, PLACEMENT_ATTEMPTS};
+pub use runner::{read_trials, run_campaign, RunOptions, TRIALS_HEADER};
 pub use trial::{run_trial, TrialOutcome, TrialRecord};
 
 use crate::experiment::{load_scenario, InfeasiblePolicy, Scenario};
@@ -54,6 +58,16 @@ pub enum CampaignError {
     /// such).
     #[error("cannot place the random fleet: {0}")]
     Placement(String),
+    /// `trials.csv` cannot be read, written or resumed.
+    #[error("{}{}: {message}", path.display(), line.map_or(String::new(), |l| format!(", line {l}")))]
+    Trials {
+        /// The file.
+        path: PathBuf,
+        /// The line, where one is at fault.
+        line: Option<u64>,
+        /// What is wrong.
+        message: String,
+    },
 }
 
 /// One fleet of a campaign file.

@@ -244,3 +244,147 @@ fn a_stopped_run_is_a_stopped_trial() {
     assert!(r.outer_steps > 0 && r.outer_steps < 10);
     assert!(r.agent_inner_steps > 0 && r.agent_inner_steps < 4 * 2000);
 }
+
+fn scratch(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("ccmpc-campaign-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+fn tiny() -> (Campaign, Vec<FleetSource>) {
+    let c = Campaign {
+        name: "tiny".to_owned(),
+        seed: 9,
+        trials: 3,
+        duration: Some(0.4),
+        fleets: vec![
+            FleetSpec::Scenario("scenarios/paper.toml".into()),
+            FleetSpec::Random(RandomFleet {
+                agents: [3, 5],
+                sides: 5,
+                diameter: 40.0,
+                starts: Starts::Uniform,
+                min_separation: 1.0,
+            }),
+        ],
+        grid: PolicyGrid {
+            tightening: vec![Tightening::Paper, Tightening::Bonferroni],
+            ..PolicyGrid::default()
+        },
+    };
+    c.validate().unwrap();
+    let fleets = c.fleet_sources(repo()).unwrap();
+    (c, fleets)
+}
+
+fn without_times(mut v: Vec<TrialRecord>) -> Vec<TrialRecord> {
+    for r in &mut v {
+        (r.solve_us_p50, r.solve_us_p99) = (None, None);
+    }
+    v
+}
+
+fn run_in(
+    threads: usize,
+    c: &Campaign,
+    f: &[FleetSource],
+    out: &Path,
+    o: RunOptions,
+) -> Vec<TrialRecord> {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap()
+        .install(|| run_campaign(c, f, out, o, &|_, _| {}).unwrap())
+}
+
+/// Every trial once, in (fleet, cell, trial) order; `trials.csv` holds
+/// them all and reads back to the same records; 1 and 2 threads give the
+/// same records.
+#[test]
+fn a_campaign_runs_every_trial_once_on_any_thread_count() {
+    let (c, f) = tiny();
+    let (d1, d2) = (scratch("t1"), scratch("t2"));
+    let one = run_in(1, &c, &f, &d1, RunOptions::default());
+    let two = run_in(2, &c, &f, &d2, RunOptions::default());
+    assert_eq!(one.len(), 2 * 2 * 3);
+    let keys: Vec<(usize, Tightening, usize)> = one
+        .iter()
+        .map(|r| (r.fleet, r.policy.tightening, r.trial))
+        .collect();
+    let mut sorted = keys.clone();
+    sorted.sort_by_key(|&(f, t, k)| (f, t == Tightening::Bonferroni, k));
+    assert_eq!(keys, sorted);
+    assert_eq!(without_times(one.clone()), without_times(two));
+    let mut read = read_trials(&d1.join("trials.csv")).unwrap();
+    read.sort_by_key(|r| {
+        (
+            r.fleet,
+            r.policy.tightening == Tightening::Bonferroni,
+            r.trial,
+        )
+    });
+    assert_eq!(read, one);
+    assert!(one.iter().all(|r| r.outcome == TrialOutcome::Complete));
+    for d in [d1, d2] {
+        std::fs::remove_dir_all(d).unwrap();
+    }
+}
+
+/// A resumed campaign runs only what `trials.csv` lacks (here the trials
+/// 2 and 3 of every cell, and the one whose row was cut short), and ends
+/// with the records of a campaign run at once.
+#[test]
+fn a_resumed_campaign_runs_only_the_missing_trials() {
+    let (c, f) = tiny();
+    let (d, whole) = (scratch("resume"), scratch("whole"));
+    run_in(
+        2,
+        &c,
+        &f,
+        &d,
+        RunOptions {
+            trials: Some(2),
+            resume: false,
+        },
+    );
+    // Cut the last row in half, as a kill while writing would.
+    let path = d.join("trials.csv");
+    let text = std::fs::read_to_string(&path).unwrap();
+    std::fs::write(&path, &text[..text.len() - 10]).unwrap();
+    let ran = std::sync::atomic::AtomicUsize::new(0);
+    let resumed = run_campaign(
+        &c,
+        &f,
+        &d,
+        RunOptions {
+            trials: Some(4),
+            resume: true,
+        },
+        &|_, _| {
+            ran.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        },
+    )
+    .unwrap();
+    assert_eq!(ran.into_inner(), 2 * 2 * 2 + 1);
+    let at_once = run_in(
+        2,
+        &c,
+        &f,
+        &whole,
+        RunOptions {
+            trials: Some(4),
+            resume: false,
+        },
+    );
+    assert_eq!(without_times(resumed), without_times(at_once));
+    let msg =
+        error_chain(&run_campaign(&c, &f, &d, RunOptions::default(), &|_, _| {}).unwrap_err());
+    assert!(
+        msg.starts_with(&format!("{}: already exists", path.display())),
+        "{msg}"
+    );
+    for d in [d, whole] {
+        std::fs::remove_dir_all(d).unwrap();
+    }
+}
