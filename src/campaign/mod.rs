@@ -10,8 +10,8 @@
 //! trials), one trial run to its record ([`run_trial`], [`TrialRecord`]),
 //! and the runner ([`run_campaign`]: trials in parallel, each appended to
 //! `trials.csv` as it finishes, a resumed campaign running only what the
-//! file lacks). The statistics with their Clopper–Pearson intervals, the
-//! summary files and plots, the command-line runner with its progress bar,
+//! file lacks), and the statistics per cell ([`summarise`]: exit rates with
+//! exact Clopper–Pearson intervals, [`Rate`]). The summary files and plots, the command-line runner with its progress bar,
 //! the shipped campaigns and `docs/campaigns.md` are to come.
 //!
 //! The trial `k` of every policy cell of one fleet draws the same fleet and
@@ -20,6 +20,7 @@
 
 mod fleet;
 mod runner;
+mod stats;
 mod trial;
 
 use std::path::{Path, PathBuf};
@@ -31,6 +32,7 @@ use thiserror::Error;
 
 pub use fleet::{RandomFleet, Starts, CLUSTER_SPREAD, PLACEMENT_ATTEMPTS};
 pub use runner::{read_trials, run_campaign, RunOptions, TRIALS_HEADER};
+pub use stats::{summarise, summarise_cell, CellSummary, Rate, CONFIDENCE};
 pub use trial::{run_trial, TrialOutcome, TrialRecord};
 
 use crate::experiment::{load_scenario, InfeasiblePolicy, Scenario};

@@ -388,3 +388,91 @@ fn a_resumed_campaign_runs_only_the_missing_trials() {
         std::fs::remove_dir_all(d).unwrap();
     }
 }
+
+/// Clopper–Pearson at 95 %: the closed forms at `k = 0` (upper end
+/// `1 − 0.025^{1/n}`) and `k = n` (lower end `0.025^{1/n}`), the symmetry
+/// `k ↔ n − k`, R's `binom.test(5, 10)$conf.int` = `[0.1870860,
+/// 0.8129140]`, and `3 / 1000` against mpmath at 40 digits (bisection on
+/// its regularised incomplete beta): `[0.00061909993165,
+/// 0.00874202323848]`.
+#[test]
+fn rates_have_exact_intervals() {
+    let r = Rate::new(0, 10).unwrap();
+    assert_eq!((r.rate, r.lower), (0.0, 0.0));
+    assert!((r.upper - (1.0 - 0.025f64.powf(0.1))).abs() < 1e-12);
+    let r = Rate::new(10, 10).unwrap();
+    assert!((r.lower - 0.025f64.powf(0.1)).abs() < 1e-12 && (r.upper - 1.0).abs() < 1e-15);
+    let r = Rate::new(5, 10).unwrap();
+    assert!((r.lower - 0.187_086_0).abs() < 1e-7 && (r.upper - 0.812_914_0).abs() < 1e-7);
+    assert!((r.lower + r.upper - 1.0).abs() < 1e-12);
+    let r = Rate::new(3, 1000).unwrap();
+    assert!(
+        (r.lower - 0.000_619_099_931_65).abs() < 1e-13
+            && (r.upper - 0.008_742_023_238_48).abs() < 1e-13,
+        "{r:?}"
+    );
+    assert!(Rate::new(0, 0).is_none() && Rate::new(3, 2).is_none());
+}
+
+/// A cell's summary from hand-made records: failed trials count as trials
+/// but not in the rates; the shares, means and medians by hand.
+#[test]
+fn a_cell_summary_adds_up_by_hand() {
+    let policy = PolicyGrid::default().cells()[0];
+    let base = TrialRecord {
+        fleet: 0,
+        policy,
+        trial: 0,
+        seed: 1,
+        agents: 2,
+        outcome: TrialOutcome::Complete,
+        outer_steps: 5,
+        agent_inner_steps: 1000,
+        inner_steps_outside: 0,
+        optimal_steps: 8,
+        softened_steps: 0,
+        fallback_steps: 2,
+        infeasible_steps: 2,
+        settled_distance: Some(0.1),
+        gust_offset: None,
+        solve_us_p50: Some(10.0),
+        solve_us_p99: Some(30.0),
+    };
+    let records = [
+        base.clone(),
+        TrialRecord {
+            trial: 1,
+            inner_steps_outside: 3,
+            optimal_steps: 10,
+            fallback_steps: 0,
+            settled_distance: Some(0.3),
+            gust_offset: Some(0.5),
+            solve_us_p50: Some(20.0),
+            solve_us_p99: Some(50.0),
+            ..base.clone()
+        },
+        TrialRecord {
+            trial: 2,
+            outcome: TrialOutcome::Failed("no fleet".to_owned()),
+            agent_inner_steps: 0,
+            optimal_steps: 0,
+            fallback_steps: 0,
+            settled_distance: None,
+            solve_us_p50: None,
+            solve_us_p99: None,
+            ..base.clone()
+        },
+    ];
+    let s = &summarise(&records)[0];
+    assert_eq!((s.trials, s.complete, s.stopped, s.failed), (3, 2, 0, 1));
+    let step = s.step_exit_rate.unwrap();
+    assert_eq!((step.k, step.n), (3, 2000));
+    let trial = s.trial_exit_rate.unwrap();
+    assert_eq!((trial.k, trial.n), (1, 2));
+    assert_eq!(s.optimal_share, Some(18.0 / 20.0));
+    assert_eq!(s.fallback_share, Some(2.0 / 20.0));
+    assert_eq!(s.softened_share, Some(0.0));
+    assert!((s.settled_distance.unwrap() - 0.2).abs() < 1e-15);
+    assert_eq!(s.gust_offset, Some(0.5));
+    assert_eq!((s.solve_us_p50, s.solve_us_p99), (Some(15.0), Some(40.0)));
+}
