@@ -353,7 +353,28 @@ mod tests {
             &mut G_small,
             &mut h_small,
         );
-        assert!(err.is_err());
+        // It names the rows it needs, s N_p = 9.
+        assert!(matches!(
+            err,
+            Err(InputError::Shape {
+                rows: 8,
+                expected_rows: 9,
+                ..
+            })
+        ));
+        // A buffer of exactly s N_p rows is enough.
+        let (mut G_exact, mut h_exact) = (DMatrix::zeros(9, 6), DVector::zeros(9));
+        write_position_rows(
+            &H_W,
+            &c.theta,
+            &G_u_pos,
+            &free_pos,
+            &b,
+            &mut G_exact,
+            &mut h_exact,
+        )
+        .unwrap();
+        assert_relative_eq!(G_exact, G_dense, epsilon = 1e-14);
     }
 
     #[test]
