@@ -1,0 +1,141 @@
+//! What the closed loop is built from, once before the first step: the
+//! augmented plants of `estimated`, the fleet, the noise laws and the
+//! vehicles.
+
+use nalgebra::{DVector, Vector2};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use super::{sim_error, ExperimentError, Vehicle};
+use crate::deployment::{DeploymentAgent, Fleet};
+use crate::experiment::scenario::{diag, Scenario};
+use crate::ext_offset_free::{
+    augmented_settings, augmented_setup, planar_acceleration, DisturbancePolicy,
+};
+use crate::geometry::ConvexPolygon;
+use crate::paper::{PositionSetup, SetupError};
+use crate::qp::SelectedBackend;
+use crate::sim::quadrotor::{QuadState, VX, VY, X, Y, Z};
+use crate::sim::{Agent, MeasurementNoise, ProcessNoise};
+
+/// The augmented prediction and 1 ms plants of `disturbance = "estimated"`
+/// ([`augmented_setup`] with [`planar_acceleration`]): the scenario's
+/// observer weights with `Q_d` = `prediction_disturbance_lqe_Q`,
+/// `fast_disturbance_lqe_Q`, and the random walk `Σ_w` = `disturbance_walk`.
+pub(super) fn augmented(
+    scenario: &Scenario,
+    pred: &PositionSetup,
+    fast: &PositionSetup,
+) -> Result<(PositionSetup, PositionSetup), ExperimentError> {
+    let c = &scenario.controller;
+    let (B_dC, C_d) = planar_acceleration();
+    let walk = diag(&c.disturbance_walk);
+    let pred_a = augmented_setup(
+        pred,
+        &c.prediction_weights(),
+        (&B_dC, &C_d),
+        &diag(&c.prediction_disturbance_lqe_Q),
+        &walk,
+    )?;
+    let fast_a = augmented_setup(
+        fast,
+        &c.fast_weights(),
+        (&B_dC, &C_d),
+        &diag(&c.fast_disturbance_lqe_Q),
+        &walk,
+    )?;
+    Ok((pred_a, fast_a))
+}
+
+/// One [`DeploymentAgent`] per vehicle, each with the scenario's
+/// controller, back end and policies, and the fast observer as its
+/// estimator (and `n_d` disturbance states under `estimated`).
+pub(super) fn fleet(
+    scenario: &Scenario,
+    region: ConvexPolygon,
+    (pred, fast): (&PositionSetup, &PositionSetup),
+    n_d: usize,
+) -> Result<Fleet<SelectedBackend>, ExperimentError> {
+    let c = &scenario.controller;
+    let backend = c
+        .qp_backend
+        .backend()
+        .map_err(|e| SetupError::Controller(e.into()))?;
+    let settings = match c.disturbance {
+        DisturbancePolicy::Estimated => augmented_settings(c.settings(), n_d),
+        _ => c.settings(),
+    };
+    let ctrl = pred.controller_with_backend(settings, backend)?;
+    let agent = DeploymentAgent::new(ctrl, c.policies())
+        .and_then(|a| a.with_estimator(&fast.plant))
+        .and_then(|a| match c.disturbance {
+            DisturbancePolicy::Estimated => a.with_disturbance_states(n_d),
+            _ => Ok(a),
+        })
+        .map_err(ExperimentError::Agent)?;
+    Fleet::new(region, vec![agent; scenario.agents.len()])
+        .map_err(|source| ExperimentError::Round { t: 0.0, source })
+}
+
+/// The process-noise law (its mean set per inner step) and the measurement
+/// noise of the fast observer's plant, or none.
+pub(super) fn noise(
+    scenario: &Scenario,
+    fast: &PositionSetup,
+) -> Result<(ProcessNoise, MeasurementNoise), ExperimentError> {
+    if !scenario.noise.enabled {
+        return Ok((ProcessNoise::none(), MeasurementNoise::none()));
+    }
+    let n = fast.plant.model().n();
+    let process = ProcessNoise::from_covariance(&DVector::zeros(n), fast.plant.Sigma_delta())
+        .map_err(sim_error(0, 0.0))?;
+    let measurement =
+        MeasurementNoise::from_covariance(fast.plant.Sigma_gamma()).map_err(sim_error(0, 0.0))?;
+    Ok((process, measurement))
+}
+
+/// The vehicles at their starts, hovering; each estimate initialised to the
+/// true position state (§4.4), each noise stream `i` of the scenario's seed.
+pub(super) fn vehicles(
+    scenario: &Scenario,
+    measurement: &MeasurementNoise,
+    n_d: usize,
+) -> Result<Vec<Vehicle>, ExperimentError> {
+    // The disturbance estimate d̂ starts at 0.
+    let mut params = scenario.quadrotor;
+    params.T_s_in = scenario.timing.T_in;
+    scenario
+        .agents
+        .iter()
+        .enumerate()
+        .map(|(i, start)| {
+            let mut s = QuadState::zeros();
+            s[X] = start.position[0];
+            s[Y] = start.position[1];
+            s[Z] = start.altitude;
+            s[VX] = start.velocity[0];
+            s[VY] = start.velocity[1];
+            let plant = Agent::new(params, s, Vector2::zeros()).map_err(sim_error(i, 0.0))?;
+            let mut rng = ChaCha8Rng::seed_from_u64(scenario.noise.seed);
+            rng.set_stream(i as u64);
+            let y_prev = plant.measure(measurement, &mut rng);
+            Ok(Vehicle {
+                x_hat: DVector::from_iterator(
+                    4 + n_d,
+                    plant
+                        .position_state()
+                        .iter()
+                        .copied()
+                        .chain(std::iter::repeat_n(0.0, n_d)),
+                ),
+                y_prev,
+                plant,
+                command: Vector2::zeros(),
+                rng,
+                r: DVector::zeros(2),
+                y: DVector::zeros(2),
+                next: DVector::zeros(4 + n_d),
+            })
+        })
+        .collect()
+}
