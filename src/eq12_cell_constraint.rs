@@ -377,6 +377,55 @@ mod tests {
         assert_relative_eq!(G_exact, G_dense, epsilon = 1e-14);
     }
 
+    /// `recession_direction` against its definition on seeded random rows
+    /// (axis-aligned, diagonal and opposite pairs among them, zero rows
+    /// too): a direction returned is non-zero and in the cone `H d ≤ 0`;
+    /// `None` only when none of 3 600 directions on the circle is in the
+    /// cone, and `Some` whenever one is.
+    #[test]
+    fn recession_directions_lie_in_the_cone() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(12);
+        let in_cone = |H: &DMatrix<f64>, d: [f64; 2]| {
+            (0..H.nrows()).all(|k| H[(k, 0)] * d[0] + H[(k, 1)] * d[1] <= 0.0)
+        };
+        let (mut some, mut none) = (0, 0);
+        for _ in 0..2000 {
+            let s = rng.random_range(1..5);
+            let mut H = DMatrix::<f64>::zeros(s, 2);
+            for k in 0..s {
+                let row = match rng.random_range(0..5) {
+                    0 => [2.0, 0.0],
+                    1 => [0.0, -1.5],
+                    2 => [0.0, 0.0],
+                    3 if k > 0 => [-H[(k - 1, 0)], -H[(k - 1, 1)]],
+                    _ => {
+                        let a: f64 = rng.random_range(0.0..std::f64::consts::TAU);
+                        [a.cos(), a.sin()]
+                    }
+                };
+                H[(k, 0)] = row[0];
+                H[(k, 1)] = row[1];
+            }
+            let sampled = (0..3600).any(|i| {
+                let a = i as f64 * std::f64::consts::TAU / 3600.0;
+                in_cone(&H, [a.cos(), a.sin()])
+            });
+            match recession_direction(&H) {
+                Some(d) => {
+                    assert!(d[0] != 0.0 || d[1] != 0.0);
+                    assert!(in_cone(&H, d), "{H} {d:?}");
+                    some += 1;
+                }
+                None => {
+                    assert!(!sampled, "a direction of the cone was missed: {H}");
+                    none += 1;
+                }
+            }
+        }
+        assert!(some > 200 && none > 200, "{some} {none}");
+    }
+
     #[test]
     fn the_extended_cell_reads_the_position_only() {
         // H_i x = H_{i,W} [x; y] for a layout with n₁ = 2, n₂ = 1.
