@@ -391,7 +391,7 @@ mod tests {
         };
         let (mut some, mut none) = (0, 0);
         for _ in 0..2000 {
-            let s = rng.random_range(1..5);
+            let s = rng.random_range(1..8);
             let mut H = DMatrix::<f64>::zeros(s, 2);
             for k in 0..s {
                 let row = match rng.random_range(0..5) {
