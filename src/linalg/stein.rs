@@ -180,6 +180,21 @@ mod tests {
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
+    /// The residual of a candidate, by hand: for `a = ½`, `q = 3` the
+    /// solution `x = 4` has residual 0, `x = 0` has `|0 − 0 − 3| / 1 = 3`,
+    /// and `x = 8` has `|8 − 2 − 3| / 8 = 3/8`.
+    #[test]
+    fn the_residual_is_relative_to_the_candidate() {
+        let (a, q) = (
+            DMatrix::from_element(1, 1, 0.5),
+            DMatrix::from_element(1, 1, 3.0),
+        );
+        let r = |x: f64| stein_residual(&a, &q, &DMatrix::from_element(1, 1, x));
+        assert!(r(4.0).abs() < 1e-15);
+        assert!((r(0.0) - 3.0).abs() < 1e-15);
+        assert!((r(8.0) - 0.375).abs() < 1e-15);
+    }
+
     #[test]
     fn diagonal_case_matches_closed_form() {
         // X_ij = Q_ij / (1 − a_i a_j) for diagonal A (sum of the geometric series).

@@ -356,6 +356,25 @@ pub fn spectral_radius(name: &str, a: &DMatrix<f64>) -> Result<f64, InputError> 
 mod tests {
     use super::*;
 
+    /// `check_finite` names the first non-finite entry in column-major
+    /// order, and passes a finite matrix.
+    #[test]
+    fn check_finite_names_the_first_non_finite_entry() {
+        let mut m = DMatrix::from_element(3, 2, 1.0);
+        assert!(check_finite("M", &m).is_ok());
+        m[(2, 1)] = f64::INFINITY;
+        m[(1, 0)] = f64::NAN;
+        match check_finite("M", &m) {
+            Err(InputError::NonFinite {
+                name,
+                row: 1,
+                col: 0,
+                value,
+            }) => assert!(name == "M" && value.is_nan()),
+            other => panic!("{other:?}"),
+        }
+    }
+
     #[test]
     fn out_of_range_values_read_short() {
         let e = |value| {

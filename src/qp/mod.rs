@@ -258,3 +258,58 @@ impl QpBackend for SelectedBackend {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const ALL: [QpStatus; 11] = [
+        QpStatus::Solved,
+        QpStatus::AlmostSolved,
+        QpStatus::Infeasible,
+        QpStatus::AlmostInfeasible,
+        QpStatus::Unbounded,
+        QpStatus::AlmostUnbounded,
+        QpStatus::MaxIterations,
+        QpStatus::MaxTime,
+        QpStatus::NumericalError,
+        QpStatus::InsufficientProgress,
+        QpStatus::NotSolved,
+    ];
+
+    /// Only `Solved` is an optimum; only the two infeasibility verdicts
+    /// are infeasible.
+    #[test]
+    fn only_solved_is_solved() {
+        for s in ALL {
+            assert_eq!(s.is_solved(), s == QpStatus::Solved, "{s:?}");
+            assert_eq!(
+                s.is_infeasible(),
+                matches!(s, QpStatus::Infeasible | QpStatus::AlmostInfeasible),
+                "{s:?}"
+            );
+        }
+    }
+
+    /// `SelectedBackend::both` is the two back ends under their report
+    /// names, each of which names itself so, and both solve `min ½x² − x`
+    /// s.t. `x ≤ ½` to `x = ½` (by hand).
+    #[test]
+    fn both_back_ends_are_named_and_solve() {
+        let qp = DenseQp {
+            P: DMatrix::from_element(1, 1, 1.0),
+            q: DVector::from_element(1, -1.0),
+            G: DMatrix::from_element(1, 1, 1.0),
+            h: DVector::from_element(1, 0.5),
+        };
+        let mut names = Vec::new();
+        for (name, mut b) in SelectedBackend::both() {
+            assert_eq!(b.name(), name);
+            let sol = b.solve(&qp).unwrap();
+            assert_eq!(sol.status, QpStatus::Solved, "{name}");
+            assert!((sol.x[0] - 0.5).abs() < 1e-6, "{name}: {}", sol.x[0]);
+            names.push(name);
+        }
+        assert_eq!(names, ["clarabel", "active_set"]);
+    }
+}
