@@ -428,7 +428,6 @@ fn outer_step(
         record.sink.row(row).map_err(output)?;
     }
 
-    eprintln!();
     // Inner loop: T_out / T_in steps of every vehicle. Between two rounds
     // the vehicles are independent (each draws from its own stream of the
     // seeded generator), so they run in parallel and the result does not
@@ -512,7 +511,6 @@ fn outer_step(
         record.proximity.observe(&record.positions, t_in + t.T_in);
     }
     record.inner_steps += done;
-    eprintln!();
     // The first failure in (time, agent) order, as a sequential loop would
     // meet it.
     let failure = paths
