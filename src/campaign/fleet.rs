@@ -6,6 +6,7 @@ use serde::{Deserialize, Serialize};
 
 use super::CampaignError;
 use crate::experiment::{AgentStart, Region, Scenario};
+use crate::geometry::clip::bbox;
 use crate::geometry::ConvexPolygon;
 
 /// How the agents' starts are drawn inside the region.
@@ -141,7 +142,7 @@ impl RandomFleet {
     ) -> Result<Scenario, CampaignError> {
         let n = rng.random_range(self.agents[0]..=self.agents[1]);
         let region = self.region(rng)?;
-        let (lo, hi) = bounds(region.vertices());
+        let (lo, hi) = bbox(region.vertices()).expect("a polygon has vertices");
         let uniform = |rng: &mut R| {
             [
                 rng.random_range(lo[0]..hi[0]),
@@ -202,16 +203,4 @@ impl RandomFleet {
             .collect();
         Ok(s)
     }
-}
-
-fn bounds(v: &[[f64; 2]]) -> ([f64; 2], [f64; 2]) {
-    let mut lo = [f64::INFINITY; 2];
-    let mut hi = [f64::NEG_INFINITY; 2];
-    for p in v {
-        for d in 0..2 {
-            lo[d] = lo[d].min(p[d]);
-            hi[d] = hi[d].max(p[d]);
-        }
-    }
-    (lo, hi)
 }

@@ -14,6 +14,7 @@ use std::collections::BTreeSet;
 use std::fs::OpenOptions;
 use std::io::{self, BufWriter, Write};
 use std::path::Path;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 
 use rayon::prelude::*;
@@ -242,7 +243,7 @@ pub fn run_campaign(
             .has_headers(false)
             .from_writer(writer),
     );
-    let finished = Mutex::new(all.len() - pending.len());
+    let finished = AtomicUsize::new(all.len() - pending.len());
     let total = all.len();
     let new: Vec<Result<TrialRecord, CampaignError>> = pending
         .par_iter()
@@ -258,12 +259,7 @@ pub fn run_campaign(
                         message: e.to_string(),
                     })?;
             }
-            let n = {
-                let mut n = finished.lock().unwrap_or_else(|e| e.into_inner());
-                *n += 1;
-                *n
-            };
-            progress(n, total);
+            progress(finished.fetch_add(1, Ordering::Relaxed) + 1, total);
             Ok(record)
         })
         .collect();

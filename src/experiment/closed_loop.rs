@@ -208,10 +208,11 @@ struct Setup<'a> {
 /// assert_eq!(r.summary.stopped, None);
 /// ```
 pub fn run(scenario: &Scenario) -> Result<RunResult, ExperimentError> {
-    let mut kept = Collected::default();
-    let result = simulate(scenario, &mut kept);
-    let n_agents = scenario.agents.len();
-    kept.fine.resize_with(n_agents, Vec::new);
+    let mut kept = Collected {
+        rows: Vec::new(),
+        fine: vec![Vec::new(); scenario.agents.len()],
+    };
+    let result = run_with(scenario, &mut kept);
     let whole = |summary| RunResult {
         rows: kept.rows,
         fine: kept.fine,
@@ -258,13 +259,6 @@ pub fn run(scenario: &Scenario) -> Result<RunResult, ExperimentError> {
 /// assert_eq!(streamed, kept);
 /// ```
 pub fn run_with(
-    scenario: &Scenario,
-    sink: &mut dyn RunSink,
-) -> Result<super::Summary, ExperimentError> {
-    simulate(scenario, sink)
-}
-
-fn simulate(
     scenario: &Scenario,
     sink: &mut dyn RunSink,
 ) -> Result<super::Summary, ExperimentError> {

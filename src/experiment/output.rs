@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 
 use thiserror::Error;
 
-use super::report::{CsvSink, RunResult, RunSink, Summary};
+use super::report::{write_csv, CsvSink, RunResult, Summary};
 
 /// An output folder that cannot be prepared, written or put in place.
 #[derive(Debug, Error)]
@@ -143,20 +143,18 @@ impl OutputDir {
         self.staging.join(name)
     }
 
-    /// Writes `trajectory.csv` ([`super::write_csv`]) and `summary.json` (the
+    /// Writes `trajectory.csv` ([`write_csv`]) and `summary.json` (the
     /// summary's serde form, with `stopped`) of `result` into the staging
     /// folder.
     ///
     /// # Errors
     /// [`OutputError::Write`] naming the file.
     pub fn write_run(&self, result: &RunResult) -> Result<(), OutputError> {
-        let mut csv = self.trajectory()?;
-        result
-            .rows
-            .iter()
-            .try_for_each(|r| csv.row(r.clone()))
-            .map_err(|source| self.write_error("trajectory.csv", source))?;
-        self.finish_trajectory(csv)?;
+        let fail = |source| self.write_error("trajectory.csv", source);
+        let mut csv = self.create("trajectory.csv")?;
+        write_csv(&result.rows, &mut csv)
+            .and_then(|()| io::Write::flush(&mut csv))
+            .map_err(fail)?;
         self.write_summary(&result.summary)
     }
 
@@ -167,9 +165,15 @@ impl OutputDir {
     /// # Errors
     /// [`OutputError::Write`] when the file cannot be created.
     pub fn trajectory(&self) -> Result<CsvSink<io::BufWriter<fs::File>>, OutputError> {
-        let fail = |source| self.write_error("trajectory.csv", source);
-        let file = fs::File::create(self.file("trajectory.csv")).map_err(fail)?;
-        CsvSink::new(io::BufWriter::new(file)).map_err(fail)
+        CsvSink::new(self.create("trajectory.csv")?)
+            .map_err(|source| self.write_error("trajectory.csv", source))
+    }
+
+    /// The file `name` in the staging folder, created and buffered.
+    fn create(&self, name: &str) -> Result<io::BufWriter<fs::File>, OutputError> {
+        fs::File::create(self.file(name))
+            .map(io::BufWriter::new)
+            .map_err(|source| self.write_error(name, source))
     }
 
     /// Flushes a [`OutputDir::trajectory`] sink.

@@ -237,29 +237,9 @@ pub trait RunSink {
     fn fine(&mut self, agent: usize, sample: FineSample) -> std::io::Result<()>;
 }
 
-impl<S: RunSink + ?Sized> RunSink for &mut S {
-    fn row(&mut self, row: StepRow) -> std::io::Result<()> {
-        (**self).row(row)
-    }
-    fn fine(&mut self, agent: usize, sample: FineSample) -> std::io::Result<()> {
-        (**self).fine(agent, sample)
-    }
-}
-
-/// Both sinks, the first given a copy of each row.
-impl<A: RunSink, B: RunSink> RunSink for (A, B) {
-    fn row(&mut self, row: StepRow) -> std::io::Result<()> {
-        self.0.row(row.clone())?;
-        self.1.row(row)
-    }
-    fn fine(&mut self, agent: usize, sample: FineSample) -> std::io::Result<()> {
-        self.0.fine(agent, sample)?;
-        self.1.fine(agent, sample)
-    }
-}
-
-/// The sink that keeps everything, for [`super::run`]'s [`RunResult`].
-#[derive(Debug, Default)]
+/// The sink that keeps everything, for [`super::run`]'s [`RunResult`]
+/// (`fine` made with one list per agent).
+#[derive(Debug)]
 pub(crate) struct Collected {
     pub(crate) rows: Vec<StepRow>,
     pub(crate) fine: Vec<Vec<FineSample>>,
@@ -271,9 +251,6 @@ impl RunSink for Collected {
         Ok(())
     }
     fn fine(&mut self, agent: usize, sample: FineSample) -> std::io::Result<()> {
-        if self.fine.len() <= agent {
-            self.fine.resize_with(agent + 1, Vec::new);
-        }
         self.fine[agent].push(sample);
         Ok(())
     }
