@@ -64,7 +64,8 @@ pub fn stein_residual(A: &DMatrix<f64>, Q: &DMatrix<f64>, X: &DMatrix<f64>) -> f
 ///
 /// # Errors
 /// [`SteinError::NotConverged`] if the increment does not settle within
-/// [`DOUBLING_MAX_ITER`] steps or stops being finite.
+/// [`DOUBLING_MAX_ITER`] steps, or if the iterate or its change stops
+/// being finite (an overflow: the sum exceeds the largest `f64`).
 pub(crate) fn smith_doubling(
     A: &DMatrix<f64>,
     Q: &DMatrix<f64>,
@@ -84,7 +85,7 @@ pub(crate) fn smith_doubling(
         } else {
             0.0
         };
-        if !relative_change.is_finite() {
+        if !scale.is_finite() || !relative_change.is_finite() {
             return Err(SteinError::NotConverged {
                 iterations: iteration,
                 relative_change,
@@ -146,7 +147,7 @@ pub fn solve_stein(A: &DMatrix<f64>, Q: &DMatrix<f64>) -> Result<DMatrix<f64>, S
     // residual R = A X Aᵀ + Q − X, the same (linear) equation, so one or
     // two passes bring a near-marginally stable case down to rounding.
     for _ in 0..2 {
-        if relative_residual.is_nan() || relative_residual <= STEIN_RESIDUAL_REL * 1e-3 {
+        if relative_residual <= STEIN_RESIDUAL_REL * 1e-3 {
             break;
         }
         let mut R = Q - &X;
@@ -155,14 +156,14 @@ pub fn solve_stein(A: &DMatrix<f64>, Q: &DMatrix<f64>) -> Result<DMatrix<f64>, S
         let D = smith_doubling(A, &R)?;
         let candidate = crate::linalg::symmetrize(&(&X + D));
         let r = stein_residual(A, Q, &candidate);
-        if r < relative_residual {
+        if r <= relative_residual {
             X = candidate;
             relative_residual = r;
         } else {
             break;
         }
     }
-    if relative_residual.is_finite() && relative_residual <= STEIN_RESIDUAL_REL {
+    if relative_residual <= STEIN_RESIDUAL_REL {
         Ok(X)
     } else {
         Err(SteinError::Residual {
@@ -232,6 +233,51 @@ mod tests {
             assert_relative_eq!(X, X_ref, epsilon = 1e-10 * X_ref.amax().max(1.0));
             assert!(stein_residual(&A, &Q, &X) < 1e-13);
         }
+    }
+
+    /// `Q = 0` has the solution `X = 0`; the relative change of a zero
+    /// iterate is taken as 0, not `0 / 0`.
+    #[test]
+    fn a_zero_right_hand_side_gives_zero() {
+        let A = DMatrix::from_row_slice(2, 2, &[0.5, 0.3, -0.2, 0.4]);
+        let Z = DMatrix::zeros(2, 2);
+        assert_eq!(smith_doubling(&A, &Z).unwrap(), Z);
+        assert_eq!(solve_stein(&A, &Z).unwrap(), Z);
+    }
+
+    /// The solution is linear in `Q`, so the doubling's stopping rule must
+    /// not depend on `Q`'s units: scaling `Q` by `1e-9` or `1e9` scales the
+    /// sum by the same factor, to rounding.
+    #[test]
+    fn the_doubling_stops_independently_of_the_scale_of_q() {
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let mut A = DMatrix::from_fn(3, 3, |_, _| rng.random_range(-1.0..1.0));
+        A *= 0.95 / spectral_radius("A", &A).unwrap();
+        let G = DMatrix::from_fn(3, 3, |_, _| rng.random_range(-1.0..1.0));
+        let Q = &G * G.transpose();
+        let X = smith_doubling(&A, &Q).unwrap();
+        for c in [1e-9, 1e9] {
+            let Xc = smith_doubling(&A, &(&Q * c)).unwrap();
+            assert_relative_eq!(Xc / c, X, max_relative = 1e-12);
+        }
+    }
+
+    /// `x = 0.81 x + 1e308` has the solution `5.3e308`, beyond the largest
+    /// `f64`: the overflow is refused as non-convergence, not returned.
+    #[test]
+    fn an_overflowing_sum_is_refused() {
+        let (a, q) = (
+            DMatrix::from_element(1, 1, 0.9),
+            DMatrix::from_element(1, 1, 1e308),
+        );
+        assert!(matches!(
+            smith_doubling(&a, &q),
+            Err(SteinError::NotConverged { .. })
+        ));
+        assert!(matches!(
+            solve_stein(&a, &q),
+            Err(SteinError::NotConverged { .. })
+        ));
     }
 
     #[test]

@@ -355,6 +355,7 @@ pub fn spectral_radius(name: &str, a: &DMatrix<f64>) -> Result<f64, InputError> 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use approx::assert_relative_eq;
 
     /// `check_finite` names the first non-finite entry in column-major
     /// order, and passes a finite matrix.
@@ -400,6 +401,41 @@ mod tests {
         assert!(err.to_string().contains("smallest eigenvalue -1"));
         let cert = cholesky_certificate("I", &DMatrix::identity(5, 5)).unwrap();
         assert!((cert.condition_number() - 1.0).abs() < 1e-12);
+    }
+
+    /// `λ_max / λ_min` of `R diag(8, 1/2) Rᵀ` for a rotation `R` is 16 by
+    /// hand (the eigenvalues are those of the diagonal; their product is 4).
+    #[test]
+    fn condition_number_is_the_eigenvalue_ratio() {
+        let (c, s) = (0.7_f64.cos(), 0.7_f64.sin());
+        let r = DMatrix::from_row_slice(2, 2, &[c, -s, s, c]);
+        let d = DMatrix::from_diagonal(&DVector::from_vec(vec![8.0, 0.5]));
+        let m = symmetrize(&(&r * d * r.transpose()));
+        let cert = cholesky_certificate("S", &m).unwrap();
+        assert_relative_eq!(cert.condition_number(), 16.0, max_relative = 1e-13);
+    }
+
+    /// The asymmetry allowed is `SYMMETRY_REL · max(1, max|m|)`: at entries of
+    /// order `1e6` half of `1e6 · SYMMETRY_REL` passes and twice it fails; at
+    /// entries below 1 the floor `SYMMETRY_REL` applies.
+    #[test]
+    fn the_symmetry_tolerance_scales_with_the_largest_entry() {
+        let with_asymmetry = |scale: f64, asymmetry: f64| {
+            DMatrix::from_row_slice(
+                2,
+                2,
+                &[scale, 0.25 * scale + asymmetry, 0.25 * scale, scale],
+            )
+        };
+        for (scale, allowed) in [(1e6, 1e6 * SYMMETRY_REL), (1e-6, SYMMETRY_REL)] {
+            assert!(check_symmetric("m", &with_asymmetry(scale, 0.5 * allowed)).is_ok());
+            match check_symmetric("m", &with_asymmetry(scale, 2.0 * allowed)) {
+                Err(InputError::NotSymmetric { tolerance, .. }) => {
+                    assert_relative_eq!(tolerance, allowed, max_relative = 1e-15);
+                }
+                other => panic!("scale {scale}: {other:?}"),
+            }
+        }
     }
 
     #[test]
