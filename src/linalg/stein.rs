@@ -246,8 +246,8 @@ mod tests {
     }
 
     /// The solution is linear in `Q`, so the doubling's stopping rule must
-    /// not depend on `Q`'s units: scaling `Q` by `1e-9` or `1e9` scales the
-    /// sum by the same factor, to rounding.
+    /// not depend on `Q`'s units: scaling `Q` by `1e-13` or `1e13` scales
+    /// the sum by the same factor, to rounding.
     #[test]
     fn the_doubling_stops_independently_of_the_scale_of_q() {
         let mut rng = ChaCha8Rng::seed_from_u64(11);
@@ -256,28 +256,38 @@ mod tests {
         let G = DMatrix::from_fn(3, 3, |_, _| rng.random_range(-1.0..1.0));
         let Q = &G * G.transpose();
         let X = smith_doubling(&A, &Q).unwrap();
-        for c in [1e-9, 1e9] {
+        for c in [1e-13, 1e13] {
             let Xc = smith_doubling(&A, &(&Q * c)).unwrap();
             assert_relative_eq!(Xc / c, X, max_relative = 1e-12);
         }
     }
 
-    /// `x = 0.81 x + 1e308` has the solution `5.3e308`, beyond the largest
-    /// `f64`: the overflow is refused as non-convergence, not returned.
+    /// Near the top of the `f64` range the answer is either refused or
+    /// right, never a partial sum: `x = 0.81 x + q` has `x = q / 0.19`. For
+    /// `q = 1e308` that is beyond the largest `f64` and must be refused; for
+    /// `q = 1e154` it is representable but the square in its Frobenius norm
+    /// is not, so the doubling cannot measure its change and refuses too.
     #[test]
-    fn an_overflowing_sum_is_refused() {
-        let (a, q) = (
-            DMatrix::from_element(1, 1, 0.9),
-            DMatrix::from_element(1, 1, 1e308),
-        );
-        assert!(matches!(
-            smith_doubling(&a, &q),
-            Err(SteinError::NotConverged { .. })
-        ));
-        assert!(matches!(
-            solve_stein(&a, &q),
-            Err(SteinError::NotConverged { .. })
-        ));
+    fn an_overflowing_sum_is_refused_not_truncated() {
+        for q in [1e154, 1e308] {
+            let (a, q_m) = (
+                DMatrix::from_element(1, 1, 0.9),
+                DMatrix::from_element(1, 1, q),
+            );
+            let exact = q / 0.19;
+            let doubled = smith_doubling(&a, &q_m);
+            let solved = solve_stein(&a, &q_m);
+            for (route, result) in [("doubling", doubled), ("solve", solved)] {
+                match result {
+                    Ok(x) => {
+                        assert!(exact.is_finite(), "{route}, q = {q}: returned {x}");
+                        assert_relative_eq!(x[(0, 0)], exact, max_relative = 1e-13);
+                    }
+                    Err(SteinError::NotConverged { .. }) => {}
+                    Err(e) => panic!("{route}, q = {q}: {e}"),
+                }
+            }
+        }
     }
 
     #[test]
