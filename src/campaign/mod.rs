@@ -19,6 +19,7 @@
 //! on the same draws.
 
 mod fleet;
+mod report;
 mod runner;
 mod stats;
 mod trial;
@@ -31,13 +32,15 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 pub use fleet::{RandomFleet, Starts, CLUSTER_SPREAD, PLACEMENT_ATTEMPTS};
+pub use report::{CampaignReport, CellReport};
 pub use runner::{read_trials, run_campaign, RunOptions, TRIALS_HEADER};
 pub use stats::{summarise, summarise_cell, CellSummary, Rate, CONFIDENCE};
 pub use trial::{run_trial, TrialOutcome, TrialRecord};
 
-use crate::experiment::{load_scenario, InfeasiblePolicy, Scenario};
+use crate::experiment::{load_scenario, InfeasiblePolicy, QpBackendChoice, Scenario};
 use crate::ext_offset_free::DisturbancePolicy;
 use crate::ext_tightening::Tightening;
+use crate::CentreRoute;
 
 /// A campaign that cannot be read or run.
 #[derive(Debug, Clone, PartialEq, Error)]
@@ -100,14 +103,20 @@ pub enum FleetSource {
 
 impl FleetSource {
     /// A short name for reports: the scenario's name, or
-    /// `random-<sides>gon-<min>-<max>`.
+    /// `random-<sides>gon-<min>-<max>-<starts>`.
     #[must_use]
     pub fn name(&self) -> String {
         match self {
             FleetSource::Scenario(s) => s.name.clone(),
             FleetSource::Random { fleet, .. } => format!(
-                "random-{}gon-{}-{}",
-                fleet.sides, fleet.agents[0], fleet.agents[1]
+                "random-{}gon-{}-{}-{}",
+                fleet.sides,
+                fleet.agents[0],
+                fleet.agents[1],
+                match fleet.starts {
+                    Starts::Uniform => "uniform",
+                    Starts::Clustered => "clustered",
+                }
             ),
         }
     }
@@ -192,6 +201,14 @@ pub struct Campaign {
     /// Overrides every fleet's `timing.duration`, s.
     #[serde(default)]
     pub duration: Option<f64>,
+    /// Overrides every fleet's `controller.qp_backend` (`"active_set"` is
+    /// the fast one; both give the same trajectories to `1e-6` m).
+    #[serde(default)]
+    pub qp_backend: Option<QpBackendChoice>,
+    /// Overrides every fleet's `controller.centre_lp`
+    /// ([`crate::CentreRoute`]).
+    #[serde(default)]
+    pub centre_lp: Option<CentreRoute>,
     /// The fleets.
     pub fleets: Vec<FleetSpec>,
     /// The grid of policies.
@@ -264,8 +281,8 @@ impl Campaign {
     }
 
     /// The fleets ready to run: scenario files read relative to `dir` (the
-    /// campaign file's folder), `duration` applied, each scenario
-    /// validated.
+    /// campaign file's folder), `duration`, `qp_backend` and `centre_lp`
+    /// applied, each scenario validated.
     ///
     /// # Errors
     /// [`CampaignError::Invalid`] naming the fleet for a scenario file that
@@ -296,6 +313,12 @@ impl Campaign {
                 };
                 if let Some(d) = self.duration {
                     base.timing.duration = d;
+                }
+                if let Some(b) = self.qp_backend {
+                    base.controller.qp_backend = b;
+                }
+                if let Some(c) = self.centre_lp {
+                    base.controller.centre_lp = c;
                 }
                 base.validate().map_err(|e| fail(base.name.clone(), &e))?;
                 Ok(match fleet {

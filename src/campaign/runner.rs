@@ -27,7 +27,7 @@ use crate::ext_offset_free::DisturbancePolicy;
 use crate::ext_tightening::Tightening;
 
 /// The header of `trials.csv`.
-pub const TRIALS_HEADER: &str = "fleet,tightening,infeasible,disturbance,trial,seed,agents,outcome,reason,outer_steps,agent_inner_steps,inner_steps_outside,optimal_steps,softened_steps,fallback_steps,infeasible_steps,settled_distance,gust_offset,solve_us_p50,solve_us_p99";
+pub const TRIALS_HEADER: &str = "fleet,tightening,infeasible,disturbance,trial,seed,agents,outcome,reason,outer_steps,agent_inner_steps,inner_steps_outside,optimal_steps,softened_steps,fallback_steps,infeasible_steps,settled_distance,mean_backoff,gust_offset,solve_us_p50,solve_us_p99";
 
 /// One row of `trials.csv`: a [`TrialRecord`] flattened.
 #[derive(Debug, Serialize, Deserialize)]
@@ -49,6 +49,7 @@ struct Row {
     fallback_steps: usize,
     infeasible_steps: usize,
     settled_distance: Option<f64>,
+    mean_backoff: Option<f64>,
     gust_offset: Option<f64>,
     solve_us_p50: Option<f64>,
     solve_us_p99: Option<f64>,
@@ -79,6 +80,7 @@ impl From<&TrialRecord> for Row {
             fallback_steps: r.fallback_steps,
             infeasible_steps: r.infeasible_steps,
             settled_distance: r.settled_distance,
+            mean_backoff: r.mean_backoff,
             gust_offset: r.gust_offset,
             solve_us_p50: r.solve_us_p50,
             solve_us_p99: r.solve_us_p99,
@@ -117,6 +119,7 @@ impl Row {
             fallback_steps: self.fallback_steps,
             infeasible_steps: self.infeasible_steps,
             settled_distance: self.settled_distance,
+            mean_backoff: self.mean_backoff,
             gust_offset: self.gust_offset,
             solve_us_p50: self.solve_us_p50,
             solve_us_p99: self.solve_us_p99,

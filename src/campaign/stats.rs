@@ -4,7 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::trial::{TrialOutcome, TrialRecord};
+use super::trial::{quantile, TrialOutcome, TrialRecord};
 use super::Policy;
 use crate::verification::BinomialCount;
 
@@ -76,30 +76,21 @@ pub struct CellSummary {
     pub fallback_share: Option<f64>,
     /// The mean over trials of [`TrialRecord::settled_distance`], m.
     pub settled_distance: Option<f64>,
+    /// The mean over trials of [`TrialRecord::mean_backoff`], m.
+    pub mean_backoff: Option<f64>,
     /// The mean over trials of [`TrialRecord::gust_offset`], m.
     pub gust_offset: Option<f64>,
-    /// The median over trials of each trial's median controller time, µs.
+    /// The median over trials (nearest rank, the lower of the two middle
+    /// values of an even count) of each trial's median controller time, µs.
     pub solve_us_p50: Option<f64>,
-    /// The median over trials of each trial's 99th percentile, µs.
+    /// The median over trials (nearest rank) of each trial's 99th
+    /// percentile, µs.
     pub solve_us_p99: Option<f64>,
 }
 
 fn mean(v: impl Iterator<Item = f64>) -> Option<f64> {
     let (s, n) = v.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
     (n > 0).then(|| s / n as f64)
-}
-
-fn median(mut v: Vec<f64>) -> Option<f64> {
-    if v.is_empty() {
-        return None;
-    }
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    Some(if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    })
 }
 
 /// The summary of one cell from its records (all of `fleet` and
@@ -137,9 +128,22 @@ pub fn summarise_cell(fleet: usize, policy: Policy, records: &[&TrialRecord]) ->
         softened_share: share(|r| r.softened_steps),
         fallback_share: share(|r| r.fallback_steps),
         settled_distance: mean(ran.iter().filter_map(|r| r.settled_distance)),
+        mean_backoff: mean(ran.iter().filter_map(|r| r.mean_backoff)),
         gust_offset: mean(ran.iter().filter_map(|r| r.gust_offset)),
-        solve_us_p50: median(ran.iter().filter_map(|r| r.solve_us_p50).collect()),
-        solve_us_p99: median(ran.iter().filter_map(|r| r.solve_us_p99).collect()),
+        solve_us_p50: quantile(
+            &mut ran
+                .iter()
+                .filter_map(|r| r.solve_us_p50)
+                .collect::<Vec<_>>(),
+            0.5,
+        ),
+        solve_us_p99: quantile(
+            &mut ran
+                .iter()
+                .filter_map(|r| r.solve_us_p99)
+                .collect::<Vec<_>>(),
+            0.5,
+        ),
     }
 }
 

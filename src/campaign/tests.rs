@@ -46,7 +46,20 @@ fn a_campaign_file_reads_and_resolves() {
         }
         other => panic!("{other:?}"),
     }
-    assert_eq!(fleets[1].name(), "random-6gon-5-8");
+    assert_eq!(fleets[1].name(), "random-6gon-5-8-clustered");
+    // The controller overrides reach every fleet.
+    let c = Campaign::from_toml(&CAMPAIGN.replace(
+        "duration = 1.0",
+        "duration = 1.0\nqp_backend = \"active_set\"\ncentre_lp = \"enumeration\"",
+    ))
+    .unwrap();
+    for f in c.fleet_sources(repo()).unwrap() {
+        let (FleetSource::Scenario(s) | FleetSource::Random { base: s, .. }) = &f;
+        assert_eq!(
+            (s.controller.qp_backend, s.controller.centre_lp),
+            (QpBackendChoice::ActiveSet, CentreRoute::Enumeration)
+        );
+    }
 }
 
 #[test]
@@ -216,6 +229,10 @@ fn a_trial_is_reproducible_and_its_counts_add_up() {
     assert_eq!(a.optimal_steps + a.softened_steps + a.fallback_steps, 4 * 5);
     assert!(a.settled_distance.is_some_and(|d| d > 0.0));
     assert_eq!(a.gust_offset, None, "no gust within 1 s");
+    // In §4.4 the paper's √α (of the whole stacked error) backs off more
+    // than the Bonferroni quantile per row (about 2.0 m against 0.8 m).
+    let (pa, pb) = (a.mean_backoff.unwrap(), b.mean_backoff.unwrap());
+    assert!(pa > pb && pb > 0.0, "{pa} {pb}");
 }
 
 /// A run that stops is a record of what it simulated, saying why.
@@ -257,6 +274,8 @@ fn tiny() -> (Campaign, Vec<FleetSource>) {
         seed: 9,
         trials: 3,
         duration: Some(0.4),
+        qp_backend: None,
+        centre_lp: None,
         fleets: vec![
             FleetSpec::Scenario("scenarios/paper.toml".into()),
             FleetSpec::Random(RandomFleet {
@@ -414,12 +433,9 @@ fn rates_have_exact_intervals() {
     assert!(Rate::new(0, 0).is_none() && Rate::new(3, 2).is_none());
 }
 
-/// A cell's summary from hand-made records: failed trials count as trials
-/// but not in the rates; the shares, means and medians by hand.
-#[test]
-fn a_cell_summary_adds_up_by_hand() {
-    let policy = PolicyGrid::default().cells()[0];
-    let base = TrialRecord {
+/// A record with round numbers, for the summaries by hand.
+fn hand_record(policy: Policy) -> TrialRecord {
+    TrialRecord {
         fleet: 0,
         policy,
         trial: 0,
@@ -434,10 +450,18 @@ fn a_cell_summary_adds_up_by_hand() {
         fallback_steps: 2,
         infeasible_steps: 2,
         settled_distance: Some(0.1),
+        mean_backoff: Some(0.5),
         gust_offset: None,
         solve_us_p50: Some(10.0),
         solve_us_p99: Some(30.0),
-    };
+    }
+}
+
+/// A cell's summary from hand-made records: failed trials count as trials
+/// but not in the rates; the shares, means and medians by hand.
+#[test]
+fn a_cell_summary_adds_up_by_hand() {
+    let base = hand_record(PolicyGrid::default().cells()[0]);
     let records = [
         base.clone(),
         TrialRecord {
@@ -446,6 +470,7 @@ fn a_cell_summary_adds_up_by_hand() {
             optimal_steps: 10,
             fallback_steps: 0,
             settled_distance: Some(0.3),
+            mean_backoff: Some(0.7),
             gust_offset: Some(0.5),
             solve_us_p50: Some(20.0),
             solve_us_p99: Some(50.0),
@@ -473,6 +498,65 @@ fn a_cell_summary_adds_up_by_hand() {
     assert_eq!(s.fallback_share, Some(2.0 / 20.0));
     assert_eq!(s.softened_share, Some(0.0));
     assert!((s.settled_distance.unwrap() - 0.2).abs() < 1e-15);
+    assert!((s.mean_backoff.unwrap() - 0.6).abs() < 1e-15);
     assert_eq!(s.gust_offset, Some(0.5));
-    assert_eq!((s.solve_us_p50, s.solve_us_p99), (Some(15.0), Some(40.0)));
+    // Nearest rank: the lower of the two middle values.
+    assert_eq!((s.solve_us_p50, s.solve_us_p99), (Some(10.0), Some(30.0)));
+}
+
+/// The nearest-rank quantile: the `⌈q n⌉`-th smallest value.
+#[test]
+fn quantiles_are_nearest_rank() {
+    let mut v: Vec<f64> = (1..=100).rev().map(f64::from).collect();
+    assert_eq!(trial::quantile(&mut v, 0.5), Some(50.0));
+    assert_eq!(trial::quantile(&mut v, 0.99), Some(99.0));
+    assert_eq!(trial::quantile(&mut v, 0.0), Some(1.0));
+    assert_eq!(trial::quantile(&mut v, 1.0), Some(100.0));
+    assert_eq!(trial::quantile(&mut [7.0, 3.0, 5.0], 0.5), Some(5.0));
+    assert_eq!(trial::quantile(&mut [], 0.5), None);
+}
+
+/// `summary.json` names the fleet beside each cell's figures and
+/// `summary.md` has a row per cell in both tables, with the counts and the
+/// interval of each rate.
+#[test]
+fn the_reports_name_every_cell() {
+    let (campaign, fleets) = tiny();
+    let policy = campaign.grid.cells()[0];
+    let record = TrialRecord {
+        inner_steps_outside: 3,
+        optimal_steps: 20,
+        fallback_steps: 0,
+        settled_distance: Some(0.25),
+        ..hand_record(policy)
+    };
+    let report = CampaignReport::new(&campaign, &fleets, summarise(std::slice::from_ref(&record))).unwrap();
+    let out = scratch("reports");
+    report.write(&out).unwrap();
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let cell = &json["cells"][0];
+    assert_eq!(cell["fleet_name"], fleets[0].name().as_str());
+    assert_eq!(cell["step_exit_rate"]["k"], 3);
+    assert_eq!(cell["step_exit_rate"]["n"], 1000);
+    assert_eq!(json["confidence"], 0.95);
+    let md = std::fs::read_to_string(out.join("summary.md")).unwrap();
+    let rows: Vec<&str> = md
+        .lines()
+        .filter(|l| l.starts_with(&format!("| {} |", fleets[0].name())))
+        .collect();
+    assert_eq!(rows.len(), 2, "{md}");
+    assert!(
+        rows[0].contains(&format!(
+            "| {policy} | 1 (1 / 0 / 0) | 3 / 1000 = 3.00e-3 ["
+        )),
+        "{md}"
+    );
+    assert!(
+        rows[1].contains("| 100.00 % | 0.00 % | 0.00 % | 0.5000 | 0.2500 | – | 10.0 | 30.0 |"),
+        "{md}"
+    );
+    assert_eq!(policy.to_string(), "paper / shift_previous_plan / paper");
+    let bad = summarise(&[TrialRecord { fleet: 9, ..record }]);
+    assert!(CampaignReport::new(&campaign, &fleets, bad).is_err());
 }

@@ -58,6 +58,10 @@ pub struct TrialRecord {
     /// the second half of the time before the gust (of the run, without
     /// one), every 10 ms, all agents: the deployment once settled, m.
     pub settled_distance: Option<f64>,
+    /// The mean over every agent's outer steps of the step's mean back-off
+    /// ([`crate::experiment::StepRow::mean_backoff`]), m: the policy's
+    /// conservatism.
+    pub mean_backoff: Option<f64>,
     /// The mean over agents of the gust offset
     /// ([`crate::experiment::AgentSummary::gust_offset_norm`]), m.
     pub gust_offset: Option<f64>,
@@ -83,12 +87,14 @@ struct Reducer {
     to: f64,
     distance_sum: f64,
     samples: u64,
+    tightening_sum: f64,
     solve_us: Vec<f64>,
 }
 
 impl RunSink for Reducer {
     fn row(&mut self, row: StepRow) -> io::Result<()> {
         self.solve_us.push(row.solve_us);
+        self.tightening_sum += row.mean_backoff;
         Ok(())
     }
     fn fine(&mut self, _agent: usize, s: FineSample) -> io::Result<()> {
@@ -100,8 +106,9 @@ impl RunSink for Reducer {
     }
 }
 
-/// The `q`-quantile of `v` (nearest rank on the sorted values), or none.
-fn quantile(v: &mut [f64], q: f64) -> Option<f64> {
+/// The `q`-quantile of `v` (nearest rank on the sorted values: the
+/// `⌈q n⌉`-th smallest, at least the first), or none for no values.
+pub(super) fn quantile(v: &mut [f64], q: f64) -> Option<f64> {
     if v.is_empty() {
         return None;
     }
@@ -140,6 +147,7 @@ pub fn run_trial(
         fallback_steps: 0,
         infeasible_steps: 0,
         settled_distance: None,
+        mean_backoff: None,
         gust_offset: None,
         solve_us_p50: None,
         solve_us_p99: None,
@@ -169,6 +177,7 @@ pub fn run_trial(
         to,
         distance_sum: 0.0,
         samples: 0,
+        tightening_sum: 0.0,
         solve_us: Vec::new(),
     };
     let run = catch_unwind(AssertUnwindSafe(|| run_with(&scenario, &mut reducer)));
@@ -204,6 +213,8 @@ pub fn run_trial(
     record.infeasible_steps = summary.infeasible_steps;
     record.settled_distance =
         (reducer.samples > 0).then(|| reducer.distance_sum / reducer.samples as f64);
+    record.mean_backoff = (!reducer.solve_us.is_empty())
+        .then(|| reducer.tightening_sum / reducer.solve_us.len() as f64);
     let offsets: Vec<f64> = summary
         .per_agent
         .iter()

@@ -131,6 +131,15 @@ struct Vehicle {
     next: DVector<f64>,
 }
 
+/// The mean of `v`'s entries, 0 for none.
+fn mean_or_zero(v: &DVector<f64>) -> f64 {
+    if v.is_empty() {
+        0.0
+    } else {
+        v.mean()
+    }
+}
+
 fn sim_error(agent: usize, t: f64) -> impl Fn(SimError) -> ExperimentError {
     move |source| ExperimentError::Simulation { agent, t, source }
 }
@@ -416,6 +425,7 @@ fn outer_step(
             command: [v.command[0], v.command[1]],
             plan: step.plan().map(|p| p.U.as_slice().to_vec()),
             solve_us: step.solve_time.as_secs_f64() * 1e6,
+            mean_backoff: -mean_or_zero(&step.report.tightening),
             cell: round.cells[i].vertices().to_vec(),
         };
         record.tally.row(&row);

@@ -50,6 +50,13 @@ pub struct StepRow {
     /// Wall time of the controller step, µs (not reproducible; excluded
     /// from golden snapshots).
     pub solve_us: f64,
+    /// The mean back-off `−b` of the step's tightening `b ≤ 0`
+    /// ([`crate::StepReport::tightening`]) over the cell rows of the
+    /// horizon, m (the rows have unit norm): how far inside its cell the
+    /// policy keeps the predicted estimates, the conservatism a campaign
+    /// plots. Not in `trajectory.csv`.
+    #[serde(default)]
+    pub mean_backoff: f64,
     /// The cell's vertices.
     pub cell: Vec<[f64; 2]>,
 }

@@ -257,6 +257,7 @@ fn random_run(seed: u64) -> (Scenario, Vec<StepRow>, Vec<Vec<FineSample>>, Exten
                 command: [0.0; 2],
                 plan: None,
                 solve_us: 1.0,
+                mean_backoff: 0.0,
                 cell: Vec::new(),
             });
         }
