@@ -1,18 +1,24 @@
-//! Monte Carlo campaigns (an extension beyond the paper; issue "Monte
-//! Carlo campaigns", in progress): many seeded runs of the closed loop over
-//! fleets and a grid of policies, the evidence a probabilistic guarantee
-//! needs.
+//! Monte Carlo campaigns (an extension beyond the paper): many seeded runs
+//! of the closed loop over fleets and a grid of policies, the evidence a
+//! probabilistic guarantee needs (`docs/campaigns.md`).
 //!
-//! What exists so far: the campaign file ([`Campaign`], TOML), random
-//! fleets ([`RandomFleet`]), the derivation of every trial's generator from
-//! `(campaign seed, fleet, trial index)` ([`trial_rng`]) so that a trial's
-//! result depends on nothing else (not the thread count, not the other
-//! trials), one trial run to its record ([`run_trial`], [`TrialRecord`]),
-//! and the runner ([`run_campaign`]: trials in parallel, each appended to
-//! `trials.csv` as it finishes, a resumed campaign running only what the
-//! file lacks), and the statistics per cell ([`summarise`]: exit rates with
-//! exact Clopper–Pearson intervals, [`Rate`]). The summary files and plots, the command-line runner with its progress bar,
-//! the shipped campaigns and `docs/campaigns.md` are to come.
+//! - the campaign file ([`Campaign`], TOML) and its random fleets
+//!   ([`RandomFleet`]);
+//! - every trial's generator derived from `(campaign seed, fleet, trial
+//!   index)` ([`trial_rng`]), so that a trial's result depends on nothing
+//!   else (not the thread count, not the other trials);
+//! - one trial run to its record ([`run_trial`], [`TrialRecord`]): a trial
+//!   that fails or panics is a record with its reason;
+//! - the runner ([`run_campaign`]): trials in parallel, each appended to
+//!   `trials.csv` as it finishes, a resumed campaign running only what the
+//!   file lacks;
+//! - the statistics per cell ([`summarise`]: exit rates with exact
+//!   Clopper–Pearson intervals, [`Rate`]) and the reports
+//!   ([`CampaignReport`]: `summary.json`, `summary.md`).
+//!
+//! The command-line runner with its progress bar and `frontier.svg` is the
+//! example `campaign` (`cargo run --release --example campaign --
+//! CAMPAIGN.toml --out DIR`).
 //!
 //! The trial `k` of every policy cell of one fleet draws the same fleet and
 //! the same noise (common random numbers), so that policies are compared

@@ -174,8 +174,8 @@ pub struct RunOptions {
 /// parallel (rayon's pool), appending each finished trial's row to it, and
 /// returns every record of the campaign's trials (those read and those
 /// run), in the order fleet, cell ([`super::PolicyGrid::cells`]), trial.
-/// `progress` is called after each trial with the number done and the
-/// total. A trial that fails is a record saying so ([`run_trial`]).
+/// `progress` is called once before the first trial and after each trial
+/// with the number done (those read included) and the total. A trial that fails is a record saying so ([`run_trial`]).
 ///
 /// A resumed file whose last row is unfinished (the campaign was killed
 /// while writing it) loses that row, and its trial is run again.
@@ -248,6 +248,7 @@ pub fn run_campaign(
     );
     let finished = AtomicUsize::new(all.len() - pending.len());
     let total = all.len();
+    progress(all.len() - pending.len(), total);
     let new: Vec<Result<TrialRecord, CampaignError>> = pending
         .par_iter()
         .map(|&(f, c, k)| {

@@ -371,7 +371,7 @@ fn a_resumed_campaign_runs_only_the_missing_trials() {
     let path = d.join("trials.csv");
     let text = std::fs::read_to_string(&path).unwrap();
     std::fs::write(&path, &text[..text.len() - 10]).unwrap();
-    let ran = std::sync::atomic::AtomicUsize::new(0);
+    let calls = std::sync::Mutex::new(Vec::new());
     let resumed = run_campaign(
         &c,
         &f,
@@ -380,12 +380,16 @@ fn a_resumed_campaign_runs_only_the_missing_trials() {
             trials: Some(4),
             resume: true,
         },
-        &|_, _| {
-            ran.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-        },
+        &|done, total| calls.lock().unwrap().push((done, total)),
     )
     .unwrap();
-    assert_eq!(ran.into_inner(), 2 * 2 * 2 + 1);
+    // 2 fleets × 2 cells × 4 trials; 8 rows were written, one was cut: the
+    // first call reports the 7 kept, then one call per trial run (9).
+    let mut calls = calls.into_inner().unwrap();
+    assert_eq!(calls.len(), 1 + 9);
+    assert_eq!(calls[0], (7, 16));
+    calls.sort_unstable();
+    assert_eq!(calls, (7..=16).map(|k| (k, 16)).collect::<Vec<_>>());
     let at_once = run_in(
         2,
         &c,
@@ -530,7 +534,8 @@ fn the_reports_name_every_cell() {
         settled_distance: Some(0.25),
         ..hand_record(policy)
     };
-    let report = CampaignReport::new(&campaign, &fleets, summarise(std::slice::from_ref(&record))).unwrap();
+    let report =
+        CampaignReport::new(&campaign, &fleets, summarise(std::slice::from_ref(&record))).unwrap();
     let out = scratch("reports");
     report.write(&out).unwrap();
     let json: serde_json::Value =
