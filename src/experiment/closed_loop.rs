@@ -436,21 +436,34 @@ fn outer_step(
     // the vehicles are independent (each draws from its own stream of the
     // seeded generator), so they run in parallel and the result does not
     // depend on the number of threads.
-    let mut laws = Vec::with_capacity(ratio);
+    // The disturbance law of each inner step: `(t_in, index into
+    // distinct)`. The gust's mean is piecewise constant, so each distinct
+    // `μ_d` is discretised once per outer step (the same values as at every
+    // step; an error is met at the first step with its `μ_d`).
+    let mut laws: Vec<(f64, usize)> = Vec::with_capacity(ratio);
+    let mut distinct: Vec<(Vec<f64>, DVector<f64>, ProcessNoise)> = Vec::new();
     let mut law_failure = None;
     for j in 0..ratio {
         let t_in = time + j as f64 * t.T_in;
+        let mu_d = scenario.gust.mu_d(t_in);
+        if let Some(k) = distinct.iter().position(|(m, _, _)| *m == mu_d) {
+            laws.push((t_in, k));
+            continue;
+        }
         let law = fast
             .plant
             .model()
-            .mu_delta(&DVector::from_vec(scenario.gust.mu_d(t_in)))
+            .mu_delta(&DVector::from_column_slice(&mu_d))
             .map_err(|e| ExperimentError::Setup(e.into()))
             .and_then(|mu_in| {
                 let process = process_base.with_mean(&mu_in).map_err(sim_error(0, t_in))?;
-                Ok((t_in, mu_in, process))
+                Ok((mu_in, process))
             });
         match law {
-            Ok(law) => laws.push(law),
+            Ok((mu_in, process)) => {
+                distinct.push((mu_d, mu_in, process));
+                laws.push((t_in, distinct.len() - 1));
+            }
             Err(e) => {
                 law_failure = Some(Failure::at(t_in, None)(e));
                 break;
@@ -466,8 +479,8 @@ fn outer_step(
         .enumerate()
         .map(|(i, ((v, metrics), fine))| {
             let mut path = Vec::with_capacity(laws.len());
-            for (j, (t_in, mu_in, process)) in laws.iter().enumerate() {
-                let t_in = *t_in;
+            for (j, &(t_in, law)) in laws.iter().enumerate() {
+                let (_, mu_in, process) = &distinct[law];
                 let step = v
                     .plant
                     .step(&v.command, process, measurement, &mut v.rng)
@@ -509,7 +522,7 @@ fn outer_step(
     // distance between agents, exact, in O(N) per step (a Verlet list:
     // experiment::proximity).
     let done = paths.iter().map(|p| p.path.len()).min().unwrap_or(0);
-    for (j, (t_in, _, _)) in laws.iter().enumerate().take(done) {
+    for (j, (t_in, _)) in laws.iter().enumerate().take(done) {
         record.positions.clear();
         record.positions.extend(paths.iter().map(|p| p.path[j]));
         record.proximity.observe(&record.positions, t_in + t.T_in);
