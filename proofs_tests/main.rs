@@ -8,6 +8,7 @@
 
 mod common;
 
+mod campaigns;
 mod chance_bound;
 mod coincident_generators;
 mod controller;

@@ -437,6 +437,37 @@ fn rates_have_exact_intervals() {
     assert!(Rate::new(0, 0).is_none() && Rate::new(3, 2).is_none());
 }
 
+/// The interval's defining property, computed exactly rather than
+/// sampled: for every `p` on a grid and `n ∈ {1, 7, 30, 200}`, the
+/// probability `Σ_k C(n,k) p^k (1−p)^{n−k} 1[p ∈ CI(k)]` that the interval
+/// of `k ~ Bin(n, p)` covers `p` is at least 95 % (Clopper–Pearson is exact,
+/// hence conservative), and each end misses with at most 2.5 %.
+#[test]
+fn the_intervals_cover_at_least_their_confidence() {
+    for n in [1u64, 7, 30, 200] {
+        let rates: Vec<Rate> = (0..=n).map(|k| Rate::new(k, n).unwrap()).collect();
+        for i in 1..200 {
+            let p = f64::from(i) / 200.0;
+            let (mut below, mut above) = (0.0, 0.0);
+            for (k, r) in rates.iter().enumerate() {
+                let pk = statrs::distribution::Discrete::pmf(
+                    &statrs::distribution::Binomial::new(p, n).unwrap(),
+                    k as u64,
+                );
+                if p < r.lower {
+                    below += pk;
+                } else if p > r.upper {
+                    above += pk;
+                }
+            }
+            assert!(
+                below <= 0.025 + 1e-12 && above <= 0.025 + 1e-12,
+                "n {n}, p {p}: {below} {above}"
+            );
+        }
+    }
+}
+
 /// A record with round numbers, for the summaries by hand.
 fn hand_record(policy: Policy) -> TrialRecord {
     TrialRecord {

@@ -1,0 +1,53 @@
+//! The shipped campaigns (`campaigns/`): they read, resolve against their
+//! scenario files, and a short version of each runs to reports whose counts
+//! add up (extension beyond the paper; `docs/campaigns.md`).
+
+use std::path::Path;
+
+use ccmpc::campaign::{
+    run_campaign, summarise, Campaign, CampaignReport, RunOptions, TrialOutcome,
+};
+
+fn shipped(name: &str) -> (Campaign, Vec<ccmpc::campaign::FleetSource>) {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("campaigns");
+    let text = std::fs::read_to_string(dir.join(name)).unwrap();
+    let mut c = Campaign::from_toml(&text).unwrap();
+    // One second of each trial, as a smoke test of the file.
+    c.duration = Some(1.0);
+    let fleets = c.fleet_sources(&dir).unwrap();
+    (c, fleets)
+}
+
+/// `paper_seeds.toml` is the §4.4 scenario under every tightening of
+/// `ext_tightening`, 1000 trials each; `random_fleets.toml` draws 5 to 20
+/// agents. Two trials per cell run; every trial completes, and the reports
+/// have one entry per cell with the trials counted.
+#[test]
+fn the_shipped_campaigns_read_and_run() {
+    for (name, cells, fleets_n) in [("paper_seeds.toml", 5, 1), ("random_fleets.toml", 6, 2)] {
+        let (c, fleets) = shipped(name);
+        assert_eq!(c.grid.cells().len(), cells, "{name}");
+        assert_eq!(fleets.len(), fleets_n, "{name}");
+        if name == "paper_seeds.toml" {
+            assert_eq!(c.trials, 1000);
+        }
+        let out = std::env::temp_dir().join(format!("ccmpc-shipped-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&out);
+        let options = RunOptions {
+            trials: Some(2),
+            resume: false,
+        };
+        let records = run_campaign(&c, &fleets, &out, options, &|_, _| {}).unwrap();
+        assert_eq!(records.len(), cells * fleets_n * 2, "{name}");
+        assert!(
+            records.iter().all(|r| r.outcome == TrialOutcome::Complete),
+            "{name}"
+        );
+        let report = CampaignReport::new(&c, &fleets, summarise(&records)).unwrap();
+        assert_eq!(report.cells.len(), cells * fleets_n);
+        assert!(report.cells.iter().all(|cell| cell.summary.trials == 2));
+        report.write(&out).unwrap();
+        assert!(out.join("summary.md").exists() && out.join("trials.csv").exists());
+        std::fs::remove_dir_all(&out).unwrap();
+    }
+}
