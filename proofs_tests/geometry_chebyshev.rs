@@ -177,3 +177,32 @@ fn midpoint_is_returned_whatever_point_the_lp_finds() {
     );
     assert!((c.lp_centre[1] - 1.0).abs() < 1e-6 && (1.0..=9.0 + 1e-6).contains(&c.lp_centre[0]));
 }
+
+/// The LP's own answer, not only the refined one, on a polygon far from the
+/// origin (posed in the frame of its bounding box's centre) with rows of
+/// norms 8, 1/4 and 3 (scaled in the LP by powers of two): the 3-4-5 right
+/// triangle with its right angle at `(10⁴, 2·10⁴)` has, by hand, the
+/// inradius `(3 + 4 − 5)/2 = 1` and the incentre `(10⁴ + 1, 2·10⁴ + 1)`,
+/// unique, so the LP's optimum must be that point too.
+#[test]
+fn the_lp_answer_is_right_in_a_shifted_frame_with_scaled_rows() {
+    let (x0, y0) = (1e4, 2e4);
+    let tri = ConvexPolygon::from_vertices(vec![[x0, y0], [x0 + 3.0, y0], [x0, y0 + 4.0]]).unwrap();
+    let (mut H, mut theta) = tri.halfplanes();
+    for (j, k) in [8.0, 0.25, 3.0].into_iter().enumerate() {
+        H.row_mut(j).scale_mut(k);
+        theta[j] *= k;
+    }
+    let c = chebyshev_centre(&H, &theta).unwrap();
+    assert_eq!(c.status, QpStatus::Solved);
+    for (what, p, r, tol) in [
+        ("refined", c.centre, c.radius, 1e-9),
+        ("LP", c.lp_centre, c.lp_radius, 1e-6),
+    ] {
+        assert!(
+            (p[0] - (x0 + 1.0)).abs() < tol && (p[1] - (y0 + 1.0)).abs() < tol,
+            "{what} centre {p:?}"
+        );
+        assert!((r - 1.0).abs() < tol, "{what} radius {r}");
+    }
+}
