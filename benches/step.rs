@@ -31,7 +31,8 @@ use ccmpc::prop1_error_covariance::ErrorMoments;
 use ccmpc::prop2_positive_definite::certify_sigma_Xi;
 use ccmpc::qp::DenseQp;
 use ccmpc::{
-    Ccmpc, CcmpcSettings, ConvexPolygon, DeploymentAgent, PositionSetup, QpBackend, SelectedBackend,
+    AgentPolicies, Ccmpc, CcmpcSettings, CentreRoute, ConvexPolygon, DeploymentAgent,
+    PositionSetup, QpBackend, SelectedBackend,
 };
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 
@@ -195,6 +196,17 @@ fn parts(c: &mut Criterion) {
         let mut agent = DeploymentAgent::new(ctrl.clone(), Default::default()).expect("agent");
         g.bench_function("whole_step_converged", |b| {
             b.iter(|| whole_step(&mut agent, &w, &x_hat, &moments))
+        });
+        // The same with the Chebyshev centre by enumeration (`CentreRoute::
+        // Enumeration`, the large-fleet setting): no clarabel call with the
+        // active-set back end, the whole step against `qp_solve`.
+        let policies = AgentPolicies {
+            centre: CentreRoute::Enumeration,
+            ..AgentPolicies::default()
+        };
+        let mut fast_agent = DeploymentAgent::new(ctrl.clone(), policies).expect("agent");
+        g.bench_function("whole_step_converged_enumeration", |b| {
+            b.iter(|| whole_step(&mut fast_agent, &w, &x_hat, &moments))
         });
         // A new Σ_ε(k−1) at every step (the transient of Proposition 1):
         // two covariances that differ by a factor 1 + 1e-12, alternated, so

@@ -1,6 +1,7 @@
 //! The whole §4.4 simulation (30 s, four agents, 1 ms inner loops, CCMPC at
-//! 0.2 s), with each QP back end, in one criterion group so that the ratio
-//! can be read; and a fleet-size axis (4, 64, 1 024 agents on a jittered
+//! 0.2 s), with each QP back end (and the active set with the enumeration's
+//! Chebyshev centres, no clarabel call), in one criterion group so that the
+//! ratios can be read (`RAYON_NUM_THREADS=1` for one core); and a fleet-size axis (4, 64, 1 024 agents on a jittered
 //! 10 m grid, 2 s simulated, the active-set back end and the enumeration's
 //! centres), whose throughput in
 //! agents per second should stay flat if a run costs linear time in the
@@ -9,6 +10,7 @@
 use std::time::Duration;
 
 use ccmpc::experiment::{run, QpBackendChoice, Scenario};
+use ccmpc::CentreRoute;
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 
 fn whole_run(c: &mut Criterion) {
@@ -16,12 +18,22 @@ fn whole_run(c: &mut Criterion) {
     group
         .sample_size(10)
         .measurement_time(Duration::from_secs(8));
-    for (name, backend) in [
-        ("clarabel", QpBackendChoice::Clarabel),
-        ("active_set", QpBackendChoice::ActiveSet),
+    for (name, backend, centre) in [
+        ("clarabel", QpBackendChoice::Clarabel, CentreRoute::Clarabel),
+        (
+            "active_set",
+            QpBackendChoice::ActiveSet,
+            CentreRoute::Clarabel,
+        ),
+        (
+            "active_set_enumeration",
+            QpBackendChoice::ActiveSet,
+            CentreRoute::Enumeration,
+        ),
     ] {
         let mut s = Scenario::default();
         s.controller.qp_backend = backend;
+        s.controller.centre_lp = centre;
         group.bench_with_input(BenchmarkId::from_parameter(name), &s, |b, s| {
             b.iter(|| run(s).expect("the §4.4 run completes"))
         });
@@ -41,7 +53,7 @@ fn grid_fleet(k: usize) -> Scenario {
     s.name = format!("grid-{}", k * k);
     s.timing.duration = 2.0;
     s.controller.qp_backend = QpBackendChoice::ActiveSet;
-    s.controller.centre_lp = ccmpc::CentreRoute::Enumeration;
+    s.controller.centre_lp = CentreRoute::Enumeration;
     s
 }
 
