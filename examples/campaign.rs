@@ -31,7 +31,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use ccmpc::campaign::{
-    run_campaign, summarise, Campaign, CampaignReport, Policy, PolicyGrid, RunOptions,
+    run_campaign, summarise_trials, Campaign, CampaignReport, Policy, PolicyGrid, RunOptions,
 };
 use ccmpc::experiment::{error_chain, EXIT_ERROR};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
@@ -121,17 +121,21 @@ fn campaign() -> Result<(), Box<dyn Error>> {
         bar.set_length(total as u64);
         bar.set_position(done as u64);
     };
-    let records = run_campaign(&campaign, &fleets, &out, options, &progress)?;
+    let run = run_campaign(&campaign, &fleets, &out, options, &progress)?;
     bar.finish_and_clear();
 
-    let report = CampaignReport::new(&campaign, &fleets, summarise(&records))?;
+    let trials = options.trials.unwrap_or(campaign.trials);
+    let summaries = summarise_trials(&out.join("trials.csv"), &campaign, fleets.len(), trials)?;
+    let report = CampaignReport::new(&campaign, &fleets, summaries)?;
     report.write(&out)?;
     frontier(&report, &campaign.grid, &out.join("frontier.svg"))
         .map_err(|e| format!("{}: {e}", out.join("frontier.svg").display()))?;
     println!("{}", report.markdown());
     println!(
-        "{} trials; trials.csv, summary.json, summary.md and frontier.svg in {}",
-        records.len(),
+        "{} trials ({} run now, {} kept from trials.csv); trials.csv, summary.json, summary.md and frontier.svg in {}",
+        run.total,
+        run.ran,
+        run.kept,
         out.display()
     );
     Ok(())

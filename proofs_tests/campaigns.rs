@@ -5,7 +5,8 @@
 use std::path::Path;
 
 use ccmpc::campaign::{
-    run_campaign, summarise, Campaign, CampaignReport, RunOptions, TrialOutcome,
+    campaign_trials, run_campaign, summarise, summarise_trials, Campaign, CampaignReport,
+    RunOptions, TrialOutcome,
 };
 
 fn shipped(name: &str) -> (Campaign, Vec<ccmpc::campaign::FleetSource>) {
@@ -37,8 +38,19 @@ fn the_shipped_campaigns_read_and_run() {
             trials: Some(2),
             resume: false,
         };
-        let records = run_campaign(&c, &fleets, &out, options, &|_, _| {}).unwrap();
+        let run = run_campaign(&c, &fleets, &out, options, &|_, _| {}).unwrap();
+        assert_eq!(
+            (run.total, run.kept, run.ran),
+            (cells * fleets_n * 2, 0, cells * fleets_n * 2)
+        );
+        let path = out.join("trials.csv");
+        let records = campaign_trials(&path, &c, fleets.len(), 2).unwrap();
         assert_eq!(records.len(), cells * fleets_n * 2, "{name}");
+        // The streamed summaries are those of the records in memory.
+        assert_eq!(
+            summarise_trials(&path, &c, fleets.len(), 2).unwrap(),
+            summarise(&records)
+        );
         assert!(
             records.iter().all(|r| r.outcome == TrialOutcome::Complete),
             "{name}"

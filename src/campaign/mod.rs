@@ -10,8 +10,10 @@
 //! - one trial run to its record ([`run_trial`], [`TrialRecord`]): a trial
 //!   that fails or panics is a record with its reason;
 //! - the runner ([`run_campaign`]): trials in parallel, each appended to
-//!   `trials.csv` as it finishes, a resumed campaign running only what the
-//!   file lacks;
+//!   `trials.csv` as it finishes and then forgotten, a resumed campaign
+//!   running only what the file lacks; the records read back in order
+//!   ([`campaign_trials`]) or summarised a row at a time
+//!   ([`summarise_trials`]);
 //! - the statistics per cell ([`summarise`]: exit rates with exact
 //!   Clopper–Pearson intervals, [`Rate`]) and the reports
 //!   ([`CampaignReport`]: `summary.json`, `summary.md`).
@@ -39,7 +41,10 @@ use thiserror::Error;
 
 pub use fleet::{RandomFleet, Starts, CLUSTER_SPREAD, PLACEMENT_ATTEMPTS};
 pub use report::{CampaignReport, CellReport};
-pub use runner::{read_trials, run_campaign, RunOptions, TRIALS_HEADER};
+pub use runner::{
+    campaign_trials, read_trials, run_campaign, summarise_trials, CampaignRun, RunOptions,
+    TRIALS_HEADER,
+};
 pub use stats::{summarise, summarise_cell, CellSummary, Rate, CONFIDENCE};
 pub use trial::{run_trial, TrialOutcome, TrialRecord};
 

@@ -5,12 +5,14 @@
 //! flushed as each trial finishes, so that an interrupted campaign keeps
 //! every trial it finished; a resumed campaign reads the rows there and
 //! runs only the trials that have none. The rows come in the order the
-//! trials finished; [`run_campaign`] returns the records in the order
+//! trials finished; [`campaign_trials`] reads them back in the order
 //! `(fleet, cell, trial)`, which does not depend on the thread count
 //! (each trial's result depends only on its own generator:
-//! [`super::trial_rng`]).
+//! [`super::trial_rng`]), and [`summarise_trials`] summarises them a row
+//! at a time. The runner keeps nothing of a trial once its row is written,
+//! so its memory grows with the number of trials by one byte per trial
+//! (which slots are done) and, when summarised, five numbers per trial.
 
-use std::collections::BTreeSet;
 use std::fs::OpenOptions;
 use std::io::{self, BufWriter, Write};
 use std::path::Path;
@@ -20,8 +22,9 @@ use std::sync::Mutex;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use super::stats::CellAccumulator;
 use super::trial::{run_trial, TrialOutcome, TrialRecord};
-use super::{Campaign, CampaignError, FleetSource, Policy};
+use super::{Campaign, CampaignError, CellSummary, FleetSource, Policy};
 use crate::experiment::InfeasiblePolicy;
 use crate::ext_offset_free::DisturbancePolicy;
 use crate::ext_tightening::Tightening;
@@ -127,12 +130,98 @@ impl Row {
     }
 }
 
-/// Reads the records of a `trials.csv`.
+/// Reads the records of a `trials.csv`, in file order (the order the
+/// trials finished).
 ///
 /// # Errors
 /// [`CampaignError::Trials`] naming the file and the line: it cannot be
 /// read, its header is not [`TRIALS_HEADER`], or a row does not parse.
 pub fn read_trials(path: &Path) -> Result<Vec<TrialRecord>, CampaignError> {
+    let mut out = Vec::new();
+    for_each_row(path, |r| out.push(r))?;
+    Ok(out)
+}
+
+/// How [`run_campaign`] runs.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct RunOptions {
+    /// Trials per cell, in place of the campaign's.
+    pub trials: Option<usize>,
+    /// Keep the rows of an existing `trials.csv` and run only the trials it
+    /// lacks (else an existing file is an error).
+    pub resume: bool,
+}
+
+/// What [`run_campaign`] did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CampaignRun {
+    /// The campaign's trials: fleets × cells × trials per cell.
+    pub total: usize,
+    /// Of those, the trials `trials.csv` already had (resumed).
+    pub kept: usize,
+    /// The trials run now (`total − kept`).
+    pub ran: usize,
+}
+
+/// The trials of a campaign as slots `(fleet, cell, trial)`, numbered
+/// fleet slowest, trial fastest.
+struct Slots {
+    cells: Vec<Policy>,
+    fleets: usize,
+    trials: usize,
+}
+
+impl Slots {
+    fn new(campaign: &Campaign, fleets: usize, trials: usize) -> Self {
+        Self {
+            cells: campaign.grid.cells(),
+            fleets,
+            trials,
+        }
+    }
+
+    fn len(&self) -> usize {
+        self.fleets * self.cells.len() * self.trials
+    }
+
+    /// The slot of a record, or none for a record of another campaign
+    /// (another fleet count, a cell no longer in the grid, a trial beyond
+    /// the count).
+    fn of(&self, r: &TrialRecord) -> Option<usize> {
+        let c = self.cells.iter().position(|&p| p == r.policy)?;
+        (r.fleet < self.fleets && r.trial < self.trials)
+            .then(|| (r.fleet * self.cells.len() + c) * self.trials + r.trial)
+    }
+
+    /// `(fleet, cell, trial)` of slot `i`.
+    fn key(&self, i: usize) -> (usize, usize, usize) {
+        let k = i % self.trials;
+        let c = (i / self.trials) % self.cells.len();
+        (i / (self.trials * self.cells.len()), c, k)
+    }
+}
+
+/// Streams the rows of `path` that belong to `slots`, the first row of each
+/// slot only, calling `f(slot, record)`; returns which slots had a row.
+fn stream_slots(
+    path: &Path,
+    slots: &Slots,
+    mut f: impl FnMut(usize, TrialRecord),
+) -> Result<Vec<bool>, CampaignError> {
+    let mut seen = vec![false; slots.len()];
+    for_each_row(path, |r| {
+        if let Some(i) = slots.of(&r) {
+            if !std::mem::replace(&mut seen[i], true) {
+                f(i, r);
+            }
+        }
+    })?;
+    Ok(seen)
+}
+
+/// Calls `f` with each record of a `trials.csv`, in file order, holding
+/// one row at a time.
+fn for_each_row(path: &Path, mut f: impl FnMut(TrialRecord)) -> Result<(), CampaignError> {
     let fail = |line: Option<u64>, message: String| CampaignError::Trials {
         path: path.to_owned(),
         line,
@@ -151,46 +240,85 @@ pub fn read_trials(path: &Path) -> Result<Vec<TrialRecord>, CampaignError> {
             format!("the header is not that of trials.csv: {header}"),
         ));
     }
-    reader
-        .deserialize::<Row>()
-        .map(|row| {
-            let row = row.map_err(|e| fail(e.position().map(|p| p.line()), e.to_string()))?;
-            row.record().map_err(|m| fail(None, m))
-        })
-        .collect()
+    for row in reader.deserialize::<Row>() {
+        let row = row.map_err(|e| fail(e.position().map(|p| p.line()), e.to_string()))?;
+        f(row.record().map_err(|m| fail(None, m))?);
+    }
+    Ok(())
 }
 
-/// How [`run_campaign`] runs.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct RunOptions {
-    /// Trials per cell, in place of the campaign's.
-    pub trials: Option<usize>,
-    /// Keep the rows of an existing `trials.csv` and run only the trials it
-    /// lacks (else an existing file is an error).
-    pub resume: bool,
+/// The records of the campaign's trials in `path` (`DIR/trials.csv`), in the
+/// order fleet, cell ([`super::PolicyGrid::cells`]), trial: the first row of
+/// each trial; rows of other cells, fleets or trial counts are left out.
+/// `trials` is the number of trials per cell the campaign ran with.
+///
+/// # Errors
+/// As [`read_trials`].
+pub fn campaign_trials(
+    path: &Path,
+    campaign: &Campaign,
+    fleets: usize,
+    trials: usize,
+) -> Result<Vec<TrialRecord>, CampaignError> {
+    let slots = Slots::new(campaign, fleets, trials);
+    let mut found: Vec<(usize, TrialRecord)> = Vec::new();
+    stream_slots(path, &slots, |i, r| found.push((i, r)))?;
+    found.sort_by_key(|(i, _)| *i);
+    Ok(found.into_iter().map(|(_, r)| r).collect())
+}
+
+/// The summaries of every cell of the campaign ([`super::summarise`]'s,
+/// in the order fleet, cell) from `path`, streamed: one row at a time, and
+/// per cell only what its medians need (five numbers per trial), so the
+/// memory does not grow with the size of a row. Cells without a row are
+/// left out.
+///
+/// # Errors
+/// As [`read_trials`].
+pub fn summarise_trials(
+    path: &Path,
+    campaign: &Campaign,
+    fleets: usize,
+    trials: usize,
+) -> Result<Vec<CellSummary>, CampaignError> {
+    let slots = Slots::new(campaign, fleets, trials);
+    let n_cells = slots.cells.len();
+    let mut cells: Vec<Option<CellAccumulator>> = (0..fleets * n_cells).map(|_| None).collect();
+    stream_slots(path, &slots, |i, r| {
+        let (f, c, k) = slots.key(i);
+        cells[f * n_cells + c]
+            .get_or_insert_with(|| CellAccumulator::new(f, slots.cells[c], trials))
+            .push(k, &r);
+    })?;
+    Ok(cells
+        .into_iter()
+        .flatten()
+        .map(CellAccumulator::finish)
+        .collect())
 }
 
 /// Runs the campaign's trials that `out/trials.csv` does not have yet, in
-/// parallel (rayon's pool), appending each finished trial's row to it, and
-/// returns every record of the campaign's trials (those read and those
-/// run), in the order fleet, cell ([`super::PolicyGrid::cells`]), trial.
-/// `progress` is called once before the first trial and after each trial
-/// with the number done (those read included) and the total. A trial that fails is a record saying so ([`run_trial`]).
+/// parallel (rayon's pool), appending each finished trial's row to it.
+/// Nothing of a trial is kept in memory once its row is written: the
+/// records are read back with [`campaign_trials`] and summarised with
+/// [`summarise_trials`]. `progress` is called once before the first trial
+/// and after each trial with the number done (those read included) and the
+/// total. A trial that fails is a record saying so ([`run_trial`]).
 ///
 /// A resumed file whose last row is unfinished (the campaign was killed
 /// while writing it) loses that row, and its trial is run again.
 ///
 /// # Errors
 /// [`CampaignError::Trials`] if `out/trials.csv` exists without
-/// `options.resume`, cannot be read or written; records already there
-/// are kept.
+/// `options.resume`, cannot be read or written; rows already there are
+/// kept.
 pub fn run_campaign(
     campaign: &Campaign,
     fleets: &[FleetSource],
     out: &Path,
     options: RunOptions,
     progress: &(dyn Fn(usize, usize) + Sync),
-) -> Result<Vec<TrialRecord>, CampaignError> {
+) -> Result<CampaignRun, CampaignError> {
     let path = out.join("trials.csv");
     let io_fail = |e: io::Error| CampaignError::Trials {
         path: path.clone(),
@@ -206,31 +334,15 @@ pub fn run_campaign(
             message: "already exists: resume it (--resume) or choose another folder".to_owned(),
         });
     }
-    if exists {
-        drop_partial_row(&path).map_err(io_fail)?;
-    }
-    let earlier = if exists {
-        read_trials(&path)?
-    } else {
-        Vec::new()
-    };
-    let cells = campaign.grid.cells();
-    // A trial's key: (fleet, cell, trial); a row of a cell no longer in the
-    // grid stays in the file and is not returned.
-    let key = |r: &TrialRecord| {
-        cells
-            .iter()
-            .position(|&p| p == r.policy)
-            .map(|c| (r.fleet, c, r.trial))
-    };
-    let done: BTreeSet<(usize, usize, usize)> = earlier.iter().filter_map(key).collect();
     let trials = options.trials.unwrap_or(campaign.trials);
-    let all: Vec<(usize, usize, usize)> = (0..fleets.len())
-        .flat_map(|f| (0..cells.len()).flat_map(move |c| (0..trials).map(move |k| (f, c, k))))
-        .collect();
-    let wanted: BTreeSet<(usize, usize, usize)> = all.iter().copied().collect();
-    let pending: Vec<(usize, usize, usize)> =
-        all.iter().copied().filter(|k| !done.contains(k)).collect();
+    let slots = Slots::new(campaign, fleets.len(), trials);
+    let done = if exists {
+        drop_partial_row(&path).map_err(io_fail)?;
+        stream_slots(&path, &slots, |_, _| {})?
+    } else {
+        vec![false; slots.len()]
+    };
+    let kept = done.iter().filter(|&&d| d).count();
     let file = OpenOptions::new()
         .create(true)
         .append(true)
@@ -246,13 +358,15 @@ pub fn run_campaign(
             .has_headers(false)
             .from_writer(writer),
     );
-    let finished = AtomicUsize::new(all.len() - pending.len());
-    let total = all.len();
-    progress(all.len() - pending.len(), total);
-    let new: Vec<Result<TrialRecord, CampaignError>> = pending
-        .par_iter()
-        .map(|&(f, c, k)| {
-            let record = run_trial(campaign.seed, f, &fleets[f], cells[c], k);
+    let total = slots.len();
+    let finished = AtomicUsize::new(kept);
+    progress(kept, total);
+    (0..total)
+        .into_par_iter()
+        .filter(|&i| !done[i])
+        .try_for_each(|i| {
+            let (f, c, k) = slots.key(i);
+            let record = run_trial(campaign.seed, f, &fleets[f], slots.cells[c], k);
             {
                 let mut w = writer.lock().unwrap_or_else(|e| e.into_inner());
                 w.serialize(Row::from(&record))
@@ -264,17 +378,13 @@ pub fn run_campaign(
                     })?;
             }
             progress(finished.fetch_add(1, Ordering::Relaxed) + 1, total);
-            Ok(record)
-        })
-        .collect();
-    let mut records = earlier;
-    for r in new {
-        records.push(r?);
-    }
-    records.retain(|r| key(r).is_some_and(|k| wanted.contains(&k)));
-    records.sort_by_key(|r| key(r));
-    records.dedup_by_key(|r| key(r));
-    Ok(records)
+            Ok(())
+        })?;
+    Ok(CampaignRun {
+        total,
+        kept,
+        ran: total - kept,
+    })
 }
 
 /// Cuts a last row that was not finished (no newline at the end: the

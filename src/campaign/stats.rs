@@ -88,67 +88,129 @@ pub struct CellSummary {
     pub solve_us_p99: Option<f64>,
 }
 
-fn mean(v: impl Iterator<Item = f64>) -> Option<f64> {
-    let (s, n) = v.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
-    (n > 0).then(|| s / n as f64)
+/// A cell's summary built a record at a time ([`summarise_cell`],
+/// [`super::summarise_trials`]): counts, and per trial only the five
+/// numbers whose means and medians are taken, kept by trial index so that
+/// the means are summed in trial order whatever order the records come in.
+pub(super) struct CellAccumulator {
+    fleet: usize,
+    policy: Policy,
+    trials: usize,
+    complete: usize,
+    stopped: usize,
+    failed: usize,
+    outside: u64,
+    inner: u64,
+    exit_trials: u64,
+    ran: u64,
+    optimal: usize,
+    softened: usize,
+    fallback: usize,
+    /// Per trial (of those that ran): settled distance, back-off, gust
+    /// offset, p50, p99; NaN for none.
+    values: Vec<[f64; 5]>,
 }
 
-/// The summary of one cell from its records (all of `fleet` and
-/// `policy`).
-#[must_use]
-pub fn summarise_cell(fleet: usize, policy: Policy, records: &[&TrialRecord]) -> CellSummary {
-    let ran: Vec<&&TrialRecord> = records
-        .iter()
-        .filter(|r| !matches!(r.outcome, TrialOutcome::Failed(_)))
-        .collect();
-    let count = |f: fn(&TrialOutcome) -> bool| records.iter().filter(|r| f(&r.outcome)).count();
-    let steps: usize = ran
-        .iter()
-        .map(|r| r.optimal_steps + r.softened_steps + r.fallback_steps)
-        .sum();
-    let share = |f: fn(&TrialRecord) -> usize| {
-        (steps > 0).then(|| ran.iter().map(|r| f(r)).sum::<usize>() as f64 / steps as f64)
-    };
-    CellSummary {
-        fleet,
-        policy,
-        trials: records.len(),
-        complete: count(|o| *o == TrialOutcome::Complete),
-        stopped: count(|o| matches!(o, TrialOutcome::Stopped(_))),
-        failed: count(|o| matches!(o, TrialOutcome::Failed(_))),
-        step_exit_rate: Rate::new(
-            ran.iter().map(|r| r.inner_steps_outside).sum(),
-            ran.iter().map(|r| r.agent_inner_steps).sum(),
-        ),
-        trial_exit_rate: Rate::new(
-            ran.iter().filter(|r| r.any_exit()).count() as u64,
-            ran.len() as u64,
-        ),
-        optimal_share: share(|r| r.optimal_steps),
-        softened_share: share(|r| r.softened_steps),
-        fallback_share: share(|r| r.fallback_steps),
-        settled_distance: mean(ran.iter().filter_map(|r| r.settled_distance)),
-        mean_backoff: mean(ran.iter().filter_map(|r| r.mean_backoff)),
-        gust_offset: mean(ran.iter().filter_map(|r| r.gust_offset)),
-        solve_us_p50: quantile(
-            &mut ran
+impl CellAccumulator {
+    /// An empty cell for trial indices below `trials` (more grow it).
+    pub(super) fn new(fleet: usize, policy: Policy, trials: usize) -> Self {
+        Self {
+            fleet,
+            policy,
+            trials: 0,
+            complete: 0,
+            stopped: 0,
+            failed: 0,
+            outside: 0,
+            inner: 0,
+            exit_trials: 0,
+            ran: 0,
+            optimal: 0,
+            softened: 0,
+            fallback: 0,
+            values: vec![[f64::NAN; 5]; trials],
+        }
+    }
+
+    /// Adds the record of the cell's trial at index `k`.
+    pub(super) fn push(&mut self, k: usize, r: &TrialRecord) {
+        self.trials += 1;
+        match r.outcome {
+            TrialOutcome::Complete => self.complete += 1,
+            TrialOutcome::Stopped(_) => self.stopped += 1,
+            TrialOutcome::Failed(_) => {
+                self.failed += 1;
+                return;
+            }
+        }
+        self.ran += 1;
+        self.outside += r.inner_steps_outside;
+        self.inner += r.agent_inner_steps;
+        self.exit_trials += u64::from(r.any_exit());
+        self.optimal += r.optimal_steps;
+        self.softened += r.softened_steps;
+        self.fallback += r.fallback_steps;
+        if k >= self.values.len() {
+            self.values.resize(k + 1, [f64::NAN; 5]);
+        }
+        let v = |x: Option<f64>| x.unwrap_or(f64::NAN);
+        self.values[k] = [
+            v(r.settled_distance),
+            v(r.mean_backoff),
+            v(r.gust_offset),
+            v(r.solve_us_p50),
+            v(r.solve_us_p99),
+        ];
+    }
+
+    /// The summary.
+    pub(super) fn finish(self) -> CellSummary {
+        let steps = self.optimal + self.softened + self.fallback;
+        let share = |n: usize| (steps > 0).then(|| n as f64 / steps as f64);
+        let column = |j: usize| {
+            self.values
                 .iter()
-                .filter_map(|r| r.solve_us_p50)
-                .collect::<Vec<_>>(),
-            0.5,
-        ),
-        solve_us_p99: quantile(
-            &mut ran
-                .iter()
-                .filter_map(|r| r.solve_us_p99)
-                .collect::<Vec<_>>(),
-            0.5,
-        ),
+                .map(move |v| v[j])
+                .filter(|x| !x.is_nan())
+        };
+        let mean = |j: usize| {
+            let (s, n) = column(j).fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
+            (n > 0).then(|| s / n as f64)
+        };
+        CellSummary {
+            fleet: self.fleet,
+            policy: self.policy,
+            trials: self.trials,
+            complete: self.complete,
+            stopped: self.stopped,
+            failed: self.failed,
+            step_exit_rate: Rate::new(self.outside, self.inner),
+            trial_exit_rate: Rate::new(self.exit_trials, self.ran),
+            optimal_share: share(self.optimal),
+            softened_share: share(self.softened),
+            fallback_share: share(self.fallback),
+            settled_distance: mean(0),
+            mean_backoff: mean(1),
+            gust_offset: mean(2),
+            solve_us_p50: quantile(&mut column(3).collect::<Vec<_>>(), 0.5),
+            solve_us_p99: quantile(&mut column(4).collect::<Vec<_>>(), 0.5),
+        }
     }
 }
 
+/// The summary of one cell from its records (all of `fleet` and
+/// `policy`, at most one per trial index).
+#[must_use]
+pub fn summarise_cell(fleet: usize, policy: Policy, records: &[&TrialRecord]) -> CellSummary {
+    let mut cell = CellAccumulator::new(fleet, policy, records.len());
+    for r in records {
+        cell.push(r.trial, r);
+    }
+    cell.finish()
+}
+
 /// The summaries of every cell present in `records`, in their order
-/// (records sorted by fleet, cell, trial, as [`super::run_campaign`]
+/// (records sorted by fleet, cell, trial, as [`super::campaign_trials`]
 /// returns them).
 #[must_use]
 pub fn summarise(records: &[TrialRecord]) -> Vec<CellSummary> {

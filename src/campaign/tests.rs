@@ -314,7 +314,11 @@ fn run_in(
         .num_threads(threads)
         .build()
         .unwrap()
-        .install(|| run_campaign(c, f, out, o, &|_, _| {}).unwrap())
+        .install(|| {
+            run_campaign(c, f, out, o, &|_, _| {}).unwrap();
+        });
+    let trials = o.trials.unwrap_or(c.trials);
+    campaign_trials(&out.join("trials.csv"), c, f.len(), trials).unwrap()
 }
 
 /// Every trial once, in (fleet, cell, trial) order; `trials.csv` holds
@@ -400,7 +404,17 @@ fn a_resumed_campaign_runs_only_the_missing_trials() {
             resume: false,
         },
     );
+    assert_eq!((resumed.total, resumed.kept, resumed.ran), (16, 7, 9));
+    let resumed = campaign_trials(&path, &c, f.len(), 4).unwrap();
     assert_eq!(without_times(resumed), without_times(at_once));
+    // The streamed summaries of the resumed file (rows in finish order, a
+    // cell's trials split over two runs) are those of the records in order.
+    assert_eq!(
+        summarise_trials(&path, &c, f.len(), 4).unwrap(),
+        summarise(&campaign_trials(&path, &c, f.len(), 4).unwrap())
+    );
+    // Read with the first run's count, only its trials.
+    assert_eq!(campaign_trials(&path, &c, f.len(), 2).unwrap().len(), 8);
     let msg =
         error_chain(&run_campaign(&c, &f, &d, RunOptions::default(), &|_, _| {}).unwrap_err());
     assert!(
