@@ -247,16 +247,17 @@ pub fn solve_filter_dare(
     let Q = symmetrize(Q);
     let R_cert = cholesky_certificate("R", R)?;
     let R = symmetrize(R);
-    if n > 0 {
-        let eig = Q.clone().symmetric_eigenvalues();
-        let min_eigenvalue = eig.min();
-        let tolerance = PD_MARGIN_FACTOR * n as f64 * f64::EPSILON * eig.amax();
-        if min_eigenvalue < -tolerance {
-            return Err(DareError::QNotPositiveSemidefinite {
-                min_eigenvalue,
-                tolerance,
-            });
-        }
+    // No `n > 0` guard: nalgebra's eigensolver panics on a 0×0 `Q`, but a
+    // guard would only move the panic to the residual below (`quadform_tr`
+    // on 0×0 matrices), which every n = 0 problem reaches.
+    let eig = Q.clone().symmetric_eigenvalues();
+    let min_eigenvalue = eig.min();
+    let tolerance = PD_MARGIN_FACTOR * n as f64 * f64::EPSILON * eig.amax();
+    if min_eigenvalue < -tolerance {
+        return Err(DareError::QNotPositiveSemidefinite {
+            min_eigenvalue,
+            tolerance,
+        });
     }
 
     // G₀ = Cᵀ R⁻¹ C = (L_R⁻¹ C)ᵀ (L_R⁻¹ C) with R = L_R L_Rᵀ.
@@ -317,17 +318,41 @@ pub fn solve_filter_dare(
         });
     }
 
-    let mut P = H;
-    let mut relative_residual = dare_residual(A, C, &Q, &R, &P);
+    let (P, relative_residual, newton_steps) = polish(A, C, &Q, &R, H);
+    let L = predictor_gain(A, C, &R, &P)?;
+    let A_L = A - &L * C;
+    let rho = spectral_radius("A_L", &A_L)?;
+    accept(rho, relative_residual)?;
+    Ok(DareSolution {
+        P,
+        relative_residual,
+        iterations,
+        newton_steps,
+    })
+}
+
+/// The Newton (Hewer) polish of [`solve_filter_dare`]: at most
+/// [`MAX_NEWTON_STEPS`] steps from `P`, none once the relative residual is
+/// at most `ε`, each kept only if it lowers the relative residual; the first
+/// step not kept (or a step that fails) ends it. Returns the last kept `P`,
+/// its relative residual and the number of steps kept.
+fn polish(
+    A: &DMatrix<f64>,
+    C: &DMatrix<f64>,
+    Q: &DMatrix<f64>,
+    R: &DMatrix<f64>,
+    mut P: DMatrix<f64>,
+) -> (DMatrix<f64>, f64, usize) {
+    let mut relative_residual = dare_residual(A, C, Q, R, &P);
     let mut newton_steps = 0;
     for _ in 0..MAX_NEWTON_STEPS {
         if relative_residual <= f64::EPSILON {
             break;
         }
-        let Some(candidate) = newton_step(A, C, &Q, &R, &P) else {
+        let Some(candidate) = newton_step(A, C, Q, R, &P) else {
             break;
         };
-        let candidate_residual = dare_residual(A, C, &Q, &R, &candidate);
+        let candidate_residual = dare_residual(A, C, Q, R, &candidate);
         if candidate_residual < relative_residual {
             P = candidate;
             relative_residual = candidate_residual;
@@ -336,10 +361,13 @@ pub fn solve_filter_dare(
             break;
         }
     }
+    (P, relative_residual, newton_steps)
+}
 
-    let L = predictor_gain(A, C, &R, &P)?;
-    let A_L = A - &L * C;
-    let rho = spectral_radius("A_L", &A_L)?;
+/// The acceptance test of [`solve_filter_dare`]: `ρ(A − L C) <`
+/// [`STABILITY_MARGIN`], then a relative residual at most
+/// [`DARE_RESIDUAL_REL`]; a NaN passes neither.
+fn accept(rho: f64, relative_residual: f64) -> Result<(), DareError> {
     if rho.is_nan() || rho >= STABILITY_MARGIN {
         return Err(DareError::NotStabilising {
             spectral_radius: rho,
@@ -352,12 +380,7 @@ pub fn solve_filter_dare(
             tolerance: DARE_RESIDUAL_REL,
         });
     }
-    Ok(DareSolution {
-        P,
-        relative_residual,
-        iterations,
-        newton_steps,
-    })
+    Ok(())
 }
 
 /// One Newton (Hewer) step in correction form: `P + E` with `E` the
@@ -386,83 +409,5 @@ fn newton_step(
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use approx::assert_relative_eq;
-    use nalgebra::DVector;
-
-    fn scalar(v: f64) -> DMatrix<f64> {
-        DMatrix::from_element(1, 1, v)
-    }
-
-    /// Positive root of c² p² + (r − q c² − a² r) p − q r = 0, the scalar DARE
-    /// multiplied out by (c² p + r) (hand derivation).
-    fn scalar_dare(a: f64, c: f64, q: f64, r: f64) -> f64 {
-        let b = r - q * c * c - a * a * r;
-        (-b + (b * b + 4.0 * c * c * q * r).sqrt()) / (2.0 * c * c)
-    }
-
-    #[test]
-    fn scalar_cases_match_the_closed_form() {
-        for &(a, c, q, r) in &[
-            (2.0, 1.0, 1.0, 1.0),
-            (0.5, 2.0, 0.1, 3.0),
-            (-1.3, 0.7, 5.0, 0.2),
-            (1.0, 1.0, 1e-3, 1.0),
-            (0.0, 1.0, 1.0, 1.0),
-        ] {
-            let sol = solve_filter_dare(&scalar(a), &scalar(c), &scalar(q), &scalar(r)).unwrap();
-            assert_relative_eq!(sol.P[(0, 0)], scalar_dare(a, c, q, r), max_relative = 1e-12);
-            assert!(sol.relative_residual < 1e-13);
-        }
-    }
-
-    #[test]
-    fn stable_system_with_zero_q_has_zero_solution() {
-        // Q = 0 and ρ(A) < 1: P = 0 is the stabilising solution (A − 0·C stable).
-        let A = DMatrix::from_diagonal(&DVector::from_row_slice(&[0.5, -0.2]));
-        let C = DMatrix::from_row_slice(1, 2, &[1.0, 1.0]);
-        let sol = solve_filter_dare(&A, &C, &DMatrix::zeros(2, 2), &scalar(1.0)).unwrap();
-        assert!(sol.P.amax() < 1e-300);
-    }
-
-    #[test]
-    fn undetectable_unstable_mode_is_an_error() {
-        // Mode 2 of A = diag(2, 0.5) is unstable and invisible to C = [0 1]:
-        // no gain can stabilise it.
-        let A = DMatrix::from_diagonal(&DVector::from_row_slice(&[2.0, 0.5]));
-        let C = DMatrix::from_row_slice(1, 2, &[0.0, 1.0]);
-        let err = solve_filter_dare(&A, &C, &DMatrix::identity(2, 2), &scalar(1.0)).unwrap_err();
-        assert!(
-            matches!(
-                err,
-                DareError::NotConverged { .. }
-                    | DareError::Breakdown { .. }
-                    | DareError::NotStabilising { .. }
-            ),
-            "{err}"
-        );
-    }
-
-    #[test]
-    fn bad_weights_are_rejected_with_their_values() {
-        let A = DMatrix::identity(2, 2);
-        let C = DMatrix::identity(2, 2);
-        let Q = DMatrix::from_diagonal(&DVector::from_row_slice(&[1.0, -0.5]));
-        let err = solve_filter_dare(&A, &C, &Q, &DMatrix::identity(2, 2)).unwrap_err();
-        assert!(
-            err.to_string()
-                .starts_with("Q is not positive semidefinite: smallest eigenvalue -5e-1"),
-            "{err}"
-        );
-        let R = DMatrix::from_diagonal(&DVector::from_row_slice(&[1.0, 0.0]));
-        let err = solve_filter_dare(&A, &C, &DMatrix::identity(2, 2), &R).unwrap_err();
-        assert!(
-            err.to_string().starts_with("R is not positive definite"),
-            "{err}"
-        );
-        let err = solve_filter_dare(&A, &C, &DMatrix::identity(3, 3), &DMatrix::identity(2, 2))
-            .unwrap_err();
-        assert_eq!(err.to_string(), "Q is 3×3, expected 2×2");
-    }
-}
+#[path = "dare_tests.rs"]
+mod tests;
