@@ -208,13 +208,14 @@ fn residual_matrix(
 /// `(A, C)` is detectable and `(A, Q^{1/2})` stabilisable. The result is
 /// then polished by at most three Newton (Hewer, 1971) steps in correction
 /// form, `P ← P + E` with `E = A_L E A_Lᵀ + 𝓡(P)` (`𝓡` the residual
-/// matrix), each kept only if it lowers the residual. The answer is accepted only if `ρ(A − L C) <`
+/// matrix), each kept unless it raises the residual. The answer is accepted only if `ρ(A − L C) <`
 /// [`STABILITY_MARGIN`] and the relative residual is at most
 /// [`DARE_RESIDUAL_REL`].
 ///
 /// # Errors
-/// [`DareError::Input`] for shapes, non-finite entries, an asymmetric `Q` or
-/// `R`, or `R` not `≻ 0`; [`DareError::QNotPositiveSemidefinite`];
+/// [`DareError::Input`] for shapes, no state or no output
+/// ([`InputError::Empty`]), non-finite entries, an asymmetric `Q` or `R`, or
+/// `R` not `≻ 0`; [`DareError::QNotPositiveSemidefinite`];
 /// [`DareError::Breakdown`], [`DareError::NotConverged`],
 /// [`DareError::NotStabilising`], [`DareError::Residual`].
 ///
@@ -240,6 +241,21 @@ pub fn solve_filter_dare(
     let p = C.nrows();
     check_shape("Q", Q, n, n)?;
     check_shape("R", R, p, p)?;
+    // nalgebra's eigensolvers and `quadform_tr` panic on 0×0 matrices.
+    for (name, rows, cols, expected) in [
+        ("A", n, n, "at least one state"),
+        ("C", p, n, "at least one output"),
+    ] {
+        if rows == 0 {
+            return Err(InputError::Empty {
+                name: name.to_owned(),
+                rows,
+                cols,
+                expected: expected.to_owned(),
+            }
+            .into());
+        }
+    }
     check_finite("A", A)?;
     check_finite("C", C)?;
     check_finite("Q", Q)?;
@@ -247,9 +263,6 @@ pub fn solve_filter_dare(
     let Q = symmetrize(Q);
     let R_cert = cholesky_certificate("R", R)?;
     let R = symmetrize(R);
-    // No `n > 0` guard: nalgebra's eigensolver panics on a 0×0 `Q`, but a
-    // guard would only move the panic to the residual below (`quadform_tr`
-    // on 0×0 matrices), which every n = 0 problem reaches.
     let eig = Q.clone().symmetric_eigenvalues();
     let min_eigenvalue = eig.min();
     let tolerance = PD_MARGIN_FACTOR * n as f64 * f64::EPSILON * eig.amax();
@@ -353,7 +366,7 @@ fn polish(
             break;
         };
         let candidate_residual = dare_residual(A, C, Q, R, &candidate);
-        if candidate_residual < relative_residual {
+        if candidate_residual <= relative_residual {
             P = candidate;
             relative_residual = candidate_residual;
             newton_steps += 1;

@@ -189,6 +189,18 @@ fn bad_weights_are_rejected_with_their_values() {
     assert_eq!(err.to_string(), "Q is 3×3, expected 2×2");
 }
 
+/// No state or no output is an error naming the matrix, not a panic of the
+/// eigensolver.
+#[test]
+fn empty_problems_are_refused() {
+    let z = DMatrix::<f64>::zeros(0, 0);
+    let err = solve_filter_dare(&z, &z, &z, &z).unwrap_err();
+    assert_eq!(err.to_string(), "A is 0×0: expected at least one state");
+    let no_rows = DMatrix::<f64>::zeros(0, 1);
+    let err = solve_filter_dare(&scalar(0.5), &no_rows, &scalar(1.0), &z).unwrap_err();
+    assert_eq!(err.to_string(), "C is 0×1: expected at least one output");
+}
+
 /// `Q = s · diag(1, 1, −1)`: smallest eigenvalue `−s`, and the documented
 /// allowance `c · n · ε · ‖Q‖₂ = 16 · 3 · ε · s`. With `s` a power of two
 /// both are exact, so they are compared exactly, at three scales (at `s = 1`

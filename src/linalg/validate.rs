@@ -36,6 +36,18 @@ pub enum InputError {
         /// Columns expected.
         expected_cols: usize,
     },
+    /// A matrix without rows where the computation needs some.
+    #[error("{name} is {rows}×{cols}: expected {expected}")]
+    Empty {
+        /// The matrix's name.
+        name: String,
+        /// Its rows.
+        rows: usize,
+        /// Its columns.
+        cols: usize,
+        /// What was expected.
+        expected: String,
+    },
     /// A matrix that must be square is not.
     #[error("{name} is {rows}×{cols}, expected a square matrix")]
     NotSquare {
