@@ -15,7 +15,7 @@
 /// more than this.
 pub const SYMMETRY_REL: f64 = 1e-10;
 
-/// Relative residual `‖R(P)‖_F / max(1, ‖P‖_F)` below which a solution of a
+/// Relative residual `‖R(P)‖_F / max(1, ‖P‖_F)` up to which (inclusive) a solution of a
 /// discrete algebraic Riccati equation is accepted.
 ///
 /// The doubling iteration converges quadratically and stops at rounding
