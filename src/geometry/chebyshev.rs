@@ -219,8 +219,7 @@ fn lp_frame(normals: &[[f64; 2]], offsets: &[f64]) -> Result<Option<[f64; 2]>, I
         });
     }
     let mut seg: Vec<LineSegment> = Vec::with_capacity(normals.len());
-    if halfplane_segments(normals, offsets, 0.0, &mut seg) == HpOutcome::Bounded && !seg.is_empty()
-    {
+    if halfplane_segments(normals, offsets, 0.0, &mut seg) == HpOutcome::Bounded {
         let ends: Vec<[f64; 2]> = seg.iter().flat_map(|s| [s.start, s.end]).collect();
         if let Some((lo, hi)) = bbox(&ends) {
             if far > GEOM_OFFSET_REL * (hi[0] - lo[0]).hypot(hi[1] - lo[1]) {
@@ -434,6 +433,72 @@ mod tests {
     fn rect(x0: f64, x1: f64, y0: f64, y1: f64) -> (DMatrix<f64>, DVector<f64>) {
         let H = DMatrix::from_row_slice(4, 2, &[1., 0., -1., 0., 0., 1., 0., -1.]);
         (H, DVector::from_vec(vec![x1, -x0, y1, -y0]))
+    }
+
+    fn frame_of(H: &DMatrix<f64>, t: &DVector<f64>) -> Result<Option<[f64; 2]>, InputError> {
+        let (normals, offsets) = unit_rows(H, t).unwrap();
+        lp_frame(&normals, &offsets)
+    }
+
+    /// The frame rule as documented: a polygon is moved only when its
+    /// farthest row, `max_j |θ_j| / ‖h_j‖`, lies beyond `GEOM_OFFSET_REL`
+    /// times its bounding-box diagonal. `[4997, 5000] × [0, 4]` has diagonal
+    /// 5 (a 3-4-5 box) and farthest row 5000 = 10³ · 5 exactly: within, so
+    /// not moved; half a metre further it is moved to its box's centre; at
+    /// 2000 < 5000 + 5 it stays; and a farthest row of exactly
+    /// `GEOM_MAX_COORD` is admitted, one beyond it refused.
+    #[test]
+    fn the_lp_frame_moves_only_polygons_beyond_the_documented_offset() {
+        assert_eq!(GEOM_OFFSET_REL, 1e3);
+        let (H, t) = rect(4997.0, 5000.0, 0.0, 4.0);
+        assert_eq!(frame_of(&H, &t).unwrap(), None);
+        let (H, t) = rect(4997.5, 5000.5, 0.0, 4.0);
+        assert_eq!(frame_of(&H, &t).unwrap(), Some([4999.0, 2.0]));
+        let (H, t) = rect(1997.0, 2000.0, 0.0, 4.0);
+        assert_eq!(frame_of(&H, &t).unwrap(), None);
+        let (H, t) = rect(GEOM_MAX_COORD - 3.0, GEOM_MAX_COORD, 0.0, 4.0);
+        assert_eq!(frame_of(&H, &t).unwrap(), Some([GEOM_MAX_COORD - 1.5, 2.0]));
+        let (H, t) = rect(
+            GEOM_MAX_COORD - 3.0,
+            GEOM_MAX_COORD * (1.0 + f64::EPSILON),
+            0.0,
+            4.0,
+        );
+        assert!(matches!(
+            frame_of(&H, &t),
+            Err(InputError::OutOfRange { .. })
+        ));
+    }
+
+    /// The fast route is the enumeration up to `FAST_ROUTE_MAX_ROWS` rows: on
+    /// the 3-4-5 triangle its LP vertex is the incentre `(1, 1)` (by hand) to
+    /// rounding, not to an interior-point tolerance; above the limit it
+    /// returns exactly what `chebyshev_centre` returns (a regular 30-gon).
+    #[test]
+    fn the_fast_route_enumerates_up_to_its_row_limit_and_delegates_above() {
+        let tri =
+            crate::geometry::ConvexPolygon::from_vertices(vec![[0.0, 0.0], [3.0, 0.0], [0.0, 4.0]])
+                .unwrap();
+        let (H, t) = tri.halfplanes();
+        let fast = chebyshev_centre_fast(&H, &t).unwrap();
+        for v in [fast.lp_centre[0], fast.lp_centre[1], fast.lp_radius] {
+            assert!((v - 1.0).abs() < 1e-14, "{:?}", fast.lp_centre);
+        }
+        let n = FAST_ROUTE_MAX_ROWS + 6;
+        let gon: Vec<[f64; 2]> = (0..n)
+            .map(|k| {
+                let a = std::f64::consts::TAU * k as f64 / n as f64;
+                [3.0 + a.cos(), -2.0 + a.sin()]
+            })
+            .collect();
+        let (H, t) = crate::geometry::ConvexPolygon::from_vertices(gon)
+            .unwrap()
+            .halfplanes();
+        assert_eq!(H.nrows(), n);
+        assert_eq!(
+            chebyshev_centre_fast(&H, &t).unwrap(),
+            chebyshev_centre(&H, &t).unwrap()
+        );
     }
 
     #[test]
