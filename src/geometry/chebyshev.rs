@@ -499,6 +499,45 @@ mod tests {
             chebyshev_centre_fast(&H, &t).unwrap(),
             chebyshev_centre(&H, &t).unwrap()
         );
+        // Exactly at the limit it still enumerates: the regular 24-gon about
+        // (3, −2) with circumradius 1 has its centre there and the radius
+        // cos(π/24), by symmetry.
+        let n = FAST_ROUTE_MAX_ROWS;
+        let gon: Vec<[f64; 2]> = (0..n)
+            .map(|k| {
+                let a = std::f64::consts::TAU * k as f64 / n as f64;
+                [3.0 + a.cos(), -2.0 + a.sin()]
+            })
+            .collect();
+        let (H, t) = crate::geometry::ConvexPolygon::from_vertices(gon)
+            .unwrap()
+            .halfplanes();
+        let fast = chebyshev_centre_fast(&H, &t).unwrap();
+        let r = (std::f64::consts::PI / n as f64).cos();
+        assert!(
+            (fast.lp_centre[0] - 3.0).abs() < 1e-12
+                && (fast.lp_centre[1] + 2.0).abs() < 1e-12
+                && (fast.lp_radius - r).abs() < 1e-12,
+            "{fast:?}"
+        );
+    }
+
+    /// Where the enumeration cannot decide, the fast route returns exactly
+    /// `chebyshev_centre`'s answer: an unbounded strip `0 ≤ x ≤ 2, y ≥ 0`
+    /// (refused as unbounded, though its largest disc has radius 1), and a
+    /// 1000 m × 1.5·10⁻⁹ m rectangle: its inradius 7.5·10⁻¹⁰ m is below
+    /// `GEOM_ON_LINE_REL` times its diagonal (10⁻⁹ m), though far above that
+    /// divided by it, and its area 1.5·10⁻⁶ m² above the zero-area
+    /// tolerance `10⁻¹² · diagonal²`.
+    #[test]
+    fn the_fast_route_delegates_what_it_cannot_decide() {
+        let H = DMatrix::from_row_slice(3, 2, &[-1., 0., 1., 0., 0., -1.]);
+        let t = DVector::from_vec(vec![0.0, 2.0, 0.0]);
+        let slow = chebyshev_centre(&H, &t);
+        assert!(matches!(slow, Err(GeometryError::Unbounded)), "{slow:?}");
+        assert_eq!(chebyshev_centre_fast(&H, &t), slow);
+        let (H, t) = rect(0.0, 1000.0, 0.0, 1.5e-9);
+        assert_eq!(chebyshev_centre_fast(&H, &t), chebyshev_centre(&H, &t));
     }
 
     #[test]
