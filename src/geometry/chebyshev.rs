@@ -524,7 +524,8 @@ mod tests {
 
     /// Where the enumeration cannot decide, the fast route returns exactly
     /// `chebyshev_centre`'s answer: an unbounded strip `0 ≤ x ≤ 2, y ≥ 0`
-    /// (refused as unbounded, though its largest disc has radius 1), and a
+    /// (refused as unbounded, though its largest disc has radius 1), a wedge,
+    /// and a
     /// 1000 m × 1.5·10⁻⁹ m rectangle: its inradius 7.5·10⁻¹⁰ m is below
     /// `GEOM_ON_LINE_REL` times its diagonal (10⁻⁹ m), though far above that
     /// divided by it, and its area 1.5·10⁻⁶ m² above the zero-area
@@ -535,6 +536,16 @@ mod tests {
         let t = DVector::from_vec(vec![0.0, 2.0, 0.0]);
         let slow = chebyshev_centre(&H, &t);
         assert!(matches!(slow, Err(GeometryError::Unbounded)), "{slow:?}");
+        assert_eq!(chebyshev_centre_fast(&H, &t), slow);
+        // The wedge y ≥ |x|, y ≥ 1 has no largest disc: the LP is unbounded,
+        // though its three rows have a vertex the enumeration would take.
+        let H = DMatrix::from_row_slice(3, 2, &[1., -1., -1., -1., 0., -1.]);
+        let t = DVector::from_vec(vec![0.0, 0.0, -1.0]);
+        let slow = chebyshev_centre(&H, &t);
+        assert!(
+            slow.as_ref().is_ok_and(|c| c.status == QpStatus::Unbounded),
+            "{slow:?}"
+        );
         assert_eq!(chebyshev_centre_fast(&H, &t), slow);
         let (H, t) = rect(0.0, 1000.0, 0.0, 1.5e-9);
         assert_eq!(chebyshev_centre_fast(&H, &t), chebyshev_centre(&H, &t));
