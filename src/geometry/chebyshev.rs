@@ -500,26 +500,30 @@ mod tests {
             chebyshev_centre(&H, &t).unwrap()
         );
         // Exactly at the limit it still enumerates: the regular 24-gon about
-        // (3, −2) with circumradius 1 has its centre there and the radius
-        // cos(π/24), by symmetry.
+        // c with circumradius R has its centre at c and the radius
+        // R cos(π/24), by symmetry; at R = 1000 the rows' rounding exceeds
+        // the feasibility allowance unless that scales with the polygon.
         let n = FAST_ROUTE_MAX_ROWS;
-        let gon: Vec<[f64; 2]> = (0..n)
-            .map(|k| {
-                let a = std::f64::consts::TAU * k as f64 / n as f64;
-                [3.0 + a.cos(), -2.0 + a.sin()]
-            })
-            .collect();
-        let (H, t) = crate::geometry::ConvexPolygon::from_vertices(gon)
-            .unwrap()
-            .halfplanes();
-        let fast = chebyshev_centre_fast(&H, &t).unwrap();
-        let r = (std::f64::consts::PI / n as f64).cos();
-        assert!(
-            (fast.lp_centre[0] - 3.0).abs() < 1e-12
-                && (fast.lp_centre[1] + 2.0).abs() < 1e-12
-                && (fast.lp_radius - r).abs() < 1e-12,
-            "{fast:?}"
-        );
+        for (scale, c) in [(1.0, [3.0, -2.0]), (1000.0, [3000.0, -2000.0])] {
+            let gon: Vec<[f64; 2]> = (0..n)
+                .map(|k| {
+                    let a = std::f64::consts::TAU * k as f64 / n as f64;
+                    [c[0] + scale * a.cos(), c[1] + scale * a.sin()]
+                })
+                .collect();
+            let (H, t) = crate::geometry::ConvexPolygon::from_vertices(gon)
+                .unwrap()
+                .halfplanes();
+            let fast = chebyshev_centre_fast(&H, &t).unwrap();
+            let r = scale * (std::f64::consts::PI / n as f64).cos();
+            let tol = 1e-12 * scale;
+            assert!(
+                (fast.lp_centre[0] - c[0]).abs() < tol
+                    && (fast.lp_centre[1] - c[1]).abs() < tol
+                    && (fast.lp_radius - r).abs() < tol,
+                "{fast:?}"
+            );
+        }
     }
 
     /// Where the enumeration cannot decide, the fast route returns exactly
