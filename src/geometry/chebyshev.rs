@@ -501,10 +501,10 @@ mod tests {
         );
         // Exactly at the limit it still enumerates: the regular 24-gon about
         // c with circumradius R has its centre at c and the radius
-        // R cos(π/24), by symmetry; at R = 1000 the rows' rounding exceeds
+        // R cos(π/24), by symmetry; at R = 10⁵ the rows' rounding exceeds
         // the feasibility allowance unless that scales with the polygon.
         let n = FAST_ROUTE_MAX_ROWS;
-        for (scale, c) in [(1.0, [3.0, -2.0]), (1000.0, [3000.0, -2000.0])] {
+        for (scale, c) in [(1.0, [3.0, -2.0]), (1e5, [3e5, -2e5])] {
             let gon: Vec<[f64; 2]> = (0..n)
                 .map(|k| {
                     let a = std::f64::consts::TAU * k as f64 / n as f64;
