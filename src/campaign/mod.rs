@@ -369,4 +369,6 @@ pub fn trial_rng(seed: u64, fleet: usize, k: usize) -> ChaCha8Rng {
 }
 
 #[cfg(test)]
+mod stats_tests;
+#[cfg(test)]
 mod tests;

@@ -1,0 +1,190 @@
+//! The statistics and reports of a campaign: the intervals, the cell
+//! summaries by hand, the percentiles, `summary.json` and `summary.md`.
+
+use super::tests::{scratch, tiny};
+use super::*;
+
+/// Clopper–Pearson at 95 %: the closed forms at `k = 0` (upper end
+/// `1 − 0.025^{1/n}`) and `k = n` (lower end `0.025^{1/n}`), the symmetry
+/// `k ↔ n − k`, R's `binom.test(5, 10)$conf.int` = `[0.1870860,
+/// 0.8129140]`, and `3 / 1000` against mpmath at 40 digits (bisection on
+/// its regularised incomplete beta): `[0.00061909993165,
+/// 0.00874202323848]`.
+#[test]
+fn rates_have_exact_intervals() {
+    let r = Rate::new(0, 10).unwrap();
+    assert_eq!((r.rate, r.lower), (0.0, 0.0));
+    assert!((r.upper - (1.0 - 0.025f64.powf(0.1))).abs() < 1e-12);
+    let r = Rate::new(10, 10).unwrap();
+    assert!((r.lower - 0.025f64.powf(0.1)).abs() < 1e-12 && (r.upper - 1.0).abs() < 1e-15);
+    let r = Rate::new(5, 10).unwrap();
+    assert!((r.lower - 0.187_086_0).abs() < 1e-7 && (r.upper - 0.812_914_0).abs() < 1e-7);
+    assert!((r.lower + r.upper - 1.0).abs() < 1e-12);
+    let r = Rate::new(3, 1000).unwrap();
+    assert!(
+        (r.lower - 0.000_619_099_931_65).abs() < 1e-13
+            && (r.upper - 0.008_742_023_238_48).abs() < 1e-13,
+        "{r:?}"
+    );
+    assert!(Rate::new(0, 0).is_none() && Rate::new(3, 2).is_none());
+}
+
+/// The interval's defining property, computed exactly rather than
+/// sampled: for every `p` on a grid and `n ∈ {1, 7, 30, 200}`, the
+/// probability `Σ_k C(n,k) p^k (1−p)^{n−k} 1[p ∈ CI(k)]` that the interval
+/// of `k ~ Bin(n, p)` covers `p` is at least 95 % (Clopper–Pearson is exact,
+/// hence conservative), and each end misses with at most 2.5 %.
+#[test]
+fn the_intervals_cover_at_least_their_confidence() {
+    for n in [1u64, 7, 30, 200] {
+        let rates: Vec<Rate> = (0..=n).map(|k| Rate::new(k, n).unwrap()).collect();
+        for i in 1..200 {
+            let p = f64::from(i) / 200.0;
+            let (mut below, mut above) = (0.0, 0.0);
+            for (k, r) in rates.iter().enumerate() {
+                let pk = statrs::distribution::Discrete::pmf(
+                    &statrs::distribution::Binomial::new(p, n).unwrap(),
+                    k as u64,
+                );
+                if p < r.lower {
+                    below += pk;
+                } else if p > r.upper {
+                    above += pk;
+                }
+            }
+            assert!(
+                below <= 0.025 + 1e-12 && above <= 0.025 + 1e-12,
+                "n {n}, p {p}: {below} {above}"
+            );
+        }
+    }
+}
+
+/// A record with round numbers, for the summaries by hand.
+fn hand_record(policy: Policy) -> TrialRecord {
+    TrialRecord {
+        fleet: 0,
+        policy,
+        trial: 0,
+        seed: 1,
+        agents: 2,
+        outcome: TrialOutcome::Complete,
+        outer_steps: 5,
+        agent_inner_steps: 1000,
+        inner_steps_outside: 0,
+        optimal_steps: 8,
+        softened_steps: 0,
+        fallback_steps: 2,
+        infeasible_steps: 2,
+        settled_distance: Some(0.1),
+        mean_backoff: Some(0.5),
+        gust_offset: None,
+        solve_us_p50: Some(10.0),
+        solve_us_p99: Some(30.0),
+    }
+}
+
+/// A cell's summary from hand-made records: failed trials count as trials
+/// but not in the rates; the shares, means and medians by hand.
+#[test]
+fn a_cell_summary_adds_up_by_hand() {
+    let base = hand_record(PolicyGrid::default().cells()[0]);
+    let records = [
+        base.clone(),
+        TrialRecord {
+            trial: 1,
+            inner_steps_outside: 3,
+            optimal_steps: 10,
+            fallback_steps: 0,
+            settled_distance: Some(0.3),
+            mean_backoff: Some(0.7),
+            gust_offset: Some(0.5),
+            solve_us_p50: Some(20.0),
+            solve_us_p99: Some(50.0),
+            ..base.clone()
+        },
+        TrialRecord {
+            trial: 2,
+            outcome: TrialOutcome::Failed("no fleet".to_owned()),
+            agent_inner_steps: 0,
+            optimal_steps: 0,
+            fallback_steps: 0,
+            settled_distance: None,
+            solve_us_p50: None,
+            solve_us_p99: None,
+            ..base.clone()
+        },
+    ];
+    let s = &summarise(&records)[0];
+    assert_eq!((s.trials, s.complete, s.stopped, s.failed), (3, 2, 0, 1));
+    let step = s.step_exit_rate.unwrap();
+    assert_eq!((step.k, step.n), (3, 2000));
+    let trial = s.trial_exit_rate.unwrap();
+    assert_eq!((trial.k, trial.n), (1, 2));
+    assert_eq!(s.optimal_share, Some(18.0 / 20.0));
+    assert_eq!(s.fallback_share, Some(2.0 / 20.0));
+    assert_eq!(s.softened_share, Some(0.0));
+    assert!((s.settled_distance.unwrap() - 0.2).abs() < 1e-15);
+    assert!((s.mean_backoff.unwrap() - 0.6).abs() < 1e-15);
+    assert_eq!(s.gust_offset, Some(0.5));
+    // Nearest rank: the lower of the two middle values.
+    assert_eq!((s.solve_us_p50, s.solve_us_p99), (Some(10.0), Some(30.0)));
+}
+
+/// The nearest-rank quantile: the `⌈q n⌉`-th smallest value.
+#[test]
+fn quantiles_are_nearest_rank() {
+    let mut v: Vec<f64> = (1..=100).rev().map(f64::from).collect();
+    assert_eq!(trial::quantile(&mut v, 0.5), Some(50.0));
+    assert_eq!(trial::quantile(&mut v, 0.99), Some(99.0));
+    assert_eq!(trial::quantile(&mut v, 0.0), Some(1.0));
+    assert_eq!(trial::quantile(&mut v, 1.0), Some(100.0));
+    assert_eq!(trial::quantile(&mut [7.0, 3.0, 5.0], 0.5), Some(5.0));
+    assert_eq!(trial::quantile(&mut [], 0.5), None);
+}
+
+/// `summary.json` names the fleet beside each cell's figures and
+/// `summary.md` has a row per cell in both tables, with the counts and the
+/// interval of each rate.
+#[test]
+fn the_reports_name_every_cell() {
+    let (campaign, fleets) = tiny();
+    let policy = campaign.grid.cells()[0];
+    let record = TrialRecord {
+        inner_steps_outside: 3,
+        optimal_steps: 20,
+        fallback_steps: 0,
+        settled_distance: Some(0.25),
+        ..hand_record(policy)
+    };
+    let report =
+        CampaignReport::new(&campaign, &fleets, summarise(std::slice::from_ref(&record))).unwrap();
+    let out = scratch("reports");
+    report.write(&out).unwrap();
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let cell = &json["cells"][0];
+    assert_eq!(cell["fleet_name"], fleets[0].name().as_str());
+    assert_eq!(cell["step_exit_rate"]["k"], 3);
+    assert_eq!(cell["step_exit_rate"]["n"], 1000);
+    assert_eq!(json["confidence"], 0.95);
+    let md = std::fs::read_to_string(out.join("summary.md")).unwrap();
+    let rows: Vec<&str> = md
+        .lines()
+        .filter(|l| l.starts_with(&format!("| {} |", fleets[0].name())))
+        .collect();
+    assert_eq!(rows.len(), 2, "{md}");
+    assert!(
+        rows[0].contains(&format!(
+            "| {policy} | 1 (1 / 0 / 0) | 3 / 1000 = 3.00e-3 ["
+        )),
+        "{md}"
+    );
+    assert!(
+        rows[1].contains("| 100.00 % | 0.00 % | 0.00 % | 0.5000 | 0.2500 | – | 10.0 | 30.0 |"),
+        "{md}"
+    );
+    assert_eq!(policy.to_string(), "paper / shift_previous_plan / paper");
+    let bad = summarise(&[TrialRecord { fleet: 9, ..record }]);
+    assert!(CampaignReport::new(&campaign, &fleets, bad).is_err());
+}

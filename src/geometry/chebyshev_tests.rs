@@ -1,0 +1,177 @@
+//! Unit tests of the Chebyshev centre routes.
+
+use super::*;
+
+fn rect(x0: f64, x1: f64, y0: f64, y1: f64) -> (DMatrix<f64>, DVector<f64>) {
+    let H = DMatrix::from_row_slice(4, 2, &[1., 0., -1., 0., 0., 1., 0., -1.]);
+    (H, DVector::from_vec(vec![x1, -x0, y1, -y0]))
+}
+
+fn frame_of(H: &DMatrix<f64>, t: &DVector<f64>) -> Result<Option<[f64; 2]>, InputError> {
+    let (normals, offsets) = unit_rows(H, t).unwrap();
+    lp_frame(&normals, &offsets)
+}
+
+/// The frame rule as documented: a polygon is moved only when its
+/// farthest row, `max_j |θ_j| / ‖h_j‖`, lies beyond `GEOM_OFFSET_REL`
+/// times its bounding-box diagonal. `[4997, 5000] × [0, 4]` has diagonal
+/// 5 (a 3-4-5 box) and farthest row 5000 = `GEOM_OFFSET_REL` · 5 exactly
+/// (`GEOM_OFFSET_REL = 10³`): within, so not moved; half a metre further
+/// it is moved to its box's centre; at 2000 < 5000 + 5 it stays; and a
+/// farthest row of exactly
+/// `GEOM_MAX_COORD` is admitted, one beyond it refused.
+#[test]
+fn the_lp_frame_moves_only_polygons_beyond_the_documented_offset() {
+    let far = 5.0 * GEOM_OFFSET_REL; // 5000, exact
+    let (H, t) = rect(far - 3.0, far, 0.0, 4.0);
+    assert_eq!(frame_of(&H, &t).unwrap(), None);
+    let (H, t) = rect(far - 2.5, far + 0.5, 0.0, 4.0);
+    assert_eq!(frame_of(&H, &t).unwrap(), Some([far - 1.0, 2.0]));
+    let (H, t) = rect(0.4 * far - 3.0, 0.4 * far, 0.0, 4.0);
+    assert_eq!(frame_of(&H, &t).unwrap(), None);
+    let (H, t) = rect(GEOM_MAX_COORD - 3.0, GEOM_MAX_COORD, 0.0, 4.0);
+    assert_eq!(frame_of(&H, &t).unwrap(), Some([GEOM_MAX_COORD - 1.5, 2.0]));
+    let (H, t) = rect(
+        GEOM_MAX_COORD - 3.0,
+        GEOM_MAX_COORD * (1.0 + f64::EPSILON),
+        0.0,
+        4.0,
+    );
+    assert!(matches!(
+        frame_of(&H, &t),
+        Err(InputError::OutOfRange { .. })
+    ));
+}
+
+/// The fast route is the enumeration up to `FAST_ROUTE_MAX_ROWS` rows: on
+/// the 3-4-5 triangle its LP vertex is the incentre `(1, 1)` (by hand) to
+/// rounding, not to an interior-point tolerance; above the limit it
+/// returns exactly what `chebyshev_centre` returns (a regular 30-gon).
+#[test]
+fn the_fast_route_enumerates_up_to_its_row_limit_and_delegates_above() {
+    let tri =
+        crate::geometry::ConvexPolygon::from_vertices(vec![[0.0, 0.0], [3.0, 0.0], [0.0, 4.0]])
+            .unwrap();
+    let (H, t) = tri.halfplanes();
+    let fast = chebyshev_centre_fast(&H, &t).unwrap();
+    for v in [fast.lp_centre[0], fast.lp_centre[1], fast.lp_radius] {
+        assert!((v - 1.0).abs() < 1e-14, "{:?}", fast.lp_centre);
+    }
+    let n = FAST_ROUTE_MAX_ROWS + 6;
+    let gon: Vec<[f64; 2]> = (0..n)
+        .map(|k| {
+            let a = std::f64::consts::TAU * k as f64 / n as f64;
+            [3.0 + a.cos(), -2.0 + a.sin()]
+        })
+        .collect();
+    let (H, t) = crate::geometry::ConvexPolygon::from_vertices(gon)
+        .unwrap()
+        .halfplanes();
+    assert_eq!(H.nrows(), n);
+    assert_eq!(
+        chebyshev_centre_fast(&H, &t).unwrap(),
+        chebyshev_centre(&H, &t).unwrap()
+    );
+    // Exactly at the limit it still enumerates: the regular 24-gon about
+    // c with circumradius R has its centre at c and the radius
+    // R cos(π/24), by symmetry; at R = 10⁵ the rows' rounding exceeds
+    // the feasibility allowance unless that scales with the polygon.
+    let n = FAST_ROUTE_MAX_ROWS;
+    for (scale, c) in [(1.0, [3.0, -2.0]), (1e5, [3e5, -2e5])] {
+        let gon: Vec<[f64; 2]> = (0..n)
+            .map(|k| {
+                let a = std::f64::consts::TAU * k as f64 / n as f64;
+                [c[0] + scale * a.cos(), c[1] + scale * a.sin()]
+            })
+            .collect();
+        let (H, t) = crate::geometry::ConvexPolygon::from_vertices(gon)
+            .unwrap()
+            .halfplanes();
+        let fast = chebyshev_centre_fast(&H, &t).unwrap();
+        let r = scale * (std::f64::consts::PI / n as f64).cos();
+        let tol = 1e-12 * scale;
+        assert!(
+            (fast.lp_centre[0] - c[0]).abs() < tol
+                && (fast.lp_centre[1] - c[1]).abs() < tol
+                && (fast.lp_radius - r).abs() < tol,
+            "{fast:?}"
+        );
+    }
+}
+
+/// Where the enumeration cannot decide, the fast route returns exactly
+/// `chebyshev_centre`'s answer: an unbounded strip `0 ≤ x ≤ 2, y ≥ 0`
+/// (refused as unbounded, though its largest disc has radius 1), a wedge,
+/// and a
+/// 1000 m × 1.5·10⁻⁹ m rectangle: its inradius 7.5·10⁻¹⁰ m is below
+/// `GEOM_ON_LINE_REL` times its diagonal (10⁻⁹ m), though far above that
+/// divided by it, and its area 1.5·10⁻⁶ m² above the zero-area
+/// tolerance `10⁻¹² · diagonal²`.
+#[test]
+fn the_fast_route_delegates_what_it_cannot_decide() {
+    let H = DMatrix::from_row_slice(3, 2, &[-1., 0., 1., 0., 0., -1.]);
+    let t = DVector::from_vec(vec![0.0, 2.0, 0.0]);
+    let slow = chebyshev_centre(&H, &t);
+    assert!(matches!(slow, Err(GeometryError::Unbounded)), "{slow:?}");
+    assert_eq!(chebyshev_centre_fast(&H, &t), slow);
+    // The wedge y ≥ |x|, y ≥ 1 has no largest disc: the LP is unbounded,
+    // though its three rows have a vertex the enumeration would take.
+    let H = DMatrix::from_row_slice(3, 2, &[1., -1., -1., -1., 0., -1.]);
+    let t = DVector::from_vec(vec![0.0, 0.0, -1.0]);
+    let slow = chebyshev_centre(&H, &t);
+    assert!(
+        slow.as_ref().is_ok_and(|c| c.status == QpStatus::Unbounded),
+        "{slow:?}"
+    );
+    assert_eq!(chebyshev_centre_fast(&H, &t), slow);
+    let (H, t) = rect(0.0, 1000.0, 0.0, 1.5e-9);
+    assert_eq!(chebyshev_centre_fast(&H, &t), chebyshev_centre(&H, &t));
+}
+
+#[test]
+fn square_centre_radius_and_four_touching_facets() {
+    // [0, 1]²: centre (½, ½), radius ½, all four sides touch (by hand).
+    let (H, t) = rect(0.0, 1.0, 0.0, 1.0);
+    let c = chebyshev_centre(&H, &t).unwrap();
+    assert_eq!(c.status, QpStatus::Solved);
+    assert!((c.centre[0] - 0.5).abs() < 1e-12 && (c.centre[1] - 0.5).abs() < 1e-12);
+    assert!((c.radius - 0.5).abs() < 1e-12);
+    assert_eq!(c.touching, vec![0, 1, 2, 3]);
+}
+
+#[test]
+fn empty_polygon_is_an_infeasible_status_not_an_error() {
+    let (H, t) = rect(1.0, -1.0, 0.0, 1.0); // x ≤ −1 and x ≥ 1
+    let c = chebyshev_centre(&H, &t).unwrap();
+    assert!(c.status.is_infeasible(), "{:?}", c.status);
+    assert!(c.touching.is_empty());
+}
+
+#[test]
+fn infinite_strip_has_an_unbounded_optimal_set() {
+    // |y| ≤ 1 alone: r* = 1 but every (x, 0) is a centre.
+    let H = DMatrix::from_row_slice(2, 2, &[0., 1., 0., -1.]);
+    let t = DVector::from_vec(vec![1., 1.]);
+    // clarabel solves the LP (r* = 1 is finite); the refinement then
+    // finds the optimal set unbounded and says so.
+    assert_eq!(chebyshev_centre(&H, &t), Err(GeometryError::Unbounded));
+    // A quadrant holds discs of any radius: the LP itself is unbounded,
+    // reported as a status.
+    let H = DMatrix::from_row_slice(2, 2, &[1., 0., 0., 1.]);
+    let c = chebyshev_centre(&H, &DVector::zeros(2)).unwrap();
+    assert!(
+        matches!(c.status, QpStatus::Unbounded | QpStatus::AlmostUnbounded),
+        "{:?}",
+        c.status
+    );
+}
+
+#[test]
+fn malformed_input_is_named() {
+    let e = chebyshev_centre(&DMatrix::zeros(3, 3), &DVector::zeros(3)).unwrap_err();
+    assert_eq!(e.to_string(), "H_W is 3×3, expected 3×2");
+    let (H, mut t) = rect(0.0, 1.0, 0.0, 1.0);
+    t[2] = f64::INFINITY;
+    let e = chebyshev_centre(&H, &t).unwrap_err();
+    assert_eq!(e.to_string(), "theta[2,0] = inf is not finite");
+}
