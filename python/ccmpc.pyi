@@ -1,0 +1,124 @@
+"""Chance-constrained MPC for Voronoi-based multi-agent deployment: the Rust
+reference implementation (crate `ccmpc`) from Python.
+
+Every error of the crate is raised as ``ValueError`` with the crate's message
+(file, field, value and what was expected). Arrays are ``numpy.float64``
+unless stated otherwise.
+"""
+
+from typing import Any, Dict, List, Tuple, Union
+
+import numpy as np
+import numpy.typing as npt
+
+def alpha(dof: int, P: float) -> float:
+    """alpha(dof, P), eq. (13): the P-quantile of the chi-squared law with
+    ``dof`` degrees of freedom (99.6072330... for dof = 60, P = 0.999, §4.2).
+
+    Raises ValueError for dof = 0 or P outside (0, 1)."""
+    ...
+
+def voronoi_cells(
+    W_vertices: npt.NDArray[np.float64], positions: npt.NDArray[np.float64]
+) -> List[Dict[str, Any]]:
+    """Every agent's Voronoi cell in the convex polygon ``W_vertices``
+    (shape (k, 2), in order), eq. (6), for ``positions`` (shape (n, 2)).
+
+    One dict per agent, in the order of ``positions``:
+    ``agent`` (int), ``H`` (shape (s, 2), unit rows) and ``theta`` (shape
+    (s,)) with the cell ``{x : H x <= theta}``, ``vertices`` (shape (v, 2),
+    counter-clockwise), ``centre`` (shape (2,)) and ``radius`` (float) of its
+    Chebyshev centre.
+
+    Raises ValueError for arrays not of shape (k, 2), a region that is not a
+    convex polygon, an agent outside it or two agents at one point."""
+    ...
+
+class Scenario:
+    """A scenario of the closed loop: the §4.4 experiment (four quadrotors in
+    a 20 m square, the CCMPC at 0.2 s, inner loops at 1 ms, a gust from 12 s
+    to 20 s) and its variants, as in the crate's scenario files."""
+
+    @staticmethod
+    def from_toml(path_or_text: str) -> "Scenario":
+        """Reads a scenario file (a path) or TOML text, checked as the crate
+        checks it. Raises ValueError naming the file, the field and the
+        value."""
+        ...
+    @staticmethod
+    def from_dict(d: Dict[str, Any]) -> "Scenario":
+        """A scenario from a dict of the scenario file's tables (as
+        ``to_dict`` returns), checked. Raises ValueError."""
+        ...
+    def to_dict(self) -> Dict[str, Any]:
+        """The scenario's tables as a dict: edit it, then ``from_dict``."""
+        ...
+    @property
+    def name(self) -> str:
+        """The scenario's name."""
+        ...
+    def run(self) -> Tuple[Dict[str, Union[npt.NDArray[Any], List[str]]], Dict[str, Any]]:
+        """Runs the closed loop (the GIL released) and returns the trajectory
+        and the summary.
+
+        The trajectory has one entry per column of ``trajectory.csv``, one
+        value per agent per outer step, in the order (t, agent): ``t``,
+        ``x``, ``vx``, ``y``, ``vy``, ``z``, ``x_hat``, ``vx_hat``,
+        ``y_hat``, ``vy_hat``, ``cx``, ``cy``, ``radius``, ``solve_us``
+        (float64 arrays), ``agent`` (int64 array, 0-based) and ``status``
+        (list of str). The summary is the dict of ``summary.json``; a run
+        that stops mid-way returns what it simulated, with
+        ``summary["stopped"]`` saying why (None for a complete run).
+
+        Raises ValueError for a scenario the closed loop cannot be built
+        from."""
+        ...
+
+class Agent:
+    """One agent's controller (the crate's DeploymentAgent): its CCMPC, its
+    policies and its error moments, built as the closed loop of ``scenario``
+    builds each agent (default: the §4.4 scenario). Raises ValueError for
+    ``controller.disturbance = "estimated"``, not offered yet."""
+
+    def __init__(self, scenario: "Scenario | None" = None) -> None: ...
+    def control(
+        self,
+        x_hat: npt.NDArray[np.float64],
+        cell: Union[npt.NDArray[np.float64], Dict[str, Any]],
+        mu_d: "npt.NDArray[np.float64] | None" = None,
+    ) -> Dict[str, Any]:
+        """One control step from the estimate ``x_hat`` (shape (n,)) in the
+        agent's cell (its (k, 2) vertices, or a dict of ``voronoi_cells``)
+        under the gust mean ``mu_d`` (shape (4,), default 0).
+
+        Returns a dict: ``u`` (the input applied, shape (m,)), ``applied``
+        ("optimal", "shifted_plan", "clipped_unconstrained", "softened"),
+        ``status`` (the QP's outcome: "solved", "softened", "infeasible", ...),
+        ``plan`` (the stacked plan, shape (m N_p,), or None), ``tightening``
+        (b of (17), shape (s N_p,)), ``centre`` (shape (2,)), ``radius``,
+        ``solve_us``. The agent's moments and last plan move on.
+
+        Raises ValueError for arrays of the wrong shape, a cell that is not a
+        convex polygon, or any error of the step."""
+        ...
+    def model(self) -> Dict[str, npt.NDArray[np.float64]]:
+        """The controller's prediction model and observer: ``A``, ``B``,
+        ``C`` (the discrete model (2) at the control period), ``L`` (the
+        steady-state Kalman predictor gain of (3)), ``A_L = A - L C``, and the
+        LQE weights ``Q_lqe``, ``R_lqe``."""
+        ...
+    @property
+    def alpha(self) -> float:
+        """alpha of the agent's controller, eq. (13)."""
+        ...
+
+def rust_control_seconds(
+    agent: Agent,
+    x_hat: npt.NDArray[np.float64],
+    cell: Union[npt.NDArray[np.float64], Dict[str, Any]],
+    iterations: int,
+) -> float:
+    """The mean wall time in seconds of ``iterations`` calls, in Rust, of the
+    step that ``Agent.control`` wraps, with the same inputs: the baseline of
+    ``python/benches/bench_control.py``. The agent's state moves on."""
+    ...

@@ -1,0 +1,404 @@
+//! Python bindings of `ccmpc` (module `ccmpc`): thin wrappers of the Rust
+//! crate's functions, numpy arrays in and out, every error of the crate a
+//! Python exception carrying its message (`ValueError` for input the crate
+//! refuses). The stubs with the docs of every function are `ccmpc.pyi`.
+#![allow(non_snake_case)]
+
+use std::error::Error;
+use std::path::Path;
+
+use ::ccmpc::eq03_observer::LqeWeights;
+use ::ccmpc::eq06_voronoi_cell::voronoi_cells as rust_voronoi_cells;
+use ::ccmpc::eq13_chi_squared::alpha as rust_alpha;
+use ::ccmpc::experiment::{error_chain, load_scenario, run, ExperimentError, RunResult, Scenario};
+use ::ccmpc::ext_offset_free::DisturbancePolicy;
+use ::ccmpc::geometry::chebyshev_centre;
+use ::ccmpc::nalgebra::{DMatrix, DVector};
+use ::ccmpc::qp::SelectedBackend;
+use ::ccmpc::{AppliedInput, ConvexPolygon, DeploymentAgent};
+use numpy::ndarray::{Array1, Array2};
+use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1, PyReadonlyArray2};
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+/// The crate's error as a `ValueError` with its message chain.
+fn value_error(e: &(dyn Error + 'static)) -> PyErr {
+    PyValueError::new_err(error_chain(e))
+}
+
+/// The rows of an `(k, 2)` float array as points.
+fn points(name: &str, a: &PyReadonlyArray2<'_, f64>) -> PyResult<Vec<[f64; 2]>> {
+    let a = a.as_array();
+    let (rows, cols) = a.dim();
+    if cols != 2 {
+        return Err(PyValueError::new_err(format!(
+            "{name} has shape ({rows}, {cols}), expected (k, 2)"
+        )));
+    }
+    Ok(a.rows().into_iter().map(|r| [r[0], r[1]]).collect())
+}
+
+fn matrix(m: &DMatrix<f64>) -> Array2<f64> {
+    Array2::from_shape_fn(m.shape(), |(i, j)| m[(i, j)])
+}
+
+fn vector(v: &DVector<f64>) -> Array1<f64> {
+    Array1::from_iter(v.iter().copied())
+}
+
+/// A vector as a new numpy array, copied straight from its slice.
+fn array<'py>(py: Python<'py>, v: &[f64]) -> Bound<'py, PyArray1<f64>> {
+    PyArray1::from_slice(py, v)
+}
+
+fn pairs(p: &[[f64; 2]]) -> Array2<f64> {
+    Array2::from_shape_fn((p.len(), 2), |(i, j)| p[i][j])
+}
+
+/// A serde value as a Python object, through the `json` module.
+fn to_python<T: serde::Serialize>(py: Python<'_>, value: &T) -> PyResult<Py<PyAny>> {
+    let text = serde_json::to_string(value).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+    Ok(py.import("json")?.call_method1("loads", (text,))?.unbind())
+}
+
+/// `α(dof, P)`, eq. (13): the `P`-quantile of the chi-squared law with
+/// `dof` degrees of freedom.
+#[pyfunction]
+fn alpha(dof: usize, P: f64) -> PyResult<f64> {
+    rust_alpha(dof, P).map_err(|e| value_error(&e))
+}
+
+/// Every agent's Voronoi cell in the convex region `W_vertices` (eq. (6)),
+/// with its Chebyshev centre.
+#[pyfunction]
+fn voronoi_cells<'py>(
+    py: Python<'py>,
+    W_vertices: PyReadonlyArray2<'py, f64>,
+    positions: PyReadonlyArray2<'py, f64>,
+) -> PyResult<Vec<Bound<'py, PyDict>>> {
+    let region = ConvexPolygon::from_vertices(points("W_vertices", &W_vertices)?)
+        .map_err(|e| value_error(&e))?;
+    let positions = points("positions", &positions)?;
+    let cells = rust_voronoi_cells(&region, &positions).map_err(|e| value_error(&e))?;
+    cells
+        .iter()
+        .map(|cell| {
+            let centre = chebyshev_centre(&cell.H_W, &cell.theta).map_err(|e| value_error(&e))?;
+            let d = PyDict::new(py);
+            d.set_item("agent", cell.agent)?;
+            d.set_item("H", matrix(&cell.H_W).into_pyarray(py))?;
+            d.set_item("theta", vector(&cell.theta).into_pyarray(py))?;
+            d.set_item("vertices", pairs(cell.polygon.vertices()).into_pyarray(py))?;
+            d.set_item(
+                "centre",
+                Array1::from_vec(centre.centre.to_vec()).into_pyarray(py),
+            )?;
+            d.set_item("radius", centre.radius)?;
+            Ok(d)
+        })
+        .collect()
+}
+
+/// A scenario of the closed loop (the §4.4 experiment and its variants).
+#[pyclass(name = "Scenario", module = "ccmpc")]
+#[derive(Clone)]
+struct PyScenario {
+    inner: Scenario,
+}
+
+/// The trajectory of a run as one array per column of `trajectory.csv`.
+fn trajectory<'py>(py: Python<'py>, result: &RunResult) -> PyResult<Bound<'py, PyDict>> {
+    let rows = &result.rows;
+    let column = |f: &dyn Fn(&::ccmpc::experiment::StepRow) -> f64| {
+        Array1::from_iter(rows.iter().map(f)).into_pyarray(py)
+    };
+    let d = PyDict::new(py);
+    d.set_item("t", column(&|r| r.t))?;
+    d.set_item(
+        "agent",
+        Array1::from_iter(rows.iter().map(|r| r.agent as i64)).into_pyarray(py),
+    )?;
+    for (k, name) in ["x", "vx", "y", "vy"].iter().enumerate() {
+        d.set_item(*name, column(&|r| r.state[k]))?;
+    }
+    d.set_item("z", column(&|r| r.z))?;
+    for (k, name) in ["x_hat", "vx_hat", "y_hat", "vy_hat"].iter().enumerate() {
+        d.set_item(*name, column(&|r| r.x_hat[k]))?;
+    }
+    d.set_item("cx", column(&|r| r.centre[0]))?;
+    d.set_item("cy", column(&|r| r.centre[1]))?;
+    d.set_item("radius", column(&|r| r.radius))?;
+    d.set_item(
+        "status",
+        rows.iter().map(|r| r.label.clone()).collect::<Vec<_>>(),
+    )?;
+    d.set_item("solve_us", column(&|r| r.solve_us))?;
+    Ok(d)
+}
+
+#[pymethods]
+impl PyScenario {
+    /// A scenario from a TOML file's path or from TOML text.
+    #[staticmethod]
+    fn from_toml(path_or_text: &str) -> PyResult<Self> {
+        let path = Path::new(path_or_text);
+        let inner = if !path_or_text.contains('\n') && path.is_file() {
+            load_scenario(path).map_err(|e| value_error(&e))?
+        } else {
+            Scenario::from_toml(path_or_text).map_err(|e| value_error(&e))?
+        };
+        Ok(Self { inner })
+    }
+
+    /// A scenario from a dict of the scenario file's tables, checked.
+    #[staticmethod]
+    fn from_dict(py: Python<'_>, d: &Bound<'_, PyAny>) -> PyResult<Self> {
+        let text: String = py.import("json")?.call_method1("dumps", (d,))?.extract()?;
+        let inner: Scenario = serde_json::from_str(&text)
+            .map_err(|e| PyValueError::new_err(format!("not a scenario: {e}")))?;
+        inner.validate().map_err(|e| value_error(&e))?;
+        Ok(Self { inner })
+    }
+
+    /// The scenario as a dict of its tables (edit it, then `from_dict`).
+    fn to_dict(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
+        to_python(py, &self.inner)
+    }
+
+    /// The scenario's name.
+    #[getter]
+    fn name(&self) -> String {
+        self.inner.name.clone()
+    }
+
+    /// Runs the closed loop with the GIL released; returns the trajectory
+    /// (a dict of arrays, one per column of `trajectory.csv`) and the
+    /// summary (the dict of `summary.json`). A run that stops mid-way
+    /// returns what it simulated, its summary's `stopped` saying why.
+    fn run<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyDict>, Py<PyAny>)> {
+        let scenario = self.inner.clone();
+        let result = py.detach(move || run(&scenario));
+        let result = match result {
+            Ok(r) => r,
+            Err(ExperimentError::Stopped { partial, .. }) => *partial,
+            Err(e) => return Err(value_error(&e)),
+        };
+        Ok((trajectory(py, &result)?, to_python(py, &result.summary)?))
+    }
+
+    fn __repr__(&self) -> String {
+        format!("Scenario({:?})", self.inner.name)
+    }
+}
+
+/// One agent's controller (the crate's `DeploymentAgent`): its CCMPC, its
+/// policies and its error moments, built as the closed loop of a scenario
+/// builds each agent.
+#[pyclass(name = "Agent", module = "ccmpc")]
+struct PyAgent {
+    inner: DeploymentAgent<SelectedBackend>,
+    n: usize,
+    m: usize,
+    mu_zero: DVector<f64>,
+    weights: LqeWeights,
+    /// The last cell's vertices and polygon: a cell passed again (the usual
+    /// case between two changes of the partition) is not checked again.
+    last_cell: Option<(Vec<[f64; 2]>, ConvexPolygon)>,
+}
+
+/// The vertices of a cell given as an `(k, 2)` array or as a dict of
+/// `voronoi_cells` (its `vertices`).
+fn cell_vertices(cell: &Bound<'_, PyAny>) -> PyResult<Vec<[f64; 2]>> {
+    let vertices = match cell.cast::<PyDict>() {
+        Ok(d) => d
+            .get_item("vertices")?
+            .ok_or_else(|| PyValueError::new_err("cell has no key 'vertices'"))?,
+        Err(_) => cell.clone(),
+    };
+    let vertices: PyReadonlyArray2<'_, f64> = vertices.extract().map_err(|_| {
+        PyValueError::new_err("cell: expected a (k, 2) float array or a dict of voronoi_cells")
+    })?;
+    points("cell", &vertices)
+}
+
+impl PyAgent {
+    /// The polygon of `cell`, from the cache when its vertices are those of
+    /// the last cell (bit for bit).
+    fn polygon(&mut self, cell: &Bound<'_, PyAny>) -> PyResult<ConvexPolygon> {
+        let vertices = cell_vertices(cell)?;
+        if let Some((v, p)) = &self.last_cell {
+            if *v == vertices {
+                return Ok(p.clone());
+            }
+        }
+        let polygon =
+            ConvexPolygon::from_vertices(vertices.clone()).map_err(|e| value_error(&e))?;
+        self.last_cell = Some((vertices, polygon.clone()));
+        Ok(polygon)
+    }
+}
+
+fn vector_from(name: &str, a: &PyReadonlyArray1<'_, f64>, len: usize) -> PyResult<DVector<f64>> {
+    let a = a.as_array();
+    if a.len() != len {
+        return Err(PyValueError::new_err(format!(
+            "{name} has shape ({},), expected ({len},)",
+            a.len()
+        )));
+    }
+    Ok(DVector::from_iterator(len, a.iter().copied()))
+}
+
+#[pymethods]
+impl PyAgent {
+    /// The agent of `scenario`'s closed loop (default: the §4.4 scenario):
+    /// its controller settings, policies, QP back end and 1 ms estimator.
+    #[new]
+    #[pyo3(signature = (scenario = None))]
+    fn new(scenario: Option<&PyScenario>) -> PyResult<Self> {
+        let s = scenario.map_or_else(Scenario::default, |s| s.inner.clone());
+        let c = &s.controller;
+        if c.disturbance == DisturbancePolicy::Estimated {
+            return Err(PyValueError::new_err(
+                "controller.disturbance = \"estimated\" is not offered by the bindings yet",
+            ));
+        }
+        let t = &s.timing;
+        let pred = s
+            .position_setup(t.T_out, &c.prediction_weights())
+            .map_err(|e| value_error(&e))?;
+        let fast = s
+            .position_setup(t.T_in, &c.fast_weights())
+            .map_err(|e| value_error(&e))?;
+        let backend = c.qp_backend.backend().map_err(|e| value_error(&e))?;
+        let ctrl = pred
+            .controller_with_backend(c.settings(), backend)
+            .map_err(|e| value_error(&e))?;
+        let inner = DeploymentAgent::new(ctrl, c.policies())
+            .and_then(|a| a.with_estimator(&fast.plant))
+            .map_err(|e| value_error(&e))?;
+        let model = inner.plant().model();
+        let (n, m) = (model.n(), model.m());
+        Ok(Self {
+            inner,
+            n,
+            m,
+            mu_zero: DVector::zeros(4),
+            weights: c.prediction_weights(),
+            last_cell: None,
+        })
+    }
+
+    /// One control step from the estimate `x_hat` (shape (n,)) in the
+    /// agent's cell (an `(k, 2)` array of vertices, or a dict of
+    /// `voronoi_cells`) under the gust mean `mu_d` (shape (4,), default 0).
+    /// Returns a dict: `u` (the input applied, shape (m,)), `applied`
+    /// (`"optimal"`, `"shifted_plan"`, `"clipped_unconstrained"`,
+    /// `"softened"`), `status` (the QP's outcome: `"solved"`, `"softened"`,
+    /// `"infeasible"`, …), `plan` (the stacked plan, shape (m N_p,), or
+    /// None), `tightening` (`b` of (17), shape (s N_p,)), `centre`,
+    /// `radius`, `solve_us`.
+    #[pyo3(signature = (x_hat, cell, mu_d = None))]
+    fn control<'py>(
+        &mut self,
+        py: Python<'py>,
+        x_hat: PyReadonlyArray1<'py, f64>,
+        cell: &Bound<'py, PyAny>,
+        mu_d: Option<PyReadonlyArray1<'py, f64>>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let x_hat = vector_from("x_hat", &x_hat, self.n)?;
+        let polygon = self.polygon(cell)?;
+        let mu_d = match mu_d {
+            Some(m) => vector_from("mu_d", &m, 4)?,
+            None => self.mu_zero.clone(),
+        };
+        let step = self
+            .inner
+            .control(&x_hat, &polygon, &mu_d)
+            .map_err(|e| value_error(&e))?;
+        let d = PyDict::new(py);
+        debug_assert_eq!(step.u.len(), self.m);
+        d.set_item("u", array(py, step.u.as_slice()))?;
+        let applied = match step.applied {
+            AppliedInput::Optimal => "optimal",
+            AppliedInput::ShiftedPlan(_) => "shifted_plan",
+            AppliedInput::ClippedUnconstrained => "clipped_unconstrained",
+            AppliedInput::Softened => "softened",
+        };
+        d.set_item("applied", applied)?;
+        d.set_item("status", step.report.outcome.label())?;
+        match step.plan() {
+            Some(p) => d.set_item("plan", array(py, p.U.as_slice()))?,
+            None => d.set_item("plan", py.None())?,
+        }
+        d.set_item("tightening", array(py, step.report.tightening.as_slice()))?;
+        d.set_item("centre", array(py, &step.centre.centre))?;
+        d.set_item("radius", step.centre.radius)?;
+        d.set_item("solve_us", step.solve_time.as_secs_f64() * 1e6)?;
+        Ok(d)
+    }
+
+    /// `α` of the agent's controller, eq. (13).
+    #[getter]
+    fn alpha(&self) -> f64 {
+        self.inner.controller().alpha()
+    }
+
+    /// The controller's prediction model and observer: a dict of `A`, `B`,
+    /// `C` (the discrete model (2) at the control period), `L` (the
+    /// steady-state Kalman predictor gain of (3)), `A_L = A − L C`, and the
+    /// LQE weights `Q_lqe`, `R_lqe` it was computed from.
+    fn model<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let plant = self.inner.plant();
+        let (model, observer) = (plant.model(), plant.observer());
+        let weights = &self.weights;
+        let d = PyDict::new(py);
+        d.set_item("A", matrix(model.A()).into_pyarray(py))?;
+        d.set_item("B", matrix(model.B()).into_pyarray(py))?;
+        d.set_item("C", matrix(model.C()).into_pyarray(py))?;
+        d.set_item("L", matrix(observer.L()).into_pyarray(py))?;
+        d.set_item("A_L", matrix(observer.A_L()).into_pyarray(py))?;
+        d.set_item("Q_lqe", matrix(&weights.Q).into_pyarray(py))?;
+        d.set_item("R_lqe", matrix(&weights.R).into_pyarray(py))?;
+        Ok(d)
+    }
+}
+
+/// The mean wall time of `iterations` calls of the Rust step that
+/// `Agent.control` wraps, with the same inputs, in seconds: the baseline of
+/// `python/benches/bench_control.py`. The agent's state moves on as with
+/// `control`.
+#[pyfunction]
+#[pyo3(signature = (agent, x_hat, cell, iterations))]
+fn rust_control_seconds(
+    agent: &mut PyAgent,
+    x_hat: PyReadonlyArray1<'_, f64>,
+    cell: &Bound<'_, PyAny>,
+    iterations: usize,
+) -> PyResult<f64> {
+    let x_hat = vector_from("x_hat", &x_hat, agent.n)?;
+    let polygon = agent.polygon(cell)?;
+    let mu_d = agent.mu_zero.clone();
+    let start = std::time::Instant::now();
+    for _ in 0..iterations {
+        std::hint::black_box(
+            agent
+                .inner
+                .control(&x_hat, &polygon, &mu_d)
+                .map_err(|e| value_error(&e))?,
+        );
+    }
+    Ok(start.elapsed().as_secs_f64() / iterations.max(1) as f64)
+}
+
+/// The module `ccmpc`.
+#[pymodule(name = "ccmpc")]
+fn ccmpc_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(alpha, m)?)?;
+    m.add_function(wrap_pyfunction!(voronoi_cells, m)?)?;
+    m.add_class::<PyScenario>()?;
+    m.add_class::<PyAgent>()?;
+    m.add_function(wrap_pyfunction!(rust_control_seconds, m)?)?;
+    Ok(())
+}
