@@ -74,6 +74,42 @@ class Scenario:
         from."""
         ...
 
+class Step:
+    """What one ``Agent.control`` step did (each array is made when read)."""
+
+    @property
+    def u(self) -> npt.NDArray[np.float64]:
+        """The input applied, shape (m,)."""
+        ...
+    @property
+    def applied(self) -> str:
+        """"optimal", "shifted_plan", "clipped_unconstrained" or "softened"."""
+        ...
+    @property
+    def status(self) -> str:
+        """The QP's outcome: "solved", "softened", "infeasible", ..."""
+        ...
+    @property
+    def plan(self) -> "npt.NDArray[np.float64] | None":
+        """The stacked plan U*, shape (m N_p,), or None."""
+        ...
+    @property
+    def tightening(self) -> npt.NDArray[np.float64]:
+        """The tightening b of (17), shape (s N_p,)."""
+        ...
+    @property
+    def centre(self) -> npt.NDArray[np.float64]:
+        """The cell's Chebyshev centre, shape (2,)."""
+        ...
+    @property
+    def radius(self) -> float:
+        """Its radius."""
+        ...
+    @property
+    def solve_us(self) -> float:
+        """The step's wall time, µs."""
+        ...
+
 class Agent:
     """One agent's controller (the crate's DeploymentAgent): its CCMPC, its
     policies and its error moments, built as the closed loop of ``scenario``
@@ -86,17 +122,11 @@ class Agent:
         x_hat: npt.NDArray[np.float64],
         cell: Union[npt.NDArray[np.float64], Dict[str, Any]],
         mu_d: "npt.NDArray[np.float64] | None" = None,
-    ) -> Dict[str, Any]:
+    ) -> "Step":
         """One control step from the estimate ``x_hat`` (shape (n,)) in the
         agent's cell (its (k, 2) vertices, or a dict of ``voronoi_cells``)
-        under the gust mean ``mu_d`` (shape (4,), default 0).
-
-        Returns a dict: ``u`` (the input applied, shape (m,)), ``applied``
-        ("optimal", "shifted_plan", "clipped_unconstrained", "softened"),
-        ``status`` (the QP's outcome: "solved", "softened", "infeasible", ...),
-        ``plan`` (the stacked plan, shape (m N_p,), or None), ``tightening``
-        (b of (17), shape (s N_p,)), ``centre`` (shape (2,)), ``radius``,
-        ``solve_us``. The agent's moments and last plan move on.
+        under the gust mean ``mu_d`` (shape (4,), default 0). The agent's
+        moments and last plan move on.
 
         Raises ValueError for arrays of the wrong shape, a cell that is not a
         convex polygon, or any error of the step."""

@@ -29,7 +29,8 @@ def main(iterations=2000, repeats=5):
         for _ in range(repeats):
             rust.append(ccmpc.rust_control_seconds(agent, X_HAT, cell, iterations))
             python.append(
-                timeit.timeit(lambda: agent.control(X_HAT, cell), number=iterations) / iterations
+                timeit.timeit(lambda: agent.control(X_HAT, cell).u, number=iterations)
+                / iterations
             )
         r, p = statistics.median(rust), statistics.median(python)
         print(

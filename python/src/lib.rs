@@ -192,6 +192,70 @@ impl PyScenario {
     }
 }
 
+/// What one `Agent.control` step did; each array is made when it is read.
+#[pyclass(name = "Step", module = "ccmpc", frozen)]
+struct PyStep {
+    u: Vec<f64>,
+    applied: &'static str,
+    status: &'static str,
+    plan: Option<Vec<f64>>,
+    tightening: Vec<f64>,
+    centre: [f64; 2],
+    radius: f64,
+    solve_us: f64,
+}
+
+#[pymethods]
+impl PyStep {
+    /// The input applied, shape (m,).
+    #[getter]
+    fn u<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        array(py, &self.u)
+    }
+    /// What was applied: `"optimal"`, `"shifted_plan"`,
+    /// `"clipped_unconstrained"` or `"softened"`.
+    #[getter]
+    fn applied(&self) -> &'static str {
+        self.applied
+    }
+    /// The QP's outcome: `"solved"`, `"softened"`, `"infeasible"`, ….
+    #[getter]
+    fn status(&self) -> &'static str {
+        self.status
+    }
+    /// The stacked plan `U*`, shape (m N_p,), or None.
+    #[getter]
+    fn plan<'py>(&self, py: Python<'py>) -> Option<Bound<'py, PyArray1<f64>>> {
+        self.plan.as_deref().map(|p| array(py, p))
+    }
+    /// The tightening `b` of (17), shape (s N_p,).
+    #[getter]
+    fn tightening<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        array(py, &self.tightening)
+    }
+    /// The cell's Chebyshev centre, shape (2,).
+    #[getter]
+    fn centre<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        array(py, &self.centre)
+    }
+    /// Its radius.
+    #[getter]
+    fn radius(&self) -> f64 {
+        self.radius
+    }
+    /// The step's wall time, µs.
+    #[getter]
+    fn solve_us(&self) -> f64 {
+        self.solve_us
+    }
+    fn __repr__(&self) -> String {
+        format!(
+            "Step(applied={:?}, status={:?}, u={:?})",
+            self.applied, self.status, self.u
+        )
+    }
+}
+
 /// One agent's controller (the crate's `DeploymentAgent`): its CCMPC, its
 /// policies and its error moments, built as the closed loop of a scenario
 /// builds each agent.
@@ -212,7 +276,7 @@ struct PyAgent {
 fn cell_vertices(cell: &Bound<'_, PyAny>) -> PyResult<Vec<[f64; 2]>> {
     let vertices = match cell.cast::<PyDict>() {
         Ok(d) => d
-            .get_item("vertices")?
+            .get_item(pyo3::intern!(cell.py(), "vertices"))?
             .ok_or_else(|| PyValueError::new_err("cell has no key 'vertices'"))?,
         Err(_) => cell.clone(),
     };
@@ -223,19 +287,17 @@ fn cell_vertices(cell: &Bound<'_, PyAny>) -> PyResult<Vec<[f64; 2]>> {
 }
 
 impl PyAgent {
-    /// The polygon of `cell`, from the cache when its vertices are those of
-    /// the last cell (bit for bit).
-    fn polygon(&mut self, cell: &Bound<'_, PyAny>) -> PyResult<ConvexPolygon> {
+    /// Makes `cell` the cached cell unless its vertices are those of the
+    /// cached one (bit for bit), which is then not checked again.
+    fn cache_cell(&mut self, cell: &Bound<'_, PyAny>) -> PyResult<()> {
         let vertices = cell_vertices(cell)?;
-        if let Some((v, p)) = &self.last_cell {
-            if *v == vertices {
-                return Ok(p.clone());
-            }
+        if self.last_cell.as_ref().is_some_and(|(v, _)| *v == vertices) {
+            return Ok(());
         }
         let polygon =
             ConvexPolygon::from_vertices(vertices.clone()).map_err(|e| value_error(&e))?;
-        self.last_cell = Some((vertices, polygon.clone()));
-        Ok(polygon)
+        self.last_cell = Some((vertices, polygon));
+        Ok(())
     }
 }
 
@@ -292,51 +354,45 @@ impl PyAgent {
 
     /// One control step from the estimate `x_hat` (shape (n,)) in the
     /// agent's cell (an `(k, 2)` array of vertices, or a dict of
-    /// `voronoi_cells`) under the gust mean `mu_d` (shape (4,), default 0).
-    /// Returns a dict: `u` (the input applied, shape (m,)), `applied`
-    /// (`"optimal"`, `"shifted_plan"`, `"clipped_unconstrained"`,
-    /// `"softened"`), `status` (the QP's outcome: `"solved"`, `"softened"`,
-    /// `"infeasible"`, …), `plan` (the stacked plan, shape (m N_p,), or
-    /// None), `tightening` (`b` of (17), shape (s N_p,)), `centre`,
-    /// `radius`, `solve_us`.
+    /// `voronoi_cells`) under the gust mean `mu_d` (shape (4,), default 0):
+    /// a `Step`.
     #[pyo3(signature = (x_hat, cell, mu_d = None))]
     fn control<'py>(
         &mut self,
-        py: Python<'py>,
         x_hat: PyReadonlyArray1<'py, f64>,
         cell: &Bound<'py, PyAny>,
         mu_d: Option<PyReadonlyArray1<'py, f64>>,
-    ) -> PyResult<Bound<'py, PyDict>> {
+    ) -> PyResult<PyStep> {
         let x_hat = vector_from("x_hat", &x_hat, self.n)?;
-        let polygon = self.polygon(cell)?;
+        self.cache_cell(cell)?;
         let mu_d = match mu_d {
             Some(m) => vector_from("mu_d", &m, 4)?,
             None => self.mu_zero.clone(),
         };
+        let (_, polygon) = self
+            .last_cell
+            .as_ref()
+            .ok_or_else(|| PyRuntimeError::new_err("the agent has no cell"))?;
         let step = self
             .inner
-            .control(&x_hat, &polygon, &mu_d)
+            .control(&x_hat, polygon, &mu_d)
             .map_err(|e| value_error(&e))?;
-        let d = PyDict::new(py);
         debug_assert_eq!(step.u.len(), self.m);
-        d.set_item("u", array(py, step.u.as_slice()))?;
-        let applied = match step.applied {
-            AppliedInput::Optimal => "optimal",
-            AppliedInput::ShiftedPlan(_) => "shifted_plan",
-            AppliedInput::ClippedUnconstrained => "clipped_unconstrained",
-            AppliedInput::Softened => "softened",
-        };
-        d.set_item("applied", applied)?;
-        d.set_item("status", step.report.outcome.label())?;
-        match step.plan() {
-            Some(p) => d.set_item("plan", array(py, p.U.as_slice()))?,
-            None => d.set_item("plan", py.None())?,
-        }
-        d.set_item("tightening", array(py, step.report.tightening.as_slice()))?;
-        d.set_item("centre", array(py, &step.centre.centre))?;
-        d.set_item("radius", step.centre.radius)?;
-        d.set_item("solve_us", step.solve_time.as_secs_f64() * 1e6)?;
-        Ok(d)
+        Ok(PyStep {
+            applied: match step.applied {
+                AppliedInput::Optimal => "optimal",
+                AppliedInput::ShiftedPlan(_) => "shifted_plan",
+                AppliedInput::ClippedUnconstrained => "clipped_unconstrained",
+                AppliedInput::Softened => "softened",
+            },
+            status: step.report.outcome.label(),
+            plan: step.plan().map(|p| p.U.as_slice().to_vec()),
+            u: step.u.as_slice().to_vec(),
+            tightening: step.report.tightening.as_slice().to_vec(),
+            centre: step.centre.centre,
+            radius: step.centre.radius,
+            solve_us: step.solve_time.as_secs_f64() * 1e6,
+        })
     }
 
     /// `α` of the agent's controller, eq. (13).
@@ -378,7 +434,12 @@ fn rust_control_seconds(
     iterations: usize,
 ) -> PyResult<f64> {
     let x_hat = vector_from("x_hat", &x_hat, agent.n)?;
-    let polygon = agent.polygon(cell)?;
+    agent.cache_cell(cell)?;
+    let polygon = agent
+        .last_cell
+        .as_ref()
+        .map(|(_, p)| p.clone())
+        .ok_or_else(|| PyRuntimeError::new_err("no cell"))?;
     let mu_d = agent.mu_zero.clone();
     let start = std::time::Instant::now();
     for _ in 0..iterations {
@@ -399,6 +460,7 @@ fn ccmpc_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(voronoi_cells, m)?)?;
     m.add_class::<PyScenario>()?;
     m.add_class::<PyAgent>()?;
+    m.add_class::<PyStep>()?;
     m.add_function(wrap_pyfunction!(rust_control_seconds, m)?)?;
     Ok(())
 }

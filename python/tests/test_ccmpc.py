@@ -127,20 +127,23 @@ def test_an_agent_controls_from_its_start_cell():
     # Agent 2 of §4 at (1, -1), at rest: its QP is feasible, it heads for its
     # centre (5, -5), and the input respects the bound of (10c).
     step = agent.control(np.array([1.0, 0.0, -1.0, 0.0]), cells[1])
-    assert step["status"] == "solved" and step["applied"] == "optimal"
-    assert step["u"].shape == (2,) and step["u"].dtype == np.float64
-    assert step["plan"].shape == (2 * 10,)
-    np.testing.assert_array_equal(step["u"], step["plan"][:2])
-    assert step["tightening"].shape == (4 * 10,)
-    np.testing.assert_allclose(step["centre"], [5.0, -5.0], atol=1e-9)
+    assert step.status == "solved" and step.applied == "optimal"
+    assert step.u.shape == (2,) and step.u.dtype == np.float64
+    assert step.plan.shape == (2 * 10,)
+    np.testing.assert_array_equal(step.u, step.plan[:2])
+    assert step.tightening.shape == (4 * 10,)
+    np.testing.assert_allclose(step.centre, [5.0, -5.0], atol=1e-9)
     # The first input accelerates the agent towards its centre, +x and -y,
     # through the model's own B (not an assumed sign convention).
     m = agent.model()
-    accel = m["B"] @ step["u"]
+    accel = m["B"] @ step.u
     assert accel[1] > 0 and accel[3] < 0
     # A cell given as its vertices gives the same step from the same state.
     again = ccmpc.Agent().control(np.array([1.0, 0.0, -1.0, 0.0]), cells[1]["vertices"])
-    np.testing.assert_array_equal(again["u"], step["u"])
+    np.testing.assert_array_equal(again.u, step.u)
+    # The agent keeps its last cell's polygon: another cell must replace it.
+    other = agent.control(np.array([1.0, 0.0, -1.0, 0.0]), cells[0])
+    np.testing.assert_allclose(other.centre, [5.0, 5.0], atol=1e-9)
     with pytest.raises(ValueError, match=r"^x_hat has shape \(3,\), expected \(4,\)$"):
         agent.control(np.zeros(3), cells[1])
     with pytest.raises(ValueError, match="vertices"):
