@@ -34,6 +34,52 @@ def voronoi_cells(
     convex polygon, an agent outside it or two agents at one point."""
     ...
 
+def model(
+    A_C: npt.NDArray[np.float64],
+    B_C: npt.NDArray[np.float64],
+    C: npt.NDArray[np.float64],
+    T_s: float,
+    layout: Tuple[int, int],
+    Q: "npt.NDArray[np.float64] | None" = None,
+    R: "npt.NDArray[np.float64] | None" = None,
+) -> Dict[str, Any]:
+    """The zero-order hold (2) at ``T_s`` of the continuous model (1)
+    ``x' = A_C x + B_C u``, ``y = C x`` (shapes (n, n), (n, m), (p, n)), whose
+    state is ``[x, x_1, y, x_2]`` with ``layout = (n1, n2)`` extra states
+    after each coordinate (§2.2; (1, 1) for §4's ``[x, v_x, y, v_y]``).
+
+    A dict of ``A``, ``B``, ``C``, ``Phi`` (the integral of exp(A_C t) over
+    the period; ``B = Phi B_C``), ``T_s`` and ``layout``; given the LQE
+    weights ``Q`` (n, n) and ``R`` (p, p), also the steady-state observer
+    (3): ``L`` (the Kalman predictor gain, (n, p)), ``A_L = A - L C``,
+    ``spectral_radius`` of ``A_L``, ``P`` (the filter Riccati solution) and
+    the weights as ``Q_lqe``, ``R_lqe``.
+
+    Raises ValueError, with the crate's message, for a shape or a layout
+    that does not match, non-finite entries, ``(A_C, B_C)`` not controllable,
+    ``(A_C, C)`` or ``(A, C)`` not observable, ``T_s <= 0``, only one of
+    ``Q``, ``R``, or weights whose Riccati equation has no stabilising
+    solution."""
+    ...
+
+def paper_model(
+    T_s: float = 0.2,
+    Q: "npt.NDArray[np.float64] | None" = None,
+    R: "npt.NDArray[np.float64] | None" = None,
+) -> Dict[str, Any]:
+    """The model (18) of §4.1 as printed, at ``T_s``, and its observer (3)
+    with the weights ``Q``, ``R`` (default: §4.2's prediction weights
+    ``100 I_4``, ``I_2``): the dict of ``model``."""
+    ...
+
+def paper_lqe_weights(
+    which: str = "prediction",
+) -> Tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """§4.2's LQE weights ``(Q, R)``: ``"prediction"`` (the observer of the
+    0.2 s model, ``100 I_4``, ``I_2``) or ``"fast"`` (the 1 ms observer of
+    Fig. 1, ``10 I_4``, ``I_2``). Raises ValueError for another name."""
+    ...
+
 class Scenario:
     """A scenario of the closed loop: the §4.4 experiment (four quadrotors in
     a 20 m square, the CCMPC at 0.2 s, inner loops at 1 ms, a gust from 12 s
@@ -56,6 +102,21 @@ class Scenario:
     @property
     def name(self) -> str:
         """The scenario's name."""
+        ...
+    def to_toml(self) -> str:
+        """The scenario as the text of a scenario file (``from_toml`` reads
+        it back as the same scenario)."""
+        ...
+    def __getitem__(self, path: str) -> Any:
+        """A field by its dotted path: ``s["timing.duration"]``,
+        ``s["agents.0.position"]`` (a copy; set it with ``s[path] = v``).
+        Raises KeyError naming the fields that are there."""
+        ...
+    def __setitem__(self, path: str, value: Any) -> None:
+        """Sets a field by its dotted path, ``s["timing.duration"] = 2.0``.
+        The scenario is checked as ``from_dict`` checks it and left as it was
+        if the value is refused: KeyError for a path that is not a field,
+        ValueError for a value."""
         ...
     def run(self) -> Tuple[Dict[str, Union[npt.NDArray[Any], List[str]]], Dict[str, Any]]:
         """Runs the closed loop (the GIL released) and returns the trajectory
@@ -113,8 +174,10 @@ class Step:
 class Agent:
     """One agent's controller (the crate's DeploymentAgent): its CCMPC, its
     policies and its error moments, built as the closed loop of ``scenario``
-    builds each agent (default: the §4.4 scenario). Raises ValueError for
-    ``controller.disturbance = "estimated"``, not offered yet."""
+    builds each agent (default: the §4.4 scenario). Under the extension
+    ``controller.disturbance = "estimated"`` (offset-free, beyond the paper)
+    the estimate is ``[x, v_x, y, v_y, d_x, d_y]`` (n = 6). Raises ValueError
+    for a scenario the agent cannot be built from."""
 
     def __init__(self, scenario: "Scenario | None" = None) -> None: ...
     def control(
@@ -125,8 +188,9 @@ class Agent:
     ) -> "Step":
         """One control step from the estimate ``x_hat`` (shape (n,)) in the
         agent's cell (its (k, 2) vertices, or a dict of ``voronoi_cells``)
-        under the gust mean ``mu_d`` (shape (4,), default 0). The agent's
-        moments and last plan move on.
+        under the known disturbance mean ``mu_d`` (shape (n,), default 0;
+        under ``"estimated"`` the gust is in ``x_hat`` and ``mu_d`` stays 0).
+        The agent's moments and last plan move on.
 
         Raises ValueError for arrays of the wrong shape, a cell that is not a
         convex polygon, or any error of the step."""
@@ -135,7 +199,8 @@ class Agent:
         """The controller's prediction model and observer: ``A``, ``B``,
         ``C`` (the discrete model (2) at the control period), ``L`` (the
         steady-state Kalman predictor gain of (3)), ``A_L = A - L C``, and the
-        LQE weights ``Q_lqe``, ``R_lqe``."""
+        LQE weights ``Q_lqe``, ``R_lqe`` (absent under ``"estimated"``,
+        whose augmented weights are the scenario's ``controller`` fields)."""
         ...
     @property
     def alpha(self) -> float:

@@ -270,12 +270,8 @@ impl Observer {
         check_vec_len("x_hat", x_hat, model.n())?;
         check_vec_len("u", u, model.m())?;
         check_vec_len("y", y, model.p())?;
-        check_finite_vec("x_hat", x_hat)?;
-        check_finite_vec("u", u)?;
-        check_finite_vec("y", y)?;
         if let Some(mu) = mu_delta {
             check_vec_len("mu_delta", mu, model.n())?;
-            check_finite_vec("mu_delta", mu)?;
         }
         check_vec_len("next", next, model.n())?;
         next.gemv(1.0, &self.A_L, x_hat, 0.0);
@@ -284,6 +280,20 @@ impl Observer {
         if let Some(mu) = mu_delta {
             *next += mu;
         }
+        // Every entry of every input is multiplied into the sum (a zero
+        // weight times a NaN or an infinity is a NaN), so a finite result
+        // has finite inputs: the inputs are checked only when it is not,
+        // to name the one at fault (a quarter of the 1 ms step otherwise).
+        if next.iter().all(|v| v.is_finite()) {
+            return Ok(());
+        }
+        check_finite_vec("x_hat", x_hat)?;
+        check_finite_vec("u", u)?;
+        check_finite_vec("y", y)?;
+        if let Some(mu) = mu_delta {
+            check_finite_vec("mu_delta", mu)?;
+        }
+        check_finite_vec("the next estimate", next)?;
         Ok(())
     }
 
@@ -313,6 +323,31 @@ impl Observer {
 mod tests {
     use super::*;
     use approx::assert_relative_eq;
+
+    #[test]
+    fn a_non_finite_input_or_result_is_named() {
+        let model = DiscreteModel::paper_model_18(0.2).unwrap();
+        let obs = Observer::steady_state_lqe(&model, &LqeWeights::paper_prediction()).unwrap();
+        let (x, u, y) = (DVector::zeros(4), DVector::zeros(2), DVector::zeros(2));
+        let mut bad = y.clone();
+        bad[1] = f64::INFINITY;
+        let e = obs.predict(&model, &x, &u, &bad).unwrap_err();
+        assert_eq!(e.to_string(), "y[1,0] = inf is not finite");
+        let mut bad = u.clone();
+        bad[0] = f64::NAN;
+        let e = obs.predict(&model, &x, &bad, &y).unwrap_err();
+        assert_eq!(e.to_string(), "u[0,0] = NaN is not finite");
+        // Finite inputs whose sum overflows: the result is named.
+        let e = obs
+            .predict(
+                &model,
+                &DVector::from_element(4, f64::MAX),
+                &u,
+                &DVector::from_element(2, f64::MAX),
+            )
+            .unwrap_err();
+        assert!(e.to_string().starts_with("the next estimate["), "{e}");
+    }
 
     #[test]
     fn the_spectral_radius_is_that_of_a_l() {

@@ -4,6 +4,8 @@
 //! refuses). The stubs with the docs of every function are `ccmpc.pyi`.
 #![allow(non_snake_case)]
 
+mod model;
+
 use std::error::Error;
 use std::path::Path;
 
@@ -18,12 +20,13 @@ use ::ccmpc::qp::SelectedBackend;
 use ::ccmpc::{AppliedInput, ConvexPolygon, DeploymentAgent};
 use numpy::ndarray::{Array1, Array2};
 use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1, PyReadonlyArray2};
-use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::exceptions::{PyKeyError, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
+use serde_json::Value;
 
 /// The crate's error as a `ValueError` with its message chain.
-fn value_error(e: &(dyn Error + 'static)) -> PyErr {
+pub(crate) fn value_error(e: &(dyn Error + 'static)) -> PyErr {
     PyValueError::new_err(error_chain(e))
 }
 
@@ -39,7 +42,7 @@ fn points(name: &str, a: &PyReadonlyArray2<'_, f64>) -> PyResult<Vec<[f64; 2]>> 
     Ok(a.rows().into_iter().map(|r| [r[0], r[1]]).collect())
 }
 
-fn matrix(m: &DMatrix<f64>) -> Array2<f64> {
+pub(crate) fn matrix(m: &DMatrix<f64>) -> Array2<f64> {
     Array2::from_shape_fn(m.shape(), |(i, j)| m[(i, j)])
 }
 
@@ -137,6 +140,52 @@ fn trajectory<'py>(py: Python<'py>, result: &RunResult) -> PyResult<Bound<'py, P
     Ok(d)
 }
 
+/// The value at the dotted `path` of a scenario's JSON form (`"timing.duration"`,
+/// `"agents.0.position"`), or an error naming what is there instead.
+fn field<'a>(mut v: &'a mut Value, path: &str) -> PyResult<&'a mut Value> {
+    let mut at = String::new();
+    for key in path.split('.') {
+        let here = if at.is_empty() {
+            "the scenario".to_owned()
+        } else {
+            format!("'{at}'")
+        };
+        v = match v {
+            Value::Object(map) => {
+                if !map.contains_key(key) {
+                    let fields: Vec<&str> = map.keys().map(String::as_str).collect();
+                    return Err(PyKeyError::new_err(format!(
+                        "no field '{key}' in {here} (its fields: {})",
+                        fields.join(", ")
+                    )));
+                }
+                map.get_mut(key).expect("checked above")
+            }
+            Value::Array(items) => {
+                let len = items.len();
+                match key.parse::<usize>().ok().and_then(|i| items.get_mut(i)) {
+                    Some(item) => item,
+                    None => {
+                        return Err(PyKeyError::new_err(format!(
+                            "'{key}' is not an index of {here} (a list of {len})"
+                        )))
+                    }
+                }
+            }
+            _ => {
+                return Err(PyKeyError::new_err(format!(
+                    "{here} is a value, not a table: no field '{key}'"
+                )))
+            }
+        };
+        if !at.is_empty() {
+            at.push('.');
+        }
+        at.push_str(key);
+    }
+    Ok(v)
+}
+
 #[pymethods]
 impl PyScenario {
     /// A scenario from a TOML file's path or from TOML text.
@@ -170,6 +219,46 @@ impl PyScenario {
     #[getter]
     fn name(&self) -> String {
         self.inner.name.clone()
+    }
+
+    /// The scenario as the text of a scenario file (`from_toml` reads it back).
+    fn to_toml(&self) -> PyResult<String> {
+        toml::to_string(&self.inner).map_err(|e| PyRuntimeError::new_err(e.to_string()))
+    }
+
+    /// The value of a field by its dotted path, `s["timing.duration"]`,
+    /// `s["agents.0.position"]` (a copy: set it with `s[path] = value`).
+    fn __getitem__(&self, py: Python<'_>, path: &str) -> PyResult<Py<PyAny>> {
+        let mut v = serde_json::to_value(&self.inner)
+            .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+        let value = field(&mut v, path)?;
+        to_python(py, value)
+    }
+
+    /// Sets a field by its dotted path, `s["timing.duration"] = 2.0`; the
+    /// scenario is checked as `from_dict` does, and left as it was if the
+    /// value is refused (`KeyError` for a path that is not a field,
+    /// `ValueError` for a value).
+    fn __setitem__(
+        &mut self,
+        py: Python<'_>,
+        path: &str,
+        value: &Bound<'_, PyAny>,
+    ) -> PyResult<()> {
+        let text: String = py
+            .import("json")?
+            .call_method1("dumps", (value,))?
+            .extract()?;
+        let new: Value = serde_json::from_str(&text)
+            .map_err(|e| PyValueError::new_err(format!("{path}: {e}")))?;
+        let mut v = serde_json::to_value(&self.inner)
+            .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+        *field(&mut v, path)? = new;
+        let inner: Scenario =
+            serde_json::from_value(v).map_err(|e| PyValueError::new_err(format!("{path}: {e}")))?;
+        inner.validate().map_err(|e| value_error(&e))?;
+        self.inner = inner;
+        Ok(())
     }
 
     /// Runs the closed loop with the GIL released; returns the trajectory
@@ -265,7 +354,7 @@ struct PyAgent {
     n: usize,
     m: usize,
     mu_zero: DVector<f64>,
-    weights: LqeWeights,
+    weights: Option<LqeWeights>,
     /// The last cell's vertices and polygon: a cell passed again (the usual
     /// case between two changes of the partition) is not checked again.
     last_cell: Option<(Vec<[f64; 2]>, ConvexPolygon)>,
@@ -320,42 +409,27 @@ impl PyAgent {
     #[pyo3(signature = (scenario = None))]
     fn new(scenario: Option<&PyScenario>) -> PyResult<Self> {
         let s = scenario.map_or_else(Scenario::default, |s| s.inner.clone());
-        let c = &s.controller;
-        if c.disturbance == DisturbancePolicy::Estimated {
-            return Err(PyValueError::new_err(
-                "controller.disturbance = \"estimated\" is not offered by the bindings yet",
-            ));
-        }
-        let t = &s.timing;
-        let pred = s
-            .position_setup(t.T_out, &c.prediction_weights())
-            .map_err(|e| value_error(&e))?;
-        let fast = s
-            .position_setup(t.T_in, &c.fast_weights())
-            .map_err(|e| value_error(&e))?;
-        let backend = c.qp_backend.backend().map_err(|e| value_error(&e))?;
-        let ctrl = pred
-            .controller_with_backend(c.settings(), backend)
-            .map_err(|e| value_error(&e))?;
-        let inner = DeploymentAgent::new(ctrl, c.policies())
-            .and_then(|a| a.with_estimator(&fast.plant))
-            .map_err(|e| value_error(&e))?;
+        let inner = s.deployment_agent().map_err(|e| value_error(&e))?;
         let model = inner.plant().model();
         let (n, m) = (model.n(), model.m());
         Ok(Self {
             inner,
             n,
             m,
-            mu_zero: DVector::zeros(4),
-            weights: c.prediction_weights(),
+            mu_zero: DVector::zeros(n),
+            // Under `estimated` the observer's weights are the augmented
+            // ones (with `Q_d`), which the plant does not keep.
+            weights: (s.controller.disturbance != DisturbancePolicy::Estimated)
+                .then(|| s.controller.prediction_weights()),
             last_cell: None,
         })
     }
 
     /// One control step from the estimate `x_hat` (shape (n,)) in the
     /// agent's cell (an `(k, 2)` array of vertices, or a dict of
-    /// `voronoi_cells`) under the gust mean `mu_d` (shape (4,), default 0):
-    /// a `Step`.
+    /// `voronoi_cells`) under the known disturbance mean `mu_d` (shape
+    /// (n,), default 0; under `disturbance = "estimated"` the gust is a
+    /// state of the estimate and `mu_d` stays 0): a `Step`.
     #[pyo3(signature = (x_hat, cell, mu_d = None))]
     fn control<'py>(
         &mut self,
@@ -366,7 +440,7 @@ impl PyAgent {
         let x_hat = vector_from("x_hat", &x_hat, self.n)?;
         self.cache_cell(cell)?;
         let mu_d = match mu_d {
-            Some(m) => vector_from("mu_d", &m, 4)?,
+            Some(m) => vector_from("mu_d", &m, self.n)?,
             None => self.mu_zero.clone(),
         };
         let (_, polygon) = self
@@ -404,19 +478,22 @@ impl PyAgent {
     /// The controller's prediction model and observer: a dict of `A`, `B`,
     /// `C` (the discrete model (2) at the control period), `L` (the
     /// steady-state Kalman predictor gain of (3)), `A_L = A − L C`, and the
-    /// LQE weights `Q_lqe`, `R_lqe` it was computed from.
+    /// LQE weights `Q_lqe`, `R_lqe` it was computed from (absent under
+    /// `disturbance = "estimated"`, whose augmented weights are in the
+    /// scenario's `controller` table).
     fn model<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let plant = self.inner.plant();
         let (model, observer) = (plant.model(), plant.observer());
-        let weights = &self.weights;
         let d = PyDict::new(py);
         d.set_item("A", matrix(model.A()).into_pyarray(py))?;
         d.set_item("B", matrix(model.B()).into_pyarray(py))?;
         d.set_item("C", matrix(model.C()).into_pyarray(py))?;
         d.set_item("L", matrix(observer.L()).into_pyarray(py))?;
         d.set_item("A_L", matrix(observer.A_L()).into_pyarray(py))?;
-        d.set_item("Q_lqe", matrix(&weights.Q).into_pyarray(py))?;
-        d.set_item("R_lqe", matrix(&weights.R).into_pyarray(py))?;
+        if let Some(w) = &self.weights {
+            d.set_item("Q_lqe", matrix(&w.Q).into_pyarray(py))?;
+            d.set_item("R_lqe", matrix(&w.R).into_pyarray(py))?;
+        }
         Ok(d)
     }
 }
@@ -458,6 +535,9 @@ fn rust_control_seconds(
 fn ccmpc_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(alpha, m)?)?;
     m.add_function(wrap_pyfunction!(voronoi_cells, m)?)?;
+    m.add_function(wrap_pyfunction!(model::model, m)?)?;
+    m.add_function(wrap_pyfunction!(model::paper_model, m)?)?;
+    m.add_function(wrap_pyfunction!(model::paper_lqe_weights, m)?)?;
     m.add_class::<PyScenario>()?;
     m.add_class::<PyAgent>()?;
     m.add_class::<PyStep>()?;

@@ -155,3 +155,111 @@ def test_the_rust_step_baseline_runs_the_same_step():
     cells = ccmpc.voronoi_cells(SQUARE, STARTS)
     seconds = ccmpc.rust_control_seconds(agent, np.array([1.0, 0.0, -1.0, 0.0]), cells[1], 10)
     assert 0.0 < seconds < 1.0
+
+
+def _section_4_continuous(g=9.81):
+    # §4.1 per axis: x' = v_x, v_x' = g θ; y' = v_y, v_y' = -g φ; input (φ, θ).
+    A_C = np.zeros((4, 4))
+    A_C[0, 1] = A_C[2, 3] = 1.0
+    B_C = np.zeros((4, 2))
+    B_C[1, 1], B_C[3, 0] = g, -g
+    C = np.zeros((2, 4))
+    C[0, 0] = C[1, 2] = 1.0
+    return A_C, B_C, C
+
+
+def test_the_model_of_any_continuous_system_is_its_zero_order_hold():
+    T, g = 0.2, 9.81
+    A_C, B_C, C = _section_4_continuous(g)
+    Q, R = ccmpc.paper_lqe_weights("prediction")
+    np.testing.assert_array_equal(Q, 100.0 * np.eye(4))
+    np.testing.assert_array_equal(R, np.eye(2))
+    m = ccmpc.model(A_C, B_C, C, T, (1, 1), Q, R)
+    # The zero-order hold of a double integrator, by hand: A = [[1, T], [0, 1]],
+    # Φ = [[T, T²/2], [0, T]] per axis, B = Φ B_C.
+    A = np.kron(np.eye(2), np.array([[1.0, T], [0.0, 1.0]]))
+    Phi = np.kron(np.eye(2), np.array([[T, T * T / 2], [0.0, T]]))
+    np.testing.assert_allclose(m["A"], A, atol=1e-14)
+    np.testing.assert_allclose(m["Phi"], Phi, atol=1e-14)
+    np.testing.assert_allclose(m["B"], Phi @ B_C, atol=1e-13)
+    assert m["T_s"] == T and m["layout"] == (1, 1)
+    # The printed model (18) is the same system: the same model and gain.
+    printed = ccmpc.paper_model(T)
+    np.testing.assert_allclose(printed["B"], m["B"], atol=1e-13)
+    np.testing.assert_allclose(printed["L"], m["L"], rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(ccmpc.Agent().model()["L"], m["L"], rtol=1e-10, atol=1e-12)
+    # P solves the filter Riccati equation (3) and L = A P Cᵀ (C P Cᵀ + R)⁻¹.
+    P, A = m["P"], m["A"]
+    S = C @ P @ C.T + R
+    residual = A @ P @ A.T + Q - A @ P @ C.T @ np.linalg.solve(S, C @ P @ A.T) - P
+    assert np.abs(residual).max() < 1e-9 * np.abs(P).max()
+    np.testing.assert_allclose(m["L"], A @ P @ C.T @ np.linalg.inv(S), rtol=1e-10)
+    np.testing.assert_allclose(m["A_L"], A - m["L"] @ C, atol=1e-14)
+    assert m["spectral_radius"] == pytest.approx(max(abs(np.linalg.eigvals(m["A_L"]))), rel=1e-9)
+    # Without weights, no observer.
+    assert "L" not in ccmpc.model(A_C, B_C, C, T, (1, 1))
+
+
+def test_a_single_integrator_pair_has_the_scalar_riccati_gain():
+    # x' = u_x, y' = u_y, both measured: A = I, B = T I, and per axis the
+    # scalar DARE P = P + q - P²/(P + r), so P = (q + sqrt(q² + 4 q r)) / 2 and
+    # L = P / (P + r) (by hand).
+    T, q, r = 0.5, 2.0, 3.0
+    m = ccmpc.model(np.zeros((2, 2)), np.eye(2), np.eye(2), T, (0, 0), q * np.eye(2), r * np.eye(2))
+    np.testing.assert_allclose(m["A"], np.eye(2), atol=1e-15)
+    np.testing.assert_allclose(m["B"], T * np.eye(2), atol=1e-15)
+    P = (q + np.sqrt(q * q + 4 * q * r)) / 2
+    np.testing.assert_allclose(m["P"], P * np.eye(2), rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(m["L"], P / (P + r) * np.eye(2), rtol=1e-10, atol=1e-12)
+
+
+def test_a_model_the_crate_refuses_raises_with_its_message():
+    A_C, B_C, C = _section_4_continuous()
+    with pytest.raises(ValueError, match=r"^\(A_C, B_C\) is not controllable: .* rank 2, expected n = 4"):
+        ccmpc.model(A_C, B_C[:, :1], C, 0.2, (1, 1))
+    with pytest.raises(ValueError, match=r"sampling period T_s = -0.2 is invalid"):
+        ccmpc.model(A_C, B_C, C, -0.2, (1, 1))
+    with pytest.raises(ValueError, match="layout"):
+        ccmpc.model(A_C, B_C, C, 0.2, (2, 1))
+    with pytest.raises(ValueError, match=r"^Q and R: give both"):
+        ccmpc.model(A_C, B_C, C, 0.2, (1, 1), Q=np.eye(4))
+    with pytest.raises(ValueError, match=r"expected \"prediction\" or \"fast\""):
+        ccmpc.paper_lqe_weights("slow")
+
+
+def test_scenario_fields_are_edited_by_their_path():
+    s = ccmpc.Scenario.from_toml(str(PAPER))
+    assert s["timing.duration"] == 30.0
+    assert s["agents.1.position"] == [1.0, -1.0]
+    s["timing.duration"] = 0.4
+    s["controller.qp_backend"] = "active_set"
+    assert s["timing.duration"] == 0.4
+    traj, summary = s.run()
+    assert sorted(set(traj["t"].tolist())) == pytest.approx([0.0, 0.2])
+    # A refused value leaves the scenario as it was.
+    with pytest.raises(ValueError, match="duration"):
+        s["timing.duration"] = -1.0
+    assert s["timing.duration"] == 0.4
+    with pytest.raises(KeyError, match=r"no field 'duraton' in 'timing' \(its fields: .*duration"):
+        s["timing.duraton"] = 1.0
+    with pytest.raises(KeyError, match=r"'7' is not an index of 'agents' \(a list of 4\)"):
+        s["agents.7.position"]
+    # The text of a scenario file reads back as the same scenario.
+    assert ccmpc.Scenario.from_toml(s.to_toml()).to_dict() == s.to_dict()
+
+
+def test_an_offset_free_agent_estimates_the_gust_as_a_state():
+    # Extension beyond the paper (docs/offset_free.md): the estimate is
+    # [x, v_x, y, v_y, d_x, d_y] and the controller is built on that plant.
+    s = ccmpc.Scenario.from_toml(str(PAPER))
+    s["controller.disturbance"] = "estimated"
+    agent = ccmpc.Agent(s)
+    m = agent.model()
+    assert m["A"].shape == (6, 6) and m["L"].shape == (6, 2) and "Q_lqe" not in m
+    cells = ccmpc.voronoi_cells(SQUARE, STARTS)
+    step = agent.control(np.array([1.0, 0.0, -1.0, 0.0, 0.0, 0.0]), cells[1])
+    assert step.status == "solved" and step.u.shape == (2,)
+    accel = m["B"] @ step.u
+    assert accel[1] > 0 and accel[3] < 0
+    with pytest.raises(ValueError, match=r"^x_hat has shape \(4,\), expected \(6,\)$"):
+        agent.control(np.zeros(4), cells[1])

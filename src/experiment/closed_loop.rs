@@ -500,7 +500,11 @@ fn outer_step(
                 };
                 v.y_prev = rec.measurement;
                 let pos = [rec.state[X], rec.state[Y]];
-                let e = (pos[0] - v.x_hat[ix]).hypot(pos[1] - v.x_hat[iy]);
+                // The square root of the sum of squares rather than `hypot`,
+                // whose guard against overflow (errors beyond 1e154 m) cost
+                // a twentieth of the run.
+                let (ex, ey) = (pos[0] - v.x_hat[ix], pos[1] - v.x_hat[iy]);
+                let e = (ex * ex + ey * ey).sqrt();
                 metrics.record(e, cells[i].polygon.violation(pos));
                 if (j + 1) % fine_every == 0 {
                     let centre = steps[i].centre.centre;

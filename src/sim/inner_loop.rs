@@ -184,7 +184,8 @@ impl InnerLoop {
     /// product is negative).
     pub fn thrust(&self, s: &QuadState) -> Result<f64, SimError> {
         let (phi, theta) = (s[PHI], s[THETA]);
-        let cos_product = phi.cos() * theta.cos();
+        // msun's cosine, as the plant's `sin_cos` (bit for bit the same value)
+        let cos_product = libm::cos(phi) * libm::cos(theta);
         // a NaN angle gives a NaN product, which must not pass either
         if cos_product.is_nan() || cos_product < THRUST_TILT_COS_MIN {
             return Err(SimError::TiltGuard {

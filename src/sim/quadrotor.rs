@@ -56,6 +56,21 @@ pub const WY: usize = 10;
 /// Index of the body rate `ω_z`.
 pub const WZ: usize = 11;
 
+/// `(sin x, cos x)` as the plant evaluates them: FreeBSD msun's `sincos`
+/// (the `libm` crate), which shares one range reduction between the two
+/// and whose error is below one ulp, as is the platform's `sin` and `cos`
+/// (glibc's, on Linux). The two differ in the last bit on about 2 % of the
+/// attitude angles of §4 (`sin_cos_is_faithful` below), which moves no
+/// value of the golden trajectories; msun's is about four times faster,
+/// and the plant's trigonometry was a third of the §4.4 run
+/// (`docs/performance.md#the-plants-trigonometry`). It is also the same
+/// on every platform.
+#[inline]
+#[must_use]
+pub fn sin_cos(x: f64) -> (f64, f64) {
+    libm::sincos(x)
+}
+
 /// Indices of the paper's position subsystem `[x, v_x, y, v_y]` (§4.1) in
 /// [`QuadState`].
 pub const POSITION_SUBSYSTEM: [usize; 4] = [X, VX, Y, VY];
@@ -166,9 +181,9 @@ impl Actuation {
 /// ```
 #[must_use]
 pub fn rotation_matrix(phi: f64, theta: f64, psi: f64) -> Matrix3<f64> {
-    let (sf, cf) = phi.sin_cos();
-    let (st, ct) = theta.sin_cos();
-    let (sp, cp) = psi.sin_cos();
+    let (sf, cf) = sin_cos(phi);
+    let (st, ct) = sin_cos(theta);
+    let (sp, cp) = sin_cos(psi);
     Matrix3::new(
         ct * cp,
         sf * st * cp - cf * sp,
@@ -200,8 +215,8 @@ pub fn rotation_matrix(phi: f64, theta: f64, psi: f64) -> Matrix3<f64> {
 /// ```
 #[must_use]
 pub fn euler_rate_matrix(phi: f64, theta: f64) -> Matrix3<f64> {
-    let (sf, cf) = phi.sin_cos();
-    let (st, ct) = theta.sin_cos();
+    let (sf, cf) = sin_cos(phi);
+    let (st, ct) = sin_cos(theta);
     let tt = st / ct;
     Matrix3::new(1.0, sf * tt, cf * tt, 0.0, cf, -sf, 0.0, sf / ct, cf / ct)
 }
@@ -253,9 +268,9 @@ impl Quadrotor {
         } = self.params;
         let (phi, theta, psi) = (s[PHI], s[THETA], s[PSI]);
         let (wx, wy, wz) = (s[WX], s[WY], s[WZ]);
-        let (sf, cf) = phi.sin_cos();
-        let (st, ct) = theta.sin_cos();
-        let (sp, cp) = psi.sin_cos();
+        let (sf, cf) = sin_cos(phi);
+        let (st, ct) = sin_cos(theta);
+        let (sp, cp) = sin_cos(psi);
         // third column of R: the body z axis in the world frame
         let b3 = Vector3::new(cf * st * cp + sf * sp, cf * st * sp - sf * cp, cf * ct);
         let acc = b3 * (u.F / m) + u.f_ext / m - Vector3::new(0.0, 0.0, g);
@@ -468,6 +483,36 @@ mod tests {
         assert!(e1 > 1e-9, "errors well above rounding: {e1}");
         for ratio in [e1 / e2, e2 / e3] {
             assert!((14.0..=18.0).contains(&ratio), "e(h)/e(h/2) = {ratio}");
+        }
+    }
+
+    /// The distance in units in the last place between two finite doubles
+    /// of one sign.
+    fn ulps(a: f64, b: f64) -> u64 {
+        assert_eq!(a.is_sign_negative(), b.is_sign_negative(), "{a} {b}");
+        a.to_bits().abs_diff(b.to_bits())
+    }
+
+    #[test]
+    fn sin_cos_is_faithful() {
+        // Against the platform's sin and cos (both below one ulp, so at
+        // most one ulp apart) on a grid of the attitude range of §4 and
+        // beyond (up to ±3 rad, where msun reduces the argument), and
+        // exactly at 0.
+        let mut differ = 0usize;
+        let n = 20_000;
+        for k in 0..=n {
+            let x = -3.0 + 6.0 * k as f64 / n as f64 + 1e-7;
+            let (s, c) = sin_cos(x);
+            assert!(ulps(s, x.sin()) <= 1 && ulps(c, x.cos()) <= 1, "x = {x}");
+            differ += usize::from(ulps(s, x.sin()) + ulps(c, x.cos()) > 0);
+        }
+        assert!(differ < n / 10, "{differ} of {n} differ");
+        assert_eq!(sin_cos(0.0), (0.0, 1.0));
+        // An identity the approximation must keep to rounding.
+        for x in [0.3, -0.7, 1.2, 2.9] {
+            let (s, c) = sin_cos(x);
+            assert!((s * s + c * c - 1.0).abs() < 4.0 * f64::EPSILON);
         }
     }
 }

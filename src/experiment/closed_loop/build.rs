@@ -56,6 +56,19 @@ pub(super) fn fleet(
     (pred, fast): (&PositionSetup, &PositionSetup),
     n_d: usize,
 ) -> Result<Fleet<SelectedBackend>, ExperimentError> {
+    let agent = deployment_agent(scenario, (pred, fast), n_d)?;
+    Fleet::new(region, vec![agent; scenario.agents.len()])
+        .map_err(|source| ExperimentError::Round { t: 0.0, source })
+}
+
+/// The agent of [`fleet`]: the controller on `pred` with the scenario's
+/// settings (augmented by `n_d` disturbance states under `estimated`),
+/// back end and policies, and `fast` as its estimator.
+fn deployment_agent(
+    scenario: &Scenario,
+    (pred, fast): (&PositionSetup, &PositionSetup),
+    n_d: usize,
+) -> Result<DeploymentAgent<SelectedBackend>, ExperimentError> {
     let c = &scenario.controller;
     let backend = c
         .qp_backend
@@ -66,15 +79,54 @@ pub(super) fn fleet(
         _ => c.settings(),
     };
     let ctrl = pred.controller_with_backend(settings, backend)?;
-    let agent = DeploymentAgent::new(ctrl, c.policies())
+    DeploymentAgent::new(ctrl, c.policies())
         .and_then(|a| a.with_estimator(&fast.plant))
         .and_then(|a| match c.disturbance {
             DisturbancePolicy::Estimated => a.with_disturbance_states(n_d),
             _ => Ok(a),
         })
-        .map_err(ExperimentError::Agent)?;
-    Fleet::new(region, vec![agent; scenario.agents.len()])
-        .map_err(|source| ExperimentError::Round { t: 0.0, source })
+        .map_err(ExperimentError::Agent)
+}
+
+impl Scenario {
+    /// The [`DeploymentAgent`] that every vehicle of this scenario's closed
+    /// loop runs ([`run`](super::run)): the controller at `T_out` with the
+    /// scenario's settings, QP back end and policies, and the 1 ms observer
+    /// as its estimator; under `disturbance = "estimated"` (an extension,
+    /// [`crate::ext_offset_free`]) both on the augmented plants, whose
+    /// state `[x, v_x, y, v_y, d_x, d_y]` the estimate `x̂` then has.
+    ///
+    /// # Errors
+    /// [`ExperimentError::Scenario`] for a scenario that
+    /// [`Scenario::validate`] rejects; [`ExperimentError::Setup`] if a model,
+    /// observer or controller cannot be built, [`ExperimentError::OffsetFree`]
+    /// if the augmented plants cannot; [`ExperimentError::Agent`] if the
+    /// agent refuses its estimator or disturbance states.
+    ///
+    /// # Example
+    /// ```
+    /// use ccmpc::experiment::Scenario;
+    /// use ccmpc::ext_offset_free::DisturbancePolicy;
+    /// let agent = Scenario::default().deployment_agent().unwrap();
+    /// assert_eq!(agent.plant().model().n(), 4);
+    /// let mut s = Scenario::default();
+    /// s.controller.disturbance = DisturbancePolicy::Estimated;
+    /// assert_eq!(s.deployment_agent().unwrap().plant().model().n(), 6);
+    /// ```
+    pub fn deployment_agent(&self) -> Result<DeploymentAgent<SelectedBackend>, ExperimentError> {
+        self.validate()?;
+        let (c, t) = (&self.controller, &self.timing);
+        let pred = self.position_setup(t.T_out, &c.prediction_weights())?;
+        let fast = self.position_setup(t.T_in, &c.fast_weights())?;
+        match c.disturbance {
+            DisturbancePolicy::Estimated => {
+                let (pred_a, fast_a) = augmented(self, &pred, &fast)?;
+                let n_d = pred_a.plant.model().n() - pred.plant.model().n();
+                deployment_agent(self, (&pred_a, &fast_a), n_d)
+            }
+            _ => deployment_agent(self, (&pred, &fast), 0),
+        }
+    }
 }
 
 /// The process-noise law (its mean set per inner step) and the measurement
