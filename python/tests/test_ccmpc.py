@@ -89,6 +89,24 @@ def test_the_section_4_4_run_equals_the_rust_golden_trajectories(scenario, snaps
     ]
     assert rows == golden_table(snapshot)
     assert summary["stopped"] is None and summary["outer_steps"] == 150
+    # The summary's claims that proofs_tests/experiment.rs asserts of the Rust
+    # run, with the same thresholds, and its counts against the trajectory.
+    statuses = traj["status"]
+    assert summary["status_counts"] == {st: statuses.count(st) for st in set(statuses)}
+    assert summary["infeasible_steps"] == statuses.count("infeasible")
+    assert summary["alpha"] == pytest.approx(99.607233070, abs=1e-9)
+    assert summary["inner_steps_outside_cell"] == 0
+    assert summary["min_inter_agent_distance"] > 1.9
+    assert summary["per_agent"][1]["first_within_0_1"] <= 3.3
+    for a in summary["per_agent"]:
+        assert a["gust_offset_norm"] > 0.3
+        assert a["recovered_distance"] < 0.5 * a["gust_offset_norm"]
+        assert sum(a["gust_offset"]) < 0.0  # against the wind (docs/errata.md#e14)
+        if summary["noise_enabled"]:
+            theory = summary["fast_observer_theoretical_rms_error"]
+            assert a["rms_estimation_error"] == pytest.approx(theory, rel=0.05)
+        else:
+            assert a["max_estimation_error"] < 6e-3
 
 
 SQUARE = np.array([[-10.0, -10.0], [10.0, -10.0], [10.0, 10.0], [-10.0, 10.0]])
