@@ -124,6 +124,18 @@ fn the_fast_route_delegates_what_it_cannot_decide() {
         "{slow:?}"
     );
     assert_eq!(chebyshev_centre_fast(&H, &t), slow);
+    // The same wedge with y ≥ 1 first: its facet y = 1, −1 ≤ x ≤ 1, is a
+    // finite segment found before the unbounded ray of y = x, and the three
+    // rows' vertex (0, 2 + √2) of radius 1 + √2 is feasible, so the fast
+    // route must stop at the ray, not take that vertex.
+    let H = DMatrix::from_row_slice(3, 2, &[0., -1., 1., -1., -1., -1.]);
+    let t = DVector::from_vec(vec![-1.0, 0.0, 0.0]);
+    let slow = chebyshev_centre(&H, &t);
+    assert!(
+        slow.as_ref().is_ok_and(|c| c.status == QpStatus::Unbounded),
+        "{slow:?}"
+    );
+    assert_eq!(chebyshev_centre_fast(&H, &t), slow);
     let (H, t) = rect(0.0, 1000.0, 0.0, 1.5e-9);
     assert_eq!(chebyshev_centre_fast(&H, &t), chebyshev_centre(&H, &t));
 }
