@@ -187,3 +187,26 @@ fn malformed_input_is_named() {
     let e = chebyshev_centre(&H, &t).unwrap_err();
     assert_eq!(e.to_string(), "theta[2,0] = inf is not finite");
 }
+
+/// The fast route on a triangle far from the origin, whose vertex has
+/// rounding residuals of about 3·10⁻¹¹ (within `CHEBYSHEV_TOUCH_REL` ·
+/// scale = 10⁻⁶): the 3-4-5 triangle scaled by 200 (legs 600 and 800) with
+/// its right angle at `(x₀, y₀) = (100000.3, 200000.7)`, whose hypotenuse
+/// row `(0.8, 0.6)` is not exact in binary. By hand: incentre
+/// `(x₀ + 200, y₀ + 200)`, inradius `(600 + 800 − 1000)/2 = 200`.
+#[test]
+fn the_fast_route_solves_a_triangle_far_from_the_origin() {
+    let H = DMatrix::from_row_slice(3, 2, &[-1., 0., 0., -1., 0.8, 0.6]);
+    let (x0, y0) = (100_000.3, 200_000.7);
+    let t = DVector::from_vec(vec![-x0, -y0, 480.0 + 0.8 * x0 + 0.6 * y0]);
+    let c = chebyshev_centre_fast(&H, &t).unwrap();
+    assert_eq!(c.status, QpStatus::Solved);
+    for (got, want) in [
+        (c.lp_centre[0], x0 + 200.0),
+        (c.lp_centre[1], y0 + 200.0),
+        (c.lp_radius, 200.0),
+        (c.radius, 200.0),
+    ] {
+        assert!((got - want).abs() < 1e-9, "{got} vs {want}");
+    }
+}
