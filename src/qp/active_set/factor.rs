@@ -75,14 +75,11 @@ impl Factor {
         d.gemv_tr(1.0, &self.J, n_plus, 0.0);
     }
 
-    /// Primal step direction `z = J_2 d_2` (zero when `q = n`).
+    /// Primal step direction `z = J_2 d_2` (zero when `q = n`: `gemv` over
+    /// no columns with `β = 0` writes zeros).
     pub(super) fn primal_direction(&self, d: &DVector<f64>, z: &mut DVector<f64>) {
-        let n = self.n();
-        let q = self.q;
-        z.fill(0.0);
-        if q < n {
-            z.gemv(1.0, &self.J.columns(q, n - q), &d.rows(q, n - q), 0.0);
-        }
+        let (n, q) = (self.n(), self.q);
+        z.gemv(1.0, &self.J.columns(q, n - q), &d.rows(q, n - q), 0.0);
     }
 
     /// Dual step direction: solves `R r = d_1` by back substitution into

@@ -157,3 +157,25 @@ fn solve_with_needs_a_hessian() {
         .unwrap_err();
     assert!(matches!(err, QpError::Setup { .. }), "{err}");
 }
+
+/// `z = J_2 d_2`, the last `n − q` columns of `J` against the last `n − q`
+/// entries of `d`, overwriting whatever `z` held; zero at `q = n`, where no
+/// direction is left (by hand, `J = I`, after two `add`s on `n = 2`).
+#[test]
+fn the_primal_direction_is_j2_d2_and_zero_with_n_active() {
+    let mut f = Factor::new(2);
+    f.reset(&DMatrix::identity(2, 2));
+    let d = DVector::from_vec(vec![3.0, -4.0]);
+    let mut z = DVector::from_element(2, f64::NAN);
+    f.primal_direction(&d, &mut z);
+    assert_eq!(z.as_slice(), &[3.0, -4.0]); // q = 0: J d
+    f.add(&mut DVector::from_vec(vec![1.0, 0.0]));
+    z.fill(f64::NAN);
+    f.primal_direction(&d, &mut z);
+    assert_eq!(z.as_slice(), &[0.0, -4.0]); // q = 1: the second column only
+    f.add(&mut DVector::from_vec(vec![0.0, 1.0]));
+    assert_eq!(f.q, 2);
+    z.fill(f64::NAN);
+    f.primal_direction(&d, &mut z);
+    assert_eq!(z.as_slice(), &[0.0, 0.0]);
+}
