@@ -195,11 +195,11 @@ class Agent:
         Raises ValueError for arrays of the wrong shape, a cell that is not a
         convex polygon, or any error of the step."""
         ...
-    def model(self) -> Dict[str, npt.NDArray[np.float64]]:
-        """The controller's prediction model and observer: ``A``, ``B``,
-        ``C`` (the discrete model (2) at the control period), ``L`` (the
-        steady-state Kalman predictor gain of (3)), ``A_L = A - L C``, and the
-        LQE weights ``Q_lqe``, ``R_lqe`` (absent under ``"estimated"``,
+    def model(self) -> Dict[str, Any]:
+        """The controller's prediction model (2) at the control period and its
+        observer (3): the dict of ``model`` (``A``, ``B``, ``C``, ``Phi``,
+        ``T_s``, ``layout``, ``L``, ``A_L``, ``spectral_radius``, ``P``), with
+        the LQE weights ``Q_lqe``, ``R_lqe`` (absent under ``"estimated"``,
         whose augmented weights are the scenario's ``controller`` fields)."""
         ...
     @property

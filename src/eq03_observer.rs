@@ -226,7 +226,8 @@ impl Observer {
     ///
     /// # Errors
     /// [`ObserverError::Input`] if `model` does not have the observer's
-    /// dimensions or a vector has the wrong length or a non-finite entry.
+    /// dimensions or a vector has the wrong length or a non-finite entry,
+    /// or if finite inputs give a non-finite estimate (an overflow).
     ///
     /// # Example
     /// ```
@@ -283,7 +284,8 @@ impl Observer {
         // Every entry of every input is multiplied into the sum (a zero
         // weight times a NaN or an infinity is a NaN), so a finite result
         // has finite inputs: the inputs are checked only when it is not,
-        // to name the one at fault (a quarter of the 1 ms step otherwise).
+        // to name the one at fault (3.5 % of the §4.4 run's instructions
+        // otherwise, callgrind).
         if next.iter().all(|v| v.is_finite()) {
             return Ok(());
         }

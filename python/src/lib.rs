@@ -59,6 +59,25 @@ fn pairs(p: &[[f64; 2]]) -> Array2<f64> {
     Array2::from_shape_fn((p.len(), 2), |(i, j)| p[i][j])
 }
 
+/// A Python object (dicts, lists, numbers, strings) as a JSON value, through
+/// the `json` module.
+fn from_python(py: Python<'_>, obj: &Bound<'_, PyAny>) -> PyResult<Value> {
+    let text: String = py
+        .import("json")?
+        .call_method1("dumps", (obj,))?
+        .extract()?;
+    serde_json::from_str(&text).map_err(|e| PyValueError::new_err(e.to_string()))
+}
+
+/// A scenario from its JSON form, checked as a scenario file is; `what`
+/// prefixes a message of the form's own (an unknown field, a wrong type).
+fn checked_scenario(v: Value, what: &str) -> PyResult<Scenario> {
+    let inner: Scenario =
+        serde_json::from_value(v).map_err(|e| PyValueError::new_err(format!("{what}: {e}")))?;
+    inner.validate().map_err(|e| value_error(&e))?;
+    Ok(inner)
+}
+
 /// A serde value as a Python object, through the `json` module.
 fn to_python<T: serde::Serialize>(py: Python<'_>, value: &T) -> PyResult<Py<PyAny>> {
     let text = serde_json::to_string(value).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
@@ -203,10 +222,7 @@ impl PyScenario {
     /// A scenario from a dict of the scenario file's tables, checked.
     #[staticmethod]
     fn from_dict(py: Python<'_>, d: &Bound<'_, PyAny>) -> PyResult<Self> {
-        let text: String = py.import("json")?.call_method1("dumps", (d,))?.extract()?;
-        let inner: Scenario = serde_json::from_str(&text)
-            .map_err(|e| PyValueError::new_err(format!("not a scenario: {e}")))?;
-        inner.validate().map_err(|e| value_error(&e))?;
+        let inner = checked_scenario(from_python(py, d)?, "not a scenario")?;
         Ok(Self { inner })
     }
 
@@ -245,18 +261,12 @@ impl PyScenario {
         path: &str,
         value: &Bound<'_, PyAny>,
     ) -> PyResult<()> {
-        let text: String = py
-            .import("json")?
-            .call_method1("dumps", (value,))?
-            .extract()?;
-        let new: Value = serde_json::from_str(&text)
-            .map_err(|e| PyValueError::new_err(format!("{path}: {e}")))?;
+        let new =
+            from_python(py, value).map_err(|e| PyValueError::new_err(format!("{path}: {e}")))?;
         let mut v = serde_json::to_value(&self.inner)
             .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
         *field(&mut v, path)? = new;
-        let inner: Scenario =
-            serde_json::from_value(v).map_err(|e| PyValueError::new_err(format!("{path}: {e}")))?;
-        inner.validate().map_err(|e| value_error(&e))?;
+        let inner = checked_scenario(v, path)?;
         self.inner = inner;
         Ok(())
     }
@@ -475,26 +485,17 @@ impl PyAgent {
         self.inner.controller().alpha()
     }
 
-    /// The controller's prediction model and observer: a dict of `A`, `B`,
-    /// `C` (the discrete model (2) at the control period), `L` (the
-    /// steady-state Kalman predictor gain of (3)), `A_L = A − L C`, and the
-    /// LQE weights `Q_lqe`, `R_lqe` it was computed from (absent under
-    /// `disturbance = "estimated"`, whose augmented weights are in the
-    /// scenario's `controller` table).
+    /// The controller's prediction model (2) at the control period and its
+    /// observer (3): the dict of `ccmpc.model`, its LQE weights `Q_lqe`,
+    /// `R_lqe` absent under `disturbance = "estimated"` (whose augmented
+    /// weights are in the scenario's `controller` table).
     fn model<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let plant = self.inner.plant();
-        let (model, observer) = (plant.model(), plant.observer());
-        let d = PyDict::new(py);
-        d.set_item("A", matrix(model.A()).into_pyarray(py))?;
-        d.set_item("B", matrix(model.B()).into_pyarray(py))?;
-        d.set_item("C", matrix(model.C()).into_pyarray(py))?;
-        d.set_item("L", matrix(observer.L()).into_pyarray(py))?;
-        d.set_item("A_L", matrix(observer.A_L()).into_pyarray(py))?;
-        if let Some(w) = &self.weights {
-            d.set_item("Q_lqe", matrix(&w.Q).into_pyarray(py))?;
-            d.set_item("R_lqe", matrix(&w.R).into_pyarray(py))?;
-        }
-        Ok(d)
+        model::model_dict(
+            py,
+            plant.model(),
+            Some((plant.observer(), self.weights.as_ref())),
+        )
     }
 }
 

@@ -19,11 +19,13 @@ fn dmatrix(a: &PyReadonlyArray2<'_, f64>) -> DMatrix<f64> {
     DMatrix::from_fn(a.nrows(), a.ncols(), |i, j| a[(i, j)])
 }
 
-/// The dict of a discrete model (2) and, given its weights, its observer (3).
-fn model_dict<'py>(
+/// The dict of a discrete model (2) and, when given, its observer (3) with
+/// the LQE weights it was computed from (when known): the one form of
+/// `ccmpc.model`, `ccmpc.paper_model` and `Agent.model`.
+pub(crate) fn model_dict<'py>(
     py: Python<'py>,
     model: &DiscreteModel,
-    weights: Option<&LqeWeights>,
+    observer: Option<(&Observer, Option<&LqeWeights>)>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     d.set_item("A", matrix(model.A()).into_pyarray(py))?;
@@ -33,18 +35,31 @@ fn model_dict<'py>(
     d.set_item("T_s", model.T_s())?;
     let layout = model.layout();
     d.set_item("layout", (layout.n1, layout.n2))?;
-    if let Some(w) = weights {
-        let observer = Observer::steady_state_lqe(model, w).map_err(|e| value_error(&e))?;
+    if let Some((observer, weights)) = observer {
         d.set_item("L", matrix(observer.L()).into_pyarray(py))?;
         d.set_item("A_L", matrix(observer.A_L()).into_pyarray(py))?;
         d.set_item("spectral_radius", observer.spectral_radius())?;
         if let Some(sol) = observer.riccati() {
             d.set_item("P", matrix(&sol.P).into_pyarray(py))?;
         }
-        d.set_item("Q_lqe", matrix(&w.Q).into_pyarray(py))?;
-        d.set_item("R_lqe", matrix(&w.R).into_pyarray(py))?;
+        if let Some(w) = weights {
+            d.set_item("Q_lqe", matrix(&w.Q).into_pyarray(py))?;
+            d.set_item("R_lqe", matrix(&w.R).into_pyarray(py))?;
+        }
     }
     Ok(d)
+}
+
+/// [`model_dict`] with the observer computed from `weights`, if given.
+fn model_with_weights<'py>(
+    py: Python<'py>,
+    model: &DiscreteModel,
+    weights: Option<&LqeWeights>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let observer = weights
+        .map(|w| Observer::steady_state_lqe(model, w).map_err(|e| value_error(&e)))
+        .transpose()?;
+    model_dict(py, model, observer.as_ref().map(|o| (o, weights)))
 }
 
 /// The weights `(Q, R)` given as two arrays, both or neither.
@@ -88,7 +103,7 @@ pub(crate) fn model<'py>(
     )
     .map_err(|e| value_error(&e))?;
     let discrete = DiscreteModel::from_continuous(&continuous, T_s).map_err(|e| value_error(&e))?;
-    model_dict(py, &discrete, weights(Q, R)?.as_ref())
+    model_with_weights(py, &discrete, weights(Q, R)?.as_ref())
 }
 
 /// The model (18) of §4.1 as printed, at `T_s`, and its observer (3) with
@@ -103,7 +118,7 @@ pub(crate) fn paper_model<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     let discrete = DiscreteModel::paper_model_18(T_s).map_err(|e| value_error(&e))?;
     let w = weights(Q, R)?.unwrap_or_else(LqeWeights::paper_prediction);
-    model_dict(py, &discrete, Some(&w))
+    model_with_weights(py, &discrete, Some(&w))
 }
 
 /// §4.2's LQE weights `(Q, R)`: `"prediction"` (the 0.2 s observer,

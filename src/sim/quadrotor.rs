@@ -505,6 +505,8 @@ mod tests {
             let x = -3.0 + 6.0 * k as f64 / n as f64 + 1e-7;
             let (s, c) = sin_cos(x);
             assert!(ulps(s, x.sin()) <= 1 && ulps(c, x.cos()) <= 1, "x = {x}");
+            // The thrust law's `libm::cos` is the same value (inner_loop).
+            assert_eq!(libm::cos(x).to_bits(), c.to_bits(), "x = {x}");
             differ += usize::from(ulps(s, x.sin()) + ulps(c, x.cos()) > 0);
         }
         assert!(differ < n / 10, "{differ} of {n} differ");
