@@ -21,6 +21,7 @@ use crate::common::{gaussian_matrix, gaussian_vector, proptest_config};
 use approx::assert_relative_eq;
 use ccmpc::linalg::InputError;
 use ccmpc::qp::active_set::{ActiveSetBackend, ActiveSetSettings, Start};
+use ccmpc::qp::kkt::kkt_residuals;
 use ccmpc::qp::{DenseQp, QpBackend, QpError, QpStatus};
 use nalgebra::{DMatrix, DVector};
 use proptest::prelude::*;
@@ -148,6 +149,87 @@ proptest! {
                 assert_same_x(&ours.x, &reference.x, "active set vs clarabel");
             }
         }
+    }
+
+    #[test]
+    fn the_path_is_invariant_under_positive_row_scaling(
+        (n, m, k, seed) in constructed_dims()
+    ) {
+        // Row i times s_i > 0 (s_i = 10^u, u uniform in [−9, 9]) is the
+        // same constraint; every test of the iteration is invariant under
+        // it (the violation over ‖g_i‖₂ that picks the row, the dependence
+        // tests ‖d₂‖ ≤ tol ‖d‖ and r_j ‖g_j‖₂ > tol ‖g_p‖₂, the step ratios
+        // u_j / r_j, since u_j and r_j both scale by 1 / s_j). So the solve
+        // takes the same adds and drops in the same order: the same
+        // iterations and active set, the same x, and z_i / s_i.
+        // Constructed QPs (k rows tight at x*) and random feasible ones (more
+        // rows tight, more drops on the way).
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let qp = if k % 2 == 0 {
+            constructed(&mut rng, n, m, k).0
+        } else {
+            random_feasible(&mut rng, n, m)
+        };
+        let s = DVector::from_fn(m, |_, _| 10f64.powf(18.0 * rng.random::<f64>() - 9.0));
+        let mut scaled = qp.clone();
+        for i in 0..m {
+            scaled.G.row_mut(i).scale_mut(s[i]);
+            scaled.h[i] *= s[i];
+        }
+        let (mut a, mut b) = (cold_backend(), cold_backend());
+        let (sa, sb) = (a.solve(&qp).unwrap(), b.solve(&scaled).unwrap());
+        prop_assert_eq!(sa.status, QpStatus::Solved);
+        prop_assert_eq!(sb.status, QpStatus::Solved);
+        prop_assert_eq!(sa.iterations, sb.iterations);
+        prop_assert_eq!(a.active_set(), b.active_set());
+        assert_kkt(&qp, &sa);
+        assert_same_x(&sb.x, &sa.x, "scaled vs unscaled");
+        for i in 0..m {
+            let z = sb.z[i] * s[i];
+            prop_assert!((z - sa.z[i]).abs() <= 1e-9 * (1.0 + sa.z[i].abs()), "z_{}: {:e} vs {:e}", i, z, sa.z[i]);
+        }
+    }
+
+    #[test]
+    fn a_degenerate_optimum_far_from_the_origin_is_found(
+        n in 2usize..=8, extra in 0usize..=4, log_c in 4i32..=9, seed in any::<u64>()
+    ) {
+        // The optimum x* = v lies at |v| ≈ 10^log_c, on n − 1 + extra rows
+        // whose normals are orthogonal to v, so h = G v is zero up to
+        // rounding while each product g_ic x_c is of size |g| |v|: a row
+        // tight at x* reads as violated by about ε |g|₁ |x|_∞ unless the
+        // feasibility test scales with that (the row norms times |x|_∞,
+        // not only |h|). With more tight rows than the n − 1 independent
+        // normals orthogonal to v, and some multipliers zero, the vertex is
+        // degenerate; a test that cannot tell rounding from violation cycles
+        // between equivalent active sets until the iteration cap. KKT
+        // construction as in the test below.
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let P = random_pd(&mut rng, n);
+        let v = gaussian_vector(&mut rng, n) * 10f64.powi(log_c);
+        let axis = v.normalize();
+        let k = n - 1 + extra;
+        let mut G = gaussian_matrix(&mut rng, k, n);
+        for i in 0..k {
+            let g = G.row(i).transpose();
+            let g = &g - &axis * axis.dot(&g);
+            G.set_row(i, &g.transpose());
+        }
+        let h = &G * &v;
+        let z = DVector::from_fn(k, |_, _| {
+            if rng.random::<f64>() < 0.4 { 0.0 } else { 0.1 + rng.random::<f64>() }
+        });
+        let q = -(&P * &v) - G.transpose() * &z;
+        let qp = DenseQp { P, q, G, h };
+        let ours = cold(&qp);
+        prop_assert_eq!(ours.status, QpStatus::Solved, "{} iterations", ours.iterations);
+        let gap = (&ours.x - &v).amax();
+        prop_assert!(gap <= 1e-9 * v.norm(), "active set vs vertex: {:e}", gap);
+        // Not `assert_kkt`: `kkt_residuals` scales the primal infeasibility
+        // by 1 + |h|_∞ alone, and h ≈ 0 here while the rounding of G x is
+        // about ε |G| |x|.
+        let kkt = kkt_residuals(&qp, &ours.x, &ours.z);
+        prop_assert!(kkt.stationarity < KKT && kkt.complementarity < KKT, "{:?}", kkt);
     }
 
     #[test]

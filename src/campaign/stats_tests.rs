@@ -187,4 +187,5 @@ fn the_reports_name_every_cell() {
     assert_eq!(policy.to_string(), "paper / shift_previous_plan / paper");
     let bad = summarise(&[TrialRecord { fleet: 9, ..record }]);
     assert!(CampaignReport::new(&campaign, &fleets, bad).is_err());
+    std::fs::remove_dir_all(&out).unwrap();
 }

@@ -210,3 +210,66 @@ fn the_fast_route_solves_a_triangle_far_from_the_origin() {
         assert!((got - want).abs() < 1e-9, "{got} vs {want}");
     }
 }
+
+/// The fast route's LP point is a vertex of the LP (module docs of
+/// [`chebyshev_centre_fast`]: `lp_centre` is the enumeration's optimal
+/// vertex), so on a rectangle, whose optimal set `C*` is a segment, it is an
+/// end of `C*`; clarabel's interior-point answer lies inside `C*`, away
+/// from both ends (checked too: that is what tells the routes apart). Three
+/// rectangles, each with an inradius far above the zero-radius threshold
+/// `GEOM_ON_LINE_REL · scale` and each vertex feasible to well within
+/// `CHEBYSHEV_TOUCH_REL · scale`: `10⁻³ × 10⁻¹⁰` at the origin, and
+/// `400 × 200` and `40 × 20` turned by 0.7 rad with their centres at
+/// `(100000.3, 200000.7)` and `(400000.3, 500000.7)`, where the rows'
+/// offsets and irrational normals carry rounding (with the mutated touch
+/// allowance `CHEBYSHEV_TOUCH_REL / scale`, no vertex of these is found
+/// feasible and the fast route fails).
+#[test]
+fn the_fast_routes_lp_point_is_an_end_of_the_optimal_set() {
+    let turned = |(cx, cy): (f64, f64), a: f64, b: f64| {
+        let (s, c) = 0.7_f64.sin_cos();
+        let H = DMatrix::from_row_slice(4, 2, &[c, s, -c, -s, -s, c, s, -c]);
+        let t = DVector::from_vec(vec![
+            c * cx + s * cy + a,
+            -(c * cx + s * cy) + a,
+            -s * cx + c * cy + b,
+            s * cx - c * cy + b,
+        ]);
+        (H, t, b, 2.0 * (a - b))
+    };
+    let small = rect(0.0, 1e-3, 0.0, 1e-10);
+    for (H, t, r, length) in [
+        (small.0, small.1, 5e-11, 1e-3 - 1e-10),
+        turned((100_000.3, 200_000.7), 200.0, 100.0),
+        turned((400_000.3, 500_000.7), 20.0, 10.0),
+    ] {
+        let fast = chebyshev_centre_fast(&H, &t).unwrap();
+        let lp = chebyshev_centre(&H, &t).unwrap();
+        assert_eq!(
+            (fast.status, lp.status),
+            (QpStatus::Solved, QpStatus::Solved)
+        );
+        let [e0, e1] = fast.optimal_set;
+        assert!(
+            (norm(sub(e0, e1)) - length).abs() <= 1e-9 * length,
+            "{:?}",
+            fast.optimal_set
+        );
+        let to_end = |p: [f64; 2]| norm(sub(p, e0)).min(norm(sub(p, e1)));
+        assert!(
+            to_end(fast.lp_centre) <= 1e-9 * length,
+            "fast: {:?}",
+            fast.lp_centre
+        );
+        assert!(
+            to_end(lp.lp_centre) >= 0.1 * length,
+            "clarabel: {:?}",
+            lp.lp_centre
+        );
+        assert!(
+            (fast.lp_radius - r).abs() <= 1e-9 * r,
+            "{} vs {r}",
+            fast.lp_radius
+        );
+    }
+}

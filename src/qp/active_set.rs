@@ -16,17 +16,26 @@
 //! optimal for the empty active set, and keeps a pair `(x, A)` such that
 //! `x` minimises the objective subject to the rows in `A` holding with
 //! equality, with multipliers `u ≥ 0` and the normals of `A` linearly
-//! independent. Each outer step picks the most violated row `p`
-//! (violation `g_pᵀx − h_p` divided by `‖g_p‖₂`), then moves along
+//! independent. Each outer step picks the most violated row `p`: of the
+//! rows whose violation `g_iᵀx − h_i` exceeds the allowance
+//! `feasibility_tol (1 + |h_i| + ‖g_i‖₁ ‖x‖_∞)`, the one of largest
+//! violation over `‖g_i‖₂` (the lowest index of a tie). It then moves along
 //!
 //! $$ z = J\_2 J\_2^\top n^+ \ \text{(primal)}, \qquad
 //!    r = R^{-1} J\_1^\top n^+ \ \text{(dual)} $$
 //!
 //! (see the `factor` submodule for `J`, `R`) with step `t = min(t₁, t₂)`:
 //! `t₂ = −s_p / (zᵀ n⁺)` makes row `p` tight (a *full* step: `p` joins
-//! `A`), `t₁ = min_{r_j > 0} u_j / r_j` is the largest step that keeps the
+//! `A`), `t₁ = min u_j / r_j` over the `r_j` with `r_j ‖g_{A_j}‖₂ >`
+//! `dependence_tol ‖g_p‖₂` is the largest step that keeps the
 //! multipliers non-negative (a *partial* step: the blocking row leaves `A`
-//! and the step is recomputed for the same `p`). The dual objective rises
+//! and the step is recomputed for the same `p`; on a tie `t₁ = t₂` the
+//! full step is taken and the blocking row stays in `A` with a zero
+//! multiplier). When row `p` depends on `A` (no full step) and no `r_j`
+//! passes that test, `t₁` is taken over every `r_j > 0` instead, and only if
+//! every `r_j ≤ 0` is the QP reported [`QpStatus::Infeasible`]: then
+//! `g_p = Σ r_j g_{A_j}` with `r ≤ 0` and `x` on the rows of `A`, a
+//! certificate that rows `A ∪ {p}` have no common point. The dual objective rises
 //! at every step, so no active set repeats and the method terminates in
 //! exact arithmetic. Each add or drop is one iteration and costs `O(n² +
 //! n q)`; the violation scan costs `O(m n)`. DAQP (Arnström, Bemporad &
@@ -44,8 +53,10 @@
 //! $$ x = x\_u + J\_1 R^{-\top} w, \qquad u = R^{-1} R^{-\top} w, \qquad
 //!    w\_j = g\_{A\_j}^\top x\_u - h\_{A\_j}, \quad x\_u = -P^{-1} q, $$
 //!
-//! is computed, and while some multiplier is negative the row with the most
-//! negative one is dropped and `(x, u)` recomputed. What is left is a valid
+//! is computed, and while some multiplier is below `−tol (1 + ‖u‖_∞)`
+//! (`tol` = [`ActiveSetSettings::feasibility_tol`]) the row with the most
+//! negative one is dropped and `(x, u)` recomputed; the multipliers left
+//! are clipped at zero. What is left is a valid
 //! starting pair for the dual method (its rows independent, `u ≥ 0`), from
 //! which the iteration continues; if nothing is left, that is a cold start.
 //! [`ActiveSetBackend::last_start`] reports what happened.

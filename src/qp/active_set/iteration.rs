@@ -23,11 +23,11 @@ fn load_normal(G: &DMatrix<f64>, i: usize, n_plus: &mut DVector<f64>) {
 }
 
 /// `‖d₂‖ ≤ tol ‖d‖`: the normal whose `d = Jᵀ n⁺` this is lies in the span
-/// of the active normals. Returns `(dependent, ‖d₂‖)`.
+/// of the active normals. Returns `(dependent, ‖d₂‖)`; at `q = n`, `d₂` has
+/// no entries and `‖d₂‖ = 0`.
 fn dependence(f: &Factor, d: &DVector<f64>, tol: f64) -> (bool, f64) {
-    let n = f.n();
     let q = f.q;
-    let d2 = if q < n { d.rows(q, n - q).norm() } else { 0.0 };
+    let d2 = d.rows(q, f.n() - q).norm();
     (d2 <= tol * d.norm(), d2)
 }
 
@@ -41,10 +41,9 @@ fn eqp_point(ws: &mut Workspace, G: &DMatrix<f64>, h: &DVector<f64>) {
         ws.w[j] = row_dot(G, i, &ws.x_unc) - h[i];
     }
     ws.factor.solve_rt_in_place(&mut ws.w);
+    // At q = 0 the product is over no columns and `x = x_u` (β = 1).
     ws.x.copy_from(&ws.x_unc);
-    if q > 0 {
-        ws.x.gemv(1.0, &ws.factor.J.columns(0, q), &ws.w.rows(0, q), 1.0);
-    }
+    ws.x.gemv(1.0, &ws.factor.J.columns(0, q), &ws.w.rows(0, q), 1.0);
     for j in 0..q {
         ws.u[j] = ws.w[j];
     }
@@ -140,8 +139,12 @@ pub(super) fn solve_core(
 
     let start = match warm {
         Some(set) if !set.is_empty() => {
+            // `set` is the active set of the last solved problem of the same
+            // `(n, m)` (`ActiveSetBackend::run`): its rows are distinct and
+            // below `m`. Their normals are those of the new `G`, which may be
+            // zero or dependent now.
             for &i in set {
-                if i >= m || ws.is_active[i] || ws.norm2[i] <= 0.0 {
+                if ws.norm2[i] <= 0.0 {
                     continue;
                 }
                 load_normal(G, i, &mut ws.n_plus);
@@ -252,8 +255,16 @@ pub(super) fn solve_core(
             let (t, block) = match block {
                 Some(k) if t1 < t2 => (t1, Some(k)),
                 _ if t2.is_finite() => (t2, None),
-                // n⁺ = N r with r ≤ 0: rows A ∪ {p} have no common point.
-                _ => return (pack(QpStatus::Infeasible, ws, P, q, m, iterations), start),
+                // No step under the tolerance: before calling the rows
+                // infeasible, take the exact rule `r_j > 0`, so that
+                // Infeasible means `n⁺ = N r` with every `r_j ≤ 0`, which
+                // certifies that rows `A ∪ {p}` have no common point.
+                _ => match exact_block(ws, qa) {
+                    Some((ratio, k)) => (ratio, Some(k)),
+                    None => {
+                        return (pack(QpStatus::Infeasible, ws, P, q, m, iterations), start);
+                    }
+                },
             };
             if !dependent {
                 ws.factor.primal_direction(&ws.d, &mut ws.z);
@@ -282,6 +293,21 @@ pub(super) fn solve_core(
             }
         }
     }
+}
+
+/// The partial step of the exact rule: `min u_j / r_j` over every `r_j > 0`
+/// of the `qa` active rows, with the first index of a tie.
+fn exact_block(ws: &Workspace, qa: usize) -> Option<(f64, usize)> {
+    let mut best: Option<(f64, usize)> = None;
+    for j in 0..qa {
+        if ws.r[j] > 0.0 {
+            let ratio = ws.u[j] / ws.r[j];
+            if best.is_none_or(|(t, _)| ratio < t) {
+                best = Some((ratio, j));
+            }
+        }
+    }
+    best
 }
 
 /// Final check: `‖P x + q + Gᵀ z‖_∞ ≤ tol (1 + ‖q‖_∞ + ‖P x‖_∞ + ‖Gᵀ z‖_∞)`.

@@ -179,3 +179,273 @@ fn the_primal_direction_is_j2_d2_and_zero_with_n_active() {
     f.primal_direction(&d, &mut z);
     assert_eq!(z.as_slice(), &[0.0, 0.0]);
 }
+
+/// The warm start keeps an offered row whose multiplier is down to
+/// `−tol (1 + ‖u‖_∞)` (clipped to zero) and drops one below it (module
+/// docs). By hand, `P = I`, `G = I`, `h = 0`: with both rows tight `x = 0`
+/// and `u = −q`; the first solve (`q = (−1, −3)`) leaves the active set
+/// `{0, 1}`, the second has `u = (−q₀, 3)`, so the allowance is
+/// `tol (1 + 3) = 2⁻¹⁸` at `tol = 2⁻²⁰` (every number here is exact in
+/// binary). At `u₀ = −2⁻¹⁸` the row is kept, `x = 0`; one step of `2⁻³⁰`
+/// beyond it the row is dropped and `x₀ = −q₀`. A second pair at
+/// `‖u‖_∞ = 2¹⁰ − 1` shows the allowance growing with the multipliers.
+#[test]
+fn a_warm_row_is_dropped_only_below_the_relative_multiplier_allowance() {
+    let tol = 2f64.powi(-20);
+    for big in [3.0, 1023.0] {
+        let allowance = tol * (1.0 + big);
+        for (u0, kept) in [(-allowance, 2), (-allowance - 2f64.powi(-30), 1)] {
+            // A clipped multiplier leaves a stationarity residual of up to
+            // the allowance: the final check is loosened to accept it.
+            let settings = ActiveSetSettings::default()
+                .with_feasibility_tol(tol)
+                .with_stationarity_tol(2f64.powi(-10));
+            let mut solver = ActiveSetBackend::new(settings).unwrap();
+            let first = qp(
+                DMatrix::identity(2, 2),
+                &[-1.0, -big],
+                DMatrix::identity(2, 2),
+                &[0.0; 2],
+            );
+            assert_eq!(solver.solve(&first).unwrap().status, QpStatus::Solved);
+            let mut offered = solver.active_set().to_vec();
+            offered.sort_unstable();
+            assert_eq!(offered, [0, 1]);
+            let second = qp(
+                DMatrix::identity(2, 2),
+                &[-u0, -big],
+                DMatrix::identity(2, 2),
+                &[0.0; 2],
+            );
+            let sol = solver.solve(&second).unwrap();
+            assert_eq!(sol.status, QpStatus::Solved, "u0 = {u0:e}");
+            assert_eq!(
+                solver.last_start(),
+                Start::Warm { kept, offered: 2 },
+                "u0 = {u0:e}"
+            );
+            let x0 = if kept == 2 { 0.0 } else { u0 };
+            assert_eq!(sol.x.as_slice(), &[x0, 0.0], "u0 = {u0:e}");
+            assert_relative_eq!(sol.z[1], big, max_relative = 1e-15);
+        }
+    }
+}
+
+/// Scaling the objective, `(P, q) → (s P, s q)`, leaves the minimiser
+/// unchanged and scales the multipliers by `s`; the dependence test
+/// `‖d₂‖ ≤ tol ‖d‖` is relative, so it gives the same active set at
+/// `s = 10⁻¹², 1, 10¹²` (where `‖d‖ = ‖L⁻¹ g‖` is `10⁶`, `1`, `10⁻⁶` times
+/// its value at `s = 1`). Reference: the solve at `s = 1`, itself checked
+/// against the KKT conditions by hand: the box `|x_i| ≤ 1` and the row
+/// `x₀ + x₁ ≤ 1.5`, with the unconstrained minimum at `(2, 2, −3)`, have
+/// the minimiser `(0.75, 0.75, −1)` (rows `x₀ + x₁ ≤ 1.5` and `x₂ ≥ −1`
+/// tight, multipliers `1.25` and `2`).
+#[test]
+fn solutions_are_invariant_under_scaling_of_the_objective() {
+    let G = DMatrix::from_row_slice(
+        7,
+        3,
+        &[
+            1.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0,
+            -1.0, 1.0, 1.0, 0.0,
+        ],
+    );
+    let h = [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.5];
+    for s in [1e-12, 1.0, 1e12] {
+        let p = qp(
+            DMatrix::identity(3, 3) * s,
+            &[-2.0 * s, -2.0 * s, 3.0 * s],
+            G.clone(),
+            &h,
+        );
+        let sol = ActiveSetBackend::default().solve(&p).unwrap();
+        assert_eq!(sol.status, QpStatus::Solved, "s = {s:e}");
+        assert_relative_eq!(
+            sol.x,
+            DVector::from_vec(vec![0.75, 0.75, -1.0]),
+            epsilon = 1e-12
+        );
+        let z_hand = [0.0, 0.0, 0.0, 0.0, 0.0, 2.0, 1.25];
+        for (i, z) in z_hand.iter().enumerate() {
+            assert_relative_eq!(sol.z[i] / s, *z, epsilon = 1e-12);
+        }
+    }
+}
+
+/// A remembered active set that is empty (the last solve's minimum was
+/// unconstrained) is no warm start: the next solve reports
+/// [`Start::Cold`] ("no usable previous active set"), as does the first
+/// solve and every solve with warm starts off.
+#[test]
+fn an_empty_remembered_active_set_is_a_cold_start() {
+    // min ½‖x‖² − x₀ s.t. x₀ ≤ 2: the minimum (1, 0) is inside.
+    let inside = qp(
+        DMatrix::identity(2, 2),
+        &[-1.0, 0.0],
+        DMatrix::from_row_slice(1, 2, &[1.0, 0.0]),
+        &[2.0],
+    );
+    for warm_start in [true, false] {
+        let settings = ActiveSetSettings::default().with_warm_start(warm_start);
+        let mut solver = ActiveSetBackend::new(settings).unwrap();
+        for _ in 0..2 {
+            let sol = solver.solve(&inside).unwrap();
+            assert_eq!(
+                (sol.status, sol.x.as_slice()),
+                (QpStatus::Solved, &[1.0, 0.0][..])
+            );
+            assert!(solver.active_set().is_empty());
+            assert_eq!(
+                solver.last_start(),
+                Start::Cold,
+                "warm_start = {warm_start}"
+            );
+        }
+    }
+}
+
+/// A row counts as violated only when `g_iᵀ x − h_i` exceeds the allowance
+/// `tol (1 + |h_i| + ‖g_i‖₁ ‖x‖_∞)` (`tol` =
+/// [`ActiveSetSettings::feasibility_tol`]). By hand, one variable,
+/// `P = 1`, `q = −a`, one row `g x ≤ h`: the unconstrained minimum `x = a`
+/// violates the row by `v = g a − h`; at `v = 0.9` times the allowance
+/// it is kept (`x = a`, `z = 0`), at `1.1` times the row is made tight
+/// (`x = h / g`). Each `(g, h)` weighs the three terms differently: the
+/// floor `1` alone (`h = 0`, `x ≈ 0`), `|h|` against `‖g‖₁ ‖x‖_∞`.
+#[test]
+fn the_feasibility_allowance_is_relative_to_h_and_to_g_x() {
+    let tol = ActiveSetSettings::default().feasibility_tol;
+    for (g, h) in [(1.0, 0.0), (1.0, 1.0), (4.0, 8.0), (0.5, -3.0), (1e3, 2e-3)] {
+        let x_tight: f64 = h / g;
+        let allowance = tol * (1.0 + h.abs() + g * x_tight.abs());
+        for (factor, kept) in [(0.9, true), (1.1, false)] {
+            let a = (h + factor * allowance) / g;
+            let p = qp(
+                DMatrix::identity(1, 1),
+                &[-a],
+                DMatrix::from_element(1, 1, g),
+                &[h],
+            );
+            let sol = ActiveSetBackend::default().solve(&p).unwrap();
+            assert_eq!(sol.status, QpStatus::Solved);
+            let (x, z) = if kept {
+                (a, 0.0)
+            } else {
+                (x_tight, (a - x_tight) / g)
+            };
+            assert_relative_eq!(sol.x[0], x, max_relative = 1e-15);
+            assert_relative_eq!(sol.z[0], z, epsilon = 1e-3 * allowance, max_relative = 1e-3);
+        }
+    }
+}
+
+/// At the allowance exactly a row is not violated (`>`, not `≥`). By hand,
+/// `P = I`, `q = −(a, 3)`, the row `x₀ ≤ 0`: `‖x‖_∞ = 3`, so at
+/// `tol = 2⁻²⁰` the allowance is `2⁻²⁰ (1 + 0 + 1 · 3) = 2⁻¹⁸`, exact in
+/// binary, as is the violation `a`.
+#[test]
+fn a_violation_equal_to_the_allowance_is_not_a_violation() {
+    let tol = 2f64.powi(-20);
+    let settings = ActiveSetSettings::default().with_feasibility_tol(tol);
+    for (a, x0) in [(4.0 * tol, 4.0 * tol), (4.0 * tol + 2f64.powi(-40), 0.0)] {
+        let p = qp(
+            DMatrix::identity(2, 2),
+            &[-a, -3.0],
+            DMatrix::from_row_slice(1, 2, &[1.0, 0.0]),
+            &[0.0],
+        );
+        let sol = ActiveSetBackend::new(settings.clone())
+            .unwrap()
+            .solve(&p)
+            .unwrap();
+        assert_eq!(
+            (sol.status, sol.x.as_slice()),
+            (QpStatus::Solved, &[x0, 3.0][..]),
+            "a = {a:e}"
+        );
+    }
+}
+
+/// Each outer step adds the row of largest violation over `‖g_i‖₂` (the
+/// distance of `x` from the row's line), the lowest index of a tie (module
+/// docs). Seen after one iteration (`max_iterations = 1`, the solution
+/// holds the last iterate): from `x_u = (2, 2)` (`P = I`, `q = −(2, 2)`),
+/// the rows `10 x₀ ≤ 10` (violation 10, distance 1) and `x₁ ≤ 0`
+/// (violation 2, distance 2) give `x = (2, 0)`, the second row; the rows
+/// `x₀ ≤ 1` and `2 x₁ ≤ 2` (both at distance 1) give `x = (1, 2)`, the
+/// first. By hand: the projection of `x_u` on the line of the row taken.
+#[test]
+fn the_row_added_first_is_the_farthest_and_the_lowest_of_a_tie() {
+    let settings = ActiveSetSettings::default().with_max_iterations(1);
+    for (rows, h, x) in [
+        ([10.0, 0.0, 0.0, 1.0], [10.0, 0.0], [2.0, 0.0]),
+        ([1.0, 0.0, 0.0, 2.0], [1.0, 2.0], [1.0, 2.0]),
+    ] {
+        let p = qp(
+            DMatrix::identity(2, 2),
+            &[-2.0, -2.0],
+            DMatrix::from_row_slice(2, 2, &rows),
+            &h,
+        );
+        let sol = ActiveSetBackend::new(settings.clone())
+            .unwrap()
+            .solve(&p)
+            .unwrap();
+        assert_eq!((sol.status, sol.iterations), (QpStatus::MaxIterations, 1));
+        assert_eq!(sol.x.as_slice(), &x);
+    }
+}
+
+/// On a tie of the partial and the full step, `t₁ = t₂`, the full step is
+/// taken (module docs): row `p` joins and the blocking row stays, with a
+/// zero multiplier, in two iterations instead of three. By hand,
+/// `P = diag(1, 4)`, `x_u = (4, 1)`, rows `x₀ ≤ 0` and `x₀ + x₁ ≤ 0`: the
+/// first row is the farther (distance 4 against `5/√2`) and is added
+/// first, `x = (0, 1)`, `u₀ = 4`; for the second, `n⁺ = −(1, 1)` has
+/// `r₀ = 1` and `z = P⁻¹ (0, −1) = (0, −¼)`, so `t₁ = u₀ / r₀ = 4` and
+/// `t₂ = (x₀ + x₁) / (zᵀ n⁺) = 1 / ¼ = 4`. Both give `x = 0`,
+/// `z = (0, 4)` (every number exact in binary).
+#[test]
+fn a_tie_of_the_partial_and_the_full_step_takes_the_full_step() {
+    let P = DMatrix::from_diagonal(&DVector::from_vec(vec![1.0, 4.0]));
+    let q = -(&P * DVector::from_vec(vec![4.0, 1.0]));
+    let p = DenseQp {
+        P,
+        q,
+        G: DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 1.0, 1.0]),
+        h: DVector::zeros(2),
+    };
+    let mut solver = ActiveSetBackend::default();
+    let sol = solver.solve(&p).unwrap();
+    assert_eq!(sol.status, QpStatus::Solved);
+    assert_eq!(
+        (sol.x.as_slice(), sol.z.as_slice()),
+        (&[0.0, 0.0][..], &[0.0, 4.0][..])
+    );
+    assert_eq!((sol.iterations, solver.active_set()), (2, &[0, 1][..]));
+}
+
+/// A dependence tolerance anywhere in `(0, 1)` may change the path, never
+/// the answer. The QP `min ½(x₁² + 16 x₂²) − x₁ + 6 x₂` s.t. `x₁ ≤ 0`,
+/// `3x₁ + 4x₂ ≤ −3` has, by hand (row 2 active, `x₁ − 1 + 3u = 0`,
+/// `16x₂ + 6 + 4u = 0`, `3x₁ + 4x₂ = −3`), the solution `u = (0, 0.45)`,
+/// `x = (−0.35, −0.4875)`; with `dependence_tol = 0.6` the partial-step rule
+/// `r₁‖g₁‖ > 0.6‖g₂‖` (`3 > 3`) ignores the row that must leave.
+#[test]
+fn every_dependence_tolerance_gives_the_hand_solution() {
+    let p = qp(
+        DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 0.0, 16.0]),
+        &[-1.0, 6.0],
+        DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 3.0, 4.0]),
+        &[0.0, -3.0],
+    );
+    for tol in [1e-12, 1e-3, 0.3, 0.6, 0.9, 0.999] {
+        let settings = ActiveSetSettings::default().with_dependence_tol(tol);
+        let sol = ActiveSetBackend::new(settings).unwrap().solve(&p).unwrap();
+        assert_eq!(sol.status, QpStatus::Solved, "dependence_tol = {tol}");
+        assert_relative_eq!(sol.x[0], -0.35, epsilon = 1e-12);
+        assert_relative_eq!(sol.x[1], -0.4875, epsilon = 1e-12);
+        assert_relative_eq!(sol.z[0], 0.0, epsilon = 1e-12);
+        assert_relative_eq!(sol.z[1], 0.45, epsilon = 1e-12);
+    }
+}
