@@ -367,7 +367,18 @@ impl ConvexPolygon {
             let t = (((p[0] - a[0]) * ab[0] + (p[1] - a[1]) * ab[1])
                 / (ab[0] * ab[0] + ab[1] * ab[1]))
                 .clamp(0.0, 1.0);
-            let q = [a[0] + t * ab[0], a[1] + t * ab[1]];
+            // The end `b` itself: `a + 1 · (b − a)` need not be `b` in
+            // floating point (`t = 0` gives `a` exactly). So a point in a
+            // vertex's normal cone gets the vertex to the bit, from either
+            // of the vertex's two edges, and which of two equally near
+            // candidates is kept (the first) matters only where two
+            // distinct points tie to the last bit of their distances.
+            #[allow(clippy::float_cmp)]
+            let q = if t == 1.0 {
+                b
+            } else {
+                [a[0] + t * ab[0], a[1] + t * ab[1]]
+            };
             let d = (p[0] - q[0]).hypot(p[1] - q[1]);
             if d < best.0 {
                 best = (d, q);

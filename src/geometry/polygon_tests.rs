@@ -120,3 +120,310 @@ fn halfplanes_round_trip_and_unnormalised_rows() {
     let c = p.centroid();
     assert!((c[0] - 4.0 / 3.0).abs() < 1e-12 && (c[1] - 1.0).abs() < 1e-12);
 }
+
+/// What `from_vertices` answers, as a short name, with the payload's
+/// tolerance where there is one.
+fn verdict(v: Vec<[f64; 2]>) -> (&'static str, Option<usize>, f64) {
+    match ConvexPolygon::from_vertices(v) {
+        Ok(_) => ("ok", None, 0.0),
+        Err(GeometryError::RepeatedVertex { i, .. }) => ("repeated", Some(i), 0.0),
+        Err(GeometryError::Clockwise { .. }) => ("clockwise", None, 0.0),
+        Err(GeometryError::ZeroArea { tolerance, .. }) => ("zero area", None, tolerance),
+        Err(GeometryError::NotConvex {
+            vertex, tolerance, ..
+        }) => ("not convex", Some(vertex), tolerance),
+        Err(GeometryError::CollinearVertex {
+            vertex, tolerance, ..
+        }) => ("collinear", Some(vertex), tolerance),
+        Err(e) => panic!("unexpected {e}"),
+    }
+}
+
+/// Every check of `from_vertices` is relative to the bounding-box diagonal
+/// `d` (module `prec`): the same shape at `s = 10⁻⁴, 1, 10⁴` gets the same
+/// verdict, on each side of each tolerance. On the rectangle `3s × 4s`
+/// (`d = 5s`), a vertex inserted after `(3s, 0)`:
+/// - at `(3s, δ)`: `δ = ½ · GEOM_MERGE_REL · d` is a repeated vertex, `2 ·`
+///   that is a distinct vertex on the right edge, so collinear (its distance
+///   from its neighbours' line is about `δ`, far below
+///   `GEOM_CONVEXITY_REL · d`);
+/// - at `(1.5s, ∓η)` on the bottom edge: `η = 2 · GEOM_CONVEXITY_REL · d`
+///   outwards is a convex corner, inwards a reflex one; `½ ·` that either
+///   way is collinear (distance `η`: the chord is horizontal).
+///
+/// And the triangle `(0, 0), (s, 0), (s/2, h)` (area `s h / 2`, `d = s`
+/// to within `h²/s`): `h = GEOM_AREA_REL · s` (area `½ GEOM_AREA_REL d²`)
+/// is of zero area either way round; `h = 4 GEOM_AREA_REL · s` passes the
+/// area test, so counter-clockwise it is collinear at its apex (`h ≪
+/// GEOM_CONVEXITY_REL · d`), clockwise it is clockwise.
+#[test]
+fn every_vertex_check_is_relative_to_the_diagonal() {
+    use crate::prec::{GEOM_AREA_REL, GEOM_CONVEXITY_REL, GEOM_MERGE_REL};
+    for s in [1e-4, 1.0, 1e4] {
+        let d = 5.0 * s;
+        let rect_with = |p: [f64; 2], after: usize| {
+            let mut v = vec![
+                [0.0, 0.0],
+                [3.0 * s, 0.0],
+                [3.0 * s, 4.0 * s],
+                [0.0, 4.0 * s],
+            ];
+            v.insert(after + 1, p);
+            v
+        };
+        let merge = GEOM_MERGE_REL * d;
+        let convex = GEOM_CONVEXITY_REL * d;
+        assert_eq!(
+            verdict(rect_with([3.0 * s, 0.5 * merge], 1)),
+            ("repeated", Some(1), 0.0),
+            "s = {s}"
+        );
+        let (what, vertex, tol) = verdict(rect_with([3.0 * s, 2.0 * merge], 1));
+        assert_eq!((what, vertex), ("collinear", Some(1)), "s = {s}");
+        assert!((tol - convex).abs() <= 1e-12 * convex, "s = {s}: {tol}");
+        for (eta, want) in [
+            (-2.0 * convex, ("ok", None)),
+            (2.0 * convex, ("not convex", Some(1))),
+            (-0.5 * convex, ("collinear", Some(1))),
+            (0.5 * convex, ("collinear", Some(1))),
+        ] {
+            let (what, vertex, _) = verdict(rect_with([1.5 * s, eta], 0));
+            assert_eq!((what, vertex), want, "s = {s}, eta = {eta:e}");
+        }
+        let tri = |h: f64, ccw: bool| {
+            let mut v = vec![[0.0, 0.0], [s, 0.0], [0.5 * s, h]];
+            if !ccw {
+                v.reverse();
+            }
+            v
+        };
+        let area_tol = GEOM_AREA_REL * s * s;
+        for ccw in [true, false] {
+            let (what, _, tol) = verdict(tri(GEOM_AREA_REL * s, ccw));
+            assert_eq!(what, "zero area", "s = {s}, ccw = {ccw}");
+            assert!((tol - area_tol).abs() <= 1e-9 * area_tol, "s = {s}: {tol}");
+        }
+        assert_eq!(
+            verdict(tri(4.0 * GEOM_AREA_REL * s, true)).0,
+            "collinear",
+            "s = {s}"
+        );
+        assert_eq!(
+            verdict(tri(4.0 * GEOM_AREA_REL * s, false)).0,
+            "clockwise",
+            "s = {s}"
+        );
+    }
+}
+
+/// A repeated vertex exactly at the tolerance is repeated (`≤`): on the
+/// `3 × 4` rectangle the diagonal is exactly 5 and the gap
+/// `GEOM_MERGE_REL · 5` is the computed tolerance itself, as is the length
+/// `hypot(0, gap)` of the edge. One float more is a distinct vertex.
+#[test]
+fn a_gap_equal_to_the_merge_tolerance_is_a_repeated_vertex() {
+    let gap = crate::prec::GEOM_MERGE_REL * 5.0;
+    for (g, want) in [(gap, "repeated"), (gap.next_up(), "collinear")] {
+        let v = vec![[0.0, 0.0], [3.0, 0.0], [3.0, g], [3.0, 4.0], [0.0, 4.0]];
+        assert_eq!(verdict(v).0, want, "gap {g:e}");
+    }
+}
+
+/// The turning number of a convex polygon is 1; a boundary that winds
+/// twice (the pentagram, 2) or three times (a heptagram `{7/3}`, 3) is
+/// refused with its turning number, and the convex polygons of 3 to 12
+/// sides, at a turn and an offset, are accepted with area and centroid by
+/// the regular polygon's closed form.
+#[test]
+fn star_polygons_are_refused_with_their_turning_number() {
+    use std::f64::consts::TAU;
+    let star = |n: usize, step: usize| -> Vec<[f64; 2]> {
+        (0..n)
+            .map(|k| {
+                let a = TAU * (step * k) as f64 / n as f64;
+                [a.cos(), a.sin()]
+            })
+            .collect()
+    };
+    for (n, step, turns) in [(5, 2, 2.0), (7, 2, 2.0), (7, 3, 3.0)] {
+        match ConvexPolygon::from_vertices(star(n, step)) {
+            Err(GeometryError::SelfIntersecting { turns: t }) => {
+                assert!((t - turns).abs() < 1e-12, "{n}/{step}: {t}");
+            }
+            other => panic!("{n}/{step}: {other:?}"),
+        }
+    }
+    for n in 3..=12 {
+        let (c, r, a0) = ([1e3 + 0.3, -2e3 + 0.7], 7.0, 0.4);
+        let v: Vec<[f64; 2]> = (0..n)
+            .map(|k| {
+                let a = a0 + TAU * k as f64 / n as f64;
+                [c[0] + r * a.cos(), c[1] + r * a.sin()]
+            })
+            .collect();
+        let p = ConvexPolygon::from_vertices(v).unwrap();
+        let area = 0.5 * n as f64 * r * r * (TAU / n as f64).sin();
+        assert!((p.area() - area).abs() <= 1e-12 * area, "n = {n}");
+        let g = p.centroid();
+        assert!((g[0] - c[0]).abs() < 1e-10 && (g[1] - c[1]).abs() < 1e-10);
+        assert_eq!(p.len(), n);
+        assert!(!p.is_empty());
+    }
+}
+
+/// `nearest_point` against a brute-force search: on random convex polygons
+/// (hulls of random points, sorted by angle) and random points inside and
+/// outside, the answer lies in the polygon (violation at most rounding),
+/// is the point itself inside, and is no farther than the nearest of 2 000
+/// points sampled on each edge; inside, `−violation` is the distance to
+/// the boundary, against the same samples.
+#[test]
+fn the_nearest_point_is_nearest_to_brute_force() {
+    use rand::{Rng, SeedableRng};
+    use std::f64::consts::TAU;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(31);
+    let mut checked = [0usize; 2];
+    for _ in 0..200 {
+        let n = rng.random_range(3..9);
+        let mut angles: Vec<f64> = (0..n).map(|_| rng.random_range(0.0..TAU)).collect();
+        angles.sort_by(f64::total_cmp);
+        let v: Vec<[f64; 2]> = angles
+            .iter()
+            .map(|a| [3.0 + 2.0 * a.cos(), -1.0 + 2.0 * a.sin()])
+            .collect();
+        let Ok(p) = ConvexPolygon::from_vertices(v) else {
+            continue;
+        };
+        let vs = p.vertices();
+        for _ in 0..20 {
+            let x = [rng.random_range(-1.0..7.0), rng.random_range(-5.0..3.0)];
+            let got = p.nearest_point(x);
+            let inside = p.violation(x) <= 0.0;
+            checked[usize::from(inside)] += 1;
+            let dist = |q: [f64; 2]| (x[0] - q[0]).hypot(x[1] - q[1]);
+            let mut brute = f64::INFINITY;
+            for k in 0..vs.len() {
+                let (a, b) = (vs[k], vs[(k + 1) % vs.len()]);
+                for i in 0..=2000 {
+                    let t = f64::from(i) / 2000.0;
+                    brute = brute.min(dist([a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])]));
+                }
+            }
+            if inside {
+                assert_eq!(got, x);
+                let depth = -p.violation(x);
+                assert!(
+                    depth <= brute + 1e-12 && depth >= brute - 4e-3,
+                    "{depth} vs {brute}"
+                );
+                continue;
+            }
+            assert!(p.violation(got) <= 1e-14, "{got:?}");
+            assert!(dist(got) <= brute + 1e-12, "{} vs {brute}", dist(got));
+            assert!(dist(got) >= brute - 4e-3, "{} vs {brute}", dist(got));
+        }
+    }
+    assert!(checked[0] > 2000 && checked[1] > 200, "{checked:?}");
+}
+
+/// The area test at its boundary, on both sides. The triangle `(0, 0),
+/// (3, 0), (0, b)` with `b = 6·10⁻¹²` has bounding-box diagonal
+/// `hypot(3, b) = 3` and shoelace area `½ · 3b`, which is the tolerance
+/// `GEOM_AREA_REL · 3 · 3` to the bit (both `9.000000000000001e-12`). An
+/// area equal to the tolerance is of zero area (`≤`), counter-clockwise or
+/// clockwise (area `−tol`, which is not below `−tol`); a little more area
+/// is a thin but proper triangle (collinear at the apex, or clockwise).
+#[test]
+fn an_area_equal_to_the_tolerance_is_zero_area_either_way_round() {
+    use crate::prec::GEOM_AREA_REL;
+    let b = 6e-12;
+    let tol = GEOM_AREA_REL * 3.0 * 3.0;
+    assert_eq!(0.5 * (3.0 * b), tol, "the fixture is at the boundary");
+    let ccw = vec![[0.0, 0.0], [3.0, 0.0], [0.0, b]];
+    let cw = vec![[0.0, b], [3.0, 0.0], [0.0, 0.0]];
+    assert_eq!(verdict(ccw), ("zero area", None, tol));
+    assert_eq!(verdict(cw), ("zero area", None, tol));
+    let b = 1.01 * b;
+    assert_eq!(
+        verdict(vec![[0.0, 0.0], [3.0, 0.0], [0.0, b]]).0,
+        "collinear"
+    );
+    assert_eq!(
+        verdict(vec![[0.0, b], [3.0, 0.0], [0.0, 0.0]]).0,
+        "clockwise"
+    );
+}
+
+/// The convexity test at its boundary, on both sides: a vertex whose
+/// distance from its neighbours' chord is exactly the tolerance, inwards
+/// or outwards, is collinear (both comparisons include the tolerance).
+/// On the `3 × 4` rectangle a vertex `(1.5, ±η)` on the bottom edge is at
+/// distance `fl(fl(3η)/3)` from the chord `(0, 0) → (3, 0)`, equal to `η`
+/// for the `η` below (checked). Inwards the bounding box is unchanged and
+/// the tolerance is `GEOM_CONVEXITY_REL · 5`; outwards the box grows to
+/// `3 × (4 + η)`, and `η` is the fixed point of `η = GEOM_CONVEXITY_REL ·
+/// hypot(3, 4 + η)` (two iterations reach it). One float beyond the
+/// tolerance is a reflex vertex inwards and a convex one outwards.
+#[test]
+fn a_distance_equal_to_the_convexity_tolerance_is_collinear_either_side() {
+    use crate::prec::GEOM_CONVEXITY_REL;
+    let rect_with = |y: f64| vec![[0.0, 0.0], [1.5, y], [3.0, 0.0], [3.0, 4.0], [0.0, 4.0]];
+    let chord_distance = |eta: f64| (3.0 * eta) / 3.0;
+    let inward = GEOM_CONVEXITY_REL * 5.0;
+    assert_eq!(chord_distance(inward), inward);
+    assert_eq!(verdict(rect_with(inward)), ("collinear", Some(1), inward));
+    let (what, vertex, _) = verdict(rect_with(inward.next_up()));
+    assert_eq!((what, vertex), ("not convex", Some(1)));
+
+    let tol_out = |eta: f64| GEOM_CONVEXITY_REL * 3.0f64.hypot(4.0 + eta);
+    let mut outward = inward;
+    for _ in 0..5 {
+        outward = tol_out(outward);
+    }
+    assert_eq!(tol_out(outward), outward, "a fixed point");
+    assert_eq!(chord_distance(outward), outward);
+    assert_eq!(
+        verdict(rect_with(-outward)),
+        ("collinear", Some(1), outward)
+    );
+    assert_eq!(verdict(rect_with(-(outward.next_up()))).0, "ok");
+}
+
+/// A point in the normal cone of a vertex (beyond the vertex along any
+/// direction between its two edges' outward normals) has that vertex as
+/// its nearest point, to the bit, for every vertex of random polygons and
+/// any turn of the offset within the cone.
+#[test]
+fn a_point_in_a_vertex_cone_gets_the_vertex_exactly() {
+    use rand::{Rng, SeedableRng};
+    use std::f64::consts::TAU;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(32);
+    let mut checked = 0;
+    for _ in 0..200 {
+        let n = rng.random_range(3..9);
+        let mut angles: Vec<f64> = (0..n).map(|_| rng.random_range(0.0..TAU)).collect();
+        angles.sort_by(f64::total_cmp);
+        let v: Vec<[f64; 2]> = angles
+            .iter()
+            .map(|a| [-7.3 + 3.0 * a.cos(), 2.9 + 3.0 * a.sin()])
+            .collect();
+        let Ok(p) = ConvexPolygon::from_vertices(v) else {
+            continue;
+        };
+        let (vs, ns) = (p.vertices(), p.normals());
+        let m = vs.len();
+        for j in 0..m {
+            // Edge j − 1 ends at v_j, edge j starts there.
+            let (n0, n1) = (ns[(j + m - 1) % m], ns[j]);
+            for _ in 0..5 {
+                let w = rng.random_range(0.05..0.95);
+                let r = rng.random_range(0.01..4.0);
+                let d = [(1.0 - w) * n0[0] + w * n1[0], (1.0 - w) * n0[1] + w * n1[1]];
+                let x = [vs[j][0] + r * d[0], vs[j][1] + r * d[1]];
+                assert_eq!(p.nearest_point(x), vs[j], "vertex {j} of {vs:?}, w = {w}");
+                checked += 1;
+            }
+        }
+    }
+    assert!(checked > 3000, "{checked}");
+}
