@@ -272,6 +272,18 @@ pub const ACTIVE_SET_FEASIBILITY_REL: f64 = 1e-12;
 /// the price of an `R` with condition about `1e9`.
 pub const ACTIVE_SET_DEPENDENCE_REL: f64 = 1e-11;
 
+/// The largest [`ACTIVE_SET_DEPENDENCE_REL`] a user may set
+/// (`ActiveSetSettings::dependence_tol`). A normal within `tol` (relative)
+/// of the active span is treated as in it, so a verdict of infeasibility
+/// holds for the rows with `g_p` moved by up to `tol ‖g_p‖` in the metric
+/// of `P`, and a step the method takes as dependent ignores a primal part
+/// of up to that size. At `10⁻⁶` both are a part in a million; far above
+/// it the method treats rows at visible angles as parallel: at `0.5` it
+/// reported a feasible QP (rows 22° from opposite) Infeasible and at `0.9`
+/// it cycled (`a_dependence_tolerance_far_above_rounding_misreads_rows`
+/// in the back end's tests).
+pub const ACTIVE_SET_DEPENDENCE_MAX: f64 = 1e-6;
+
 /// Relative stationarity residual `‖P x + q + Gᵀ z‖_∞ / (1 + ‖q‖_∞ +
 /// ‖P x‖_∞ + ‖Gᵀ z‖_∞)` above which the active-set solver refuses to call
 /// its answer solved and reports a numerical error.

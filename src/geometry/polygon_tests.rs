@@ -278,6 +278,7 @@ fn star_polygons_are_refused_with_their_turning_number() {
 /// points sampled on each edge; inside, `−violation` is the distance to
 /// the boundary, against the same samples.
 #[test]
+#[allow(clippy::float_cmp)] // exact values are what the test is about
 fn the_nearest_point_is_nearest_to_brute_force() {
     use rand::{Rng, SeedableRng};
     use std::f64::consts::TAU;
@@ -334,6 +335,7 @@ fn the_nearest_point_is_nearest_to_brute_force() {
 /// clockwise (area `−tol`, which is not below `−tol`); a little more area
 /// is a thin but proper triangle (collinear at the apex, or clockwise).
 #[test]
+#[allow(clippy::float_cmp)] // exact values are what the test is about
 fn an_area_equal_to_the_tolerance_is_zero_area_either_way_round() {
     use crate::prec::GEOM_AREA_REL;
     let b = 6e-12;
@@ -365,6 +367,7 @@ fn an_area_equal_to_the_tolerance_is_zero_area_either_way_round() {
 /// hypot(3, 4 + η)` (two iterations reach it). One float beyond the
 /// tolerance is a reflex vertex inwards and a convex one outwards.
 #[test]
+#[allow(clippy::float_cmp)] // exact values are what the test is about
 fn a_distance_equal_to_the_convexity_tolerance_is_collinear_either_side() {
     use crate::prec::GEOM_CONVEXITY_REL;
     let rect_with = |y: f64| vec![[0.0, 0.0], [1.5, y], [3.0, 0.0], [3.0, 4.0], [0.0, 4.0]];
@@ -394,6 +397,7 @@ fn a_distance_equal_to_the_convexity_tolerance_is_collinear_either_side() {
 /// its nearest point, to the bit, for every vertex of random polygons and
 /// any turn of the offset within the cone.
 #[test]
+#[allow(clippy::float_cmp)] // exact values are what the test is about
 fn a_point_in_a_vertex_cone_gets_the_vertex_exactly() {
     use rand::{Rng, SeedableRng};
     use std::f64::consts::TAU;

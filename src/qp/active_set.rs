@@ -28,14 +28,18 @@
 //! `t₂ = −s_p / (zᵀ n⁺)` makes row `p` tight (a *full* step: `p` joins
 //! `A`), `t₁ = min u_j / r_j` over the `r_j` with `r_j ‖g_{A_j}‖₂ >`
 //! `dependence_tol ‖g_p‖₂` is the largest step that keeps the
-//! multipliers non-negative (a *partial* step: the blocking row leaves `A`
-//! and the step is recomputed for the same `p`; on a tie `t₁ = t₂` the
+//! multipliers non-negative (a *partial* step: the blocking row, the first
+//! in `A` of a tie, leaves `A` and the step is recomputed for the same `p`;
+//! a row exactly at the tolerance does not block; on a tie `t₁ = t₂` the
 //! full step is taken and the blocking row stays in `A` with a zero
 //! multiplier). When row `p` depends on `A` (no full step) and no `r_j`
 //! passes that test, `t₁` is taken over every `r_j > 0` instead, and only if
 //! every `r_j ≤ 0` is the QP reported [`QpStatus::Infeasible`]: then
 //! `g_p = Σ r_j g_{A_j}` with `r ≤ 0` and `x` on the rows of `A`, a
-//! certificate that rows `A ∪ {p}` have no common point. The dual objective rises
+//! certificate that rows `A ∪ {p}` have no common point (to the dependence
+//! tolerance: it certifies the rows with `g_p` moved by at most
+//! `dependence_tol ‖g_p‖` in the metric of `P`, which is why that tolerance
+//! is capped at [`ACTIVE_SET_DEPENDENCE_MAX`]). The dual objective rises
 //! at every step, so no active set repeats and the method terminates in
 //! exact arithmetic. Each add or drop is one iteration and costs `O(n² +
 //! n q)`; the violation scan costs `O(m n)`. DAQP (Arnström, Bemporad &
@@ -112,7 +116,8 @@ use crate::linalg::{
     cholesky_certificate, InputError,
 };
 use crate::prec::{
-    ACTIVE_SET_DEPENDENCE_REL, ACTIVE_SET_FEASIBILITY_REL, ACTIVE_SET_STATIONARITY_REL,
+    ACTIVE_SET_DEPENDENCE_MAX, ACTIVE_SET_DEPENDENCE_REL, ACTIVE_SET_FEASIBILITY_REL,
+    ACTIVE_SET_STATIONARITY_REL,
 };
 use factor::Factor;
 use iteration::solve_core;
@@ -129,7 +134,9 @@ pub struct ActiveSetSettings {
     /// [`ACTIVE_SET_FEASIBILITY_REL`]).
     pub feasibility_tol: f64,
     /// Relative linear-dependence tolerance (default
-    /// [`ACTIVE_SET_DEPENDENCE_REL`]).
+    /// [`ACTIVE_SET_DEPENDENCE_REL`], at most [`ACTIVE_SET_DEPENDENCE_MAX`]:
+    /// it is a rounding allowance, and a larger one treats rows at visible
+    /// angles as parallel).
     pub dependence_tol: f64,
     /// Relative stationarity tolerance of the final check (default
     /// [`ACTIVE_SET_STATIONARITY_REL`]).
@@ -186,15 +193,15 @@ impl ActiveSetSettings {
         self
     }
 
-    /// Checks that every tolerance lies in `(0, 1)` and that
-    /// `max_iterations ≥ 1`.
+    /// Checks that the feasibility and stationarity tolerances lie in
+    /// `(0, 1)`, the dependence tolerance in `(0, ACTIVE_SET_DEPENDENCE_MAX]`,
+    /// and that `max_iterations ≥ 1`.
     ///
     /// # Errors
     /// [`InputError::OutOfRange`] naming the setting.
     pub fn validate(&self) -> Result<(), InputError> {
         for (name, value) in [
             ("feasibility_tol", self.feasibility_tol),
-            ("dependence_tol", self.dependence_tol),
             ("stationarity_tol", self.stationarity_tol),
         ] {
             if !(value > 0.0 && value < 1.0) {
@@ -204,6 +211,14 @@ impl ActiveSetSettings {
                     expected: "(0, 1)".to_owned(),
                 });
             }
+        }
+        let value = self.dependence_tol;
+        if !(value > 0.0 && value <= ACTIVE_SET_DEPENDENCE_MAX) {
+            return Err(InputError::OutOfRange {
+                name: "dependence_tol".to_owned(),
+                value,
+                expected: format!("(0, {ACTIVE_SET_DEPENDENCE_MAX:e}], a rounding allowance"),
+            });
         }
         if self.max_iterations == 0 {
             return Err(InputError::OutOfRange {

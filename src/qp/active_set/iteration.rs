@@ -52,9 +52,8 @@ fn eqp_point(ws: &mut Workspace, G: &DMatrix<f64>, h: &DVector<f64>) {
 
 /// Recomputes `(x, u)` from the factorisation and drops rows with a
 /// multiplier below `−tol (1 + ‖u‖_∞)` (the most negative first) until none
-/// is left; clips the rest at zero. Returns the number of rows dropped.
-fn recompute_and_prune(ws: &mut Workspace, G: &DMatrix<f64>, h: &DVector<f64>, tol: f64) -> usize {
-    let mut dropped = 0;
+/// is left; clips the rest at zero.
+fn recompute_and_prune(ws: &mut Workspace, G: &DMatrix<f64>, h: &DVector<f64>, tol: f64) {
     loop {
         eqp_point(ws, G, h);
         let q = ws.factor.q;
@@ -67,13 +66,12 @@ fn recompute_and_prune(ws: &mut Workspace, G: &DMatrix<f64>, h: &DVector<f64>, t
                 let i = ws.active.remove(k);
                 ws.is_active[i] = false;
                 ws.factor.drop(k);
-                dropped += 1;
             }
             None => {
                 for j in 0..q {
                     ws.u[j] = ws.u[j].max(0.0);
                 }
-                return dropped;
+                return;
             }
         }
     }

@@ -93,7 +93,7 @@ fn settings_out_of_range_are_rejected_by_name() {
         ActiveSetBackend::new(ActiveSetSettings::default().with_dependence_tol(0.0)).unwrap_err();
     assert_eq!(
         err.to_string(),
-        "invalid QP data: dependence_tol = 0 is outside (0, 1)"
+        "invalid QP data: dependence_tol = 0 is outside (0, 1e-6], a rounding allowance"
     );
 }
 
@@ -108,13 +108,25 @@ fn every_tolerance_is_checked_against_the_open_unit_interval() {
         ("stationarity_tol", ActiveSetSettings::with_stationarity_tol),
     ];
     for (name, set) in setters {
-        for bad in [0.0, 1.0, -0.5, f64::NAN] {
+        // The dependence tolerance is capped at `ACTIVE_SET_DEPENDENCE_MAX`
+        // (a rounding allowance, `crate::prec`), the others at 1 (open).
+        let (largest, beyond) = if name == "dependence_tol" {
+            (
+                ACTIVE_SET_DEPENDENCE_MAX,
+                vec![2.0 * ACTIVE_SET_DEPENDENCE_MAX, 0.5],
+            )
+        } else {
+            (0.5, vec![])
+        };
+        for bad in [0.0, 1.0, -0.5, f64::NAN].into_iter().chain(beyond) {
             match set(ActiveSetSettings::default(), bad).validate() {
                 Err(InputError::OutOfRange { name: got, .. }) => assert_eq!(got, name),
                 other => panic!("{name} = {bad}: {other:?}"),
             }
         }
-        assert!(set(ActiveSetSettings::default(), 0.5).validate().is_ok());
+        assert!(set(ActiveSetSettings::default(), largest)
+            .validate()
+            .is_ok());
     }
     let err = ActiveSetSettings::default()
         .with_max_iterations(0)
@@ -425,12 +437,14 @@ fn a_tie_of_the_partial_and_the_full_step_takes_the_full_step() {
     assert_eq!((sol.iterations, solver.active_set()), (2, &[0, 1][..]));
 }
 
-/// A dependence tolerance anywhere in `(0, 1)` may change the path, never
-/// the answer. The QP `min ½(x₁² + 16 x₂²) − x₁ + 6 x₂` s.t. `x₁ ≤ 0`,
-/// `3x₁ + 4x₂ ≤ −3` has, by hand (row 2 active, `x₁ − 1 + 3u = 0`,
+/// A dependence tolerance anywhere in its range `(0, 10⁻⁶]` may change the
+/// path, never the answer. The QP `min ½(x₁² + 16 x₂²) − x₁ + 6 x₂` s.t.
+/// `x₁ ≤ 0`, `3x₁ + 4x₂ ≤ −3` has, by hand (row 2 active, `x₁ − 1 + 3u = 0`,
 /// `16x₂ + 6 + 4u = 0`, `3x₁ + 4x₂ = −3`), the solution `u = (0, 0.45)`,
-/// `x = (−0.35, −0.4875)`; with `dependence_tol = 0.6` the partial-step rule
-/// `r₁‖g₁‖ > 0.6‖g₂‖` (`3 > 3`) ignores the row that must leave.
+/// `x = (−0.35, −0.4875)`. (At `dependence_tol = 0.6`, outside the range
+/// now, the partial-step rule `r₁‖g₁‖ > 0.6‖g₂‖` (`3 > 3`) ignored the row
+/// that must leave, and the exact rule `r_j > 0` after it is what found
+/// the answer.)
 #[test]
 fn every_dependence_tolerance_gives_the_hand_solution() {
     let p = qp(
@@ -439,7 +453,7 @@ fn every_dependence_tolerance_gives_the_hand_solution() {
         DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 3.0, 4.0]),
         &[0.0, -3.0],
     );
-    for tol in [1e-12, 1e-3, 0.3, 0.6, 0.9, 0.999] {
+    for tol in [1e-12, 1e-9, ACTIVE_SET_DEPENDENCE_MAX] {
         let settings = ActiveSetSettings::default().with_dependence_tol(tol);
         let sol = ActiveSetBackend::new(settings).unwrap().solve(&p).unwrap();
         assert_eq!(sol.status, QpStatus::Solved, "dependence_tol = {tol}");
@@ -447,5 +461,272 @@ fn every_dependence_tolerance_gives_the_hand_solution() {
         assert_relative_eq!(sol.x[1], -0.4875, epsilon = 1e-12);
         assert_relative_eq!(sol.z[0], 0.0, epsilon = 1e-12);
         assert_relative_eq!(sol.z[1], 0.45, epsilon = 1e-12);
+    }
+}
+
+/// A row of `A` whose coefficient is exactly at the dependence tolerance,
+/// `r_j ‖g_{A_j}‖₂ = dependence_tol ‖g_p‖₂`, does not block (module docs:
+/// the test is strict): the full step is taken and the row stays in `A`
+/// with its multiplier clipped to zero. By hand, `P = I`, rows `x₀ ≤ 0`
+/// and `c x₀ + x₁ ≤ 0` with `c = 2⁻²¹`. A first solve from `x_u = (1, −5)`
+/// leaves `A = {0}`; the second, from `x_u = (c, 2)`, starts warm at
+/// `x = (0, 2)`, `u₀ = c`, and adds row 1 with `r₀ = c`. The partial step
+/// would be `t₁ = u₀ / r₀ = 1`, the full step is `t₂ = 2`. At the
+/// tolerance `c / ‖g₁‖` (rounded; the fixture checks that its product with
+/// `‖g₁‖` is `c` again) the full step is taken (one iteration, and the final
+/// check drops row 0); at half of it row 0 blocks and leaves first (two
+/// iterations). Either way the minimiser is, by hand, row 1 alone:
+/// `z₁ = (c² + 2) / (1 + c²)`, `x = x_u − z₁ g₁`.
+#[test]
+#[allow(clippy::float_cmp)] // the fixture is an exact tie
+fn a_coefficient_at_the_dependence_tolerance_does_not_block() {
+    let c = 2f64.powi(-21);
+    let G = DMatrix::from_row_slice(2, 2, &[1.0, 0.0, c, 1.0]);
+    let norm = (c * c + 1.0).sqrt();
+    let at = c / norm;
+    assert_eq!(at * norm, c, "the fixture is at the tie");
+    let z1 = (c * c + 2.0) / (1.0 + c * c);
+    for (tol, iterations) in [(at, 1), (at / 2.0, 2)] {
+        let settings = ActiveSetSettings::default().with_dependence_tol(tol);
+        let mut solver = ActiveSetBackend::new(settings).unwrap();
+        let first = qp(DMatrix::identity(2, 2), &[-1.0, 5.0], G.clone(), &[0.0; 2]);
+        assert_eq!(solver.solve(&first).unwrap().status, QpStatus::Solved);
+        assert_eq!(solver.active_set(), &[0]);
+        let second = qp(DMatrix::identity(2, 2), &[-c, -2.0], G.clone(), &[0.0; 2]);
+        let sol = solver.solve(&second).unwrap();
+        assert_eq!(sol.status, QpStatus::Solved);
+        assert_eq!(
+            solver.last_start(),
+            Start::Warm {
+                kept: 1,
+                offered: 1
+            }
+        );
+        assert_eq!(sol.iterations, iterations, "dependence_tol = {tol}");
+        assert_relative_eq!(sol.x[0], c - z1 * c, max_relative = 1e-15);
+        assert_relative_eq!(sol.x[1], 2.0 - z1, max_relative = 1e-15);
+        assert_relative_eq!(sol.z[0], 0.0, epsilon = 1e-15);
+        assert_relative_eq!(sol.z[1], z1, max_relative = 1e-15);
+    }
+}
+
+/// Of two rows of `A` that block at the same step, `u_j / r_j` equal, the
+/// first of `A` leaves (module docs), and the path after depends on which.
+/// By hand, `P = I`, rows `x₀ ≤ 0`, `x₁ − x₀ ≤ 0`, `x₀ + x₁ + x₂ ≤ 0`. A
+/// first solve from `x_u = (1, 1, −5)` leaves `A = [0, 1]` (row 0 added
+/// first, the only one violated at `x_u`); the second, from `x_u = (1, 1,
+/// 3)`, starts warm at `x = (0, 0, 3)`, `u = (2, 1)`, and adds row 2, whose
+/// normal is `2 g₀ + g₁ + (0, 0, 1)`: `r = (2, 1)`, so `u₀/r₀ = u₁/r₁ = 1`
+/// and `t₂ = 3`. Row 0 leaves at `x = (0, 0, 2)`, `u = 0`; then row 1's
+/// coefficient is `g₁ · g₂ / ‖g₁‖² = 0`, so it does not block and the full
+/// step `t₂ = 2/3` ends at `x = (−2/3, −2/3, 4/3)` with `A = [1, 2]` and
+/// `z = (0, 0, 5/3)` (the KKT point: `x = x_u − (5/3) g₂`, row 0 slack,
+/// row 1 tight with a zero multiplier). Had row 1 left first, row 0's
+/// coefficient `g₀ · g₂ = 1` would block at once and `A = [2]`.
+#[test]
+fn of_two_rows_that_block_together_the_first_of_a_leaves() {
+    let G = DMatrix::from_row_slice(3, 3, &[1.0, 0.0, 0.0, -1.0, 1.0, 0.0, 1.0, 1.0, 1.0]);
+    let mut solver = ActiveSetBackend::default();
+    let first = qp(
+        DMatrix::identity(3, 3),
+        &[-1.0, -1.0, 5.0],
+        G.clone(),
+        &[0.0; 3],
+    );
+    assert_eq!(solver.solve(&first).unwrap().status, QpStatus::Solved);
+    assert_eq!(solver.active_set(), &[0, 1]);
+    let second = qp(DMatrix::identity(3, 3), &[-1.0, -1.0, -3.0], G, &[0.0; 3]);
+    let sol = solver.solve(&second).unwrap();
+    assert_eq!(sol.status, QpStatus::Solved);
+    assert_eq!(
+        solver.last_start(),
+        Start::Warm {
+            kept: 2,
+            offered: 2
+        }
+    );
+    assert_eq!((sol.iterations, solver.active_set()), (2, &[1, 2][..]));
+    for (got, want) in sol.x.iter().zip([-2.0 / 3.0, -2.0 / 3.0, 4.0 / 3.0]) {
+        assert_relative_eq!(*got, want, epsilon = 1e-15);
+    }
+    for (got, want) in sol.z.iter().zip([0.0, 0.0, 5.0 / 3.0]) {
+        assert_relative_eq!(*got, want, epsilon = 1e-15);
+    }
+}
+
+/// Solves a first QP and then `(G, h)` from `x_u = u` (`n` variables,
+/// `m = n + 1` rows, `P = I`, `G = I` in the first `n` rows) with one
+/// solver at `dependence_tol`, the second with at most `max_iterations`,
+/// and returns the second solution with its solver. The first (`h_n` relaxed to 5, `x_u` all
+/// ones) leaves `A = [0, …, n − 1]` (every row violated, orthogonal), so
+/// the second starts warm at `x = 0` with the multipliers `u = x_u`.
+fn warm_from_the_unit_rows(
+    dependence_tol: f64,
+    max_iterations: u32,
+    G: &DMatrix<f64>,
+    h: &[f64],
+    u: &[f64],
+) -> (QpSolution, ActiveSetBackend) {
+    let n = u.len();
+    let mut solver = ActiveSetBackend::default();
+    // Set past the check, for `a_dependence_tolerance_far_above_rounding_misreads_rows`.
+    solver.settings.dependence_tol = dependence_tol;
+    let mut relaxed = h.to_vec();
+    relaxed[n] = 5.0;
+    let first = qp(DMatrix::identity(n, n), &vec![-1.0; n], G.clone(), &relaxed);
+    assert_eq!(solver.solve(&first).unwrap().status, QpStatus::Solved);
+    assert_eq!(solver.active_set(), (0..n).collect::<Vec<_>>());
+    solver.settings.max_iterations = max_iterations;
+    let minus_u: Vec<f64> = u.iter().map(|v| -v).collect();
+    let second = qp(DMatrix::identity(n, n), &minus_u, G.clone(), h);
+    let sol = solver.solve(&second).unwrap();
+    assert_eq!(
+        solver.last_start(),
+        Start::Warm {
+            kept: n,
+            offered: n
+        }
+    );
+    (sol, solver)
+}
+
+/// When row `p` depends on `A` and no coefficient passes the dependence
+/// tolerance, the exact rule blocks with `min u_j / r_j` over `r_j > 0`
+/// (module docs). By hand, rows `x_i ≤ 0` (`i = 0, 1, 2`) in `A` with
+/// `x = 0`, `u` as given, and `−x₀ + 2ε x₁ + ε x₂ ≤ −1` (`ε = 2⁻⁴⁰`),
+/// violated by 1: `r = (−1, 2ε, ε)`, and neither `2ε` nor `ε` exceeds the
+/// default tolerance `10⁻¹¹ ‖g₃‖`. One iteration (`max_iterations = 1`)
+/// shows the step: `x` does not move (a dependent step has no primal
+/// part), the blocking row leaves with a zero multiplier and the others
+/// change by `−t r_j`. At `u = (1, 1, 1)` the ratios are `(2³⁹, 2⁴⁰)`: row
+/// 1 leaves, `t = 2³⁹`, `u = (1 + 2³⁹, ·, ½)`; at `u = (1, 4, 1)` they
+/// are `(2⁴¹, 2⁴⁰)`: row 2 leaves, `t = 2⁴⁰`, `u = (1 + 2⁴⁰, 2, ·)` (the
+/// smaller ratio is not the first). Every number is exact in binary.
+#[test]
+fn the_exact_rule_blocks_with_the_smallest_ratio() {
+    let e = 2f64.powi(-40);
+    let mut G = DMatrix::identity(4, 3);
+    G.set_row(3, &nalgebra::RowVector3::new(-1.0, 2.0 * e, e));
+    let h = [0.0, 0.0, 0.0, -1.0];
+    let cases = [
+        ([1.0, 1.0, 1.0], [1.0 + 2f64.powi(39), 0.0, 0.5, 0.0]),
+        ([1.0, 4.0, 1.0], [1.0 + 2f64.powi(40), 2.0, 0.0, 0.0]),
+    ];
+    for (u, z) in cases {
+        let (sol, _) = warm_from_the_unit_rows(ACTIVE_SET_DEPENDENCE_REL, 1, &G, &h, &u);
+        assert_eq!((sol.status, sol.iterations), (QpStatus::MaxIterations, 1));
+        assert_eq!(sol.x.as_slice(), &[0.0; 3], "u = {u:?}");
+        assert_eq!(sol.z.as_slice(), &z, "u = {u:?}");
+    }
+}
+
+/// The exact rule needs `r_j > 0`: a row with `r_j = 0` cannot block (its
+/// multiplier does not change along the step), so when every `r_j ≤ 0`
+/// the rows `A ∪ {p}` are infeasible at once. By hand, rows `x₀ ≤ 0`,
+/// `x₁ ≤ 0` in `A` with `x = 0`, `u = (1, 1)`, and `−x₀ ≤ −1`: its
+/// normal is `−g₀ + 0 g₁`, `r = (−1, 0)`, so the first iteration reports
+/// Infeasible with `A` and `u` unchanged.
+#[test]
+fn a_zero_coefficient_does_not_block() {
+    let G = DMatrix::from_row_slice(3, 2, &[1.0, 0.0, 0.0, 1.0, -1.0, 0.0]);
+    let (sol, _) = warm_from_the_unit_rows(
+        ACTIVE_SET_DEPENDENCE_REL,
+        1000,
+        &G,
+        &[0.0, 0.0, -1.0],
+        &[1.0, 1.0],
+    );
+    assert_eq!((sol.status, sol.iterations), (QpStatus::Infeasible, 1));
+    assert_eq!(sol.z.as_slice(), &[1.0, 1.0, 0.0]);
+}
+
+/// Why `dependence_tol` is capped at `ACTIVE_SET_DEPENDENCE_MAX`
+/// (`crate::prec`): a tolerance far above rounding treats rows at visible
+/// angles as parallel. Set past the check (the field is private to the
+/// back end), two QPs, each solved by hand:
+/// - `min ½‖x − (1, 0)‖²` s.t. `x₀ ≤ 0`, `−x₀ + 0.4 x₁ ≤ −5` is feasible:
+///   both rows tight, `x = (0, −12.5)`, `z = (32.25, 31.25)` (stationarity
+///   `x − x_u + z₀ g₀ + z₁ g₁ = 0`, both multipliers positive). At
+///   `dependence_tol = 0.5` the second normal, `sin 21.8° = 0.37` from the
+///   opposite of the first, counts as dependent on it with `r₀ < 0`, and
+///   the QP is reported Infeasible;
+/// - rows `x₀ ≤ 0`, `x₁ ≤ 0`, `2x₀ + x₁ ≤ −1`, warm from `x_u = (1, 1)`
+///   (rows 1 and 2 tight: `x = (−½, 0)`, `z = (0, ¼, ¾)`), cycles at `0.9`
+///   (rows 63° apart count as dependent): `MaxIterations`.
+///
+/// At the cap both are solved.
+#[test]
+fn a_dependence_tolerance_far_above_rounding_misreads_rows() {
+    let feasible = qp(
+        DMatrix::identity(2, 2),
+        &[-1.0, 0.0],
+        DMatrix::from_row_slice(2, 2, &[1.0, 0.0, -1.0, 0.4]),
+        &[0.0, -5.0],
+    );
+    let G = DMatrix::from_row_slice(3, 2, &[1.0, 0.0, 0.0, 1.0, 2.0, 1.0]);
+    let h = [0.0, 0.0, -1.0];
+    for (tol, first, second) in [
+        (0.5, QpStatus::Infeasible, QpStatus::Solved),
+        (0.9, QpStatus::Infeasible, QpStatus::MaxIterations),
+        (
+            ACTIVE_SET_DEPENDENCE_MAX,
+            QpStatus::Solved,
+            QpStatus::Solved,
+        ),
+    ] {
+        let mut solver = ActiveSetBackend::default();
+        solver.settings.dependence_tol = tol;
+        let sol = solver.solve(&feasible).unwrap();
+        assert_eq!(sol.status, first, "dependence_tol = {tol}");
+        if sol.status == QpStatus::Solved {
+            assert_relative_eq!(sol.x[0], 0.0, epsilon = 1e-12);
+            assert_relative_eq!(sol.x[1], -12.5, epsilon = 1e-12);
+            assert_relative_eq!(sol.z[0], 32.25, epsilon = 1e-12);
+            assert_relative_eq!(sol.z[1], 31.25, epsilon = 1e-12);
+        }
+        let (sol, _) = warm_from_the_unit_rows(tol, 1000, &G, &h, &[1.0, 1.0]);
+        assert_eq!(sol.status, second, "dependence_tol = {tol}");
+        if sol.status == QpStatus::Solved {
+            assert_relative_eq!(sol.x[0], -0.5, epsilon = 1e-12);
+            assert_relative_eq!(sol.x[1], 0.0, epsilon = 1e-12);
+            assert_relative_eq!(sol.z[1], 0.25, epsilon = 1e-12);
+            assert_relative_eq!(sol.z[2], 0.75, epsilon = 1e-12);
+        }
+    }
+}
+
+/// The final check accepts `‖P x + q + Gᵀ z‖_∞ ≤ tol · s` with the scale
+/// `s = 1 + ‖q‖_∞ + ‖P x‖_∞ + ‖Gᵀ z‖_∞` (module docs), every term. One active
+/// row, so the test recomputes the residual and the scale in the check's
+/// own order from the returned `x` and `z`; at `stationarity_tol` just
+/// above `residual / scale` the answer is Solved, just below it a
+/// numerical error. With `‖q‖ = 0.4`, `‖P x‖ ≈ 0.45`, `‖Gᵀ z‖ ≈ 0.22`
+/// (the row is active, `z ≈ 0.215`), dropping any term of the scale, or
+/// multiplying two of them, shrinks it by more than a fifth.
+#[test]
+fn the_final_check_is_relative_to_every_term_of_its_scale() {
+    let p = qp(
+        DMatrix::from_row_slice(2, 2, &[1.0, 0.3, 0.3, 0.8]),
+        &[-0.4, 0.3],
+        DMatrix::from_row_slice(1, 2, &[1.0, 0.7]),
+        &[-0.1],
+    );
+    let sol = ActiveSetBackend::default().solve(&p).unwrap();
+    assert_eq!(sol.status, QpStatus::Solved);
+    let px = &p.P * &sol.x;
+    let gtz = DVector::from_fn(2, |c, _| 0.0 + sol.z[0] * p.G[(0, c)]);
+    let residual = (0..2).fold(0.0_f64, |r, c| r.max((px[c] + p.q[c] + gtz[c]).abs()));
+    let scale = 1.0 + p.q.amax() + px.amax() + gtz.amax();
+    assert!(residual > 0.0, "the fixture needs a rounding residual");
+    assert!(gtz.amax() > 0.2 && px.amax() > 0.4 && scale < 2.1);
+    let at = residual / scale;
+    for (tol, status) in [
+        (at * (1.0 + 1e-9), QpStatus::Solved),
+        (at * (1.0 - 1e-9), QpStatus::NumericalError),
+    ] {
+        let settings = ActiveSetSettings::default().with_stationarity_tol(tol);
+        let got = ActiveSetBackend::new(settings).unwrap().solve(&p).unwrap();
+        assert_eq!(got.status, status, "stationarity_tol = {tol:e}");
+        assert_eq!(got.x, sol.x, "the check does not move the answer");
     }
 }
