@@ -33,7 +33,8 @@
 //! a row exactly at the tolerance does not block; on a tie `t₁ = t₂` the
 //! full step is taken and the blocking row stays in `A` with a zero
 //! multiplier). When row `p` depends on `A` (no full step) and no `r_j`
-//! passes that test, `t₁` is taken over every `r_j > 0` instead, and only if
+//! passes that test, `t₁` is taken over every `r_j > 0` instead (again the
+//! first in `A` of a tie), and only if
 //! every `r_j ≤ 0` is the QP reported [`QpStatus::Infeasible`]: then
 //! `g_p = Σ r_j g_{A_j}` with `r ≤ 0` and `x` on the rows of `A`, a
 //! certificate that rows `A ∪ {p}` have no common point (to the dependence

@@ -730,3 +730,63 @@ fn the_final_check_is_relative_to_every_term_of_its_scale() {
         assert_eq!(got.x, sol.x, "the check does not move the answer");
     }
 }
+
+/// Of two rows that tie in the exact rule, the first of `A` leaves, and the
+/// path after depends on which (module docs). By hand, `P = I`, rows
+/// `x₀ ≤ 0`, `x₁ ≤ 0`, `x₂ − x₁ ≤ 0` and `−x₀ + 2ε x₁ + ε x₂ ≤ −1`
+/// (`ε = 2⁻⁴⁰`): the last normal is `−g₀ + 3ε g₁ + ε g₂`. A first solve
+/// from `x_u = (1, 1, 1)` (the last row relaxed) adds rows 0, 1, 2 in that
+/// order; the second, from `x_u = (1, 2, 1)`, starts warm at `x = 0` with
+/// `u = (1, 3, 1)`, so rows 1 and 2 tie at `u_j / r_j = 1/ε`. Row 1 leaves
+/// (`u₂` drops to 0); against rows 0 and 2 the last normal's coefficient
+/// on `g₂` is `(g₂ · (0, 2ε, ε)) / ‖g₂‖² = −ε/2 < 0`, so nothing can block
+/// and the second iteration reports Infeasible (to the dependence
+/// tolerance: the normal is within `3ε` of `−g₀`). Had row 2 left first,
+/// row 1's coefficient `2ε > 0` would block, a third iteration.
+#[test]
+fn of_two_rows_that_tie_in_the_exact_rule_the_first_of_a_leaves() {
+    let e = 2f64.powi(-40);
+    let G = DMatrix::from_row_slice(
+        4,
+        3,
+        &[
+            1.0,
+            0.0,
+            0.0,
+            0.0,
+            1.0,
+            0.0,
+            0.0,
+            -1.0,
+            1.0,
+            -1.0,
+            2.0 * e,
+            e,
+        ],
+    );
+    let mut solver = ActiveSetBackend::default();
+    let first = qp(
+        DMatrix::identity(3, 3),
+        &[-1.0; 3],
+        G.clone(),
+        &[0.0, 0.0, 0.0, 5.0],
+    );
+    assert_eq!(solver.solve(&first).unwrap().status, QpStatus::Solved);
+    assert_eq!(solver.active_set(), &[0, 1, 2]);
+    let second = qp(
+        DMatrix::identity(3, 3),
+        &[-1.0, -2.0, -1.0],
+        G,
+        &[0.0, 0.0, 0.0, -1.0],
+    );
+    let sol = solver.solve(&second).unwrap();
+    assert_eq!(
+        solver.last_start(),
+        Start::Warm {
+            kept: 3,
+            offered: 3
+        }
+    );
+    assert_eq!((sol.status, sol.iterations), (QpStatus::Infeasible, 2));
+    assert_eq!(sol.z.as_slice(), &[1.0 + 2f64.powi(40), 0.0, 0.0, 0.0]);
+}
