@@ -277,22 +277,35 @@ fn star_polygons_are_refused_with_their_turning_number() {
 /// is the point itself inside, and is no farther than the nearest of 2 000
 /// points sampled on each edge; inside, `−violation` is the distance to
 /// the boundary, against the same samples.
+/// A random convex polygon of 3 to 8 vertices on the circle of `radius`
+/// about `centre`, counter-clockwise (possibly with vertices too close to
+/// be kept: the callers skip what `from_vertices` refuses).
+fn inscribed_polygon(
+    rng: &mut rand_chacha::ChaCha8Rng,
+    centre: [f64; 2],
+    radius: f64,
+) -> Vec<[f64; 2]> {
+    use rand::Rng;
+    let n = rng.random_range(3..9);
+    let mut angles: Vec<f64> = (0..n)
+        .map(|_| rng.random_range(0.0..std::f64::consts::TAU))
+        .collect();
+    angles.sort_by(f64::total_cmp);
+    angles
+        .iter()
+        .map(|a| [centre[0] + radius * a.cos(), centre[1] + radius * a.sin()])
+        .collect()
+}
+
 #[test]
 #[allow(clippy::float_cmp)] // exact values are what the test is about
 fn the_nearest_point_is_nearest_to_brute_force() {
     use rand::{Rng, SeedableRng};
-    use std::f64::consts::TAU;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(31);
     let mut checked = [0usize; 2];
     for _ in 0..200 {
-        let n = rng.random_range(3..9);
-        let mut angles: Vec<f64> = (0..n).map(|_| rng.random_range(0.0..TAU)).collect();
-        angles.sort_by(f64::total_cmp);
-        let v: Vec<[f64; 2]> = angles
-            .iter()
-            .map(|a| [3.0 + 2.0 * a.cos(), -1.0 + 2.0 * a.sin()])
-            .collect();
-        let Ok(p) = ConvexPolygon::from_vertices(v) else {
+        let Ok(p) = ConvexPolygon::from_vertices(inscribed_polygon(&mut rng, [3.0, -1.0], 2.0))
+        else {
             continue;
         };
         let vs = p.vertices();
@@ -400,18 +413,11 @@ fn a_distance_equal_to_the_convexity_tolerance_is_collinear_either_side() {
 #[allow(clippy::float_cmp)] // exact values are what the test is about
 fn a_point_in_a_vertex_cone_gets_the_vertex_exactly() {
     use rand::{Rng, SeedableRng};
-    use std::f64::consts::TAU;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(32);
     let mut checked = 0;
     for _ in 0..200 {
-        let n = rng.random_range(3..9);
-        let mut angles: Vec<f64> = (0..n).map(|_| rng.random_range(0.0..TAU)).collect();
-        angles.sort_by(f64::total_cmp);
-        let v: Vec<[f64; 2]> = angles
-            .iter()
-            .map(|a| [-7.3 + 3.0 * a.cos(), 2.9 + 3.0 * a.sin()])
-            .collect();
-        let Ok(p) = ConvexPolygon::from_vertices(v) else {
+        let Ok(p) = ConvexPolygon::from_vertices(inscribed_polygon(&mut rng, [-7.3, 2.9], 3.0))
+        else {
             continue;
         };
         let (vs, ns) = (p.vertices(), p.normals());
