@@ -89,9 +89,16 @@ fn halfplane_errors_unbounded_empty_zero_area_and_zero_row() {
         ConvexPolygon::from_halfplanes(&h, &t),
         Err(GeometryError::Empty)
     );
-    let t = DVector::from_vec(vec![0., 0., 1., 1.]); // x = 0: a segment
-    let e = ConvexPolygon::from_halfplanes(&h, &t).unwrap_err();
-    assert!(matches!(e, GeometryError::ZeroArea { .. }), "{e}");
+    // x = 0: a segment, whose facet ends (0, ±1) span a diagonal of 2, so
+    // the area tolerance reported is GEOM_AREA_REL · 2².
+    let t = DVector::from_vec(vec![0., 0., 1., 1.]);
+    assert_eq!(
+        ConvexPolygon::from_halfplanes(&h, &t),
+        Err(GeometryError::ZeroArea {
+            area: 0.0,
+            tolerance: 4.0 * crate::prec::GEOM_AREA_REL
+        })
+    );
     let h0 = DMatrix::from_row_slice(4, 2, &[1., 0., -1., 0., 0., 0., 0., -1.]);
     let t = DVector::from_vec(vec![1., 1., 1., 1.]);
     assert_eq!(
@@ -436,4 +443,70 @@ fn a_point_in_a_vertex_cone_gets_the_vertex_exactly() {
         }
     }
     assert!(checked > 3000, "{checked}");
+}
+
+/// A facet segment is dropped when its length is at most `GEOM_MERGE_REL`
+/// times the diagonal of the facets' ends (the rule of
+/// [`ConvexPolygon::from_halfplanes`], the same as `from_vertices`' merge
+/// of a repeated vertex), and kept above it. The rectangle `[0, 4] × [0, 3]`
+/// (diagonal 5) with its lower-left corner cut by the steep row
+/// `−1000 x + y ≤ c`: its left facet runs from `(0, 0)` to `(0, ≈c)`. The
+/// test finds, among consecutive floats `c` near `5 · GEOM_MERGE_REL`, the
+/// one at which that facet's length, computed as the constructor computes
+/// it, equals the tolerance to the bit: there the facet is dropped (4
+/// vertices). At the next float above, where it is longer, it is kept, and
+/// the five vertices are refused: the corner `(0, 0)` lies within the
+/// convexity tolerance `GEOM_CONVEXITY_REL · 5` of the line through its
+/// neighbours `(0, c)` and `(4, 0)` (a facet between the two tolerances
+/// cannot be kept or dropped: see `docs/verification.md`).
+#[test]
+#[allow(clippy::float_cmp)] // the fixture is an exact tie
+fn a_facet_exactly_at_the_merge_tolerance_is_dropped() {
+    use super::super::clip::{bbox_diagonal, halfplane_segments, norm, sub};
+    use crate::prec::GEOM_MERGE_REL;
+    let rows = |c: f64| {
+        let H = DMatrix::from_row_slice(5, 2, &[-1., 0., 0., -1., 1., 0., 0., 1., -1000., 1.]);
+        let theta = DVector::from_vec(vec![0., 0., 4., 3., c]);
+        (H, theta)
+    };
+    // (length of the left facet, tolerance), as `from_halfplanes_mapped`.
+    let left_facet = |c: f64| {
+        let (H, theta) = rows(c);
+        let (normals, offsets) = super::unit_rows(&H, &theta).unwrap();
+        let mut segments = Vec::new();
+        halfplane_segments(&normals, &offsets, 0.0, &mut segments);
+        let ends: Vec<[f64; 2]> = segments.iter().flat_map(|s| [s.start, s.end]).collect();
+        let left = segments.iter().find(|s| s.row == 0).unwrap();
+        (
+            norm(sub(left.end, left.start)),
+            GEOM_MERGE_REL * bbox_diagonal(&ends),
+        )
+    };
+    let mut c = 5.0 * GEOM_MERGE_REL * (1.0 - 1e-13);
+    let mut steps = 0;
+    while left_facet(c).0 < left_facet(c).1 {
+        c = c.next_up();
+        steps += 1;
+        assert!(steps < 100_000, "no float reaches the tolerance");
+    }
+    let (len, tol) = left_facet(c);
+    assert!(
+        len == tol,
+        "no float gives the tolerance exactly: {len:e} vs {tol:e}"
+    );
+    let (H, theta) = rows(c);
+    assert_eq!(
+        ConvexPolygon::from_halfplanes(&H, &theta)
+            .unwrap()
+            .vertices()
+            .len(),
+        4
+    );
+    let above = c.next_up();
+    assert!(left_facet(above).0 > left_facet(above).1);
+    let (H, theta) = rows(above);
+    match ConvexPolygon::from_halfplanes(&H, &theta) {
+        Err(GeometryError::CollinearVertex { vertex: 0, .. }) => {}
+        other => panic!("{other:?}"),
+    }
 }
