@@ -38,11 +38,25 @@ fn bad_vertex_lists_give_named_errors() {
         [1.0, 2.0],
         [0.0, 2.0],
     ];
+    // It lies 1/√2 inside the chord (2, 1) → (1, 2); the payload reports
+    // that depth as a positive distance, against GEOM_CONVEXITY_REL times
+    // the diagonal 2√2.
     let e = ConvexPolygon::from_vertices(l).unwrap_err();
-    assert!(
-        matches!(e, GeometryError::NotConvex { vertex: 3, .. }),
-        "{e}"
-    );
+    match e {
+        GeometryError::NotConvex {
+            vertex: 3,
+            distance,
+            tolerance,
+        } => {
+            assert!(
+                (distance - std::f64::consts::FRAC_1_SQRT_2).abs() < 1e-15,
+                "{e}"
+            );
+            let diagonal = 2.0 * std::f64::consts::SQRT_2;
+            assert!((tolerance / (crate::prec::GEOM_CONVEXITY_REL * diagonal) - 1.0).abs() < 1e-15);
+        }
+        _ => panic!("{e}"),
+    }
     // A mid-edge vertex is refused, not silently dropped.
     let m = vec![[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0]];
     let e = ConvexPolygon::from_vertices(m).unwrap_err();
@@ -509,4 +523,24 @@ fn a_facet_exactly_at_the_merge_tolerance_is_dropped() {
         Err(GeometryError::CollinearVertex { vertex: 0, .. }) => {}
         other => panic!("{other:?}"),
     }
+}
+
+/// A point with one non-finite coordinate lies in no polygon: its
+/// violation is NaN and `contains` is false at every tolerance (the
+/// documented rule; a plain maximum over the rows would skip their NaNs
+/// and return `−∞`, inside everything).
+#[test]
+fn a_point_with_one_non_finite_coordinate_is_in_no_polygon() {
+    let w = ConvexPolygon::rectangle(-1.0, 1.0, -2.0, 2.0).unwrap();
+    for p in [
+        [f64::NAN, 0.0],
+        [0.0, f64::NAN],
+        [f64::INFINITY, 0.0],
+        [0.0, f64::NEG_INFINITY],
+        [f64::NAN, f64::NAN],
+    ] {
+        assert!(w.violation(p).is_nan(), "{p:?}");
+        assert!(!w.contains(p, f64::INFINITY), "{p:?}");
+    }
+    assert!((w.violation([0.5, 0.0]) + 0.5).abs() < 1e-15);
 }
