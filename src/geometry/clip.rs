@@ -54,6 +54,9 @@ pub(crate) fn bbox_diagonal(pts: &[[f64; 2]]) -> f64 {
 
 /// Shoelace area and centroid of a counter-clockwise polygon, with the
 /// origin moved to the first vertex to avoid cancellation far from `0`.
+/// With no area (fewer than three vertices, or all on one line) the
+/// centroid is the first vertex (the origin `[0, 0]` for no vertex), never
+/// `0/0`.
 pub(crate) fn area_centroid(v: &[[f64; 2]]) -> (f64, [f64; 2]) {
     if v.len() < 3 {
         return (0.0, v.first().copied().unwrap_or([0.0, 0.0]));
@@ -317,6 +320,95 @@ mod tests {
         for (p, q) in v.iter().zip(expect.iter()) {
             assert!(norm(sub(*p, *q)) < 1e-15, "{p:?} vs {q:?}");
         }
+    }
+
+    /// A vertex within `eps` of the line, on either side and at exactly
+    /// `±eps`, counts as on it (the doc of `clip_labelled`): with nothing
+    /// beyond `eps` there is no cut (`false`, the outputs untouched), and
+    /// a vertex at `−eps` before one outside keeps its place and starts the
+    /// new edge, with no cut point beside it. By hand, `x ≤ 1` with
+    /// `eps = 2⁻¹⁰` (every number exact): the rectangle `[0, 1 + eps] × [0,
+    /// 1]` is not cut, `[0, 1 + 2 eps] × [0, 1]` is; the quadrilateral
+    /// `(0, 0), (1 − eps, 0), (2, 1), (0, 1)` is cut to `(0, 0), (1 − eps,
+    /// 0), (1, 1), (0, 1)` with labels `0, 9, 2, 3`.
+    #[test]
+    #[allow(clippy::float_cmp)] // exact values, by hand
+    fn vertices_within_eps_of_the_line_are_on_it_up_to_eps_inclusive() {
+        let eps = 2f64.powi(-10);
+        let rect = |w: f64| [[0.0, 0.0], [w, 0.0], [w, 1.0], [0.0, 1.0]];
+        let (mut v, mut l) = (vec![[7.0, 7.0]], vec![7]);
+        let labels = [0, 1, 2, 3];
+        let at = rect(1.0 + eps);
+        assert!(!clip_labelled(
+            &at,
+            &labels,
+            [1.0, 0.0],
+            1.0,
+            9,
+            eps,
+            &mut v,
+            &mut l
+        ));
+        assert_eq!((v.as_slice(), l.as_slice()), (&[[7.0, 7.0]][..], &[7][..]));
+        let beyond = rect(1.0 + 2.0 * eps);
+        assert!(clip_labelled(
+            &beyond,
+            &labels,
+            [1.0, 0.0],
+            1.0,
+            9,
+            eps,
+            &mut v,
+            &mut l
+        ));
+        let quad = [[0.0, 0.0], [1.0 - eps, 0.0], [2.0, 1.0], [0.0, 1.0]];
+        assert!(clip_labelled(
+            &quad,
+            &labels,
+            [1.0, 0.0],
+            1.0,
+            9,
+            eps,
+            &mut v,
+            &mut l
+        ));
+        assert_eq!(
+            v,
+            vec![[0.0, 0.0], [1.0 - eps, 0.0], [1.0, 1.0], [0.0, 1.0]]
+        );
+        assert_eq!(l, vec![0, 9, 2, 3]);
+    }
+
+    /// `simplify` removes a vertex repeated (to `merge`) and a vertex on the
+    /// line through its neighbours (to `on_line`), and the surviving edge
+    /// keeps the earlier label (its doc). By hand: the unit square with
+    /// `(1, 0)` given twice and `(0.5, 0)` on the bottom edge; the repeat
+    /// goes first (its first copy and the label 2 of the zero-length edge),
+    /// then the mid-edge vertex (the bottom edge keeps label 0).
+    #[test]
+    #[allow(clippy::float_cmp)] // exact values, by hand
+    fn simplify_removes_repeated_and_collinear_vertices_keeping_the_earlier_label() {
+        let mut v = vec![
+            [0.0, 0.0],
+            [0.5, 0.0],
+            [1.0, 0.0],
+            [1.0, 0.0],
+            [1.0, 1.0],
+            [0.0, 1.0],
+        ];
+        let mut l = vec![0, 1, 2, 3, 4, 5];
+        simplify(&mut v, &mut l, 1e-12, 1e-12);
+        assert_eq!(v, SQUARE.to_vec());
+        assert_eq!(l, vec![0, 3, 4, 5]);
+    }
+
+    /// A polygon of zero area (here three collinear points) has its first
+    /// vertex as its centroid, not `0/0` (the doc of `area_centroid`).
+    #[test]
+    #[allow(clippy::float_cmp)] // exact values, by hand
+    fn a_zero_area_polygon_has_its_first_vertex_as_centroid() {
+        let (area, c) = area_centroid(&[[1.0, 2.0], [2.0, 3.0], [3.0, 4.0]]);
+        assert_eq!((area, c), (0.0, [1.0, 2.0]));
     }
 
     #[test]
