@@ -337,41 +337,15 @@ mod tests {
         let eps = 2f64.powi(-10);
         let rect = |w: f64| [[0.0, 0.0], [w, 0.0], [w, 1.0], [0.0, 1.0]];
         let (mut v, mut l) = (vec![[7.0, 7.0]], vec![7]);
-        let labels = [0, 1, 2, 3];
-        let at = rect(1.0 + eps);
-        assert!(!clip_labelled(
-            &at,
-            &labels,
-            [1.0, 0.0],
-            1.0,
-            9,
-            eps,
-            &mut v,
-            &mut l
-        ));
+        // The cut `x ≤ 1`, new label 9, of a quadrilateral labelled 0 … 3.
+        let cut = |verts: &[[f64; 2]], v: &mut Vec<[f64; 2]>, l: &mut Vec<usize>| {
+            clip_labelled(verts, &[0, 1, 2, 3], [1.0, 0.0], 1.0, 9, eps, v, l)
+        };
+        assert!(!cut(&rect(1.0 + eps), &mut v, &mut l));
         assert_eq!((v.as_slice(), l.as_slice()), (&[[7.0, 7.0]][..], &[7][..]));
-        let beyond = rect(1.0 + 2.0 * eps);
-        assert!(clip_labelled(
-            &beyond,
-            &labels,
-            [1.0, 0.0],
-            1.0,
-            9,
-            eps,
-            &mut v,
-            &mut l
-        ));
+        assert!(cut(&rect(1.0 + 2.0 * eps), &mut v, &mut l));
         let quad = [[0.0, 0.0], [1.0 - eps, 0.0], [2.0, 1.0], [0.0, 1.0]];
-        assert!(clip_labelled(
-            &quad,
-            &labels,
-            [1.0, 0.0],
-            1.0,
-            9,
-            eps,
-            &mut v,
-            &mut l
-        ));
+        assert!(cut(&quad, &mut v, &mut l));
         assert_eq!(
             v,
             vec![[0.0, 0.0], [1.0 - eps, 0.0], [1.0, 1.0], [0.0, 1.0]]

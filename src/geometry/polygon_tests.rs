@@ -292,12 +292,6 @@ fn star_polygons_are_refused_with_their_turning_number() {
     }
 }
 
-/// `nearest_point` against a brute-force search: on random convex polygons
-/// (hulls of random points, sorted by angle) and random points inside and
-/// outside, the answer lies in the polygon (violation at most rounding),
-/// is the point itself inside, and is no farther than the nearest of 2 000
-/// points sampled on each edge; inside, `−violation` is the distance to
-/// the boundary, against the same samples.
 /// A random convex polygon of 3 to 8 vertices on the circle of `radius`
 /// about `centre`, counter-clockwise (possibly with vertices too close to
 /// be kept: the callers skip what `from_vertices` refuses).
@@ -318,6 +312,12 @@ fn inscribed_polygon(
         .collect()
 }
 
+/// `nearest_point` against a brute-force search: on random convex polygons
+/// (`inscribed_polygon`) and random points inside and
+/// outside, the answer lies in the polygon (violation at most rounding),
+/// is the point itself inside, and is no farther than the nearest of 2 000
+/// points sampled on each edge; inside, `−violation` is the distance to
+/// the boundary, against the same samples.
 #[test]
 #[allow(clippy::float_cmp)] // exact values are what the test is about
 fn the_nearest_point_is_nearest_to_brute_force() {
@@ -498,12 +498,15 @@ fn a_facet_exactly_at_the_merge_tolerance_is_dropped() {
     };
     let mut c = 5.0 * GEOM_MERGE_REL * (1.0 - 1e-13);
     let mut steps = 0;
-    while left_facet(c).0 < left_facet(c).1 {
+    let (len, tol) = loop {
+        let (len, tol) = left_facet(c);
+        if len >= tol {
+            break (len, tol);
+        }
         c = c.next_up();
         steps += 1;
         assert!(steps < 100_000, "no float reaches the tolerance");
-    }
-    let (len, tol) = left_facet(c);
+    };
     assert!(
         len == tol,
         "no float gives the tolerance exactly: {len:e} vs {tol:e}"
@@ -517,7 +520,8 @@ fn a_facet_exactly_at_the_merge_tolerance_is_dropped() {
         4
     );
     let above = c.next_up();
-    assert!(left_facet(above).0 > left_facet(above).1);
+    let (len, tol) = left_facet(above);
+    assert!(len > tol);
     let (H, theta) = rows(above);
     match ConvexPolygon::from_halfplanes(&H, &theta) {
         Err(GeometryError::CollinearVertex { vertex: 0, .. }) => {}

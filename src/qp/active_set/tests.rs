@@ -464,6 +464,27 @@ fn every_dependence_tolerance_gives_the_hand_solution() {
     }
 }
 
+/// Solves `first` with `solver` and checks that it ends with the active
+/// set `active` (in that order), the warm start of the next solve.
+fn solve_to_active_set(solver: &mut ActiveSetBackend, first: &DenseQp, active: &[usize]) {
+    assert_eq!(solver.solve(first).unwrap().status, QpStatus::Solved);
+    assert_eq!(solver.active_set(), active);
+}
+
+/// Solves `second` with `solver` and checks that it started warm from all
+/// `kept` rows of the last active set.
+fn solve_warm(solver: &mut ActiveSetBackend, second: &DenseQp, kept: usize) -> QpSolution {
+    let sol = solver.solve(second).unwrap();
+    assert_eq!(
+        solver.last_start(),
+        Start::Warm {
+            kept,
+            offered: kept
+        }
+    );
+    sol
+}
+
 /// A row of `A` whose coefficient is exactly at the dependence tolerance,
 /// `r_j ‖g_{A_j}‖₂ = dependence_tol ‖g_p‖₂`, does not block (module docs:
 /// the test is strict): the full step is taken and the row stays in `A`
@@ -490,18 +511,10 @@ fn a_coefficient_at_the_dependence_tolerance_does_not_block() {
         let settings = ActiveSetSettings::default().with_dependence_tol(tol);
         let mut solver = ActiveSetBackend::new(settings).unwrap();
         let first = qp(DMatrix::identity(2, 2), &[-1.0, 5.0], G.clone(), &[0.0; 2]);
-        assert_eq!(solver.solve(&first).unwrap().status, QpStatus::Solved);
-        assert_eq!(solver.active_set(), &[0]);
+        solve_to_active_set(&mut solver, &first, &[0]);
         let second = qp(DMatrix::identity(2, 2), &[-c, -2.0], G.clone(), &[0.0; 2]);
-        let sol = solver.solve(&second).unwrap();
+        let sol = solve_warm(&mut solver, &second, 1);
         assert_eq!(sol.status, QpStatus::Solved);
-        assert_eq!(
-            solver.last_start(),
-            Start::Warm {
-                kept: 1,
-                offered: 1
-            }
-        );
         assert_eq!(sol.iterations, iterations, "dependence_tol = {tol}");
         assert_relative_eq!(sol.x[0], c - z1 * c, max_relative = 1e-15);
         assert_relative_eq!(sol.x[1], 2.0 - z1, max_relative = 1e-15);
@@ -533,18 +546,10 @@ fn of_two_rows_that_block_together_the_first_of_a_leaves() {
         G.clone(),
         &[0.0; 3],
     );
-    assert_eq!(solver.solve(&first).unwrap().status, QpStatus::Solved);
-    assert_eq!(solver.active_set(), &[0, 1]);
+    solve_to_active_set(&mut solver, &first, &[0, 1]);
     let second = qp(DMatrix::identity(3, 3), &[-1.0, -1.0, -3.0], G, &[0.0; 3]);
-    let sol = solver.solve(&second).unwrap();
+    let sol = solve_warm(&mut solver, &second, 2);
     assert_eq!(sol.status, QpStatus::Solved);
-    assert_eq!(
-        solver.last_start(),
-        Start::Warm {
-            kept: 2,
-            offered: 2
-        }
-    );
     assert_eq!((sol.iterations, solver.active_set()), (2, &[1, 2][..]));
     for (got, want) in sol.x.iter().zip([-2.0 / 3.0, -2.0 / 3.0, 4.0 / 3.0]) {
         assert_relative_eq!(*got, want, epsilon = 1e-15);
@@ -557,16 +562,16 @@ fn of_two_rows_that_block_together_the_first_of_a_leaves() {
 /// Solves a first QP and then `(G, h)` from `x_u = u` (`n` variables,
 /// `m = n + 1` rows, `P = I`, `G = I` in the first `n` rows) with one
 /// solver at `dependence_tol`, the second with at most `max_iterations`,
-/// and returns the second solution with its solver. The first (`h_n` relaxed to 5, `x_u` all
-/// ones) leaves `A = [0, …, n − 1]` (every row violated, orthogonal), so
-/// the second starts warm at `x = 0` with the multipliers `u = x_u`.
+/// and returns the second solution. The first (`h_n` relaxed to 5, `x_u`
+/// all ones) leaves `A = [0, …, n − 1]` (every row violated, orthogonal),
+/// so the second starts warm at `x = 0` with the multipliers `u = x_u`.
 fn warm_from_the_unit_rows(
     dependence_tol: f64,
     max_iterations: u32,
     G: &DMatrix<f64>,
     h: &[f64],
     u: &[f64],
-) -> (QpSolution, ActiveSetBackend) {
+) -> QpSolution {
     let n = u.len();
     let mut solver = ActiveSetBackend::default();
     // Set past the check, for `a_dependence_tolerance_far_above_rounding_misreads_rows`.
@@ -574,20 +579,14 @@ fn warm_from_the_unit_rows(
     let mut relaxed = h.to_vec();
     relaxed[n] = 5.0;
     let first = qp(DMatrix::identity(n, n), &vec![-1.0; n], G.clone(), &relaxed);
-    assert_eq!(solver.solve(&first).unwrap().status, QpStatus::Solved);
-    assert_eq!(solver.active_set(), (0..n).collect::<Vec<_>>());
+    solve_to_active_set(&mut solver, &first, &(0..n).collect::<Vec<_>>());
     solver.settings.max_iterations = max_iterations;
     let minus_u: Vec<f64> = u.iter().map(|v| -v).collect();
-    let second = qp(DMatrix::identity(n, n), &minus_u, G.clone(), h);
-    let sol = solver.solve(&second).unwrap();
-    assert_eq!(
-        solver.last_start(),
-        Start::Warm {
-            kept: n,
-            offered: n
-        }
-    );
-    (sol, solver)
+    solve_warm(
+        &mut solver,
+        &qp(DMatrix::identity(n, n), &minus_u, G.clone(), h),
+        n,
+    )
 }
 
 /// When row `p` depends on `A` and no coefficient passes the dependence
@@ -613,7 +612,7 @@ fn the_exact_rule_blocks_with_the_smallest_ratio() {
         ([1.0, 4.0, 1.0], [1.0 + 2f64.powi(40), 2.0, 0.0, 0.0]),
     ];
     for (u, z) in cases {
-        let (sol, _) = warm_from_the_unit_rows(ACTIVE_SET_DEPENDENCE_REL, 1, &G, &h, &u);
+        let sol = warm_from_the_unit_rows(ACTIVE_SET_DEPENDENCE_REL, 1, &G, &h, &u);
         assert_eq!((sol.status, sol.iterations), (QpStatus::MaxIterations, 1));
         assert_eq!(sol.x.as_slice(), &[0.0; 3], "u = {u:?}");
         assert_eq!(sol.z.as_slice(), &z, "u = {u:?}");
@@ -629,7 +628,7 @@ fn the_exact_rule_blocks_with_the_smallest_ratio() {
 #[test]
 fn a_zero_coefficient_does_not_block() {
     let G = DMatrix::from_row_slice(3, 2, &[1.0, 0.0, 0.0, 1.0, -1.0, 0.0]);
-    let (sol, _) = warm_from_the_unit_rows(
+    let sol = warm_from_the_unit_rows(
         ACTIVE_SET_DEPENDENCE_REL,
         1000,
         &G,
@@ -684,7 +683,7 @@ fn a_dependence_tolerance_far_above_rounding_misreads_rows() {
             assert_relative_eq!(sol.z[0], 32.25, epsilon = 1e-12);
             assert_relative_eq!(sol.z[1], 31.25, epsilon = 1e-12);
         }
-        let (sol, _) = warm_from_the_unit_rows(tol, 1000, &G, &h, &[1.0, 1.0]);
+        let sol = warm_from_the_unit_rows(tol, 1000, &G, &h, &[1.0, 1.0]);
         assert_eq!(sol.status, second, "dependence_tol = {tol}");
         if sol.status == QpStatus::Solved {
             assert_relative_eq!(sol.x[0], -0.5, epsilon = 1e-12);
@@ -771,22 +770,14 @@ fn of_two_rows_that_tie_in_the_exact_rule_the_first_of_a_leaves() {
         G.clone(),
         &[0.0, 0.0, 0.0, 5.0],
     );
-    assert_eq!(solver.solve(&first).unwrap().status, QpStatus::Solved);
-    assert_eq!(solver.active_set(), &[0, 1, 2]);
+    solve_to_active_set(&mut solver, &first, &[0, 1, 2]);
     let second = qp(
         DMatrix::identity(3, 3),
         &[-1.0, -2.0, -1.0],
         G,
         &[0.0, 0.0, 0.0, -1.0],
     );
-    let sol = solver.solve(&second).unwrap();
-    assert_eq!(
-        solver.last_start(),
-        Start::Warm {
-            kept: 3,
-            offered: 3
-        }
-    );
+    let sol = solve_warm(&mut solver, &second, 3);
     assert_eq!((sol.status, sol.iterations), (QpStatus::Infeasible, 2));
     assert_eq!(sol.z.as_slice(), &[1.0 + 2f64.powi(40), 0.0, 0.0, 0.0]);
 }
