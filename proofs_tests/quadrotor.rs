@@ -82,6 +82,54 @@ fn hover_is_an_equilibrium_of_the_closed_loop() {
 }
 
 #[test]
+fn an_agent_step_is_the_inner_loop_then_the_plant_then_the_noise() {
+    // `Agent::step` shares the sines and cosines of its state's angles
+    // between the thrust law and the first RK4 stage: the step must be,
+    // bit for bit, the public parts composed, each computing its own, from
+    // a tilted, yawed, turning and moving state, with process noise drawn
+    // from the same seeded stream.
+    let params = AgentParams::default();
+    let mut s = hover_state();
+    s[PHI] = 0.2;
+    s[THETA] = -0.15;
+    s[PSI] = 0.3;
+    s[WX] = 0.5;
+    s[WY] = -0.4;
+    s[WZ] = 0.25;
+    s[VX] = 0.3;
+    s[VY] = -0.2;
+    s[VZ] = 0.1;
+    let mut agent = Agent::new(params, s, Vector2::new(0.1, -0.05)).unwrap();
+    let process = ProcessNoise::from_covariance(
+        &DVector::from_column_slice(&[1e-4, 0.0, -2e-4, 0.0]),
+        &(DMatrix::identity(4, 4) * 1e-6),
+    )
+    .unwrap();
+    let measurement = MeasurementNoise::from_covariance(&(DMatrix::identity(2, 2) * 1e-4)).unwrap();
+    let (quad, ctl) = (agent.quadrotor().to_owned(), agent.inner_loop().to_owned());
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let mut twin = ChaCha8Rng::seed_from_u64(7);
+    for k in 0..200 {
+        let before = *agent.state();
+        let command = Vector2::new(0.2 * (k as f64 * 0.05).sin(), -0.1);
+        let rec = agent
+            .step(&command, &process, &measurement, &mut rng)
+            .unwrap();
+        let actuation = ctl.actuation(&before, &rec.reference).unwrap();
+        assert_eq!(rec.actuation, actuation, "step {k}");
+        let mut next = quad.rk4_step(&before, &actuation, params.T_s_in);
+        let delta = process.sample(&mut twin);
+        for (d, i) in delta.iter().zip([X, VX, Y, VY]) {
+            next[i] += d;
+        }
+        assert_eq!(rec.state, next, "step {k}");
+        assert_eq!(*agent.state(), next, "step {k}");
+        let _ = measurement.sample(&mut twin);
+    }
+    assert!(agent.state()[PSI].abs() > 0.01, "the yaw was exercised");
+}
+
+#[test]
 fn attitude_poles_are_the_hand_derived_ones() {
     // docs/errata.md#e8: φ̈ = K₁ φ̇ + (K₂/I_x)(φ_ref − φ), characteristic
     // polynomial s² + 200 s + 10⁴/3: s = −100 ± √(10⁴ − 10⁴/3) =

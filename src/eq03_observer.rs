@@ -28,6 +28,26 @@ use crate::linalg::InputError;
 use crate::linalg::{check_finite, check_finite_vec, check_shape, check_vec_len, spectral_radius};
 use crate::prec::STABILITY_MARGIN;
 
+/// `next ← Σ_t M_t v_t` over the terms `(M_t, v_t)` (each `M_t` with `N`
+/// rows), in the order of nalgebra's `gemv` applied term after term (`next
+/// ← M₁ v₁`, then `next ← M_t v_t + next`): entry `i` is the sum of
+/// `M_t[i, j] v_t[j]` over the terms and their columns in turn, added from
+/// the first, so the bits are `gemv`'s. The sum starts from `−0`, the exact
+/// identity of `+` (`−0 + x = x` for every `x`, `+0` included), where
+/// `gemv` starts from the first product.
+fn affine_sum<const N: usize>(next: &mut [f64], terms: [(&DMatrix<f64>, &DVector<f64>); 3]) {
+    let mut sum = [-0.0_f64; N];
+    for (matrix, vector) in terms {
+        for (column, &v) in matrix.as_slice().chunks_exact(N).zip(vector.as_slice()) {
+            let column: &[f64; N] = column.try_into().expect("a column has N entries");
+            for (s, &m) in sum.iter_mut().zip(column) {
+                *s += m * v;
+            }
+        }
+    }
+    next.copy_from_slice(&sum);
+}
+
 /// Weights of the linear quadratic estimator (§4.2): process weight `Q`
 /// (n×n, `⪰ 0`) and measurement weight `R` (p×p, `≻ 0`).
 #[derive(Debug, Clone, PartialEq)]
@@ -275,9 +295,20 @@ impl Observer {
             check_vec_len("mu_delta", mu, model.n())?;
         }
         check_vec_len("next", next, model.n())?;
-        next.gemv(1.0, &self.A_L, x_hat, 0.0);
-        next.gemv(1.0, model.B(), u, 1.0);
-        next.gemv(1.0, &self.L, y, 1.0);
+        let terms = [(&self.A_L, x_hat), (model.B(), u), (&self.L, y)];
+        // The state sizes of the simulation's observers (the paper's 4,
+        // 6 with the offset-free extension's disturbance states) on
+        // fixed-size arrays: a tenth of the §4.4 run was this step on
+        // nalgebra's dynamic `gemv` (docs/performance.md).
+        match model.n() {
+            4 => affine_sum::<4>(next.as_mut_slice(), terms),
+            6 => affine_sum::<6>(next.as_mut_slice(), terms),
+            _ => {
+                next.gemv(1.0, &self.A_L, x_hat, 0.0);
+                next.gemv(1.0, model.B(), u, 1.0);
+                next.gemv(1.0, &self.L, y, 1.0);
+            }
+        }
         if let Some(mu) = mu_delta {
             *next += mu;
         }
@@ -286,7 +317,7 @@ impl Observer {
         // has finite inputs: the inputs are checked only when it is not,
         // to name the one at fault (3.5 % of the §4.4 run's instructions
         // otherwise, callgrind).
-        if next.iter().all(|v| v.is_finite()) {
+        if next.as_slice().iter().all(|v| v.is_finite()) {
             return Ok(());
         }
         check_finite_vec("x_hat", x_hat)?;
@@ -434,6 +465,92 @@ mod tests {
         L[(1, 1)] = f64::NAN;
         let err = Observer::from_gain(&model, L).unwrap_err();
         assert_eq!(err.to_string(), "L[1,1] = NaN is not finite");
+    }
+
+    /// `next ← A_L x̂ + B u + L y` as nalgebra's three `gemv`s compute it.
+    fn by_gemv(t: &[(DMatrix<f64>, DVector<f64>); 3]) -> DVector<f64> {
+        let mut next = DVector::zeros(t[0].0.nrows());
+        next.gemv(1.0, &t[0].0, &t[0].1, 0.0);
+        next.gemv(1.0, &t[1].0, &t[1].1, 1.0);
+        next.gemv(1.0, &t[2].0, &t[2].1, 1.0);
+        next
+    }
+
+    #[test]
+    fn the_fixed_size_sum_is_gemvs_to_the_bit() {
+        // The fixed-size paths (n = 4, 6) against nalgebra's gemv on
+        // seeded random data of mixed magnitudes, where a different order
+        // of the additions would change the last bits, and the generic
+        // path (n = 5) with it; then sums of signed zeros: all products
+        // −0 must give −0 (gemv starts from the first product), all +0
+        // must give +0.
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let mut draw = |r: usize, c: usize| {
+            DMatrix::from_fn(r, c, |_, _| {
+                rng.random_range(-1.0..1.0) * 10f64.powi(rng.random_range(-8..8))
+            })
+        };
+        let mut differs_from_a_plain_sum = false;
+        for n in [4, 5, 6] {
+            for _ in 0..200 {
+                let terms = [
+                    (
+                        draw(n, n),
+                        DVector::from_column_slice(draw(n, 1).as_slice()),
+                    ),
+                    (
+                        draw(n, 3),
+                        DVector::from_column_slice(draw(3, 1).as_slice()),
+                    ),
+                    (
+                        draw(n, 2),
+                        DVector::from_column_slice(draw(2, 1).as_slice()),
+                    ),
+                ];
+                let mut next = DVector::from_element(n, f64::NAN);
+                match n {
+                    4 => {
+                        affine_sum::<4>(next.as_mut_slice(), terms.each_ref().map(|(m, v)| (m, v)))
+                    }
+                    6 => {
+                        affine_sum::<6>(next.as_mut_slice(), terms.each_ref().map(|(m, v)| (m, v)))
+                    }
+                    _ => next = by_gemv(&terms),
+                }
+                let expected = by_gemv(&terms);
+                for i in 0..n {
+                    assert_eq!(next[i].to_bits(), expected[i].to_bits(), "n = {n}, row {i}");
+                }
+                let plain = &terms[0].0 * &terms[0].1
+                    + (&terms[1].0 * &terms[1].1 + &terms[2].0 * &terms[2].1);
+                differs_from_a_plain_sum |= plain != expected;
+            }
+        }
+        assert!(differs_from_a_plain_sum, "the data tell the orders apart");
+        for (entry, expected) in [(-0.0, -0.0_f64), (0.0, 0.0)] {
+            let terms = [
+                (
+                    DMatrix::from_element(4, 4, entry),
+                    DVector::from_element(4, 1.0),
+                ),
+                (
+                    DMatrix::from_element(4, 2, entry),
+                    DVector::from_element(2, 2.0),
+                ),
+                (
+                    DMatrix::from_element(4, 2, entry),
+                    DVector::from_element(2, 0.5),
+                ),
+            ];
+            assert_eq!(by_gemv(&terms)[0].to_bits(), expected.to_bits());
+            let mut next = [f64::NAN; 4];
+            affine_sum::<4>(&mut next, terms.each_ref().map(|(m, v)| (m, v)));
+            assert!(
+                next.iter().all(|v| v.to_bits() == expected.to_bits()),
+                "{next:?}"
+            );
+        }
     }
 
     #[test]

@@ -21,8 +21,8 @@ use rand::Rng;
 use super::inner_loop::{InnerLoop, InnerLoopParams};
 use super::noise::{MeasurementNoise, ProcessNoise};
 use super::quadrotor::{
-    check_state_finite, Actuation, QuadState, Quadrotor, QuadrotorParams, POSITION_SUBSYSTEM, VX,
-    VY, X, Y, Z,
+    check_state_finite, Actuation, Attitude, QuadState, Quadrotor, QuadrotorParams,
+    POSITION_SUBSYSTEM, VX, VY, X, Y, Z,
 };
 use super::rate_limiter::RateLimiter;
 use super::{check_positive, SimError};
@@ -210,10 +210,15 @@ impl Agent {
     ) -> Result<StepRecord, SimError> {
         let mut limiter = self.limiter;
         let reference = limiter.step(command)?;
-        let actuation = self.control.actuation(&self.state, &reference)?;
-        let mut next = self
-            .quad
-            .rk4_step(&self.state, &actuation, self.params.T_s_in);
+        // the angles' sines and cosines, for the thrust law and the first
+        // RK4 stage
+        let attitude = Attitude::of(&self.state);
+        let actuation = self
+            .control
+            .actuation_at(&self.state, &attitude, &reference)?;
+        let mut next =
+            self.quad
+                .rk4_step_at(&self.state, &attitude, &actuation, self.params.T_s_in);
         let delta = process.sample(rng);
         for (d, &i) in delta.iter().zip(POSITION_SUBSYSTEM.iter()) {
             next[i] += d;

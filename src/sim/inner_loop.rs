@@ -36,7 +36,9 @@
 
 use nalgebra::{Vector2, Vector3};
 
-use super::quadrotor::{Actuation, QuadState, QuadrotorParams, PHI, PSI, THETA, VZ, WX, WY, WZ, Z};
+use super::quadrotor::{
+    Actuation, Attitude, QuadState, QuadrotorParams, PHI, PSI, THETA, VZ, WX, WY, WZ, Z,
+};
 use super::{check_finite_scalar, SimError};
 use crate::linalg::InputError;
 use crate::prec::THRUST_TILT_COS_MIN;
@@ -183,9 +185,14 @@ impl InnerLoop {
     /// [`THRUST_TILT_COS_MIN`] (including an inverted vehicle, where the
     /// product is negative).
     pub fn thrust(&self, s: &QuadState) -> Result<f64, SimError> {
+        self.thrust_at(s, &Attitude::of(s))
+    }
+
+    /// [`InnerLoop::thrust`] with the sines and cosines of `s`'s angles
+    /// given (`attitude` must be [`Attitude::of`]`(s)`).
+    fn thrust_at(&self, s: &QuadState, attitude: &Attitude) -> Result<f64, SimError> {
         let (phi, theta) = (s[PHI], s[THETA]);
-        // msun's cosine, as the plant's `sin_cos` (bit for bit the same value)
-        let cos_product = libm::cos(phi) * libm::cos(theta);
+        let cos_product = attitude.phi.1 * attitude.theta.1;
         // a NaN angle gives a NaN product, which must not pass either
         if cos_product.is_nan() || cos_product < THRUST_TILT_COS_MIN {
             return Err(SimError::TiltGuard {
@@ -212,7 +219,19 @@ impl InnerLoop {
         s: &QuadState,
         reference: &Vector2<f64>,
     ) -> Result<Actuation, SimError> {
-        let F = self.thrust(s)?;
+        self.actuation_at(s, &Attitude::of(s), reference)
+    }
+
+    /// [`InnerLoop::actuation`] with the sines and cosines of `s`'s angles
+    /// given (`attitude` must be [`Attitude::of`]`(s)`), which the plant's
+    /// RK4 step then reuses.
+    pub(crate) fn actuation_at(
+        &self,
+        s: &QuadState,
+        attitude: &Attitude,
+        reference: &Vector2<f64>,
+    ) -> Result<Actuation, SimError> {
+        let F = self.thrust_at(s, attitude)?;
         Ok(Actuation::new(
             F,
             self.torques(s, reference[0], reference[1]),

@@ -71,6 +71,41 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
     libm::sincos(x)
 }
 
+/// The sines and cosines of a state's Euler angles, each pair by
+/// [`sin_cos`]. An inner step needs those of its current state twice, in
+/// the thrust law's `cos φ cos θ` and in the first stage of the RK4 step:
+/// computed once, they are shared ([`Agent::step`](super::Agent::step)).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Attitude {
+    /// `(sin φ, cos φ)`.
+    pub phi: (f64, f64),
+    /// `(sin θ, cos θ)`.
+    pub theta: (f64, f64),
+    /// `(sin ψ, cos ψ)`.
+    pub psi: (f64, f64),
+}
+
+impl Attitude {
+    /// The sines and cosines of `s`'s roll, pitch and yaw.
+    ///
+    /// # Example
+    /// ```
+    /// use ccmpc::sim::quadrotor::{Attitude, QuadState, PHI};
+    /// let mut s = QuadState::zeros();
+    /// s[PHI] = std::f64::consts::FRAC_PI_6;
+    /// let a = Attitude::of(&s);
+    /// assert!((a.phi.0 - 0.5).abs() < 1e-15 && a.theta == (0.0, 1.0));
+    /// ```
+    #[must_use]
+    pub fn of(s: &QuadState) -> Self {
+        Self {
+            phi: sin_cos(s[PHI]),
+            theta: sin_cos(s[THETA]),
+            psi: sin_cos(s[PSI]),
+        }
+    }
+}
+
 /// Indices of the paper's position subsystem `[x, v_x, y, v_y]` (§4.1) in
 /// [`QuadState`].
 pub const POSITION_SUBSYSTEM: [usize; 4] = [X, VX, Y, VY];
@@ -221,6 +256,24 @@ pub fn euler_rate_matrix(phi: f64, theta: f64) -> Matrix3<f64> {
     Matrix3::new(1.0, sf * tt, cf * tt, 0.0, cf, -sf, 0.0, sf / ct, cf / ct)
 }
 
+/// What an [`Actuation`] contributes to the right-hand side, the same in
+/// the four stages of an RK4 step: `F/m`, `f_ext/m` and the torque.
+struct Forcing {
+    F_over_m: f64,
+    f_ext_over_m: Vector3<f64>,
+    tau: Vector3<f64>,
+}
+
+impl Forcing {
+    fn of(u: &Actuation, params: &QuadrotorParams) -> Self {
+        Self {
+            F_over_m: u.F / params.m,
+            f_ext_over_m: u.f_ext / params.m,
+            tau: u.tau,
+        }
+    }
+}
+
 /// The quadrotor with validated parameters: right-hand side and RK4 step.
 ///
 /// # Example
@@ -259,21 +312,25 @@ impl Quadrotor {
     /// The right-hand side `ṡ = f(s, F, τ, f_ext)` of the model (module docs).
     #[must_use]
     pub fn derivative(&self, s: &QuadState, u: &Actuation) -> QuadState {
+        self.derivative_at(s, &Attitude::of(s), &Forcing::of(u, &self.params))
+    }
+
+    /// [`Quadrotor::derivative`] with the sines and cosines of `s`'s angles
+    /// given (`attitude` must be [`Attitude::of`]`(s)`) and the actuation's
+    /// quotients by the mass computed once for the four stages of a step.
+    fn derivative_at(&self, s: &QuadState, attitude: &Attitude, u: &Forcing) -> QuadState {
         let QuadrotorParams {
-            m,
-            I_x,
-            I_y,
-            I_z,
-            g,
+            I_x, I_y, I_z, g, ..
         } = self.params;
-        let (phi, theta, psi) = (s[PHI], s[THETA], s[PSI]);
         let (wx, wy, wz) = (s[WX], s[WY], s[WZ]);
-        let (sf, cf) = sin_cos(phi);
-        let (st, ct) = sin_cos(theta);
-        let (sp, cp) = sin_cos(psi);
+        let Attitude {
+            phi: (sf, cf),
+            theta: (st, ct),
+            psi: (sp, cp),
+        } = *attitude;
         // third column of R: the body z axis in the world frame
         let b3 = Vector3::new(cf * st * cp + sf * sp, cf * st * sp - sf * cp, cf * ct);
-        let acc = b3 * (u.F / m) + u.f_ext / m - Vector3::new(0.0, 0.0, g);
+        let acc = b3 * u.F_over_m + u.f_ext_over_m - Vector3::new(0.0, 0.0, g);
         // W(φ, θ) ω
         let tt = st / ct;
         let phi_dot = wx + (sf * wy + cf * wz) * tt;
@@ -297,10 +354,25 @@ impl Quadrotor {
     /// [`Agent`](super::Agent), validates its data once).
     #[must_use]
     pub fn rk4_step(&self, s: &QuadState, u: &Actuation, h: f64) -> QuadState {
-        let k1 = self.derivative(s, u);
-        let k2 = self.derivative(&(s + k1 * (0.5 * h)), u);
-        let k3 = self.derivative(&(s + k2 * (0.5 * h)), u);
-        let k4 = self.derivative(&(s + k3 * h), u);
+        self.rk4_step_at(s, &Attitude::of(s), u, h)
+    }
+
+    /// [`Quadrotor::rk4_step`] with the sines and cosines of `s`'s angles
+    /// given (`attitude` must be [`Attitude::of`]`(s)`, which the first
+    /// stage needs): the inner loop's thrust law has computed them already.
+    pub(crate) fn rk4_step_at(
+        &self,
+        s: &QuadState,
+        attitude: &Attitude,
+        u: &Actuation,
+        h: f64,
+    ) -> QuadState {
+        let u = &Forcing::of(u, &self.params);
+        let stage = |s: &QuadState| self.derivative_at(s, &Attitude::of(s), u);
+        let k1 = self.derivative_at(s, attitude, u);
+        let k2 = stage(&(s + k1 * (0.5 * h)));
+        let k3 = stage(&(s + k2 * (0.5 * h)));
+        let k4 = stage(&(s + k3 * h));
         s + (k1 + (k2 + k3) * 2.0 + k4) * (h / 6.0)
     }
 
@@ -375,6 +447,31 @@ mod tests {
         let rm = rotation_matrix(f - eps * rates[0], t - eps * rates[1], p - eps * rates[2]);
         let rdot = (rp - rm) / (2.0 * eps);
         assert_relative_eq!(rdot, rotation_matrix(f, t, p) * skew(&w), epsilon = 1e-8);
+    }
+
+    #[test]
+    fn an_external_force_accelerates_by_itself_over_the_mass() {
+        // No thrust, no torque, at rest and level: v̇ = f_ext/m − g e_z,
+        // constant, so p(t) = p₀ + ½ a t² and v(t) = a t, which RK4
+        // integrates exactly (only rounding remains). f_ext = m (0.5, −2,
+        // g + 0.25) gives a = (0.5, −2, 0.25), by hand; the attitude stays.
+        let quad = Quadrotor::new(QuadrotorParams::default()).unwrap();
+        let m = quad.params().m;
+        let g = quad.params().g;
+        let u = Actuation {
+            F: 0.0,
+            tau: Vector3::zeros(),
+            f_ext: Vector3::new(0.5 * m, -2.0 * m, (g + 0.25) * m),
+        };
+        let mut s0 = QuadState::zeros();
+        s0[Z] = 5.0;
+        let end = run(&quad, &s0, &u, 1e-3, 1000);
+        let a = [0.5, -2.0, 0.25];
+        for (k, &ak) in a.iter().enumerate() {
+            assert_relative_eq!(end[X + k], s0[X + k] + 0.5 * ak, max_relative = 1e-12);
+            assert_relative_eq!(end[VX + k], ak, max_relative = 1e-12);
+        }
+        assert!(end.fixed_rows::<6>(PHI).amax() < 1e-15);
     }
 
     #[test]
