@@ -541,12 +541,21 @@ fn clip_all_par(
     nb: &[Vec<usize>],
 ) -> Result<Vec<VoronoiCell>, GeometryError> {
     use rayon::prelude::*;
+    let clip = |ws: &mut Workspace, (i, list): (usize, &Vec<usize>)| {
+        clip_cell(region, positions, i, list.iter().copied(), ws)
+    };
+    if crate::parallel::on_caller() {
+        let mut ws = Workspace::new();
+        return nb
+            .iter()
+            .enumerate()
+            .map(|item| clip(&mut ws, item))
+            .collect();
+    }
     let cells: Vec<Result<VoronoiCell, GeometryError>> = nb
         .par_iter()
         .enumerate()
-        .map_init(Workspace::new, |ws, (i, list)| {
-            clip_cell(region, positions, i, list.iter().copied(), ws)
-        })
+        .map_init(Workspace::new, clip)
         .collect();
     cells.into_iter().collect()
 }

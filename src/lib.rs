@@ -135,6 +135,7 @@ pub mod deployment;
 pub mod experiment;
 pub mod ext_tightening;
 pub mod paper;
+mod parallel;
 pub mod sim;
 pub mod verification;
 

@@ -165,13 +165,24 @@ impl<B: QpBackend + Send> Fleet<B> {
         }
         let partition = voronoi_partition(&self.region, &positions)?;
         let cells = partition.cells;
-        let prepared: Vec<Result<_, AgentError>> = self
-            .agents
-            .par_iter_mut()
-            .zip(cells.par_iter())
-            .zip(estimates.par_iter())
-            .map(|((agent, cell), x_hat)| agent.prepare(x_hat, &cell.polygon, mu_d))
-            .collect();
+        let prepare = |((agent, cell), x_hat): ((&mut DeploymentAgent<B>, &VoronoiCell), _)| {
+            agent.prepare(x_hat, &cell.polygon, mu_d)
+        };
+        let prepared: Vec<Result<_, AgentError>> = if crate::parallel::on_caller() {
+            self.agents
+                .iter_mut()
+                .zip(cells.iter())
+                .zip(estimates.iter())
+                .map(prepare)
+                .collect()
+        } else {
+            self.agents
+                .par_iter_mut()
+                .zip(cells.par_iter())
+                .zip(estimates.par_iter())
+                .map(prepare)
+                .collect()
+        };
         let prepared = prepared
             .into_iter()
             .enumerate()

@@ -28,7 +28,7 @@ use super::proximity::Proximity;
 use super::report::{Collected, FineSample, RunResult, RunSink, RunStop, StepRow};
 use super::runner::error_chain;
 use super::scenario::{Scenario, ScenarioError};
-use super::tally::{Extent, Tally, Totals};
+use super::tally::{AgentMetrics, Extent, Tally, Totals};
 use crate::deployment::{AgentError, Fleet, FleetError};
 use crate::eq03_observer::ObserverError;
 use crate::ext_offset_free::{DisturbancePolicy, OffsetFreeError};
@@ -472,56 +472,70 @@ fn outer_step(
     }
     let cells = &round.cells;
     let steps = &round.steps;
-    let paths: Vec<VehiclePath> = vehicles
-        .par_iter_mut()
-        .zip(record.tally.metrics.par_iter_mut())
-        .zip(record.fine.par_iter_mut())
-        .enumerate()
-        .map(|(i, ((v, metrics), fine))| {
-            let mut path = Vec::with_capacity(laws.len());
-            for (j, &(t_in, law)) in laws.iter().enumerate() {
-                let (_, mu_in, process) = &distinct[law];
-                let step = v
-                    .plant
-                    .step(&v.command, process, measurement, &mut v.rng)
-                    .map_err(sim_error(i, t_in))
-                    .and_then(|rec| {
-                        v.r.copy_from_slice(rec.reference.as_slice());
-                        v.y.copy_from_slice(v.y_prev.as_slice());
-                        observe(setup, v, mu_in)?;
-                        Ok(rec)
-                    });
-                let rec = match step {
-                    Ok(rec) => rec,
-                    Err(e) => {
-                        let failure = Some(Failure::at(t_in, Some(i))(e));
-                        return VehiclePath { path, failure };
-                    }
-                };
-                v.y_prev = rec.measurement;
-                let pos = [rec.state[X], rec.state[Y]];
-                // The square root of the sum of squares rather than `hypot`,
-                // whose guard against overflow (errors beyond 1e154 m) cost
-                // a twentieth of the run.
-                let (ex, ey) = (pos[0] - v.x_hat[ix], pos[1] - v.x_hat[iy]);
-                let e = (ex * ex + ey * ey).sqrt();
-                metrics.record(e, cells[i].polygon.violation(pos));
-                if (j + 1) % fine_every == 0 {
-                    let centre = steps[i].centre.centre;
-                    fine.push(FineSample {
-                        t: t_in + t.T_in,
-                        distance_to_centre: (pos[0] - centre[0]).hypot(pos[1] - centre[1]),
-                        estimation_error: e,
-                    });
+    let inner_steps = |(i, ((v, metrics), fine)): (
+        usize,
+        ((&mut Vehicle, &mut AgentMetrics), &mut Vec<FineSample>),
+    )| {
+        let mut path = Vec::with_capacity(laws.len());
+        for (j, &(t_in, law)) in laws.iter().enumerate() {
+            let (_, mu_in, process) = &distinct[law];
+            let step = v
+                .plant
+                .step(&v.command, process, measurement, &mut v.rng)
+                .map_err(sim_error(i, t_in))
+                .and_then(|rec| {
+                    v.r.copy_from_slice(rec.reference.as_slice());
+                    v.y.copy_from_slice(v.y_prev.as_slice());
+                    observe(setup, v, mu_in)?;
+                    Ok(rec)
+                });
+            let rec = match step {
+                Ok(rec) => rec,
+                Err(e) => {
+                    let failure = Some(Failure::at(t_in, Some(i))(e));
+                    return VehiclePath { path, failure };
                 }
-                path.push([v.plant.state()[X], v.plant.state()[Y]]);
+            };
+            v.y_prev = rec.measurement;
+            let pos = [rec.state[X], rec.state[Y]];
+            // The square root of the sum of squares rather than `hypot`,
+            // whose guard against overflow (errors beyond 1e154 m) cost
+            // a twentieth of the run.
+            let (ex, ey) = (pos[0] - v.x_hat[ix], pos[1] - v.x_hat[iy]);
+            let e = (ex * ex + ey * ey).sqrt();
+            metrics.record(e, cells[i].polygon.violation(pos));
+            if (j + 1) % fine_every == 0 {
+                let centre = steps[i].centre.centre;
+                fine.push(FineSample {
+                    t: t_in + t.T_in,
+                    distance_to_centre: (pos[0] - centre[0]).hypot(pos[1] - centre[1]),
+                    estimation_error: e,
+                });
             }
-            VehiclePath {
-                path,
-                failure: None,
-            }
-        })
-        .collect();
+            path.push([v.plant.state()[X], v.plant.state()[Y]]);
+        }
+        VehiclePath {
+            path,
+            failure: None,
+        }
+    };
+    let paths: Vec<VehiclePath> = if crate::parallel::on_caller() {
+        vehicles
+            .iter_mut()
+            .zip(record.tally.metrics.iter_mut())
+            .zip(record.fine.iter_mut())
+            .enumerate()
+            .map(inner_steps)
+            .collect()
+    } else {
+        vehicles
+            .par_iter_mut()
+            .zip(record.tally.metrics.par_iter_mut())
+            .zip(record.fine.par_iter_mut())
+            .enumerate()
+            .map(inner_steps)
+            .collect()
+    };
     // The inner steps every vehicle completed, in time order: the smallest
     // distance between agents, exact, in O(N) per step (a Verlet list:
     // experiment::proximity).
