@@ -93,4 +93,42 @@ mod tests {
         );
         assert!(bad.stationarity > 0.1 && bad.dual_infeasibility > 0.1);
     }
+
+    #[test]
+    #[allow(
+        clippy::float_cmp,
+        reason = "every value is exact in binary or the same quotient"
+    )]
+    fn each_residual_is_scaled_as_documented() {
+        // min ½x² − 2x s.t. x ≤ 2, at points that violate one condition
+        // each, every residual by hand (all exact in binary):
+        let qp = DenseQp {
+            P: DMatrix::identity(1, 1),
+            q: DVector::from_vec(vec![-2.0]),
+            G: DMatrix::identity(1, 1),
+            h: DVector::from_vec(vec![2.0]),
+        };
+        let at = |x: f64, z: f64| {
+            kkt_residuals(
+                &qp,
+                &DVector::from_vec(vec![x]),
+                &DVector::from_vec(vec![z]),
+            )
+        };
+        // x = 3, z = 0: slack 2 − 3 = −1, primal 1 / (1 + ‖h‖) = 1/3;
+        // gradient 3 − 2 = 1, stationarity 1 / (1 + 2 + 3 + 0) = 1/6.
+        let r = at(3.0, 0.0);
+        assert_eq!(r.primal_infeasibility, 1.0 / 3.0);
+        assert_eq!(r.stationarity, 1.0 / 6.0);
+        assert_eq!((r.dual_infeasibility, r.complementarity), (0.0, 0.0));
+        // x = 2.5, z = −0.5: gradient 2.5 − 2 − 0.5 = 0; dual 0.5 / (1 +
+        // ‖z‖) = 1/3; slack −0.5, primal 0.5/3 = 1/6; complementarity
+        // |(−0.5)(−0.5)| / (1 + |½ 2.5² − 2·2.5|) = 0.25 / 2.875 = 2/23.
+        let r = at(2.5, -0.5);
+        assert_eq!(r.stationarity, 0.0);
+        assert_eq!(r.dual_infeasibility, 1.0 / 3.0);
+        assert_eq!(r.primal_infeasibility, 0.5 / 3.0);
+        assert_eq!(r.complementarity, 0.25 / 2.875);
+        assert_eq!(r.max(), 1.0 / 3.0);
+    }
 }
