@@ -152,6 +152,33 @@ fn square_centre_radius_and_four_touching_facets() {
 }
 
 #[test]
+fn a_row_touches_within_the_touch_tolerance_relative_to_the_size() {
+    // [0, 4] × [0, 2]: centre (2, 1), radius 1, touched by its two long
+    // sides (rows 2, 3) and not by the short ones (slack 2); a redundant
+    // row y ≤ 2 + ε touches when ε is within CHEBYSHEV_TOUCH_REL times
+    // the size (the bounding-box diagonal √20, by hand) and not beyond.
+    let touch = CHEBYSHEV_TOUCH_REL * 20f64.sqrt();
+    for (eps, touching) in [
+        (None, vec![2, 3]),
+        (Some(0.5 * touch), vec![2, 3, 4]),
+        (Some(2.0 * touch), vec![2, 3]),
+    ] {
+        let (mut H, mut t) = rect(0.0, 4.0, 0.0, 2.0);
+        if let Some(eps) = eps {
+            H = H.insert_row(4, 0.0);
+            H[(4, 1)] = 1.0;
+            t = t.insert_row(4, 2.0 + eps);
+        }
+        for c in [chebyshev_centre(&H, &t), chebyshev_centre_fast(&H, &t)] {
+            let c = c.unwrap();
+            assert_eq!(c.touching, touching, "ε = {eps:?}");
+            assert!((c.centre[0] - 2.0).abs() < 1e-12 && (c.centre[1] - 1.0).abs() < 1e-12);
+            assert!((c.radius - 1.0).abs() < 1e-12);
+        }
+    }
+}
+
+#[test]
 fn empty_polygon_is_an_infeasible_status_not_an_error() {
     let (H, t) = rect(1.0, -1.0, 0.0, 1.0); // x ≤ −1 and x ≥ 1
     let c = chebyshev_centre(&H, &t).unwrap();

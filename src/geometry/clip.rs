@@ -184,8 +184,10 @@ pub(crate) fn simplify<L: Copy>(v: &mut Vec<[f64; 2]>, l: &mut Vec<L>, merge: f6
             let a = v[(k + m - 1) % m];
             let b = v[(k + 1) % m];
             let ab = sub(b, a);
+            // Coincident neighbours (len = 0) give a distance of NaN or
+            // ∞, which is never within the finite `on_line`: v_k is kept.
             let len = norm(ab);
-            if len > 0.0 && (cross(ab, sub(v[k], a)) / len).abs() <= on_line {
+            if (cross(ab, sub(v[k], a)) / len).abs() <= on_line {
                 // Edge k − 1 (a → v_k) and edge k (v_k → b) lie on one line:
                 // drop v_k; a → b keeps the label of edge k − 1.
                 v.remove(k);
@@ -374,6 +376,12 @@ mod tests {
         simplify(&mut v, &mut l, 1e-12, 1e-12);
         assert_eq!(v, SQUARE.to_vec());
         assert_eq!(l, vec![0, 3, 4, 5]);
+        // A spike to (2, 0) and back: the neighbours of (2, 0) and of the
+        // second (0, 0) coincide, and nothing is on a line: all kept.
+        let spike = vec![[0.0, 0.0], [2.0, 0.0], [0.0, 0.0], [0.0, 1.0]];
+        let (mut v, mut l) = (spike.clone(), vec![0, 1, 2, 3]);
+        simplify(&mut v, &mut l, 1e-12, 1e-12);
+        assert_eq!((v, l), (spike, vec![0, 1, 2, 3]));
     }
 
     /// A polygon of zero area (here three collinear points) has its first
