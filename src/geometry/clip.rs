@@ -424,6 +424,24 @@ mod tests {
     }
 
     #[test]
+    fn a_parallel_row_exactly_at_the_repeat_limit_is_a_repeat_and_the_first_is_kept() {
+        // x ≤ 1 + GEOM_REPEAT_REL (row 0) and x ≤ 1 (row 1, the tightest):
+        // row 0's offset is the limit θ_min + GEOM_REPEAT_REL |θ_min|
+        // itself, so both are candidates and the lower index, row 0, is
+        // the one kept (the documented rule: "at most" the limit).
+        let limit = 1.0 + GEOM_REPEAT_REL * 1.0;
+        let normals = [[1.0, 0.0], [1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]];
+        let offsets = [limit, 1.0, 1.0, 0.0, 0.0];
+        let mut out = Vec::new();
+        assert_eq!(
+            halfplane_segments(&normals, &offsets, 0.0, &mut out),
+            HpOutcome::Bounded
+        );
+        let rows: Vec<usize> = out.iter().map(|s| s.row).collect();
+        assert_eq!(rows, vec![0, 2, 3, 4]);
+    }
+
+    #[test]
     fn segments_of_a_box_with_a_duplicate_and_a_redundant_row() {
         // Unit square plus a duplicate of row 0 (kept once) and x ≤ 5
         // (redundant, no segment).

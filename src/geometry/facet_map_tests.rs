@@ -44,6 +44,12 @@ fn mapped_square_with_shuffled_scaled_redundant_and_repeated_rows() {
     for (j, f) in fates.iter().enumerate() {
         assert_eq!(map.facet_of_row(j), *f);
     }
+    // The facet each row describes: its own, its original's, none.
+    let facets: Vec<Option<usize>> = fates.iter().map(|f| f.facet()).collect();
+    assert_eq!(
+        facets,
+        [Some(2), Some(1), None, Some(0), Some(1), Some(3), None]
+    );
     // Each kept row, divided by its norm (4, 3, 0.5, 7: exact), is its facet.
     let (H, theta) = w.halfplanes();
     let rows = [
