@@ -130,5 +130,15 @@ mod tests {
         assert_eq!(r.primal_infeasibility, 0.5 / 3.0);
         assert_eq!(r.complementarity, 0.25 / 2.875);
         assert_eq!(r.max(), 1.0 / 3.0);
+        // x = 3, z = 1: gradient 3 − 2 + 1 = 2, each term of the scale
+        // non-zero: stationarity 2 / (1 + 2 + 3 + 1) = 2/7; slack −1,
+        // complementarity |1 · (−1)| / (1 + |4.5 − 6|) = 1/2.5.
+        let r = at(3.0, 1.0);
+        assert_eq!(r.stationarity, 2.0 / 7.0);
+        assert_eq!(r.complementarity, 1.0 / 2.5);
+        assert_eq!(
+            (r.primal_infeasibility, r.dual_infeasibility),
+            (1.0 / 3.0, 0.0)
+        );
     }
 }
