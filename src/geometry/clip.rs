@@ -442,6 +442,27 @@ mod tests {
     }
 
     #[test]
+    fn a_strip_of_zero_width_keeps_both_of_its_lines() {
+        // x ≤ 1 and x ≥ 1 (anti-parallel, gap exactly 0), 0 ≤ y ≤ 1: the
+        // set is the segment x = 1, 0 ≤ y ≤ 1, on both x rows; a line is
+        // outside an anti-parallel row only when the gap is negative.
+        let normals = [[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]];
+        let offsets = [1.0, -1.0, 1.0, 0.0];
+        let mut out = Vec::new();
+        assert_eq!(
+            halfplane_segments(&normals, &offsets, 0.0, &mut out),
+            HpOutcome::Bounded
+        );
+        let rows: Vec<usize> = out.iter().map(|s| s.row).collect();
+        assert_eq!(rows, vec![0, 1, 2, 3]);
+        assert_eq!((out[0].start, out[0].end), ([1.0, 0.0], [1.0, 1.0]));
+        // Half a unit apart the other way, the set is empty: no segment.
+        let offsets = [1.0, -1.5, 1.0, 0.0];
+        halfplane_segments(&normals, &offsets, 0.0, &mut out);
+        assert!(out.is_empty(), "{out:?}");
+    }
+
+    #[test]
     fn segments_of_a_box_with_a_duplicate_and_a_redundant_row() {
         // Unit square plus a duplicate of row 0 (kept once) and x ≤ 5
         // (redundant, no segment).
