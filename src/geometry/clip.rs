@@ -423,6 +423,17 @@ mod tests {
         assert!((area - 0.5).abs() < 1e-15 && (c[0] - 0.25).abs() < 1e-15);
     }
 
+    /// The segments of `{x : n_jᵀ x ≤ θ_j}` (at shift 0), which must be
+    /// bounded, and the rows they lie on.
+    fn bounded_segments(normals: &[[f64; 2]], offsets: &[f64]) -> (Vec<usize>, Vec<LineSegment>) {
+        let mut out = Vec::new();
+        assert_eq!(
+            halfplane_segments(normals, offsets, 0.0, &mut out),
+            HpOutcome::Bounded
+        );
+        (out.iter().map(|s| s.row).collect(), out)
+    }
+
     #[test]
     fn a_parallel_row_exactly_at_the_repeat_limit_is_a_repeat_and_the_first_is_kept() {
         // x ≤ 1 + GEOM_REPEAT_REL (row 0) and x ≤ 1 (row 1, the tightest):
@@ -432,12 +443,7 @@ mod tests {
         let limit = 1.0 + GEOM_REPEAT_REL * 1.0;
         let normals = [[1.0, 0.0], [1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]];
         let offsets = [limit, 1.0, 1.0, 0.0, 0.0];
-        let mut out = Vec::new();
-        assert_eq!(
-            halfplane_segments(&normals, &offsets, 0.0, &mut out),
-            HpOutcome::Bounded
-        );
-        let rows: Vec<usize> = out.iter().map(|s| s.row).collect();
+        let (rows, _) = bounded_segments(&normals, &offsets);
         assert_eq!(rows, vec![0, 2, 3, 4]);
     }
 
@@ -448,12 +454,7 @@ mod tests {
         // outside an anti-parallel row only when the gap is negative.
         let normals = [[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]];
         let offsets = [1.0, -1.0, 1.0, 0.0];
-        let mut out = Vec::new();
-        assert_eq!(
-            halfplane_segments(&normals, &offsets, 0.0, &mut out),
-            HpOutcome::Bounded
-        );
-        let rows: Vec<usize> = out.iter().map(|s| s.row).collect();
+        let (rows, mut out) = bounded_segments(&normals, &offsets);
         assert_eq!(rows, vec![0, 1, 2, 3]);
         assert_eq!((out[0].start, out[0].end), ([1.0, 0.0], [1.0, 1.0]));
         // Half a unit apart the other way, the set is empty: no segment.
@@ -475,12 +476,7 @@ mod tests {
             [1.0, 0.0],
         ];
         let offsets = [1.0, 1.0, 0.0, 0.0, 1.0, 5.0];
-        let mut out = Vec::new();
-        assert_eq!(
-            halfplane_segments(&normals, &offsets, 0.0, &mut out),
-            HpOutcome::Bounded
-        );
-        let rows: Vec<usize> = out.iter().map(|s| s.row).collect();
+        let (rows, mut out) = bounded_segments(&normals, &offsets);
         assert_eq!(rows, vec![0, 1, 2, 3]);
         // Without the lower bound y ≥ 0 the strip is unbounded.
         assert_eq!(
