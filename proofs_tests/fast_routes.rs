@@ -106,7 +106,9 @@ fn block_tightening_equals_the_dense_formula_17() {
 /// the dense bound (17), from the controller's own `Σ_Ξ` and `μ_Ξ`, for
 /// random `Σ_ε(k−1)`, `μ_ε(k−1)`, estimates and known perturbations, over
 /// several steps (so that the QP buffer and the covariance cache are
-/// reused, hit and missed), and for cells with different numbers of facets.
+/// reused, hit and missed, and the mean cache hit and missed by a new
+/// `μ_ε(k−1)` alone and by a new `μ_d` alone), and for cells with different
+/// numbers of facets.
 #[test]
 fn the_controller_qp_equals_the_dense_assembly() {
     let setup = paper_setup();
@@ -125,18 +127,26 @@ fn the_controller_qp_equals_the_dense_assembly() {
         p.halfplanes()
     };
     let mut Sigma_prev = setup.plant.Sigma_delta().clone();
+    let mut mu_prev = DVector::zeros(4);
+    let mut mu_d = DVector::zeros(4);
     for k in 0..8 {
         let (H_W, theta) = if k % 3 == 2 {
             pentagon.clone()
         } else {
             rectangle(0.0, 10.0, -10.0, 0.0)
         };
+        // New Σ_ε(k−1), μ_ε(k−1) at even steps; a new μ_d at k ≡ 0, 1
+        // (mod 4). The mean cache misses by μ_d alone at k = 1, 5, by μ_ε
+        // alone at k = 2, 6, and hits at k = 3, 7.
         if k % 2 == 0 {
             let A = random_matrix(&mut rng, 4, 4) * 0.1;
             Sigma_prev = setup.plant.Sigma_delta() + &A * A.transpose();
+            mu_prev = DVector::from_fn(4, |_, _| rng.random_range(-0.05..0.05));
         }
-        let mu_prev = DVector::from_fn(4, |_, _| rng.random_range(-0.05..0.05));
-        let moments = ErrorMoments::new(Sigma_prev.clone(), mu_prev).unwrap();
+        if k % 4 < 2 {
+            mu_d = DVector::from_vec(vec![0.0, rng.random_range(0.0..2.0), 0.0, 2.0]);
+        }
+        let moments = ErrorMoments::new(Sigma_prev.clone(), mu_prev.clone()).unwrap();
         let x_hat = DVector::from_fn(4, |i, _| {
             if i % 2 == 0 {
                 rng.random_range(2.0..8.0) * if i == 0 { 1.0 } else { -1.0 }
@@ -144,7 +154,6 @@ fn the_controller_qp_equals_the_dense_assembly() {
                 rng.random_range(-0.5..0.5)
             }
         });
-        let mu_d = DVector::from_vec(vec![0.0, rng.random_range(0.0..2.0), 0.0, 2.0]);
         let objective = objective(5.0, -5.0);
         let report = ctrl
             .step(&StepInput {

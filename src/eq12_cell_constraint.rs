@@ -375,6 +375,38 @@ mod tests {
         )
         .unwrap();
         assert_relative_eq!(G_exact, G_dense, epsilon = 1e-14);
+        // No rows to write (no facets, or N_p = 0): the buffer is left as
+        // it is, without a panic.
+        let none = DVector::zeros(0);
+        let (mut G_keep, mut h_keep) = (
+            DMatrix::from_element(2, 6, 7.0),
+            DVector::from_element(2, 7.0),
+        );
+        let no_facets = DMatrix::zeros(0, 2);
+        write_position_rows(
+            &no_facets,
+            &none,
+            &G_u_pos,
+            &free_pos,
+            &none,
+            &mut G_keep,
+            &mut h_keep,
+        )
+        .unwrap();
+        write_position_rows(
+            &H_W,
+            &c.theta,
+            &DMatrix::zeros(0, 6),
+            &[],
+            &none,
+            &mut G_keep,
+            &mut h_keep,
+        )
+        .unwrap();
+        assert!(G_keep
+            .iter()
+            .chain(h_keep.iter())
+            .all(|v| v.to_bits() == 7.0_f64.to_bits()));
     }
 
     /// `recession_direction` against its definition on seeded random rows

@@ -20,7 +20,7 @@ use crate::eq03_observer::Observer;
 use crate::linalg::stein::{solve_stein, SteinError};
 use crate::linalg::{
     check_finite, check_finite_vec, check_shape, check_symmetric, check_vec_len,
-    cholesky_certificate, symmetrize, InputError, PdCertificate,
+    cholesky_certificate, same_bits, symmetrize, InputError, PdCertificate,
 };
 
 /// Why a step of Proposition 1's recursions was refused.
@@ -131,7 +131,9 @@ impl ErrorMoments {
         })
     }
 
-    /// One step of both recursions, with `Σ_ε(k)` certified `≻ 0`.
+    /// One step of both recursions, with `Σ_ε(k)` certified `≻ 0` (where
+    /// `Σ_ε(k)` is `Σ_ε(k−1)` to the bit, the recursion's floating-point
+    /// fixed point, by the certificate `self` already holds).
     ///
     /// Implements Proposition 1:
     ///
@@ -192,7 +194,13 @@ impl ErrorMoments {
         // Finite inputs can overflow (entries near f64::MAX): the result is
         // refused by name rather than returned with inf or NaN entries.
         check_finite("Sigma_eps(k)", &Sigma_eps)?;
-        cholesky_certificate("Sigma_eps(k)", &Sigma_eps)?;
+        // At the recursion's floating-point fixed point Σ_ε(k) is Σ_ε(k−1)
+        // to the bit, which the invariant has certified already; the
+        // certificate is a function of the matrix alone, so it is not
+        // computed twice.
+        if !same_bits(&Sigma_eps, &self.Sigma_eps) {
+            cholesky_certificate("Sigma_eps(k)", &Sigma_eps)?;
+        }
         let mut mu_eps = mu_delta.clone();
         mu_eps.gemv(1.0, observer.A_L(), &self.mu_eps, 1.0);
         check_finite_vec("mu_eps(k)", &mu_eps)?;

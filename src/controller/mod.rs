@@ -69,7 +69,8 @@ use crate::ext_tightening::risk_allocation::{allocate, Trial};
 use crate::ext_tightening::{individual, positions, RowMoments, Tightening};
 use crate::geometry::chebyshev::chebyshev_centre_fast;
 use crate::linalg::{
-    check_finite, check_finite_vec, check_shape, check_vec_len, cholesky_certificate, InputError,
+    check_finite, check_finite_vec, check_shape, check_vec_len, cholesky_certificate, same_bits,
+    InputError,
 };
 use crate::prop1_error_covariance::ErrorMoments;
 use crate::prop2_positive_definite::{PositionCovariance, SigmaXiSplit};
@@ -87,6 +88,9 @@ pub struct Ccmpc<B: QpBackend = ClarabelBackend> {
     /// The covariance-derived data of the last `Σ_ε(k−1)`: the moments
     /// converge, so consecutive steps usually share them.
     cache: Option<CovarianceCache>,
+    /// `G_ε μ_E(k)` of the last `μ_ε(k−1)` and `μ_δ`: converged means
+    /// (and a constant `μ_d`) repeat it to the bit.
+    means: Option<MeanCache>,
     /// The QP of the last step, overwritten in place.
     qp: DenseQp,
     /// `κ` of [`Tightening::Bonferroni`] for the last number of cell rows.
@@ -128,6 +132,16 @@ struct CovarianceCache {
     P_blocks: Vec<PositionCovariance>,
     /// `λ_min(Σ_Ξ(k))`.
     min_eigenvalue: f64,
+}
+
+/// The mean of the predicted error for one `μ_ε(k−1)` and `μ_δ`, kept
+/// for the next step ([`Ccmpc`]'s `cached_mean`).
+#[derive(Debug, Clone)]
+struct MeanCache {
+    mu_eps_prev: DVector<f64>,
+    mu_delta: DVector<f64>,
+    /// `G_ε μ_E(k)`.
+    G_eps_mu: DVector<f64>,
 }
 
 impl Ccmpc<ClarabelBackend> {
@@ -215,6 +229,7 @@ impl<B: QpBackend> Ccmpc<B> {
             data: Arc::new(data),
             backend,
             cache: None,
+            means: None,
             qp,
             bonferroni: KappaCache::default(),
         })
@@ -317,6 +332,28 @@ impl<B: QpBackend> Ccmpc<B> {
         &self.qp
     }
 
+    /// `G_ε μ_E(k)` ([`Ccmpc::mean_response`]): the cached one when
+    /// `μ_ε(k−1)` and `μ_δ` are the cached ones to the bit (so it is what
+    /// recomputing would give, bit for bit), else computed and cached.
+    fn cached_mean(
+        &mut self,
+        mu_eps_prev: &DVector<f64>,
+        mu_delta: &DVector<f64>,
+    ) -> Result<DVector<f64>, ControllerError> {
+        if let Some(c) = &self.means {
+            if same_bits(&c.mu_eps_prev, mu_eps_prev) && same_bits(&c.mu_delta, mu_delta) {
+                return Ok(c.G_eps_mu.clone());
+            }
+        }
+        let G_eps_mu = self.mean_response(mu_eps_prev, mu_delta)?;
+        self.means = Some(MeanCache {
+            mu_eps_prev: mu_eps_prev.clone(),
+            mu_delta: mu_delta.clone(),
+            G_eps_mu: G_eps_mu.clone(),
+        });
+        Ok(G_eps_mu)
+    }
+
     /// The position covariances `P_l` of (17) and a certified lower bound on
     /// `λ_min(Σ_Ξ(k))` (Proposition 2): the cached ones when `Σ_ε(k−1)`
     /// equals the cached `Σ_ε(k−1)` exactly, else from the split
@@ -375,7 +412,10 @@ impl<B: QpBackend> Ccmpc<B> {
         // (15)–(16) and Proposition 2, once per covariance.
         let cov = self.covariance_blocks(moments.Sigma_eps())?;
         let lmin = cov.min_eigenvalue;
-        let PredictionTerms { free, G_eps_mu, q } = self.prediction_terms(input)?;
+        let mu_delta = self.mu_delta(input.mu_d)?;
+        let mean = self.cached_mean(moments.mu_eps(), &mu_delta)?;
+        let PredictionTerms { free, G_eps_mu, q } =
+            self.prediction_terms(input, &mu_delta, mean)?;
 
         // (17) by the block route: G μ_Ξ = G_ε μ_E (μ_Γ = 0).
         let layout = model.layout();

@@ -80,32 +80,48 @@ impl<B: QpBackend> Ccmpc<B> {
         Ok(self.backend.solve_validated(&self.qp)?)
     }
 
-    /// The terms of the step shared by (11) and (17): the free response
-    /// `F x̂`, the mean `G_ε μ_E(k)` with `μ_E = F_ε μ_ε(k−1) + G_δ^ε μ_Δ`,
-    /// and the linear term `q = 2 G_uᵀ Q (F x̂ + G_ε μ_E − X⁰) − 2 R U⁰`.
-    /// Under [`DisturbancePolicy::Feedforward`] (extension,
-    /// [`crate::ext_offset_free`]): the free response is `F x̂ + G_δ M_Δ`
-    /// and `μ_E = F_ε μ_ε(k−1)`.
+    /// The mean `G_ε μ_E(k)` of the predicted error, with
+    /// `μ_E = F_ε μ_ε(k−1) + G_δ^ε μ_Δ` and `μ_Δ` the `N_p` copies of
+    /// `μ_δ`; under [`DisturbancePolicy::Feedforward`] (extension,
+    /// [`crate::ext_offset_free`]) `μ_E = F_ε μ_ε(k−1)`. A function of
+    /// `μ_ε(k−1)` and `μ_δ` alone: [`Ccmpc::step`] keeps the last one.
+    pub(super) fn mean_response(
+        &self,
+        mu_eps_prev: &DVector<f64>,
+        mu_delta: &DVector<f64>,
+    ) -> Result<DVector<f64>, ControllerError> {
+        let d = &*self.data;
+        let mu_Delta = constant_mu_Delta(mu_delta, d.settings.N_p);
+        let mu_E = match &d.G_delta {
+            None => d.disturbance.mu_E(mu_eps_prev, &mu_Delta)?,
+            // Feedforward: the mean drives the estimate (free response),
+            // not the error, whose μ_Δ is then 0.
+            Some(_) => {
+                let zero = DVector::zeros(mu_Delta.len());
+                d.disturbance.mu_E(mu_eps_prev, &zero)?
+            }
+        };
+        Ok(&d.prediction.G_eps * mu_E)
+    }
+
+    /// The terms of the step shared by (11) and (17), given its `μ_δ` and
+    /// its mean `G_ε μ_E(k)` ([`Ccmpc::mean_response`]): the free response
+    /// `F x̂` and the linear term
+    /// `q = 2 G_uᵀ Q (F x̂ + G_ε μ_E − X⁰) − 2 R U⁰`. Under
+    /// [`DisturbancePolicy::Feedforward`] (extension,
+    /// [`crate::ext_offset_free`]) the free response is `F x̂ + G_δ M_Δ`.
     pub(super) fn prediction_terms(
         &self,
         input: &StepInput<'_>,
+        mu_delta: &DVector<f64>,
+        G_eps_mu: DVector<f64>,
     ) -> Result<PredictionTerms, ControllerError> {
         let d = &*self.data;
         let (n, N_p) = (d.plant.model().n(), d.settings.N_p);
-        let mu_delta = self.mu_delta(input.mu_d)?;
-        let mu_Delta = constant_mu_Delta(&mu_delta, N_p);
         let mut free = &d.prediction.F * input.x_hat;
-        // Feedforward (extension): the mean drives the estimate, G_δ M_Δ,
-        // and not the error, whose μ_Δ is then 0.
-        let mu_E = match &d.G_delta {
-            None => d.disturbance.mu_E(input.moments_prev.mu_eps(), &mu_Delta)?,
-            Some(G_delta) => {
-                free.gemv(1.0, G_delta, &mu_Delta, 1.0);
-                let zero = DVector::zeros(mu_Delta.len());
-                d.disturbance.mu_E(input.moments_prev.mu_eps(), &zero)?
-            }
-        };
-        let G_eps_mu = &d.prediction.G_eps * mu_E;
+        if let Some(G_delta) = &d.G_delta {
+            free.gemv(1.0, G_delta, &constant_mu_Delta(mu_delta, N_p), 1.0);
+        }
         let mut deviation = &free + &G_eps_mu;
         for (i, v) in deviation.iter_mut().enumerate() {
             *v -= input.objective.x0[i % n];
@@ -130,7 +146,9 @@ impl<B: QpBackend> Ccmpc<B> {
         let d = &*self.data;
         check_vec_len("x_hat", input.x_hat, d.plant.model().n())?;
         check_finite_vec("x_hat", input.x_hat)?;
-        let q = self.prediction_terms(input)?.q;
+        let mu_delta = self.mu_delta(input.mu_d)?;
+        let mean = self.mean_response(input.moments_prev.mu_eps(), &mu_delta)?;
+        let q = self.prediction_terms(input, &mu_delta, mean)?.q;
         let U = d.P_cholesky.solve(&(-q));
         Ok(d.input.clip(&U))
     }

@@ -9,6 +9,7 @@
 //! and its last plan, so the caller threads nothing by hand; the estimate
 //! `x̂(k)` comes from outside (the observer that runs beside the plant).
 
+use std::borrow::Cow;
 use std::time::{Duration, Instant};
 
 use nalgebra::{DMatrix, DVector};
@@ -411,17 +412,17 @@ impl<B: QpBackend> DeploymentAgent<B> {
         let mu_delta = self.ctrl.mu_delta(mu_d).map_err(ControllerError::from)?;
         let (objective, steady_state) = self.objective(&centre, x_hat, &mu_delta)?;
         let moments_prev = match self.policies.mu_eps {
-            MuEpsPolicy::Propagated => self.moments.clone(),
+            MuEpsPolicy::Propagated => Cow::Borrowed(&self.moments),
             // A feedforward estimator adds μ_δ itself: no bias.
             MuEpsPolicy::FastObserverSteadyState
                 if disturbance == DisturbancePolicy::Feedforward =>
             {
-                self.moments.with_mu_eps(DVector::zeros(mu_d.len()))?
+                Cow::Owned(self.moments.with_mu_eps(DVector::zeros(mu_d.len()))?)
             }
             MuEpsPolicy::FastObserverSteadyState => {
-                self.moments.with_mu_eps(&self.estimator_bias * mu_d)?
+                Cow::Owned(self.moments.with_mu_eps(&self.estimator_bias * mu_d)?)
             }
-            MuEpsPolicy::Zero => self.moments.with_mu_eps(DVector::zeros(mu_d.len()))?,
+            MuEpsPolicy::Zero => Cow::Owned(self.moments.with_mu_eps(DVector::zeros(mu_d.len()))?),
         };
         let input = StepInput {
             x_hat,
@@ -434,21 +435,21 @@ impl<B: QpBackend> DeploymentAgent<B> {
         let started = Instant::now();
         let report = self.ctrl.step(&input)?;
         let solve_time = started.elapsed();
-        let mut last_plan = self.last_plan.clone();
-        let (u, applied) = match report.outcome.plan() {
+        let (u, applied, last_plan) = match report.outcome.plan() {
             // An optimal plan, or a softened one (only a controller with
             // softening returns it).
             Some(plan) => {
-                last_plan = Some((plan.U.clone(), 0));
                 let applied = match report.outcome {
                     StepOutcome::Softened { .. } => AppliedInput::Softened,
                     _ => AppliedInput::Optimal,
                 };
-                (plan.u.clone(), applied)
+                (plan.u.clone(), applied, Some((plan.U.clone(), 0)))
             }
             None => match self.policies.infeasible {
                 InfeasiblePolicy::ShiftPreviousPlan | InfeasiblePolicy::Soften => {
-                    shift_previous_plan(&mut last_plan, &self.ctrl, &input)?
+                    let mut last_plan = self.last_plan.clone();
+                    let (u, applied) = shift_previous_plan(&mut last_plan, &self.ctrl, &input)?;
+                    (u, applied, last_plan)
                 }
             },
         };

@@ -8,6 +8,6 @@ mod validate;
 
 pub(crate) use validate::{
     check_finite, check_finite_vec, check_positive, check_shape, check_square, check_symmetric,
-    check_vec_len, symmetrize,
+    check_vec_len, same_bits, symmetrize,
 };
 pub use validate::{cholesky_certificate, spectral_radius, InputError, PdCertificate};

@@ -273,6 +273,28 @@ pub(crate) fn symmetrize(s: &DMatrix<f64>) -> DMatrix<f64> {
     (s + s.transpose()) * 0.5
 }
 
+/// Whether two matrices (or vectors) have the same shape and the same
+/// entries to the bit: unlike `==`, `0.0` and `-0.0` differ. A cache keyed
+/// on it returns what recomputing would give, bit for bit.
+#[must_use]
+pub(crate) fn same_bits<R1, C1, S1, R2, C2, S2>(
+    a: &nalgebra::Matrix<f64, R1, C1, S1>,
+    b: &nalgebra::Matrix<f64, R2, C2, S2>,
+) -> bool
+where
+    R1: nalgebra::Dim,
+    C1: nalgebra::Dim,
+    R2: nalgebra::Dim,
+    C2: nalgebra::Dim,
+    S1: nalgebra::RawStorage<f64, R1, C1>,
+    S2: nalgebra::RawStorage<f64, R2, C2>,
+{
+    a.shape() == b.shape()
+        && a.iter()
+            .zip(b.iter())
+            .all(|(x, y)| x.to_bits() == y.to_bits())
+}
+
 /// Proof that a symmetric matrix is positive definite beyond rounding.
 #[derive(Debug, Clone)]
 pub struct PdCertificate {
@@ -368,6 +390,27 @@ pub fn spectral_radius(name: &str, a: &DMatrix<f64>) -> Result<f64, InputError> 
 mod tests {
     use super::*;
     use approx::assert_relative_eq;
+
+    /// `same_bits` compares shapes first, then every entry's bits: a signed
+    /// zero or one ulp apart is a difference, a copy is not.
+    #[test]
+    fn same_bits_tells_apart_signed_zeros_ulps_and_shapes() {
+        let a = DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 0.0, 2.0]);
+        assert!(same_bits(&a, &a.clone()));
+        let mut b = a.clone();
+        b[(1, 0)] = -0.0;
+        assert!(a == b, "== treats the zeros as equal");
+        assert!(!same_bits(&a, &b));
+        let mut c = a.clone();
+        c[(1, 1)] = f64::from_bits(2.0_f64.to_bits() + 1);
+        assert!(!same_bits(&a, &c));
+        let v = DVector::from_vec(vec![1.0, 0.0, 0.0, 2.0]);
+        assert!(!same_bits(
+            &a,
+            &DMatrix::from_column_slice(4, 1, v.as_slice())
+        ));
+        assert!(same_bits(&v, &v.clone()));
+    }
 
     /// `check_finite` names the first non-finite entry in column-major
     /// order, and passes a finite matrix.
