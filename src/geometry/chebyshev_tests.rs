@@ -300,3 +300,111 @@ fn the_fast_routes_lp_point_is_an_end_of_the_optimal_set() {
         );
     }
 }
+
+/// Distance from `p` to the segment `[a, b]`.
+fn to_segment(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
+    let d = sub(b, a);
+    let t = (dot(sub(p, a), d) / dot(d, d)).clamp(0.0, 1.0);
+    norm(sub(p, [a[0] + t * d[0], a[1] + t * d[1]]))
+}
+
+/// The clarabel route poses a polygon far from the origin in the frame of
+/// its bounding box's centre (`lp_frame`), and reports the LP's optimum
+/// back in the caller's frame: on two turned rectangles `2a × 2b` far
+/// from the origin (beyond `GEOM_OFFSET_REL` times their size, so that
+/// `p₀` is used, far from 0 in both coordinates), `lp_radius` is the
+/// half-width `b` and `lp_centre` lies on the optimal set, the segment of
+/// centres (by hand: `b` = 10, length `2 (a − b)`), to `10⁻⁶` of
+/// the size, the accuracy of an interior-point solve at clarabel's
+/// default tolerances (10⁻⁸ relative) with two orders to spare. A wrong
+/// shift of an offset `θ_j − h_jᵀ p₀` or of the result `x + p₀` moves
+/// them by the polygon's distance from the origin.
+#[test]
+fn the_clarabel_route_reports_its_lp_optimum_in_the_callers_frame() {
+    let (s, c) = 0.7_f64.sin_cos();
+    for ((cx, cy), a, b) in [
+        ((100_000.3, 200_000.7), 20.0, 10.0),
+        ((400_000.3, 500_000.7), 20.0, 10.0),
+    ] {
+        let H = DMatrix::from_row_slice(4, 2, &[c, s, -c, -s, -s, c, s, -c]);
+        let t = DVector::from_vec(vec![
+            c * cx + s * cy + a,
+            -(c * cx + s * cy) + a,
+            -s * cx + c * cy + b,
+            s * cx - c * cy + b,
+        ]);
+        let (normals, offsets) = unit_rows(&H, &t).unwrap();
+        assert!(lp_frame(&normals, &offsets).unwrap().is_some());
+        let lp = chebyshev_centre(&H, &t).unwrap();
+        assert_eq!(lp.status, QpStatus::Solved);
+        // The segment of centres: (cx, cy) ± (a − b) along (c, s).
+        let half = [(a - b) * c, (a - b) * s];
+        let (e0, e1) = ([cx - half[0], cy - half[1]], [cx + half[0], cy + half[1]]);
+        let size = 2.0 * a;
+        assert!(
+            (lp.lp_radius - b).abs() <= 1e-6 * size,
+            "{} vs {b}",
+            lp.lp_radius
+        );
+        assert!(
+            to_segment(lp.lp_centre, e0, e1) <= 1e-6 * size,
+            "{:?} off [{e0:?}, {e1:?}]",
+            lp.lp_centre
+        );
+    }
+}
+
+/// The enumeration keeps the first vertex of largest radius: a later
+/// feasible vertex of smaller radius does not replace it. The trapezoid
+/// `0 ≤ x ≤ 10`, `0 ≤ y ≤ 2 + x/10` has two feasible vertices of the
+/// three-row system, the discs tangent to the bottom, the top and one of
+/// the sides; by hand, at the right side `r = 3 / (1.1 + √1.01)` ≈ 1.425
+/// at `(10 − r, r)`, at the left `r = 2 / (0.9 + √1.01)` ≈ 1.050 at
+/// `(r, r)`. In both row orders the fast route's LP point is the right
+/// disc, and the refined centre equals it (the optimum is unique), to
+/// `10⁻¹⁰` (the 2 × 2 elimination of unit rows rounds to about `10⁻¹¹`
+/// here; the left disc is 0.375 away).
+#[test]
+fn the_enumeration_keeps_its_largest_vertex_in_any_row_order() {
+    let r = 3.0 / (1.1 + 1.01_f64.sqrt());
+    // Rows: bottom −y ≤ 0, top −x/10 + y ≤ 2, then the sides.
+    let (left, right) = ([-1.0, 0.0, 0.0], [1.0, 0.0, 10.0]);
+    for sides in [[left, right], [right, left]] {
+        let rows = [[0.0, -1.0, 0.0], [-0.1, 1.0, 2.0], sides[0], sides[1]];
+        let H = DMatrix::from_fn(4, 2, |i, j| rows[i][j]);
+        let t = DVector::from_fn(4, |i, _| rows[i][2]);
+        let fast = chebyshev_centre_fast(&H, &t).unwrap();
+        assert_eq!(fast.status, QpStatus::Solved);
+        for (got, want) in [
+            (fast.lp_radius, r),
+            (fast.lp_centre[0], 10.0 - r),
+            (fast.lp_centre[1], r),
+            (fast.radius, r),
+            (fast.centre[0], 10.0 - r),
+            (fast.centre[1], r),
+        ] {
+            assert!((got - want).abs() <= 1e-10, "{got} vs {want}");
+        }
+    }
+}
+
+/// A polygon of zero width, the segment `x = 1`, `0 ≤ y ≤ 2` written as
+/// the strip `1 ≤ x ≤ 1`: both routes refuse it as of zero area, with the
+/// documented tolerance `GEOM_AREA_REL · scale²`, `scale` the diagonal of
+/// the segment's bounding box, 2.
+#[test]
+fn a_polygon_of_zero_width_is_refused_with_the_area_tolerance() {
+    let (H, t) = rect(1.0, 1.0, 0.0, 2.0);
+    for route in [chebyshev_centre, chebyshev_centre_fast] {
+        match route(&H, &t) {
+            Err(GeometryError::ZeroArea { area, tolerance }) => {
+                assert_eq!(area, 0.0);
+                assert!(
+                    (tolerance - crate::prec::GEOM_AREA_REL * 4.0).abs() <= 1e-28,
+                    "{tolerance:e}"
+                );
+            }
+            other => panic!("{other:?}"),
+        }
+    }
+}
