@@ -316,6 +316,37 @@ fn an_empty_remembered_active_set_is_a_cold_start() {
     }
 }
 
+/// With warm starts off every solve is cold, even one of a QP of the same
+/// dimensions after a solve that ended with a row active; with them on,
+/// that second solve starts from the remembered active set. By hand:
+/// `min ½‖x‖² − 3 x₀` s.t. `x₀ ≤ 2` has its minimum `(2, 0)` on the row.
+#[test]
+fn warm_starts_off_make_every_solve_cold() {
+    let on_the_row = qp(
+        DMatrix::identity(2, 2),
+        &[-3.0, 0.0],
+        DMatrix::from_row_slice(1, 2, &[1.0, 0.0]),
+        &[2.0],
+    );
+    let warm = Start::Warm {
+        kept: 1,
+        offered: 1,
+    };
+    for (warm_start, second) in [(true, warm), (false, Start::Cold)] {
+        let settings = ActiveSetSettings::default().with_warm_start(warm_start);
+        let mut solver = ActiveSetBackend::new(settings).unwrap();
+        for start in [Start::Cold, second] {
+            let sol = solver.solve(&on_the_row).unwrap();
+            assert_eq!(
+                (sol.status, sol.x.as_slice()),
+                (QpStatus::Solved, &[2.0, 0.0][..])
+            );
+            assert_eq!(solver.active_set(), &[0]);
+            assert_eq!(solver.last_start(), start, "warm_start = {warm_start}");
+        }
+    }
+}
+
 /// A row counts as violated only when `g_iᵀ x − h_i` exceeds the allowance
 /// `tol (1 + |h_i| + ‖g_i‖₁ ‖x‖_∞)` (`tol` =
 /// [`ActiveSetSettings::feasibility_tol`]). By hand, one variable,
