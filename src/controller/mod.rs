@@ -356,14 +356,15 @@ impl<B: QpBackend> Ccmpc<B> {
 
     /// The position covariances `P_l` of (17) and a certified lower bound on
     /// `λ_min(Σ_Ξ(k))` (Proposition 2): the cached ones when `Σ_ε(k−1)`
-    /// equals the cached `Σ_ε(k−1)` exactly, else from the split
+    /// is the cached `Σ_ε(k−1)` to the bit (`same_bits`: `−0.0` is not
+    /// `0.0`, so the cache gives what recomputing would), else from the split
     /// `Σ_Ξ(k) = C + F̃ Σ_ε(k−1) F̃ᵀ` with `C` certified once (module docs).
     fn covariance_blocks(
         &mut self,
         Sigma_eps_prev: &DMatrix<f64>,
     ) -> Result<CovarianceCache, ControllerError> {
         if let Some(c) = self.cache.take() {
-            if &c.Sigma_eps_prev == Sigma_eps_prev {
+            if same_bits(&c.Sigma_eps_prev, Sigma_eps_prev) {
                 return Ok(c);
             }
         }
