@@ -369,14 +369,11 @@ fn outer_step(
         scenario,
         fast,
         process_base,
-        measurement,
         estimator,
+        ..
     } = setup;
     let t = &scenario.timing;
-    let layout = fast.plant.model().layout();
-    let (ix, iy) = (layout.x_index(), layout.y_index());
     let ratio = (t.T_out / t.T_in).round() as usize;
-    let fine_every = ((0.01 / t.T_in).round() as usize).max(1);
 
     let time = k as f64 * t.T_out;
     let mu_d = DVector::from_vec(scenario.gust.mu_d(time));
@@ -470,54 +467,22 @@ fn outer_step(
             }
         }
     }
-    let cells = &round.cells;
-    let steps = &round.steps;
+    let (cells, steps) = (&round.cells, &round.steps);
+    let laws = Laws {
+        steps: &laws,
+        distinct: &distinct,
+    };
     let inner_steps = |(i, ((v, metrics), fine)): (
         usize,
         ((&mut Vehicle, &mut AgentMetrics), &mut Vec<FineSample>),
     )| {
-        let mut path = Vec::with_capacity(laws.len());
-        for (j, &(t_in, law)) in laws.iter().enumerate() {
-            let (_, mu_in, process) = &distinct[law];
-            let step = v
-                .plant
-                .step(&v.command, process, measurement, &mut v.rng)
-                .map_err(sim_error(i, t_in))
-                .and_then(|rec| {
-                    v.r.copy_from_slice(rec.reference.as_slice());
-                    v.y.copy_from_slice(v.y_prev.as_slice());
-                    observe(setup, v, mu_in)?;
-                    Ok(rec)
-                });
-            let rec = match step {
-                Ok(rec) => rec,
-                Err(e) => {
-                    let failure = Some(Failure::at(t_in, Some(i))(e));
-                    return VehiclePath { path, failure };
-                }
-            };
-            v.y_prev = rec.measurement;
-            let pos = [rec.state[X], rec.state[Y]];
-            // The square root of the sum of squares rather than `hypot`,
-            // whose guard against overflow (errors beyond 1e154 m) cost
-            // a twentieth of the run.
-            let (ex, ey) = (pos[0] - v.x_hat[ix], pos[1] - v.x_hat[iy]);
-            let e = (ex * ex + ey * ey).sqrt();
-            metrics.record(e, cells[i].polygon.violation(pos));
-            if (j + 1) % fine_every == 0 {
-                let centre = steps[i].centre.centre;
-                fine.push(FineSample {
-                    t: t_in + t.T_in,
-                    distance_to_centre: (pos[0] - centre[0]).hypot(pos[1] - centre[1]),
-                    estimation_error: e,
-                });
-            }
-            path.push([v.plant.state()[X], v.plant.state()[Y]]);
-        }
-        VehiclePath {
-            path,
-            failure: None,
-        }
+        let flight = Flight {
+            cell: &cells[i].polygon,
+            centre: steps[i].centre.centre,
+            metrics,
+            fine,
+        };
+        fly(setup, i, v, &laws, flight)
     };
     let paths: Vec<VehiclePath> = if crate::parallel::on_caller() {
         vehicles
@@ -540,7 +505,7 @@ fn outer_step(
     // distance between agents, exact, in O(N) per step (a Verlet list:
     // experiment::proximity).
     let done = paths.iter().map(|p| p.path.len()).min().unwrap_or(0);
-    for (j, (t_in, _)) in laws.iter().enumerate().take(done) {
+    for (j, (t_in, _)) in laws.steps.iter().enumerate().take(done) {
         record.positions.clear();
         record.positions.extend(paths.iter().map(|p| p.path[j]));
         record.proximity.observe(&record.positions, t_in + t.T_in);
@@ -573,6 +538,87 @@ fn outer_step(
         }
     }
     failure.map_or(Ok(()), Err)
+}
+
+/// The disturbance laws of the inner steps of one outer step: per step,
+/// its time and an index into `distinct`, the distinct `(μ_d, μ_δ^in,
+/// process noise)` of the outer step.
+struct Laws<'a> {
+    steps: &'a [(f64, usize)],
+    distinct: &'a [(Vec<f64>, DVector<f64>, ProcessNoise)],
+}
+
+/// What one vehicle's inner steps read and record: its cell and centre of
+/// the round, its metrics and its 10 ms samples.
+struct Flight<'a> {
+    cell: &'a ConvexPolygon,
+    centre: [f64; 2],
+    metrics: &'a mut AgentMetrics,
+    fine: &'a mut Vec<FineSample>,
+}
+
+/// Vehicle `i`'s inner steps of one outer step under `laws`: the plant with
+/// its inner loops and noise, then the 1 ms observer; its positions after
+/// each step, and the failure that ended them early, if one did.
+fn fly(
+    setup: &Setup<'_>,
+    i: usize,
+    v: &mut Vehicle,
+    laws: &Laws<'_>,
+    flight: Flight<'_>,
+) -> VehiclePath {
+    let Flight {
+        cell,
+        centre,
+        metrics,
+        fine,
+    } = flight;
+    let t = &setup.scenario.timing;
+    let layout = setup.fast.plant.model().layout();
+    let (ix, iy) = (layout.x_index(), layout.y_index());
+    let fine_every = ((0.01 / t.T_in).round() as usize).max(1);
+    let measurement = &setup.measurement;
+    let mut path = Vec::with_capacity(laws.steps.len());
+    for (j, &(t_in, law)) in laws.steps.iter().enumerate() {
+        let (_, mu_in, process) = &laws.distinct[law];
+        let step = v
+            .plant
+            .step(&v.command, process, measurement, &mut v.rng)
+            .map_err(sim_error(i, t_in))
+            .and_then(|rec| {
+                v.r.copy_from_slice(rec.reference.as_slice());
+                v.y.copy_from_slice(v.y_prev.as_slice());
+                observe(setup, v, mu_in)?;
+                Ok(rec)
+            });
+        let rec = match step {
+            Ok(rec) => rec,
+            Err(e) => {
+                let failure = Some(Failure::at(t_in, Some(i))(e));
+                return VehiclePath { path, failure };
+            }
+        };
+        v.y_prev = rec.measurement;
+        let pos = [rec.state[X], rec.state[Y]];
+        // The square root of the sum of squares rather than `hypot`,
+        // whose guard against overflow (errors beyond 1e154 m) cost
+        // a twentieth of the run.
+        let (ex, ey) = (pos[0] - v.x_hat[ix], pos[1] - v.x_hat[iy]);
+        let e = (ex * ex + ey * ey).sqrt();
+        metrics.record(e, cell.violation(pos));
+        if (j + 1) % fine_every == 0 {
+            fine.push(FineSample {
+                t: t_in + t.T_in,
+                distance_to_centre: (pos[0] - centre[0]).hypot(pos[1] - centre[1]),
+                estimation_error: e,
+            });
+        }
+        path.push([v.plant.state()[X], v.plant.state()[Y]]);
+    }
+    VehiclePath {
+        path,
+        failure: None,
+    }
 }
 
 /// One step of a vehicle's 1 ms observer with its reference `v.r` and
