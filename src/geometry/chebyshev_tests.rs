@@ -398,7 +398,7 @@ fn a_polygon_of_zero_width_is_refused_with_the_area_tolerance() {
     for route in [chebyshev_centre, chebyshev_centre_fast] {
         match route(&H, &t) {
             Err(GeometryError::ZeroArea { area, tolerance }) => {
-                assert_eq!(area, 0.0);
+                assert_eq!(area.to_bits(), 0.0_f64.to_bits());
                 assert!(
                     (tolerance - crate::prec::GEOM_AREA_REL * 4.0).abs() <= 1e-28,
                     "{tolerance:e}"
