@@ -7,6 +7,20 @@ fn rect(x0: f64, x1: f64, y0: f64, y1: f64) -> (DMatrix<f64>, DVector<f64>) {
     (H, DVector::from_vec(vec![x1, -x0, y1, -y0]))
 }
 
+/// The rectangle `2a × 2b` centred at `(cx, cy)`, turned by 0.7 rad: its
+/// long axis along `(cos 0.7, sin 0.7)`.
+fn turned_rectangle((cx, cy): (f64, f64), a: f64, b: f64) -> (DMatrix<f64>, DVector<f64>) {
+    let (s, c) = 0.7_f64.sin_cos();
+    let H = DMatrix::from_row_slice(4, 2, &[c, s, -c, -s, -s, c, s, -c]);
+    let t = DVector::from_vec(vec![
+        c * cx + s * cy + a,
+        -(c * cx + s * cy) + a,
+        -s * cx + c * cy + b,
+        s * cx - c * cy + b,
+    ]);
+    (H, t)
+}
+
 fn frame_of(H: &DMatrix<f64>, t: &DVector<f64>) -> Result<Option<[f64; 2]>, InputError> {
     let (normals, offsets) = unit_rows(H, t).unwrap();
     lp_frame(&normals, &offsets)
@@ -253,15 +267,8 @@ fn the_fast_route_solves_a_triangle_far_from_the_origin() {
 /// feasible and the fast route fails).
 #[test]
 fn the_fast_routes_lp_point_is_an_end_of_the_optimal_set() {
-    let turned = |(cx, cy): (f64, f64), a: f64, b: f64| {
-        let (s, c) = 0.7_f64.sin_cos();
-        let H = DMatrix::from_row_slice(4, 2, &[c, s, -c, -s, -s, c, s, -c]);
-        let t = DVector::from_vec(vec![
-            c * cx + s * cy + a,
-            -(c * cx + s * cy) + a,
-            -s * cx + c * cy + b,
-            s * cx - c * cy + b,
-        ]);
+    let turned = |centre: (f64, f64), a: f64, b: f64| {
+        let (H, t) = turned_rectangle(centre, a, b);
         (H, t, b, 2.0 * (a - b))
     };
     let small = rect(0.0, 1e-3, 0.0, 1e-10);
@@ -326,13 +333,7 @@ fn the_clarabel_route_reports_its_lp_optimum_in_the_callers_frame() {
         ((100_000.3, 200_000.7), 20.0, 10.0),
         ((400_000.3, 500_000.7), 20.0, 10.0),
     ] {
-        let H = DMatrix::from_row_slice(4, 2, &[c, s, -c, -s, -s, c, s, -c]);
-        let t = DVector::from_vec(vec![
-            c * cx + s * cy + a,
-            -(c * cx + s * cy) + a,
-            -s * cx + c * cy + b,
-            s * cx - c * cy + b,
-        ]);
+        let (H, t) = turned_rectangle((cx, cy), a, b);
         let (normals, offsets) = unit_rows(&H, &t).unwrap();
         assert!(lp_frame(&normals, &offsets).unwrap().is_some());
         let lp = chebyshev_centre(&H, &t).unwrap();
