@@ -34,7 +34,7 @@ use ccmpc::{
     AgentPolicies, Ccmpc, CcmpcSettings, CentreRoute, ConvexPolygon, DeploymentAgent,
     PositionSetup, QpBackend, SelectedBackend,
 };
-use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use criterion::{criterion_group, criterion_main, BatchSize, BenchmarkId, Criterion};
 
 /// The §4.4 start.
 const AGENTS: [[f64; 2]; 4] = ccmpc::paper::STARTS;
@@ -80,15 +80,12 @@ fn whole_step<B: QpBackend>(
     agent: &mut DeploymentAgent<B>,
     w: &ConvexPolygon,
     x_hat: &DVector<f64>,
-    moments: &ErrorMoments,
+    moments: ErrorMoments,
+    mu_d: &DVector<f64>,
 ) {
     let cell = voronoi_cell(w, &AGENTS, AGENT).expect("cell");
-    agent.set_moments(moments.clone()).expect("moments");
-    black_box(
-        agent
-            .control(x_hat, &cell.polygon, &DVector::zeros(4))
-            .expect("step"),
-    );
+    agent.set_moments(moments).expect("moments");
+    black_box(agent.control(x_hat, &cell.polygon, mu_d).expect("step"));
 }
 
 /// The step input of agent 2 in `cell`.
@@ -194,8 +191,14 @@ fn parts(c: &mut Criterion) {
         // The whole step with converged moments: they are a fixed point, so
         // the covariance cache hits at every step.
         let mut agent = DeploymentAgent::new(ctrl.clone(), Default::default()).expect("agent");
+        // The moments are reset before every step, their copy made outside
+        // the timing (`iter_batched`): a closed loop advances them in place.
         g.bench_function("whole_step_converged", |b| {
-            b.iter(|| whole_step(&mut agent, &w, &x_hat, &moments))
+            b.iter_batched(
+                || moments.clone(),
+                |m| whole_step(&mut agent, &w, &x_hat, m, &mu_d),
+                BatchSize::SmallInput,
+            )
         });
         // The same with the Chebyshev centre by enumeration (`CentreRoute::
         // Enumeration`, the large-fleet setting): no clarabel call with the
@@ -206,7 +209,11 @@ fn parts(c: &mut Criterion) {
         };
         let mut fast_agent = DeploymentAgent::new(ctrl.clone(), policies).expect("agent");
         g.bench_function("whole_step_converged_enumeration", |b| {
-            b.iter(|| whole_step(&mut fast_agent, &w, &x_hat, &moments))
+            b.iter_batched(
+                || moments.clone(),
+                |m| whole_step(&mut fast_agent, &w, &x_hat, m, &mu_d),
+                BatchSize::SmallInput,
+            )
         });
         // A new Σ_ε(k−1) at every step (the transient of Proposition 1):
         // two covariances that differ by a factor 1 + 1e-12, alternated, so
@@ -217,10 +224,14 @@ fn parts(c: &mut Criterion) {
         let pair = [fresh, other];
         let mut k = 0usize;
         g.bench_function("whole_step_new_covariance", |b| {
-            b.iter(|| {
-                k += 1;
-                whole_step(&mut agent, &w, &x_hat, &pair[k % 2])
-            })
+            b.iter_batched(
+                || {
+                    k += 1;
+                    pair[k % 2].clone()
+                },
+                |m| whole_step(&mut agent, &w, &x_hat, m, &mu_d),
+                BatchSize::SmallInput,
+            )
         });
         g.finish();
     }

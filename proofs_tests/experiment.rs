@@ -176,11 +176,11 @@ fn infeasible_steps_are_counted_and_handled() {
 
 /// The centre route `centre_lp = "enumeration"` (an extension for speed)
 /// against clarabel's LP, both on the active set, in closed loop. The
-/// seeded §4.4 run: the same trajectories to `1e-8` m (measured `2.3e-10`)
+/// seeded §4.4 run: the same trajectories to `1e-8` m (measured `6.7e-11`)
 /// and the same outcomes. The noise-free run is identical before the gust;
 /// after it the four cells are nearly rectangular, the midpoint of their
 /// segment of centres is ill-conditioned, and the `1e-12`-level difference
-/// of the two routes' radii grows to `1.5e-4` m (measured): still below the
+/// of the two routes' radii grows to `9.8e-5` m (measured): still below the
 /// snapshots' millimetre, with the same outcomes
 /// (`docs/performance.md#centre-route`).
 #[test]

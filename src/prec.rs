@@ -238,6 +238,19 @@ pub const CHEBYSHEV_BRACKET_REL: f64 = 1e-13;
 /// refinement falls back to `[0, scale]`.
 pub const CHEBYSHEV_LP_BRACKET_REL: f64 = 1e-6;
 
+/// Half-width of the bracket around the radius of the vertex enumeration
+/// ([`chebyshev_centre_fast`](crate::geometry::chebyshev::chebyshev_centre_fast)),
+/// relative to the scale, from which its refinement starts: 0.4 of
+/// [`CHEBYSHEV_BRACKET_REL`], so that the whole bracket is narrower than
+/// the final width even after rounding.
+///
+/// The vertex's radius solves three facet equations, exact to a few
+/// `ε · scale`, and the emptiness test is exact to a few `ε · scale` too,
+/// so a bracket of `0.8 ·` the final width around it brackets the optimum
+/// and needs no bisection. If it does not bracket, the refinement widens it
+/// to [`CHEBYSHEV_LP_BRACKET_REL`], then to `[0, scale]`.
+pub const CHEBYSHEV_VERTEX_BRACKET_REL: f64 = 0.4 * CHEBYSHEV_BRACKET_REL;
+
 /// Slack, relative to the scale, below which a facet counts as touching
 /// the Chebyshev disc (reported in `ChebyshevCentre::touching`).
 ///

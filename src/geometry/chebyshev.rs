@@ -24,8 +24,8 @@ use super::polygon::unit_rows;
 use super::GeometryError;
 use crate::linalg::{check_finite, check_finite_vec, check_vec_len, InputError};
 use crate::prec::{
-    CHEBYSHEV_BRACKET_REL, CHEBYSHEV_LP_BRACKET_REL, CHEBYSHEV_TOUCH_REL, GEOM_MAX_COORD,
-    GEOM_OFFSET_REL, GEOM_ON_LINE_REL,
+    CHEBYSHEV_BRACKET_REL, CHEBYSHEV_LP_BRACKET_REL, CHEBYSHEV_TOUCH_REL,
+    CHEBYSHEV_VERTEX_BRACKET_REL, GEOM_MAX_COORD, GEOM_OFFSET_REL, GEOM_ON_LINE_REL,
 };
 use crate::qp::{ClarabelBackend, DenseQp, QpBackend, QpError, QpStatus};
 
@@ -170,7 +170,7 @@ pub fn chebyshev_centre(
     if sol.status != QpStatus::Solved {
         return Ok(out);
     }
-    refine(&normals, &offsets, &mut out)?;
+    refine(&normals, &offsets, &[CHEBYSHEV_LP_BRACKET_REL], &mut out)?;
     Ok(out)
 }
 
@@ -248,7 +248,12 @@ pub const FAST_ROUTE_MAX_ROWS: usize = 24;
 ///
 /// over the triples `a < b < c` with an invertible system (`O(s⁴)` in all).
 /// That radius replaces clarabel's in the same refinement, so the centre
-/// is defined exactly as in [`chebyshev_centre`]. Whenever the enumeration
+/// is defined exactly as in [`chebyshev_centre`]; being exact to rounding,
+/// it starts the bisection from a bracket of the final width
+/// ([`CHEBYSHEV_VERTEX_BRACKET_REL`] on either side, widened to
+/// [`CHEBYSHEV_LP_BRACKET_REL`], then to `[0, scale]`, where that does not
+/// bracket), so that a centre costs 4 emptiness tests instead of about
+/// 29. Whenever the enumeration
 /// cannot decide (a polygon that is empty, unbounded, of zero area, with
 /// more than [`FAST_ROUTE_MAX_ROWS`] rows, or no feasible triple), the
 /// clarabel route is called instead, so the outcome and the statuses are
@@ -306,7 +311,15 @@ pub fn chebyshev_centre_fast(
         lp_radius: r,
         touching: Vec::new(),
     };
-    refine(&normals, &offsets, &mut out)?;
+    // The vertex's radius is exact to a few `ε · scale`: a bracket of the
+    // final width around it needs no bisection; clarabel's margin, then
+    // `[0, scale]`, if it does not bracket.
+    refine(
+        &normals,
+        &offsets,
+        &[CHEBYSHEV_VERTEX_BRACKET_REL, CHEBYSHEV_LP_BRACKET_REL],
+        &mut out,
+    )?;
     Ok(out)
 }
 
@@ -349,14 +362,21 @@ fn best_vertex(normals: &[[f64; 2]], offsets: &[f64], scale: f64) -> Option<([f6
 }
 
 /// Midpoint of the optimal set, by bisection on the radius (see
-/// [`chebyshev_centre`]).
+/// [`chebyshev_centre`]), from a bracket around `out.lp_radius`: each end
+/// is the first of `margins` (relative half-widths, narrowest first) at
+/// which it brackets the optimum (the inner set non-empty at the lower
+/// end, empty at the upper), else `0` or `scale`. Returns the number of
+/// emptiness tests it made.
 fn refine(
     normals: &[[f64; 2]],
     offsets: &[f64],
+    margins: &[f64],
     out: &mut ChebyshevCentre,
-) -> Result<(), GeometryError> {
+) -> Result<usize, GeometryError> {
     let mut seg: Vec<LineSegment> = Vec::with_capacity(normals.len());
+    let tests = std::cell::Cell::new(0);
     let nonempty = |r: f64, seg: &mut Vec<LineSegment>| -> Result<bool, GeometryError> {
+        tests.set(tests.get() + 1);
         match halfplane_segments(normals, offsets, r, seg) {
             HpOutcome::Unbounded => Err(GeometryError::Unbounded),
             HpOutcome::Bounded => Ok(!seg.is_empty()),
@@ -367,16 +387,23 @@ fn refine(
     }
     let ends: Vec<[f64; 2]> = seg.iter().flat_map(|s| [s.start, s.end]).collect();
     let scale = bbox_diagonal(&ends);
-    let margin = CHEBYSHEV_LP_BRACKET_REL * scale;
-    let mut lo = (out.lp_radius - margin).max(0.0);
-    if !nonempty(lo, &mut seg)? {
-        lo = 0.0;
+    let mut lo = 0.0;
+    for rel in margins {
+        let guess = (out.lp_radius - rel * scale).max(0.0);
+        if nonempty(guess, &mut seg)? {
+            lo = guess;
+            break;
+        }
     }
-    let mut hi = out.lp_radius.max(0.0) + margin;
-    if nonempty(hi, &mut seg)? {
-        // The inradius is at most half the diameter, which is at most the
-        // bounding-box diagonal.
-        hi = scale;
+    // The inradius is at most half the diameter, which is at most the
+    // bounding-box diagonal.
+    let mut hi = scale;
+    for rel in margins {
+        let guess = out.lp_radius.max(0.0) + rel * scale;
+        if !nonempty(guess, &mut seg)? {
+            hi = guess;
+            break;
+        }
     }
     let width = CHEBYSHEV_BRACKET_REL * scale;
     let mut steps = 0;
@@ -423,7 +450,7 @@ fn refine(
     out.centre = c;
     out.radius = radius;
     out.optimal_set = [e0, e1];
-    Ok(())
+    Ok(tests.get())
 }
 
 #[cfg(test)]

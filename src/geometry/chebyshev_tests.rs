@@ -409,3 +409,85 @@ fn a_polygon_of_zero_width_is_refused_with_the_area_tolerance() {
         }
     }
 }
+
+/// The enumeration's refinement starts from a bracket of the final width
+/// around the vertex's radius (`CHEBYSHEV_VERTEX_BRACKET_REL` on either
+/// side): on 500 random polygons (3 to 10 tangent lines of a disc at
+/// random angles and distances, sizes `10⁻³` to `10³`, up to ten sizes
+/// from the origin), it brackets at once, so a centre costs 4 emptiness
+/// tests (the empty check, one per end, the final sliver; no halving), and its centre and radius are those of the bracket
+/// around clarabel's margin `CHEBYSHEV_LP_BRACKET_REL` (the former start)
+/// to `1e-9 · size`, the agreement documented between the two routes. A
+/// guess off by `10⁻⁸ · scale`, which the narrow bracket cannot hold,
+/// falls back to the wider one and gives the same centre.
+#[test]
+fn the_vertex_bracket_needs_no_bisection_and_keeps_the_centre() {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    let mut cases = 0;
+    while cases < 500 {
+        let sides = rng.random_range(3..=10);
+        let mut angles: Vec<f64> = (0..sides)
+            .map(|_| rng.random_range(0.0..std::f64::consts::TAU))
+            .collect();
+        angles.sort_by(f64::total_cmp);
+        let gap = angles
+            .windows(2)
+            .map(|w| w[1] - w[0])
+            .chain([angles[0] + std::f64::consts::TAU - angles[sides - 1]])
+            .fold(0.0, f64::max);
+        if gap > std::f64::consts::PI - 0.1 {
+            continue; // unbounded or nearly so
+        }
+        cases += 1;
+        let size = 10f64.powf(rng.random_range(-3.0..3.0));
+        let c = [
+            rng.random_range(-10.0..10.0) * size,
+            rng.random_range(-10.0..10.0) * size,
+        ];
+        let mut H = DMatrix::zeros(sides, 2);
+        let mut t = DVector::zeros(sides);
+        for (j, a) in angles.iter().enumerate() {
+            let n = [a.cos(), a.sin()];
+            H[(j, 0)] = n[0];
+            H[(j, 1)] = n[1];
+            t[j] = dot(n, c) + rng.random_range(0.5..1.5) * size;
+        }
+        let fast = chebyshev_centre_fast(&H, &t).unwrap();
+        assert_eq!(fast.status, QpStatus::Solved);
+        let (normals, offsets) = unit_rows(&H, &t).unwrap();
+        let from = |lp_radius: f64| ChebyshevCentre {
+            lp_radius,
+            ..fast.clone()
+        };
+        let mut narrow = from(fast.lp_radius);
+        let narrow_tests = refine(
+            &normals,
+            &offsets,
+            &[CHEBYSHEV_VERTEX_BRACKET_REL, CHEBYSHEV_LP_BRACKET_REL],
+            &mut narrow,
+        )
+        .unwrap();
+        assert_eq!(narrow_tests, 4, "{H} {t}");
+        assert_eq!(narrow, fast);
+        let mut wide = from(fast.lp_radius);
+        let wide_tests =
+            refine(&normals, &offsets, &[CHEBYSHEV_LP_BRACKET_REL], &mut wide).unwrap();
+        assert!(wide_tests > 20, "{wide_tests}");
+        let tol = 1e-9 * size;
+        let near = |a: &ChebyshevCentre| {
+            norm(sub(a.centre, wide.centre)) <= tol && (a.radius - wide.radius).abs() <= tol
+        };
+        assert!(near(&narrow), "{:?} vs {:?}", narrow.centre, wide.centre);
+        let mut off = from(fast.lp_radius + 1e-8 * size);
+        let off_tests = refine(
+            &normals,
+            &offsets,
+            &[CHEBYSHEV_VERTEX_BRACKET_REL, CHEBYSHEV_LP_BRACKET_REL],
+            &mut off,
+        )
+        .unwrap();
+        assert!(off_tests > 5, "{off_tests}");
+        assert!(near(&off), "{:?} vs {:?}", off.centre, wide.centre);
+    }
+}
