@@ -33,6 +33,7 @@ mod scenario_inputs;
 mod soft_constraints;
 mod soft_policy;
 mod tightening;
+mod vehicles;
 mod verify_coverage;
 mod verify_plans;
 mod verify_propositions;

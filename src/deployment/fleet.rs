@@ -7,6 +7,7 @@ use rayon::prelude::*;
 use thiserror::Error;
 
 use super::agent::{AgentError, AgentStep, DeploymentAgent};
+use crate::eq02_discretisation::DiscreteModel;
 use crate::eq06_voronoi_cell::{voronoi_partition, TieGroup, VoronoiCell};
 use crate::geometry::{ConvexPolygon, GeometryError};
 use crate::linalg::{check_finite_vec, check_vec_len, InputError};
@@ -150,18 +151,10 @@ impl<B: QpBackend + Send> Fleet<B> {
         let mut estimate_outside_region = vec![false; n_agents];
         let mut positions = Vec::with_capacity(n_agents);
         for (i, (agent, x_hat)) in self.agents.iter().zip(estimates).enumerate() {
-            let model = agent.plant().model();
-            let checked = check_vec_len("x_hat", x_hat, model.n())
-                .and_then(|()| check_finite_vec("x_hat", x_hat));
-            checked.map_err(|source| FleetError::Estimate { agent: i, source })?;
-            let layout = model.layout();
-            let p = [x_hat[layout.x_index()], x_hat[layout.y_index()]];
-            if self.region.violation(p) > 0.0 {
-                estimate_outside_region[i] = true;
-                positions.push(self.region.nearest_point(p));
-            } else {
-                positions.push(p);
-            }
+            let (p, outside) = generator(&self.region, agent.plant().model(), x_hat)
+                .map_err(|source| FleetError::Estimate { agent: i, source })?;
+            estimate_outside_region[i] = outside;
+            positions.push(p);
         }
         let partition = voronoi_partition(&self.region, &positions)?;
         let cells = partition.cells;
@@ -200,4 +193,27 @@ impl<B: QpBackend + Send> Fleet<B> {
             ties: partition.ties,
         })
     }
+}
+
+/// The generator of an agent's cell in a round: the position of its
+/// estimate `x_hat` of `model`'s state, or, for a position outside
+/// `region`, the nearest point of `region` (then `true`).
+///
+/// # Errors
+/// [`InputError`] for an estimate of the wrong length or with a non-finite
+/// entry.
+pub(crate) fn generator(
+    region: &ConvexPolygon,
+    model: &DiscreteModel,
+    x_hat: &DVector<f64>,
+) -> Result<([f64; 2], bool), InputError> {
+    check_vec_len("x_hat", x_hat, model.n())?;
+    check_finite_vec("x_hat", x_hat)?;
+    let layout = model.layout();
+    let p = [x_hat[layout.x_index()], x_hat[layout.y_index()]];
+    Ok(if region.violation(p) > 0.0 {
+        (region.nearest_point(p), true)
+    } else {
+        (p, false)
+    })
 }

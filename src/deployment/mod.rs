@@ -21,6 +21,7 @@ mod plant;
 mod policy;
 
 pub use agent::{AgentError, AgentStep, DeploymentAgent};
+pub(crate) use fleet::generator;
 pub use fleet::{Fleet, FleetError, FleetRound};
 pub use plant::{Plant, PlantError};
 pub use policy::{

@@ -14,6 +14,8 @@
 //! by the rate-limited references and the measurement (Fig. 1).
 
 mod build;
+mod collector;
+mod vehicle;
 
 use std::time::Instant;
 
@@ -22,15 +24,16 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use thiserror::Error;
 
-use build::{augmented, fleet, noise, vehicles};
+use build::{fleet, noise, plants, vehicle, Plants};
+pub use collector::{RunCollector, VehicleEnd};
+pub use vehicle::{VehicleFlight, VehicleRun, VehicleStep};
 
-use super::proximity::Proximity;
-use super::report::{Collected, FineSample, RunResult, RunSink, RunStop, StepRow};
-use super::runner::error_chain;
+use super::report::{Collected, FineSample, RunResult, RunSink, StepRow};
 use super::scenario::{Scenario, ScenarioError};
-use super::tally::{AgentMetrics, Extent, Tally, Totals};
-use crate::deployment::{AgentError, Fleet, FleetError};
+use super::tally::AgentMetrics;
+use crate::deployment::{AgentError, AgentStep, Fleet, FleetError};
 use crate::eq03_observer::ObserverError;
+use crate::eq06_voronoi_cell::{TieGroup, VoronoiCell};
 use crate::ext_offset_free::{DisturbancePolicy, OffsetFreeError};
 use crate::geometry::{ConvexPolygon, GeometryError};
 use crate::paper::{PositionSetup, SetupError};
@@ -112,6 +115,13 @@ pub enum ExperimentError {
         /// Why (the I/O error's message).
         message: String,
     },
+    /// Extension beyond the paper (vehicles run on their own:
+    /// [`VehicleRun`], [`RunCollector`]): what was handed over does not
+    /// match the fleet (a neighbour's estimate of an agent that is not
+    /// another of the fleet, steps or flights of a round not one per agent
+    /// in order, a flight before its round's step).
+    #[error("{0}")]
+    Vehicles(String),
 }
 
 /// One simulated vehicle: the nonlinear quadrotor with its inner loops, its
@@ -129,6 +139,8 @@ struct Vehicle {
     r: DVector<f64>,
     y: DVector<f64>,
     next: DVector<f64>,
+    /// What its inner steps and rounds measured.
+    metrics: AgentMetrics,
 }
 
 /// The mean of `v`'s entries, 0 for none.
@@ -144,45 +156,27 @@ fn sim_error(agent: usize, t: f64) -> impl Fn(SimError) -> ExperimentError {
     move |source| ExperimentError::Simulation { agent, t, source }
 }
 
-/// A failure of the loop: what failed, when, and which agent's.
-struct Failure {
-    error: ExperimentError,
-    t: f64,
-    agent: Option<usize>,
+/// What stopped a run: what failed, when, and which agent's (none for a
+/// round, a law of the gust or the output).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunFailure {
+    /// What failed.
+    pub error: ExperimentError,
+    /// The simulated time of the failure, s.
+    pub t: f64,
+    /// The agent whose step failed, if one did.
+    pub agent: Option<usize>,
 }
 
-impl Failure {
-    fn at(t: f64, agent: Option<usize>) -> impl Fn(ExperimentError) -> Box<Failure> {
-        move |error| Box::new(Failure { error, t, agent })
+impl RunFailure {
+    fn at(t: f64, agent: Option<usize>) -> impl Fn(ExperimentError) -> Box<RunFailure> {
+        move |error| Box::new(RunFailure { error, t, agent })
     }
 }
 
-/// One vehicle's inner steps of an outer step: its positions after each,
-/// and the failure that ended them early, if one did.
-struct VehiclePath {
-    path: Vec<[f64; 2]>,
-    failure: Option<Box<Failure>>,
-}
-
-/// What the loop has recorded so far: kept when it stops.
-struct Record<'s> {
-    /// Where the rows and samples go.
-    sink: &'s mut dyn RunSink,
-    /// The summary so far.
-    tally: Tally,
-    /// Per agent, the 10 ms samples of the current outer step (a buffer).
-    fine: Vec<Vec<FineSample>>,
-    /// The running minimum distance between agents.
-    proximity: Proximity,
-    /// The true positions of the last inner step (a buffer).
-    positions: Vec<[f64; 2]>,
-    inner_steps: usize,
-    rounds_with_ties: usize,
-}
-
 /// What the loop runs on, built once before the first step.
-struct Setup<'a> {
-    scenario: &'a Scenario,
+struct Setup {
+    scenario: Scenario,
     fast: PositionSetup,
     process_base: ProcessNoise,
     measurement: MeasurementNoise,
@@ -271,314 +265,236 @@ pub fn run_with(
     scenario: &Scenario,
     sink: &mut dyn RunSink,
 ) -> Result<super::Summary, ExperimentError> {
-    scenario.validate()?;
     let wall = Instant::now();
-    let (c, t) = (&scenario.controller, &scenario.timing);
-    let region = ConvexPolygon::from_vertices(scenario.region.vertices.clone())
-        .map_err(ExperimentError::Region)?;
-    let pred = scenario.position_setup(t.T_out, &c.prediction_weights())?;
-    let fast = scenario.position_setup(t.T_in, &c.fast_weights())?;
-    // Under `estimated` the controller and the 1 ms observer run on the
-    // augmented plants; the simulation's noise stays that of `fast`.
-    let (pred, estimator) = match c.disturbance {
-        DisturbancePolicy::Estimated => {
-            let (pred_a, fast_a) = augmented(scenario, &pred, &fast)?;
-            (pred_a, Some(fast_a))
-        }
-        _ => (pred, None),
-    };
+    let Plants {
+        region,
+        pred,
+        fast,
+        estimator,
+        n_d,
+    } = plants(scenario)?;
     let estimating = estimator.as_ref().unwrap_or(&fast);
-    // The disturbance states of `estimated` (0 otherwise), after the 4 of
-    // (18).
-    let n_d = estimating.plant.model().n() - fast.plant.model().n();
     let mut fleet = fleet(scenario, region, (&pred, estimating), n_d)?;
     let (process_base, measurement) = noise(scenario, &fast)?;
-    let mut vehicles = vehicles(scenario, &measurement, n_d)?;
-    let ss = fast.plant.steady_state_error_covariance()?;
+    let mut vehicles = (0..scenario.agents.len())
+        .map(|i| vehicle(scenario, &measurement, n_d, i))
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut collector = RunCollector::new(scenario, sink)?;
+    collector.wall = wall;
 
-    let n_agents = vehicles.len();
-    let outer_steps = (t.duration / t.T_out).round() as usize;
-    let mut record = Record {
-        sink,
-        tally: Tally::new(scenario, n_agents),
-        fine: vec![Vec::new(); n_agents],
-        proximity: Proximity::new(),
-        positions: Vec::with_capacity(n_agents),
-        inner_steps: 0,
-        rounds_with_ties: 0,
-    };
+    let outer_steps = (scenario.timing.duration / scenario.timing.T_out).round() as usize;
     let setup = Setup {
-        scenario,
+        scenario: scenario.clone(),
         fast,
         process_base,
         measurement,
         estimator,
     };
     let failure = (0..outer_steps)
-        .try_for_each(|k| outer_step(&setup, k, &mut fleet, &mut vehicles, &mut record))
+        .try_for_each(|k| outer_step(&setup, k, &mut fleet, &mut vehicles, &mut collector))
         .err();
-
-    let final_positions: Vec<[f64; 2]> = vehicles
-        .iter()
-        .map(|v| [v.plant.state()[X], v.plant.state()[Y]])
+    let ends = vehicles
+        .into_iter()
+        .map(|v| VehicleEnd {
+            position: [v.plant.state()[X], v.plant.state()[Y]],
+            metrics: v.metrics,
+        })
         .collect();
-    let stopped = failure.as_ref().map(|f| RunStop {
-        reason: f.error.to_string(),
-        t: f.t,
-        agent: f.agent,
-    });
-    let totals = Totals {
-        final_positions,
-        alpha: fleet.agents()[0].controller().alpha(),
-        min_dist: record.proximity.best(),
-        fast_observer_rms: (ss[(0, 0)] + ss[(2, 2)]).sqrt(),
-        extent: Extent {
-            inner_steps: record.inner_steps,
-            end: failure.as_ref().map_or(t.duration, |f| f.t),
-            stopped,
-            rounds_with_ties: record.rounds_with_ties,
-        },
-        wall_time_s: wall.elapsed().as_secs_f64(),
+    collector.finish(fleet.agents()[0].controller().alpha(), ends, failure)
+}
+
+/// The mean `μ_d` the controllers are given at `time`: the gust's, or, under
+/// `estimated`, none (the controller's plant has the disturbance as a
+/// state).
+fn controller_mu_d(setup: &Setup, time: f64) -> DVector<f64> {
+    match &setup.estimator {
+        None => DVector::from_vec(setup.scenario.gust.mu_d(time)),
+        Some(e) => DVector::zeros(e.plant.model().n()),
+    }
+}
+
+/// Vehicle `i`'s record of its step of the round at `time` in `cell`: its
+/// row, and the round's counters in its metrics; the command it will hold.
+fn vehicle_step(
+    (time, i): (f64, usize),
+    v: &mut Vehicle,
+    step: &AgentStep,
+    cell: &VoronoiCell,
+    estimate_outside_region: bool,
+    ties: &[TieGroup],
+) -> VehicleStep {
+    v.command = Vector2::from_column_slice(step.u.as_slice());
+    let metrics = &mut v.metrics;
+    metrics.tied += ties.iter().filter(|t| t.agents.contains(&i)).count();
+    metrics.estimate_outside += usize::from(estimate_outside_region);
+    metrics.target_saturated +=
+        usize::from(step.steady_state.as_ref().is_some_and(|t| t.saturated));
+    let p = v.plant.position_state();
+    let row = StepRow {
+        t: time,
+        agent: i,
+        state: p.into(),
+        z: v.plant.state()[Z],
+        x_hat: Vector4::from_column_slice(&v.x_hat.as_slice()[..4]).into(),
+        centre: step.centre.centre,
+        radius: step.centre.radius,
+        status: step.report.outcome.status(),
+        label: step.report.outcome.label().to_owned(),
+        applied: step.applied,
+        command: [v.command[0], v.command[1]],
+        plan: step.plan().map(|p| p.U.as_slice().to_vec()),
+        solve_us: step.solve_time.as_secs_f64() * 1e6,
+        mean_backoff: -mean_or_zero(&step.report.tightening),
+        cell: cell.vertices().to_vec(),
     };
-    let summary = record.tally.finish(scenario, totals);
-    match failure {
-        None => Ok(summary),
-        Some(f) => Err(ExperimentError::Stopped {
-            t: f.t,
-            outer_steps: summary.outer_steps,
-            cause: Box::new(f.error),
-            partial: Box::new(RunResult {
-                rows: Vec::new(),
-                fine: Vec::new(),
-                summary,
-            }),
-        }),
+    VehicleStep {
+        row,
+        partition_has_ties: !ties.is_empty(),
     }
 }
 
 /// Outer step `k`: one round of the fleet, its rows, then `T_out / T_in`
 /// inner steps of every vehicle.
 fn outer_step(
-    setup: &Setup<'_>,
+    setup: &Setup,
     k: usize,
     fleet: &mut Fleet<SelectedBackend>,
     vehicles: &mut [Vehicle],
-    record: &mut Record<'_>,
-) -> Result<(), Box<Failure>> {
-    let Setup {
-        scenario,
-        fast,
-        process_base,
-        estimator,
-        ..
-    } = setup;
-    let t = &scenario.timing;
-    let ratio = (t.T_out / t.T_in).round() as usize;
-
-    let time = k as f64 * t.T_out;
-    let mu_d = DVector::from_vec(scenario.gust.mu_d(time));
+    collector: &mut RunCollector<'_>,
+) -> Result<(), Box<RunFailure>> {
+    let time = k as f64 * setup.scenario.timing.T_out;
     let estimates: Vec<DVector<f64>> = vehicles.iter().map(|v| v.x_hat.clone()).collect();
-    // Under `estimated` the gust is not known: the controller's plant has
-    // the disturbance as a state and no known mean.
-    let mu_d = match estimator {
-        None => mu_d,
-        Some(e) => DVector::zeros(e.plant.model().n()),
-    };
     let round = fleet
-        .round(&estimates, &mu_d)
+        .round(&estimates, &controller_mu_d(setup, time))
         .map_err(|source| ExperimentError::Round { t: time, source })
-        .map_err(Failure::at(time, None))?;
-    record.tally.round(time);
-    record.rounds_with_ties += usize::from(!round.ties.is_empty());
-    let metrics = &mut record.tally.metrics;
-    for tie in &round.ties {
-        for &i in &tie.agents {
-            metrics[i].tied += 1;
-        }
-    }
-    let output = |e: std::io::Error| {
-        let message = error_chain(&e);
-        Failure::at(time, None)(ExperimentError::Output { t: time, message })
-    };
-    for (i, v) in vehicles.iter_mut().enumerate() {
-        let step = &round.steps[i];
-        v.command = Vector2::from_column_slice(step.u.as_slice());
-        let metrics = &mut record.tally.metrics;
-        metrics[i].estimate_outside += usize::from(round.estimate_outside_region[i]);
-        metrics[i].target_saturated +=
-            usize::from(step.steady_state.as_ref().is_some_and(|t| t.saturated));
-        let p = v.plant.position_state();
-        let row = StepRow {
-            t: time,
-            agent: i,
-            state: p.into(),
-            z: v.plant.state()[Z],
-            x_hat: Vector4::from_column_slice(&v.x_hat.as_slice()[..4]).into(),
-            centre: step.centre.centre,
-            radius: step.centre.radius,
-            status: step.report.outcome.status(),
-            label: step.report.outcome.label().to_owned(),
-            applied: step.applied,
-            command: [v.command[0], v.command[1]],
-            plan: step.plan().map(|p| p.U.as_slice().to_vec()),
-            solve_us: step.solve_time.as_secs_f64() * 1e6,
-            mean_backoff: -mean_or_zero(&step.report.tightening),
-            cell: round.cells[i].vertices().to_vec(),
-        };
-        record.tally.row(&row);
-        record.sink.row(row).map_err(output)?;
-    }
+        .map_err(RunFailure::at(time, None))?;
+    let steps = vehicles
+        .iter_mut()
+        .enumerate()
+        .map(|(i, v)| {
+            let outside = round.estimate_outside_region[i];
+            vehicle_step(
+                (time, i),
+                v,
+                &round.steps[i],
+                &round.cells[i],
+                outside,
+                &round.ties,
+            )
+        })
+        .collect();
+    collector.round(time, steps)?;
 
     // Inner loop: T_out / T_in steps of every vehicle. Between two rounds
     // the vehicles are independent (each draws from its own stream of the
     // seeded generator), so they run in parallel and the result does not
     // depend on the number of threads.
-    // The disturbance law of each inner step: `(t_in, index into
-    // distinct)`. The gust's mean is piecewise constant, so each distinct
-    // `μ_d` is discretised once per outer step (the same values as at every
-    // step; an error is met at the first step with its `μ_d`).
-    let mut laws: Vec<(f64, usize)> = Vec::with_capacity(ratio);
-    let mut distinct: Vec<(Vec<f64>, DVector<f64>, ProcessNoise)> = Vec::new();
-    let mut law_failure = None;
-    for j in 0..ratio {
-        let t_in = time + j as f64 * t.T_in;
-        let mu_d = scenario.gust.mu_d(t_in);
-        if let Some(k) = distinct.iter().position(|(m, _, _)| *m == mu_d) {
-            laws.push((t_in, k));
-            continue;
-        }
-        let law = fast
-            .plant
-            .model()
-            .mu_delta(&DVector::from_column_slice(&mu_d))
-            .map_err(|e| ExperimentError::Setup(e.into()))
-            .and_then(|mu_in| {
-                let process = process_base.with_mean(&mu_in).map_err(sim_error(0, t_in))?;
-                Ok((mu_in, process))
-            });
-        match law {
-            Ok((mu_in, process)) => {
-                distinct.push((mu_d, mu_in, process));
-                laws.push((t_in, distinct.len() - 1));
-            }
-            Err(e) => {
-                law_failure = Some(Failure::at(t_in, None)(e));
-                break;
-            }
-        }
-    }
+    let laws = Laws::of(setup, time);
     let (cells, steps) = (&round.cells, &round.steps);
-    let laws = Laws {
-        steps: &laws,
-        distinct: &distinct,
+    let inner_steps = |(i, v): (usize, &mut Vehicle)| {
+        fly(
+            setup,
+            i,
+            v,
+            &laws,
+            (&cells[i].polygon, steps[i].centre.centre),
+        )
     };
-    let inner_steps = |(i, ((v, metrics), fine)): (
-        usize,
-        ((&mut Vehicle, &mut AgentMetrics), &mut Vec<FineSample>),
-    )| {
-        let flight = Flight {
-            cell: &cells[i].polygon,
-            centre: steps[i].centre.centre,
-            metrics,
-            fine,
-        };
-        fly(setup, i, v, &laws, flight)
-    };
-    let paths: Vec<VehiclePath> = if crate::parallel::on_caller() {
-        vehicles
-            .iter_mut()
-            .zip(record.tally.metrics.iter_mut())
-            .zip(record.fine.iter_mut())
-            .enumerate()
-            .map(inner_steps)
-            .collect()
+    let flights: Vec<VehicleFlight> = if crate::parallel::on_caller() {
+        vehicles.iter_mut().enumerate().map(inner_steps).collect()
     } else {
         vehicles
             .par_iter_mut()
-            .zip(record.tally.metrics.par_iter_mut())
-            .zip(record.fine.par_iter_mut())
             .enumerate()
             .map(inner_steps)
             .collect()
     };
-    // The inner steps every vehicle completed, in time order: the smallest
-    // distance between agents, exact, in O(N) per step (a Verlet list:
-    // experiment::proximity).
-    let done = paths.iter().map(|p| p.path.len()).min().unwrap_or(0);
-    for (j, (t_in, _)) in laws.steps.iter().enumerate().take(done) {
-        record.positions.clear();
-        record.positions.extend(paths.iter().map(|p| p.path[j]));
-        record.proximity.observe(&record.positions, t_in + t.T_in);
-    }
-    record.inner_steps += done;
-    // The first failure in (time, agent) order, as a sequential loop would
-    // meet it.
-    let failure = paths
-        .into_iter()
-        .enumerate()
-        .filter_map(|(i, p)| p.failure.map(|f| (p.path.len(), i, f)))
-        .min_by_key(|&(j, i, _)| (j, i))
-        .map(|(_, _, f)| f)
-        .or(law_failure);
-    if let Some(f) = &failure {
-        // The other vehicles ran on to the end of the outer step: their
-        // 10 ms samples after the failure are dropped, so the record ends
-        // where the run stopped (their metrics keep those steps).
-        for fine in &mut record.fine {
-            fine.retain(|sample| sample.t <= f.t + t.T_in);
-        }
-    }
-    for (i, fine) in record.fine.iter_mut().enumerate() {
-        for sample in fine.drain(..) {
-            record.tally.fine(i, sample);
-            if let Err(e) = record.sink.fine(i, sample) {
-                // The failure that stopped the inner steps comes first.
-                return Err(failure.unwrap_or_else(|| output(e)));
+    collector.flights(time, flights)
+}
+
+/// The disturbance laws of the inner steps of one outer step.
+struct Laws {
+    /// Per inner step, its time and an index into `distinct`.
+    steps: Vec<(f64, usize)>,
+    /// The distinct `(μ_d, μ_δ^in, process noise)` of the outer step.
+    distinct: Vec<(Vec<f64>, DVector<f64>, ProcessNoise)>,
+    /// The law that could not be built, at the inner step after the last
+    /// of `steps`.
+    failure: Option<Box<RunFailure>>,
+}
+
+impl Laws {
+    /// The laws of the outer step at `time`. The gust's mean is piecewise
+    /// constant, so each distinct `μ_d` is discretised once per outer step
+    /// (the same values as at every step; an error is met at the first step
+    /// with its `μ_d`).
+    fn of(setup: &Setup, time: f64) -> Self {
+        let t = &setup.scenario.timing;
+        let ratio = (t.T_out / t.T_in).round() as usize;
+        let mut laws = Laws {
+            steps: Vec::with_capacity(ratio),
+            distinct: Vec::new(),
+            failure: None,
+        };
+        for j in 0..ratio {
+            let t_in = time + j as f64 * t.T_in;
+            let mu_d = setup.scenario.gust.mu_d(t_in);
+            if let Some(k) = laws.distinct.iter().position(|(m, _, _)| *m == mu_d) {
+                laws.steps.push((t_in, k));
+                continue;
+            }
+            let law = setup
+                .fast
+                .plant
+                .model()
+                .mu_delta(&DVector::from_column_slice(&mu_d))
+                .map_err(|e| ExperimentError::Setup(e.into()))
+                .and_then(|mu_in| {
+                    let process = setup
+                        .process_base
+                        .with_mean(&mu_in)
+                        .map_err(sim_error(0, t_in))?;
+                    Ok((mu_in, process))
+                });
+            match law {
+                Ok((mu_in, process)) => {
+                    laws.distinct.push((mu_d, mu_in, process));
+                    laws.steps.push((t_in, laws.distinct.len() - 1));
+                }
+                Err(e) => {
+                    laws.failure = Some(RunFailure::at(t_in, None)(e));
+                    break;
+                }
             }
         }
+        laws
     }
-    failure.map_or(Ok(()), Err)
 }
 
-/// The disturbance laws of the inner steps of one outer step: per step,
-/// its time and an index into `distinct`, the distinct `(μ_d, μ_δ^in,
-/// process noise)` of the outer step.
-struct Laws<'a> {
-    steps: &'a [(f64, usize)],
-    distinct: &'a [(Vec<f64>, DVector<f64>, ProcessNoise)],
-}
-
-/// What one vehicle's inner steps read and record: its cell and centre of
-/// the round, its metrics and its 10 ms samples.
-struct Flight<'a> {
-    cell: &'a ConvexPolygon,
-    centre: [f64; 2],
-    metrics: &'a mut AgentMetrics,
-    fine: &'a mut Vec<FineSample>,
-}
-
-/// Vehicle `i`'s inner steps of one outer step under `laws`: the plant with
-/// its inner loops and noise, then the 1 ms observer; its positions after
-/// each step, and the failure that ended them early, if one did.
+/// Vehicle `i`'s inner steps of one outer step under `laws`, in its cell
+/// of the round with its centre: the plant with its inner loops and noise,
+/// then the 1 ms observer; its positions after each step, its 10 ms
+/// samples, and the failure that ended them early (its own, or the law's
+/// after the last step there is a law for), if one did. Its metrics record
+/// every step.
 fn fly(
-    setup: &Setup<'_>,
+    setup: &Setup,
     i: usize,
     v: &mut Vehicle,
-    laws: &Laws<'_>,
-    flight: Flight<'_>,
-) -> VehiclePath {
-    let Flight {
-        cell,
-        centre,
-        metrics,
-        fine,
-    } = flight;
+    laws: &Laws,
+    (cell, centre): (&ConvexPolygon, [f64; 2]),
+) -> VehicleFlight {
     let t = &setup.scenario.timing;
     let layout = setup.fast.plant.model().layout();
     let (ix, iy) = (layout.x_index(), layout.y_index());
     let fine_every = ((0.01 / t.T_in).round() as usize).max(1);
     let measurement = &setup.measurement;
-    let mut path = Vec::with_capacity(laws.steps.len());
+    let mut flight = VehicleFlight {
+        agent: i,
+        path: Vec::with_capacity(laws.steps.len()),
+        fine: Vec::new(),
+        failure: None,
+    };
     for (j, &(t_in, law)) in laws.steps.iter().enumerate() {
         let (_, mu_in, process) = &laws.distinct[law];
         let step = v
@@ -594,8 +510,8 @@ fn fly(
         let rec = match step {
             Ok(rec) => rec,
             Err(e) => {
-                let failure = Some(Failure::at(t_in, Some(i))(e));
-                return VehiclePath { path, failure };
+                flight.failure = Some(RunFailure::at(t_in, Some(i))(e));
+                return flight;
             }
         };
         v.y_prev = rec.measurement;
@@ -605,31 +521,25 @@ fn fly(
         // a twentieth of the run.
         let (ex, ey) = (pos[0] - v.x_hat[ix], pos[1] - v.x_hat[iy]);
         let e = (ex * ex + ey * ey).sqrt();
-        metrics.record(e, cell.violation(pos));
+        v.metrics.record(e, cell.violation(pos));
         if (j + 1) % fine_every == 0 {
-            fine.push(FineSample {
+            flight.fine.push(FineSample {
                 t: t_in + t.T_in,
                 distance_to_centre: (pos[0] - centre[0]).hypot(pos[1] - centre[1]),
                 estimation_error: e,
             });
         }
-        path.push([v.plant.state()[X], v.plant.state()[Y]]);
+        flight.path.push([v.plant.state()[X], v.plant.state()[Y]]);
     }
-    VehiclePath {
-        path,
-        failure: None,
-    }
+    flight.failure.clone_from(&laws.failure);
+    flight
 }
 
 /// One step of a vehicle's 1 ms observer with its reference `v.r` and
 /// measurement `v.y`: (3) under the paper's policy, with the gust's mean
 /// `μ_δ^in` added under `feedforward`, the augmented predictor under
 /// `estimated` ([`crate::ext_offset_free`]).
-fn observe(
-    setup: &Setup<'_>,
-    v: &mut Vehicle,
-    mu_in: &DVector<f64>,
-) -> Result<(), ExperimentError> {
+fn observe(setup: &Setup, v: &mut Vehicle, mu_in: &DVector<f64>) -> Result<(), ExperimentError> {
     let (model, observer) = match &setup.estimator {
         Some(e) => (e.plant.model(), e.plant.observer()),
         None => (setup.fast.plant.model(), setup.fast.plant.observer()),

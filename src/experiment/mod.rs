@@ -10,6 +10,11 @@
 //! `cargo run --release --example four_uav` writes to disk, through an
 //! [`OutputDir`] that is checked before the run and filled atomically, and
 //! [`load_scenario`] and [`error_chain`] are its messages for people.
+//!
+//! Extension beyond the paper: [`VehicleRun`] is one vehicle of the loop on
+//! its own (for a fleet whose vehicles run apart and exchange estimates),
+//! and [`RunCollector`] records a run from what such vehicles return; in
+//! lockstep they are [`run`] to the bit.
 
 mod closed_loop;
 mod grid;
@@ -21,9 +26,14 @@ mod scenario;
 mod tally;
 mod validate;
 
+pub use tally::AgentMetrics;
+
 #[doc(no_inline)]
 pub use crate::deployment::{AppliedInput, InfeasiblePolicy, MuEpsPolicy, TargetPolicy};
-pub use closed_loop::{run, run_with, ExperimentError};
+pub use closed_loop::{
+    run, run_with, ExperimentError, RunCollector, RunFailure, VehicleEnd, VehicleFlight,
+    VehicleRun, VehicleStep,
+};
 pub use grid::{GRID_JITTER, GRID_SPACING};
 pub use output::{OutputDir, OutputError};
 pub use report::{

@@ -30,9 +30,12 @@ use super::report::{AgentSummary, FineSample, RunStop, StepRow, Summary};
 use super::scenario::Scenario;
 use crate::deployment::AppliedInput;
 
-/// What the inner steps measure of one agent, accumulated as the run goes.
-#[derive(Debug, Clone, Default)]
-pub(crate) struct AgentMetrics {
+/// What the inner steps and rounds measure of one agent, accumulated as
+/// the run goes (opaque: the summary's [`super::AgentSummary`] reports it);
+/// a vehicle run on its own hands it to the [`super::RunCollector`] at the
+/// end ([`super::VehicleRun::end`]).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct AgentMetrics {
     /// Largest estimation error, m.
     pub(crate) err_max: f64,
     /// Sum of squared estimation errors, m².

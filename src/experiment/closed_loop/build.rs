@@ -9,6 +9,7 @@ use rand_chacha::ChaCha8Rng;
 use super::{sim_error, ExperimentError, Vehicle};
 use crate::deployment::{DeploymentAgent, Fleet};
 use crate::experiment::scenario::{diag, Scenario};
+use crate::experiment::tally::AgentMetrics;
 use crate::ext_offset_free::{
     augmented_settings, augmented_setup, planar_acceleration, DisturbancePolicy,
 };
@@ -22,7 +23,7 @@ use crate::sim::{Agent, MeasurementNoise, ProcessNoise};
 /// ([`augmented_setup`] with [`planar_acceleration`]): the scenario's
 /// observer weights with `Q_d` = `prediction_disturbance_lqe_Q`,
 /// `fast_disturbance_lqe_Q`, and the random walk `Σ_w` = `disturbance_walk`.
-pub(super) fn augmented(
+fn augmented(
     scenario: &Scenario,
     pred: &PositionSetup,
     fast: &PositionSetup,
@@ -47,6 +48,48 @@ pub(super) fn augmented(
     Ok((pred_a, fast_a))
 }
 
+/// What a run of a scenario is built on: the region, the plants at
+/// `T_out` (the controller's) and at `T_in` (the simulation's noise and
+/// the 1 ms observer's), under `disturbance = "estimated"` the augmented
+/// 1 ms plant whose observer produces `[x̂; d̂]` (and the controller's plant
+/// augmented too), and the number `n_d` of disturbance states (0
+/// otherwise) after the 4 of (18).
+pub(super) struct Plants {
+    pub(super) region: ConvexPolygon,
+    pub(super) pred: PositionSetup,
+    pub(super) fast: PositionSetup,
+    pub(super) estimator: Option<PositionSetup>,
+    pub(super) n_d: usize,
+}
+
+/// The [`Plants`] of `scenario`, once it is validated.
+pub(super) fn plants(scenario: &Scenario) -> Result<Plants, ExperimentError> {
+    scenario.validate()?;
+    let (c, t) = (&scenario.controller, &scenario.timing);
+    let region = ConvexPolygon::from_vertices(scenario.region.vertices.clone())
+        .map_err(ExperimentError::Region)?;
+    let pred = scenario.position_setup(t.T_out, &c.prediction_weights())?;
+    let fast = scenario.position_setup(t.T_in, &c.fast_weights())?;
+    // Under `estimated` the controller and the 1 ms observer run on the
+    // augmented plants; the simulation's noise stays that of `fast`.
+    let (pred, estimator) = match c.disturbance {
+        DisturbancePolicy::Estimated => {
+            let (pred_a, fast_a) = augmented(scenario, &pred, &fast)?;
+            (pred_a, Some(fast_a))
+        }
+        _ => (pred, None),
+    };
+    let estimating = estimator.as_ref().unwrap_or(&fast);
+    let n_d = estimating.plant.model().n() - fast.plant.model().n();
+    Ok(Plants {
+        region,
+        pred,
+        fast,
+        estimator,
+        n_d,
+    })
+}
+
 /// One [`DeploymentAgent`] per vehicle, each with the scenario's
 /// controller, back end and policies, and the fast observer as its
 /// estimator (and `n_d` disturbance states under `estimated`).
@@ -64,7 +107,7 @@ pub(super) fn fleet(
 /// The agent of [`fleet`]: the controller on `pred` with the scenario's
 /// settings (augmented by `n_d` disturbance states under `estimated`),
 /// back end and policies, and `fast` as its estimator.
-fn deployment_agent(
+pub(super) fn deployment_agent(
     scenario: &Scenario,
     (pred, fast): (&PositionSetup, &PositionSetup),
     n_d: usize,
@@ -146,48 +189,44 @@ pub(super) fn noise(
     Ok((process, measurement))
 }
 
-/// The vehicles at their starts, hovering; each estimate initialised to the
-/// true position state (§4.4), each noise stream `i` of the scenario's seed.
-pub(super) fn vehicles(
+/// Vehicle `i` at its start, hovering; its estimate initialised to the
+/// true position state (§4.4), its noise stream `i` of the scenario's seed.
+pub(super) fn vehicle(
     scenario: &Scenario,
     measurement: &MeasurementNoise,
     n_d: usize,
-) -> Result<Vec<Vehicle>, ExperimentError> {
+    i: usize,
+) -> Result<Vehicle, ExperimentError> {
     // The disturbance estimate d̂ starts at 0.
     let mut params = scenario.quadrotor;
     params.T_s_in = scenario.timing.T_in;
-    scenario
-        .agents
-        .iter()
-        .enumerate()
-        .map(|(i, start)| {
-            let mut s = QuadState::zeros();
-            s[X] = start.position[0];
-            s[Y] = start.position[1];
-            s[Z] = start.altitude;
-            s[VX] = start.velocity[0];
-            s[VY] = start.velocity[1];
-            let plant = Agent::new(params, s, Vector2::zeros()).map_err(sim_error(i, 0.0))?;
-            let mut rng = ChaCha8Rng::seed_from_u64(scenario.noise.seed);
-            rng.set_stream(i as u64);
-            let y_prev = plant.measure(measurement, &mut rng);
-            Ok(Vehicle {
-                x_hat: DVector::from_iterator(
-                    4 + n_d,
-                    plant
-                        .position_state()
-                        .iter()
-                        .copied()
-                        .chain(std::iter::repeat_n(0.0, n_d)),
-                ),
-                y_prev,
-                plant,
-                command: Vector2::zeros(),
-                rng,
-                r: DVector::zeros(2),
-                y: DVector::zeros(2),
-                next: DVector::zeros(4 + n_d),
-            })
-        })
-        .collect()
+    let start = &scenario.agents[i];
+    let mut s = QuadState::zeros();
+    s[X] = start.position[0];
+    s[Y] = start.position[1];
+    s[Z] = start.altitude;
+    s[VX] = start.velocity[0];
+    s[VY] = start.velocity[1];
+    let plant = Agent::new(params, s, Vector2::zeros()).map_err(sim_error(i, 0.0))?;
+    let mut rng = ChaCha8Rng::seed_from_u64(scenario.noise.seed);
+    rng.set_stream(i as u64);
+    let y_prev = plant.measure(measurement, &mut rng);
+    Ok(Vehicle {
+        x_hat: DVector::from_iterator(
+            4 + n_d,
+            plant
+                .position_state()
+                .iter()
+                .copied()
+                .chain(std::iter::repeat_n(0.0, n_d)),
+        ),
+        y_prev,
+        plant,
+        command: Vector2::zeros(),
+        rng,
+        r: DVector::zeros(2),
+        y: DVector::zeros(2),
+        next: DVector::zeros(4 + n_d),
+        metrics: AgentMetrics::default(),
+    })
 }

@@ -1,0 +1,251 @@
+//! Extension beyond the paper: the vehicles of a scenario run on their own
+//! (`VehicleRun`), each computing its cell from its own estimate and its
+//! neighbours', recorded by a `RunCollector`: in lockstep (every estimate of
+//! step `k` known to every vehicle at step `k`) they are the in-process run
+//! of `experiment::run`, to the bit.
+
+use ccmpc::experiment::{
+    run, ExperimentError, FineSample, RunCollector, RunFailure, RunResult, RunSink, Scenario,
+    StepRow, Summary, VehicleFlight, VehicleRun,
+};
+use ccmpc::nalgebra::DVector;
+
+/// A sink that keeps everything, as `run` does.
+struct Keep {
+    rows: Vec<StepRow>,
+    fine: Vec<Vec<FineSample>>,
+}
+
+impl RunSink for Keep {
+    fn row(&mut self, row: StepRow) -> std::io::Result<()> {
+        self.rows.push(row);
+        Ok(())
+    }
+    fn fine(&mut self, agent: usize, sample: FineSample) -> std::io::Result<()> {
+        self.fine[agent].push(sample);
+        Ok(())
+    }
+}
+
+/// The scenario run as separate vehicles in lockstep: per outer step, every
+/// vehicle's step from every other's estimate of that step, then every
+/// vehicle's flight.
+fn lockstep(s: &Scenario) -> (RunResult, Option<String>) {
+    let n = s.agents.len();
+    let mut vehicles: Vec<VehicleRun> = (0..n).map(|i| VehicleRun::new(s, i).unwrap()).collect();
+    let mut keep = Keep {
+        rows: Vec::new(),
+        fine: vec![Vec::new(); n],
+    };
+    let mut collector = RunCollector::new(s, &mut keep).unwrap();
+    let outer_steps = (s.timing.duration / s.timing.T_out).round() as usize;
+    let mut failure: Option<Box<RunFailure>> = None;
+    'run: for k in 0..outer_steps {
+        let time = k as f64 * s.timing.T_out;
+        let estimates: Vec<DVector<f64>> = vehicles.iter().map(|v| v.estimate().clone()).collect();
+        let mut steps = Vec::with_capacity(n);
+        for v in &mut vehicles {
+            let others: Vec<(usize, &DVector<f64>)> = estimates
+                .iter()
+                .enumerate()
+                .filter(|&(j, _)| j != v.id())
+                .collect();
+            match v.control(k, &others) {
+                Ok(step) => steps.push(step),
+                Err(f) => {
+                    failure = Some(f);
+                    break 'run;
+                }
+            }
+        }
+        if let Err(f) = collector.round(time, steps) {
+            failure = Some(f);
+            break;
+        }
+        let flights: Vec<VehicleFlight> = vehicles.iter_mut().map(|v| v.fly().unwrap()).collect();
+        if let Err(f) = collector.flights(time, flights) {
+            failure = Some(f);
+            break;
+        }
+    }
+    let alpha = vehicles[0].alpha();
+    let ends = vehicles.iter().map(VehicleRun::end).collect();
+    let (summary, stopped) = match collector.finish(alpha, ends, failure) {
+        Ok(summary) => (summary, None),
+        Err(ExperimentError::Stopped { partial, cause, .. }) => {
+            (partial.summary, Some(cause.to_string()))
+        }
+        Err(e) => panic!("{e}"),
+    };
+    (
+        RunResult {
+            rows: keep.rows,
+            fine: keep.fine,
+            summary,
+        },
+        stopped,
+    )
+}
+
+/// `run`'s result, with what stopped it.
+fn in_process(s: &Scenario) -> (RunResult, Option<String>) {
+    match run(s) {
+        Ok(r) => (r, None),
+        Err(ExperimentError::Stopped { partial, cause, .. }) => (*partial, Some(cause.to_string())),
+        Err(e) => panic!("{e}"),
+    }
+}
+
+/// The two runs' results, bit for bit but for the wall-clock fields
+/// (`solve_us`, `wall_time_s`), and the same stop.
+fn assert_same(s: &Scenario) -> Summary {
+    let (mut a, stop_a) = in_process(s);
+    let (mut b, stop_b) = lockstep(s);
+    assert_eq!(stop_a, stop_b);
+    for r in [&mut a, &mut b] {
+        r.rows.iter_mut().for_each(|row| row.solve_us = 0.0);
+        r.summary.wall_time_s = 0.0;
+    }
+    assert_eq!(a.rows.len(), b.rows.len());
+    for (x, y) in a.rows.iter().zip(&b.rows) {
+        assert_eq!(
+            format!("{x:?}"),
+            format!("{y:?}"),
+            "t = {}, agent {}",
+            x.t,
+            x.agent
+        );
+    }
+    assert_eq!(format!("{:?}", a.fine), format!("{:?}", b.fine));
+    assert_eq!(format!("{:?}", a.summary), format!("{:?}", b.summary));
+    a.summary
+}
+
+/// The seeded §4.4 run through the gust (to 13 s), and the paper's data
+/// with the disturbance estimated (extension: six states per estimate).
+#[test]
+fn vehicles_in_lockstep_are_the_in_process_run() {
+    let mut s = Scenario::default();
+    s.timing.duration = 13.0;
+    let summary = assert_same(&s);
+    assert_eq!(summary.outer_steps, 65);
+    assert!(summary.stopped.is_none());
+    let mut e = Scenario::default();
+    e.timing.duration = 2.0;
+    e.controller.disturbance = ccmpc::ext_offset_free::DisturbancePolicy::Estimated;
+    assert_same(&e);
+}
+
+/// The seven-agent hexagon (infeasible steps and their fallbacks), a fleet
+/// blown out of `W` whose estimates tie at a corner (the tie-break rule of
+/// the partition), and a run that stops (a gust no tilt can hold): each the
+/// same in lockstep as in one process, stop included.
+#[test]
+fn vehicles_in_lockstep_agree_through_ties_fallbacks_and_a_stop() {
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/scenarios/hexagon7.toml"
+    ))
+    .unwrap();
+    let mut hexagon = Scenario::from_toml(&text).unwrap();
+    hexagon.timing.duration = 4.0;
+    assert_same(&hexagon);
+
+    let mut blown = Scenario::default();
+    blown.noise.enabled = false;
+    blown.timing.duration = 16.0;
+    blown.gust.start = 0.0;
+    blown.gust.end = 16.0;
+    blown.gust.mu_d = vec![0.0, 6.0, 0.0, 6.0];
+    let summary = assert_same(&blown);
+    assert!(summary.rounds_with_ties > 0);
+
+    let mut stopped = Scenario::default();
+    stopped.timing.duration = 2.0;
+    stopped.quadrotor.angle_limit = 88f64.to_radians();
+    stopped.controller.u_max_deg = 87.0;
+    stopped.gust.start = 0.0;
+    stopped.gust.end = 2.0;
+    stopped.gust.mu_d = vec![0.0, 30.0, 0.0, 30.0];
+    let summary = assert_same(&stopped);
+    assert!(summary.stopped.is_some());
+}
+
+/// What a vehicle or a collector is handed that does not fit the fleet is
+/// refused by a message that names it, and changes nothing.
+#[test]
+fn a_vehicle_refuses_neighbours_and_rounds_that_do_not_fit() {
+    let s = Scenario::default();
+    let err = VehicleRun::new(&s, 4).unwrap_err();
+    assert_eq!(
+        err.to_string(),
+        "agent 4: the scenario has 4 agents, 0 to 3"
+    );
+    let mut v = VehicleRun::new(&s, 1).unwrap();
+    let others: Vec<VehicleRun> = [0, 2, 3].map(|i| VehicleRun::new(&s, i).unwrap()).into();
+    let x: Vec<DVector<f64>> = others.iter().map(|o| o.estimate().clone()).collect();
+    let own = v.estimate().clone();
+    let nan = DVector::from_vec(vec![f64::NAN, 0.0, 0.0, 0.0]);
+    type Neighbours<'a> = Vec<(usize, &'a DVector<f64>)>;
+    let cases: [(Neighbours, &str); 4] = [
+        (
+            vec![(0, &x[0]), (1, &own)],
+            "agent 1 at t = 0.2 s: a neighbour's estimate of agent 1, which is this vehicle",
+        ),
+        (
+            vec![(0, &x[0]), (0, &x[0])],
+            "agent 1 at t = 0.2 s: a neighbour's estimate of agent 0, twice",
+        ),
+        (
+            vec![(7, &x[0])],
+            "agent 1 at t = 0.2 s: a neighbour's estimate of agent 7, not an agent of the fleet of 4",
+        ),
+        (
+            vec![(2, &nan)],
+            "at t = 0.2 s: agent 2: ",
+        ),
+    ];
+    for (neighbours, message) in cases {
+        let f = v.control(1, &neighbours).unwrap_err();
+        assert!(f.error.to_string().starts_with(message), "{}", f.error);
+        assert_eq!((f.t, f.agent), (0.2, None));
+    }
+    // Nothing was changed: no round to fly.
+    let f = v.fly().unwrap_err();
+    assert_eq!(
+        f.error.to_string(),
+        "agent 1: no round to fly (a flight follows one control step)"
+    );
+    assert_eq!(f.agent, Some(1));
+    // A collector takes a round's steps and flights one per agent in order.
+    let mut keep = Keep {
+        rows: Vec::new(),
+        fine: vec![Vec::new(); 4],
+    };
+    let mut collector = RunCollector::new(&s, &mut keep).unwrap();
+    let neighbours: Vec<(usize, &DVector<f64>)> = [0, 2, 3].into_iter().zip(&x).collect();
+    let step = v.control(0, &neighbours).unwrap();
+    let f = collector.round(0.0, vec![step]).unwrap_err();
+    assert_eq!(
+        f.error.to_string(),
+        "the round at t = 0 s of 4 agents needs their 4 steps in agent order; \
+         got the steps of the agents [1]"
+    );
+    let flight = v.fly().unwrap();
+    assert_eq!(flight.path.len(), 200);
+    assert!(flight.failure.is_none());
+    let f = collector.flights(0.0, vec![flight]).unwrap_err();
+    assert_eq!(
+        f.error.to_string(),
+        "the inner steps after t = 0 s of 4 agents need their 4 flights in agent order; \
+         got the flights of the agents [1]"
+    );
+    let err = collector
+        .finish(v.alpha(), vec![v.end()], None)
+        .unwrap_err();
+    assert_eq!(
+        err.to_string(),
+        "the end of a run of 4 agents needs the ends of its 4 vehicles; got 1"
+    );
+    assert!(keep.rows.is_empty() && keep.fine.iter().all(Vec::is_empty));
+}

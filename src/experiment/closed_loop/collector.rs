@@ -1,0 +1,274 @@
+//! What a run records, round by round, from its vehicles: the rows and 10 ms
+//! samples handed to a sink, the summary's tallies, the smallest distance
+//! between agents; the same for a fleet run in one process ([`super::run`])
+//! and for vehicles run on their own ([`super::VehicleRun`]).
+
+use std::time::Instant;
+
+use super::{ExperimentError, RunFailure, VehicleFlight, VehicleStep};
+use crate::experiment::proximity::Proximity;
+use crate::experiment::report::{RunResult, RunSink, RunStop};
+use crate::experiment::runner::error_chain;
+use crate::experiment::scenario::Scenario;
+use crate::experiment::tally::{AgentMetrics, Extent, Tally, Totals};
+use crate::experiment::Summary;
+
+/// What a vehicle hands over at the end of a run: its true position and
+/// what its inner steps measured.
+#[derive(Debug, Clone)]
+pub struct VehicleEnd {
+    /// The true position `(x, y)` at the end, m.
+    pub position: [f64; 2],
+    /// What its inner steps and rounds measured ([`super::VehicleRun::metrics`]).
+    pub metrics: AgentMetrics,
+}
+
+/// The recorder of one run (an extension beyond the paper, for vehicles
+/// that run on their own: [`super::VehicleRun`]): fed, per outer step, the
+/// vehicles' [`VehicleStep`]s ([`RunCollector::round`]) and then their
+/// [`VehicleFlight`]s ([`RunCollector::flights`]), it hands every row and
+/// 10 ms sample to its sink in the order [`super::run_with`] does and, at
+/// the end ([`RunCollector::finish`]), gives the same [`Summary`].
+/// [`super::run_with`] is this collector fed by a [`crate::Fleet`].
+///
+/// # Example
+/// Two outer steps of §4.4, the four vehicles in lockstep, give the
+/// in-process run's summary:
+/// ```
+/// use ccmpc::experiment::{run, CsvSink, RunCollector, Scenario, VehicleRun};
+/// let mut s = Scenario::default();
+/// s.timing.duration = 0.4;
+/// let mut vehicles: Vec<_> = (0..4).map(|i| VehicleRun::new(&s, i).unwrap()).collect();
+/// let mut csv = CsvSink::new(std::io::sink()).unwrap();
+/// let mut collector = RunCollector::new(&s, &mut csv).unwrap();
+/// for k in 0..2 {
+///     let time = k as f64 * s.timing.T_out;
+///     let x: Vec<_> = vehicles.iter().map(|v| v.estimate().clone()).collect();
+///     let steps = vehicles
+///         .iter_mut()
+///         .map(|v| {
+///             let others: Vec<_> = x.iter().enumerate().filter(|(j, _)| *j != v.id()).collect();
+///             v.control(k, &others).unwrap()
+///         })
+///         .collect();
+///     collector.round(time, steps).unwrap();
+///     let flights = vehicles.iter_mut().map(|v| v.fly().unwrap()).collect();
+///     collector.flights(time, flights).unwrap();
+/// }
+/// let ends = vehicles.iter().map(VehicleRun::end).collect();
+/// let mut summary = collector.finish(vehicles[0].alpha(), ends, None).unwrap();
+/// let mut reference = run(&s).unwrap().summary;
+/// (summary.wall_time_s, reference.wall_time_s) = (0.0, 0.0);
+/// assert_eq!(summary, reference);
+/// ```
+pub struct RunCollector<'s> {
+    scenario: &'s Scenario,
+    sink: &'s mut dyn RunSink,
+    tally: Tally,
+    proximity: Proximity,
+    /// The true positions of one inner step (a buffer).
+    positions: Vec<[f64; 2]>,
+    inner_steps: usize,
+    rounds_with_ties: usize,
+    fast_observer_rms: f64,
+    pub(super) wall: Instant,
+}
+
+impl<'s> RunCollector<'s> {
+    /// A collector of `scenario`'s run, whose rows and samples go to
+    /// `sink`.
+    ///
+    /// # Errors
+    /// [`ExperimentError::Scenario`] for a scenario that
+    /// [`Scenario::validate`] rejects; [`ExperimentError::Setup`] or
+    /// [`ExperimentError::Prop1`] if the 1 ms observer (whose steady-state
+    /// error the summary reports) cannot be built.
+    pub fn new(scenario: &'s Scenario, sink: &'s mut dyn RunSink) -> Result<Self, ExperimentError> {
+        scenario.validate()?;
+        let (c, t) = (&scenario.controller, &scenario.timing);
+        let fast = scenario.position_setup(t.T_in, &c.fast_weights())?;
+        let ss = fast.plant.steady_state_error_covariance()?;
+        Ok(Self {
+            scenario,
+            sink,
+            tally: Tally::new(scenario, scenario.agents.len()),
+            proximity: Proximity::new(),
+            positions: Vec::with_capacity(scenario.agents.len()),
+            inner_steps: 0,
+            rounds_with_ties: 0,
+            fast_observer_rms: (ss[(0, 0)] + ss[(2, 2)]).sqrt(),
+            wall: Instant::now(),
+        })
+    }
+
+    /// The round at `time`: every vehicle's step, in agent order.
+    ///
+    /// # Errors
+    /// [`ExperimentError::Output`] (in a [`RunFailure`] of no agent) if
+    /// the sink refuses a row; [`ExperimentError::Vehicles`] if `steps`
+    /// does not hold one step per agent of the scenario, in order (nothing
+    /// is recorded then).
+    pub fn round(&mut self, time: f64, steps: Vec<VehicleStep>) -> Result<(), Box<RunFailure>> {
+        let n = self.scenario.agents.len();
+        if steps.len() != n || steps.iter().enumerate().any(|(i, s)| s.row.agent != i) {
+            let error = ExperimentError::Vehicles(format!(
+                "the round at t = {time} s of {n} agents needs their {n} steps in agent \
+                 order; got the steps of the agents {:?}",
+                steps.iter().map(|s| s.row.agent).collect::<Vec<_>>()
+            ));
+            return Err(RunFailure::at(time, None)(error));
+        }
+        self.tally.round(time);
+        self.rounds_with_ties += usize::from(steps.iter().any(|s| s.partition_has_ties));
+        for step in steps {
+            self.tally.row(&step.row);
+            self.sink
+                .row(step.row)
+                .map_err(|e| output_failure(time, &e))?;
+        }
+        Ok(())
+    }
+
+    /// The inner steps of the outer step at `time`: every vehicle's
+    /// flight, in agent order. Returns the run's failure, if one ended the
+    /// flights: the first in (time, agent) order, as a sequential loop
+    /// would meet it, a vehicle's before a law's of the gust.
+    ///
+    /// # Errors
+    /// The failure that ended the flights early, if one did (the samples
+    /// before it are recorded), or [`ExperimentError::Output`] if the sink
+    /// refuses a sample; [`ExperimentError::Vehicles`] if `flights` does
+    /// not hold one flight per agent, in order (nothing is recorded then).
+    pub fn flights(
+        &mut self,
+        time: f64,
+        flights: Vec<VehicleFlight>,
+    ) -> Result<(), Box<RunFailure>> {
+        let n = self.scenario.agents.len();
+        if flights.len() != n || flights.iter().enumerate().any(|(i, f)| f.agent != i) {
+            let error = ExperimentError::Vehicles(format!(
+                "the inner steps after t = {time} s of {n} agents need their {n} flights in \
+                 agent order; got the flights of the agents {:?}",
+                flights.iter().map(|f| f.agent).collect::<Vec<_>>()
+            ));
+            return Err(RunFailure::at(time, None)(error));
+        }
+        let t_in = self.scenario.timing.T_in;
+        // The inner steps every vehicle completed, in time order: the
+        // smallest distance between agents, exact, in O(N) per step (a
+        // Verlet list: experiment::proximity).
+        let done = flights.iter().map(|f| f.path.len()).min().unwrap_or(0);
+        for j in 0..done {
+            self.positions.clear();
+            self.positions.extend(flights.iter().map(|f| f.path[j]));
+            // The time of inner step j's end, as the flights' laws have it.
+            let t_j = time + j as f64 * t_in;
+            self.proximity.observe(&self.positions, t_j + t_in);
+        }
+        self.inner_steps += done;
+        let mut fine: Vec<_> = Vec::with_capacity(flights.len());
+        let mut vehicle_failure: Option<(usize, usize, Box<RunFailure>)> = None;
+        let mut law_failure = None;
+        for (i, f) in flights.into_iter().enumerate() {
+            match f.failure {
+                Some(failure) if failure.agent.is_some() => {
+                    let key = (f.path.len(), i);
+                    if vehicle_failure
+                        .as_ref()
+                        .is_none_or(|(j, k, _)| key < (*j, *k))
+                    {
+                        vehicle_failure = Some((key.0, key.1, failure));
+                    }
+                }
+                Some(failure) => law_failure = law_failure.or(Some(failure)),
+                None => {}
+            }
+            fine.push(f.fine);
+        }
+        let failure = vehicle_failure.map(|(_, _, f)| f).or(law_failure);
+        if let Some(f) = &failure {
+            // The other vehicles ran on to the end of the outer step: their
+            // 10 ms samples after the failure are dropped, so the record
+            // ends where the run stopped (their metrics keep those steps).
+            for samples in &mut fine {
+                samples.retain(|sample| sample.t <= f.t + t_in);
+            }
+        }
+        for (i, samples) in fine.into_iter().enumerate() {
+            for sample in samples {
+                self.tally.fine(i, sample);
+                if let Err(e) = self.sink.fine(i, sample) {
+                    // The failure that stopped the inner steps comes first.
+                    return Err(failure.unwrap_or_else(|| output_failure(time, &e)));
+                }
+            }
+        }
+        failure.map_or(Ok(()), Err)
+    }
+
+    /// The summary of the run, from what every vehicle hands over at its
+    /// end (in agent order), `α` of (13), and the failure that stopped the
+    /// run, if one did.
+    ///
+    /// # Errors
+    /// [`ExperimentError::Stopped`] for a run that `failure` stopped, with
+    /// the summary of the part simulated (its rows and samples went to the
+    /// sink); [`ExperimentError::Vehicles`] if `ends` does not hold one end
+    /// per agent.
+    pub fn finish(
+        mut self,
+        alpha: f64,
+        ends: Vec<VehicleEnd>,
+        failure: Option<Box<RunFailure>>,
+    ) -> Result<Summary, ExperimentError> {
+        let n = self.scenario.agents.len();
+        if ends.len() != n {
+            return Err(ExperimentError::Vehicles(format!(
+                "the end of a run of {n} agents needs the ends of its {n} vehicles; got {}",
+                ends.len()
+            )));
+        }
+        let t = &self.scenario.timing;
+        let (final_positions, metrics): (Vec<_>, Vec<_>) =
+            ends.into_iter().map(|e| (e.position, e.metrics)).unzip();
+        self.tally.metrics = metrics;
+        let stopped = failure.as_ref().map(|f| RunStop {
+            reason: f.error.to_string(),
+            t: f.t,
+            agent: f.agent,
+        });
+        let totals = Totals {
+            final_positions,
+            alpha,
+            min_dist: self.proximity.best(),
+            fast_observer_rms: self.fast_observer_rms,
+            extent: Extent {
+                inner_steps: self.inner_steps,
+                end: failure.as_ref().map_or(t.duration, |f| f.t),
+                stopped,
+                rounds_with_ties: self.rounds_with_ties,
+            },
+            wall_time_s: self.wall.elapsed().as_secs_f64(),
+        };
+        let summary = self.tally.finish(self.scenario, totals);
+        match failure {
+            None => Ok(summary),
+            Some(f) => Err(ExperimentError::Stopped {
+                t: f.t,
+                outer_steps: summary.outer_steps,
+                cause: Box::new(f.error),
+                partial: Box::new(RunResult {
+                    rows: Vec::new(),
+                    fine: Vec::new(),
+                    summary,
+                }),
+            }),
+        }
+    }
+}
+
+/// The sink refused a row or sample of the outer step at `time`.
+fn output_failure(time: f64, e: &std::io::Error) -> Box<RunFailure> {
+    let message = error_chain(e);
+    RunFailure::at(time, None)(ExperimentError::Output { t: time, message })
+}
