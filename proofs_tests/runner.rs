@@ -18,22 +18,8 @@ fn scratch(name: &str) -> PathBuf {
     dir
 }
 
-/// A scenario that trips the quadrotor's tilt guard within a second: the
-/// vehicles may tilt up to 88° and the controller asks for up to 87° to
-/// hold a gust of 30 m/s per control step from t = 0.
-fn tilting() -> Scenario {
-    let mut s = Scenario::default();
-    s.timing.duration = 2.0;
-    s.quadrotor.angle_limit = 88f64.to_radians();
-    s.controller.u_max_deg = 87.0;
-    s.gust.start = 0.0;
-    s.gust.end = 2.0;
-    s.gust.mu_d = vec![0.0, 30.0, 0.0, 30.0];
-    s
-}
-
 fn stopped_run() -> (ExperimentError, RunResult) {
-    match run(&tilting()) {
+    match run(&crate::common::tilting()) {
         Err(e @ ExperimentError::Stopped { .. }) => {
             let ExperimentError::Stopped { partial, .. } = &e else {
                 unreachable!()

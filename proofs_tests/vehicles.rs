@@ -160,14 +160,7 @@ fn vehicles_in_lockstep_agree_through_ties_fallbacks_and_a_stop() {
     let summary = assert_same(&blown);
     assert!(summary.rounds_with_ties > 0);
 
-    let mut stopped = Scenario::default();
-    stopped.timing.duration = 2.0;
-    stopped.quadrotor.angle_limit = 88f64.to_radians();
-    stopped.controller.u_max_deg = 87.0;
-    stopped.gust.start = 0.0;
-    stopped.gust.end = 2.0;
-    stopped.gust.mu_d = vec![0.0, 30.0, 0.0, 30.0];
-    let summary = assert_same(&stopped);
+    let summary = assert_same(&crate::common::tilting());
     assert!(summary.stopped.is_some());
 }
 

@@ -153,3 +153,17 @@ pub fn golden() -> insta::Settings {
     s.set_prepend_module_to_snapshot(false);
     s
 }
+
+/// A scenario that trips the quadrotor's tilt guard within a second: the
+/// vehicles may tilt up to 88° and the controller asks for up to 87° to
+/// hold a gust of 30 m/s per control step from t = 0.
+pub fn tilting() -> ccmpc::experiment::Scenario {
+    let mut s = ccmpc::experiment::Scenario::default();
+    s.timing.duration = 2.0;
+    s.quadrotor.angle_limit = 88f64.to_radians();
+    s.controller.u_max_deg = 87.0;
+    s.gust.start = 0.0;
+    s.gust.end = 2.0;
+    s.gust.mu_d = vec![0.0, 30.0, 0.0, 30.0];
+    s
+}

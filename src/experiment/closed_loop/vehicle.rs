@@ -101,13 +101,8 @@ impl VehicleRun {
     /// assert!(VehicleRun::new(&s, 4).is_err());
     /// ```
     pub fn new(scenario: &Scenario, id: usize) -> Result<Self, ExperimentError> {
-        let Plants {
-            region,
-            pred,
-            fast,
-            estimator,
-            n_d,
-        } = plants(scenario)?;
+        let p: Plants = plants(scenario)?;
+        let (fast, n_d) = (p.fast, p.n_d);
         let n_agents = scenario.agents.len();
         if id >= n_agents {
             return Err(ExperimentError::Vehicles(format!(
@@ -115,7 +110,11 @@ impl VehicleRun {
                 n_agents - 1
             )));
         }
-        let agent = deployment_agent(scenario, (&pred, estimator.as_ref().unwrap_or(&fast)), n_d)?;
+        let agent = deployment_agent(
+            scenario,
+            (&p.pred, p.estimator.as_ref().unwrap_or(&fast)),
+            n_d,
+        )?;
         let (process_base, measurement) = noise(scenario, &fast)?;
         let vehicle = vehicle(scenario, &measurement, n_d, id)?;
         Ok(Self {
@@ -126,9 +125,9 @@ impl VehicleRun {
                 fast,
                 process_base,
                 measurement,
-                estimator,
+                estimator: p.estimator,
             },
-            region,
+            region: p.region,
             agent,
             vehicle,
             round: None,
