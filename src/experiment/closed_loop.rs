@@ -122,6 +122,10 @@ pub enum ExperimentError {
     /// in order, a flight before its round's step).
     #[error("{0}")]
     Vehicles(String),
+    /// Extension beyond the paper: a failure that a vehicle run in another
+    /// process reported, by its message (its `Display` chain).
+    #[error("{0}")]
+    Reported(String),
 }
 
 /// One simulated vehicle: the nonlinear quadrotor with its inner loops, its

@@ -34,7 +34,7 @@ use crate::deployment::AppliedInput;
 /// the run goes (opaque: the summary's [`super::AgentSummary`] reports it);
 /// a vehicle run on its own hands it to the [`super::RunCollector`] at the
 /// end ([`super::VehicleRun::end`]).
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct AgentMetrics {
     /// Largest estimation error, m.
     pub(crate) err_max: f64,

@@ -160,6 +160,12 @@ impl VehicleRun {
         self.agent.controller().alpha()
     }
 
+    /// Its [`DeploymentAgent`] (controller, moments, last plan, policies).
+    #[must_use]
+    pub fn agent(&self) -> &DeploymentAgent<SelectedBackend> {
+        &self.agent
+    }
+
     /// What its inner steps and rounds have measured so far.
     #[must_use]
     pub fn metrics(&self) -> &AgentMetrics {

@@ -1,0 +1,313 @@
+//! A distributed run of a scenario (see the crate's documentation): one
+//! `agent` process per agent on this machine, exchanging estimates over
+//! Zenoh on the loopback interface, in lockstep.
+//!
+//! ```sh
+//! cargo run --release --manifest-path distributed/Cargo.toml --bin fleet -- \
+//!     --scenario scenarios/paper.toml --out out/fleet
+//! ```
+//!
+//! Takes the flags of the `four_uav` example that apply (`--scenario FILE`,
+//! `--out DIR`, `--duration S`) and writes the same `trajectory.csv` and
+//! `summary.json` (its figures are not drawn yet). A run that stops mid-way
+//! writes the part simulated and exits with code 2; any other error writes
+//! nothing and exits with code 1.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+use ccmpc::experiment::{
+    error_chain, ExperimentError, OutputDir, RunCollector, RunFailure, VehicleEnd, VehicleFlight,
+    VehicleStep, EXIT_ERROR, EXIT_STOPPED,
+};
+use ccmpc_distributed::{
+    decode, encode, fleet_config, key, scenario, stop_key, End, Error, Record, Stop,
+};
+
+/// How long the fleet waits for the agents' next message before it gives
+/// up.
+const PATIENCE: Duration = Duration::from_secs(60);
+
+struct Arguments {
+    scenario: PathBuf,
+    out: PathBuf,
+    duration: Option<f64>,
+}
+
+fn arguments() -> Result<Arguments, Error> {
+    let mut args = std::env::args().skip(1);
+    let mut a = Arguments {
+        scenario: PathBuf::from("scenarios/paper.toml"),
+        out: PathBuf::from("out/fleet"),
+        duration: None,
+    };
+    while let Some(flag) = args.next() {
+        let mut value = || {
+            args.next()
+                .ok_or_else(|| Error::Other(format!("{flag} needs a value")))
+        };
+        match flag.as_str() {
+            "--scenario" => a.scenario = PathBuf::from(value()?),
+            "--out" => a.out = PathBuf::from(value()?),
+            "--duration" => {
+                let v = value()?;
+                a.duration = Some(
+                    v.parse()
+                        .map_err(|_| Error::Other(format!("--duration {v}: expected seconds")))?,
+                );
+            }
+            other => {
+                return Err(Error::Other(format!(
+                    "unknown argument {other:?} (use --scenario FILE, --out DIR, --duration S)"
+                )))
+            }
+        }
+    }
+    Ok(a)
+}
+
+#[tokio::main(flavor = "multi_thread", worker_threads = 2)]
+async fn main() -> ExitCode {
+    match fleet().await {
+        Ok(None) => ExitCode::SUCCESS,
+        Ok(Some(stopped)) => {
+            eprintln!("error: {stopped}");
+            ExitCode::from(EXIT_STOPPED)
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(EXIT_ERROR)
+        }
+    }
+}
+
+/// A free port of the loopback interface.
+fn free_port() -> Result<u16, Error> {
+    let listener = std::net::TcpListener::bind("127.0.0.1:0")
+        .map_err(|e| Error::Other(format!("no free port on 127.0.0.1: {e}")))?;
+    let port = listener
+        .local_addr()
+        .map_err(|e| Error::Other(e.to_string()))?
+        .port();
+    Ok(port)
+}
+
+/// The `agent` binary: beside this one.
+fn agent_binary() -> Result<PathBuf, Error> {
+    let me = std::env::current_exe().map_err(|e| Error::Other(e.to_string()))?;
+    let agent = me.with_file_name(format!("agent{}", std::env::consts::EXE_SUFFIX));
+    if agent.is_file() {
+        Ok(agent)
+    } else {
+        Err(Error::Other(format!(
+            "the agent binary is not beside the fleet binary: {}",
+            agent.display()
+        )))
+    }
+}
+
+/// The agents' processes, killed if the fleet stops early.
+struct Agents(Vec<std::process::Child>);
+
+impl Drop for Agents {
+    fn drop(&mut self) {
+        for child in &mut self.0 {
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+    }
+}
+
+/// Runs the fleet; `Some(message)` for a run that stopped mid-way.
+async fn fleet() -> Result<Option<String>, Error> {
+    let args = arguments()?;
+    let s = scenario(&args.scenario, args.duration)?;
+    let n = s.agents.len();
+    let outer_steps = (s.timing.duration / s.timing.T_out).round() as usize;
+    let staged = OutputDir::prepare(&args.out).map_err(|e| Error::Other(error_chain(&e)))?;
+    let mut csv = staged
+        .trajectory()
+        .map_err(|e| Error::Other(error_chain(&e)))?;
+
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port()?);
+    let name = format!("run{}", std::process::id());
+    let session = zenoh::open(fleet_config(&endpoint)?)
+        .await
+        .map_err(Error::zenoh)?;
+    let records = session
+        .declare_subscriber(key(&name, "*", "record"))
+        .await
+        .map_err(Error::zenoh)?;
+    let ends = session
+        .declare_subscriber(key(&name, "*", "end"))
+        .await
+        .map_err(Error::zenoh)?;
+    let stop_pub = session
+        .declare_publisher(stop_key(&name))
+        .await
+        .map_err(Error::zenoh)?;
+
+    let agent = agent_binary()?;
+    let mut children = Agents(Vec::with_capacity(n));
+    for i in 0..n {
+        let mut c = std::process::Command::new(&agent);
+        c.arg("--scenario").arg(&args.scenario).args([
+            "--id",
+            &i.to_string(),
+            "--fleet",
+            &name,
+            "--connect",
+            &endpoint,
+        ]);
+        if let Some(d) = args.duration {
+            c.args(["--duration", &d.to_string()]);
+        }
+        let child = c
+            .spawn()
+            .map_err(|e| Error::Other(format!("starting agent {i} ({}): {e}", agent.display())))?;
+        children.0.push(child);
+    }
+
+    let mut collector = RunCollector::new(&s, &mut csv)?;
+    let mut pending: BTreeMap<usize, Vec<Option<Record>>> = BTreeMap::new();
+    let mut failure: Option<Box<RunFailure>> = None;
+    let mut after = outer_steps;
+    let mut k = 0;
+    while k < outer_steps {
+        // Gather every agent's record of step k.
+        while pending
+            .get(&k)
+            .is_none_or(|r| r.iter().any(Option::is_none))
+        {
+            let sample = tokio::time::timeout(PATIENCE, records.recv_async())
+                .await
+                .map_err(|_| {
+                    Error::Timeout(format!(
+                        "no record of step {k} from every agent in {PATIENCE:?}"
+                    ))
+                })?
+                .map_err(Error::zenoh)?;
+            let r: Record = decode(&sample.payload().to_bytes(), "record")?;
+            let (rk, agent) = match &r {
+                Record::Step { k, row, .. } => (*k, row.agent),
+                Record::Failed { k, agent, .. } => (*k, *agent),
+            };
+            let slot = pending.entry(rk).or_insert_with(|| vec![None; n]);
+            if agent < n {
+                slot[agent] = Some(r);
+            }
+        }
+        let round = pending.remove(&k).unwrap_or_default();
+        let time = k as f64 * s.timing.T_out;
+        // A failed step ends the round, as a failed round of the
+        // in-process fleet does: the first in agent order.
+        if let Some(f) = round.iter().flatten().find_map(|r| match r {
+            Record::Failed { failure, .. } => Some(failure.failure()),
+            Record::Step { .. } => None,
+        }) {
+            failure = Some(f);
+            after = k;
+            break;
+        }
+        let (mut steps, mut flights) = (Vec::with_capacity(n), Vec::with_capacity(n));
+        for (i, r) in round.into_iter().enumerate() {
+            let Some(Record::Step {
+                row,
+                partition_has_ties,
+                path,
+                fine,
+                failure,
+                ..
+            }) = r
+            else {
+                unreachable!("every record of the round is a step");
+            };
+            steps.push(VehicleStep {
+                row: *row,
+                partition_has_ties,
+            });
+            flights.push(VehicleFlight {
+                agent: i,
+                path,
+                fine,
+                failure: failure.map(|f| f.failure()),
+            });
+        }
+        if let Err(f) = collector.round(time, steps) {
+            failure = Some(f);
+            after = k;
+            break;
+        }
+        if let Err(f) = collector.flights(time, flights) {
+            failure = Some(f);
+            after = k + 1;
+            break;
+        }
+        k += 1;
+    }
+
+    // Every agent's end as of the start of step `after`.
+    stop_pub
+        .put(encode(&Stop { after }))
+        .await
+        .map_err(Error::zenoh)?;
+    let mut got: Vec<Option<End>> = vec![None; n];
+    while got.iter().any(Option::is_none) {
+        let sample = tokio::time::timeout(PATIENCE, ends.recv_async())
+            .await
+            .map_err(|_| Error::Timeout(format!("no end from every agent in {PATIENCE:?}")))?
+            .map_err(Error::zenoh)?;
+        let e: End = decode(&sample.payload().to_bytes(), "end")?;
+        if e.agent < n && e.after == after {
+            let agent = e.agent;
+            got[agent] = Some(e);
+        }
+    }
+    let got: Vec<End> = got.into_iter().flatten().collect();
+    let alpha = got[0].alpha;
+    let vehicle_ends = got
+        .into_iter()
+        .map(|e| VehicleEnd {
+            position: e.position,
+            metrics: e.metrics,
+        })
+        .collect();
+    let (summary, stopped) = match collector.finish(alpha, vehicle_ends, failure) {
+        Ok(summary) => (summary, None),
+        Err(ExperimentError::Stopped { partial, .. }) => {
+            let reason = partial.summary.stopped.as_ref().map(|r| r.reason.clone());
+            (partial.summary, reason)
+        }
+        Err(e) => return Err(e.into()),
+    };
+    for mut child in std::mem::take(&mut children.0) {
+        let status = child.wait().map_err(|e| Error::Other(e.to_string()))?;
+        if !status.success() {
+            return Err(Error::Other(format!(
+                "an agent process ended with {status}"
+            )));
+        }
+    }
+    staged
+        .finish_trajectory(csv)
+        .map_err(|e| Error::Other(error_chain(&e)))?;
+    staged
+        .write_summary(&summary)
+        .map_err(|e| Error::Other(error_chain(&e)))?;
+    let out = staged.commit().map_err(|e| Error::Other(error_chain(&e)))?;
+    println!(
+        "{} agents, {} outer steps: {}",
+        n,
+        summary.outer_steps,
+        out.display()
+    );
+    Ok(stopped.map(|r| {
+        format!(
+            "{}: {r}; what it computed is in {}",
+            args.scenario.display(),
+            out.display()
+        )
+    }))
+}
