@@ -113,3 +113,26 @@ fn a_lockstep_fleet_that_stops_keeps_what_it_simulated() {
     same_summary(summary, reference);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// The whole seeded §4.4 run (30 s, 150 outer steps of four agent
+/// processes): the same rows and summary as in one process, which the
+/// golden snapshots of the crate pin. Long: `cargo test --manifest-path
+/// distributed/Cargo.toml -- --ignored`.
+#[test]
+#[ignore = "the whole 30 s run over processes; the 3 s run is always on"]
+fn a_lockstep_fleet_of_processes_reproduces_the_whole_paper_run() {
+    let scenario = repo().join("scenarios/paper.toml");
+    let out = scratch("paper30");
+    let started = std::time::Instant::now();
+    let (code, csv, summary) = fleet(&scenario, 30.0, &out);
+    let fleet_s = started.elapsed().as_secs_f64();
+    assert_eq!(code, Some(0));
+    let started = std::time::Instant::now();
+    let (reference_csv, reference) = in_process(&scenario, 30.0);
+    let in_process_s = started.elapsed().as_secs_f64();
+    eprintln!("fleet of processes {fleet_s:.2} s, in one process {in_process_s:.2} s");
+    assert_eq!(without_solve_time(&csv), without_solve_time(&reference_csv));
+    assert_eq!(summary.outer_steps, 150);
+    same_summary(summary, reference);
+    std::fs::remove_dir_all(&out).unwrap();
+}
