@@ -283,7 +283,7 @@ pub fn run_with(
     let mut vehicles = (0..scenario.agents.len())
         .map(|i| vehicle(scenario, &measurement, n_d, i))
         .collect::<Result<Vec<_>, _>>()?;
-    let mut collector = RunCollector::new(scenario, sink)?;
+    let mut collector = RunCollector::with_fast(scenario, sink, &fast)?;
     collector.wall = wall;
 
     let outer_steps = (scenario.timing.duration / scenario.timing.T_out).round() as usize;

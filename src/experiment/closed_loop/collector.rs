@@ -12,6 +12,7 @@ use crate::experiment::runner::error_chain;
 use crate::experiment::scenario::Scenario;
 use crate::experiment::tally::{AgentMetrics, Extent, Tally, Totals};
 use crate::experiment::Summary;
+use crate::paper::PositionSetup;
 
 /// What a vehicle hands over at the end of a run: its true position and
 /// what its inner steps measured.
@@ -87,6 +88,17 @@ impl<'s> RunCollector<'s> {
         scenario.validate()?;
         let (c, t) = (&scenario.controller, &scenario.timing);
         let fast = scenario.position_setup(t.T_in, &c.fast_weights())?;
+        Self::with_fast(scenario, sink, &fast)
+    }
+
+    /// [`RunCollector::new`] for a validated `scenario` whose 1 ms
+    /// position setup `fast` the caller has built already (its DARE is
+    /// not solved twice).
+    pub(super) fn with_fast(
+        scenario: &'s Scenario,
+        sink: &'s mut dyn RunSink,
+        fast: &PositionSetup,
+    ) -> Result<Self, ExperimentError> {
         let ss = fast.plant.steady_state_error_covariance()?;
         Ok(Self {
             scenario,

@@ -203,29 +203,26 @@ impl VehicleRun {
     ) -> Result<VehicleStep, Box<RunFailure>> {
         let time = k as f64 * self.setup.scenario.timing.T_out;
         let failed = RunFailure::at(time, None);
-        let mut ids: Vec<usize> = Vec::with_capacity(neighbours.len() + 1);
-        ids.push(self.id);
+        let refuse = |j: usize, why: &str| {
+            failed(ExperimentError::Vehicles(format!(
+                "agent {} at t = {time} s: a neighbour's estimate of agent {j}, {why}",
+                self.id
+            )))
+        };
         for &(j, _) in neighbours {
-            let why = if j == self.id {
-                Some("which is this vehicle".to_owned())
+            if j == self.id {
+                return Err(refuse(j, "which is this vehicle"));
             } else if j >= self.n_agents {
-                Some(format!("not an agent of the fleet of {}", self.n_agents))
-            } else if ids.contains(&j) {
-                Some("twice".to_owned())
-            } else {
-                None
-            };
-            if let Some(why) = why {
-                return Err(failed(ExperimentError::Vehicles(format!(
-                    "agent {} at t = {time} s: a neighbour's estimate of agent {j}, {why}",
-                    self.id
-                ))));
+                let why = format!("not an agent of the fleet of {}", self.n_agents);
+                return Err(refuse(j, &why));
             }
-            ids.push(j);
         }
         let mut known: Vec<(usize, &DVector<f64>)> = neighbours.to_vec();
         known.push((self.id, &self.vehicle.x_hat));
         known.sort_by_key(|&(j, _)| j);
+        if let Some(w) = known.windows(2).find(|w| w[0].0 == w[1].0) {
+            return Err(refuse(w[0].0, "twice"));
+        }
         let round = |source| ExperimentError::Round { t: time, source };
         let model = self.agent.plant().model();
         let mut positions = Vec::with_capacity(known.len());
