@@ -104,6 +104,12 @@ pub enum Record {
         fine: Vec<FineSample>,
         /// [`ccmpc::experiment::VehicleFlight::failure`].
         failure: Option<WireFailure>,
+        /// The step of the estimate it used of each agent, in agent order
+        /// (its own: `k`); `k` for all in lockstep.
+        used: Vec<usize>,
+        /// How late its step started after its time, s of simulated time
+        /// (`deadline` mode; 0 in lockstep).
+        lag: f64,
     },
     /// The step of outer step `k` failed (the round cannot be completed).
     Failed {
@@ -145,6 +151,21 @@ pub struct Stop {
 #[must_use]
 pub fn key(fleet: &str, id: &str, what: &str) -> String {
     format!("ccmpc/{fleet}/agent/{id}/{what}")
+}
+
+/// The `fleet` process's word to the agents in `deadline` mode: outer step
+/// 0 starts at `at`, nanoseconds since the Unix epoch of this machine's
+/// clock (the agents share it).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Start {
+    /// The start, ns since the Unix epoch.
+    pub at: u64,
+}
+
+/// The key of the `fleet` process's [`Start`].
+#[must_use]
+pub fn start_key(fleet: &str) -> String {
+    format!("ccmpc/{fleet}/start")
 }
 
 /// The key of the `fleet` process's [`Stop`].
@@ -248,22 +269,194 @@ pub fn fleet_config(endpoint: &str) -> Result<zenoh::Config, Error> {
     Ok(c)
 }
 
-/// The scenario both binaries run: the file `path`, with `duration` (s),
-/// if given, in place of its `timing.duration`.
+/// How the agents exchange their estimates (`[network] mode`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Mode {
+    /// Each agent waits for every estimate of step `k` before it computes
+    /// its cell: the in-process run, bit for bit.
+    #[default]
+    Lockstep,
+    /// The agents keep time (outer step `k` starts `k T_out` after the
+    /// common start, in wall time scaled by `time_scale`); each waits at
+    /// most `deadline` into the step for the estimates of step `k`, then
+    /// uses the newest estimate it has of each other agent, however old.
+    Deadline,
+}
+
+/// The `[network]` section of a scenario file: an extension read by this
+/// crate only (the library's loader refuses it as an unknown field). Its
+/// times are in simulated seconds; the agents' clocks run them at
+/// `time_scale` wall seconds per simulated second.
+///
+/// `deadline` mode: what an agent receives is delayed and dropped on
+/// purpose, per link and message, by seeded draws ([`Network::link`]):
+/// the estimate of step `k` that agent `sender` publishes reaches agent
+/// `receiver` `latency ± jitter` (uniform) after it arrives, or never with
+/// probability `loss`. An agent at step `k` uses, of each other agent, the
+/// newest estimate of a step `≤ k` that has reached it by then, held as it
+/// is (no prediction of where that agent went since: the paper assumes
+/// every estimate is current and says nothing of stale ones); before any,
+/// the scenario's start, which is every agent's estimate of step 0. The
+/// step of the estimate used is recorded (`network.csv`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Network {
+    /// The exchange.
+    pub mode: Mode,
+    /// How long into outer step `k` an agent waits for the estimates of
+    /// step `k`, s, in `(0, T_out)` (`deadline` mode only).
+    pub deadline: f64,
+    /// The delay added to every message, s (`deadline` mode only).
+    pub latency: f64,
+    /// The half-width of the uniform spread around `latency`, s, at most
+    /// `latency` (`deadline` mode only).
+    pub jitter: f64,
+    /// The probability that a message is dropped, in `[0, 1]` (`deadline`
+    /// mode only).
+    pub loss: f64,
+    /// The seed of the delays and drops.
+    pub seed: u64,
+    /// Wall seconds per simulated second of the agents' clocks (`deadline`
+    /// mode only): 1 runs in real time, 0.1 ten times faster.
+    pub time_scale: f64,
+}
+
+impl Default for Network {
+    /// `lockstep`; for `deadline`, a wait of 0.05 s, no delay, no loss,
+    /// seed 0, real time.
+    fn default() -> Self {
+        Self {
+            mode: Mode::Lockstep,
+            deadline: 0.05,
+            latency: 0.0,
+            jitter: 0.0,
+            loss: 0.0,
+            seed: 0,
+            time_scale: 1.0,
+        }
+    }
+}
+
+impl Network {
+    /// Checks the section against the scenario's outer period `t_out`, s.
+    ///
+    /// # Errors
+    /// [`Error::Other`] naming the field, its value and what it must be:
+    /// a `deadline` outside `(0, t_out)`, a negative or non-finite
+    /// `latency`, a `jitter` outside `[0, latency]`, a `loss` outside
+    /// `[0, 1]`, a `time_scale` that is not positive and finite; and in
+    /// `lockstep` mode, any delay or loss (it has none to inject).
+    pub fn validate(&self, t_out: f64) -> Result<(), Error> {
+        let bad = |field: &str, value: f64, expected: &str| {
+            Err(Error::Other(format!(
+                "[network] {field} = {value}: expected {expected}"
+            )))
+        };
+        if !(self.deadline > 0.0 && self.deadline < t_out) {
+            return bad(
+                "deadline",
+                self.deadline,
+                &format!("a time in (0, T_out = {t_out}) s"),
+            );
+        }
+        if !(self.latency >= 0.0 && self.latency.is_finite()) {
+            return bad("latency", self.latency, "a finite time ≥ 0 s");
+        }
+        if !(self.jitter >= 0.0 && self.jitter <= self.latency) {
+            return bad(
+                "jitter",
+                self.jitter,
+                &format!(
+                    "a time in [0, latency = {}] s (the delay latency ± jitter is never negative)",
+                    self.latency
+                ),
+            );
+        }
+        if !(0.0..=1.0).contains(&self.loss) {
+            return bad("loss", self.loss, "a probability in [0, 1]");
+        }
+        if !(self.time_scale > 0.0 && self.time_scale.is_finite()) {
+            return bad("time_scale", self.time_scale, "a finite factor > 0");
+        }
+        if self.mode == Mode::Lockstep && (self.latency > 0.0 || self.loss > 0.0) {
+            return Err(Error::Other(format!(
+                "[network] latency = {} and loss = {} need mode = \"deadline\": lockstep waits \
+                 for every estimate and injects nothing",
+                self.latency, self.loss
+            )));
+        }
+        Ok(())
+    }
+
+    /// What the link from `sender` to `receiver` does to the estimate of
+    /// step `k`: `None` if it drops it, else the delay it adds, s of
+    /// simulated time. A pure function of (`seed`, `receiver`, `sender`,
+    /// `k`): the draws do not depend on the order in which messages
+    /// arrive, and a test can recompute them.
+    #[must_use]
+    pub fn link(&self, receiver: usize, sender: usize, k: usize) -> Option<f64> {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(self.seed);
+        // One stream per message: 16 bits of receiver and of sender, 32 of
+        // the step (a scenario has fewer agents and steps).
+        rng.set_stream(((receiver as u64) << 48) | ((sender as u64 & 0xffff) << 32) | k as u64);
+        let dropped = rng.random::<f64>() < self.loss;
+        let u: f64 = rng.random_range(-1.0..=1.0);
+        (!dropped).then_some(self.latency + self.jitter * u)
+    }
+}
+
+/// The scenario both binaries run, from the file `path`, with `duration`
+/// (s), if given, in place of its `timing.duration`, and its `[network]`
+/// section (absent: [`Network::default`], lockstep). A file that has only
+/// a `[network]` section is the §4.4 scenario with that network.
 ///
 /// # Errors
 /// [`Error::Other`] with the loader's message for a file that cannot be
-/// read or is not a valid scenario.
+/// read or is not a valid scenario, and [`Network::validate`]'s for a bad
+/// `[network]` section.
 pub fn scenario(
     path: &std::path::Path,
     duration: Option<f64>,
-) -> Result<ccmpc::experiment::Scenario, Error> {
-    let mut s = ccmpc::experiment::load_scenario(path).map_err(|e| Error::Other(e.to_string()))?;
+) -> Result<(ccmpc::experiment::Scenario, Network), Error> {
+    let shown = path.display();
+    let text = std::fs::read_to_string(path).map_err(|e| Error::Other(format!("{shown}: {e}")))?;
+    let mut table: toml::Table =
+        toml::from_str(&text).map_err(|e| Error::Other(format!("{shown}: {e}")))?;
+    let (mut s, network) = match table.remove("network") {
+        // The library's loader, on the file itself: its messages keep
+        // their lines and columns.
+        None => (
+            ccmpc::experiment::load_scenario(path).map_err(|e| Error::Other(e.to_string()))?,
+            Network::default(),
+        ),
+        Some(section) => {
+            let network: Network = section
+                .try_into()
+                .map_err(|e| Error::Other(format!("{shown}: [network]: {e}")))?;
+            // A file of only `[network]` is §4.4 with that network (the
+            // library refuses an empty scenario, as a mistake).
+            let s = if table.is_empty() {
+                ccmpc::experiment::Scenario::default()
+            } else {
+                let rest = toml::to_string(&table).map_err(|e| Error::Other(e.to_string()))?;
+                ccmpc::experiment::Scenario::from_toml(&rest).map_err(|e| {
+                    Error::Other(format!("{shown} (its [network] section aside): {e}"))
+                })?
+            };
+            (s, network)
+        }
+    };
     if let Some(d) = duration {
         s.timing.duration = d;
-        s.validate().map_err(|e| Error::Other(e.to_string()))?;
+        s.validate()
+            .map_err(|e| Error::Other(format!("{shown}: {e}")))?;
     }
-    Ok(s)
+    network
+        .validate(s.timing.T_out)
+        .map_err(|e| Error::Other(format!("{shown}: {e}")))?;
+    Ok((s, network))
 }
 
 #[cfg(test)]
@@ -296,6 +489,8 @@ mod tests {
             path: flight.path,
             fine: flight.fine,
             failure: None,
+            used: vec![0; 4],
+            lag: 0.0,
         };
         let back: Record = decode(&encode(&r), "record").unwrap();
         assert_eq!(format!("{back:?}"), format!("{r:?}"));
@@ -309,5 +504,137 @@ mod tests {
                 .starts_with("a message (estimate) that cannot be decoded"),
             "{err}"
         );
+    }
+
+    fn network(text: &str) -> Result<(ccmpc::experiment::Scenario, Network), Error> {
+        let dir = std::env::temp_dir().join(format!("ccmpc-network-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join(format!(
+            "{:x}.toml",
+            text.len() * 7919 + text.bytes().map(usize::from).sum::<usize>()
+        ));
+        std::fs::write(&file, text).unwrap();
+        let r = scenario(&file, None);
+        std::fs::remove_file(&file).unwrap();
+        r
+    }
+
+    /// The `[network]` section: read beside the library's scenario, every
+    /// bad value refused by name, value and what it must be.
+    #[test]
+    fn the_network_section_is_read_and_checked() {
+        let (s, n) = network("[timing]\nduration = 2.0\n").unwrap();
+        assert_eq!((s.timing.duration, n), (2.0, Network::default()));
+        let (s, n) = network("[network]\nmode = \"deadline\"\n").unwrap();
+        assert_eq!(
+            (s, n.mode),
+            (ccmpc::experiment::Scenario::default(), Mode::Deadline)
+        );
+        let (s, n) = network(
+            "[timing]\nduration = 2.0\n[network]\nmode = \"deadline\"\nlatency = 0.02\n\
+             jitter = 0.01\nloss = 0.1\nseed = 3\n",
+        )
+        .unwrap();
+        assert_eq!(s.timing.duration, 2.0);
+        assert_eq!(
+            (n.mode, n.latency, n.jitter, n.loss, n.seed, n.deadline),
+            (Mode::Deadline, 0.02, 0.01, 0.1, 3, 0.05)
+        );
+        for (section, expected) in [
+            ("deadline = 0.2", "[network] deadline = 0.2: expected a time in (0, T_out = 0.2) s"),
+            ("deadline = 0.0", "[network] deadline = 0: expected a time in (0, T_out = 0.2) s"),
+            ("latency = -0.1", "[network] latency = -0.1: expected a finite time ≥ 0 s"),
+            ("latency = 0.01\njitter = 0.02", "[network] jitter = 0.02: expected a time in [0, latency = 0.01] s (the delay latency ± jitter is never negative)"),
+            ("loss = 1.5", "[network] loss = 1.5: expected a probability in [0, 1]"),
+            ("time_scale = 0.0", "[network] time_scale = 0: expected a finite factor > 0"),
+        ] {
+            let e = network(&format!("[network]\nmode = \"deadline\"\n{section}\n")).unwrap_err();
+            assert!(e.to_string().ends_with(expected), "{e}");
+        }
+        let e = network("[network]\nloss = 0.1\n").unwrap_err();
+        assert!(e.to_string().contains("need mode = \"deadline\""), "{e}");
+        let e = network("[network]\nmode = \"deadlin\"\n").unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("[network]: unknown variant `deadlin`"),
+            "{e}"
+        );
+        let e = network("[network]\nlatncy = 0.1\n").unwrap_err();
+        assert!(e.to_string().contains("unknown field `latncy`"), "{e}");
+        // The rest of the file is still the library's scenario.
+        let e = network("[network]\nmode = \"deadline\"\n[timing]\nduraton = 1.0\n").unwrap_err();
+        assert!(
+            e.to_string().contains("(its [network] section aside)"),
+            "{e}"
+        );
+        assert!(e.to_string().contains("duraton"), "{e}");
+    }
+
+    /// The shipped `scenarios/paper_deadline.toml`: §4.4 but for its name,
+    /// in `deadline` mode.
+    #[test]
+    fn the_shipped_deadline_scenario_is_section_4_4_over_a_network() {
+        let file =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/paper_deadline.toml");
+        let (s, n) = scenario(&file, None).unwrap();
+        let paper = ccmpc::experiment::Scenario::default();
+        assert_eq!(s.name, "paper-4.4-deadline");
+        assert_eq!(
+            ccmpc::experiment::Scenario {
+                name: paper.name.clone(),
+                ..s
+            },
+            paper
+        );
+        assert_eq!(
+            (
+                n.mode,
+                n.deadline,
+                n.latency,
+                n.jitter,
+                n.loss,
+                n.time_scale
+            ),
+            (Mode::Deadline, 0.05, 0.02, 0.01, 0.1, 1.0)
+        );
+    }
+
+    /// The link draws: a pure function of (seed, receiver, sender, step),
+    /// dropping a share `loss` of the messages (within five standard
+    /// deviations of the binomial count over 20 000 draws), their delays
+    /// uniform in `latency ± jitter` (mean within five standard errors).
+    #[test]
+    fn the_links_drop_and_delay_as_drawn() {
+        let n = Network {
+            mode: Mode::Deadline,
+            latency: 0.04,
+            jitter: 0.03,
+            loss: 0.3,
+            seed: 5,
+            ..Network::default()
+        };
+        assert_eq!(n.link(1, 2, 7), n.link(1, 2, 7));
+        let draws: Vec<Option<f64>> = (0..20_000)
+            .map(|m| n.link(m % 4, (m / 4) % 4, m / 16))
+            .collect();
+        let dropped = draws.iter().filter(|d| d.is_none()).count() as f64;
+        let (count, p) = (draws.len() as f64, n.loss);
+        assert!(
+            (dropped - count * p).abs() < 5.0 * (count * p * (1.0 - p)).sqrt(),
+            "{dropped}"
+        );
+        let delays: Vec<f64> = draws.into_iter().flatten().collect();
+        assert!(delays.iter().all(|d| (0.01..=0.07).contains(d)));
+        let mean = delays.iter().sum::<f64>() / delays.len() as f64;
+        let se = 0.03 / 3f64.sqrt() / (delays.len() as f64).sqrt();
+        assert!((mean - 0.04).abs() < 5.0 * se, "{mean}");
+        // Another seed, other draws; no loss, every message through.
+        let other = Network {
+            seed: 6,
+            ..n.clone()
+        };
+        assert!((0..100).any(|k| other.link(0, 1, k) != n.link(0, 1, k)));
+        let lossless = Network { loss: 0.0, ..n };
+        assert!((0..1000).all(|k| lossless.link(0, 1, k).is_some()));
     }
 }

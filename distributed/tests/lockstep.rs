@@ -3,82 +3,15 @@
 //! are the in-process run's (`ccmpc::experiment::run_with`), to the bit but
 //! for the wall-clock columns.
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+mod common;
 
-use ccmpc::experiment::{run_with, CsvSink, ExperimentError, Summary};
-
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("ccmpc-fleet-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
-}
-
-/// The in-process run of `scenario` with `duration`: its CSV and summary.
-fn in_process(scenario: &Path, duration: f64) -> (String, Summary) {
-    let mut s = ccmpc::experiment::load_scenario(scenario).unwrap();
-    s.timing.duration = duration;
-    let mut bytes = Vec::new();
-    let summary = {
-        let mut csv = CsvSink::new(&mut bytes).unwrap();
-        let r = run_with(&s, &mut csv);
-        csv.finish().unwrap();
-        match r {
-            Ok(summary) => summary,
-            Err(ExperimentError::Stopped { partial, .. }) => partial.summary,
-            Err(e) => panic!("{e}"),
-        }
-    };
-    (String::from_utf8(bytes).unwrap(), summary)
-}
-
-/// The CSV without its wall-clock column `solve_us`.
-fn without_solve_time(csv: &str) -> Vec<String> {
-    let mut lines = csv.lines();
-    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let col = header.iter().position(|h| *h == "solve_us").unwrap();
-    lines
-        .map(|l| {
-            let mut f: Vec<&str> = l.split(',').collect();
-            f[col] = "";
-            f.join(",")
-        })
-        .collect()
-}
-
-/// `fleet --scenario FILE --out DIR --duration S`: its exit code, CSV and
-/// summary.
-fn fleet(scenario: &Path, duration: f64, out: &Path) -> (Option<i32>, String, Summary) {
-    let status = Command::new(env!("CARGO_BIN_EXE_fleet"))
-        .arg("--scenario")
-        .arg(scenario)
-        .arg("--out")
-        .arg(out)
-        .args(["--duration", &duration.to_string()])
-        .status()
-        .unwrap();
-    let csv = std::fs::read_to_string(out.join("trajectory.csv")).unwrap();
-    let summary: Summary =
-        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
-    (status.code(), csv, summary)
-}
-
-fn same_summary(mut a: Summary, mut b: Summary) {
-    (a.wall_time_s, b.wall_time_s) = (0.0, 0.0);
-    assert_eq!(
-        serde_json::to_string(&a).unwrap(),
-        serde_json::to_string(&b).unwrap()
-    );
-}
+use common::{fleet, in_process, repo, same_summary, scratch, serial, without_solve_time};
 
 /// The seeded §4.4 run, 3 s (15 outer steps of four agent processes): the
 /// same rows and summary as in one process.
 #[test]
 fn a_lockstep_fleet_of_processes_is_the_in_process_run() {
+    let _one = serial();
     let scenario = repo().join("scenarios/paper.toml");
     let out = scratch("paper");
     let (code, csv, summary) = fleet(&scenario, 3.0, &out);
@@ -95,6 +28,7 @@ fn a_lockstep_fleet_of_processes_is_the_in_process_run() {
 /// stop.
 #[test]
 fn a_lockstep_fleet_that_stops_keeps_what_it_simulated() {
+    let _one = serial();
     let dir = scratch("tilting");
     std::fs::create_dir_all(&dir).unwrap();
     let text = format!(
@@ -121,6 +55,7 @@ fn a_lockstep_fleet_that_stops_keeps_what_it_simulated() {
 #[test]
 #[ignore = "the whole 30 s run over processes; the 3 s run is always on"]
 fn a_lockstep_fleet_of_processes_reproduces_the_whole_paper_run() {
+    let _one = serial();
     let scenario = repo().join("scenarios/paper.toml");
     let out = scratch("paper30");
     let started = std::time::Instant::now();

@@ -12,13 +12,18 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
+use std::time::{Instant, SystemTime, UNIX_EPOCH};
+
 use ccmpc::experiment::{AgentMetrics, VehicleRun};
 use ccmpc::nalgebra::DVector;
 use ccmpc_distributed::{
-    agent_config, decode, encode, key, scenario, stop_key, End, Error, Estimate, Record, Stop,
-    WireFailure, REPUBLISH,
+    agent_config, decode, encode, key, scenario, start_key, stop_key, End, Error, Estimate, Mode,
+    Network, Record, Start, Stop, WireFailure, REPUBLISH,
 };
+use zenoh::handlers::FifoChannelHandler;
+use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::qos::CongestionControl;
+use zenoh::sample::Sample;
 
 /// How long an agent waits for anything before it gives up.
 const PATIENCE: Duration = Duration::from_secs(60);
@@ -87,92 +92,148 @@ async fn main() -> ExitCode {
     }
 }
 
-async fn agent() -> Result<(), Error> {
-    let args = arguments()?;
-    let s = scenario(&args.scenario, args.duration)?;
-    let mut v = VehicleRun::new(&s, args.id)?;
-    let (n, id, fleet) = (s.agents.len(), args.id, args.fleet.as_str());
-    let outer_steps = (s.timing.duration / s.timing.T_out).round() as usize;
+/// What an agent keeps through its run.
+struct Agent {
+    v: VehicleRun,
+    id: usize,
+    n: usize,
+    outer_steps: usize,
+    /// This agent's last two estimates, encoded (lockstep republishes
+    /// them).
+    sent: VecDeque<Vec<u8>>,
+    /// Its state at the start of its last steps, for the [`End`] the
+    /// fleet asks of it.
+    states: VecDeque<(usize, [f64; 2], AgentMetrics)>,
+    /// The fleet's word, once it came.
+    stop: Option<Stop>,
+}
 
-    let session = zenoh::open(agent_config(&args.connect)?)
-        .await
-        .map_err(Error::zenoh)?;
-    let estimates = session
-        .declare_subscriber(key(fleet, "*", "estimate"))
-        .await
-        .map_err(Error::zenoh)?;
-    let stops = session
-        .declare_subscriber(stop_key(fleet))
-        .await
-        .map_err(Error::zenoh)?;
-    let own = id.to_string();
-    let estimate_pub = session
-        .declare_publisher(key(fleet, &own, "estimate"))
-        .await
-        .map_err(Error::zenoh)?;
-    let record_pub = session
-        .declare_publisher(key(fleet, &own, "record"))
-        .congestion_control(CongestionControl::Block)
-        .await
-        .map_err(Error::zenoh)?;
-    let end_pub = session
-        .declare_publisher(key(fleet, &own, "end"))
-        .congestion_control(CongestionControl::Block)
-        .await
-        .map_err(Error::zenoh)?;
-    let _alive = session
-        .liveliness()
-        .declare_token(key(fleet, &own, "alive"))
-        .await
-        .map_err(Error::zenoh)?;
+/// How many of its states at the start of a step an agent keeps: in
+/// `deadline` mode an agent may run ahead of the slowest one, whose
+/// record the fleet waits for.
+const STATES_KEPT: usize = 64;
 
-    // The others' estimates by (agent, step); this agent's last two; its
-    // state at the start of its last steps (for the End the fleet asks).
-    let mut known: HashMap<(usize, usize), Vec<f64>> = HashMap::new();
-    let mut sent: VecDeque<Vec<u8>> = VecDeque::new();
-    let mut states: VecDeque<(usize, [f64; 2], AgentMetrics)> = VecDeque::new();
-    let mut stop: Option<Stop> = None;
-    let republish = |sent: &VecDeque<Vec<u8>>| {
-        let sent = sent.clone();
-        let publisher = &estimate_pub;
-        async move {
-            for bytes in sent {
-                publisher.put(bytes).await.map_err(Error::zenoh)?;
-            }
-            Ok::<(), Error>(())
-        }
-    };
-    'run: for k in 0..outer_steps {
-        states.push_back((k, v.position(), v.metrics().clone()));
-        if states.len() > 3 {
-            states.pop_front();
+impl Agent {
+    /// Notes the state at the start of step `k` and this agent's estimate
+    /// of it, returned encoded.
+    fn begin(&mut self, k: usize) -> Vec<u8> {
+        self.states
+            .push_back((k, self.v.position(), self.v.metrics().clone()));
+        if self.states.len() > STATES_KEPT {
+            self.states.pop_front();
         }
         let mine = Estimate {
-            agent: id,
+            agent: self.id,
             k,
-            x_hat: v.estimate().as_slice().to_vec(),
-            sigma_eps_trace: v.agent().moments().Sigma_eps().trace(),
+            x_hat: self.v.estimate().as_slice().to_vec(),
+            sigma_eps_trace: self.v.agent().moments().Sigma_eps().trace(),
         };
-        sent.push_back(encode(&mine));
-        if sent.len() > 2 {
-            sent.pop_front();
+        let bytes = encode(&mine);
+        self.sent.push_back(bytes.clone());
+        if self.sent.len() > 2 {
+            self.sent.pop_front();
         }
-        republish(&sent).await?;
-        // Lockstep: every other agent's estimate of step k.
+        bytes
+    }
+
+    /// Step `k` from the other agents' estimates `others` (of the steps
+    /// `used`, in agent order): its record, and whether the run ends with
+    /// it (a failed step or flight).
+    fn step(
+        &mut self,
+        k: usize,
+        others: &[(usize, DVector<f64>)],
+        used: Vec<usize>,
+        lag: f64,
+    ) -> Result<(Record, bool), Error> {
+        let neighbours: Vec<(usize, &DVector<f64>)> = others.iter().map(|(j, e)| (*j, e)).collect();
+        let record = match self.v.control(k, &neighbours) {
+            Err(f) => Record::Failed {
+                k,
+                agent: self.id,
+                failure: WireFailure::of(&f),
+            },
+            Ok(step) => {
+                let flight = self
+                    .v
+                    .fly()
+                    .map_err(|f| Error::Other(f.error.to_string()))?;
+                Record::Step {
+                    k,
+                    row: Box::new(step.row),
+                    partition_has_ties: step.partition_has_ties,
+                    path: flight.path,
+                    fine: flight.fine,
+                    failure: flight.failure.as_deref().map(WireFailure::of),
+                    used,
+                    lag,
+                }
+            }
+        };
+        let done = !matches!(record, Record::Step { failure: None, .. });
+        if !done && k + 1 == self.outer_steps {
+            self.states.push_back((
+                self.outer_steps,
+                self.v.position(),
+                self.v.metrics().clone(),
+            ));
+        }
+        Ok((record, done))
+    }
+}
+
+/// The Zenoh side of an agent.
+struct Links {
+    estimates: Subscriber<FifoChannelHandler<Sample>>,
+    stops: Subscriber<FifoChannelHandler<Sample>>,
+    estimate_pub: Publisher<'static>,
+    record_pub: Publisher<'static>,
+}
+
+impl Links {
+    async fn publish(&self, sent: &VecDeque<Vec<u8>>) -> Result<(), Error> {
+        for bytes in sent {
+            self.estimate_pub
+                .put(bytes.clone())
+                .await
+                .map_err(Error::zenoh)?;
+        }
+        Ok(())
+    }
+
+    async fn record(&self, record: &Record) -> Result<(), Error> {
+        self.record_pub
+            .put(encode(record))
+            .await
+            .map_err(Error::zenoh)
+    }
+}
+
+fn decode_stop(sample: Result<Sample, zenoh::Error>) -> Result<Stop, Error> {
+    let sample = sample.map_err(Error::zenoh)?;
+    decode(&sample.payload().to_bytes(), "stop")
+}
+
+/// Lockstep: at each step, every other agent's estimate of that step.
+async fn lockstep(a: &mut Agent, links: &Links) -> Result<(), Error> {
+    let (id, n) = (a.id, a.n);
+    let mut known: HashMap<(usize, usize), Vec<f64>> = HashMap::new();
+    for k in 0..a.outer_steps {
+        a.begin(k);
+        links.publish(&a.sent).await?;
         let mut waited = Duration::ZERO;
         while (0..n).any(|j| j != id && !known.contains_key(&(j, k))) {
             tokio::select! {
-                sample = estimates.recv_async() => {
+                sample = links.estimates.recv_async() => {
                     let sample = sample.map_err(Error::zenoh)?;
                     let e: Estimate = decode(&sample.payload().to_bytes(), "estimate")?;
                     if e.agent != id && e.agent < n && e.k + 1 >= k {
                         known.insert((e.agent, e.k), e.x_hat);
                     }
                 }
-                sample = stops.recv_async() => {
-                    let sample = sample.map_err(Error::zenoh)?;
-                    stop = Some(decode(&sample.payload().to_bytes(), "stop")?);
-                    break 'run;
+                sample = links.stops.recv_async() => {
+                    a.stop = Some(decode_stop(sample)?);
+                    return Ok(());
                 }
                 () = tokio::time::sleep(REPUBLISH) => {
                     waited += REPUBLISH;
@@ -181,7 +242,7 @@ async fn agent() -> Result<(), Error> {
                             "agent {id}: no estimate of step {k} from some agent in {PATIENCE:?}"
                         )));
                     }
-                    republish(&sent).await?;
+                    links.publish(&a.sent).await?;
                 }
             }
         }
@@ -190,65 +251,259 @@ async fn agent() -> Result<(), Error> {
             .map(|j| (j, DVector::from_vec(known[&(j, k)].clone())))
             .collect();
         known.retain(|&(_, kk), _| kk >= k);
-        let neighbours: Vec<(usize, &DVector<f64>)> = others.iter().map(|(j, e)| (*j, e)).collect();
-        let record = match v.control(k, &neighbours) {
-            Err(f) => Record::Failed {
-                k,
-                agent: id,
-                failure: WireFailure::of(&f),
-            },
-            Ok(step) => {
-                let flight = v.fly().map_err(|f| Error::Other(f.error.to_string()))?;
-                Record::Step {
-                    k,
-                    row: Box::new(step.row),
-                    partition_has_ties: step.partition_has_ties,
-                    path: flight.path,
-                    fine: flight.fine,
-                    failure: flight.failure.as_deref().map(WireFailure::of),
-                }
-            }
-        };
-        let done = !matches!(record, Record::Step { failure: None, .. });
-        record_pub
-            .put(encode(&record))
-            .await
-            .map_err(Error::zenoh)?;
+        let (record, done) = a.step(k, &others, vec![k; n], 0.0)?;
+        links.record(&record).await?;
         if done {
             break;
         }
-        if k + 1 == outer_steps {
-            states.push_back((outer_steps, v.position(), v.metrics().clone()));
+    }
+    Ok(())
+}
+
+/// An estimate on its way to this agent through the injected network:
+/// usable from `at` on.
+struct Arriving {
+    at: Instant,
+    agent: usize,
+    k: usize,
+    x_hat: Vec<f64>,
+}
+
+/// Deadline: the agents keep time from the fleet's start; at each step an
+/// agent waits at most `deadline` for the estimates of that step, then uses
+/// the newest it has of each other agent ([`ccmpc_distributed::Network`]).
+async fn deadline(
+    a: &mut Agent,
+    links: &Links,
+    network: &Network,
+    t_out: f64,
+    start: Instant,
+    mut newest: Vec<(usize, DVector<f64>)>,
+) -> Result<(), Error> {
+    let (id, n) = (a.id, a.n);
+    let scale = network.time_scale;
+    let wall = |simulated: f64| Duration::from_secs_f64(simulated * scale);
+    let mut arriving: Vec<Arriving> = Vec::new();
+    // A message received: on its way through the injected network, unless
+    // the link drops it.
+    let receive = |arriving: &mut Vec<Arriving>, sample: Sample| -> Result<(), Error> {
+        let e: Estimate = decode(&sample.payload().to_bytes(), "estimate")?;
+        if e.agent != id && e.agent < n {
+            if let Some(delay) = network.link(id, e.agent, e.k) {
+                arriving.push(Arriving {
+                    at: Instant::now() + wall(delay),
+                    agent: e.agent,
+                    k: e.k,
+                    x_hat: e.x_hat,
+                });
+            }
+        }
+        Ok(())
+    };
+    for k in 0..a.outer_steps {
+        let scheduled = start + wall(k as f64 * t_out);
+        if let Some(stop) = sleep_until(scheduled, links).await? {
+            a.stop = Some(stop);
+            return Ok(());
+        }
+        let lag = Instant::now()
+            .saturating_duration_since(scheduled)
+            .as_secs_f64()
+            / scale;
+        let bytes = a.begin(k);
+        links.estimate_pub.put(bytes).await.map_err(Error::zenoh)?;
+        let until = scheduled + wall(network.deadline);
+        loop {
+            // What has come in, even when the deadline has passed (a step
+            // that starts late still takes what arrived before it).
+            while let Some(sample) = links.estimates.try_recv().map_err(Error::zenoh)? {
+                receive(&mut arriving, sample)?;
+            }
+            let now = Instant::now();
+            arriving.retain(|m| {
+                let usable = m.at <= now && m.k <= k;
+                if usable && m.k > newest[m.agent].0 {
+                    newest[m.agent] = (m.k, DVector::from_vec(m.x_hat.clone()));
+                }
+                !usable && m.k > newest[m.agent].0
+            });
+            if newest.iter().all(|(kk, _)| *kk == k) || now >= until {
+                break;
+            }
+            let wake = arriving
+                .iter()
+                .filter(|m| m.k <= k)
+                .map(|m| m.at)
+                .fold(until, Instant::min);
+            tokio::select! {
+                sample = links.estimates.recv_async() => {
+                    receive(&mut arriving, sample.map_err(Error::zenoh)?)?;
+                }
+                sample = links.stops.recv_async() => {
+                    a.stop = Some(decode_stop(sample)?);
+                    return Ok(());
+                }
+                () = tokio::time::sleep_until(wake.into()) => {}
+            }
+        }
+        let used: Vec<usize> = newest.iter().map(|(kk, _)| *kk).collect();
+        let others: Vec<(usize, DVector<f64>)> = newest
+            .iter()
+            .enumerate()
+            .filter(|&(j, _)| j != id)
+            .map(|(j, (_, x))| (j, x.clone()))
+            .collect();
+        let (record, done) = a.step(k, &others, used, lag)?;
+        links.record(&record).await?;
+        if done {
+            break;
         }
     }
-    if matches!(states.back(), Some(&(k, ..)) if k < outer_steps) {
+    Ok(())
+}
+
+/// Sleeps until `when`, unless the fleet's word comes first.
+async fn sleep_until(when: Instant, links: &Links) -> Result<Option<Stop>, Error> {
+    tokio::select! {
+        sample = links.stops.recv_async() => Ok(Some(decode_stop(sample)?)),
+        () = tokio::time::sleep_until(when.into()) => Ok(None),
+    }
+}
+
+/// The fleet's start of a `deadline` run, as an instant of this process.
+async fn start(
+    starts: &Subscriber<FifoChannelHandler<Sample>>,
+    links: &Links,
+) -> Result<Result<Instant, Stop>, Error> {
+    tokio::select! {
+        sample = starts.recv_async() => {
+            let sample = sample.map_err(Error::zenoh)?;
+            let s: Start = decode(&sample.payload().to_bytes(), "start")?;
+            let now = SystemTime::now()
+                .duration_since(UNIX_EPOCH)
+                .map_err(|e| Error::Other(e.to_string()))?;
+            let at = Duration::from_nanos(s.at);
+            let here = Instant::now();
+            Ok(Ok(if at >= now {
+                here + (at - now)
+            } else {
+                here.checked_sub(now - at).unwrap_or(here)
+            }))
+        }
+        sample = links.stops.recv_async() => Ok(Err(decode_stop(sample)?)),
+        () = tokio::time::sleep(PATIENCE) => Err(Error::Timeout(format!(
+            "no start from the fleet in {PATIENCE:?}"
+        ))),
+    }
+}
+
+async fn agent() -> Result<(), Error> {
+    let args = arguments()?;
+    let (s, network) = scenario(&args.scenario, args.duration)?;
+    let v = VehicleRun::new(&s, args.id)?;
+    let (n, id, fleet) = (s.agents.len(), args.id, args.fleet.as_str());
+    let outer_steps = (s.timing.duration / s.timing.T_out).round() as usize;
+
+    let session = zenoh::open(agent_config(&args.connect)?)
+        .await
+        .map_err(Error::zenoh)?;
+    let own = id.to_string();
+    let links = Links {
+        estimates: session
+            .declare_subscriber(key(fleet, "*", "estimate"))
+            .await
+            .map_err(Error::zenoh)?,
+        stops: session
+            .declare_subscriber(stop_key(fleet))
+            .await
+            .map_err(Error::zenoh)?,
+        estimate_pub: session
+            .declare_publisher(key(fleet, &own, "estimate"))
+            .await
+            .map_err(Error::zenoh)?,
+        record_pub: session
+            .declare_publisher(key(fleet, &own, "record"))
+            .congestion_control(CongestionControl::Block)
+            .await
+            .map_err(Error::zenoh)?,
+    };
+    let end_pub = session
+        .declare_publisher(key(fleet, &own, "end"))
+        .congestion_control(CongestionControl::Block)
+        .await
+        .map_err(Error::zenoh)?;
+    let mut a = Agent {
+        v,
+        id,
+        n,
+        outer_steps,
+        sent: VecDeque::new(),
+        states: VecDeque::new(),
+        stop: None,
+    };
+    // Deadline: every agent's estimate of step 0 is its start, which the
+    // scenario gives: the newest of each until a later one arrives. The
+    // start subscription exists before the token that tells the fleet this
+    // agent is ready.
+    let starts = match network.mode {
+        Mode::Deadline => {
+            let mut newest = Vec::with_capacity(n);
+            for j in 0..n {
+                let x = if j == id {
+                    a.v.estimate().clone()
+                } else {
+                    VehicleRun::new(&s, j)?.estimate().clone()
+                };
+                newest.push((0, x));
+            }
+            let sub = session
+                .declare_subscriber(start_key(fleet))
+                .await
+                .map_err(Error::zenoh)?;
+            Some((sub, newest))
+        }
+        Mode::Lockstep => None,
+    };
+    let _alive = session
+        .liveliness()
+        .declare_token(key(fleet, &own, "alive"))
+        .await
+        .map_err(Error::zenoh)?;
+    match starts {
+        None => lockstep(&mut a, &links).await?,
+        Some((sub, newest)) => match start(&sub, &links).await? {
+            Ok(at) => deadline(&mut a, &links, &network, s.timing.T_out, at, newest).await?,
+            Err(stop) => a.stop = Some(stop),
+        },
+    }
+    if matches!(a.states.back(), Some(&(k, ..)) if k < outer_steps) {
         // Stopped during a step: the state after it, should the fleet ask.
-        let after = states.back().map_or(0, |s| s.0) + 1;
-        states.push_back((after, v.position(), v.metrics().clone()));
+        let after = a.states.back().map_or(0, |s| s.0) + 1;
+        a.states
+            .push_back((after, a.v.position(), a.v.metrics().clone()));
     }
     // Wait for the fleet's word, still serving the last estimates to the
-    // agents that may lack them.
+    // agents that may lack them (lockstep).
     let mut waited = Duration::ZERO;
-    while stop.is_none() {
+    while a.stop.is_none() {
         tokio::select! {
-            sample = stops.recv_async() => {
-                let sample = sample.map_err(Error::zenoh)?;
-                stop = Some(decode(&sample.payload().to_bytes(), "stop")?);
-            }
+            sample = links.stops.recv_async() => a.stop = Some(decode_stop(sample)?),
             () = tokio::time::sleep(REPUBLISH) => {
                 waited += REPUBLISH;
                 if waited > PATIENCE {
                     return Err(Error::Timeout(format!("agent {id}: no word from the fleet in {PATIENCE:?}")));
                 }
-                republish(&sent).await?;
+                if network.mode == Mode::Lockstep {
+                    links.publish(&a.sent).await?;
+                }
             }
         }
     }
-    let after = stop.map_or(outer_steps, |s| s.after);
-    let Some((_, position, metrics)) = states.iter().find(|s| s.0 == after).cloned() else {
+    let after = a.stop.map_or(outer_steps, |s| s.after);
+    let Some((_, position, metrics)) = a.states.iter().find(|s| s.0 == after).cloned() else {
         return Err(Error::Other(format!(
             "agent {id}: the fleet asks for the state at the start of step {after}, which it does not have (it has {:?})",
-            states.iter().map(|s| s.0).collect::<Vec<_>>()
+            a.states.iter().map(|s| s.0).collect::<Vec<_>>()
         )));
     };
     let end = End {
@@ -256,7 +511,7 @@ async fn agent() -> Result<(), Error> {
         after,
         position,
         metrics,
-        alpha: v.alpha(),
+        alpha: a.v.alpha(),
     };
     end_pub.put(encode(&end)).await.map_err(Error::zenoh)?;
     session.close().await.map_err(Error::zenoh)?;

@@ -14,6 +14,7 @@
 //! nothing and exits with code 1.
 
 use std::collections::BTreeMap;
+use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
@@ -23,12 +24,17 @@ use ccmpc::experiment::{
     VehicleStep, EXIT_ERROR, EXIT_STOPPED,
 };
 use ccmpc_distributed::{
-    decode, encode, fleet_config, key, scenario, stop_key, End, Error, Record, Stop,
+    decode, encode, fleet_config, key, scenario, start_key, stop_key, End, Error, Mode, Record,
+    Start, Stop, REPUBLISH,
 };
 
 /// How long the fleet waits for the agents' next message before it gives
 /// up.
 const PATIENCE: Duration = Duration::from_secs(60);
+
+/// In `deadline` mode, how long after every agent is up outer step 0
+/// starts (wall time): for the agents to find each other.
+const START_MARGIN: Duration = Duration::from_millis(300);
 
 struct Arguments {
     scenario: PathBuf,
@@ -94,6 +100,11 @@ fn free_port() -> Result<u16, Error> {
     Ok(port)
 }
 
+/// The agent of a key `ccmpc/<fleet>/agent/<id>/<what>`.
+fn agent_of(key: &str) -> Option<usize> {
+    key.split('/').nth(3)?.parse().ok()
+}
+
 /// The `agent` binary: beside this one.
 fn agent_binary() -> Result<PathBuf, Error> {
     let me = std::env::current_exe().map_err(|e| Error::Other(e.to_string()))?;
@@ -123,7 +134,7 @@ impl Drop for Agents {
 /// Runs the fleet; `Some(message)` for a run that stopped mid-way.
 async fn fleet() -> Result<Option<String>, Error> {
     let args = arguments()?;
-    let s = scenario(&args.scenario, args.duration)?;
+    let (s, network) = scenario(&args.scenario, args.duration)?;
     let n = s.agents.len();
     let outer_steps = (s.timing.duration / s.timing.T_out).round() as usize;
     let staged = OutputDir::prepare(&args.out).map_err(|e| Error::Other(error_chain(&e)))?;
@@ -148,6 +159,16 @@ async fn fleet() -> Result<Option<String>, Error> {
         .declare_publisher(stop_key(&name))
         .await
         .map_err(Error::zenoh)?;
+    let start_pub = session
+        .declare_publisher(start_key(&name))
+        .await
+        .map_err(Error::zenoh)?;
+    let alive = session
+        .liveliness()
+        .declare_subscriber(key(&name, "*", "alive"))
+        .history(true)
+        .await
+        .map_err(Error::zenoh)?;
 
     let agent = agent_binary()?;
     let mut children = Agents(Vec::with_capacity(n));
@@ -170,25 +191,91 @@ async fn fleet() -> Result<Option<String>, Error> {
         children.0.push(child);
     }
 
+    // Deadline: once every agent is up, the common start.
+    let start = match network.mode {
+        Mode::Lockstep => None,
+        Mode::Deadline => {
+            let mut up = vec![false; n];
+            while up.iter().any(|u| !u) {
+                let sample = tokio::time::timeout(PATIENCE, alive.recv_async())
+                    .await
+                    .map_err(|_| {
+                        Error::Timeout(format!(
+                            "agents {:?} not up in {PATIENCE:?}",
+                            (0..n).filter(|&i| !up[i]).collect::<Vec<_>>()
+                        ))
+                    })?
+                    .map_err(Error::zenoh)?;
+                if let Some(i) = agent_of(sample.key_expr().as_str()) {
+                    if i < n && sample.kind() == zenoh::sample::SampleKind::Put {
+                        up[i] = true;
+                    }
+                }
+            }
+            let at = std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_err(|e| Error::Other(e.to_string()))?
+                + START_MARGIN;
+            let at = u64::try_from(at.as_nanos()).map_err(|e| Error::Other(e.to_string()))?;
+            Some(encode(&Start { at }))
+        }
+    };
+    if let Some(bytes) = &start {
+        start_pub.put(bytes.clone()).await.map_err(Error::zenoh)?;
+    }
+    let mut network_csv = match network.mode {
+        Mode::Lockstep => None,
+        Mode::Deadline => {
+            let path = staged.file("network.csv");
+            let file = std::fs::File::create(&path)
+                .map_err(|e| Error::Other(format!("{}: {e}", path.display())))?;
+            let mut w = std::io::BufWriter::new(file);
+            writeln!(w, "t,agent,lag_s,neighbour,estimate_step,age_steps")
+                .map_err(|e| Error::Other(format!("{}: {e}", path.display())))?;
+            Some((path, w))
+        }
+    };
+
     let mut collector = RunCollector::new(&s, &mut csv)?;
     let mut pending: BTreeMap<usize, Vec<Option<Record>>> = BTreeMap::new();
     let mut failure: Option<Box<RunFailure>> = None;
     let mut after = outer_steps;
     let mut k = 0;
+    let mut waited = Duration::ZERO;
     while k < outer_steps {
         // Gather every agent's record of step k.
         while pending
             .get(&k)
             .is_none_or(|r| r.iter().any(Option::is_none))
         {
-            let sample = tokio::time::timeout(PATIENCE, records.recv_async())
-                .await
-                .map_err(|_| {
-                    Error::Timeout(format!(
-                        "no record of step {k} from every agent in {PATIENCE:?}"
-                    ))
-                })?
-                .map_err(Error::zenoh)?;
+            // Until the first records, the start again and again: an agent
+            // may have missed it.
+            let sample = loop {
+                let wait = if k == 0 && start.is_some() {
+                    REPUBLISH
+                } else {
+                    PATIENCE
+                };
+                match tokio::time::timeout(wait, records.recv_async()).await {
+                    Ok(sample) => break sample.map_err(Error::zenoh)?,
+                    Err(_) if wait < PATIENCE => {
+                        waited += wait;
+                        if waited > PATIENCE {
+                            return Err(Error::Timeout(format!(
+                                "no record of step {k} from every agent in {PATIENCE:?}"
+                            )));
+                        }
+                        if let Some(bytes) = &start {
+                            start_pub.put(bytes.clone()).await.map_err(Error::zenoh)?;
+                        }
+                    }
+                    Err(_) => {
+                        return Err(Error::Timeout(format!(
+                            "no record of step {k} from every agent in {PATIENCE:?}"
+                        )))
+                    }
+                }
+            };
             let r: Record = decode(&sample.payload().to_bytes(), "record")?;
             let (rk, agent) = match &r {
                 Record::Step { k, row, .. } => (*k, row.agent),
@@ -219,11 +306,19 @@ async fn fleet() -> Result<Option<String>, Error> {
                 path,
                 fine,
                 failure,
+                used,
+                lag,
                 ..
             }) = r
             else {
                 unreachable!("every record of the round is a step");
             };
+            if let Some((path, w)) = &mut network_csv {
+                for (j, &kj) in used.iter().enumerate().filter(|&(j, _)| j != i) {
+                    writeln!(w, "{time},{i},{lag},{j},{kj},{}", k.saturating_sub(kj))
+                        .map_err(|e| Error::Other(format!("{}: {e}", path.display())))?;
+                }
+            }
             steps.push(VehicleStep {
                 row: *row,
                 partition_has_ties,
@@ -289,6 +384,10 @@ async fn fleet() -> Result<Option<String>, Error> {
                 "an agent process ended with {status}"
             )));
         }
+    }
+    if let Some((path, mut w)) = network_csv {
+        w.flush()
+            .map_err(|e| Error::Other(format!("{}: {e}", path.display())))?;
     }
     staged
         .finish_trajectory(csv)
