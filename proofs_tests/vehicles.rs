@@ -242,3 +242,187 @@ fn a_vehicle_refuses_neighbours_and_rounds_that_do_not_fit() {
     );
     assert!(keep.rows.is_empty() && keep.fine.iter().all(Vec::is_empty));
 }
+
+/// The area of a polygon (shoelace).
+fn area(p: &[[f64; 2]]) -> f64 {
+    let n = p.len();
+    0.5 * (0..n)
+        .map(|i| p[i][0] * p[(i + 1) % n][1] - p[(i + 1) % n][0] * p[i][1])
+        .sum::<f64>()
+}
+
+/// Extension: agent 2 of the seeded §4.4 run lost at 2 s
+/// (`RunCollector::lose`), the three others partitioning `W` among
+/// themselves from then on. Before the loss the rows are `run`'s; from it
+/// on, agent 2 has no rows and the three cells of each round tile the
+/// 400 m² square (their areas sum to it, as four would only with agent 2's);
+/// the summary names agent 2 and the time; losing it twice, losing the
+/// last agent, taking a round with its step and bringing back an agent
+/// that is there are refused by message.
+#[test]
+fn a_lost_agent_leaves_the_rounds_and_the_summary_names_it() {
+    let mut s = Scenario::default();
+    s.timing.duration = 4.0;
+    let (reference, _) = in_process(&s);
+    let n = 4;
+    let mut vehicles: Vec<VehicleRun> = (0..n).map(|i| VehicleRun::new(&s, i).unwrap()).collect();
+    let mut keep = Keep {
+        rows: Vec::new(),
+        fine: vec![Vec::new(); n],
+    };
+    let mut collector = RunCollector::new(&s, &mut keep).unwrap();
+    for k in 0..20 {
+        let time = k as f64 * s.timing.T_out;
+        if k == 10 {
+            collector.lose(2, time).unwrap();
+            let e = collector.lose(2, time).unwrap_err();
+            assert_eq!(
+                e.to_string(),
+                "agent 2 lost at t = 2 s: it was lost already"
+            );
+            let e = collector.rejoin(1, time).unwrap_err();
+            assert_eq!(
+                e.to_string(),
+                "agent 1 back at t = 2 s: it is not a lost agent of the run"
+            );
+            let e = collector.lose(9, time).unwrap_err();
+            assert_eq!(
+                e.to_string(),
+                "agent 9 lost at t = 2 s: the scenario has 4 agents, 0 to 3"
+            );
+        }
+        let present: Vec<usize> = (0..n).filter(|&i| k < 10 || i != 2).collect();
+        let estimates: Vec<DVector<f64>> = vehicles.iter().map(|v| v.estimate().clone()).collect();
+        let mut steps = Vec::new();
+        for &i in &present {
+            let others: Vec<(usize, &DVector<f64>)> = present
+                .iter()
+                .filter(|&&j| j != i)
+                .map(|&j| (j, &estimates[j]))
+                .collect();
+            steps.push(vehicles[i].control(k, &others).unwrap());
+        }
+        if k == 10 {
+            // With agent 2's step as well: refused, nothing recorded.
+            let mut v2 = VehicleRun::new(&s, 2).unwrap();
+            let others: Vec<(usize, &DVector<f64>)> =
+                [0, 1, 3].iter().map(|&j| (j, &estimates[j])).collect();
+            let mut with_2: Vec<_> = steps.clone();
+            with_2.insert(2, v2.control(k, &others).unwrap());
+            let f = collector.round(time, with_2).unwrap_err();
+            assert_eq!(
+                f.error.to_string(),
+                "the round at t = 2 s of 4 agents needs the steps of the agents present, \
+                 [0, 1, 3], in order; got the steps of the agents [0, 1, 2, 3]"
+            );
+        }
+        collector.round(time, steps).unwrap();
+        let flights: Vec<VehicleFlight> = present
+            .iter()
+            .map(|&i| vehicles[i].fly().unwrap())
+            .collect();
+        collector.flights(time, flights).unwrap();
+    }
+    let alpha = vehicles[0].alpha();
+    let ends = vehicles.iter().map(VehicleRun::end).collect();
+    let summary = collector.finish(alpha, ends, None).unwrap();
+    assert_eq!(
+        summary.lost,
+        [ccmpc::experiment::LostAgent {
+            agent: 2,
+            t: 2.0,
+            rejoined: None
+        }]
+    );
+    assert_eq!(summary.outer_steps, 20);
+    assert_eq!(summary.inner_steps, 20 * 200);
+    let rows: Vec<usize> = summary
+        .per_agent
+        .iter()
+        .map(|a| a.status_counts.values().sum())
+        .collect();
+    assert_eq!(rows, [20, 20, 10, 20]);
+    // Before the loss, `run`'s rows, to the bit.
+    let strip = |r: &StepRow| {
+        let mut r = r.clone();
+        r.solve_us = 0.0;
+        format!("{r:?}")
+    };
+    for (a, b) in keep.rows.iter().zip(&reference.rows).take(40) {
+        assert_eq!(strip(a), strip(b));
+    }
+    // Agent 0, a neighbour of agent 2, has another cell at once.
+    assert_ne!(keep.rows[40].cell, reference.rows[40].cell);
+    // From it on, three cells that tile W.
+    assert_eq!(keep.rows.len(), 40 + 10 * 3);
+    for round in keep.rows[40..].chunks(3) {
+        assert_eq!(round.iter().map(|r| r.agent).collect::<Vec<_>>(), [0, 1, 3]);
+        let total: f64 = round.iter().map(|r| area(&r.cell)).sum();
+        assert!((total - 400.0).abs() < 1e-9 * 400.0, "{total}");
+    }
+    // And with four generators, the four cells tile it, three do not.
+    for round in keep.rows[..40].chunks(4) {
+        let total: f64 = round.iter().map(|r| area(&r.cell)).sum();
+        assert!((total - 400.0).abs() < 1e-9 * 400.0, "{total}");
+        let three: f64 = round
+            .iter()
+            .filter(|r| r.agent != 2)
+            .map(|r| area(&r.cell))
+            .sum();
+        assert!(three < 399.0, "{three}");
+    }
+    // The summary's JSON names the loss; a run without one has no `lost`.
+    let json = serde_json::to_string(&summary).unwrap();
+    assert!(
+        json.contains(r#""lost":[{"agent":2,"t":2.0,"rejoined":null}]"#),
+        "{json}"
+    );
+    assert!(!serde_json::to_string(&reference.summary)
+        .unwrap()
+        .contains("lost"));
+}
+
+/// The last agent present cannot be lost, and a lost agent can come back
+/// (`RunCollector::rejoin`), the summary keeping both times.
+#[test]
+fn the_last_agent_stays_and_a_lost_one_comes_back() {
+    let mut s = Scenario::default();
+    s.agents.truncate(2);
+    let mut keep = Keep {
+        rows: Vec::new(),
+        fine: vec![Vec::new(); 2],
+    };
+    let mut collector = RunCollector::new(&s, &mut keep).unwrap();
+    collector.lose(0, 1.0).unwrap();
+    let e = collector.lose(1, 1.0).unwrap_err();
+    assert_eq!(
+        e.to_string(),
+        "agent 1 lost at t = 1 s: it is the last agent of the run"
+    );
+    collector.rejoin(0, 1.4).unwrap();
+    let e = collector.rejoin(0, 1.6).unwrap_err();
+    assert_eq!(
+        e.to_string(),
+        "agent 0 back at t = 1.6 s: it is not a lost agent of the run"
+    );
+    collector.lose(1, 2.0).unwrap();
+    let ends = (0..2)
+        .map(|i| VehicleRun::new(&s, i).unwrap().end())
+        .collect();
+    let summary = collector.finish(99.0, ends, None).unwrap();
+    assert_eq!(
+        summary.lost,
+        [
+            ccmpc::experiment::LostAgent {
+                agent: 0,
+                t: 1.0,
+                rejoined: Some(1.4)
+            },
+            ccmpc::experiment::LostAgent {
+                agent: 1,
+                t: 2.0,
+                rejoined: None
+            }
+        ]
+    );
+}

@@ -10,15 +10,23 @@
 //! record ([`ccmpc::experiment::RunCollector`]) and writes the same
 //! `trajectory.csv` and `summary.json` as the `four_uav` example.
 //!
-//! **Exchange** (`lockstep`, this version's only mode): at outer step `k`
-//! each agent publishes its estimate of step `k` and waits for every other
-//! agent's estimate of step `k` before it computes its cell, so the run is
-//! the in-process run of `ccmpc::experiment::run`, bit for bit. Zenoh does
-//! not keep a message for a subscriber that comes later, and a message may
-//! be dropped under congestion: an agent that is waiting publishes its
+//! **Exchange**, chosen by the scenario's `[network]` section
+//! ([`Network`]): in `lockstep` (the default), at outer step `k` each agent
+//! publishes its estimate of step `k` and waits for every other agent's
+//! estimate of step `k` before it computes its cell, so the run is the
+//! in-process run of `ccmpc::experiment::run`, bit for bit. Zenoh does not
+//! keep a message for a subscriber that comes later, and a message may be
+//! dropped under congestion: an agent that is waiting publishes its
 //! estimates of steps `k − 1` and `k` again every [`REPUBLISH`] until it has
 //! every estimate of step `k` (the others may still be at `k − 1`, never
-//! further behind).
+//! further behind). In `deadline`, the agents keep time from a common
+//! start, wait at most `deadline` into each step, and use the newest
+//! estimate they have of each other agent, with delays and drops injected
+//! by seeded draws ([`Network::link`]).
+//!
+//! **Faults**: each agent holds a liveliness token; one whose token goes
+//! (its process died) is dropped from the others' partitions and recorded
+//! lost by `fleet` ([`ccmpc::experiment::RunCollector::lose`]).
 //!
 //! **Network**: Zenoh over TCP on the loopback interface only; multicast
 //! scouting is off, and every endpoint is explicit: the `fleet` process
@@ -105,8 +113,12 @@ pub enum Record {
         /// [`ccmpc::experiment::VehicleFlight::failure`].
         failure: Option<WireFailure>,
         /// The step of the estimate it used of each agent, in agent order
-        /// (its own: `k`); `k` for all in lockstep.
-        used: Vec<usize>,
+        /// (its own: `k`; `k` for all in lockstep), `None` for an agent it
+        /// knew lost (not in its partition).
+        used: Vec<Option<usize>>,
+        /// Its metrics after the flight (what the fleet reports of it if
+        /// it is lost later).
+        metrics: AgentMetrics,
         /// How late its step started after its time, s of simulated time
         /// (`deadline` mode; 0 in lockstep).
         lag: f64,
@@ -160,6 +172,12 @@ pub fn key(fleet: &str, id: &str, what: &str) -> String {
 pub struct Start {
     /// The start, ns since the Unix epoch.
     pub at: u64,
+}
+
+/// The agent of a key `ccmpc/<fleet>/agent/<id>/<what>` ([`key`]).
+#[must_use]
+pub fn agent_of(key: &str) -> Option<usize> {
+    key.split('/').nth(3)?.parse().ok()
 }
 
 /// The key of the `fleet` process's [`Start`].
@@ -489,7 +507,8 @@ mod tests {
             path: flight.path,
             fine: flight.fine,
             failure: None,
-            used: vec![0; 4],
+            used: vec![Some(0); 4],
+            metrics: v.metrics().clone(),
             lag: 0.0,
         };
         let back: Record = decode(&encode(&r), "record").unwrap();

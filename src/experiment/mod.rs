@@ -37,8 +37,8 @@ pub use closed_loop::{
 pub use grid::{GRID_JITTER, GRID_SPACING};
 pub use output::{OutputDir, OutputError};
 pub use report::{
-    write_csv, AgentSummary, CsvSink, FineSample, RunResult, RunSink, RunStop, StepRow, Summary,
-    CSV_HEADER,
+    write_csv, AgentSummary, CsvSink, FineSample, LostAgent, RunResult, RunSink, RunStop, StepRow,
+    Summary, CSV_HEADER,
 };
 pub use runner::{
     error_chain, load_scenario, quiet_broken_pipe, LoadError, LoadErrorKind, EXIT_ERROR,

@@ -134,8 +134,15 @@ impl Proximity {
         self.rebuilds
     }
 
+    /// Forgets the positions of the last rebuild, keeping the smallest
+    /// distance so far: the next [`Proximity::observe`] may be of other
+    /// agents (an agent lost or back).
+    pub(crate) fn forget(&mut self) {
+        self.anchor.clear();
+    }
+
     /// The positions at time `t` (the same agents, in the same order, at
-    /// every call).
+    /// every call since the first or the last [`Proximity::forget`]).
     pub(crate) fn observe(&mut self, positions: &[[f64; 2]], t: f64) {
         if positions.len() < 2 {
             return;

@@ -193,6 +193,25 @@ pub struct Summary {
     /// ([`super::ExperimentError::Stopped`]); `null` in `summary.json` for
     /// a complete run. The other fields then describe the part simulated.
     pub stopped: Option<RunStop>,
+    /// The agents lost during the run, and when (extension beyond the
+    /// paper: a fleet of processes that loses one,
+    /// [`super::RunCollector::lose`]); absent from `summary.json` when
+    /// none was, as in every in-process run.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub lost: Vec<LostAgent>,
+}
+
+/// An agent that left the run before its end ([`super::RunCollector::lose`];
+/// extension beyond the paper, which assumes every agent there throughout).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LostAgent {
+    /// The agent (0-based, as [`StepRow::agent`]).
+    pub agent: usize,
+    /// The time of the first outer step without it, s.
+    pub t: f64,
+    /// The time of the outer step from which it was back, s, if it
+    /// rejoined ([`super::RunCollector::rejoin`]).
+    pub rejoined: Option<f64>,
 }
 
 /// Why, when and where a run stopped before its end.

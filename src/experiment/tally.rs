@@ -280,7 +280,8 @@ impl Tally {
         } = totals;
         let (gust, end) = (self.gust, extent.end);
         let inner_steps = extent.inner_steps.max(1) as f64;
-        let outer_steps = self.agents.first().map_or(0, |a| a.rows);
+        // The rounds: every agent's rows, unless it was lost for some.
+        let outer_steps = self.agents.iter().map(|a| a.rows).max().unwrap_or(0);
         let per_agent = self
             .agents
             .into_iter()
@@ -371,6 +372,7 @@ impl Tally {
             per_agent,
             wall_time_s,
             stopped: extent.stopped,
+            lost: Vec::new(),
         }
     }
 }

@@ -72,6 +72,7 @@ fn summarise(
         per_agent,
         wall_time_s: 4.0,
         stopped: extent.stopped,
+        lost: Vec::new(),
     }
 }
 

@@ -17,13 +17,13 @@ use std::time::{Instant, SystemTime, UNIX_EPOCH};
 use ccmpc::experiment::{AgentMetrics, VehicleRun};
 use ccmpc::nalgebra::DVector;
 use ccmpc_distributed::{
-    agent_config, decode, encode, key, scenario, start_key, stop_key, End, Error, Estimate, Mode,
-    Network, Record, Start, Stop, WireFailure, REPUBLISH,
+    agent_config, agent_of, decode, encode, key, scenario, start_key, stop_key, End, Error,
+    Estimate, Mode, Network, Record, Start, Stop, WireFailure, REPUBLISH,
 };
 use zenoh::handlers::FifoChannelHandler;
 use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::qos::CongestionControl;
-use zenoh::sample::Sample;
+use zenoh::sample::{Sample, SampleKind};
 
 /// How long an agent waits for anything before it gives up.
 const PATIENCE: Duration = Duration::from_secs(60);
@@ -106,6 +106,9 @@ struct Agent {
     states: VecDeque<(usize, [f64; 2], AgentMetrics)>,
     /// The fleet's word, once it came.
     stop: Option<Stop>,
+    /// Per agent, whether it is in the run: an agent whose liveliness
+    /// token is gone is lost for good (this version has no rejoining).
+    present: Vec<bool>,
 }
 
 /// How many of its states at the start of a step an agent keeps: in
@@ -143,7 +146,7 @@ impl Agent {
         &mut self,
         k: usize,
         others: &[(usize, DVector<f64>)],
-        used: Vec<usize>,
+        used: Vec<Option<usize>>,
         lag: f64,
     ) -> Result<(Record, bool), Error> {
         let neighbours: Vec<(usize, &DVector<f64>)> = others.iter().map(|(j, e)| (*j, e)).collect();
@@ -166,6 +169,7 @@ impl Agent {
                     fine: flight.fine,
                     failure: flight.failure.as_deref().map(WireFailure::of),
                     used,
+                    metrics: self.v.metrics().clone(),
                     lag,
                 }
             }
@@ -185,6 +189,8 @@ impl Agent {
 /// The Zenoh side of an agent.
 struct Links {
     estimates: Subscriber<FifoChannelHandler<Sample>>,
+    /// The agents' liveliness tokens.
+    alive: Subscriber<FifoChannelHandler<Sample>>,
     stops: Subscriber<FifoChannelHandler<Sample>>,
     estimate_pub: Publisher<'static>,
     record_pub: Publisher<'static>,
@@ -209,6 +215,24 @@ impl Links {
     }
 }
 
+impl Agent {
+    /// A change of an agent's liveliness token: returns the agent that it
+    /// says is lost, if it was present (a token that appears changes
+    /// nothing: every agent is present from the start, and a lost one does
+    /// not come back in this version).
+    fn liveliness(&mut self, sample: Result<Sample, zenoh::Error>) -> Result<Option<usize>, Error> {
+        let sample = sample.map_err(Error::zenoh)?;
+        let Some(j) = agent_of(sample.key_expr().as_str()) else {
+            return Ok(None);
+        };
+        if sample.kind() == SampleKind::Delete && j < self.n && j != self.id && self.present[j] {
+            self.present[j] = false;
+            return Ok(Some(j));
+        }
+        Ok(None)
+    }
+}
+
 fn decode_stop(sample: Result<Sample, zenoh::Error>) -> Result<Stop, Error> {
     let sample = sample.map_err(Error::zenoh)?;
     decode(&sample.payload().to_bytes(), "stop")
@@ -222,7 +246,7 @@ async fn lockstep(a: &mut Agent, links: &Links) -> Result<(), Error> {
         a.begin(k);
         links.publish(&a.sent).await?;
         let mut waited = Duration::ZERO;
-        while (0..n).any(|j| j != id && !known.contains_key(&(j, k))) {
+        while (0..n).any(|j| j != id && a.present[j] && !known.contains_key(&(j, k))) {
             tokio::select! {
                 sample = links.estimates.recv_async() => {
                     let sample = sample.map_err(Error::zenoh)?;
@@ -230,6 +254,9 @@ async fn lockstep(a: &mut Agent, links: &Links) -> Result<(), Error> {
                     if e.agent != id && e.agent < n && e.k + 1 >= k {
                         known.insert((e.agent, e.k), e.x_hat);
                     }
+                }
+                sample = links.alive.recv_async() => {
+                    a.liveliness(sample)?;
                 }
                 sample = links.stops.recv_async() => {
                     a.stop = Some(decode_stop(sample)?);
@@ -246,12 +273,18 @@ async fn lockstep(a: &mut Agent, links: &Links) -> Result<(), Error> {
                 }
             }
         }
+        // A lost agent's estimate of this step, had it come before the
+        // token went, is not used: it is lost from the moment it is known
+        // to be.
         let others: Vec<(usize, DVector<f64>)> = (0..n)
-            .filter(|&j| j != id)
+            .filter(|&j| j != id && a.present[j])
             .map(|j| (j, DVector::from_vec(known[&(j, k)].clone())))
             .collect();
         known.retain(|&(_, kk), _| kk >= k);
-        let (record, done) = a.step(k, &others, vec![k; n], 0.0)?;
+        let used = (0..n)
+            .map(|j| (j == id || a.present[j]).then_some(k))
+            .collect();
+        let (record, done) = a.step(k, &others, used, 0.0)?;
         links.record(&record).await?;
         if done {
             break;
@@ -278,17 +311,22 @@ async fn deadline(
     network: &Network,
     t_out: f64,
     start: Instant,
-    mut newest: Vec<(usize, DVector<f64>)>,
+    newest: Vec<(usize, DVector<f64>)>,
 ) -> Result<(), Error> {
+    // None for an agent lost.
+    let mut newest: Vec<Option<(usize, DVector<f64>)>> = newest.into_iter().map(Some).collect();
     let (id, n) = (a.id, a.n);
     let scale = network.time_scale;
     let wall = |simulated: f64| Duration::from_secs_f64(simulated * scale);
     let mut arriving: Vec<Arriving> = Vec::new();
     // A message received: on its way through the injected network, unless
     // the link drops it.
-    let receive = |arriving: &mut Vec<Arriving>, sample: Sample| -> Result<(), Error> {
+    let receive = |arriving: &mut Vec<Arriving>,
+                   newest: &[Option<(usize, DVector<f64>)>],
+                   sample: Sample|
+     -> Result<(), Error> {
         let e: Estimate = decode(&sample.payload().to_bytes(), "estimate")?;
-        if e.agent != id && e.agent < n {
+        if e.agent != id && e.agent < n && newest[e.agent].is_some() {
             if let Some(delay) = network.link(id, e.agent, e.k) {
                 arriving.push(Arriving {
                     at: Instant::now() + wall(delay),
@@ -317,17 +355,27 @@ async fn deadline(
             // What has come in, even when the deadline has passed (a step
             // that starts late still takes what arrived before it).
             while let Some(sample) = links.estimates.try_recv().map_err(Error::zenoh)? {
-                receive(&mut arriving, sample)?;
+                receive(&mut arriving, &newest, sample)?;
+            }
+            while let Some(sample) = links.alive.try_recv().map_err(Error::zenoh)? {
+                if let Some(j) = a.liveliness(Ok(sample))? {
+                    newest[j] = None;
+                }
             }
             let now = Instant::now();
             arriving.retain(|m| {
+                let Some((newest_k, _)) = &newest[m.agent] else {
+                    return false;
+                };
                 let usable = m.at <= now && m.k <= k;
-                if usable && m.k > newest[m.agent].0 {
-                    newest[m.agent] = (m.k, DVector::from_vec(m.x_hat.clone()));
+                let newer = m.k > *newest_k;
+                if usable && newer {
+                    newest[m.agent] = Some((m.k, DVector::from_vec(m.x_hat.clone())));
                 }
-                !usable && m.k > newest[m.agent].0
+                !usable && newer
             });
-            if newest.iter().all(|(kk, _)| *kk == k) || now >= until {
+            let fresh = newest.iter().flatten().all(|(kk, _)| *kk == k);
+            if fresh || now >= until {
                 break;
             }
             let wake = arriving
@@ -337,21 +385,26 @@ async fn deadline(
                 .fold(until, Instant::min);
             tokio::select! {
                 sample = links.estimates.recv_async() => {
-                    receive(&mut arriving, sample.map_err(Error::zenoh)?)?;
+                    receive(&mut arriving, &newest, sample.map_err(Error::zenoh)?)?;
                 }
                 sample = links.stops.recv_async() => {
                     a.stop = Some(decode_stop(sample)?);
                     return Ok(());
                 }
+                sample = links.alive.recv_async() => {
+                    if let Some(j) = a.liveliness(sample)? {
+                        newest[j] = None;
+                    }
+                }
                 () = tokio::time::sleep_until(wake.into()) => {}
             }
         }
-        let used: Vec<usize> = newest.iter().map(|(kk, _)| *kk).collect();
+        let used: Vec<Option<usize>> = newest.iter().map(|e| e.as_ref().map(|e| e.0)).collect();
         let others: Vec<(usize, DVector<f64>)> = newest
             .iter()
             .enumerate()
             .filter(|&(j, _)| j != id)
-            .map(|(j, (_, x))| (j, x.clone()))
+            .filter_map(|(j, e)| e.as_ref().map(|(_, x)| (j, x.clone())))
             .collect();
         let (record, done) = a.step(k, &others, used, lag)?;
         links.record(&record).await?;
@@ -413,6 +466,12 @@ async fn agent() -> Result<(), Error> {
             .declare_subscriber(key(fleet, "*", "estimate"))
             .await
             .map_err(Error::zenoh)?,
+        alive: session
+            .liveliness()
+            .declare_subscriber(key(fleet, "*", "alive"))
+            .history(true)
+            .await
+            .map_err(Error::zenoh)?,
         stops: session
             .declare_subscriber(stop_key(fleet))
             .await
@@ -440,6 +499,7 @@ async fn agent() -> Result<(), Error> {
         sent: VecDeque::new(),
         states: VecDeque::new(),
         stop: None,
+        present: vec![true; n],
     };
     // Deadline: every agent's estimate of step 0 is its start, which the
     // scenario gives: the newest of each until a later one arrives. The

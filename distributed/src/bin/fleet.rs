@@ -1,31 +1,39 @@
 //! A distributed run of a scenario (see the crate's documentation): one
 //! `agent` process per agent on this machine, exchanging estimates over
-//! Zenoh on the loopback interface, in lockstep.
+//! Zenoh on the loopback interface, in the scenario's `[network]` mode
+//! (`lockstep` without one).
 //!
 //! ```sh
 //! cargo run --release --manifest-path distributed/Cargo.toml --bin fleet -- \
-//!     --scenario scenarios/paper.toml --out out/fleet
+//!     --scenario scenarios/paper.toml --out out/fleet [--kill AGENT@SECONDS]
 //! ```
 //!
 //! Takes the flags of the `four_uav` example that apply (`--scenario FILE`,
 //! `--out DIR`, `--duration S`) and writes the same `trajectory.csv` and
-//! `summary.json` (its figures are not drawn yet). A run that stops mid-way
-//! writes the part simulated and exits with code 2; any other error writes
-//! nothing and exits with code 1.
+//! `summary.json` (its figures are not drawn yet), and `network.csv`: per
+//! step, agent and other agent, the step of the estimate used (empty for
+//! an agent lost). `--kill AGENT@SECONDS` (fault injection, repeatable)
+//! kills that agent's process once the round at that time is recorded; an
+//! agent whose liveliness token goes (killed or not) is lost from the step
+//! after its last record, the others go on, and `summary.json` names it.
+//! A run that stops mid-way writes the part simulated and exits with code
+//! 2; any other error writes nothing and exits with code 1.
 
 use std::collections::BTreeMap;
 use std::io::Write;
+
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
+use zenoh::sample::SampleKind;
 
 use ccmpc::experiment::{
-    error_chain, ExperimentError, OutputDir, RunCollector, RunFailure, VehicleEnd, VehicleFlight,
-    VehicleStep, EXIT_ERROR, EXIT_STOPPED,
+    error_chain, AgentMetrics, ExperimentError, OutputDir, RunCollector, RunFailure, VehicleEnd,
+    VehicleFlight, VehicleStep, EXIT_ERROR, EXIT_STOPPED,
 };
 use ccmpc_distributed::{
-    decode, encode, fleet_config, key, scenario, start_key, stop_key, End, Error, Mode, Record,
-    Start, Stop, REPUBLISH,
+    agent_of, decode, encode, fleet_config, key, scenario, start_key, stop_key, End, Error, Mode,
+    Record, Start, Stop, REPUBLISH,
 };
 
 /// How long the fleet waits for the agents' next message before it gives
@@ -40,6 +48,9 @@ struct Arguments {
     scenario: PathBuf,
     out: PathBuf,
     duration: Option<f64>,
+    /// Fault injection: kill agent `.0`'s process once the round at `.1`
+    /// s is recorded.
+    kill: Vec<(usize, f64)>,
 }
 
 fn arguments() -> Result<Arguments, Error> {
@@ -48,6 +59,7 @@ fn arguments() -> Result<Arguments, Error> {
         scenario: PathBuf::from("scenarios/paper.toml"),
         out: PathBuf::from("out/fleet"),
         duration: None,
+        kill: Vec::new(),
     };
     while let Some(flag) = args.next() {
         let mut value = || {
@@ -64,9 +76,22 @@ fn arguments() -> Result<Arguments, Error> {
                         .map_err(|_| Error::Other(format!("--duration {v}: expected seconds")))?,
                 );
             }
+            "--kill" => {
+                let v = value()?;
+                let parsed = v
+                    .split_once('@')
+                    .and_then(|(i, t)| Some((i.parse().ok()?, t.parse().ok()?)))
+                    .filter(|&(_, t): &(usize, f64)| t.is_finite() && t >= 0.0);
+                a.kill.push(parsed.ok_or_else(|| {
+                    Error::Other(format!(
+                        "--kill {v}: expected AGENT@SECONDS (an agent index and a time ≥ 0)"
+                    ))
+                })?);
+            }
             other => {
                 return Err(Error::Other(format!(
-                    "unknown argument {other:?} (use --scenario FILE, --out DIR, --duration S)"
+                    "unknown argument {other:?} (use --scenario FILE, --out DIR, --duration S, \
+                     --kill AGENT@SECONDS)"
                 )))
             }
         }
@@ -98,11 +123,6 @@ fn free_port() -> Result<u16, Error> {
         .map_err(|e| Error::Other(e.to_string()))?
         .port();
     Ok(port)
-}
-
-/// The agent of a key `ccmpc/<fleet>/agent/<id>/<what>`.
-fn agent_of(key: &str) -> Option<usize> {
-    key.split('/').nth(3)?.parse().ok()
 }
 
 /// The `agent` binary: beside this one.
@@ -137,6 +157,16 @@ async fn fleet() -> Result<Option<String>, Error> {
     let (s, network) = scenario(&args.scenario, args.duration)?;
     let n = s.agents.len();
     let outer_steps = (s.timing.duration / s.timing.T_out).round() as usize;
+    for &(j, t) in &args.kill {
+        if j >= n || t >= s.timing.duration {
+            return Err(Error::Other(format!(
+                "--kill {j}@{t}: expected an agent of the {n} (0 to {}) and a time before the \
+                 run's end, {} s",
+                n - 1,
+                s.timing.duration
+            )));
+        }
+    }
     let staged = OutputDir::prepare(&args.out).map_err(|e| Error::Other(error_chain(&e)))?;
     let mut csv = staged
         .trajectory()
@@ -207,7 +237,7 @@ async fn fleet() -> Result<Option<String>, Error> {
                     })?
                     .map_err(Error::zenoh)?;
                 if let Some(i) = agent_of(sample.key_expr().as_str()) {
-                    if i < n && sample.kind() == zenoh::sample::SampleKind::Put {
+                    if i < n && sample.kind() == SampleKind::Put {
                         up[i] = true;
                     }
                 }
@@ -223,71 +253,94 @@ async fn fleet() -> Result<Option<String>, Error> {
     if let Some(bytes) = &start {
         start_pub.put(bytes.clone()).await.map_err(Error::zenoh)?;
     }
-    let mut network_csv = match network.mode {
-        Mode::Lockstep => None,
-        Mode::Deadline => {
-            let path = staged.file("network.csv");
-            let file = std::fs::File::create(&path)
-                .map_err(|e| Error::Other(format!("{}: {e}", path.display())))?;
-            let mut w = std::io::BufWriter::new(file);
-            writeln!(w, "t,agent,lag_s,neighbour,estimate_step,age_steps")
-                .map_err(|e| Error::Other(format!("{}: {e}", path.display())))?;
-            Some((path, w))
-        }
+    // What each agent used of the others, in both modes (in lockstep,
+    // every estimate of the step, but of an agent lost).
+    let mut network_csv = {
+        let path = staged.file("network.csv");
+        let file = std::fs::File::create(&path)
+            .map_err(|e| Error::Other(format!("{}: {e}", path.display())))?;
+        let mut w = std::io::BufWriter::new(file);
+        writeln!(w, "t,agent,lag_s,neighbour,estimate_step,age_steps")
+            .map_err(|e| Error::Other(format!("{}: {e}", path.display())))?;
+        Some((path, w))
     };
 
     let mut collector = RunCollector::new(&s, &mut csv)?;
     let mut pending: BTreeMap<usize, Vec<Option<Record>>> = BTreeMap::new();
     let mut failure: Option<Box<RunFailure>> = None;
     let mut after = outer_steps;
+    // Per agent: its last record (step, last position, metrics after it),
+    // and the step from which it is lost, once its token is gone.
+    let mut last: Vec<Option<(usize, [f64; 2], AgentMetrics)>> = vec![None; n];
+    let mut lost_from: Vec<Option<usize>> = vec![None; n];
     let mut k = 0;
     let mut waited = Duration::ZERO;
     while k < outer_steps {
-        // Gather every agent's record of step k.
-        while pending
-            .get(&k)
-            .is_none_or(|r| r.iter().any(Option::is_none))
-        {
+        // Gather the record of step k of every agent not lost by then.
+        let needed = |lost_from: &[Option<usize>], j: usize| lost_from[j].is_none_or(|l| k < l);
+        while pending.get(&k).is_none_or(|r| {
+            r.iter()
+                .enumerate()
+                .any(|(j, r)| r.is_none() && needed(&lost_from, j))
+        }) {
             // Until the first records, the start again and again: an agent
             // may have missed it.
-            let sample = loop {
-                let wait = if k == 0 && start.is_some() {
-                    REPUBLISH
-                } else {
-                    PATIENCE
-                };
-                match tokio::time::timeout(wait, records.recv_async()).await {
-                    Ok(sample) => break sample.map_err(Error::zenoh)?,
-                    Err(_) if wait < PATIENCE => {
-                        waited += wait;
-                        if waited > PATIENCE {
-                            return Err(Error::Timeout(format!(
-                                "no record of step {k} from every agent in {PATIENCE:?}"
-                            )));
+            let tick = if k == 0 && start.is_some() {
+                REPUBLISH
+            } else {
+                PATIENCE
+            };
+            tokio::select! {
+                sample = records.recv_async() => {
+                    let sample = sample.map_err(Error::zenoh)?;
+                    let r: Record = decode(&sample.payload().to_bytes(), "record")?;
+                    let (rk, agent) = match &r {
+                        Record::Step { k, row, .. } => (*k, row.agent),
+                        Record::Failed { k, agent, .. } => (*k, *agent),
+                    };
+                    if agent < n && lost_from[agent].is_none_or(|l| rk < l) {
+                        if let Record::Step { path, metrics, .. } = &r {
+                            let position = path.last().copied().unwrap_or(s.agents[agent].position);
+                            last[agent] = Some((rk, position, metrics.clone()));
                         }
-                        if let Some(bytes) = &start {
-                            start_pub.put(bytes.clone()).await.map_err(Error::zenoh)?;
-                        }
-                    }
-                    Err(_) => {
-                        return Err(Error::Timeout(format!(
-                            "no record of step {k} from every agent in {PATIENCE:?}"
-                        )))
+                        pending.entry(rk).or_insert_with(|| vec![None; n])[agent] = Some(r);
                     }
                 }
-            };
-            let r: Record = decode(&sample.payload().to_bytes(), "record")?;
-            let (rk, agent) = match &r {
-                Record::Step { k, row, .. } => (*k, row.agent),
-                Record::Failed { k, agent, .. } => (*k, *agent),
-            };
-            let slot = pending.entry(rk).or_insert_with(|| vec![None; n]);
-            if agent < n {
-                slot[agent] = Some(r);
+                sample = alive.recv_async() => {
+                    let sample = sample.map_err(Error::zenoh)?;
+                    if let Some(j) = agent_of(sample.key_expr().as_str()) {
+                        if j < n && sample.kind() == SampleKind::Delete && lost_from[j].is_none() {
+                            // Its records came before its token went (one
+                            // link, in order): lost after the last.
+                            let from = last[j].as_ref().map_or(0, |l| l.0 + 1);
+                            lost_from[j] = Some(from);
+                            eprintln!(
+                                "fleet: agent {j} lost (its liveliness token is gone) after its \
+                                 record of step {}",
+                                from.saturating_sub(1)
+                            );
+                        }
+                    }
+                }
+                () = tokio::time::sleep(tick) => {
+                    waited += tick;
+                    if waited > PATIENCE {
+                        return Err(Error::Timeout(format!(
+                            "no record of step {k} from every agent in {PATIENCE:?}"
+                        )));
+                    }
+                    if let Some(bytes) = start.as_ref().filter(|_| k == 0) {
+                        start_pub.put(bytes.clone()).await.map_err(Error::zenoh)?;
+                    }
+                }
             }
         }
-        let round = pending.remove(&k).unwrap_or_default();
+        waited = Duration::ZERO;
+        let round = pending.remove(&k).unwrap_or_else(|| vec![None; n]);
         let time = k as f64 * s.timing.T_out;
+        for j in (0..n).filter(|&j| lost_from[j] == Some(k)) {
+            collector.lose(j, time)?;
+        }
         // A failed step ends the round, as a failed round of the
         // in-process fleet does: the first in agent order.
         if let Some(f) = round.iter().flatten().find_map(|r| match r {
@@ -309,13 +362,16 @@ async fn fleet() -> Result<Option<String>, Error> {
                 used,
                 lag,
                 ..
-            }) = r
+            }) = r.filter(|_| needed(&lost_from, i))
             else {
-                unreachable!("every record of the round is a step");
+                continue;
             };
             if let Some((path, w)) = &mut network_csv {
-                for (j, &kj) in used.iter().enumerate().filter(|&(j, _)| j != i) {
-                    writeln!(w, "{time},{i},{lag},{j},{kj},{}", k.saturating_sub(kj))
+                for (j, kj) in used.iter().enumerate().filter(|&(j, _)| j != i) {
+                    let (kj, age) = kj.map_or((String::new(), String::new()), |kj| {
+                        (kj.to_string(), k.saturating_sub(kj).to_string())
+                    });
+                    writeln!(w, "{time},{i},{lag},{j},{kj},{age}")
                         .map_err(|e| Error::Other(format!("{}: {e}", path.display())))?;
                 }
             }
@@ -340,16 +396,25 @@ async fn fleet() -> Result<Option<String>, Error> {
             after = k + 1;
             break;
         }
+        for &(j, t) in &args.kill {
+            if (t / s.timing.T_out).round() as usize == k {
+                children.0[j]
+                    .kill()
+                    .map_err(|e| Error::Other(format!("--kill {j}@{t}: {e}")))?;
+            }
+        }
         k += 1;
     }
 
-    // Every agent's end as of the start of step `after`.
+    // Every agent's end as of the start of step `after`; of a lost agent,
+    // the last it recorded.
     stop_pub
         .put(encode(&Stop { after }))
         .await
         .map_err(Error::zenoh)?;
+    let is_lost = |j: usize| lost_from[j].is_some_and(|l| l <= after);
     let mut got: Vec<Option<End>> = vec![None; n];
-    while got.iter().any(Option::is_none) {
+    while (0..n).any(|j| got[j].is_none() && !is_lost(j)) {
         let sample = tokio::time::timeout(PATIENCE, ends.recv_async())
             .await
             .map_err(|_| Error::Timeout(format!("no end from every agent in {PATIENCE:?}")))?
@@ -360,13 +425,28 @@ async fn fleet() -> Result<Option<String>, Error> {
             got[agent] = Some(e);
         }
     }
-    let got: Vec<End> = got.into_iter().flatten().collect();
-    let alpha = got[0].alpha;
+    let alpha = got
+        .iter()
+        .flatten()
+        .map(|e| e.alpha)
+        .next()
+        .ok_or_else(|| Error::Other("no agent is left at the end".to_owned()))?;
     let vehicle_ends = got
         .into_iter()
-        .map(|e| VehicleEnd {
-            position: e.position,
-            metrics: e.metrics,
+        .enumerate()
+        .map(|(j, e)| match e {
+            Some(e) => VehicleEnd {
+                position: e.position,
+                metrics: e.metrics,
+            },
+            None => {
+                let (position, metrics) = last[j]
+                    .clone()
+                    .map_or((s.agents[j].position, AgentMetrics::default()), |l| {
+                        (l.1, l.2)
+                    });
+                VehicleEnd { position, metrics }
+            }
         })
         .collect();
     let (summary, stopped) = match collector.finish(alpha, vehicle_ends, failure) {
@@ -377,11 +457,11 @@ async fn fleet() -> Result<Option<String>, Error> {
         }
         Err(e) => return Err(e.into()),
     };
-    for mut child in std::mem::take(&mut children.0) {
+    for (j, mut child) in std::mem::take(&mut children.0).into_iter().enumerate() {
         let status = child.wait().map_err(|e| Error::Other(e.to_string()))?;
-        if !status.success() {
+        if !status.success() && lost_from[j].is_none() {
             return Err(Error::Other(format!(
-                "an agent process ended with {status}"
+                "agent {j}'s process ended with {status}"
             )));
         }
     }

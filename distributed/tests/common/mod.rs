@@ -7,7 +7,10 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use ccmpc::experiment::{run_with, CsvSink, ExperimentError, Summary};
+use ccmpc::experiment::{
+    run_with, CsvSink, ExperimentError, RunCollector, Scenario, Summary, VehicleFlight, VehicleRun,
+};
+use ccmpc::nalgebra::DVector;
 
 /// One fleet at a time: the tests of a file run on threads of one process,
 /// and two fleets of four agent processes each would share two cores.
@@ -63,12 +66,23 @@ pub fn without_solve_time(csv: &str) -> Vec<String> {
 /// `fleet --scenario FILE --out DIR --duration S`: its exit code, CSV and
 /// summary.
 pub fn fleet(scenario: &Path, duration: f64, out: &Path) -> (Option<i32>, String, Summary) {
+    fleet_with(scenario, duration, out, &[])
+}
+
+/// [`fleet`] with more arguments.
+pub fn fleet_with(
+    scenario: &Path,
+    duration: f64,
+    out: &Path,
+    more: &[&str],
+) -> (Option<i32>, String, Summary) {
     let status = Command::new(env!("CARGO_BIN_EXE_fleet"))
         .arg("--scenario")
         .arg(scenario)
         .arg("--out")
         .arg(out)
         .args(["--duration", &duration.to_string()])
+        .args(more)
         .status()
         .unwrap();
     let csv = std::fs::read_to_string(out.join("trajectory.csv")).unwrap();
@@ -83,4 +97,128 @@ pub fn same_summary(mut a: Summary, mut b: Summary) {
         serde_json::to_string(&a).unwrap(),
         serde_json::to_string(&b).unwrap()
     );
+}
+
+/// `network.csv`: for each outer step and agent, the step of the estimate
+/// it used of each agent.
+pub struct Used {
+    /// `[k][i]`: `None` if agent `i` has no rows at step `k` (lost), else
+    /// per agent `j` the step of `j`'s estimate that `i` used (`None`: `j`
+    /// not in its partition; `k` for `j = i`).
+    pub steps: Vec<Vec<Option<Vec<Option<usize>>>>>,
+    /// The rows read.
+    pub rows: usize,
+}
+
+impl Used {
+    /// The step of `j`'s estimate that `i` used at step `k` (`None` if
+    /// either was not there).
+    pub fn of(&self, k: usize, i: usize, j: usize) -> Option<usize> {
+        self.steps[k][i].as_ref().and_then(|u| u[j])
+    }
+}
+
+/// Reads `out/network.csv` of a run of `n` agents, checking each row (its
+/// age is `k − estimate_step`, `estimate_step ≤ k`, its lag `≥ 0`, each
+/// (step, agent, other agent) once, each agent with a row of every other
+/// agent).
+pub fn read_network(out: &Path, n: usize, t_out: f64) -> Used {
+    let text = std::fs::read_to_string(out.join("network.csv")).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(
+        lines.next(),
+        Some("t,agent,lag_s,neighbour,estimate_step,age_steps")
+    );
+    let mut steps: Vec<Vec<Option<Vec<Option<usize>>>>> = Vec::new();
+    let mut seen = std::collections::HashSet::new();
+    let mut rows = 0;
+    for line in lines {
+        let f: Vec<&str> = line.split(',').collect();
+        let t: f64 = f[0].parse().unwrap();
+        let k = (t / t_out).round() as usize;
+        let (i, j): (usize, usize) = (f[1].parse().unwrap(), f[3].parse().unwrap());
+        let lag: f64 = f[2].parse().unwrap();
+        assert!(lag >= 0.0 && i != j && seen.insert((k, i, j)), "{line}");
+        let used = match (f[4], f[5]) {
+            ("", "") => None,
+            (u, age) => {
+                let (u, age): (usize, usize) = (u.parse().unwrap(), age.parse().unwrap());
+                assert!(u <= k && age == k - u, "{line}");
+                Some(u)
+            }
+        };
+        while steps.len() <= k {
+            steps.push(vec![None; n]);
+        }
+        let row = steps[k][i].get_or_insert_with(|| {
+            let mut row = vec![None; n];
+            row[i] = Some(k);
+            row
+        });
+        row[j] = used;
+        rows += 1;
+    }
+    for (k, step) in steps.iter().enumerate() {
+        for i in (0..n).filter(|&i| step[i].is_some()) {
+            assert!(
+                (0..n).all(|j| j == i || seen.contains(&(k, i, j))),
+                "step {k}, agent {i}"
+            );
+        }
+    }
+    Used { steps, rows }
+}
+
+/// The run of `s` in one process in which agent `i` at step `k` is given
+/// agent `j`'s estimate of step `used.of(k, i, j)` (none if `None`), and an
+/// agent without rows from some step on is lost from then
+/// ([`RunCollector::lose`]): its CSV and summary.
+pub fn replay(s: &Scenario, used: &Used) -> (String, Summary) {
+    let n = s.agents.len();
+    let mut vehicles: Vec<VehicleRun> = (0..n).map(|i| VehicleRun::new(s, i).unwrap()).collect();
+    let mut history: Vec<Vec<DVector<f64>>> = vec![Vec::new(); n];
+    let mut present = vec![true; n];
+    let mut bytes = Vec::new();
+    let summary = {
+        let mut csv = CsvSink::new(&mut bytes).unwrap();
+        let mut collector = RunCollector::new(s, &mut csv).unwrap();
+        for (k, step) in used.steps.iter().enumerate() {
+            let time = k as f64 * s.timing.T_out;
+            for (j, v) in vehicles.iter().enumerate() {
+                history[j].push(v.estimate().clone());
+            }
+            for i in 0..n {
+                if present[i] && step[i].is_none() {
+                    present[i] = false;
+                    collector.lose(i, time).unwrap();
+                }
+                assert!(
+                    present[i] || step[i].is_none(),
+                    "agent {i} back at step {k}"
+                );
+            }
+            let mut steps = Vec::with_capacity(n);
+            for (i, v) in vehicles.iter_mut().enumerate().filter(|(i, _)| present[*i]) {
+                let others: Vec<(usize, &DVector<f64>)> = (0..n)
+                    .filter(|&j| j != i)
+                    .filter_map(|j| used.of(k, i, j).map(|u| (j, &history[j][u])))
+                    .collect();
+                steps.push(v.control(k, &others).unwrap());
+            }
+            collector.round(time, steps).unwrap();
+            let flights: Vec<VehicleFlight> = vehicles
+                .iter_mut()
+                .enumerate()
+                .filter(|(i, _)| present[*i])
+                .map(|(_, v)| v.fly().unwrap())
+                .collect();
+            collector.flights(time, flights).unwrap();
+        }
+        let alpha = vehicles[0].alpha();
+        let ends = vehicles.iter().map(VehicleRun::end).collect();
+        let summary = collector.finish(alpha, ends, None).unwrap();
+        csv.finish().unwrap();
+        summary
+    };
+    (String::from_utf8(bytes).unwrap(), summary)
 }

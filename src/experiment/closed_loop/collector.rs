@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use super::{ExperimentError, RunFailure, VehicleFlight, VehicleStep};
 use crate::experiment::proximity::Proximity;
-use crate::experiment::report::{RunResult, RunSink, RunStop};
+use crate::experiment::report::{LostAgent, RunResult, RunSink, RunStop};
 use crate::experiment::runner::error_chain;
 use crate::experiment::scenario::Scenario;
 use crate::experiment::tally::{AgentMetrics, Extent, Tally, Totals};
@@ -72,6 +72,9 @@ pub struct RunCollector<'s> {
     inner_steps: usize,
     rounds_with_ties: usize,
     fast_observer_rms: f64,
+    /// Per agent, whether it is in the run ([`RunCollector::lose`]).
+    present: Vec<bool>,
+    lost: Vec<LostAgent>,
     pub(super) wall: Instant,
 }
 
@@ -109,8 +112,91 @@ impl<'s> RunCollector<'s> {
             inner_steps: 0,
             rounds_with_ties: 0,
             fast_observer_rms: (ss[(0, 0)] + ss[(2, 2)]).sqrt(),
+            present: vec![true; scenario.agents.len()],
+            lost: Vec::new(),
             wall: Instant::now(),
         })
+    }
+
+    /// Agent `agent` is not in the run from the outer step at `time` on
+    /// (extension beyond the paper: a vehicle of a fleet of processes that
+    /// stopped answering). The rounds and flights from then on are of the
+    /// agents present; its rows and samples end where they are, and the
+    /// summary names it in [`Summary::lost`]. Its metrics and position in
+    /// the summary are those of its [`VehicleEnd`] at [`RunCollector::finish`]
+    /// (the last the caller has of it).
+    ///
+    /// # Errors
+    /// [`ExperimentError::Vehicles`] for an agent that is not one of the
+    /// scenario's or is lost already, or the last one present.
+    pub fn lose(&mut self, agent: usize, time: f64) -> Result<(), ExperimentError> {
+        let n = self.present.len();
+        if agent >= n {
+            return Err(ExperimentError::Vehicles(format!(
+                "agent {agent} lost at t = {time} s: the scenario has {n} agents, 0 to {}",
+                n - 1
+            )));
+        }
+        if !self.present[agent] {
+            return Err(ExperimentError::Vehicles(format!(
+                "agent {agent} lost at t = {time} s: it was lost already"
+            )));
+        }
+        if self.present.iter().filter(|&&p| p).count() == 1 {
+            return Err(ExperimentError::Vehicles(format!(
+                "agent {agent} lost at t = {time} s: it is the last agent of the run"
+            )));
+        }
+        self.present[agent] = false;
+        self.proximity.forget();
+        self.lost.push(LostAgent {
+            agent,
+            t: time,
+            rejoined: None,
+        });
+        Ok(())
+    }
+
+    /// Agent `agent`, lost, is in the run again from the outer step at
+    /// `time` on ([`RunCollector::lose`]); [`Summary::lost`] keeps when it
+    /// left and when it came back.
+    ///
+    /// # Errors
+    /// [`ExperimentError::Vehicles`] for an agent that is not lost.
+    pub fn rejoin(&mut self, agent: usize, time: f64) -> Result<(), ExperimentError> {
+        let lost = self
+            .lost
+            .iter_mut()
+            .rev()
+            .find(|l| l.agent == agent && l.rejoined.is_none())
+            .filter(|_| !self.present[agent]);
+        let Some(lost) = lost else {
+            return Err(ExperimentError::Vehicles(format!(
+                "agent {agent} back at t = {time} s: it is not a lost agent of the run"
+            )));
+        };
+        lost.rejoined = Some(time);
+        self.present[agent] = true;
+        self.proximity.forget();
+        Ok(())
+    }
+
+    /// Whether the agents `got`, in order, are those present; if not, the
+    /// error saying what `what` needs.
+    fn check_agents(&self, got: &[usize], what: &str) -> Result<(), String> {
+        let present: Vec<usize> = (0..self.present.len())
+            .filter(|&i| self.present[i])
+            .collect();
+        if got == present {
+            return Ok(());
+        }
+        let n = self.present.len();
+        let needs = if present.len() == n {
+            format!("their {n} {what}s in agent order")
+        } else {
+            format!("the {what}s of the agents present, {present:?}, in order")
+        };
+        Err(format!("{needs}; got the {what}s of the agents {got:?}"))
     }
 
     /// The round at `time`: every vehicle's step, in agent order.
@@ -122,11 +208,10 @@ impl<'s> RunCollector<'s> {
     /// is recorded then).
     pub fn round(&mut self, time: f64, steps: Vec<VehicleStep>) -> Result<(), Box<RunFailure>> {
         let n = self.scenario.agents.len();
-        if steps.len() != n || steps.iter().enumerate().any(|(i, s)| s.row.agent != i) {
+        let got: Vec<usize> = steps.iter().map(|s| s.row.agent).collect();
+        if let Err(needs) = self.check_agents(&got, "step") {
             let error = ExperimentError::Vehicles(format!(
-                "the round at t = {time} s of {n} agents needs their {n} steps in agent \
-                 order; got the steps of the agents {:?}",
-                steps.iter().map(|s| s.row.agent).collect::<Vec<_>>()
+                "the round at t = {time} s of {n} agents needs {needs}"
             ));
             return Err(RunFailure::at(time, None)(error));
         }
@@ -157,11 +242,10 @@ impl<'s> RunCollector<'s> {
         flights: Vec<VehicleFlight>,
     ) -> Result<(), Box<RunFailure>> {
         let n = self.scenario.agents.len();
-        if flights.len() != n || flights.iter().enumerate().any(|(i, f)| f.agent != i) {
+        let got: Vec<usize> = flights.iter().map(|f| f.agent).collect();
+        if let Err(needs) = self.check_agents(&got, "flight") {
             let error = ExperimentError::Vehicles(format!(
-                "the inner steps after t = {time} s of {n} agents need their {n} flights in \
-                 agent order; got the flights of the agents {:?}",
-                flights.iter().map(|f| f.agent).collect::<Vec<_>>()
+                "the inner steps after t = {time} s of {n} agents need {needs}"
             ));
             return Err(RunFailure::at(time, None)(error));
         }
@@ -181,10 +265,10 @@ impl<'s> RunCollector<'s> {
         let mut fine: Vec<_> = Vec::with_capacity(flights.len());
         let mut vehicle_failure: Option<(usize, usize, Box<RunFailure>)> = None;
         let mut law_failure = None;
-        for (i, f) in flights.into_iter().enumerate() {
+        for f in flights {
             match f.failure {
                 Some(failure) if failure.agent.is_some() => {
-                    let key = (f.path.len(), i);
+                    let key = (f.path.len(), f.agent);
                     if vehicle_failure
                         .as_ref()
                         .is_none_or(|(j, k, _)| key < (*j, *k))
@@ -195,18 +279,18 @@ impl<'s> RunCollector<'s> {
                 Some(failure) => law_failure = law_failure.or(Some(failure)),
                 None => {}
             }
-            fine.push(f.fine);
+            fine.push((f.agent, f.fine));
         }
         let failure = vehicle_failure.map(|(_, _, f)| f).or(law_failure);
         if let Some(f) = &failure {
             // The other vehicles ran on to the end of the outer step: their
             // 10 ms samples after the failure are dropped, so the record
             // ends where the run stopped (their metrics keep those steps).
-            for samples in &mut fine {
+            for (_, samples) in &mut fine {
                 samples.retain(|sample| sample.t <= f.t + t_in);
             }
         }
-        for (i, samples) in fine.into_iter().enumerate() {
+        for (i, samples) in fine {
             for sample in samples {
                 self.tally.fine(i, sample);
                 if let Err(e) = self.sink.fine(i, sample) {
@@ -262,7 +346,8 @@ impl<'s> RunCollector<'s> {
             },
             wall_time_s: self.wall.elapsed().as_secs_f64(),
         };
-        let summary = self.tally.finish(self.scenario, totals);
+        let mut summary = self.tally.finish(self.scenario, totals);
+        summary.lost = self.lost;
         match failure {
             None => Ok(summary),
             Some(f) => Err(ExperimentError::Stopped {

@@ -1,0 +1,107 @@
+//! Real processes on the loopback interface: an agent process killed
+//! mid-run (`fleet --kill AGENT@SECONDS`). Its liveliness token goes with
+//! its Zenoh session; the other agents drop it from their partitions, the
+//! fleet records it lost, and the run goes on.
+
+mod common;
+
+use common::{fleet_with, read_network, replay, same_summary, scratch, serial, without_solve_time};
+
+/// A scratch folder `name` with the seeded §4.4 scenario and `network`.
+fn kill_run(name: &str, network: &str) -> (std::path::PathBuf, std::path::PathBuf) {
+    let dir = scratch(name);
+    std::fs::create_dir_all(&dir).unwrap();
+    let paper = std::fs::read_to_string(common::repo().join("scenarios/paper.toml")).unwrap();
+    let file = dir.join("kill.toml");
+    std::fs::write(&file, format!("{paper}\n{network}\n")).unwrap();
+    (dir, file)
+}
+
+/// The seeded §4.4 run for 3 s in `deadline` mode in real time (no delay
+/// or loss injected), agent 2 killed once the round at 1 s is recorded:
+/// the three others finish the run, none uses agent 2 from two steps after
+/// its last record on, no true position leaves its cell, the summary names
+/// agent 2 and the step from which it was lost, and the run is the
+/// in-process replay of those partitions.
+#[test]
+fn a_killed_agent_is_lost_and_the_others_go_on_without_it() {
+    let _one = serial();
+    let (dir, file) = kill_run("kill", "[network]\nmode = \"deadline\"\ndeadline = 0.05\n");
+    let out = dir.join("out");
+    let (code, csv, summary) = fleet_with(&file, 3.0, &out, &["--kill", "2@1.0"]);
+    assert_eq!(code, Some(0));
+    let (s, _) = ccmpc_distributed::scenario(&file, Some(3.0)).unwrap();
+    let (n, t_out) = (s.agents.len(), s.timing.T_out);
+    let used = read_network(&out, n, t_out);
+    assert_eq!(used.steps.len(), 15);
+    // Lost from the step after its last record: at least step 6 (killed
+    // after the round of step 5), at most a step later (it may have run
+    // ahead of the fleet).
+    assert_eq!(summary.lost.len(), 1, "{:?}", summary.lost);
+    let lost = &summary.lost[0];
+    let from = (lost.t / t_out).round() as usize;
+    assert_eq!((lost.agent, lost.rejoined), (2, None));
+    assert!((6..=7).contains(&from), "lost from step {from}");
+    assert_eq!(lost.t, from as f64 * t_out);
+    for k in 0..15 {
+        assert_eq!(used.steps[k][2].is_some(), k < from, "step {k}");
+        for i in (0..n).filter(|&i| i != 2) {
+            assert!(used.steps[k][i].is_some());
+            if k >= from + 2 {
+                assert_eq!(
+                    used.of(k, i, 2),
+                    None,
+                    "agent {i} still uses agent 2 at step {k}"
+                );
+            }
+        }
+    }
+    let rows: Vec<usize> = summary
+        .per_agent
+        .iter()
+        .map(|a| a.status_counts.values().sum())
+        .collect();
+    assert_eq!(rows, [15, 15, from, 15]);
+    assert_eq!(summary.outer_steps, 15);
+    assert_eq!(summary.inner_steps_outside_cell, 0);
+    let (reference_csv, reference) = replay(&s, &used);
+    assert_eq!(without_solve_time(&csv), without_solve_time(&reference_csv));
+    same_summary(summary, reference);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The same kill in lockstep: the others stop waiting for agent 2 once its
+/// token is gone, so they drop it at the step after its last record, or
+/// the one after (an estimate it published just before it died); the run
+/// is the replay of what they used.
+#[test]
+fn a_killed_agent_in_lockstep_is_lost_and_the_others_go_on_without_it() {
+    let _one = serial();
+    let (dir, file) = kill_run("kill-lockstep", "");
+    let out = dir.join("out");
+    let (code, csv, summary) = fleet_with(&file, 3.0, &out, &["--kill", "2@1.0"]);
+    assert_eq!(code, Some(0));
+    let (s, _) = ccmpc_distributed::scenario(&file, Some(3.0)).unwrap();
+    let (n, t_out) = (s.agents.len(), s.timing.T_out);
+    let used = read_network(&out, n, t_out);
+    assert_eq!(summary.lost.len(), 1, "{:?}", summary.lost);
+    let from = (summary.lost[0].t / t_out).round() as usize;
+    assert!((6..=7).contains(&from), "lost from step {from}");
+    for k in 0..15 {
+        for i in (0..n).filter(|&i| i != 2) {
+            for j in (0..n).filter(|&j| j != i) {
+                let expected = (j != 2 || k <= from).then_some(k);
+                let u = used.of(k, i, j);
+                assert!(
+                    u == expected || (j == 2 && k == from && u.is_none()),
+                    "step {k}, agent {i} of {j}: {u:?}"
+                );
+            }
+        }
+    }
+    assert_eq!(summary.inner_steps_outside_cell, 0);
+    let (reference_csv, reference) = replay(&s, &used);
+    assert_eq!(without_solve_time(&csv), without_solve_time(&reference_csv));
+    same_summary(summary, reference);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
