@@ -105,3 +105,57 @@ fn a_killed_agent_in_lockstep_is_lost_and_the_others_go_on_without_it() {
     same_summary(summary, reference);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// Agent 2 killed once the round at 1 s is recorded and started again to
+/// join at 2 s (`--restart 2@2.0`), 4 s of the seeded §4.4 run in
+/// `deadline` mode in real time: a new vehicle from its start, back in the
+/// summary's record and in every other agent's partition from two steps
+/// after it joins, and the run is the replay (the vehicle made anew at that
+/// step).
+#[test]
+fn a_restarted_agent_rejoins_as_a_new_vehicle() {
+    let _one = serial();
+    let (dir, file) = kill_run(
+        "restart",
+        "[network]\nmode = \"deadline\"\ndeadline = 0.05\n",
+    );
+    let out = dir.join("out");
+    let (code, csv, summary) =
+        fleet_with(&file, 4.0, &out, &["--kill", "2@1.0", "--restart", "2@2.0"]);
+    assert_eq!(code, Some(0));
+    let (s, _) = ccmpc_distributed::scenario(&file, Some(4.0)).unwrap();
+    let (n, t_out) = (s.agents.len(), s.timing.T_out);
+    let used = read_network(&out, n, t_out);
+    assert_eq!(summary.lost.len(), 1, "{:?}", summary.lost);
+    let lost = &summary.lost[0];
+    let from = (lost.t / t_out).round() as usize;
+    assert!((6..=7).contains(&from), "lost from step {from}");
+    assert_eq!((lost.agent, lost.rejoined), (2, Some(2.0)));
+    for k in 0..20 {
+        assert_eq!(
+            used.steps[k][2].is_some(),
+            !(from..10).contains(&k),
+            "step {k}"
+        );
+        for i in (0..n).filter(|&i| i != 2) {
+            if (from + 2..10).contains(&k) {
+                assert_eq!(used.of(k, i, 2), None, "agent {i} uses agent 2 at step {k}");
+            }
+            if k >= 12 {
+                let u = used.of(k, i, 2);
+                assert!(u.is_some_and(|u| u >= 10), "agent {i} at step {k}: {u:?}");
+            }
+        }
+    }
+    let rows: Vec<usize> = summary
+        .per_agent
+        .iter()
+        .map(|a| a.status_counts.values().sum())
+        .collect();
+    assert_eq!(rows, [20, 20, from + 10, 20]);
+    assert_eq!(summary.inner_steps_outside_cell, 0);
+    let (reference_csv, reference) = replay(&s, &used);
+    assert_eq!(without_solve_time(&csv), without_solve_time(&reference_csv));
+    same_summary(summary, reference);
+    std::fs::remove_dir_all(&dir).unwrap();
+}

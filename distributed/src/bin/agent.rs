@@ -1,11 +1,14 @@
 //! One vehicle of a distributed run (see the crate's documentation):
 //!
 //! ```sh
-//! agent --scenario FILE --id I --fleet NAME --connect tcp/127.0.0.1:PORT [--duration S]
+//! agent --scenario FILE --id I --fleet NAME --connect tcp/127.0.0.1:PORT [--duration S] \
+//!     [--join K --start-at NS]
 //! ```
 //!
-//! Started by `fleet`, one per agent. Exits with 0 once the `fleet` process
-//! has its end, 1 on an error (said on stderr).
+//! Started by `fleet`, one per agent; with `--join`, a restarted agent of a
+//! `deadline` run (a new vehicle from its start) that joins at outer step
+//! `K` of the run that started at `NS` (ns since the Unix epoch). Exits with
+//! 0 once the `fleet` process has its end, 1 on an error (said on stderr).
 
 use std::collections::{HashMap, VecDeque};
 use std::path::PathBuf;
@@ -34,12 +37,16 @@ struct Arguments {
     fleet: String,
     connect: String,
     duration: Option<f64>,
+    /// A restarted agent (`deadline` only): the step it joins at, and the
+    /// run's start, ns since the Unix epoch.
+    join: Option<(usize, u64)>,
 }
 
 fn arguments() -> Result<Arguments, Error> {
     let mut args = std::env::args().skip(1);
     let (mut scenario, mut id, mut fleet, mut connect, mut duration) =
         (None, None, None, None, None);
+    let (mut join, mut start_at) = (None, None);
     while let Some(flag) = args.next() {
         let mut value = || {
             args.next()
@@ -63,10 +70,23 @@ fn arguments() -> Result<Arguments, Error> {
                         .map_err(|_| Error::Other(format!("--duration {v}: expected seconds")))?,
                 );
             }
+            "--join" => {
+                let v = value()?;
+                join =
+                    Some(v.parse::<usize>().map_err(|_| {
+                        Error::Other(format!("--join {v}: expected an outer step"))
+                    })?);
+            }
+            "--start-at" => {
+                let v = value()?;
+                start_at = Some(v.parse::<u64>().map_err(|_| {
+                    Error::Other(format!("--start-at {v}: expected ns since the Unix epoch"))
+                })?);
+            }
             other => {
                 return Err(Error::Other(format!(
                     "unknown argument {other:?} (use --scenario FILE --id I --fleet NAME \
-                     --connect ENDPOINT [--duration S])"
+                     --connect ENDPOINT [--duration S] [--join K --start-at NS])"
                 )))
             }
         }
@@ -78,6 +98,11 @@ fn arguments() -> Result<Arguments, Error> {
         fleet: fleet.ok_or_else(|| missing("--fleet"))?,
         connect: connect.ok_or_else(|| missing("--connect"))?,
         duration,
+        join: match (join, start_at) {
+            (Some(k), Some(at)) => Some((k, at)),
+            (None, None) => None,
+            _ => return Err(Error::Other("--join and --start-at go together".to_owned())),
+        },
     })
 }
 
@@ -216,20 +241,30 @@ impl Links {
 }
 
 impl Agent {
-    /// A change of an agent's liveliness token: returns the agent that it
-    /// says is lost, if it was present (a token that appears changes
-    /// nothing: every agent is present from the start, and a lost one does
-    /// not come back in this version).
-    fn liveliness(&mut self, sample: Result<Sample, zenoh::Error>) -> Result<Option<usize>, Error> {
+    /// A change of an agent's liveliness token: the agent whose presence
+    /// it changes, if it does. A token that goes makes its agent lost; one
+    /// that comes back (a restarted agent) makes it present again if
+    /// `rejoin` (`deadline` mode; in lockstep a lost agent stays lost).
+    fn liveliness(
+        &mut self,
+        sample: Result<Sample, zenoh::Error>,
+        rejoin: bool,
+    ) -> Result<Option<usize>, Error> {
         let sample = sample.map_err(Error::zenoh)?;
-        let Some(j) = agent_of(sample.key_expr().as_str()) else {
+        let Some(j) = agent_of(sample.key_expr().as_str()).filter(|&j| j < self.n && j != self.id)
+        else {
             return Ok(None);
         };
-        if sample.kind() == SampleKind::Delete && j < self.n && j != self.id && self.present[j] {
-            self.present[j] = false;
-            return Ok(Some(j));
+        let now = match sample.kind() {
+            SampleKind::Delete => false,
+            SampleKind::Put if rejoin => true,
+            SampleKind::Put => return Ok(None),
+        };
+        if self.present[j] == now {
+            return Ok(None);
         }
-        Ok(None)
+        self.present[j] = now;
+        Ok(Some(j))
     }
 }
 
@@ -256,7 +291,7 @@ async fn lockstep(a: &mut Agent, links: &Links) -> Result<(), Error> {
                     }
                 }
                 sample = links.alive.recv_async() => {
-                    a.liveliness(sample)?;
+                    a.liveliness(sample, false)?;
                 }
                 sample = links.stops.recv_async() => {
                     a.stop = Some(decode_stop(sample)?);
@@ -310,35 +345,38 @@ async fn deadline(
     links: &Links,
     network: &Network,
     t_out: f64,
-    start: Instant,
+    (start, first): (Instant, usize),
     newest: Vec<(usize, DVector<f64>)>,
 ) -> Result<(), Error> {
-    // None for an agent lost.
-    let mut newest: Vec<Option<(usize, DVector<f64>)>> = newest.into_iter().map(Some).collect();
     let (id, n) = (a.id, a.n);
     let scale = network.time_scale;
     let wall = |simulated: f64| Duration::from_secs_f64(simulated * scale);
+    // None for an agent of which none is known (lost, or back and not
+    // heard from since).
+    let mut newest: Vec<Option<(usize, DVector<f64>)>> = newest
+        .into_iter()
+        .enumerate()
+        .map(|(j, e)| a.present[j].then_some(e))
+        .collect();
     let mut arriving: Vec<Arriving> = Vec::new();
     // A message received: on its way through the injected network, unless
-    // the link drops it.
-    let receive = |arriving: &mut Vec<Arriving>,
-                   newest: &[Option<(usize, DVector<f64>)>],
-                   sample: Sample|
-     -> Result<(), Error> {
-        let e: Estimate = decode(&sample.payload().to_bytes(), "estimate")?;
-        if e.agent != id && e.agent < n && newest[e.agent].is_some() {
-            if let Some(delay) = network.link(id, e.agent, e.k) {
-                arriving.push(Arriving {
-                    at: Instant::now() + wall(delay),
-                    agent: e.agent,
-                    k: e.k,
-                    x_hat: e.x_hat,
-                });
+    // the link drops it or its sender is lost.
+    let receive =
+        |arriving: &mut Vec<Arriving>, present: &[bool], sample: Sample| -> Result<(), Error> {
+            let e: Estimate = decode(&sample.payload().to_bytes(), "estimate")?;
+            if e.agent != id && e.agent < n && present[e.agent] {
+                if let Some(delay) = network.link(id, e.agent, e.k) {
+                    arriving.push(Arriving {
+                        at: Instant::now() + wall(delay),
+                        agent: e.agent,
+                        k: e.k,
+                        x_hat: e.x_hat,
+                    });
+                }
             }
-        }
-        Ok(())
-    };
-    for k in 0..a.outer_steps {
+            Ok(())
+        };
+    for k in first..a.outer_steps {
         let scheduled = start + wall(k as f64 * t_out);
         if let Some(stop) = sleep_until(scheduled, links).await? {
             a.stop = Some(stop);
@@ -354,27 +392,30 @@ async fn deadline(
         loop {
             // What has come in, even when the deadline has passed (a step
             // that starts late still takes what arrived before it).
-            while let Some(sample) = links.estimates.try_recv().map_err(Error::zenoh)? {
-                receive(&mut arriving, &newest, sample)?;
-            }
             while let Some(sample) = links.alive.try_recv().map_err(Error::zenoh)? {
-                if let Some(j) = a.liveliness(Ok(sample))? {
+                if let Some(j) = a.liveliness(Ok(sample), true)? {
                     newest[j] = None;
                 }
             }
+            while let Some(sample) = links.estimates.try_recv().map_err(Error::zenoh)? {
+                receive(&mut arriving, &a.present, sample)?;
+            }
             let now = Instant::now();
+            let present = &a.present;
             arriving.retain(|m| {
-                let Some((newest_k, _)) = &newest[m.agent] else {
+                if !present[m.agent] {
                     return false;
-                };
+                }
+                let newer = newest[m.agent].as_ref().is_none_or(|(kk, _)| m.k > *kk);
                 let usable = m.at <= now && m.k <= k;
-                let newer = m.k > *newest_k;
                 if usable && newer {
                     newest[m.agent] = Some((m.k, DVector::from_vec(m.x_hat.clone())));
                 }
                 !usable && newer
             });
-            let fresh = newest.iter().flatten().all(|(kk, _)| *kk == k);
+            let fresh = (0..n)
+                .filter(|&j| a.present[j])
+                .all(|j| newest[j].as_ref().is_some_and(|(kk, _)| *kk == k));
             if fresh || now >= until {
                 break;
             }
@@ -385,14 +426,14 @@ async fn deadline(
                 .fold(until, Instant::min);
             tokio::select! {
                 sample = links.estimates.recv_async() => {
-                    receive(&mut arriving, &newest, sample.map_err(Error::zenoh)?)?;
+                    receive(&mut arriving, &a.present, sample.map_err(Error::zenoh)?)?;
                 }
                 sample = links.stops.recv_async() => {
                     a.stop = Some(decode_stop(sample)?);
                     return Ok(());
                 }
                 sample = links.alive.recv_async() => {
-                    if let Some(j) = a.liveliness(sample)? {
+                    if let Some(j) = a.liveliness(sample, true)? {
                         newest[j] = None;
                     }
                 }
@@ -423,6 +464,21 @@ async fn sleep_until(when: Instant, links: &Links) -> Result<Option<Stop>, Error
     }
 }
 
+/// The time `at` (ns since the Unix epoch of this machine's clock) as an
+/// instant of this process.
+fn instant_of(at: u64) -> Result<Instant, Error> {
+    let now = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_err(|e| Error::Other(e.to_string()))?;
+    let at = Duration::from_nanos(at);
+    let here = Instant::now();
+    Ok(if at >= now {
+        here + (at - now)
+    } else {
+        here.checked_sub(now - at).unwrap_or(here)
+    })
+}
+
 /// The fleet's start of a `deadline` run, as an instant of this process.
 async fn start(
     starts: &Subscriber<FifoChannelHandler<Sample>>,
@@ -432,16 +488,7 @@ async fn start(
         sample = starts.recv_async() => {
             let sample = sample.map_err(Error::zenoh)?;
             let s: Start = decode(&sample.payload().to_bytes(), "start")?;
-            let now = SystemTime::now()
-                .duration_since(UNIX_EPOCH)
-                .map_err(|e| Error::Other(e.to_string()))?;
-            let at = Duration::from_nanos(s.at);
-            let here = Instant::now();
-            Ok(Ok(if at >= now {
-                here + (at - now)
-            } else {
-                here.checked_sub(now - at).unwrap_or(here)
-            }))
+            Ok(Ok(instant_of(s.at)?))
         }
         sample = links.stops.recv_async() => Ok(Err(decode_stop(sample)?)),
         () = tokio::time::sleep(PATIENCE) => Err(Error::Timeout(format!(
@@ -529,12 +576,39 @@ async fn agent() -> Result<(), Error> {
         .declare_token(key(fleet, &own, "alive"))
         .await
         .map_err(Error::zenoh)?;
-    match starts {
-        None => lockstep(&mut a, &links).await?,
-        Some((sub, newest)) => match start(&sub, &links).await? {
-            Ok(at) => deadline(&mut a, &links, &network, s.timing.T_out, at, newest).await?,
+    match (starts, args.join) {
+        (None, None) => lockstep(&mut a, &links).await?,
+        (None, Some(_)) => {
+            return Err(Error::Other(
+                "--join: a restarted agent rejoins a `deadline` run only".to_owned(),
+            ))
+        }
+        (Some((sub, newest)), None) => match start(&sub, &links).await? {
+            Ok(at) => deadline(&mut a, &links, &network, s.timing.T_out, (at, 0), newest).await?,
             Err(stop) => a.stop = Some(stop),
         },
+        (Some((_, newest)), Some((k, at))) => {
+            // Restarted: the agents there now are those with a token.
+            let replies = session
+                .liveliness()
+                .get(key(fleet, "*", "alive"))
+                .await
+                .map_err(Error::zenoh)?;
+            a.present = vec![false; n];
+            a.present[id] = true;
+            while let Ok(reply) = replies.recv_async().await {
+                if let Some(j) = reply
+                    .result()
+                    .ok()
+                    .and_then(|sample| agent_of(sample.key_expr().as_str()))
+                    .filter(|&j| j < n)
+                {
+                    a.present[j] = true;
+                }
+            }
+            let start = instant_of(at)?;
+            deadline(&mut a, &links, &network, s.timing.T_out, (start, k), newest).await?;
+        }
     }
     if matches!(a.states.back(), Some(&(k, ..)) if k < outer_steps) {
         // Stopped during a step: the state after it, should the fleet ask.

@@ -5,7 +5,8 @@
 //!
 //! ```sh
 //! cargo run --release --manifest-path distributed/Cargo.toml --bin fleet -- \
-//!     --scenario scenarios/paper.toml --out out/fleet [--kill AGENT@SECONDS]
+//!     --scenario scenarios/paper.toml --out out/fleet \
+//!     [--kill AGENT@SECONDS] [--restart AGENT@SECONDS]
 //! ```
 //!
 //! Takes the flags of the `four_uav` example that apply (`--scenario FILE`,
@@ -16,6 +17,9 @@
 //! kills that agent's process once the round at that time is recorded; an
 //! agent whose liveliness token goes (killed or not) is lost from the step
 //! after its last record, the others go on, and `summary.json` names it.
+//! `--restart AGENT@SECONDS` (`deadline` only, after a `--kill` of it)
+//! starts a new process for it, a new vehicle from its start that joins
+//! at that step.
 //! A run that stops mid-way writes the part simulated and exits with code
 //! 2; any other error writes nothing and exits with code 1.
 
@@ -32,8 +36,8 @@ use ccmpc::experiment::{
     VehicleFlight, VehicleStep, EXIT_ERROR, EXIT_STOPPED,
 };
 use ccmpc_distributed::{
-    agent_of, decode, encode, fleet_config, key, scenario, start_key, stop_key, End, Error, Mode,
-    Record, Start, Stop, REPUBLISH,
+    agent_of, decode, encode, fleet_config, key, overlap_area, scenario, start_key, stop_key, End,
+    Error, Mode, NetworkReport, Record, Start, Stop, OVERLAP_REL, REPUBLISH,
 };
 
 /// How long the fleet waits for the agents' next message before it gives
@@ -51,6 +55,9 @@ struct Arguments {
     /// Fault injection: kill agent `.0`'s process once the round at `.1`
     /// s is recorded.
     kill: Vec<(usize, f64)>,
+    /// Start agent `.0` again (a new vehicle from its start), to join at
+    /// the step at `.1` s (`deadline` only).
+    restart: Vec<(usize, f64)>,
 }
 
 fn arguments() -> Result<Arguments, Error> {
@@ -60,6 +67,7 @@ fn arguments() -> Result<Arguments, Error> {
         out: PathBuf::from("out/fleet"),
         duration: None,
         kill: Vec::new(),
+        restart: Vec::new(),
     };
     while let Some(flag) = args.next() {
         let mut value = || {
@@ -76,22 +84,27 @@ fn arguments() -> Result<Arguments, Error> {
                         .map_err(|_| Error::Other(format!("--duration {v}: expected seconds")))?,
                 );
             }
-            "--kill" => {
+            "--kill" | "--restart" => {
                 let v = value()?;
                 let parsed = v
                     .split_once('@')
                     .and_then(|(i, t)| Some((i.parse().ok()?, t.parse().ok()?)))
-                    .filter(|&(_, t): &(usize, f64)| t.is_finite() && t >= 0.0);
-                a.kill.push(parsed.ok_or_else(|| {
-                    Error::Other(format!(
-                        "--kill {v}: expected AGENT@SECONDS (an agent index and a time ≥ 0)"
-                    ))
-                })?);
+                    .filter(|&(_, t): &(usize, f64)| t.is_finite() && t >= 0.0)
+                    .ok_or_else(|| {
+                        Error::Other(format!(
+                            "{flag} {v}: expected AGENT@SECONDS (an agent index and a time ≥ 0)"
+                        ))
+                    })?;
+                if flag == "--kill" {
+                    a.kill.push(parsed);
+                } else {
+                    a.restart.push(parsed);
+                }
             }
             other => {
                 return Err(Error::Other(format!(
                     "unknown argument {other:?} (use --scenario FILE, --out DIR, --duration S, \
-                     --kill AGENT@SECONDS)"
+                     --kill AGENT@SECONDS, --restart AGENT@SECONDS)"
                 )))
             }
         }
@@ -157,13 +170,37 @@ async fn fleet() -> Result<Option<String>, Error> {
     let (s, network) = scenario(&args.scenario, args.duration)?;
     let n = s.agents.len();
     let outer_steps = (s.timing.duration / s.timing.T_out).round() as usize;
-    for &(j, t) in &args.kill {
-        if j >= n || t >= s.timing.duration {
+    let step_of = |t: f64| (t / s.timing.T_out).round() as usize;
+    for (flag, list) in [("--kill", &args.kill), ("--restart", &args.restart)] {
+        for (i, &(j, t)) in list.iter().enumerate() {
+            if j >= n || t >= s.timing.duration {
+                return Err(Error::Other(format!(
+                    "{flag} {j}@{t}: expected an agent of the {n} (0 to {}) and a time before \
+                     the run's end, {} s",
+                    n - 1,
+                    s.timing.duration
+                )));
+            }
+            if list[..i].iter().any(|&(other, _)| other == j) {
+                return Err(Error::Other(format!(
+                    "{flag} {j}@{t}: agent {j} is named twice (once each in this version)"
+                )));
+            }
+        }
+    }
+    for &(j, t) in &args.restart {
+        if network.mode != Mode::Deadline {
             return Err(Error::Other(format!(
-                "--kill {j}@{t}: expected an agent of the {n} (0 to {}) and a time before the \
-                 run's end, {} s",
-                n - 1,
-                s.timing.duration
+                "--restart {j}@{t}: a restarted agent rejoins a `deadline` run only"
+            )));
+        }
+        if !args
+            .kill
+            .iter()
+            .any(|&(k, tk)| k == j && step_of(tk) + 1 < step_of(t))
+        {
+            return Err(Error::Other(format!(
+                "--restart {j}@{t}: expected a --kill {j}@T at least two steps earlier"
             )));
         }
     }
@@ -201,8 +238,8 @@ async fn fleet() -> Result<Option<String>, Error> {
         .map_err(Error::zenoh)?;
 
     let agent = agent_binary()?;
-    let mut children = Agents(Vec::with_capacity(n));
-    for i in 0..n {
+    // Agent i's process; a restarted one joins at a step, from the start.
+    let spawn = |i: usize, join: Option<(usize, u64)>| {
         let mut c = std::process::Command::new(&agent);
         c.arg("--scenario").arg(&args.scenario).args([
             "--id",
@@ -215,10 +252,15 @@ async fn fleet() -> Result<Option<String>, Error> {
         if let Some(d) = args.duration {
             c.args(["--duration", &d.to_string()]);
         }
-        let child = c
-            .spawn()
-            .map_err(|e| Error::Other(format!("starting agent {i} ({}): {e}", agent.display())))?;
-        children.0.push(child);
+        if let Some((k, at)) = join {
+            c.args(["--join", &k.to_string(), "--start-at", &at.to_string()]);
+        }
+        c.spawn()
+            .map_err(|e| Error::Other(format!("starting agent {i} ({}): {e}", agent.display())))
+    };
+    let mut children = Agents(Vec::with_capacity(n));
+    for i in 0..n {
+        children.0.push(spawn(i, None)?);
     }
 
     // Deadline: once every agent is up, the common start.
@@ -247,10 +289,10 @@ async fn fleet() -> Result<Option<String>, Error> {
                 .map_err(|e| Error::Other(e.to_string()))?
                 + START_MARGIN;
             let at = u64::try_from(at.as_nanos()).map_err(|e| Error::Other(e.to_string()))?;
-            Some(encode(&Start { at }))
+            Some((at, encode(&Start { at })))
         }
     };
-    if let Some(bytes) = &start {
+    if let Some((_, bytes)) = &start {
         start_pub.put(bytes.clone()).await.map_err(Error::zenoh)?;
     }
     // What each agent used of the others, in both modes (in lockstep,
@@ -265,6 +307,14 @@ async fn fleet() -> Result<Option<String>, Error> {
         Some((path, w))
     };
 
+    let mut report = NetworkReport {
+        network: network.clone(),
+        ..NetworkReport::default()
+    };
+    let region_area = ccmpc::geometry::ConvexPolygon::from_vertices(s.region.vertices.clone())
+        .map_err(|e| Error::Other(format!("{}: region: {e}", args.scenario.display())))?
+        .area();
+    let (mut age_sum, mut current) = (0usize, 0usize);
     let mut collector = RunCollector::new(&s, &mut csv)?;
     let mut pending: BTreeMap<usize, Vec<Option<Record>>> = BTreeMap::new();
     let mut failure: Option<Box<RunFailure>> = None;
@@ -273,15 +323,19 @@ async fn fleet() -> Result<Option<String>, Error> {
     // and the step from which it is lost, once its token is gone.
     let mut last: Vec<Option<(usize, [f64; 2], AgentMetrics)>> = vec![None; n];
     let mut lost_from: Vec<Option<usize>> = vec![None; n];
+    // The step at which a restarted agent joins.
+    let mut back_from: Vec<Option<usize>> = vec![None; n];
     let mut k = 0;
     let mut waited = Duration::ZERO;
     while k < outer_steps {
         // Gather the record of step k of every agent not lost by then.
-        let needed = |lost_from: &[Option<usize>], j: usize| lost_from[j].is_none_or(|l| k < l);
+        let needed = |lost_from: &[Option<usize>], back_from: &[Option<usize>], j: usize| {
+            lost_from[j].is_none_or(|l| k < l) || back_from[j].is_some_and(|b| k >= b)
+        };
         while pending.get(&k).is_none_or(|r| {
             r.iter()
                 .enumerate()
-                .any(|(j, r)| r.is_none() && needed(&lost_from, j))
+                .any(|(j, r)| r.is_none() && needed(&lost_from, &back_from, j))
         }) {
             // Until the first records, the start again and again: an agent
             // may have missed it.
@@ -298,7 +352,9 @@ async fn fleet() -> Result<Option<String>, Error> {
                         Record::Step { k, row, .. } => (*k, row.agent),
                         Record::Failed { k, agent, .. } => (*k, *agent),
                     };
-                    if agent < n && lost_from[agent].is_none_or(|l| rk < l) {
+                    let wanted = lost_from[agent].is_none_or(|l| rk < l)
+                        || back_from[agent].is_some_and(|b| rk >= b);
+                    if agent < n && wanted {
                         if let Record::Step { path, metrics, .. } = &r {
                             let position = path.last().copied().unwrap_or(s.agents[agent].position);
                             last[agent] = Some((rk, position, metrics.clone()));
@@ -329,7 +385,7 @@ async fn fleet() -> Result<Option<String>, Error> {
                             "no record of step {k} from every agent in {PATIENCE:?}"
                         )));
                     }
-                    if let Some(bytes) = start.as_ref().filter(|_| k == 0) {
+                    if let Some((_, bytes)) = start.as_ref().filter(|_| k == 0) {
                         start_pub.put(bytes.clone()).await.map_err(Error::zenoh)?;
                     }
                 }
@@ -340,6 +396,9 @@ async fn fleet() -> Result<Option<String>, Error> {
         let time = k as f64 * s.timing.T_out;
         for j in (0..n).filter(|&j| lost_from[j] == Some(k)) {
             collector.lose(j, time)?;
+        }
+        for j in (0..n).filter(|&j| back_from[j] == Some(k)) {
+            collector.rejoin(j, time)?;
         }
         // A failed step ends the round, as a failed round of the
         // in-process fleet does: the first in agent order.
@@ -362,10 +421,23 @@ async fn fleet() -> Result<Option<String>, Error> {
                 used,
                 lag,
                 ..
-            }) = r.filter(|_| needed(&lost_from, i))
+            }) = r.filter(|_| needed(&lost_from, &back_from, i))
             else {
                 continue;
             };
+            for kj in used
+                .iter()
+                .enumerate()
+                .filter(|&(j, _)| j != i)
+                .filter_map(|(_, u)| *u)
+            {
+                let age = k.saturating_sub(kj);
+                report.estimates_used += 1;
+                age_sum += age;
+                current += usize::from(age == 0);
+                report.max_age_steps = report.max_age_steps.max(age);
+            }
+            report.max_lag_s = report.max_lag_s.max(lag);
             if let Some((path, w)) = &mut network_csv {
                 for (j, kj) in used.iter().enumerate().filter(|&(j, _)| j != i) {
                     let (kj, age) = kj.map_or((String::new(), String::new()), |kj| {
@@ -386,6 +458,20 @@ async fn fleet() -> Result<Option<String>, Error> {
                 failure: failure.map(|f| f.failure()),
             });
         }
+        // Cells that overlap: the agents used different estimates.
+        report.rounds += 1;
+        let mut overlapping = 0;
+        for (a, sa) in steps.iter().enumerate() {
+            for sb in &steps[a + 1..] {
+                let area = overlap_area(&sa.row.cell, &sb.row.cell);
+                if area > OVERLAP_REL * region_area {
+                    overlapping += 1;
+                    report.largest_overlap_m2 = report.largest_overlap_m2.max(area);
+                }
+            }
+        }
+        report.overlapping_pairs += overlapping;
+        report.rounds_with_overlap += usize::from(overlapping > 0);
         if let Err(f) = collector.round(time, steps) {
             failure = Some(f);
             after = k;
@@ -397,10 +483,26 @@ async fn fleet() -> Result<Option<String>, Error> {
             break;
         }
         for &(j, t) in &args.kill {
-            if (t / s.timing.T_out).round() as usize == k {
-                children.0[j]
+            if step_of(t) == k {
+                let child = &mut children.0[j];
+                child
                     .kill()
+                    .and_then(|()| child.wait().map(drop))
                     .map_err(|e| Error::Other(format!("--kill {j}@{t}: {e}")))?;
+            }
+        }
+        // A restart a step before its step: the new process starts as the
+        // others begin that step, and catches up (its lag is recorded).
+        for &(j, t) in &args.restart {
+            if step_of(t) == k + 1 {
+                if lost_from[j].is_none() {
+                    return Err(Error::Other(format!(
+                        "--restart {j}@{t}: agent {j} is not lost yet at t = {time} s"
+                    )));
+                }
+                let at = start.as_ref().map_or(0, |(at, _)| *at);
+                children.0[j] = spawn(j, Some((k + 1, at)))?;
+                back_from[j] = Some(k + 1);
             }
         }
         k += 1;
@@ -412,7 +514,9 @@ async fn fleet() -> Result<Option<String>, Error> {
         .put(encode(&Stop { after }))
         .await
         .map_err(Error::zenoh)?;
-    let is_lost = |j: usize| lost_from[j].is_some_and(|l| l <= after);
+    let is_lost = |j: usize| {
+        lost_from[j].is_some_and(|l| l <= after) && back_from[j].is_none_or(|b| b > after)
+    };
     let mut got: Vec<Option<End>> = vec![None; n];
     while (0..n).any(|j| got[j].is_none() && !is_lost(j)) {
         let sample = tokio::time::timeout(PATIENCE, ends.recv_async())
@@ -459,7 +563,7 @@ async fn fleet() -> Result<Option<String>, Error> {
     };
     for (j, mut child) in std::mem::take(&mut children.0).into_iter().enumerate() {
         let status = child.wait().map_err(|e| Error::Other(e.to_string()))?;
-        if !status.success() && lost_from[j].is_none() {
+        if !status.success() && !is_lost(j) {
             return Err(Error::Other(format!(
                 "agent {j}'s process ended with {status}"
             )));
@@ -469,6 +573,14 @@ async fn fleet() -> Result<Option<String>, Error> {
         w.flush()
             .map_err(|e| Error::Other(format!("{}: {e}", path.display())))?;
     }
+    if report.estimates_used > 0 {
+        report.mean_age_steps = age_sum as f64 / report.estimates_used as f64;
+        report.current_share = current as f64 / report.estimates_used as f64;
+    }
+    let path = staged.file("network.json");
+    let json = serde_json::to_string_pretty(&report).map_err(|e| Error::Other(e.to_string()))?;
+    std::fs::write(&path, json + "\n")
+        .map_err(|e| Error::Other(format!("{}: {e}", path.display())))?;
     staged
         .finish_trajectory(csv)
         .map_err(|e| Error::Other(error_chain(&e)))?;

@@ -170,9 +170,10 @@ pub fn read_network(out: &Path, n: usize, t_out: f64) -> Used {
 }
 
 /// The run of `s` in one process in which agent `i` at step `k` is given
-/// agent `j`'s estimate of step `used.of(k, i, j)` (none if `None`), and an
+/// agent `j`'s estimate of step `used.of(k, i, j)` (none if `None`), an
 /// agent without rows from some step on is lost from then
-/// ([`RunCollector::lose`]): its CSV and summary.
+/// ([`RunCollector::lose`]), and one with rows again is a new vehicle from
+/// its start from then ([`RunCollector::rejoin`]): its CSV and summary.
 pub fn replay(s: &Scenario, used: &Used) -> (String, Summary) {
     let n = s.agents.len();
     let mut vehicles: Vec<VehicleRun> = (0..n).map(|i| VehicleRun::new(s, i).unwrap()).collect();
@@ -192,10 +193,13 @@ pub fn replay(s: &Scenario, used: &Used) -> (String, Summary) {
                     present[i] = false;
                     collector.lose(i, time).unwrap();
                 }
-                assert!(
-                    present[i] || step[i].is_none(),
-                    "agent {i} back at step {k}"
-                );
+                if !present[i] && step[i].is_some() {
+                    // Back: a new vehicle from its start.
+                    present[i] = true;
+                    collector.rejoin(i, time).unwrap();
+                    vehicles[i] = VehicleRun::new(s, i).unwrap();
+                    history[i][k] = vehicles[i].estimate().clone();
+                }
             }
             let mut steps = Vec::with_capacity(n);
             for (i, v) in vehicles.iter_mut().enumerate().filter(|(i, _)| present[*i]) {
