@@ -1,11 +1,14 @@
 //! Real processes on the loopback interface: the `fleet` binary starts one
 //! `agent` per agent; in lockstep its `trajectory.csv` and `summary.json`
 //! are the in-process run's (`ccmpc::experiment::run_with`), to the bit but
-//! for the wall-clock columns.
+//! for the wall-clock columns, and its `fig2.svg` and `fig3.svg` are the
+//! `four_uav` example's figures of that run, byte for byte.
 
 mod common;
 
-use common::{fleet, in_process, repo, same_summary, scratch, serial, without_solve_time};
+use common::{
+    fleet, in_process, repo, same_figures, same_summary, scratch, serial, without_solve_time,
+};
 
 /// The seeded §4.4 run, 3 s (15 outer steps of four agent processes): the
 /// same rows and summary as in one process.
@@ -20,7 +23,10 @@ fn a_lockstep_fleet_of_processes_is_the_in_process_run() {
     assert_eq!(without_solve_time(&csv), without_solve_time(&reference_csv));
     assert_eq!(summary.outer_steps, 15);
     same_summary(summary, reference);
+    let drawn = scratch("paper-figures");
+    same_figures(&out, &scenario, 3.0, &drawn);
     std::fs::remove_dir_all(&out).unwrap();
+    std::fs::remove_dir_all(&drawn).unwrap();
 }
 
 /// A run that stops (the quadrotor's tilt guard under a gust no tilt can
@@ -45,6 +51,7 @@ fn a_lockstep_fleet_that_stops_keeps_what_it_simulated() {
     assert!(reference.stopped.is_some());
     assert_eq!(without_solve_time(&csv), without_solve_time(&reference_csv));
     same_summary(summary, reference);
+    same_figures(&out, &file, 2.0, &dir.join("drawn"));
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -69,5 +76,8 @@ fn a_lockstep_fleet_of_processes_reproduces_the_whole_paper_run() {
     assert_eq!(without_solve_time(&csv), without_solve_time(&reference_csv));
     assert_eq!(summary.outer_steps, 150);
     same_summary(summary, reference);
+    let drawn = scratch("paper30-figures");
+    same_figures(&out, &scenario, 30.0, &drawn);
     std::fs::remove_dir_all(&out).unwrap();
+    std::fs::remove_dir_all(&drawn).unwrap();
 }

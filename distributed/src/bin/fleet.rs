@@ -10,8 +10,9 @@
 //! ```
 //!
 //! Takes the flags of the `four_uav` example that apply (`--scenario FILE`,
-//! `--out DIR`, `--duration S`) and writes the same `trajectory.csv` and
-//! `summary.json` (its figures are not drawn yet), and `network.csv`: per
+//! `--out DIR`, `--duration S`) and writes the same `trajectory.csv`,
+//! `summary.json`, `fig2.svg` and `fig3.svg` (drawn by the same code), and
+//! `network.csv`: per
 //! step, agent and other agent, the step of the estimate used (empty for
 //! an agent lost). `--kill AGENT@SECONDS` (fault injection, repeatable)
 //! kills that agent's process once the round at that time is recorded; an
@@ -30,6 +31,11 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 use zenoh::sample::SampleKind;
+
+// The figures of the four_uav example, from the same file.
+#[path = "../../../examples/common/figures.rs"]
+mod figures;
+use figures::{fig2, fig3, Figures, Recorder};
 
 use ccmpc::experiment::{
     error_chain, AgentMetrics, ExperimentError, OutputDir, RunCollector, RunFailure, VehicleEnd,
@@ -205,9 +211,13 @@ async fn fleet() -> Result<Option<String>, Error> {
         }
     }
     let staged = OutputDir::prepare(&args.out).map_err(|e| Error::Other(error_chain(&e)))?;
-    let mut csv = staged
-        .trajectory()
-        .map_err(|e| Error::Other(error_chain(&e)))?;
+    // trajectory.csv, and what the figures draw (as four_uav's).
+    let mut csv = Recorder {
+        csv: staged
+            .trajectory()
+            .map_err(|e| Error::Other(error_chain(&e)))?,
+        figures: Figures::new(&s),
+    };
 
     let endpoint = format!("tcp/127.0.0.1:{}", free_port()?);
     let name = format!("run{}", std::process::id());
@@ -581,12 +591,17 @@ async fn fleet() -> Result<Option<String>, Error> {
     let json = serde_json::to_string_pretty(&report).map_err(|e| Error::Other(e.to_string()))?;
     std::fs::write(&path, json + "\n")
         .map_err(|e| Error::Other(format!("{}: {e}", path.display())))?;
+    let Recorder { csv, figures } = csv;
     staged
         .finish_trajectory(csv)
         .map_err(|e| Error::Other(error_chain(&e)))?;
     staged
         .write_summary(&summary)
         .map_err(|e| Error::Other(error_chain(&e)))?;
+    fig2(&figures, &s, &staged.file("fig2.svg"))
+        .map_err(|e| Error::Other(format!("fig2.svg: {}", error_chain(&*e))))?;
+    fig3(&figures, &staged.file("fig3.svg"))
+        .map_err(|e| Error::Other(format!("fig3.svg: {}", error_chain(&*e))))?;
     let out = staged.commit().map_err(|e| Error::Other(error_chain(&e)))?;
     println!(
         "{} agents, {} outer steps: {}",

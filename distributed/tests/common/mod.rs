@@ -49,6 +49,42 @@ pub fn in_process(scenario: &Path, duration: f64) -> (String, Summary) {
     (String::from_utf8(bytes).unwrap(), summary)
 }
 
+// The figures of the four_uav example, from the same file as the fleet's.
+#[path = "../../../examples/common/figures.rs"]
+mod figures;
+
+/// The figures of the in-process run of `scenario` with `duration`, as the
+/// `four_uav` example draws them (into `dir`): `fig2.svg` and `fig3.svg`.
+pub fn in_process_figures(scenario: &Path, duration: f64, dir: &Path) -> (String, String) {
+    let mut s = ccmpc::experiment::load_scenario(scenario).unwrap();
+    s.timing.duration = duration;
+    let mut bytes = Vec::new();
+    let mut recorder = figures::Recorder {
+        csv: CsvSink::new(&mut bytes).unwrap(),
+        figures: figures::Figures::new(&s),
+    };
+    match run_with(&s, &mut recorder) {
+        Ok(_) | Err(ExperimentError::Stopped { .. }) => {}
+        Err(e) => panic!("{e}"),
+    }
+    std::fs::create_dir_all(dir).unwrap();
+    let (fig2, fig3) = (dir.join("fig2.svg"), dir.join("fig3.svg"));
+    figures::fig2(&recorder.figures, &s, &fig2).unwrap();
+    figures::fig3(&recorder.figures, &fig3).unwrap();
+    (
+        std::fs::read_to_string(fig2).unwrap(),
+        std::fs::read_to_string(fig3).unwrap(),
+    )
+}
+
+/// `out`'s `fig2.svg` and `fig3.svg` are those of the in-process run of
+/// `scenario` with `duration` (drawn into `scratch`).
+pub fn same_figures(out: &Path, scenario: &Path, duration: f64, scratch: &Path) {
+    let (fig2, fig3) = in_process_figures(scenario, duration, scratch);
+    assert_eq!(std::fs::read_to_string(out.join("fig2.svg")).unwrap(), fig2);
+    assert_eq!(std::fs::read_to_string(out.join("fig3.svg")).unwrap(), fig3);
+}
+
 /// The CSV without its wall-clock column `solve_us`.
 pub fn without_solve_time(csv: &str) -> Vec<String> {
     let mut lines = csv.lines();
