@@ -512,6 +512,38 @@ pub fn scenario(
     path: &std::path::Path,
     duration: Option<f64>,
 ) -> Result<(ccmpc::experiment::Scenario, Network), Error> {
+    scenario_with_grid(path, duration, None)
+}
+
+/// [`scenario`], then, if `grid` is `Some(k)`, its region and agents
+/// replaced by `k × k` agents on a jittered 10 m grid
+/// ([`ccmpc::experiment::Scenario::with_grid`], the scenario's seed), as
+/// `four_uav --grid K` does.
+///
+/// # Errors
+/// As [`scenario`], and [`Error::Other`] naming `--grid` for a `k` that
+/// `with_grid` refuses.
+pub fn scenario_with_grid(
+    path: &std::path::Path,
+    duration: Option<f64>,
+    grid: Option<usize>,
+) -> Result<(ccmpc::experiment::Scenario, Network), Error> {
+    let (s, network) = scenario_file(path, duration)?;
+    let s = match grid {
+        None => s,
+        Some(k) => {
+            let seed = s.noise.seed;
+            s.with_grid(k, seed)
+                .map_err(|e| Error::Other(format!("--grid {k}: {e}")))?
+        }
+    };
+    Ok((s, network))
+}
+
+fn scenario_file(
+    path: &std::path::Path,
+    duration: Option<f64>,
+) -> Result<(ccmpc::experiment::Scenario, Network), Error> {
     let shown = path.display();
     let text = std::fs::read_to_string(path).map_err(|e| Error::Other(format!("{shown}: {e}")))?;
     let mut table: toml::Table =

@@ -159,3 +159,38 @@ fn a_restarted_agent_rejoins_as_a_new_vehicle() {
     same_summary(summary, reference);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// The case, long: the whole seeded §4.4 run (30 s, real time, in
+/// `deadline` mode), agent 2 killed at 10 s. The three others finish, none
+/// uses agent 2 from two steps after its last record on, no true position
+/// leaves its cell, and the run is the replay. `cargo test --manifest-path
+/// distributed/Cargo.toml --test faults -- --ignored`.
+#[test]
+#[ignore = "30 s in real time; the 3 s kill is always on"]
+fn killing_one_of_four_agents_at_10_s_of_the_paper_run() {
+    let _one = serial();
+    let (dir, file) = kill_run(
+        "kill30",
+        "[network]\nmode = \"deadline\"\ndeadline = 0.05\n",
+    );
+    let out = dir.join("out");
+    let (code, csv, summary) = fleet_with(&file, 30.0, &out, &["--kill", "2@10.0"]);
+    assert_eq!(code, Some(0));
+    let (s, _) = ccmpc_distributed::scenario(&file, Some(30.0)).unwrap();
+    let (n, t_out) = (s.agents.len(), s.timing.T_out);
+    let used = read_network(&out, n, t_out);
+    let lost = &summary.lost[0];
+    let from = (lost.t / t_out).round() as usize;
+    assert!((51..=52).contains(&from), "lost from step {from}");
+    for k in from + 2..150 {
+        for i in (0..n).filter(|&i| i != 2) {
+            assert_eq!(used.of(k, i, 2), None, "agent {i} uses agent 2 at step {k}");
+        }
+    }
+    assert_eq!(summary.outer_steps, 150);
+    assert_eq!(summary.inner_steps_outside_cell, 0);
+    let (reference_csv, reference) = replay(&s, &used);
+    assert_eq!(without_solve_time(&csv), without_solve_time(&reference_csv));
+    same_summary(summary, reference);
+    std::fs::remove_dir_all(&dir).unwrap();
+}

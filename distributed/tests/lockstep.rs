@@ -29,6 +29,36 @@ fn a_lockstep_fleet_of_processes_is_the_in_process_run() {
     std::fs::remove_dir_all(&drawn).unwrap();
 }
 
+/// `--grid 3`, as `four_uav --grid 3`: nine agents on a jittered 10 m grid
+/// of a 30 m square, 1 s over nine agent processes, the same rows and
+/// summary as in one process.
+#[test]
+fn a_grid_fleet_of_processes_is_the_in_process_run() {
+    let _one = serial();
+    let scenario = repo().join("scenarios/paper.toml");
+    let out = scratch("grid");
+    let (code, csv, summary) = common::fleet_with(&scenario, 1.0, &out, &["--grid", "3"]);
+    assert_eq!(code, Some(0));
+    assert_eq!(summary.agents, 9);
+    let s = ccmpc::experiment::load_scenario(&scenario).unwrap();
+    let seed = s.noise.seed;
+    let mut s = s.with_grid(3, seed).unwrap();
+    s.timing.duration = 1.0;
+    let mut bytes = Vec::new();
+    let reference = {
+        let mut sink = ccmpc::experiment::CsvSink::new(&mut bytes).unwrap();
+        let r = ccmpc::experiment::run_with(&s, &mut sink).unwrap();
+        sink.finish().unwrap();
+        r
+    };
+    assert_eq!(
+        without_solve_time(&csv),
+        without_solve_time(&String::from_utf8(bytes).unwrap())
+    );
+    same_summary(summary, reference);
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
 /// A run that stops (the quadrotor's tilt guard under a gust no tilt can
 /// hold): exit code 2, and the part simulated with the in-process run's
 /// stop.

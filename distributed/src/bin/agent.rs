@@ -2,7 +2,7 @@
 //!
 //! ```sh
 //! agent --scenario FILE --id I --fleet NAME --connect tcp/127.0.0.1:PORT [--duration S] \
-//!     [--join K --start-at NS]
+//!     [--grid K] [--join K --start-at NS]
 //! ```
 //!
 //! Started by `fleet`, one per agent; with `--join`, a restarted agent of a
@@ -20,8 +20,8 @@ use std::time::{Instant, SystemTime, UNIX_EPOCH};
 use ccmpc::experiment::{AgentMetrics, VehicleRun};
 use ccmpc::nalgebra::DVector;
 use ccmpc_distributed::{
-    agent_config, agent_of, decode, encode, key, scenario, start_key, stop_key, End, Error,
-    Estimate, Mode, Network, Record, Start, Stop, WireFailure, REPUBLISH,
+    agent_config, agent_of, decode, encode, key, scenario_with_grid, start_key, stop_key, End,
+    Error, Estimate, Mode, Network, Record, Start, Stop, WireFailure, REPUBLISH,
 };
 use zenoh::handlers::FifoChannelHandler;
 use zenoh::pubsub::{Publisher, Subscriber};
@@ -37,6 +37,8 @@ struct Arguments {
     fleet: String,
     connect: String,
     duration: Option<f64>,
+    /// `four_uav --grid K`: the scenario's agents replaced by a grid.
+    grid: Option<usize>,
     /// A restarted agent (`deadline` only): the step it joins at, and the
     /// run's start, ns since the Unix epoch.
     join: Option<(usize, u64)>,
@@ -46,7 +48,7 @@ fn arguments() -> Result<Arguments, Error> {
     let mut args = std::env::args().skip(1);
     let (mut scenario, mut id, mut fleet, mut connect, mut duration) =
         (None, None, None, None, None);
-    let (mut join, mut start_at) = (None, None);
+    let (mut join, mut start_at, mut grid) = (None, None, None);
     while let Some(flag) = args.next() {
         let mut value = || {
             args.next()
@@ -70,6 +72,13 @@ fn arguments() -> Result<Arguments, Error> {
                         .map_err(|_| Error::Other(format!("--duration {v}: expected seconds")))?,
                 );
             }
+            "--grid" => {
+                let v = value()?;
+                grid = Some(
+                    v.parse::<usize>()
+                        .map_err(|_| Error::Other(format!("--grid {v}: expected a count")))?,
+                );
+            }
             "--join" => {
                 let v = value()?;
                 join =
@@ -86,7 +95,7 @@ fn arguments() -> Result<Arguments, Error> {
             other => {
                 return Err(Error::Other(format!(
                     "unknown argument {other:?} (use --scenario FILE --id I --fleet NAME \
-                     --connect ENDPOINT [--duration S] [--join K --start-at NS])"
+                     --connect ENDPOINT [--duration S] [--grid K] [--join K --start-at NS])"
                 )))
             }
         }
@@ -98,6 +107,7 @@ fn arguments() -> Result<Arguments, Error> {
         fleet: fleet.ok_or_else(|| missing("--fleet"))?,
         connect: connect.ok_or_else(|| missing("--connect"))?,
         duration,
+        grid,
         join: match (join, start_at) {
             (Some(k), Some(at)) => Some((k, at)),
             (None, None) => None,
@@ -499,7 +509,7 @@ async fn start(
 
 async fn agent() -> Result<(), Error> {
     let args = arguments()?;
-    let (s, network) = scenario(&args.scenario, args.duration)?;
+    let (s, network) = scenario_with_grid(&args.scenario, args.duration, args.grid)?;
     let v = VehicleRun::new(&s, args.id)?;
     let (n, id, fleet) = (s.agents.len(), args.id, args.fleet.as_str());
     let outer_steps = (s.timing.duration / s.timing.T_out).round() as usize;

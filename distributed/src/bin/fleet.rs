@@ -9,8 +9,8 @@
 //!     [--kill AGENT@SECONDS] [--restart AGENT@SECONDS]
 //! ```
 //!
-//! Takes the flags of the `four_uav` example that apply (`--scenario FILE`,
-//! `--out DIR`, `--duration S`) and writes the same `trajectory.csv`,
+//! Takes the flags of the `four_uav` example (`--scenario FILE`, `--out DIR`,
+//! `--duration S`, `--grid K`) and writes the same `trajectory.csv`,
 //! `summary.json`, `fig2.svg` and `fig3.svg` (drawn by the same code), and
 //! `network.csv`: per
 //! step, agent and other agent, the step of the estimate used (empty for
@@ -42,8 +42,8 @@ use ccmpc::experiment::{
     VehicleFlight, VehicleStep, EXIT_ERROR, EXIT_STOPPED,
 };
 use ccmpc_distributed::{
-    agent_of, decode, encode, fleet_config, key, overlap_area, scenario, start_key, stop_key, End,
-    Error, Mode, NetworkReport, Record, Start, Stop, OVERLAP_REL, REPUBLISH,
+    agent_of, decode, encode, fleet_config, key, overlap_area, scenario_with_grid, start_key,
+    stop_key, End, Error, Mode, NetworkReport, Record, Start, Stop, OVERLAP_REL, REPUBLISH,
 };
 
 /// How long the fleet waits for the agents' next message before it gives
@@ -58,6 +58,9 @@ struct Arguments {
     scenario: PathBuf,
     out: PathBuf,
     duration: Option<f64>,
+    /// `four_uav --grid K`: the scenario's agents replaced by `K × K` on a
+    /// grid.
+    grid: Option<usize>,
     /// Fault injection: kill agent `.0`'s process once the round at `.1`
     /// s is recorded.
     kill: Vec<(usize, f64)>,
@@ -72,6 +75,7 @@ fn arguments() -> Result<Arguments, Error> {
         scenario: PathBuf::from("scenarios/paper.toml"),
         out: PathBuf::from("out/fleet"),
         duration: None,
+        grid: None,
         kill: Vec::new(),
         restart: Vec::new(),
     };
@@ -88,6 +92,13 @@ fn arguments() -> Result<Arguments, Error> {
                 a.duration = Some(
                     v.parse()
                         .map_err(|_| Error::Other(format!("--duration {v}: expected seconds")))?,
+                );
+            }
+            "--grid" => {
+                let v = value()?;
+                a.grid = Some(
+                    v.parse()
+                        .map_err(|_| Error::Other(format!("--grid {v}: expected a count")))?,
                 );
             }
             "--kill" | "--restart" => {
@@ -110,7 +121,7 @@ fn arguments() -> Result<Arguments, Error> {
             other => {
                 return Err(Error::Other(format!(
                     "unknown argument {other:?} (use --scenario FILE, --out DIR, --duration S, \
-                     --kill AGENT@SECONDS, --restart AGENT@SECONDS)"
+                     --grid K, --kill AGENT@SECONDS, --restart AGENT@SECONDS)"
                 )))
             }
         }
@@ -173,7 +184,7 @@ impl Drop for Agents {
 /// Runs the fleet; `Some(message)` for a run that stopped mid-way.
 async fn fleet() -> Result<Option<String>, Error> {
     let args = arguments()?;
-    let (s, network) = scenario(&args.scenario, args.duration)?;
+    let (s, network) = scenario_with_grid(&args.scenario, args.duration, args.grid)?;
     let n = s.agents.len();
     let outer_steps = (s.timing.duration / s.timing.T_out).round() as usize;
     let step_of = |t: f64| (t / s.timing.T_out).round() as usize;
@@ -261,6 +272,9 @@ async fn fleet() -> Result<Option<String>, Error> {
         ]);
         if let Some(d) = args.duration {
             c.args(["--duration", &d.to_string()]);
+        }
+        if let Some(k) = args.grid {
+            c.args(["--grid", &k.to_string()]);
         }
         if let Some((k, at)) = join {
             c.args(["--join", &k.to_string(), "--start-at", &at.to_string()]);
