@@ -5,16 +5,18 @@
 
 mod common;
 
-use common::{fleet_with, read_network, replay, same_summary, scratch, serial, without_solve_time};
+use common::{paper_with, serial, FleetRun};
 
-/// A scratch folder `name` with the seeded §4.4 scenario and `network`.
-fn kill_run(name: &str, network: &str) -> (std::path::PathBuf, std::path::PathBuf) {
-    let dir = scratch(name);
-    std::fs::create_dir_all(&dir).unwrap();
-    let paper = std::fs::read_to_string(common::repo().join("scenarios/paper.toml")).unwrap();
-    let file = dir.join("kill.toml");
-    std::fs::write(&file, format!("{paper}\n{network}\n")).unwrap();
-    (dir, file)
+/// `deadline` mode, no delay or loss injected.
+const DEADLINE: &str = "[network]\nmode = \"deadline\"\ndeadline = 0.05\n";
+
+/// The rows of each agent in the summary.
+fn rows(run: &FleetRun) -> Vec<usize> {
+    run.summary
+        .per_agent
+        .iter()
+        .map(|a| a.status_counts.values().sum())
+        .collect()
 }
 
 /// The seeded §4.4 run for 3 s in `deadline` mode in real time (no delay
@@ -26,20 +28,19 @@ fn kill_run(name: &str, network: &str) -> (std::path::PathBuf, std::path::PathBu
 #[test]
 fn a_killed_agent_is_lost_and_the_others_go_on_without_it() {
     let _one = serial();
-    let (dir, file) = kill_run("kill", "[network]\nmode = \"deadline\"\ndeadline = 0.05\n");
-    let out = dir.join("out");
-    let (code, csv, summary) = fleet_with(&file, 3.0, &out, &["--kill", "2@1.0"]);
-    assert_eq!(code, Some(0));
-    let (s, _) = ccmpc_distributed::scenario(&file, Some(3.0)).unwrap();
-    let (n, t_out) = (s.agents.len(), s.timing.T_out);
-    let used = read_network(&out, n, t_out);
+    let (dir, file) = paper_with("kill", DEADLINE);
+    let run = FleetRun::of(dir, &file, 3.0, &["--kill", "2@1.0"]);
+    let (n, t_out, used) = (
+        run.scenario.agents.len(),
+        run.scenario.timing.T_out,
+        &run.used,
+    );
     assert_eq!(used.steps.len(), 15);
     // Lost from the step after its last record: at least step 6 (killed
     // after the round of step 5), at most a step later (it may have run
     // ahead of the fleet).
-    assert_eq!(summary.lost.len(), 1, "{:?}", summary.lost);
-    let lost = &summary.lost[0];
-    let from = (lost.t / t_out).round() as usize;
+    assert_eq!(run.summary.lost.len(), 1, "{:?}", run.summary.lost);
+    let (lost, from) = (&run.summary.lost[0], run.lost_from());
     assert_eq!((lost.agent, lost.rejoined), (2, None));
     assert!((6..=7).contains(&from), "lost from step {from}");
     assert_eq!(lost.t, from as f64 * t_out);
@@ -56,18 +57,10 @@ fn a_killed_agent_is_lost_and_the_others_go_on_without_it() {
             }
         }
     }
-    let rows: Vec<usize> = summary
-        .per_agent
-        .iter()
-        .map(|a| a.status_counts.values().sum())
-        .collect();
-    assert_eq!(rows, [15, 15, from, 15]);
-    assert_eq!(summary.outer_steps, 15);
-    assert_eq!(summary.inner_steps_outside_cell, 0);
-    let (reference_csv, reference) = replay(&s, &used);
-    assert_eq!(without_solve_time(&csv), without_solve_time(&reference_csv));
-    same_summary(summary, reference);
-    std::fs::remove_dir_all(&dir).unwrap();
+    assert_eq!(rows(&run), [15, 15, from, 15]);
+    assert_eq!(run.summary.outer_steps, 15);
+    assert_eq!(run.summary.inner_steps_outside_cell, 0);
+    run.assert_replayed();
 }
 
 /// The same kill in lockstep: the others stop waiting for agent 2 once its
@@ -77,21 +70,17 @@ fn a_killed_agent_is_lost_and_the_others_go_on_without_it() {
 #[test]
 fn a_killed_agent_in_lockstep_is_lost_and_the_others_go_on_without_it() {
     let _one = serial();
-    let (dir, file) = kill_run("kill-lockstep", "");
-    let out = dir.join("out");
-    let (code, csv, summary) = fleet_with(&file, 3.0, &out, &["--kill", "2@1.0"]);
-    assert_eq!(code, Some(0));
-    let (s, _) = ccmpc_distributed::scenario(&file, Some(3.0)).unwrap();
-    let (n, t_out) = (s.agents.len(), s.timing.T_out);
-    let used = read_network(&out, n, t_out);
-    assert_eq!(summary.lost.len(), 1, "{:?}", summary.lost);
-    let from = (summary.lost[0].t / t_out).round() as usize;
+    let (dir, file) = paper_with("kill-lockstep", "");
+    let run = FleetRun::of(dir, &file, 3.0, &["--kill", "2@1.0"]);
+    let n = run.scenario.agents.len();
+    assert_eq!(run.summary.lost.len(), 1, "{:?}", run.summary.lost);
+    let from = run.lost_from();
     assert!((6..=7).contains(&from), "lost from step {from}");
     for k in 0..15 {
         for i in (0..n).filter(|&i| i != 2) {
             for j in (0..n).filter(|&j| j != i) {
                 let expected = (j != 2 || k <= from).then_some(k);
-                let u = used.of(k, i, j);
+                let u = run.used.of(k, i, j);
                 assert!(
                     u == expected || (j == 2 && k == from && u.is_none()),
                     "step {k}, agent {i} of {j}: {u:?}"
@@ -99,11 +88,8 @@ fn a_killed_agent_in_lockstep_is_lost_and_the_others_go_on_without_it() {
             }
         }
     }
-    assert_eq!(summary.inner_steps_outside_cell, 0);
-    let (reference_csv, reference) = replay(&s, &used);
-    assert_eq!(without_solve_time(&csv), without_solve_time(&reference_csv));
-    same_summary(summary, reference);
-    std::fs::remove_dir_all(&dir).unwrap();
+    assert_eq!(run.summary.inner_steps_outside_cell, 0);
+    run.assert_replayed();
 }
 
 /// Agent 2 killed once the round at 1 s is recorded and started again to
@@ -115,49 +101,32 @@ fn a_killed_agent_in_lockstep_is_lost_and_the_others_go_on_without_it() {
 #[test]
 fn a_restarted_agent_rejoins_as_a_new_vehicle() {
     let _one = serial();
-    let (dir, file) = kill_run(
-        "restart",
-        "[network]\nmode = \"deadline\"\ndeadline = 0.05\n",
-    );
-    let out = dir.join("out");
-    let (code, csv, summary) =
-        fleet_with(&file, 4.0, &out, &["--kill", "2@1.0", "--restart", "2@2.0"]);
-    assert_eq!(code, Some(0));
-    let (s, _) = ccmpc_distributed::scenario(&file, Some(4.0)).unwrap();
-    let (n, t_out) = (s.agents.len(), s.timing.T_out);
-    let used = read_network(&out, n, t_out);
-    assert_eq!(summary.lost.len(), 1, "{:?}", summary.lost);
-    let lost = &summary.lost[0];
-    let from = (lost.t / t_out).round() as usize;
+    let (dir, file) = paper_with("restart", DEADLINE);
+    let run = FleetRun::of(dir, &file, 4.0, &["--kill", "2@1.0", "--restart", "2@2.0"]);
+    let n = run.scenario.agents.len();
+    assert_eq!(run.summary.lost.len(), 1, "{:?}", run.summary.lost);
+    let (lost, from) = (&run.summary.lost[0], run.lost_from());
     assert!((6..=7).contains(&from), "lost from step {from}");
     assert_eq!((lost.agent, lost.rejoined), (2, Some(2.0)));
     for k in 0..20 {
         assert_eq!(
-            used.steps[k][2].is_some(),
+            run.used.steps[k][2].is_some(),
             !(from..10).contains(&k),
             "step {k}"
         );
         for i in (0..n).filter(|&i| i != 2) {
+            let u = run.used.of(k, i, 2);
             if (from + 2..10).contains(&k) {
-                assert_eq!(used.of(k, i, 2), None, "agent {i} uses agent 2 at step {k}");
+                assert_eq!(u, None, "agent {i} uses agent 2 at step {k}");
             }
             if k >= 12 {
-                let u = used.of(k, i, 2);
                 assert!(u.is_some_and(|u| u >= 10), "agent {i} at step {k}: {u:?}");
             }
         }
     }
-    let rows: Vec<usize> = summary
-        .per_agent
-        .iter()
-        .map(|a| a.status_counts.values().sum())
-        .collect();
-    assert_eq!(rows, [20, 20, from + 10, 20]);
-    assert_eq!(summary.inner_steps_outside_cell, 0);
-    let (reference_csv, reference) = replay(&s, &used);
-    assert_eq!(without_solve_time(&csv), without_solve_time(&reference_csv));
-    same_summary(summary, reference);
-    std::fs::remove_dir_all(&dir).unwrap();
+    assert_eq!(rows(&run), [20, 20, from + 10, 20]);
+    assert_eq!(run.summary.inner_steps_outside_cell, 0);
+    run.assert_replayed();
 }
 
 /// The case, long: the whole seeded §4.4 run (30 s, real time, in
@@ -169,28 +138,21 @@ fn a_restarted_agent_rejoins_as_a_new_vehicle() {
 #[ignore = "30 s in real time; the 3 s kill is always on"]
 fn killing_one_of_four_agents_at_10_s_of_the_paper_run() {
     let _one = serial();
-    let (dir, file) = kill_run(
-        "kill30",
-        "[network]\nmode = \"deadline\"\ndeadline = 0.05\n",
-    );
-    let out = dir.join("out");
-    let (code, csv, summary) = fleet_with(&file, 30.0, &out, &["--kill", "2@10.0"]);
-    assert_eq!(code, Some(0));
-    let (s, _) = ccmpc_distributed::scenario(&file, Some(30.0)).unwrap();
-    let (n, t_out) = (s.agents.len(), s.timing.T_out);
-    let used = read_network(&out, n, t_out);
-    let lost = &summary.lost[0];
-    let from = (lost.t / t_out).round() as usize;
+    let (dir, file) = paper_with("kill30", DEADLINE);
+    let run = FleetRun::of(dir, &file, 30.0, &["--kill", "2@10.0"]);
+    let n = run.scenario.agents.len();
+    let from = run.lost_from();
     assert!((51..=52).contains(&from), "lost from step {from}");
     for k in from + 2..150 {
         for i in (0..n).filter(|&i| i != 2) {
-            assert_eq!(used.of(k, i, 2), None, "agent {i} uses agent 2 at step {k}");
+            assert_eq!(
+                run.used.of(k, i, 2),
+                None,
+                "agent {i} uses agent 2 at step {k}"
+            );
         }
     }
-    assert_eq!(summary.outer_steps, 150);
-    assert_eq!(summary.inner_steps_outside_cell, 0);
-    let (reference_csv, reference) = replay(&s, &used);
-    assert_eq!(without_solve_time(&csv), without_solve_time(&reference_csv));
-    same_summary(summary, reference);
-    std::fs::remove_dir_all(&dir).unwrap();
+    assert_eq!(run.summary.outer_steps, 150);
+    assert_eq!(run.summary.inner_steps_outside_cell, 0);
+    run.assert_replayed();
 }

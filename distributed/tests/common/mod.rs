@@ -31,6 +31,68 @@ pub fn scratch(name: &str) -> PathBuf {
     dir
 }
 
+/// A scratch folder `name` with `scenario.toml`: the seeded §4.4 scenario
+/// (`scenarios/paper.toml`) followed by `more` (a `[network]` section).
+pub fn paper_with(name: &str, more: &str) -> (PathBuf, PathBuf) {
+    let dir = scratch(name);
+    std::fs::create_dir_all(&dir).unwrap();
+    let paper = std::fs::read_to_string(repo().join("scenarios/paper.toml")).unwrap();
+    let file = dir.join("scenario.toml");
+    std::fs::write(&file, format!("{paper}\n{more}\n")).unwrap();
+    (dir, file)
+}
+
+/// A `fleet` run of a scenario file and what the tests read of it.
+pub struct FleetRun {
+    /// Its scratch folder (removed by [`FleetRun::assert_replayed`]).
+    pub dir: PathBuf,
+    /// The scenario, as the binaries read it.
+    pub scenario: Scenario,
+    /// `trajectory.csv`.
+    pub csv: String,
+    /// `summary.json`.
+    pub summary: Summary,
+    /// `network.csv`.
+    pub used: Used,
+}
+
+impl FleetRun {
+    /// `fleet` on `file` (in `dir`) for `duration` s with `more` arguments;
+    /// it must exit with 0.
+    pub fn of(dir: PathBuf, file: &Path, duration: f64, more: &[&str]) -> Self {
+        let out = dir.join("out");
+        let (code, csv, summary) = fleet_with(file, duration, &out, more);
+        assert_eq!(code, Some(0));
+        let (scenario, _) = ccmpc_distributed::scenario(file, Some(duration)).unwrap();
+        let used = read_network(&out, scenario.agents.len(), scenario.timing.T_out);
+        Self {
+            dir,
+            scenario,
+            csv,
+            summary,
+            used,
+        }
+    }
+
+    /// The step from which agent `summary.lost[0]` was lost.
+    pub fn lost_from(&self) -> usize {
+        let lost = &self.summary.lost[0];
+        (lost.t / self.scenario.timing.T_out).round() as usize
+    }
+
+    /// The run is the in-process [`replay`] of what `network.csv` says each
+    /// agent used, to the bit; then its folder is removed.
+    pub fn assert_replayed(self) {
+        let (reference_csv, reference) = replay(&self.scenario, &self.used);
+        assert_eq!(
+            without_solve_time(&self.csv),
+            without_solve_time(&reference_csv)
+        );
+        same_summary(self.summary, reference);
+        std::fs::remove_dir_all(&self.dir).unwrap();
+    }
+}
+
 /// The in-process run of `scenario` with `duration`: its CSV and summary.
 pub fn in_process(scenario: &Path, duration: f64) -> (String, Summary) {
     let mut s = ccmpc::experiment::load_scenario(scenario).unwrap();
