@@ -142,7 +142,8 @@ struct Agent {
     /// The fleet's word, once it came.
     stop: Option<Stop>,
     /// Per agent, whether it is in the run: an agent whose liveliness
-    /// token is gone is lost for good (this version has no rejoining).
+    /// token is gone is lost; in `deadline` mode, present again when its
+    /// token comes back (a restarted agent).
     present: Vec<bool>,
 }
 
@@ -424,7 +425,7 @@ async fn deadline(
                 !usable && newer
             });
             let fresh = (0..n)
-                .filter(|&j| a.present[j])
+                .filter(|&j| j != id && a.present[j])
                 .all(|j| newest[j].as_ref().is_some_and(|(kk, _)| *kk == k));
             if fresh || now >= until {
                 break;
@@ -450,7 +451,17 @@ async fn deadline(
                 () = tokio::time::sleep_until(wake.into()) => {}
             }
         }
-        let used: Vec<Option<usize>> = newest.iter().map(|e| e.as_ref().map(|e| e.0)).collect();
+        let used: Vec<Option<usize>> = newest
+            .iter()
+            .enumerate()
+            .map(|(j, e)| {
+                if j == id {
+                    Some(k)
+                } else {
+                    e.as_ref().map(|e| e.0)
+                }
+            })
+            .collect();
         let others: Vec<(usize, DVector<f64>)> = newest
             .iter()
             .enumerate()
