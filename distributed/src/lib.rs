@@ -336,7 +336,8 @@ pub struct Network {
     /// The seed of the delays and drops.
     pub seed: u64,
     /// Wall seconds per simulated second of the agents' clocks (`deadline`
-    /// mode only): 1 runs in real time, 0.1 ten times faster.
+    /// mode only), in `(0, 1000]`: 1 runs in real time, 0.1 ten times
+    /// faster.
     pub time_scale: f64,
 }
 
@@ -363,7 +364,7 @@ impl Network {
     /// [`Error::Other`] naming the field, its value and what it must be:
     /// a `deadline` outside `(0, t_out)`, a negative or non-finite
     /// `latency`, a `jitter` outside `[0, latency]`, a `loss` outside
-    /// `[0, 1]`, a `time_scale` that is not positive and finite; and in
+    /// `[0, 1]`, a `time_scale` outside `(0, 1000]`; and in
     /// `lockstep` mode, any delay or loss (it has none to inject).
     pub fn validate(&self, t_out: f64) -> Result<(), Error> {
         let bad = |field: &str, value: f64, expected: &str| {
@@ -394,8 +395,8 @@ impl Network {
         if !(0.0..=1.0).contains(&self.loss) {
             return bad("loss", self.loss, "a probability in [0, 1]");
         }
-        if !(self.time_scale > 0.0 && self.time_scale.is_finite()) {
-            return bad("time_scale", self.time_scale, "a finite factor > 0");
+        if !(self.time_scale > 0.0 && self.time_scale <= 1e3) {
+            return bad("time_scale", self.time_scale, "a factor in (0, 1000]");
         }
         if self.mode == Mode::Lockstep && (self.latency > 0.0 || self.loss > 0.0) {
             return Err(Error::Other(format!(
@@ -671,7 +672,8 @@ mod tests {
             ("latency = -0.1", "[network] latency = -0.1: expected a finite time ≥ 0 s"),
             ("latency = 0.01\njitter = 0.02", "[network] jitter = 0.02: expected a time in [0, latency = 0.01] s (the delay latency ± jitter is never negative)"),
             ("loss = 1.5", "[network] loss = 1.5: expected a probability in [0, 1]"),
-            ("time_scale = 0.0", "[network] time_scale = 0: expected a finite factor > 0"),
+            ("time_scale = 0.0", "[network] time_scale = 0: expected a factor in (0, 1000]"),
+            ("time_scale = 1e20", "[network] time_scale = 100000000000000000000: expected a factor in (0, 1000]"),
         ] {
             let e = network(&format!("[network]\nmode = \"deadline\"\n{section}\n")).unwrap_err();
             assert!(e.to_string().ends_with(expected), "{e}");

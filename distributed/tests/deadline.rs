@@ -25,14 +25,18 @@ fn a_deadline_fleet_is_the_replay_of_the_estimates_it_used() {
     assert_eq!(used.steps.len(), 15);
     assert_eq!(used.rows, 15 * n * (n - 1));
     // What the injection dropped was never used; something arrived, and
-    // something was stale.
+    // something was stale (the draws drop some current estimates).
     let (mut stale, mut arrived) = (0, 0);
     for k in 0..used.steps.len() {
         for i in 0..n {
             for j in (0..n).filter(|&j| j != i) {
                 let u = used.of(k, i, j).expect("every agent there");
-                if k > 0 && network.link(i, j, k).is_none() {
-                    assert_ne!(u, k, "agent {i} used the dropped estimate {k} of {j}");
+                // Any estimate used but a start went through its link.
+                if u > 0 {
+                    assert!(
+                        network.link(i, j, u).is_some(),
+                        "agent {i} used the dropped estimate {u} of {j} at step {k}"
+                    );
                 }
                 stale += usize::from(u < k);
                 arrived += usize::from(u > 0);

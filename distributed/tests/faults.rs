@@ -119,6 +119,10 @@ fn a_restarted_agent_rejoins_as_a_new_vehicle() {
             if (from + 2..10).contains(&k) {
                 assert_eq!(u, None, "agent {i} uses agent 2 at step {k}");
             }
+            if k >= 10 {
+                // Only estimates of its new life, once back.
+                assert!(u.is_none_or(|u| u >= 10), "agent {i} at step {k}: {u:?}");
+            }
             if k >= 12 {
                 assert!(u.is_some_and(|u| u >= 10), "agent {i} at step {k}: {u:?}");
             }

@@ -192,6 +192,8 @@ pub(crate) struct Tally {
     pub(crate) metrics: Vec<AgentMetrics>,
     status_counts: BTreeMap<String, usize>,
     infeasible: usize,
+    /// Rounds begun ([`Tally::round`]).
+    rounds: usize,
 }
 
 impl Tally {
@@ -206,6 +208,7 @@ impl Tally {
             metrics: vec![AgentMetrics::default(); n_agents],
             status_counts: BTreeMap::new(),
             infeasible: 0,
+            rounds: 0,
         }
     }
 
@@ -213,6 +216,7 @@ impl Tally {
     /// so what lies behind every window's start for that end is settled
     /// or dropped.
     pub(crate) fn round(&mut self, time: f64) {
+        self.rounds += 1;
         let gust = self.gust;
         // A sample at least half a period before `time` is before any end
         // the run can still have (the last samples of a round fall at its
@@ -280,8 +284,9 @@ impl Tally {
         } = totals;
         let (gust, end) = (self.gust, extent.end);
         let inner_steps = extent.inner_steps.max(1) as f64;
-        // The rounds: every agent's rows, unless it was lost for some.
-        let outer_steps = self.agents.iter().map(|a| a.rows).max().unwrap_or(0);
+        // The rounds (every agent's rows, but those of an agent lost for
+        // some).
+        let outer_steps = self.rounds;
         let per_agent = self
             .agents
             .into_iter()

@@ -147,20 +147,15 @@ struct Agent {
     present: Vec<bool>,
 }
 
-/// How many of its states at the start of a step an agent keeps: in
-/// `deadline` mode an agent may run ahead of the slowest one, whose
-/// record the fleet waits for.
-const STATES_KEPT: usize = 64;
-
 impl Agent {
     /// Notes the state at the start of step `k` and this agent's estimate
     /// of it, returned encoded.
     fn begin(&mut self, k: usize) -> Vec<u8> {
+        // Every one: in `deadline` mode an agent may run far ahead of the
+        // slowest one, whose record the fleet waits for, and the fleet may
+        // then ask for any (a few numbers each).
         self.states
             .push_back((k, self.v.position(), self.v.metrics().clone()));
-        if self.states.len() > STATES_KEPT {
-            self.states.pop_front();
-        }
         let mine = Estimate {
             agent: self.id,
             k,

@@ -30,7 +30,7 @@ use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
-use zenoh::sample::SampleKind;
+use zenoh::sample::{Sample, SampleKind};
 
 // The figures of the four_uav example, from the same file.
 #[path = "../../../examples/common/figures.rs"]
@@ -190,12 +190,20 @@ async fn fleet() -> Result<Option<String>, Error> {
     let step_of = |t: f64| (t / s.timing.T_out).round() as usize;
     for (flag, list) in [("--kill", &args.kill), ("--restart", &args.restart)] {
         for (i, &(j, t)) in list.iter().enumerate() {
-            if j >= n || t >= s.timing.duration {
+            // A kill needs a step after it to be lost from, a restart a
+            // step to join at: the last outer step is `outer_steps - 1`.
+            let last_step = if flag == "--kill" {
+                outer_steps.saturating_sub(2)
+            } else {
+                outer_steps.saturating_sub(1)
+            };
+            if j >= n || step_of(t) > last_step {
                 return Err(Error::Other(format!(
-                    "{flag} {j}@{t}: expected an agent of the {n} (0 to {}) and a time before \
-                     the run's end, {} s",
+                    "{flag} {j}@{t}: expected an agent of the {n} (0 to {}) and a time of an \
+                     outer step up to {:.3} s (the run's last outer step is at {:.3} s)",
                     n - 1,
-                    s.timing.duration
+                    last_step as f64 * s.timing.T_out,
+                    outer_steps.saturating_sub(1) as f64 * s.timing.T_out
                 )));
             }
             if list[..i].iter().any(|&(other, _)| other == j) {
@@ -245,6 +253,7 @@ async fn fleet() -> Result<Option<String>, Error> {
         .map_err(Error::zenoh)?;
     let stop_pub = session
         .declare_publisher(stop_key(&name))
+        .congestion_control(zenoh::qos::CongestionControl::Block)
         .await
         .map_err(Error::zenoh)?;
     let start_pub = session
@@ -350,12 +359,68 @@ async fn fleet() -> Result<Option<String>, Error> {
     // The step at which a restarted agent joins.
     let mut back_from: Vec<Option<usize>> = vec![None; n];
     let mut k = 0;
-    let mut waited = Duration::ZERO;
+    let take = |sample: Sample,
+                pending: &mut BTreeMap<usize, Vec<Option<Record>>>,
+                last: &mut Vec<Option<(usize, [f64; 2], AgentMetrics)>>,
+                lost_from: &[Option<usize>],
+                back_from: &[Option<usize>]|
+     -> Result<(), Error> {
+        let r: Record = decode(&sample.payload().to_bytes(), "record")?;
+        let (rk, agent) = match &r {
+            Record::Step { k, row, .. } => (*k, row.agent),
+            Record::Failed { k, agent, .. } => (*k, *agent),
+        };
+        if agent >= n {
+            return Ok(());
+        }
+        let wanted =
+            lost_from[agent].is_none_or(|l| rk < l) || back_from[agent].is_some_and(|b| rk >= b);
+        if wanted {
+            if let Record::Step { path, metrics, .. } = &r {
+                let position = path.last().copied().unwrap_or(s.agents[agent].position);
+                last[agent] = Some((rk, position, metrics.clone()));
+            }
+            pending.entry(rk).or_insert_with(|| vec![None; n])[agent] = Some(r);
+        }
+        Ok(())
+    };
+    // An agent's token is gone: every record it sent came before (one
+    // link, in order), so it is lost after the last of them.
+    let on_delete = |j: usize,
+                     pending: &mut BTreeMap<usize, Vec<Option<Record>>>,
+                     last: &mut Vec<Option<(usize, [f64; 2], AgentMetrics)>>,
+                     lost_from: &mut [Option<usize>],
+                     back_from: &[Option<usize>]|
+     -> Result<(), Error> {
+        if lost_from[j].is_some() {
+            return Err(Error::Other(format!(
+                "agent {j} lost a second time (its token went again): this version handles \
+                 one loss per agent"
+            )));
+        }
+        while let Some(sample) = records.try_recv().map_err(Error::zenoh)? {
+            take(sample, pending, last, lost_from, back_from)?;
+        }
+        let from = last[j].as_ref().map_or(0, |l| l.0 + 1);
+        lost_from[j] = Some(from);
+        let killed = args.kill.iter().any(|&(a, _)| a == j);
+        eprintln!(
+            "fleet: agent {j} lost (its liveliness token is gone{}) after its record of step {}",
+            if killed {
+                ", killed by --kill"
+            } else {
+                "; not killed by --kill"
+            },
+            from.saturating_sub(1)
+        );
+        Ok(())
+    };
     while k < outer_steps {
         // Gather the record of step k of every agent not lost by then.
         let needed = |lost_from: &[Option<usize>], back_from: &[Option<usize>], j: usize| {
             lost_from[j].is_none_or(|l| k < l) || back_from[j].is_some_and(|b| k >= b)
         };
+        let patience = tokio::time::Instant::now() + PATIENCE;
         while pending.get(&k).is_none_or(|r| {
             r.iter()
                 .enumerate()
@@ -368,43 +433,23 @@ async fn fleet() -> Result<Option<String>, Error> {
             } else {
                 PATIENCE
             };
+            // Records first: an agent's records reach the router before its
+            // token's end, and must be taken before the end is.
             tokio::select! {
+                biased;
                 sample = records.recv_async() => {
-                    let sample = sample.map_err(Error::zenoh)?;
-                    let r: Record = decode(&sample.payload().to_bytes(), "record")?;
-                    let (rk, agent) = match &r {
-                        Record::Step { k, row, .. } => (*k, row.agent),
-                        Record::Failed { k, agent, .. } => (*k, *agent),
-                    };
-                    let wanted = lost_from[agent].is_none_or(|l| rk < l)
-                        || back_from[agent].is_some_and(|b| rk >= b);
-                    if agent < n && wanted {
-                        if let Record::Step { path, metrics, .. } = &r {
-                            let position = path.last().copied().unwrap_or(s.agents[agent].position);
-                            last[agent] = Some((rk, position, metrics.clone()));
-                        }
-                        pending.entry(rk).or_insert_with(|| vec![None; n])[agent] = Some(r);
-                    }
+                    take(sample.map_err(Error::zenoh)?, &mut pending, &mut last, &lost_from, &back_from)?;
                 }
                 sample = alive.recv_async() => {
                     let sample = sample.map_err(Error::zenoh)?;
-                    if let Some(j) = agent_of(sample.key_expr().as_str()) {
-                        if j < n && sample.kind() == SampleKind::Delete && lost_from[j].is_none() {
-                            // Its records came before its token went (one
-                            // link, in order): lost after the last.
-                            let from = last[j].as_ref().map_or(0, |l| l.0 + 1);
-                            lost_from[j] = Some(from);
-                            eprintln!(
-                                "fleet: agent {j} lost (its liveliness token is gone) after its \
-                                 record of step {}",
-                                from.saturating_sub(1)
-                            );
+                    if let Some(j) = agent_of(sample.key_expr().as_str()).filter(|&j| j < n) {
+                        if sample.kind() == SampleKind::Delete {
+                            on_delete(j, &mut pending, &mut last, &mut lost_from, &back_from)?;
                         }
                     }
                 }
-                () = tokio::time::sleep(tick) => {
-                    waited += tick;
-                    if waited > PATIENCE {
+                () = tokio::time::sleep(tick.min(patience.saturating_duration_since(tokio::time::Instant::now()))) => {
+                    if tokio::time::Instant::now() >= patience {
                         return Err(Error::Timeout(format!(
                             "no record of step {k} from every agent in {PATIENCE:?}"
                         )));
@@ -415,7 +460,6 @@ async fn fleet() -> Result<Option<String>, Error> {
                 }
             }
         }
-        waited = Duration::ZERO;
         let round = pending.remove(&k).unwrap_or_else(|| vec![None; n]);
         let time = k as f64 * s.timing.T_out;
         for j in (0..n).filter(|&j| lost_from[j] == Some(k)) {
@@ -513,20 +557,47 @@ async fn fleet() -> Result<Option<String>, Error> {
                     .kill()
                     .and_then(|()| child.wait().map(drop))
                     .map_err(|e| Error::Other(format!("--kill {j}@{t}: {e}")))?;
+                // Its token's end, before anything else is decided.
+                let patience = tokio::time::Instant::now() + PATIENCE;
+                while lost_from[j].is_none() {
+                    tokio::select! {
+                        biased;
+                        sample = records.recv_async() => {
+                            take(sample.map_err(Error::zenoh)?, &mut pending, &mut last, &lost_from, &back_from)?;
+                        }
+                        sample = alive.recv_async() => {
+                            let sample = sample.map_err(Error::zenoh)?;
+                            if let Some(i) = agent_of(sample.key_expr().as_str()).filter(|&i| i < n) {
+                                if sample.kind() == SampleKind::Delete {
+                                    on_delete(i, &mut pending, &mut last, &mut lost_from, &back_from)?;
+                                }
+                            }
+                        }
+                        () = tokio::time::sleep_until(patience) => {
+                            return Err(Error::Timeout(format!(
+                                "--kill {j}@{t}: its liveliness token did not go in {PATIENCE:?}"
+                            )));
+                        }
+                    }
+                }
             }
         }
-        // A restart a step before its step: the new process starts as the
-        // others begin that step, and catches up (its lag is recorded).
+        // A restart a step before its step (or, for an agent that ran
+        // ahead before it died, at the step after its last record): the new
+        // process starts as the others begin that step, and catches up
+        // (its lag is recorded).
         for &(j, t) in &args.restart {
             if step_of(t) == k + 1 {
-                if lost_from[j].is_none() {
+                let join = lost_from[j].map_or(k + 1, |l| l.max(k + 1));
+                if join >= outer_steps {
                     return Err(Error::Other(format!(
-                        "--restart {j}@{t}: agent {j} is not lost yet at t = {time} s"
+                        "--restart {j}@{t}: agent {j} ran to the run's end before it was lost; \
+                         there is no step to rejoin at"
                     )));
                 }
                 let at = start.as_ref().map_or(0, |(at, _)| *at);
-                children.0[j] = spawn(j, Some((k + 1, at)))?;
-                back_from[j] = Some(k + 1);
+                children.0[j] = spawn(j, Some((join, at)))?;
+                back_from[j] = Some(join);
             }
         }
         k += 1;
@@ -542,15 +613,38 @@ async fn fleet() -> Result<Option<String>, Error> {
         lost_from[j].is_some_and(|l| l <= after) && back_from[j].is_none_or(|b| b > after)
     };
     let mut got: Vec<Option<End>> = vec![None; n];
-    while (0..n).any(|j| got[j].is_none() && !is_lost(j)) {
-        let sample = tokio::time::timeout(PATIENCE, ends.recv_async())
-            .await
-            .map_err(|_| Error::Timeout(format!("no end from every agent in {PATIENCE:?}")))?
-            .map_err(Error::zenoh)?;
-        let e: End = decode(&sample.payload().to_bytes(), "end")?;
-        if e.agent < n && e.after == after {
-            let agent = e.agent;
-            got[agent] = Some(e);
+    // The word again every REPUBLISH until every end is in; an agent that
+    // dies now, after its last step, ends as its last record says.
+    let patience = tokio::time::Instant::now() + PATIENCE;
+    let mut gone = vec![false; n];
+    while (0..n).any(|j| got[j].is_none() && !is_lost(j) && !gone[j]) {
+        tokio::select! {
+            sample = ends.recv_async() => {
+                let sample = sample.map_err(Error::zenoh)?;
+                let e: End = decode(&sample.payload().to_bytes(), "end")?;
+                if e.agent < n && e.after == after {
+                    let agent = e.agent;
+                    got[agent] = Some(e);
+                }
+            }
+            sample = alive.recv_async() => {
+                let sample = sample.map_err(Error::zenoh)?;
+                if let Some(j) = agent_of(sample.key_expr().as_str()).filter(|&j| j < n) {
+                    let ended_there = last[j].as_ref().is_some_and(|l| l.0 + 1 == after);
+                    if sample.kind() == SampleKind::Delete && got[j].is_none() && ended_there {
+                        gone[j] = true;
+                    }
+                }
+            }
+            () = tokio::time::sleep(REPUBLISH) => {
+                if tokio::time::Instant::now() >= patience {
+                    return Err(Error::Timeout(format!("no end from every agent in {PATIENCE:?}")));
+                }
+                stop_pub
+                    .put(encode(&Stop { after }))
+                    .await
+                    .map_err(Error::zenoh)?;
+            }
         }
     }
     let alpha = got
@@ -587,7 +681,12 @@ async fn fleet() -> Result<Option<String>, Error> {
     };
     for (j, mut child) in std::mem::take(&mut children.0).into_iter().enumerate() {
         let status = child.wait().map_err(|e| Error::Other(e.to_string()))?;
-        if !status.success() && !is_lost(j) {
+        let killed = args.kill.iter().any(|&(a, _)| a == j);
+        if !status.success() && (is_lost(j) || gone[j]) && !killed {
+            // Lost without a --kill: the run went on without it, but say
+            // how its process ended (its own message is on stderr above).
+            eprintln!("fleet: agent {j}'s process, lost, ended with {status}");
+        } else if !status.success() && !is_lost(j) && !gone[j] {
             return Err(Error::Other(format!(
                 "agent {j}'s process ended with {status}"
             )));
