@@ -386,12 +386,21 @@ async fn fleet() -> Result<Option<String>, Error> {
     };
     // An agent's token is gone: every record it sent came before (one
     // link, in order), so it is lost after the last of them.
-    let on_delete = |j: usize,
-                     pending: &mut BTreeMap<usize, Vec<Option<Record>>>,
-                     last: &mut Vec<Option<(usize, [f64; 2], AgentMetrics)>>,
-                     lost_from: &mut [Option<usize>],
-                     back_from: &[Option<usize>]|
+    // A change of a token; only an end matters (a token that comes back is
+    // a restarted agent, whose records the restart already expects).
+    let on_liveliness = |sample: Result<Sample, zenoh::Error>,
+                         pending: &mut BTreeMap<usize, Vec<Option<Record>>>,
+                         last: &mut Vec<Option<(usize, [f64; 2], AgentMetrics)>>,
+                         lost_from: &mut [Option<usize>],
+                         back_from: &[Option<usize>]|
      -> Result<(), Error> {
+        let sample = sample.map_err(Error::zenoh)?;
+        let Some(j) = agent_of(sample.key_expr().as_str()).filter(|&j| j < n) else {
+            return Ok(());
+        };
+        if sample.kind() != SampleKind::Delete {
+            return Ok(());
+        }
         if lost_from[j].is_some() {
             return Err(Error::Other(format!(
                 "agent {j} lost a second time (its token went again): this version handles \
@@ -441,12 +450,7 @@ async fn fleet() -> Result<Option<String>, Error> {
                     take(sample.map_err(Error::zenoh)?, &mut pending, &mut last, &lost_from, &back_from)?;
                 }
                 sample = alive.recv_async() => {
-                    let sample = sample.map_err(Error::zenoh)?;
-                    if let Some(j) = agent_of(sample.key_expr().as_str()).filter(|&j| j < n) {
-                        if sample.kind() == SampleKind::Delete {
-                            on_delete(j, &mut pending, &mut last, &mut lost_from, &back_from)?;
-                        }
-                    }
+                    on_liveliness(sample, &mut pending, &mut last, &mut lost_from, &back_from)?;
                 }
                 () = tokio::time::sleep(tick.min(patience.saturating_duration_since(tokio::time::Instant::now()))) => {
                     if tokio::time::Instant::now() >= patience {
@@ -566,12 +570,7 @@ async fn fleet() -> Result<Option<String>, Error> {
                             take(sample.map_err(Error::zenoh)?, &mut pending, &mut last, &lost_from, &back_from)?;
                         }
                         sample = alive.recv_async() => {
-                            let sample = sample.map_err(Error::zenoh)?;
-                            if let Some(i) = agent_of(sample.key_expr().as_str()).filter(|&i| i < n) {
-                                if sample.kind() == SampleKind::Delete {
-                                    on_delete(i, &mut pending, &mut last, &mut lost_from, &back_from)?;
-                                }
-                            }
+                            on_liveliness(sample, &mut pending, &mut last, &mut lost_from, &back_from)?;
                         }
                         () = tokio::time::sleep_until(patience) => {
                             return Err(Error::Timeout(format!(
