@@ -3,10 +3,12 @@
 
 use nalgebra::DMatrix;
 
-use super::{numerical_rank, OffsetFreeError};
+use super::OffsetFreeError;
 use crate::controller::CcmpcSettings;
 use crate::deployment::Plant;
-use crate::eq01_continuous_model::{check_observable, ContinuousModel, StateLayout};
+use crate::eq01_continuous_model::{
+    check_observable, numerical_rank, ContinuousModel, StateLayout,
+};
 use crate::eq02_discretisation::{sigma_delta, DiscreteModel};
 use crate::eq03_observer::{LqeWeights, Observer};
 use crate::linalg::{check_finite, check_shape};
@@ -106,7 +108,7 @@ pub fn check_detectable(
     R.view_mut((0, n), (n, n_d)).copy_from(&(-B_d));
     R.view_mut((n, 0), (p, n)).copy_from(model.C());
     R.view_mut((n, n), (p, n_d)).copy_from(C_d);
-    let rank = numerical_rank(&R);
+    let (rank, _, _) = numerical_rank(R);
     if rank < n + n_d {
         return Err(OffsetFreeError::NotDetectable {
             rank,

@@ -151,13 +151,3 @@ pub enum OffsetFreeError {
     #[error("the augmented model: {0}")]
     Setup(#[from] SetupError),
 }
-
-/// Numerical rank of `M`: the singular values above
-/// `RANK_REL · σ_max` (the threshold of the controllability test of (1)).
-pub(crate) fn numerical_rank(M: &nalgebra::DMatrix<f64>) -> usize {
-    let sv = M.clone().singular_values();
-    let max = sv.max();
-    sv.iter()
-        .filter(|&&s| s > crate::prec::RANK_REL * max)
-        .count()
-}

@@ -2,7 +2,8 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use super::{numerical_rank, OffsetFreeError};
+use super::OffsetFreeError;
+use crate::eq01_continuous_model::numerical_rank;
 use crate::eq02_discretisation::DiscreteModel;
 use crate::linalg::{check_finite_vec, check_vec_len, InputError};
 
@@ -125,7 +126,7 @@ impl TargetMap {
         T.view_mut((0, n), (n, m)).copy_from(B);
         T[(n, position[0])] = 1.0;
         T[(n + 1, position[1])] = 1.0;
-        let rank = numerical_rank(&T);
+        let (rank, _, _) = numerical_rank(T.clone());
         if rank < n + 2 {
             return Err(OffsetFreeError::TargetRank {
                 rank,
