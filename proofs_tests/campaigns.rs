@@ -32,8 +32,13 @@ fn the_shipped_campaigns_read_and_run() {
         if name == "paper_seeds.toml" {
             assert_eq!(c.trials, 1000);
         }
-        let out = std::env::temp_dir().join(format!("ccmpc-shipped-{name}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&out);
+        // A folder that does not exist yet, inside one that is removed
+        // when the guard is dropped, also when the test panics.
+        let tmp = tempfile::Builder::new()
+            .prefix(&format!("ccmpc-shipped-{name}-"))
+            .tempdir()
+            .unwrap();
+        let out = tmp.path().join("out");
         let options = RunOptions {
             trials: Some(2),
             resume: false,
@@ -60,6 +65,5 @@ fn the_shipped_campaigns_read_and_run() {
         assert!(report.cells.iter().all(|cell| cell.summary.trials == 2));
         report.write(&out).unwrap();
         assert!(out.join("summary.md").exists() && out.join("trials.csv").exists());
-        std::fs::remove_dir_all(&out).unwrap();
     }
 }

@@ -3,19 +3,19 @@
 //! keeps what it computed, the output folder is checked before the run and
 //! written atomically, and errors read as one line for people.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use ccmpc::experiment::{
     error_chain, load_scenario, run, ExperimentError, OutputDir, RunResult, Scenario,
 };
 
 /// A fresh, empty folder under the system's temporary directory for one
-/// test.
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("ccmpc-runner-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+/// test, removed when the guard is dropped, also when the test panics.
+fn scratch(name: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("ccmpc-runner-{name}-"))
+        .tempdir()
+        .unwrap()
 }
 
 fn stopped_run() -> (ExperimentError, RunResult) {
@@ -74,7 +74,8 @@ fn a_complete_run_has_no_stop() {
 #[test]
 fn a_stopped_run_writes_its_outputs() {
     let (_, partial) = stopped_run();
-    let dir = scratch("stopped");
+    let tmp = scratch("stopped");
+    let dir = tmp.path();
     let out = dir.join("out");
     let staged = OutputDir::prepare(&out).unwrap();
     staged.write_run(&partial).unwrap();
@@ -85,7 +86,6 @@ fn a_stopped_run_writes_its_outputs() {
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert!(json["stopped"]["t"].is_number());
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 /// Item 2: outputs are staged beside `--out` and appear together; a run
@@ -93,7 +93,8 @@ fn a_stopped_run_writes_its_outputs() {
 /// no staging folder behind.
 #[test]
 fn outputs_replace_the_old_folder_at_once_or_not_at_all() {
-    let dir = scratch("atomic");
+    let tmp = scratch("atomic");
+    let dir = tmp.path();
     let out = dir.join("out");
     std::fs::create_dir_all(&out).unwrap();
     std::fs::write(out.join("fig2.svg"), "old").unwrap();
@@ -101,7 +102,7 @@ fn outputs_replace_the_old_folder_at_once_or_not_at_all() {
     {
         let staged = OutputDir::prepare(&out).unwrap();
         assert_ne!(staged.path(), out.as_path());
-        assert_eq!(staged.path().parent(), Some(dir.as_path()));
+        assert_eq!(staged.path().parent(), Some(dir));
         std::fs::write(staged.file("trajectory.csv"), "new").unwrap();
         // Dropped without commit: a failure.
     }
@@ -110,7 +111,7 @@ fn outputs_replace_the_old_folder_at_once_or_not_at_all() {
         "old"
     );
     assert!(!out.join("trajectory.csv").exists());
-    assert_eq!(entries(&dir), vec!["out".to_owned()]);
+    assert_eq!(entries(dir), vec!["out".to_owned()]);
 
     let staged = OutputDir::prepare(&out).unwrap();
     std::fs::write(staged.file("fig2.svg"), "new").unwrap();
@@ -123,8 +124,7 @@ fn outputs_replace_the_old_folder_at_once_or_not_at_all() {
         !out.join("stale.txt").exists(),
         "the old folder is replaced"
     );
-    assert_eq!(entries(&dir), vec!["out".to_owned()]);
-    std::fs::remove_dir_all(&dir).unwrap();
+    assert_eq!(entries(dir), vec!["out".to_owned()]);
 }
 
 fn entries(dir: &Path) -> Vec<String> {
@@ -141,7 +141,8 @@ fn entries(dir: &Path) -> Vec<String> {
 /// `Os { code: 20, kind: NotADirectory }`).
 #[test]
 fn an_output_folder_that_cannot_be_created_is_refused_naming_it() {
-    let dir = scratch("refused");
+    let tmp = scratch("refused");
+    let dir = tmp.path();
     let file = dir.join("a_file");
     std::fs::write(&file, "x").unwrap();
     for out in [file.join("out"), file.clone()] {
@@ -153,17 +154,17 @@ fn an_output_folder_that_cannot_be_created_is_refused_naming_it() {
             "{msg}"
         );
     }
-    assert_eq!(entries(&dir), vec!["a_file".to_owned()]);
+    assert_eq!(entries(dir), vec!["a_file".to_owned()]);
     let msg = error_chain(&OutputDir::prepare(&dir.join("..")).unwrap_err());
     assert!(msg.contains("names no folder"), "{msg}");
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 /// Item 4: a scenario error reads `FILE: field = value: expected …`; a TOML
 /// syntax error keeps its line and column; a missing file names itself.
 #[test]
 fn scenario_errors_read_as_one_line_prefixed_with_the_file() {
-    let dir = scratch("load");
+    let tmp = scratch("load");
+    let dir = tmp.path();
     let bad = dir.join("x.toml");
     std::fs::write(&bad, "[controller]\nP = 1.5\n").unwrap();
     let err = load_scenario(&bad).unwrap_err();
@@ -189,7 +190,6 @@ fn scenario_errors_read_as_one_line_prefixed_with_the_file() {
         load_scenario(&Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/paper.toml"))
             .is_ok_and(|s| s == Scenario::default())
     );
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 /// Item 4: a chain whose messages already contain their source's message

@@ -159,7 +159,7 @@ fn the_reports_name_every_cell() {
     };
     let report =
         CampaignReport::new(&campaign, &fleets, summarise(std::slice::from_ref(&record))).unwrap();
-    let out = scratch("reports");
+    let (_guard, out) = scratch("reports");
     report.write(&out).unwrap();
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
@@ -187,5 +187,4 @@ fn the_reports_name_every_cell() {
     assert_eq!(policy.to_string(), "paper / shift_previous_plan / paper");
     let bad = summarise(&[TrialRecord { fleet: 9, ..record }]);
     assert!(CampaignReport::new(&campaign, &fleets, bad).is_err());
-    std::fs::remove_dir_all(&out).unwrap();
 }

@@ -262,10 +262,16 @@ fn a_stopped_run_is_a_stopped_trial() {
     assert!(r.agent_inner_steps > 0 && r.agent_inner_steps < 4 * 2000);
 }
 
-pub(super) fn scratch(name: &str) -> std::path::PathBuf {
-    let dir = std::env::temp_dir().join(format!("ccmpc-campaign-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
+/// A path that does not exist yet, inside a fresh folder under the system's
+/// temporary directory; the folder is removed when the guard is dropped,
+/// also when the test panics.
+pub(super) fn scratch(name: &str) -> (tempfile::TempDir, std::path::PathBuf) {
+    let guard = tempfile::Builder::new()
+        .prefix(&format!("ccmpc-campaign-{name}-"))
+        .tempdir()
+        .unwrap();
+    let dir = guard.path().join(name);
+    (guard, dir)
 }
 
 pub(super) fn tiny() -> (Campaign, Vec<FleetSource>) {
@@ -327,7 +333,7 @@ fn run_in(
 #[test]
 fn a_campaign_runs_every_trial_once_on_any_thread_count() {
     let (c, f) = tiny();
-    let (d1, d2) = (scratch("t1"), scratch("t2"));
+    let ((_g1, d1), (_g2, d2)) = (scratch("t1"), scratch("t2"));
     let one = run_in(1, &c, &f, &d1, RunOptions::default());
     let two = run_in(2, &c, &f, &d2, RunOptions::default());
     assert_eq!(one.len(), 2 * 2 * 3);
@@ -349,9 +355,6 @@ fn a_campaign_runs_every_trial_once_on_any_thread_count() {
     });
     assert_eq!(read, one);
     assert!(one.iter().all(|r| r.outcome == TrialOutcome::Complete));
-    for d in [d1, d2] {
-        std::fs::remove_dir_all(d).unwrap();
-    }
 }
 
 /// A resumed campaign runs only what `trials.csv` lacks (here the trials
@@ -360,7 +363,7 @@ fn a_campaign_runs_every_trial_once_on_any_thread_count() {
 #[test]
 fn a_resumed_campaign_runs_only_the_missing_trials() {
     let (c, f) = tiny();
-    let (d, whole) = (scratch("resume"), scratch("whole"));
+    let ((_g, d), (_gw, whole)) = (scratch("resume"), scratch("whole"));
     run_in(
         2,
         &c,
@@ -421,7 +424,4 @@ fn a_resumed_campaign_runs_only_the_missing_trials() {
         msg.starts_with(&format!("{}: already exists", path.display())),
         "{msg}"
     );
-    for d in [d, whole] {
-        std::fs::remove_dir_all(d).unwrap();
-    }
 }
