@@ -13,11 +13,12 @@
 //! (one process per agent; it also draws the figures), and prints both wall
 //! times; then the smallest of each and their ratio.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::{Command, ExitCode};
 use std::time::Instant;
 
 use ccmpc::experiment::{load_scenario, run_with, CsvSink};
+use ccmpc_distributed::binary_beside_exe;
 
 fn main() -> ExitCode {
     match timing() {
@@ -54,13 +55,7 @@ fn timing() -> Result<(), String> {
             }
         }
     }
-    let me = std::env::current_exe().map_err(|e| e.to_string())?;
-    let fleet = me
-        .parent()
-        .and_then(Path::parent)
-        .map(|d| d.join(format!("fleet{}", std::env::consts::EXE_SUFFIX)))
-        .filter(|f| f.is_file())
-        .ok_or("the fleet binary is not built beside the example (build with --bins first)")?;
+    let fleet = binary_beside_exe("fleet").map_err(|e| e.to_string())?;
     let s = load_scenario(&scenario).map_err(|e| e.to_string())?;
     std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
     let (mut one, mut many) = (f64::INFINITY, f64::INFINITY);

@@ -20,7 +20,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, ExitCode};
 
 use ccmpc::experiment::Summary;
-use ccmpc_distributed::NetworkReport;
+use ccmpc_distributed::{binary_beside_exe, NetworkReport};
 
 struct Arguments {
     out: PathBuf,
@@ -57,25 +57,6 @@ fn arguments() -> Result<Arguments, String> {
     Ok(a)
 }
 
-/// `fleet`, beside this example's directory (`target/<profile>/fleet`).
-fn fleet_binary() -> Result<PathBuf, String> {
-    let me = std::env::current_exe().map_err(|e| e.to_string())?;
-    let fleet = me
-        .parent()
-        .and_then(Path::parent)
-        .map(|d| d.join(format!("fleet{}", std::env::consts::EXE_SUFFIX)))
-        .ok_or("no folder above the example's")?;
-    if fleet.is_file() {
-        Ok(fleet)
-    } else {
-        Err(format!(
-            "{} not found: build the binaries first (cargo build --release --manifest-path \
-             distributed/Cargo.toml --bins)",
-            fleet.display()
-        ))
-    }
-}
-
 fn read<T: for<'de> serde::Deserialize<'de>>(path: &Path) -> Result<T, String> {
     let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
     serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))
@@ -93,7 +74,7 @@ fn main() -> ExitCode {
 
 fn effects() -> Result<(), String> {
     let args = arguments()?;
-    let fleet = fleet_binary()?;
+    let fleet = binary_beside_exe("fleet").map_err(|e| e.to_string())?;
     let repo = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     std::fs::create_dir_all(&args.out).map_err(|e| format!("{}: {e}", args.out.display()))?;
     let mut table = String::from(

@@ -38,6 +38,7 @@
 //! The payloads are [`bincode`] encodings of the messages below, so that
 //! every `f64` arrives with its bits.
 
+use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use ccmpc::experiment::{AgentMetrics, FineSample, StepRow};
@@ -238,6 +239,32 @@ pub enum Error {
     /// could not be started, an output that could not be written).
     #[error("{0}")]
     Other(String),
+    /// A binary of this crate is not where [`binary_beside_exe`] looks for
+    /// it.
+    #[error(
+        "the `{name}` binary is in none of the folders looked in ({}): build the binaries \
+         first (cargo build --manifest-path distributed/Cargo.toml --bins, with --release \
+         for a release executable)",
+        folders(.looked_in)
+    )]
+    MissingBinary {
+        /// The binary's file name.
+        name: String,
+        /// The folders looked in, in order.
+        looked_in: Vec<PathBuf>,
+    },
+}
+
+/// `folders`, shown one after the other.
+fn folders(folders: &[PathBuf]) -> String {
+    if folders.is_empty() {
+        return "none: the executable's path has no folder".to_owned();
+    }
+    folders
+        .iter()
+        .map(|f| f.display().to_string())
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 impl Error {
@@ -245,6 +272,54 @@ impl Error {
     pub fn zenoh(e: impl std::fmt::Display) -> Self {
         Self::Zenoh(e.to_string())
     }
+}
+
+/// Where [`binary_beside_exe`] looks for the binary `name` of this crate
+/// (`agent`, `fleet`; the platform's executable suffix is added) for the
+/// executable `exe`, in order: the folder of `exe`; then, if that folder is
+/// named `examples` or `deps` (an example or a test built by Cargo), the
+/// folder above it (`target/<profile>/`, where Cargo puts the binaries).
+/// Empty for an `exe` without a folder.
+#[must_use]
+pub fn binary_candidates(exe: &Path, name: &str) -> Vec<PathBuf> {
+    let file = format!("{name}{}", std::env::consts::EXE_SUFFIX);
+    let Some(folder) = exe.parent() else {
+        return Vec::new();
+    };
+    let mut candidates = vec![folder.join(&file)];
+    if folder
+        .file_name()
+        .is_some_and(|f| f == "examples" || f == "deps")
+    {
+        if let Some(above) = folder.parent() {
+            candidates.push(above.join(&file));
+        }
+    }
+    candidates
+}
+
+/// The binary `name` of this crate (`agent`, `fleet`) built beside the
+/// running executable: the first of [`binary_candidates`] of
+/// [`std::env::current_exe`] that is a file.
+///
+/// # Errors
+/// [`Error::MissingBinary`], naming the binary and the folders looked in,
+/// if none is; [`Error::Other`] if the running executable's path is not
+/// known.
+pub fn binary_beside_exe(name: &str) -> Result<PathBuf, Error> {
+    let exe = std::env::current_exe()
+        .map_err(|e| Error::Other(format!("the path of this executable: {e}")))?;
+    let candidates = binary_candidates(&exe, name);
+    if let Some(found) = candidates.iter().find(|c| c.is_file()) {
+        return Ok(found.clone());
+    }
+    Err(Error::MissingBinary {
+        name: format!("{name}{}", std::env::consts::EXE_SUFFIX),
+        looked_in: candidates
+            .iter()
+            .filter_map(|c| c.parent().map(Path::to_path_buf))
+            .collect(),
+    })
 }
 
 /// The Zenoh configuration of an agent: a peer that connects to the `fleet`
@@ -632,17 +707,16 @@ mod tests {
         );
     }
 
+    /// [`scenario`] of a file holding `text`, in a scratch folder of its
+    /// own (removed on drop, also when the test fails).
     fn network(text: &str) -> Result<(ccmpc::experiment::Scenario, Network), Error> {
-        let dir = std::env::temp_dir().join(format!("ccmpc-network-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let file = dir.join(format!(
-            "{:x}.toml",
-            text.len() * 7919 + text.bytes().map(usize::from).sum::<usize>()
-        ));
+        let dir = tempfile::Builder::new()
+            .prefix("ccmpc-network-")
+            .tempdir()
+            .unwrap();
+        let file = dir.path().join("scenario.toml");
         std::fs::write(&file, text).unwrap();
-        let r = scenario(&file, None);
-        std::fs::remove_file(&file).unwrap();
-        r
+        scenario(&file, None)
     }
 
     /// The `[network]` section: read beside the library's scenario, every
@@ -763,6 +837,52 @@ mod tests {
         assert!((0..100).any(|k| other.link(0, 1, k) != n.link(0, 1, k)));
         let lossless = Network { loss: 0.0, ..n };
         assert!((0..1000).all(|k| lossless.link(0, 1, k).is_some()));
+    }
+
+    /// A binary is looked for beside the executable, and above an
+    /// `examples/` or `deps/` folder; missing, the error names it and the
+    /// folders looked in.
+    #[test]
+    fn binaries_are_looked_for_beside_the_executable_and_above_examples() {
+        let exe = |name: &str| format!("{name}{}", std::env::consts::EXE_SUFFIX);
+        let target = Path::new("/work/target/debug");
+        assert_eq!(
+            binary_candidates(&target.join(exe("fleet")), "agent"),
+            [target.join(exe("agent"))]
+        );
+        for folder in ["examples", "deps"] {
+            let built = target.join(folder).join(exe("network_effects-0123abcd"));
+            assert_eq!(
+                binary_candidates(&built, "fleet"),
+                [
+                    target.join(folder).join(exe("fleet")),
+                    target.join(exe("fleet"))
+                ]
+            );
+        }
+        // An `examples` folder is one named so, not one whose name ends so.
+        let other = Path::new("/work/my-examples").join(exe("x"));
+        assert_eq!(
+            binary_candidates(&other, "fleet"),
+            [Path::new("/work/my-examples").join(exe("fleet"))]
+        );
+        assert!(binary_candidates(Path::new("/"), "fleet").is_empty());
+        let missing = "no-such-binary-of-ccmpc-distributed";
+        let message = binary_beside_exe(missing).unwrap_err().to_string();
+        let looked_in: Vec<String> = binary_candidates(&std::env::current_exe().unwrap(), missing)
+            .iter()
+            .map(|c| c.parent().unwrap().display().to_string())
+            .collect();
+        // This test's binary is in `target/<profile>/deps/`: two folders.
+        assert_eq!(looked_in.len(), 2, "{looked_in:?}");
+        assert!(
+            message.starts_with(&format!(
+                "the `{}` binary is in none of the folders looked in ({}): build",
+                exe(missing),
+                looked_in.join(", ")
+            )),
+            "{message}"
+        );
     }
 
     /// The intersection areas of hand-drawn squares and triangles.

@@ -16,17 +16,16 @@ use common::{
 fn a_lockstep_fleet_of_processes_is_the_in_process_run() {
     let _one = serial();
     let scenario = repo().join("scenarios/paper.toml");
-    let out = scratch("paper");
+    let dir = scratch("paper");
+    let out = dir.path().join("out");
     let (code, csv, summary) = fleet(&scenario, 3.0, &out);
     assert_eq!(code, Some(0));
     let (reference_csv, reference) = in_process(&scenario, 3.0);
     assert_eq!(without_solve_time(&csv), without_solve_time(&reference_csv));
     assert_eq!(summary.outer_steps, 15);
     same_summary(summary, reference);
-    let drawn = scratch("paper-figures");
-    same_figures(&out, &scenario, 3.0, &drawn);
-    std::fs::remove_dir_all(&out).unwrap();
-    std::fs::remove_dir_all(&drawn).unwrap();
+    same_figures(&out, &scenario, 3.0, &dir.path().join("drawn"));
+    dir.close().unwrap();
 }
 
 /// `--grid 3`, as `four_uav --grid 3`: nine agents on a jittered 10 m grid
@@ -36,7 +35,8 @@ fn a_lockstep_fleet_of_processes_is_the_in_process_run() {
 fn a_grid_fleet_of_processes_is_the_in_process_run() {
     let _one = serial();
     let scenario = repo().join("scenarios/paper.toml");
-    let out = scratch("grid");
+    let dir = scratch("grid");
+    let out = dir.path().join("out");
     let (code, csv, summary) = common::fleet_with(&scenario, 1.0, &out, &["--grid", "3"]);
     assert_eq!(code, Some(0));
     assert_eq!(summary.agents, 9);
@@ -56,7 +56,7 @@ fn a_grid_fleet_of_processes_is_the_in_process_run() {
         without_solve_time(&String::from_utf8(bytes).unwrap())
     );
     same_summary(summary, reference);
-    std::fs::remove_dir_all(&out).unwrap();
+    dir.close().unwrap();
 }
 
 /// A run that stops (the quadrotor's tilt guard under a gust no tilt can
@@ -66,23 +66,22 @@ fn a_grid_fleet_of_processes_is_the_in_process_run() {
 fn a_lockstep_fleet_that_stops_keeps_what_it_simulated() {
     let _one = serial();
     let dir = scratch("tilting");
-    std::fs::create_dir_all(&dir).unwrap();
     let text = format!(
         "[quadrotor]\nangle_limit = {}\n[controller]\nu_max_deg = 87.0\n\
          [gust]\nstart = 0.0\nend = 2.0\nmu_d = [0.0, 30.0, 0.0, 30.0]\n",
         88f64.to_radians()
     );
-    let file = dir.join("tilting.toml");
+    let file = dir.path().join("tilting.toml");
     std::fs::write(&file, text).unwrap();
-    let out = dir.join("out");
+    let out = dir.path().join("out");
     let (code, csv, summary) = fleet(&file, 2.0, &out);
     assert_eq!(code, Some(2));
     let (reference_csv, reference) = in_process(&file, 2.0);
     assert!(reference.stopped.is_some());
     assert_eq!(without_solve_time(&csv), without_solve_time(&reference_csv));
     same_summary(summary, reference);
-    same_figures(&out, &file, 2.0, &dir.join("drawn"));
-    std::fs::remove_dir_all(&dir).unwrap();
+    same_figures(&out, &file, 2.0, &dir.path().join("drawn"));
+    dir.close().unwrap();
 }
 
 /// The whole seeded §4.4 run (30 s, 150 outer steps of four agent
@@ -94,7 +93,8 @@ fn a_lockstep_fleet_that_stops_keeps_what_it_simulated() {
 fn a_lockstep_fleet_of_processes_reproduces_the_whole_paper_run() {
     let _one = serial();
     let scenario = repo().join("scenarios/paper.toml");
-    let out = scratch("paper30");
+    let dir = scratch("paper30");
+    let out = dir.path().join("out");
     let started = std::time::Instant::now();
     let (code, csv, summary) = fleet(&scenario, 30.0, &out);
     let fleet_s = started.elapsed().as_secs_f64();
@@ -106,8 +106,6 @@ fn a_lockstep_fleet_of_processes_reproduces_the_whole_paper_run() {
     assert_eq!(without_solve_time(&csv), without_solve_time(&reference_csv));
     assert_eq!(summary.outer_steps, 150);
     same_summary(summary, reference);
-    let drawn = scratch("paper30-figures");
-    same_figures(&out, &scenario, 30.0, &drawn);
-    std::fs::remove_dir_all(&out).unwrap();
-    std::fs::remove_dir_all(&drawn).unwrap();
+    same_figures(&out, &scenario, 30.0, &dir.path().join("drawn"));
+    dir.close().unwrap();
 }

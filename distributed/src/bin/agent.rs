@@ -286,7 +286,12 @@ async fn lockstep(a: &mut Agent, links: &Links) -> Result<(), Error> {
     for k in 0..a.outer_steps {
         a.begin(k);
         links.publish(&a.sent).await?;
-        let mut waited = Duration::ZERO;
+        // One fixed patience per step, and the estimates again every
+        // REPUBLISH from the step's start: the other agents' republished
+        // estimates, which come in all the while, re-arm neither.
+        let started = tokio::time::Instant::now();
+        let patience = started + PATIENCE;
+        let mut republish = started + REPUBLISH;
         while (0..n).any(|j| j != id && a.present[j] && !known.contains_key(&(j, k))) {
             tokio::select! {
                 sample = links.estimates.recv_async() => {
@@ -303,14 +308,17 @@ async fn lockstep(a: &mut Agent, links: &Links) -> Result<(), Error> {
                     a.stop = Some(decode_stop(sample)?);
                     return Ok(());
                 }
-                () = tokio::time::sleep(REPUBLISH) => {
-                    waited += REPUBLISH;
-                    if waited > PATIENCE {
+                () = tokio::time::sleep_until(republish.min(patience)) => {
+                    let now = tokio::time::Instant::now();
+                    if now >= patience {
                         return Err(Error::Timeout(format!(
                             "agent {id}: no estimate of step {k} from some agent in {PATIENCE:?}"
                         )));
                     }
-                    links.publish(&a.sent).await?;
+                    if now >= republish {
+                        links.publish(&a.sent).await?;
+                        republish = now + REPUBLISH;
+                    }
                 }
             }
         }
@@ -633,19 +641,22 @@ async fn agent() -> Result<(), Error> {
             .push_back((after, a.v.position(), a.v.metrics().clone()));
     }
     // Wait for the fleet's word, still serving the last estimates to the
-    // agents that may lack them (lockstep).
-    let mut waited = Duration::ZERO;
+    // agents that may lack them (lockstep), for one fixed patience.
+    let started = tokio::time::Instant::now();
+    let patience = started + PATIENCE;
+    let mut republish = started + REPUBLISH;
     while a.stop.is_none() {
         tokio::select! {
             sample = links.stops.recv_async() => a.stop = Some(decode_stop(sample)?),
-            () = tokio::time::sleep(REPUBLISH) => {
-                waited += REPUBLISH;
-                if waited > PATIENCE {
+            () = tokio::time::sleep_until(republish.min(patience)) => {
+                let now = tokio::time::Instant::now();
+                if now >= patience {
                     return Err(Error::Timeout(format!("agent {id}: no word from the fleet in {PATIENCE:?}")));
                 }
                 if network.mode == Mode::Lockstep {
                     links.publish(&a.sent).await?;
                 }
+                republish = now + REPUBLISH;
             }
         }
     }

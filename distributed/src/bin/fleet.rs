@@ -30,6 +30,8 @@ use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
+use zenoh::handlers::FifoChannelHandler;
+use zenoh::pubsub::Subscriber;
 use zenoh::sample::{Sample, SampleKind};
 
 // The figures of the four_uav example, from the same file.
@@ -42,8 +44,9 @@ use ccmpc::experiment::{
     VehicleFlight, VehicleStep, EXIT_ERROR, EXIT_STOPPED,
 };
 use ccmpc_distributed::{
-    agent_of, decode, encode, fleet_config, key, overlap_area, scenario_with_grid, start_key,
-    stop_key, End, Error, Mode, NetworkReport, Record, Start, Stop, OVERLAP_REL, REPUBLISH,
+    agent_of, binary_beside_exe, decode, encode, fleet_config, key, overlap_area,
+    scenario_with_grid, start_key, stop_key, End, Error, Mode, NetworkReport, Record, Start, Stop,
+    OVERLAP_REL, REPUBLISH,
 };
 
 /// How long the fleet waits for the agents' next message before it gives
@@ -155,20 +158,6 @@ fn free_port() -> Result<u16, Error> {
     Ok(port)
 }
 
-/// The `agent` binary: beside this one.
-fn agent_binary() -> Result<PathBuf, Error> {
-    let me = std::env::current_exe().map_err(|e| Error::Other(e.to_string()))?;
-    let agent = me.with_file_name(format!("agent{}", std::env::consts::EXE_SUFFIX));
-    if agent.is_file() {
-        Ok(agent)
-    } else {
-        Err(Error::Other(format!(
-            "the agent binary is not beside the fleet binary: {}",
-            agent.display()
-        )))
-    }
-}
-
 /// The agents' processes, killed if the fleet stops early.
 struct Agents(Vec<std::process::Child>);
 
@@ -178,6 +167,116 @@ impl Drop for Agents {
             let _ = child.kill();
             let _ = child.wait();
         }
+    }
+}
+
+/// What the fleet knows of the agents while it gathers their records.
+struct Gathering {
+    /// The records not yet gathered, per outer step, in agent order.
+    pending: BTreeMap<usize, Vec<Option<Record>>>,
+    /// Per agent: its last record (step, last position, metrics after it).
+    last: Vec<Option<(usize, [f64; 2], AgentMetrics)>>,
+    /// Per agent: the step from which it is lost, once its token is gone.
+    lost_from: Vec<Option<usize>>,
+    /// Per agent: the step at which it joins again, once restarted.
+    back_from: Vec<Option<usize>>,
+    /// Per agent: its position at the start (the last position of a
+    /// record whose path is empty).
+    starts: Vec<[f64; 2]>,
+}
+
+impl Gathering {
+    /// Nothing gathered yet of agents that start at `starts`.
+    fn new(starts: Vec<[f64; 2]>) -> Self {
+        let n = starts.len();
+        Self {
+            pending: BTreeMap::new(),
+            last: vec![None; n],
+            lost_from: vec![None; n],
+            back_from: vec![None; n],
+            starts,
+        }
+    }
+
+    /// Whether agent `j` is in outer step `k`: not lost by then, or back
+    /// by then.
+    fn in_step(&self, j: usize, k: usize) -> bool {
+        self.lost_from[j].is_none_or(|l| k < l) || self.back_from[j].is_some_and(|b| k >= b)
+    }
+
+    /// Whether the records of step `k` of every agent in it are in.
+    fn complete(&self, k: usize) -> bool {
+        self.pending.get(&k).is_some_and(|r| {
+            r.iter()
+                .enumerate()
+                .all(|(j, r)| r.is_some() || !self.in_step(j, k))
+        })
+    }
+
+    /// A record: kept if its agent is in its step, and then its agent's
+    /// last.
+    fn take(&mut self, sample: Sample) -> Result<(), Error> {
+        let n = self.starts.len();
+        let r: Record = decode(&sample.payload().to_bytes(), "record")?;
+        let (rk, agent) = match &r {
+            Record::Step { k, row, .. } => (*k, row.agent),
+            Record::Failed { k, agent, .. } => (*k, *agent),
+        };
+        if agent >= n {
+            return Ok(());
+        }
+        if self.in_step(agent, rk) {
+            if let Record::Step { path, metrics, .. } = &r {
+                let position = path.last().copied().unwrap_or(self.starts[agent]);
+                self.last[agent] = Some((rk, position, metrics.clone()));
+            }
+            self.pending.entry(rk).or_insert_with(|| vec![None; n])[agent] = Some(r);
+        }
+        Ok(())
+    }
+
+    /// A change of a token; only an end matters (a token that comes back is
+    /// a restarted agent, whose records the restart already expects). An
+    /// agent's token is gone: every record it sent came before (one link,
+    /// in order), so the records still in `records` are taken, and it is
+    /// lost after the last of them. `kill`: the `--kill` flags, to say
+    /// whether it was killed.
+    fn on_liveliness(
+        &mut self,
+        sample: Result<Sample, zenoh::Error>,
+        records: &Subscriber<FifoChannelHandler<Sample>>,
+        kill: &[(usize, f64)],
+    ) -> Result<(), Error> {
+        let sample = sample.map_err(Error::zenoh)?;
+        let Some(j) = agent_of(sample.key_expr().as_str()).filter(|&j| j < self.starts.len())
+        else {
+            return Ok(());
+        };
+        if sample.kind() != SampleKind::Delete {
+            return Ok(());
+        }
+        if self.lost_from[j].is_some() {
+            return Err(Error::Other(format!(
+                "agent {j} lost a second time (its token went again): this version handles \
+                 one loss per agent"
+            )));
+        }
+        while let Some(sample) = records.try_recv().map_err(Error::zenoh)? {
+            self.take(sample)?;
+        }
+        let from = self.last[j].as_ref().map_or(0, |l| l.0 + 1);
+        self.lost_from[j] = Some(from);
+        let killed = kill.iter().any(|&(a, _)| a == j);
+        eprintln!(
+            "fleet: agent {j} lost (its liveliness token is gone{}) after its record of step {}",
+            if killed {
+                ", killed by --kill"
+            } else {
+                "; not killed by --kill"
+            },
+            from.saturating_sub(1)
+        );
+        Ok(())
     }
 }
 
@@ -267,7 +366,7 @@ async fn fleet() -> Result<Option<String>, Error> {
         .await
         .map_err(Error::zenoh)?;
 
-    let agent = agent_binary()?;
+    let agent = binary_beside_exe("agent")?;
     // Agent i's process; a restarted one joins at a step, from the start.
     let spawn = |i: usize, join: Option<(usize, u64)>| {
         let mut c = std::process::Command::new(&agent);
@@ -349,92 +448,14 @@ async fn fleet() -> Result<Option<String>, Error> {
         .area();
     let (mut age_sum, mut current) = (0usize, 0usize);
     let mut collector = RunCollector::new(&s, &mut csv)?;
-    let mut pending: BTreeMap<usize, Vec<Option<Record>>> = BTreeMap::new();
     let mut failure: Option<Box<RunFailure>> = None;
     let mut after = outer_steps;
-    // Per agent: its last record (step, last position, metrics after it),
-    // and the step from which it is lost, once its token is gone.
-    let mut last: Vec<Option<(usize, [f64; 2], AgentMetrics)>> = vec![None; n];
-    let mut lost_from: Vec<Option<usize>> = vec![None; n];
-    // The step at which a restarted agent joins.
-    let mut back_from: Vec<Option<usize>> = vec![None; n];
+    let mut gathering = Gathering::new(s.agents.iter().map(|a| a.position).collect());
     let mut k = 0;
-    let take = |sample: Sample,
-                pending: &mut BTreeMap<usize, Vec<Option<Record>>>,
-                last: &mut Vec<Option<(usize, [f64; 2], AgentMetrics)>>,
-                lost_from: &[Option<usize>],
-                back_from: &[Option<usize>]|
-     -> Result<(), Error> {
-        let r: Record = decode(&sample.payload().to_bytes(), "record")?;
-        let (rk, agent) = match &r {
-            Record::Step { k, row, .. } => (*k, row.agent),
-            Record::Failed { k, agent, .. } => (*k, *agent),
-        };
-        if agent >= n {
-            return Ok(());
-        }
-        let wanted =
-            lost_from[agent].is_none_or(|l| rk < l) || back_from[agent].is_some_and(|b| rk >= b);
-        if wanted {
-            if let Record::Step { path, metrics, .. } = &r {
-                let position = path.last().copied().unwrap_or(s.agents[agent].position);
-                last[agent] = Some((rk, position, metrics.clone()));
-            }
-            pending.entry(rk).or_insert_with(|| vec![None; n])[agent] = Some(r);
-        }
-        Ok(())
-    };
-    // An agent's token is gone: every record it sent came before (one
-    // link, in order), so it is lost after the last of them.
-    // A change of a token; only an end matters (a token that comes back is
-    // a restarted agent, whose records the restart already expects).
-    let on_liveliness = |sample: Result<Sample, zenoh::Error>,
-                         pending: &mut BTreeMap<usize, Vec<Option<Record>>>,
-                         last: &mut Vec<Option<(usize, [f64; 2], AgentMetrics)>>,
-                         lost_from: &mut [Option<usize>],
-                         back_from: &[Option<usize>]|
-     -> Result<(), Error> {
-        let sample = sample.map_err(Error::zenoh)?;
-        let Some(j) = agent_of(sample.key_expr().as_str()).filter(|&j| j < n) else {
-            return Ok(());
-        };
-        if sample.kind() != SampleKind::Delete {
-            return Ok(());
-        }
-        if lost_from[j].is_some() {
-            return Err(Error::Other(format!(
-                "agent {j} lost a second time (its token went again): this version handles \
-                 one loss per agent"
-            )));
-        }
-        while let Some(sample) = records.try_recv().map_err(Error::zenoh)? {
-            take(sample, pending, last, lost_from, back_from)?;
-        }
-        let from = last[j].as_ref().map_or(0, |l| l.0 + 1);
-        lost_from[j] = Some(from);
-        let killed = args.kill.iter().any(|&(a, _)| a == j);
-        eprintln!(
-            "fleet: agent {j} lost (its liveliness token is gone{}) after its record of step {}",
-            if killed {
-                ", killed by --kill"
-            } else {
-                "; not killed by --kill"
-            },
-            from.saturating_sub(1)
-        );
-        Ok(())
-    };
     while k < outer_steps {
         // Gather the record of step k of every agent not lost by then.
-        let needed = |lost_from: &[Option<usize>], back_from: &[Option<usize>], j: usize| {
-            lost_from[j].is_none_or(|l| k < l) || back_from[j].is_some_and(|b| k >= b)
-        };
         let patience = tokio::time::Instant::now() + PATIENCE;
-        while pending.get(&k).is_none_or(|r| {
-            r.iter()
-                .enumerate()
-                .any(|(j, r)| r.is_none() && needed(&lost_from, &back_from, j))
-        }) {
+        while !gathering.complete(k) {
             // Until the first records, the start again and again: an agent
             // may have missed it.
             let tick = if k == 0 && start.is_some() {
@@ -447,10 +468,10 @@ async fn fleet() -> Result<Option<String>, Error> {
             tokio::select! {
                 biased;
                 sample = records.recv_async() => {
-                    take(sample.map_err(Error::zenoh)?, &mut pending, &mut last, &lost_from, &back_from)?;
+                    gathering.take(sample.map_err(Error::zenoh)?)?;
                 }
                 sample = alive.recv_async() => {
-                    on_liveliness(sample, &mut pending, &mut last, &mut lost_from, &back_from)?;
+                    gathering.on_liveliness(sample, &records, &args.kill)?;
                 }
                 () = tokio::time::sleep(tick.min(patience.saturating_duration_since(tokio::time::Instant::now()))) => {
                     if tokio::time::Instant::now() >= patience {
@@ -464,12 +485,15 @@ async fn fleet() -> Result<Option<String>, Error> {
                 }
             }
         }
-        let round = pending.remove(&k).unwrap_or_else(|| vec![None; n]);
+        let round = gathering
+            .pending
+            .remove(&k)
+            .unwrap_or_else(|| vec![None; n]);
         let time = k as f64 * s.timing.T_out;
-        for j in (0..n).filter(|&j| lost_from[j] == Some(k)) {
+        for j in (0..n).filter(|&j| gathering.lost_from[j] == Some(k)) {
             collector.lose(j, time)?;
         }
-        for j in (0..n).filter(|&j| back_from[j] == Some(k)) {
+        for j in (0..n).filter(|&j| gathering.back_from[j] == Some(k)) {
             collector.rejoin(j, time)?;
         }
         // A failed step ends the round, as a failed round of the
@@ -493,7 +517,7 @@ async fn fleet() -> Result<Option<String>, Error> {
                 used,
                 lag,
                 ..
-            }) = r.filter(|_| needed(&lost_from, &back_from, i))
+            }) = r.filter(|_| gathering.in_step(i, k))
             else {
                 continue;
             };
@@ -563,14 +587,14 @@ async fn fleet() -> Result<Option<String>, Error> {
                     .map_err(|e| Error::Other(format!("--kill {j}@{t}: {e}")))?;
                 // Its token's end, before anything else is decided.
                 let patience = tokio::time::Instant::now() + PATIENCE;
-                while lost_from[j].is_none() {
+                while gathering.lost_from[j].is_none() {
                     tokio::select! {
                         biased;
                         sample = records.recv_async() => {
-                            take(sample.map_err(Error::zenoh)?, &mut pending, &mut last, &lost_from, &back_from)?;
+                            gathering.take(sample.map_err(Error::zenoh)?)?;
                         }
                         sample = alive.recv_async() => {
-                            on_liveliness(sample, &mut pending, &mut last, &mut lost_from, &back_from)?;
+                            gathering.on_liveliness(sample, &records, &args.kill)?;
                         }
                         () = tokio::time::sleep_until(patience) => {
                             return Err(Error::Timeout(format!(
@@ -587,7 +611,7 @@ async fn fleet() -> Result<Option<String>, Error> {
         // (its lag is recorded).
         for &(j, t) in &args.restart {
             if step_of(t) == k + 1 {
-                let join = lost_from[j].map_or(k + 1, |l| l.max(k + 1));
+                let join = gathering.lost_from[j].map_or(k + 1, |l| l.max(k + 1));
                 if join >= outer_steps {
                     return Err(Error::Other(format!(
                         "--restart {j}@{t}: agent {j} ran to the run's end before it was lost; \
@@ -596,7 +620,7 @@ async fn fleet() -> Result<Option<String>, Error> {
                 }
                 let at = start.as_ref().map_or(0, |(at, _)| *at);
                 children.0[j] = spawn(j, Some((join, at)))?;
-                back_from[j] = Some(join);
+                gathering.back_from[j] = Some(join);
             }
         }
         k += 1;
@@ -608,9 +632,7 @@ async fn fleet() -> Result<Option<String>, Error> {
         .put(encode(&Stop { after }))
         .await
         .map_err(Error::zenoh)?;
-    let is_lost = |j: usize| {
-        lost_from[j].is_some_and(|l| l <= after) && back_from[j].is_none_or(|b| b > after)
-    };
+    let is_lost = |j: usize| !gathering.in_step(j, after);
     let mut got: Vec<Option<End>> = vec![None; n];
     // The word again every REPUBLISH until every end is in; an agent that
     // dies now, after its last step, ends as its last record says.
@@ -629,7 +651,7 @@ async fn fleet() -> Result<Option<String>, Error> {
             sample = alive.recv_async() => {
                 let sample = sample.map_err(Error::zenoh)?;
                 if let Some(j) = agent_of(sample.key_expr().as_str()).filter(|&j| j < n) {
-                    let ended_there = last[j].as_ref().is_some_and(|l| l.0 + 1 == after);
+                    let ended_there = gathering.last[j].as_ref().is_some_and(|l| l.0 + 1 == after);
                     if sample.kind() == SampleKind::Delete && got[j].is_none() && ended_there {
                         gone[j] = true;
                     }
@@ -661,7 +683,7 @@ async fn fleet() -> Result<Option<String>, Error> {
                 metrics: e.metrics,
             },
             None => {
-                let (position, metrics) = last[j]
+                let (position, metrics) = gathering.last[j]
                     .clone()
                     .map_or((s.agents[j].position, AgentMetrics::default()), |l| {
                         (l.1, l.2)

@@ -7,6 +7,8 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+use tempfile::TempDir;
+
 use ccmpc::experiment::{
     run_with, CsvSink, ExperimentError, RunCollector, Scenario, Summary, VehicleFlight, VehicleRun,
 };
@@ -25,27 +27,31 @@ pub fn repo() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
 }
 
-pub fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("ccmpc-fleet-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
+/// A new empty scratch folder `ccmpc-fleet-<name>-<random>` in the
+/// temporary folder, removed when the value is dropped: at the end of the
+/// test, or as a failing test unwinds.
+pub fn scratch(name: &str) -> TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("ccmpc-fleet-{name}-"))
+        .tempdir()
+        .unwrap()
 }
 
 /// A scratch folder `name` with `scenario.toml`: the seeded §4.4 scenario
 /// (`scenarios/paper.toml`) followed by `more` (a `[network]` section).
-pub fn paper_with(name: &str, more: &str) -> (PathBuf, PathBuf) {
+pub fn paper_with(name: &str, more: &str) -> (TempDir, PathBuf) {
     let dir = scratch(name);
-    std::fs::create_dir_all(&dir).unwrap();
     let paper = std::fs::read_to_string(repo().join("scenarios/paper.toml")).unwrap();
-    let file = dir.join("scenario.toml");
+    let file = dir.path().join("scenario.toml");
     std::fs::write(&file, format!("{paper}\n{more}\n")).unwrap();
     (dir, file)
 }
 
 /// A `fleet` run of a scenario file and what the tests read of it.
 pub struct FleetRun {
-    /// Its scratch folder (removed by [`FleetRun::assert_replayed`]).
-    pub dir: PathBuf,
+    /// Its scratch folder, the fleet's output in `out/` (removed with the
+    /// run).
+    pub dir: TempDir,
     /// The scenario, as the binaries read it.
     pub scenario: Scenario,
     /// `trajectory.csv`.
@@ -59,8 +65,8 @@ pub struct FleetRun {
 impl FleetRun {
     /// `fleet` on `file` (in `dir`) for `duration` s with `more` arguments;
     /// it must exit with 0.
-    pub fn of(dir: PathBuf, file: &Path, duration: f64, more: &[&str]) -> Self {
-        let out = dir.join("out");
+    pub fn of(dir: TempDir, file: &Path, duration: f64, more: &[&str]) -> Self {
+        let out = dir.path().join("out");
         let (code, csv, summary) = fleet_with(file, duration, &out, more);
         assert_eq!(code, Some(0));
         let (scenario, _) = ccmpc_distributed::scenario(file, Some(duration)).unwrap();
@@ -81,7 +87,8 @@ impl FleetRun {
     }
 
     /// The run is the in-process [`replay`] of what `network.csv` says each
-    /// agent used, to the bit; then its folder is removed.
+    /// agent used, to the bit; then its folder is removed (as it is, pass
+    /// or fail, when the run is dropped).
     pub fn assert_replayed(self) {
         let (reference_csv, reference) = replay(&self.scenario, &self.used);
         assert_eq!(
@@ -89,7 +96,7 @@ impl FleetRun {
             without_solve_time(&reference_csv)
         );
         same_summary(self.summary, reference);
-        std::fs::remove_dir_all(&self.dir).unwrap();
+        self.dir.close().unwrap();
     }
 }
 
