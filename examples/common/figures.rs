@@ -12,7 +12,7 @@ use ccmpc::experiment::{CsvSink, FineSample, RunSink, Scenario, StepRow};
 use plotters::prelude::*;
 
 /// Beyond this many agents `fig2.svg` draws paths as polylines and the
-/// printed summary lists the first [`PRINTED_AGENTS`] agents.
+/// `four_uav`'s printed summary lists only its first agents (`PRINTED_AGENTS`).
 pub const LARGE_FLEET: usize = 32;
 
 /// The time of Fig. 2, s (the partition at the last outer step at or
