@@ -361,12 +361,21 @@ fn best_vertex(normals: &[[f64; 2]], offsets: &[f64], scale: f64) -> Option<([f6
     best
 }
 
+/// The most halvings of [`refine`]'s bisection.
+const BISECTION_CAP: usize = 200;
+
 /// Midpoint of the optimal set, by bisection on the radius (see
 /// [`chebyshev_centre`]), from a bracket around `out.lp_radius`: each end
 /// is the first of `margins` (relative half-widths, narrowest first) at
 /// which it brackets the optimum (the inner set non-empty at the lower
 /// end, empty at the upper), else `0` or `scale`. Returns the number of
 /// emptiness tests it made.
+///
+/// The bisection halves the bracket down to `CHEBYSHEV_BRACKET_REL ·
+/// scale`, at most 44 halvings from a bracket of the size, and at most
+/// [`BISECTION_CAP`]: for a cell of subnormal size the width underflows
+/// to 0 and the bracket stops shrinking once it is one float wide (the
+/// midpoint rounds to an end), so only the cap ends it.
 fn refine(
     normals: &[[f64; 2]],
     offsets: &[f64],
@@ -407,7 +416,7 @@ fn refine(
     }
     let width = CHEBYSHEV_BRACKET_REL * scale;
     let mut steps = 0;
-    while hi - lo > width && steps < 200 {
+    while hi - lo > width && steps < BISECTION_CAP {
         let mid = 0.5 * (lo + hi);
         if nonempty(mid, &mut seg)? {
             lo = mid;

@@ -491,3 +491,31 @@ fn the_vertex_bracket_needs_no_bisection_and_keeps_the_centre() {
         assert!(near(&off), "{:?} vs {:?}", off.centre, wide.centre);
     }
 }
+
+/// A cell of subnormal size: `CHEBYSHEV_BRACKET_REL · scale` underflows to
+/// 0, so the bisection cannot reach its width and stalls once its bracket
+/// is one float wide (the midpoint rounds to an end). Only the cap of
+/// `refine` ends it: both routes give the square's centre and half its
+/// side (by hand), and the refinement from clarabel's margin makes
+/// 1 + 1 + 1 + 200 + 1 emptiness tests (non-empty at 0, the two ends of
+/// the bracket, the 200 halvings of the cap, the sliver at the end).
+#[test]
+fn a_cell_of_subnormal_size_ends_by_the_bisection_cap() {
+    let side = 1e-320;
+    let H = DMatrix::from_row_slice(4, 2, &[1.0, 0.0, -1.0, 0.0, 0.0, 1.0, 0.0, -1.0]);
+    let t = DVector::from_vec(vec![side, 0.0, side, 0.0]);
+    for c in [
+        chebyshev_centre(&H, &t).unwrap(),
+        chebyshev_centre_fast(&H, &t).unwrap(),
+    ] {
+        assert_eq!(c.status, QpStatus::Solved);
+        assert_eq!(c.centre, [0.5 * side, 0.5 * side]);
+        assert_eq!(c.radius, 0.5 * side);
+    }
+    let (normals, offsets) = unit_rows(&H, &t).unwrap();
+    let clarabel = chebyshev_centre(&H, &t).unwrap();
+    let mut out = clarabel.clone();
+    let tests = refine(&normals, &offsets, &[CHEBYSHEV_LP_BRACKET_REL], &mut out).unwrap();
+    assert_eq!(tests, 1 + 1 + 1 + BISECTION_CAP + 1);
+    assert_eq!(out, clarabel);
+}
