@@ -347,6 +347,38 @@ fn warm_starts_off_make_every_solve_cold() {
     }
 }
 
+/// `clear_warm_start` forgets the active set: the solve after it starts
+/// cold, as a fresh back end's first does, and gives the same solution;
+/// the one after that is warm again.
+#[test]
+fn a_cleared_warm_start_makes_the_next_solve_cold() {
+    let on_the_row = qp(
+        DMatrix::identity(2, 2),
+        &[-3.0, 0.0],
+        DMatrix::from_row_slice(1, 2, &[1.0, 0.0]),
+        &[2.0],
+    );
+    let warm = Start::Warm {
+        kept: 1,
+        offered: 1,
+    };
+    let mut solver = ActiveSetBackend::new(ActiveSetSettings::default()).unwrap();
+    let first = solver.solve(&on_the_row).unwrap();
+    assert_eq!(solver.last_start(), Start::Cold);
+    solver.solve(&on_the_row).unwrap();
+    assert_eq!(solver.last_start(), warm);
+    solver.clear_warm_start();
+    let cleared = solver.solve(&on_the_row).unwrap();
+    assert_eq!(solver.last_start(), Start::Cold);
+    assert_eq!(
+        (cleared.status, &cleared.x, &cleared.z, cleared.iterations),
+        (first.status, &first.x, &first.z, first.iterations)
+    );
+    assert_eq!(solver.active_set(), &[0]);
+    solver.solve(&on_the_row).unwrap();
+    assert_eq!(solver.last_start(), warm);
+}
+
 /// A row counts as violated only when `g_iᵀ x − h_i` exceeds the allowance
 /// `tol (1 + |h_i| + ‖g_i‖₁ ‖x‖_∞)` (`tol` =
 /// [`ActiveSetSettings::feasibility_tol`]). By hand, one variable,
