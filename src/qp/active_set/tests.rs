@@ -316,22 +316,31 @@ fn an_empty_remembered_active_set_is_a_cold_start() {
     }
 }
 
-/// With warm starts off every solve is cold, even one of a QP of the same
-/// dimensions after a solve that ended with a row active; with them on,
-/// that second solve starts from the remembered active set. By hand:
-/// `min ½‖x‖² − 3 x₀` s.t. `x₀ ≤ 2` has its minimum `(2, 0)` on the row.
-#[test]
-fn warm_starts_off_make_every_solve_cold() {
-    let on_the_row = qp(
+/// `min ½‖x‖² − 3 x₀` s.t. `x₀ ≤ 2`, whose minimum `(2, 0)` is on the row
+/// (by hand), and the start of a solve warm from that one row.
+fn on_the_row() -> (DenseQp, Start) {
+    let qp = qp(
         DMatrix::identity(2, 2),
         &[-3.0, 0.0],
         DMatrix::from_row_slice(1, 2, &[1.0, 0.0]),
         &[2.0],
     );
-    let warm = Start::Warm {
-        kept: 1,
-        offered: 1,
-    };
+    (
+        qp,
+        Start::Warm {
+            kept: 1,
+            offered: 1,
+        },
+    )
+}
+
+/// With warm starts off every solve is cold, even one of a QP of the same
+/// dimensions after a solve that ended with a row active; with them on,
+/// that second solve starts from the remembered active set
+/// ([`on_the_row`]).
+#[test]
+fn warm_starts_off_make_every_solve_cold() {
+    let (on_the_row, warm) = on_the_row();
     for (warm_start, second) in [(true, warm), (false, Start::Cold)] {
         let settings = ActiveSetSettings::default().with_warm_start(warm_start);
         let mut solver = ActiveSetBackend::new(settings).unwrap();
@@ -352,16 +361,7 @@ fn warm_starts_off_make_every_solve_cold() {
 /// the one after that is warm again.
 #[test]
 fn a_cleared_warm_start_makes_the_next_solve_cold() {
-    let on_the_row = qp(
-        DMatrix::identity(2, 2),
-        &[-3.0, 0.0],
-        DMatrix::from_row_slice(1, 2, &[1.0, 0.0]),
-        &[2.0],
-    );
-    let warm = Start::Warm {
-        kept: 1,
-        offered: 1,
-    };
+    let (on_the_row, warm) = on_the_row();
     let mut solver = ActiveSetBackend::new(ActiveSetSettings::default()).unwrap();
     let first = solver.solve(&on_the_row).unwrap();
     assert_eq!(solver.last_start(), Start::Cold);
