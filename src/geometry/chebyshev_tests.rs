@@ -500,6 +500,7 @@ fn the_vertex_bracket_needs_no_bisection_and_keeps_the_centre() {
 /// 1 + 1 + 1 + 200 + 1 emptiness tests (non-empty at 0, the two ends of
 /// the bracket, the 200 halvings of the cap, the sliver at the end).
 #[test]
+#[allow(clippy::float_cmp)] // exact values, by hand
 fn a_cell_of_subnormal_size_ends_by_the_bisection_cap() {
     let side = 1e-320;
     let H = DMatrix::from_row_slice(4, 2, &[1.0, 0.0, -1.0, 0.0, 0.0, 1.0, 0.0, -1.0]);
