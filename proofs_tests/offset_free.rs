@@ -107,6 +107,20 @@ fn undetectable_disturbance_models_are_refused() {
     assert!(err.to_string().contains("n_d <= p = 2"), "{err}");
     let (b_dc, c_d) = planar_acceleration();
     assert!(check_detectable(&model, &b_dc, &c_d).is_ok());
+    // A non-finite entry is refused by name before the rank test (whose
+    // singular values it would make NaN).
+    for (name, b, c) in [
+        (
+            "B_dC",
+            b_dc.map(|v| if v == 0.0 { v } else { f64::NAN }),
+            c_d.clone(),
+        ),
+        ("C_d", b_dc.clone(), c_d.map(|_| f64::INFINITY)),
+    ] {
+        let err = check_detectable(&model, &b, &c).unwrap_err();
+        assert!(matches!(err, OffsetFreeError::Input(_)), "{err}");
+        assert!(err.to_string().contains(name), "{err}");
+    }
 }
 
 /// The paper's 1 ms plant augmented as `estimated` does it.

@@ -143,7 +143,7 @@ pub(crate) fn krylov_rank(A: &DMatrix<f64>, B: &DMatrix<f64>) -> (usize, f64, f6
         K.view_mut((0, j * m), (n, m)).copy_from(&block);
         block = &A_scaled * &block;
     }
-    let (rank, sv, threshold) = numerical_rank(K);
+    let (rank, sv, threshold) = numerical_rank(&K);
     let sigma_n = sv.get(n.saturating_sub(1)).copied().unwrap_or(0.0);
     (rank, sigma_n, threshold)
 }
@@ -152,9 +152,11 @@ pub(crate) fn krylov_rank(A: &DMatrix<f64>, B: &DMatrix<f64>) -> (usize, f64, f6
 /// `RANK_REL · σ_max`. Returns `(rank, singular values largest first,
 /// threshold)`. The threshold is `≥ 0`, so a zero singular value never
 /// counts (a zero matrix has rank 0). The rank test of the controllability
-/// and observability checks here and of the detectability check of the
-/// offset-free extension.
-pub(crate) fn numerical_rank(M: DMatrix<f64>) -> (usize, Vec<f64>, f64) {
+/// and observability checks here and of the offset-free extension's
+/// detectability check and steady-state target map. Its callers pass
+/// finite, non-empty matrices (nalgebra's SVD panics on an empty one; a
+/// NaN would sort first and make the rank 0).
+pub(crate) fn numerical_rank(M: &DMatrix<f64>) -> (usize, Vec<f64>, f64) {
     let mut sv: Vec<f64> = M.singular_values().iter().copied().collect();
     sv.sort_by(|a, b| b.total_cmp(a));
     let sigma_max = sv.first().copied().unwrap_or(0.0);

@@ -279,7 +279,10 @@ impl Error {
 /// executable `exe`, in order: the folder of `exe`; then, if that folder is
 /// named `examples` or `deps` (an example or a test built by Cargo), the
 /// folder above it (`target/<profile>/`, where Cargo puts the binaries).
-/// Empty for an `exe` without a folder.
+/// Empty when `exe` has no parent (a root or an empty path); a bare file
+/// name's folder is the empty path, so its candidate is `name` relative to
+/// the current folder (the running executable's path, from
+/// [`std::env::current_exe`], is absolute).
 #[must_use]
 pub fn binary_candidates(exe: &Path, name: &str) -> Vec<PathBuf> {
     let file = format!("{name}{}", std::env::consts::EXE_SUFFIX);

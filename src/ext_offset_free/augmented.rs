@@ -101,6 +101,8 @@ pub fn check_detectable(
     let n_d = B_dC.ncols();
     check_shape("B_dC", B_dC, n, n_d)?;
     check_shape("C_d", C_d, p, n_d)?;
+    check_finite("B_dC", B_dC)?;
+    check_finite("C_d", C_d)?;
     let B_d = model.Phi() * B_dC;
     let mut R = DMatrix::zeros(n + p, n + n_d);
     R.view_mut((0, 0), (n, n))
@@ -108,7 +110,7 @@ pub fn check_detectable(
     R.view_mut((0, n), (n, n_d)).copy_from(&(-B_d));
     R.view_mut((n, 0), (p, n)).copy_from(model.C());
     R.view_mut((n, n), (p, n_d)).copy_from(C_d);
-    let (rank, _, _) = numerical_rank(R);
+    let (rank, _, _) = numerical_rank(&R);
     if rank < n + n_d {
         return Err(OffsetFreeError::NotDetectable {
             rank,

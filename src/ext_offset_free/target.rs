@@ -126,7 +126,7 @@ impl TargetMap {
         T.view_mut((0, n), (n, m)).copy_from(B);
         T[(n, position[0])] = 1.0;
         T[(n + 1, position[1])] = 1.0;
-        let (rank, _, _) = numerical_rank(T.clone());
+        let (rank, _, _) = numerical_rank(&T);
         if rank < n + 2 {
             return Err(OffsetFreeError::TargetRank {
                 rank,

@@ -372,10 +372,11 @@ const BISECTION_CAP: usize = 200;
 /// emptiness tests it made.
 ///
 /// The bisection halves the bracket down to `CHEBYSHEV_BRACKET_REL ·
-/// scale`, at most 44 halvings from a bracket of the size, and at most
-/// [`BISECTION_CAP`]: for a cell of subnormal size the width underflows
-/// to 0 and the bracket stops shrinking once it is one float wide (the
-/// midpoint rounds to an end), so only the cap ends it.
+/// scale`, at most 44 halvings from a bracket of the size, and makes at
+/// most [`BISECTION_CAP`] passes: for a cell smaller than about
+/// `2.5e-311` the width underflows to 0 and the bracket stops shrinking
+/// once it is one float wide (the midpoint rounds to an end), so only the
+/// cap ends it.
 fn refine(
     normals: &[[f64; 2]],
     offsets: &[f64],

@@ -492,13 +492,20 @@ fn the_vertex_bracket_needs_no_bisection_and_keeps_the_centre() {
     }
 }
 
-/// A cell of subnormal size: `CHEBYSHEV_BRACKET_REL · scale` underflows to
-/// 0, so the bisection cannot reach its width and stalls once its bracket
-/// is one float wide (the midpoint rounds to an end). Only the cap of
-/// `refine` ends it: both routes give the square's centre and half its
-/// side (by hand), and the refinement from clarabel's margin makes
-/// 1 + 1 + 1 + 200 + 1 emptiness tests (non-empty at 0, the two ends of
-/// the bracket, the 200 halvings of the cap, the sliver at the end).
+/// A cell so small (size below about `2.5e-311`) that
+/// `CHEBYSHEV_BRACKET_REL · scale` underflows to 0: the bisection cannot
+/// reach its width, and once its bracket is one float wide the midpoint
+/// rounds to an end, so only the cap of `refine` ends it. By hand, the
+/// square of side `1e-320` (an even number of the smallest floats, so its
+/// half is exact) has its centre at half the side and that radius, and its
+/// inner set at that radius is the centre alone, which counts as non-empty:
+/// the bisection stalls with its lower end there, and both routes give
+/// that point as the optimal set (a lower end below it would give two
+/// corners of a small square). The refinement from clarabel's margin makes
+/// 1 + 1 + 1 + 200 + 1 emptiness tests: non-empty at 0, one for each end
+/// of the bracket, the cap's 200 passes (about 12 halve the bracket of
+/// about 2 900 floats; the others test the same end again), the sliver at
+/// the end.
 #[test]
 #[allow(clippy::float_cmp)] // exact values, by hand
 fn a_cell_of_subnormal_size_ends_by_the_bisection_cap() {
@@ -512,6 +519,7 @@ fn a_cell_of_subnormal_size_ends_by_the_bisection_cap() {
         assert_eq!(c.status, QpStatus::Solved);
         assert_eq!(c.centre, [0.5 * side, 0.5 * side]);
         assert_eq!(c.radius, 0.5 * side);
+        assert_eq!(c.optimal_set, [[0.5 * side; 2]; 2]);
     }
     let (normals, offsets) = unit_rows(&H, &t).unwrap();
     let clarabel = chebyshev_centre(&H, &t).unwrap();

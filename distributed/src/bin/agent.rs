@@ -279,6 +279,17 @@ fn decode_stop(sample: Result<Sample, zenoh::Error>) -> Result<Stop, Error> {
     decode(&sample.payload().to_bytes(), "stop")
 }
 
+/// The next time to republish on the fixed `REPUBLISH` schedule that
+/// `due` is on, after `now` (a late wake-up skips the times it missed
+/// rather than moving the schedule).
+fn next_republish(due: tokio::time::Instant, now: tokio::time::Instant) -> tokio::time::Instant {
+    let mut next = due + REPUBLISH;
+    while next <= now {
+        next += REPUBLISH;
+    }
+    next
+}
+
 /// Lockstep: at each step, every other agent's estimate of that step.
 async fn lockstep(a: &mut Agent, links: &Links) -> Result<(), Error> {
     let (id, n) = (a.id, a.n);
@@ -317,7 +328,7 @@ async fn lockstep(a: &mut Agent, links: &Links) -> Result<(), Error> {
                     }
                     if now >= republish {
                         links.publish(&a.sent).await?;
-                        republish = now + REPUBLISH;
+                        republish = next_republish(republish, now);
                     }
                 }
             }
@@ -656,7 +667,7 @@ async fn agent() -> Result<(), Error> {
                 if network.mode == Mode::Lockstep {
                     links.publish(&a.sent).await?;
                 }
-                republish = now + REPUBLISH;
+                republish = next_republish(republish, now);
             }
         }
     }
@@ -677,4 +688,22 @@ async fn agent() -> Result<(), Error> {
     end_pub.put(encode(&end)).await.map_err(Error::zenoh)?;
     session.close().await.map_err(Error::zenoh)?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The republishing keeps the schedule of its first time: the next is
+    /// one `REPUBLISH` on, or the first of its times after a late wake-up.
+    #[test]
+    fn republishing_keeps_a_fixed_schedule() {
+        let t0 = tokio::time::Instant::now();
+        let ms = Duration::from_millis;
+        assert_eq!(REPUBLISH, ms(20));
+        assert_eq!(next_republish(t0, t0), t0 + ms(20));
+        assert_eq!(next_republish(t0, t0 + ms(3)), t0 + ms(20));
+        assert_eq!(next_republish(t0, t0 + ms(20)), t0 + ms(40));
+        assert_eq!(next_republish(t0, t0 + ms(45)), t0 + ms(60));
+    }
 }
