@@ -1,0 +1,86 @@
+#!/bin/sh
+# One shard of the mutation run of docs/verification.md#mutation-testing,
+# in two passes, with its record written to docs/mutants/.
+#
+#   sh docs/mutants/run.sh K [N]        # shard K of N (default 8), round-robin
+#
+# Run from the repository's root, on a clean tree (the record names the
+# commit). Pass 1 runs the unit tests alone (`--lib`, a 30 s minimum
+# timeout): about 6 s a mutant instead of 20-30 s. Pass 2 runs the misses
+# of pass 1 again with the repository's configuration (`--lib --test
+# proofs`). A mutant caught by the unit tests is caught by the full command,
+# which runs them too, so the outcome of a mutant is that of pass 2 where it
+# ran, else that of pass 1.
+#
+# The record, docs/mutants/COMMIT-shard-K.tsv, has one line per mutant of the
+# shard, tab-separated: outcome (caught, missed, unviable, timeout; notrun
+# if the run stopped before it), the pass that decided it (1, 2; 0 if not
+# run) and the mutant's name as `cargo mutants --list` prints it.
+# docs/mutants/summarize.sh counts the records per file or per folder.
+#
+# Environment: IN_PLACE=1 mutates the working tree itself (faster: no copy
+# and no cold build per pass; cargo-mutants restores each file, but do not
+# edit the tree meanwhile); OUT=DIR keeps cargo-mutants' output folders
+# there (default: a folder under ${TMPDIR:-/tmp}).
+set -eu
+K=${1:?usage: sh docs/mutants/run.sh K [N]}
+N=${2:-8}
+[ -f .cargo/mutants.toml ] || { echo "run.sh: run it from the repository's root" >&2; exit 2; }
+if [ -n "$(git status --porcelain --untracked-files=no)" ]; then
+    echo "run.sh: the tree has uncommitted changes; the record would not be of a commit" >&2
+    exit 2
+fi
+C=$(git rev-parse --short=7 HEAD)
+OUT=${OUT:-$(mktemp -d "${TMPDIR:-/tmp}/ccmpc-mutants-XXXXXX")}
+REC=docs/mutants/$C-shard-$K.tsv
+PLACE=""
+[ "${IN_PLACE:-0}" = 1 ] && PLACE="--in-place"
+
+# Pass 1's configuration: the repository's, with the unit tests alone.
+LIB="$OUT/lib.toml"
+awk '/^additional_cargo_test_args = / { print "additional_cargo_test_args = []"; print "additional_cargo_args = [\"--lib\"]"; next }
+     /^minimum_test_timeout = / { print "minimum_test_timeout = 30"; next }
+     { print }' .cargo/mutants.toml > "$LIB"
+grep -q '^additional_cargo_args = \["--lib"\]' "$LIB" || { echo "run.sh: could not derive pass 1's configuration" >&2; exit 2; }
+
+cargo mutants --config "$LIB" --list --shard "$K/$N" --sharding round-robin > "$OUT/list.txt"
+
+# The outcome of each mutant of the list from one or two output folders.
+record() {
+    awk -F '\t' '
+        FILENAME ~ /list\.txt$/ { order[++n] = $0; next }
+        {
+            f = FILENAME; sub(/.*\//, "", f); sub(/\.txt$/, "", f)
+            pass = (FILENAME ~ /\/pass2\//) ? 2 : 1
+            if (pass == 1 || got[$0] == "missed") { got[$0] = f; by[$0] = pass }
+        }
+        END { for (i = 1; i <= n; i++) {
+                  m = order[i]
+                  if (m in got) printf "%s\t%d\t%s\n", got[m], by[m], m
+                  else printf "notrun\t0\t%s\n", m } }
+    ' "$OUT/list.txt" "$@"
+}
+outcomes() { for o in caught missed unviable timeout; do
+    [ -f "$1/mutants.out/$o.txt" ] && printf '%s\n' "$1/mutants.out/$o.txt"; done; }
+
+status=0
+cargo mutants --config "$LIB" $PLACE --shard "$K/$N" --sharding round-robin \
+    -o "$OUT/pass1" || status=$?
+# cargo-mutants exits 2 when a mutant is missed and 3 on a timeout; anything
+# else but 0 means the run itself failed (the baseline, a usage error).
+case $status in 0|2|3) ;; *) echo "run.sh: pass 1 failed ($status); see $OUT/pass1" >&2; exit 1 ;; esac
+# shellcheck disable=SC2046
+record $(outcomes "$OUT/pass1") > "$REC"
+
+MISSED="$OUT/pass1/mutants.out/missed.txt"
+if [ -s "$MISSED" ]; then
+    # One regex that names each miss exactly.
+    RE="^($(sed -e 's/[][\\.+*?(){}|^$]/\\&/g' "$MISSED" | paste -sd '|' -))\$"
+    status=0
+    cargo mutants $PLACE -F "$RE" -o "$OUT/pass2" || status=$?
+    case $status in 0|2|3) ;; *) echo "run.sh: pass 2 failed ($status); see $OUT/pass2" >&2; exit 1 ;; esac
+    # shellcheck disable=SC2046
+    record $(outcomes "$OUT/pass1") $(outcomes "$OUT/pass2") > "$REC"
+fi
+echo "run.sh: $REC"
+sh docs/mutants/summarize.sh "$REC"
