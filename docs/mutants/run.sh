@@ -32,6 +32,7 @@ if [ -n "$(git status --porcelain --untracked-files=no)" ]; then
 fi
 C=$(git rev-parse --short=7 HEAD)
 OUT=${OUT:-$(mktemp -d "${TMPDIR:-/tmp}/ccmpc-mutants-XXXXXX")}
+mkdir -p "$OUT"
 REC=docs/mutants/$C-shard-$K.tsv
 PLACE=""
 [ "${IN_PLACE:-0}" = 1 ] && PLACE="--in-place"
