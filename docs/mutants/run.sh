@@ -35,7 +35,18 @@ OUT=${OUT:-$(mktemp -d "${TMPDIR:-/tmp}/ccmpc-mutants-XXXXXX")}
 mkdir -p "$OUT"
 REC=docs/mutants/$C-shard-$K.tsv
 PLACE=""
-[ "${IN_PLACE:-0}" = 1 ] && PLACE="--in-place"
+if [ "${IN_PLACE:-0}" = 1 ]; then
+    PLACE="--in-place"
+    # A mutant that fails a property test makes proptest write its case to a
+    # regression file of the tree; put those back at the end.
+    git ls-files --others --exclude-standard > "$OUT/untracked-before.txt"
+    restore() {
+        git ls-files -z -- '*proptest-regressions*' | xargs -0 git checkout -q --
+        git ls-files --others --exclude-standard -- '*proptest-regressions*' |
+            grep -vxF -f "$OUT/untracked-before.txt" | while IFS= read -r f; do rm -f -- "$f"; done
+    }
+    trap restore EXIT
+fi
 
 # Pass 1's configuration: the repository's, with the unit tests alone.
 LIB="$OUT/lib.toml"
