@@ -21,7 +21,10 @@
 # Environment: IN_PLACE=1 mutates the working tree itself (faster: no copy
 # and no cold build per pass; cargo-mutants restores each file, but do not
 # edit the tree meanwhile); OUT=DIR keeps cargo-mutants' output folders
-# there (default: a folder under ${TMPDIR:-/tmp}).
+# there (default: a folder under ${TMPDIR:-/tmp}); RECORDS=DIR writes the
+# record there instead of docs/mutants/ (to run this script, from a newer
+# checkout, on a worktree of an older commit: the record is named by the
+# commit of the tree it runs in).
 set -eu
 K=${1:?usage: sh docs/mutants/run.sh K [N]}
 N=${2:-8}
@@ -31,9 +34,11 @@ if [ -n "$(git status --porcelain --untracked-files=no)" ]; then
     exit 2
 fi
 C=$(git rev-parse --short=7 HEAD)
+HERE=$(cd "$(dirname "$0")" && pwd)
 OUT=${OUT:-$(mktemp -d "${TMPDIR:-/tmp}/ccmpc-mutants-XXXXXX")}
-mkdir -p "$OUT"
-REC=docs/mutants/$C-shard-$K.tsv
+RECORDS=${RECORDS:-docs/mutants}
+mkdir -p "$OUT" "$RECORDS"
+REC=$RECORDS/$C-shard-$K.tsv
 PLACE=""
 if [ "${IN_PLACE:-0}" = 1 ]; then
     PLACE="--in-place"
@@ -95,4 +100,4 @@ if [ -s "$MISSED" ]; then
     record $(outcomes "$OUT/pass1") $(outcomes "$OUT/pass2") > "$REC"
 fi
 echo "run.sh: $REC"
-sh docs/mutants/summarize.sh "$REC"
+sh "$HERE/summarize.sh" "$REC"
