@@ -46,7 +46,7 @@ if [ "${IN_PLACE:-0}" = 1 ]; then
     # regression file of the tree; put those back at the end.
     git ls-files --others --exclude-standard > "$OUT/untracked-before.txt"
     restore() {
-        git ls-files -z -- '*proptest-regressions*' | xargs -0 git checkout -q --
+        git ls-files -z -- '*proptest-regressions*' | xargs -0 -r git checkout -q --
         git ls-files --others --exclude-standard -- '*proptest-regressions*' |
             grep -vxF -f "$OUT/untracked-before.txt" | while IFS= read -r f; do rm -f -- "$f"; done
     }
@@ -64,11 +64,11 @@ cargo mutants --config "$LIB" --list --shard "$K/$N" --sharding round-robin > "$
 
 # The outcome of each mutant of the list from one or two output folders.
 record() {
-    awk -F '\t' '
-        FILENAME ~ /list\.txt$/ { order[++n] = $0; next }
+    awk -F '\t' -v list="$OUT/list.txt" -v pass2="$OUT/pass2/" '
+        FILENAME == list { order[++n] = $0; next }
         {
             f = FILENAME; sub(/.*\//, "", f); sub(/\.txt$/, "", f)
-            pass = (FILENAME ~ /\/pass2\//) ? 2 : 1
+            pass = (index(FILENAME, pass2) == 1) ? 2 : 1
             if (pass == 1 || got[$0] == "missed") { got[$0] = f; by[$0] = pass }
         }
         END { for (i = 1; i <= n; i++) {

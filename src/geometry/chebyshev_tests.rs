@@ -512,17 +512,14 @@ fn a_cell_of_subnormal_size_ends_by_the_bisection_cap() {
     let side = 1e-320;
     let H = DMatrix::from_row_slice(4, 2, &[1.0, 0.0, -1.0, 0.0, 0.0, 1.0, 0.0, -1.0]);
     let t = DVector::from_vec(vec![side, 0.0, side, 0.0]);
-    for c in [
-        chebyshev_centre(&H, &t).unwrap(),
-        chebyshev_centre_fast(&H, &t).unwrap(),
-    ] {
+    let clarabel = chebyshev_centre(&H, &t).unwrap();
+    for c in [&clarabel, &chebyshev_centre_fast(&H, &t).unwrap()] {
         assert_eq!(c.status, QpStatus::Solved);
         assert_eq!(c.centre, [0.5 * side, 0.5 * side]);
         assert_eq!(c.radius, 0.5 * side);
         assert_eq!(c.optimal_set, [[0.5 * side; 2]; 2]);
     }
     let (normals, offsets) = unit_rows(&H, &t).unwrap();
-    let clarabel = chebyshev_centre(&H, &t).unwrap();
     let mut out = clarabel.clone();
     let tests = refine(&normals, &offsets, &[CHEBYSHEV_LP_BRACKET_REL], &mut out).unwrap();
     assert_eq!(tests, 1 + 1 + 1 + BISECTION_CAP + 1);
