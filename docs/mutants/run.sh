@@ -24,7 +24,10 @@
 # there (default: a folder under ${TMPDIR:-/tmp}); RECORDS=DIR writes the
 # record there instead of docs/mutants/ (to run this script, from a newer
 # checkout, on a worktree of an older commit: the record is named by the
-# commit of the tree it runs in).
+# commit of the tree it runs in); RESUME=1 takes pass 1's outcomes from the
+# shard's record, if there is one, instead of running pass 1 again (to finish
+# a shard whose pass 2 was cut off: the record is written when pass 1 ends,
+# and pass 2 runs again whole).
 set -eu
 K=${1:?usage: sh docs/mutants/run.sh K [N]}
 N=${2:-8}
@@ -80,12 +83,29 @@ record() {
 outcomes() { for o in caught missed unviable timeout; do
     [ -f "$1/mutants.out/$o.txt" ] && printf '%s\n' "$1/mutants.out/$o.txt"; done; }
 
-status=0
-cargo mutants --config "$LIB" $PLACE --shard "$K/$N" --sharding round-robin \
-    -o "$OUT/pass1" || status=$?
-# cargo-mutants exits 2 when a mutant is missed and 3 on a timeout; anything
-# else but 0 means the run itself failed (the baseline, a usage error).
-case $status in 0|2|3) ;; *) echo "run.sh: pass 1 failed ($status); see $OUT/pass1" >&2; exit 1 ;; esac
+if [ "${RESUME:-0}" = 1 ] && [ -f "$REC" ]; then
+    # Pass 1's outcome lists from the record: a mutant that pass 2 decided
+    # was a miss of pass 1. The record must be of this very list, and whole.
+    cut -f 3 "$REC" | cmp -s - "$OUT/list.txt" ||
+        { echo "run.sh: $REC does not list the mutants of shard $K/$N of this tree" >&2; exit 2; }
+    if cut -f 1 "$REC" | grep -qx notrun; then
+        echo "run.sh: $REC has mutants that pass 1 did not run; run the shard without RESUME" >&2
+        exit 2
+    fi
+    mkdir -p "$OUT/pass1/mutants.out"
+    for o in caught missed unviable timeout; do
+        awk -F '\t' -v o="$o" '($2 == 2 ? "missed" : $1) == o { print $3 }' "$REC" \
+            > "$OUT/pass1/mutants.out/$o.txt"
+    done
+    echo "run.sh: pass 1's outcomes from $REC"
+else
+    status=0
+    cargo mutants --config "$LIB" $PLACE --shard "$K/$N" --sharding round-robin \
+        -o "$OUT/pass1" || status=$?
+    # cargo-mutants exits 2 when a mutant is missed and 3 on a timeout; anything
+    # else but 0 means the run itself failed (the baseline, a usage error).
+    case $status in 0|2|3) ;; *) echo "run.sh: pass 1 failed ($status); see $OUT/pass1" >&2; exit 1 ;; esac
+fi
 # shellcheck disable=SC2046
 record $(outcomes "$OUT/pass1") > "$REC"
 
