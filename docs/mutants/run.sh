@@ -80,7 +80,9 @@ record() {
                   else printf "notrun\t0\t%s\n", m } }
     ' "$OUT/list.txt" "$@"
 }
-outcomes() { for o in caught missed unviable timeout; do
+# The outcomes that cargo-mutants writes a list of, one file each.
+OUTCOMES="caught missed unviable timeout"
+outcomes() { for o in $OUTCOMES; do
     [ -f "$1/mutants.out/$o.txt" ] && printf '%s\n' "$1/mutants.out/$o.txt"; done; }
 
 if [ "${RESUME:-0}" = 1 ] && [ -f "$REC" ]; then
@@ -93,12 +95,15 @@ if [ "${RESUME:-0}" = 1 ] && [ -f "$REC" ]; then
         exit 2
     fi
     mkdir -p "$OUT/pass1/mutants.out"
-    for o in caught missed unviable timeout; do
+    for o in $OUTCOMES; do
         awk -F '\t' -v o="$o" '($2 == 2 ? "missed" : $1) == o { print $3 }' "$REC" \
             > "$OUT/pass1/mutants.out/$o.txt"
     done
     echo "run.sh: pass 1's outcomes from $REC"
 else
+    if [ "${RESUME:-0}" = 1 ]; then
+        echo "run.sh: RESUME=1 but no record $REC yet; running pass 1" >&2
+    fi
     status=0
     cargo mutants --config "$LIB" $PLACE --shard "$K/$N" --sharding round-robin \
         -o "$OUT/pass1" || status=$?
