@@ -127,6 +127,7 @@ pub mod eq17_closed_form_bound;
 pub mod prop2_positive_definite;
 
 pub mod ext_offset_free;
+pub mod ext_safeguard;
 pub mod ext_soft_constraints;
 
 pub mod campaign;

@@ -41,9 +41,11 @@
 //! between steps.
 
 mod parts;
+mod safeguard;
 mod settings;
 mod types;
 
+pub use safeguard::{RecursiveInput, RELAX_GAP, TAIL_STEPS};
 pub use settings::CcmpcSettings;
 pub use types::{ControllerError, Plan, StepInput, StepOutcome, StepReport};
 
@@ -64,6 +66,7 @@ use crate::eq15_disturbance_covariance::DisturbanceModel;
 use crate::eq16_error_covariance::StackedNoise;
 use crate::eq17_closed_form_bound::{block_bound, PositionRows};
 use crate::ext_offset_free::DisturbancePolicy;
+use crate::ext_safeguard::{Safeguard, SafeguardModel};
 use crate::ext_tightening::bonferroni::KappaCache;
 use crate::ext_tightening::risk_allocation::{allocate, Trial};
 use crate::ext_tightening::{individual, positions, RowMoments, Tightening};
@@ -117,6 +120,11 @@ struct Constant {
     /// Cholesky factorisation of the Hessian `P` of (11) (certified in
     /// [`Ccmpc::new`]), for the unconstrained optimum.
     P_cholesky: nalgebra::Cholesky<f64, nalgebra::Dyn>,
+    /// Degrees of freedom `(n + p) N_p` of (13).
+    dof: usize,
+    /// Extension: the safeguard's data under
+    /// [`crate::ext_safeguard::Safeguard::Recursive`], else `None`.
+    safeguard: Option<SafeguardModel>,
     /// Extension: `G_δ` of [`feedforward_matrix`] under
     /// [`DisturbancePolicy::Feedforward`] ([`crate::ext_offset_free`]),
     /// else `None`.
@@ -211,10 +219,23 @@ impl<B: QpBackend> Ccmpc<B> {
         } else {
             None
         };
+        let safeguard = match settings.safeguard {
+            Safeguard::None => None,
+            Safeguard::Recursive => Some(SafeguardModel::new(
+                plant,
+                &prediction,
+                &cost.P,
+                (&settings.Q_step, &settings.R_step),
+                settings.disturbance,
+            )?),
+        };
+        let dof = degrees_of_freedom(n, model.p(), N_p);
         let data = Constant {
+            dof,
+            safeguard,
             G_delta,
             fixed_kappa,
-            alpha: alpha(degrees_of_freedom(n, model.p(), N_p), settings.P)?,
+            alpha: alpha(dof, settings.P)?,
             plant: plant.clone(),
             settings,
             prediction,
@@ -443,7 +464,7 @@ impl<B: QpBackend> Ccmpc<B> {
 
         // (10) with (12): H_{i,u} G_u U ≤ θ_{i,u} − H_{i,u} F x̂ + b.
         let rows = s * N_p;
-        if self.qp.h.len() != rows + 2 * m * N_p {
+        if self.qp.h.len() != rows + 2 * m * N_p || self.qp.q.len() != m * N_p {
             self.qp = qp_with_input_rows(&d.cost.P, &d.input, rows)?;
         }
         let free_pos = stacked_positions(&free, layout, N_p);
@@ -514,6 +535,7 @@ impl<B: QpBackend> Ccmpc<B> {
             iterations: sol.iterations + soft_iterations,
             sigma_Xi_min_eigenvalue_bound: lmin,
             risk_allocation,
+            safeguard: None,
         })
     }
 }

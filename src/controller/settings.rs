@@ -7,6 +7,7 @@ use crate::eq10_problem::InputSet;
 use crate::eq11_cost::CostWeights;
 use crate::eq13_chi_squared::alpha;
 use crate::ext_offset_free::DisturbancePolicy;
+use crate::ext_safeguard::{Safeguard, SafeguardError};
 use crate::ext_soft_constraints::SoftWeights;
 use crate::ext_tightening::{RiskAllocationSettings, Tightening};
 use crate::linalg::{check_shape, check_vec_len};
@@ -41,6 +42,17 @@ pub struct CcmpcSettings {
     /// enters the prediction ([`crate::ext_offset_free`]; default
     /// [`DisturbancePolicy::Paper`], through `μ_Δ` of (15) only).
     pub disturbance: DisturbancePolicy,
+    /// Extension beyond the paper: whether the closed loop is made safe by
+    /// construction ([`crate::ext_safeguard`]; default [`Safeguard::None`],
+    /// the paper's problem). With [`Safeguard::Recursive`] the agent steps
+    /// by [`Ccmpc::step_recursive`](super::Ccmpc::step_recursive).
+    pub safeguard: Safeguard,
+    /// Extension beyond the paper: the safety radius `r ≥ 0` of
+    /// [`Safeguard::Recursive`], m (default 0): each bisector of the cells
+    /// of the plans is retracted by `r` besides its stochastic back-off, so
+    /// that two agents in their cells are at least `2 r` apart (ignored
+    /// without the safeguard).
+    pub safety_radius: f64,
 }
 
 impl Default for CcmpcSettings {
@@ -56,6 +68,8 @@ impl Default for CcmpcSettings {
             risk_allocation: RiskAllocationSettings::default(),
             soften: None,
             disturbance: DisturbancePolicy::Paper,
+            safeguard: Safeguard::None,
+            safety_radius: 0.0,
         }
     }
 }
@@ -146,6 +160,23 @@ impl CcmpcSettings {
         self
     }
 
+    /// Extension beyond the paper: sets the safeguard
+    /// ([`crate::ext_safeguard`]) and its safety radius `r` (m).
+    ///
+    /// # Example
+    /// ```
+    /// use ccmpc::{ext_safeguard::Safeguard, CcmpcSettings};
+    /// let s = CcmpcSettings::default().with_safeguard(Safeguard::Recursive, 0.5);
+    /// assert_eq!((s.safeguard, s.safety_radius), (Safeguard::Recursive, 0.5));
+    /// assert_eq!(CcmpcSettings::default().safeguard, Safeguard::None);
+    /// ```
+    #[must_use]
+    pub fn with_safeguard(mut self, safeguard: Safeguard, safety_radius: f64) -> Self {
+        self.safeguard = safeguard;
+        self.safety_radius = safety_radius;
+        self
+    }
+
     /// Checks the settings against a model with `n` states and `m` inputs.
     ///
     /// # Errors
@@ -162,6 +193,12 @@ impl CcmpcSettings {
         self.risk_allocation.validate()?;
         if let Some(w) = &self.soften {
             w.validate()?;
+        }
+        if !(self.safety_radius.is_finite() && self.safety_radius >= 0.0) {
+            return Err(SafeguardError::SafetyRadius {
+                value: self.safety_radius,
+            }
+            .into());
         }
         Ok(())
     }

@@ -6,6 +6,7 @@ use thiserror::Error;
 use crate::eq10_problem::ObjectivePoint;
 use crate::eq11_cost::CostError;
 use crate::eq13_chi_squared::ChanceError;
+use crate::ext_safeguard::{SafeguardError, SafeguardReport};
 use crate::ext_soft_constraints::SoftError;
 use crate::ext_tightening::{RiskAllocationReport, TighteningError};
 use crate::geometry::GeometryError;
@@ -72,6 +73,19 @@ pub enum ControllerError {
     /// or could not be applied ([`crate::ext_soft_constraints`]).
     #[error("softening the cell rows: {0}")]
     Soft(#[from] SoftError),
+    /// Extension beyond the paper: the safeguard
+    /// ([`super::CcmpcSettings::safeguard`]) cannot be built for this
+    /// controller ([`crate::ext_safeguard`]).
+    #[error(transparent)]
+    Safeguard(#[from] SafeguardError),
+    /// Extension beyond the paper: [`super::Ccmpc::step_recursive`] on a
+    /// controller whose settings have `safeguard = "none"`.
+    #[error("a recursive step needs a controller with safeguard = \"recursive\" (found \"none\")")]
+    SafeguardOff,
+    /// Extension beyond the paper: a safeguarded step could not be posed
+    /// (its back-off for the tightening policy).
+    #[error("the safeguarded step: {0}")]
+    SafeguardStep(String),
 }
 
 /// What one control step needs to know (§3.2).
@@ -133,6 +147,18 @@ pub enum StepOutcome {
         /// for the unit normals of a polygon's rows.
         max_slack: f64,
     },
+    /// Extension beyond the paper (`safeguard = "recursive"`,
+    /// [`super::Ccmpc::step_recursive`]): the full back-off admitted no
+    /// plan, so the back-offs were scaled down to the largest feasible
+    /// level and that problem solved: apply `plan.u`, a plan whose
+    /// constraints hold at the confidence `confidence < P`
+    /// ([`crate::ext_safeguard::SafeguardReport`]).
+    Relaxed {
+        /// The optimum of the relaxed problem.
+        plan: Plan,
+        /// `P_k`, the confidence of its back-off.
+        confidence: f64,
+    },
     /// The back end stopped without an optimum or a proof of infeasibility
     /// (iteration limit, numerical error, reduced accuracy) — of the QP
     /// (10), or of its softened version when it was softened.
@@ -150,7 +176,9 @@ impl StepOutcome {
     #[must_use]
     pub fn plan(&self) -> Option<&Plan> {
         match self {
-            StepOutcome::Optimal(p) | StepOutcome::Softened { plan: p, .. } => Some(p),
+            StepOutcome::Optimal(p)
+            | StepOutcome::Softened { plan: p, .. }
+            | StepOutcome::Relaxed { plan: p, .. } => Some(p),
             _ => None,
         }
     }
@@ -162,7 +190,9 @@ impl StepOutcome {
     #[must_use]
     pub fn status(&self) -> QpStatus {
         match self {
-            StepOutcome::Optimal(_) | StepOutcome::Softened { .. } => QpStatus::Solved,
+            StepOutcome::Optimal(_)
+            | StepOutcome::Softened { .. }
+            | StepOutcome::Relaxed { .. } => QpStatus::Solved,
             StepOutcome::Infeasible { status } | StepOutcome::SolverFailed { status, .. } => {
                 *status
             }
@@ -171,10 +201,10 @@ impl StepOutcome {
 
     /// A short name of the outcome, as reports print it: `"solved"` for
     /// [`StepOutcome::Optimal`], `"softened"` for
-    /// [`StepOutcome::Softened`], and otherwise the status's own
-    /// [`Display`](std::fmt::Display) text (`"infeasible"`,
-    /// `"max_iterations"`, …). Every outcome but `Softened` is labelled
-    /// `self.status().to_string()`.
+    /// [`StepOutcome::Softened`], `"relaxed"` for [`StepOutcome::Relaxed`],
+    /// and otherwise the status's own [`Display`](std::fmt::Display) text
+    /// (`"infeasible"`, `"max_iterations"`, …). Every outcome but `Softened`
+    /// and `Relaxed` is labelled `self.status().to_string()`.
     ///
     /// # Example
     /// ```
@@ -188,6 +218,7 @@ impl StepOutcome {
         match self {
             StepOutcome::Optimal(_) => "solved",
             StepOutcome::Softened { .. } => "softened",
+            StepOutcome::Relaxed { .. } => "relaxed",
             StepOutcome::Infeasible { status } | StepOutcome::SolverFailed { status, .. } => {
                 status.label()
             }
@@ -219,4 +250,7 @@ pub struct StepReport {
     /// the allocation used and the QP solves it took
     /// ([`RiskAllocationReport::iterations`]); `None` for the other policies.
     pub risk_allocation: Option<RiskAllocationReport>,
+    /// Extension beyond the paper: what the safeguard made of the step
+    /// ([`super::Ccmpc::step_recursive`]); `None` for the paper's step.
+    pub safeguard: Option<SafeguardReport>,
 }

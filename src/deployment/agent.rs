@@ -24,7 +24,9 @@ use crate::controller::{
 };
 use crate::eq03_observer::ObserverError;
 use crate::eq05_estimate_dynamics::{estimate_step, estimate_step_feedforward};
+use crate::controller::RecursiveInput;
 use crate::eq10_problem::ObjectivePoint;
+use crate::ext_safeguard::{NominalState, Safeguard};
 use crate::ext_offset_free::{
     AugmentedMean, DisturbancePolicy, OffsetFreeError, SteadyStateTarget, TargetMap,
 };
@@ -138,6 +140,12 @@ pub struct AgentStep {
     /// offset-free disturbance policy, whose `(x_s, u_s)` is
     /// [`AgentStep::objective`] (`None` under the paper's policy).
     pub steady_state: Option<SteadyStateTarget>,
+    /// Extension beyond the paper (`safeguard = "recursive"`): the cell the
+    /// step kept the agent's next true position in, before back-off: `W`
+    /// and the bisectors of the references for `k + 1`
+    /// ([`crate::ext_safeguard::SafeguardReport::first_cell`]); `None` for
+    /// the paper's step, whose cell is the Voronoi cell it was given.
+    pub safe_cell: Option<ConvexPolygon>,
 }
 
 impl AgentStep {
@@ -153,6 +161,7 @@ impl AgentStep {
 pub(crate) struct Pending {
     moments: ErrorMoments,
     last_plan: Option<(DVector<f64>, usize)>,
+    nominal: Option<(NominalState, Vec<[f64; 2]>)>,
 }
 
 /// One agent of a deployment: its CCMPC, its error moments, its last
@@ -173,6 +182,9 @@ pub struct DeploymentAgent<B: QpBackend = ClarabelBackend> {
     wind_factor: Option<nalgebra::Cholesky<f64, nalgebra::Dyn>>,
     /// The steady-state target map of an offset-free disturbance policy.
     target_map: Option<TargetMap>,
+    /// Extension beyond the paper (`safeguard = "recursive"`): the nominal
+    /// state and the reference of the next step (`None` before the first).
+    nominal: Option<(NominalState, Vec<[f64; 2]>)>,
 }
 
 impl DeploymentAgent<ClarabelBackend> {
@@ -250,6 +262,7 @@ impl<B: QpBackend> DeploymentAgent<B> {
             estimator_bias,
             wind_factor,
             target_map,
+            nominal: None,
         })
     }
 
@@ -385,6 +398,102 @@ impl<B: QpBackend> DeploymentAgent<B> {
         Ok(step)
     }
 
+    /// Extension beyond the paper (`safeguard = "recursive"`,
+    /// [`crate::ext_safeguard`]): the agent's reference for its next step,
+    /// `w(k + l | k − 1)` for `l = 1 … N_p` (its last plan's mean true
+    /// positions shifted and extended at rest), which its neighbours' cells
+    /// are built from; before its first step, its estimated position
+    /// `x_hat` at every step.
+    ///
+    /// # Errors
+    /// [`AgentError::Controller`] for an estimate of the wrong length.
+    pub fn reference(&self, x_hat: &DVector<f64>) -> Result<Vec<[f64; 2]>, AgentError> {
+        if let Some((_, r)) = &self.nominal {
+            return Ok(r.clone());
+        }
+        let model = self.ctrl.plant().model();
+        check_vec_len("x_hat", x_hat, model.n()).map_err(ControllerError::from)?;
+        let layout = model.layout();
+        let p = [x_hat[layout.x_index()], x_hat[layout.y_index()]];
+        Ok(vec![p; self.ctrl.settings().N_p])
+    }
+
+    /// Extension beyond the paper: the nominal state `z(k)` and deviation
+    /// mean of the next step under `safeguard = "recursive"` (`None`
+    /// before the first step).
+    #[must_use]
+    pub fn nominal(&self) -> Option<&NominalState> {
+        self.nominal.as_ref().map(|(s, _)| s)
+    }
+
+    /// Extension beyond the paper: one safeguarded control step in a fleet
+    /// ([`crate::ext_safeguard`], [`Ccmpc::step_recursive`]): the objective
+    /// from `cell` (the Voronoi cell (6) of the estimates, as
+    /// [`DeploymentAgent::control`]), the constraints from the region `W`
+    /// and `neighbours`, per horizon step the references of the agents
+    /// whose bisector bounds the agent's cell of the plans, among
+    /// `n_agents` agents. [`crate::Fleet::round`] gathers them.
+    ///
+    /// # Errors
+    /// As [`DeploymentAgent::control`];
+    /// [`ControllerError::SafeguardOff`] for a controller without the
+    /// safeguard. The agent is unchanged then.
+    pub fn control_recursive(
+        &mut self,
+        x_hat: &DVector<f64>,
+        cell: &ConvexPolygon,
+        region: &ConvexPolygon,
+        neighbours: &[Vec<[f64; 2]>],
+        n_agents: usize,
+        mu_d: &DVector<f64>,
+    ) -> Result<AgentStep, AgentError> {
+        let (step, pending) =
+            self.prepare_with(x_hat, cell, mu_d, Some((region, neighbours, n_agents)))?;
+        self.commit(pending);
+        Ok(step)
+    }
+
+    /// The safeguard's fallback when its back end fails: the next input of
+    /// the last nominal plan (`v + K (x̂ − z)`, clipped) while it lasts, the
+    /// nominal state advanced with it and the reference shifted; else as
+    /// [`shift_previous_plan`] with the nominal state restarted at `x̂`.
+    fn shift_nominal(
+        &self,
+        plan: &mut Option<(DVector<f64>, usize)>,
+        nominal: &mut Option<(NominalState, Vec<[f64; 2]>)>,
+        x_hat: &DVector<f64>,
+        input: &StepInput<'_>,
+    ) -> Result<(DVector<f64>, AppliedInput), ControllerError> {
+        let (m, N_p) = (self.ctrl.plant().model().m(), self.ctrl.settings().N_p);
+        let model = self.ctrl.plant().model();
+        if let (Some((V, shift)), Some((state, reference)), Some(sg)) =
+            (plan.as_mut(), nominal.as_mut(), self.ctrl.safeguard_model())
+        {
+            if *shift + 1 < N_p {
+                *shift += 1;
+                let v = V.rows(m * *shift, m).into_owned();
+                let u = &v + &sg.K * (x_hat - &state.z);
+                let u = u.zip_map(&self.ctrl.settings().u_max, |v, b| v.clamp(-b, b));
+                state.mu_e = &sg.A_K * &state.mu_e;
+                state.z = model.A() * &state.z + model.B() * &v;
+                reference.remove(0);
+                let last = reference[reference.len() - 1];
+                reference.push(last);
+                return Ok((u, AppliedInput::ShiftedPlan(*shift)));
+            }
+        }
+        *nominal = Some((NominalState::start(x_hat), Vec::new()));
+        let (u, applied) = shift_previous_plan(plan, &self.ctrl, input)?;
+        // The restarted nominal state has no plan: its reference is its
+        // position held.
+        if let Some((state, reference)) = nominal.as_mut() {
+            state.z = model.A() * x_hat + model.B() * &u;
+            let layout = model.layout();
+            *reference = vec![[state.z[layout.x_index()], state.z[layout.y_index()]]; N_p];
+        }
+        Ok((u, applied))
+    }
+
     /// [`DeploymentAgent::control`] without its last move: the step, and
     /// the moments and last plan the agent will hold once it is committed.
     /// The controller's caches (covariance, QP buffer, warm start) are
@@ -394,6 +503,23 @@ impl<B: QpBackend> DeploymentAgent<B> {
         x_hat: &DVector<f64>,
         cell: &ConvexPolygon,
         mu_d: &DVector<f64>,
+    ) -> Result<(AgentStep, Pending), AgentError> {
+        if self.ctrl.settings().safeguard == Safeguard::Recursive {
+            // One agent alone: its cell is a fixed region.
+            let none = vec![Vec::new(); self.ctrl.settings().N_p];
+            return self.prepare_with(x_hat, cell, mu_d, Some((cell, &none, 1)));
+        }
+        self.prepare_with(x_hat, cell, mu_d, None)
+    }
+
+    /// [`DeploymentAgent::prepare`], or with `recursive = (W, neighbours'
+    /// references per horizon step, agents)` the safeguarded step.
+    pub(crate) fn prepare_with(
+        &mut self,
+        x_hat: &DVector<f64>,
+        cell: &ConvexPolygon,
+        mu_d: &DVector<f64>,
+        recursive: Option<(&ConvexPolygon, &[Vec<[f64; 2]>], usize)>,
     ) -> Result<(AgentStep, Pending), AgentError> {
         let disturbance = self.ctrl.settings().disturbance;
         if disturbance == DisturbancePolicy::Estimated && self.target_map.is_none() {
@@ -433,17 +559,58 @@ impl<B: QpBackend> DeploymentAgent<B> {
             moments_prev: &moments_prev,
         };
         let started = Instant::now();
-        let report = self.ctrl.step(&input)?;
+        let mut nominal = self.nominal.clone();
+        let report = match recursive {
+            None => self.ctrl.step(&input)?,
+            Some((region, neighbours, n_agents)) => {
+                if self.ctrl.settings().safeguard != Safeguard::Recursive {
+                    return Err(ControllerError::SafeguardOff.into());
+                }
+                let reference = self.reference(x_hat)?;
+                let state = match &self.nominal {
+                    Some((state, _)) => state.clone(),
+                    None => NominalState::start(x_hat),
+                };
+                self.ctrl.step_recursive(&RecursiveInput {
+                    x_hat,
+                    nominal: &state,
+                    region,
+                    reference: &reference,
+                    neighbours,
+                    n_agents,
+                    objective: &objective,
+                    mu_d,
+                    moments_prev: &moments_prev,
+                })?
+            }
+        };
         let solve_time = started.elapsed();
+        let mut safe_cell = None;
+        if let Some(sg) = &report.safeguard {
+            nominal = Some((sg.next.clone(), sg.reference_next.clone()));
+            let (h, theta) = &sg.first_cell;
+            let H = DMatrix::from_fn(h.len(), 2, |r, c| h[r][c]);
+            safe_cell = ConvexPolygon::from_halfplanes(&H, &DVector::from_column_slice(theta)).ok();
+        }
         let (u, applied, last_plan) = match report.outcome.plan() {
-            // An optimal plan, or a softened one (only a controller with
-            // softening returns it).
+            // An optimal plan, or a softened or relaxed one (only a
+            // controller with softening or the safeguard returns those).
             Some(plan) => {
                 let applied = match report.outcome {
                     StepOutcome::Softened { .. } => AppliedInput::Softened,
+                    StepOutcome::Relaxed { .. } => AppliedInput::Relaxed,
                     _ => AppliedInput::Optimal,
                 };
                 (plan.u.clone(), applied, Some((plan.U.clone(), 0)))
+            }
+            None if recursive.is_some() => {
+                // The safeguard's back end failed: the shifted nominal plan
+                // is the candidate of the induction, so the nominal state
+                // advances with it.
+                let mut last_plan = self.last_plan.clone();
+                let (u, applied) =
+                    self.shift_nominal(&mut last_plan, &mut nominal, x_hat, &input)?;
+                (u, applied, last_plan)
             }
             None => match self.policies.infeasible {
                 InfeasiblePolicy::ShiftPreviousPlan | InfeasiblePolicy::Soften => {
@@ -479,14 +646,23 @@ impl<B: QpBackend> DeploymentAgent<B> {
             solve_time,
             predicted_estimate,
             steady_state,
+            safe_cell,
         };
-        Ok((step, Pending { moments, last_plan }))
+        Ok((
+            step,
+            Pending {
+                moments,
+                last_plan,
+                nominal,
+            },
+        ))
     }
 
     /// Makes a prepared step the agent's state.
     pub(crate) fn commit(&mut self, pending: Pending) {
         self.moments = pending.moments;
         self.last_plan = pending.last_plan;
+        self.nominal = pending.nominal;
     }
 
     /// The objective point of the [`TargetPolicy`] at the centre `c`:

@@ -9,6 +9,7 @@ use thiserror::Error;
 use super::agent::{AgentError, AgentStep, DeploymentAgent};
 use crate::eq02_discretisation::DiscreteModel;
 use crate::eq06_voronoi_cell::{voronoi_partition, TieGroup, VoronoiCell};
+use crate::ext_safeguard::{reference_neighbours, Safeguard};
 use crate::geometry::{ConvexPolygon, GeometryError};
 use crate::linalg::{check_finite_vec, check_vec_len, InputError};
 use crate::qp::{ClarabelBackend, QpBackend};
@@ -40,6 +41,17 @@ pub enum FleetError {
     /// coordinate the triangulation refuses).
     #[error(transparent)]
     Geometry(#[from] GeometryError),
+    /// Extension beyond the paper: the agents with `safeguard =
+    /// "recursive"` exchange plans of one horizon, and this one's differs.
+    #[error("agent {agent}: safeguard = \"recursive\" needs one horizon for the fleet: N_p = {found}, expected {expected} (the first safeguarded agent's)")]
+    SafeguardHorizon {
+        /// The agent.
+        agent: usize,
+        /// Its horizon.
+        found: usize,
+        /// The first safeguarded agent's.
+        expected: usize,
+    },
     /// An agent's control step could not be taken.
     #[error("agent {agent}: {source}")]
     Agent {
@@ -158,14 +170,21 @@ impl<B: QpBackend + Send> Fleet<B> {
         }
         let partition = voronoi_partition(&self.region, &positions)?;
         let cells = partition.cells;
-        let prepare = |((agent, cell), x_hat): ((&mut DeploymentAgent<B>, &VoronoiCell), _)| {
-            agent.prepare(x_hat, &cell.polygon, mu_d)
+        let neighbours = self.plan_neighbours(estimates)?;
+        let region = &self.region;
+        let prepare = |(((agent, cell), x_hat), nb): (
+            ((&mut DeploymentAgent<B>, &VoronoiCell), _),
+            &Option<Vec<Vec<[f64; 2]>>>,
+        )| match nb {
+            Some(nb) => agent.prepare_with(x_hat, &cell.polygon, mu_d, Some((region, nb, n_agents))),
+            None => agent.prepare(x_hat, &cell.polygon, mu_d),
         };
         let prepared: Vec<Result<_, AgentError>> = if crate::parallel::on_caller() {
             self.agents
                 .iter_mut()
                 .zip(cells.iter())
                 .zip(estimates.iter())
+                .zip(neighbours.iter())
                 .map(prepare)
                 .collect()
         } else {
@@ -173,6 +192,7 @@ impl<B: QpBackend + Send> Fleet<B> {
                 .par_iter_mut()
                 .zip(cells.par_iter())
                 .zip(estimates.par_iter())
+                .zip(neighbours.par_iter())
                 .map(prepare)
                 .collect()
         };
@@ -192,6 +212,61 @@ impl<B: QpBackend + Send> Fleet<B> {
             estimate_outside_region,
             ties: partition.ties,
         })
+    }
+}
+
+impl<B: QpBackend + Send> Fleet<B> {
+    /// Extension beyond the paper (`safeguard = "recursive"`): per agent
+    /// with the safeguard, per horizon step `l`, the references
+    /// `w_j(k + l | k − 1)` of the agents whose bisector bounds its cell of
+    /// the plans ([`crate::ext_safeguard::reference_neighbours`]); `None`
+    /// for an agent without the safeguard. Every agent's reference is its
+    /// [`DeploymentAgent::reference`] (an agent without the safeguard: its
+    /// estimated position held).
+    fn plan_neighbours(
+        &self,
+        estimates: &[DVector<f64>],
+    ) -> Result<Vec<Option<Vec<Vec<[f64; 2]>>>>, FleetError> {
+        let guarded: Vec<bool> = self
+            .agents
+            .iter()
+            .map(|a| a.controller().settings().safeguard == Safeguard::Recursive)
+            .collect();
+        let Some(first) = guarded.iter().position(|&g| g) else {
+            return Ok(vec![None; self.agents.len()]);
+        };
+        let N_p = self.agents[first].controller().settings().N_p;
+        let mut refs = Vec::with_capacity(self.agents.len());
+        for (i, (agent, x_hat)) in self.agents.iter().zip(estimates).enumerate() {
+            let found = agent.controller().settings().N_p;
+            if guarded[i] && found != N_p {
+                return Err(FleetError::SafeguardHorizon {
+                    agent: i,
+                    found,
+                    expected: N_p,
+                });
+            }
+            let mut r = agent
+                .reference(x_hat)
+                .map_err(|source| FleetError::Agent { agent: i, source })?;
+            r.resize(N_p, *r.last().unwrap_or(&[0.0, 0.0]));
+            refs.push(r);
+        }
+        let per_step: Vec<Vec<Vec<usize>>> = (0..N_p)
+            .map(|l| {
+                let points: Vec<[f64; 2]> = refs.iter().map(|r| r[l]).collect();
+                reference_neighbours(&points)
+            })
+            .collect();
+        Ok((0..self.agents.len())
+            .map(|i| {
+                guarded[i].then(|| {
+                    (0..N_p)
+                        .map(|l| per_step[l][i].iter().map(|&j| refs[j][l]).collect())
+                        .collect()
+                })
+            })
+            .collect())
     }
 }
 

@@ -109,4 +109,8 @@ pub enum AppliedInput {
     /// an infeasible QP ([`crate::StepOutcome::Softened`],
     /// [`InfeasiblePolicy::Soften`]).
     Softened,
+    /// Extension beyond the paper (`safeguard = "recursive"`): the first
+    /// input of the optimum of the problem relaxed to its largest feasible
+    /// confidence ([`crate::StepOutcome::Relaxed`]).
+    Relaxed,
 }

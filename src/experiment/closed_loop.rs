@@ -349,7 +349,10 @@ fn vehicle_step(
         plan: step.plan().map(|p| p.U.as_slice().to_vec()),
         solve_us: step.solve_time.as_secs_f64() * 1e6,
         mean_backoff: -mean_or_zero(&step.report.tightening),
-        cell: cell.vertices().to_vec(),
+        cell: step
+            .safe_cell
+            .as_ref()
+            .map_or_else(|| cell.vertices().to_vec(), |c| c.vertices().to_vec()),
     };
     VehicleStep {
         row,
@@ -401,7 +404,10 @@ fn outer_step(
             i,
             v,
             &laws,
-            (&cells[i].polygon, steps[i].centre.centre),
+            (
+                steps[i].safe_cell.as_ref().unwrap_or(&cells[i].polygon),
+                steps[i].centre.centre,
+            ),
         )
     };
     let flights: Vec<VehicleFlight> = if crate::parallel::on_caller() {

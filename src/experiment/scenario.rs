@@ -13,6 +13,7 @@ pub use crate::deployment::{CentreRoute, InfeasiblePolicy, MuEpsPolicy, TargetPo
 use crate::eq03_observer::LqeWeights;
 use crate::ext_offset_free::{self, DisturbancePolicy};
 use crate::ext_soft_constraints::SoftWeights;
+use crate::ext_safeguard::Safeguard;
 use crate::ext_tightening::{RiskAllocationSettings, Tightening};
 use crate::paper::{self, PositionSetup, SetupError};
 use crate::qp::active_set::ActiveSetBackend;
@@ -272,6 +273,13 @@ pub struct ControllerConfig {
     /// augmented plants, hence Proposition 1 and (15)–(16) (default
     /// [`ext_offset_free::DEFAULT_DISTURBANCE_WALK`]).
     pub disturbance_walk: Vec<f64>,
+    /// Extension beyond the paper: whether the closed loop is made safe by
+    /// construction (`"none"` by default, `"recursive"`;
+    /// [`crate::ext_safeguard`], `docs/safety.md`).
+    pub safeguard: Safeguard,
+    /// Extension beyond the paper, `safeguard = "recursive"`: the safety
+    /// radius `r`, m (default 0; [`CcmpcSettings::safety_radius`]).
+    pub safety_radius: f64,
 }
 
 impl ControllerConfig {
@@ -305,6 +313,8 @@ impl ControllerConfig {
             soften: (self.infeasible == InfeasiblePolicy::Soften)
                 .then(|| SoftWeights::default().with_rho(self.soften_weight)),
             disturbance: self.disturbance,
+            safeguard: self.safeguard,
+            safety_radius: self.safety_radius,
         }
     }
 
@@ -384,6 +394,8 @@ impl Default for ControllerConfig {
             prediction_disturbance_lqe_Q: vec![ext_offset_free::DEFAULT_PREDICTION_Q_D; 2],
             fast_disturbance_lqe_Q: vec![ext_offset_free::DEFAULT_FAST_Q_D; 2],
             disturbance_walk: vec![ext_offset_free::DEFAULT_DISTURBANCE_WALK; 2],
+            safeguard: Safeguard::None,
+            safety_radius: 0.0,
         }
     }
 }

@@ -220,6 +220,13 @@ impl Scenario {
                 "a positive finite L1 weight",
             ));
         }
+        if !(c.safety_radius.is_finite() && c.safety_radius >= 0.0) {
+            return Err(invalid(
+                "controller.safety_radius",
+                c.safety_radius,
+                "a finite length >= 0 (m)",
+            ));
+        }
         if let Err(e) = c.risk_allocation.validate() {
             let value = match &e {
                 crate::linalg::InputError::OutOfRange { value, .. } => value.to_string(),

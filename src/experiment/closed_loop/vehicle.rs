@@ -101,6 +101,11 @@ impl VehicleRun {
     /// assert!(VehicleRun::new(&s, 4).is_err());
     /// ```
     pub fn new(scenario: &Scenario, id: usize) -> Result<Self, ExperimentError> {
+        if scenario.controller.safeguard != crate::ext_safeguard::Safeguard::None {
+            return Err(ExperimentError::Vehicles(
+                "controller.safeguard = \"recursive\": vehicles run apart do not exchange their plans yet; run the fleet in one process (experiment::run)".to_owned(),
+            ));
+        }
         let p: Plants = plants(scenario)?;
         let (fast, n_d) = (p.fast, p.n_d);
         let n_agents = scenario.agents.len();
@@ -266,7 +271,8 @@ impl VehicleRun {
             own.1,
             &ties,
         );
-        self.round = Some((time, cell.polygon.clone(), step.centre.centre));
+        let flown = step.safe_cell.as_ref().unwrap_or(&cell.polygon).clone();
+        self.round = Some((time, flown, step.centre.centre));
         Ok(record)
     }
 

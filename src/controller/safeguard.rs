@@ -1,0 +1,510 @@
+//! Extension beyond the paper: the step of a controller with
+//! `safeguard = "recursive"` ([`crate::ext_safeguard`], `docs/safety.md`).
+
+use nalgebra::{DMatrix, DVector};
+
+use super::{Ccmpc, ControllerError, Plan, StepOutcome, StepReport};
+use crate::eq10_problem::ObjectivePoint;
+use crate::ext_safeguard::{
+    confidence, step_rows, NominalState, SafeRow, SafeguardCase, SafeguardModel, SafeguardReport,
+};
+use crate::ext_soft_constraints::{SoftWeights, SoftenedQp};
+use crate::geometry::ConvexPolygon;
+use crate::linalg::{check_finite_vec, check_vec_len, InputError};
+use crate::prop1_error_covariance::ErrorMoments;
+use crate::qp::{ClarabelBackend, DenseQp, QpBackend, QpStatus};
+
+/// Steps after the horizon over which the terminal row's mean is bounded
+/// ([`Ccmpc::step_recursive`]): the means converge geometrically
+/// (`ρ(M) < 1`), and the scan stops earlier once an increment is below
+/// `1e-13` of the mean.
+pub const TAIL_STEPS: usize = 2000;
+
+/// How far below the LP's largest feasible `λ` the relaxed problem is
+/// solved, so that its feasible set has an interior for the back end.
+pub const RELAX_GAP: f64 = 1e-6;
+
+/// What one step of a safeguarded controller takes
+/// ([`Ccmpc::step_recursive`]).
+#[derive(Debug, Clone, Copy)]
+pub struct RecursiveInput<'a> {
+    /// The estimate `x̂(k)` (`n`).
+    pub x_hat: &'a DVector<f64>,
+    /// The nominal state `z(k)` and the deviation's mean `μ_e(k)`.
+    pub nominal: &'a NominalState,
+    /// The region `W`.
+    pub region: &'a ConvexPolygon,
+    /// The agent's own reference `w_i(k + l | k − 1)`, `l = 1 … N_p`: its
+    /// previous plan's mean true positions shifted by one step and extended
+    /// at rest (at the start, its estimated position at every step).
+    pub reference: &'a [[f64; 2]],
+    /// Per horizon step `l = 1 … N_p`, the references of the agents whose
+    /// bisector bounds the agent's cell at `k + l`
+    /// ([`crate::ext_safeguard::reference_neighbours`]).
+    pub neighbours: &'a [Vec<[f64; 2]>],
+    /// The number of agents of the fleet (for the row count of
+    /// `bonferroni`'s split: `W`'s facets and the other agents).
+    pub n_agents: usize,
+    /// The objective point `(x⁰, u⁰)`.
+    pub objective: &'a ObjectivePoint,
+    /// The known mean `μ_d` (`n`), taken constant over the horizon.
+    pub mu_d: &'a DVector<f64>,
+    /// `Σ_ε(k−1)` and `μ_ε(k−1)`.
+    pub moments_prev: &'a ErrorMoments,
+}
+
+/// The reduced problem of a step before its back-off is chosen: rows
+/// `G w ≤ base − λ backoff`, the first `cell` of them the cell rows.
+struct Reduced {
+    G: DMatrix<f64>,
+    base: DVector<f64>,
+    backoff: DVector<f64>,
+    cell: usize,
+}
+
+impl Reduced {
+    fn qp(&self, P: &DMatrix<f64>, q: &DVector<f64>, lambda: f64) -> DenseQp {
+        DenseQp {
+            P: P.clone(),
+            q: q.clone(),
+            G: self.G.clone(),
+            h: &self.base - &self.backoff * lambda,
+        }
+    }
+}
+
+impl<B: QpBackend> Ccmpc<B> {
+    /// The safeguard's constant data, if the controller has
+    /// `safeguard = "recursive"`.
+    #[must_use]
+    pub fn safeguard_model(&self) -> Option<&SafeguardModel> {
+        self.data.safeguard.as_ref()
+    }
+
+    /// Extension beyond the paper: one step of a controller with
+    /// `safeguard = "recursive"` ([`crate::ext_safeguard`],
+    /// `docs/safety.md#the-formulation`).
+    ///
+    /// Minimises (11) over the nominal inputs `V`, with the predicted
+    /// estimate `z + ē` (`ē` the deviation's mean given `x̂(k) − z(k)`) and
+    /// the applied inputs `v + K ē`, subject to: at every horizon step `l`,
+    /// the mean true position in the cell of the references (`W`'s facets
+    /// tightened by `κ √(hᵀ P̄ h)`, the bisectors by `κ σ̄ + r`; the last step's
+    /// facets by the largest mean of the rest of time), the inputs `|v + K
+    /// μ_e| ≤ u_max − κ_u σ_u` (`κ_u = Φ⁻¹(P)`), and the terminal rest. A
+    /// problem without a feasible point is solved at the largest feasible
+    /// scaling `λ` of the back-offs ([`SafeguardCase::Relaxed`]), or, if
+    /// even `λ = 0` admits no plan, softened ([`SafeguardCase::Softened`],
+    /// with [`crate::CcmpcSettings::soften`]'s weights or the defaults).
+    ///
+    /// The outcome's plan holds the nominal inputs `V` and, in `u`, the
+    /// applied `v*(k) + K (x̂(k) − z(k))`, clipped to (10c).
+    ///
+    /// # Errors
+    /// [`ControllerError::Safeguard`] on a controller without the safeguard;
+    /// [`ControllerError::Input`] for malformed input (lengths, non-finite
+    /// values, `N_p` references); a back end that refuses the problem.
+    pub fn step_recursive(
+        &mut self,
+        input: &RecursiveInput<'_>,
+    ) -> Result<StepReport, ControllerError> {
+        let data = std::sync::Arc::clone(&self.data);
+        let d = &*data;
+        let Some(sg) = d.safeguard.as_ref() else {
+            return Err(ControllerError::SafeguardOff);
+        };
+        let model = d.plant.model();
+        let (n, m, N_p) = (model.n(), model.m(), d.settings.N_p);
+        check_vec_len("x_hat", input.x_hat, n)?;
+        check_finite_vec("x_hat", input.x_hat)?;
+        check_vec_len("z", &input.nominal.z, n)?;
+        check_finite_vec("z", &input.nominal.z)?;
+        check_vec_len("mu_e", &input.nominal.mu_e, n)?;
+        check_finite_vec("mu_e", &input.nominal.mu_e)?;
+        check_vec_len("x0", &input.objective.x0, n)?;
+        check_vec_len("u0", &input.objective.u0, m)?;
+        check_finite_vec("x0", &input.objective.x0)?;
+        check_finite_vec("u0", &input.objective.u0)?;
+        check_vec_len("mu_eps", input.moments_prev.mu_eps(), n)?;
+        for (name, len) in [
+            ("reference", input.reference.len()),
+            ("neighbours", input.neighbours.len()),
+        ] {
+            if len != N_p {
+                return Err(InputError::OutOfRange {
+                    name: name.to_owned(),
+                    value: len as f64,
+                    expected: format!("{N_p} horizon steps (N_p)"),
+                }
+                .into());
+            }
+        }
+        check_points("reference", std::iter::once(input.reference))?;
+        check_points("neighbours", input.neighbours.iter().map(Vec::as_slice))?;
+        // Proposition 2's certificate, as the paper's step reports it.
+        let cov = self.covariance_blocks(input.moments_prev.Sigma_eps())?;
+        let lmin = cov.min_eigenvalue;
+        self.cache = Some(cov);
+
+        // The deviation's means: unconditional (for the back-off) and
+        // given e(k) = x̂(k) − z(k) (for the cost).
+        let mu_delta = self.mu_delta(input.mu_d)?;
+        let (f_e, f_eps) = sg.forcing(&mu_delta);
+        let z = &input.nominal.z;
+        let mut me = input.nominal.mu_e.clone();
+        let mut mu_eps = sg.A_L.clone() * input.moments_prev.mu_eps() + &f_eps;
+        let mut ebar = input.x_hat - z;
+        let mut mean_pos = Vec::with_capacity(N_p + 2);
+        let mut K_mu = DVector::zeros(m * N_p);
+        let mut K_ebar = DVector::zeros(m * N_p);
+        let mut E_bar = DVector::zeros(n * N_p);
+        let mu_e_next = &sg.A_K * &me + &sg.LC * &mu_eps + &f_e;
+        for l in 0..=N_p + 1 {
+            mean_pos.push(sg.position(&(&me + &mu_eps)));
+            if l < N_p {
+                K_mu.rows_mut(l * m, m).copy_from(&(&sg.K * &me));
+                K_ebar.rows_mut(l * m, m).copy_from(&(&sg.K * &ebar));
+            }
+            let lc = &sg.LC * &mu_eps;
+            ebar = &sg.A_K * &ebar + &lc + &f_e;
+            if l < N_p {
+                E_bar.rows_mut(l * n, n).copy_from(&ebar);
+            }
+            me = &sg.A_K * &me + lc + &f_e;
+            mu_eps = &sg.A_L * &mu_eps + &f_eps;
+        }
+        let (normals, offsets) = (input.region.normals(), input.region.offsets());
+        let tail = terminal_tail(sg, input, &mu_delta, N_p, normals);
+
+        // The cost (11) on z + ē and v + K ē.
+        let mut deviation = &d.prediction.F * z + &E_bar;
+        for (i, v) in deviation.iter_mut().enumerate() {
+            *v -= input.objective.x0[i % n];
+        }
+        let U0 = input.objective.U0(N_p).unwrap_or_else(|| DVector::zeros(m * N_p)) - &K_ebar;
+        let q = d.cost.linear_term(&deviation, Some(&U0))?;
+        let V_p = &sg.S * z;
+        let q_w = sg.N.transpose() * (&d.cost.P * &V_p + &q);
+
+        // The rows, in w with V = S z + N w.
+        let kappa = crate::ext_safeguard::kappa(
+            d.settings.tightening,
+            d.settings.P,
+            N_p,
+            d.dof,
+            normals.len() + input.n_agents.saturating_sub(1),
+        )
+        .map_err(|e| ControllerError::SafeguardStep(e.to_string()))?;
+        let kappa_u = crate::ext_tightening::individual::kappa(d.settings.P)
+            .map_err(|e| ControllerError::SafeguardStep(e.to_string()))?;
+        let r_free = sg.n_reduced();
+        let free_pos = &sg.F_pos * z;
+        let mut coincident = 0;
+        let mut cell_rows: Vec<(DVector<f64>, f64, f64, f64)> = Vec::new();
+        let mut first_cell = (Vec::new(), Vec::new());
+        for l in 0..N_p {
+            let (rows, c) = step_rows(
+                sg,
+                (normals, offsets),
+                input.reference[l],
+                &input.neighbours[l],
+                d.settings.safety_radius,
+            );
+            coincident += c;
+            for (j, row) in rows.iter().enumerate() {
+                let SafeRow {
+                    h,
+                    theta,
+                    fixed,
+                    sigma,
+                } = *row;
+                if l == 0 {
+                    first_cell.0.push(h);
+                    first_cell.1.push(theta);
+                }
+                let g = sg.G_pos.row(2 * l) * h[0] + sg.G_pos.row(2 * l + 1) * h[1];
+                let mean = if l == N_p - 1 && j < normals.len() {
+                    tail[j]
+                } else {
+                    h[0] * mean_pos[l + 1][0] + h[1] * mean_pos[l + 1][1]
+                };
+                let free = h[0] * free_pos[2 * l] + h[1] * free_pos[2 * l + 1];
+                cell_rows.push((g.transpose(), theta - fixed - mean - free, kappa * sigma, fixed + mean));
+            }
+        }
+        let n_cell = cell_rows.len();
+        let n_rows = n_cell + 2 * m * N_p;
+        let mut G = DMatrix::zeros(n_rows, r_free);
+        let mut base = DVector::zeros(n_rows);
+        let mut backoff = DVector::zeros(n_rows);
+        for (i, (g, b, k, _)) in cell_rows.iter().enumerate() {
+            G.row_mut(i).copy_from(&g.transpose());
+            base[i] = *b;
+            backoff[i] = *k;
+        }
+        let u_max = &d.settings.u_max;
+        for l in 0..N_p {
+            for j in 0..m {
+                let idx = l * m + j;
+                let (hi, lo) = (n_cell + 2 * idx, n_cell + 2 * idx + 1);
+                let row = sg.N.row(idx);
+                G.row_mut(hi).copy_from(&row);
+                G.row_mut(lo).copy_from(&(-row));
+                base[hi] = u_max[j] - K_mu[idx] - V_p[idx];
+                base[lo] = u_max[j] + K_mu[idx] + V_p[idx];
+                backoff[hi] = kappa_u * sg.sigma_u[j];
+                backoff[lo] = kappa_u * sg.sigma_u[j];
+            }
+        }
+        check_finite_vec("the safeguard's right-hand sides", &base)?;
+        let reduced = Reduced {
+            G,
+            base,
+            backoff,
+            cell: n_cell,
+        };
+
+        // Full back-off, else the largest feasible λ, else softened.
+        let P_w = &sg.P_reduced;
+        let mut iterations = 0;
+        let full = self.backend.solve_validated(&reduced.qp(P_w, &q_w, 1.0))?;
+        iterations += full.iterations;
+        let (case, lambda, w, status, slack) = match full.status {
+            QpStatus::Solved => (SafeguardCase::Full, 1.0, Some(full.x), full.status, 0.0),
+            s if s.is_infeasible() => {
+                let (lam, its) = largest_lambda(&reduced)?;
+                iterations += its;
+                let mut solved = None;
+                if let Some(lam) = lam {
+                    for l in [(lam - RELAX_GAP).max(0.0), (0.999 * lam - RELAX_GAP).max(0.0)] {
+                        let sol = self.backend.solve_validated(&reduced.qp(P_w, &q_w, l))?;
+                        iterations += sol.iterations;
+                        if sol.status == QpStatus::Solved {
+                            solved = Some((l, sol.x));
+                            break;
+                        }
+                    }
+                }
+                match solved {
+                    Some((l, x)) => (SafeguardCase::Relaxed, l, Some(x), QpStatus::Solved, 0.0),
+                    None => {
+                        let weights = d.settings.soften.unwrap_or_default();
+                        let (sol, its) = self.soften_reduced(&reduced, P_w, &q_w, weights)?;
+                        iterations += its;
+                        match sol {
+                            Ok((x, slack)) => {
+                                (SafeguardCase::Softened, 0.0, Some(x), QpStatus::Solved, slack)
+                            }
+                            Err((status, x)) => (SafeguardCase::Softened, 0.0, None, status, x),
+                        }
+                    }
+                }
+            }
+            s => (SafeguardCase::Full, 1.0, None, s, 0.0),
+        };
+        let h = &reduced.base - &reduced.backoff * lambda;
+        let cell_rhs = h.rows(0, n_cell).into_owned();
+        let tightening = DVector::from_iterator(
+            n_cell,
+            cell_rows.iter().map(|(_, _, k, f)| -(f + lambda * k)),
+        );
+        let Some(w) = w else {
+            return Ok(StepReport {
+                outcome: StepOutcome::SolverFailed {
+                    status,
+                    last_iterate: DVector::zeros(m * N_p),
+                },
+                tightening,
+                cell_rhs,
+                iterations,
+                sigma_Xi_min_eigenvalue_bound: lmin,
+                risk_allocation: None,
+                safeguard: None,
+            });
+        };
+        let V = &V_p + &sg.N * &w;
+        let v0 = V.rows(0, m).into_owned();
+        let e_k = input.x_hat - z;
+        let u_raw = &v0 + &sg.K * &e_k;
+        let u = u_raw.zip_map(&d.settings.u_max, |v, b| v.clamp(-b, b));
+        let input_clipped = u != u_raw;
+        let z_next = model.A() * z + model.B() * &v0;
+        let plan_pos = &free_pos + &sg.G_pos * &w;
+        let mut reference_next: Vec<[f64; 2]> = (1..N_p)
+            .map(|l| {
+                [
+                    plan_pos[2 * l] + mean_pos[l + 1][0],
+                    plan_pos[2 * l + 1] + mean_pos[l + 1][1],
+                ]
+            })
+            .collect();
+        let last = N_p - 1;
+        reference_next.push([
+            plan_pos[2 * last] + mean_pos[N_p + 1][0],
+            plan_pos[2 * last + 1] + mean_pos[N_p + 1][1],
+        ]);
+        let kappa_k = lambda * kappa;
+        let conf = confidence(
+            d.settings.tightening,
+            kappa_k,
+            N_p,
+            d.dof,
+            normals.len() + input.n_agents.saturating_sub(1),
+        );
+        let report = SafeguardReport {
+            case,
+            kappa_full: kappa,
+            kappa: kappa_k,
+            confidence: if case == SafeguardCase::Full {
+                d.settings.P
+            } else {
+                conf
+            },
+            next: NominalState {
+                z: z_next,
+                mu_e: mu_e_next,
+            },
+            reference_next,
+            first_cell,
+            input_clipped,
+            coincident_references: coincident,
+        };
+        let plan = Plan {
+            cost: d.cost.value(&q, &V),
+            U: V,
+            u,
+        };
+        let outcome = match case {
+            SafeguardCase::Full => StepOutcome::Optimal(plan),
+            SafeguardCase::Relaxed => StepOutcome::Relaxed {
+                plan,
+                confidence: report.confidence,
+            },
+            SafeguardCase::Softened => StepOutcome::Softened {
+                plan,
+                max_slack: slack,
+            },
+        };
+        Ok(StepReport {
+            outcome,
+            tightening,
+            cell_rhs,
+            iterations,
+            sigma_Xi_min_eigenvalue_bound: lmin,
+            risk_allocation: None,
+            safeguard: Some(report),
+        })
+    }
+
+    /// The reduced problem at `λ = 0` with its cell rows softened.
+    #[allow(clippy::type_complexity)]
+    fn soften_reduced(
+        &mut self,
+        reduced: &Reduced,
+        P_w: &DMatrix<f64>,
+        q_w: &DVector<f64>,
+        weights: SoftWeights,
+    ) -> Result<(Result<(DVector<f64>, f64), (QpStatus, f64)>, u32), ControllerError> {
+        let hard = reduced.qp(P_w, q_w, 0.0);
+        let soft = SoftenedQp::new(&hard, 0..reduced.cell, weights)?;
+        let sol = soft.solve(&mut self.backend)?;
+        let its = sol.iterations;
+        Ok(match sol.status {
+            QpStatus::Solved => (Ok((sol.U.clone(), sol.max_slack())), its),
+            status => (Err((status, f64::NAN)), its),
+        })
+    }
+}
+
+/// Refuses a non-finite point of `lists`, naming `name[list][point]`.
+fn check_points<'a>(
+    name: &str,
+    lists: impl Iterator<Item = &'a [[f64; 2]]>,
+) -> Result<(), InputError> {
+    for (row, list) in lists.enumerate() {
+        for (col, p) in list.iter().enumerate() {
+            for v in p {
+                if !v.is_finite() {
+                    return Err(InputError::NonFinite {
+                        name: name.to_owned(),
+                        row,
+                        col,
+                        value: *v,
+                    });
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The largest `λ ∈ [0, 1]` for which `G w ≤ base − λ backoff` has a point
+/// (an LP in `(w, λ)`, by clarabel), `None` if not even `λ = 0` has one; and
+/// the LP's iterations.
+fn largest_lambda(reduced: &Reduced) -> Result<(Option<f64>, u32), ControllerError> {
+    let (rows, r) = reduced.G.shape();
+    let mut G = DMatrix::zeros(rows + 2, r + 1);
+    G.view_mut((0, 0), (rows, r)).copy_from(&reduced.G);
+    G.view_mut((0, r), (rows, 1)).copy_from(&reduced.backoff);
+    let mut h = DVector::zeros(rows + 2);
+    h.rows_mut(0, rows).copy_from(&reduced.base);
+    G[(rows, r)] = 1.0; // λ ≤ 1
+    h[rows] = 1.0;
+    G[(rows + 1, r)] = -1.0; // λ ≥ 0
+    let mut q = DVector::zeros(r + 1);
+    q[r] = -1.0;
+    let lp = DenseQp {
+        P: DMatrix::zeros(r + 1, r + 1),
+        q,
+        G,
+        h,
+    };
+    let sol = ClarabelBackend::default().solve_validated(&lp)?;
+    Ok(match sol.status {
+        QpStatus::Solved => (Some(sol.x[r].clamp(0.0, 1.0)), sol.iterations),
+        _ => (None, sol.iterations),
+    })
+}
+
+/// For each facet `h_j` of `W`, the largest mean `h_jᵀ d(t)` of the true
+/// position's deviation over `t ≥ k + N_p` (with `μ_d` held), scanned for
+/// at most [`TAIL_STEPS`] steps: the terminal rows' mean, so that the plan
+/// held at rest after the horizon keeps its facets for the rest of time.
+fn terminal_tail(
+    sg: &SafeguardModel,
+    input: &RecursiveInput<'_>,
+    mu_delta: &DVector<f64>,
+    N_p: usize,
+    normals: &[[f64; 2]],
+) -> Vec<f64> {
+    let (f_e, f_eps) = sg.forcing(mu_delta);
+    let mut me = input.nominal.mu_e.clone();
+    let mut mu_eps = &sg.A_L * input.moments_prev.mu_eps() + &f_eps;
+    for _ in 0..N_p {
+        let lc = &sg.LC * &mu_eps;
+        me = &sg.A_K * &me + lc + &f_e;
+        mu_eps = &sg.A_L * &mu_eps + &f_eps;
+    }
+    let mut best = vec![f64::NEG_INFINITY; normals.len()];
+    for _ in 0..TAIL_STEPS {
+        let p = sg.position(&(&me + &mu_eps));
+        for (b, h) in best.iter_mut().zip(normals) {
+            *b = b.max(h[0] * p[0] + h[1] * p[1]);
+        }
+        let lc = &sg.LC * &mu_eps;
+        let me_next = &sg.A_K * &me + lc + &f_e;
+        let eps_next = &sg.A_L * &mu_eps + &f_eps;
+        let change = (&me_next - &me).amax().max((&eps_next - &mu_eps).amax());
+        let size = me_next.amax().max(eps_next.amax());
+        me = me_next;
+        mu_eps = eps_next;
+        if change <= 1e-13 * (1.0 + size) {
+            let p = sg.position(&(&me + &mu_eps));
+            for (b, h) in best.iter_mut().zip(normals) {
+                *b = b.max(h[0] * p[0] + h[1] * p[1]);
+            }
+            break;
+        }
+    }
+    best
+}

@@ -1,0 +1,311 @@
+//! The constant data of the recursive safeguard: the feedback `K`, the
+//! deviation's stationary covariance, the row and input back-offs, and the
+//! terminal constraint eliminated from the decision.
+
+use nalgebra::{DMatrix, DVector};
+
+use super::SafeguardError;
+use crate::deployment::Plant;
+use crate::eq01_continuous_model::StateLayout;
+use crate::eq07_prediction::EstimatePrediction;
+use crate::ext_offset_free::DisturbancePolicy;
+use crate::linalg::dare::{predictor_gain, solve_filter_dare};
+use crate::linalg::stein::solve_stein;
+use crate::linalg::{cholesky_certificate, symmetrize};
+
+/// Relative tolerance of the checks of [`SafeguardModel::new`]: the rank of
+/// the terminal map, the rest equilibrium `A e_pos = e_pos`, and
+/// `Σ_ζ(0) ⪯ Σ_∞`.
+pub const SAFEGUARD_CHECK_REL: f64 = 1e-9;
+
+/// What the recursive safeguard computes once per controller
+/// ([`crate::ext_safeguard`], `docs/safety.md#the-formulation`).
+///
+/// - `K`: the LQR gain of `(A, B)` with the controller's per-step weights
+///   `Q_step`, `R_step` (the control DARE, solved as the filter DARE of
+///   `(Aᵀ, Bᵀ)`), so `A_K = A + B K` is stable;
+/// - `M = [[A_K, L C], [0, A_L]]`, the dynamics of the zero-mean part of
+///   `ζ = (e, ε)`, `e = x̂ − z` the deviation of the estimate from the
+///   nominal state and `ε` the estimation error, driven by
+///   `w = (L γ, δ − μ_δ − L γ)` of covariance `W`;
+/// - `Σ_∞ = M Σ_∞ Mᵀ + W` (a Stein equation), which bounds the covariance of
+///   `ζ(t)` at every `t` because `Σ_ζ(0) = blkdiag(0, Σ_ε(0)) ⪯ Σ_∞` is
+///   checked here;
+/// - `P̄`, the position block of the covariance of `e + ε` (the true
+///   position's deviation from the nominal one), its largest eigenvalue
+///   `σ̄²`, and `σ_u`, the standard deviation of each entry of `K e`;
+/// - the terminal constraint "at rest at the end of the horizon"
+///   (`T V = −T_F z`, the non-position states of `z(k + N_p)` zero),
+///   eliminated: `V = S z + N w` with `S = −T⁺ T_F` and `N` an orthonormal
+///   basis of the null space of `T`, and the reduced Hessian `Nᵀ P N`.
+#[derive(Debug, Clone)]
+pub struct SafeguardModel {
+    /// `K` (`m × n`).
+    pub K: DMatrix<f64>,
+    /// `A_K = A + B K`.
+    pub A_K: DMatrix<f64>,
+    /// `L C` of the controller's observer.
+    pub LC: DMatrix<f64>,
+    /// `A_L = A − L C`.
+    pub A_L: DMatrix<f64>,
+    /// `Σ_∞` (`2n × 2n`), the stationary covariance of `(e, ε)`.
+    pub Sigma: DMatrix<f64>,
+    /// `P̄`, the `2 × 2` covariance of the position of `e + ε`.
+    pub P_pos: [[f64; 2]; 2],
+    /// `σ̄ = √λ_max(P̄)`, m.
+    pub sigma_bar: f64,
+    /// `σ_u`: the standard deviation of each entry of `K e` (`m`).
+    pub sigma_u: DVector<f64>,
+    /// `S = −T⁺ T_F` (`m N_p × n`): the particular solution of the terminal
+    /// constraint.
+    pub S: DMatrix<f64>,
+    /// `N` (`m N_p × r`, `r = m N_p − (n − 2)`): an orthonormal basis of the
+    /// inputs that leave the terminal state unchanged.
+    pub N: DMatrix<f64>,
+    /// `Nᵀ P N`, the reduced Hessian of (11).
+    pub P_reduced: DMatrix<f64>,
+    /// Positions of `F + G_u S` (`2 N_p × n`): the free response of the
+    /// nominal positions with the particular input.
+    pub F_pos: DMatrix<f64>,
+    /// Positions of `G_u N` (`2 N_p × r`).
+    pub G_pos: DMatrix<f64>,
+    /// The controller's disturbance policy, which decides where a known mean
+    /// `μ_δ` enters the deviation ([`SafeguardModel::forcing`]).
+    pub disturbance: DisturbancePolicy,
+    layout: StateLayout,
+}
+
+impl SafeguardModel {
+    /// The safeguard's data for `plant`, the prediction `prediction` of the
+    /// controller, its Hessian `P` of (11), its weights and policy.
+    ///
+    /// # Errors
+    /// [`SafeguardError`]: `disturbance = "estimated"` (not supported by the
+    /// safeguard), a model whose rest states are not an equilibrium with zero
+    /// input or whose terminal map has not full rank, an LQR or Stein
+    /// equation without a stabilising solution, or an initial error
+    /// covariance `Σ_ε(0)` above the stationary one.
+    pub fn new(
+        plant: &Plant,
+        prediction: &EstimatePrediction,
+        P: &DMatrix<f64>,
+        weights: (&DMatrix<f64>, &DMatrix<f64>),
+        disturbance: DisturbancePolicy,
+    ) -> Result<Self, SafeguardError> {
+        if disturbance == DisturbancePolicy::Estimated {
+            return Err(SafeguardError::Unsupported {
+                what: "disturbance = \"estimated\"".to_owned(),
+            });
+        }
+        let model = plant.model();
+        let (A, B, C) = (model.A(), model.B(), model.C());
+        let (n, m) = (model.n(), model.m());
+        let layout = model.layout();
+        let N_p = prediction.N_p;
+        let (ix, iy) = (layout.x_index(), layout.y_index());
+        // Rest at any position is an equilibrium with zero input.
+        for (name, i) in [("x", ix), ("y", iy)] {
+            let mut e = DVector::zeros(n);
+            e[i] = 1.0;
+            let residual = (A * &e - &e).amax();
+            if residual > SAFEGUARD_CHECK_REL * A.amax().max(1.0) {
+                return Err(SafeguardError::NoRest {
+                    coordinate: name,
+                    residual,
+                });
+            }
+        }
+        // K by the control DARE, the filter DARE of (Aᵀ, Bᵀ).
+        let (Q_step, R_step) = weights;
+        let (At, Bt) = (A.transpose(), B.transpose());
+        let dare = solve_filter_dare(&At, &Bt, Q_step, R_step)
+            .map_err(|e| SafeguardError::Lqr(e.to_string()))?;
+        let gain = predictor_gain(&At, &Bt, R_step, &dare.P)
+            .map_err(|e| SafeguardError::Lqr(e.to_string()))?;
+        let K = -gain.transpose();
+        let A_K = A + B * &K;
+        let observer = plant.observer();
+        let (L, A_L) = (observer.L(), observer.A_L().clone());
+        let LC = L * C;
+        // ζ⁺ = M ζ + w.
+        let mut M = DMatrix::zeros(2 * n, 2 * n);
+        M.view_mut((0, 0), (n, n)).copy_from(&A_K);
+        M.view_mut((0, n), (n, n)).copy_from(&LC);
+        M.view_mut((n, n), (n, n)).copy_from(&A_L);
+        let LSL = L * plant.Sigma_gamma() * L.transpose();
+        let mut W = DMatrix::zeros(2 * n, 2 * n);
+        W.view_mut((0, 0), (n, n)).copy_from(&LSL);
+        W.view_mut((0, n), (n, n)).copy_from(&(-&LSL));
+        W.view_mut((n, 0), (n, n)).copy_from(&(-&LSL));
+        W.view_mut((n, n), (n, n))
+            .copy_from(&(plant.Sigma_delta() + &LSL));
+        let W = symmetrize(&W);
+        let Sigma = solve_stein(&M, &W).map_err(|e| SafeguardError::Covariance(e.to_string()))?;
+        // Σ_ζ(0) = blkdiag(0, Σ_ε(0)) ⪯ Σ_∞, so Σ_ζ(t) ⪯ Σ_∞ for all t.
+        let moments = plant
+            .initial_moments()
+            .map_err(|e| SafeguardError::Covariance(e.to_string()))?;
+        let mut gap = Sigma.clone();
+        let mut g = gap.view_mut((n, n), (n, n));
+        g -= moments.Sigma_eps();
+        let gap = symmetrize(&gap);
+        let min_eig = gap.symmetric_eigenvalues().min();
+        if min_eig < -SAFEGUARD_CHECK_REL * Sigma.amax() {
+            return Err(SafeguardError::InitialCovariance {
+                min_eigenvalue: min_eig,
+            });
+        }
+        // Cov(e + ε) = J Σ Jᵀ, J = [I, I].
+        let mut J = DMatrix::zeros(n, 2 * n);
+        J.view_mut((0, 0), (n, n)).fill_with_identity();
+        J.view_mut((0, n), (n, n)).fill_with_identity();
+        let cov_true = symmetrize(&(&J * &Sigma * J.transpose()));
+        let P_pos = [
+            [cov_true[(ix, ix)], cov_true[(ix, iy)]],
+            [cov_true[(iy, ix)], cov_true[(iy, iy)]],
+        ];
+        let sigma_bar = largest_eigenvalue_2x2(&P_pos).max(0.0).sqrt();
+        let Sigma_e = Sigma.view((0, 0), (n, n)).into_owned();
+        let cov_u = symmetrize(&(&K * Sigma_e * K.transpose()));
+        let sigma_u = DVector::from_iterator(m, (0..m).map(|j| cov_u[(j, j)].max(0.0).sqrt()));
+        // Terminal: the non-position states of z(k + N_p) are zero.
+        let rest: Vec<usize> = (0..n).filter(|&i| i != ix && i != iy).collect();
+        let last = (N_p - 1) * n;
+        let T = DMatrix::from_fn(rest.len(), m * N_p, |r, c| {
+            prediction.G_u[(last + rest[r], c)]
+        });
+        let T_F = DMatrix::from_fn(rest.len(), n, |r, c| prediction.F[(last + rest[r], c)]);
+        let (S, N) = terminal_elimination(&T, &T_F)?;
+        let P_reduced = symmetrize(&(N.transpose() * P * &N));
+        cholesky_certificate("N^T P N", &P_reduced)
+            .map_err(|e| SafeguardError::Covariance(e.to_string()))?;
+        let F_full = &prediction.F + &prediction.G_u * &S;
+        let G_full = &prediction.G_u * &N;
+        let pos_rows = |Mx: &DMatrix<f64>| {
+            DMatrix::from_fn(2 * N_p, Mx.ncols(), |r, c| {
+                let (l, axis) = (r / 2, r % 2);
+                Mx[(l * n + if axis == 0 { ix } else { iy }, c)]
+            })
+        };
+        Ok(Self {
+            F_pos: pos_rows(&F_full),
+            G_pos: pos_rows(&G_full),
+            K,
+            A_K,
+            LC,
+            A_L,
+            Sigma,
+            P_pos,
+            sigma_bar,
+            sigma_u,
+            S,
+            N,
+            P_reduced,
+            disturbance,
+            layout,
+        })
+    }
+
+    /// `√(hᵀ P̄ h)`, the standard deviation of a unit row `h` on the true
+    /// position's deviation from the nominal one.
+    #[must_use]
+    pub fn row_sigma(&self, h: [f64; 2]) -> f64 {
+        let p = &self.P_pos;
+        let v = h[0] * (p[0][0] * h[0] + p[0][1] * h[1]) + h[1] * (p[1][0] * h[0] + p[1][1] * h[1]);
+        v.max(0.0).sqrt()
+    }
+
+    /// The known forcing of the deviation's mean by `μ_δ`: `(f_e, f_ε)` with
+    /// `μ_e⁺ = A_K μ_e + L C μ_ε + f_e` and `μ_ε⁺ = A_L μ_ε + f_ε`. Under
+    /// the paper's policy the mean drives the estimation error (`f_ε = μ_δ`);
+    /// under `feedforward` the estimate adds it itself (`f_e = μ_δ`).
+    #[must_use]
+    pub fn forcing(&self, mu_delta: &DVector<f64>) -> (DVector<f64>, DVector<f64>) {
+        let zero = DVector::zeros(mu_delta.len());
+        match self.disturbance {
+            DisturbancePolicy::Feedforward => (mu_delta.clone(), zero),
+            _ => (zero, mu_delta.clone()),
+        }
+    }
+
+    /// The planar position of a state vector in the model's layout.
+    #[must_use]
+    pub fn position(&self, x: &DVector<f64>) -> [f64; 2] {
+        [x[self.layout.x_index()], x[self.layout.y_index()]]
+    }
+
+    /// The number of reduced decision variables `r`.
+    #[must_use]
+    pub fn n_reduced(&self) -> usize {
+        self.N.ncols()
+    }
+}
+
+/// The largest eigenvalue of a symmetric `2 × 2` matrix.
+fn largest_eigenvalue_2x2(p: &[[f64; 2]; 2]) -> f64 {
+    let (a, b, d) = (p[0][0], 0.5 * (p[0][1] + p[1][0]), p[1][1]);
+    let mean = 0.5 * (a + d);
+    mean + (0.25 * (a - d) * (a - d) + b * b).sqrt()
+}
+
+/// `S = −T⁺ T_F` and an orthonormal basis `N` of the null space of `T`, by
+/// the SVD of `T`; refuses a `T` without full row rank.
+fn terminal_elimination(
+    T: &DMatrix<f64>,
+    T_F: &DMatrix<f64>,
+) -> Result<(DMatrix<f64>, DMatrix<f64>), SafeguardError> {
+    let (rows, cols) = T.shape();
+    if rows == 0 {
+        return Ok((DMatrix::zeros(cols, T_F.ncols()), DMatrix::identity(cols, cols)));
+    }
+    // The SVD of Tᵀ (cols × rows, tall): Tᵀ = U Σ Vᵀ; range(Tᵀ) = span U,
+    // null(T) = its orthogonal complement, from the full QR of U.
+    let svd = T.transpose().svd(true, true);
+    let (Some(U), Some(Vt)) = (svd.u, svd.v_t) else {
+        return Err(SafeguardError::TerminalRank {
+            rank: 0,
+            expected: rows,
+        });
+    };
+    let smax = svd.singular_values.max();
+    let rank = svd
+        .singular_values
+        .iter()
+        .filter(|&&s| s > SAFEGUARD_CHECK_REL * smax.max(f64::MIN_POSITIVE))
+        .count();
+    if rank < rows {
+        return Err(SafeguardError::TerminalRank {
+            rank,
+            expected: rows,
+        });
+    }
+    // T⁺ = U Σ⁻¹ Vᵀ (Tᵀ = U Σ Vᵀ ⇒ T = V Σ Uᵀ ⇒ T⁺ = U Σ⁻¹ Vᵀ).
+    let inv = DMatrix::from_diagonal(&svd.singular_values.map(|s| 1.0 / s));
+    let T_pinv = &U * inv * &Vt;
+    let S = -(T_pinv * T_F);
+    // An orthonormal basis of null(T) = range(I − U Uᵀ): Gram–Schmidt on
+    // the projected unit vectors, the largest remaining one first (pivoted).
+    let proj = DMatrix::identity(cols, cols) - &U * U.transpose();
+    let mut candidates: Vec<DVector<f64>> = (0..cols).map(|j| proj.column(j).into_owned()).collect();
+    let mut basis: Vec<DVector<f64>> = Vec::with_capacity(cols - rows);
+    while basis.len() < cols - rows {
+        let (best, norm) = candidates
+            .iter()
+            .enumerate()
+            .map(|(j, c)| (j, c.norm()))
+            .fold((0, -1.0), |a, b| if b.1 > a.1 { b } else { a });
+        if norm < 1e-6 {
+            return Err(SafeguardError::TerminalRank {
+                rank,
+                expected: rows,
+            });
+        }
+        let b = candidates.swap_remove(best) / norm;
+        for c in &mut candidates {
+            let d = b.dot(c);
+            *c -= &b * d;
+        }
+        basis.push(b);
+    }
+    Ok((S, DMatrix::from_columns(&basis)))
+}
