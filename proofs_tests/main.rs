@@ -29,6 +29,7 @@ mod prop2_degenerate_edges;
 mod qp_backends;
 mod quadrotor;
 mod runner;
+mod safeguard;
 mod scenario_inputs;
 mod soft_constraints;
 mod soft_policy;

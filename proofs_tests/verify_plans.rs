@@ -150,7 +150,9 @@ fn closed_loop(
                 }
                 StepOutcome::Infeasible { .. } => counts.infeasible += 1,
                 StepOutcome::SolverFailed { .. } => counts.solver_failed += 1,
-                StepOutcome::Softened { .. } => unreachable!("the §4 controller does not soften"),
+                StepOutcome::Softened { .. } | StepOutcome::Relaxed { .. } => {
+                    unreachable!("the §4 controller neither softens nor relaxes")
+                }
             }
             let u = step.u;
             let y = C * &x + gamma.sample(&mut r);

@@ -45,7 +45,7 @@ mod safeguard;
 mod settings;
 mod types;
 
-pub use safeguard::{RecursiveInput, RELAX_GAP, TAIL_STEPS};
+pub use safeguard::{RecursiveInput, BISECTION_STEPS, RELAX_GAP, TAIL_STEPS};
 pub use settings::CcmpcSettings;
 pub use types::{ControllerError, Plan, StepInput, StepOutcome, StepReport};
 

@@ -24,6 +24,10 @@ pub const TAIL_STEPS: usize = 2000;
 /// solved, so that its feasible set has an interior for the back end.
 pub const RELAX_GAP: f64 = 1e-6;
 
+/// The halvings of [`Ccmpc::step_recursive`]'s bisection on `λ`, used only
+/// when the LP gives no usable `λ` (`λ` to `2⁻²⁰ ≈ 10⁻⁶`).
+pub const BISECTION_STEPS: usize = 20;
+
 /// What one step of a safeguarded controller takes
 /// ([`Ccmpc::step_recursive`]).
 #[derive(Debug, Clone, Copy)]
@@ -99,6 +103,10 @@ impl<B: QpBackend> Ccmpc<B> {
     ///
     /// The outcome's plan holds the nominal inputs `V` and, in `u`, the
     /// applied `v*(k) + K (x̂(k) − z(k))`, clipped to (10c).
+    /// [`Ccmpc::last_qp`] is then the problem with the full back-off in the
+    /// reduced variables `w` (`V = S z + N w`, [`SafeguardModel`]): its
+    /// cell rows, horizon step by horizon step, then two input rows per
+    /// input entry.
     ///
     /// # Errors
     /// [`ControllerError::Safeguard`] on a controller without the safeguard;
@@ -181,7 +189,11 @@ impl<B: QpBackend> Ccmpc<B> {
         for (i, v) in deviation.iter_mut().enumerate() {
             *v -= input.objective.x0[i % n];
         }
-        let U0 = input.objective.U0(N_p).unwrap_or_else(|| DVector::zeros(m * N_p)) - &K_ebar;
+        let U0 = input
+            .objective
+            .U0(N_p)
+            .unwrap_or_else(|| DVector::zeros(m * N_p))
+            - &K_ebar;
         let q = d.cost.linear_term(&deviation, Some(&U0))?;
         let V_p = &sg.S * z;
         let q_w = sg.N.transpose() * (&d.cost.P * &V_p + &q);
@@ -229,7 +241,12 @@ impl<B: QpBackend> Ccmpc<B> {
                     h[0] * mean_pos[l + 1][0] + h[1] * mean_pos[l + 1][1]
                 };
                 let free = h[0] * free_pos[2 * l] + h[1] * free_pos[2 * l + 1];
-                cell_rows.push((g.transpose(), theta - fixed - mean - free, kappa * sigma, fixed + mean));
+                cell_rows.push((
+                    g.transpose(),
+                    theta - fixed - mean - free,
+                    kappa * sigma,
+                    fixed + mean,
+                ));
             }
         }
         let n_cell = cell_rows.len();
@@ -267,7 +284,8 @@ impl<B: QpBackend> Ccmpc<B> {
         // Full back-off, else the largest feasible λ, else softened.
         let P_w = &sg.P_reduced;
         let mut iterations = 0;
-        let full = self.backend.solve_validated(&reduced.qp(P_w, &q_w, 1.0))?;
+        self.qp = reduced.qp(P_w, &q_w, 1.0);
+        let full = self.backend.solve_validated(&self.qp)?;
         iterations += full.iterations;
         let (case, lambda, w, status, slack) = match full.status {
             QpStatus::Solved => (SafeguardCase::Full, 1.0, Some(full.x), full.status, 0.0),
@@ -276,7 +294,10 @@ impl<B: QpBackend> Ccmpc<B> {
                 iterations += its;
                 let mut solved = None;
                 if let Some(lam) = lam {
-                    for l in [(lam - RELAX_GAP).max(0.0), (0.999 * lam - RELAX_GAP).max(0.0)] {
+                    for l in [
+                        (lam - RELAX_GAP).max(0.0),
+                        (0.999 * lam - RELAX_GAP).max(0.0),
+                    ] {
                         let sol = self.backend.solve_validated(&reduced.qp(P_w, &q_w, l))?;
                         iterations += sol.iterations;
                         if sol.status == QpStatus::Solved {
@@ -285,6 +306,14 @@ impl<B: QpBackend> Ccmpc<B> {
                         }
                     }
                 }
+                if solved.is_none() {
+                    // The LP gave no usable λ (a reduced-accuracy stop, or a
+                    // λ the back end finds infeasible): bisection on the
+                    // QP's own verdict, from λ = 0.
+                    let (s, its) = self.bisect_lambda(&reduced, P_w, &q_w)?;
+                    iterations += its;
+                    solved = s;
+                }
                 match solved {
                     Some((l, x)) => (SafeguardCase::Relaxed, l, Some(x), QpStatus::Solved, 0.0),
                     None => {
@@ -292,9 +321,13 @@ impl<B: QpBackend> Ccmpc<B> {
                         let (sol, its) = self.soften_reduced(&reduced, P_w, &q_w, weights)?;
                         iterations += its;
                         match sol {
-                            Ok((x, slack)) => {
-                                (SafeguardCase::Softened, 0.0, Some(x), QpStatus::Solved, slack)
-                            }
+                            Ok((x, slack)) => (
+                                SafeguardCase::Softened,
+                                0.0,
+                                Some(x),
+                                QpStatus::Solved,
+                                slack,
+                            ),
                             Err((status, x)) => (SafeguardCase::Softened, 0.0, None, status, x),
                         }
                     }
@@ -396,6 +429,37 @@ impl<B: QpBackend> Ccmpc<B> {
         })
     }
 
+    /// The largest `λ` (to [`BISECTION_STEPS`] halvings) at which the back
+    /// end solves the reduced problem, with its optimum; `None` if it does
+    /// not solve it at `λ = 0`.
+    #[allow(clippy::type_complexity)]
+    fn bisect_lambda(
+        &mut self,
+        reduced: &Reduced,
+        P_w: &DMatrix<f64>,
+        q_w: &DVector<f64>,
+    ) -> Result<(Option<(f64, DVector<f64>)>, u32), ControllerError> {
+        let mut its = 0;
+        let sol = self.backend.solve_validated(&reduced.qp(P_w, q_w, 0.0))?;
+        its += sol.iterations;
+        if sol.status != QpStatus::Solved {
+            return Ok((None, its));
+        }
+        let (mut lo, mut hi, mut best) = (0.0, 1.0, sol.x);
+        for _ in 0..BISECTION_STEPS {
+            let mid = 0.5 * (lo + hi);
+            let sol = self.backend.solve_validated(&reduced.qp(P_w, q_w, mid))?;
+            its += sol.iterations;
+            if sol.status == QpStatus::Solved {
+                lo = mid;
+                best = sol.x;
+            } else {
+                hi = mid;
+            }
+        }
+        Ok((Some((lo, best)), its))
+    }
+
     /// The reduced problem at `λ = 0` with its cell rows softened.
     #[allow(clippy::type_complexity)]
     fn soften_reduced(
@@ -439,8 +503,8 @@ fn check_points<'a>(
 }
 
 /// The largest `λ ∈ [0, 1]` for which `G w ≤ base − λ backoff` has a point
-/// (an LP in `(w, λ)`, by clarabel), `None` if not even `λ = 0` has one; and
-/// the LP's iterations.
+/// (an LP in `(w, λ)`, by clarabel), `None` if not even `λ = 0` has one or
+/// clarabel stops without an answer; and the LP's iterations.
 fn largest_lambda(reduced: &Reduced) -> Result<(Option<f64>, u32), ControllerError> {
     let (rows, r) = reduced.G.shape();
     let mut G = DMatrix::zeros(rows + 2, r + 1);
@@ -460,8 +524,12 @@ fn largest_lambda(reduced: &Reduced) -> Result<(Option<f64>, u32), ControllerErr
         h,
     };
     let sol = ClarabelBackend::default().solve_validated(&lp)?;
+    // A reduced-accuracy stop is only a candidate: the QP at that λ must
+    // still be solved for the step to be relaxed.
     Ok(match sol.status {
-        QpStatus::Solved => (Some(sol.x[r].clamp(0.0, 1.0)), sol.iterations),
+        QpStatus::Solved | QpStatus::AlmostSolved => {
+            (Some(sol.x[r].clamp(0.0, 1.0)), sol.iterations)
+        }
         _ => (None, sol.iterations),
     })
 }

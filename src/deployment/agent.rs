@@ -19,17 +19,17 @@ use super::policy::{
     AgentPolicies, AppliedInput, CentreRoute, InfeasiblePolicy, MuEpsPolicy, TargetPolicy,
 };
 use super::{Plant, PlantError};
+use crate::controller::RecursiveInput;
 use crate::controller::{
     Ccmpc, CcmpcSettings, ControllerError, Plan, StepInput, StepOutcome, StepReport,
 };
 use crate::eq03_observer::ObserverError;
 use crate::eq05_estimate_dynamics::{estimate_step, estimate_step_feedforward};
-use crate::controller::RecursiveInput;
 use crate::eq10_problem::ObjectivePoint;
-use crate::ext_safeguard::{NominalState, Safeguard};
 use crate::ext_offset_free::{
     AugmentedMean, DisturbancePolicy, OffsetFreeError, SteadyStateTarget, TargetMap,
 };
+use crate::ext_safeguard::{NominalState, Safeguard};
 use crate::geometry::chebyshev::chebyshev_centre_fast;
 use crate::geometry::{chebyshev_centre, ChebyshevCentre, ConvexPolygon, GeometryError};
 use crate::linalg::check_vec_len;
@@ -155,6 +155,10 @@ impl AgentStep {
         self.report.outcome.plan()
     }
 }
+
+/// What a safeguarded step needs from the fleet: `W`, the neighbours'
+/// references per horizon step, and the number of agents.
+pub(crate) type Recursive<'a> = (&'a ConvexPolygon, &'a [Vec<[f64; 2]>], usize);
 
 /// The agent's state after a prepared step, not yet committed.
 #[derive(Debug)]
@@ -519,7 +523,7 @@ impl<B: QpBackend> DeploymentAgent<B> {
         x_hat: &DVector<f64>,
         cell: &ConvexPolygon,
         mu_d: &DVector<f64>,
-        recursive: Option<(&ConvexPolygon, &[Vec<[f64; 2]>], usize)>,
+        recursive: Option<Recursive<'_>>,
     ) -> Result<(AgentStep, Pending), AgentError> {
         let disturbance = self.ctrl.settings().disturbance;
         if disturbance == DisturbancePolicy::Estimated && self.target_map.is_none() {

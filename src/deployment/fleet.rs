@@ -9,7 +9,7 @@ use thiserror::Error;
 use super::agent::{AgentError, AgentStep, DeploymentAgent};
 use crate::eq02_discretisation::DiscreteModel;
 use crate::eq06_voronoi_cell::{voronoi_partition, TieGroup, VoronoiCell};
-use crate::ext_safeguard::{reference_neighbours, Safeguard};
+use crate::ext_safeguard::{reference_neighbours, PlanNeighbours, Safeguard};
 use crate::geometry::{ConvexPolygon, GeometryError};
 use crate::linalg::{check_finite_vec, check_vec_len, InputError};
 use crate::qp::{ClarabelBackend, QpBackend};
@@ -172,11 +172,17 @@ impl<B: QpBackend + Send> Fleet<B> {
         let cells = partition.cells;
         let neighbours = self.plan_neighbours(estimates)?;
         let region = &self.region;
-        let prepare = |(((agent, cell), x_hat), nb): (
-            ((&mut DeploymentAgent<B>, &VoronoiCell), _),
-            &Option<Vec<Vec<[f64; 2]>>>,
-        )| match nb {
-            Some(nb) => agent.prepare_with(x_hat, &cell.polygon, mu_d, Some((region, nb, n_agents))),
+        type Item<'a, B> = (
+            (
+                (&'a mut DeploymentAgent<B>, &'a VoronoiCell),
+                &'a DVector<f64>,
+            ),
+            &'a Option<PlanNeighbours>,
+        );
+        let prepare = |(((agent, cell), x_hat), nb): Item<'_, B>| match nb {
+            Some(nb) => {
+                agent.prepare_with(x_hat, &cell.polygon, mu_d, Some((region, nb, n_agents)))
+            }
             None => agent.prepare(x_hat, &cell.polygon, mu_d),
         };
         let prepared: Vec<Result<_, AgentError>> = if crate::parallel::on_caller() {
@@ -226,7 +232,7 @@ impl<B: QpBackend + Send> Fleet<B> {
     fn plan_neighbours(
         &self,
         estimates: &[DVector<f64>],
-    ) -> Result<Vec<Option<Vec<Vec<[f64; 2]>>>>, FleetError> {
+    ) -> Result<Vec<Option<PlanNeighbours>>, FleetError> {
         let guarded: Vec<bool> = self
             .agents
             .iter()

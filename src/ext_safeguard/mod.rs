@@ -234,15 +234,14 @@ pub fn kappa(
     dof: usize,
     rows: usize,
 ) -> Result<f64, String> {
-    let r = match policy {
+    match policy {
         Tightening::Paper => alpha(dof, P).map(f64::sqrt).map_err(|e| e.to_string()),
         Tightening::Positions => positions::kappa(N_p, P).map_err(|e| e.to_string()),
         Tightening::Bonferroni | Tightening::RiskAllocation => {
             bonferroni::kappa(P, rows, N_p).map_err(|e| e.to_string())
         }
         Tightening::Individual => individual::kappa(P).map_err(|e| e.to_string()),
-    };
-    r
+    }
 }
 
 /// `P_k`, the level of `policy` whose back-off is `κ_k` (the inverse of
@@ -267,6 +266,10 @@ pub fn confidence(policy: Tightening, kappa: f64, N_p: usize, dof: usize, rows: 
     };
     p.clamp(0.0, 1.0)
 }
+
+/// Per horizon step `l = 1 … N_p`, the references of the agents whose
+/// bisector bounds an agent's cell of the plans at `k + l`.
+pub type PlanNeighbours = Vec<Vec<[f64; 2]>>;
 
 /// One row of a horizon step of the safeguard's problem: the mean of the
 /// true position `p̄` must satisfy `hᵀ p̄ ≤ θ − fixed − λ κ σ`.

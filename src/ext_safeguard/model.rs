@@ -256,7 +256,10 @@ fn terminal_elimination(
 ) -> Result<(DMatrix<f64>, DMatrix<f64>), SafeguardError> {
     let (rows, cols) = T.shape();
     if rows == 0 {
-        return Ok((DMatrix::zeros(cols, T_F.ncols()), DMatrix::identity(cols, cols)));
+        return Ok((
+            DMatrix::zeros(cols, T_F.ncols()),
+            DMatrix::identity(cols, cols),
+        ));
     }
     // The SVD of Tᵀ (cols × rows, tall): Tᵀ = U Σ Vᵀ; range(Tᵀ) = span U,
     // null(T) = its orthogonal complement, from the full QR of U.
@@ -286,7 +289,8 @@ fn terminal_elimination(
     // An orthonormal basis of null(T) = range(I − U Uᵀ): Gram–Schmidt on
     // the projected unit vectors, the largest remaining one first (pivoted).
     let proj = DMatrix::identity(cols, cols) - &U * U.transpose();
-    let mut candidates: Vec<DVector<f64>> = (0..cols).map(|j| proj.column(j).into_owned()).collect();
+    let mut candidates: Vec<DVector<f64>> =
+        (0..cols).map(|j| proj.column(j).into_owned()).collect();
     let mut basis: Vec<DVector<f64>> = Vec::with_capacity(cols - rows);
     while basis.len() < cols - rows {
         let (best, norm) = candidates

@@ -1,22 +1,255 @@
-//! Unit tests of the safeguard's constant data and rows.
+//! Unit tests of the safeguard's constant data, back-offs and rows.
+
+use approx::assert_relative_eq;
+use nalgebra::{DMatrix, DVector};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
 
 use super::*;
 use crate::paper::PositionSetup;
 use crate::CcmpcSettings;
 
-fn paper_model() -> SafeguardModel {
-    let setup = PositionSetup::paper_prediction().unwrap();
-    let ctrl = setup
+fn paper_controller() -> crate::Ccmpc {
+    PositionSetup::paper_prediction()
+        .unwrap()
         .controller(CcmpcSettings::default().with_safeguard(Safeguard::Recursive, 0.0))
-        .unwrap();
-    ctrl.safeguard_model().unwrap().clone()
+        .unwrap()
 }
 
+fn normal(rng: &mut ChaCha8Rng, n: usize) -> DVector<f64> {
+    DVector::from_fn(n, |_, _| StandardNormal.sample(rng))
+}
+
+/// Every nominal input `V = S z + N w` brings the non-position states of
+/// `z(k + N_p)` to rest, whatever `z` and `w`; `N` is orthonormal; and the
+/// reduced Hessian is `Nᵀ P N`.
 #[test]
-fn print_numbers() {
-    let sg = paper_model();
-    eprintln!("K = {}", sg.K);
-    eprintln!("P_pos = {:?}, sigma_bar = {}", sg.P_pos, sg.sigma_bar);
-    eprintln!("sigma_u = {}", sg.sigma_u);
-    eprintln!("N: {:?}", sg.N.shape());
+fn the_terminal_elimination_brings_every_plan_to_rest() {
+    let ctrl = paper_controller();
+    let sg = ctrl.safeguard_model().unwrap();
+    let pred = ctrl.prediction();
+    let (n, N_p) = (4, pred.N_p);
+    assert_eq!(sg.N.shape(), (2 * N_p, 2 * N_p - 2));
+    assert_relative_eq!(
+        sg.N.transpose() * &sg.N,
+        DMatrix::identity(2 * N_p - 2, 2 * N_p - 2),
+        epsilon = 1e-12
+    );
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    for _ in 0..20 {
+        let z = normal(&mut rng, n) * 5.0;
+        let w = normal(&mut rng, sg.n_reduced());
+        let V = &sg.S * &z + &sg.N * &w;
+        let X = &pred.F * &z + &pred.G_u * &V;
+        let last = (N_p - 1) * n;
+        assert!(
+            X[last + 1].abs() < 1e-9 && X[last + 3].abs() < 1e-9,
+            "{}",
+            X.rows(last, n)
+        );
+        // The positions of the reduced maps are those of the full ones.
+        let p = &sg.F_pos * &z + &sg.G_pos * &w;
+        for l in 0..N_p {
+            assert_relative_eq!(p[2 * l], X[l * n], epsilon = 1e-9);
+            assert_relative_eq!(p[2 * l + 1], X[l * n + 2], epsilon = 1e-9);
+        }
+    }
+    assert_relative_eq!(
+        sg.P_reduced,
+        sg.N.transpose() * &ctrl.cost().P * &sg.N,
+        epsilon = 1e-9
+    );
+}
+
+/// `K` is the LQR gain: the Riccati difference equation iterated backwards
+/// from `P = Q` (an independent algorithm) converges to the `K` of the
+/// doubling; and `A + B K` is stable.
+#[test]
+fn K_is_the_limit_of_the_riccati_recursion() {
+    let ctrl = paper_controller();
+    let sg = ctrl.safeguard_model().unwrap();
+    let model = ctrl.plant().model();
+    let (A, B) = (model.A(), model.B());
+    let s = ctrl.settings();
+    let mut P = s.Q_step.clone();
+    let mut K = DMatrix::zeros(2, 4);
+    for _ in 0..5000 {
+        let S = &s.R_step + B.transpose() * &P * B;
+        K = -S
+            .clone()
+            .cholesky()
+            .unwrap()
+            .solve(&(B.transpose() * &P * A));
+        P = &s.Q_step + A.transpose() * &P * A + A.transpose() * &P * B * &K;
+        P = (&P + P.transpose()) * 0.5;
+    }
+    assert_relative_eq!(sg.K, K, epsilon = 1e-9, max_relative = 1e-9);
+    let rho = crate::linalg::spectral_radius("A_K", &sg.A_K).unwrap();
+    assert!(rho < 1.0, "{rho}");
+}
+
+/// The stationary covariance is the limit of the covariance recursion of
+/// `ζ = (e, ε)` from `blkdiag(0, Σ_ε(0))`, which stays below it at every
+/// step (the monotonicity the back-off rests on).
+#[test]
+fn the_deviation_covariance_is_bounded_by_its_limit_at_every_step() {
+    let ctrl = paper_controller();
+    let sg = ctrl.safeguard_model().unwrap();
+    let plant = ctrl.plant();
+    let n = 4;
+    let (L, A_L) = (plant.observer().L(), plant.observer().A_L());
+    let mut M = DMatrix::zeros(8, 8);
+    M.view_mut((0, 0), (n, n)).copy_from(&sg.A_K);
+    M.view_mut((0, n), (n, n))
+        .copy_from(&(L * plant.model().C()));
+    M.view_mut((n, n), (n, n)).copy_from(A_L);
+    let LSL = L * plant.Sigma_gamma() * L.transpose();
+    let mut W = DMatrix::zeros(8, 8);
+    W.view_mut((0, 0), (n, n)).copy_from(&LSL);
+    W.view_mut((0, n), (n, n)).copy_from(&(-&LSL));
+    W.view_mut((n, 0), (n, n)).copy_from(&(-&LSL));
+    W.view_mut((n, n), (n, n))
+        .copy_from(&(plant.Sigma_delta() + &LSL));
+    let mut S = DMatrix::zeros(8, 8);
+    S.view_mut((n, n), (n, n))
+        .copy_from(plant.initial_moments().unwrap().Sigma_eps());
+    for _ in 0..400 {
+        let gap = &sg.Sigma - &S;
+        let lmin = ((&gap + gap.transpose()) * 0.5)
+            .symmetric_eigenvalues()
+            .min();
+        assert!(lmin > -1e-12, "{lmin}");
+        S = &M * &S * M.transpose() + &W;
+    }
+    assert_relative_eq!(S, sg.Sigma, epsilon = 1e-12);
+}
+
+/// The deviation of the true position from the nominal one, simulated on
+/// the linear model with the controller's observer and `u = v + K (x̂ − z)`
+/// for arbitrary `v` (the decisions do not change it), has the covariance
+/// `P̄` of the safeguard (Monte Carlo, 4000 runs of 60 steps; the sample
+/// variance of a Gaussian has a relative standard error `√(2/4000) = 2.2 %`,
+/// so 10 % is above four of them).
+#[test]
+fn the_simulated_deviation_has_the_covariance_of_the_model() {
+    let ctrl = paper_controller();
+    let sg = ctrl.safeguard_model().unwrap().clone();
+    let plant = ctrl.plant();
+    let (model, obs) = (plant.model(), plant.observer());
+    let chol_d = plant.Sigma_delta().clone().cholesky().unwrap().l();
+    let chol_g = plant.Sigma_gamma().clone().cholesky().unwrap().l();
+    let chol_e = plant
+        .initial_moments()
+        .unwrap()
+        .Sigma_eps()
+        .clone()
+        .cholesky()
+        .unwrap()
+        .l();
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let runs = 4000;
+    let (mut sxx, mut syy, mut sxy) = (0.0, 0.0, 0.0);
+    for _ in 0..runs {
+        let x_hat0 = normal(&mut rng, 4) * 3.0;
+        let mut x = &x_hat0 + &chol_e * normal(&mut rng, 4);
+        let mut x_hat = x_hat0.clone();
+        let mut z = x_hat0;
+        for _ in 0..60 {
+            let v = normal(&mut rng, 2) * 0.2;
+            let u = &v + &sg.K * (&x_hat - &z);
+            let y = model.C() * &x + &chol_g * normal(&mut rng, 2);
+            x_hat = obs.predict(model, &x_hat, &u, &y).unwrap();
+            x = model.A() * &x + model.B() * &u + &chol_d * normal(&mut rng, 4);
+            z = model.A() * &z + model.B() * &v;
+        }
+        let (dx, dy) = (x[0] - z[0], x[2] - z[2]);
+        sxx += dx * dx;
+        syy += dy * dy;
+        sxy += dx * dy;
+    }
+    let r = runs as f64;
+    assert_relative_eq!(sxx / r, sg.P_pos[0][0], max_relative = 0.1);
+    assert_relative_eq!(syy / r, sg.P_pos[1][1], max_relative = 0.1);
+    assert!((sxy / r).abs() < 0.1 * sg.P_pos[0][0], "{}", sxy / r);
+}
+
+/// `confidence` inverts `kappa` for every policy, and is monotone in `κ`.
+#[test]
+fn confidence_inverts_the_back_off_of_every_policy() {
+    for policy in [
+        Tightening::Paper,
+        Tightening::Positions,
+        Tightening::Bonferroni,
+        Tightening::RiskAllocation,
+        Tightening::Individual,
+    ] {
+        for P in [0.9, 0.99, 0.999] {
+            let k = kappa(policy, P, 10, 60, 7).unwrap();
+            let back = confidence(policy, k, 10, 60, 7);
+            assert_relative_eq!(back, P, epsilon = 1e-9);
+            assert!(
+                confidence(policy, 0.9 * k, 10, 60, 7) < back,
+                "{policy} {P}"
+            );
+        }
+    }
+    // Bonferroni's split: Φ⁻¹(1 − 0.001/70) (Φ⁻¹(1 − 1.4286e-5) = 4.1843
+    // by the normal table's tail, Abramowitz & Stegun 26.2.23).
+    let k = kappa(Tightening::Bonferroni, 0.999, 10, 60, 7).unwrap();
+    assert!((k - 4.1843).abs() < 1e-3, "{k}");
+    // 1 − 70 Φ̄(0) = 1 − 35 < 0: no guarantee, clamped to 0.
+    assert!(confidence(Tightening::Bonferroni, 0.0, 10, 60, 7).abs() < 1e-300);
+}
+
+/// A bisector row goes through the midpoint of the two references, with
+/// its normal towards the neighbour; the agent's own reference meets it
+/// with the slack `|b − a| / 2`; a coinciding reference gives no row.
+#[test]
+fn bisector_rows_pass_through_the_midpoint() {
+    let ctrl = paper_controller();
+    let sg = ctrl.safeguard_model().unwrap();
+    let w = crate::ConvexPolygon::rectangle(-10.0, 10.0, -10.0, 10.0).unwrap();
+    let (a, b) = ([1.0, 1.0], [4.0, 5.0]);
+    let (rows, coincident) = step_rows(sg, (w.normals(), w.offsets()), a, &[b, a], 0.25);
+    assert_eq!((rows.len(), coincident), (5, 1));
+    let r = rows[4];
+    assert_relative_eq!(r.h[0], 0.6, epsilon = 1e-15);
+    assert_relative_eq!(r.h[1], 0.8, epsilon = 1e-15);
+    // Midpoint (2.5, 3): 0.6 · 2.5 + 0.8 · 3 = 3.9.
+    assert_relative_eq!(r.theta, 3.9, epsilon = 1e-14);
+    assert_eq!((r.fixed, r.sigma), (0.25, sg.sigma_bar));
+    let slack = r.theta - (r.h[0] * a[0] + r.h[1] * a[1]);
+    assert_relative_eq!(slack, 2.5, epsilon = 1e-14); // |b − a| / 2 = 5 / 2
+                                                      // The facets of W keep their own σ = √(hᵀ P̄ h).
+    assert_relative_eq!(rows[0].sigma, sg.P_pos[1][1].sqrt(), epsilon = 1e-15);
+}
+
+/// Above `ALL_PAIRS_MAX` agents only the Delaunay neighbours bound a cell;
+/// below, every other agent.
+#[test]
+fn reference_neighbours_are_all_pairs_for_small_fleets() {
+    let pts: Vec<[f64; 2]> = (0..4).map(|i| [i as f64, 0.0]).collect();
+    assert_eq!(reference_neighbours(&pts)[0], vec![1, 2, 3]);
+    let line: Vec<[f64; 2]> = (0..40).map(|i| [i as f64, 0.0]).collect();
+    assert_eq!(reference_neighbours(&line)[5], vec![4, 6]);
+}
+
+/// The safeguard refuses what it cannot support, naming it.
+#[test]
+fn the_safeguard_refuses_what_it_does_not_support() {
+    let setup = PositionSetup::paper_prediction().unwrap();
+    let s = CcmpcSettings::default().with_safeguard(Safeguard::Recursive, -1.0);
+    let e = setup.controller(s).unwrap_err().to_string();
+    assert!(e.contains("safety_radius = -1"), "{e}");
+    let s = CcmpcSettings::default()
+        .with_safeguard(Safeguard::Recursive, 0.0)
+        .with_disturbance(crate::ext_offset_free::DisturbancePolicy::Estimated);
+    let e = setup.controller(s).unwrap_err().to_string();
+    assert!(
+        e.contains("does not support disturbance = \"estimated\""),
+        "{e}"
+    );
+    assert_eq!(Safeguard::default(), Safeguard::None);
+    assert_eq!(Safeguard::Recursive.to_string(), "recursive");
 }

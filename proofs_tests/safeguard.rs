@@ -1,0 +1,345 @@
+//! The recursive safeguard (extension beyond the paper, `docs/safety.md`):
+//! recursive feasibility in closed loop on the linear model, the shifted
+//! plan's feasibility (the property Theorem 1 rests on), and the §4 run.
+
+use ccmpc::experiment::{run, Scenario};
+use ccmpc::ext_safeguard::{Safeguard, SafeguardCase};
+use ccmpc::ext_tightening::Tightening;
+use ccmpc::nalgebra::{DMatrix, DVector};
+use ccmpc::{CcmpcSettings, ConvexPolygon, DeploymentAgent, Fleet, PositionSetup, StepOutcome};
+use proptest::prelude::*;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+
+use crate::common::geometry::{random_point, random_region};
+use crate::common::proptest_config;
+
+/// A fleet of §4 agents with the safeguard and `tightening` in `region`.
+fn fleet(region: &ConvexPolygon, n: usize, tightening: Tightening) -> Fleet {
+    let setup = PositionSetup::paper_prediction().unwrap();
+    let settings = CcmpcSettings::default()
+        .with_tightening(tightening)
+        .with_safeguard(Safeguard::Recursive, 0.0);
+    let agent = DeploymentAgent::new(
+        setup.controller(settings).unwrap(),
+        ccmpc::AgentPolicies::default(),
+    )
+    .unwrap();
+    Fleet::new(region.clone(), vec![agent; n]).unwrap()
+}
+
+fn normal(rng: &mut ChaCha8Rng, n: usize) -> DVector<f64> {
+    DVector::from_fn(n, |_, _| StandardNormal.sample(rng))
+}
+
+/// What a closed loop on the linear model recorded, round by round.
+struct Loop {
+    /// Per round, per agent: its safeguard case and `λ = κ_k / κ`.
+    rounds: Vec<Vec<(SafeguardCase, f64)>>,
+    /// Per round whose predecessor every agent solved with the full
+    /// back-off: the largest violation, over the agents, of the round's
+    /// full-back-off problem by the agent's previous plan shifted by one
+    /// step and extended at rest (the candidate of Theorem 1), and of its
+    /// terminal rest.
+    shifted_violation: Vec<f64>,
+}
+
+/// `steps` rounds of `fleet` on the linear prediction model with the §4
+/// noise (the plant is the controller's own model and observer: (A1) of
+/// docs/safety.md), from the true states `x0` (estimates equal to them).
+fn closed_loop(fleet: &mut Fleet, x0: &[DVector<f64>], steps: usize, seed: u64) -> Loop {
+    let setup = PositionSetup::paper_prediction().unwrap();
+    let (model, obs) = (setup.plant.model(), setup.plant.observer());
+    let chol_d = setup.plant.Sigma_delta().clone().cholesky().unwrap().l();
+    let chol_g = setup.plant.Sigma_gamma().clone().cholesky().unwrap().l();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut x: Vec<DVector<f64>> = x0.to_vec();
+    let mut x_hat = x.clone();
+    let mu_d = DVector::zeros(4);
+    let mut out = Loop {
+        rounds: Vec::new(),
+        shifted_violation: Vec::new(),
+    };
+    let mut prev_full: Option<Vec<DVector<f64>>> = None;
+    for _ in 0..steps {
+        // The nominal states the round will use (z(k) = x̂(0) at the start).
+        let z: Vec<DVector<f64>> = fleet
+            .agents()
+            .iter()
+            .zip(&x_hat)
+            .map(|(a, xh)| a.nominal().map_or_else(|| xh.clone(), |n| n.z.clone()))
+            .collect();
+        let round = fleet.round(&x_hat, &mu_d).unwrap();
+        let mut cases = Vec::new();
+        let mut plans = Vec::new();
+        let mut worst: f64 = 0.0;
+        for (i, step) in round.steps.iter().enumerate() {
+            let sg = step.report.safeguard.as_ref().unwrap_or_else(|| {
+                panic!(
+                    "agent {i}: no safeguard report, outcome {}",
+                    step.report.outcome.label()
+                )
+            });
+            cases.push((sg.case, sg.kappa / sg.kappa_full));
+            plans.push(step.plan().map(|p| p.U.clone()));
+            if let Some(prev) = &prev_full {
+                let ctrl = fleet.agents()[i].controller();
+                let g = ctrl.safeguard_model().unwrap();
+                let (mN, m) = (prev[i].len(), 2);
+                let mut V = DVector::zeros(mN);
+                V.rows_mut(0, mN - m).copy_from(&prev[i].rows(m, mN - m));
+                let Vp = &g.S * &z[i];
+                let w = g.N.transpose() * (&V - &Vp);
+                // The shifted plan is at rest at the end: in S z + range N.
+                worst = worst.max((&Vp + &g.N * &w - &V).amax());
+                let qp = ctrl.last_qp();
+                let excess = &qp.G * &w - &qp.h;
+                worst = worst.max(excess.max());
+            }
+        }
+        if prev_full.is_some() {
+            out.shifted_violation.push(worst);
+        }
+        prev_full = cases
+            .iter()
+            .all(|c| c.0 == SafeguardCase::Full)
+            .then(|| plans.iter().map(|p| p.clone().unwrap()).collect());
+        out.rounds.push(cases);
+        for (i, step) in round.steps.iter().enumerate() {
+            let y = model.C() * &x[i] + &chol_g * normal(&mut rng, 2);
+            x_hat[i] = obs.predict(model, &x_hat[i], &step.u, &y).unwrap();
+            x[i] = model.A() * &x[i] + model.B() * &step.u + &chol_d * normal(&mut rng, 4);
+        }
+    }
+    out
+}
+
+/// A random fleet in a random convex region: `n` agents at rest, at least
+/// `gap` apart, with agent 1 placed `gap` from agent 0 where it fits; and,
+/// with `moving`, agent 0 moving towards its nearest facet at the speed its
+/// largest braking acceleration (80 % of `g tan(30°)`'s linearisation
+/// `g u_max`) can stop in the distance left.
+fn random_fleet(
+    seed: u64,
+    n: usize,
+    vertices: usize,
+    gap: f64,
+    moving: bool,
+) -> (ConvexPolygon, Vec<DVector<f64>>) {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    loop {
+        let w = random_region(&mut rng, vertices);
+        if w.area() < 8.0 * n as f64 {
+            continue;
+        }
+        let mut pts: Vec<[f64; 2]> = Vec::new();
+        let mut tries = 0;
+        while pts.len() < n && tries < 10_000 {
+            tries += 1;
+            let p = if pts.len() == 1 {
+                let a: f64 = rng.random_range(0.0..std::f64::consts::TAU);
+                [pts[0][0] + gap * a.cos(), pts[0][1] + gap * a.sin()]
+            } else {
+                random_point(&mut rng, &w, 0.3)
+            };
+            let fits = w.contains(p, -0.3)
+                && pts
+                    .iter()
+                    .all(|q| (p[0] - q[0]).hypot(p[1] - q[1]) >= gap - 1e-9);
+            if fits {
+                pts.push(p);
+            }
+        }
+        if pts.len() < n {
+            continue;
+        }
+        let mut x0: Vec<DVector<f64>> = pts
+            .iter()
+            .map(|p| DVector::from_vec(vec![p[0], 0.0, p[1], 0.0]))
+            .collect();
+        if moving {
+            // The nearest facet of agent 0 and the distance to it.
+            let p = pts[0];
+            let (j, d) = w
+                .normals()
+                .iter()
+                .zip(w.offsets())
+                .map(|(h, o)| o - (h[0] * p[0] + h[1] * p[1]))
+                .enumerate()
+                .fold((0, f64::INFINITY), |a, b| if b.1 < a.1 { b } else { a });
+            let h = w.normals()[j];
+            let a_max = 0.8 * 9.81 * std::f64::consts::FRAC_PI_6;
+            let v = (2.0 * a_max * (d - 0.2).max(0.0)).sqrt().min(5.0);
+            x0[0][1] = v * h[0];
+            x0[0][3] = v * h[1];
+        }
+        return (w, x0);
+    }
+}
+
+/// Checks Theorem 1 of docs/safety.md on one closed loop: from the first
+/// round that no agent softened, no step is softened or fails; the fleet's
+/// smallest `λ` never decreases; a round solved in full by every agent is
+/// followed only by such rounds; and the previous plan shifted satisfies
+/// every full-back-off row (to the solver's accuracy).
+fn check_theorem_1(l: &Loop) -> Result<(), TestCaseError> {
+    let first = l
+        .rounds
+        .iter()
+        .position(|r| r.iter().all(|c| c.0 != SafeguardCase::Softened));
+    let Some(first) = first else {
+        return Err(TestCaseError::fail("every round has a softened step"));
+    };
+    let mut min_prev = 0.0;
+    let mut all_full = false;
+    for (k, r) in l.rounds.iter().enumerate().skip(first) {
+        prop_assert!(
+            r.iter().all(|c| c.0 != SafeguardCase::Softened),
+            "round {k}: {r:?}"
+        );
+        let min = r.iter().map(|c| c.1).fold(f64::INFINITY, f64::min);
+        prop_assert!(
+            min >= min_prev - 1e-5,
+            "round {k}: λ {min} after {min_prev}"
+        );
+        min_prev = min;
+        let full = r.iter().all(|c| c.0 == SafeguardCase::Full);
+        prop_assert!(
+            full || !all_full,
+            "round {k} relaxed after a round in full: {r:?}"
+        );
+        all_full |= full;
+    }
+    for (k, v) in l.shifted_violation.iter().enumerate() {
+        prop_assert!(*v < 1e-6, "shifted plan {k}: violation {v:e}");
+    }
+    Ok(())
+}
+
+proptest! {
+    #![proptest_config(proptest_config(24, 0x5afe_0001))]
+
+    /// Recursive feasibility on the linear model (Theorem 1): random fleets
+    /// of 2 to 6 agents at rest in random convex regions, two of them 1 m
+    /// apart, 25 rounds with the §4 noise: the first round has a plan
+    /// (agents at rest can always hold still without back-off), and
+    /// Theorem 1's consequences hold (`check_theorem_1`).
+    #[test]
+    fn the_safeguarded_problem_stays_feasible_in_closed_loop(
+        seed in any::<u64>(),
+        n in 2usize..=6,
+        vertices in 3usize..=8,
+        bonferroni in any::<bool>(),
+    ) {
+        let (w, x0) = random_fleet(seed, n, vertices, 1.0, false);
+        let tightening = if bonferroni { Tightening::Bonferroni } else { Tightening::Paper };
+        let mut f = fleet(&w, n, tightening);
+        let l = closed_loop(&mut f, &x0, 25, seed ^ 1);
+        prop_assert!(l.rounds[0].iter().all(|c| c.0 != SafeguardCase::Softened), "{:?}", l.rounds[0]);
+        check_theorem_1(&l)?;
+    }
+
+    /// The same with agent 0 moving towards its nearest facet as fast as
+    /// 80 % of the input bound can stop it: the first round may need the
+    /// back-off relaxed, never more.
+    #[test]
+    fn an_agent_braking_towards_a_facet_keeps_a_plan(
+        seed in any::<u64>(),
+        n in 1usize..=4,
+        vertices in 3usize..=6,
+    ) {
+        let (w, x0) = random_fleet(seed, n, vertices, 2.0, true);
+        let mut f = fleet(&w, n, Tightening::Bonferroni);
+        let l = closed_loop(&mut f, &x0, 20, seed ^ 2);
+        check_theorem_1(&l)?;
+    }
+}
+
+/// The §4.4 run (nonlinear quadrotors, 1 ms observers, the gust) with
+/// `tightening = "bonferroni"` and the safeguard: every step has a plan
+/// (solved in full or relaxed, never a fallback), no true position leaves
+/// its first-step cell of the plans at any 1 ms step, and the gust offset
+/// is below that of the same run without the safeguard (docs/safety.md).
+#[test]
+fn the_section_4_run_with_the_safeguard_never_falls_back() {
+    let toml =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/paper.toml"))
+            .unwrap();
+    let base = toml.replace(
+        "[controller]\n",
+        "[controller]\ntightening = \"bonferroni\"\n",
+    );
+    let guarded = base.replace(
+        "[controller]\n",
+        "[controller]\nsafeguard = \"recursive\"\n",
+    );
+    let with = run(&Scenario::from_toml(&guarded).unwrap())
+        .unwrap()
+        .summary;
+    let without = run(&Scenario::from_toml(&base).unwrap()).unwrap().summary;
+    let fallbacks: usize = with
+        .per_agent
+        .iter()
+        .map(|a| a.shifted_plan_steps + a.clipped_unconstrained_steps + a.softened_steps)
+        .sum();
+    assert_eq!(fallbacks, 0, "{:?}", with.status_counts);
+    assert!(
+        with.status_counts
+            .keys()
+            .all(|k| k == "solved" || k == "relaxed"),
+        "{:?}",
+        with.status_counts
+    );
+    assert_eq!(with.inner_steps_outside_cell, 0);
+    for (a, b) in with.per_agent.iter().zip(&without.per_agent) {
+        let (g, h) = (a.gust_offset_norm.unwrap(), b.gust_offset_norm.unwrap());
+        assert!(
+            g < h,
+            "agent {}: gust offset {g} with the safeguard, {h} without",
+            a.agent
+        );
+    }
+}
+
+/// The default scenario has no safeguard, and its steps report none.
+#[test]
+fn the_default_run_has_no_safeguard() {
+    assert_eq!(Scenario::default().controller.safeguard, Safeguard::None);
+    assert_eq!(CcmpcSettings::default().safeguard, Safeguard::None);
+    let mut agent = DeploymentAgent::paper().unwrap();
+    let cell = ConvexPolygon::rectangle(0.0, 10.0, -10.0, 0.0).unwrap();
+    let step = agent
+        .control(
+            &DVector::from_vec(vec![1.0, 0.0, -1.0, 0.0]),
+            &cell,
+            &DVector::zeros(4),
+        )
+        .unwrap();
+    assert!(step.report.safeguard.is_none() && step.safe_cell.is_none());
+    assert!(matches!(step.report.outcome, StepOutcome::Optimal(_)));
+    let _ = DMatrix::<f64>::zeros(1, 1);
+}
+
+/// The §4 fleet on the linear model with `bonferroni`: every round is
+/// solved in full, so the shifted-plan check of Theorem 1 runs at every
+/// round after the first (the property test above is not vacuous), and the
+/// shifted plan meets every row to the solver's accuracy.
+#[test]
+fn the_shifted_plan_meets_every_row_of_the_next_step() {
+    let w = ConvexPolygon::rectangle(-10.0, 10.0, -10.0, 10.0).unwrap();
+    let x0: Vec<DVector<f64>> = [[1.0, 1.0], [1.0, -1.0], [-1.0, 1.0], [-1.0, -1.0]]
+        .iter()
+        .map(|p| DVector::from_vec(vec![p[0], 0.0, p[1], 0.0]))
+        .collect();
+    let mut f = fleet(&w, 4, Tightening::Bonferroni);
+    let l = closed_loop(&mut f, &x0, 30, 2020);
+    assert!(l
+        .rounds
+        .iter()
+        .flatten()
+        .all(|c| c.0 == SafeguardCase::Full));
+    assert_eq!(l.shifted_violation.len(), 29);
+    let worst = l.shifted_violation.iter().copied().fold(0.0, f64::max);
+    assert!(worst < 1e-6, "{worst:e}");
+}
