@@ -50,6 +50,7 @@ pub use trial::{run_trial, TrialOutcome, TrialRecord};
 
 use crate::experiment::{load_scenario, InfeasiblePolicy, QpBackendChoice, Scenario};
 use crate::ext_offset_free::DisturbancePolicy;
+use crate::ext_safeguard::Safeguard;
 use crate::ext_tightening::Tightening;
 use crate::CentreRoute;
 
@@ -143,6 +144,9 @@ pub struct PolicyGrid {
     pub infeasible: Vec<InfeasiblePolicy>,
     /// The disturbance policies ([`DisturbancePolicy`]).
     pub disturbance: Vec<DisturbancePolicy>,
+    /// Extension beyond the paper: the safeguards ([`Safeguard`];
+    /// `["none"]` when absent).
+    pub safeguard: Vec<Safeguard>,
 }
 
 impl Default for PolicyGrid {
@@ -152,6 +156,7 @@ impl Default for PolicyGrid {
             tightening: vec![Tightening::Paper],
             infeasible: vec![InfeasiblePolicy::ShiftPreviousPlan],
             disturbance: vec![DisturbancePolicy::Paper],
+            safeguard: vec![Safeguard::None],
         }
     }
 }
@@ -165,21 +170,27 @@ pub struct Policy {
     pub infeasible: InfeasiblePolicy,
     /// The disturbance policy.
     pub disturbance: DisturbancePolicy,
+    /// The safeguard (`none` in records written without one).
+    #[serde(default)]
+    pub safeguard: Safeguard,
 }
 
 impl PolicyGrid {
-    /// The cells, tightening slowest, disturbance fastest.
+    /// The cells, tightening slowest, safeguard fastest.
     #[must_use]
     pub fn cells(&self) -> Vec<Policy> {
         let mut out = Vec::new();
         for &tightening in &self.tightening {
             for &infeasible in &self.infeasible {
                 for &disturbance in &self.disturbance {
-                    out.push(Policy {
-                        tightening,
-                        infeasible,
-                        disturbance,
-                    });
+                    for &safeguard in &self.safeguard {
+                        out.push(Policy {
+                            tightening,
+                            infeasible,
+                            disturbance,
+                            safeguard,
+                        });
+                    }
                 }
             }
         }
@@ -194,6 +205,7 @@ impl Policy {
         scenario.controller.tightening = self.tightening;
         scenario.controller.infeasible = self.infeasible;
         scenario.controller.disturbance = self.disturbance;
+        scenario.controller.safeguard = self.safeguard;
         scenario
     }
 }
@@ -268,6 +280,7 @@ impl Campaign {
         for (name, len) in [
             ("grid.tightening", g.tightening.len()),
             ("grid.infeasible", g.infeasible.len()),
+            ("grid.safeguard", g.safeguard.len()),
             ("grid.disturbance", g.disturbance.len()),
         ] {
             if len == 0 {

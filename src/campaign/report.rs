@@ -6,6 +6,8 @@ use std::path::Path;
 
 use serde::Serialize;
 
+use crate::ext_safeguard::Safeguard;
+
 use super::{Campaign, CampaignError, CellSummary, FleetSource, Policy, Rate, CONFIDENCE};
 
 /// One cell of `summary.json`: the fleet's name beside the cell's summary.
@@ -123,6 +125,23 @@ impl CampaignReport {
                 num(m.solve_us_p99, 1),
             );
         }
+        let _ = writeln!(
+            s,
+            "\n| fleet | policy | relaxed (safeguard) | smallest P_k | smallest distance between agents, m | steps with an estimate outside W |\n|---|---|---|---|---|---|"
+        );
+        for c in &self.cells {
+            let m = &c.summary;
+            let _ = writeln!(
+                s,
+                "| {} | {} | {} | {} | {} | {} |",
+                c.fleet_name,
+                m.policy,
+                pct(m.relaxed_share),
+                num(m.min_confidence, 4),
+                num(m.min_distance, 3),
+                m.steps_outside_region,
+            );
+        }
         s
     }
 
@@ -203,8 +222,15 @@ impl Policy {
 
 impl std::fmt::Display for Policy {
     /// `tightening / infeasibility policy / disturbance policy`
-    /// ([`Policy::names`]).
+    /// ([`Policy::names`]), then `/ safeguard recursive` for a safeguarded
+    /// cell.
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.names().join(" / "))
+        f.write_str(&self.names().join(" / "))?;
+        // The paper's loop is the default and is not named, so that a
+        // campaign without the axis prints as before.
+        match self.safeguard {
+            Safeguard::None => Ok(()),
+            s => write!(f, " / safeguard {s}"),
+        }
     }
 }

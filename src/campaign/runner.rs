@@ -27,10 +27,11 @@ use super::trial::{run_trial, TrialOutcome, TrialRecord};
 use super::{Campaign, CampaignError, CellSummary, FleetSource, Policy};
 use crate::experiment::InfeasiblePolicy;
 use crate::ext_offset_free::DisturbancePolicy;
+use crate::ext_safeguard::Safeguard;
 use crate::ext_tightening::Tightening;
 
 /// The header of `trials.csv`.
-pub const TRIALS_HEADER: &str = "fleet,tightening,infeasible,disturbance,trial,seed,agents,outcome,reason,outer_steps,agent_inner_steps,inner_steps_outside,optimal_steps,softened_steps,fallback_steps,infeasible_steps,settled_distance,mean_backoff,gust_offset,solve_us_p50,solve_us_p99";
+pub const TRIALS_HEADER: &str = "fleet,tightening,infeasible,disturbance,safeguard,trial,seed,agents,outcome,reason,outer_steps,agent_inner_steps,inner_steps_outside,optimal_steps,softened_steps,fallback_steps,infeasible_steps,settled_distance,mean_backoff,gust_offset,solve_us_p50,solve_us_p99,relaxed_steps,min_confidence,min_distance,outer_steps_outside_region";
 
 /// One row of `trials.csv`: a [`TrialRecord`] flattened.
 #[derive(Debug, Serialize, Deserialize)]
@@ -39,6 +40,7 @@ struct Row {
     tightening: Tightening,
     infeasible: InfeasiblePolicy,
     disturbance: DisturbancePolicy,
+    safeguard: Safeguard,
     trial: usize,
     seed: u64,
     agents: usize,
@@ -56,6 +58,10 @@ struct Row {
     gust_offset: Option<f64>,
     solve_us_p50: Option<f64>,
     solve_us_p99: Option<f64>,
+    relaxed_steps: usize,
+    min_confidence: Option<f64>,
+    min_distance: Option<f64>,
+    outer_steps_outside_region: usize,
 }
 
 impl From<&TrialRecord> for Row {
@@ -70,6 +76,7 @@ impl From<&TrialRecord> for Row {
             tightening: r.policy.tightening,
             infeasible: r.policy.infeasible,
             disturbance: r.policy.disturbance,
+            safeguard: r.policy.safeguard,
             trial: r.trial,
             seed: r.seed,
             agents: r.agents,
@@ -87,6 +94,10 @@ impl From<&TrialRecord> for Row {
             gust_offset: r.gust_offset,
             solve_us_p50: r.solve_us_p50,
             solve_us_p99: r.solve_us_p99,
+            relaxed_steps: r.relaxed_steps,
+            min_confidence: r.min_confidence,
+            min_distance: r.min_distance,
+            outer_steps_outside_region: r.outer_steps_outside_region,
         }
     }
 }
@@ -109,6 +120,7 @@ impl Row {
                 tightening: self.tightening,
                 infeasible: self.infeasible,
                 disturbance: self.disturbance,
+                safeguard: self.safeguard,
             },
             trial: self.trial,
             seed: self.seed,
@@ -126,6 +138,10 @@ impl Row {
             gust_offset: self.gust_offset,
             solve_us_p50: self.solve_us_p50,
             solve_us_p99: self.solve_us_p99,
+            relaxed_steps: self.relaxed_steps,
+            min_confidence: self.min_confidence,
+            min_distance: self.min_distance,
+            outer_steps_outside_region: self.outer_steps_outside_region,
         })
     }
 }

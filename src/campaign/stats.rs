@@ -86,6 +86,21 @@ pub struct CellSummary {
     /// The median over trials (nearest rank) of each trial's 99th
     /// percentile, µs.
     pub solve_us_p99: Option<f64>,
+    /// Extension beyond the paper: the share of the steps (of the trials
+    /// that ran) relaxed by the safeguard to a confidence below `P`.
+    #[serde(default)]
+    pub relaxed_share: Option<f64>,
+    /// The smallest confidence `P_k` of a relaxed or softened step
+    /// (`None` if the cell has none).
+    #[serde(default)]
+    pub min_confidence: Option<f64>,
+    /// The smallest distance between two agents' true positions in any
+    /// trial, m.
+    #[serde(default)]
+    pub min_distance: Option<f64>,
+    /// Outer steps, all agents and trials, with an estimate outside `W`.
+    #[serde(default)]
+    pub steps_outside_region: usize,
 }
 
 /// A cell's summary built a record at a time ([`summarise_cell`],
@@ -106,6 +121,10 @@ pub(super) struct CellAccumulator {
     optimal: usize,
     softened: usize,
     fallback: usize,
+    relaxed: usize,
+    min_confidence: Option<f64>,
+    min_distance: Option<f64>,
+    outside_region: usize,
     /// Per trial (of those that ran): settled distance, back-off, gust
     /// offset, p50, p99; NaN for none.
     values: Vec<[f64; 5]>,
@@ -128,6 +147,10 @@ impl CellAccumulator {
             optimal: 0,
             softened: 0,
             fallback: 0,
+            relaxed: 0,
+            min_confidence: None,
+            min_distance: None,
+            outside_region: 0,
             values: vec![[f64::NAN; 5]; trials],
         }
     }
@@ -150,6 +173,14 @@ impl CellAccumulator {
         self.optimal += r.optimal_steps;
         self.softened += r.softened_steps;
         self.fallback += r.fallback_steps;
+        self.relaxed += r.relaxed_steps;
+        self.outside_region += r.outer_steps_outside_region;
+        let low = |a: Option<f64>, b: Option<f64>| match (a, b) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        };
+        self.min_confidence = low(self.min_confidence, r.min_confidence);
+        self.min_distance = low(self.min_distance, r.min_distance);
         if k >= self.values.len() {
             self.values.resize(k + 1, [f64::NAN; 5]);
         }
@@ -194,6 +225,10 @@ impl CellAccumulator {
             gust_offset: mean(2),
             solve_us_p50: quantile(&mut column(3).collect::<Vec<_>>(), 0.5),
             solve_us_p99: quantile(&mut column(4).collect::<Vec<_>>(), 0.5),
+            relaxed_share: share(self.relaxed),
+            min_confidence: self.min_confidence,
+            min_distance: self.min_distance,
+            steps_outside_region: self.outside_region,
         }
     }
 }

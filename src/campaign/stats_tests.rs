@@ -81,6 +81,10 @@ fn hand_record(policy: Policy) -> TrialRecord {
         gust_offset: None,
         solve_us_p50: Some(10.0),
         solve_us_p99: Some(30.0),
+        relaxed_steps: 0,
+        min_confidence: None,
+        min_distance: Some(1.0),
+        outer_steps_outside_region: 0,
     }
 }
 
@@ -144,8 +148,8 @@ fn quantiles_are_nearest_rank() {
 }
 
 /// `summary.json` names the fleet beside each cell's figures and
-/// `summary.md` has a row per cell in both tables, with the counts and the
-/// interval of each rate.
+/// `summary.md` has a row per cell in its three tables, with the counts and
+/// the interval of each rate, and the safeguard's columns.
 #[test]
 fn the_reports_name_every_cell() {
     let (campaign, fleets) = tiny();
@@ -173,7 +177,7 @@ fn the_reports_name_every_cell() {
         .lines()
         .filter(|l| l.starts_with(&format!("| {} |", fleets[0].name())))
         .collect();
-    assert_eq!(rows.len(), 2, "{md}");
+    assert_eq!(rows.len(), 3, "{md}");
     assert!(
         rows[0].contains(&format!(
             "| {policy} | 1 (1 / 0 / 0) | 3 / 1000 = 3.00e-3 ["
@@ -184,6 +188,9 @@ fn the_reports_name_every_cell() {
         rows[1].contains("| 100.00 % | 0.00 % | 0.00 % | 0.5000 | 0.2500 | – | 10.0 | 30.0 |"),
         "{md}"
     );
+    // No relaxed step of 20, no confidence below P, the record's 1 m.
+    assert!(rows[2].ends_with("| 0.00 % | – | 1.000 | 0 |"), "{md}");
+    assert_eq!(cell["min_distance"], 1.0);
     assert_eq!(policy.to_string(), "paper / shift_previous_plan / paper");
     let bad = summarise(&[TrialRecord { fleet: 9, ..record }]);
     assert!(CampaignReport::new(&campaign, &fleets, bad).is_err());

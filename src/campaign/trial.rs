@@ -70,6 +70,17 @@ pub struct TrialRecord {
     pub solve_us_p50: Option<f64>,
     /// Their 99th percentile, µs (not reproducible).
     pub solve_us_p99: Option<f64>,
+    /// Extension beyond the paper: outer steps, all agents, whose
+    /// safeguarded problem was relaxed to a confidence below `P`
+    /// ([`crate::StepOutcome::Relaxed`]); 0 without the safeguard.
+    pub relaxed_steps: usize,
+    /// The smallest confidence `P_k` of a relaxed step (`None` if none).
+    pub min_confidence: Option<f64>,
+    /// The smallest distance between the true positions of two agents, m
+    /// (`None` for one agent).
+    pub min_distance: Option<f64>,
+    /// Outer steps, all agents, with the estimated position outside `W`.
+    pub outer_steps_outside_region: usize,
 }
 
 impl TrialRecord {
@@ -83,6 +94,8 @@ impl TrialRecord {
 /// What the trial keeps of its run: the solve times and the settled
 /// distances.
 struct Reducer {
+    relaxed: usize,
+    min_confidence: Option<f64>,
     from: f64,
     to: f64,
     distance_sum: f64,
@@ -94,6 +107,12 @@ struct Reducer {
 impl RunSink for Reducer {
     fn row(&mut self, row: StepRow) -> io::Result<()> {
         self.solve_us.push(row.solve_us);
+        if row.applied == crate::deployment::AppliedInput::Relaxed {
+            self.relaxed += 1;
+        }
+        if let Some(c) = row.confidence {
+            self.min_confidence = Some(self.min_confidence.map_or(c, |m: f64| m.min(c)));
+        }
         self.tightening_sum += row.mean_backoff;
         Ok(())
     }
@@ -151,6 +170,10 @@ pub fn run_trial(
         gust_offset: None,
         solve_us_p50: None,
         solve_us_p99: None,
+        relaxed_steps: 0,
+        min_confidence: None,
+        min_distance: None,
+        outer_steps_outside_region: 0,
     };
     let scenario = match fleet {
         FleetSource::Scenario(s) => Ok((**s).clone()),
@@ -173,6 +196,8 @@ pub fn run_trial(
         end
     };
     let mut reducer = Reducer {
+        relaxed: 0,
+        min_confidence: None,
         from: 0.5 * to,
         to,
         distance_sum: 0.0,
@@ -211,6 +236,15 @@ pub fn run_trial(
     }
     record.optimal_steps = total - record.softened_steps - record.fallback_steps;
     record.infeasible_steps = summary.infeasible_steps;
+    record.relaxed_steps = reducer.relaxed;
+    record.min_confidence = reducer.min_confidence;
+    record.min_distance = (record.agents > 1 && summary.min_inter_agent_distance.is_finite())
+        .then_some(summary.min_inter_agent_distance);
+    record.outer_steps_outside_region = summary
+        .per_agent
+        .iter()
+        .map(|a| a.outer_steps_estimate_outside_region)
+        .sum();
     record.settled_distance =
         (reducer.samples > 0).then(|| reducer.distance_sum / reducer.samples as f64);
     record.mean_backoff = (!reducer.solve_us.is_empty())

@@ -388,10 +388,10 @@ impl<B: QpBackend> Ccmpc<B> {
             case,
             kappa_full: kappa,
             kappa: kappa_k,
-            confidence: if case == SafeguardCase::Full {
-                d.settings.P
-            } else {
-                conf
+            confidence: match case {
+                SafeguardCase::Full => d.settings.P,
+                SafeguardCase::Relaxed => conf,
+                SafeguardCase::Softened => 0.0,
             },
             next: NominalState {
                 z: z_next,

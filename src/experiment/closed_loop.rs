@@ -35,6 +35,7 @@ use crate::deployment::{AgentError, AgentStep, Fleet, FleetError};
 use crate::eq03_observer::ObserverError;
 use crate::eq06_voronoi_cell::{TieGroup, VoronoiCell};
 use crate::ext_offset_free::{DisturbancePolicy, OffsetFreeError};
+use crate::ext_safeguard::SafeguardCase;
 use crate::geometry::{ConvexPolygon, GeometryError};
 use crate::paper::{PositionSetup, SetupError};
 use crate::prop1_error_covariance::Prop1Error;
@@ -349,6 +350,12 @@ fn vehicle_step(
         plan: step.plan().map(|p| p.U.as_slice().to_vec()),
         solve_us: step.solve_time.as_secs_f64() * 1e6,
         mean_backoff: -mean_or_zero(&step.report.tightening),
+        confidence: step
+            .report
+            .safeguard
+            .as_ref()
+            .filter(|s| s.case != SafeguardCase::Full)
+            .map(|s| s.confidence),
         cell: step
             .safe_cell
             .as_ref()

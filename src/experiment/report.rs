@@ -57,6 +57,12 @@ pub struct StepRow {
     /// plots. Not in `trajectory.csv`.
     #[serde(default)]
     pub mean_backoff: f64,
+    /// Extension beyond the paper (`safeguard = "recursive"`): the
+    /// confidence `P_k < P` of a relaxed step, 0 for a softened one (no
+    /// guarantee), `None` for a step in full or without the safeguard. Not
+    /// in `trajectory.csv`.
+    #[serde(default)]
+    pub confidence: Option<f64>,
     /// The cell's vertices.
     pub cell: Vec<[f64; 2]>,
 }

@@ -259,6 +259,7 @@ fn random_run(seed: u64) -> (Scenario, Vec<StepRow>, Vec<Vec<FineSample>>, Exten
                 plan: None,
                 solve_us: 1.0,
                 mean_backoff: 0.0,
+                confidence: None,
                 cell: Vec::new(),
             });
         }

@@ -195,7 +195,8 @@ pub struct SafeguardReport {
     /// [`SafeguardCase::Full`], `0` for [`SafeguardCase::Softened`]).
     pub kappa: f64,
     /// `P_k`, the policy's confidence level whose back-off is `κ_k`
-    /// ([`confidence`]): `P` for a full step, `< P` for a relaxed one.
+    /// ([`confidence`]): `P` for a full step, `< P` for a relaxed one, 0
+    /// for a softened one (no guarantee).
     pub confidence: f64,
     /// The nominal state and deviation mean of the next step.
     pub next: NominalState,
