@@ -270,6 +270,54 @@ fn horizons(c: &mut Criterion) {
     }
 }
 
+/// Extension beyond the paper: one round of the §4.4 fleet (every agent's
+/// whole step) with `tightening = "bonferroni"`, without and with the
+/// recursive safeguard (docs/safety.md), after 25 rounds on the prediction
+/// model so that the plans and moments have settled; the fleet is cloned
+/// before each round, outside the timing.
+fn safeguard(c: &mut Criterion) {
+    use ccmpc::ext_safeguard::Safeguard;
+    use ccmpc::ext_tightening::Tightening;
+    use ccmpc::Fleet;
+    let setup = PositionSetup::paper_prediction().unwrap();
+    for (name, backend) in backends() {
+        let mut g = c.benchmark_group(format!("step_safeguard/{name}"));
+        for (label, sg) in [
+            ("none", Safeguard::None),
+            ("recursive", Safeguard::Recursive),
+        ] {
+            let settings = CcmpcSettings::default()
+                .with_tightening(Tightening::Bonferroni)
+                .with_safeguard(sg, 0.0);
+            let ctrl = setup
+                .controller_with_backend(settings, backend.clone())
+                .unwrap();
+            let agent = DeploymentAgent::new(ctrl, AgentPolicies::default()).unwrap();
+            let mut fleet = Fleet::new(region(), vec![agent; 4]).unwrap();
+            let mu_d = DVector::zeros(4);
+            let mut x: Vec<DVector<f64>> = AGENTS
+                .iter()
+                .map(|p| DVector::from_vec(vec![p[0], 0.0, p[1], 0.0]))
+                .collect();
+            let model = setup.plant.model();
+            for _ in 0..25 {
+                let round = fleet.round(&x, &mu_d).unwrap();
+                for (xi, step) in x.iter_mut().zip(&round.steps) {
+                    *xi = model.A() * &*xi + model.B() * &step.u;
+                }
+            }
+            g.bench_function(label, |b| {
+                b.iter_batched(
+                    || fleet.clone(),
+                    |mut f| f.round(black_box(&x), &mu_d).unwrap(),
+                    BatchSize::SmallInput,
+                );
+            });
+        }
+        g.finish();
+    }
+}
+
 fn short() -> Criterion {
     Criterion::default()
         .warm_up_time(Duration::from_millis(300))
@@ -280,6 +328,6 @@ fn short() -> Criterion {
 criterion_group! {
     name = benches;
     config = short();
-    targets = parts, horizons
+    targets = parts, horizons, safeguard
 }
 criterion_main!(benches);

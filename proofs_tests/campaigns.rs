@@ -21,11 +21,16 @@ fn shipped(name: &str) -> (Campaign, Vec<ccmpc::campaign::FleetSource>) {
 
 /// `paper_seeds.toml` is the §4.4 scenario under every tightening of
 /// `ext_tightening`, 1000 trials each; `random_fleets.toml` draws 5 to 20
-/// agents. Two trials per cell run; every trial completes, and the reports
+/// agents; `crowded_fleets.toml` clusters them, with and without the
+/// safeguard. Two trials per cell run; every trial completes, and the reports
 /// have one entry per cell with the trials counted.
 #[test]
 fn the_shipped_campaigns_read_and_run() {
-    for (name, cells, fleets_n) in [("paper_seeds.toml", 5, 1), ("random_fleets.toml", 6, 2)] {
+    for (name, cells, fleets_n) in [
+        ("paper_seeds.toml", 5, 1),
+        ("random_fleets.toml", 6, 2),
+        ("crowded_fleets.toml", 2, 1),
+    ] {
         let (c, fleets) = shipped(name);
         assert_eq!(c.grid.cells().len(), cells, "{name}");
         assert_eq!(fleets.len(), fleets_n, "{name}");

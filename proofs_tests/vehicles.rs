@@ -43,6 +43,7 @@ fn lockstep(s: &Scenario) -> (RunResult, Option<String>) {
     'run: for k in 0..outer_steps {
         let time = k as f64 * s.timing.T_out;
         let estimates: Vec<DVector<f64>> = vehicles.iter().map(|v| v.estimate().clone()).collect();
+        let references: Vec<Vec<[f64; 2]>> = vehicles.iter().map(VehicleRun::reference).collect();
         let mut steps = Vec::with_capacity(n);
         for v in &mut vehicles {
             let others: Vec<(usize, &DVector<f64>)> = estimates
@@ -50,7 +51,13 @@ fn lockstep(s: &Scenario) -> (RunResult, Option<String>) {
                 .enumerate()
                 .filter(|&(j, _)| j != v.id())
                 .collect();
-            match v.control(k, &others) {
+            let refs: Vec<(usize, &[[f64; 2]])> = references
+                .iter()
+                .enumerate()
+                .filter(|&(j, _)| j != v.id())
+                .map(|(j, r)| (j, r.as_slice()))
+                .collect();
+            match v.control_with_references(k, &others, &refs) {
                 Ok(step) => steps.push(step),
                 Err(f) => {
                     failure = Some(f);
@@ -134,6 +141,14 @@ fn vehicles_in_lockstep_are_the_in_process_run() {
     e.timing.duration = 2.0;
     e.controller.disturbance = ccmpc::ext_offset_free::DisturbancePolicy::Estimated;
     assert_same(&e);
+    // Extension: the recursive safeguard, whose vehicles share their
+    // references too, through the start of the gust.
+    let mut g = Scenario::default();
+    g.timing.duration = 13.0;
+    g.controller.tightening = ccmpc::ext_tightening::Tightening::Bonferroni;
+    g.controller.safeguard = ccmpc::ext_safeguard::Safeguard::Recursive;
+    let summary = assert_same(&g);
+    assert_eq!(summary.status_counts.get("solved"), Some(&(65 * 4)));
 }
 
 /// The seven-agent hexagon (infeasible steps and their fallbacks), a fleet

@@ -144,7 +144,8 @@ class Step:
         ...
     @property
     def applied(self) -> str:
-        """"optimal", "shifted_plan", "clipped_unconstrained" or "softened"."""
+        """"optimal", "shifted_plan", "clipped_unconstrained", "softened" or
+        (with the safeguard) "relaxed"."""
         ...
     @property
     def status(self) -> str:
@@ -169,6 +170,16 @@ class Step:
     @property
     def solve_us(self) -> float:
         """The step's wall time, µs."""
+        ...
+    @property
+    def safeguard(self) -> "str | None":
+        """With controller.safeguard = "recursive": "full", "relaxed" or
+        "softened" (docs/safety.md); None without the safeguard."""
+        ...
+    @property
+    def confidence(self) -> "float | None":
+        """With the safeguard, the confidence P_k of the step's plan; None
+        without it."""
         ...
 
 class Agent:

@@ -302,6 +302,8 @@ struct PyStep {
     centre: [f64; 2],
     radius: f64,
     solve_us: f64,
+    safeguard: Option<&'static str>,
+    confidence: Option<f64>,
 }
 
 #[pymethods]
@@ -312,7 +314,8 @@ impl PyStep {
         array(py, &self.u)
     }
     /// What was applied: `"optimal"`, `"shifted_plan"`,
-    /// `"clipped_unconstrained"` or `"softened"`.
+    /// `"clipped_unconstrained"`, `"softened"` or (with `safeguard =
+    /// "recursive"`) `"relaxed"`.
     #[getter]
     fn applied(&self) -> &'static str {
         self.applied
@@ -346,6 +349,19 @@ impl PyStep {
     #[getter]
     fn solve_us(&self) -> f64 {
         self.solve_us
+    }
+    /// Extension beyond the paper: with `controller.safeguard =
+    /// "recursive"`, the step's case (`"full"`, `"relaxed"`, `"softened"`;
+    /// docs/safety.md); None without the safeguard.
+    #[getter]
+    fn safeguard(&self) -> Option<&'static str> {
+        self.safeguard
+    }
+    /// With the safeguard, the confidence `P_k` of the step's plan (`P` in
+    /// full, below it when relaxed, 0 when softened); None without it.
+    #[getter]
+    fn confidence(&self) -> Option<f64> {
+        self.confidence
     }
     fn __repr__(&self) -> String {
         format!(
@@ -468,6 +484,7 @@ impl PyAgent {
                 AppliedInput::ShiftedPlan(_) => "shifted_plan",
                 AppliedInput::ClippedUnconstrained => "clipped_unconstrained",
                 AppliedInput::Softened => "softened",
+                AppliedInput::Relaxed => "relaxed",
             },
             status: step.report.outcome.label(),
             plan: step.plan().map(|p| p.U.as_slice().to_vec()),
@@ -476,6 +493,8 @@ impl PyAgent {
             centre: step.centre.centre,
             radius: step.centre.radius,
             solve_us: step.solve_time.as_secs_f64() * 1e6,
+            safeguard: step.report.safeguard.as_ref().map(|g| g.case.name()),
+            confidence: step.report.safeguard.as_ref().map(|g| g.confidence),
         })
     }
 

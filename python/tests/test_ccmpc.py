@@ -281,3 +281,30 @@ def test_an_offset_free_agent_estimates_the_gust_as_a_state():
     assert accel[1] > 0 and accel[3] < 0
     with pytest.raises(ValueError, match=r"^x_hat has shape \(4,\), expected \(6,\)$"):
         agent.control(np.zeros(4), cells[1])
+
+
+def test_the_recursive_safeguard_is_one_switch_of_the_scenario():
+    # Extension beyond the paper (docs/safety.md): twelve agents in the
+    # paper's square with the Bonferroni split fall back without the
+    # safeguard and never with it, and no true position leaves its cell.
+    s = ccmpc.Scenario.from_toml(str(REPO / "scenarios" / "square12.toml"))
+    s["controller.tightening"] = "bonferroni"
+    s["timing.duration"] = 6.0
+    _, plain = s.run()
+    s["controller.safeguard"] = "recursive"
+    assert s["controller.safeguard"] == "recursive"
+    traj, guarded = s.run()
+    assert plain["infeasible_steps"] > 0
+    assert guarded["infeasible_steps"] == 0
+    assert set(traj["status"]) <= {"solved", "relaxed"}
+    assert guarded["inner_steps_outside_cell"] == 0
+    # One agent alone: its cell is its fixed region, the step says its case.
+    s2 = ccmpc.Scenario.from_toml(str(PAPER))
+    s2["controller.safeguard"] = "recursive"
+    agent = ccmpc.Agent(s2)
+    cells = ccmpc.voronoi_cells(SQUARE, STARTS)
+    step = agent.control(np.array([1.0, 0.0, -1.0, 0.0]), cells[1])
+    assert step.safeguard in ("full", "relaxed") and step.confidence <= 0.999
+    assert ccmpc.Agent().control(np.array([1.0, 0.0, -1.0, 0.0]), cells[1]).safeguard is None
+    with pytest.raises(ValueError, match="safety_radius"):
+        s2["controller.safety_radius"] = -1.0

@@ -9,7 +9,7 @@ use thiserror::Error;
 use super::agent::{AgentError, AgentStep, DeploymentAgent};
 use crate::eq02_discretisation::DiscreteModel;
 use crate::eq06_voronoi_cell::{voronoi_partition, TieGroup, VoronoiCell};
-use crate::ext_safeguard::{reference_neighbours, PlanNeighbours, Safeguard};
+use crate::ext_safeguard::{plan_neighbours, PlanNeighbours, Safeguard};
 use crate::geometry::{ConvexPolygon, GeometryError};
 use crate::linalg::{check_finite_vec, check_vec_len, InputError};
 use crate::qp::{ClarabelBackend, QpBackend};
@@ -252,26 +252,16 @@ impl<B: QpBackend + Send> Fleet<B> {
                     expected: N_p,
                 });
             }
-            let mut r = agent
-                .reference(x_hat)
-                .map_err(|source| FleetError::Agent { agent: i, source })?;
-            r.resize(N_p, *r.last().unwrap_or(&[0.0, 0.0]));
-            refs.push(r);
+            refs.push(
+                agent
+                    .reference(x_hat)
+                    .map_err(|source| FleetError::Agent { agent: i, source })?,
+            );
         }
-        let per_step: Vec<Vec<Vec<usize>>> = (0..N_p)
-            .map(|l| {
-                let points: Vec<[f64; 2]> = refs.iter().map(|r| r[l]).collect();
-                reference_neighbours(&points)
-            })
-            .collect();
-        Ok((0..self.agents.len())
-            .map(|i| {
-                guarded[i].then(|| {
-                    (0..N_p)
-                        .map(|l| per_step[l][i].iter().map(|&j| refs[j][l]).collect())
-                        .collect()
-                })
-            })
+        Ok(plan_neighbours(&refs, N_p)
+            .into_iter()
+            .zip(&guarded)
+            .map(|(nb, &g)| g.then_some(nb))
             .collect())
     }
 }

@@ -351,6 +351,29 @@ pub fn reference_neighbours(points: &[[f64; 2]]) -> Vec<Vec<usize>> {
     crate::eq06_voronoi_cell::delaunay_neighbours(points).unwrap_or_else(|_| all())
 }
 
+/// For every agent, per horizon step, the references of the agents whose
+/// bisector bounds its cell of the plans ([`reference_neighbours`] of each
+/// step's references): `refs[i]` is agent `i`'s reference, `N_p` points
+/// each (a shorter one is held at its last point; an empty one at
+/// `fill(i)`).
+#[must_use]
+pub fn plan_neighbours(refs: &[Vec<[f64; 2]>], N_p: usize) -> Vec<PlanNeighbours> {
+    let at = |r: &Vec<[f64; 2]>, l: usize| r.get(l).or(r.last()).copied().unwrap_or([0.0, 0.0]);
+    let per_step: Vec<Vec<Vec<usize>>> = (0..N_p)
+        .map(|l| {
+            let points: Vec<[f64; 2]> = refs.iter().map(|r| at(r, l)).collect();
+            reference_neighbours(&points)
+        })
+        .collect();
+    (0..refs.len())
+        .map(|i| {
+            (0..N_p)
+                .map(|l| per_step[l][i].iter().map(|&j| at(&refs[j], l)).collect())
+                .collect()
+        })
+        .collect()
+}
+
 /// The largest fleet whose cells of the plans take every other agent's
 /// bisector ([`reference_neighbours`]); above it, the Delaunay neighbours
 /// only, which bound the same cells.

@@ -12,6 +12,7 @@ use crate::eq06_voronoi_cell::{voronoi_partition, TieGroup};
 use crate::experiment::report::{FineSample, StepRow};
 use crate::experiment::scenario::Scenario;
 use crate::experiment::tally::AgentMetrics;
+use crate::ext_safeguard::{plan_neighbours, Safeguard};
 use crate::geometry::ConvexPolygon;
 use crate::qp::SelectedBackend;
 use crate::sim::quadrotor::{X, Y};
@@ -101,11 +102,6 @@ impl VehicleRun {
     /// assert!(VehicleRun::new(&s, 4).is_err());
     /// ```
     pub fn new(scenario: &Scenario, id: usize) -> Result<Self, ExperimentError> {
-        if scenario.controller.safeguard != crate::ext_safeguard::Safeguard::None {
-            return Err(ExperimentError::Vehicles(
-                "controller.safeguard = \"recursive\": vehicles run apart do not exchange their plans yet; run the fleet in one process (experiment::run)".to_owned(),
-            ));
-        }
         let p: Plants = plants(scenario)?;
         let (fast, n_d) = (p.fast, p.n_d);
         let n_agents = scenario.agents.len();
@@ -206,6 +202,36 @@ impl VehicleRun {
         k: usize,
         neighbours: &[(usize, &DVector<f64>)],
     ) -> Result<VehicleStep, Box<RunFailure>> {
+        self.control_with_references(k, neighbours, &[])
+    }
+
+    /// Extension beyond the paper (`safeguard = "recursive"`,
+    /// `docs/safety.md`): what the vehicle shares besides its estimate, its
+    /// reference for its next step ([`DeploymentAgent::reference`]).
+    #[must_use]
+    pub fn reference(&self) -> Vec<[f64; 2]> {
+        self.agent
+            .reference(&self.vehicle.x_hat)
+            .unwrap_or_default()
+    }
+
+    /// [`VehicleRun::control`] with the neighbours' references
+    /// `(agent, w_j)` ([`VehicleRun::reference`]), which a vehicle with
+    /// `safeguard = "recursive"` builds its cells of the plans from (a
+    /// neighbour without one counts as its estimated position held; a
+    /// vehicle without the safeguard ignores them). With every neighbour's
+    /// estimate and reference of the same step (lockstep), the step is the
+    /// in-process run's ([`crate::Fleet::round`]) bit for bit.
+    ///
+    /// # Errors
+    /// As [`VehicleRun::control`], and [`ExperimentError::Vehicles`] for a
+    /// reference of an agent that is not a neighbour given.
+    pub fn control_with_references(
+        &mut self,
+        k: usize,
+        neighbours: &[(usize, &DVector<f64>)],
+        references: &[(usize, &[[f64; 2]])],
+    ) -> Result<VehicleStep, Box<RunFailure>> {
         let time = k as f64 * self.setup.scenario.timing.T_out;
         let failed = RunFailure::at(time, None);
         let refuse = |j: usize, why: &str| {
@@ -243,17 +269,48 @@ impl VehicleRun {
         let partition = voronoi_partition(&self.region, &positions)
             .map_err(|e| failed(round(FleetError::Geometry(e))))?;
         let cell = &partition.cells[own.0];
-        let step = self
-            .agent
-            .control(
+        let mu_d = controller_mu_d(&self.setup, time);
+        let step = if self.agent.controller().settings().safeguard == Safeguard::Recursive {
+            for &(j, _) in references {
+                if !known.iter().any(|&(i, _)| i == j) || j == self.id {
+                    return Err(refuse(
+                        j,
+                        "a reference of an agent without an estimate given",
+                    ));
+                }
+            }
+            let N_p = self.agent.controller().settings().N_p;
+            let layout = model.layout();
+            let refs: Vec<Vec<[f64; 2]>> = known
+                .iter()
+                .map(|&(j, x_hat)| {
+                    if j == self.id {
+                        return self.reference();
+                    }
+                    references.iter().find(|(i, _)| *i == j).map_or_else(
+                        || vec![[x_hat[layout.x_index()], x_hat[layout.y_index()]]; N_p],
+                        |(_, r)| r.to_vec(),
+                    )
+                })
+                .collect();
+            let nb = plan_neighbours(&refs, N_p).swap_remove(own.0);
+            let n_agents = known.len();
+            self.agent.control_recursive(
                 &self.vehicle.x_hat,
                 &cell.polygon,
-                &controller_mu_d(&self.setup, time),
+                &self.region,
+                &nb,
+                n_agents,
+                &mu_d,
             )
-            .map_err(|source| {
-                let agent = self.id;
-                failed(round(FleetError::Agent { agent, source }))
-            })?;
+        } else {
+            self.agent
+                .control(&self.vehicle.x_hat, &cell.polygon, &mu_d)
+        }
+        .map_err(|source| {
+            let agent = self.id;
+            failed(round(FleetError::Agent { agent, source }))
+        })?;
         // The tie groups in the agents' indices.
         let ties: Vec<TieGroup> = partition
             .ties
