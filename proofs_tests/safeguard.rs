@@ -343,3 +343,146 @@ fn the_shifted_plan_meets_every_row_of_the_next_step() {
     let worst = l.shifted_violation.iter().copied().fold(0.0, f64::max);
     assert!(worst < 1e-6, "{worst:e}");
 }
+
+/// One agent on the linear model (its own observer, (A1)), driven by
+/// `Ccmpc::step_recursive` towards `target` in `W = [−10, 10]²` under the
+/// constant mean `mu_d`, for `steps` steps from rest at the origin: per
+/// step, the true position minus the nominal one, the mean the controller
+/// tracks for it (`μ_e + b`, its `d`), and the true position.
+fn single_agent(
+    tightening: Tightening,
+    P: f64,
+    (start, target): ([f64; 2], [f64; 2]),
+    mu_d: &DVector<f64>,
+    steps: usize,
+    rng: &mut ChaCha8Rng,
+) -> Vec<([f64; 2], [f64; 2], [f64; 2])> {
+    use ccmpc::controller::RecursiveInput;
+    use ccmpc::eq10_problem::ObjectivePoint;
+    use ccmpc::ext_safeguard::{BiasModel, NominalState};
+    let setup = PositionSetup::paper_prediction().unwrap();
+    let settings = CcmpcSettings::default()
+        .with_tightening(tightening)
+        .with_probability(P)
+        .with_safeguard(Safeguard::Recursive, 0.0);
+    let mut ctrl = setup.controller(settings).unwrap();
+    let plant = setup.plant.clone();
+    let (model, obs) = (plant.model(), plant.observer());
+    let chol_d = plant.Sigma_delta().clone().cholesky().unwrap().l();
+    let chol_g = plant.Sigma_gamma().clone().cholesky().unwrap().l();
+    let w = ConvexPolygon::rectangle(-10.0, 10.0, -10.0, 10.0).unwrap();
+    let bias = BiasModel {
+        Phi: obs.A_L().clone(),
+        b_ss: plant.steady_state_bias_map().unwrap() * mu_d,
+    };
+    let objective = ObjectivePoint {
+        x0: DVector::from_vec(vec![target[0], 0.0, target[1], 0.0]),
+        u0: DVector::zeros(2),
+    };
+    let moments = plant.initial_moments().unwrap();
+    let mut x = DVector::from_vec(vec![start[0], 0.0, start[1], 0.0]);
+    let mut x_hat = x.clone();
+    let mut nominal = NominalState::start(&x_hat);
+    let mut reference = vec![start; 10];
+    let none = vec![Vec::new(); 10];
+    let mut out = Vec::with_capacity(steps);
+    for _ in 0..steps {
+        let report = ctrl
+            .step_recursive(&RecursiveInput {
+                x_hat: &x_hat,
+                nominal: &nominal,
+                region: &w,
+                reference: &reference,
+                neighbours: &none,
+                n_agents: 1,
+                objective: &objective,
+                mu_d,
+                bias: &bias,
+                moments_prev: &moments,
+            })
+            .unwrap();
+        let sg = report.safeguard.clone().unwrap();
+        assert!(!sg.input_clipped);
+        let u = report.outcome.plan().unwrap().u.clone();
+        let y = model.C() * &x + &chol_g * normal(rng, 2);
+        x_hat = obs.predict(model, &x_hat, &u, &y).unwrap();
+        x = model.A() * &x + model.B() * &u + model.Phi() * mu_d + &chol_d * normal(rng, 4);
+        nominal = sg.next;
+        reference = sg.reference_next;
+        let d = &nominal.mu_e + &nominal.bias;
+        out.push((
+            [x[0] - nominal.z[0], x[2] - nominal.z[2]],
+            [d[0], d[2]],
+            [x[0], x[2]],
+        ));
+    }
+    out
+}
+
+/// The mean the safeguard tracks for the true position's deviation from the
+/// nominal one, `μ_e + b`, is that deviation's mean in closed loop under a
+/// constant gust (`μ_d = (0, 2, 0, 2)` from the start; Monte Carlo over 400
+/// runs of 20 steps, each with its own decisions: the mean does not depend
+/// on them; tolerance 4 standard errors of `σ̄ / √400`).
+#[test]
+fn the_tracked_mean_is_the_deviation_s_mean_under_a_gust() {
+    let mu_d = DVector::from_vec(vec![0.0, 2.0, 0.0, 2.0]);
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let runs = 400;
+    let mut sum = vec![[0.0; 2]; 20];
+    let mut tracked = Vec::new();
+    for _ in 0..runs {
+        let r = single_agent(
+            Tightening::Bonferroni,
+            0.999,
+            ([0.0, 0.0], [3.0, -2.0]),
+            &mu_d,
+            20,
+            &mut rng,
+        );
+        for (k, (dev, _, _)) in r.iter().enumerate() {
+            sum[k][0] += dev[0];
+            sum[k][1] += dev[1];
+        }
+        tracked = r.iter().map(|t| t.1).collect();
+    }
+    let tol = 4.0 * 0.165 / (runs as f64).sqrt();
+    for (k, s) in sum.iter().enumerate() {
+        for c in 0..2 {
+            let mean = s[c] / runs as f64;
+            assert!(
+                (mean - tracked[k][c]).abs() < tol,
+                "step {k}: {mean} against {}",
+                tracked[k][c]
+            );
+        }
+    }
+    // The gust moves the mean (the test is not of a zero mean).
+    assert!(tracked[19][0].abs() > 10.0 * tol, "{:?}", tracked[19]);
+}
+
+/// Theorem 2 in closed loop: with the per-row policy at `P = 0.9`
+/// (`κ = Φ⁻¹(0.9) = 1.2816`) and a target beyond the facet `x ≤ 10`, the
+/// nominal plan rides the tightened facet, and the true position crosses
+/// the facet with the probability `1 − P` the row was tightened for (the
+/// deviation's covariance has converged to `P̄` by step 25): 500 runs,
+/// 0.1 ± 3.3 standard errors (`√(0.09/500) = 0.0134`).
+#[test]
+fn a_binding_row_is_violated_with_its_risk_in_closed_loop() {
+    let mut rng = ChaCha8Rng::seed_from_u64(12);
+    let runs = 500;
+    let mut out = 0;
+    for _ in 0..runs {
+        let r = single_agent(
+            Tightening::Individual,
+            0.9,
+            ([9.0, 0.0], [14.0, 0.0]),
+            &DVector::zeros(4),
+            25,
+            &mut rng,
+        );
+        out += usize::from(r[24].2[0] > 10.0);
+    }
+    let rate = out as f64 / runs as f64;
+    assert!((rate - 0.1).abs() < 0.045, "{rate}");
+}

@@ -6,7 +6,8 @@ use nalgebra::{DMatrix, DVector};
 use super::{Ccmpc, ControllerError, Plan, StepOutcome, StepReport};
 use crate::eq10_problem::ObjectivePoint;
 use crate::ext_safeguard::{
-    confidence, step_rows, NominalState, SafeRow, SafeguardCase, SafeguardModel, SafeguardReport,
+    confidence, step_rows, BiasModel, NominalState, SafeRow, SafeguardCase, SafeguardModel,
+    SafeguardReport,
 };
 use crate::ext_soft_constraints::{SoftWeights, SoftenedQp};
 use crate::geometry::ConvexPolygon;
@@ -53,7 +54,12 @@ pub struct RecursiveInput<'a> {
     pub objective: &'a ObjectivePoint,
     /// The known mean `μ_d` (`n`), taken constant over the horizon.
     pub mu_d: &'a DVector<f64>,
-    /// `Σ_ε(k−1)` and `μ_ε(k−1)`.
+    /// How the mean `b` of the estimation error of the observer that
+    /// produces `x̂` moves under the current `μ_d` (its value at `k` is
+    /// `nominal.bias`).
+    pub bias: &'a BiasModel,
+    /// `Σ_ε(k−1)` (its `μ_ε(k−1)` is not used: the mean is the bias), for
+    /// Proposition 2's certificate that the step reports.
     pub moments_prev: &'a ErrorMoments,
 }
 
@@ -133,7 +139,12 @@ impl<B: QpBackend> Ccmpc<B> {
         check_vec_len("u0", &input.objective.u0, m)?;
         check_finite_vec("x0", &input.objective.x0)?;
         check_finite_vec("u0", &input.objective.u0)?;
-        check_vec_len("mu_eps", input.moments_prev.mu_eps(), n)?;
+        check_vec_len("bias", &input.nominal.bias, n)?;
+        check_finite_vec("bias", &input.nominal.bias)?;
+        check_vec_len("b_ss", &input.bias.b_ss, n)?;
+        check_finite_vec("b_ss", &input.bias.b_ss)?;
+        crate::linalg::check_shape("Phi_b", &input.bias.Phi, n, n)?;
+        crate::linalg::check_finite("Phi_b", &input.bias.Phi)?;
         for (name, len) in [
             ("reference", input.reference.len()),
             ("neighbours", input.neighbours.len()),
@@ -157,32 +168,47 @@ impl<B: QpBackend> Ccmpc<B> {
         // The deviation's means: unconditional (for the back-off) and
         // given e(k) = x̂(k) − z(k) (for the cost).
         let mu_delta = self.mu_delta(input.mu_d)?;
-        let (f_e, f_eps) = sg.forcing(&mu_delta);
+        // The bias b(t) of the estimate, and the estimate's mean drift
+        // over a step: x̂ = x − b, so E[x̂⁺] = A x̂ + B u + c(t) with
+        // c(t) = μ_δ + A b(t) − b(t+1).
+        let A = model.A();
+        let mut b_path = vec![input.nominal.bias.clone()];
+        for l in 0..N_p + 2 {
+            b_path.push(input.bias.next(&b_path[l]));
+        }
+        let drift = |l: usize| A * &b_path[l] - &b_path[l + 1] + &mu_delta;
         let z = &input.nominal.z;
         let mut me = input.nominal.mu_e.clone();
-        let mut mu_eps = sg.A_L.clone() * input.moments_prev.mu_eps() + &f_eps;
         let mut ebar = input.x_hat - z;
         let mut mean_pos = Vec::with_capacity(N_p + 2);
         let mut K_mu = DVector::zeros(m * N_p);
         let mut K_ebar = DVector::zeros(m * N_p);
         let mut E_bar = DVector::zeros(n * N_p);
-        let mu_e_next = &sg.A_K * &me + &sg.LC * &mu_eps + &f_e;
-        for l in 0..=N_p + 1 {
-            mean_pos.push(sg.position(&(&me + &mu_eps)));
+        let mu_e_next = &sg.A_K * &me + drift(0);
+        for (l, b) in b_path.iter().enumerate().take(N_p + 2) {
+            mean_pos.push(sg.position(&(&me + b)));
             if l < N_p {
                 K_mu.rows_mut(l * m, m).copy_from(&(&sg.K * &me));
                 K_ebar.rows_mut(l * m, m).copy_from(&(&sg.K * &ebar));
             }
-            let lc = &sg.LC * &mu_eps;
-            ebar = &sg.A_K * &ebar + &lc + &f_e;
+            let c = drift(l);
+            ebar = &sg.A_K * &ebar + &c;
             if l < N_p {
                 E_bar.rows_mut(l * n, n).copy_from(&ebar);
             }
-            me = &sg.A_K * &me + lc + &f_e;
-            mu_eps = &sg.A_L * &mu_eps + &f_eps;
+            me = &sg.A_K * &me + &c;
         }
+        let tail_start = (me.clone(), b_path[N_p + 2].clone());
         let (normals, offsets) = (input.region.normals(), input.region.offsets());
-        let tail = terminal_tail(sg, input, &mu_delta, N_p, normals);
+        let tail = terminal_tail(
+            sg,
+            A,
+            &mu_delta,
+            input.bias,
+            &mean_pos[N_p..],
+            tail_start,
+            normals,
+        );
 
         // The cost (11) on z + ē and v + K ē.
         let mut deviation = &d.prediction.F * z + &E_bar;
@@ -396,6 +422,7 @@ impl<B: QpBackend> Ccmpc<B> {
             next: NominalState {
                 z: z_next,
                 mu_e: mu_e_next,
+                bias: b_path[1].clone(),
             },
             reference_next,
             first_cell,
@@ -535,42 +562,41 @@ fn largest_lambda(reduced: &Reduced) -> Result<(Option<f64>, u32), ControllerErr
 }
 
 /// For each facet `h_j` of `W`, the largest mean `h_jᵀ d(t)` of the true
-/// position's deviation over `t ≥ k + N_p` (with `μ_d` held), scanned for
-/// at most [`TAIL_STEPS`] steps: the terminal rows' mean, so that the plan
-/// held at rest after the horizon keeps its facets for the rest of time.
+/// position's deviation over `t ≥ k + N_p` (with `μ_d` held): the means at
+/// `k + N_p` and `k + N_p + 1` (`known`), then the recursion from
+/// `start = (μ_e, b)` at `k + N_p + 2`, scanned for at most [`TAIL_STEPS`]
+/// steps and stopped once an increment is below `1e-13` of the mean: the
+/// terminal rows' mean, so that the plan held at rest after the horizon
+/// keeps its facets for the rest of time.
 fn terminal_tail(
     sg: &SafeguardModel,
-    input: &RecursiveInput<'_>,
+    A: &DMatrix<f64>,
     mu_delta: &DVector<f64>,
-    N_p: usize,
+    bias: &BiasModel,
+    known: &[[f64; 2]],
+    start: (DVector<f64>, DVector<f64>),
     normals: &[[f64; 2]],
 ) -> Vec<f64> {
-    let (f_e, f_eps) = sg.forcing(mu_delta);
-    let mut me = input.nominal.mu_e.clone();
-    let mut mu_eps = &sg.A_L * input.moments_prev.mu_eps() + &f_eps;
-    for _ in 0..N_p {
-        let lc = &sg.LC * &mu_eps;
-        me = &sg.A_K * &me + lc + &f_e;
-        mu_eps = &sg.A_L * &mu_eps + &f_eps;
-    }
     let mut best = vec![f64::NEG_INFINITY; normals.len()];
-    for _ in 0..TAIL_STEPS {
-        let p = sg.position(&(&me + &mu_eps));
+    let visit = |p: [f64; 2], best: &mut Vec<f64>| {
         for (b, h) in best.iter_mut().zip(normals) {
             *b = b.max(h[0] * p[0] + h[1] * p[1]);
         }
-        let lc = &sg.LC * &mu_eps;
-        let me_next = &sg.A_K * &me + lc + &f_e;
-        let eps_next = &sg.A_L * &mu_eps + &f_eps;
-        let change = (&me_next - &me).amax().max((&eps_next - &mu_eps).amax());
-        let size = me_next.amax().max(eps_next.amax());
+    };
+    for p in known {
+        visit(*p, &mut best);
+    }
+    let (mut me, mut b) = start;
+    for _ in 0..TAIL_STEPS {
+        visit(sg.position(&(&me + &b)), &mut best);
+        let b_next = bias.next(&b);
+        let me_next = &sg.A_K * &me + (A * &b - &b_next + mu_delta);
+        let change = (&me_next - &me).amax().max((&b_next - &b).amax());
+        let size = me_next.amax().max(b_next.amax());
         me = me_next;
-        mu_eps = eps_next;
+        b = b_next;
         if change <= 1e-13 * (1.0 + size) {
-            let p = sg.position(&(&me + &mu_eps));
-            for (b, h) in best.iter_mut().zip(normals) {
-                *b = b.max(h[0] * p[0] + h[1] * p[1]);
-            }
+            visit(sg.position(&(&me + &b)), &mut best);
             break;
         }
     }

@@ -29,7 +29,7 @@ use crate::eq10_problem::ObjectivePoint;
 use crate::ext_offset_free::{
     AugmentedMean, DisturbancePolicy, OffsetFreeError, SteadyStateTarget, TargetMap,
 };
-use crate::ext_safeguard::{NominalState, Safeguard};
+use crate::ext_safeguard::{BiasModel, NominalState, Safeguard};
 use crate::geometry::chebyshev::chebyshev_centre_fast;
 use crate::geometry::{chebyshev_centre, ChebyshevCentre, ConvexPolygon, GeometryError};
 use crate::linalg::check_vec_len;
@@ -182,6 +182,10 @@ pub struct DeploymentAgent<B: QpBackend = ClarabelBackend> {
     /// `(I − A_L^est)⁻¹ Φ^est` of the observer that produces `x̂`
     /// ([`MuEpsPolicy::FastObserverSteadyState`]).
     estimator_bias: DMatrix<f64>,
+    /// `Φ_b`: how the estimator's error mean moves over one control period
+    /// ([`crate::ext_safeguard::BiasModel`]): `A_L^N` of its observer, `N`
+    /// its steps per control period.
+    estimator_bias_step: DMatrix<f64>,
     /// The Cholesky factor of `Bᵀ B` ([`TargetPolicy::WindCompensated`]).
     wind_factor: Option<nalgebra::Cholesky<f64, nalgebra::Dyn>>,
     /// The steady-state target map of an offset-free disturbance policy.
@@ -244,6 +248,7 @@ impl<B: QpBackend> DeploymentAgent<B> {
         };
         let moments = plant.initial_moments()?;
         let estimator_bias = plant.steady_state_bias_map()?;
+        let estimator_bias_step = plant.observer().A_L().clone();
         let wind_factor = match policies.target {
             TargetPolicy::Paper => None,
             TargetPolicy::WindCompensated => {
@@ -264,6 +269,7 @@ impl<B: QpBackend> DeploymentAgent<B> {
             last_plan: None,
             policies,
             estimator_bias,
+            estimator_bias_step,
             wind_factor,
             target_map,
             nominal: None,
@@ -272,7 +278,10 @@ impl<B: QpBackend> DeploymentAgent<B> {
 
     /// The same agent with `estimator` as the plant of the observer that
     /// produces its estimate `x̂` (§4: the 1 ms observer of Fig. 1); it
-    /// matters for [`MuEpsPolicy::FastObserverSteadyState`] only.
+    /// matters for [`MuEpsPolicy::FastObserverSteadyState`] and for the
+    /// safeguard's model of the estimate's bias
+    /// ([`crate::ext_safeguard::BiasModel`], over the nearest whole number
+    /// of its steps per control period).
     ///
     /// # Errors
     /// [`AgentError::EstimatorSize`] if `estimator` has another state size;
@@ -283,6 +292,10 @@ impl<B: QpBackend> DeploymentAgent<B> {
             return Err(AgentError::EstimatorSize { expected, found });
         }
         self.estimator_bias = estimator.steady_state_bias_map()?;
+        // Its error mean over one control period: N of its steps.
+        let ratio = self.ctrl.plant().model().T_s() / estimator.model().T_s();
+        let steps = (ratio.round() as usize).max(1);
+        self.estimator_bias_step = estimator.observer().A_L().pow(steps as u32);
         Ok(self)
     }
 
@@ -457,6 +470,21 @@ impl<B: QpBackend> DeploymentAgent<B> {
         Ok(step)
     }
 
+    /// How the estimator's error mean moves under `μ_d`: towards its
+    /// steady-state bias, or 0 for a feedforward estimator, which adds the
+    /// mean itself.
+    fn bias_model(&self, mu_d: &DVector<f64>) -> BiasModel {
+        let feedforward = self.ctrl.settings().disturbance == DisturbancePolicy::Feedforward;
+        BiasModel {
+            Phi: self.estimator_bias_step.clone(),
+            b_ss: if feedforward {
+                DVector::zeros(mu_d.len())
+            } else {
+                &self.estimator_bias * mu_d
+            },
+        }
+    }
+
     /// The safeguard's fallback when its back end fails: the next input of
     /// the last nominal plan (`v + K (x̂ − z)`, clipped) while it lasts, the
     /// nominal state advanced with it and the reference shifted; else as
@@ -478,7 +506,12 @@ impl<B: QpBackend> DeploymentAgent<B> {
                 let v = V.rows(m * *shift, m).into_owned();
                 let u = &v + &sg.K * (x_hat - &state.z);
                 let u = u.zip_map(&self.ctrl.settings().u_max, |v, b| v.clamp(-b, b));
-                state.mu_e = &sg.A_K * &state.mu_e;
+                // The deviation's mean and the bias advance as in a step.
+                let b_next = self.bias_model(input.mu_d).next(&state.bias);
+                let mu_delta = self.ctrl.mu_delta(input.mu_d)?;
+                let drift = model.A() * &state.bias - &b_next + mu_delta;
+                state.mu_e = &sg.A_K * &state.mu_e + drift;
+                state.bias = b_next;
                 state.z = model.A() * &state.z + model.B() * &v;
                 reference.remove(0);
                 let last = reference[reference.len() - 1];
@@ -575,6 +608,7 @@ impl<B: QpBackend> DeploymentAgent<B> {
                     Some((state, _)) => state.clone(),
                     None => NominalState::start(x_hat),
                 };
+                let bias = self.bias_model(mu_d);
                 self.ctrl.step_recursive(&RecursiveInput {
                     x_hat,
                     nominal: &state,
@@ -584,6 +618,7 @@ impl<B: QpBackend> DeploymentAgent<B> {
                     n_agents,
                     objective: &objective,
                     mu_d,
+                    bias: &bias,
                     moments_prev: &moments_prev,
                 })?
             }

@@ -170,17 +170,44 @@ pub struct NominalState {
     /// The mean `μ_e(k)` of the deviation `e(k) = x̂(k) − z(k)` over the
     /// noise from the start (`0` at the start).
     pub mu_e: DVector<f64>,
+    /// The mean `b(k)` of the estimation error `x(k) − x̂(k)` of the
+    /// observer that produces `x̂` (`0` at the start, where the estimate is
+    /// the true state's mean).
+    pub bias: DVector<f64>,
 }
 
 impl NominalState {
     /// The nominal state of an agent whose first estimate is `x_hat`:
-    /// `z(0) = x̂(0)`, `μ_e(0) = 0`.
+    /// `z(0) = x̂(0)`, `μ_e(0) = 0`, `b(0) = 0`.
     #[must_use]
     pub fn start(x_hat: &DVector<f64>) -> Self {
         Self {
             z: x_hat.clone(),
             mu_e: DVector::zeros(x_hat.len()),
+            bias: DVector::zeros(x_hat.len()),
         }
+    }
+}
+
+/// How the mean `b` of the estimation error of the observer that produces
+/// `x̂` moves over one control period under a constant `μ_d`:
+/// `b⁺ = Φ_b (b − b_ss) + b_ss`. For an observer at the control period
+/// itself `Φ_b = A_L` and `b_ss = (I − A_L)⁻¹ Φ μ_d` (Proposition 1's mean
+/// recursion); for §4's 1 ms observer `Φ_b = (A_L^in)^200` and `b_ss` its
+/// steady-state bias; for a feedforward observer `b_ss = 0`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BiasModel {
+    /// `Φ_b` (`n × n`).
+    pub Phi: nalgebra::DMatrix<f64>,
+    /// `b_ss`, the bias the mean converges to under the current `μ_d`.
+    pub b_ss: DVector<f64>,
+}
+
+impl BiasModel {
+    /// `b(k + 1)` from `b(k)`.
+    #[must_use]
+    pub fn next(&self, b: &DVector<f64>) -> DVector<f64> {
+        &self.Phi * (b - &self.b_ss) + &self.b_ss
     }
 }
 

@@ -69,9 +69,6 @@ pub struct SafeguardModel {
     pub F_pos: DMatrix<f64>,
     /// Positions of `G_u N` (`2 N_p × r`).
     pub G_pos: DMatrix<f64>,
-    /// The controller's disturbance policy, which decides where a known mean
-    /// `μ_δ` enters the deviation ([`SafeguardModel::forcing`]).
-    pub disturbance: DisturbancePolicy,
     layout: StateLayout,
 }
 
@@ -201,7 +198,6 @@ impl SafeguardModel {
             S,
             N,
             P_reduced,
-            disturbance,
             layout,
         })
     }
@@ -213,19 +209,6 @@ impl SafeguardModel {
         let p = &self.P_pos;
         let v = h[0] * (p[0][0] * h[0] + p[0][1] * h[1]) + h[1] * (p[1][0] * h[0] + p[1][1] * h[1]);
         v.max(0.0).sqrt()
-    }
-
-    /// The known forcing of the deviation's mean by `μ_δ`: `(f_e, f_ε)` with
-    /// `μ_e⁺ = A_K μ_e + L C μ_ε + f_e` and `μ_ε⁺ = A_L μ_ε + f_ε`. Under
-    /// the paper's policy the mean drives the estimation error (`f_ε = μ_δ`);
-    /// under `feedforward` the estimate adds it itself (`f_e = μ_δ`).
-    #[must_use]
-    pub fn forcing(&self, mu_delta: &DVector<f64>) -> (DVector<f64>, DVector<f64>) {
-        let zero = DVector::zeros(mu_delta.len());
-        match self.disturbance {
-            DisturbancePolicy::Feedforward => (mu_delta.clone(), zero),
-            _ => (zero, mu_delta.clone()),
-        }
     }
 
     /// The planar position of a state vector in the model's layout.
