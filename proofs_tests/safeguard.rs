@@ -257,27 +257,25 @@ proptest! {
 }
 
 /// The §4.4 run (nonlinear quadrotors, 1 ms observers, the gust) with
-/// `tightening = "bonferroni"` and the safeguard: every step has a plan
+/// `tightening = "bonferroni"` and the safeguard
+/// (`scenarios/paper_recursive.toml`): every step has a plan
 /// (solved in full or relaxed, never a fallback), no true position leaves
 /// its first-step cell of the plans at any 1 ms step, and the gust offset
 /// is below that of the same run without the safeguard (docs/safety.md).
 #[test]
 fn the_section_4_run_with_the_safeguard_never_falls_back() {
-    let toml =
-        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/paper.toml"))
-            .unwrap();
-    let base = toml.replace(
-        "[controller]\n",
-        "[controller]\ntightening = \"bonferroni\"\n",
-    );
-    let guarded = base.replace(
-        "[controller]\n",
-        "[controller]\nsafeguard = \"recursive\"\n",
-    );
-    let with = run(&Scenario::from_toml(&guarded).unwrap())
-        .unwrap()
-        .summary;
-    let without = run(&Scenario::from_toml(&base).unwrap()).unwrap().summary;
+    let toml = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/scenarios/paper_recursive.toml"
+    ))
+    .unwrap();
+    let guarded = Scenario::from_toml(&toml).unwrap();
+    assert_eq!(guarded.controller.safeguard, Safeguard::Recursive);
+    assert_eq!(guarded.controller.tightening, Tightening::Bonferroni);
+    let mut base = guarded.clone();
+    base.controller.safeguard = Safeguard::None;
+    let with = run(&guarded).unwrap().summary;
+    let without = run(&base).unwrap().summary;
     let fallbacks: usize = with
         .per_agent
         .iter()

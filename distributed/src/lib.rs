@@ -59,6 +59,11 @@ pub struct Estimate {
     pub x_hat: Vec<f64>,
     /// The trace of its error covariance `Σ_ε(k)`, m² (its summary).
     pub sigma_eps_trace: f64,
+    /// Extension beyond the paper (`safeguard = "recursive"`): its
+    /// reference for step `k`, the mean true positions of its last plan
+    /// shifted and extended at rest (`VehicleRun::reference`), which its
+    /// neighbours' cells of the plans are built from (docs/safety.md).
+    pub reference: Vec<[f64; 2]>,
 }
 
 /// What stopped a vehicle, by its message ([`ccmpc::experiment::RunFailure`]

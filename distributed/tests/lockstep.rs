@@ -109,3 +109,21 @@ fn a_lockstep_fleet_of_processes_reproduces_the_whole_paper_run() {
     same_figures(&out, &scenario, 30.0, &dir.path().join("drawn"));
     dir.close().unwrap();
 }
+
+/// Extension beyond the paper: the §4.4 run with the recursive safeguard
+/// (`scenarios/paper_recursive.toml`, docs/safety.md), whose agents share
+/// their references with their estimates: 3 s in lockstep, the same rows
+/// and summary as in one process.
+#[test]
+fn a_lockstep_fleet_with_the_safeguard_is_the_in_process_run() {
+    let _one = serial();
+    let scenario = repo().join("scenarios/paper_recursive.toml");
+    let dir = scratch("recursive");
+    let out = dir.path().join("out");
+    let (code, csv, summary) = fleet(&scenario, 3.0, &out);
+    assert_eq!(code, Some(0));
+    let (reference_csv, reference) = in_process(&scenario, 3.0);
+    assert_eq!(without_solve_time(&csv), without_solve_time(&reference_csv));
+    same_summary(summary, reference);
+    dir.close().unwrap();
+}

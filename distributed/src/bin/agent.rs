@@ -161,6 +161,7 @@ impl Agent {
             k,
             x_hat: self.v.estimate().as_slice().to_vec(),
             sigma_eps_trace: self.v.agent().moments().Sigma_eps().trace(),
+            reference: self.v.reference(),
         };
         let bytes = encode(&mine);
         self.sent.push_back(bytes.clone());
@@ -170,18 +171,21 @@ impl Agent {
         bytes
     }
 
-    /// Step `k` from the other agents' estimates `others` (of the steps
-    /// `used`, in agent order): its record, and whether the run ends with
-    /// it (a failed step or flight).
+    /// Step `k` from the other agents' estimates and references `others`
+    /// (of the steps `used`, in agent order): its record, and whether the
+    /// run ends with it (a failed step or flight).
     fn step(
         &mut self,
         k: usize,
-        others: &[(usize, DVector<f64>)],
+        others: &[Known],
         used: Vec<Option<usize>>,
         lag: f64,
     ) -> Result<(Record, bool), Error> {
-        let neighbours: Vec<(usize, &DVector<f64>)> = others.iter().map(|(j, e)| (*j, e)).collect();
-        let record = match self.v.control(k, &neighbours) {
+        let neighbours: Vec<(usize, &DVector<f64>)> =
+            others.iter().map(|(j, e, _)| (*j, e)).collect();
+        let references: Vec<(usize, &[[f64; 2]])> =
+            others.iter().map(|(j, _, r)| (*j, r.as_slice())).collect();
+        let record = match self.v.control_with_references(k, &neighbours, &references) {
             Err(f) => Record::Failed {
                 k,
                 agent: self.id,
@@ -290,10 +294,13 @@ fn next_republish(due: tokio::time::Instant, now: tokio::time::Instant) -> tokio
     next
 }
 
+/// Another agent's estimate and reference, as a step uses them.
+type Known = (usize, DVector<f64>, Vec<[f64; 2]>);
+
 /// Lockstep: at each step, every other agent's estimate of that step.
 async fn lockstep(a: &mut Agent, links: &Links) -> Result<(), Error> {
     let (id, n) = (a.id, a.n);
-    let mut known: HashMap<(usize, usize), Vec<f64>> = HashMap::new();
+    let mut known: HashMap<(usize, usize), (Vec<f64>, Vec<[f64; 2]>)> = HashMap::new();
     for k in 0..a.outer_steps {
         a.begin(k);
         links.publish(&a.sent).await?;
@@ -309,7 +316,7 @@ async fn lockstep(a: &mut Agent, links: &Links) -> Result<(), Error> {
                     let sample = sample.map_err(Error::zenoh)?;
                     let e: Estimate = decode(&sample.payload().to_bytes(), "estimate")?;
                     if e.agent != id && e.agent < n && e.k + 1 >= k {
-                        known.insert((e.agent, e.k), e.x_hat);
+                        known.insert((e.agent, e.k), (e.x_hat, e.reference));
                     }
                 }
                 sample = links.alive.recv_async() => {
@@ -336,9 +343,12 @@ async fn lockstep(a: &mut Agent, links: &Links) -> Result<(), Error> {
         // A lost agent's estimate of this step, had it come before the
         // token went, is not used: it is lost from the moment it is known
         // to be.
-        let others: Vec<(usize, DVector<f64>)> = (0..n)
+        let others: Vec<Known> = (0..n)
             .filter(|&j| j != id && a.present[j])
-            .map(|j| (j, DVector::from_vec(known[&(j, k)].clone())))
+            .map(|j| {
+                let (x, r) = &known[&(j, k)];
+                (j, DVector::from_vec(x.clone()), r.clone())
+            })
             .collect();
         known.retain(|&(_, kk), _| kk >= k);
         let used = (0..n)
@@ -360,6 +370,7 @@ struct Arriving {
     agent: usize,
     k: usize,
     x_hat: Vec<f64>,
+    reference: Vec<[f64; 2]>,
 }
 
 /// Deadline: the agents keep time from the fleet's start; at each step an
@@ -371,14 +382,14 @@ async fn deadline(
     network: &Network,
     t_out: f64,
     (start, first): (Instant, usize),
-    newest: Vec<(usize, DVector<f64>)>,
+    newest: Vec<(usize, DVector<f64>, Vec<[f64; 2]>)>,
 ) -> Result<(), Error> {
     let (id, n) = (a.id, a.n);
     let scale = network.time_scale;
     let wall = |simulated: f64| Duration::from_secs_f64(simulated * scale);
     // None for an agent of which none is known (lost, or back and not
     // heard from since).
-    let mut newest: Vec<Option<(usize, DVector<f64>)>> = newest
+    let mut newest: Vec<Option<(usize, DVector<f64>, Vec<[f64; 2]>)>> = newest
         .into_iter()
         .enumerate()
         .map(|(j, e)| a.present[j].then_some(e))
@@ -396,6 +407,7 @@ async fn deadline(
                         agent: e.agent,
                         k: e.k,
                         x_hat: e.x_hat,
+                        reference: e.reference,
                     });
                 }
             }
@@ -431,16 +443,17 @@ async fn deadline(
                 if !present[m.agent] {
                     return false;
                 }
-                let newer = newest[m.agent].as_ref().is_none_or(|(kk, _)| m.k > *kk);
+                let newer = newest[m.agent].as_ref().is_none_or(|(kk, _, _)| m.k > *kk);
                 let usable = m.at <= now && m.k <= k;
                 if usable && newer {
-                    newest[m.agent] = Some((m.k, DVector::from_vec(m.x_hat.clone())));
+                    newest[m.agent] =
+                        Some((m.k, DVector::from_vec(m.x_hat.clone()), m.reference.clone()));
                 }
                 !usable && newer
             });
             let fresh = (0..n)
                 .filter(|&j| j != id && a.present[j])
-                .all(|j| newest[j].as_ref().is_some_and(|(kk, _)| *kk == k));
+                .all(|j| newest[j].as_ref().is_some_and(|(kk, _, _)| *kk == k));
             if fresh || now >= until {
                 break;
             }
@@ -476,11 +489,11 @@ async fn deadline(
                 }
             })
             .collect();
-        let others: Vec<(usize, DVector<f64>)> = newest
+        let others: Vec<Known> = newest
             .iter()
             .enumerate()
             .filter(|&(j, _)| j != id)
-            .filter_map(|(j, e)| e.as_ref().map(|(_, x)| (j, x.clone())))
+            .filter_map(|(j, e)| e.as_ref().map(|(_, x, r)| (j, x.clone(), r.clone())))
             .collect();
         let (record, done) = a.step(k, &others, used, lag)?;
         links.record(&record).await?;
@@ -591,12 +604,13 @@ async fn agent() -> Result<(), Error> {
         Mode::Deadline => {
             let mut newest = Vec::with_capacity(n);
             for j in 0..n {
-                let x = if j == id {
-                    a.v.estimate().clone()
+                let (x, r) = if j == id {
+                    (a.v.estimate().clone(), a.v.reference())
                 } else {
-                    VehicleRun::new(&s, j)?.estimate().clone()
+                    let v = VehicleRun::new(&s, j)?;
+                    (v.estimate().clone(), v.reference())
                 };
-                newest.push((0, x));
+                newest.push((0, x, r));
             }
             let sub = session
                 .declare_subscriber(start_key(fleet))
