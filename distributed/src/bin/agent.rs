@@ -294,13 +294,20 @@ fn next_republish(due: tokio::time::Instant, now: tokio::time::Instant) -> tokio
     next
 }
 
-/// Another agent's estimate and reference, as a step uses them.
+/// Another agent's estimate and reference, as a step uses them: `(agent,
+/// x̂, reference)`.
 type Known = (usize, DVector<f64>, Vec<[f64; 2]>);
+
+/// The newest estimate and reference of an agent: `(step, x̂, reference)`.
+type Newest = (usize, DVector<f64>, Vec<[f64; 2]>);
+
+/// What an estimate message carries for a step: `(x̂, reference)`.
+type Payload = (Vec<f64>, Vec<[f64; 2]>);
 
 /// Lockstep: at each step, every other agent's estimate of that step.
 async fn lockstep(a: &mut Agent, links: &Links) -> Result<(), Error> {
     let (id, n) = (a.id, a.n);
-    let mut known: HashMap<(usize, usize), (Vec<f64>, Vec<[f64; 2]>)> = HashMap::new();
+    let mut known: HashMap<(usize, usize), Payload> = HashMap::new();
     for k in 0..a.outer_steps {
         a.begin(k);
         links.publish(&a.sent).await?;
@@ -382,14 +389,14 @@ async fn deadline(
     network: &Network,
     t_out: f64,
     (start, first): (Instant, usize),
-    newest: Vec<(usize, DVector<f64>, Vec<[f64; 2]>)>,
+    newest: Vec<Newest>,
 ) -> Result<(), Error> {
     let (id, n) = (a.id, a.n);
     let scale = network.time_scale;
     let wall = |simulated: f64| Duration::from_secs_f64(simulated * scale);
     // None for an agent of which none is known (lost, or back and not
     // heard from since).
-    let mut newest: Vec<Option<(usize, DVector<f64>, Vec<[f64; 2]>)>> = newest
+    let mut newest: Vec<Option<Newest>> = newest
         .into_iter()
         .enumerate()
         .map(|(j, e)| a.present[j].then_some(e))
