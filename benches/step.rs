@@ -313,6 +313,14 @@ fn safeguard(c: &mut Criterion) {
                     BatchSize::SmallInput,
                 );
             });
+            // The QP of agent 1's last step alone (for the safeguard: the
+            // reduced problem with the full back-off), warm-started as in
+            // the loop.
+            let qp = fleet.agents()[1].controller().last_qp().clone();
+            let mut solver = fleet.agents()[1].controller().backend().clone();
+            g.bench_function(format!("{label}_qp_alone"), |b| {
+                b.iter(|| solver.solve(black_box(&qp)).unwrap());
+            });
         }
         g.finish();
     }

@@ -90,7 +90,13 @@ fn closed_loop(fleet: &mut Fleet, x0: &[DVector<f64>], steps: usize, seed: u64) 
                 let mut V = DVector::zeros(mN);
                 V.rows_mut(0, mN - m).copy_from(&prev[i].rows(m, mN - m));
                 let Vp = &g.S * &z[i];
-                let w = g.N.transpose() * (&V - &Vp);
+                // w by least squares (N has full column rank); the shifted
+                // plan is one only if it is reproduced exactly.
+                let NtN = g.N.transpose() * &g.N;
+                let w = NtN
+                    .cholesky()
+                    .unwrap()
+                    .solve(&(g.N.transpose() * (&V - &Vp)));
                 // The shifted plan is at rest at the end: in S z + range N.
                 worst = worst.max((&Vp + &g.N * &w - &V).amax());
                 let qp = ctrl.last_qp();

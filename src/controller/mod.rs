@@ -98,6 +98,9 @@ pub struct Ccmpc<B: QpBackend = ClarabelBackend> {
     qp: DenseQp,
     /// `κ` of [`Tightening::Bonferroni`] for the last number of cell rows.
     bonferroni: KappaCache,
+    /// Extension: the safeguard's `κ` for the last row bound
+    /// ([`Ccmpc::step_recursive`]).
+    safe_kappa: Option<(usize, f64)>,
 }
 
 /// What a controller computes once.
@@ -122,6 +125,8 @@ struct Constant {
     P_cholesky: nalgebra::Cholesky<f64, nalgebra::Dyn>,
     /// Degrees of freedom `(n + p) N_p` of (13).
     dof: usize,
+    /// Extension: the safeguard's input back-off `κ_u = Φ⁻¹(P)`.
+    kappa_u: f64,
     /// Extension: the safeguard's data under
     /// [`crate::ext_safeguard::Safeguard::Recursive`], else `None`.
     safeguard: Option<SafeguardModel>,
@@ -230,7 +235,9 @@ impl<B: QpBackend> Ccmpc<B> {
             )?),
         };
         let dof = degrees_of_freedom(n, model.p(), N_p);
+        let kappa_u = individual::kappa(settings.P)?;
         let data = Constant {
+            kappa_u,
             dof,
             safeguard,
             G_delta,
@@ -253,6 +260,7 @@ impl<B: QpBackend> Ccmpc<B> {
             means: None,
             qp,
             bonferroni: KappaCache::default(),
+            safe_kappa: None,
         })
     }
 

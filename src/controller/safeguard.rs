@@ -176,7 +176,13 @@ impl<B: QpBackend> Ccmpc<B> {
         for l in 0..N_p + 2 {
             b_path.push(input.bias.next(&b_path[l]));
         }
-        let drift = |l: usize| A * &b_path[l] - &b_path[l + 1] + &mu_delta;
+        let drifts: Vec<DVector<f64>> = (0..N_p + 2)
+            .map(|l| {
+                let mut c = &mu_delta - &b_path[l + 1];
+                c.gemv(1.0, A, &b_path[l], 1.0);
+                c
+            })
+            .collect();
         let z = &input.nominal.z;
         let mut me = input.nominal.mu_e.clone();
         let mut ebar = input.x_hat - z;
@@ -184,21 +190,27 @@ impl<B: QpBackend> Ccmpc<B> {
         let mut K_mu = DVector::zeros(m * N_p);
         let mut K_ebar = DVector::zeros(m * N_p);
         let mut E_bar = DVector::zeros(n * N_p);
-        let mu_e_next = &sg.A_K * &me + drift(0);
-        for (l, b) in b_path.iter().enumerate().take(N_p + 2) {
-            mean_pos.push(sg.position(&(&me + b)));
+        let mut mu_e_next = drifts[0].clone();
+        mu_e_next.gemv(1.0, &sg.A_K, &me, 1.0);
+        let mut next = DVector::zeros(n);
+        for (l, (b, c)) in b_path.iter().zip(&drifts).enumerate() {
+            let (ix, iy) = (sg.layout().x_index(), sg.layout().y_index());
+            mean_pos.push([me[ix] + b[ix], me[iy] + b[iy]]);
             if l < N_p {
-                K_mu.rows_mut(l * m, m).copy_from(&(&sg.K * &me));
-                K_ebar.rows_mut(l * m, m).copy_from(&(&sg.K * &ebar));
+                K_mu.rows_mut(l * m, m).gemv(1.0, &sg.K, &me, 0.0);
+                K_ebar.rows_mut(l * m, m).gemv(1.0, &sg.K, &ebar, 0.0);
             }
-            let c = drift(l);
-            ebar = &sg.A_K * &ebar + &c;
+            next.copy_from(c);
+            next.gemv(1.0, &sg.A_K, &ebar, 1.0);
+            std::mem::swap(&mut ebar, &mut next);
             if l < N_p {
                 E_bar.rows_mut(l * n, n).copy_from(&ebar);
             }
-            me = &sg.A_K * &me + &c;
+            next.copy_from(c);
+            next.gemv(1.0, &sg.A_K, &me, 1.0);
+            std::mem::swap(&mut me, &mut next);
         }
-        let tail_start = (me.clone(), b_path[N_p + 2].clone());
+        let tail_start = (me, b_path[N_p + 2].clone());
         let (normals, offsets) = (input.region.normals(), input.region.offsets());
         let tail = terminal_tail(
             sg,
@@ -211,7 +223,8 @@ impl<B: QpBackend> Ccmpc<B> {
         );
 
         // The cost (11) on z + ē and v + K ē.
-        let mut deviation = &d.prediction.F * z + &E_bar;
+        let mut deviation = E_bar;
+        deviation.gemv(1.0, &d.prediction.F, z, 1.0);
         for (i, v) in deviation.iter_mut().enumerate() {
             *v -= input.objective.x0[i % n];
         }
@@ -220,35 +233,42 @@ impl<B: QpBackend> Ccmpc<B> {
             .U0(N_p)
             .unwrap_or_else(|| DVector::zeros(m * N_p))
             - &K_ebar;
-        let q = d.cost.linear_term(&deviation, Some(&U0))?;
+        let mut q = d.cost.linear_term(&deviation, Some(&U0))?;
         let V_p = &sg.S * z;
-        let q_w = sg.N.transpose() * (&d.cost.P * &V_p + &q);
+        q.gemv(1.0, &d.cost.P, &V_p, 1.0);
+        let q_w = sg.N.tr_mul(&q);
 
-        // The rows, in w with V = S z + N w.
-        let kappa = crate::ext_safeguard::kappa(
-            d.settings.tightening,
-            d.settings.P,
-            N_p,
-            d.dof,
-            normals.len() + input.n_agents.saturating_sub(1),
-        )
-        .map_err(|e| ControllerError::SafeguardStep(e.to_string()))?;
-        let kappa_u = crate::ext_tightening::individual::kappa(d.settings.P)
-            .map_err(|e| ControllerError::SafeguardStep(e.to_string()))?;
+        // The rows, in w with V = S z + N w: per horizon step the cell's,
+        // then two per input entry.
+        let rows_bound = normals.len() + input.n_agents.saturating_sub(1);
+        let kappa = self.safeguard_kappa(rows_bound)?;
+        let kappa_u = d.kappa_u;
         let r_free = sg.n_reduced();
         let free_pos = &sg.F_pos * z;
         let mut coincident = 0;
-        let mut cell_rows: Vec<(DVector<f64>, f64, f64, f64)> = Vec::new();
         let mut first_cell = (Vec::new(), Vec::new());
-        for l in 0..N_p {
-            let (rows, c) = step_rows(
-                sg,
-                (normals, offsets),
-                input.reference[l],
-                &input.neighbours[l],
-                d.settings.safety_radius,
-            );
-            coincident += c;
+        let steps: Vec<Vec<SafeRow>> = (0..N_p)
+            .map(|l| {
+                let (rows, c) = step_rows(
+                    sg,
+                    (normals, offsets),
+                    input.reference[l],
+                    &input.neighbours[l],
+                    d.settings.safety_radius,
+                );
+                coincident += c;
+                rows
+            })
+            .collect();
+        let n_cell: usize = steps.iter().map(Vec::len).sum();
+        let n_rows = n_cell + 2 * m * N_p;
+        let mut G = DMatrix::zeros(n_rows, r_free);
+        let mut base = DVector::zeros(n_rows);
+        let mut backoff = DVector::zeros(n_rows);
+        let mut fixed_part = Vec::with_capacity(n_cell);
+        let G_pos_t = &sg.G_pos_t;
+        let mut i = 0;
+        for (l, rows) in steps.iter().enumerate() {
             for (j, row) in rows.iter().enumerate() {
                 let SafeRow {
                     h,
@@ -260,39 +280,32 @@ impl<B: QpBackend> Ccmpc<B> {
                     first_cell.0.push(h);
                     first_cell.1.push(theta);
                 }
-                let g = sg.G_pos.row(2 * l) * h[0] + sg.G_pos.row(2 * l + 1) * h[1];
+                let (gx, gy) = (G_pos_t.column(2 * l), G_pos_t.column(2 * l + 1));
+                for c in 0..r_free {
+                    G[(i, c)] = h[0] * gx[c] + h[1] * gy[c];
+                }
                 let mean = if l == N_p - 1 && j < normals.len() {
                     tail[j]
                 } else {
                     h[0] * mean_pos[l + 1][0] + h[1] * mean_pos[l + 1][1]
                 };
                 let free = h[0] * free_pos[2 * l] + h[1] * free_pos[2 * l + 1];
-                cell_rows.push((
-                    g.transpose(),
-                    theta - fixed - mean - free,
-                    kappa * sigma,
-                    fixed + mean,
-                ));
+                base[i] = theta - fixed - mean - free;
+                backoff[i] = kappa * sigma;
+                fixed_part.push(fixed + mean);
+                i += 1;
             }
-        }
-        let n_cell = cell_rows.len();
-        let n_rows = n_cell + 2 * m * N_p;
-        let mut G = DMatrix::zeros(n_rows, r_free);
-        let mut base = DVector::zeros(n_rows);
-        let mut backoff = DVector::zeros(n_rows);
-        for (i, (g, b, k, _)) in cell_rows.iter().enumerate() {
-            G.row_mut(i).copy_from(&g.transpose());
-            base[i] = *b;
-            backoff[i] = *k;
         }
         let u_max = &d.settings.u_max;
         for l in 0..N_p {
             for j in 0..m {
                 let idx = l * m + j;
                 let (hi, lo) = (n_cell + 2 * idx, n_cell + 2 * idx + 1);
-                let row = sg.N.row(idx);
-                G.row_mut(hi).copy_from(&row);
-                G.row_mut(lo).copy_from(&(-row));
+                for c in 0..r_free {
+                    let v = sg.N[(idx, c)];
+                    G[(hi, c)] = v;
+                    G[(lo, c)] = -v;
+                }
                 base[hi] = u_max[j] - K_mu[idx] - V_p[idx];
                 base[lo] = u_max[j] + K_mu[idx] + V_p[idx];
                 backoff[hi] = kappa_u * sg.sigma_u[j];
@@ -365,7 +378,10 @@ impl<B: QpBackend> Ccmpc<B> {
         let cell_rhs = h.rows(0, n_cell).into_owned();
         let tightening = DVector::from_iterator(
             n_cell,
-            cell_rows.iter().map(|(_, _, k, f)| -(f + lambda * k)),
+            fixed_part
+                .iter()
+                .zip(reduced.backoff.iter())
+                .map(|(f, k)| -(f + lambda * k)),
         );
         let Some(w) = w else {
             return Ok(StepReport {
@@ -403,20 +419,15 @@ impl<B: QpBackend> Ccmpc<B> {
             plan_pos[2 * last + 1] + mean_pos[N_p + 1][1],
         ]);
         let kappa_k = lambda * kappa;
-        let conf = confidence(
-            d.settings.tightening,
-            kappa_k,
-            N_p,
-            d.dof,
-            normals.len() + input.n_agents.saturating_sub(1),
-        );
         let report = SafeguardReport {
             case,
             kappa_full: kappa,
             kappa: kappa_k,
             confidence: match case {
                 SafeguardCase::Full => d.settings.P,
-                SafeguardCase::Relaxed => conf,
+                SafeguardCase::Relaxed => {
+                    confidence(d.settings.tightening, kappa_k, N_p, d.dof, rows_bound)
+                }
                 SafeguardCase::Softened => 0.0,
             },
             next: NominalState {
@@ -485,6 +496,28 @@ impl<B: QpBackend> Ccmpc<B> {
             }
         }
         Ok((Some((lo, best)), its))
+    }
+
+    /// `κ` of the controller's tightening for first-step cells of at most
+    /// `rows` rows ([`crate::ext_safeguard::kappa`]), kept for the last
+    /// `rows` (a fleet's is fixed).
+    fn safeguard_kappa(&mut self, rows: usize) -> Result<f64, ControllerError> {
+        if let Some((r, k)) = self.safe_kappa {
+            if r == rows {
+                return Ok(k);
+            }
+        }
+        let d = &*self.data;
+        let k = crate::ext_safeguard::kappa(
+            d.settings.tightening,
+            d.settings.P,
+            d.settings.N_p,
+            d.dof,
+            rows,
+        )
+        .map_err(ControllerError::SafeguardStep)?;
+        self.safe_kappa = Some((rows, k));
+        Ok(k)
     }
 
     /// The reduced problem at `λ = 0` with its cell rows softened.
@@ -587,16 +620,41 @@ fn terminal_tail(
         visit(*p, &mut best);
     }
     let (mut me, mut b) = start;
+    let (ix, iy) = (sg.layout().x_index(), sg.layout().y_index());
+    let at = |me: &DVector<f64>, b: &DVector<f64>| [me[ix] + b[ix], me[iy] + b[iy]];
+    // No mean and no forcing: the mean stays 0 for ever.
+    if mu_delta.iter().all(|v| *v == 0.0)
+        && bias.b_ss.iter().all(|v| *v == 0.0)
+        && me.iter().chain(b.iter()).all(|v| *v == 0.0)
+    {
+        visit([0.0, 0.0], &mut best);
+        return best;
+    }
+    let n = me.len();
+    let (mut me_next, mut b_next, mut gap) =
+        (DVector::zeros(n), DVector::zeros(n), DVector::zeros(n));
     for _ in 0..TAIL_STEPS {
-        visit(sg.position(&(&me + &b)), &mut best);
-        let b_next = bias.next(&b);
-        let me_next = &sg.A_K * &me + (A * &b - &b_next + mu_delta);
-        let change = (&me_next - &me).amax().max((&b_next - &b).amax());
+        visit(at(&me, &b), &mut best);
+        // b⁺ = Φ_b (b − b_ss) + b_ss; μ_e⁺ = A_K μ_e + μ_δ + A b − b⁺.
+        gap.copy_from(&b);
+        gap -= &bias.b_ss;
+        b_next.copy_from(&bias.b_ss);
+        b_next.gemv(1.0, &bias.Phi, &gap, 1.0);
+        me_next.copy_from(mu_delta);
+        me_next -= &b_next;
+        me_next.gemv(1.0, A, &b, 1.0);
+        me_next.gemv(1.0, &sg.A_K, &me, 1.0);
+        let change = me_next
+            .iter()
+            .zip(me.iter())
+            .chain(b_next.iter().zip(b.iter()))
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max);
         let size = me_next.amax().max(b_next.amax());
-        me = me_next;
-        b = b_next;
+        std::mem::swap(&mut me, &mut me_next);
+        std::mem::swap(&mut b, &mut b_next);
         if change <= 1e-13 * (1.0 + size) {
-            visit(sg.position(&(&me + &b)), &mut best);
+            visit(at(&me, &b), &mut best);
             break;
         }
     }

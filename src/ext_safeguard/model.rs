@@ -36,8 +36,9 @@ pub const SAFEGUARD_CHECK_REL: f64 = 1e-9;
 ///   `σ̄²`, and `σ_u`, the standard deviation of each entry of `K e`;
 /// - the terminal constraint "at rest at the end of the horizon"
 ///   (`T V = −T_F z`, the non-position states of `z(k + N_p)` zero),
-///   eliminated: `V = S z + N w` with `S = −T⁺ T_F` and `N` an orthonormal
-///   basis of the null space of `T`, and the reduced Hessian `Nᵀ P N`.
+///   eliminated: `V = S z + N w`, `w` the free inputs, `T N = 0` and
+///   `T S = −T_F` (by pivoted elimination: [`SafeguardModel::N`]), and the
+///   reduced Hessian `Nᵀ P N`.
 #[derive(Debug, Clone)]
 pub struct SafeguardModel {
     /// `K` (`m × n`).
@@ -56,11 +57,12 @@ pub struct SafeguardModel {
     pub sigma_bar: f64,
     /// `σ_u`: the standard deviation of each entry of `K e` (`m`).
     pub sigma_u: DVector<f64>,
-    /// `S = −T⁺ T_F` (`m N_p × n`): the particular solution of the terminal
-    /// constraint.
+    /// `S` (`m N_p × n`): the inputs that bring `z` to rest with the free
+    /// inputs at 0 (`T S = −T_F`), nonzero on the `n − 2` pivot inputs only.
     pub S: DMatrix<f64>,
-    /// `N` (`m N_p × r`, `r = m N_p − (n − 2)`): an orthonormal basis of the
-    /// inputs that leave the terminal state unchanged.
+    /// `N` (`m N_p × r`, `r = m N_p − (n − 2)`): a basis of the inputs
+    /// that leave the terminal state unchanged (`T N = 0`), the identity on
+    /// the free inputs and dense on the pivot inputs only.
     pub N: DMatrix<f64>,
     /// `Nᵀ P N`, the reduced Hessian of (11).
     pub P_reduced: DMatrix<f64>,
@@ -69,6 +71,8 @@ pub struct SafeguardModel {
     pub F_pos: DMatrix<f64>,
     /// Positions of `G_u N` (`2 N_p × r`).
     pub G_pos: DMatrix<f64>,
+    /// Its transpose (`r × 2 N_p`), whose columns the step reads.
+    pub G_pos_t: DMatrix<f64>,
     layout: StateLayout,
 }
 
@@ -184,9 +188,11 @@ impl SafeguardModel {
                 Mx[(l * n + if axis == 0 { ix } else { iy }, c)]
             })
         };
+        let G_pos = pos_rows(&G_full);
         Ok(Self {
             F_pos: pos_rows(&F_full),
-            G_pos: pos_rows(&G_full),
+            G_pos_t: G_pos.transpose(),
+            G_pos,
             K,
             A_K,
             LC,
@@ -217,6 +223,12 @@ impl SafeguardModel {
         [x[self.layout.x_index()], x[self.layout.y_index()]]
     }
 
+    /// The model's state layout.
+    #[must_use]
+    pub fn layout(&self) -> StateLayout {
+        self.layout
+    }
+
     /// The number of reduced decision variables `r`.
     #[must_use]
     pub fn n_reduced(&self) -> usize {
@@ -231,8 +243,14 @@ fn largest_eigenvalue_2x2(p: &[[f64; 2]; 2]) -> f64 {
     mean + (0.25 * (a - d) * (a - d) + b * b).sqrt()
 }
 
-/// `S = −T⁺ T_F` and an orthonormal basis `N` of the null space of `T`, by
-/// the SVD of `T`; refuses a `T` without full row rank.
+/// `S` and `N` of the terminal constraint `T V = −T_F z`, by elimination:
+/// `rows` pivot inputs are chosen greedily (the column of `T` with the
+/// largest norm once the chosen ones are projected out, so the pivot block
+/// is well conditioned), the others are free; `V_piv = −T_piv⁻¹ (T_F z +
+/// T_free V_free)`. So `N` is the identity on the free inputs and dense on
+/// the pivots only, which keeps the input rows of the reduced problem
+/// sparse (clarabel's factorisation is as fast as on (10)); refuses a `T`
+/// without full row rank.
 fn terminal_elimination(
     T: &DMatrix<f64>,
     T_F: &DMatrix<f64>,
@@ -244,55 +262,47 @@ fn terminal_elimination(
             DMatrix::identity(cols, cols),
         ));
     }
-    // The SVD of Tᵀ (cols × rows, tall): Tᵀ = U Σ Vᵀ; range(Tᵀ) = span U,
-    // null(T) = its orthogonal complement, from the full QR of U.
-    let svd = T.transpose().svd(true, true);
-    let (Some(U), Some(Vt)) = (svd.u, svd.v_t) else {
-        return Err(SafeguardError::TerminalRank {
-            rank: 0,
-            expected: rows,
-        });
-    };
-    let smax = svd.singular_values.max();
-    let rank = svd
-        .singular_values
-        .iter()
-        .filter(|&&s| s > SAFEGUARD_CHECK_REL * smax.max(f64::MIN_POSITIVE))
-        .count();
-    if rank < rows {
-        return Err(SafeguardError::TerminalRank {
-            rank,
-            expected: rows,
-        });
-    }
-    // T⁺ = U Σ⁻¹ Vᵀ (Tᵀ = U Σ Vᵀ ⇒ T = V Σ Uᵀ ⇒ T⁺ = U Σ⁻¹ Vᵀ).
-    let inv = DMatrix::from_diagonal(&svd.singular_values.map(|s| 1.0 / s));
-    let T_pinv = &U * inv * &Vt;
-    let S = -(T_pinv * T_F);
-    // An orthonormal basis of null(T) = range(I − U Uᵀ): Gram–Schmidt on
-    // the projected unit vectors, the largest remaining one first (pivoted).
-    let proj = DMatrix::identity(cols, cols) - &U * U.transpose();
-    let mut candidates: Vec<DVector<f64>> =
-        (0..cols).map(|j| proj.column(j).into_owned()).collect();
-    let mut basis: Vec<DVector<f64>> = Vec::with_capacity(cols - rows);
-    while basis.len() < cols - rows {
-        let (best, norm) = candidates
+    let scale = T.column_iter().map(|c| c.norm()).fold(0.0, f64::max);
+    let mut residual: Vec<DVector<f64>> = T.column_iter().map(|c| c.into_owned()).collect();
+    let mut pivots = Vec::with_capacity(rows);
+    for rank in 0..rows {
+        let (best, norm) = residual
             .iter()
             .enumerate()
+            .filter(|(j, _)| !pivots.contains(j))
             .map(|(j, c)| (j, c.norm()))
-            .fold((0, -1.0), |a, b| if b.1 > a.1 { b } else { a });
-        if norm < 1e-6 {
+            .fold((usize::MAX, -1.0), |a, b| if b.1 > a.1 { b } else { a });
+        if best == usize::MAX || norm <= SAFEGUARD_CHECK_REL * scale.max(f64::MIN_POSITIVE) {
             return Err(SafeguardError::TerminalRank {
                 rank,
                 expected: rows,
             });
         }
-        let b = candidates.swap_remove(best) / norm;
-        for c in &mut candidates {
-            let d = b.dot(c);
-            *c -= &b * d;
+        let q = &residual[best] / norm;
+        for c in &mut residual {
+            let d = q.dot(c);
+            *c -= &q * d;
         }
-        basis.push(b);
+        pivots.push(best);
     }
-    Ok((S, DMatrix::from_columns(&basis)))
+    let free: Vec<usize> = (0..cols).filter(|j| !pivots.contains(j)).collect();
+    let T_piv = DMatrix::from_fn(rows, rows, |r, c| T[(r, pivots[c])]);
+    let T_free = DMatrix::from_fn(rows, free.len(), |r, c| T[(r, free[c])]);
+    let lu = T_piv.lu();
+    let (Some(piv_F), Some(piv_free)) = (lu.solve(T_F), lu.solve(&T_free)) else {
+        return Err(SafeguardError::TerminalRank {
+            rank: 0,
+            expected: rows,
+        });
+    };
+    let mut S = DMatrix::zeros(cols, T_F.ncols());
+    let mut N = DMatrix::zeros(cols, free.len());
+    for (k, &f) in free.iter().enumerate() {
+        N[(f, k)] = 1.0;
+    }
+    for (r, &p) in pivots.iter().enumerate() {
+        S.row_mut(p).copy_from(&(-piv_F.row(r)));
+        N.row_mut(p).copy_from(&(-piv_free.row(r)));
+    }
+    Ok((S, N))
 }

@@ -22,8 +22,10 @@ fn normal(rng: &mut ChaCha8Rng, n: usize) -> DVector<f64> {
 }
 
 /// Every nominal input `V = S z + N w` brings the non-position states of
-/// `z(k + N_p)` to rest, whatever `z` and `w`; `N` is orthonormal; and the
-/// reduced Hessian is `Nᵀ P N`.
+/// `z(k + N_p)` to rest, whatever `z` and `w`; `N` has full column rank
+/// (the identity on the free inputs: its smallest singular value is at
+/// least 1) and only `n − 2 = 2` dense rows; the reduced Hessian is
+/// `Nᵀ P N`.
 #[test]
 fn the_terminal_elimination_brings_every_plan_to_rest() {
     let ctrl = paper_controller();
@@ -31,11 +33,12 @@ fn the_terminal_elimination_brings_every_plan_to_rest() {
     let pred = ctrl.prediction();
     let (n, N_p) = (4, pred.N_p);
     assert_eq!(sg.N.shape(), (2 * N_p, 2 * N_p - 2));
-    assert_relative_eq!(
-        sg.N.transpose() * &sg.N,
-        DMatrix::identity(2 * N_p - 2, 2 * N_p - 2),
-        epsilon = 1e-12
-    );
+    let smin = sg.N.clone().svd(false, false).singular_values.min();
+    assert!(smin >= 1.0 - 1e-12, "{smin}");
+    let unit_rows = (0..2 * N_p)
+        .filter(|&r| sg.N.row(r).iter().filter(|v| **v != 0.0).count() == 1)
+        .count();
+    assert_eq!(unit_rows, 2 * N_p - 2);
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     for _ in 0..20 {
         let z = normal(&mut rng, n) * 5.0;
