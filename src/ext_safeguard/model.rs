@@ -246,7 +246,8 @@ fn largest_eigenvalue_2x2(p: &[[f64; 2]; 2]) -> f64 {
 /// `S` and `N` of the terminal constraint `T V = −T_F z`, by elimination:
 /// `rows` pivot inputs are chosen greedily (the column of `T` with the
 /// largest norm once the chosen ones are projected out, so the pivot block
-/// is well conditioned), the others are free; `V_piv = −T_piv⁻¹ (T_F z +
+/// is well conditioned; the latest such input on ties), the others are
+/// free; `V_piv = −T_piv⁻¹ (T_F z +
 /// T_free V_free)`. So `N` is the identity on the free inputs and dense on
 /// the pivots only, which keeps the input rows of the reduced problem
 /// sparse (clarabel's factorisation is as fast as on (10)); refuses a `T`
@@ -266,12 +267,22 @@ fn terminal_elimination(
     let mut residual: Vec<DVector<f64>> = T.column_iter().map(|c| c.into_owned()).collect();
     let mut pivots = Vec::with_capacity(rows);
     for rank in 0..rows {
+        // The latest input among the largest (to a relative 1e-9): a
+        // plan's early steps then do not depend on the pivots, which keeps
+        // the cell rows of early steps as sparse as in (10).
         let (best, norm) = residual
             .iter()
             .enumerate()
+            .rev()
             .filter(|(j, _)| !pivots.contains(j))
             .map(|(j, c)| (j, c.norm()))
-            .fold((usize::MAX, -1.0), |a, b| if b.1 > a.1 { b } else { a });
+            .fold((usize::MAX, -1.0), |a, b| {
+                if b.1 > a.1 * (1.0 + 1e-9) {
+                    b
+                } else {
+                    a
+                }
+            });
         if best == usize::MAX || norm <= SAFEGUARD_CHECK_REL * scale.max(f64::MIN_POSITIVE) {
             return Err(SafeguardError::TerminalRank {
                 rank,

@@ -39,6 +39,16 @@ fn the_terminal_elimination_brings_every_plan_to_rest() {
         .filter(|&r| sg.N.row(r).iter().filter(|v| **v != 0.0).count() == 1)
         .count();
     assert_eq!(unit_rows, 2 * N_p - 2);
+    // The pivots are the last inputs (ties broken towards late inputs), so
+    // the first N_p − 1 steps' positions do not depend on them: the
+    // reduced rows of early steps are as sparse as in (10).
+    for r in 0..2 * N_p - 2 {
+        assert_eq!(
+            sg.N.row(r).iter().filter(|v| **v != 0.0).count(),
+            1,
+            "row {r}"
+        );
+    }
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     for _ in 0..20 {
         let z = normal(&mut rng, n) * 5.0;
