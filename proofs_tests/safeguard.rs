@@ -6,7 +6,10 @@ use ccmpc::experiment::{run, Scenario};
 use ccmpc::ext_safeguard::{Safeguard, SafeguardCase};
 use ccmpc::ext_tightening::Tightening;
 use ccmpc::nalgebra::{DMatrix, DVector};
-use ccmpc::{CcmpcSettings, ConvexPolygon, DeploymentAgent, Fleet, PositionSetup, StepOutcome};
+use ccmpc::{
+    CcmpcSettings, ConvexPolygon, DeploymentAgent, Fleet, PositionSetup, SelectedBackend,
+    StepOutcome,
+};
 use proptest::prelude::*;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -15,18 +18,32 @@ use rand_distr::{Distribution, StandardNormal};
 use crate::common::geometry::{random_point, random_region};
 use crate::common::proptest_config;
 
-/// A fleet of §4 agents with the safeguard and `tightening` in `region`.
-fn fleet(region: &ConvexPolygon, n: usize, tightening: Tightening) -> Fleet {
+/// A fleet of §4 agents with the safeguard and `tightening` in `region`,
+/// on clarabel (whose relaxed steps take the LP) or the active-set back end
+/// (whose relaxed steps bisect).
+fn fleet_on(
+    region: &ConvexPolygon,
+    n: usize,
+    tightening: Tightening,
+    active_set: bool,
+) -> Fleet<SelectedBackend> {
     let setup = PositionSetup::paper_prediction().unwrap();
     let settings = CcmpcSettings::default()
         .with_tightening(tightening)
         .with_safeguard(Safeguard::Recursive, 0.0);
-    let agent = DeploymentAgent::new(
-        setup.controller(settings).unwrap(),
-        ccmpc::AgentPolicies::default(),
-    )
-    .unwrap();
+    let backend = if active_set {
+        SelectedBackend::ActiveSet(Box::default())
+    } else {
+        SelectedBackend::Clarabel(ccmpc::ClarabelBackend::default())
+    };
+    let ctrl = setup.controller_with_backend(settings, backend).unwrap();
+    let agent = DeploymentAgent::new(ctrl, ccmpc::AgentPolicies::default()).unwrap();
     Fleet::new(region.clone(), vec![agent; n]).unwrap()
+}
+
+/// [`fleet_on`] clarabel.
+fn fleet(region: &ConvexPolygon, n: usize, tightening: Tightening) -> Fleet<SelectedBackend> {
+    fleet_on(region, n, tightening, false)
 }
 
 fn normal(rng: &mut ChaCha8Rng, n: usize) -> DVector<f64> {
@@ -48,7 +65,12 @@ struct Loop {
 /// `steps` rounds of `fleet` on the linear prediction model with the §4
 /// noise (the plant is the controller's own model and observer: (A1) of
 /// docs/safety.md), from the true states `x0` (estimates equal to them).
-fn closed_loop(fleet: &mut Fleet, x0: &[DVector<f64>], steps: usize, seed: u64) -> Loop {
+fn closed_loop(
+    fleet: &mut Fleet<SelectedBackend>,
+    x0: &[DVector<f64>],
+    steps: usize,
+    seed: u64,
+) -> Loop {
     let setup = PositionSetup::paper_prediction().unwrap();
     let (model, obs) = (setup.plant.model(), setup.plant.observer());
     let chol_d = setup.plant.Sigma_delta().clone().cholesky().unwrap().l();
@@ -228,7 +250,8 @@ proptest! {
 
     /// Recursive feasibility on the linear model (Theorem 1): random fleets
     /// of 2 to 6 agents at rest in random convex regions, two of them 1 m
-    /// apart, 25 rounds with the §4 noise: the first round has a plan
+    /// apart, 25 rounds with the §4 noise, on either back end: the first
+    /// round has a plan
     /// (agents at rest can always hold still without back-off), and
     /// Theorem 1's consequences hold (`check_theorem_1`).
     #[test]
@@ -237,10 +260,11 @@ proptest! {
         n in 2usize..=6,
         vertices in 3usize..=8,
         bonferroni in any::<bool>(),
+        active_set in any::<bool>(),
     ) {
         let (w, x0) = random_fleet(seed, n, vertices, 1.0, false);
         let tightening = if bonferroni { Tightening::Bonferroni } else { Tightening::Paper };
-        let mut f = fleet(&w, n, tightening);
+        let mut f = fleet_on(&w, n, tightening, active_set);
         let l = closed_loop(&mut f, &x0, 25, seed ^ 1);
         prop_assert!(l.rounds[0].iter().all(|c| c.0 != SafeguardCase::Softened), "{:?}", l.rounds[0]);
         check_theorem_1(&l)?;

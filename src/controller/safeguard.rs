@@ -103,7 +103,9 @@ impl<B: QpBackend> Ccmpc<B> {
     /// facets by the largest mean of the rest of time), the inputs `|v + K
     /// μ_e| ≤ u_max − κ_u σ_u` (`κ_u = Φ⁻¹(P)`), and the terminal rest. A
     /// problem without a feasible point is solved at the largest feasible
-    /// scaling `λ` of the back-offs ([`SafeguardCase::Relaxed`]), or, if
+    /// scaling `λ` of the back-offs ([`SafeguardCase::Relaxed`]: with the
+    /// clarabel back end by one LP, with another by bisection on the back
+    /// end's own verdicts to `2⁻²⁰`), or, if
     /// even `λ = 0` admits no plan, softened ([`SafeguardCase::Softened`],
     /// with [`crate::CcmpcSettings::soften`]'s weights or the defaults).
     ///
@@ -329,7 +331,15 @@ impl<B: QpBackend> Ccmpc<B> {
         let (case, lambda, w, status, slack) = match full.status {
             QpStatus::Solved => (SafeguardCase::Full, 1.0, Some(full.x), full.status, 0.0),
             s if s.is_infeasible() => {
-                let (lam, its) = largest_lambda(&reduced)?;
+                // The largest λ: by clarabel's LP on the clarabel back end
+                // (one LP, then the QP), by bisection on the QP's own verdict
+                // on the others (warm-started solves of a few µs each, where
+                // one interior-point LP costs a millisecond).
+                let (lam, its) = if self.backend.name() == "clarabel" {
+                    largest_lambda(&reduced)?
+                } else {
+                    (None, 0)
+                };
                 iterations += its;
                 let mut solved = None;
                 if let Some(lam) = lam {
@@ -346,9 +356,9 @@ impl<B: QpBackend> Ccmpc<B> {
                     }
                 }
                 if solved.is_none() {
-                    // The LP gave no usable λ (a reduced-accuracy stop, or a
-                    // λ the back end finds infeasible): bisection on the
-                    // QP's own verdict, from λ = 0.
+                    // No LP, or the LP gave no usable λ (a reduced-accuracy
+                    // stop, or a λ the back end finds infeasible): bisection
+                    // on the QP's own verdict, from λ = 0.
                     let (s, its) = self.bisect_lambda(&reduced, P_w, &q_w)?;
                     iterations += its;
                     solved = s;

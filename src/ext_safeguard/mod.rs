@@ -31,7 +31,8 @@
 //!    plan ([`SafeguardModel`] eliminates the constraint from the decision).
 //! 4. **The largest feasible confidence**: where the full back-off admits no
 //!    plan (the start, a change of `μ_d`), the back-offs are scaled by the
-//!    largest `λ ∈ [0, 1]` for which the problem is feasible (one LP), and
+//!    largest `λ ∈ [0, 1]` for which the problem is feasible (one LP, or a
+//!    bisection on the back end's verdicts), and
 //!    the step reports `κ_k = λ κ` and the confidence `P_k ≤ P` it stands
 //!    for ([`SafeguardCase::Relaxed`]); only a problem infeasible without
 //!    any back-off is softened ([`SafeguardCase::Softened`]).
@@ -142,7 +143,7 @@ pub enum SafeguardCase {
     /// confidence is `P`.
     Full,
     /// Only a scaled back-off `κ_k = λ κ < κ` admits a plan (the largest
-    /// such `λ`, one LP): the optimum of that problem, at confidence
+    /// such `λ`): the optimum of that problem, at confidence
     /// [`SafeguardReport::confidence`] `P_k < P`.
     Relaxed,
     /// Not even the problem without back-off (`λ = 0`) is feasible: its cell
