@@ -101,6 +101,9 @@ pub struct Ccmpc<B: QpBackend = ClarabelBackend> {
     /// Extension: the safeguard's `κ` for the last row bound
     /// ([`Ccmpc::step_recursive`]).
     safe_kappa: Option<(usize, f64)>,
+    /// Extension: the safeguard's `λ` of the last step (the bisection's
+    /// first bracket).
+    safe_lambda: Option<f64>,
 }
 
 /// What a controller computes once.
@@ -261,6 +264,7 @@ impl<B: QpBackend> Ccmpc<B> {
             qp,
             bonferroni: KappaCache::default(),
             safe_kappa: None,
+            safe_lambda: None,
         })
     }
 

@@ -25,9 +25,12 @@ pub const TAIL_STEPS: usize = 2000;
 /// solved, so that its feasible set has an interior for the back end.
 pub const RELAX_GAP: f64 = 1e-6;
 
-/// The halvings of [`Ccmpc::step_recursive`]'s bisection on `λ`, used only
-/// when the LP gives no usable `λ` (`λ` to `2⁻²⁰ ≈ 10⁻⁶`).
-pub const BISECTION_STEPS: usize = 20;
+/// The halvings of [`Ccmpc::step_recursive`]'s bisection on `λ` (the
+/// active-set back end's route, and clarabel's when its LP gives no usable
+/// `λ`): from the bracket `[λ_prev, 1]` when the previous step's `λ_prev`
+/// is still feasible (Theorem 1 of docs/safety.md: usually), else `[0, 1]`,
+/// so `λ` to `2⁻¹⁰ ≈ 10⁻³` of the bracket.
+pub const BISECTION_STEPS: usize = 10;
 
 /// What one step of a safeguarded controller takes
 /// ([`Ccmpc::step_recursive`]).
@@ -384,6 +387,7 @@ impl<B: QpBackend> Ccmpc<B> {
             }
             s => (SafeguardCase::Full, 1.0, None, s, 0.0),
         };
+        self.safe_lambda = w.as_ref().map(|_| lambda);
         let h = &reduced.base - &reduced.backoff * lambda;
         let cell_rhs = h.rows(0, n_cell).into_owned();
         let tightening = DVector::from_iterator(
@@ -488,12 +492,22 @@ impl<B: QpBackend> Ccmpc<B> {
         q_w: &DVector<f64>,
     ) -> Result<(Option<(f64, DVector<f64>)>, u32), ControllerError> {
         let mut its = 0;
-        let sol = self.backend.solve_validated(&reduced.qp(P_w, q_w, 0.0))?;
-        its += sol.iterations;
-        if sol.status != QpStatus::Solved {
-            return Ok((None, its));
+        // The previous step's λ first (feasible again by Theorem 1 when the
+        // fleet's references moved as planned), then λ = 0.
+        let mut start = None;
+        let prev = self.safe_lambda.filter(|l| *l > 0.0 && *l < 1.0);
+        for l in prev.into_iter().chain(std::iter::once(0.0)) {
+            let sol = self.backend.solve_validated(&reduced.qp(P_w, q_w, l))?;
+            its += sol.iterations;
+            if sol.status == QpStatus::Solved {
+                start = Some((l, sol.x));
+                break;
+            }
         }
-        let (mut lo, mut hi, mut best) = (0.0, 1.0, sol.x);
+        let Some((lo, best)) = start else {
+            return Ok((None, its));
+        };
+        let (mut lo, mut hi, mut best) = (lo, 1.0, best);
         for _ in 0..BISECTION_STEPS {
             let mid = 0.5 * (lo + hi);
             let sol = self.backend.solve_validated(&reduced.qp(P_w, q_w, mid))?;
