@@ -22,7 +22,8 @@ fn shipped(name: &str) -> (Campaign, Vec<ccmpc::campaign::FleetSource>) {
 /// `paper_seeds.toml` is the §4.4 scenario under every tightening of
 /// `ext_tightening`, 1000 trials each; `random_fleets.toml` draws 5 to 20
 /// agents; `crowded_fleets.toml` clusters them, with and without the
-/// safeguard. Two trials per cell run; every trial completes, and the reports
+/// safeguard; `safeguard_seeds.toml` and `safeguard_fleets.toml` are the
+/// first two with and without it. Two trials per cell run; every trial completes, and the reports
 /// have one entry per cell with the trials counted.
 #[test]
 fn the_shipped_campaigns_read_and_run() {
@@ -30,6 +31,8 @@ fn the_shipped_campaigns_read_and_run() {
         ("paper_seeds.toml", 5, 1),
         ("random_fleets.toml", 6, 2),
         ("crowded_fleets.toml", 2, 1),
+        ("safeguard_seeds.toml", 4, 1),
+        ("safeguard_fleets.toml", 2, 2),
     ] {
         let (c, fleets) = shipped(name);
         assert_eq!(c.grid.cells().len(), cells, "{name}");

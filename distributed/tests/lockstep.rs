@@ -10,13 +10,13 @@ use common::{
     fleet, in_process, repo, same_figures, same_summary, scratch, serial, without_solve_time,
 };
 
-/// The seeded §4.4 run, 3 s (15 outer steps of four agent processes): the
-/// same rows and summary as in one process.
-#[test]
-fn a_lockstep_fleet_of_processes_is_the_in_process_run() {
+/// The fleet of processes on `file` (of `scenarios/`) for 3 s in lockstep
+/// against the run in one process: the same rows and summary (and, with
+/// `figures`, the same figures).
+fn lockstep_is_in_process(file: &str, name: &str, figures: bool) {
     let _one = serial();
-    let scenario = repo().join("scenarios/paper.toml");
-    let dir = scratch("paper");
+    let scenario = repo().join("scenarios").join(file);
+    let dir = scratch(name);
     let out = dir.path().join("out");
     let (code, csv, summary) = fleet(&scenario, 3.0, &out);
     assert_eq!(code, Some(0));
@@ -24,8 +24,17 @@ fn a_lockstep_fleet_of_processes_is_the_in_process_run() {
     assert_eq!(without_solve_time(&csv), without_solve_time(&reference_csv));
     assert_eq!(summary.outer_steps, 15);
     same_summary(summary, reference);
-    same_figures(&out, &scenario, 3.0, &dir.path().join("drawn"));
+    if figures {
+        same_figures(&out, &scenario, 3.0, &dir.path().join("drawn"));
+    }
     dir.close().unwrap();
+}
+
+/// The seeded §4.4 run, 3 s (15 outer steps of four agent processes): the
+/// same rows and summary as in one process.
+#[test]
+fn a_lockstep_fleet_of_processes_is_the_in_process_run() {
+    lockstep_is_in_process("paper.toml", "paper", true);
 }
 
 /// `--grid 3`, as `four_uav --grid 3`: nine agents on a jittered 10 m grid
@@ -116,14 +125,5 @@ fn a_lockstep_fleet_of_processes_reproduces_the_whole_paper_run() {
 /// and summary as in one process.
 #[test]
 fn a_lockstep_fleet_with_the_safeguard_is_the_in_process_run() {
-    let _one = serial();
-    let scenario = repo().join("scenarios/paper_recursive.toml");
-    let dir = scratch("recursive");
-    let out = dir.path().join("out");
-    let (code, csv, summary) = fleet(&scenario, 3.0, &out);
-    assert_eq!(code, Some(0));
-    let (reference_csv, reference) = in_process(&scenario, 3.0);
-    assert_eq!(without_solve_time(&csv), without_solve_time(&reference_csv));
-    same_summary(summary, reference);
-    dir.close().unwrap();
+    lockstep_is_in_process("paper_recursive.toml", "recursive", false);
 }
