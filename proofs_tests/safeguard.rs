@@ -27,10 +27,21 @@ fn fleet_on(
     tightening: Tightening,
     active_set: bool,
 ) -> Fleet<SelectedBackend> {
+    fleet_with_radius(region, n, tightening, active_set, 0.0)
+}
+
+/// [`fleet_on`] with the safety radius `r`.
+fn fleet_with_radius(
+    region: &ConvexPolygon,
+    n: usize,
+    tightening: Tightening,
+    active_set: bool,
+    r: f64,
+) -> Fleet<SelectedBackend> {
     let setup = PositionSetup::paper_prediction().unwrap();
     let settings = CcmpcSettings::default()
         .with_tightening(tightening)
-        .with_safeguard(Safeguard::Recursive, 0.0);
+        .with_safeguard(Safeguard::Recursive, r);
     let backend = if active_set {
         SelectedBackend::ActiveSet(Box::default())
     } else {
@@ -370,6 +381,45 @@ fn the_shifted_plan_meets_every_row_of_the_next_step() {
     assert_eq!(l.shifted_violation.len(), 29);
     let worst = l.shifted_violation.iter().copied().fold(0.0, f64::max);
     assert!(worst < 1e-6, "{worst:e}");
+}
+
+/// The corollary of docs/safety.md: two agents 8 m apart in a 10 m square,
+/// whose Chebyshev centres `(±2.5, 0)` are 5 m apart, with the safety
+/// radius `r = 2.9` (`2 r = 5.8` m: the radius binds before they reach
+/// their centres), 40 rounds on the linear model with noise: no step is
+/// softened, the agents close in (to below 7 m), and their true positions
+/// are at least `2 r` apart at every sample (without the radius the same
+/// run comes to 5.57 m).
+#[test]
+fn a_safety_radius_keeps_the_agents_apart() {
+    let w = ConvexPolygon::rectangle(-5.0, 5.0, -5.0, 5.0).unwrap();
+    let x0: Vec<DVector<f64>> = [[-4.0, 0.0], [4.0, 0.0]]
+        .iter()
+        .map(|p| DVector::from_vec(vec![p[0], 0.0, p[1], 0.0]))
+        .collect();
+    let r = 2.9;
+    let mut f = fleet_with_radius(&w, 2, Tightening::Bonferroni, false, r);
+    let setup = PositionSetup::paper_prediction().unwrap();
+    let (model, obs) = (setup.plant.model(), setup.plant.observer());
+    let chol_d = setup.plant.Sigma_delta().clone().cholesky().unwrap().l();
+    let chol_g = setup.plant.Sigma_gamma().clone().cholesky().unwrap().l();
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    let (mut x, mut x_hat) = (x0.clone(), x0);
+    let mut closest = f64::INFINITY;
+    for k in 0..40 {
+        let round = f.round(&x_hat, &DVector::zeros(4)).unwrap();
+        for step in &round.steps {
+            let sg = step.report.safeguard.as_ref().unwrap();
+            assert_ne!(sg.case, SafeguardCase::Softened, "round {k}");
+        }
+        for (i, step) in round.steps.iter().enumerate() {
+            let y = model.C() * &x[i] + &chol_g * normal(&mut rng, 2);
+            x_hat[i] = obs.predict(model, &x_hat[i], &step.u, &y).unwrap();
+            x[i] = model.A() * &x[i] + model.B() * &step.u + &chol_d * normal(&mut rng, 4);
+        }
+        closest = closest.min((x[0][0] - x[1][0]).hypot(x[0][2] - x[1][2]));
+    }
+    assert!(closest >= 2.0 * r && closest < 7.0, "{closest}");
 }
 
 /// One agent on the linear model (its own observer, (A1)), driven by
