@@ -127,18 +127,19 @@ impl CampaignReport {
         }
         let _ = writeln!(
             s,
-            "\n| fleet | policy | relaxed (safeguard) | smallest P_k | smallest distance between agents, m | steps with an estimate outside W |\n|---|---|---|---|---|---|"
+            "\n| fleet | policy | relaxed (safeguard) | smallest P_k | smallest distance between agents, m | trials closer than 2 r | steps with an estimate outside W |\n|---|---|---|---|---|---|---|"
         );
         for c in &self.cells {
             let m = &c.summary;
             let _ = writeln!(
                 s,
-                "| {} | {} | {} | {} | {} | {} |",
+                "| {} | {} | {} | {} | {} | {} | {} |",
                 c.fleet_name,
                 m.policy,
                 pct(m.relaxed_share),
                 num(m.min_confidence, 4),
                 num(m.min_distance, 3),
+                rate_cell(m.trials_below_safety_distance.as_ref()),
                 m.steps_outside_region,
             );
         }

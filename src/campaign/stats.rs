@@ -101,6 +101,11 @@ pub struct CellSummary {
     /// Outer steps, all agents and trials, with an estimate outside `W`.
     #[serde(default)]
     pub steps_outside_region: usize,
+    /// Extension beyond the paper: of the trials that ran with a safety
+    /// radius `r > 0` under the safeguard, those whose agents came closer
+    /// than `2 r` (`None` without such trials).
+    #[serde(default)]
+    pub trials_below_safety_distance: Option<Rate>,
 }
 
 /// A cell's summary built a record at a time ([`summarise_cell`],
@@ -125,6 +130,8 @@ pub(super) struct CellAccumulator {
     min_confidence: Option<f64>,
     min_distance: Option<f64>,
     outside_region: usize,
+    /// Trials with a safety distance, and those that came below it.
+    safety: (u64, u64),
     /// Per trial (of those that ran): settled distance, back-off, gust
     /// offset, p50, p99; NaN for none.
     values: Vec<[f64; 5]>,
@@ -151,6 +158,7 @@ impl CellAccumulator {
             min_confidence: None,
             min_distance: None,
             outside_region: 0,
+            safety: (0, 0),
             values: vec![[f64::NAN; 5]; trials],
         }
     }
@@ -181,6 +189,10 @@ impl CellAccumulator {
         };
         self.min_confidence = low(self.min_confidence, r.min_confidence);
         self.min_distance = low(self.min_distance, r.min_distance);
+        if let Some(two_r) = r.safety_distance {
+            self.safety.0 += 1;
+            self.safety.1 += u64::from(r.min_distance.is_some_and(|d| d < two_r));
+        }
         if k >= self.values.len() {
             self.values.resize(k + 1, [f64::NAN; 5]);
         }
@@ -229,6 +241,7 @@ impl CellAccumulator {
             min_confidence: self.min_confidence,
             min_distance: self.min_distance,
             steps_outside_region: self.outside_region,
+            trials_below_safety_distance: Rate::new(self.safety.1, self.safety.0),
         }
     }
 }

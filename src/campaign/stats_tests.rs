@@ -85,6 +85,7 @@ fn hand_record(policy: Policy) -> TrialRecord {
         min_confidence: None,
         min_distance: Some(1.0),
         outer_steps_outside_region: 0,
+        safety_distance: None,
     }
 }
 
@@ -189,9 +190,39 @@ fn the_reports_name_every_cell() {
         "{md}"
     );
     // No relaxed step of 20, no confidence below P, the record's 1 m.
-    assert!(rows[2].ends_with("| 0.00 % | – | 1.000 | 0 |"), "{md}");
+    assert!(rows[2].ends_with("| 0.00 % | – | 1.000 | – | 0 |"), "{md}");
     assert_eq!(cell["min_distance"], 1.0);
     assert_eq!(policy.to_string(), "paper / shift_previous_plan / paper");
     let bad = summarise(&[TrialRecord { fleet: 9, ..record }]);
     assert!(CampaignReport::new(&campaign, &fleets, bad).is_err());
+}
+
+/// The trials closer than `2 r` are counted over the trials with a safety
+/// distance only, by their smallest distance (by hand: 1 of 2).
+#[test]
+fn trials_below_the_safety_distance_are_counted() {
+    let (campaign, _) = tiny();
+    let policy = campaign.grid.cells()[0];
+    let near = TrialRecord {
+        safety_distance: Some(2.0),
+        min_distance: Some(1.5),
+        ..hand_record(policy)
+    };
+    let far = TrialRecord {
+        trial: 1,
+        safety_distance: Some(2.0),
+        min_distance: Some(2.5),
+        ..hand_record(policy)
+    };
+    let without = TrialRecord {
+        trial: 2,
+        ..hand_record(policy)
+    };
+    let s = summarise_cell(0, policy, &[&near, &far, &without]);
+    let r = s.trials_below_safety_distance.unwrap();
+    assert_eq!((r.k, r.n), (1, 2));
+    assert_eq!(
+        summarise_cell(0, policy, &[&without]).trials_below_safety_distance,
+        None
+    );
 }

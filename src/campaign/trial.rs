@@ -81,6 +81,10 @@ pub struct TrialRecord {
     pub min_distance: Option<f64>,
     /// Outer steps, all agents, with the estimated position outside `W`.
     pub outer_steps_outside_region: usize,
+    /// Extension beyond the paper: `2 r` for a safeguarded trial with the
+    /// safety radius `r > 0` (`None` otherwise), the distance its agents
+    /// must keep.
+    pub safety_distance: Option<f64>,
 }
 
 impl TrialRecord {
@@ -174,6 +178,7 @@ pub fn run_trial(
         min_confidence: None,
         min_distance: None,
         outer_steps_outside_region: 0,
+        safety_distance: None,
     };
     let scenario = match fleet {
         FleetSource::Scenario(s) => Ok((**s).clone()),
@@ -188,6 +193,10 @@ pub fn run_trial(
     };
     scenario.noise.seed = noise_seed;
     record.agents = scenario.agents.len();
+    let c = &scenario.controller;
+    record.safety_distance = (c.safeguard != crate::ext_safeguard::Safeguard::None
+        && c.safety_radius > 0.0)
+        .then(|| 2.0 * c.safety_radius);
     let gust = &scenario.gust;
     let end = scenario.timing.duration;
     let to = if gust.start < end && gust.end > gust.start {
