@@ -196,7 +196,7 @@ pub fn run_trial(
     let c = &scenario.controller;
     record.safety_distance = (c.safeguard != crate::ext_safeguard::Safeguard::None
         && c.safety_radius > 0.0)
-        .then(|| 2.0 * c.safety_radius);
+        .then_some(2.0 * c.safety_radius);
     let gust = &scenario.gust;
     let end = scenario.timing.duration;
     let to = if gust.start < end && gust.end > gust.start {
