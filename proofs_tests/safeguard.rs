@@ -564,3 +564,40 @@ fn a_binding_row_is_violated_with_its_risk_in_closed_loop() {
     let rate = out as f64 / runs as f64;
     assert!((rate - 0.1).abs() < 0.045, "{rate}");
 }
+
+/// A safeguarded step whose back end stops without an answer (the active
+/// set limited to one iteration) falls back without a plan to the clipped
+/// unconstrained optimum, and the nominal state restarts from the estimate
+/// advanced with the input applied: `z(k + 1) = A x̂(k) + B u(k)`, with a
+/// reference of `N_p` points.
+#[test]
+fn a_failed_back_end_restarts_the_nominal_state() {
+    use ccmpc::qp::active_set::{ActiveSetBackend, ActiveSetSettings};
+    use ccmpc::AppliedInput;
+    let setup = PositionSetup::paper_prediction().unwrap();
+    let settings = CcmpcSettings::default()
+        .with_tightening(Tightening::Bonferroni)
+        .with_safeguard(Safeguard::Recursive, 0.0);
+    let backend =
+        ActiveSetBackend::new(ActiveSetSettings::default().with_max_iterations(1)).unwrap();
+    let ctrl = setup.controller_with_backend(settings, backend).unwrap();
+    let mut agent = DeploymentAgent::new(ctrl, ccmpc::AgentPolicies::default()).unwrap();
+    let cell = ConvexPolygon::rectangle(0.0, 10.0, -10.0, 0.0).unwrap();
+    let x_hat = DVector::from_vec(vec![1.0, 0.0, -1.0, 0.0]);
+    let step = agent.control(&x_hat, &cell, &DVector::zeros(4)).unwrap();
+    assert!(
+        matches!(step.report.outcome, StepOutcome::SolverFailed { .. }),
+        "{}",
+        step.report.outcome.label()
+    );
+    assert_eq!(step.applied, AppliedInput::ClippedUnconstrained);
+    let model = setup.plant.model();
+    let z = model.A() * &x_hat + model.B() * &step.u;
+    let nominal = agent.nominal().unwrap();
+    assert!(
+        (&nominal.z - &z).amax() < 1e-15,
+        "{} against {z}",
+        nominal.z
+    );
+    assert_eq!(agent.reference(&x_hat).unwrap().len(), 10);
+}

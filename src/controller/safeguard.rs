@@ -108,7 +108,7 @@ impl<B: QpBackend> Ccmpc<B> {
     /// problem without a feasible point is solved at the largest feasible
     /// scaling `λ` of the back-offs ([`SafeguardCase::Relaxed`]: with the
     /// clarabel back end by one LP, with another by bisection on the back
-    /// end's own verdicts to `2⁻²⁰`), or, if
+    /// end's own verdicts, [`BISECTION_STEPS`] halvings), or, if
     /// even `λ = 0` admits no plan, softened ([`SafeguardCase::Softened`],
     /// with [`crate::CcmpcSettings::soften`]'s weights or the defaults).
     ///
@@ -361,7 +361,8 @@ impl<B: QpBackend> Ccmpc<B> {
                 if solved.is_none() {
                     // No LP, or the LP gave no usable λ (a reduced-accuracy
                     // stop, or a λ the back end finds infeasible): bisection
-                    // on the QP's own verdict, from λ = 0.
+                    // on the QP's own verdict, from the previous step's λ
+                    // or λ = 0.
                     let (s, its) = self.bisect_lambda(&reduced, P_w, &q_w)?;
                     iterations += its;
                     solved = s;

@@ -485,10 +485,47 @@ impl<B: QpBackend> DeploymentAgent<B> {
         }
     }
 
+    /// The means `d(k + j) = pos(μ_e + b)` of the true position's deviation
+    /// for `j = 0 … steps` from `state` at `k` under `μ_d` held, by the
+    /// recursion of [`Ccmpc::step_recursive`]; and the state at `k + 1`.
+    fn mean_path(
+        &self,
+        state: &NominalState,
+        mu_d: &DVector<f64>,
+        steps: usize,
+    ) -> Result<(Vec<[f64; 2]>, NominalState), ControllerError> {
+        let model = self.ctrl.plant().model();
+        let Some(sg) = self.ctrl.safeguard_model() else {
+            return Err(ControllerError::SafeguardOff);
+        };
+        let (bias, mu_delta) = (self.bias_model(mu_d), self.ctrl.mu_delta(mu_d)?);
+        let layout = model.layout();
+        let (ix, iy) = (layout.x_index(), layout.y_index());
+        let (mut me, mut b) = (state.mu_e.clone(), state.bias.clone());
+        let mut path = Vec::with_capacity(steps + 1);
+        let mut next_state = None;
+        for j in 0..=steps {
+            path.push([me[ix] + b[ix], me[iy] + b[iy]]);
+            let b_next = bias.next(&b);
+            me = &sg.A_K * &me + model.A() * &b - &b_next + &mu_delta;
+            b = b_next;
+            if j == 0 {
+                next_state = Some(NominalState {
+                    z: state.z.clone(),
+                    mu_e: me.clone(),
+                    bias: b.clone(),
+                });
+            }
+        }
+        Ok((path, next_state.expect("steps ≥ 0 gives one state")))
+    }
+
     /// The safeguard's fallback when its back end fails: the next input of
     /// the last nominal plan (`v + K (x̂ − z)`, clipped) while it lasts, the
-    /// nominal state advanced with it and the reference shifted; else as
-    /// [`shift_previous_plan`] with the nominal state restarted at `x̂`.
+    /// nominal state advanced with it and the reference shifted (its last
+    /// point held, moved by the change of the mean); else as
+    /// [`shift_previous_plan`] with the nominal state restarted at `x̂`
+    /// (the deviation's mean and the bias carried on).
     fn shift_nominal(
         &self,
         plan: &mut Option<(DVector<f64>, usize)>,
@@ -506,28 +543,38 @@ impl<B: QpBackend> DeploymentAgent<B> {
                 let v = V.rows(m * *shift, m).into_owned();
                 let u = &v + &sg.K * (x_hat - &state.z);
                 let u = u.zip_map(&self.ctrl.settings().u_max, |v, b| v.clamp(-b, b));
-                // The deviation's mean and the bias advance as in a step.
-                let b_next = self.bias_model(input.mu_d).next(&state.bias);
-                let mu_delta = self.ctrl.mu_delta(input.mu_d)?;
-                let drift = model.A() * &state.bias - &b_next + mu_delta;
-                state.mu_e = &sg.A_K * &state.mu_e + drift;
-                state.bias = b_next;
-                state.z = model.A() * &state.z + model.B() * &v;
+                // The deviation's mean and the bias advance as in a step;
+                // the held last point moves by d(k + N_p + 1) − d(k + N_p).
+                let (path, next) = self.mean_path(state, input.mu_d, N_p + 1)?;
                 reference.remove(0);
                 let last = reference[reference.len() - 1];
-                reference.push(last);
+                reference.push([
+                    last[0] + path[N_p + 1][0] - path[N_p][0],
+                    last[1] + path[N_p + 1][1] - path[N_p][1],
+                ]);
+                state.mu_e = next.mu_e;
+                state.bias = next.bias;
+                state.z = model.A() * &state.z + model.B() * &v;
                 return Ok((u, AppliedInput::ShiftedPlan(*shift)));
             }
         }
-        *nominal = Some((NominalState::start(x_hat), Vec::new()));
-        let (u, applied) = shift_previous_plan(plan, &self.ctrl, input)?;
-        // The restarted nominal state has no plan: its reference is its
-        // position held.
-        if let Some((state, reference)) = nominal.as_mut() {
-            state.z = model.A() * x_hat + model.B() * &u;
-            let layout = model.layout();
-            *reference = vec![[state.z[layout.x_index()], state.z[layout.y_index()]]; N_p];
+        // Restart at x̂(k): μ_e(k) = 0, the bias carried on.
+        let mut start = NominalState::start(x_hat);
+        if let Some((state, _)) = nominal.as_ref() {
+            start.bias = state.bias.clone();
         }
+        let (u, applied) = shift_previous_plan(plan, &self.ctrl, input)?;
+        let (_, mut next) = self.mean_path(&start, input.mu_d, 0)?;
+        next.z = model.A() * x_hat + model.B() * &u;
+        // No plan: the reference is the position held, with the mean of
+        // each later time.
+        let (path, _) = self.mean_path(&next, input.mu_d, N_p)?;
+        let layout = model.layout();
+        let p = [next.z[layout.x_index()], next.z[layout.y_index()]];
+        let reference = (1..=N_p)
+            .map(|l| [p[0] + path[l][0], p[1] + path[l][1]])
+            .collect();
+        *nominal = Some((next, reference));
         Ok((u, applied))
     }
 
