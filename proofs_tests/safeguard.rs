@@ -5,7 +5,7 @@
 use ccmpc::experiment::{run, Scenario};
 use ccmpc::ext_safeguard::{Safeguard, SafeguardCase};
 use ccmpc::ext_tightening::Tightening;
-use ccmpc::nalgebra::{DMatrix, DVector};
+use ccmpc::nalgebra::DVector;
 use ccmpc::{
     CcmpcSettings, ConvexPolygon, DeploymentAgent, Fleet, PositionSetup, SelectedBackend,
     StepOutcome,
@@ -357,7 +357,23 @@ fn the_default_run_has_no_safeguard() {
         .unwrap();
     assert!(step.report.safeguard.is_none() && step.safe_cell.is_none());
     assert!(matches!(step.report.outcome, StepOutcome::Optimal(_)));
-    let _ = DMatrix::<f64>::zeros(1, 1);
+    // A step of the safeguard asked of a controller without it is refused,
+    // in words.
+    let e = agent
+        .control_recursive(
+            &DVector::from_vec(vec![1.0, 0.0, -1.0, 0.0]),
+            &cell,
+            &cell,
+            &vec![Vec::new(); 10],
+            1,
+            &DVector::zeros(4),
+        )
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("needs a controller with safeguard = \"recursive\""),
+        "{e}"
+    );
 }
 
 /// The §4 fleet on the linear model with `bonferroni`: every round is

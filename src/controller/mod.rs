@@ -58,7 +58,7 @@ use nalgebra::{DMatrix, DVector};
 use crate::deployment::Plant;
 use crate::eq07_prediction::{feedforward_matrix, EstimatePrediction};
 use crate::eq08_error_prediction::ErrorPrediction;
-use crate::eq10_problem::{qp_with_input_rows, InputSet};
+use crate::eq10_problem::{qp_with_input_rows, InputSet, ObjectivePoint};
 use crate::eq11_cost::{CondensedCost, CostWeights};
 use crate::eq12_cell_constraint::{position_rows, recession_direction};
 use crate::eq13_chi_squared::{alpha, degrees_of_freedom};
@@ -427,8 +427,7 @@ impl<B: QpBackend> Ccmpc<B> {
         let model = d.plant.model();
         let (n, m, N_p) = (model.n(), model.m(), d.settings.N_p);
         let s = input.H_W.nrows();
-        check_vec_len("x_hat", input.x_hat, n)?;
-        check_finite_vec("x_hat", input.x_hat)?;
+        check_vector("x_hat", input.x_hat, n)?;
         check_shape("H_W", input.H_W, s, 2)?;
         check_vec_len("theta", input.theta, s)?;
         check_finite("H_W", input.H_W)?;
@@ -436,10 +435,7 @@ impl<B: QpBackend> Ccmpc<B> {
         if let Some(direction) = recession_direction(input.H_W) {
             return Err(ControllerError::UnboundedCell { rows: s, direction });
         }
-        check_vec_len("x0", &input.objective.x0, n)?;
-        check_vec_len("u0", &input.objective.u0, m)?;
-        check_finite_vec("x0", &input.objective.x0)?;
-        check_finite_vec("u0", &input.objective.u0)?;
+        check_objective(input.objective, n, m)?;
         let moments = input.moments_prev;
         check_vec_len("mu_eps", moments.mu_eps(), n)?;
 
@@ -550,4 +546,19 @@ impl<B: QpBackend> Ccmpc<B> {
             safeguard: None,
         })
     }
+}
+
+/// Refuses a vector `v` named `name` that has not `n` finite entries.
+fn check_vector(name: &str, v: &DVector<f64>, n: usize) -> Result<(), InputError> {
+    check_vec_len(name, v, n)?;
+    check_finite_vec(name, v)
+}
+
+/// Refuses an objective point whose `x⁰` has not `n` finite entries or
+/// whose `u⁰` has not `m` (the lengths first, then the values).
+fn check_objective(objective: &ObjectivePoint, n: usize, m: usize) -> Result<(), InputError> {
+    check_vec_len("x0", &objective.x0, n)?;
+    check_vec_len("u0", &objective.u0, m)?;
+    check_finite_vec("x0", &objective.x0)?;
+    check_finite_vec("u0", &objective.u0)
 }

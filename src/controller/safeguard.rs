@@ -3,15 +3,15 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use super::{Ccmpc, ControllerError, Plan, StepOutcome, StepReport};
+use super::{check_objective, check_vector, Ccmpc, ControllerError, Plan, StepOutcome, StepReport};
 use crate::eq10_problem::ObjectivePoint;
 use crate::ext_safeguard::{
-    confidence, step_rows, BiasModel, NominalState, SafeRow, SafeguardCase, SafeguardModel,
-    SafeguardReport,
+    confidence, step_rows, BiasModel, MeanDynamics, NominalState, SafeRow, SafeguardCase,
+    SafeguardModel, SafeguardReport,
 };
 use crate::ext_soft_constraints::{SoftWeights, SoftenedQp};
 use crate::geometry::ConvexPolygon;
-use crate::linalg::{check_finite_vec, check_vec_len, InputError};
+use crate::linalg::{check_finite, check_finite_vec, check_shape, InputError};
 use crate::prop1_error_covariance::ErrorMoments;
 use crate::qp::{ClarabelBackend, DenseQp, QpBackend, QpStatus};
 
@@ -65,6 +65,11 @@ pub struct RecursiveInput<'a> {
     /// Proposition 2's certificate that the step reports.
     pub moments_prev: &'a ErrorMoments,
 }
+
+/// A solve of the reduced problem: its optimum in `w` and its largest
+/// slack (0 unless softened), or the status and last iterate in `w` of the
+/// solve that failed.
+type Solve = Result<(DVector<f64>, f64), (QpStatus, DVector<f64>)>;
 
 /// The reduced problem of a step before its back-off is chosen: rows
 /// `G w ≤ base − λ backoff`, the first `cell` of them the cell rows.
@@ -134,35 +139,18 @@ impl<B: QpBackend> Ccmpc<B> {
         };
         let model = d.plant.model();
         let (n, m, N_p) = (model.n(), model.m(), d.settings.N_p);
-        check_vec_len("x_hat", input.x_hat, n)?;
-        check_finite_vec("x_hat", input.x_hat)?;
-        check_vec_len("z", &input.nominal.z, n)?;
-        check_finite_vec("z", &input.nominal.z)?;
-        check_vec_len("mu_e", &input.nominal.mu_e, n)?;
-        check_finite_vec("mu_e", &input.nominal.mu_e)?;
-        check_vec_len("x0", &input.objective.x0, n)?;
-        check_vec_len("u0", &input.objective.u0, m)?;
-        check_finite_vec("x0", &input.objective.x0)?;
-        check_finite_vec("u0", &input.objective.u0)?;
-        check_vec_len("bias", &input.nominal.bias, n)?;
-        check_finite_vec("bias", &input.nominal.bias)?;
-        check_vec_len("b_ss", &input.bias.b_ss, n)?;
-        check_finite_vec("b_ss", &input.bias.b_ss)?;
-        crate::linalg::check_shape("Phi_b", &input.bias.Phi, n, n)?;
-        crate::linalg::check_finite("Phi_b", &input.bias.Phi)?;
-        for (name, len) in [
-            ("reference", input.reference.len()),
-            ("neighbours", input.neighbours.len()),
-        ] {
-            if len != N_p {
-                return Err(InputError::OutOfRange {
-                    name: name.to_owned(),
-                    value: len as f64,
-                    expected: format!("{N_p} horizon steps (N_p)"),
-                }
-                .into());
-            }
-        }
+        check_vector("x_hat", input.x_hat, n)?;
+        check_vector("z", &input.nominal.z, n)?;
+        check_vector("mu_e", &input.nominal.mu_e, n)?;
+        check_objective(input.objective, n, m)?;
+        check_vector("bias", &input.nominal.bias, n)?;
+        check_vector("b_ss", &input.bias.b_ss, n)?;
+        check_shape("Phi_b", &input.bias.Phi, n, n)?;
+        check_finite("Phi_b", &input.bias.Phi)?;
+        // One point per horizon step (`reference`), one list per step
+        // (`neighbours`).
+        check_count("reference", input.reference.len(), N_p, 2)?;
+        check_count("neighbours", input.neighbours.len(), N_p, 1)?;
         check_points("reference", std::iter::once(input.reference))?;
         check_points("neighbours", input.neighbours.iter().map(Vec::as_slice))?;
         // Proposition 2's certificate, as the paper's step reports it.
@@ -177,17 +165,20 @@ impl<B: QpBackend> Ccmpc<B> {
         // over a step: x̂ = x − b, so E[x̂⁺] = A x̂ + B u + c(t) with
         // c(t) = μ_δ + A b(t) − b(t+1).
         let A = model.A();
+        let dynamics = MeanDynamics {
+            A_K: &sg.A_K,
+            A,
+            mu_delta: &mu_delta,
+            bias: input.bias,
+        };
         let mut b_path = vec![input.nominal.bias.clone()];
+        let mut drifts: Vec<DVector<f64>> = Vec::with_capacity(N_p + 2);
         for l in 0..N_p + 2 {
-            b_path.push(input.bias.next(&b_path[l]));
+            let (mut b_next, mut c) = (DVector::zeros(n), DVector::zeros(n));
+            dynamics.drift_into(&b_path[l], &mut b_next, &mut c);
+            b_path.push(b_next);
+            drifts.push(c);
         }
-        let drifts: Vec<DVector<f64>> = (0..N_p + 2)
-            .map(|l| {
-                let mut c = &mu_delta - &b_path[l + 1];
-                c.gemv(1.0, A, &b_path[l], 1.0);
-                c
-            })
-            .collect();
         let z = &input.nominal.z;
         let mut me = input.nominal.mu_e.clone();
         let mut ebar = input.x_hat - z;
@@ -198,8 +189,8 @@ impl<B: QpBackend> Ccmpc<B> {
         let mut mu_e_next = drifts[0].clone();
         mu_e_next.gemv(1.0, &sg.A_K, &me, 1.0);
         let mut next = DVector::zeros(n);
+        let (ix, iy) = (sg.layout().x_index(), sg.layout().y_index());
         for (l, (b, c)) in b_path.iter().zip(&drifts).enumerate() {
-            let (ix, iy) = (sg.layout().x_index(), sg.layout().y_index());
             mean_pos.push([me[ix] + b[ix], me[iy] + b[iy]]);
             if l < N_p {
                 K_mu.rows_mut(l * m, m).gemv(1.0, &sg.K, &me, 0.0);
@@ -217,15 +208,7 @@ impl<B: QpBackend> Ccmpc<B> {
         }
         let tail_start = (me, b_path[N_p + 2].clone());
         let (normals, offsets) = (input.region.normals(), input.region.offsets());
-        let tail = terminal_tail(
-            sg,
-            A,
-            &mu_delta,
-            input.bias,
-            &mean_pos[N_p..],
-            tail_start,
-            normals,
-        );
+        let tail = terminal_tail(sg, &dynamics, &mean_pos[N_p..], tail_start, normals);
 
         // The cost (11) on z + ē and v + K ē.
         let mut deviation = E_bar;
@@ -331,8 +314,10 @@ impl<B: QpBackend> Ccmpc<B> {
         self.qp = reduced.qp(P_w, &q_w, 1.0);
         let full = self.backend.solve_validated(&self.qp)?;
         iterations += full.iterations;
-        let (case, lambda, w, status, slack) = match full.status {
-            QpStatus::Solved => (SafeguardCase::Full, 1.0, Some(full.x), full.status, 0.0),
+        // The case, its λ, and the plan in w with its largest slack, or the
+        // status and last iterate of the solve that failed.
+        let (case, lambda, solved): (_, _, Solve) = match full.status {
+            QpStatus::Solved => (SafeguardCase::Full, 1.0, Ok((full.x, 0.0))),
             s if s.is_infeasible() => {
                 // The largest λ: by clarabel's LP on the clarabel back end
                 // (one LP, then the QP), by bisection on the QP's own verdict
@@ -368,27 +353,18 @@ impl<B: QpBackend> Ccmpc<B> {
                     solved = s;
                 }
                 match solved {
-                    Some((l, x)) => (SafeguardCase::Relaxed, l, Some(x), QpStatus::Solved, 0.0),
+                    Some((l, x)) => (SafeguardCase::Relaxed, l, Ok((x, 0.0))),
                     None => {
                         let weights = d.settings.soften.unwrap_or_default();
                         let (sol, its) = self.soften_reduced(&reduced, P_w, &q_w, weights)?;
                         iterations += its;
-                        match sol {
-                            Ok((x, slack)) => (
-                                SafeguardCase::Softened,
-                                0.0,
-                                Some(x),
-                                QpStatus::Solved,
-                                slack,
-                            ),
-                            Err((status, x)) => (SafeguardCase::Softened, 0.0, None, status, x),
-                        }
+                        (SafeguardCase::Softened, 0.0, sol)
                     }
                 }
             }
-            s => (SafeguardCase::Full, 1.0, None, s, 0.0),
+            s => (SafeguardCase::Full, 1.0, Err((s, full.x))),
         };
-        self.safe_lambda = w.as_ref().map(|_| lambda);
+        self.safe_lambda = solved.is_ok().then_some(lambda);
         let h = &reduced.base - &reduced.backoff * lambda;
         let cell_rhs = h.rows(0, n_cell).into_owned();
         let tightening = DVector::from_iterator(
@@ -398,19 +374,23 @@ impl<B: QpBackend> Ccmpc<B> {
                 .zip(reduced.backoff.iter())
                 .map(|(f, k)| -(f + lambda * k)),
         );
-        let Some(w) = w else {
-            return Ok(StepReport {
-                outcome: StepOutcome::SolverFailed {
-                    status,
-                    last_iterate: DVector::zeros(m * N_p),
-                },
-                tightening,
-                cell_rhs,
-                iterations,
-                sigma_Xi_min_eigenvalue_bound: lmin,
-                risk_allocation: None,
-                safeguard: None,
-            });
+        let (w, slack) = match solved {
+            Ok(plan) => plan,
+            Err((status, last)) => {
+                return Ok(StepReport {
+                    // The last iterate as nominal inputs, V = S z + N w.
+                    outcome: StepOutcome::SolverFailed {
+                        status,
+                        last_iterate: &V_p + &sg.N * &last,
+                    },
+                    tightening,
+                    cell_rhs,
+                    iterations,
+                    sigma_Xi_min_eigenvalue_bound: lmin,
+                    risk_allocation: None,
+                    safeguard: None,
+                });
+            }
         };
         let V = &V_p + &sg.N * &w;
         let v0 = V.rows(0, m).into_owned();
@@ -420,19 +400,18 @@ impl<B: QpBackend> Ccmpc<B> {
         let input_clipped = u != u_raw;
         let z_next = model.A() * z + model.B() * &v0;
         let plan_pos = &free_pos + &sg.G_pos * &w;
-        let mut reference_next: Vec<[f64; 2]> = (1..N_p)
+        // w(k + 1 + l | k) for l = 1 … N_p: the plan's positions at
+        // k + 2 … k + N_p, then its last one held at k + N_p + 1, each with
+        // the mean of its time.
+        let reference_next: Vec<[f64; 2]> = (1..=N_p)
             .map(|l| {
+                let p = l.min(N_p - 1);
                 [
-                    plan_pos[2 * l] + mean_pos[l + 1][0],
-                    plan_pos[2 * l + 1] + mean_pos[l + 1][1],
+                    plan_pos[2 * p] + mean_pos[l + 1][0],
+                    plan_pos[2 * p + 1] + mean_pos[l + 1][1],
                 ]
             })
             .collect();
-        let last = N_p - 1;
-        reference_next.push([
-            plan_pos[2 * last] + mean_pos[N_p + 1][0],
-            plan_pos[2 * last + 1] + mean_pos[N_p + 1][1],
-        ]);
         let kappa_k = lambda * kappa;
         let report = SafeguardReport {
             case,
@@ -545,24 +524,42 @@ impl<B: QpBackend> Ccmpc<B> {
         Ok(k)
     }
 
-    /// The reduced problem at `λ = 0` with its cell rows softened.
-    #[allow(clippy::type_complexity)]
+    /// The reduced problem at `λ = 0` with its cell rows softened: its plan
+    /// in `w` and largest slack, or its status and last iterate in `w`.
     fn soften_reduced(
         &mut self,
         reduced: &Reduced,
         P_w: &DMatrix<f64>,
         q_w: &DVector<f64>,
         weights: SoftWeights,
-    ) -> Result<(Result<(DVector<f64>, f64), (QpStatus, f64)>, u32), ControllerError> {
+    ) -> Result<(Solve, u32), ControllerError> {
         let hard = reduced.qp(P_w, q_w, 0.0);
         let soft = SoftenedQp::new(&hard, 0..reduced.cell, weights)?;
         let sol = soft.solve(&mut self.backend)?;
         let its = sol.iterations;
         Ok(match sol.status {
-            QpStatus::Solved => (Ok((sol.U.clone(), sol.max_slack())), its),
-            status => (Err((status, f64::NAN)), its),
+            QpStatus::Solved => {
+                let slack = sol.max_slack();
+                (Ok((sol.U, slack)), its)
+            }
+            status => (Err((status, sol.U)), its),
         })
     }
+}
+
+/// Refuses `found` entries of `name` where `expected` (one per horizon
+/// step) are needed, as a shape `found × cols` against `expected × cols`.
+fn check_count(name: &str, found: usize, expected: usize, cols: usize) -> Result<(), InputError> {
+    if found == expected {
+        return Ok(());
+    }
+    Err(InputError::Shape {
+        name: name.to_owned(),
+        rows: found,
+        cols,
+        expected_rows: expected,
+        expected_cols: cols,
+    })
 }
 
 /// Refuses a non-finite point of `lists`, naming `name[list][point]`.
@@ -628,9 +625,7 @@ fn largest_lambda(reduced: &Reduced) -> Result<(Option<f64>, u32), ControllerErr
 /// keeps its facets for the rest of time.
 fn terminal_tail(
     sg: &SafeguardModel,
-    A: &DMatrix<f64>,
-    mu_delta: &DVector<f64>,
-    bias: &BiasModel,
+    dynamics: &MeanDynamics<'_>,
     known: &[[f64; 2]],
     start: (DVector<f64>, DVector<f64>),
     normals: &[[f64; 2]],
@@ -648,36 +643,26 @@ fn terminal_tail(
     let (ix, iy) = (sg.layout().x_index(), sg.layout().y_index());
     let at = |me: &DVector<f64>, b: &DVector<f64>| [me[ix] + b[ix], me[iy] + b[iy]];
     // No mean and no forcing: the mean stays 0 for ever.
-    if mu_delta.iter().all(|v| *v == 0.0)
-        && bias.b_ss.iter().all(|v| *v == 0.0)
+    if dynamics.mu_delta.iter().all(|v| *v == 0.0)
+        && dynamics.bias.b_ss.iter().all(|v| *v == 0.0)
         && me.iter().chain(b.iter()).all(|v| *v == 0.0)
     {
         visit([0.0, 0.0], &mut best);
         return best;
     }
     let n = me.len();
-    let (mut me_next, mut b_next, mut gap) =
-        (DVector::zeros(n), DVector::zeros(n), DVector::zeros(n));
+    let mut scratch = [DVector::zeros(n), DVector::zeros(n), DVector::zeros(n)];
     for _ in 0..TAIL_STEPS {
         visit(at(&me, &b), &mut best);
-        // b⁺ = Φ_b (b − b_ss) + b_ss; μ_e⁺ = A_K μ_e + μ_δ + A b − b⁺.
-        gap.copy_from(&b);
-        gap -= &bias.b_ss;
-        b_next.copy_from(&bias.b_ss);
-        b_next.gemv(1.0, &bias.Phi, &gap, 1.0);
-        me_next.copy_from(mu_delta);
-        me_next -= &b_next;
-        me_next.gemv(1.0, A, &b, 1.0);
-        me_next.gemv(1.0, &sg.A_K, &me, 1.0);
-        let change = me_next
+        dynamics.advance(&mut me, &mut b, &mut scratch);
+        let [b_prev, _, me_prev] = &scratch;
+        let change = me
             .iter()
-            .zip(me.iter())
-            .chain(b_next.iter().zip(b.iter()))
+            .zip(me_prev.iter())
+            .chain(b.iter().zip(b_prev.iter()))
             .map(|(x, y)| (x - y).abs())
             .fold(0.0, f64::max);
-        let size = me_next.amax().max(b_next.amax());
-        std::mem::swap(&mut me, &mut me_next);
-        std::mem::swap(&mut b, &mut b_next);
+        let size = me.amax().max(b.amax());
         if change <= 1e-13 * (1.0 + size) {
             visit(at(&me, &b), &mut best);
             break;

@@ -29,7 +29,7 @@ use crate::eq10_problem::ObjectivePoint;
 use crate::ext_offset_free::{
     AugmentedMean, DisturbancePolicy, OffsetFreeError, SteadyStateTarget, TargetMap,
 };
-use crate::ext_safeguard::{BiasModel, NominalState, Safeguard};
+use crate::ext_safeguard::{BiasModel, MeanDynamics, NominalState, Safeguard};
 use crate::geometry::chebyshev::chebyshev_centre_fast;
 use crate::geometry::{chebyshev_centre, ChebyshevCentre, ConvexPolygon, GeometryError};
 use crate::linalg::check_vec_len;
@@ -499,16 +499,22 @@ impl<B: QpBackend> DeploymentAgent<B> {
             return Err(ControllerError::SafeguardOff);
         };
         let (bias, mu_delta) = (self.bias_model(mu_d), self.ctrl.mu_delta(mu_d)?);
+        let dynamics = MeanDynamics {
+            A_K: &sg.A_K,
+            A: model.A(),
+            mu_delta: &mu_delta,
+            bias: &bias,
+        };
         let layout = model.layout();
         let (ix, iy) = (layout.x_index(), layout.y_index());
         let (mut me, mut b) = (state.mu_e.clone(), state.bias.clone());
+        let n = me.len();
+        let mut scratch = [DVector::zeros(n), DVector::zeros(n), DVector::zeros(n)];
         let mut path = Vec::with_capacity(steps + 1);
         let mut next_state = None;
         for j in 0..=steps {
             path.push([me[ix] + b[ix], me[iy] + b[iy]]);
-            let b_next = bias.next(&b);
-            me = &sg.A_K * &me + model.A() * &b - &b_next + &mu_delta;
-            b = b_next;
+            dynamics.advance(&mut me, &mut b, &mut scratch);
             if j == 0 {
                 next_state = Some(NominalState {
                     z: state.z.clone(),
@@ -647,9 +653,8 @@ impl<B: QpBackend> DeploymentAgent<B> {
         let report = match recursive {
             None => self.ctrl.step(&input)?,
             Some((region, neighbours, n_agents)) => {
-                if self.ctrl.settings().safeguard != Safeguard::Recursive {
-                    return Err(ControllerError::SafeguardOff.into());
-                }
+                // A controller without the safeguard refuses the step
+                // (ControllerError::SafeguardOff).
                 let reference = self.reference(x_hat)?;
                 let state = match &self.nominal {
                     Some((state, _)) => state.clone(),

@@ -208,7 +208,60 @@ impl BiasModel {
     /// `b(k + 1)` from `b(k)`.
     #[must_use]
     pub fn next(&self, b: &DVector<f64>) -> DVector<f64> {
-        &self.Phi * (b - &self.b_ss) + &self.b_ss
+        let mut out = DVector::zeros(b.len());
+        self.next_into(b, &mut out);
+        out
+    }
+
+    /// `b(k + 1) = Φ_b (b(k) − b_ss) + b_ss` written into `out`.
+    pub fn next_into(&self, b: &DVector<f64>, out: &mut DVector<f64>) {
+        out.gemv(1.0, &self.Phi, &(b - &self.b_ss), 0.0);
+        *out += &self.b_ss;
+    }
+}
+
+/// The means of a safeguarded agent over one control period with `μ_d`
+/// held (docs/safety.md, item 1 of the formulation): the estimator's bias
+/// moves as [`BiasModel`], and the deviation's mean as
+/// `μ_e⁺ = A_K μ_e + c`, with `c = μ_δ + A b − b⁺` the estimate's mean drift
+/// beyond `A x̂ + B u`. The one recursion of the step's means, its terminal
+/// tail and the agent's fallback.
+#[derive(Debug, Clone, Copy)]
+pub struct MeanDynamics<'a> {
+    /// `A_K = A + B K`.
+    pub A_K: &'a nalgebra::DMatrix<f64>,
+    /// The model's `A`.
+    pub A: &'a nalgebra::DMatrix<f64>,
+    /// `μ_δ = Φ μ_d`.
+    pub mu_delta: &'a DVector<f64>,
+    /// The estimator's bias dynamics.
+    pub bias: &'a BiasModel,
+}
+
+impl MeanDynamics<'_> {
+    /// `b⁺` into `b_next` and the drift `c = μ_δ + A b − b⁺` into `c`.
+    pub fn drift_into(&self, b: &DVector<f64>, b_next: &mut DVector<f64>, c: &mut DVector<f64>) {
+        self.bias.next_into(b, b_next);
+        c.copy_from(self.mu_delta);
+        *c -= &*b_next;
+        c.gemv(1.0, self.A, b, 1.0);
+    }
+
+    /// One step of `(μ_e, b)` in place; `scratch` holds three vectors of
+    /// the state's size, and after the call `scratch[0]` the previous `b`
+    /// and `scratch[2]` the previous `μ_e`.
+    pub fn advance(
+        &self,
+        mu_e: &mut DVector<f64>,
+        b: &mut DVector<f64>,
+        scratch: &mut [DVector<f64>; 3],
+    ) {
+        let [b_next, c, me_next] = scratch;
+        self.drift_into(b, b_next, c);
+        me_next.copy_from(c);
+        me_next.gemv(1.0, self.A_K, mu_e, 1.0);
+        std::mem::swap(mu_e, me_next);
+        std::mem::swap(b, b_next);
     }
 }
 

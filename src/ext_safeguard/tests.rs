@@ -207,10 +207,11 @@ fn confidence_inverts_the_back_off_of_every_policy() {
             );
         }
     }
-    // Bonferroni's split: Φ⁻¹(1 − 0.001/70) (Φ⁻¹(1 − 1.4286e-5) = 4.1843
-    // by the normal table's tail, Abramowitz & Stegun 26.2.23).
+    // Bonferroni's split: Φ⁻¹(1 − 0.001/70) = 4.184564, by bisection on
+    // Φ̄(x) = erfc(x/√2)/2 = 1.4285714e-5 with Python's math.erfc (not
+    // statrs, which the crate's quantile uses).
     let k = kappa(Tightening::Bonferroni, 0.999, 10, 60, 7).unwrap();
-    assert!((k - 4.1843).abs() < 1e-3, "{k}");
+    assert!((k - 4.184564).abs() < 1e-5, "{k}");
     // 1 − 70 Φ̄(0) = 1 − 35 < 0: no guarantee, clamped to 0.
     assert!(confidence(Tightening::Bonferroni, 0.0, 10, 60, 7).abs() < 1e-300);
 }
