@@ -23,16 +23,18 @@ fn shipped(name: &str) -> (Campaign, Vec<ccmpc::campaign::FleetSource>) {
 /// `ext_tightening`, 1000 trials each; `random_fleets.toml` draws 5 to 20
 /// agents; `crowded_fleets.toml` clusters them, with and without the
 /// safeguard; `safeguard_seeds.toml` and `safeguard_fleets.toml` are the
-/// first two with and without it. Two trials per cell run; every trial completes, and the reports
+/// first two with and without it, `safeguard_disturbance.toml` §4.4 under
+/// the offset-free policies with and without it. Two trials per cell run; every trial completes, and the reports
 /// have one entry per cell with the trials counted.
 #[test]
 fn the_shipped_campaigns_read_and_run() {
     for (name, cells, fleets_n) in [
         ("paper_seeds.toml", 5, 1),
         ("random_fleets.toml", 6, 2),
-        ("crowded_fleets.toml", 2, 1),
+        ("crowded_fleets.toml", 4, 1),
         ("safeguard_seeds.toml", 4, 1),
-        ("safeguard_fleets.toml", 2, 2),
+        ("safeguard_fleets.toml", 4, 2),
+        ("safeguard_disturbance.toml", 4, 1),
     ] {
         let (c, fleets) = shipped(name);
         assert_eq!(c.grid.cells().len(), cells, "{name}");

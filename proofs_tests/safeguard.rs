@@ -297,6 +297,34 @@ proptest! {
     }
 }
 
+/// The runs of the safeguarded scenario `guarded` and of `base` (the same
+/// without it), after checking that every step of `guarded` applied the
+/// optimum of a problem with one (solved in full or relaxed, no fallback or
+/// softened step) and that no true position left its first-step cell at
+/// any 1 ms step.
+fn with_and_without(
+    guarded: &Scenario,
+    base: &Scenario,
+) -> (ccmpc::experiment::Summary, ccmpc::experiment::Summary) {
+    let with = run(guarded).unwrap().summary;
+    let without = run(base).unwrap().summary;
+    let fallbacks: usize = with
+        .per_agent
+        .iter()
+        .map(|a| a.shifted_plan_steps + a.clipped_unconstrained_steps + a.softened_steps)
+        .sum();
+    assert_eq!(fallbacks, 0, "{:?}", with.status_counts);
+    assert!(
+        with.status_counts
+            .keys()
+            .all(|k| k == "solved" || k == "relaxed"),
+        "{:?}",
+        with.status_counts
+    );
+    assert_eq!(with.inner_steps_outside_cell, 0);
+    (with, without)
+}
+
 /// The §4.4 run (nonlinear quadrotors, 1 ms observers, the gust) with
 /// `tightening = "bonferroni"` and the safeguard
 /// (`scenarios/paper_recursive.toml`): every step has a plan
@@ -315,26 +343,39 @@ fn the_section_4_run_with_the_safeguard_never_falls_back() {
     assert_eq!(guarded.controller.tightening, Tightening::Bonferroni);
     let mut base = guarded.clone();
     base.controller.safeguard = Safeguard::None;
-    let with = run(&guarded).unwrap().summary;
-    let without = run(&base).unwrap().summary;
-    let fallbacks: usize = with
-        .per_agent
-        .iter()
-        .map(|a| a.shifted_plan_steps + a.clipped_unconstrained_steps + a.softened_steps)
-        .sum();
-    assert_eq!(fallbacks, 0, "{:?}", with.status_counts);
-    assert!(
-        with.status_counts
-            .keys()
-            .all(|k| k == "solved" || k == "relaxed"),
-        "{:?}",
-        with.status_counts
-    );
-    assert_eq!(with.inner_steps_outside_cell, 0);
+    let (with, without) = with_and_without(&guarded, &base);
     for (a, b) in with.per_agent.iter().zip(&without.per_agent) {
         let (g, h) = (a.gust_offset_norm.unwrap(), b.gust_offset_norm.unwrap());
         assert!(
             g < h,
+            "agent {}: gust offset {g} with the safeguard, {h} without",
+            a.agent
+        );
+    }
+}
+
+/// The §4.4 run under `disturbance = "estimated"` (`scenarios/paper_estimated.toml`,
+/// the paper's tightening) with the safeguard, which takes the estimate's
+/// `d̂` for the disturbance mean (`docs/safety.md#under-estimated`): every
+/// step solved in full or relaxed, no true position outside its first-step
+/// cell at any 1 ms step, and every agent's gust offset below 0.2 m (the
+/// paper's own is 0.57–0.70 m, docs/reproduction.md) and at most 0.05 m
+/// above that of the same run without the safeguard.
+#[test]
+fn the_section_4_run_under_estimated_with_the_safeguard_never_falls_back() {
+    let toml = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/scenarios/paper_estimated.toml"
+    ))
+    .unwrap();
+    let base = Scenario::from_toml(&toml).unwrap();
+    let mut guarded = base.clone();
+    guarded.controller.safeguard = Safeguard::Recursive;
+    let (with, without) = with_and_without(&guarded, &base);
+    for (a, b) in with.per_agent.iter().zip(&without.per_agent) {
+        let (g, h) = (a.gust_offset_norm.unwrap(), b.gust_offset_norm.unwrap());
+        assert!(
+            g < 0.2 && g < h + 0.05,
             "agent {}: gust offset {g} with the safeguard, {h} without",
             a.agent
         );

@@ -6,7 +6,7 @@
 
 mod common;
 
-use common::{paper_with, serial, FleetRun};
+use common::{paper_with, scenario_with, serial, FleetRun};
 
 /// 3 s of the seeded §4.4 run in real time, with delays of 40 ± 30 ms
 /// against a deadline of 50 ms and 30 % of the messages dropped: estimates
@@ -66,5 +66,45 @@ fn a_deadline_fleet_that_hears_nothing_uses_the_starts() {
             }
         }
     }
+    run.assert_replayed();
+}
+
+/// Extension beyond the paper: the §4.4 run with the recursive safeguard
+/// (`scenarios/paper_recursive.toml`, docs/safety.md) in deadline mode with
+/// delays and drops: stale and missing references are (A4) of
+/// docs/safety.md failing, yet every step applies the optimum of a problem
+/// that has one (solved in full or relaxed, no fallback), and the run is the
+/// replay of the estimates and references each agent used.
+#[test]
+fn a_deadline_fleet_with_the_safeguard_is_the_replay_and_never_falls_back() {
+    let _one = serial();
+    let (dir, file) = scenario_with(
+        "paper_recursive.toml",
+        "recursive-deadline",
+        "[network]\nmode = \"deadline\"\ndeadline = 0.05\nlatency = 0.04\njitter = 0.03\n\
+         loss = 0.3\nseed = 11\ntime_scale = 1.0\n",
+    );
+    let run = FleetRun::of(dir, &file, 3.0, &[]);
+    let (n, used) = (run.scenario.agents.len(), &run.used);
+    let stale = (0..used.steps.len())
+        .flat_map(|k| (0..n).flat_map(move |i| (0..n).map(move |j| (k, i, j))))
+        .filter(|&(k, i, j)| i != j && used.of(k, i, j).is_some_and(|u| u < k))
+        .count();
+    assert!(stale > 0, "no stale estimate: the test would not test (A4)");
+    assert!(
+        run.summary
+            .status_counts
+            .keys()
+            .all(|k| k == "solved" || k == "relaxed"),
+        "{:?}",
+        run.summary.status_counts
+    );
+    let fallbacks: usize = run
+        .summary
+        .per_agent
+        .iter()
+        .map(|a| a.shifted_plan_steps + a.clipped_unconstrained_steps + a.softened_steps)
+        .sum();
+    assert_eq!(fallbacks, 0);
     run.assert_replayed();
 }

@@ -127,13 +127,13 @@ impl CampaignReport {
         }
         let _ = writeln!(
             s,
-            "\n| fleet | policy | relaxed (safeguard) | smallest P_k | smallest distance between agents, m | trials closer than 2 r | steps with an estimate outside W |\n|---|---|---|---|---|---|---|"
+            "\n| fleet | policy | relaxed (safeguard) | smallest P_k | smallest distance between agents, m | trials closer than 2 r | steps with an estimate outside W | 1 ms steps with a true position outside W |\n|---|---|---|---|---|---|---|---|"
         );
         for c in &self.cells {
             let m = &c.summary;
             let _ = writeln!(
                 s,
-                "| {} | {} | {} | {} | {} | {} | {} |",
+                "| {} | {} | {} | {} | {} | {} | {} | {} |",
                 c.fleet_name,
                 m.policy,
                 pct(m.relaxed_share),
@@ -141,6 +141,7 @@ impl CampaignReport {
                 num(m.min_distance, 3),
                 rate_cell(m.trials_below_safety_distance.as_ref()),
                 m.steps_outside_region,
+                m.inner_steps_outside_region,
             );
         }
         s

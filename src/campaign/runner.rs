@@ -31,7 +31,7 @@ use crate::ext_safeguard::Safeguard;
 use crate::ext_tightening::Tightening;
 
 /// The header of `trials.csv`.
-pub const TRIALS_HEADER: &str = "fleet,tightening,infeasible,disturbance,safeguard,trial,seed,agents,outcome,reason,outer_steps,agent_inner_steps,inner_steps_outside,optimal_steps,softened_steps,fallback_steps,infeasible_steps,settled_distance,mean_backoff,gust_offset,solve_us_p50,solve_us_p99,relaxed_steps,min_confidence,min_distance,outer_steps_outside_region,safety_distance";
+pub const TRIALS_HEADER: &str = "fleet,tightening,infeasible,disturbance,safeguard,trial,seed,agents,outcome,reason,outer_steps,agent_inner_steps,inner_steps_outside,optimal_steps,softened_steps,fallback_steps,infeasible_steps,settled_distance,mean_backoff,gust_offset,solve_us_p50,solve_us_p99,relaxed_steps,min_confidence,min_distance,outer_steps_outside_region,safety_distance,inner_steps_outside_region";
 
 /// One row of `trials.csv`: a [`TrialRecord`] flattened.
 #[derive(Debug, Serialize, Deserialize)]
@@ -63,6 +63,7 @@ struct Row {
     min_distance: Option<f64>,
     outer_steps_outside_region: usize,
     safety_distance: Option<f64>,
+    inner_steps_outside_region: u64,
 }
 
 impl From<&TrialRecord> for Row {
@@ -100,6 +101,7 @@ impl From<&TrialRecord> for Row {
             min_distance: r.min_distance,
             outer_steps_outside_region: r.outer_steps_outside_region,
             safety_distance: r.safety_distance,
+            inner_steps_outside_region: r.inner_steps_outside_region,
         }
     }
 }
@@ -145,6 +147,7 @@ impl Row {
             min_distance: self.min_distance,
             outer_steps_outside_region: self.outer_steps_outside_region,
             safety_distance: self.safety_distance,
+            inner_steps_outside_region: self.inner_steps_outside_region,
         })
     }
 }

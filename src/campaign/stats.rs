@@ -101,6 +101,10 @@ pub struct CellSummary {
     /// Outer steps, all agents and trials, with an estimate outside `W`.
     #[serde(default)]
     pub steps_outside_region: usize,
+    /// Inner steps, all agents and trials, with a true position outside
+    /// `W` (a part of the steps outside the cell).
+    #[serde(default)]
+    pub inner_steps_outside_region: u64,
     /// Extension beyond the paper: of the trials that ran with a safety
     /// radius `r > 0` under the safeguard, those whose agents came closer
     /// than `2 r` (`None` without such trials).
@@ -130,6 +134,7 @@ pub(super) struct CellAccumulator {
     min_confidence: Option<f64>,
     min_distance: Option<f64>,
     outside_region: usize,
+    true_outside_region: u64,
     /// Trials with a safety distance, and those that came below it.
     safety: (u64, u64),
     /// Per trial (of those that ran): settled distance, back-off, gust
@@ -158,6 +163,7 @@ impl CellAccumulator {
             min_confidence: None,
             min_distance: None,
             outside_region: 0,
+            true_outside_region: 0,
             safety: (0, 0),
             values: vec![[f64::NAN; 5]; trials],
         }
@@ -183,6 +189,7 @@ impl CellAccumulator {
         self.fallback += r.fallback_steps;
         self.relaxed += r.relaxed_steps;
         self.outside_region += r.outer_steps_outside_region;
+        self.true_outside_region += r.inner_steps_outside_region;
         let low = |a: Option<f64>, b: Option<f64>| match (a, b) {
             (Some(a), Some(b)) => Some(a.min(b)),
             (a, b) => a.or(b),
@@ -241,6 +248,7 @@ impl CellAccumulator {
             min_confidence: self.min_confidence,
             min_distance: self.min_distance,
             steps_outside_region: self.outside_region,
+            inner_steps_outside_region: self.true_outside_region,
             trials_below_safety_distance: Rate::new(self.safety.1, self.safety.0),
         }
     }

@@ -86,6 +86,7 @@ fn hand_record(policy: Policy) -> TrialRecord {
         min_distance: Some(1.0),
         outer_steps_outside_region: 0,
         safety_distance: None,
+        inner_steps_outside_region: 0,
     }
 }
 
@@ -99,6 +100,8 @@ fn a_cell_summary_adds_up_by_hand() {
         TrialRecord {
             trial: 1,
             inner_steps_outside: 3,
+            outer_steps_outside_region: 1,
+            inner_steps_outside_region: 2,
             optimal_steps: 10,
             fallback_steps: 0,
             settled_distance: Some(0.3),
@@ -132,6 +135,10 @@ fn a_cell_summary_adds_up_by_hand() {
     assert!((s.settled_distance.unwrap() - 0.2).abs() < 1e-15);
     assert!((s.mean_backoff.unwrap() - 0.6).abs() < 1e-15);
     assert_eq!(s.gust_offset, Some(0.5));
+    assert_eq!(
+        (s.steps_outside_region, s.inner_steps_outside_region),
+        (1, 2)
+    );
     // Nearest rank: the lower of the two middle values.
     assert_eq!((s.solve_us_p50, s.solve_us_p99), (Some(10.0), Some(30.0)));
 }
@@ -157,6 +164,7 @@ fn the_reports_name_every_cell() {
     let policy = campaign.grid.cells()[0];
     let record = TrialRecord {
         inner_steps_outside: 3,
+        inner_steps_outside_region: 2,
         optimal_steps: 20,
         fallback_steps: 0,
         settled_distance: Some(0.25),
@@ -189,8 +197,12 @@ fn the_reports_name_every_cell() {
         rows[1].contains("| 100.00 % | 0.00 % | 0.00 % | 0.5000 | 0.2500 | – | 10.0 | 30.0 |"),
         "{md}"
     );
-    // No relaxed step of 20, no confidence below P, the record's 1 m.
-    assert!(rows[2].ends_with("| 0.00 % | – | 1.000 | – | 0 |"), "{md}");
+    // No relaxed step of 20, no confidence below P, the record's 1 m, no
+    // estimate outside W, 2 inner steps with the true position outside W.
+    assert!(
+        rows[2].ends_with("| 0.00 % | – | 1.000 | – | 0 | 2 |"),
+        "{md}"
+    );
     assert_eq!(cell["min_distance"], 1.0);
     assert_eq!(policy.to_string(), "paper / shift_previous_plan / paper");
     let bad = summarise(&[TrialRecord { fleet: 9, ..record }]);

@@ -85,6 +85,9 @@ pub struct TrialRecord {
     /// safety radius `r > 0` (`None` otherwise), the distance its agents
     /// must keep.
     pub safety_distance: Option<f64>,
+    /// Inner steps, all agents, with a true position outside `W` (each
+    /// also counted in [`TrialRecord::inner_steps_outside`]).
+    pub inner_steps_outside_region: u64,
 }
 
 impl TrialRecord {
@@ -178,6 +181,7 @@ pub fn run_trial(
         min_confidence: None,
         min_distance: None,
         outer_steps_outside_region: 0,
+        inner_steps_outside_region: 0,
         safety_distance: None,
     };
     let scenario = match fleet {
@@ -254,6 +258,7 @@ pub fn run_trial(
         .iter()
         .map(|a| a.outer_steps_estimate_outside_region)
         .sum();
+    record.inner_steps_outside_region = summary.inner_steps_outside_region as u64;
     record.settled_distance =
         (reducer.samples > 0).then(|| reducer.distance_sum / reducer.samples as f64);
     record.mean_backoff = (!reducer.solve_us.is_empty())

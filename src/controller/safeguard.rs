@@ -111,18 +111,20 @@ impl<B: QpBackend> Ccmpc<B> {
     /// facets by the largest mean of the rest of time), the inputs `|v + K
     /// μ_e| ≤ u_max − κ_u σ_u` (`κ_u = Φ⁻¹(P)`), and the terminal rest. A
     /// problem without a feasible point is solved at the largest feasible
-    /// scaling `λ` of the back-offs ([`SafeguardCase::Relaxed`]: with the
-    /// clarabel back end by one LP, with another by bisection on the back
-    /// end's own verdicts, [`BISECTION_STEPS`] halvings), or, if
+    /// scaling `λ` of the back-offs ([`SafeguardCase::Relaxed`]: on an
+    /// interior-point back end by one LP, on another by bisection on the
+    /// back end's own verdicts, [`BISECTION_STEPS`] halvings), or, if
     /// even `λ = 0` admits no plan, softened ([`SafeguardCase::Softened`],
     /// with [`crate::CcmpcSettings::soften`]'s weights or the defaults).
     ///
     /// The outcome's plan holds the nominal inputs `V` and, in `u`, the
     /// applied `v*(k) + K (x̂(k) − z(k))`, clipped to (10c).
     /// [`Ccmpc::last_qp`] is then the problem with the full back-off in the
-    /// reduced variables `w` (`V = S z + N w`, [`SafeguardModel`]): its
-    /// cell rows, horizon step by horizon step, then two input rows per
-    /// input entry.
+    /// reduced variables `w` (`V = S z + N w`, [`SafeguardModel`]) as the
+    /// back end solved it: its cell rows, horizon step by horizon step (on
+    /// an interior-point back end, [`QpBackend::is_interior_point`],
+    /// without the rows that the step's other rows make redundant: the same
+    /// feasible set), then two input rows per input entry.
     ///
     /// # Errors
     /// [`ControllerError::Safeguard`] on a controller without the safeguard;
@@ -254,6 +256,9 @@ impl<B: QpBackend> Ccmpc<B> {
         let mut base = DVector::zeros(n_rows);
         let mut backoff = DVector::zeros(n_rows);
         let mut fixed_part = Vec::with_capacity(n_cell);
+        // Per cell row: its normal and right-hand side in the nominal
+        // position at the full back-off, for the redundancy test.
+        let mut planar = Vec::with_capacity(n_cell);
         let G_pos_t = &sg.G_pos_t;
         let mut i = 0;
         for (l, rows) in steps.iter().enumerate() {
@@ -281,6 +286,7 @@ impl<B: QpBackend> Ccmpc<B> {
                 base[i] = theta - fixed - mean - free;
                 backoff[i] = kappa * sigma;
                 fixed_part.push(fixed + mean);
+                planar.push((h, theta - fixed - mean - kappa * sigma));
                 i += 1;
             }
         }
@@ -308,10 +314,29 @@ impl<B: QpBackend> Ccmpc<B> {
             cell: n_cell,
         };
 
-        // Full back-off, else the largest feasible λ, else softened.
+        // Full back-off, else the largest feasible λ, else softened. On an
+        // interior-point back end the full problem is solved without its
+        // redundant cell rows (the same feasible set, a smaller KKT system).
         let P_w = &sg.P_reduced;
         let mut iterations = 0;
         self.qp = reduced.qp(P_w, &q_w, 1.0);
+        let interior_point = self.backend.is_interior_point();
+        if interior_point {
+            let mut keep = Vec::with_capacity(self.qp.h.len());
+            let mut start = 0;
+            for rows in &steps {
+                let end = start + rows.len();
+                for (k, redundant) in redundant_rows(&planar[start..end]).into_iter().enumerate() {
+                    if !redundant {
+                        keep.push(start + k);
+                    }
+                }
+                start = end;
+            }
+            keep.extend(n_cell..self.qp.h.len());
+            self.qp.G = self.qp.G.select_rows(&keep);
+            self.qp.h = self.qp.h.select_rows(&keep);
+        }
         let full = self.backend.solve_validated(&self.qp)?;
         iterations += full.iterations;
         // The case, its λ, and the plan in w with its largest slack, or the
@@ -319,11 +344,11 @@ impl<B: QpBackend> Ccmpc<B> {
         let (case, lambda, solved): (_, _, Solve) = match full.status {
             QpStatus::Solved => (SafeguardCase::Full, 1.0, Ok((full.x, 0.0))),
             s if s.is_infeasible() => {
-                // The largest λ: by clarabel's LP on the clarabel back end
-                // (one LP, then the QP), by bisection on the QP's own verdict
-                // on the others (warm-started solves of a few µs each, where
-                // one interior-point LP costs a millisecond).
-                let (lam, its) = if self.backend.name() == "clarabel" {
+                // The largest λ: by clarabel's LP on an interior-point back
+                // end (one LP, then the QP), by bisection on the QP's own
+                // verdict on the others (warm-started solves of a few µs
+                // each, where one interior-point LP costs a millisecond).
+                let (lam, its) = if interior_point {
                     largest_lambda(&reduced)?
                 } else {
                     (None, 0)
@@ -669,4 +694,58 @@ fn terminal_tail(
         }
     }
     best
+}
+
+/// Which of one horizon step's unit rows `hᵀ p ≤ c` are redundant: those
+/// whose line meets the set of the others nowhere (the `O(s²)` line
+/// segments of the geometry's half-plane intersection; of rows that are
+/// one up to rounding, all but one). None if no row's line meets the set
+/// (an empty set: the problem is infeasible anyway, and every row stays)
+/// or a segment is unbounded.
+fn redundant_rows(rows: &[([f64; 2], f64)]) -> Vec<bool> {
+    use crate::geometry::clip::{halfplane_segments, HpOutcome};
+    let normals: Vec<[f64; 2]> = rows.iter().map(|r| r.0).collect();
+    let offsets: Vec<f64> = rows.iter().map(|r| r.1).collect();
+    let mut segments = Vec::with_capacity(rows.len());
+    let outcome = halfplane_segments(&normals, &offsets, 0.0, &mut segments);
+    if outcome == HpOutcome::Unbounded || segments.is_empty() {
+        return vec![false; rows.len()];
+    }
+    let mut redundant = vec![true; rows.len()];
+    for seg in &segments {
+        redundant[seg.row] = false;
+    }
+    redundant
+}
+
+#[cfg(test)]
+mod tests {
+    use super::redundant_rows;
+
+    /// The square `|x|, |y| ≤ 1` with `x + y ≤ 10` (redundant), `x ≤ 1`
+    /// again (one of the two kept) and `x + y ≤ 1.5` (cuts a corner: kept);
+    /// an empty set keeps every row.
+    #[test]
+    fn redundant_rows_are_those_whose_line_misses_the_set() {
+        let r = std::f64::consts::FRAC_1_SQRT_2;
+        let rows = [
+            ([1.0, 0.0], 1.0),
+            ([0.0, 1.0], 1.0),
+            ([-1.0, 0.0], 1.0),
+            ([0.0, -1.0], 1.0),
+            ([r, r], 10.0 * r),
+            ([1.0, 0.0], 1.0),
+            ([r, r], 1.5 * r),
+        ];
+        let red = redundant_rows(&rows);
+        assert_eq!(red, [false, false, false, false, true, true, false]);
+        // x ≤ −1 and x ≥ 1: empty.
+        let empty = [
+            ([1.0, 0.0], -1.0),
+            ([-1.0, 0.0], -1.0),
+            ([0.0, 1.0], 1.0),
+            ([0.0, -1.0], 1.0),
+        ];
+        assert_eq!(redundant_rows(&empty), [false; 4]);
+    }
 }

@@ -531,13 +531,15 @@ impl<B: QpBackend> DeploymentAgent<B> {
     /// nominal state advanced with it and the reference shifted (its last
     /// point held, moved by the change of the mean); else as
     /// [`shift_previous_plan`] with the nominal state restarted at `x̂`
-    /// (the deviation's mean and the bias carried on).
+    /// (the deviation's mean and the bias carried on); the means under
+    /// `mu_d`, the step's mean ([`SafeguardModel::step_mean`]).
     fn shift_nominal(
         &self,
         plan: &mut Option<(DVector<f64>, usize)>,
         nominal: &mut Option<(NominalState, Vec<[f64; 2]>)>,
         x_hat: &DVector<f64>,
         input: &StepInput<'_>,
+        mu_d: &DVector<f64>,
     ) -> Result<(DVector<f64>, AppliedInput), ControllerError> {
         let (m, N_p) = (self.ctrl.plant().model().m(), self.ctrl.settings().N_p);
         let model = self.ctrl.plant().model();
@@ -551,7 +553,7 @@ impl<B: QpBackend> DeploymentAgent<B> {
                 let u = u.zip_map(&self.ctrl.settings().u_max, |v, b| v.clamp(-b, b));
                 // The deviation's mean and the bias advance as in a step;
                 // the held last point moves by d(k + N_p + 1) − d(k + N_p).
-                let (path, next) = self.mean_path(state, input.mu_d, N_p + 1)?;
+                let (path, next) = self.mean_path(state, mu_d, N_p + 1)?;
                 reference.remove(0);
                 let last = reference[reference.len() - 1];
                 reference.push([
@@ -565,16 +567,17 @@ impl<B: QpBackend> DeploymentAgent<B> {
             }
         }
         // Restart at x̂(k): μ_e(k) = 0, the bias carried on.
-        let mut start = NominalState::start(x_hat);
-        if let Some((state, _)) = nominal.as_ref() {
-            start.bias = state.bias.clone();
-        }
+        let sg = self
+            .ctrl
+            .safeguard_model()
+            .ok_or(ControllerError::SafeguardOff)?;
+        let start = sg.start(x_hat, nominal.as_ref().map(|(state, _)| &state.bias));
         let (u, applied) = shift_previous_plan(plan, &self.ctrl, input)?;
-        let (_, mut next) = self.mean_path(&start, input.mu_d, 0)?;
-        next.z = model.A() * x_hat + model.B() * &u;
+        let (_, mut next) = self.mean_path(&start, mu_d, 0)?;
+        next.z = sg.without_disturbance(model.A() * x_hat + model.B() * &u);
         // No plan: the reference is the position held, with the mean of
         // each later time.
-        let (path, _) = self.mean_path(&next, input.mu_d, N_p)?;
+        let (path, _) = self.mean_path(&next, mu_d, N_p)?;
         let layout = model.layout();
         let p = [next.z[layout.x_index()], next.z[layout.y_index()]];
         let reference = (1..=N_p)
@@ -656,11 +659,16 @@ impl<B: QpBackend> DeploymentAgent<B> {
                 // A controller without the safeguard refuses the step
                 // (ControllerError::SafeguardOff).
                 let reference = self.reference(x_hat)?;
+                let sg = self
+                    .ctrl
+                    .safeguard_model()
+                    .ok_or(ControllerError::SafeguardOff)?;
                 let state = match &self.nominal {
-                    Some((state, _)) => state.clone(),
-                    None => NominalState::start(x_hat),
+                    Some((state, _)) => sg.certain(state.clone(), x_hat),
+                    None => sg.certain(sg.start(x_hat, None), x_hat),
                 };
-                let bias = self.bias_model(mu_d);
+                let step_mu_d = sg.step_mean(x_hat, mu_d);
+                let bias = self.bias_model(&step_mu_d);
                 self.ctrl.step_recursive(&RecursiveInput {
                     x_hat,
                     nominal: &state,
@@ -669,7 +677,7 @@ impl<B: QpBackend> DeploymentAgent<B> {
                     neighbours,
                     n_agents,
                     objective: &objective,
-                    mu_d,
+                    mu_d: &step_mu_d,
                     bias: &bias,
                     moments_prev: &moments_prev,
                 })?
@@ -699,8 +707,12 @@ impl<B: QpBackend> DeploymentAgent<B> {
                 // is the candidate of the induction, so the nominal state
                 // advances with it.
                 let mut last_plan = self.last_plan.clone();
+                let step_mu_d = self
+                    .ctrl
+                    .safeguard_model()
+                    .map_or_else(|| mu_d.clone(), |sg| sg.step_mean(x_hat, mu_d));
                 let (u, applied) =
-                    self.shift_nominal(&mut last_plan, &mut nominal, x_hat, &input)?;
+                    self.shift_nominal(&mut last_plan, &mut nominal, x_hat, &input, &step_mu_d)?;
                 (u, applied, last_plan)
             }
             None => match self.policies.infeasible {

@@ -188,6 +188,9 @@ struct Setup {
     /// The 1 ms augmented plant of `disturbance = "estimated"`, whose
     /// observer produces `[x̂; d̂]`.
     estimator: Option<PositionSetup>,
+    /// `W`, which the true positions are checked against at every inner
+    /// step.
+    region: ConvexPolygon,
 }
 
 /// Simulates `scenario`, and returns every row and sample with the
@@ -279,7 +282,7 @@ pub fn run_with(
         n_d,
     } = plants(scenario)?;
     let estimating = estimator.as_ref().unwrap_or(&fast);
-    let mut fleet = fleet(scenario, region, (&pred, estimating), n_d)?;
+    let mut fleet = fleet(scenario, region.clone(), (&pred, estimating), n_d)?;
     let (process_base, measurement) = noise(scenario, &fast)?;
     let mut vehicles = (0..scenario.agents.len())
         .map(|i| vehicle(scenario, &measurement, n_d, i))
@@ -294,6 +297,7 @@ pub fn run_with(
         process_base,
         measurement,
         estimator,
+        region,
     };
     let failure = (0..outer_steps)
         .try_for_each(|k| outer_step(&setup, k, &mut fleet, &mut vehicles, &mut collector))
@@ -538,7 +542,8 @@ fn fly(
         // a twentieth of the run.
         let (ex, ey) = (pos[0] - v.x_hat[ix], pos[1] - v.x_hat[iy]);
         let e = (ex * ex + ey * ey).sqrt();
-        v.metrics.record(e, cell.violation(pos));
+        v.metrics
+            .record(e, cell.violation(pos), setup.region.violation(pos));
         if (j + 1) % fine_every == 0 {
             flight.fine.push(FineSample {
                 t: t_in + t.T_in,

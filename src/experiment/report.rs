@@ -126,6 +126,11 @@ pub struct AgentSummary {
     /// Outer steps at which the agent's estimate lay outside `W`, so that
     /// its nearest point of `W` stood in for it in the tessellation.
     pub outer_steps_estimate_outside_region: usize,
+    /// Inner steps with the true position outside `W` (each is also
+    /// outside its cell, so it is counted in
+    /// [`AgentSummary::inner_steps_outside_cell`] too).
+    #[serde(default)]
+    pub inner_steps_outside_region: usize,
     /// Outer steps at which the agent's generator coincided with another's
     /// (to `GEOM_COINCIDENT_REL · scale(W)`), so that their common cell was
     /// split by the tie-break rule (beyond the paper;
@@ -182,6 +187,9 @@ pub struct Summary {
     pub min_inter_agent_distance_t: f64,
     /// Inner steps, all agents, with a true position outside its cell.
     pub inner_steps_outside_cell: usize,
+    /// Inner steps, all agents, with a true position outside `W`.
+    #[serde(default)]
+    pub inner_steps_outside_region: usize,
     /// Outer steps (rounds) with at least one group of coincident
     /// generators, whose cell the tie-break rule split
     /// (`docs/robustness.md#coincident-generators`).

@@ -46,6 +46,9 @@ pub struct AgentMetrics {
     pub(crate) violation: f64,
     /// Outer steps with the estimate outside `W`.
     pub(crate) estimate_outside: usize,
+    /// Inner steps with the true position outside `W`.
+    #[serde(default)]
+    pub(crate) outside_region: usize,
     /// Outer steps in a tie group.
     pub(crate) tied: usize,
     /// Outer steps with a saturated steady-state target.
@@ -53,15 +56,16 @@ pub struct AgentMetrics {
 }
 
 impl AgentMetrics {
-    /// One inner step: estimation error `e`, cell violation `v` of the true
-    /// position (positive outside).
-    pub(crate) fn record(&mut self, e: f64, v: f64) {
+    /// One inner step: estimation error `e`, violations of the cell `v`
+    /// and of `W` `w` by the true position (positive outside).
+    pub(crate) fn record(&mut self, e: f64, v: f64, w: f64) {
         self.err_max = self.err_max.max(e);
         self.err_sq += e * e;
         if v > 0.0 {
             self.outside += 1;
             self.violation = self.violation.max(v);
         }
+        self.outside_region += usize::from(w > 0.0);
     }
 }
 
@@ -347,6 +351,7 @@ impl Tally {
                     inner_steps_outside_cell: m.outside,
                     max_cell_violation: m.violation,
                     outer_steps_estimate_outside_region: m.estimate_outside,
+                    inner_steps_outside_region: m.outside_region,
                     outer_steps_tied: m.tied,
                     outer_steps_target_saturated: m.target_saturated,
                 }
@@ -372,6 +377,7 @@ impl Tally {
             min_inter_agent_distance: min_dist.0,
             min_inter_agent_distance_t: min_dist.1,
             inner_steps_outside_cell: self.metrics.iter().map(|m| m.outside).sum(),
+            inner_steps_outside_region: self.metrics.iter().map(|m| m.outside_region).sum(),
             rounds_with_ties: extent.rounds_with_ties,
             fast_observer_theoretical_rms_error: fast_observer_rms,
             per_agent,

@@ -44,6 +44,7 @@ fn summarise(
                 (m.err_max, (m.err_sq / inner_steps as f64).sqrt()),
                 (m.outside, m.violation),
                 (m.estimate_outside, m.tied, m.target_saturated),
+                m.outside_region,
             )
         })
         .collect();
@@ -67,6 +68,7 @@ fn summarise(
         min_inter_agent_distance: 1.0,
         min_inter_agent_distance_t: 2.0,
         inner_steps_outside_cell: metrics.iter().map(|m| m.outside).sum(),
+        inner_steps_outside_region: metrics.iter().map(|m| m.outside_region).sum(),
         rounds_with_ties: extent.rounds_with_ties,
         fast_observer_theoretical_rms_error: 3.0,
         per_agent,
@@ -119,6 +121,7 @@ fn agent_summary(
         usize,
         usize,
     ),
+    inner_steps_outside_region: usize,
 ) -> AgentSummary {
     let gust = &scenario.gust;
     let has_gust = gust.start < end && gust.end > gust.start;
@@ -182,6 +185,7 @@ fn agent_summary(
         inner_steps_outside_cell,
         max_cell_violation,
         outer_steps_estimate_outside_region,
+        inner_steps_outside_region,
         outer_steps_tied,
         outer_steps_target_saturated,
     }
@@ -297,8 +301,9 @@ fn metrics(n: usize) -> Vec<AgentMetrics> {
     (0..n)
         .map(|i| {
             let mut m = AgentMetrics::default();
-            m.record(0.1 * i as f64, 0.2);
-            m.record(0.05, -1.0);
+            // Outside W at the first step of every other agent only.
+            m.record(0.1 * i as f64, 0.2, if i % 2 == 0 { 0.1 } else { -0.1 });
+            m.record(0.05, -1.0, -1.0);
             m
         })
         .collect()
@@ -372,4 +377,16 @@ fn the_random_runs_reach_every_window() {
         offsets > 50 && recovered > 50 && settled > 50 && stopped > 50,
         "{offsets} {recovered} {settled} {stopped}"
     );
+}
+
+/// An inner step with the true position outside `W` is counted apart from
+/// the steps outside the cell (a position outside `W` is outside its cell
+/// too), and a position on `W`'s boundary is inside.
+#[test]
+fn a_true_position_outside_w_is_counted_apart() {
+    let mut m = AgentMetrics::default();
+    m.record(0.0, 0.5, 0.2);
+    m.record(0.0, 0.5, -0.1);
+    m.record(0.0, -0.1, 0.0);
+    assert_eq!((m.outside, m.outside_region), (2, 1));
 }

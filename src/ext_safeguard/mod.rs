@@ -41,6 +41,11 @@
 //! satisfies every constraint of the next step, so the problem stays
 //! feasible by induction (`docs/safety.md#recursive-feasibility`).
 //!
+//! Under `disturbance = "estimated"` the feedback and the deviation are
+//! those of the augmented plant's physical states, and the estimate's `d̂`
+//! stands for the disturbance mean ([`SafeguardModel::step_mean`],
+//! `docs/safety.md#under-estimated`).
+//!
 //! The agent's side (its nominal state and plan, the exchange of plans in a
 //! fleet) is in [`crate::deployment`]; the step itself is
 //! [`crate::Ccmpc::step_recursive`].

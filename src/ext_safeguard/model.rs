@@ -4,7 +4,7 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use super::SafeguardError;
+use super::{NominalState, SafeguardError};
 use crate::deployment::Plant;
 use crate::eq01_continuous_model::StateLayout;
 use crate::eq07_prediction::EstimatePrediction;
@@ -28,6 +28,9 @@ pub const SAFEGUARD_CHECK_REL: f64 = 1e-9;
 ///   `ζ = (e, ε)`, `e = x̂ − z` the deviation of the estimate from the
 ///   nominal state and `ε` the estimation error, driven by
 ///   `w = (L γ, δ − μ_δ − L γ)` of covariance `W`;
+/// - under `disturbance = "estimated"`, on the augmented plant's physical
+///   states only (`docs/safety.md#under-estimated`): `K = [K_x, 0]`, and
+///   `ζ = (e_x, ε)` with the term `−B_d ε_d` in `e_x`'s row of `M`;
 /// - `Σ_∞ = M Σ_∞ Mᵀ + W` (a Stein equation), which bounds the covariance of
 ///   `ζ(t)` at every `t` because `Σ_ζ(0) = blkdiag(0, Σ_ε(0)) ⪯ Σ_∞` is
 ///   checked here;
@@ -49,7 +52,8 @@ pub struct SafeguardModel {
     pub LC: DMatrix<f64>,
     /// `A_L = A − L C`.
     pub A_L: DMatrix<f64>,
-    /// `Σ_∞` (`2n × 2n`), the stationary covariance of `(e, ε)`.
+    /// `Σ_∞` (`(n − n_d + n)²`), the stationary covariance of `(e_x, ε)`
+    /// (`e_x = e` without disturbance states).
     pub Sigma: DMatrix<f64>,
     /// `P̄`, the `2 × 2` covariance of the position of `e + ε`.
     pub P_pos: [[f64; 2]; 2],
@@ -73,6 +77,13 @@ pub struct SafeguardModel {
     pub G_pos: DMatrix<f64>,
     /// Its transpose (`r × 2 N_p`), whose columns the step reads.
     pub G_pos_t: DMatrix<f64>,
+    /// `n_d`: the disturbance states of the augmented plant under
+    /// `estimated` (its last `n_d` states), 0 otherwise.
+    pub disturbance_states: usize,
+    /// `Φ⁻¹ [B_d; 0]` (`n × n_d`, empty without disturbance states): the
+    /// mean `μ_d` that a disturbance estimate `d̂` stands for, whose
+    /// `μ_δ = Φ μ_d` is `B_d d̂` on the physical states and 0 on `d`.
+    pub estimate_mean: DMatrix<f64>,
     layout: StateLayout,
 }
 
@@ -81,8 +92,8 @@ impl SafeguardModel {
     /// controller, its Hessian `P` of (11), its weights and policy.
     ///
     /// # Errors
-    /// [`SafeguardError`]: `disturbance = "estimated"` (not supported by the
-    /// safeguard), a model whose rest states are not an equilibrium with zero
+    /// [`SafeguardError`]: `disturbance = "estimated"` on a plant without
+    /// disturbance states, a model whose rest states are not an equilibrium with zero
     /// input or whose terminal map has not full rank, an LQR or Stein
     /// equation without a stabilising solution, or an initial error
     /// covariance `Σ_ε(0)` above the stationary one.
@@ -93,17 +104,26 @@ impl SafeguardModel {
         weights: (&DMatrix<f64>, &DMatrix<f64>),
         disturbance: DisturbancePolicy,
     ) -> Result<Self, SafeguardError> {
-        if disturbance == DisturbancePolicy::Estimated {
-            return Err(SafeguardError::Unsupported {
-                what: "disturbance = \"estimated\"".to_owned(),
-            });
-        }
         let model = plant.model();
         let (A, B, C) = (model.A(), model.B(), model.C());
         let (n, m) = (model.n(), model.m());
         let layout = model.layout();
         let N_p = prediction.N_p;
         let (ix, iy) = (layout.x_index(), layout.y_index());
+        // Under `estimated`, the trailing disturbance states: the feedback
+        // and the deviation live on the others (`docs/safety.md#under-estimated`).
+        let n_d = if disturbance == DisturbancePolicy::Estimated {
+            let n_d = disturbance_states(A, B);
+            if n_d == 0 || ix >= n - n_d || iy >= n - n_d {
+                return Err(SafeguardError::Unsupported {
+                    what: "disturbance = \"estimated\" on a plant without disturbance states (expected the augmented plant of ext_offset_free::augmented_setup, whose last states d hold constant and no input reaches)".to_owned(),
+                });
+            }
+            n_d
+        } else {
+            0
+        };
+        let n_x = n - n_d;
         // Rest at any position is an equilibrium with zero input.
         for (name, i) in [("x", ix), ("y", iy)] {
             let mut e = DVector::zeros(n);
@@ -116,29 +136,46 @@ impl SafeguardModel {
                 });
             }
         }
-        // K by the control DARE, the filter DARE of (Aᵀ, Bᵀ).
+        // K by the control DARE of the physical states, the filter DARE of
+        // (A_xᵀ, B_xᵀ); 0 on the disturbance states.
         let (Q_step, R_step) = weights;
-        let (At, Bt) = (A.transpose(), B.transpose());
-        let dare = solve_filter_dare(&At, &Bt, Q_step, R_step)
+        let A_x = A.view((0, 0), (n_x, n_x)).into_owned();
+        let B_x = B.rows(0, n_x).into_owned();
+        let Q_x = Q_step.view((0, 0), (n_x, n_x)).into_owned();
+        let (At, Bt) = (A_x.transpose(), B_x.transpose());
+        let dare = solve_filter_dare(&At, &Bt, &Q_x, R_step)
             .map_err(|e| SafeguardError::Lqr(e.to_string()))?;
         let gain = predictor_gain(&At, &Bt, R_step, &dare.P)
             .map_err(|e| SafeguardError::Lqr(e.to_string()))?;
-        let K = -gain.transpose();
+        let K_x = -gain.transpose();
+        let mut K = DMatrix::zeros(m, n);
+        K.columns_mut(0, n_x).copy_from(&K_x);
         let A_K = A + B * &K;
         let observer = plant.observer();
         let (L, A_L) = (observer.L(), observer.A_L().clone());
         let LC = L * C;
-        // ζ⁺ = M ζ + w.
-        let mut M = DMatrix::zeros(2 * n, 2 * n);
-        M.view_mut((0, 0), (n, n)).copy_from(&A_K);
-        M.view_mut((0, n), (n, n)).copy_from(&LC);
-        M.view_mut((n, n), (n, n)).copy_from(&A_L);
+        // ζ⁺ = M ζ + w, ζ = (e_x, ε): e_x⁺ = A_Kx e_x + (L C)_x ε + B_d e_d +
+        // L_x γ with e_d = −ε_d (the estimate's d̂ is both the deviation's
+        // and, negated, the error's disturbance part).
+        let nz = n_x + n;
+        let mut M = DMatrix::zeros(nz, nz);
+        M.view_mut((0, 0), (n_x, n_x))
+            .copy_from(&A_K.view((0, 0), (n_x, n_x)));
+        M.view_mut((0, n_x), (n_x, n)).copy_from(&LC.rows(0, n_x));
+        if n_d > 0 {
+            let mut c = M.view_mut((0, n_x + n_x), (n_x, n_d));
+            c -= A.view((0, n_x), (n_x, n_d));
+        }
+        M.view_mut((n_x, n_x), (n, n)).copy_from(&A_L);
         let LSL = L * plant.Sigma_gamma() * L.transpose();
-        let mut W = DMatrix::zeros(2 * n, 2 * n);
-        W.view_mut((0, 0), (n, n)).copy_from(&LSL);
-        W.view_mut((0, n), (n, n)).copy_from(&(-&LSL));
-        W.view_mut((n, 0), (n, n)).copy_from(&(-&LSL));
-        W.view_mut((n, n), (n, n))
+        let mut W = DMatrix::zeros(nz, nz);
+        W.view_mut((0, 0), (n_x, n_x))
+            .copy_from(&LSL.view((0, 0), (n_x, n_x)));
+        W.view_mut((0, n_x), (n_x, n))
+            .copy_from(&(-LSL.rows(0, n_x)));
+        W.view_mut((n_x, 0), (n, n_x))
+            .copy_from(&(-LSL.columns(0, n_x)));
+        W.view_mut((n_x, n_x), (n, n))
             .copy_from(&(plant.Sigma_delta() + &LSL));
         let W = symmetrize(&W);
         let Sigma = solve_stein(&M, &W).map_err(|e| SafeguardError::Covariance(e.to_string()))?;
@@ -147,7 +184,7 @@ impl SafeguardModel {
             .initial_moments()
             .map_err(|e| SafeguardError::Covariance(e.to_string()))?;
         let mut gap = Sigma.clone();
-        let mut g = gap.view_mut((n, n), (n, n));
+        let mut g = gap.view_mut((n_x, n_x), (n, n));
         g -= moments.Sigma_eps();
         let gap = symmetrize(&gap);
         let min_eig = gap.symmetric_eigenvalues().min();
@@ -156,21 +193,22 @@ impl SafeguardModel {
                 min_eigenvalue: min_eig,
             });
         }
-        // Cov(e + ε) = J Σ Jᵀ, J = [I, I].
-        let mut J = DMatrix::zeros(n, 2 * n);
-        J.view_mut((0, 0), (n, n)).fill_with_identity();
-        J.view_mut((0, n), (n, n)).fill_with_identity();
+        // Cov(e_x + ε_x) = J Σ Jᵀ, J = [I, I 0].
+        let mut J = DMatrix::zeros(n_x, nz);
+        J.view_mut((0, 0), (n_x, n_x)).fill_with_identity();
+        J.view_mut((0, n_x), (n_x, n_x)).fill_with_identity();
         let cov_true = symmetrize(&(&J * &Sigma * J.transpose()));
         let P_pos = [
             [cov_true[(ix, ix)], cov_true[(ix, iy)]],
             [cov_true[(iy, ix)], cov_true[(iy, iy)]],
         ];
         let sigma_bar = largest_eigenvalue_2x2(&P_pos).max(0.0).sqrt();
-        let Sigma_e = Sigma.view((0, 0), (n, n)).into_owned();
-        let cov_u = symmetrize(&(&K * Sigma_e * K.transpose()));
+        let Sigma_e = Sigma.view((0, 0), (n_x, n_x)).into_owned();
+        let cov_u = symmetrize(&(&K_x * Sigma_e * K_x.transpose()));
         let sigma_u = DVector::from_iterator(m, (0..m).map(|j| cov_u[(j, j)].max(0.0).sqrt()));
-        // Terminal: the non-position states of z(k + N_p) are zero.
-        let rest: Vec<usize> = (0..n).filter(|&i| i != ix && i != iy).collect();
+        // Terminal: the non-position states of z(k + N_p) are zero (the
+        // disturbance states of z are 0 throughout).
+        let rest: Vec<usize> = (0..n_x).filter(|&i| i != ix && i != iy).collect();
         let last = (N_p - 1) * n;
         let T = DMatrix::from_fn(rest.len(), m * N_p, |r, c| {
             prediction.G_u[(last + rest[r], c)]
@@ -189,6 +227,21 @@ impl SafeguardModel {
             })
         };
         let G_pos = pos_rows(&G_full);
+        let estimate_mean = if n_d == 0 {
+            DMatrix::zeros(n, 0)
+        } else {
+            let mut B_d = DMatrix::zeros(n, n_d);
+            B_d.rows_mut(0, n_x)
+                .copy_from(&A.view((0, n_x), (n_x, n_d)));
+            model
+                .Phi()
+                .clone()
+                .lu()
+                .solve(&B_d)
+                .ok_or_else(|| SafeguardError::Unsupported {
+                    what: "disturbance = \"estimated\" with a singular Φ".to_owned(),
+                })?
+        };
         Ok(Self {
             F_pos: pos_rows(&F_full),
             G_pos_t: G_pos.transpose(),
@@ -204,8 +257,76 @@ impl SafeguardModel {
             S,
             N,
             P_reduced,
+            disturbance_states: n_d,
+            estimate_mean,
             layout,
         })
+    }
+
+    /// The nominal state of an agent whose estimate is `x_hat` when the
+    /// safeguard starts (or restarts after a failed back end, carrying the
+    /// estimation error's mean `bias`): `z = x̂` with its disturbance states
+    /// 0, `μ_e = 0` but for the disturbance states, where it is `−b_d` (the
+    /// deviation's disturbance part is the estimate `d̂ = −ε_d`), and `b`
+    /// the given bias or 0. Without disturbance states it is
+    /// [`NominalState::start`] with the bias carried.
+    #[must_use]
+    pub fn start(&self, x_hat: &DVector<f64>, bias: Option<&DVector<f64>>) -> NominalState {
+        let mut state = NominalState::start(x_hat);
+        let n_x = x_hat.len().saturating_sub(self.disturbance_states);
+        if let Some(b) = bias {
+            state.bias.copy_from(b);
+        }
+        for i in n_x..x_hat.len() {
+            state.z[i] = 0.0;
+            state.mu_e[i] = -state.bias[i];
+        }
+        state
+    }
+
+    /// `state` for a step from the estimate `x_hat` under `estimated`: the
+    /// means of the disturbance parts set from the estimate's `d̂`
+    /// (`b_d = −d̂`, `μ_{e,d} = d̂`), as [`SafeguardModel::step_mean`] takes
+    /// `d̂` for the mean (certainty equivalence); `state` itself without
+    /// disturbance states.
+    #[must_use]
+    pub fn certain(&self, mut state: NominalState, x_hat: &DVector<f64>) -> NominalState {
+        let n = x_hat.len();
+        if state.z.len() != n || state.bias.len() != n || state.mu_e.len() != n {
+            return state;
+        }
+        for i in n.saturating_sub(self.disturbance_states)..n {
+            state.bias[i] = -x_hat[i];
+            state.mu_e[i] = x_hat[i];
+        }
+        state
+    }
+
+    /// `x` with its disturbance states set to 0 (the nominal state has
+    /// none); `x` itself without disturbance states.
+    #[must_use]
+    pub fn without_disturbance(&self, mut x: DVector<f64>) -> DVector<f64> {
+        let n_x = x.len().saturating_sub(self.disturbance_states);
+        x.rows_mut(n_x, x.len() - n_x).fill(0.0);
+        x
+    }
+
+    /// The mean `μ_d` of the step under `estimated`: the given `mu_d` plus
+    /// the one the estimate's disturbance part `d̂` stands for,
+    /// `Φ⁻¹ [B_d; 0] d̂` ([`SafeguardModel::estimate_mean`]), so that the
+    /// step takes `μ_δ = B_d d̂(k)` as known (certainty equivalence,
+    /// `docs/safety.md#under-estimated`); `mu_d` itself under every other
+    /// policy.
+    #[must_use]
+    pub fn step_mean(&self, x_hat: &DVector<f64>, mu_d: &DVector<f64>) -> DVector<f64> {
+        let n_d = self.disturbance_states;
+        if n_d == 0 || x_hat.len() != mu_d.len() || x_hat.len() < n_d {
+            return mu_d.clone();
+        }
+        let d_hat = x_hat.rows(x_hat.len() - n_d, n_d);
+        let mut out = mu_d.clone();
+        out.gemv(1.0, &self.estimate_mean, &d_hat, 1.0);
+        out
     }
 
     /// `√(hᵀ P̄ h)`, the standard deviation of a unit row `h` on the true
@@ -234,6 +355,30 @@ impl SafeguardModel {
     pub fn n_reduced(&self) -> usize {
         self.N.ncols()
     }
+}
+
+/// The number of trailing states that hold constant and that no input or
+/// other state reaches: the last `k` rows of `A` are `[0, I_k]` and those
+/// of `B` are 0, for the largest such `k < n − 1` (the disturbance states
+/// of an augmented plant; 0 for a plant without them).
+// Exact comparisons: the structure is exact, a disturbance state's rows
+// are `[0, …, 1, …, 0]` and 0 as the matrix exponential of the augmented
+// model gives them.
+#[allow(clippy::float_cmp)]
+fn disturbance_states(A: &DMatrix<f64>, B: &DMatrix<f64>) -> usize {
+    let n = A.nrows();
+    let constant = |r: usize| {
+        B.row(r).iter().all(|v| *v == 0.0)
+            && A.row(r)
+                .iter()
+                .enumerate()
+                .all(|(c, v)| if c == r { *v == 1.0 } else { *v == 0.0 })
+    };
+    let mut k = 0;
+    while k + 2 < n && constant(n - 1 - k) {
+        k += 1;
+    }
+    k
 }
 
 /// The largest eigenvalue of a symmetric `2 × 2` matrix.

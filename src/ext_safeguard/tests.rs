@@ -256,14 +256,178 @@ fn the_safeguard_refuses_what_it_does_not_support() {
     let s = CcmpcSettings::default().with_safeguard(Safeguard::Recursive, -1.0);
     let e = setup.controller(s).unwrap_err().to_string();
     assert!(e.contains("safety_radius = -1"), "{e}");
+    // `estimated` on a plant without disturbance states.
     let s = CcmpcSettings::default()
         .with_safeguard(Safeguard::Recursive, 0.0)
         .with_disturbance(crate::ext_offset_free::DisturbancePolicy::Estimated);
     let e = setup.controller(s).unwrap_err().to_string();
     assert!(
-        e.contains("does not support disturbance = \"estimated\""),
+        e.contains(
+            "does not support disturbance = \"estimated\" on a plant without disturbance states"
+        ),
         "{e}"
     );
     assert_eq!(Safeguard::default(), Safeguard::None);
     assert_eq!(Safeguard::Recursive.to_string(), "recursive");
+}
+
+/// The controller of §4.4 under `disturbance = "estimated"` with the
+/// safeguard: the augmented plant `[x, v_x, y, v_y, d_x, d_y]`.
+fn estimated_controller() -> crate::Ccmpc<crate::SelectedBackend> {
+    let mut s = crate::experiment::Scenario::default();
+    s.controller.disturbance = crate::ext_offset_free::DisturbancePolicy::Estimated;
+    s.controller.safeguard = Safeguard::Recursive;
+    s.deployment_agent().unwrap().controller().clone()
+}
+
+/// Under `estimated` the safeguard finds the two disturbance states, puts
+/// no feedback on them (`K` is the LQR gain of the physical block, the
+/// unaugmented controller's), and takes an estimate `d̂` for the mean
+/// `μ_d = Φ⁻¹ [B_d; 0] d̂`, whose `μ_δ` is `B_d d̂` on the physical states
+/// and 0 on `d`.
+#[test]
+fn under_estimated_the_feedback_and_the_mean_are_on_the_physical_states() {
+    let ctrl = estimated_controller();
+    let sg = ctrl.safeguard_model().unwrap();
+    assert_eq!(sg.disturbance_states, 2);
+    assert_eq!(sg.Sigma.shape(), (10, 10));
+    let plain = paper_controller();
+    let K = &plain.safeguard_model().unwrap().K;
+    assert_relative_eq!(sg.K.columns(0, 4).into_owned(), K, epsilon = 1e-12);
+    assert!(sg.K.columns(4, 2).iter().all(|v| *v == 0.0));
+    let model = ctrl.plant().model();
+    let d_hat = DVector::from_vec(vec![0.7, -1.3]);
+    let mut x_hat = DVector::from_vec(vec![1.0, 0.5, -2.0, 0.1, 0.0, 0.0]);
+    x_hat.rows_mut(4, 2).copy_from(&d_hat);
+    let mu_d = sg.step_mean(&x_hat, &DVector::zeros(6));
+    let mu_delta = model.Phi() * &mu_d;
+    let B_d_d = model.A().view((0, 4), (4, 2)) * &d_hat;
+    assert_relative_eq!(mu_delta.rows(0, 4).into_owned(), B_d_d, epsilon = 1e-12);
+    assert!(mu_delta.rows(4, 2).amax() < 1e-15, "{mu_delta}");
+    // B_d = Φ B_{d,C}: the gust's acceleration 0.7 m/s² on v_x over 0.2 s.
+    assert_relative_eq!(mu_delta[1], 0.7 * 0.2, epsilon = 1e-12);
+    // Without disturbance states the mean is the given one.
+    let plain_sg = plain.safeguard_model().unwrap();
+    let m4 = DVector::from_vec(vec![0.0, 2.0, 0.0, 2.0]);
+    assert_eq!(plain_sg.step_mean(&x_hat.rows(0, 4).into_owned(), &m4), m4);
+    // The nominal state has no disturbance part; its mean is the estimate's.
+    let start = sg.certain(sg.start(&x_hat, None), &x_hat);
+    assert!(start.z.rows(4, 2).iter().all(|v| *v == 0.0));
+    assert_eq!(start.mu_e.rows(4, 2).into_owned(), d_hat);
+    assert_eq!(start.bias.rows(4, 2).into_owned(), -&d_hat);
+    assert_eq!(start.z.rows(0, 4), x_hat.rows(0, 4));
+}
+
+/// Under `estimated`, the true position's deviation from the nominal one,
+/// simulated on the linear model (no disturbance, so the estimate's `d̂` is
+/// noise) with the augmented observer and `u = v + K (x̂ − z)` for arbitrary
+/// `v`, has the covariance `P̄` of the safeguard (Monte Carlo as in
+/// `the_simulated_deviation_has_the_covariance_of_the_model`); and the
+/// reduction to `ζ = (e_x, ε)` with `e_d = −ε_d` is exact against the
+/// closed loop's own covariance recursion, to 1e-9 once the walk `Σ_w` of
+/// `d` that only the model has is taken out.
+#[test]
+fn under_estimated_the_simulated_deviation_has_the_covariance_of_the_model() {
+    let ctrl = estimated_controller();
+    let sg = ctrl.safeguard_model().unwrap().clone();
+    let plant = ctrl.plant();
+    let (model, obs) = (plant.model(), plant.observer());
+    let truth = PositionSetup::paper_prediction().unwrap().plant;
+    let (A, B, C) = (truth.model().A(), truth.model().B(), truth.model().C());
+    let chol_d = truth.Sigma_delta().clone().cholesky().unwrap().l();
+    let chol_g = truth.Sigma_gamma().clone().cholesky().unwrap().l();
+    let mut rng = ChaCha8Rng::seed_from_u64(8);
+    let runs = 4000;
+    let (mut sxx, mut syy) = (0.0, 0.0);
+    for _ in 0..runs {
+        let mut x = normal(&mut rng, 4) * 3.0;
+        let mut x_hat = DVector::zeros(6);
+        x_hat.rows_mut(0, 4).copy_from(&x);
+        let mut z = x_hat.clone();
+        for _ in 0..60 {
+            let v = normal(&mut rng, 2) * 0.2;
+            let u = &v + &sg.K * (&x_hat - &z);
+            let y = C * &x + &chol_g * normal(&mut rng, 2);
+            x_hat = obs.predict(model, &x_hat, &u, &y).unwrap();
+            x = A * &x + B * &u + &chol_d * normal(&mut rng, 4);
+            z = model.A() * &z + model.B() * &v;
+        }
+        assert!(z.rows(4, 2).iter().all(|v| *v == 0.0));
+        let (dx, dy) = (x[0] - z[0], x[2] - z[2]);
+        sxx += dx * dx;
+        syy += dy * dy;
+    }
+    let r = runs as f64;
+    assert_relative_eq!(sxx / r, sg.P_pos[0][0], max_relative = 0.1);
+    assert_relative_eq!(syy / r, sg.P_pos[1][1], max_relative = 0.1);
+    // An independent reference: the covariance of `(x − z_x, x̂ − z)` of
+    // the closed loop as it is written (truth, augmented observer, nominal
+    // state, no reduction to `(e_x, ε)`), iterated to its limit, with the
+    // truth's noise the physical block of the augmented plant's `Σ_δ`. Its
+    // `P̄` agrees with the model's to the walk `Σ_w` that only the model
+    // has; the model without the term `−B_d ε_d`, or with its sign
+    // flipped, is off by more than 5e-4 (the equation agrees to 1e-9).
+    let (n_x, n) = (4, 6);
+    let (Aa, Ba, Ca, L) = (model.A(), model.B(), model.C(), obs.L());
+    let mut T = DMatrix::zeros(10, 10);
+    T.view_mut((0, 0), (n_x, n_x))
+        .copy_from(&Aa.view((0, 0), (n_x, n_x)));
+    T.view_mut((0, n_x), (n_x, n))
+        .copy_from(&(Ba.rows(0, n_x) * &sg.K));
+    let LC1 = L * Ca.columns(0, n_x);
+    T.view_mut((n_x, 0), (n, n_x)).copy_from(&LC1);
+    T.view_mut((n_x, n_x), (n, n))
+        .copy_from(&(Aa + Ba * &sg.K - L * Ca));
+    let Sd = plant.Sigma_delta().view((0, 0), (n_x, n_x)).into_owned();
+    let LSL = L * plant.Sigma_gamma() * L.transpose();
+    let mut Wf = DMatrix::zeros(10, 10);
+    Wf.view_mut((0, 0), (n_x, n_x)).copy_from(&Sd);
+    Wf.view_mut((n_x, n_x), (n, n)).copy_from(&LSL);
+    let mut S = DMatrix::zeros(10, 10);
+    for _ in 0..5000 {
+        S = &T * &S * T.transpose() + &Wf;
+    }
+    let full = S[(0, 0)];
+    // P̄_xx of the model's equation (the ε_d term with the given sign) for
+    // a noise Σ_δ of the augmented error.
+    let model_p = |sign: f64, Sigma_delta: &DMatrix<f64>| {
+        let mut M = DMatrix::zeros(10, 10);
+        M.view_mut((0, 0), (n_x, n_x))
+            .copy_from(&sg.A_K.view((0, 0), (n_x, n_x)));
+        M.view_mut((0, n_x), (n_x, n))
+            .copy_from(&sg.LC.rows(0, n_x));
+        let mut c = M.view_mut((0, n_x + n_x), (n_x, 2));
+        c -= model.A().view((0, n_x), (n_x, 2)) * sign;
+        M.view_mut((n_x, n_x), (n, n)).copy_from(&sg.A_L);
+        let mut W = DMatrix::zeros(10, 10);
+        W.view_mut((0, 0), (n_x, n_x))
+            .copy_from(&LSL.view((0, 0), (n_x, n_x)));
+        W.view_mut((0, n_x), (n_x, n))
+            .copy_from(&(-LSL.rows(0, n_x)));
+        W.view_mut((n_x, 0), (n, n_x))
+            .copy_from(&(-LSL.columns(0, n_x)));
+        W.view_mut((n_x, n_x), (n, n))
+            .copy_from(&(Sigma_delta + &LSL));
+        let Sw = crate::linalg::stein::solve_stein(&M, &W).unwrap();
+        Sw[(0, 0)] + 2.0 * Sw[(0, n_x)] + Sw[(n_x, n_x)]
+    };
+    // The shipped model is the equation with the augmented plant's Σ_δ.
+    assert_relative_eq!(
+        model_p(1.0, plant.Sigma_delta()),
+        sg.P_pos[0][0],
+        max_relative = 1e-12
+    );
+    // Without the walk (the truth's noise), the equation is the closed loop.
+    let mut no_walk = DMatrix::zeros(n, n);
+    no_walk.view_mut((0, 0), (n_x, n_x)).copy_from(&Sd);
+    assert_relative_eq!(model_p(1.0, &no_walk), full, max_relative = 1e-9);
+    for sign in [0.0, -1.0] {
+        let p = model_p(sign, &no_walk);
+        assert!(
+            (p / full - 1.0).abs() > 5e-4,
+            "sign {sign}: {p} against {full}"
+        );
+    }
+    // The walk only widens P̄, and by less than 1 %.
+    assert!(sg.P_pos[0][0] >= full && sg.P_pos[0][0] < 1.01 * full);
 }

@@ -117,6 +117,11 @@ impl QpBackend for ClarabelBackend {
         "clarabel"
     }
 
+    /// `true`: clarabel is an interior-point method.
+    fn is_interior_point(&self) -> bool {
+        true
+    }
+
     fn solve(&mut self, qp: &DenseQp) -> Result<QpSolution, QpError> {
         qp.validate()?;
         self.solve_validated(qp)

@@ -207,6 +207,17 @@ pub trait QpBackend {
     fn solve_validated(&mut self, qp: &DenseQp) -> Result<QpSolution, QpError> {
         self.solve(qp)
     }
+
+    /// Whether every solve starts cold and costs with the problem's size,
+    /// as an interior-point method's does: the recursive safeguard then
+    /// drops the rows it proves redundant and finds its
+    /// largest feasible back-off scaling by one LP
+    /// (`docs/safety.md#the-formulation`); for a warm-started method (the
+    /// active set) it keeps a fixed row set and bisects. `false` unless
+    /// overridden.
+    fn is_interior_point(&self) -> bool {
+        false
+    }
 }
 
 /// A back end chosen at run time (e.g. from a scenario file): one of the
@@ -255,6 +266,13 @@ impl QpBackend for SelectedBackend {
         match self {
             SelectedBackend::Clarabel(b) => b.solve_validated(qp),
             SelectedBackend::ActiveSet(b) => b.solve_validated(qp),
+        }
+    }
+
+    fn is_interior_point(&self) -> bool {
+        match self {
+            SelectedBackend::Clarabel(b) => b.is_interior_point(),
+            SelectedBackend::ActiveSet(b) => b.is_interior_point(),
         }
     }
 }

@@ -40,8 +40,13 @@ pub fn scratch(name: &str) -> TempDir {
 /// A scratch folder `name` with `scenario.toml`: the seeded §4.4 scenario
 /// (`scenarios/paper.toml`) followed by `more` (a `[network]` section).
 pub fn paper_with(name: &str, more: &str) -> (TempDir, PathBuf) {
+    scenario_with("paper.toml", name, more)
+}
+
+/// As [`paper_with`], from `scenarios/<scenario>`.
+pub fn scenario_with(scenario: &str, name: &str, more: &str) -> (TempDir, PathBuf) {
     let dir = scratch(name);
-    let paper = std::fs::read_to_string(repo().join("scenarios/paper.toml")).unwrap();
+    let paper = std::fs::read_to_string(repo().join("scenarios").join(scenario)).unwrap();
     let file = dir.path().join("scenario.toml");
     std::fs::write(&file, format!("{paper}\n{more}\n")).unwrap();
     (dir, file)
@@ -274,15 +279,19 @@ pub fn read_network(out: &Path, n: usize, t_out: f64) -> Used {
     Used { steps, rows }
 }
 
+/// What a vehicle shares at a step: its estimate and its reference.
+type Shared = (DVector<f64>, Vec<[f64; 2]>);
+
 /// The run of `s` in one process in which agent `i` at step `k` is given
-/// agent `j`'s estimate of step `used.of(k, i, j)` (none if `None`), an
+/// agent `j`'s estimate and reference of step `used.of(k, i, j)` (none if
+/// `None`; a vehicle without the safeguard ignores the reference), an
 /// agent without rows from some step on is lost from then
 /// ([`RunCollector::lose`]), and one with rows again is a new vehicle from
 /// its start from then ([`RunCollector::rejoin`]): its CSV and summary.
 pub fn replay(s: &Scenario, used: &Used) -> (String, Summary) {
     let n = s.agents.len();
     let mut vehicles: Vec<VehicleRun> = (0..n).map(|i| VehicleRun::new(s, i).unwrap()).collect();
-    let mut history: Vec<Vec<DVector<f64>>> = vec![Vec::new(); n];
+    let mut history: Vec<Vec<Shared>> = vec![Vec::new(); n];
     let mut present = vec![true; n];
     let mut bytes = Vec::new();
     let summary = {
@@ -291,7 +300,7 @@ pub fn replay(s: &Scenario, used: &Used) -> (String, Summary) {
         for (k, step) in used.steps.iter().enumerate() {
             let time = k as f64 * s.timing.T_out;
             for (j, v) in vehicles.iter().enumerate() {
-                history[j].push(v.estimate().clone());
+                history[j].push((v.estimate().clone(), v.reference()));
             }
             for i in 0..n {
                 if present[i] && step[i].is_none() {
@@ -303,16 +312,20 @@ pub fn replay(s: &Scenario, used: &Used) -> (String, Summary) {
                     present[i] = true;
                     collector.rejoin(i, time).unwrap();
                     vehicles[i] = VehicleRun::new(s, i).unwrap();
-                    history[i][k] = vehicles[i].estimate().clone();
+                    history[i][k] = (vehicles[i].estimate().clone(), vehicles[i].reference());
                 }
             }
             let mut steps = Vec::with_capacity(n);
             for (i, v) in vehicles.iter_mut().enumerate().filter(|(i, _)| present[*i]) {
-                let others: Vec<(usize, &DVector<f64>)> = (0..n)
+                let heard: Vec<(usize, &Shared)> = (0..n)
                     .filter(|&j| j != i)
                     .filter_map(|j| used.of(k, i, j).map(|u| (j, &history[j][u])))
                     .collect();
-                steps.push(v.control(k, &others).unwrap());
+                let others: Vec<(usize, &DVector<f64>)> =
+                    heard.iter().map(|(j, (x, _))| (*j, x)).collect();
+                let references: Vec<(usize, &[[f64; 2]])> =
+                    heard.iter().map(|(j, (_, r))| (*j, r.as_slice())).collect();
+                steps.push(v.control_with_references(k, &others, &references).unwrap());
             }
             collector.round(time, steps).unwrap();
             let flights: Vec<VehicleFlight> = vehicles

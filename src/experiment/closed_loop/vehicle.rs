@@ -127,6 +127,7 @@ impl VehicleRun {
                 process_base,
                 measurement,
                 estimator: p.estimator,
+                region: p.region.clone(),
             },
             region: p.region,
             agent,
