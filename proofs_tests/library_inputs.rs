@@ -1,4 +1,4 @@
-//! Inputs a fuzzing user tried on the library (issue 11, item 6): each
+//! Inputs a fuzzing user tried on the library: each
 //! gives a typed error or a consistent outcome, never a silent `Optimal`,
 //! a NaN message or a verdict that contradicts another route. One test per
 //! input; each failed before its fix.

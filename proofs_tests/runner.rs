@@ -1,5 +1,5 @@
 //! What the runner (`examples/four_uav.rs`) relies on, tested through the
-//! library functions it calls (issue 11, items 2–4): a run that must stop
+//! library functions it calls: a run that must stop
 //! keeps what it computed, the output folder is checked before the run and
 //! written atomically, and errors read as one line for people.
 

@@ -1,5 +1,5 @@
 //! Scenario files that used to be accepted and then run something other
-//! than what they say (issue 11, item 5): each is refused by
+//! than what they say: each is refused by
 //! `Scenario::from_toml` with a message that names the field, the value
 //! found and what was expected. The table of inputs tried is in
 //! `docs/reproduction.md`.

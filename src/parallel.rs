@@ -7,7 +7,7 @@
 //! pool of one thread that hand-over runs nothing in parallel and costs
 //! two context switches per loop, three loops per outer step: a quarter of
 //! the wall time of the §4.4 run with `RAYON_NUM_THREADS=1`
-//! (docs/performance.md#one-thread-without-hand-over). So with one thread,
+//! (docs/performance.md#the-inner-loop-on-fixed-size-data). So with one thread,
 //! and only from outside the pool, the loops run on the calling thread, in
 //! the same order and on the same data: the same results either way (each
 //! item is computed alone and the results are collected in index order).
