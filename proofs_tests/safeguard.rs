@@ -658,3 +658,80 @@ fn a_failed_back_end_restarts_the_nominal_state() {
     );
     assert_eq!(agent.reference(&x_hat).unwrap().len(), 10);
 }
+
+/// Under `disturbance = "estimated"` the mean the safeguard tracks for the
+/// true position's deviation from the nominal one, `μ_e + b` with the
+/// estimate's `d̂` for the disturbance (certainty equivalence), is that
+/// deviation once `d̂` has settled: one agent on the linear model with its
+/// own augmented observer (A1; `Q_d = 100`, so that `d̂` settles within the
+/// run), no noise, a constant acceleration of 2 m/s² on each axis from the
+/// start that the controller is not told of (`μ_d = 0`), 120 steps (24 s)
+/// towards the centre of `W`: equal to 1e-6 at the end (measured 1.5e-8 of
+/// 0.84 m), apart in the first steps. The deviation itself is large (the
+/// feedback holds the agent against the gust off its nominal state), so
+/// the test is not of a zero mean.
+#[test]
+fn under_estimated_the_tracked_mean_is_the_deviation_once_the_estimate_settles() {
+    use ccmpc::eq03_observer::LqeWeights;
+    use ccmpc::ext_offset_free::{augmented_settings, augmented_setup, planar_acceleration};
+    use ccmpc::nalgebra::DMatrix;
+    let base = PositionSetup::paper_prediction().unwrap();
+    let (b_dc, c_d) = planar_acceleration();
+    let aug = augmented_setup(
+        &base,
+        &LqeWeights::paper_prediction(),
+        (&b_dc, &c_d),
+        &(DMatrix::identity(2, 2) * 100.0),
+        &(DMatrix::identity(2, 2) * 1e-6),
+    )
+    .unwrap();
+    let settings = augmented_settings(
+        CcmpcSettings::default()
+            .with_tightening(Tightening::Bonferroni)
+            .with_safeguard(Safeguard::Recursive, 0.0),
+        2,
+    );
+    let ctrl = aug
+        .controller_with_backend(settings, SelectedBackend::ActiveSet(Box::default()))
+        .unwrap();
+    let mut agent = DeploymentAgent::new(ctrl, ccmpc::AgentPolicies::default())
+        .unwrap()
+        .with_disturbance_states(2)
+        .unwrap();
+    let truth = base.plant.model().clone();
+    let (model_a, obs_a) = (aug.plant.model().clone(), aug.plant.observer().clone());
+    let w = ConvexPolygon::rectangle(-10.0, 10.0, -10.0, 10.0).unwrap();
+    let none = vec![Vec::new(); 10];
+    let gust = truth.Phi() * DVector::from_vec(vec![0.0, 2.0, 0.0, 2.0]);
+    let mut x = DVector::from_vec(vec![-4.0, 0.0, 3.0, 0.0]);
+    let mut x_hat = DVector::zeros(6);
+    x_hat.rows_mut(0, 4).copy_from(&x);
+    let mut gap = Vec::new();
+    for _ in 0..120 {
+        let step = agent
+            .control_recursive(&x_hat, &w, &w, &none, 1, &DVector::zeros(6))
+            .unwrap();
+        assert!(step.report.outcome.plan().is_some(), "{:?}", step.applied);
+        let y = truth.C() * &x;
+        x_hat = obs_a.predict(&model_a, &x_hat, &step.u, &y).unwrap();
+        x = truth.A() * &x + truth.B() * &step.u + &gust;
+        let n = agent.nominal().unwrap();
+        let dev = [x[0] - n.z[0], x[2] - n.z[2]];
+        let tracked = [n.mu_e[0] + n.bias[0], n.mu_e[2] + n.bias[2]];
+        gap.push((dev, tracked));
+    }
+    let (dev, tracked) = gap[119];
+    assert!(dev[0].abs() > 0.05 && dev[1].abs() > 0.05, "{dev:?}");
+    for c in 0..2 {
+        assert!(
+            (dev[c] - tracked[c]).abs() < 1e-6 * (1.0 + dev[c].abs()),
+            "axis {c}: deviation {} against the tracked {}",
+            dev[c],
+            tracked[c]
+        );
+    }
+    // In the first steps, before d̂ has caught the gust, the two differ:
+    // the certainty-equivalent mean lags (docs/safety.md#under-estimated).
+    let (dev, tracked) = gap[2];
+    assert!((dev[0] - tracked[0]).abs() > 1e-3, "{dev:?} {tracked:?}");
+}

@@ -16,9 +16,11 @@ use crate::prop1_error_covariance::ErrorMoments;
 use crate::qp::{ClarabelBackend, DenseQp, QpBackend, QpStatus};
 
 /// Steps after the horizon over which the terminal row's mean is bounded
-/// ([`Ccmpc::step_recursive`]): the means converge geometrically
-/// (`ρ(M) < 1`), and the scan stops earlier once an increment is below
-/// `1e-13` of the mean.
+/// ([`Ccmpc::step_recursive`]): the means converge geometrically (the
+/// bias by its stable `Φ_b`, the deviation's mean by `A_K`, stable on the
+/// physical states; under `estimated` its disturbance part follows the
+/// bias's, `μ_{e,d} + b_d` constant), and the scan stops earlier once an
+/// increment is below `1e-13` of the mean.
 pub const TAIL_STEPS: usize = 2000;
 
 /// How far below the LP's largest feasible `λ` the relaxed problem is
@@ -124,7 +126,9 @@ impl<B: QpBackend> Ccmpc<B> {
     /// back end solved it: its cell rows, horizon step by horizon step (on
     /// an interior-point back end, [`QpBackend::is_interior_point`],
     /// without the rows that the step's other rows make redundant: the same
-    /// feasible set), then two input rows per input entry.
+    /// feasible set up to the geometry's tolerances, normals within
+    /// `1e-14` of parallel and repeated rows within `1e-12 |θ|`), then two
+    /// input rows per input entry.
     ///
     /// # Errors
     /// [`ControllerError::Safeguard`] on a controller without the safeguard;
@@ -316,7 +320,8 @@ impl<B: QpBackend> Ccmpc<B> {
 
         // Full back-off, else the largest feasible λ, else softened. On an
         // interior-point back end the full problem is solved without its
-        // redundant cell rows (the same feasible set, a smaller KKT system).
+        // redundant cell rows (the same feasible set up to the geometry's
+        // tolerances, a smaller KKT system).
         let P_w = &sg.P_reduced;
         let mut iterations = 0;
         self.qp = reduced.qp(P_w, &q_w, 1.0);

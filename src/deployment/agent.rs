@@ -548,6 +548,9 @@ impl<B: QpBackend> DeploymentAgent<B> {
         {
             if *shift + 1 < N_p {
                 *shift += 1;
+                // Under `estimated` the means of the disturbance parts are
+                // the estimate's, as in a step.
+                *state = sg.certain(state.clone(), x_hat);
                 let v = V.rows(m * *shift, m).into_owned();
                 let u = &v + &sg.K * (x_hat - &state.z);
                 let u = u.zip_map(&self.ctrl.settings().u_max, |v, b| v.clamp(-b, b));
@@ -571,7 +574,10 @@ impl<B: QpBackend> DeploymentAgent<B> {
             .ctrl
             .safeguard_model()
             .ok_or(ControllerError::SafeguardOff)?;
-        let start = sg.start(x_hat, nominal.as_ref().map(|(state, _)| &state.bias));
+        let start = sg.certain(
+            sg.start(x_hat, nominal.as_ref().map(|(state, _)| &state.bias)),
+            x_hat,
+        );
         let (u, applied) = shift_previous_plan(plan, &self.ctrl, input)?;
         let (_, mut next) = self.mean_path(&start, mu_d, 0)?;
         next.z = sg.without_disturbance(model.A() * x_hat + model.B() * &u);

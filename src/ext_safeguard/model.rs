@@ -119,6 +119,13 @@ impl SafeguardModel {
                     what: "disturbance = \"estimated\" on a plant without disturbance states (expected the augmented plant of ext_offset_free::augmented_setup, whose last states d hold constant and no input reaches)".to_owned(),
                 });
             }
+            // The truth is taken with its disturbance mean in δ (its d is
+            // 0), which needs an output that d does not enter.
+            if C.columns(n - n_d, n_d).iter().any(|v| *v != 0.0) {
+                return Err(SafeguardError::Unsupported {
+                    what: "disturbance = \"estimated\" with a disturbance model whose C_d is not 0 (the disturbance must enter the states, as ext_offset_free::planar_acceleration's does, not the output)".to_owned(),
+                });
+            }
             n_d
         } else {
             0

@@ -267,6 +267,20 @@ fn the_safeguard_refuses_what_it_does_not_support() {
         ),
         "{e}"
     );
+    // `estimated` with a disturbance that enters the output (C_d ≠ 0).
+    use crate::ext_offset_free::{augmented_settings, augmented_setup, planar_acceleration};
+    let (b_dc, _) = planar_acceleration();
+    let c_d = DMatrix::identity(2, 2) * 0.1;
+    let q_d = DMatrix::identity(2, 2);
+    let walk = DMatrix::identity(2, 2) * 1e-6;
+    let weights = crate::eq03_observer::LqeWeights::paper_prediction();
+    let aug = augmented_setup(&setup, &weights, (&b_dc, &c_d), &q_d, &walk).unwrap();
+    let s = augmented_settings(
+        CcmpcSettings::default().with_safeguard(Safeguard::Recursive, 0.0),
+        2,
+    );
+    let e = aug.controller(s).unwrap_err().to_string();
+    assert!(e.contains("whose C_d is not 0"), "{e}");
     assert_eq!(Safeguard::default(), Safeguard::None);
     assert_eq!(Safeguard::Recursive.to_string(), "recursive");
 }
