@@ -260,9 +260,11 @@ impl<B: QpBackend> Ccmpc<B> {
         let mut base = DVector::zeros(n_rows);
         let mut backoff = DVector::zeros(n_rows);
         let mut fixed_part = Vec::with_capacity(n_cell);
-        // Per cell row: its normal and right-hand side in the nominal
-        // position at the full back-off, for the redundancy test.
-        let mut planar = Vec::with_capacity(n_cell);
+        // Per cell row on an interior-point back end: its normal and
+        // right-hand side in the nominal position at the full back-off, for
+        // the redundancy test.
+        let interior_point = self.backend.is_interior_point();
+        let mut planar = Vec::with_capacity(if interior_point { n_cell } else { 0 });
         let G_pos_t = &sg.G_pos_t;
         let mut i = 0;
         for (l, rows) in steps.iter().enumerate() {
@@ -290,7 +292,9 @@ impl<B: QpBackend> Ccmpc<B> {
                 base[i] = theta - fixed - mean - free;
                 backoff[i] = kappa * sigma;
                 fixed_part.push(fixed + mean);
-                planar.push((h, theta - fixed - mean - kappa * sigma));
+                if interior_point {
+                    planar.push((h, theta - fixed - mean - kappa * sigma));
+                }
                 i += 1;
             }
         }
@@ -325,7 +329,6 @@ impl<B: QpBackend> Ccmpc<B> {
         let P_w = &sg.P_reduced;
         let mut iterations = 0;
         self.qp = reduced.qp(P_w, &q_w, 1.0);
-        let interior_point = self.backend.is_interior_point();
         if interior_point {
             let mut keep = Vec::with_capacity(self.qp.h.len());
             let mut start = 0;

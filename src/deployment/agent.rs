@@ -574,10 +574,7 @@ impl<B: QpBackend> DeploymentAgent<B> {
             .ctrl
             .safeguard_model()
             .ok_or(ControllerError::SafeguardOff)?;
-        let start = sg.certain(
-            sg.start(x_hat, nominal.as_ref().map(|(state, _)| &state.bias)),
-            x_hat,
-        );
+        let start = sg.start(x_hat, nominal.as_ref().map(|(state, _)| &state.bias));
         let (u, applied) = shift_previous_plan(plan, &self.ctrl, input)?;
         let (_, mut next) = self.mean_path(&start, mu_d, 0)?;
         next.z = sg.without_disturbance(model.A() * x_hat + model.B() * &u);
@@ -659,8 +656,10 @@ impl<B: QpBackend> DeploymentAgent<B> {
         };
         let started = Instant::now();
         let mut nominal = self.nominal.clone();
-        let report = match recursive {
-            None => self.ctrl.step(&input)?,
+        // The report, and under the safeguard the step's mean
+        // (SafeguardModel::step_mean), which its fallback uses too.
+        let (report, step_mu_d) = match recursive {
+            None => (self.ctrl.step(&input)?, None),
             Some((region, neighbours, n_agents)) => {
                 // A controller without the safeguard refuses the step
                 // (ControllerError::SafeguardOff).
@@ -671,11 +670,11 @@ impl<B: QpBackend> DeploymentAgent<B> {
                     .ok_or(ControllerError::SafeguardOff)?;
                 let state = match &self.nominal {
                     Some((state, _)) => sg.certain(state.clone(), x_hat),
-                    None => sg.certain(sg.start(x_hat, None), x_hat),
+                    None => sg.start(x_hat, None),
                 };
                 let step_mu_d = sg.step_mean(x_hat, mu_d);
                 let bias = self.bias_model(&step_mu_d);
-                self.ctrl.step_recursive(&RecursiveInput {
+                let report = self.ctrl.step_recursive(&RecursiveInput {
                     x_hat,
                     nominal: &state,
                     region,
@@ -686,7 +685,8 @@ impl<B: QpBackend> DeploymentAgent<B> {
                     mu_d: &step_mu_d,
                     bias: &bias,
                     moments_prev: &moments_prev,
-                })?
+                })?;
+                (report, Some(step_mu_d))
             }
         };
         let solve_time = started.elapsed();
@@ -697,10 +697,10 @@ impl<B: QpBackend> DeploymentAgent<B> {
             let H = DMatrix::from_fn(h.len(), 2, |r, c| h[r][c]);
             safe_cell = ConvexPolygon::from_halfplanes(&H, &DVector::from_column_slice(theta)).ok();
         }
-        let (u, applied, last_plan) = match report.outcome.plan() {
+        let (u, applied, last_plan) = match (report.outcome.plan(), &step_mu_d) {
             // An optimal plan, or a softened or relaxed one (only a
             // controller with softening or the safeguard returns those).
-            Some(plan) => {
+            (Some(plan), _) => {
                 let applied = match report.outcome {
                     StepOutcome::Softened { .. } => AppliedInput::Softened,
                     StepOutcome::Relaxed { .. } => AppliedInput::Relaxed,
@@ -708,20 +708,16 @@ impl<B: QpBackend> DeploymentAgent<B> {
                 };
                 (plan.u.clone(), applied, Some((plan.U.clone(), 0)))
             }
-            None if recursive.is_some() => {
+            (None, Some(step_mu_d)) => {
                 // The safeguard's back end failed: the shifted nominal plan
                 // is the candidate of the induction, so the nominal state
                 // advances with it.
                 let mut last_plan = self.last_plan.clone();
-                let step_mu_d = self
-                    .ctrl
-                    .safeguard_model()
-                    .map_or_else(|| mu_d.clone(), |sg| sg.step_mean(x_hat, mu_d));
                 let (u, applied) =
-                    self.shift_nominal(&mut last_plan, &mut nominal, x_hat, &input, &step_mu_d)?;
+                    self.shift_nominal(&mut last_plan, &mut nominal, x_hat, &input, step_mu_d)?;
                 (u, applied, last_plan)
             }
-            None => match self.policies.infeasible {
+            (None, None) => match self.policies.infeasible {
                 InfeasiblePolicy::ShiftPreviousPlan | InfeasiblePolicy::Soften => {
                     let mut last_plan = self.last_plan.clone();
                     let (u, applied) = shift_previous_plan(&mut last_plan, &self.ctrl, &input)?;

@@ -273,22 +273,17 @@ impl SafeguardModel {
     /// The nominal state of an agent whose estimate is `x_hat` when the
     /// safeguard starts (or restarts after a failed back end, carrying the
     /// estimation error's mean `bias`): `z = x̂` with its disturbance states
-    /// 0, `μ_e = 0` but for the disturbance states, where it is `−b_d` (the
-    /// deviation's disturbance part is the estimate `d̂ = −ε_d`), and `b`
-    /// the given bias or 0. Without disturbance states it is
+    /// 0, `μ_e = 0` and `b` the given bias or 0, with the disturbance means
+    /// of [`SafeguardModel::certain`]. Without disturbance states it is
     /// [`NominalState::start`] with the bias carried.
     #[must_use]
     pub fn start(&self, x_hat: &DVector<f64>, bias: Option<&DVector<f64>>) -> NominalState {
         let mut state = NominalState::start(x_hat);
-        let n_x = x_hat.len().saturating_sub(self.disturbance_states);
         if let Some(b) = bias {
             state.bias.copy_from(b);
         }
-        for i in n_x..x_hat.len() {
-            state.z[i] = 0.0;
-            state.mu_e[i] = -state.bias[i];
-        }
-        state
+        state.z = self.without_disturbance(state.z);
+        self.certain(state, x_hat)
     }
 
     /// `state` for a step from the estimate `x_hat` under `estimated`: the

@@ -325,7 +325,7 @@ fn under_estimated_the_feedback_and_the_mean_are_on_the_physical_states() {
     let m4 = DVector::from_vec(vec![0.0, 2.0, 0.0, 2.0]);
     assert_eq!(plain_sg.step_mean(&x_hat.rows(0, 4).into_owned(), &m4), m4);
     // The nominal state has no disturbance part; its mean is the estimate's.
-    let start = sg.certain(sg.start(&x_hat, None), &x_hat);
+    let start = sg.start(&x_hat, None);
     assert!(start.z.rows(4, 2).iter().all(|v| *v == 0.0));
     assert_eq!(start.mu_e.rows(4, 2).into_owned(), d_hat);
     assert_eq!(start.bias.rows(4, 2).into_owned(), -&d_hat);

@@ -66,7 +66,6 @@ pub struct VehicleRun {
     id: usize,
     n_agents: usize,
     setup: Setup,
-    region: ConvexPolygon,
     agent: DeploymentAgent<SelectedBackend>,
     vehicle: Vehicle,
     /// The last round's time, cell and centre, until it is flown.
@@ -127,9 +126,8 @@ impl VehicleRun {
                 process_base,
                 measurement,
                 estimator: p.estimator,
-                region: p.region.clone(),
+                region: p.region,
             },
-            region: p.region,
             agent,
             vehicle,
             round: None,
@@ -260,14 +258,14 @@ impl VehicleRun {
         let mut positions = Vec::with_capacity(known.len());
         let mut own = (0, false);
         for (index, &(j, x_hat)) in known.iter().enumerate() {
-            let (p, outside) = generator(&self.region, model, x_hat)
+            let (p, outside) = generator(&self.setup.region, model, x_hat)
                 .map_err(|source| failed(round(FleetError::Estimate { agent: j, source })))?;
             if j == self.id {
                 own = (index, outside);
             }
             positions.push(p);
         }
-        let partition = voronoi_partition(&self.region, &positions)
+        let partition = voronoi_partition(&self.setup.region, &positions)
             .map_err(|e| failed(round(FleetError::Geometry(e))))?;
         let cell = &partition.cells[own.0];
         let mu_d = controller_mu_d(&self.setup, time);
@@ -299,7 +297,7 @@ impl VehicleRun {
             self.agent.control_recursive(
                 &self.vehicle.x_hat,
                 &cell.polygon,
-                &self.region,
+                &self.setup.region,
                 &nb,
                 n_agents,
                 &mu_d,
