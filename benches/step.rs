@@ -34,7 +34,10 @@ use ccmpc::{
     AgentPolicies, Ccmpc, CcmpcSettings, CentreRoute, ConvexPolygon, DeploymentAgent,
     PositionSetup, QpBackend, SelectedBackend,
 };
-use criterion::{criterion_group, criterion_main, BatchSize, BenchmarkId, Criterion};
+use criterion::measurement::WallTime;
+use criterion::{
+    criterion_group, criterion_main, BatchSize, BenchmarkGroup, BenchmarkId, Criterion,
+};
 
 /// The §4.4 start.
 const AGENTS: [[f64; 2]; 4] = ccmpc::paper::STARTS;
@@ -113,11 +116,14 @@ fn step_qp<B: QpBackend + Clone>(ctrl: &mut Ccmpc<B>, input: &StepInput<'_>) -> 
     (ctrl.last_qp().clone(), ctrl.backend().clone())
 }
 
+/// The parts of agent 2's step, then its whole step, for each back end.
 fn parts(c: &mut Criterion) {
     let setup = PositionSetup::paper_prediction().expect("§4 data");
-    let w = region();
-    let x_hat = DVector::from_vec(vec![1.0, 0.0, -1.0, 0.0]);
     for (name, backend) in backends() {
+        // Owned here (not borrowed) so that the measured closures below and
+        // in `whole_step_parts` capture them exactly as values.
+        let w = region();
+        let x_hat = DVector::from_vec(vec![1.0, 0.0, -1.0, 0.0]);
         let mut ctrl = setup
             .controller_with_backend(CcmpcSettings::default(), backend)
             .expect("controller");
@@ -127,114 +133,158 @@ fn parts(c: &mut Criterion) {
         g.bench_function("cell", |b| {
             b.iter(|| voronoi_cell(black_box(&w), &AGENTS, AGENT))
         });
-        g.bench_function("chebyshev_clarabel", |b| {
-            b.iter(|| chebyshev_centre(black_box(&cell.H_W), &cell.theta))
-        });
-        g.bench_function("chebyshev_fast", |b| {
-            b.iter(|| chebyshev_centre_fast(black_box(&cell.H_W), &cell.theta))
-        });
+        chebyshev_parts(&mut g, &cell);
         let mu_d = DVector::zeros(4);
         g.bench_function("moments_update", |b| {
             b.iter(|| ctrl.advance_moments(black_box(&moments), &mu_d))
         });
-        let dist = ctrl.disturbance().clone();
-        let pred = ctrl.prediction().clone();
-        let rows = PositionRows::new(&pred.G_eps, &pred.G_gamma, setup.plant.model().layout())
-            .expect("rows");
-        g.bench_function("sigma_Xi_certified_blocks", |b| {
-            b.iter(|| {
-                let S = dist.sigma_Xi(black_box(moments.Sigma_eps())).expect("Σ_Ξ");
-                let cert = certify_sigma_Xi(&S).expect("Proposition 2");
-                (cert.min_eigenvalue, rows.covariances(&S).expect("blocks"))
-            })
-        });
-        // The tightening (17), dense and by blocks, from the same Σ_Ξ, μ_Ξ.
-        let Sigma_Xi = dist.sigma_Xi(moments.Sigma_eps()).expect("Σ_Ξ");
-        let mu_Delta = constant_mu_Delta(&ctrl.mu_delta(&mu_d).expect("μ_δ"), 10);
-        let mu_Xi = dist.mu_Xi(moments.mu_eps(), &mu_Delta).expect("μ_Ξ");
-        let alpha = ctrl.alpha();
-        let layout = setup.plant.model().layout();
-        // Dense (17) given M, and with M built from the cell; blocks given
-        // P_l and m_l (derived once per covariance update), and the means
-        // m_l alone (per step).
-        let H = extend_cell(&cell.H_W, layout).expect("H_i");
-        let hc = HorizonCell::new(H, cell.theta.clone(), 10).expect("cell");
-        let M = hc.disturbance_map(&pred.G_eps, &pred.G_gamma).expect("M");
-        g.bench_function("tightening_dense", |b| {
-            b.iter(|| closed_form_bound(black_box(&M), &Sigma_Xi, &mu_Xi, alpha))
-        });
-        g.bench_function("tightening_dense_with_M", |b| {
-            b.iter(|| {
-                let H = extend_cell(black_box(&cell.H_W), layout).expect("H_i");
-                let hc = HorizonCell::new(H, cell.theta.clone(), 10).expect("cell");
-                let M = hc.disturbance_map(&pred.G_eps, &pred.G_gamma).expect("M");
-                closed_form_bound(&M, &Sigma_Xi, &mu_Xi, alpha)
-            })
-        });
-        let P = rows.covariances(&Sigma_Xi).expect("blocks");
-        let means = rows.means(&mu_Xi).expect("means");
-        g.bench_function("tightening_blocks", |b| {
-            b.iter(|| block_bound(black_box(&cell.H_W), &P, &means, alpha))
-        });
-        g.bench_function("position_means", |b| {
-            b.iter(|| rows.means(black_box(&mu_Xi)))
-        });
-        // The assembled QP of this step, then its solve alone.
-        let objective = ObjectivePoint {
-            x0: DVector::from_vec(vec![5.0, 0.0, -5.0, 0.0]),
-            u0: DVector::zeros(2),
-        };
-        let input = input(&x_hat, &cell, &objective, &mu_d, &moments);
-        let (qp, mut solver) = step_qp(&mut ctrl, &input);
-        g.bench_function("qp_solve", |b| b.iter(|| solver.solve(black_box(&qp))));
-        g.bench_function("ccmpc_step", |b| b.iter(|| ctrl.step(black_box(&input))));
-        // The whole step with converged moments: they are a fixed point, so
-        // the covariance cache hits at every step.
-        let mut agent = DeploymentAgent::new(ctrl.clone(), Default::default()).expect("agent");
-        // The moments are reset before every step, their copy made outside
-        // the timing (`iter_batched`): a closed loop advances them in place.
-        g.bench_function("whole_step_converged", |b| {
-            b.iter_batched(
-                || moments.clone(),
-                |m| whole_step(&mut agent, &w, &x_hat, m, &mu_d),
-                BatchSize::SmallInput,
-            )
-        });
-        // The same with the Chebyshev centre by enumeration (`CentreRoute::
-        // Enumeration`, the large-fleet setting): no clarabel call with the
-        // active-set back end, the whole step against `qp_solve`.
-        let policies = AgentPolicies {
-            centre: CentreRoute::Enumeration,
-            ..AgentPolicies::default()
-        };
-        let mut fast_agent = DeploymentAgent::new(ctrl.clone(), policies).expect("agent");
-        g.bench_function("whole_step_converged_enumeration", |b| {
-            b.iter_batched(
-                || moments.clone(),
-                |m| whole_step(&mut fast_agent, &w, &x_hat, m, &mu_d),
-                BatchSize::SmallInput,
-            )
-        });
-        // A new Σ_ε(k−1) at every step (the transient of Proposition 1):
-        // two covariances that differ by a factor 1 + 1e-12, alternated, so
-        // that the cache never hits.
-        let fresh = moments_after(&ctrl, 3);
-        let other = ErrorMoments::new(fresh.Sigma_eps() * (1.0 + 1e-12), fresh.mu_eps().clone())
-            .expect("Σ_ε ≻ 0");
-        let pair = [fresh, other];
-        let mut k = 0usize;
-        g.bench_function("whole_step_new_covariance", |b| {
-            b.iter_batched(
-                || {
-                    k += 1;
-                    pair[k % 2].clone()
-                },
-                |m| whole_step(&mut agent, &w, &x_hat, m, &mu_d),
-                BatchSize::SmallInput,
-            )
-        });
+        tightening_parts(&mut g, &setup, &ctrl, &cell, &moments, &mu_d);
+        qp_parts(&mut g, &mut ctrl, &x_hat, &cell, &moments, &mu_d);
+        whole_step_parts(&mut g, &ctrl, w, x_hat, &moments, mu_d);
         g.finish();
     }
+}
+
+/// The Chebyshev centre of `cell`, by clarabel and by the exact fast route.
+fn chebyshev_parts(g: &mut BenchmarkGroup<'_, WallTime>, cell: &VoronoiCell) {
+    g.bench_function("chebyshev_clarabel", |b| {
+        b.iter(|| chebyshev_centre(black_box(&cell.H_W), &cell.theta))
+    });
+    g.bench_function("chebyshev_fast", |b| {
+        b.iter(|| chebyshev_centre_fast(black_box(&cell.H_W), &cell.theta))
+    });
+}
+
+/// `Σ_Ξ` (15)–(16) with its certificate (Proposition 2), then the
+/// tightening (17) by the dense and the block route.
+fn tightening_parts(
+    g: &mut BenchmarkGroup<'_, WallTime>,
+    setup: &PositionSetup,
+    ctrl: &Ccmpc<SelectedBackend>,
+    cell: &VoronoiCell,
+    moments: &ErrorMoments,
+    mu_d: &DVector<f64>,
+) {
+    let dist = ctrl.disturbance().clone();
+    let pred = ctrl.prediction().clone();
+    let rows =
+        PositionRows::new(&pred.G_eps, &pred.G_gamma, setup.plant.model().layout()).expect("rows");
+    g.bench_function("sigma_Xi_certified_blocks", |b| {
+        b.iter(|| {
+            let S = dist.sigma_Xi(black_box(moments.Sigma_eps())).expect("Σ_Ξ");
+            let cert = certify_sigma_Xi(&S).expect("Proposition 2");
+            (cert.min_eigenvalue, rows.covariances(&S).expect("blocks"))
+        })
+    });
+    // The tightening (17), dense and by blocks, from the same Σ_Ξ, μ_Ξ.
+    let Sigma_Xi = dist.sigma_Xi(moments.Sigma_eps()).expect("Σ_Ξ");
+    let mu_Delta = constant_mu_Delta(&ctrl.mu_delta(mu_d).expect("μ_δ"), 10);
+    let mu_Xi = dist.mu_Xi(moments.mu_eps(), &mu_Delta).expect("μ_Ξ");
+    let alpha = ctrl.alpha();
+    let layout = setup.plant.model().layout();
+    // Dense (17) given M, and with M built from the cell; blocks given
+    // P_l and m_l (derived once per covariance update), and the means
+    // m_l alone (per step).
+    let H = extend_cell(&cell.H_W, layout).expect("H_i");
+    let hc = HorizonCell::new(H, cell.theta.clone(), 10).expect("cell");
+    let M = hc.disturbance_map(&pred.G_eps, &pred.G_gamma).expect("M");
+    g.bench_function("tightening_dense", |b| {
+        b.iter(|| closed_form_bound(black_box(&M), &Sigma_Xi, &mu_Xi, alpha))
+    });
+    g.bench_function("tightening_dense_with_M", |b| {
+        b.iter(|| {
+            let H = extend_cell(black_box(&cell.H_W), layout).expect("H_i");
+            let hc = HorizonCell::new(H, cell.theta.clone(), 10).expect("cell");
+            let M = hc.disturbance_map(&pred.G_eps, &pred.G_gamma).expect("M");
+            closed_form_bound(&M, &Sigma_Xi, &mu_Xi, alpha)
+        })
+    });
+    let P = rows.covariances(&Sigma_Xi).expect("blocks");
+    let means = rows.means(&mu_Xi).expect("means");
+    g.bench_function("tightening_blocks", |b| {
+        b.iter(|| block_bound(black_box(&cell.H_W), &P, &means, alpha))
+    });
+    g.bench_function("position_means", |b| {
+        b.iter(|| rows.means(black_box(&mu_Xi)))
+    });
+}
+
+/// The CCMPC step towards a fixed objective, and the solve alone of its
+/// assembled QP.
+fn qp_parts(
+    g: &mut BenchmarkGroup<'_, WallTime>,
+    ctrl: &mut Ccmpc<SelectedBackend>,
+    x_hat: &DVector<f64>,
+    cell: &VoronoiCell,
+    moments: &ErrorMoments,
+    mu_d: &DVector<f64>,
+) {
+    // The assembled QP of this step, then its solve alone.
+    let objective = ObjectivePoint {
+        x0: DVector::from_vec(vec![5.0, 0.0, -5.0, 0.0]),
+        u0: DVector::zeros(2),
+    };
+    let input = input(x_hat, cell, &objective, mu_d, moments);
+    let (qp, mut solver) = step_qp(ctrl, &input);
+    g.bench_function("qp_solve", |b| b.iter(|| solver.solve(black_box(&qp))));
+    g.bench_function("ccmpc_step", |b| b.iter(|| ctrl.step(black_box(&input))));
+}
+
+/// The whole step of an agent with converged moments (default and
+/// enumeration centre route), then with a new `Σ_ε(k−1)` at every step.
+fn whole_step_parts(
+    g: &mut BenchmarkGroup<'_, WallTime>,
+    ctrl: &Ccmpc<SelectedBackend>,
+    w: ConvexPolygon,
+    x_hat: DVector<f64>,
+    moments: &ErrorMoments,
+    mu_d: DVector<f64>,
+) {
+    // The whole step with converged moments: they are a fixed point, so
+    // the covariance cache hits at every step.
+    let mut agent = DeploymentAgent::new(ctrl.clone(), Default::default()).expect("agent");
+    // The moments are reset before every step, their copy made outside
+    // the timing (`iter_batched`): a closed loop advances them in place.
+    g.bench_function("whole_step_converged", |b| {
+        b.iter_batched(
+            || moments.clone(),
+            |m| whole_step(&mut agent, &w, &x_hat, m, &mu_d),
+            BatchSize::SmallInput,
+        )
+    });
+    // The same with the Chebyshev centre by enumeration (`CentreRoute::
+    // Enumeration`, the large-fleet setting): no clarabel call with the
+    // active-set back end, the whole step against `qp_solve`.
+    let policies = AgentPolicies {
+        centre: CentreRoute::Enumeration,
+        ..AgentPolicies::default()
+    };
+    let mut fast_agent = DeploymentAgent::new(ctrl.clone(), policies).expect("agent");
+    g.bench_function("whole_step_converged_enumeration", |b| {
+        b.iter_batched(
+            || moments.clone(),
+            |m| whole_step(&mut fast_agent, &w, &x_hat, m, &mu_d),
+            BatchSize::SmallInput,
+        )
+    });
+    // A new Σ_ε(k−1) at every step (the transient of Proposition 1):
+    // two covariances that differ by a factor 1 + 1e-12, alternated, so
+    // that the cache never hits.
+    let fresh = moments_after(ctrl, 3);
+    let other = ErrorMoments::new(fresh.Sigma_eps() * (1.0 + 1e-12), fresh.mu_eps().clone())
+        .expect("Σ_ε ≻ 0");
+    let pair = [fresh, other];
+    let mut k = 0usize;
+    g.bench_function("whole_step_new_covariance", |b| {
+        b.iter_batched(
+            || {
+                k += 1;
+                pair[k % 2].clone()
+            },
+            |m| whole_step(&mut agent, &w, &x_hat, m, &mu_d),
+            BatchSize::SmallInput,
+        )
+    });
 }
 
 fn horizons(c: &mut Criterion) {

@@ -33,7 +33,11 @@ use std::process::ExitCode;
 use ccmpc::campaign::{
     run_campaign, summarise_trials, Campaign, CampaignReport, Policy, PolicyGrid, RunOptions,
 };
-use ccmpc::experiment::{error_chain, EXIT_ERROR};
+use ccmpc::experiment::error_chain;
+
+#[path = "common/cli.rs"]
+mod cli;
+use cli::EXIT_ERROR;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use plotters::prelude::*;
 

@@ -35,9 +35,12 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use ccmpc::experiment::{
-    error_chain, load_scenario, quiet_broken_pipe, run_with, ExperimentError, OutputDir, Summary,
-    EXIT_ERROR, EXIT_STOPPED,
+    error_chain, load_scenario, run_with, ExperimentError, OutputDir, Summary,
 };
+
+#[path = "common/cli.rs"]
+mod cli;
+use cli::{quiet_broken_pipe, EXIT_ERROR, EXIT_STOPPED};
 
 #[path = "common/figures.rs"]
 mod figures;

@@ -18,7 +18,7 @@ use ccmpc::experiment::{run, Scenario};
 use ccmpc::geometry::chebyshev::chebyshev_centre_fast;
 use ccmpc::geometry::{chebyshev_centre, ConvexPolygon};
 use ccmpc::nalgebra::{DMatrix, DVector};
-use ccmpc::paper::PositionSetup;
+use ccmpc::setup::PositionSetup;
 use ccmpc::DeploymentAgent;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;

@@ -9,9 +9,9 @@ use crate::common::xi::disturbance_model;
 use crate::common::{lmax, lmin};
 use ccmpc::controller::ControllerError;
 use ccmpc::linalg::{cholesky_certificate, InputError};
-use ccmpc::paper::SetupError;
 use ccmpc::prec::PD_MARGIN_FACTOR;
 use ccmpc::prop2_positive_definite::{certify_sigma_Xi, Prop2Error};
+use ccmpc::setup::SetupError;
 use nalgebra::{DMatrix, DVector};
 
 const EPS: f64 = f64::EPSILON;

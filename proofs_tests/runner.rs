@@ -200,3 +200,20 @@ fn the_error_chain_prints_each_message_once() {
     let chain = error_chain(&err);
     assert_eq!(chain.matches("thrust law undefined").count(), 1, "{chain}");
 }
+
+/// The programs' shared command-line code (`examples/common/cli.rs`).
+#[path = "../examples/common/cli.rs"]
+mod cli;
+
+/// A write to a closed pipe (`four_uav | head -1`) ends a program quietly;
+/// every other write error stays an error, and the exit codes are the
+/// documented ones (1: nothing written, 2: stopped with partial outputs).
+#[test]
+fn a_closed_pipe_ends_quietly_and_other_errors_stay() {
+    use std::io::{Error, ErrorKind};
+    assert!(cli::quiet_broken_pipe(Err(Error::from(ErrorKind::BrokenPipe))).is_ok());
+    let other = cli::quiet_broken_pipe(Err(Error::from(ErrorKind::PermissionDenied)));
+    assert_eq!(other.unwrap_err().kind(), ErrorKind::PermissionDenied);
+    assert!(cli::quiet_broken_pipe(Ok(())).is_ok());
+    assert_eq!((cli::EXIT_ERROR, cli::EXIT_STOPPED), (1, 2));
+}

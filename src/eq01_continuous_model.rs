@@ -10,9 +10,7 @@ use crate::linalg::{check_finite, check_positive, check_shape, check_square, Inp
 use crate::prec::RANK_REL;
 
 /// Where the planar position sits in the state vector (§2.2):
-/// `x = [x, x₁ᵀ, y, x₂ᵀ]ᵀ` with `x₁ ∈ ℝ^{n₁}`, `x₂ ∈ ℝ^{n₂}`, so
-/// `n = n₁ + n₂ + 2`, the abscissa at index `0` and the ordinate at index
-/// `1 + n₁`.
+/// `x = [x, x₁ᵀ, y, x₂ᵀ]ᵀ` with `x₁ ∈ ℝ^{n₁}`, `x₂ ∈ ℝ^{n₂}`.
 ///
 /// # Example
 /// ```
@@ -23,9 +21,9 @@ use crate::prec::RANK_REL;
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 pub struct StateLayout {
-    /// `n₁`: additional states after the abscissa.
+    /// `n₁`: states after the abscissa.
     pub n1: usize,
-    /// `n₂`: additional states after the ordinate.
+    /// `n₂`: states after the ordinate.
     pub n2: usize,
 }
 
@@ -42,13 +40,13 @@ impl StateLayout {
         self.n1 + self.n2 + 2
     }
 
-    /// Index of the abscissa `x` in the state vector (always `0`).
+    /// Index of the abscissa `x`, always `0`.
     #[must_use]
     pub const fn x_index(&self) -> usize {
         0
     }
 
-    /// Index of the ordinate `y` in the state vector, `1 + n₁`.
+    /// Index of the ordinate `y`, `1 + n₁`.
     #[must_use]
     pub const fn y_index(&self) -> usize {
         1 + self.n1
@@ -61,7 +59,7 @@ pub use crate::paper::GRAVITY;
 #[derive(Debug, Clone, PartialEq, Error)]
 #[non_exhaustive]
 pub enum ModelError {
-    /// A matrix or vector is malformed (shape, NaN, symmetry, definiteness).
+    /// A malformed matrix or vector (shape, NaN, symmetry, definiteness).
     #[error(transparent)]
     Input(#[from] InputError),
     /// The pair `(A_C, B_C)` is not controllable (§2.1 assumes it is).
@@ -74,13 +72,13 @@ pub enum ModelError {
         rank: usize,
         /// State dimension.
         n: usize,
-        /// Smallest of its `n` largest singular values (after scaling `A` to unit norm).
+        /// Its `n`-th largest singular value (`A` scaled to unit norm).
         sigma_min: f64,
         /// The rank threshold applied.
         threshold: f64,
     },
-    /// An output pair is not observable: `(A_C, C)` (§2.1) or `(A, C)` after
-    /// discretisation (the paper assumes both).
+    /// `(A_C, C)` (§2.1) or, after discretisation, `(A, C)` is not observable
+    /// (the paper assumes both).
     #[error(
         "{pair} is not observable: the observability matrix has numerical rank {rank}, \
          expected n = {n} (smallest singular value {sigma_min:e} ≤ {threshold:e} = RANK_REL · σ_max)"
@@ -92,12 +90,12 @@ pub enum ModelError {
         rank: usize,
         /// State dimension.
         n: usize,
-        /// Smallest of its `n` largest singular values (after scaling `A` to unit norm).
+        /// Its `n`-th largest singular value (`A` scaled to unit norm).
         sigma_min: f64,
         /// The rank threshold applied.
         threshold: f64,
     },
-    /// The sampling period is not a finite positive number.
+    /// The sampling period is not finite and positive.
     #[error("sampling period T_s = {T_s} is invalid, expected a finite T_s > 0")]
     BadSamplingPeriod {
         /// The value given.
@@ -119,7 +117,7 @@ pub enum ModelError {
     },
 }
 
-/// Checks the sampling period: finite and strictly positive.
+/// Checks that `T_s` is finite and positive.
 pub(crate) fn check_sampling_period(T_s: f64) -> Result<(), ModelError> {
     if T_s.is_finite() && T_s > 0.0 {
         Ok(())
@@ -128,10 +126,9 @@ pub(crate) fn check_sampling_period(T_s: f64) -> Result<(), ModelError> {
     }
 }
 
-/// Numerical rank of the Krylov matrix `[B, Ã B, …, Ã^{n−1} B]` with
-/// `Ã = A / ‖A‖_F` (scaling `A` leaves the Krylov subspace unchanged and
-/// keeps the blocks of comparable size). Returns `(rank, σ_n, threshold)`
-/// where `σ_n` is the `n`-th largest singular value (0 if there are fewer).
+/// Numerical rank of the Krylov matrix `[B, Ã B, …, Ã^{n−1} B]`,
+/// `Ã = A / ‖A‖_F`, as `(rank, σ_n, threshold)`, `σ_n` the `n`-th largest
+/// singular value or 0.
 pub(crate) fn krylov_rank(A: &DMatrix<f64>, B: &DMatrix<f64>) -> (usize, f64, f64) {
     let n = A.nrows();
     let m = B.ncols();
@@ -148,14 +145,10 @@ pub(crate) fn krylov_rank(A: &DMatrix<f64>, B: &DMatrix<f64>) -> (usize, f64, f6
     (rank, sigma_n, threshold)
 }
 
-/// Numerical rank of `M`: the number of its singular values above
-/// `RANK_REL · σ_max`. Returns `(rank, singular values largest first,
-/// threshold)`. The threshold is `≥ 0`, so a zero singular value never
-/// counts (a zero matrix has rank 0). The rank test of the controllability
-/// and observability checks here and of the offset-free extension's
-/// detectability check and steady-state target map. Its callers pass
-/// finite, non-empty matrices (nalgebra's SVD panics on an empty one; a
-/// NaN would sort first and make the rank 0).
+/// Numerical rank of `M`, the number of singular values above
+/// `RANK_REL · σ_max` (a zero matrix has rank 0), as `(rank, singular
+/// values largest first, threshold)`. `M` must be finite and non-empty
+/// (nalgebra's SVD panics on an empty one; a NaN gives rank 0).
 pub(crate) fn numerical_rank(M: &DMatrix<f64>) -> (usize, Vec<f64>, f64) {
     let mut sv: Vec<f64> = M.singular_values().iter().copied().collect();
     sv.sort_by(|a, b| b.total_cmp(a));
@@ -165,7 +158,7 @@ pub(crate) fn numerical_rank(M: &DMatrix<f64>) -> (usize, Vec<f64>, f64) {
     (rank, sv, threshold)
 }
 
-/// Checks that `(A, C)` is observable, naming the pair `pair` in the error.
+/// Checks that `(A, C)` is observable.
 pub(crate) fn check_observable(
     pair: &str,
     A: &DMatrix<f64>,
@@ -186,15 +179,9 @@ pub(crate) fn check_observable(
     }
 }
 
-/// A validated continuous-time LTI agent model (1).
-///
-/// Implements Eq. (1):
-///
-/// $$ \dot x(t) = A\_C x(t) + B\_C u(t) + d(t), \qquad y(t) = C x(t) + \gamma(t), $$
-///
-/// with `A_C ∈ ℝ^{n×n}`, `B_C ∈ ℝ^{n×m}`, `C ∈ ℝ^{p×n}`, `(A_C, B_C)`
-/// controllable and `(A_C, C)` observable (§2.1), and the state ordered as
-/// the [`StateLayout`] says.
+/// A validated continuous-time LTI agent model (1): `A_C ∈ ℝ^{n×n}`,
+/// `B_C ∈ ℝ^{n×m}`, `C ∈ ℝ^{p×n}`, `(A_C, B_C)` controllable and `(A_C, C)`
+/// observable (§2.1), ordered by a [`StateLayout`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct ContinuousModel {
     A_C: DMatrix<f64>,
@@ -206,16 +193,11 @@ pub struct ContinuousModel {
 impl ContinuousModel {
     /// Validates and builds the model (1).
     ///
-    /// Implements Eq. (1). Checks: `A_C` square and of size `layout.n()`,
-    /// `B_C` with `n` rows and `C` with `n` columns, at least one input and
-    /// one output, every entry finite, `(A_C, B_C)` controllable and
-    /// `(A_C, C)` observable (rank of the Krylov matrices, threshold
-    /// [`RANK_REL`]).
-    ///
     /// # Errors
-    /// [`ModelError::Input`] for a shape or a non-finite entry,
-    /// [`ModelError::LayoutMismatch`], [`ModelError::NotControllable`],
-    /// [`ModelError::NotObservable`].
+    /// [`ModelError::Input`] for a shape (at least one input and one output)
+    /// or a non-finite entry, [`ModelError::LayoutMismatch`] unless
+    /// `n = layout.n()`, [`ModelError::NotControllable`],
+    /// [`ModelError::NotObservable`] (Krylov rank, threshold [`RANK_REL`]).
     ///
     /// # Example
     /// ```
@@ -272,9 +254,8 @@ impl ContinuousModel {
         })
     }
 
-    /// A model whose `(A_C, B_C)` is not required to be controllable: the
-    /// augmented model of an extension ([`crate::ext_offset_free`]), whose
-    /// disturbance states no input reaches. Validated by its caller.
+    /// A model whose `(A_C, B_C)` need not be controllable (the augmented
+    /// model of [`crate::ext_offset_free`]); its caller validates it.
     pub(crate) fn uncontrollable(
         A_C: DMatrix<f64>,
         B_C: DMatrix<f64>,
@@ -289,16 +270,15 @@ impl ContinuousModel {
         }
     }
 
-    /// The continuous position subsystem of §4.1 whose zero-order hold is (18).
-    ///
-    /// Per axis a double integrator driven by an attitude angle:
+    /// The continuous position subsystem of §4.1 whose zero-order hold is (18):
+    /// per axis a double integrator driven by an attitude angle,
     ///
     /// $$ A\_C = I\_2 \otimes \begin{bmatrix} 0 & 1 \\\\ 0 & 0 \end{bmatrix}, \quad
     ///    B\_C = \begin{bmatrix} 0 & 0 \\\\ 0 & g \\\\ 0 & 0 \\\\ -g & 0 \end{bmatrix}, \quad
     ///    C = I\_2 \otimes \begin{bmatrix} 1 & 0 \end{bmatrix}, $$
     ///
     /// state `[x, v_x, y, v_y]`, input `[φ, θ]`, layout `(1, 1)`:
-    /// `v̇_x = g θ`, `v̇_y = −g φ`. Pass [`GRAVITY`] for the paper's value.
+    /// `v̇_x = g θ`, `v̇_y = −g φ` (the paper's `g` is [`GRAVITY`]).
     ///
     /// # Errors
     /// [`ModelError::Input`] ([`InputError::OutOfRange`]) unless `g` is

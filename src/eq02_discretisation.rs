@@ -19,11 +19,8 @@ use crate::linalg::{
     check_finite_vec, check_shape, check_vec_len, cholesky_certificate, symmetrize,
 };
 
-/// The sampled agent model (2): `A`, `B`, `C`, the integral `Φ` and `T_s`.
-///
-/// Implements Eq. (2). Built by [`DiscreteModel::from_continuous`] (zero-order
-/// hold of a [`ContinuousModel`]) or [`DiscreteModel::paper_model_18`] (the
-/// closed form printed in §4.1).
+/// The sampled agent model (2): `A`, `B`, `C`, the integral `Φ` and `T_s`,
+/// from [`DiscreteModel::from_continuous`] or [`DiscreteModel::paper_model_18`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct DiscreteModel {
     A: DMatrix<f64>,
@@ -35,18 +32,15 @@ pub struct DiscreteModel {
 }
 
 impl DiscreteModel {
-    /// Zero-order-hold discretisation of the model (1) with period `T_s`.
-    ///
-    /// Implements Eq. (2). One matrix exponential of an augmented matrix
-    /// gives both `A` and `Φ` (Van Loan, 1978, *IEEE TAC* 23(3), Thm. 1):
+    /// Discretises the model (1) by zero-order hold with period `T_s`, `A`
+    /// and `Φ` from one exponential (Van Loan, 1978, *IEEE TAC* 23(3), Thm. 1):
     ///
     /// $$ \exp\left( \begin{bmatrix} A\_C & I\_n \\\\ 0 & 0 \end{bmatrix} T\_s \right)
     ///    = \begin{bmatrix} e^{A\_C T\_s} & \Phi \\\\ 0 & I\_n \end{bmatrix}, \qquad
     ///    \Phi = \int\_0^{T\_s} e^{A\_C \tau} d\tau, \quad B = \Phi B\_C . $$
     ///
-    /// The paper assumes `(A, C)` observable; sampling can destroy the
-    /// observability of `(A_C, C)` (an oscillator sampled at half its
-    /// period), so it is checked here.
+    /// The paper assumes `(A, C)` observable; sampling can lose it, so it is
+    /// checked.
     ///
     /// # Errors
     /// [`ModelError::BadSamplingPeriod`] unless `T_s` is finite and positive;
@@ -86,7 +80,7 @@ impl DiscreteModel {
         })
     }
 
-    /// The printed closed form (18) of §4.1 with `g` = [`GRAVITY`].
+    /// Builds the printed closed form (18) of §4.1 with `g` = [`GRAVITY`],
     ///
     /// $$ A = I\_2 \otimes \begin{bmatrix} 1 & T\_s \\\\ 0 & 1 \end{bmatrix}, \quad
     ///    B = \tfrac12 g T\_s \begin{bmatrix} 0 & 1 \\\\ -1 & 0 \end{bmatrix}
@@ -94,10 +88,9 @@ impl DiscreteModel {
     ///    C = I\_2 \otimes [1 \\; 0], \quad
     ///    \Phi = I\_2 \otimes \begin{bmatrix} T\_s & T\_s^2/2 \\\\ 0 & T\_s \end{bmatrix}. $$
     ///
-    /// Written out entry by entry, not through the matrix exponential, so
-    /// that a test can compare it with [`DiscreteModel::from_continuous`]
-    /// applied to [`ContinuousModel::quadrotor_position`]. `Φ` is the
-    /// per-axis integral `∫₀^{T_s} [[1, τ], [0, 1]] dτ`.
+    /// entry by entry, `Φ` the per-axis `∫₀^{T_s} [[1, τ], [0, 1]] dτ`; equal
+    /// to [`DiscreteModel::from_continuous`] of
+    /// [`ContinuousModel::quadrotor_position`].
     ///
     /// # Errors
     /// [`ModelError::BadSamplingPeriod`] unless `T_s` is finite and positive.
@@ -163,13 +156,13 @@ impl DiscreteModel {
         &self.B
     }
 
-    /// Output matrix `C` (p×n), unchanged by sampling.
+    /// Output matrix `C` (p×n).
     #[must_use]
     pub fn C(&self) -> &DMatrix<f64> {
         &self.C
     }
 
-    /// `Φ = ∫₀^{T_s} e^{A_C τ} dτ` (n×n), so that `B = Φ B_C` and `μ_δ = Φ μ_d`.
+    /// `Φ = ∫₀^{T_s} e^{A_C τ} dτ` (n×n).
     #[must_use]
     pub fn Phi(&self) -> &DMatrix<f64> {
         &self.Phi
@@ -205,10 +198,8 @@ impl DiscreteModel {
         self.C.nrows()
     }
 
-    /// Mean of the sampled disturbance, `μ_δ = Φ μ_d`, for a known `μ_d`
+    /// Computes the sampled disturbance's mean `μ_δ = Φ μ_d` for a known `μ_d`
     /// constant over the sample (Assumption 1, `docs/errata.md#c5`).
-    ///
-    /// $$ \mu\_\delta = \int\_0^{T\_s} e^{A\_C \tau} d\tau \\; \mu\_d $$
     ///
     /// # Errors
     /// [`ModelError::Input`] if `μ_d` does not have `n` finite entries.
@@ -229,24 +220,17 @@ impl DiscreteModel {
     }
 }
 
-/// Covariance of the sampled process noise, by Van Loan's method.
-///
-/// Implements `Σ_δ` of Eq. (2) and Proposition 1's proof:
-///
-/// $$ \Sigma\_\delta = \int\_0^{T\_s} e^{A\_C \tau} \Sigma\_d e^{A\_C^\top \tau} d\tau, $$
-///
-/// from one exponential (Van Loan, 1978, *IEEE TAC* 23(3), Thm. 1(d)):
+/// Computes the covariance `Σ_δ` of the sampled process noise (2) (module
+/// docs), exactly symmetric, from one exponential (Van Loan, 1978, *IEEE TAC*
+/// 23(3), Thm. 1(d)):
 ///
 /// $$ \exp\left( \begin{bmatrix} -A\_C & \Sigma\_d \\\\ 0 & A\_C^\top \end{bmatrix} T\_s \right)
 ///    = \begin{bmatrix} \cdot & F\_{12} \\\\ 0 & F\_{22} \end{bmatrix}, \qquad
 ///    \Sigma\_\delta = F\_{22}^\top F\_{12} . $$
 ///
-/// The result is symmetrised (it is symmetric up to rounding).
-///
 /// # Errors
 /// [`ModelError::BadSamplingPeriod`]; [`ModelError::Input`] if `Σ_d` is not
-/// `n×n`, not finite, not symmetric or not positive definite
-/// (Assumption 1 requires `Σ_d ≻ 0`).
+/// `n×n`, finite, symmetric and `≻ 0` (Assumption 1).
 ///
 /// # Example
 /// ```

@@ -3,21 +3,17 @@
 //! $$ \hat x(k+1) = A \hat x(k) + B u(k) + L \big(y(k) - \hat y(k)\big), \qquad
 //!    \hat y(k) = C \hat x(k), \qquad A\_L = A - L C \text{ stable}. $$
 //!
-//! **Erratum** (`docs/errata.md#e2`): §2.1 writes `L ∈ ℝ^{n×m}`; `L` multiplies
-//! the output error `y − ŷ ∈ ℝ^p`, so `L ∈ ℝ^{n×p}`. The two agree in §4
-//! only because `m = p = 2`. This crate checks `L` against `n×p`.
+//! **Erratum** (`docs/errata.md#e2`): `L ∈ ℝ^{n×p}`, as it multiplies
+//! `y − ŷ ∈ ℝ^p`, not §2.1's `ℝ^{n×m}` (equal in §4, `m = p = 2`).
 //!
-//! **Choice of gain** (`docs/errata.md#c3`): §4.2 says `L` is "a linear
-//! quadratic estimator" with weights `Q`, `R`. Because `L` multiplies the
-//! innovation in the *predictor* form (3), the matching gain is the
-//! steady-state Kalman predictor gain
+//! **Choice of gain** (`docs/errata.md#c3`): §4.2's "linear quadratic
+//! estimator" in the *predictor* form (3) is the Kalman predictor gain
 //!
 //! $$ L = A P C^\top (C P C^\top + R)^{-1}, \qquad
 //!    P = A P A^\top - A P C^\top (C P C^\top + R)^{-1} C P A^\top + Q, $$
 //!
-//! `P` the stabilising DARE solution. MATLAB's `dlqe` returns the *filter*
-//! gain `M = P Cᵀ (C P Cᵀ + R)⁻¹` of the measurement update; the predictor
-//! gain is `L = A M`; putting `M` in (3) would give a different observer.
+//! `P` the stabilising DARE solution: `L = A M`, not MATLAB's `dlqe` *filter*
+//! gain `M = P Cᵀ (C P Cᵀ + R)⁻¹`.
 
 use nalgebra::{DMatrix, DVector};
 use thiserror::Error;
@@ -28,14 +24,11 @@ use crate::linalg::InputError;
 use crate::linalg::{check_finite, check_finite_vec, check_shape, check_vec_len, spectral_radius};
 use crate::prec::STABILITY_MARGIN;
 
-/// `next ← Σ_t M_t v_t` over the terms `(M_t, v_t)` (each `M_t` with `N`
-/// rows), in the order of nalgebra's `gemv` applied term after term (`next
-/// ← M₁ v₁`, then `next ← M_t v_t + next`): entry `i` is the sum of
-/// `M_t[i, j] v_t[j]` over the terms and their columns in turn, added from
-/// the first, so the bits are `gemv`'s. The sum starts from `−0`, the exact
-/// identity of `+` (`−0 + x = x` for every `x`, `+0` included), where
-/// `gemv` starts from the first product.
+/// `next ← Σ_t M_t v_t` (each `M_t` with `N` rows), bit-identical to
+/// nalgebra's `gemv` applied term after term.
 fn affine_sum<const N: usize>(next: &mut [f64], terms: [(&DMatrix<f64>, &DVector<f64>); 3]) {
+    // Added in gemv's order; −0 is the exact identity of `+` (gemv starts
+    // from the first product).
     let mut sum = [-0.0_f64; N];
     for (matrix, vector) in terms {
         for (column, &v) in matrix.as_slice().chunks_exact(N).zip(vector.as_slice()) {
@@ -48,8 +41,7 @@ fn affine_sum<const N: usize>(next: &mut [f64], terms: [(&DMatrix<f64>, &DVector
     next.copy_from_slice(&sum);
 }
 
-/// Weights of the linear quadratic estimator (§4.2): process weight `Q`
-/// (n×n, `⪰ 0`) and measurement weight `R` (p×p, `≻ 0`).
+/// Weights of the linear quadratic estimator (§4.2).
 #[derive(Debug, Clone, PartialEq)]
 pub struct LqeWeights {
     /// Process-noise weight `Q ∈ ℝ^{n×n}`, symmetric `⪰ 0`.
@@ -59,8 +51,8 @@ pub struct LqeWeights {
 }
 
 impl LqeWeights {
-    /// The weights of the prediction model's observer in §4.2:
-    /// `Q = 100 I₄`, `R = I₂` (used with (18) at `T_s = 0.2 s`).
+    /// The prediction model's observer weights of §4.2, `Q = 100 I₄`,
+    /// `R = I₂` (with (18) at `T_s = 0.2 s`).
     #[must_use]
     pub fn paper_prediction() -> Self {
         Self {
@@ -69,8 +61,8 @@ impl LqeWeights {
         }
     }
 
-    /// The weights of the fast observer of Fig. 1 in §4.2:
-    /// `Q = 10 I₄`, `R = I₂` (used with (18) at `T_s = 1 ms`).
+    /// The fast observer weights of Fig. 1, §4.2, `Q = 10 I₄`, `R = I₂`
+    /// (with (18) at `T_s = 1 ms`).
     #[must_use]
     pub fn paper_fast_observer() -> Self {
         Self {
@@ -84,10 +76,10 @@ impl LqeWeights {
 #[derive(Debug, Clone, PartialEq, Error)]
 #[non_exhaustive]
 pub enum ObserverError {
-    /// A matrix or vector is malformed (shape, NaN).
+    /// A malformed matrix or vector (shape, NaN).
     #[error(transparent)]
     Input(#[from] InputError),
-    /// The Riccati equation for the LQE gain could not be solved.
+    /// The LQE gain's Riccati equation could not be solved.
     #[error("LQE Riccati equation: {0}")]
     Riccati(#[from] DareError),
     /// The observer is not stable: `ρ(A − L C) ≥` [`STABILITY_MARGIN`].
@@ -100,9 +92,7 @@ pub enum ObserverError {
     },
 }
 
-/// A stable Luenberger predictor (3): the gain `L ∈ ℝ^{n×p}`, `A_L = A − L C`
-/// and its spectral radius, the sampling time `T_s` of the model it was
-/// designed for, and the Riccati solution when `L` is an LQE gain.
+/// A stable Luenberger predictor (3) for one model and sampling time `T_s`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Observer {
     L: DMatrix<f64>,
@@ -113,18 +103,14 @@ pub struct Observer {
 }
 
 impl Observer {
-    /// The steady-state Kalman predictor (linear quadratic estimator) of §4.2.
-    ///
-    /// Implements the gain of Eq. (3): `L = A P Cᵀ (C P Cᵀ + R)⁻¹` with `P`
-    /// the stabilising solution of the filter DARE
-    /// ([`solve_filter_dare`]); see the module docs for why this is the
-    /// predictor gain and not MATLAB's `dlqe` output `M` (`L = A M`).
+    /// Builds the steady-state Kalman predictor (linear quadratic estimator)
+    /// of §4.2 (module docs; [`solve_filter_dare`]).
     ///
     /// # Errors
     /// [`ObserverError::Input`] if `Q` is not `n×n` or `R` not `p×p`;
     /// [`ObserverError::Riccati`] if the DARE has no accepted stabilising
-    /// solution; [`ObserverError::Unstable`] (not expected once the DARE
-    /// solver has accepted `P`).
+    /// solution; [`ObserverError::Unstable`] (not expected once `P` is
+    /// accepted).
     ///
     /// # Example
     /// ```
@@ -150,11 +136,8 @@ impl Observer {
         Ok(obs)
     }
 
-    /// An observer (3) with a given gain `L ∈ ℝ^{n×p}`.
-    ///
-    /// Computes `A_L = A − L C` and checks that it is stable,
-    /// `ρ(A_L) <` [`STABILITY_MARGIN`]; records `model`'s sampling time
-    /// ([`Observer::T_s`]).
+    /// Builds an observer (3) from a gain `L ∈ ℝ^{n×p}`, requiring
+    /// `ρ(A_L) <` [`STABILITY_MARGIN`].
     ///
     /// # Errors
     /// [`ObserverError::Input`] if `L` is not `n×p` (`docs/errata.md#e2`) or not
@@ -209,7 +192,7 @@ impl Observer {
     }
 
     /// The sampling time `T_s` of the model the observer was designed for
-    /// (its `A_L = A − L C` holds for that model's `A`, `C` only).
+    /// (`A_L` holds for that model only).
     ///
     /// # Example
     /// ```
@@ -230,24 +213,22 @@ impl Observer {
         self.riccati.as_ref()
     }
 
-    /// Checks that `model` has the observer's dimensions (`L` is `n×p`).
+    /// Checks that `model` has the observer's dimensions.
     pub(crate) fn check_model(&self, model: &DiscreteModel) -> Result<(), InputError> {
         check_shape("L", &self.L, model.n(), model.p())
     }
 
-    /// One step of the predictor (3).
-    ///
-    /// Implements Eq. (3):
+    /// Computes one step of the predictor (3),
     ///
     /// $$ \hat x(k+1) = A \hat x(k) + B u(k) + L \big(y(k) - C \hat x(k)\big)
     ///    = A\_L \hat x(k) + B u(k) + L y(k), $$
     ///
-    /// evaluated in the second form (one allocation).
+    /// in the second form.
     ///
     /// # Errors
     /// [`ObserverError::Input`] if `model` does not have the observer's
-    /// dimensions or a vector has the wrong length or a non-finite entry,
-    /// or if finite inputs give a non-finite estimate (an overflow).
+    /// dimensions, a vector has the wrong length or a non-finite entry, or
+    /// the estimate overflows.
     ///
     /// # Example
     /// ```
@@ -273,11 +254,8 @@ impl Observer {
         Ok(next)
     }
 
-    /// [`Observer::predict`] (with `μ_δ` added when given, as
-    /// [`Observer::predict_feedforward`]) into `next`, which must have `n`
-    /// entries: no allocation, for the simulation's 1 ms loop. The same
-    /// checks and the same arithmetic (`next ← A_L x̂`, then `+ B u`, `+ L y`,
-    /// `+ μ_δ`), so the same bits.
+    /// [`Observer::predict`] (or [`Observer::predict_feedforward`] with
+    /// `mu_delta`) into `next` (`n` entries), without allocating; same bits.
     pub(crate) fn predict_into(
         &self,
         model: &DiscreteModel,
@@ -296,10 +274,8 @@ impl Observer {
         }
         check_vec_len("next", next, model.n())?;
         let terms = [(&self.A_L, x_hat), (model.B(), u), (&self.L, y)];
-        // The state sizes of the simulation's observers (the paper's 4,
-        // 6 with the offset-free extension's disturbance states) on
-        // fixed-size arrays: a tenth of the §4.4 run was this step on
-        // nalgebra's dynamic `gemv` (docs/performance.md).
+        // The simulation's state sizes (4; 6 with disturbance states) on
+        // fixed-size arrays (docs/performance.md).
         match model.n() {
             4 => affine_sum::<4>(next.as_mut_slice(), terms),
             6 => affine_sum::<6>(next.as_mut_slice(), terms),
@@ -312,11 +288,8 @@ impl Observer {
         if let Some(mu) = mu_delta {
             *next += mu;
         }
-        // Every entry of every input is multiplied into the sum (a zero
-        // weight times a NaN or an infinity is a NaN), so a finite result
-        // has finite inputs: the inputs are checked only when it is not,
-        // to name the one at fault (3.5 % of the §4.4 run's instructions
-        // otherwise, callgrind).
+        // Every input entry enters the sum (0 · NaN = NaN), so a finite
+        // result has finite inputs: check them only to name the culprit.
         if next.as_slice().iter().all(|v| v.is_finite()) {
             return Ok(());
         }
@@ -330,10 +303,11 @@ impl Observer {
         Ok(())
     }
 
+    /// Computes one predictor step with the known mean `μ_δ = Φ μ_d` added,
+    /// `x̂(k+1) = A_L x̂ + B u + L y + μ_δ` (`δ − μ_δ` then has mean 0).
+    ///
     /// Extension beyond the paper (`crate::ext_offset_free`, policy
-    /// `feedforward`): the predictor with the known disturbance mean
-    /// `μ_δ = Φ μ_d` added, `x̂(k+1) = A_L x̂ + B u + L y + μ_δ`, so that the
-    /// error's disturbance `δ − μ_δ` has mean 0.
+    /// `feedforward`).
     ///
     /// # Errors
     /// As [`Observer::predict`], and [`ObserverError::Input`] if `mu_delta`
@@ -478,12 +452,10 @@ mod tests {
 
     #[test]
     fn the_fixed_size_sum_is_gemvs_to_the_bit() {
-        // The fixed-size paths (n = 4, 6) against nalgebra's gemv on
-        // seeded random data of mixed magnitudes, where a different order
-        // of the additions would change the last bits, and the generic
-        // path (n = 5) with it; then sums of signed zeros: all products
-        // −0 must give −0 (gemv starts from the first product), all +0
-        // must give +0.
+        // The fixed-size paths (n = 4, 6) against gemv on seeded data of
+        // mixed magnitudes (the order of additions shows in the last bits),
+        // and the generic path (n = 5); then signed zeros: all −0 give −0,
+        // all +0 give +0.
         use rand::{Rng, SeedableRng};
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
         let mut draw = |r: usize, c: usize| {

@@ -1,4 +1,4 @@
-//! Eq. (4): the estimation-error dynamics `ε(k+1) = A_L ε(k) + δ(k) − L γ(k)`.
+//! Eq. (4): the estimation-error dynamics.
 //!
 //! $$ \varepsilon(k+1) = A\_L \varepsilon(k) + \delta(k) - L \gamma(k), \qquad
 //!    \varepsilon(k) = x(k) - \hat x(k), \quad A\_L = A - L C, $$
@@ -10,10 +10,7 @@ use nalgebra::DVector;
 use crate::eq03_observer::{Observer, ObserverError};
 use crate::linalg::{check_finite_vec, check_vec_len};
 
-/// One step of the estimation-error dynamics.
-///
-/// Implements Eq. (4): `ε(k+1) = A_L ε(k) + δ(k) − L γ(k)`, with `δ(k)` the
-/// sampled process noise and `γ(k)` the measurement noise (one allocation).
+/// Computes one step of the estimation-error dynamics (4).
 ///
 /// # Errors
 /// [`ObserverError::Input`] if `ε` or `δ` does not have `n` entries, `γ`

@@ -10,11 +10,7 @@ use crate::eq02_discretisation::DiscreteModel;
 use crate::eq03_observer::{Observer, ObserverError};
 use crate::linalg::{check_finite_vec, check_vec_len};
 
-/// One step of the estimate dynamics in terms of the estimation error.
-///
-/// Implements Eq. (5):
-///
-/// $$ \hat x(k+1) = A \hat x(k) + B u(k) + L \big(C \varepsilon(k) + \gamma(k)\big). $$
+/// Computes one step of the estimate dynamics (5) from the estimation error.
 ///
 /// # Errors
 /// [`ObserverError::Input`] if `model` does not have the observer's
@@ -61,13 +57,14 @@ pub fn estimate_step(
     Ok(next)
 }
 
-/// Extension beyond the paper (`crate::ext_offset_free`, policies
-/// `feedforward` and `estimated`): (5) of the observer that adds the known
-/// mean `μ_δ` to its prediction,
-/// `x̂(k+1) = A x̂ + B u + μ_δ + L (y − C x̂)`:
+/// Computes one step of (5) for the observer that adds the known mean `μ_δ`
+/// ([`Observer::predict_feedforward`]):
 ///
 /// $$ \hat x\_i(k+1) = A \hat x\_i(k) + B u\_i(k) + L C \varepsilon\_i(k) +
 ///    L \gamma\_i(k) + \mu\_\delta . $$
+///
+/// Extension beyond the paper (`crate::ext_offset_free`, policies
+/// `feedforward` and `estimated`).
 ///
 /// # Errors
 /// As [`estimate_step`], and [`ObserverError::Input`] if `mu_delta` has not

@@ -9,19 +9,11 @@
 //! $$ n\_{ij}^\top x \le n\_{ij}^\top \tfrac{x\_i^r + x\_j^r}{2}, \qquad
 //!    n\_{ij} = \frac{x\_j^r - x\_i^r}{\\|x\_j^r - x\_i^r\\|\_2}, $$
 //!
-//! so `V_i` is `W` clipped by the `N − 1` bisectors of agent `i`:
-//! [`voronoi_cell`] does exactly that in `O(N · s)` for a cell of `s`
-//! sides. [`voronoi_cells`] computes all cells, clipping each only by its
-//! Delaunay neighbours (the `spade` crate): the agents whose bisector can
-//! bound the cell are exactly the Voronoi neighbours, which are the
-//! Delaunay neighbours, so the two routes give the same cells.
-//!
-//! Rows of `H_{i,W}` have unit norm, come one per edge of the cell in
-//! counter-clockwise order, and each supports an edge of positive length:
-//! redundant bisectors and redundant facets of `W` do not appear. When a
-//! bisector coincides with a facet of `W` or with another bisector, the row
-//! that clipped first keeps the facet: facets of `W` first, then
-//! neighbours in increasing index.
+//! so `V_i` is `W` clipped by agent `i`'s `N − 1` bisectors
+//! ([`voronoi_cell`]); [`voronoi_cells`] clips by the Delaunay (= Voronoi)
+//! neighbours only, with the same cells. Rows of `H_{i,W}` have unit norm,
+//! one per edge, counter-clockwise, none redundant; of coinciding lines the
+//! first to clip keeps the facet (facets of `W`, then neighbours by index).
 
 use nalgebra::{DMatrix, DVector};
 use spade::{DelaunayTriangulation, Point2, Triangulation};
@@ -42,8 +34,7 @@ pub use ties::{voronoi_partition, Partition, TieGroup};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 #[non_exhaustive]
 pub enum FacetSource {
-    /// Edge `edge` of the region `W` (its index in
-    /// [`ConvexPolygon::vertices`] order).
+    /// Edge `edge` of the region `W`.
     Region {
         /// The edge of `W`.
         edge: usize,
@@ -53,9 +44,9 @@ pub enum FacetSource {
         /// The neighbouring agent.
         agent: usize,
     },
-    /// A cut between the cell's agent and agent `agent`, whose generators
-    /// coincide: the tie-break rule of [`voronoi_partition`] (beyond the
-    /// paper; `docs/robustness.md#coincident-generators`).
+    /// A tie-break cut of [`voronoi_partition`] between agents whose
+    /// generators coincide (beyond the paper;
+    /// `docs/robustness.md#coincident-generators`).
     Tie {
         /// The agent on the other side of the cut.
         agent: usize,
@@ -64,8 +55,8 @@ pub enum FacetSource {
 
 /// The Voronoi cell `V_i` of eq. (6), in both representations.
 ///
-/// Row `k` of `H_W`/`theta`, `sources[k]` and edge `k` of `polygon` (from
-/// vertex `k` to vertex `k + 1`) describe the same facet.
+/// Row `k` of `H_W`/`theta`, `sources[k]` and edge `k` of `polygon` are one
+/// facet.
 #[derive(Debug, Clone, PartialEq)]
 pub struct VoronoiCell {
     /// The agent `i` whose cell this is.
@@ -76,16 +67,15 @@ pub struct VoronoiCell {
     pub theta: DVector<f64>,
     /// The origin of each row.
     pub sources: Vec<FacetSource>,
-    /// The cell as a polygon (vertices counter-clockwise).
+    /// The cell as a polygon.
     pub polygon: ConvexPolygon,
 }
 
 impl VoronoiCell {
-    /// The extended cell `H_i ∈ ℝ^{s×n}` of §2.2 for the state layout
+    /// Builds the extended cell `H_i ∈ ℝ^{s×n}` of §2.2 for the state layout
     /// `(n₁, n₂)`: `H_{i,W}` with `n₁` zero columns after its first column
     /// and `n₂` after its second, so that `H_i x ≤ θ_i` is the cell
-    /// constraint on the state. Delegates to [`extend_cell`], the one
-    /// implementation shared with the constraint (12).
+    /// constraint on the state ([`extend_cell`], shared with (12)).
     ///
     /// # Errors
     /// None in practice ([`GeometryError::Input`] if `H_W` were not `s × 2`).
@@ -123,8 +113,8 @@ impl VoronoiCell {
         self.polygon.vertices()
     }
 
-    /// The agents whose bisector (or, for tied generators, whose tie-break
-    /// cut, [`FacetSource::Tie`]) is a facet of the cell, in facet order.
+    /// The agents whose bisector or tie-break cut ([`FacetSource::Tie`]) is a
+    /// facet of the cell, in facet order.
     pub fn neighbours(&self) -> impl Iterator<Item = usize> + '_ {
         self.sources.iter().filter_map(|s| match s {
             FacetSource::Neighbour { agent } | FacetSource::Tie { agent } => Some(*agent),
@@ -132,8 +122,8 @@ impl VoronoiCell {
         })
     }
 
-    /// The Chebyshev centre of the cell, the target of §2.2, by
-    /// [`chebyshev_centre`] on `(H_W, theta)`.
+    /// Computes the cell's Chebyshev centre, the target of §2.2
+    /// ([`chebyshev_centre`]).
     ///
     /// # Errors
     /// As [`chebyshev_centre`].
@@ -142,7 +132,7 @@ impl VoronoiCell {
     }
 }
 
-/// The label each edge carries through clipping: its source and its row.
+/// An edge's label through clipping: its source and row.
 #[derive(Clone, Copy)]
 struct Facet {
     source: FacetSource,
@@ -150,8 +140,7 @@ struct Facet {
     theta: f64,
 }
 
-/// Reusable buffers for clipping, so that computing many cells allocates
-/// only for the results.
+/// Reusable clipping buffers.
 struct Workspace {
     v: Vec<[f64; 2]>,
     l: Vec<Facet>,
@@ -210,8 +199,7 @@ fn check_inside(
     Ok(())
 }
 
-/// Every position finite and inside `W` (the checks of the all-cells
-/// routes).
+/// Every position finite and inside `W`.
 fn check_all_inside(region: &ConvexPolygon, positions: &[[f64; 2]]) -> Result<(), GeometryError> {
     check_positions(positions)?;
     (0..positions.len()).try_for_each(|k| check_inside(region, positions, k))
@@ -233,8 +221,7 @@ fn coincident(
     })
 }
 
-/// Clips `W` by the bisectors of agent `i` with the agents `others`
-/// (validated by the caller), in the order given.
+/// Clips `W` by agent `i`'s bisectors with `others` (validated), in order.
 fn clip_cell(
     region: &ConvexPolygon,
     positions: &[[f64; 2]],
@@ -278,8 +265,8 @@ fn clip_cell(
     finish_cell(i, &ws.v, &ws.l, scale)
 }
 
-/// The cell of agent `i` from its clipped vertices and facet labels, or
-/// [`GeometryError::ZeroAreaCell`] if it is (numerically) empty.
+/// Agent `i`'s cell from its clipped vertices and labels, or
+/// [`GeometryError::ZeroAreaCell`].
 fn finish_cell(
     i: usize,
     v: &[[f64; 2]],
@@ -317,21 +304,19 @@ fn finish_cell(
     })
 }
 
-/// The Voronoi cell of agent `i` (eq. 6) by direct clipping of `W` with
-/// the `N − 1` bisectors, in `O(N · s)`.
+/// Computes the Voronoi cell of agent `i` by clipping `W` with the `N − 1`
+/// bisectors, in `O(N · s)`.
 ///
 /// Implements eq. (6): `V_i = W ∩ ⋂_{j≠i} {x : n_ijᵀ x ≤ n_ijᵀ (x_i + x_j)/2}`.
 /// Only agent `i` must lie in `W` (within [`GEOM_CONTAINS_REL`] · scale of
-/// `W`; an agent on the boundary is inside); the others may be anywhere, as
-/// in a decentralised setting where agent `i` computes its own cell.
+/// `W`; the boundary is inside); the others may be anywhere.
 ///
 /// # Errors
 /// [`GeometryError::NoAgents`], [`GeometryError::AgentIndex`],
-/// [`GeometryError::Input`] for a non-finite position (named
-/// `positions[k, c]`), [`GeometryError::AgentOutsideRegion`] if agent `i`
-/// is outside `W`, [`GeometryError::CoincidentAgents`] naming `i` and the
-/// first agent within [`GEOM_COINCIDENT_REL`] · scale of it,
-/// [`GeometryError::ZeroAreaCell`] if the cell is (numerically) empty.
+/// [`GeometryError::Input`] (a non-finite `positions[k, c]`),
+/// [`GeometryError::AgentOutsideRegion`] (agent `i`),
+/// [`GeometryError::CoincidentAgents`] (`i` and the first agent within
+/// [`GEOM_COINCIDENT_REL`] · scale), [`GeometryError::ZeroAreaCell`].
 ///
 /// # Example
 /// ```
@@ -374,16 +359,13 @@ pub fn voronoi_cell(
     )
 }
 
-/// The Delaunay neighbours of every agent (sorted, without repeats), from
-/// spade's triangulation of the positions. For collinear agents these are
-/// the adjacent agents along the line; for one agent, none.
+/// Computes the Delaunay neighbours of every agent (sorted, no repeats) by
+/// spade: for collinear agents, the adjacent ones; for one agent, none.
 ///
 /// # Errors
-/// [`GeometryError::NoAgents`], [`GeometryError::Input`] for a non-finite
-/// position, [`GeometryError::CoincidentAgents`] for two agents at exactly
-/// the same position (spade keeps one vertex for both),
-/// [`GeometryError::Delaunay`] if spade refuses a coordinate (beyond about
-/// `3e60` in magnitude).
+/// [`GeometryError::NoAgents`], [`GeometryError::Input`] (a non-finite
+/// position), [`GeometryError::CoincidentAgents`] (exactly equal positions),
+/// [`GeometryError::Delaunay`] (a coordinate beyond about `3e60`).
 ///
 /// # Example
 /// ```
@@ -408,11 +390,8 @@ pub fn delaunay_neighbours(positions: &[[f64; 2]]) -> Result<Vec<Vec<usize>>, Ge
 /// The Delaunay neighbour lists and the exact repeats `(first, k)`.
 type Triangulated = (Vec<Vec<usize>>, Vec<(usize, usize)>);
 
-/// Spade's triangulation of the (checked, finite) positions: the Delaunay
-/// neighbours of every agent (sorted, without repeats), and the pairs
-/// `(first, k)` of an agent `k` at exactly the position of an earlier
-/// agent `first` (spade keeps one vertex for both, so `k` has no
-/// neighbours of its own).
+/// Spade's triangulation: the neighbour lists, and the pairs `(first, k)` of
+/// an agent `k` exactly at an earlier `first` (`k` gets no neighbours).
 fn triangulate(positions: &[[f64; 2]]) -> Result<Triangulated, GeometryError> {
     let mut dt: DelaunayTriangulation<Point2<f64>> = DelaunayTriangulation::new();
     let mut owner = Vec::with_capacity(positions.len());
@@ -445,9 +424,7 @@ fn triangulate(positions: &[[f64; 2]]) -> Result<Triangulated, GeometryError> {
     Ok((nb, duplicates))
 }
 
-/// The checks shared by [`voronoi_cells`] and [`voronoi_cells_par`] (every
-/// agent inside `W`, no two Delaunay neighbours at one point), then the
-/// Delaunay neighbour lists.
+/// The checks of [`voronoi_cells`], then the neighbour lists.
 fn checked_neighbours(
     region: &ConvexPolygon,
     positions: &[[f64; 2]],
@@ -468,20 +445,15 @@ fn checked_neighbours(
     Ok(nb)
 }
 
-/// All Voronoi cells, each clipped only by its Delaunay neighbours
-/// ([`delaunay_neighbours`]): `O(N log N)` for the triangulation and
-/// `O(s²)` per cell of `s` sides.
+/// Computes all Voronoi cells, each clipped by its Delaunay neighbours only
+/// (`O(N log N)`, then `O(s²)` per cell).
 ///
-/// Gives the same cells as [`voronoi_cell`] for each agent (same rows, same
-/// sources, vertices equal to rounding), since a bisector bounds a cell
-/// only if the two agents are Voronoi, hence Delaunay, neighbours. Every
-/// agent must lie in `W`.
+/// The cells of [`voronoi_cell`] (same rows and sources, vertices to
+/// rounding). Every agent must lie in `W`.
 ///
 /// # Errors
-/// As [`voronoi_cell`] for every agent, and as [`delaunay_neighbours`].
-/// Coincident agents are found among Delaunay neighbours (the nearest
-/// other agent of each agent is one of them), so the first pair reported
-/// may differ from the direct route's.
+/// As [`voronoi_cell`] for every agent, and [`delaunay_neighbours`]; the
+/// coincident pair reported may differ from the direct route's.
 ///
 /// # Example
 /// ```
@@ -504,15 +476,10 @@ pub fn voronoi_cells(
         .collect()
 }
 
-/// All Voronoi cells as [`voronoi_cells`] computes them (Delaunay
-/// neighbours), the cells clipped in parallel with rayon, one workspace
-/// per worker.
+/// Computes the cells of [`voronoi_cells`], clipped in parallel (rayon).
 ///
-/// The triangulation and the checks are those of [`voronoi_cells`] and run
-/// first, sequentially; each cell is then an independent `O(s²)` clip, so
-/// the result (and its order, agent by agent) is the same as
-/// [`voronoi_cells`]'s, and so is the error: the first failing agent in
-/// index order.
+/// The result, its order and the error (the first failing agent in index
+/// order) are those of [`voronoi_cells`].
 ///
 /// # Errors
 /// As [`voronoi_cells`].
@@ -533,8 +500,7 @@ pub fn voronoi_cells_par(
     clip_all_par(region, positions, &nb)
 }
 
-/// Every agent's cell clipped by its neighbours `nb[i]`, in parallel, one
-/// workspace per worker; the first failing agent in index order.
+/// Every agent's cell clipped by `nb[i]`, in parallel.
 fn clip_all_par(
     region: &ConvexPolygon,
     positions: &[[f64; 2]],
@@ -560,8 +526,8 @@ fn clip_all_par(
     cells.into_iter().collect()
 }
 
-/// All Voronoi cells by the direct route, [`voronoi_cell`] for each agent
-/// (`O(N²)` in all): the reference [`voronoi_cells`] is tested against.
+/// Computes all Voronoi cells by [`voronoi_cell`] (`O(N²)`): the reference
+/// [`voronoi_cells`] is tested against.
 ///
 /// # Errors
 /// As [`voronoi_cell`], for the first agent that fails.

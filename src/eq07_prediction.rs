@@ -3,11 +3,9 @@
 //! $$ \hat X\_i(k) = F \hat x\_i(k) + G\_u U\_i(k) + G\_\varepsilon E\_i(k) +
 //!    G\_\gamma \Gamma\_i(k) $$
 //!
-//! with `X̂(k) = [x̂(k+1); …; x̂(k+N_p)]` and `U, E, Γ` stacked from time `k`:
-//! `E(k) = [ε(k); …; ε(k+N_p−1)]` (`docs/errata.md#c2`). It is (5),
-//! `x̂(k+1) = A x̂(k) + B u(k) + L C ε(k) + L γ(k)`, unrolled `N_p` times, so
-//! `F = [A; …; A^{N_p}]`, and `G_u`, `G_ε`, `G_γ` are the Toeplitz matrix (9)
-//! with `B`, `L C` and `L` in the place of `B`.
+//! with `X̂(k) = [x̂(k+1); …; x̂(k+N_p)]` and `U, E, Γ` stacked from `k`,
+//! `E(k) = [ε(k); …; ε(k+N_p−1)]` (`docs/errata.md#c2`): (5) unrolled `N_p`
+//! times.
 
 use nalgebra::{DMatrix, DVector};
 
@@ -30,10 +28,8 @@ pub struct EstimatePrediction {
 }
 
 impl EstimatePrediction {
-    /// Builds (7) from the discrete model `(A, B, C)` and the observer gain
-    /// `L ∈ ℝ^{n×p}` (the paper's `ℝ^{n×m}` is a typo, `docs/errata.md#e2`).
-    ///
-    /// Implements Eq. (7) with the blocks of Eq. (9).
+    /// Builds (7) from `(A, B, C)` and the gain `L ∈ ℝ^{n×p}`
+    /// (`docs/errata.md#e2`).
     ///
     /// # Errors
     /// [`InputError`] on inconsistent dimensions, non-finite entries or
@@ -74,7 +70,7 @@ impl EstimatePrediction {
         self.F.ncols()
     }
 
-    /// `X̂(k) = F x̂(k) + G_u U + G_ε E + G_γ Γ`, Eq. (7).
+    /// Computes the prediction `X̂(k)` of Eq. (7).
     ///
     /// # Errors
     /// [`InputError::Shape`] if a vector has the wrong length.
@@ -93,16 +89,16 @@ impl EstimatePrediction {
     }
 }
 
-/// Extension beyond the paper (`crate::ext_offset_free`, policies
-/// `feedforward` and `estimated`): `G_δ`, the Toeplitz matrix (9) of
-/// `(A, I_n)` (`n N_p × n N_p`), with which the stacked prediction (7) of
-/// the estimate dynamics with the mean in the observer,
-/// `x̂(k+1) = A x̂ + B u + L C ε + L γ + μ_δ`
-/// ([`crate::eq05_estimate_dynamics::estimate_step_feedforward`]), becomes
+/// Builds `G_δ`, the Toeplitz matrix (9) of `(A, I_n)`, which adds the mean
+/// `μ_δ` of [`crate::eq05_estimate_dynamics::estimate_step_feedforward`] to
+/// (7):
 ///
 /// $$ \hat X\_i(k) = F \hat x\_i(k) + G\_u U\_i(k) + G\_\varepsilon E\_i(k) +
 ///    G\_\gamma \Gamma\_i(k) + G\_\delta M\_\Delta, \qquad
 ///    M\_\Delta = \mathbf 1\_{N\_p} \otimes \mu\_\delta . $$
+///
+/// Extension beyond the paper (`crate::ext_offset_free`, policies
+/// `feedforward` and `estimated`).
 ///
 /// # Errors
 /// [`InputError`] if `A` is not square and finite, or `N_p = 0`.

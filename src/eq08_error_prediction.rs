@@ -3,12 +3,8 @@
 //! $$ E\_i(k+1) = F\_\varepsilon \varepsilon\_i(k) + G\_\delta^\varepsilon \Delta\_i(k) -
 //!    G\_\gamma^\varepsilon \Gamma\_i(k) $$
 //!
-//! It is (4), `ε(k+1) = A_L ε(k) + δ(k) − L γ(k)`, unrolled `N_p` times:
-//! `F_ε = [A_L; …; A_L^{N_p}]`, `G_δ^ε` is (9) with `A → A_L`, `B → I_n`,
-//! and `G_γ^ε` is (9) with `A → A_L`, `B → L`. The paper prints the second
-//! matrix as `G_ε^ε` in (8) and as `G_δ^ε` afterwards
-//! (`docs/errata.md#e1`); it multiplies `Δ`, so `G_δ^ε` is the name used
-//! here.
+//! It is (4) unrolled `N_p` times. The paper prints `G_δ^ε` as `G_ε^ε` in
+//! (8) (`docs/errata.md#e1`).
 
 use nalgebra::{DMatrix, DVector};
 
@@ -31,8 +27,6 @@ pub struct ErrorPrediction {
 
 impl ErrorPrediction {
     /// Builds (8) from `A_L = A − L C` and `L`.
-    ///
-    /// Implements Eq. (8) with the blocks of Eq. (9).
     ///
     /// # Errors
     /// [`InputError`] on inconsistent dimensions, non-finite entries or
@@ -65,7 +59,7 @@ impl ErrorPrediction {
         self.F_eps.ncols()
     }
 
-    /// `E(k+1) = F_ε ε(k) + G_δ^ε Δ(k) − G_γ^ε Γ(k)`, Eq. (8).
+    /// Computes the prediction `E(k+1)` of Eq. (8).
     ///
     /// # Errors
     /// [`InputError::Shape`] if a vector has the wrong length.

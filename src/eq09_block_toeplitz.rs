@@ -4,11 +4,8 @@
 //!    \vdots & & \ddots & 0 \\\\ A^{N\_p-1} B & \cdots & AB & B \end{bmatrix}, \qquad
 //!    F = \begin{bmatrix} A \\\\ A^2 \\\\ \vdots \\\\ A^{N\_p} \end{bmatrix} $$
 //!
-//! Block `(l, j)` of the Toeplitz matrix (rows and columns counted from 1) is
-//! `A^{l−j} B` for `j ≤ l` and zero above the diagonal: the prediction
-//! `x(k+l)` depends on the inputs `u(k), …, u(k+l−1)`, and `u(k+j−1)` has
-//! passed through `l − j` transitions. The same builder gives `G_u`, `G_ε`,
-//! `G_γ` of (7) and `G_δ^ε`, `G_γ^ε` of (8) by the substitutions of §3.1.
+//! Block `(l, j)` (counted from 1) is `A^{l−j} B` for `j ≤ l`, zero above
+//! the diagonal: `u(k+j−1)` reaches `x(k+l)` through `l − j` transitions.
 
 use nalgebra::DMatrix;
 
@@ -27,8 +24,8 @@ pub(crate) fn check_horizon(N_p: usize) -> Result<(), InputError> {
     }
 }
 
-/// The stacked powers `[A; A²; …; A^{N_p}]` (`n N_p × n`): the matrix `F`
-/// of (7), or `F_ε` of (8) with `A → A_L`.
+/// Builds the stacked powers `[A; A²; …; A^{N_p}]` (`n N_p × n`): `F` of (7),
+/// or `F_ε` of (8) with `A → A_L`.
 ///
 /// # Errors
 /// [`InputError`] if `A` is not square or not finite, or `N_p = 0`.
@@ -56,12 +53,9 @@ pub fn stacked_powers(A: &DMatrix<f64>, N_p: usize) -> Result<DMatrix<f64>, Inpu
     Ok(F)
 }
 
-/// The block lower-triangular Toeplitz matrix (9): block `(l, j)` is
-/// `A^{l−j} B` for `j ≤ l`, zero otherwise (`n N_p × m N_p` for `B ∈ ℝ^{n×m}`).
-///
-/// Implements Eq. (9) and, by substitution, `G_ε` (`B → L C`), `G_γ`
-/// (`B → L`), `G_δ^ε` (`A → A_L`, `B → I_n`) and `G_γ^ε` (`A → A_L`,
-/// `B → L`).
+/// Builds the block lower-triangular Toeplitz matrix (9) (`n N_p × m N_p`),
+/// and by the substitutions of §3.1 `G_ε` (`B → L C`), `G_γ` (`B → L`),
+/// `G_δ^ε` (`A → A_L`, `B → I_n`) and `G_γ^ε` (`A → A_L`, `B → L`).
 ///
 /// # Errors
 /// [`InputError`] if `A` is not square, `B` has not `n` rows, an entry is

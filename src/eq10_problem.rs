@@ -4,32 +4,27 @@
 //!    \hat x\_i(k+l) \in \mathbb V\_{i,x}(k),\ l \in \overline{1, N\_p}, \quad
 //!    U\_i(k) \in \mathbb U\_i $$
 //!
-//! with `J` the condensed cost (11), the state constraint (10b) replaced by
-//! its tightened form (12) with the bound (17), and the input set
-//! `𝕌_i = {U : |U| ≤ U_max}` element-wise (the paper writes `‖u‖`, but its
-//! notation section defines `|x|` as the element-wise absolute value and
-//! §4.2's `±30°` per angle confirms it; `docs/errata.md#e12`). The objective
-//! point `(x⁰, u⁰)` of §2.2 is stacked as `X⁰ = 1_{N_p} ⊗ x⁰`,
-//! `U⁰ = 1_{N_p} ⊗ u⁰`.
+//! with `J` the condensed cost (11), (10b) replaced by the tightened (12)
+//! with the bound (17), and `𝕌_i = {U : |U| ≤ U_max}` element-wise (printed
+//! `‖u‖`; §4.2's `±30°` per angle, `docs/errata.md#e12`).
 
 use nalgebra::{DMatrix, DVector};
 
 use crate::linalg::{check_finite_vec, check_shape, check_vec_len, InputError};
 use crate::qp::DenseQp;
 
-/// The input set (10c): `|U_j| ≤ (U_max)_j` for every entry of
-/// `U ∈ ℝ^{m N_p}`.
+/// The input set (10c), `|U_j| ≤ (U_max)_j` for every entry of `U ∈ ℝ^{m N_p}`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct InputSet {
     U_max: DVector<f64>,
 }
 
 impl InputSet {
-    /// The set with bound `U_max ∈ ℝ^{m N_p}`, all entries positive.
+    /// Creates the set with bound `U_max ∈ ℝ^{m N_p}`.
     ///
     /// # Errors
-    /// [`InputError::OutOfRange`] naming the first entry that is not a
-    /// positive finite number.
+    /// [`InputError::OutOfRange`] naming the first entry that is not
+    /// positive and finite.
     pub fn new(U_max: DVector<f64>) -> Result<Self, InputError> {
         if let Some(j) = U_max.iter().position(|v| !(*v > 0.0 && v.is_finite())) {
             return Err(InputError::OutOfRange {
@@ -41,11 +36,10 @@ impl InputSet {
         Ok(Self { U_max })
     }
 
-    /// The same per-step bound `u_max ∈ ℝ^m` at every step:
-    /// `U_max = 1_{N_p} ⊗ u_max` (§4.2: `u_max = (π/6, π/6)`).
+    /// Creates the set `U_max = 1_{N_p} ⊗ u_max` (§4.2: `u_max = (π/6, π/6)`).
     ///
     /// # Errors
-    /// As [`InputSet::new`].
+    /// As [`InputSet::new`], and [`InputError::OutOfRange`] if `N_p = 0`.
     pub fn uniform(u_max: &DVector<f64>, N_p: usize) -> Result<Self, InputError> {
         crate::eq09_block_toeplitz::check_horizon(N_p)?;
         let m = u_max.len();
@@ -67,14 +61,14 @@ impl InputSet {
                 .all(|(u, b)| u.abs() <= b + tol)
     }
 
-    /// `U` clipped element-wise to the set.
+    /// Clips `U` element-wise to the set.
     #[must_use]
     pub fn clip(&self, U: &DVector<f64>) -> DVector<f64> {
         U.zip_map(&self.U_max, |u, b| u.clamp(-b, b))
     }
 }
 
-/// The objective point `(x⁰, u⁰)` of §2.2 and its stacking over the horizon.
+/// The objective point `(x⁰, u⁰)` of §2.2.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ObjectivePoint {
     /// The objective state `x⁰ ∈ ℝ^n`.
@@ -101,9 +95,8 @@ impl ObjectivePoint {
         Some(DVector::from_fn(m * N_p, |i, _| self.u0[i % m]))
     }
 
-    /// `x⁰ − (A x⁰ + B u⁰ + μ_δ)`: zero when `(x⁰, u⁰)` is an equilibrium of
-    /// the predicted mean dynamics (§2.2 asks `x⁰ = A x⁰ + B u⁰`;
-    /// `docs/errata.md#e10` discusses adding the known `μ_δ`).
+    /// Computes `x⁰ − (A x⁰ + B u⁰ + μ_δ)`, zero at an equilibrium (§2.2:
+    /// `x⁰ = A x⁰ + B u⁰`; `μ_δ`: `docs/errata.md#e10`).
     ///
     /// # Errors
     /// [`InputError::Shape`] on mismatched dimensions.
@@ -121,12 +114,11 @@ impl ObjectivePoint {
     }
 }
 
-/// Assembles (10) as the QP `min ½ Uᵀ P U + qᵀ U` s.t. `G U ≤ h`, with the
-/// rows of the tightened cell constraint (12) first and the `2 m N_p` rows
-/// `U ≤ U_max`, `−U ≤ U_max` of (10c) after them.
+/// Assembles (10) as the QP `min ½ Uᵀ P U + qᵀ U` s.t. `G U ≤ h`: the rows
+/// of (12) first, then the `2 m N_p` rows `U ≤ U_max`, `−U ≤ U_max` of (10c).
 ///
 /// # Errors
-/// [`InputError`] on mismatched dimensions or non-finite bounds.
+/// [`InputError`] on mismatched dimensions or a non-finite `h_cell`.
 pub fn assemble_qp(
     P: &DMatrix<f64>,
     q: &DVector<f64>,
@@ -147,11 +139,8 @@ pub fn assemble_qp(
     Ok(qp)
 }
 
-/// The QP (10) with its Hessian `P`, a zero linear term, `cell_rows` zero
-/// rows for the cell constraint (12), and the `2 m N_p` input rows (10c)
-/// `U ≤ U_max`, `−U ≤ U_max` after them: the layout of [`assemble_qp`],
-/// as a buffer whose cell rows and `q` a controller overwrites at every
-/// step.
+/// Builds the QP of [`assemble_qp`]'s layout with `q = 0` and `cell_rows`
+/// zero rows for (12).
 ///
 /// # Errors
 /// [`InputError::Shape`] if `P` is not `m N_p × m N_p` for the input set.

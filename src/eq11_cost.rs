@@ -3,10 +3,8 @@
 //! $$ J(k) = U\_i(k)^\top (G\_u^\top Q G\_u + R)\\, U\_i(k) +
 //!    2\\,(F \hat x\_i(k) + G\_\varepsilon \mu\_E(k) - X\_i^0)^\top Q\\, G\_u U\_i(k) $$
 //!
-//! It is the expectation (10a) with (7) substituted, less the terms that do
-//! not depend on `U` (the covariance terms among them). With a non-zero
-//! input target `u⁰` (§3.2) `U` is replaced by `U − U⁰` in the input term,
-//! which adds `−2 U⁰ᵀ R U`. In the form `½ Uᵀ P U + qᵀ U` of a QP solver,
+//! It is (10a) with (7) substituted, less the terms free of `U`; an input
+//! target `u⁰ ≠ 0` (§3.2) adds `−2 U⁰ᵀ R U`. In QP form,
 //!
 //! $$ P = 2\\,(G\_u^\top Q G\_u + R), \qquad
 //!    q = 2\\,G\_u^\top Q\\,(F\hat x + G\_\varepsilon \mu\_E - X^0) - 2 R U^0 , $$
@@ -28,7 +26,7 @@ pub enum CostError {
     /// A weight is malformed.
     #[error("invalid cost weight: {0}")]
     Input(#[from] InputError),
-    /// `Q` has a negative eigenvalue.
+    /// `Q` has an eigenvalue below `−16 ε n max|Q_ij|` (rounding).
     #[error("Q must be positive semidefinite, its smallest eigenvalue is {min_eigenvalue:e}")]
     QNotPositiveSemidefinite {
         /// The smallest eigenvalue of `Q`.
@@ -38,22 +36,21 @@ pub enum CostError {
 
 /// The weights `Q ∈ ℝ^{n N_p × n N_p}` and `R ∈ ℝ^{m N_p × m N_p}` of (10a).
 ///
-/// The paper asks for diagonal `Q, R ≻ 0`; any symmetric `Q ⪰ 0` and
-/// `R ≻ 0` is accepted (`R ≻ 0` makes the QP strictly convex).
+/// Any symmetric `Q ⪰ 0`, `R ≻ 0` is accepted (the paper: diagonal `Q, R ≻ 0`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct CostWeights {
-    /// State weight `Q` over the horizon.
+    /// State weight `Q`.
     pub Q: DMatrix<f64>,
-    /// Input weight `R` over the horizon.
+    /// Input weight `R`.
     pub R: DMatrix<f64>,
 }
 
 impl CostWeights {
-    /// Validates full weights.
+    /// Validates the weights.
     ///
     /// # Errors
-    /// [`CostError`] if a weight is not square, symmetric and finite, if
-    /// `R` is not positive definite or `Q` not positive semidefinite.
+    /// [`CostError::Input`] if a weight is not square, symmetric and finite
+    /// or `R` is not positive definite; [`CostError::QNotPositiveSemidefinite`].
     pub fn new(Q: DMatrix<f64>, R: DMatrix<f64>) -> Result<Self, CostError> {
         for (name, m) in [("Q", &Q), ("R", &R)] {
             check_finite(name, m)?;
@@ -69,11 +66,11 @@ impl CostWeights {
         Ok(Self { Q, R })
     }
 
-    /// `Q = I_{N_p} ⊗ diag(q)`, `R = I_{N_p} ⊗ diag(r)`, as in §4.2
+    /// Builds `Q = I_{N_p} ⊗ diag(q)`, `R = I_{N_p} ⊗ diag(r)`, as in §4.2
     /// (`q = (10, 1, 10, 1)`, `r = (100, 100)`).
     ///
     /// # Errors
-    /// As [`CostWeights::new`].
+    /// As [`CostWeights::new`], and [`CostError::Input`] if `N_p = 0`.
     pub fn block_diagonal(
         q: &DVector<f64>,
         r: &DVector<f64>,
@@ -88,11 +85,10 @@ impl CostWeights {
     }
 }
 
-/// The condensed cost (11) as QP data; `P` and `2 G_uᵀ Q` are constant and
-/// computed once.
+/// The constant QP data of the condensed cost (11).
 #[derive(Debug, Clone, PartialEq)]
 pub struct CondensedCost {
-    /// Hessian `P = 2 (G_uᵀ Q G_u + R)`.
+    /// Hessian `P`.
     pub P: DMatrix<f64>,
     /// `2 G_uᵀ Q` (`m N_p × n N_p`).
     pub QG2: DMatrix<f64>,
@@ -102,8 +98,6 @@ pub struct CondensedCost {
 
 impl CondensedCost {
     /// Builds the constant parts of (11).
-    ///
-    /// Implements Eq. (11).
     ///
     /// # Errors
     /// [`InputError::Shape`] if the weights do not match `G_u`.
@@ -120,9 +114,8 @@ impl CondensedCost {
         })
     }
 
-    /// The linear term `q = 2 G_uᵀ Q (F x̂ + G_ε μ_E − X⁰) − 2 R U⁰`, from the
-    /// predicted deviation `F x̂ + G_ε μ_E − X⁰` and the input target `U⁰`
-    /// (`None` for `U⁰ = 0`, the paper's case).
+    /// Computes the linear term `q` of (11) from the deviation
+    /// `F x̂ + G_ε μ_E − X⁰` and `U⁰` (`None`: `U⁰ = 0`).
     ///
     /// # Errors
     /// [`InputError`] on wrong lengths or non-finite entries.
@@ -142,7 +135,7 @@ impl CondensedCost {
         Ok(q)
     }
 
-    /// `J(k) = ½ Uᵀ P U + qᵀ U`, the value of (11).
+    /// Evaluates (11), `J(k) = ½ Uᵀ P U + qᵀ U`.
     #[must_use]
     pub fn value(&self, q: &DVector<f64>, U: &DVector<f64>) -> f64 {
         0.5 * U.dot(&(&self.P * U)) + q.dot(U)
@@ -154,14 +147,11 @@ mod tests {
     use super::*;
     use approx::assert_relative_eq;
 
-    /// The expectation (10a) computed from its definition,
-    /// `(X̄ − X⁰)ᵀ Q (X̄ − X⁰) + (U − U⁰)ᵀ R (U − U⁰)` with the mean prediction
-    /// `X̄ = F x̂ + G_u U + G_ε μ_E`, minus the covariance terms, which do not
-    /// depend on `U`. Differences of (10a) between two input sequences must
-    /// equal differences of (11): this catches a wrong factor 2, a sign or a
-    /// transpose in `P` or `q`.
     #[test]
     fn cost_differences_equal_those_of_the_definition() {
+        // Differences of (10a), (X̄ − X⁰)ᵀ Q (X̄ − X⁰) + (U − U⁰)ᵀ R (U − U⁰)
+        // with X̄ = F x̂ + G_u U + G_ε μ_E, between two inputs equal those of
+        // (11): a wrong factor 2, sign or transpose in P or q fails.
         let (nN, mN) = (6, 4);
         let G_u = DMatrix::from_fn(nN, mN, |i, j| ((i * 7 + j * 3) % 5) as f64 - 1.7);
         let Q = DMatrix::from_diagonal(&DVector::from_fn(nN, |i, _| 1.0 + i as f64));

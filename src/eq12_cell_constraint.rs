@@ -5,19 +5,15 @@
 //!    H\_{i,u} = I\_{N\_p} \otimes H\_i, \quad \theta\_{i,u} = 1\_{N\_p} \otimes \theta\_i $$
 //!
 //! The extended cell `H_i ∈ ℝ^{s×n}` (§2.2) is `H_{i,W} ∈ ℝ^{s×2}` with
-//! `n₁` zero columns inserted after its first column and `n₂` after its
-//! second, so that `H_i x = H_{i,W} [x; y]` for the layout
-//! [`StateLayout`].
+//! zero columns for the other states of the [`StateLayout`], so that
+//! `H_i x = H_{i,W} [x; y]`.
 
 use nalgebra::{DMatrix, DVector};
 
 use crate::eq01_continuous_model::StateLayout;
 use crate::linalg::{check_finite, check_finite_vec, check_shape, check_vec_len, InputError};
 
-/// The extended cell matrix `H_i` of §2.2 from the planar `H_{i,W}`.
-///
-/// Column `0` of `H_i` is column `0` of `H_{i,W}`, column `1 + n₁` is
-/// column `1`, every other column is zero.
+/// Builds the extended cell matrix `H_i` of §2.2 from the planar `H_{i,W}`.
 ///
 /// # Errors
 /// [`InputError::Shape`] if `H_W` does not have two columns.
@@ -39,15 +35,12 @@ pub fn extend_cell(H_W: &DMatrix<f64>, layout: StateLayout) -> Result<DMatrix<f6
     Ok(H)
 }
 
-/// The cell stacked over the horizon: `H_{i,u} = I_{N_p} ⊗ H_i` and
-/// `θ_{i,u} = 1_{N_p} ⊗ θ_i` of Eq. (12). `H_{i,u}` is block diagonal and
-/// is never formed densely: [`HorizonCell::apply`] multiplies by it block
-/// by block.
+/// The cell stacked over the horizon, `H_{i,u}` and `θ_{i,u}` of Eq. (12).
 #[derive(Debug, Clone, PartialEq)]
 pub struct HorizonCell {
     /// The extended cell `H_i` (`s × n`).
     pub H: DMatrix<f64>,
-    /// Its right-hand side `θ_i` (`s`).
+    /// The right-hand side `θ_i` (`s`).
     pub theta: DVector<f64>,
     /// The horizon `N_p`.
     pub N_p: usize,
@@ -73,8 +66,7 @@ impl HorizonCell {
         self.H.nrows()
     }
 
-    /// `H_{i,u} = I_{N_p} ⊗ H_i`, formed densely (`s N_p × n N_p`); for tests
-    /// and small problems.
+    /// `H_{i,u} = I_{N_p} ⊗ H_i`, formed densely (`s N_p × n N_p`).
     #[must_use]
     pub fn H_u(&self) -> DMatrix<f64> {
         DMatrix::identity(self.N_p, self.N_p).kronecker(&self.H)
@@ -87,9 +79,7 @@ impl HorizonCell {
         DVector::from_fn(s * self.N_p, |r, _| self.theta[r % s])
     }
 
-    /// `H_{i,u} X` for `X` with `n N_p` rows, block by block:
-    /// rows `l s … (l+1) s − 1` of the result are `H_i` times rows
-    /// `l n … (l+1) n − 1` of `X`.
+    /// Computes `H_{i,u} X` block by block.
     ///
     /// # Errors
     /// [`InputError::Shape`] if `X` does not have `n N_p` rows.
@@ -108,7 +98,7 @@ impl HorizonCell {
         Ok(out)
     }
 
-    /// The disturbance map `M_i = H_{i,u} [G_ε  G_γ]` of §3.3, which
+    /// Computes the disturbance map `M_i = H_{i,u} [G_ε  G_γ]` of §3.3, which
     /// multiplies `Ξ = [E; Γ]` in (12).
     ///
     /// # Errors
@@ -126,12 +116,8 @@ impl HorizonCell {
         self.apply(&G)
     }
 
-    /// The rows of the tightened constraint (12) with a bound `b`:
-    /// `H_{i,u} G_u U ≤ θ_{i,u} − H_{i,u} F x̂ + b`, returned as the pair
-    /// `(H_{i,u} G_u, θ_{i,u} − H_{i,u} F x̂ + b)`.
-    ///
-    /// Implements Eq. (12) with `−H_{i,u}(G_ε E + G_γ Γ)` replaced by its
-    /// bound `b ≤ −M_i Ξ` (§3.3).
+    /// Computes the rows `(H_{i,u} G_u, θ_{i,u} − H_{i,u} F x̂ + b)` of (12)
+    /// with `−H_{i,u}(G_ε E + G_γ Γ)` replaced by its bound `b ≤ −M_i Ξ` (§3.3).
     ///
     /// # Errors
     /// [`InputError`] on mismatched dimensions or a non-finite entry.
@@ -155,10 +141,9 @@ impl HorizonCell {
     }
 }
 
-/// The position rows of a stacked prediction matrix: row `2l` (`2l + 1`)
-/// of the result is the `x` (`y`) row of block `l` of `G` (`n N_p` rows),
-/// with the layout's `x_index` and `y_index`. `H_{i,u} G` reads only these
-/// rows, because `H_i` reads the position only.
+/// Picks the position rows of a stacked prediction matrix, the only rows
+/// `H_{i,u} G` reads: row `2l` (`2l + 1`) is the `x` (`y`) row of block `l`
+/// of `G`.
 ///
 /// # Errors
 /// [`InputError::Shape`] if `G` does not have `n N_p` rows for the layout.
@@ -185,23 +170,18 @@ pub fn position_rows(
     }))
 }
 
-/// Writes the tightened cell rows (12) into the first `s N_p` rows of a QP
-/// buffer by the position route:
+/// Writes the rows of [`HorizonCell::tightened_rows`] into the first `s N_p`
+/// rows of a QP buffer, in `O(s N_p m N_p)`:
 ///
 /// $$ (G)\_{l s + j} = h\_j^\top G\_{u,\mathrm{pos},l}, \qquad
 ///    h\_{l s + j} = \theta\_j - h\_j^\top (F \hat x)\_{\mathrm{pos},l} + b\_{l s + j}, $$
 ///
-/// with `h_j` row `j` of `H_{i,W}`, `G_{u,pos,l}` the two position rows of
-/// block `l` of `G_u` ([`position_rows`]) and `(F x̂)_{pos,l}` the position
-/// of block `l` of the free response. This is
-/// [`HorizonCell::tightened_rows`] without forming `H_{i,u}`: `O(s N_p m N_p)`
-/// instead of `O(s N_p n N_p m N_p)`.
+/// `h_j` row `j` of `H_{i,W}`, `G_{u,pos,l}` and `(F x̂)_{pos,l}` the position
+/// rows of block `l` ([`position_rows`]).
 ///
 /// # Errors
-/// [`InputError::Shape`] on mismatched dimensions: `H_W` is `s × 2`,
-/// `theta` has `s` entries, `G_u_pos` has `2 N_p` rows and as many columns
-/// as `G`, `free_pos` has `N_p` entries, `b` has `s N_p`, and `G`, `h` have
-/// at least `s N_p` rows.
+/// [`InputError::Shape`] on mismatched dimensions (`N_p = free_pos.len()`),
+/// or unless `G` has at least `s N_p` rows and `h` as many as `G`.
 #[allow(clippy::too_many_arguments)]
 pub fn write_position_rows(
     H_W: &DMatrix<f64>,
@@ -242,20 +222,13 @@ pub fn write_position_rows(
     Ok(())
 }
 
-/// A direction `d ≠ 0` with `H_W d ≤ 0` row by row, along which the planar
-/// cell `{x : H_W x ≤ θ}` is unbounded whenever it is not empty; `None`
-/// when the rows' normals positively span the plane, i.e. when every
-/// non-empty cell with these rows is bounded.
-///
-/// The cone `K = {d : H_W d ≤ 0}` is `{0}` exactly when the rows bound the
-/// cell. Otherwise `K` has a non-zero boundary point, where some non-zero
-/// row `h_j` is active (`h_jᵀ d = 0`), so `d` is a positive multiple of
-/// `(−h_{j,y}, h_{j,x})` or of its opposite: these `2 s` candidates decide.
-/// With no non-zero row (no rows at all) every direction is one, and
-/// `(1, 0)` is returned. The test is exact for the candidate's own row
-/// (`h_jᵀ d` rounds to 0 exactly); a nearly parallel pair of rows is
-/// decided by the sign of its rounded cross product.
+/// A direction `d ≠ 0` with `H_W d ≤ 0`, along which a non-empty cell
+/// `{x : H_W x ≤ θ}` is unbounded; `None` when every such cell is bounded.
 pub(crate) fn recession_direction(H_W: &DMatrix<f64>) -> Option<[f64; 2]> {
+    // A non-zero d in the cone has some non-zero row active, h_jᵀ d = 0, so
+    // the 2 s candidates ±(−h_{j,y}, h_{j,x}) decide; no non-zero row: (1, 0).
+    // Exact for the candidate's own row; a nearly parallel pair of rows goes
+    // by the sign of its rounded cross product.
     let row = |j: usize| [H_W[(j, 0)], H_W[(j, 1)]];
     let in_cone =
         |d: [f64; 2]| (0..H_W.nrows()).all(|k| row(k)[0] * d[0] + row(k)[1] * d[1] <= 0.0);
@@ -409,13 +382,11 @@ mod tests {
             .all(|v| v.to_bits() == 7.0_f64.to_bits()));
     }
 
-    /// `recession_direction` against its definition on seeded random rows
-    /// (axis-aligned, diagonal and opposite pairs among them, zero rows
-    /// too): a direction returned is non-zero and in the cone `H d ≤ 0`;
-    /// `None` only when none of 3 600 directions on the circle is in the
-    /// cone, and `Some` whenever one is.
     #[test]
     fn recession_directions_lie_in_the_cone() {
+        // Seeded random rows: a direction returned is non-zero and in the
+        // cone H d ≤ 0; None only when none of 3 600 directions on the
+        // circle is in it.
         use rand::{Rng, SeedableRng};
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(12);
         let in_cone = |H: &DMatrix<f64>, d: [f64; 2]| {

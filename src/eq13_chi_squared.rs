@@ -3,10 +3,8 @@
 //! $$ Y\_i(k) = (\Xi\_i(k) - \mu\_\Xi(k))^\top \Sigma\_\Xi^{-1}(k)\\,(\Xi\_i(k) - \mu\_\Xi(k))
 //!    \sim \chi^2((n+p)N\_p), \qquad \mathbb P\big(\chi^2((n+p)N\_p) \le \alpha\big) = P $$
 //!
-//! `α` is the `P`-quantile of the chi-squared law with `(n + p) N_p`
-//! degrees of freedom, from statrs. For the §4 data (`n = 4`, `p = 2`,
-//! `N_p = 10`, 60 degrees of freedom) and `P = 0.999`, `α = 99.6072330…`;
-//! the paper prints `99.607`.
+//! For the §4 data (60 degrees of freedom) and `P = 0.999`,
+//! `α = 99.6072330…`; the paper prints `99.607`.
 
 use statrs::distribution::{ChiSquared, Continuous, ContinuousCDF};
 use thiserror::Error;
@@ -15,13 +13,13 @@ use thiserror::Error;
 #[derive(Debug, Clone, PartialEq, Error)]
 #[non_exhaustive]
 pub enum ChanceError {
-    /// `P` must lie strictly between 0 and 1.
+    /// `P` is not strictly between 0 and 1.
     #[error("P = {P} is outside (0, 1): the chance level must be a probability strictly between 0 and 1")]
     ProbabilityOutOfRange {
         /// The value given.
         P: f64,
     },
-    /// The chi-squared law needs at least one degree of freedom.
+    /// Zero degrees of freedom.
     #[error("the chi-squared law needs at least one degree of freedom, got 0")]
     ZeroDegreesOfFreedom,
 }
@@ -32,23 +30,16 @@ pub const fn degrees_of_freedom(n: usize, p: usize, N_p: usize) -> usize {
     (n + p) * N_p
 }
 
-/// Whether Newton runs on the lower tail (`cdf(x) − P`) rather than the
-/// upper one (`(1 − P) − sf(x)`): the smaller one, which keeps the digits of
-/// its probability. At `P = ½` the two are equally accurate (`1 − ½` is
-/// exact), so `<` and `≤` are the same rule (the one mutant excluded from
-/// this module's mutation tests, `.cargo/mutants.toml`).
+/// Whether Newton runs on the lower tail, the smaller one. At `P = ½` both
+/// are exact, so `<` and `≤` agree (a mutant excluded in `.cargo/mutants.toml`).
 fn lower_tail(P: f64) -> bool {
     P < 0.5
 }
 
-/// The level `α` with `P(χ²(dof) ≤ α) = P`.
+/// Computes the level `α` with `P(χ²(dof) ≤ α) = P`, the quantile of (13).
 ///
-/// Implements the quantile below Eq. (13). statrs' `inverse_cdf` stops at a
-/// relative accuracy of about `1e-11`; two to three Newton steps on the
-/// smaller tail (statrs' `cdf` for `P < ½`, its `sf` for `P ≥ ½`, whose
-/// relative accuracy does not degrade as `P → 1`) bring `α` to the
-/// accuracy of those evaluations: measured against mpmath, `1e-15 … 1e-14`
-/// relative (a few to some 40 units in the last place), from `P = 10⁻¹⁵`
+/// statrs' `inverse_cdf` (about `1e-11` relative), refined by Newton on the
+/// smaller tail: `1e-15 … 1e-14` relative against mpmath, from `P = 10⁻¹⁵`
 /// to `0.999`.
 ///
 /// # Errors

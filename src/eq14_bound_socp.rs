@@ -3,16 +3,14 @@
 //! $$ (b\_i(k))\_l = \min\_{\Xi} \\; -(M\_i)\_l\\, \Xi \quad \text{s.t.} \quad
 //!    (\Xi - \mu\_\Xi)^\top \Sigma\_\Xi^{-1} (\Xi - \mu\_\Xi) \le \alpha $$
 //!
-//! With the Cholesky factor `Σ_Ξ = L Lᵀ`, the constraint is the
-//! second-order cone `‖L⁻¹(Ξ − μ_Ξ)‖₂ ≤ √α`, handed to clarabel in its
-//! conic form `A Ξ + s = c`, `s ∈ K_soc`:
+//! With `Σ_Ξ = L Lᵀ` the constraint is the cone `‖L⁻¹(Ξ − μ_Ξ)‖₂ ≤ √α`,
+//! given to clarabel as `A Ξ + s = c`, `s ∈ K_soc`:
 //!
 //! $$ s = \begin{bmatrix} \sqrt\alpha \\\\ L^{-1}\Xi - L^{-1}\mu\_\Xi \end{bmatrix}
 //!    \\;\Longleftrightarrow\\; A = \begin{bmatrix} 0 \\\\ -L^{-1} \end{bmatrix},\\;
 //!    c = \begin{bmatrix} \sqrt\alpha \\\\ -L^{-1}\mu\_\Xi \end{bmatrix}. $$
 //!
-//! This route shares nothing with the closed form (17) beyond the data; the
-//! tests compare the two.
+//! It is an independent check of the closed form (17).
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SupportedConeT};
@@ -40,7 +38,7 @@ pub enum SocpError {
 /// One row of (14) as solved by clarabel.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SocpRow {
-    /// The optimal value `(b)_l` (meaningful when `status` is `Solved`).
+    /// The optimal value `(b)_l` (meaningful if `status` is `Solved`).
     pub b: f64,
     /// The minimiser `Ξ*`.
     pub Xi: DVector<f64>,
@@ -50,15 +48,13 @@ pub struct SocpRow {
     pub iterations: u32,
 }
 
-/// Solves (14) for every row of `M`: one second-order-cone program per row.
-///
-/// Implements Eq. (14) numerically (clarabel, tolerances `1e-10`).
+/// Solves (14) for every row of `M`, one cone program per row (clarabel,
+/// tolerances `1e-10`).
 ///
 /// # Errors
-/// [`SocpError::Input`] on malformed data or when `Σ_Ξ` has no certified
+/// [`SocpError::Input`] on malformed data or a `Σ_Ξ` without certified
 /// Cholesky factor; [`SocpError::Setup`] if clarabel refuses the problem.
-/// A row the solver does not solve is reported through its
-/// [`SocpRow::status`], not as an error.
+/// An unsolved row is reported in its [`SocpRow::status`], not as an error.
 ///
 /// # Example
 /// ```

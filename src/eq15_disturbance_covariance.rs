@@ -4,17 +4,11 @@
 //!    -\Sigma\_{\Gamma,L}^\top G\_\gamma^{\varepsilon\top} & \Sigma\_\Gamma \end{bmatrix},
 //!    \qquad \mu\_\Xi(k) = \begin{bmatrix} \mu\_E(k) \\\\ 0 \end{bmatrix} $$
 //!
-//! with `Ξ(k) = [E(k); Γ(k)]`. The upper-right block is
-//! `Cov(E(k), Γ(k)) = −G_γ^ε Cov(Γ(k−1), Γ(k)) = −G_γ^ε Σ_{Γ,L}`, because
-//! `E(k)` contains `−G_γ^ε Γ(k−1)` (8) and `Γ(k−1)`, `Γ(k)` share
-//! `γ(k), …, γ(k+N_p−2)`. The paper prints the lower-left block as
-//! `−Σ_{Γ,L}ᵀ G_γ^ε`, without the transpose on `G_γ^ε`; the block must be
-//! the transpose of the upper-right one for `Σ_Ξ` to be a covariance, and
-//! that is what is built here (`docs/errata.md#e4`).
-//!
-//! The mean follows from (8) and the known perturbation
-//! (`docs/errata.md#c5`): `μ_E(k) = F_ε μ_ε(k−1) + G_δ^ε μ_Δ(k−1)` and
-//! `μ_Γ = 0`.
+//! with `Ξ(k) = [E(k); Γ(k)]` and
+//! `Cov(E(k), Γ(k)) = −G_γ^ε Cov(Γ(k−1), Γ(k)) = −G_γ^ε Σ_{Γ,L}` by (8).
+//! The lower-left block is its transpose (printed `−Σ_{Γ,L}ᵀ G_γ^ε`,
+//! `docs/errata.md#e4`). The mean is
+//! `μ_E(k) = F_ε μ_ε(k−1) + G_δ^ε μ_Δ(k−1)`, `μ_Γ = 0` (`docs/errata.md#c5`).
 
 use nalgebra::{DMatrix, DVector};
 
@@ -22,9 +16,7 @@ use crate::eq08_error_prediction::ErrorPrediction;
 use crate::eq16_error_covariance::{ErrorCovariance, StackedNoise};
 use crate::linalg::{check_finite_vec, check_vec_len, InputError};
 
-/// The constant blocks of (15) and the noise part of (16), computed once per
-/// controller; [`DisturbanceModel::sigma_Xi`] then costs one `n N_p × n`
-/// product per step.
+/// The constant blocks of (15) and (16), computed once per controller.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DisturbanceModel {
     /// The error prediction matrices of (8).
@@ -33,7 +25,7 @@ pub struct DisturbanceModel {
     pub noise: StackedNoise,
     /// The constant part of (16).
     pub error_cov: ErrorCovariance,
-    /// `Cov(E(k), Γ(k)) = −G_γ^ε Σ_{Γ,L}` (`n N_p × p N_p`).
+    /// The upper-right block `Cov(E(k), Γ(k))` (`n N_p × p N_p`).
     pub cross: DMatrix<f64>,
 }
 
@@ -59,11 +51,10 @@ impl DisturbanceModel {
         self.cross.nrows() + self.cross.ncols()
     }
 
-    /// `Σ_Ξ(k)` of Eq. (15) from `Σ_ε(k−1)`.
+    /// Computes `Σ_Ξ(k)` of Eq. (15) from `Σ_ε(k−1)`.
     ///
     /// # Errors
-    /// [`InputError`] if `Sigma_eps_prev` is not a finite symmetric `n × n`
-    /// matrix.
+    /// [`InputError`] unless `Sigma_eps_prev` is finite, symmetric, `n × n`.
     pub fn sigma_Xi(&self, Sigma_eps_prev: &DMatrix<f64>) -> Result<DMatrix<f64>, InputError> {
         let Sigma_E = self.error_cov.sigma_E(&self.pred, Sigma_eps_prev)?;
         let (nN, pN) = self.cross.shape();
@@ -77,10 +68,8 @@ impl DisturbanceModel {
         Ok(S)
     }
 
-    /// `μ_E(k) = F_ε μ_ε(k−1) + G_δ^ε μ_Δ(k−1)`.
-    ///
-    /// `mu_Delta` is `[μ_δ(k−1); …; μ_δ(k+N_p−2)]` (`n N_p`); for a
-    /// perturbation constant over the horizon use [`constant_mu_Delta`].
+    /// Computes `μ_E(k)` from `μ_ε(k−1)` and
+    /// `μ_Δ = [μ_δ(k−1); …; μ_δ(k+N_p−2)]` ([`constant_mu_Delta`]).
     ///
     /// # Errors
     /// [`InputError`] on a wrong length or a non-finite entry.
@@ -96,7 +85,7 @@ impl DisturbanceModel {
         Ok(&self.pred.F_eps * mu_eps_prev + &self.pred.G_delta_eps * mu_Delta)
     }
 
-    /// `μ_Ξ(k) = [μ_E(k); 0]`, Eq. (15) with `μ_Γ = 0` (Assumption 1).
+    /// Computes `μ_Ξ(k) = [μ_E(k); 0]` of Eq. (15) (`μ_Γ = 0`, Assumption 1).
     ///
     /// # Errors
     /// As [`DisturbanceModel::mu_E`].
@@ -112,8 +101,7 @@ impl DisturbanceModel {
     }
 }
 
-/// `μ_Δ = 1_{N_p} ⊗ μ_δ` for a perturbation known to be constant over the
-/// horizon.
+/// Builds `μ_Δ = 1_{N_p} ⊗ μ_δ` for a perturbation constant over the horizon.
 #[must_use]
 pub fn constant_mu_Delta(mu_delta: &DVector<f64>, N_p: usize) -> DVector<f64> {
     let n = mu_delta.len();

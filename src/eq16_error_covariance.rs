@@ -6,12 +6,9 @@
 //!    \Sigma\_\Gamma = I\_{N\_p} \otimes \Sigma\_\gamma, \quad
 //!    \Sigma\_\Delta = I\_{N\_p} \otimes \Sigma\_\delta $$
 //!
-//! It follows from (8) at time `k − 1`,
-//! `E(k) = F_ε ε(k−1) + G_δ^ε Δ(k−1) − G_γ^ε Γ(k−1)`, whose three terms are
-//! independent (`ε(k−1)` depends on noise up to `k − 2` only). The module
-//! also builds `Σ_{Γ,L} = Cov(Γ(k−1), Γ(k))`, the block lower
-//! sub-diagonal matrix with `Σ_γ` at block `(l, l−1)`, `l > 1`, that couples
-//! `E(k)` and `Γ(k)` in (15).
+//! It follows from (8) at `k − 1`,
+//! `E(k) = F_ε ε(k−1) + G_δ^ε Δ(k−1) − G_γ^ε Γ(k−1)`, three independent
+//! terms.
 
 use nalgebra::DMatrix;
 
@@ -26,8 +23,8 @@ pub struct StackedNoise {
     pub Sigma_Delta: DMatrix<f64>,
     /// `Σ_Γ = I_{N_p} ⊗ Σ_γ` (`p N_p × p N_p`).
     pub Sigma_Gamma: DMatrix<f64>,
-    /// `Σ_{Γ,L} = Cov(Γ(k−1), Γ(k))`: `Σ_γ` at block `(l, l−1)`, `l > 1`
-    /// (1-indexed), zero elsewhere (`p N_p × p N_p`).
+    /// `Σ_{Γ,L} = Cov(Γ(k−1), Γ(k))` of (15): `Σ_γ` at block `(l, l−1)`,
+    /// `l > 1` (1-indexed), zero elsewhere (`p N_p × p N_p`).
     pub Sigma_Gamma_L: DMatrix<f64>,
 }
 
@@ -38,11 +35,8 @@ pub fn block_diagonal(S: &DMatrix<f64>, N_p: usize) -> DMatrix<f64> {
 }
 
 impl StackedNoise {
-    /// Builds `Σ_Δ`, `Σ_Γ` and `Σ_{Γ,L}` from `Σ_δ` and `Σ_γ`.
-    ///
-    /// Positive definiteness of `Σ_δ` and `Σ_γ` is Proposition 1's and
-    /// Assumption 1's business and is certified where they are built; here
-    /// they need only be finite and symmetric.
+    /// Builds `Σ_Δ`, `Σ_Γ` and `Σ_{Γ,L}` from `Σ_δ` and `Σ_γ` (definiteness
+    /// is certified where those are built).
     ///
     /// # Errors
     /// [`InputError`] if a matrix is not square, not symmetric or not
@@ -81,8 +75,7 @@ impl StackedNoise {
     }
 }
 
-/// `Σ_E(k)` of Eq. (16), split into the part that changes with `Σ_ε(k−1)`
-/// and the constant noise part, computed once.
+/// `Σ_E(k)` of Eq. (16), with its constant noise part precomputed.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ErrorCovariance {
     /// `G_δ^ε Σ_Δ G_δ^{εᵀ} + G_γ^ε Σ_Γ G_γ^{εᵀ}`, independent of `k`.
@@ -107,7 +100,7 @@ impl ErrorCovariance {
         })
     }
 
-    /// `Σ_E(k) = F_ε Σ_ε(k−1) F_εᵀ + (noise part)`, Eq. (16).
+    /// Computes `Σ_E(k)` of Eq. (16) from `Σ_ε(k−1)`.
     ///
     /// # Errors
     /// [`InputError`] if `Sigma_eps_prev` is not `n × n`, symmetric and finite.

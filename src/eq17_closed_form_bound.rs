@@ -3,31 +3,26 @@
 //! $$ (b\_i(k))\_l = -\sqrt{\alpha\\,(M\_i)\_l\\, \Sigma\_\Xi(k)\\, (M\_i)\_l^\top} -
 //!    (M\_i)\_l\\, \mu\_\Xi(k) $$
 //!
-//! It is the minimum of the linear function `−(M_i)_l Ξ` over the ellipsoid
-//! `(Ξ − μ_Ξ)ᵀ Σ_Ξ⁻¹ (Ξ − μ_Ξ) ≤ α` of (14): with `Ξ = μ_Ξ + Σ_Ξ^{1/2} z`,
-//! `‖z‖₂ ≤ √α`, Cauchy–Schwarz gives the minimum `−M_l μ_Ξ − √α ‖Σ_Ξ^{1/2}
-//! M_lᵀ‖₂`, reached at `z ∝ Σ_Ξ^{1/2} M_lᵀ` (Gavilan et al., 2012, §4). The
-//! paper's bold `α` in (17) is the scalar of (13) (`docs/errata.md#e17`).
-//! [`crate::eq14_bound_socp`] solves (14) numerically as an independent
-//! check of this formula.
+//! It is the minimum of `−(M_i)_l Ξ` over the ellipsoid (14),
+//! `Ξ = μ_Ξ + Σ_Ξ^{1/2} z`, `‖z‖₂ ≤ √α`, reached at `z ∝ Σ_Ξ^{1/2} M_lᵀ`
+//! (Cauchy–Schwarz; Gavilan et al., 2012, §4); [`crate::eq14_bound_socp`]
+//! solves (14) as a check. The paper's bold `α` is the scalar of (13)
+//! (`docs/errata.md#e17`).
 //!
 //! **Two routes.** [`closed_form_bound`] evaluates (17) densely from
-//! `M = H_{i,u} [G_ε G_γ]` (`O(s N_p d²)`, `d = (n+p) N_p`). The fast route
-//! uses the structure of `M`: since `H_{i,u} = I_{N_p} ⊗ H_i` and `H_i`
-//! reads the position only, row `l s + j` of `M` is
-//! `h_jᵀ G_{pos,l}` with `h_j` the `j`-th row of `H_{i,W}` and `G_{pos,l}`
-//! the two position rows (layout `x_index`, `y_index`) of row block `l` of
-//! `G = [G_ε G_γ]`. So
+//! `M = H_{i,u} [G_ε G_γ]` (`O(s N_p d²)`, `d = (n+p) N_p`). As
+//! `H_{i,u} = I_{N_p} ⊗ H_i` reads positions only, row `l s + j` of `M` is
+//! `h_jᵀ G_{pos,l}` (`h_j` row `j` of `H_{i,W}`, `G_{pos,l}` the position
+//! rows of block `l` of `G = [G_ε G_γ]`), so
 //!
 //! $$ (b_i)_{l s + j} = -\sqrt{\alpha\\, h_j^\top P_l h_j} - h_j^\top m_l,
 //!    \qquad P_l = G_{pos,l}\\, \Sigma_\Xi\\, G_{pos,l}^\top, \quad
 //!    m_l = G_{pos,l}\\, \mu_\Xi , $$
 //!
-//! where `P_l` (2×2) is the position block of `(G Σ_Ξ Gᵀ)_{ll}` and `m_l` the
-//! position part of `(G μ_Ξ)_l`. [`PositionRows`] holds `G_{pos}`,
-//! [`PositionRows::covariances`] computes the `P_l` once per covariance
-//! update (`O(N_p d²)`) and [`block_bound`] the bound in `O(s N_p)`.
-//! `proofs_tests/fast_routes.rs` checks the two routes against each other.
+//! with `P_l` (2×2) the position block of `(G Σ_Ξ Gᵀ)_{ll}`, computed by
+//! [`PositionRows`], [`PositionRows::covariances`] (`O(N_p d²)`) and
+//! [`block_bound`] (`O(s N_p)`); `proofs_tests/fast_routes.rs` checks that
+//! the routes agree.
 
 use nalgebra::{DMatrix, DVector};
 
@@ -36,14 +31,12 @@ use crate::linalg::{
     check_finite, check_finite_vec, check_positive, check_shape, check_vec_len, InputError,
 };
 
-/// The bound `b` of Eq. (17), one entry per row of `M`, by the dense
-/// formula: `q_l = M_l Σ_Ξ M_lᵀ` from the product `M Σ_Ξ`.
+/// Computes the bound `b` of Eq. (17) densely, one entry per row of `M`.
 ///
 /// # Errors
-/// [`InputError`] on mismatched dimensions, non-finite entries,
-/// `α ≤ 0`, or a negative quadratic form `M_l Σ_Ξ M_lᵀ` (which means
-/// `Σ_Ξ` is not positive semidefinite: certify it with
-/// [`crate::prop2_positive_definite`] first).
+/// [`InputError`] on mismatched dimensions, non-finite entries, `α ≤ 0`, or
+/// a negative `M_l Σ_Ξ M_lᵀ` (`Σ_Ξ` not positive semidefinite; certify it
+/// with [`crate::prop2_positive_definite`]).
 ///
 /// # Example
 /// ```
@@ -87,9 +80,8 @@ pub fn closed_form_bound(
     Ok(b)
 }
 
-/// The position rows `G_{pos}` (`2 N_p × d`) of `G = [G_ε G_γ]`: row `2l`
-/// is row `l n + x_index` of `G`, row `2l + 1` is row `l n + y_index`, for
-/// every horizon block `l = 0, …, N_p − 1` (see the module docs).
+/// The position rows `G_{pos}` of `G = [G_ε G_γ]`, ordered as
+/// [`position_rows`](crate::eq12_cell_constraint::position_rows).
 #[derive(Debug, Clone, PartialEq)]
 pub struct PositionRows {
     /// `G_{pos}` (`2 N_p × d`).
@@ -99,12 +91,11 @@ pub struct PositionRows {
 }
 
 impl PositionRows {
-    /// Picks the position rows of `[G_ε G_γ]` for the state layout `layout`
-    /// (`G_ε`, `G_γ` with `n N_p` rows, `n = layout.n()`).
+    /// Picks the position rows of `[G_ε G_γ]` for `layout`.
     ///
     /// # Errors
     /// [`InputError::Shape`] if `G_eps`, `G_gamma` do not have `n N_p` rows
-    /// for some `N_p ≥ 1`.
+    /// for some `N_p ≥ 1` (`n = layout.n()`).
     ///
     /// # Example
     /// ```
@@ -153,9 +144,8 @@ impl PositionRows {
         Ok(Self { G_pos, N_p })
     }
 
-    /// The position covariances `P_l = G_{pos,l} Σ_Ξ G_{pos,l}ᵀ`,
-    /// `l = 0, …, N_p − 1`, each `[[p_xx, p_xy], [p_xy, p_yy]]`: one
-    /// `2 N_p × d` by `d × d` product, done once per covariance update.
+    /// Computes the position covariances `P_l = G_{pos,l} Σ_Ξ G_{pos,l}ᵀ`,
+    /// `l = 0, …, N_p − 1`.
     ///
     /// # Errors
     /// [`InputError`] if `Sigma_Xi` is not a finite `d × d` matrix.
@@ -177,7 +167,7 @@ impl PositionRows {
             .collect())
     }
 
-    /// The position means `m_l = G_{pos,l} μ_Ξ`, `l = 0, …, N_p − 1`.
+    /// Computes the position means `m_l = G_{pos,l} μ_Ξ`, `l = 0, …, N_p − 1`.
     ///
     /// # Errors
     /// [`InputError`] if `mu_Xi` is not a finite vector of length `d`.
@@ -189,19 +179,15 @@ impl PositionRows {
     }
 }
 
-/// The bound `b` of Eq. (17) from the position blocks, in `O(s N_p)`.
-///
-/// Implements Eq. (17) through the structure `M = (I_{N_p} ⊗ H_i) [G_ε G_γ]`
-/// (module docs): entry `l s + j` is
-/// `−√(α h_jᵀ P_l h_j) − h_jᵀ m_l`, `h_j` row `j` of `H_W` (`s × 2`), the
-/// same ordering as [`closed_form_bound`] on
+/// Computes the bound `b` of Eq. (17) from the position blocks, in `O(s N_p)`,
+/// ordered as [`closed_form_bound`] on
 /// [`HorizonCell::disturbance_map`](crate::eq12_cell_constraint::HorizonCell::disturbance_map).
 ///
 /// # Errors
 /// [`InputError`] if `H_W` is not `s × 2` and finite, `covariances` and
-/// `means` do not have one entry per horizon step, `α ≤ 0`, a quadratic
-/// form `h_jᵀ P_l h_j` is negative (`Σ_Ξ` not positive semidefinite), or
-/// one overflows ([`InputError::Overflow`] naming row `j` of `H_W`).
+/// `means` do not have one entry per step, `α ≤ 0`, or a form
+/// `h_jᵀ P_l h_j` is negative (`Σ_Ξ` not positive semidefinite) or
+/// overflows ([`InputError::Overflow`] naming row `j` of `H_W`).
 ///
 /// # Example
 /// ```
@@ -224,17 +210,11 @@ pub fn block_bound(
     Ok(q.zip_map(&mean, |q, m| -(alpha * q).sqrt() - m))
 }
 
-/// The per-row quantities of the block route, in the order of (12): the
-/// quadratic forms `q_{l s + j} = h_jᵀ P_l h_j` and the means `h_jᵀ m_l`,
-/// validated (`H_W` is `s × 2` and finite, one mean per covariance, every
-/// `q` finite and non-negative). Shared by [`block_bound`] and the
-/// extension policies of `crate::ext_tightening`, so that the quadratic
-/// form is written once.
+/// Computes the block route's per-row `q_{l s + j} = h_jᵀ P_l h_j` and
+/// `h_jᵀ m_l`, in the order of (12); also used by `crate::ext_tightening`.
 ///
 /// # Errors
-/// [`InputError`] for a malformed `H_W`, slices of different lengths, a
-/// negative `q` (`Σ_Ξ` not positive semidefinite), or a `q` that overflows
-/// ([`InputError::Overflow`] naming the row of `H_W`).
+/// As [`block_bound`] (without `α`).
 pub(crate) fn row_forms(
     H_W: &DMatrix<f64>,
     covariances: &[[[f64; 2]; 2]],
@@ -322,14 +302,12 @@ mod tests {
         assert!(block_bound(&H, &[[[1.0, 0.0], [0.0, 1.0]]], &[], 4.0).is_err());
     }
 
-    /// A direction without variance (`M_l Σ M_lᵀ = 0`, `Σ` semidefinite)
-    /// gets no tightening, `b_l = −M_l μ` exactly, on both routes; a
-    /// direction of negative variance is refused with its Rayleigh quotient
-    /// `M_l Σ M_lᵀ / ‖M_l‖²`, the eigenvalue itself when the row is an
-    /// eigenvector. The row is scaled by 3 so that the quotient (−2) differs
-    /// from the form (−18).
     #[test]
     fn semidefinite_directions_and_the_reported_eigenvalue() {
+        // A direction without variance gets no tightening, b_l = −M_l μ, on
+        // both routes; a negative variance is refused with its Rayleigh
+        // quotient M_l Σ M_lᵀ / ‖M_l‖² (the row is scaled by 3 so that the
+        // quotient (−2) differs from the form (−18)).
         let row = DMatrix::from_row_slice(1, 2, &[0.0, 3.0]);
         let mu = DVector::from_vec(vec![1.0, 2.0]);
         let psd = DMatrix::from_diagonal(&DVector::from_vec(vec![1.0, 0.0]));

@@ -1,11 +1,9 @@
-//! Extension beyond the paper: exact soft constraints, a transformation of a
-//! [`DenseQp`] that softens some of its rows with slacks priced by an exact
-//! (L1) penalty.
-//!
-//! When even the tightened cell constraint (12) admits no input
-//! (`docs/errata.md#e9`), the principled answer is to soften it exactly:
-//! slacks `σ ≥ 0` on the softened rows `G_c U ≤ h_c`, the other rows
-//! (the input set (10c) in the controller's layout) kept hard, and
+//! Extension beyond the paper: exact soft constraints, softening rows of a
+//! [`DenseQp`] with slacks priced by an exact (L1) penalty, for when even
+//! the tightened cell constraint (12) admits no input
+//! (`docs/errata.md#e9`). Slacks `σ ≥ 0` enter the softened rows
+//! `G_c U ≤ h_c`; the other rows (the input set (10c) in the controller's
+//! layout) stay hard:
 //!
 //! $$ \min\_{U,\\, \sigma} \\ \tfrac12 U^\top P U + q^\top U +
 //!    \rho\\, \mathbf 1^\top \sigma + \tfrac12 \varepsilon\\, \sigma^\top \sigma
@@ -20,74 +18,26 @@
 //!    \begin{bmatrix} U \\\\ \sigma \end{bmatrix} \le
 //!    \begin{bmatrix} h\_c \\\\ h\_r \\\\ 0 \end{bmatrix} . $$
 //!
-//! (The rows keep their order in `G`: the softened range gains its `−I`
-//! block in place, and the `n_σ` rows `−σ ≤ 0` come after all of them, so
-//! that the first `m` multipliers of the softened problem belong to the
-//! rows of the hard one.)
+//! The rows keep their order in `G`, the `n_σ` rows `−σ ≤ 0` last: the
+//! first `m` multipliers are those of the hard rows.
 //!
 //! # Exactness
 //!
 //! *If the hard problem is feasible and `ρ ≥ ‖λ*_c‖_∞`, the largest optimal
 //! multiplier of the softened rows, the softened problem's optimum is
-//! `(U*, 0)` with `U*` the hard optimum* (Kerrigan & Maciejowski, *Soft
-//! constraints and exact penalty functions in model predictive control*,
-//! UKACC Control 2000: `ρ` above the dual norm of the multipliers, the ℓ∞
-//! norm for the ℓ1 penalty `ρ 1ᵀσ`; the exact ℓ1 penalty in general is
-//! Nocedal & Wright, *Numerical Optimization*, 2nd ed., §17.2). For this
-//! QP the proof is one line of KKT conditions (Nocedal & Wright, Thm.
-//! 16.4): with `(U*, λ*)` optimal for the hard problem, take `σ = 0`, the
-//! same `λ*` on the original rows and the multiplier `μ = ρ 1 − λ*_c` on
-//! `−σ ≤ 0`; stationarity in `σ`, `ε σ + ρ 1 − λ_c − μ = 0`, holds, and
-//! `μ ≥ 0` is exactly `ρ ≥ ‖λ*_c‖_∞`; the softened
-//! problem is strictly convex when `P ≻ 0` (`ε > 0`), so this KKT point is
-//! its only optimum. The quadratic weight `ε` plays no part: at `σ = 0`
-//! its gradient vanishes. A purely quadratic penalty (`ρ = 0`) is never
-//! exact: `μ = −λ*_c` is negative on every row whose multiplier is
-//! positive, that is whenever a softened row matters.
-//!
-//! Conversely, when `ρ < ‖λ*_c‖_∞` and the hard multipliers are unique
-//! (linearly independent active rows), `(U*, 0)` is not optimal: the
-//! softened problem trades violation for cost. Choose `ρ` above the largest
-//! multiplier you expect, measured on solved hard problems with
-//! [`multiplier_norm`]; the price is only conditioning (the dual active-set
-//! method starts from `σ = −ρ/ε`).
-//!
-//! # When the hard problem is infeasible
-//!
-//! The softened problem is feasible whenever the hard rows alone are (in
-//! the controller's layout the input box (10c) contains `U = 0`, and `σ`
-//! absorbs any violation of the softened rows). Let `V*` be the least total
-//! violation, the LP `min 1ᵀσ` s.t. `G_c U − σ ≤ h_c`, `G_r U ≤ h_r`,
-//! `σ ≥ 0`, with an optimum `(U_L, σ_L)`, and `f(U) = ½ UᵀPU + qᵀU`. The
-//! softened optimum `(U_s, σ_s)` is feasible for the LP, and no worse in
-//! the softened cost than `(U_L, σ_L)`; so
-//!
-//! $$ 0 \le \mathbf 1^\top \sigma\_s - V^\* \le
-//!    \frac{f(U\_L) - f(U\_s)}{\rho} +
-//!    \frac{\varepsilon}{2\rho} \left( \lVert \sigma\_L \rVert^2 -
-//!    \lVert \sigma\_s \rVert^2 \right)
-//!    \le \frac{f(U\_L) - f\_{\min}}{\rho} + \frac{\varepsilon\\, V^{\*2}}{2 \rho} , $$
-//!
-//! with `f_min` any lower bound on `f` over the hard rows (for `P ≻ 0`,
-//! `−½ qᵀP⁻¹q`) and `‖σ_L‖₂ ≤ ‖σ_L‖₁ = V*`. The first term is the cost
-//! pulling against the penalty; it and the `ε` term both vanish *exactly*
-//! once `ρ` exceeds the multiplier `ν` of the constraint `1ᵀσ ≤ V*` in the
-//! least-violation problem `min f + ½ ε σᵀσ` over the LP's feasible set with
-//! that constraint added (the same exact-penalty argument applied to one
-//! row): the total slack is then the least violation `V*`, and `ε` only
-//! enters the choice, among the least-violating points, of the one of least
-//! `f + ½ ε σᵀσ`. At any optimum `σ = (G_c U − h_c)₊`: each slack is the
-//! violation of its row.
+//! `(U*, 0)` with `U*` the hard optimum* (Kerrigan & Maciejowski, UKACC
+//! Control 2000; Nocedal & Wright, *Numerical Optimization*, 2nd ed.,
+//! §17.2); choose `ρ` above the largest multiplier expected
+//! ([`multiplier_norm`]). The proof, the converse, and the bound on the
+//! total slack when the hard problem is infeasible:
+//! `docs/tightening.md#exact-softening`.
 //!
 //! # Back ends
 //!
-//! Both [`QpBackend`]s solve the softened problem. The dual active-set
-//! method of [`crate::qp::active_set`] needs `P ≻ 0`: `P' = blkdiag(P, ε I)`
-//! is positive definite exactly when `P` is, because of the `ε I` block
-//! (with `ε = 0` the slack directions would have no curvature, and the
-//! method could not start). A back end reused between the hard and the
-//! softened problem refactors its Hessian and starts cold at each switch:
-//! the dimensions and `P` differ.
+//! Both [`QpBackend`]s solve the softened problem; the dual active-set
+//! method of [`crate::qp::active_set`] needs `P' ≻ 0`, which holds exactly
+//! when `P ≻ 0` (hence `ε > 0`). A back end reused between the hard and the
+//! softened problem starts cold at each switch.
 
 use std::ops::Range;
 
@@ -101,36 +51,24 @@ use crate::qp::{DenseQp, QpBackend, QpError, QpSolution, QpStatus};
 
 /// Default L1 weight `ρ`, for the QP (10) on the §4 data.
 ///
-/// Above the two multipliers that decide exactness, with a margin of more
-/// than twenty, on the controller's QPs of §4 (§4.2 weights
-/// `Q = diag(10, 1, 10, 1)`, `R = 100 I₂`; the rectangles' rows have unit
-/// normals, so the multipliers are cost per metre): `‖λ*_c‖_∞` of the
-/// feasible QPs (agents across their quadrant, objectives at its centre
-/// and near its facets), at most about 220, and the least-violation multiplier `ν` of the
-/// stripes 0.5–2 m wide (module docs), at most about 460
+/// More than twenty times the multipliers that decide exactness on the §4
+/// QPs (`Q = diag(10, 1, 10, 1)`, `R = 100 I₂`; unit-normal rows: cost per
+/// metre): `‖λ*_c‖_∞` ≤ about 220 when feasible (agents across their
+/// quadrant, objectives at its centre and near its facets), `ν` ≤ about
+/// 460 on stripes 0.5–2 m wide
 /// (`proofs_tests/soft_constraints.rs`:
 /// `section_4_multipliers_lie_below_the_default_rho`,
 /// `section_4_infeasible_qps_reach_the_least_violation`). Other weights,
-/// units or horizons need another `ρ`: measure `‖λ*_c‖_∞` with
-/// [`multiplier_norm`] on solved hard problems and set `ρ` above the
-/// largest you expect.
+/// units or horizons need another `ρ` ([`multiplier_norm`]).
 pub const DEFAULT_RHO: f64 = 1e4;
 
 /// Default quadratic weight `ε`.
 ///
-/// It plays no part in exactness (module docs), and once `ρ > ν` none in
-/// the total slack either; what it sets is
-/// - the accuracy of the L1 optimum when `ρ` is below `ν`: it moves the
-///   total slack by at most `ε V*² / (2ρ)`, a relative `ε V* / (2ρ) =
-///   5·10⁻⁶` per metre of least violation `V*` with [`DEFAULT_RHO`]
-///   (`ε/ρ = 10⁻⁵`, small);
-/// - the conditioning of `P' = blkdiag(P, ε I)`, whose smallest
-///   eigenvalue it is (the dual active-set method starts the slacks at
-///   `σ = −ρ/ε`): on the §4 QPs the softened `U` is within `2·10⁻¹¹` of the
-///   hard optimum at `ε = 0.1`, but `9·10⁻¹⁰` at `10⁻²` and `4·10⁻⁹` at
-///   `10⁻³` (measured with `proofs_tests/soft_constraints.rs`), so not
-///   smaller.
-///
+/// It sets, for `ρ < ν`, the accuracy of the total slack (off by at most
+/// `ε V*² / (2ρ)`, relative `5·10⁻⁶` per metre of `V*` with
+/// [`DEFAULT_RHO`]), and the conditioning of `P' = blkdiag(P, ε I)`: on the
+/// §4 QPs the softened `U` is within `2·10⁻¹¹` of the hard optimum at
+/// `ε = 0.1`, `4·10⁻⁹` at `10⁻³` (`proofs_tests/soft_constraints.rs`).
 /// Keep `ε/ρ` near `10⁻⁵` when changing `ρ`.
 pub const DEFAULT_EPSILON: f64 = 1e-1;
 
@@ -140,8 +78,8 @@ pub struct SoftWeights {
     /// L1 weight `ρ > 0` (default [`DEFAULT_RHO`]): exact for
     /// `ρ ≥ ‖λ*_c‖_∞`.
     pub rho: f64,
-    /// Quadratic weight `ε > 0` (default [`DEFAULT_EPSILON`]): makes the
-    /// softened problem strictly convex in `σ`.
+    /// Quadratic weight `ε > 0` (default [`DEFAULT_EPSILON`]): strict
+    /// convexity in `σ`.
     pub epsilon: f64,
 }
 
@@ -172,8 +110,8 @@ impl SoftWeights {
     /// Checks that `ρ` and `ε` are positive and finite.
     ///
     /// # Errors
-    /// [`SoftError::Input`] with [`InputError::OutOfRange`] naming `rho` or
-    /// `epsilon` and its value.
+    /// [`SoftError::Input`] ([`InputError::OutOfRange`]) naming `rho` or
+    /// `epsilon`.
     pub fn validate(&self) -> Result<(), SoftError> {
         for (name, value, why) in [
             ("rho", self.rho, "the L1 weight must be positive and finite"),
@@ -200,8 +138,7 @@ impl SoftWeights {
 #[derive(Debug, Clone, PartialEq, Error)]
 #[non_exhaustive]
 pub enum SoftError {
-    /// Malformed QP data, weights out of range, or a vector of the wrong
-    /// length.
+    /// Malformed QP data, weights out of range, or a wrong vector length.
     #[error("invalid data: {0}")]
     Input(#[from] InputError),
     /// The range of rows to soften is empty.
@@ -229,7 +166,7 @@ pub enum SoftError {
         /// What differs.
         reason: String,
     },
-    /// The hard QP's solution is no optimum, so its multipliers say nothing.
+    /// The hard QP's solution is no optimum.
     #[error("the hard QP is {status}, not solved: its multipliers are no optimum's")]
     NotSolved {
         /// The back end's status.
@@ -266,15 +203,14 @@ fn check_rows(rows: &Range<usize>, m: usize) -> Result<(), SoftError> {
     Ok(())
 }
 
-/// The rows of the tightened cell constraint (12) in a QP of the layout of
-/// (10) ([`crate::eq10_problem::assemble_qp`], the controller's
+/// Returns the rows of the cell constraint (12) in a QP of the layout of
+/// (10) ([`crate::eq10_problem::assemble_qp`],
 /// [`crate::controller::Ccmpc::last_qp`]): the first `s N_p` rows, before
 /// the `2 m N_p` input rows (10c) `U ≤ U_max`, `−U ≤ U_max`.
 ///
 /// # Errors
-/// [`SoftError::NotProblem10`] when the QP has fewer than `2 m N_p` rows or
-/// its last `2 m N_p` rows are not `[I; −I]`; [`SoftError::EmptyRows`] when
-/// it has no cell row.
+/// [`SoftError::NotProblem10`] if the last `2 m N_p` rows are missing or
+/// not `[I; −I]`; [`SoftError::EmptyRows`] if there is no cell row.
 ///
 /// # Example
 /// ```
@@ -321,18 +257,17 @@ pub fn problem_10_cell_rows(qp: &DenseQp) -> Result<Range<usize>, SoftError> {
     Ok(0..cells)
 }
 
-/// `‖λ*_c‖_∞`, the largest multiplier of the rows `rows` at a solved hard
-/// QP: the `ρ` above which softening those rows is exact (module docs).
+/// Computes `‖λ*_c‖_∞`, the largest multiplier of the rows `rows` at a
+/// solved hard QP: the `ρ` above which softening them is exact.
 ///
-/// The multipliers are the back end's own ([`QpSolution::z`]: both back
-/// ends return them), accepted only when the pair `(x, z)` passes the KKT
-/// check of [`crate::qp::kkt`] at [`SOFT_MULTIPLIER_KKT_REL`]; entries
-/// below zero (rounding) count as zero.
+/// The multipliers are [`QpSolution::z`], accepted only if `(x, z)` passes
+/// the KKT check of [`crate::qp::kkt`] at [`SOFT_MULTIPLIER_KKT_REL`];
+/// negative entries (rounding) count as zero.
 ///
 /// # Errors
-/// [`SoftError::NotSolved`] when `sol` is not [`QpStatus::Solved`];
-/// [`SoftError::Inaccurate`] when it fails the KKT check;
-/// [`SoftError::Input`] when `hard` is malformed or `sol` has the wrong
+/// [`SoftError::NotSolved`] unless `sol` is [`QpStatus::Solved`];
+/// [`SoftError::Inaccurate`] if it fails the KKT check;
+/// [`SoftError::Input`] for a malformed `hard` or `sol` of wrong
 /// dimensions; [`SoftError::EmptyRows`], [`SoftError::RowsOutOfRange`] for
 /// a bad range.
 ///
@@ -379,9 +314,8 @@ pub fn multiplier_norm(
         .fold(0.0, |a, &z| a.max(z)))
 }
 
-/// A [`DenseQp`] with some of its rows softened exactly: the augmented QP
-/// in `[U; σ]` of the module docs, and the bookkeeping to read a solution
-/// of it back as `(U, σ)`.
+/// A [`DenseQp`] with some rows softened exactly: the QP in `[U; σ]` of
+/// the module docs, and its solutions read back as `(U, σ)`.
 ///
 /// # Example
 /// ```
@@ -412,14 +346,11 @@ pub struct SoftenedQp {
 }
 
 impl SoftenedQp {
-    /// Softens the rows `rows` of `hard` with the weights `weights`: the QP
-    /// with `P' = blkdiag(P, ε I)`, `q' = [q; ρ 1]`, the rows of `hard` in
-    /// their order with `−I` on the softened ones, then `−σ ≤ 0`.
+    /// Softens the rows `rows` of `hard` with `weights` (module docs).
     ///
     /// # Errors
-    /// [`SoftError::Input`] when `hard` is malformed
-    /// ([`DenseQp::validate`]) or a weight is not positive and finite
-    /// ([`SoftWeights::validate`]); [`SoftError::EmptyRows`],
+    /// [`SoftError::Input`] if [`DenseQp::validate`] or
+    /// [`SoftWeights::validate`] fails; [`SoftError::EmptyRows`],
     /// [`SoftError::RowsOutOfRange`] for a bad range.
     pub fn new(
         hard: &DenseQp,
@@ -505,12 +436,11 @@ impl SoftenedQp {
         ))
     }
 
-    /// Reads a back end's solution of [`SoftenedQp::qp`] as `(U, σ)` with
-    /// the multipliers of the hard QP's rows.
+    /// Reads a solution of [`SoftenedQp::qp`] as `(U, σ)` and the hard
+    /// rows' multipliers.
     ///
     /// # Errors
-    /// [`SoftError::Input`] when `sol` does not have the softened QP's
-    /// dimensions.
+    /// [`SoftError::Input`] if `sol` has not the softened QP's dimensions.
     pub fn read(&self, sol: QpSolution) -> Result<SoftSolution, SoftError> {
         let (U, sigma) = self.split(&sol.x)?;
         check_vec_len("z", &sol.z, self.m + self.n_slacks())?;
@@ -527,8 +457,8 @@ impl SoftenedQp {
     /// Solves the softened QP with `backend` and splits the answer.
     ///
     /// # Errors
-    /// [`QpError`] when the back end refuses the problem (for the dual
-    /// active-set method: a `P` that is not positive definite).
+    /// [`QpError`] if the back end refuses the problem (the dual active-set
+    /// method: `P` not positive definite).
     pub fn solve<B: QpBackend + ?Sized>(&self, backend: &mut B) -> Result<SoftSolution, QpError> {
         // The QP was assembled from validated data (`new`): finite, the
         // right shapes, P' symmetric by construction.
@@ -547,8 +477,8 @@ pub struct SoftSolution {
     pub status: QpStatus,
     /// The decision `U` of the hard QP.
     pub U: DVector<f64>,
-    /// The slacks `σ` of the softened rows, as the back end returned them
-    /// (entries may be below zero by its feasibility tolerance).
+    /// The slacks `σ`, as returned (possibly below zero by the back end's
+    /// feasibility tolerance).
     pub sigma: DVector<f64>,
     /// Multipliers of the hard QP's rows `G U ≤ h (+ σ)`.
     pub z: DVector<f64>,
@@ -559,15 +489,15 @@ pub struct SoftSolution {
 }
 
 impl SoftSolution {
-    /// `max_i σ_i`: the largest violation of a softened row (`0` when the
-    /// hard problem was feasible and `ρ` is large enough).
+    /// Returns `max_i σ_i`, the largest violation of a softened row (`0` if
+    /// the hard problem was feasible and `ρ` is large enough).
     #[must_use]
     pub fn max_slack(&self) -> f64 {
         self.sigma.max()
     }
 
-    /// `1ᵀσ`: the total violation of the softened rows, the least one
-    /// `V*` for `ρ` large enough (module docs).
+    /// Returns `1ᵀσ`, the total violation of the softened rows (the least,
+    /// `V*`, for `ρ` large enough).
     #[must_use]
     pub fn total_slack(&self) -> f64 {
         self.sigma.sum()

@@ -1,8 +1,6 @@
-//! Tests of [`SoftenedQp`](super::SoftenedQp), [`multiplier_norm`](super::multiplier_norm)
-//! and [`problem_10_cell_rows`](super::problem_10_cell_rows) on problems
-//! solved by hand: the augmented data, exactness above the multiplier and
-//! not below, validation messages, refused multipliers and the layout of
-//! (10).
+//! Tests on problems solved by hand: the augmented data, exactness above
+//! the multiplier and not below, validation, refused multipliers, the
+//! layout of (10).
 
 use super::*;
 use crate::qp::active_set::ActiveSetBackend;

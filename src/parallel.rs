@@ -1,16 +1,10 @@
 //! Where the library's parallel loops run.
 //!
-//! The loops over agents (their cells, their steps, their vehicles' inner
-//! steps) run on rayon's pool. Called from a thread outside the pool, each
-//! loop takes rayon's "cold" path: the loop is injected into the pool, a
-//! worker is woken and the caller blocks until the worker is done. With a
-//! pool of one thread that hand-over runs nothing in parallel and costs
-//! two context switches per loop, three loops per outer step: a quarter of
-//! the wall time of the §4.4 run with `RAYON_NUM_THREADS=1`
-//! (docs/performance.md#the-inner-loop-on-fixed-size-data). So with one thread,
-//! and only from outside the pool, the loops run on the calling thread, in
-//! the same order and on the same data: the same results either way (each
-//! item is computed alone and the results are collected in index order).
+//! Loops over agents run on rayon's pool, except that with a one-thread pool,
+//! called from outside it, they run on the calling thread (rayon's cold-path
+//! hand-over cost a quarter of the §4.4 run's wall time,
+//! docs/performance.md#the-inner-loop-on-fixed-size-data). Both routes give the
+//! same results: each item is computed alone, collected in index order.
 
 /// Whether a parallel loop should run on the calling thread instead: the
 /// pool has one thread and this thread is not in it.
@@ -33,8 +27,7 @@ pub(crate) mod tests {
         pub(crate) static FORCED: Cell<Option<bool>> = const { Cell::new(None) };
     }
 
-    /// `f` with the loops of this thread on the caller (`true`) or on the
-    /// pool (`false`).
+    /// Runs `f` with this thread's loops on the caller (`true`) or the pool.
     pub(crate) fn with_route<R>(on_caller: bool, f: impl FnOnce() -> R) -> R {
         FORCED.set(Some(on_caller));
         let r = f();

@@ -1,52 +1,40 @@
 //! Tolerances, in one place, each with the reason for its value.
 //!
-//! Every numerical judgement the crate makes at run time (is this matrix
-//! symmetric, is this Riccati solution converged, is this polygon convex)
-//! uses a constant from this module, so that a reader can audit them
-//! together. Test-only tolerances live beside the tests that use them and
-//! say why there.
+//! Every run-time numerical judgement uses one; test-only tolerances live
+//! beside their tests.
 
 /// Relative asymmetry `‖S − Sᵀ‖_max / max(1, ‖S‖_max)` accepted for a
 /// matrix that must be symmetric (a covariance or a weight).
 ///
-/// Covariances assembled by products such as `A Σ Aᵀ` are symmetric only up
-/// to rounding, a few units of `f64::EPSILON` times the entries' size; a
-/// user's hand-written matrix is either exactly symmetric or wrong by far
-/// more than this.
+/// Products such as `A Σ Aᵀ` are symmetric to a few `ε`; typed matrices are
+/// exact or far off.
 pub const SYMMETRY_REL: f64 = 1e-10;
 
-/// Relative residual `‖R(P)‖_F / max(1, ‖P‖_F)` up to which (inclusive) a solution of a
-/// discrete algebraic Riccati equation is accepted.
+/// Relative residual `‖R(P)‖_F / max(1, ‖P‖_F)` up to which (inclusive) a
+/// Riccati (DARE) solution is accepted.
 ///
-/// The doubling iteration converges quadratically and stops at rounding
-/// level, about `1e-14` relative for the well-conditioned problems of the
-/// paper; `1e-10` leaves four orders of margin for harder user data while
-/// still rejecting a non-converged iterate.
+/// Four orders above the `1e-14` doubling reaches on the paper's problems;
+/// still rejects a non-converged iterate.
 pub const DARE_RESIDUAL_REL: f64 = 1e-10;
 
 /// Safety factor `c` in the positive-definiteness certificate
 /// `λ_min(S) > c · dim · ε · ‖S‖₂`.
 ///
-/// A backward-stable Cholesky factorisation or symmetric eigensolver returns
-/// the exact answer for a matrix within `p(dim) · ε · ‖S‖₂` of `S` (Higham,
-/// *Accuracy and Stability of Numerical Algorithms*, 2nd ed., Thm. 10.3 and
-/// §10.1.1, with `p` linear for the eigenvalue bound); a smallest eigenvalue
-/// above that perturbation radius therefore cannot be an artefact of
-/// rounding. The factor 16 covers the constants in those bounds.
+/// Cholesky and symmetric eigensolvers are exact for a matrix within
+/// `p(dim) · ε · ‖S‖₂` of `S` (Higham, *Accuracy and Stability of Numerical
+/// Algorithms*, 2nd ed., Thm. 10.3 and §10.1.1, `p` linear for the eigenvalue
+/// bound); 16 covers the bounds' constants.
 pub const PD_MARGIN_FACTOR: f64 = 16.0;
 
 /// Relative tolerance for a rank decision (controllability, observability):
 /// a singular value `σ_i ≤ RANK_REL · σ_max` counts as zero.
 ///
-/// `1e-10` is far above rounding in the Krylov matrices of the small models
-/// this crate targets (`n ≤ 20`) and far below any physically meaningful
-/// loss of controllability.
+/// Far above rounding for `n ≤ 20`, far below a physical loss of rank.
 pub const RANK_REL: f64 = 1e-10;
 
 /// Largest spectral radius of `A_L = A − L C` accepted as stable.
 ///
-/// A radius within `1e-9` of one is numerically indistinguishable from a
-/// marginally stable observer, whose error covariance does not converge.
+/// Closer to one is numerically marginal: the error covariance diverges.
 pub const STABILITY_MARGIN: f64 = 1.0 - 1e-9;
 
 // ---------------------------------------------------------------------------
@@ -56,43 +44,31 @@ pub const STABILITY_MARGIN: f64 = 1.0 - 1e-9;
 /// Smallest `cos φ cos θ` for which the §4.3 thrust law
 /// `F = m(g + K₃ v_z + K₄(z_ref − z)) / (cos φ cos θ)` is evaluated.
 ///
-/// Below `0.05` (a tilt beyond about 87°) the law asks for more than twenty
-/// times the hover thrust, which no quadrotor delivers, and the model is
-/// close to the Euler-angle singularity `cos θ = 0`; at zero or below the
-/// vehicle is on its side or inverted and the division flips the thrust's
-/// sign. The §4 references are saturated at ±30°, where the product is at
-/// least `cos² 30° = 0.75`, so the guard only trips for a user's wider limits
-/// or a diverging simulation.
+/// Below it (tilt beyond about 87°) the law asks for over twenty times hover
+/// thrust, and at zero flips sign; §4's ±30° references give a product ≥ `0.75`.
 pub const THRUST_TILT_COS_MIN: f64 = 0.05;
 
 // ---------------------------------------------------------------------------
 // Model, observer, Riccati and Stein equations (eq01–eq05, Proposition 1).
 // ---------------------------------------------------------------------------
 
-/// Relative residual `‖X − A X Aᵀ − Q‖_F / max(1, ‖X‖_F)` below which a
-/// solution of the Stein equation is accepted.
+/// Relative residual `‖X − A X Aᵀ − Q‖_F / max(1, ‖X‖_F)` up to which
+/// (inclusive) a solution of the Stein equation is accepted.
 ///
-/// Smith's doubling sums `Σ_j A^j Q A^{jᵀ}` in `log₂` steps; each step is a
-/// couple of products whose rounding is a few `ε ‖X‖`, so the residual of a
-/// converged iterate is about `1e-15` relative. `1e-10` rejects a truncated
-/// series (a spectral radius so close to one that the iteration cap is hit)
-/// while leaving margin for ill-conditioned user data.
+/// Converged doubling reaches about `1e-15`; this rejects a truncated series
+/// (`ρ` near one) with margin.
 pub const STEIN_RESIDUAL_REL: f64 = 1e-10;
 
 /// Relative change `‖X_{k+1} − X_k‖_F / ‖X_{k+1}‖_F` at which the doubling
 /// iterations (Riccati and Stein) stop.
 ///
-/// Both converge quadratically, so once the change is at rounding level
-/// (a few `ε`) one more step adds nothing; `1e-15` is about `4.5 ε`. The
-/// accepted answer is judged by its residual, not by this.
+/// About `4.5 ε`, rounding level; the answer is judged by its residual.
 pub const DOUBLING_STEP_REL: f64 = 1e-15;
 
 /// Maximum number of doubling steps (Riccati and Stein).
 ///
-/// After `k` steps the doubling iterations have summed `2^k` terms of a series
-/// whose ratio is `ρ²` (`ρ` the spectral radius of the closed loop); `2^64`
-/// terms exhaust any `ρ ≤` [`STABILITY_MARGIN`], so hitting the cap means
-/// the problem has no stabilising solution.
+/// `2^64` terms of the series of ratio `ρ²` exhaust any `ρ ≤`
+/// [`STABILITY_MARGIN`]: hitting the cap means no stabilising solution.
 pub const DOUBLING_MAX_ITER: usize = 64;
 
 // Geometry: polygons, Voronoi cells (eq. 6) and Chebyshev centres.
@@ -102,162 +78,112 @@ pub const DOUBLING_MAX_ITER: usize = 64;
 // hand), so that the same decisions are taken in metres or in kilometres.
 // ---------------------------------------------------------------------------
 
-/// Smallest signed distance, relative to the polygon's scale, of a vertex
-/// from the line through its two neighbours for the vertex to count as a
-/// strict (convex) corner.
+/// Smallest signed distance of a vertex from the line through its neighbours,
+/// relative to the polygon's scale, for a strict (convex) corner.
 ///
-/// A vertex closer to that line than `1e-10 · scale` is rejected as
-/// collinear (it would give two rows of `H x ≤ θ` for one facet), one on
-/// the wrong side by more than that as reflex (the polygon is not convex).
-/// Vertices typed by hand or computed with `cos`/`sin` are exact to a few
-/// `1e-16 · scale`; `1e-10` leaves six orders of margin for rounding while
-/// a genuine corner or dent of a deployment region is many orders larger.
+/// Closer is collinear (two rows of `H x ≤ θ` per facet), beyond on the wrong
+/// side reflex; six orders above the rounding of typed or `cos`/`sin` vertices.
 pub const GEOM_CONVEXITY_REL: f64 = 1e-10;
 
 /// Area, relative to `scale²`, below which a polygon or a Voronoi cell
 /// counts as having zero area.
 ///
-/// Clipping rounds vertices by a few `ε · scale`, so a degenerate cell comes
-/// out with an area of the order of `ε · scale²` rather than zero; `1e-12`
-/// is four orders above that and far below any cell an agent can occupy.
+/// Four orders above the `ε · scale²` clipping leaves a degenerate cell.
 pub const GEOM_AREA_REL: f64 = 1e-12;
 
-/// Distance, relative to the scale, within which a vertex counts as lying
-/// on a clipping line (neither kept as strictly inside nor cut off).
+/// Distance, relative to the scale, within which a vertex lies on a clipping
+/// line (neither strictly inside nor cut off).
 ///
-/// A vertex computed as the intersection of two lines is exact to a few
-/// `ε · scale / sin φ`, `φ` the angle between the lines; `1e-12 · scale`
-/// (about 4500 `ε`) covers angles down to about a milliradian, and a piece
-/// of cell thinner than this is below any physical meaning.
+/// Intersections are exact to a few `ε · scale / sin φ`; this (about 4500 `ε`)
+/// covers `φ` down to about a milliradian.
 pub const GEOM_ON_LINE_REL: f64 = 1e-12;
 
 /// Distance, relative to the scale, below which two consecutive vertices of
-/// a clipped cell are merged into one (the edge between them has no
-/// length).
+/// a clipped cell are merged into one.
 ///
-/// Same reasoning as [`GEOM_ON_LINE_REL`]: a cell edge shorter than
-/// `1e-12 · scale` is rounding, and keeping it would give a row of
-/// `H x ≤ θ` whose facet has no length (a redundant row).
+/// As [`GEOM_ON_LINE_REL`]: a shorter edge is rounding (a redundant row).
 pub const GEOM_MERGE_REL: f64 = 1e-12;
 
 /// Distance between two agents, relative to the scale of `W`, below which
 /// they count as coincident and their bisector as undefined.
 ///
-/// The unit normal of the bisector of agents `d` apart has a relative
-/// rounding error of about `ε · scale / d`; at `d = 1e-9 · scale` that is
-/// `2e-7`, the largest error worth calling a bisector. Physically two
-/// agents `1e-9 · 20 m = 2e-8 m` apart are at the same place.
+/// The bisector normal's error `ε · scale / d` is `2e-7` here; on 20 m, `2e-8 m`
+/// is the same place.
 pub const GEOM_COINCIDENT_REL: f64 = 1e-9;
 
-/// Largest magnitude of a polygon's coordinates, and of a row's distance
-/// `|θ_j| / ‖h_j‖₂` from the origin in the Chebyshev LP, in the length unit
-/// (m in §4): larger ones are refused with
-/// [`InputError::OutOfRange`](crate::linalg::InputError::OutOfRange), by
-/// [`ConvexPolygon`](crate::geometry::ConvexPolygon)'s constructors and by
-/// both Chebyshev routes.
+/// Largest magnitude (m in §4) of a polygon's coordinates and of a row's
+/// distance `|θ_j| / ‖h_j‖₂` from the origin in the Chebyshev LP; larger is
+/// refused with [`InputError::OutOfRange`](crate::linalg::InputError::OutOfRange)
+/// by [`ConvexPolygon`](crate::geometry::ConvexPolygon)'s constructors and both
+/// Chebyshev routes.
 ///
-/// clarabel's tolerances are absolute, so its Chebyshev LP degrades with
-/// the magnitude of the data while the exact route of
+/// clarabel's absolute tolerances fail from size `10⁹` where
 /// [`chebyshev_centre_fast`](crate::geometry::chebyshev::chebyshev_centre_fast)
-/// does not: measured on a quadrilateral of size `k` at the origin, clarabel
-/// stops short from `k = 10⁹` (insufficient progress) and calls the LP
-/// unbounded from `k = 10¹³`, where the exact route solves. `10⁶` m is five
-/// orders beyond the 20 m region of §4; the test
-/// `library_inputs::the_two_chebyshev_routes_agree_within_the_admitted_range`
-/// samples the admitted range.
+/// solves; `10⁶` m is five orders beyond §4's 20 m region (test:
+/// `library_inputs::the_two_chebyshev_routes_agree_within_the_admitted_range`).
 pub const GEOM_MAX_COORD: f64 = 1e6;
 
 /// Distance `|θ_j| / ‖h_j‖₂` of a row from the origin, relative to the
-/// bounding-box diagonal of the polygon, beyond which the clarabel route of
-/// [`chebyshev_centre`](crate::geometry::chebyshev_centre) poses its LP
-/// about the centre of the polygon's bounding box instead of the origin.
+/// polygon's bounding-box diagonal, beyond which
+/// [`chebyshev_centre`](crate::geometry::chebyshev_centre) poses its LP about
+/// the bounding-box centre instead.
 ///
-/// Measured on 8000 seeded random polygons (diagonals `10⁻³ … 10⁹`,
-/// translations `1 … 10⁶`): posed about the origin, clarabel gave almost
-/// solved or insufficient progress, where the exact route solved, only for
-/// polygons whose diagonal was below `1.6 · 10⁻⁵` times their distance from
-/// the origin; `10³` leaves almost two orders of margin, and no polygon of
-/// the §4 region (a diagonal of at least 3 cm) is moved, so the paper's LPs
-/// are posed as before.
+/// On 8000 seeded polygons clarabel failed only for diagonals below
+/// `1.6 · 10⁻⁵` times the distance; this leaves two orders, moving no §4 polygon.
 pub const GEOM_OFFSET_REL: f64 = 1e3;
 
-/// Distance outside `W`, relative to its scale, that an agent may have and
-/// still count as inside (an agent on the boundary is inside).
+/// Distance outside `W`, relative to its scale, within which an agent counts
+/// as inside (the boundary is inside).
 ///
-/// An agent placed on the boundary by computation (a projection, a
-/// simulator clamp) is off it by rounding, a few `ε · scale`; `1e-9` accepts
-/// that, and rejects any agent that is really outside.
+/// Accepts a computed boundary point's rounding; rejects any agent really
+/// outside.
 pub const GEOM_CONTAINS_REL: f64 = 1e-9;
 
 /// `|sin φ|` below which two unit normals count as parallel when lines are
 /// intersected in [`ConvexPolygon::from_halfplanes`](crate::geometry::polygon::ConvexPolygon::from_halfplanes)
 /// and in the Chebyshev refinement.
 ///
-/// Two lines at an angle `φ` intersect at a point whose position has a
-/// rounding error of about `ε / |sin φ|` relative; below `1e-14` that error
-/// is of order one, so the intersection carries no information and the
-/// lines are treated as parallel (which they are, to rounding).
+/// The intersection's error `ε / |sin φ|` is then of order one.
 pub const GEOM_PARALLEL_SIN: f64 = 1e-14;
 
-/// Difference of offsets, relative to the tightest offset's magnitude,
-/// within which unit rows that are parallel (to [`GEOM_PARALLEL_SIN`]) and
-/// face the same way count as one half-plane given more than once, in
+/// Offset difference, relative to the tightest offset, within which parallel
+/// (to [`GEOM_PARALLEL_SIN`]) same-facing unit rows are one half-plane (the
+/// lowest-index row kept; otherwise the tighter) in
 /// [`ConvexPolygon::from_halfplanes`](crate::geometry::polygon::ConvexPolygon::from_halfplanes)
-/// and in the Chebyshev refinement; the lowest-index such row is kept.
+/// and the Chebyshev refinement.
 ///
-/// A row `(h, θ)` and a scaled copy `(c h, c θ)` normalise to offsets
-/// `θ / ‖h‖₂` that differ by the rounding of the product, the norm and the
-/// quotient, a few `ε` relative to `|θ|` (about `1e-15`), whatever `c`;
-/// `1e-12` leaves three orders for rows that went through a few more
-/// operations. It is the relative size of [`GEOM_ON_LINE_REL`]: for a
-/// polygon within a few scales of the origin (`|θ| ≲ scale`) keeping the
-/// lowest-index row rather than the tightest moves the facet by less than
-/// the clipping code's "on the line" distance; far from the origin it
-/// moves it by less than `4500 ε` times the coordinates, the size of their
-/// own rounding. Offsets further apart are distinct lines, and the tighter
-/// row is kept.
+/// Three orders above a scaled copy's `1e-15`; the kept row's facet moves by
+/// under [`GEOM_ON_LINE_REL`] for `|θ| ≲ scale`, under `4500 ε` times the
+/// coordinates beyond.
 pub const GEOM_REPEAT_REL: f64 = 1e-12;
 
 /// Width of the final bracket on the Chebyshev radius, relative to the
 /// scale, in the refinement that makes the centre unique (see
 /// [`chebyshev_centre`](crate::geometry::chebyshev::chebyshev_centre)).
 ///
-/// The radius is bracketed by testing whether the inner parallel set
-/// `{c : h_jᵀ c ≤ θ_j − r}` is empty; that test is exact to a few
-/// `ε · scale`, so a bracket of `1e-13 · scale` is as fine as the test can
-/// resolve while the bisection stays at about 25 steps from the LP's
-/// `1e-6` start.
+/// The emptiness test of `{c : h_jᵀ c ≤ θ_j − r}` resolves a few `ε · scale`;
+/// about 25 bisections from `1e-6`.
 pub const CHEBYSHEV_BRACKET_REL: f64 = 1e-13;
 
 /// Half-width of the bracket around the LP radius, relative to the scale,
 /// from which the refinement starts.
 ///
-/// clarabel's default feasibility and gap tolerances are `1e-8`
-/// (relative), so its radius is within a few `1e-8 · scale` of the optimum;
-/// `1e-6` is two orders wider. If the bracket turns out not to bracket, the
-/// refinement falls back to `[0, scale]`.
+/// Two orders above clarabel's `1e-8`; failing that, `[0, scale]`.
 pub const CHEBYSHEV_LP_BRACKET_REL: f64 = 1e-6;
 
-/// Half-width of the bracket around the radius of the vertex enumeration
-/// ([`chebyshev_centre_fast`](crate::geometry::chebyshev::chebyshev_centre_fast)),
-/// relative to the scale, from which its refinement starts: 0.4 of
-/// [`CHEBYSHEV_BRACKET_REL`], so that the whole bracket is narrower than
-/// the final width even after rounding.
+/// Half-width of the starting bracket around the vertex-enumeration radius of
+/// [`chebyshev_centre_fast`](crate::geometry::chebyshev::chebyshev_centre_fast),
+/// relative to the scale: 0.4 of [`CHEBYSHEV_BRACKET_REL`], so the whole
+/// bracket stays narrower than the final width after rounding.
 ///
-/// The vertex's radius solves three facet equations, exact to a few
-/// `ε · scale`, and the emptiness test is exact to a few `ε · scale` too,
-/// so a bracket of `0.8 ·` the final width around it brackets the optimum
-/// and needs no bisection. If it does not bracket, the refinement widens it
-/// to [`CHEBYSHEV_LP_BRACKET_REL`], then to `[0, scale]`.
+/// Both are exact to a few `ε · scale`, so no bisection is needed; failing
+/// that, [`CHEBYSHEV_LP_BRACKET_REL`], then `[0, scale]`.
 pub const CHEBYSHEV_VERTEX_BRACKET_REL: f64 = 0.4 * CHEBYSHEV_BRACKET_REL;
 
 /// Slack, relative to the scale, below which a facet counts as touching
 /// the Chebyshev disc (reported in `ChebyshevCentre::touching`).
 ///
-/// The refined centre is exact to about `1e-12 · scale` (the bracket of
-/// [`CHEBYSHEV_BRACKET_REL`] divided by the sine of the angles at the
-/// optimum); `1e-9` is well above that and far below any gap between a
-/// disc and a facet that is not touching it in a cell of meaningful shape.
+/// Well above the refined centre's `1e-12 · scale` error, below any real gap.
 pub const CHEBYSHEV_TOUCH_REL: f64 = 1e-9;
 
 // QP: the dual active-set back end (`crate::qp::active_set`).
@@ -267,43 +193,32 @@ pub const CHEBYSHEV_TOUCH_REL: f64 = 1e-9;
 /// constraint `g_iᵀ x ≤ h_i` as violated: `g_iᵀ x − h_i > tol · s_i` with
 /// the scale `s_i = 1 + |h_i| + ‖g_i‖₁ ‖x‖_∞`.
 ///
-/// `s_i` bounds the magnitudes summed in `g_iᵀ x − h_i`, whose rounding
-/// error is at most about `n · ε · s_i ≈ 7e-15 · s_i` for `n = 30`; `1e-12`
-/// is two orders above that, so rounding never makes a satisfied
-/// constraint look violated, and three below the `1e-9` a KKT check of
-/// the answer demands.
+/// Two orders above the rounding `n · ε · s_i ≈ 7e-15 · s_i` (`n = 30`), three
+/// below the `1e-9` KKT check.
 pub const ACTIVE_SET_FEASIBILITY_REL: f64 = 1e-12;
 
 /// Relative size `‖d₂‖ ≤ tol · ‖d‖` below which a constraint normal counts
 /// as linearly dependent on the active normals in the Goldfarb–Idnani
 /// method (`d = Jᵀ n⁺`, `d₂` its part outside the active span).
 ///
-/// For an exactly dependent normal (a duplicated row, a vertex with more
-/// than `n` tight constraints) rounding leaves `‖d₂‖ / ‖d‖` at a few
-/// `ε · κ(L)`, about `1e-13` for a Hessian of condition `1e6`. Rows that
-/// differ by `1e-9` are independent and stay so (ratio about `1e-9`), at
-/// the price of an `R` with condition about `1e9`.
+/// Above the `ε · κ(L) ≈ 1e-13` of exact dependence (condition `1e6`); rows
+/// `1e-9` apart stay independent (an `R` of condition `1e9`).
 pub const ACTIVE_SET_DEPENDENCE_REL: f64 = 1e-11;
 
 /// The largest [`ACTIVE_SET_DEPENDENCE_REL`] a user may set
-/// (`ActiveSetSettings::dependence_tol`). A normal within `tol` (relative)
-/// of the active span is treated as in it, so a verdict of infeasibility
-/// holds for the rows with `g_p` moved by up to `tol ‖g_p‖` in the metric
-/// of `P`, and a step the method takes as dependent ignores a primal part
-/// of up to that size. At `10⁻⁶` both are a part in a million; far above
-/// it the method treats rows at visible angles as parallel: at `0.5` it
-/// reported a feasible QP (rows 22° from opposite) Infeasible and at `0.9`
-/// it cycled (`a_dependence_tolerance_far_above_rounding_misreads_rows`
-/// in the back end's tests).
+/// (`ActiveSetSettings::dependence_tol`).
+///
+/// An infeasibility verdict holds for `g_p` moved by `tol ‖g_p‖` in the metric
+/// of `P`, and a dependent step ignores a primal part that size: a part in a
+/// million here. At `0.5` a feasible QP read Infeasible, at `0.9` it cycled
+/// (`a_dependence_tolerance_far_above_rounding_misreads_rows`).
 pub const ACTIVE_SET_DEPENDENCE_MAX: f64 = 1e-6;
 
 /// Relative stationarity residual `‖P x + q + Gᵀ z‖_∞ / (1 + ‖q‖_∞ +
-/// ‖P x‖_∞ + ‖Gᵀ z‖_∞)` above which the active-set solver refuses to call
-/// its answer solved and reports a numerical error.
+/// ‖P x‖_∞ + ‖Gᵀ z‖_∞)` above which the active-set solver reports a numerical
+/// error instead of solved.
 ///
-/// The factor updates are backward stable, so a healthy solve ends near
-/// `1e-15`; `1e-10` flags a real loss of accuracy while staying below the
-/// `1e-9` of the crate's KKT check.
+/// Healthy solves end near `1e-15`; this flags loss below the `1e-9` KKT check.
 pub const ACTIVE_SET_STATIONARITY_REL: f64 = 1e-10;
 
 // ---------------------------------------------------------------------------
@@ -314,28 +229,19 @@ pub const ACTIVE_SET_STATIONARITY_REL: f64 = 1e-10;
 /// hard QP's solution whose multipliers
 /// [`crate::ext_soft_constraints::multiplier_norm`] accepts as `λ*`.
 ///
-/// The multipliers only choose the L1 weight `ρ`, which is set above them
-/// with a margin (a factor of ten for the default); multipliers right to
-/// a part in a million are ample for that. clarabel at its default
-/// tolerances (`1e-8`) ends well below it, the active-set back end near
-/// `1e-15`; an answer above it is not an optimum whose multipliers mean
-/// anything.
+/// They only set the L1 weight `ρ`, with a margin (ten by default); both back
+/// ends end well below.
 pub const SOFT_MULTIPLIER_KKT_REL: f64 = 1e-6;
 
 // ---------------------------------------------------------------------------
 // Tightening policies (ext_tightening, an extension beyond the paper).
 // ---------------------------------------------------------------------------
 
-/// Slack `h_i − G_i U*` (in the units of the row: metres for the cell rows
-/// of §4) at or below which a cell row counts as active at a QP solution,
-/// for the iterative risk allocation.
+/// Slack `h_i − G_i U*` (row units: m for §4's cell rows) at or below which a
+/// cell row is active at a QP solution, for the iterative risk allocation.
 ///
-/// clarabel stops at a primal residual of about `1e-8` (its default
-/// `eps_abs`), so an active row's slack at its solution is of that order; the
-/// dual active set makes it exactly zero; `1e-6` m is two orders above that
-/// and far below the metres of a cell. A row misclassified either way only
-/// receives or gives up some risk: the budget `Σ δ ≤ 1 − P`, and with it
-/// the guarantee, does not depend on this tolerance.
+/// Two orders above clarabel's `1e-8`; a misclassified row only moves risk:
+/// the budget `Σ δ ≤ 1 − P`, and the guarantee, do not depend on it.
 pub const ACTIVE_ROW_SLACK: f64 = 1e-6;
 
 // ---------------------------------------------------------------------------
@@ -345,9 +251,6 @@ pub const ACTIVE_ROW_SLACK: f64 = 1e-6;
 /// Relative distance `|r − round(r)| / r` below which a ratio of times `r`
 /// (`duration / T_out`, `T_out / T_in`) counts as a whole number of steps.
 ///
-/// Times written in decimal are not exact in binary: `0.2 · 7` is
-/// `1.4000000000000001` and `1.4 / 0.2` is `6.999999999999999`, off by a
-/// few `ε · r`; `1e-9` accepts that, and refuses any time that is really
-/// not a whole number of steps (`1.05 s` of `0.2 s` steps is off by `0.25`
-/// steps), for any run shorter than a million steps.
+/// Accepts binary rounding (`1.4 / 0.2` is `6.999999999999999`), refuses real
+/// fractions, for runs under a million steps.
 pub const WHOLE_STEPS_REL: f64 = 1e-9;

@@ -4,14 +4,12 @@
 //!    L \Sigma\_\gamma L^\top \succ 0, \qquad
 //!    \mu\_\varepsilon(k) = A\_L \mu\_\varepsilon(k-1) + \mu\_\delta . $$
 //!
-//! The covariance recursion is Proposition 1's proof; the mean recursion is
-//! the crate's convention for the known perturbation (`docs/errata.md#c5`):
-//! the observer (3) does not model the known
-//! perturbation `p(t) = μ_d(t)`, so with `E[γ] = 0` the error (4) has mean
-//! `μ_ε(k) = A_L μ_ε(k−1) + μ_δ`. `Σ_ε(0) ≻ 0` is not given in the paper;
-//! [`ErrorMoments::with_default_initial`] uses `Σ_ε(0) = Σ_δ`, `μ_ε(0) = 0`
-//! (`docs/errata.md#c6`). Each step is certified positive definite numerically
-//! ([`cholesky_certificate`]) rather than trusted to the proposition.
+//! The covariance recursion is Proposition 1's proof. The mean recursion of
+//! the error (4) is the crate's convention (`docs/errata.md#c5`): the
+//! observer (3) does not model the known perturbation `p(t) = μ_d(t)`, and
+//! `E[γ] = 0`. The paper gives no `Σ_ε(0)`
+//! ([`ErrorMoments::with_default_initial`]). Each step is certified
+//! ([`cholesky_certificate`]), not trusted to the proposition.
 
 use nalgebra::{DMatrix, DVector};
 use thiserror::Error;
@@ -27,9 +25,7 @@ use crate::linalg::{
 #[derive(Debug, Clone, PartialEq, Error)]
 #[non_exhaustive]
 pub enum Prop1Error {
-    /// A matrix or vector is malformed, or a covariance that must be `≻ 0`
-    /// is not (the message names it: `Sigma_eps(0)`, `Sigma_eps(k)`,
-    /// `Sigma_delta`).
+    /// A malformed input, or a covariance (named) that is not `≻ 0`.
     #[error(transparent)]
     Input(#[from] InputError),
     /// The steady-state Stein equation could not be solved.
@@ -39,10 +35,9 @@ pub enum Prop1Error {
 
 /// Mean and covariance of the estimation error `ε(k)` (Proposition 1).
 ///
-/// Invariant: `Σ_ε` is square, finite, symmetric and certified positive
-/// definite, and `μ_ε` is finite with one entry per row of `Σ_ε`. Every
-/// constructor checks it ([`ErrorMoments::new`], [`ErrorMoments::step`],
-/// [`ErrorMoments::with_mu_eps`]); the fields are read through getters.
+/// Invariant, checked by every constructor: `Σ_ε` is square, finite,
+/// symmetric and certified positive definite, and `μ_ε` is finite with one
+/// entry per row of `Σ_ε`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ErrorMoments {
     Sigma_eps: DMatrix<f64>,
@@ -50,11 +45,11 @@ pub struct ErrorMoments {
 }
 
 impl ErrorMoments {
-    /// The initial moments `Σ_ε(0) ≻ 0`, `μ_ε(0)`.
+    /// Creates the initial moments `Σ_ε(0) ≻ 0`, `μ_ε(0)`.
     ///
     /// # Errors
     /// [`Prop1Error::Input`] if `Σ_ε(0)` is not square, finite, symmetric and
-    /// certified `≻ 0`, or `μ_ε(0)` is not of matching length and finite.
+    /// certified `≻ 0`, or `μ_ε(0)` is not finite of matching length.
     ///
     /// # Example
     /// ```
@@ -76,7 +71,8 @@ impl ErrorMoments {
         })
     }
 
-    /// The crate's default (`docs/errata.md#c6`): `Σ_ε(0) = Σ_δ`, `μ_ε(0) = 0`.
+    /// Creates the crate's default `Σ_ε(0) = Σ_δ`, `μ_ε(0) = 0`
+    /// (`docs/errata.md#c6`).
     ///
     /// # Errors
     /// As [`ErrorMoments::new`] (`Σ_δ` must be `≻ 0`).
@@ -104,10 +100,7 @@ impl ErrorMoments {
         &self.mu_eps
     }
 
-    /// The same covariance with the mean `μ_ε` replaced: what a controller
-    /// assumes when `μ_ε` comes from another source than the recursion
-    /// (for example the steady-state bias of the observer that produces the
-    /// estimate, [`crate::MuEpsPolicy`]).
+    /// Returns the moments with `μ_ε` replaced ([`crate::MuEpsPolicy`]).
     ///
     /// # Errors
     /// [`Prop1Error::Input`] if `mu_eps` does not have one finite entry per
@@ -131,24 +124,13 @@ impl ErrorMoments {
         })
     }
 
-    /// One step of both recursions, with `Σ_ε(k)` certified `≻ 0` (where
-    /// `Σ_ε(k)` is `Σ_ε(k−1)` to the bit, the recursion's floating-point
-    /// fixed point, by the certificate `self` already holds).
-    ///
-    /// Implements Proposition 1:
-    ///
-    /// $$ \Sigma\_\varepsilon(k) = A\_L \Sigma\_\varepsilon(k-1) A\_L^\top + \Sigma\_\delta +
-    ///    L \Sigma\_\gamma L^\top, \qquad
-    ///    \mu\_\varepsilon(k) = A\_L \mu\_\varepsilon(k-1) + \mu\_\delta . $$
+    /// Computes one step of both recursions of Proposition 1 (module docs),
+    /// with `Σ_ε(k)` certified `≻ 0`.
     ///
     /// # Errors
-    /// [`Prop1Error::Input`] if `Σ_δ` (n×n) or `Σ_γ` (p×p) is malformed or
-    /// asymmetric, `μ_δ` is not of length `n` and finite, `self` does not
-    /// match the observer's `n`, the new `Σ_ε(k)` fails the
-    /// positive-definiteness certificate (message names `Sigma_eps(k)`), or
-    /// the recursion overflows ([`InputError::NonFinite`] naming
-    /// `Sigma_eps(k)` or `mu_eps(k)`), so that the result keeps the
-    /// invariant of [`ErrorMoments`].
+    /// [`Prop1Error::Input`] if an input is malformed, asymmetric or not of
+    /// the observer's size, `Σ_ε(k)` fails the certificate, or the recursion
+    /// overflows ([`InputError::NonFinite`] naming `Sigma_eps(k)` or `mu_eps(k)`).
     ///
     /// # Example
     /// ```
@@ -208,11 +190,11 @@ impl ErrorMoments {
     }
 }
 
-/// Certifies the first claim of Proposition 1, `Σ_δ ≻ 0`, numerically.
+/// Certifies the first claim of Proposition 1, `Σ_δ ≻ 0`.
 ///
 /// # Errors
-/// [`Prop1Error::Input`] if `Σ_δ` is not finite, symmetric and certified
-/// positive definite by [`cholesky_certificate`].
+/// [`Prop1Error::Input`] unless `Σ_δ` is finite, symmetric and certified
+/// by [`cholesky_certificate`].
 ///
 /// # Example
 /// ```
@@ -225,16 +207,16 @@ pub fn certify_sigma_delta(Sigma_delta: &DMatrix<f64>) -> Result<PdCertificate, 
     Ok(cholesky_certificate("Sigma_delta", Sigma_delta)?)
 }
 
-/// The limit of the covariance recursion: the solution of the Stein equation
+/// Solves for the limit of the covariance recursion, the Stein equation
 ///
 /// $$ \Sigma\_\varepsilon^\infty = A\_L \Sigma\_\varepsilon^\infty A\_L^\top + \Sigma\_\delta +
 ///    L \Sigma\_\gamma L^\top , $$
 ///
-/// which exists and is unique because `ρ(A_L) < 1` ([`solve_stein`]).
+/// unique as `ρ(A_L) < 1` ([`solve_stein`]).
 ///
 /// # Errors
 /// [`Prop1Error::Input`] for malformed `Σ_δ` or `Σ_γ`; [`Prop1Error::Stein`]
-/// if the Stein solver fails.
+/// if the solver fails.
 ///
 /// # Example
 /// ```

@@ -11,22 +11,14 @@
 //!    G\_\delta^\varepsilon \Sigma\_\Delta G\_\delta^{\varepsilon\top} +
 //!    G\_\gamma^\varepsilon \Sigma\_{\Gamma,1} G\_\gamma^{\varepsilon\top}, $$
 //!
-//! with `Σ_{Γ,1} = blkdiag(Σ_γ, 0_{p(N_p−1)})` (the paper prints the zero
-//! block's size as `(p−1)N_p`, `docs/errata.md#e5`), and then claims that
-//! `G_δ^ε Σ_Δ G_δ^{εᵀ} ≻ 0` because, writing `G_δ^ε = I + T` with `T`
-//! strictly lower block-triangular, the cross term `T Σ_Δ + Σ_Δ Tᵀ` is
-//! positive semidefinite "since its eigenvalues are all 0". That step is
-//! false: the cross term is symmetric with zero diagonal blocks, hence zero
-//! trace, so whenever it is non-zero it has a negative eigenvalue
-//! ([`proof_cross_term`] exhibits it on the §4 data). The conclusion holds
-//! by congruence: `G_δ^ε` is unit lower triangular, hence invertible, so
+//! `Σ_{Γ,1} = blkdiag(Σ_γ, 0_{p(N_p−1)})` (printed `(p−1)N_p`,
+//! `docs/errata.md#e5`), then wrongly calls the cross term `T Σ_Δ + Σ_Δ Tᵀ`
+//! of `G_δ^ε = I + T` positive semidefinite ([`proof_cross_term`]). The
+//! conclusion holds by congruence, `G_δ^ε` being unit lower triangular:
 //! `G_δ^ε Σ_Δ G_δ^{εᵀ} ≻ 0` whenever `Σ_Δ ≻ 0` (Sylvester's law of inertia,
 //! Horn & Johnson 1990, Thm. 4.5.8), and `S(k) ⪰` that term `≻ 0`
-//! (`docs/errata.md#e3`).
-//!
-//! Numerically, [`certify_sigma_Xi`] checks the conclusion on the actual
-//! matrix at run time: (13) inverts `Σ_Ξ` and a rounding-level eigenvalue
-//! would make the bound meaningless (`docs/errata.md#e6`).
+//! (`docs/errata.md#e3`, `docs/verification.md`). [`certify_sigma_Xi`]
+//! checks `Σ_Ξ` itself, since (13) inverts it (`docs/errata.md#e6`).
 
 use nalgebra::DMatrix;
 use thiserror::Error;
@@ -42,16 +34,14 @@ pub enum Prop2Error {
     /// `Σ_Ξ` has no certified Cholesky factor (or is malformed).
     #[error("Proposition 2 fails: {0}")]
     NotPositiveDefinite(#[from] InputError),
-    /// The covariance `Σ_ε(k−1)` handed to [`SigmaXiSplit::update`] is
-    /// malformed or not certified positive definite (Proposition 1's
-    /// invariant is broken, not Proposition 2).
+    /// The `Σ_ε(k−1)` given to [`SigmaXiSplit::update`] is malformed or not
+    /// certified positive definite (Proposition 1's invariant is broken).
     #[error("the error covariance: {0}")]
     ErrorCovariance(InputError),
 }
 
-/// Certifies `Σ_Ξ(k) ≻ 0` (Proposition 2) with a Cholesky factor and its
-/// smallest eigenvalue above the rounding margin of
-/// [`cholesky_certificate`].
+/// Certifies `Σ_Ξ(k) ≻ 0` with a Cholesky factor and a smallest eigenvalue
+/// above the rounding margin of [`cholesky_certificate`].
 ///
 /// # Errors
 /// [`Prop2Error::NotPositiveDefinite`] with the smallest eigenvalue and the
@@ -67,8 +57,8 @@ pub fn certify_sigma_Xi(Sigma_Xi: &DMatrix<f64>) -> Result<PdCertificate, Prop2E
     Ok(cholesky_certificate("Sigma_Xi", Sigma_Xi)?)
 }
 
-/// The cross term `T Σ_Δ + Σ_Δ Tᵀ`, `T = G_δ^ε − I`, of the paper's proof,
-/// which the proof wrongly calls positive semidefinite.
+/// Computes the cross term `T Σ_Δ + Σ_Δ Tᵀ`, `T = G_δ^ε − I`, that the
+/// paper's proof wrongly calls positive semidefinite.
 ///
 /// # Errors
 /// [`InputError::Shape`] if the matrices are not square of one size.
@@ -83,7 +73,7 @@ pub fn proof_cross_term(
     Ok(&T * Sigma_Delta + Sigma_Delta * T.transpose())
 }
 
-/// `Σ_{Γ,1} = blkdiag(Σ_γ, 0_{p(N_p−1)})`, the matrix with
+/// Builds `Σ_{Γ,1} = blkdiag(Σ_γ, 0_{p(N_p−1)})`, the matrix with
 /// `Σ_Γ − Σ_{Γ,L} Σ_Γ⁻¹ Σ_{Γ,L}ᵀ = Σ_{Γ,1}` in the proof.
 #[must_use]
 pub fn sigma_Gamma_1(Sigma_gamma: &DMatrix<f64>, N_p: usize) -> DMatrix<f64> {
@@ -95,8 +85,8 @@ pub fn sigma_Gamma_1(Sigma_gamma: &DMatrix<f64>, N_p: usize) -> DMatrix<f64> {
     S
 }
 
-/// The Schur complement `S = Σ_E − C Σ_Γ⁻¹ Cᵀ` of the `Σ_Γ` block of
-/// `Σ_Ξ = [[Σ_E, C], [Cᵀ, Σ_Γ]]`, where `n_E` is the size of `Σ_E`.
+/// Computes the Schur complement `S = Σ_E − C Σ_Γ⁻¹ Cᵀ` of the `Σ_Γ` block of
+/// `Σ_Ξ = [[Σ_E, C], [Cᵀ, Σ_Γ]]`, `n_E` the size of `Σ_E`.
 ///
 /// # Errors
 /// [`InputError`] if `Σ_Ξ` is not square or its `Σ_Γ` block has no
@@ -120,25 +110,20 @@ pub fn schur_complement(Sigma_Xi: &DMatrix<f64>, n_E: usize) -> Result<DMatrix<f
     Ok(Sigma_Xi.view((0, 0), (n_E, n_E)) - W.transpose() * W)
 }
 
-/// Proposition 2 at run time, for every step of one controller:
-/// `Σ_Ξ(k) = C + F̃ Σ_ε(k−1) F̃ᵀ`, with `C` the value of (15)–(16) at
-/// `Σ_ε(k−1) = 0` and `F̃ = [F_ε; 0]`.
+/// Certifies Proposition 2 at every step of one controller, by the split
+/// `Σ_Ξ(k) = C + F̃ Σ_ε(k−1) F̃ᵀ`, `C` = (15)–(16) at `Σ_ε(k−1) = 0`,
+/// `F̃ = [F_ε; 0]`.
 ///
-/// `C` is certified positive definite once, in [`SigmaXiSplit::new`]. The
-/// second term is positive semidefinite for every admissible `Σ_ε(k−1)`, so
-/// `λ_min(Σ_Ξ(k)) ≥ λ_min(C)` by Weyl's monotonicity theorem (Horn &
-/// Johnson 1990, Cor. 4.3.3): Proposition 2's conclusion, which does not
-/// need `Σ_ε(k−1)`, made numerical. [`SigmaXiSplit::update`] checks the
-/// bound against the rounding margin of [`cholesky_certificate`] for a
-/// matrix of norm `‖C‖₂ + ‖F_ε‖₂² ‖Σ_ε(k−1)‖₂ ≥ ‖Σ_Ξ(k)‖₂`.
-///
-/// The 2 × 2 position covariances `P_l` of the block route of (17)
-/// ([`crate::eq17_closed_form_bound`]) split the same way,
-/// `P_l = P_l(C) + K_l Σ_ε(k−1) K_lᵀ` with `K = G_pos F̃`, so an update
-/// costs `O(n² N_p)` instead of forming `Σ_Ξ(k)`.
+/// `C` is certified once ([`SigmaXiSplit::new`]), so `λ_min(Σ_Ξ(k)) ≥
+/// λ_min(C)` (Weyl's monotonicity theorem, Horn & Johnson 1990,
+/// Cor. 4.3.3), checked by [`SigmaXiSplit::update`] against the margin of
+/// [`cholesky_certificate`] for the norm
+/// `‖C‖₂ + ‖F_ε‖₂² ‖Σ_ε(k−1)‖₂ ≥ ‖Σ_Ξ(k)‖₂`. The `P_l` of (17)
+/// ([`PositionRows`]) split alike, `P_l = P_l(C) + K_l Σ_ε(k−1) K_lᵀ`,
+/// `K = G_pos F̃` (`O(n² N_p)` per update).
 #[derive(Debug, Clone)]
 pub struct SigmaXiSplit {
-    /// `λ_min(C)`, from its certificate.
+    /// `λ_min(C)`.
     min_eigenvalue_C: f64,
     /// `‖C‖₂`.
     norm_C: f64,
@@ -146,8 +131,7 @@ pub struct SigmaXiSplit {
     norm_F_sq: f64,
     /// The `P_l` of `C`.
     P_blocks_C: Vec<PositionCovariance>,
-    /// `K = G_pos F̃` (`2 N_p × n`): row pair `l` maps `ε(k−1)` to the
-    /// position part of block `l` of `[G_ε G_γ] Ξ`.
+    /// `K = G_pos F̃` (`2 N_p × n`).
     K: DMatrix<f64>,
     /// Size `(n + p) N_p` of `Ξ`.
     dim_Xi: usize,
@@ -171,7 +155,7 @@ impl SigmaXiSplit {
     ///
     /// # Errors
     /// [`Prop2Error::NotPositiveDefinite`] if `C` has no certified Cholesky
-    /// factor, or on malformed data.
+    /// factor or the data are malformed.
     ///
     /// # Example
     /// ```
@@ -205,14 +189,13 @@ impl SigmaXiSplit {
         })
     }
 
-    /// The certified lower bound on `λ_min(Σ_Ξ(k))` and the blocks `P_l`
-    /// for `Σ_ε(k−1)`.
+    /// Computes the certified lower bound on `λ_min(Σ_Ξ(k))` and the blocks
+    /// `P_l` for `Σ_ε(k−1)`.
     ///
     /// # Errors
     /// [`Prop2Error::ErrorCovariance`] if `Σ_ε(k−1)` is malformed or not
     /// certified positive definite; [`Prop2Error::NotPositiveDefinite`] if
-    /// `λ_min(C)` does not exceed the rounding margin for the norm of
-    /// `Σ_Ξ(k)`.
+    /// `λ_min(C)` does not exceed the rounding margin for `‖Σ_Ξ(k)‖₂`.
     pub fn update(&self, Sigma_eps_prev: &DMatrix<f64>) -> Result<SplitUpdate, Prop2Error> {
         let n = self.K.ncols();
         check_shape("Sigma_eps", Sigma_eps_prev, n, n).map_err(Prop2Error::ErrorCovariance)?;
@@ -252,7 +235,7 @@ impl SigmaXiSplit {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::paper::PositionSetup;
+    use crate::setup::PositionSetup;
     use crate::CcmpcSettings;
     use approx::assert_relative_eq;
 
@@ -267,13 +250,11 @@ mod tests {
         (ctrl, rows, split)
     }
 
-    /// The rounding margin of [`SigmaXiSplit::update`] is that of a matrix
-    /// of norm `‖C‖₂ + ‖F_ε‖₂² ‖Σ_ε(k−1)‖₂`: with `Σ_ε(k−1) = s I` the
-    /// update is refused exactly beyond `s* = (λ_min(C) / (16 · dim · ε) −
-    /// ‖C‖₂) / ‖F_ε‖₂²`, computed here from `C`'s eigenvalues and `F_ε`'s
-    /// singular values (nalgebra, not the split's certificate).
     #[test]
     fn the_update_margin_grows_with_the_error_covariance() {
+        // The update's margin is that of norm ‖C‖₂ + ‖F_ε‖₂² ‖Σ_ε(k−1)‖₂:
+        // with Σ_ε(k−1) = s I it refuses exactly beyond
+        // s* = (λ_min(C) / (16 · dim · ε) − ‖C‖₂) / ‖F_ε‖₂² (nalgebra's spectra).
         let (ctrl, _, split) = section_4_split();
         let C = ctrl.disturbance().sigma_Xi(&DMatrix::zeros(4, 4)).unwrap();
         let eig = C.clone().symmetric_eigenvalues();
@@ -317,12 +298,10 @@ mod tests {
         }
     }
 
-    /// The split against the dense route on the §4 data: `P_l` from
-    /// `Σ_Ξ(k)` formed by (15)–(16) and its position rows, and the bound
-    /// `λ_min(C) ≤ λ_min(Σ_Ξ(k))` against the eigenvalues of the formed
-    /// matrix, for a `Σ_ε(k−1)` far from zero.
     #[test]
     fn the_split_equals_the_dense_route_and_bounds_the_spectrum() {
+        // Against the dense route (15)–(16) on the §4 data: the P_l, and
+        // λ_min(C) ≤ λ_min(Σ_Ξ(k)), for a Σ_ε(k−1) far from zero.
         let (ctrl, rows, split) = section_4_split();
         let Sigma_eps = DMatrix::from_fn(4, 4, |i, j| if i == j { 0.5 + i as f64 } else { 0.1 });
         let up = split.update(&Sigma_eps).unwrap();

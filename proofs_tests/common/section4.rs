@@ -6,8 +6,8 @@
 
 use ccmpc::controller::{Ccmpc, CcmpcSettings, StepInput};
 use ccmpc::eq10_problem::ObjectivePoint;
-use ccmpc::paper::{PositionSetup, SetupError};
 use ccmpc::prop1_error_covariance::ErrorMoments;
+use ccmpc::setup::{PositionSetup, SetupError};
 use ccmpc::verification::PlanReplay;
 use ccmpc::Plant;
 use nalgebra::{DMatrix, DVector};

@@ -445,7 +445,7 @@ impl PyAgent {
             mu_zero: DVector::zeros(n),
             // Under `estimated` the observer's weights are the augmented
             // ones (with `Q_d`), which the plant does not keep.
-            weights: (s.controller.disturbance != DisturbancePolicy::Estimated)
+            weights: (!s.controller.disturbance.estimates_mean())
                 .then(|| s.controller.prediction_weights()),
             last_cell: None,
         })

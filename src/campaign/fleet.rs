@@ -1,5 +1,4 @@
-//! Random fleets for campaigns: a random convex region and random starts
-//! inside it, drawn from the trial's generator.
+//! Random fleets for campaigns: a random convex region and starts in it.
 
 use rand::Rng;
 use serde::{Deserialize, Serialize};
@@ -16,22 +15,19 @@ pub enum Starts {
     /// Uniform in the region.
     #[default]
     Uniform,
-    /// Around one point drawn uniformly in the region: each start is that
-    /// point plus a normal deviate of standard deviation
-    /// [`CLUSTER_SPREAD`] times the diameter along each axis, redrawn until
-    /// it falls in the region.
+    /// About a uniform point: per axis a normal deviate of standard
+    /// deviation [`CLUSTER_SPREAD`] × diameter, redrawn until in the region.
     Clustered,
 }
 
-/// The standard deviation of a clustered start about its cluster's point,
-/// as a fraction of the region's diameter.
+/// The spread of clustered starts, as a fraction of the diameter.
 pub const CLUSTER_SPREAD: f64 = 0.05;
 
 /// The draws a start may take before the fleet is refused
 /// ([`CampaignError::Placement`]).
 pub const PLACEMENT_ATTEMPTS: usize = 10_000;
 
-/// A random fleet: the number of agents, the region and the starts.
+/// A random fleet's law: agents, region and starts.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RandomFleet {
@@ -58,9 +54,9 @@ impl RandomFleet {
     ///
     /// # Errors
     /// [`CampaignError::Invalid`] naming the field: `agents` not `1 ≤ min ≤
-    /// max`, `sides < 3`, a `diameter` or `min_separation` that is not
-    /// positive and finite. (Whether the starts fit is found when they are
-    /// drawn: [`CampaignError::Placement`] for that trial.)
+    /// max`, `sides < 3`, `diameter` or `min_separation` not positive and
+    /// finite. (Starts that do not fit: [`CampaignError::Placement`] when
+    /// drawn.)
     pub fn validate(&self, field: &str) -> Result<(), CampaignError> {
         let invalid = |name: &str, value: String, expected: &str| CampaignError::Invalid {
             field: format!("{field}.{name}"),
@@ -93,12 +89,10 @@ impl RandomFleet {
         Ok(())
     }
 
-    /// A random convex region with [`RandomFleet::sides`] vertices on the
-    /// circle of diameter [`RandomFleet::diameter`] about the origin: the
-    /// vertices' angles are drawn uniformly and sorted, and redrawn while
-    /// two neighbours are less than half the regular spacing `2π/s` apart
-    /// (so that no side is degenerate). Points on a circle in angular order
-    /// are in convex position, so the polygon is convex.
+    /// Draws a convex region, [`RandomFleet::sides`] vertices on the circle
+    /// of diameter [`RandomFleet::diameter`] about the origin at sorted
+    /// uniform angles, redrawn while two neighbours are closer than half the
+    /// regular spacing `2π/s`.
     ///
     /// # Errors
     /// [`CampaignError::Placement`] if no such angles are drawn in
@@ -126,11 +120,10 @@ impl RandomFleet {
         )))
     }
 
-    /// `base` with a random fleet: the number of agents, the region
-    /// ([`RandomFleet::region`]) and the starts ([`Starts`]; each start at
-    /// least [`RandomFleet::min_separation`] from the others and from the
-    /// region's edges by half of it), all from `rng`; the starts hover at
-    /// `base`'s first agent's altitude and velocity.
+    /// Draws a fleet into `base`: agents, region ([`RandomFleet::region`])
+    /// and starts ([`Starts`]), each start at least
+    /// [`RandomFleet::min_separation`] from the others and half of it from
+    /// the edges, at `base`'s first agent's altitude and velocity.
     ///
     /// # Errors
     /// [`CampaignError::Placement`] when a start cannot be placed in

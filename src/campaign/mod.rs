@@ -1,30 +1,21 @@
-//! Monte Carlo campaigns (an extension beyond the paper): many seeded runs
-//! of the closed loop over fleets and a grid of policies, the evidence a
-//! probabilistic guarantee needs (`docs/campaigns.md`).
+//! Monte Carlo campaigns (extension beyond the paper): seeded runs of the
+//! closed loop over fleets and a grid of policies (`docs/campaigns.md`).
 //!
-//! - the campaign file ([`Campaign`], TOML) and its random fleets
-//!   ([`RandomFleet`]);
-//! - every trial's generator derived from `(campaign seed, fleet, trial
-//!   index)` ([`trial_rng`]), so that a trial's result depends on nothing
-//!   else (not the thread count, not the other trials);
-//! - one trial run to its record ([`run_trial`], [`TrialRecord`]): a trial
-//!   that fails or panics is a record with its reason;
-//! - the runner ([`run_campaign`]): trials in parallel, each appended to
-//!   `trials.csv` as it finishes and then forgotten, a resumed campaign
-//!   running only what the file lacks; the records read back in order
-//!   ([`campaign_trials`]) or summarised a row at a time
-//!   ([`summarise_trials`]);
-//! - the statistics per cell ([`summarise`]: exit rates with exact
-//!   Clopper–Pearson intervals, [`Rate`]) and the reports
-//!   ([`CampaignReport`]: `summary.json`, `summary.md`).
+//! - the campaign file: [`Campaign`] (TOML), [`RandomFleet`];
+//! - [`trial_rng`]: each trial's generator from `(campaign seed, fleet,
+//!   trial index)` alone (not the thread count, not the other trials);
+//! - [`run_trial`], [`TrialRecord`]: a failed or panicked trial is a record
+//!   with its reason;
+//! - [`run_campaign`]: trials in parallel, appended to `trials.csv`; a
+//!   resumed campaign runs only what the file lacks; [`campaign_trials`],
+//!   [`summarise_trials`] read it back;
+//! - [`summarise`], [`Rate`]: exit rates with exact Clopper–Pearson
+//!   intervals; [`CampaignReport`]: `summary.json`, `summary.md`.
 //!
-//! The command-line runner with its progress bar and `frontier.svg` is the
-//! example `campaign` (`cargo run --release --example campaign --
-//! CAMPAIGN.toml --out DIR`).
-//!
-//! The trial `k` of every policy cell of one fleet draws the same fleet and
-//! the same noise (common random numbers), so that policies are compared
-//! on the same draws.
+//! Trial `k` of every policy cell of a fleet draws the same fleet and noise
+//! (common random numbers). Command line, with progress bar and
+//! `frontier.svg`: `cargo run --release --example campaign --
+//! CAMPAIGN.toml --out DIR`.
 
 mod fleet;
 mod report;
@@ -71,8 +62,7 @@ pub enum CampaignError {
         /// What was expected.
         expected: String,
     },
-    /// A random fleet could not be drawn (a trial's failure, recorded as
-    /// such).
+    /// A random fleet could not be drawn (recorded as the trial's failure).
     #[error("cannot place the random fleet: {0}")]
     Placement(String),
     /// `trials.csv` cannot be read, written or resumed.
@@ -91,15 +81,14 @@ pub enum CampaignError {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, rename_all = "snake_case")]
 pub enum FleetSpec {
-    /// A scenario file, relative to the campaign file: run as it is, with
-    /// the trial's noise seed.
+    /// A scenario file, relative to the campaign file, run with the trial's
+    /// noise seed.
     Scenario(PathBuf),
     /// A random fleet drawn per trial, with the §4.4 settings otherwise.
     Random(RandomFleet),
 }
 
-/// A fleet ready to run: its scenario read, or its random fleet with the
-/// scenario whose settings it takes.
+/// A fleet ready to run.
 #[derive(Debug, Clone, PartialEq)]
 pub enum FleetSource {
     /// A scenario, its noise seed replaced per trial.
@@ -155,7 +144,7 @@ impl Default for PolicyGrid {
         Self {
             tightening: vec![Tightening::Paper],
             infeasible: vec![InfeasiblePolicy::ShiftPreviousPlan],
-            disturbance: vec![DisturbancePolicy::Paper],
+            disturbance: vec![DisturbancePolicy::default()],
             safeguard: vec![Safeguard::None],
         }
     }
@@ -224,8 +213,8 @@ pub struct Campaign {
     /// Overrides every fleet's `timing.duration`, s.
     #[serde(default)]
     pub duration: Option<f64>,
-    /// Overrides every fleet's `controller.qp_backend` (`"active_set"` is
-    /// the fast one; both give the same trajectories to `1e-6` m).
+    /// Overrides every fleet's `controller.qp_backend` (both give the same
+    /// trajectories to `1e-6` m; `"active_set"` is faster).
     #[serde(default)]
     pub qp_backend: Option<QpBackendChoice>,
     /// Overrides every fleet's `controller.centre_lp`
@@ -243,9 +232,8 @@ impl Campaign {
     /// Reads and checks a campaign from TOML text.
     ///
     /// # Errors
-    /// [`CampaignError::Parse`] for text that is not a campaign (with
-    /// toml's line and column), [`CampaignError::Invalid`] for values
-    /// [`Campaign::validate`] refuses.
+    /// [`CampaignError::Parse`] (with line and column),
+    /// [`CampaignError::Invalid`] for values [`Campaign::validate`] refuses.
     pub fn from_toml(text: &str) -> Result<Self, CampaignError> {
         let c: Campaign = toml::from_str(text)
             .map_err(|e| CampaignError::Parse(e.to_string().trim().to_owned()))?;
@@ -256,10 +244,10 @@ impl Campaign {
     /// Checks the campaign.
     ///
     /// # Errors
-    /// [`CampaignError::Invalid`] naming the field: no trials, no fleets,
-    /// an empty axis of the grid, a random fleet's parameters
-    /// ([`RandomFleet::validate`]), a duration that is not positive (the
-    /// scenario files are checked when read: [`Campaign::fleet_sources`]).
+    /// [`CampaignError::Invalid`] naming the field: no trials, no fleets, an
+    /// empty grid axis, a random fleet's parameters
+    /// ([`RandomFleet::validate`]), a non-positive duration (scenario files
+    /// are checked by [`Campaign::fleet_sources`]).
     pub fn validate(&self) -> Result<(), CampaignError> {
         let invalid = |field: &str, value: String, expected: &str| CampaignError::Invalid {
             field: field.to_owned(),
@@ -304,14 +292,12 @@ impl Campaign {
         Ok(())
     }
 
-    /// The fleets ready to run: scenario files read relative to `dir` (the
-    /// campaign file's folder), `duration`, `qp_backend` and `centre_lp`
-    /// applied, each scenario validated.
+    /// Returns the fleets ready to run: scenario files read relative to
+    /// `dir`, the overrides applied, each validated.
     ///
     /// # Errors
-    /// [`CampaignError::Invalid`] naming the fleet for a scenario file that
-    /// cannot be read or is not valid (with its message), or a duration the
-    /// scenario refuses.
+    /// [`CampaignError::Invalid`] naming the fleet: a scenario file
+    /// unreadable or invalid, or a duration it refuses.
     pub fn fleet_sources(&self, dir: &Path) -> Result<Vec<FleetSource>, CampaignError> {
         self.fleets
             .iter()
@@ -357,10 +343,9 @@ impl Campaign {
     }
 }
 
-/// The generator of trial `k` of fleet `fleet` in the campaign seeded
-/// `seed`: ChaCha8 keyed by the three numbers (the key's bytes are `seed`,
-/// `fleet` and `k`, little-endian, then zeros), so that every trial has
-/// its own stream, whatever the order or the thread the trials run in.
+/// Returns the generator of trial `k` of `fleet` under `seed`: ChaCha8
+/// keyed by `seed`, `fleet`, `k` (little-endian, then zeros), independent
+/// of order and thread.
 ///
 /// # Example
 /// ```

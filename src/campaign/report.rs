@@ -1,5 +1,4 @@
-//! The reports of a campaign: `summary.json` and `summary.md`, one entry
-//! per cell (fleet × policy), written beside `trials.csv`.
+//! A campaign's reports, `summary.json` and `summary.md`: one entry per cell.
 
 use std::fmt::Write as _;
 use std::path::Path;
@@ -10,7 +9,7 @@ use crate::ext_safeguard::Safeguard;
 
 use super::{Campaign, CampaignError, CellSummary, FleetSource, Policy, Rate, CONFIDENCE};
 
-/// One cell of `summary.json`: the fleet's name beside the cell's summary.
+/// One cell of `summary.json`.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct CellReport {
     /// The fleet's name ([`FleetSource::name`]).
@@ -34,12 +33,10 @@ pub struct CampaignReport {
 }
 
 impl CampaignReport {
-    /// The report of `summaries` (from [`super::summarise`]) of a campaign
-    /// whose fleets are `fleets`.
+    /// Builds the report of `summaries` ([`super::summarise`]) for `fleets`.
     ///
     /// # Errors
-    /// [`CampaignError::Invalid`] if a summary names a fleet that `fleets`
-    /// does not have.
+    /// [`CampaignError::Invalid`] if a summary names a fleet not in `fleets`.
     pub fn new(
         campaign: &Campaign,
         fleets: &[FleetSource],
@@ -70,8 +67,8 @@ impl CampaignReport {
         })
     }
 
-    /// `summary.md`: a title, then one table of the rates and one of the
-    /// step outcomes and the conservatism, a row per cell.
+    /// Renders `summary.md`: a table of rates and one of step outcomes and
+    /// conservatism, a row per cell.
     #[must_use]
     pub fn markdown(&self) -> String {
         let pct = |x: Option<f64>| x.map_or("–".to_owned(), |x| format!("{:.2} %", 100.0 * x));
@@ -177,7 +174,7 @@ impl CampaignReport {
     }
 }
 
-/// `k / n = rate [lower, upper]`, the rate in the unit that suits it.
+/// Formats `k / n = rate [lower, upper]`.
 fn rate_cell(r: Option<&Rate>) -> String {
     let Some(r) = r else {
         return "–".to_owned();
@@ -192,7 +189,7 @@ fn rate_cell(r: Option<&Rate>) -> String {
     )
 }
 
-/// A rate to three significant digits: `0`, `0.123`, `1.23e-5`.
+/// Formats a rate to three significant digits: `0`, `0.123`, `1.23e-5`.
 fn sci(x: f64) -> String {
     if x == 0.0 {
         "0".to_owned()
@@ -204,8 +201,8 @@ fn sci(x: f64) -> String {
 }
 
 impl Policy {
-    /// The names of the tightening, the infeasibility policy and the
-    /// disturbance policy, as campaign and scenario files spell them.
+    /// The names of the tightening, infeasibility and disturbance policies,
+    /// as files spell them.
     #[must_use]
     pub fn names(&self) -> [String; 3] {
         fn name<T: Serialize>(value: &T) -> String {
@@ -223,13 +220,11 @@ impl Policy {
 }
 
 impl std::fmt::Display for Policy {
-    /// `tightening / infeasibility policy / disturbance policy`
-    /// ([`Policy::names`]), then `/ safeguard recursive` for a safeguarded
-    /// cell.
+    /// `tightening / infeasibility / disturbance` ([`Policy::names`]), plus
+    /// `/ safeguard recursive` for a safeguarded cell.
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(&self.names().join(" / "))?;
-        // The paper's loop is the default and is not named, so that a
-        // campaign without the axis prints as before.
+        // The default (the paper's loop) is not named.
         match self.safeguard {
             Safeguard::None => Ok(()),
             s => write!(f, " / safeguard {s}"),

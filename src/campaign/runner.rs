@@ -1,17 +1,11 @@
-//! The trials of a campaign, run in parallel and appended to
-//! `trials.csv` as they finish.
+//! The trials of a campaign, run in parallel and appended to `trials.csv`.
 //!
-//! `trials.csv` has one row per trial ([`TRIALS_HEADER`]), written and
-//! flushed as each trial finishes, so that an interrupted campaign keeps
-//! every trial it finished; a resumed campaign reads the rows there and
-//! runs only the trials that have none. The rows come in the order the
-//! trials finished; [`campaign_trials`] reads them back in the order
-//! `(fleet, cell, trial)`, which does not depend on the thread count
-//! (each trial's result depends only on its own generator:
-//! [`super::trial_rng`]), and [`summarise_trials`] summarises them a row
-//! at a time. The runner keeps nothing of a trial once its row is written,
-//! so its memory grows with the number of trials by one byte per trial
-//! (which slots are done) and, when summarised, five numbers per trial.
+//! One row per trial ([`TRIALS_HEADER`]), flushed as it finishes: an
+//! interrupted campaign keeps its finished trials, and a resumed one runs
+//! only the rest. Rows are in finishing order; [`campaign_trials`] reads
+//! them back in the thread-independent order `(fleet, cell, trial)` and
+//! [`summarise_trials`] streams them. Memory: one byte per trial, five
+//! numbers per trial when summarised.
 
 use std::fs::OpenOptions;
 use std::io::{self, BufWriter, Write};
@@ -152,12 +146,11 @@ impl Row {
     }
 }
 
-/// Reads the records of a `trials.csv`, in file order (the order the
-/// trials finished).
+/// Reads the records of a `trials.csv`, in file order.
 ///
 /// # Errors
-/// [`CampaignError::Trials`] naming the file and the line: it cannot be
-/// read, its header is not [`TRIALS_HEADER`], or a row does not parse.
+/// [`CampaignError::Trials`] naming file and line: unreadable, a header
+/// other than [`TRIALS_HEADER`], or a row that does not parse.
 pub fn read_trials(path: &Path) -> Result<Vec<TrialRecord>, CampaignError> {
     let mut out = Vec::new();
     for_each_row(path, |r| out.push(r))?;
@@ -169,8 +162,8 @@ pub fn read_trials(path: &Path) -> Result<Vec<TrialRecord>, CampaignError> {
 pub struct RunOptions {
     /// Trials per cell, in place of the campaign's.
     pub trials: Option<usize>,
-    /// Keep the rows of an existing `trials.csv` and run only the trials it
-    /// lacks (else an existing file is an error).
+    /// Keep an existing `trials.csv` and run only what it lacks (else an
+    /// existing file is an error).
     pub resume: bool,
 }
 
@@ -179,14 +172,13 @@ pub struct RunOptions {
 pub struct CampaignRun {
     /// The campaign's trials: fleets × cells × trials per cell.
     pub total: usize,
-    /// Of those, the trials `trials.csv` already had (resumed).
+    /// Of those, the trials `trials.csv` already had.
     pub kept: usize,
     /// The trials run now (`total − kept`).
     pub ran: usize,
 }
 
-/// The trials of a campaign as slots `(fleet, cell, trial)`, numbered
-/// fleet slowest, trial fastest.
+/// A campaign's trials as slots `(fleet, cell, trial)`, trial fastest.
 struct Slots {
     cells: Vec<Policy>,
     fleets: usize,
@@ -206,9 +198,7 @@ impl Slots {
         self.fleets * self.cells.len() * self.trials
     }
 
-    /// The slot of a record, or none for a record of another campaign
-    /// (another fleet count, a cell no longer in the grid, a trial beyond
-    /// the count).
+    /// The slot of a record, or none for a record of another campaign.
     fn of(&self, r: &TrialRecord) -> Option<usize> {
         let c = self.cells.iter().position(|&p| p == r.policy)?;
         (r.fleet < self.fleets && r.trial < self.trials)
@@ -223,8 +213,8 @@ impl Slots {
     }
 }
 
-/// Streams the rows of `path` that belong to `slots`, the first row of each
-/// slot only, calling `f(slot, record)`; returns which slots had a row.
+/// Calls `f(slot, record)` on the first row of each slot in `path`;
+/// returns which slots had a row.
 fn stream_slots(
     path: &Path,
     slots: &Slots,
@@ -241,8 +231,7 @@ fn stream_slots(
     Ok(seen)
 }
 
-/// Calls `f` with each record of a `trials.csv`, in file order, holding
-/// one row at a time.
+/// Calls `f` with each record of a `trials.csv`, one row at a time.
 fn for_each_row(path: &Path, mut f: impl FnMut(TrialRecord)) -> Result<(), CampaignError> {
     let fail = |line: Option<u64>, message: String| CampaignError::Trials {
         path: path.to_owned(),
@@ -269,10 +258,9 @@ fn for_each_row(path: &Path, mut f: impl FnMut(TrialRecord)) -> Result<(), Campa
     Ok(())
 }
 
-/// The records of the campaign's trials in `path` (`DIR/trials.csv`), in the
-/// order fleet, cell ([`super::PolicyGrid::cells`]), trial: the first row of
-/// each trial; rows of other cells, fleets or trial counts are left out.
-/// `trials` is the number of trials per cell the campaign ran with.
+/// Reads the campaign's records from `path` in the order fleet, cell
+/// ([`super::PolicyGrid::cells`]), trial, the first row of each trial;
+/// `trials` is the trials per cell; rows of other campaigns are left out.
 ///
 /// # Errors
 /// As [`read_trials`].
@@ -289,11 +277,8 @@ pub fn campaign_trials(
     Ok(found.into_iter().map(|(_, r)| r).collect())
 }
 
-/// The summaries of every cell of the campaign ([`super::summarise`]'s,
-/// in the order fleet, cell) from `path`, streamed: one row at a time, and
-/// per cell only what its medians need (five numbers per trial), so the
-/// memory does not grow with the size of a row. Cells without a row are
-/// left out.
+/// Summarises every cell of the campaign from `path` ([`super::summarise`],
+/// order fleet, cell), streamed; cells without a row are left out.
 ///
 /// # Errors
 /// As [`read_trials`].
@@ -319,21 +304,15 @@ pub fn summarise_trials(
         .collect())
 }
 
-/// Runs the campaign's trials that `out/trials.csv` does not have yet, in
-/// parallel (rayon's pool), appending each finished trial's row to it.
-/// Nothing of a trial is kept in memory once its row is written: the
-/// records are read back with [`campaign_trials`] and summarised with
-/// [`summarise_trials`]. `progress` is called once before the first trial
-/// and after each trial with the number done (those read included) and the
-/// total. A trial that fails is a record saying so ([`run_trial`]).
-///
-/// A resumed file whose last row is unfinished (the campaign was killed
-/// while writing it) loses that row, and its trial is run again.
+/// Runs, in parallel, the trials `out/trials.csv` lacks, appending each row
+/// (read back with [`campaign_trials`], [`summarise_trials`]). `progress`
+/// gets `(done, total)` before the first trial and after each. A failed
+/// trial is a record ([`run_trial`]). An unfinished last row of a resumed
+/// file is dropped and its trial run again.
 ///
 /// # Errors
 /// [`CampaignError::Trials`] if `out/trials.csv` exists without
-/// `options.resume`, cannot be read or written; rows already there are
-/// kept.
+/// `options.resume` or cannot be read or written; existing rows are kept.
 pub fn run_campaign(
     campaign: &Campaign,
     fleets: &[FleetSource],
@@ -409,9 +388,7 @@ pub fn run_campaign(
     })
 }
 
-/// Cuts a last row that was not finished (no newline at the end: the
-/// campaign was killed while writing it), so that the file parses; that
-/// trial is run again.
+/// Cuts an unfinished last row (no final newline) so that the file parses.
 fn drop_partial_row(path: &Path) -> io::Result<()> {
     let bytes = std::fs::read(path)?;
     if bytes.is_empty() || bytes.ends_with(b"\n") {

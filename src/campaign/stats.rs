@@ -1,6 +1,5 @@
-//! The statistics of a campaign, per cell (fleet × policy): rates with
-//! exact Clopper–Pearson intervals, shares of the step outcomes, and the
-//! means of the conservatism measures.
+//! A campaign's statistics per cell: rates with exact Clopper–Pearson
+//! intervals, step-outcome shares, conservatism means.
 
 use serde::{Deserialize, Serialize};
 
@@ -11,11 +10,10 @@ use crate::verification::BinomialCount;
 /// The confidence of the intervals of [`CellSummary`].
 pub const CONFIDENCE: f64 = 0.95;
 
-/// A rate `k / n` with its two-sided exact (Clopper–Pearson) interval at
-/// [`CONFIDENCE`]: `[B⁻¹(a/2; k, n − k + 1), B⁻¹(1 − a/2; k + 1, n − k)]`,
-/// `a = 1 − CONFIDENCE` (Clopper and Pearson 1934), computed as the two
-/// one-sided bounds at `1 − a/2`
-/// ([`BinomialCount::clopper_pearson_lower`],
+/// A rate `k / n` with its two-sided exact interval at [`CONFIDENCE`]:
+/// `[B⁻¹(a/2; k, n − k + 1), B⁻¹(1 − a/2; k + 1, n − k)]`,
+/// `a = 1 − CONFIDENCE` (Clopper and Pearson 1934;
+/// [`BinomialCount::clopper_pearson_lower`],
 /// [`BinomialCount::clopper_pearson_upper`]).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Rate {
@@ -32,8 +30,7 @@ pub struct Rate {
 }
 
 impl Rate {
-    /// The rate of `k` events in `n` trials, or none for `n = 0` (or
-    /// `k > n`).
+    /// The rate of `k` events in `n` trials; none for `n = 0` or `k > n`.
     #[must_use]
     pub fn new(k: u64, n: u64) -> Option<Self> {
         let count = BinomialCount::new(k, n).ok().filter(|_| n > 0)?;
@@ -63,8 +60,8 @@ pub struct CellSummary {
     pub stopped: usize,
     /// Trials that could not run (nothing measured).
     pub failed: usize,
-    /// Inner steps (each agent's) with a true position outside its cell,
-    /// over all inner steps of the trials that ran.
+    /// Agent inner steps with a true position outside its cell (trials that
+    /// ran).
     pub step_exit_rate: Option<Rate>,
     /// Trials (that ran) with any such step.
     pub trial_exit_rate: Option<Rate>,
@@ -80,42 +77,38 @@ pub struct CellSummary {
     pub mean_backoff: Option<f64>,
     /// The mean over trials of [`TrialRecord::gust_offset`], m.
     pub gust_offset: Option<f64>,
-    /// The median over trials (nearest rank, the lower of the two middle
-    /// values of an even count) of each trial's median controller time, µs.
+    /// The median over trials (nearest rank, lower middle) of each trial's
+    /// median controller time, µs.
     pub solve_us_p50: Option<f64>,
     /// The median over trials (nearest rank) of each trial's 99th
     /// percentile, µs.
     pub solve_us_p99: Option<f64>,
-    /// Extension beyond the paper: the share of the steps (of the trials
-    /// that ran) relaxed by the safeguard to a confidence below `P`.
+    /// Extension beyond the paper: the share of steps the safeguard relaxed
+    /// below confidence `P`.
     #[serde(default)]
     pub relaxed_share: Option<f64>,
     /// The smallest confidence `P_k` of a relaxed or softened step
     /// (`None` if the cell has none).
     #[serde(default)]
     pub min_confidence: Option<f64>,
-    /// The smallest distance between two agents' true positions in any
-    /// trial, m.
+    /// The smallest distance between two agents in any trial, m.
     #[serde(default)]
     pub min_distance: Option<f64>,
     /// Outer steps, all agents and trials, with an estimate outside `W`.
     #[serde(default)]
     pub steps_outside_region: usize,
-    /// Inner steps, all agents and trials, with a true position outside
-    /// `W` (a part of the steps outside the cell).
+    /// Inner steps, all agents and trials, with a true position outside `W`
+    /// (a subset of those outside the cell).
     #[serde(default)]
     pub inner_steps_outside_region: u64,
-    /// Extension beyond the paper: of the trials that ran with a safety
-    /// radius `r > 0` under the safeguard, those whose agents came closer
-    /// than `2 r` (`None` without such trials).
+    /// Extension beyond the paper: of the safeguarded trials with radius
+    /// `r > 0`, those whose agents came closer than `2 r` (`None` if none).
     #[serde(default)]
     pub trials_below_safety_distance: Option<Rate>,
 }
 
 /// A cell's summary built a record at a time ([`summarise_cell`],
-/// [`super::summarise_trials`]): counts, and per trial only the five
-/// numbers whose means and medians are taken, kept by trial index so that
-/// the means are summed in trial order whatever order the records come in.
+/// [`super::summarise_trials`]), independent of the records' order.
 pub(super) struct CellAccumulator {
     fleet: usize,
     policy: Policy,
@@ -137,13 +130,13 @@ pub(super) struct CellAccumulator {
     true_outside_region: u64,
     /// Trials with a safety distance, and those that came below it.
     safety: (u64, u64),
-    /// Per trial (of those that ran): settled distance, back-off, gust
-    /// offset, p50, p99; NaN for none.
+    /// Per trial: settled distance, back-off, gust offset, p50, p99 (NaN
+    /// for none); indexed by trial so means sum in trial order.
     values: Vec<[f64; 5]>,
 }
 
 impl CellAccumulator {
-    /// An empty cell for trial indices below `trials` (more grow it).
+    /// An empty cell sized for `trials` (more grow it).
     pub(super) fn new(fleet: usize, policy: Policy, trials: usize) -> Self {
         Self {
             fleet,
@@ -254,8 +247,7 @@ impl CellAccumulator {
     }
 }
 
-/// The summary of one cell from its records (all of `fleet` and
-/// `policy`, at most one per trial index).
+/// Summarises one cell from its records (at most one per trial index).
 #[must_use]
 pub fn summarise_cell(fleet: usize, policy: Policy, records: &[&TrialRecord]) -> CellSummary {
     let mut cell = CellAccumulator::new(fleet, policy, records.len());
@@ -265,9 +257,8 @@ pub fn summarise_cell(fleet: usize, policy: Policy, records: &[&TrialRecord]) ->
     cell.finish()
 }
 
-/// The summaries of every cell present in `records`, in their order
-/// (records sorted by fleet, cell, trial, as [`super::campaign_trials`]
-/// returns them).
+/// Summarises every cell in `records`, sorted by fleet, cell, trial as
+/// [`super::campaign_trials`] returns them.
 #[must_use]
 pub fn summarise(records: &[TrialRecord]) -> Vec<CellSummary> {
     let mut cells: Vec<(usize, Policy)> = Vec::new();

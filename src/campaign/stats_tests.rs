@@ -1,15 +1,12 @@
-//! The statistics and reports of a campaign: the intervals, the cell
-//! summaries by hand, the percentiles, `summary.json` and `summary.md`.
+//! Tests of a campaign's statistics and reports.
 
 use super::tests::{scratch, tiny};
 use super::*;
 
-/// Clopper–Pearson at 95 %: the closed forms at `k = 0` (upper end
-/// `1 − 0.025^{1/n}`) and `k = n` (lower end `0.025^{1/n}`), the symmetry
-/// `k ↔ n − k`, R's `binom.test(5, 10)$conf.int` = `[0.1870860,
-/// 0.8129140]`, and `3 / 1000` against mpmath at 40 digits (bisection on
-/// its regularised incomplete beta): `[0.00061909993165,
-/// 0.00874202323848]`.
+/// Clopper–Pearson at 95 %: closed forms at `k = 0` (upper `1 − 0.025^{1/n}`)
+/// and `k = n` (lower `0.025^{1/n}`), symmetry `k ↔ n − k`, R's
+/// `binom.test(5, 10)$conf.int` = `[0.1870860, 0.8129140]`, and `3 / 1000`
+/// against mpmath at 40 digits: `[0.00061909993165, 0.00874202323848]`.
 #[test]
 fn rates_have_exact_intervals() {
     let r = Rate::new(0, 10).unwrap();
@@ -29,11 +26,9 @@ fn rates_have_exact_intervals() {
     assert!(Rate::new(0, 0).is_none() && Rate::new(3, 2).is_none());
 }
 
-/// The interval's defining property, computed exactly rather than
-/// sampled: for every `p` on a grid and `n ∈ {1, 7, 30, 200}`, the
-/// probability `Σ_k C(n,k) p^k (1−p)^{n−k} 1[p ∈ CI(k)]` that the interval
-/// of `k ~ Bin(n, p)` covers `p` is at least 95 % (Clopper–Pearson is exact,
-/// hence conservative), and each end misses with at most 2.5 %.
+/// Exact coverage: for `p` on a grid, `n ∈ {1, 7, 30, 200}` and
+/// `k ~ Bin(n, p)`, `Σ_k C(n,k) p^k (1−p)^{n−k} 1[p ∈ CI(k)] ≥ 95 %`, each
+/// end missing with at most 2.5 %.
 #[test]
 fn the_intervals_cover_at_least_their_confidence() {
     for n in [1u64, 7, 30, 200] {
@@ -90,8 +85,7 @@ fn hand_record(policy: Policy) -> TrialRecord {
     }
 }
 
-/// A cell's summary from hand-made records: failed trials count as trials
-/// but not in the rates; the shares, means and medians by hand.
+/// A cell's summary by hand: failed trials count as trials, not in rates.
 #[test]
 fn a_cell_summary_adds_up_by_hand() {
     let base = hand_record(PolicyGrid::default().cells()[0]);
@@ -155,9 +149,8 @@ fn quantiles_are_nearest_rank() {
     assert_eq!(trial::quantile(&mut [], 0.5), None);
 }
 
-/// `summary.json` names the fleet beside each cell's figures and
-/// `summary.md` has a row per cell in its three tables, with the counts and
-/// the interval of each rate, and the safeguard's columns.
+/// `summary.json` names each cell's fleet; `summary.md` has a row per cell
+/// in its three tables, with counts, intervals and the safeguard's columns.
 #[test]
 fn the_reports_name_every_cell() {
     let (campaign, fleets) = tiny();
@@ -209,8 +202,8 @@ fn the_reports_name_every_cell() {
     assert!(CampaignReport::new(&campaign, &fleets, bad).is_err());
 }
 
-/// The trials closer than `2 r` are counted over the trials with a safety
-/// distance only, by their smallest distance (by hand: 1 of 2).
+/// Trials closer than `2 r` are counted over trials with a safety distance
+/// only (by hand: 1 of 2).
 #[test]
 fn trials_below_the_safety_distance_are_counted() {
     let (campaign, _) = tiny();

@@ -121,10 +121,9 @@ fn random_fleet(starts: Starts) -> RandomFleet {
     }
 }
 
-/// Regions: `sides` vertices on the circle of the given diameter, no two
-/// neighbours closer than half the regular spacing (so convex and not
-/// degenerate); starts: as many as drawn, inside by half the separation,
-/// pairwise at least the separation apart.
+/// Regions: `sides` vertices on the circle, neighbours at least half the
+/// regular spacing apart; starts: inside by half the separation, pairwise
+/// at least the separation apart.
 #[test]
 fn random_fleets_keep_their_law() {
     let base = Scenario::default();
@@ -262,9 +261,7 @@ fn a_stopped_run_is_a_stopped_trial() {
     assert!(r.agent_inner_steps > 0 && r.agent_inner_steps < 4 * 2000);
 }
 
-/// A path that does not exist yet, inside a fresh folder under the system's
-/// temporary directory; the folder is removed when the guard is dropped,
-/// also when the test panics.
+/// A fresh path in a temporary folder, removed on drop (also on panic).
 pub(super) fn scratch(name: &str) -> (tempfile::TempDir, std::path::PathBuf) {
     let guard = tempfile::Builder::new()
         .prefix(&format!("ccmpc-campaign-{name}-"))
@@ -327,9 +324,8 @@ fn run_in(
     campaign_trials(&out.join("trials.csv"), c, f.len(), trials).unwrap()
 }
 
-/// Every trial once, in (fleet, cell, trial) order; `trials.csv` holds
-/// them all and reads back to the same records; 1 and 2 threads give the
-/// same records.
+/// Every trial once, in (fleet, cell, trial) order; `trials.csv` reads back
+/// to the same records; 1 and 2 threads agree.
 #[test]
 fn a_campaign_runs_every_trial_once_on_any_thread_count() {
     let (c, f) = tiny();
@@ -357,9 +353,8 @@ fn a_campaign_runs_every_trial_once_on_any_thread_count() {
     assert!(one.iter().all(|r| r.outcome == TrialOutcome::Complete));
 }
 
-/// A resumed campaign runs only what `trials.csv` lacks (here the trials
-/// 2 and 3 of every cell, and the one whose row was cut short), and ends
-/// with the records of a campaign run at once.
+/// A resumed campaign runs only what `trials.csv` lacks (trials 2, 3 and a
+/// cut row) and ends with the records of a campaign run at once.
 #[test]
 fn a_resumed_campaign_runs_only_the_missing_trials() {
     let (c, f) = tiny();

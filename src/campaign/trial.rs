@@ -1,5 +1,4 @@
-//! One trial of a campaign: its scenario drawn from its generator, run,
-//! and reduced to one record (one row of `trials.csv`).
+//! A campaign trial, run into a `trials.csv` row.
 
 use std::io;
 use std::panic::{catch_unwind, AssertUnwindSafe};
@@ -8,98 +7,91 @@ use rand::RngCore;
 use serde::{Deserialize, Serialize};
 
 use super::{trial_rng, FleetSource, Policy};
-use crate::experiment::{error_chain, run_with, ExperimentError, FineSample, RunSink, StepRow};
+use crate::experiment::{
+    error_chain, run_with, ExperimentError, FineSample, RunSink, Scenario, StepRow, Summary,
+};
 
 /// How a trial ended.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum TrialOutcome {
-    /// The run went to its end.
+    /// The run finished.
     Complete,
-    /// The run stopped mid-way ([`ExperimentError::Stopped`]); the record
-    /// describes the part simulated.
+    /// Stopped mid-way ([`ExperimentError::Stopped`]): the part run is
+    /// measured.
     Stopped(String),
-    /// The trial could not run (its fleet could not be drawn, its scenario
-    /// could not be built) or panicked: the reason, and nothing measured.
+    /// Not run, or panicked: the reason; nothing measured.
     Failed(String),
 }
 
-/// What one trial measured: one row of `trials.csv`.
+/// A trial's measurements, over all agents: a `trials.csv` row.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrialRecord {
-    /// The fleet's index in the campaign.
+    /// Fleet index.
     pub fleet: usize,
-    /// The policy cell.
+    /// Policy cell.
     pub policy: Policy,
-    /// The trial's index within its cell.
+    /// Index in the cell.
     pub trial: usize,
-    /// The noise seed the trial's scenario ran with.
+    /// Noise seed.
     pub seed: u64,
-    /// The number of agents.
+    /// Agent count.
     pub agents: usize,
     /// How it ended.
     pub outcome: TrialOutcome,
     /// Outer steps simulated.
     pub outer_steps: usize,
-    /// Inner steps simulated, summed over the agents.
+    /// Inner steps simulated.
     pub agent_inner_steps: u64,
-    /// Of those, the steps with a true position outside its cell.
+    /// Of those, steps with a true position outside its cell.
     pub inner_steps_outside: u64,
-    /// Outer steps, all agents, whose QP had an optimum that was applied.
+    /// Outer steps applying the QP's optimum.
     pub optimal_steps: usize,
-    /// Outer steps whose infeasible QP was softened and applied.
+    /// Outer steps applying a softened infeasible QP.
     pub softened_steps: usize,
-    /// Outer steps that applied a fallback (the shifted plan or the
-    /// clipped unconstrained optimum).
+    /// Outer steps applying a fallback (shifted plan or clipped
+    /// unconstrained optimum).
     pub fallback_steps: usize,
-    /// Infeasible QPs that were not softened.
+    /// Infeasible QPs not softened.
     pub infeasible_steps: usize,
-    /// The mean distance from the true positions to their centres over
-    /// the second half of the time before the gust (of the run, without
-    /// one), every 10 ms, all agents: the deployment once settled, m.
+    /// Mean true distance to the centres, m, every 10 ms over the second
+    /// half of the pre-gust time (or run).
     pub settled_distance: Option<f64>,
-    /// The mean over every agent's outer steps of the step's mean back-off
-    /// ([`crate::experiment::StepRow::mean_backoff`]), m: the policy's
-    /// conservatism.
+    /// Mean [`crate::experiment::StepRow::mean_backoff`] over outer steps,
+    /// m (conservatism).
     pub mean_backoff: Option<f64>,
-    /// The mean over agents of the gust offset
-    /// ([`crate::experiment::AgentSummary::gust_offset_norm`]), m.
+    /// Mean [`crate::experiment::AgentSummary::gust_offset_norm`], m.
     pub gust_offset: Option<f64>,
-    /// The median of the per-step controller times, µs (not
-    /// reproducible).
+    /// Median step controller time, µs (not reproducible).
     pub solve_us_p50: Option<f64>,
-    /// Their 99th percentile, µs (not reproducible).
+    /// Its 99th percentile, µs (not reproducible).
     pub solve_us_p99: Option<f64>,
-    /// Extension beyond the paper: outer steps, all agents, whose
-    /// safeguarded problem was relaxed to a confidence below `P`
+    /// Extension beyond the paper: outer steps relaxed below `P`
     /// ([`crate::StepOutcome::Relaxed`]); 0 without the safeguard.
     pub relaxed_steps: usize,
-    /// The smallest confidence `P_k` of a relaxed step (`None` if none).
+    /// Smallest relaxed `P_k` (`None` if none).
     pub min_confidence: Option<f64>,
-    /// The smallest distance between the true positions of two agents, m
-    /// (`None` for one agent).
+    /// Smallest true inter-agent distance, m (`None` for one).
     pub min_distance: Option<f64>,
-    /// Outer steps, all agents, with the estimated position outside `W`.
+    /// Outer steps with the estimate outside `W`.
     pub outer_steps_outside_region: usize,
-    /// Extension beyond the paper: `2 r` for a safeguarded trial with the
-    /// safety radius `r > 0` (`None` otherwise), the distance its agents
-    /// must keep.
+    /// Extension beyond the paper: the distance to keep, `2 r`, if
+    /// safeguarded with radius `r > 0`.
     pub safety_distance: Option<f64>,
-    /// Inner steps, all agents, with a true position outside `W` (each
-    /// also counted in [`TrialRecord::inner_steps_outside`]).
+    /// Inner steps with a true position outside `W` (also in
+    /// [`TrialRecord::inner_steps_outside`]).
     pub inner_steps_outside_region: u64,
 }
 
 impl TrialRecord {
-    /// Whether a true position left its cell at some inner step.
+    /// Whether a true position left its cell.
     #[must_use]
     pub fn any_exit(&self) -> bool {
         self.inner_steps_outside > 0
     }
 }
 
-/// What the trial keeps of its run: the solve times and the settled
-/// distances.
+/// The run's sink for the record.
 struct Reducer {
     relaxed: usize,
     min_confidence: Option<f64>,
@@ -132,8 +124,8 @@ impl RunSink for Reducer {
     }
 }
 
-/// The `q`-quantile of `v` (nearest rank on the sorted values: the
-/// `⌈q n⌉`-th smallest, at least the first), or none for no values.
+/// The nearest-rank `q`-quantile: the `⌈q n⌉`-th smallest of `v` (at least
+/// the first); `None` if empty.
 pub(super) fn quantile(v: &mut [f64], q: f64) -> Option<f64> {
     if v.is_empty() {
         return None;
@@ -144,10 +136,10 @@ pub(super) fn quantile(v: &mut [f64], q: f64) -> Option<f64> {
 }
 
 /// Runs trial `k` of `fleet` (index `fleet_index`) under `policy` in the
-/// campaign seeded `seed`: the trial's generator ([`trial_rng`]) draws the
-/// noise seed, then the random fleet if there is one; the scenario runs
-/// with `policy` applied; a run that fails to start, stops or panics is a
-/// record that says so, never an error of the campaign.
+/// campaign seeded `seed`.
+///
+/// [`trial_rng`] draws the noise seed, then any random fleet; failures,
+/// stops and panics are outcomes, never errors.
 #[must_use]
 pub fn run_trial(
     seed: u64,
@@ -158,11 +150,36 @@ pub fn run_trial(
 ) -> TrialRecord {
     let mut rng = trial_rng(seed, fleet_index, k);
     let noise_seed = rng.next_u64();
-    let mut record = TrialRecord {
-        fleet: fleet_index,
+    let mut record = blank_record(fleet_index, policy, k, noise_seed);
+    let scenario = match trial_scenario(fleet, policy, noise_seed, &mut rng) {
+        Ok(s) => s,
+        Err(reason) => {
+            record.outcome = TrialOutcome::Failed(reason);
+            return record;
+        }
+    };
+    record.agents = scenario.agents.len();
+    let c = &scenario.controller;
+    record.safety_distance = (c.safeguard != crate::ext_safeguard::Safeguard::None
+        && c.safety_radius > 0.0)
+        .then_some(2.0 * c.safety_radius);
+    match run_scenario(&scenario) {
+        Ok((outcome, summary, reducer)) => {
+            record.outcome = outcome;
+            gather_row(&mut record, &summary, reducer);
+        }
+        Err(reason) => record.outcome = TrialOutcome::Failed(reason),
+    }
+    record
+}
+
+/// A complete record, nothing measured.
+fn blank_record(fleet: usize, policy: Policy, trial: usize, seed: u64) -> TrialRecord {
+    TrialRecord {
+        fleet,
         policy,
-        trial: k,
-        seed: noise_seed,
+        trial,
+        seed,
         agents: 0,
         outcome: TrialOutcome::Complete,
         outer_steps: 0,
@@ -183,24 +200,32 @@ pub fn run_trial(
         outer_steps_outside_region: 0,
         inner_steps_outside_region: 0,
         safety_distance: None,
-    };
+    }
+}
+
+/// The scenario to run, or why none.
+fn trial_scenario(
+    fleet: &FleetSource,
+    policy: Policy,
+    noise_seed: u64,
+    rng: &mut impl RngCore,
+) -> Result<Scenario, String> {
     let scenario = match fleet {
         FleetSource::Scenario(s) => Ok((**s).clone()),
-        FleetSource::Random { base, fleet } => fleet.scenario(base, &mut rng),
+        FleetSource::Random { base, fleet } => fleet.scenario(base, rng),
     };
     let mut scenario = match scenario {
         Ok(s) => policy.apply(s),
-        Err(e) => {
-            record.outcome = TrialOutcome::Failed(error_chain(&e));
-            return record;
-        }
+        Err(e) => return Err(error_chain(&e)),
     };
     scenario.noise.seed = noise_seed;
-    record.agents = scenario.agents.len();
-    let c = &scenario.controller;
-    record.safety_distance = (c.safeguard != crate::ext_safeguard::Safeguard::None
-        && c.safety_radius > 0.0)
-        .then_some(2.0 * c.safety_radius);
+    Ok(scenario)
+}
+
+/// Runs `scenario`, or says why it failed.
+fn run_scenario(scenario: &Scenario) -> Result<(TrialOutcome, Summary, Reducer), String> {
+    // The settled window: the second half of the time before the gust (of
+    // the run, without one).
     let gust = &scenario.gust;
     let end = scenario.timing.duration;
     let to = if gust.start < end && gust.end > gust.start {
@@ -218,27 +243,27 @@ pub fn run_trial(
         tightening_sum: 0.0,
         solve_us: Vec::new(),
     };
-    let run = catch_unwind(AssertUnwindSafe(|| run_with(&scenario, &mut reducer)));
-    let summary = match run {
-        Ok(Ok(summary)) => summary,
+    let run = catch_unwind(AssertUnwindSafe(|| run_with(scenario, &mut reducer)));
+    let (outcome, summary) = match run {
+        Ok(Ok(summary)) => (TrialOutcome::Complete, summary),
         Ok(Err(ExperimentError::Stopped { partial, cause, .. })) => {
-            record.outcome = TrialOutcome::Stopped(error_chain(&*cause));
-            partial.summary
+            (TrialOutcome::Stopped(error_chain(&*cause)), partial.summary)
         }
-        Ok(Err(e)) => {
-            record.outcome = TrialOutcome::Failed(error_chain(&e));
-            return record;
-        }
+        Ok(Err(e)) => return Err(error_chain(&e)),
         Err(panic) => {
             let message = panic
                 .downcast_ref::<&str>()
                 .map(|s| (*s).to_owned())
                 .or_else(|| panic.downcast_ref::<String>().cloned())
                 .unwrap_or_else(|| "a panic without a message".to_owned());
-            record.outcome = TrialOutcome::Failed(format!("panic: {message}"));
-            return record;
+            return Err(format!("panic: {message}"));
         }
     };
+    Ok((outcome, summary, reducer))
+}
+
+/// Fills `record` from the run.
+fn gather_row(record: &mut TrialRecord, summary: &Summary, mut reducer: Reducer) {
     record.outer_steps = summary.outer_steps;
     record.agent_inner_steps = summary.inner_steps as u64 * record.agents as u64;
     record.inner_steps_outside = summary.inner_steps_outside_cell as u64;
@@ -272,5 +297,4 @@ pub fn run_trial(
         (!offsets.is_empty()).then(|| offsets.iter().sum::<f64>() / offsets.len() as f64);
     record.solve_us_p50 = quantile(&mut reducer.solve_us, 0.5);
     record.solve_us_p99 = quantile(&mut reducer.solve_us, 0.99);
-    record
 }

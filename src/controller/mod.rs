@@ -1,44 +1,25 @@
 //! The per-step CCMPC controller: equations (7)–(17) assembled into one solve.
 //!
-//! At control step `k` an agent knows its estimate `x̂(k)`, its Voronoi cell
+//! Given the estimate `x̂(k)`, the Voronoi cell
 //! `V_i(k) = {x : H_{i,W} x ≤ θ_i}`, the objective point `(x⁰, u⁰)`, the
-//! known perturbation mean `μ_d`, and the moments `Σ_ε(k−1)`, `μ_ε(k−1)` of
-//! its estimation error. [`Ccmpc::step`] then
+//! known mean `μ_d` and the moments `Σ_ε(k−1)`, `μ_ε(k−1)`, [`Ccmpc::step`]
 //!
 //! 1. builds `Σ_Ξ(k)` (15)–(16) and certifies it (Proposition 2),
 //! 2. builds `μ_Ξ(k)` (15) from `μ_ε(k−1)` and `μ_Δ = 1_{N_p} ⊗ Φ μ_d`,
 //! 3. extends the cell (§2.2), stacks it over the horizon (12) and computes
-//!    the tightening `b` (17) with `α` from (13) — or, as an extension
-//!    beyond the paper, by the policy of [`CcmpcSettings::tightening`]
-//!    ([`crate::ext_tightening`]; the iterative risk allocation re-solves
-//!    step 4 and reports in [`StepReport::risk_allocation`]),
+//!    the tightening `b` (17) with `α` from (13), or (extension beyond the
+//!    paper) by the policy of [`CcmpcSettings::tightening`]
+//!    ([`crate::ext_tightening`]),
 //! 4. assembles the QP (10)–(11) and solves it with the chosen back end,
-//! 5. reports the outcome: an optimum `U*`, or an explicit
-//!    [`StepOutcome::Infeasible`] / [`StepOutcome::SolverFailed`] that the
-//!    caller must handle (`docs/errata.md#e9`: the tightened cell is often
-//!    empty; the controller never substitutes a silent zero input) — or,
-//!    as an extension beyond the paper with [`CcmpcSettings::soften`] set,
-//!    the infeasible QP's cell rows softened exactly
-//!    ([`crate::ext_soft_constraints`]) and [`StepOutcome::Softened`]. A
-//!    feasible QP is never softened: its step is [`StepOutcome::Optimal`]
-//!    exactly as without the setting.
+//! 5. reports an optimum `U*`, or an explicit [`StepOutcome::Infeasible`] /
+//!    [`StepOutcome::SolverFailed`] that the caller must handle
+//!    (`docs/errata.md#e9`: the tightened cell is often empty; no silent
+//!    zero input), or (extension beyond the paper, [`CcmpcSettings::soften`])
+//!    [`StepOutcome::Softened`]. A feasible QP is never softened.
 //!
-//! Everything that does not change between steps (the prediction matrices,
-//! the Hessian, the noise part of `Σ_E`, `α`) is computed once in
-//! [`Ccmpc::new`] and shared, read-only, by every clone of the controller
-//! (one per agent of a fleet).
-//!
-//! **Proposition 2 at run time.** `Σ_Ξ(k)` is certified through its split
-//! `C + F̃ Σ_ε(k−1) F̃ᵀ`, with `C` certified once in [`Ccmpc::new`]
-//! ([`SigmaXiSplit`]): each step costs a 4 × 4 certificate of `Σ_ε(k−1)`.
-//!
-//! **Cost of a step** (`docs/performance.md`). The tightening (17) is
-//! computed by the block route of [`crate::eq17_closed_form_bound`] from the
-//! position covariances `P_l` of the split, in `O(s N_p)`; the cell rows
-//! (12) are written by their position route
-//! ([`crate::eq12_cell_constraint::write_position_rows`]) into a QP buffer
-//! of the layout of (10) ([`crate::eq10_problem::qp_with_input_rows`]) kept
-//! between steps.
+//! The constant data are computed once in [`Ccmpc::new`] and shared by every
+//! clone. `Σ_Ξ(k)` is certified through its split `C + F̃ Σ_ε(k−1) F̃ᵀ`, `C`
+//! certified once ([`SigmaXiSplit`]). Cost of a step: `docs/performance.md`.
 
 mod parts;
 mod safeguard;
@@ -49,60 +30,54 @@ pub use safeguard::{RecursiveInput, BISECTION_STEPS, RELAX_GAP, TAIL_STEPS};
 pub use settings::CcmpcSettings;
 pub use types::{ControllerError, Plan, StepInput, StepOutcome, StepReport};
 
-use parts::{stacked_positions, CellBound, PredictionTerms};
+use parts::{stacked_positions, PredictionTerms};
 
 use std::sync::Arc;
 
 use nalgebra::{DMatrix, DVector};
 
-use crate::deployment::Plant;
-use crate::eq07_prediction::{feedforward_matrix, EstimatePrediction};
+use crate::eq07_prediction::EstimatePrediction;
 use crate::eq08_error_prediction::ErrorPrediction;
 use crate::eq10_problem::{qp_with_input_rows, InputSet, ObjectivePoint};
 use crate::eq11_cost::{CondensedCost, CostWeights};
 use crate::eq12_cell_constraint::{position_rows, recession_direction};
-use crate::eq13_chi_squared::{alpha, degrees_of_freedom};
+use crate::eq13_chi_squared::degrees_of_freedom;
 use crate::eq15_disturbance_covariance::DisturbanceModel;
 use crate::eq16_error_covariance::StackedNoise;
-use crate::eq17_closed_form_bound::{block_bound, PositionRows};
-use crate::ext_offset_free::DisturbancePolicy;
+use crate::eq17_closed_form_bound::PositionRows;
 use crate::ext_safeguard::{Safeguard, SafeguardModel};
-use crate::ext_tightening::bonferroni::KappaCache;
 use crate::ext_tightening::risk_allocation::{allocate, Trial};
-use crate::ext_tightening::{individual, positions, RowMoments, Tightening};
+use crate::ext_tightening::{
+    individual, CellStatistics, Level, RowBound, TighteningError, TighteningRule,
+};
 use crate::geometry::chebyshev::chebyshev_centre_fast;
 use crate::linalg::{
     check_finite, check_finite_vec, check_shape, check_vec_len, cholesky_certificate, same_bits,
     InputError,
 };
+use crate::plant::Plant;
 use crate::prop1_error_covariance::ErrorMoments;
 use crate::prop2_positive_definite::{PositionCovariance, SigmaXiSplit};
 use crate::qp::{ClarabelBackend, DenseQp, QpBackend, QpStatus};
 
-/// The chance-constrained MPC of one agent, with its constant data
-/// precomputed, generic over the QP back end (clarabel by default).
-///
-/// Cloning is cheap: the constant data are shared (an [`Arc`]); each clone
-/// has its own back end, covariance cache and QP buffer.
+/// The chance-constrained MPC of one agent, generic over the QP back end
+/// (clarabel by default); cheap to clone (shared constant data, an [`Arc`]).
 #[derive(Debug, Clone)]
 pub struct Ccmpc<B: QpBackend = ClarabelBackend> {
     data: Arc<Constant>,
     backend: B,
-    /// The covariance-derived data of the last `Σ_ε(k−1)`: the moments
-    /// converge, so consecutive steps usually share them.
+    /// The covariance-derived data of the last `Σ_ε(k−1)`.
     cache: Option<CovarianceCache>,
-    /// `G_ε μ_E(k)` of the last `μ_ε(k−1)` and `μ_δ`: converged means
-    /// (and a constant `μ_d`) repeat it to the bit.
+    /// `G_ε μ_E(k)` of the last `μ_ε(k−1)` and `μ_δ`.
     means: Option<MeanCache>,
     /// The QP of the last step, overwritten in place.
     qp: DenseQp,
-    /// `κ` of [`Tightening::Bonferroni`] for the last number of cell rows.
-    bonferroni: KappaCache,
+    /// The tightening's `κ` for the last number of cell rows.
+    kappa: Option<(usize, f64)>,
     /// Extension: the safeguard's `κ` for the last row bound
     /// ([`Ccmpc::step_recursive`]).
     safe_kappa: Option<(usize, f64)>,
-    /// Extension: the safeguard's `λ` of the last step (the bisection's
-    /// first bracket).
+    /// Extension: the safeguard's `λ` of the last step.
     safe_lambda: Option<f64>,
 }
 
@@ -111,10 +86,10 @@ pub struct Ccmpc<B: QpBackend = ClarabelBackend> {
 struct Constant {
     plant: Plant,
     settings: CcmpcSettings,
-    alpha: f64,
-    /// `κ` of [`Tightening::Positions`] or [`Tightening::Individual`]
-    /// (fixed per controller); `None` for the other policies.
-    fixed_kappa: Option<f64>,
+    /// `P`, `N_p`, the degrees of freedom `(n + p) N_p` and `α` of (13).
+    level: Level,
+    /// The tightening policy's rule ([`crate::ext_tightening`]).
+    rule: &'static dyn TighteningRule,
     prediction: EstimatePrediction,
     disturbance: DisturbanceModel,
     cost: CondensedCost,
@@ -123,24 +98,18 @@ struct Constant {
     G_u_pos: DMatrix<f64>,
     /// Proposition 2's split of `Σ_Ξ(k)`, certified once.
     split: SigmaXiSplit,
-    /// Cholesky factorisation of the Hessian `P` of (11) (certified in
-    /// [`Ccmpc::new`]), for the unconstrained optimum.
+    /// Cholesky factor of the Hessian `P` of (11).
     P_cholesky: nalgebra::Cholesky<f64, nalgebra::Dyn>,
-    /// Degrees of freedom `(n + p) N_p` of (13).
-    dof: usize,
     /// Extension: the safeguard's input back-off `κ_u = Φ⁻¹(P)`.
     kappa_u: f64,
     /// Extension: the safeguard's data under
     /// [`crate::ext_safeguard::Safeguard::Recursive`], else `None`.
     safeguard: Option<SafeguardModel>,
-    /// Extension: `G_δ` of [`feedforward_matrix`] under
-    /// [`DisturbancePolicy::Feedforward`] ([`crate::ext_offset_free`]),
-    /// else `None`.
+    /// Extension: `G_δ` under `feedforward` ([`crate::ext_offset_free`]).
     G_delta: Option<DMatrix<f64>>,
 }
 
-/// `Σ_ε(k−1)` and what Proposition 2 and (17) derive from the `Σ_Ξ(k)` it
-/// gives.
+/// `Σ_ε(k−1)` and what Proposition 2 and (17) derive from it.
 #[derive(Debug, Clone)]
 struct CovarianceCache {
     Sigma_eps_prev: DMatrix<f64>,
@@ -150,8 +119,7 @@ struct CovarianceCache {
     min_eigenvalue: f64,
 }
 
-/// The mean of the predicted error for one `μ_ε(k−1)` and `μ_δ`, kept
-/// for the next step ([`Ccmpc`]'s `cached_mean`).
+/// The predicted error's mean for one `μ_ε(k−1)` and `μ_δ`.
 #[derive(Debug, Clone)]
 struct MeanCache {
     mu_eps_prev: DVector<f64>,
@@ -161,7 +129,7 @@ struct MeanCache {
 }
 
 impl Ccmpc<ClarabelBackend> {
-    /// A controller for `plant` with the clarabel back end.
+    /// Builds a controller for `plant` with the clarabel back end.
     ///
     /// # Errors
     /// As [`Ccmpc::with_backend`].
@@ -171,14 +139,13 @@ impl Ccmpc<ClarabelBackend> {
 }
 
 impl<B: QpBackend> Ccmpc<B> {
-    /// A controller for `plant` (its model enters (7), its observer's gain
-    /// `L` and `A_L` enter (7)–(8), its `Σ_δ`, `Σ_γ` enter Proposition 1
-    /// and (15)–(16)) with the QP back end `backend`.
+    /// Builds a controller for `plant` (model in (7), `L`, `A_L` in (7)–(8),
+    /// `Σ_δ`, `Σ_γ` in Proposition 1 and (15)–(16)) with `backend`.
     ///
     /// # Errors
-    /// [`ControllerError`] if the settings are invalid for the plant's
-    /// dimensions, or `Σ_Ξ` at `Σ_ε = 0` or the Hessian of (11) is not
-    /// certified positive definite.
+    /// [`ControllerError`] if the settings are invalid for the plant, or
+    /// `Σ_Ξ` at `Σ_ε = 0` or the Hessian of (11) is not certified positive
+    /// definite.
     pub fn with_backend(
         plant: &Plant,
         settings: CcmpcSettings,
@@ -215,18 +182,9 @@ impl<B: QpBackend> Ccmpc<B> {
                     margin: 0.0,
                 })?;
         let qp = qp_with_input_rows(&cost.P, &input, 0)?;
-        let fixed_kappa = match settings.tightening {
-            Tightening::Positions => Some(positions::kappa(N_p, settings.P)?),
-            Tightening::Individual => Some(individual::kappa(settings.P)?),
-            _ => None,
-        };
         // Under `estimated` the disturbance is a state of the plant's model
         // (ext_offset_free::augmented_setup): the paper's prediction holds.
-        let G_delta = if settings.disturbance == DisturbancePolicy::Feedforward {
-            Some(feedforward_matrix(model.A(), N_p)?)
-        } else {
-            None
-        };
+        let G_delta = settings.disturbance.prediction_matrix(model.A(), N_p)?;
         let safeguard = match settings.safeguard {
             Safeguard::None => None,
             Safeguard::Recursive => Some(SafeguardModel::new(
@@ -237,15 +195,16 @@ impl<B: QpBackend> Ccmpc<B> {
                 settings.disturbance,
             )?),
         };
-        let dof = degrees_of_freedom(n, model.p(), N_p);
+        let level = Level::new(settings.P, N_p, degrees_of_freedom(n, model.p(), N_p))?;
+        let rule = settings.tightening.rule();
+        rule.kappa(&level, 1)?; // the policy's refusal of P, at construction
         let kappa_u = individual::kappa(settings.P)?;
         let data = Constant {
             kappa_u,
-            dof,
             safeguard,
             G_delta,
-            fixed_kappa,
-            alpha: alpha(dof, settings.P)?,
+            level,
+            rule,
             plant: plant.clone(),
             settings,
             prediction,
@@ -262,7 +221,7 @@ impl<B: QpBackend> Ccmpc<B> {
             cache: None,
             means: None,
             qp,
-            bonferroni: KappaCache::default(),
+            kappa: None,
             safe_kappa: None,
             safe_lambda: None,
         })
@@ -277,7 +236,7 @@ impl<B: QpBackend> Ccmpc<B> {
     /// The level `α` of (13).
     #[must_use]
     pub fn alpha(&self) -> f64 {
-        self.data.alpha
+        self.data.level.alpha
     }
 
     /// The settings.
@@ -316,7 +275,7 @@ impl<B: QpBackend> Ccmpc<B> {
         &self.backend
     }
 
-    /// `μ_δ = Φ μ_d` for the controller's sampling period.
+    /// Computes `μ_δ = Φ μ_d` for the controller's sampling period.
     ///
     /// # Errors
     /// [`InputError`] if `mu_d` has not `n` finite entries.
@@ -327,11 +286,8 @@ impl<B: QpBackend> Ccmpc<B> {
         Ok(model.Phi() * mu_d)
     }
 
-    /// `Σ_ε(k)`, `μ_ε(k)` from `Σ_ε(k−1)`, `μ_ε(k−1)` and the known `μ_d`,
-    /// by Proposition 1's recursion with the controller's `A_L`, `L`, `Σ_δ`
-    /// and `Σ_γ`. Under [`DisturbancePolicy::Feedforward`]
-    /// ([`crate::ext_offset_free`]) the observer adds `μ_δ` itself, the
-    /// error's disturbance `δ − μ_δ` has mean 0, and the mean recursion is
+    /// Advances `Σ_ε(k−1)`, `μ_ε(k−1)` to `Σ_ε(k)`, `μ_ε(k)` by Proposition
+    /// 1's recursion; under `feedforward` ([`crate::ext_offset_free`])
     /// `μ_ε(k) = A_L μ_ε(k−1)`.
     ///
     /// # Errors
@@ -346,8 +302,7 @@ impl<B: QpBackend> Ccmpc<B> {
         Ok(self.data.plant.advance_moments(prev, &mu_delta)?)
     }
 
-    /// The mean of the error's disturbance: `μ_δ`, or 0 under
-    /// [`DisturbancePolicy::Feedforward`] (the observer subtracts it).
+    /// The error's disturbance mean: `μ_δ`, or 0 under `feedforward`.
     fn error_mu_delta(&self, mu_d: &DVector<f64>) -> Result<DVector<f64>, InputError> {
         let mu_delta = self.mu_delta(mu_d)?;
         Ok(if self.data.G_delta.is_some() {
@@ -357,17 +312,15 @@ impl<B: QpBackend> Ccmpc<B> {
         })
     }
 
-    /// The QP (10) of the last step, as handed to the back end (empty
-    /// before the first step): `min ½ Uᵀ P U + qᵀ U` s.t. the `s N_p` cell
-    /// rows (12) with (17), then the `2 m N_p` input rows (10c).
+    /// The QP (10) of the last step (empty before the first):
+    /// `min ½ Uᵀ P U + qᵀ U` s.t. the `s N_p` cell rows (12) with (17), then
+    /// the `2 m N_p` input rows (10c).
     #[must_use]
     pub fn last_qp(&self) -> &DenseQp {
         &self.qp
     }
 
-    /// `G_ε μ_E(k)` ([`Ccmpc::mean_response`]): the cached one when
-    /// `μ_ε(k−1)` and `μ_δ` are the cached ones to the bit (so it is what
-    /// recomputing would give, bit for bit), else computed and cached.
+    /// `G_ε μ_E(k)` ([`Ccmpc::mean_response`]), cached on bit-equal inputs.
     fn cached_mean(
         &mut self,
         mu_eps_prev: &DVector<f64>,
@@ -388,10 +341,7 @@ impl<B: QpBackend> Ccmpc<B> {
     }
 
     /// The position covariances `P_l` of (17) and a certified lower bound on
-    /// `λ_min(Σ_Ξ(k))` (Proposition 2): the cached ones when `Σ_ε(k−1)`
-    /// is the cached `Σ_ε(k−1)` to the bit (`same_bits`: `−0.0` is not
-    /// `0.0`, so the cache gives what recomputing would), else from the split
-    /// `Σ_Ξ(k) = C + F̃ Σ_ε(k−1) F̃ᵀ` with `C` certified once (module docs).
+    /// `λ_min(Σ_Ξ(k))` (Proposition 2), cached on a bit-equal `Σ_ε(k−1)`.
     fn covariance_blocks(
         &mut self,
         Sigma_eps_prev: &DMatrix<f64>,
@@ -409,18 +359,14 @@ impl<B: QpBackend> Ccmpc<B> {
         })
     }
 
-    /// One control step: builds and solves (10) with the bound (17).
+    /// Performs one control step: builds and solves (10) with the bound (17).
     ///
     /// # Errors
-    /// [`ControllerError`] for malformed input (wrong dimensions, non-finite
-    /// values), a cell that is not bounded
-    /// ([`ControllerError::UnboundedCell`]: no rows, one half-plane, …), an
-    /// uncertified `Σ_Ξ`, an empty cell, or a back end that
-    /// refuses the problem (the softened one included). An infeasible QP
-    /// is an outcome, not an error: see [`StepOutcome`]. With
-    /// [`CcmpcSettings::soften`], an infeasible QP whose cell is not empty
-    /// is softened and solved again ([`StepOutcome::Softened`]);
-    /// [`StepReport::iterations`] then counts both solves.
+    /// [`ControllerError`] for malformed input, an unbounded cell
+    /// ([`ControllerError::UnboundedCell`]), an uncertified `Σ_Ξ`, an empty
+    /// cell ([`ControllerError::EmptyCell`]), or a back end that refuses the
+    /// (hard or softened) problem. An infeasible QP is an outcome, not an
+    /// error: see [`StepOutcome`].
     pub fn step(&mut self, input: &StepInput<'_>) -> Result<StepReport, ControllerError> {
         let data = Arc::clone(&self.data);
         let d = &*data;
@@ -451,23 +397,18 @@ impl<B: QpBackend> Ccmpc<B> {
         let layout = model.layout();
         let means = stacked_positions(&G_eps_mu, layout, N_p);
         // The paper's (17), or an extension's κ (crate::ext_tightening).
-        let policy = d.settings.tightening;
-        let route = match policy {
-            Tightening::Paper => {
-                CellBound::Fixed(block_bound(input.H_W, &cov.P_blocks, &means, d.alpha)?)
-            }
-            Tightening::RiskAllocation => {
-                CellBound::Allocated(RowMoments::new(input.H_W, &cov.P_blocks, &means)?)
-            }
-            Tightening::Positions | Tightening::Bonferroni | Tightening::Individual => {
-                let rm = RowMoments::new(input.H_W, &cov.P_blocks, &means)?;
-                let kappa = match d.fixed_kappa {
-                    Some(kappa) => kappa,
-                    None => self.bonferroni.kappa(d.settings.P, s, N_p)?,
-                };
-                CellBound::Fixed(rm.bound_uniform(kappa))
-            }
+        let kappa = cached_kappa(&mut self.kappa, d.rule, &d.level, s)?;
+        let cell = CellStatistics {
+            H_W: input.H_W,
+            covariances: &cov.P_blocks,
+            means: &means,
         };
+        // Malformed statistics are the step's input error, as the paper's
+        // route reports them.
+        let route = d.rule.bound(&d.level, &cell, kappa).map_err(|e| match e {
+            TighteningError::Input(e) => ControllerError::Input(e),
+            e => e.into(),
+        })?;
         self.cache = Some(cov);
 
         // (10) with (12): H_{i,u} G_u U ≤ θ_{i,u} − H_{i,u} F x̂ + b.
@@ -478,7 +419,7 @@ impl<B: QpBackend> Ccmpc<B> {
         let free_pos = stacked_positions(&free, layout, N_p);
         self.qp.q.copy_from(&q);
         let (b, sol, risk_allocation) = match route {
-            CellBound::Allocated(rm) => {
+            RowBound::Allocated(rm) => {
                 let a = allocate(&rm, d.settings.P, &d.settings.risk_allocation, |b| {
                     let sol = self.solve_cell(input, &free_pos, b)?;
                     let qp = &self.qp;
@@ -495,7 +436,7 @@ impl<B: QpBackend> Ccmpc<B> {
                 }
                 (a.b, a.payload, Some(a.report))
             }
-            CellBound::Fixed(b) => {
+            RowBound::Fixed(b) => {
                 let sol = self.solve_cell(input, &free_pos, &b)?;
                 (b, sol, None)
             }
@@ -545,6 +486,23 @@ impl<B: QpBackend> Ccmpc<B> {
             risk_allocation,
             safeguard: None,
         })
+    }
+}
+
+/// `κ` of `rule` at `level` for `rows` rows, cached in `slot`.
+fn cached_kappa(
+    slot: &mut Option<(usize, f64)>,
+    rule: &dyn TighteningRule,
+    level: &Level,
+    rows: usize,
+) -> Result<f64, TighteningError> {
+    match *slot {
+        Some((r, k)) if r == rows => Ok(k),
+        _ => {
+            let k = rule.kappa(level, rows)?;
+            *slot = Some((rows, k));
+            Ok(k)
+        }
     }
 }
 

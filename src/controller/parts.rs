@@ -1,6 +1,5 @@
-//! The parts of a step that [`Ccmpc::step`] calls: the prediction terms
-//! shared by (11) and (17), the writing and solving of the cell rows, the
-//! softening of an infeasible QP, and the clipped unconstrained plan.
+//! The parts of [`Ccmpc::step`]: prediction terms of (11) and (17), the cell
+//! rows, the softening, and the clipped unconstrained plan.
 
 use nalgebra::DVector;
 
@@ -9,18 +8,14 @@ use crate::eq01_continuous_model::StateLayout;
 use crate::eq12_cell_constraint::write_position_rows;
 use crate::eq15_disturbance_covariance::constant_mu_Delta;
 use crate::ext_soft_constraints::{SoftWeights, SoftenedQp};
-use crate::ext_tightening::RowMoments;
 use crate::linalg::{check_finite_vec, check_vec_len};
 use crate::qp::{QpBackend, QpSolution, QpStatus};
 
 impl<B: QpBackend> Ccmpc<B> {
-    /// Extension beyond the paper: the QP buffer (10), found infeasible,
-    /// with its cell rows softened by `weights`
-    /// ([`SoftenedQp::problem_10`]), solved by the controller's back end:
-    /// [`StepOutcome::Softened`] with `plan.cost` the value of (11) at the
-    /// softened `U`, or [`StepOutcome::SolverFailed`] with the softened
-    /// solve's status; and the softened solve's iterations. The buffer
-    /// itself keeps the hard QP ([`Ccmpc::last_qp`]).
+    /// Extension beyond the paper: solves the infeasible QP (10) with its
+    /// cell rows softened ([`SoftenedQp::problem_10`]), returning
+    /// [`StepOutcome::Softened`] or [`StepOutcome::SolverFailed`] and the
+    /// iterations; [`Ccmpc::last_qp`] keeps the hard QP.
     pub(super) fn soften(
         &mut self,
         weights: SoftWeights,
@@ -80,11 +75,9 @@ impl<B: QpBackend> Ccmpc<B> {
         Ok(self.backend.solve_validated(&self.qp)?)
     }
 
-    /// The mean `G_ε μ_E(k)` of the predicted error, with
-    /// `μ_E = F_ε μ_ε(k−1) + G_δ^ε μ_Δ` and `μ_Δ` the `N_p` copies of
-    /// `μ_δ`; under [`DisturbancePolicy::Feedforward`] (extension,
-    /// [`crate::ext_offset_free`]) `μ_E = F_ε μ_ε(k−1)`. A function of
-    /// `μ_ε(k−1)` and `μ_δ` alone: [`Ccmpc::step`] keeps the last one.
+    /// Computes the predicted error's mean `G_ε μ_E(k)`,
+    /// `μ_E = F_ε μ_ε(k−1) + G_δ^ε μ_Δ` (`μ_Δ`: `N_p` copies of `μ_δ`); under
+    /// `feedforward` ([`crate::ext_offset_free`]) `μ_E = F_ε μ_ε(k−1)`.
     pub(super) fn mean_response(
         &self,
         mu_eps_prev: &DVector<f64>,
@@ -104,12 +97,9 @@ impl<B: QpBackend> Ccmpc<B> {
         Ok(&d.prediction.G_eps * mu_E)
     }
 
-    /// The terms of the step shared by (11) and (17), given its `μ_δ` and
-    /// its mean `G_ε μ_E(k)` ([`Ccmpc::mean_response`]): the free response
-    /// `F x̂` and the linear term
-    /// `q = 2 G_uᵀ Q (F x̂ + G_ε μ_E − X⁰) − 2 R U⁰`. Under
-    /// [`DisturbancePolicy::Feedforward`] (extension,
-    /// [`crate::ext_offset_free`]) the free response is `F x̂ + G_δ M_Δ`.
+    /// Computes the terms shared by (11) and (17): the free response `F x̂`
+    /// (`F x̂ + G_δ M_Δ` under `feedforward`) and
+    /// `q = 2 G_uᵀ Q (F x̂ + G_ε μ_E − X⁰) − 2 R U⁰`.
     pub(super) fn prediction_terms(
         &self,
         input: &StepInput<'_>,
@@ -132,10 +122,8 @@ impl<B: QpBackend> Ccmpc<B> {
         Ok(PredictionTerms { free, G_eps_mu, q })
     }
 
-    /// The minimiser of the cost (11) without the cell constraint (12),
-    /// `U = −P⁻¹ q`, clipped element-wise to the input set (10c): the
-    /// last-resort input of a caller whose step had no optimum (see
-    /// [`crate::InfeasiblePolicy`]).
+    /// Computes the minimiser of (11) without (12), `U = −P⁻¹ q`, clipped
+    /// element-wise to (10c): a last-resort input ([`crate::InfeasiblePolicy`]).
     ///
     /// # Errors
     /// [`ControllerError`] for malformed input, as [`Ccmpc::step`].
@@ -154,15 +142,7 @@ impl<B: QpBackend> Ccmpc<B> {
     }
 }
 
-/// How a step tightens its cell rows: one bound `b`, or the iterative risk
-/// allocation on the row statistics.
-pub(super) enum CellBound {
-    Fixed(DVector<f64>),
-    Allocated(RowMoments),
-}
-
-/// The planar position `[x, y]` of each of the `N_p` blocks of a stacked
-/// state vector (`n N_p` entries, the model's layout).
+/// Extracts `[x, y]` of each of the `N_p` blocks of a stacked state vector.
 pub(super) fn stacked_positions(
     v: &DVector<f64>,
     layout: StateLayout,

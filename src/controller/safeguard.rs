@@ -6,8 +6,8 @@ use nalgebra::{DMatrix, DVector};
 use super::{check_objective, check_vector, Ccmpc, ControllerError, Plan, StepOutcome, StepReport};
 use crate::eq10_problem::ObjectivePoint;
 use crate::ext_safeguard::{
-    confidence, step_rows, BiasModel, MeanDynamics, NominalState, SafeRow, SafeguardCase,
-    SafeguardModel, SafeguardReport,
+    step_rows, BiasModel, MeanDynamics, NominalState, SafeRow, SafeguardCase, SafeguardModel,
+    SafeguardReport,
 };
 use crate::ext_soft_constraints::{SoftWeights, SoftenedQp};
 use crate::geometry::ConvexPolygon;
@@ -143,354 +143,166 @@ impl<B: QpBackend> Ccmpc<B> {
         let Some(sg) = d.safeguard.as_ref() else {
             return Err(ControllerError::SafeguardOff);
         };
-        let model = d.plant.model();
-        let (n, m, N_p) = (model.n(), model.m(), d.settings.N_p);
-        check_vector("x_hat", input.x_hat, n)?;
-        check_vector("z", &input.nominal.z, n)?;
-        check_vector("mu_e", &input.nominal.mu_e, n)?;
-        check_objective(input.objective, n, m)?;
-        check_vector("bias", &input.nominal.bias, n)?;
-        check_vector("b_ss", &input.bias.b_ss, n)?;
-        check_shape("Phi_b", &input.bias.Phi, n, n)?;
-        check_finite("Phi_b", &input.bias.Phi)?;
-        // One point per horizon step (`reference`), one list per step
-        // (`neighbours`).
-        check_count("reference", input.reference.len(), N_p, 2)?;
-        check_count("neighbours", input.neighbours.len(), N_p, 1)?;
-        check_points("reference", std::iter::once(input.reference))?;
-        check_points("neighbours", input.neighbours.iter().map(Vec::as_slice))?;
+        check_recursive_input(d.plant.model(), d.settings.N_p, input)?;
         // Proposition 2's certificate, as the paper's step reports it.
         let cov = self.covariance_blocks(input.moments_prev.Sigma_eps())?;
         let lmin = cov.min_eigenvalue;
         self.cache = Some(cov);
 
-        // The deviation's means: unconditional (for the back-off) and
-        // given e(k) = x̂(k) − z(k) (for the cost).
-        let mu_delta = self.mu_delta(input.mu_d)?;
         // The bias b(t) of the estimate, and the estimate's mean drift
         // over a step: x̂ = x − b, so E[x̂⁺] = A x̂ + B u + c(t) with
         // c(t) = μ_δ + A b(t) − b(t+1).
-        let A = model.A();
+        let mu_delta = self.mu_delta(input.mu_d)?;
         let dynamics = MeanDynamics {
             A_K: &sg.A_K,
-            A,
+            A: d.plant.model().A(),
             mu_delta: &mu_delta,
             bias: input.bias,
         };
-        let mut b_path = vec![input.nominal.bias.clone()];
-        let mut drifts: Vec<DVector<f64>> = Vec::with_capacity(N_p + 2);
-        for l in 0..N_p + 2 {
-            let (mut b_next, mut c) = (DVector::zeros(n), DVector::zeros(n));
-            dynamics.drift_into(&b_path[l], &mut b_next, &mut c);
-            b_path.push(b_next);
-            drifts.push(c);
-        }
-        let z = &input.nominal.z;
-        let mut me = input.nominal.mu_e.clone();
-        let mut ebar = input.x_hat - z;
-        let mut mean_pos = Vec::with_capacity(N_p + 2);
-        let mut K_mu = DVector::zeros(m * N_p);
-        let mut K_ebar = DVector::zeros(m * N_p);
-        let mut E_bar = DVector::zeros(n * N_p);
-        let mut mu_e_next = drifts[0].clone();
-        mu_e_next.gemv(1.0, &sg.A_K, &me, 1.0);
-        let mut next = DVector::zeros(n);
-        let (ix, iy) = (sg.layout().x_index(), sg.layout().y_index());
-        for (l, (b, c)) in b_path.iter().zip(&drifts).enumerate() {
-            mean_pos.push([me[ix] + b[ix], me[iy] + b[iy]]);
-            if l < N_p {
-                K_mu.rows_mut(l * m, m).gemv(1.0, &sg.K, &me, 0.0);
-                K_ebar.rows_mut(l * m, m).gemv(1.0, &sg.K, &ebar, 0.0);
-            }
-            next.copy_from(c);
-            next.gemv(1.0, &sg.A_K, &ebar, 1.0);
-            std::mem::swap(&mut ebar, &mut next);
-            if l < N_p {
-                E_bar.rows_mut(l * n, n).copy_from(&ebar);
-            }
-            next.copy_from(c);
-            next.gemv(1.0, &sg.A_K, &me, 1.0);
-            std::mem::swap(&mut me, &mut next);
-        }
-        let tail_start = (me, b_path[N_p + 2].clone());
-        let (normals, offsets) = (input.region.normals(), input.region.offsets());
-        let tail = terminal_tail(sg, &dynamics, &mean_pos[N_p..], tail_start, normals);
-
-        // The cost (11) on z + ē and v + K ē.
-        let mut deviation = E_bar;
-        deviation.gemv(1.0, &d.prediction.F, z, 1.0);
-        for (i, v) in deviation.iter_mut().enumerate() {
-            *v -= input.objective.x0[i % n];
-        }
-        let U0 = input
-            .objective
-            .U0(N_p)
-            .unwrap_or_else(|| DVector::zeros(m * N_p))
-            - &K_ebar;
-        let mut q = d.cost.linear_term(&deviation, Some(&U0))?;
-        let V_p = &sg.S * z;
-        q.gemv(1.0, &d.cost.P, &V_p, 1.0);
-        let q_w = sg.N.tr_mul(&q);
-
-        // The rows, in w with V = S z + N w: per horizon step the cell's,
-        // then two per input entry.
-        let rows_bound = normals.len() + input.n_agents.saturating_sub(1);
+        let means = DeviationMeans::new(sg, &dynamics, input, d.settings.N_p);
+        let cost = reduced_cost(d, sg, input, &means)?;
+        let rows_bound = input.region.normals().len() + input.n_agents.saturating_sub(1);
         let kappa = self.safeguard_kappa(rows_bound)?;
-        let kappa_u = d.kappa_u;
-        let r_free = sg.n_reduced();
-        let free_pos = &sg.F_pos * z;
-        let mut coincident = 0;
-        let mut first_cell = (Vec::new(), Vec::new());
-        let steps: Vec<Vec<SafeRow>> = (0..N_p)
-            .map(|l| {
-                let (rows, c) = step_rows(
-                    sg,
-                    (normals, offsets),
-                    input.reference[l],
-                    &input.neighbours[l],
-                    d.settings.safety_radius,
-                );
-                coincident += c;
-                rows
-            })
-            .collect();
-        let n_cell: usize = steps.iter().map(Vec::len).sum();
-        let n_rows = n_cell + 2 * m * N_p;
-        let mut G = DMatrix::zeros(n_rows, r_free);
-        let mut base = DVector::zeros(n_rows);
-        let mut backoff = DVector::zeros(n_rows);
-        let mut fixed_part = Vec::with_capacity(n_cell);
-        // Per cell row on an interior-point back end: its normal and
-        // right-hand side in the nominal position at the full back-off, for
-        // the redundancy test.
         let interior_point = self.backend.is_interior_point();
-        let mut planar = Vec::with_capacity(if interior_point { n_cell } else { 0 });
-        let G_pos_t = &sg.G_pos_t;
-        let mut i = 0;
-        for (l, rows) in steps.iter().enumerate() {
-            for (j, row) in rows.iter().enumerate() {
-                let SafeRow {
-                    h,
-                    theta,
-                    fixed,
-                    sigma,
-                } = *row;
-                if l == 0 {
-                    first_cell.0.push(h);
-                    first_cell.1.push(theta);
-                }
-                let (gx, gy) = (G_pos_t.column(2 * l), G_pos_t.column(2 * l + 1));
-                for c in 0..r_free {
-                    G[(i, c)] = h[0] * gx[c] + h[1] * gy[c];
-                }
-                let mean = if l == N_p - 1 && j < normals.len() {
-                    tail[j]
-                } else {
-                    h[0] * mean_pos[l + 1][0] + h[1] * mean_pos[l + 1][1]
-                };
-                let free = h[0] * free_pos[2 * l] + h[1] * free_pos[2 * l + 1];
-                base[i] = theta - fixed - mean - free;
-                backoff[i] = kappa * sigma;
-                fixed_part.push(fixed + mean);
-                if interior_point {
-                    planar.push((h, theta - fixed - mean - kappa * sigma));
-                }
-                i += 1;
-            }
-        }
-        let u_max = &d.settings.u_max;
-        for l in 0..N_p {
-            for j in 0..m {
-                let idx = l * m + j;
-                let (hi, lo) = (n_cell + 2 * idx, n_cell + 2 * idx + 1);
-                for c in 0..r_free {
-                    let v = sg.N[(idx, c)];
-                    G[(hi, c)] = v;
-                    G[(lo, c)] = -v;
-                }
-                base[hi] = u_max[j] - K_mu[idx] - V_p[idx];
-                base[lo] = u_max[j] + K_mu[idx] + V_p[idx];
-                backoff[hi] = kappa_u * sg.sigma_u[j];
-                backoff[lo] = kappa_u * sg.sigma_u[j];
-            }
-        }
-        check_finite_vec("the safeguard's right-hand sides", &base)?;
-        let reduced = Reduced {
-            G,
-            base,
-            backoff,
-            cell: n_cell,
-        };
-
-        // Full back-off, else the largest feasible λ, else softened. On an
-        // interior-point back end the full problem is solved without its
-        // redundant cell rows (the same feasible set up to the geometry's
-        // tolerances, a smaller KKT system).
-        let P_w = &sg.P_reduced;
-        let mut iterations = 0;
-        self.qp = reduced.qp(P_w, &q_w, 1.0);
-        if interior_point {
-            let mut keep = Vec::with_capacity(self.qp.h.len());
-            let mut start = 0;
-            for rows in &steps {
-                let end = start + rows.len();
-                for (k, redundant) in redundant_rows(&planar[start..end]).into_iter().enumerate() {
-                    if !redundant {
-                        keep.push(start + k);
-                    }
-                }
-                start = end;
-            }
-            keep.extend(n_cell..self.qp.h.len());
-            self.qp.G = self.qp.G.select_rows(&keep);
-            self.qp.h = self.qp.h.select_rows(&keep);
-        }
-        let full = self.backend.solve_validated(&self.qp)?;
-        iterations += full.iterations;
-        // The case, its λ, and the plan in w with its largest slack, or the
-        // status and last iterate of the solve that failed.
-        let (case, lambda, solved): (_, _, Solve) = match full.status {
-            QpStatus::Solved => (SafeguardCase::Full, 1.0, Ok((full.x, 0.0))),
-            s if s.is_infeasible() => {
-                // The largest λ: by clarabel's LP on an interior-point back
-                // end (one LP, then the QP), by bisection on the QP's own
-                // verdict on the others (warm-started solves of a few µs
-                // each, where one interior-point LP costs a millisecond).
-                let (lam, its) = if interior_point {
-                    largest_lambda(&reduced)?
-                } else {
-                    (None, 0)
-                };
-                iterations += its;
-                let mut solved = None;
-                if let Some(lam) = lam {
-                    for l in [
-                        (lam - RELAX_GAP).max(0.0),
-                        (0.999 * lam - RELAX_GAP).max(0.0),
-                    ] {
-                        let sol = self.backend.solve_validated(&reduced.qp(P_w, &q_w, l))?;
-                        iterations += sol.iterations;
-                        if sol.status == QpStatus::Solved {
-                            solved = Some((l, sol.x));
-                            break;
-                        }
-                    }
-                }
-                if solved.is_none() {
-                    // No LP, or the LP gave no usable λ (a reduced-accuracy
-                    // stop, or a λ the back end finds infeasible): bisection
-                    // on the QP's own verdict, from the previous step's λ
-                    // or λ = 0.
-                    let (s, its) = self.bisect_lambda(&reduced, P_w, &q_w)?;
-                    iterations += its;
-                    solved = s;
-                }
-                match solved {
-                    Some((l, x)) => (SafeguardCase::Relaxed, l, Ok((x, 0.0))),
-                    None => {
-                        let weights = d.settings.soften.unwrap_or_default();
-                        let (sol, its) = self.soften_reduced(&reduced, P_w, &q_w, weights)?;
-                        iterations += its;
-                        (SafeguardCase::Softened, 0.0, sol)
-                    }
-                }
-            }
-            s => (SafeguardCase::Full, 1.0, Err((s, full.x))),
-        };
+        let rows = SafeRows::new(d, sg, input, &means, (kappa, &cost.V_p), interior_point)?;
+        let (case, lambda, solved, iterations) = self.solve_safeguarded(&rows, &cost.q_w)?;
         self.safe_lambda = solved.is_ok().then_some(lambda);
+        let reduced = &rows.reduced;
         let h = &reduced.base - &reduced.backoff * lambda;
-        let cell_rhs = h.rows(0, n_cell).into_owned();
+        let cell_rhs = h.rows(0, reduced.cell).into_owned();
         let tightening = DVector::from_iterator(
-            n_cell,
-            fixed_part
+            reduced.cell,
+            rows.fixed_part
                 .iter()
                 .zip(reduced.backoff.iter())
                 .map(|(f, k)| -(f + lambda * k)),
         );
-        let (w, slack) = match solved {
-            Ok(plan) => plan,
-            Err((status, last)) => {
-                return Ok(StepReport {
-                    // The last iterate as nominal inputs, V = S z + N w.
-                    outcome: StepOutcome::SolverFailed {
-                        status,
-                        last_iterate: &V_p + &sg.N * &last,
-                    },
-                    tightening,
-                    cell_rhs,
-                    iterations,
-                    sigma_Xi_min_eigenvalue_bound: lmin,
-                    risk_allocation: None,
-                    safeguard: None,
-                });
-            }
-        };
-        let V = &V_p + &sg.N * &w;
-        let v0 = V.rows(0, m).into_owned();
-        let e_k = input.x_hat - z;
-        let u_raw = &v0 + &sg.K * &e_k;
-        let u = u_raw.zip_map(&d.settings.u_max, |v, b| v.clamp(-b, b));
-        let input_clipped = u != u_raw;
-        let z_next = model.A() * z + model.B() * &v0;
-        let plan_pos = &free_pos + &sg.G_pos * &w;
-        // w(k + 1 + l | k) for l = 1 … N_p: the plan's positions at
-        // k + 2 … k + N_p, then its last one held at k + N_p + 1, each with
-        // the mean of its time.
-        let reference_next: Vec<[f64; 2]> = (1..=N_p)
-            .map(|l| {
-                let p = l.min(N_p - 1);
-                [
-                    plan_pos[2 * p] + mean_pos[l + 1][0],
-                    plan_pos[2 * p + 1] + mean_pos[l + 1][1],
-                ]
-            })
-            .collect();
-        let kappa_k = lambda * kappa;
-        let report = SafeguardReport {
-            case,
-            kappa_full: kappa,
-            kappa: kappa_k,
-            confidence: match case {
-                SafeguardCase::Full => d.settings.P,
-                SafeguardCase::Relaxed => {
-                    confidence(d.settings.tightening, kappa_k, N_p, d.dof, rows_bound)
-                }
-                SafeguardCase::Softened => 0.0,
-            },
-            next: NominalState {
-                z: z_next,
-                mu_e: mu_e_next,
-                bias: b_path[1].clone(),
-            },
-            reference_next,
-            first_cell,
-            input_clipped,
-            coincident_references: coincident,
-        };
-        let plan = Plan {
-            cost: d.cost.value(&q, &V),
-            U: V,
-            u,
-        };
-        let outcome = match case {
-            SafeguardCase::Full => StepOutcome::Optimal(plan),
-            SafeguardCase::Relaxed => StepOutcome::Relaxed {
-                plan,
-                confidence: report.confidence,
-            },
-            SafeguardCase::Softened => StepOutcome::Softened {
-                plan,
-                max_slack: slack,
-            },
-        };
-        Ok(StepReport {
+        let report = |outcome, safeguard| StepReport {
             outcome,
             tightening,
             cell_rhs,
             iterations,
             sigma_Xi_min_eigenvalue_bound: lmin,
             risk_allocation: None,
-            safeguard: Some(report),
+            safeguard,
+        };
+        let (w, slack) = match solved {
+            Ok(plan) => plan,
+            // The last iterate as nominal inputs, V = S z + N w.
+            Err((status, last)) => {
+                let last_iterate = &cost.V_p + &sg.N * &last;
+                let failed = StepOutcome::SolverFailed {
+                    status,
+                    last_iterate,
+                };
+                return Ok(report(failed, None));
+            }
+        };
+        let kappa_k = lambda * kappa;
+        let confidence = match case {
+            SafeguardCase::Full => d.settings.P,
+            SafeguardCase::Relaxed => {
+                d.rule
+                    .confidence(d.settings.N_p, d.level.dof, kappa_k, rows_bound)
+            }
+            SafeguardCase::Softened => 0.0,
+        };
+        let planned = planned_step(d, sg, input, (&means, &cost, &rows), &w);
+        let safeguard = SafeguardReport {
+            case,
+            kappa_full: kappa,
+            kappa: kappa_k,
+            confidence,
+            next: planned.next,
+            reference_next: planned.reference_next,
+            first_cell: rows.first_cell,
+            input_clipped: planned.input_clipped,
+            coincident_references: rows.coincident,
+        };
+        let plan = planned.plan;
+        let outcome = match case {
+            SafeguardCase::Full => StepOutcome::Optimal(plan),
+            SafeguardCase::Relaxed => StepOutcome::Relaxed { plan, confidence },
+            SafeguardCase::Softened => StepOutcome::Softened {
+                plan,
+                max_slack: slack,
+            },
+        };
+        Ok(report(outcome, Some(safeguard)))
+    }
+
+    /// The full back-off, else the largest feasible `λ`, else softened: the
+    /// case, its `λ`, the plan in `w` with its largest slack (or the status
+    /// and last iterate of the solve that failed) and the iterations. On an
+    /// interior-point back end the full problem is solved without its
+    /// redundant cell rows (the same feasible set up to the geometry's
+    /// tolerances, a smaller KKT system).
+    fn solve_safeguarded(
+        &mut self,
+        rows: &SafeRows,
+        q_w: &DVector<f64>,
+    ) -> Result<(SafeguardCase, f64, Solve, u32), ControllerError> {
+        let data = std::sync::Arc::clone(&self.data);
+        let d = &*data;
+        let Some(sg) = d.safeguard.as_ref() else {
+            return Err(ControllerError::SafeguardOff);
+        };
+        let (reduced, P_w) = (&rows.reduced, &sg.P_reduced);
+        let interior_point = self.backend.is_interior_point();
+        self.qp = reduced.qp(P_w, q_w, 1.0);
+        if interior_point {
+            let keep = rows.kept_rows(self.qp.h.len());
+            self.qp.G = self.qp.G.select_rows(&keep);
+            self.qp.h = self.qp.h.select_rows(&keep);
+        }
+        let full = self.backend.solve_validated(&self.qp)?;
+        let mut iterations = full.iterations;
+        let status = full.status;
+        if status == QpStatus::Solved {
+            return Ok((SafeguardCase::Full, 1.0, Ok((full.x, 0.0)), iterations));
+        }
+        if !status.is_infeasible() {
+            return Ok((SafeguardCase::Full, 1.0, Err((status, full.x)), iterations));
+        }
+        // The largest λ: by clarabel's LP on an interior-point back end (one
+        // LP, then the QP), by bisection on the QP's own verdict on the
+        // others (warm-started solves of a few µs each, where one
+        // interior-point LP costs a millisecond).
+        let (lam, its) = if interior_point {
+            largest_lambda(reduced)?
+        } else {
+            (None, 0)
+        };
+        iterations += its;
+        let mut solved = None;
+        if let Some(lam) = lam {
+            for l in [
+                (lam - RELAX_GAP).max(0.0),
+                (0.999 * lam - RELAX_GAP).max(0.0),
+            ] {
+                let sol = self.backend.solve_validated(&reduced.qp(P_w, q_w, l))?;
+                iterations += sol.iterations;
+                if sol.status == QpStatus::Solved {
+                    solved = Some((l, sol.x));
+                    break;
+                }
+            }
+        }
+        if solved.is_none() {
+            // No LP, or the LP gave no usable λ (a reduced-accuracy stop, or
+            // a λ the back end finds infeasible): bisection on the QP's own
+            // verdict, from the previous step's λ or λ = 0.
+            let (s, its) = self.bisect_lambda(reduced, P_w, q_w)?;
+            iterations += its;
+            solved = s;
+        }
+        Ok(match solved {
+            Some((l, x)) => (SafeguardCase::Relaxed, l, Ok((x, 0.0)), iterations),
+            None => {
+                let weights = d.settings.soften.unwrap_or_default();
+                let (sol, its) = self.soften_reduced(reduced, P_w, q_w, weights)?;
+                (SafeguardCase::Softened, 0.0, sol, iterations + its)
+            }
         })
     }
 
@@ -539,22 +351,9 @@ impl<B: QpBackend> Ccmpc<B> {
     /// `rows` rows ([`crate::ext_safeguard::kappa`]), kept for the last
     /// `rows` (a fleet's is fixed).
     fn safeguard_kappa(&mut self, rows: usize) -> Result<f64, ControllerError> {
-        if let Some((r, k)) = self.safe_kappa {
-            if r == rows {
-                return Ok(k);
-            }
-        }
         let d = &*self.data;
-        let k = crate::ext_safeguard::kappa(
-            d.settings.tightening,
-            d.settings.P,
-            d.settings.N_p,
-            d.dof,
-            rows,
-        )
-        .map_err(ControllerError::SafeguardStep)?;
-        self.safe_kappa = Some((rows, k));
-        Ok(k)
+        super::cached_kappa(&mut self.safe_kappa, d.rule, &d.level, rows)
+            .map_err(|e| ControllerError::SafeguardStep(e.to_string()))
     }
 
     /// The reduced problem at `λ = 0` with its cell rows softened: its plan
@@ -577,6 +376,370 @@ impl<B: QpBackend> Ccmpc<B> {
             }
             status => (Err((status, sol.U)), its),
         })
+    }
+}
+
+/// Refuses a safeguarded step's malformed input: the estimate, the nominal
+/// state, the objective, the bias model, and one reference point and one
+/// list of neighbours per horizon step, all finite.
+fn check_recursive_input(
+    model: &crate::eq02_discretisation::DiscreteModel,
+    N_p: usize,
+    input: &RecursiveInput<'_>,
+) -> Result<(), InputError> {
+    let (n, m) = (model.n(), model.m());
+    check_vector("x_hat", input.x_hat, n)?;
+    check_vector("z", &input.nominal.z, n)?;
+    check_vector("mu_e", &input.nominal.mu_e, n)?;
+    check_objective(input.objective, n, m)?;
+    check_vector("bias", &input.nominal.bias, n)?;
+    check_vector("b_ss", &input.bias.b_ss, n)?;
+    check_shape("Phi_b", &input.bias.Phi, n, n)?;
+    check_finite("Phi_b", &input.bias.Phi)?;
+    check_count("reference", input.reference.len(), N_p, 2)?;
+    check_count("neighbours", input.neighbours.len(), N_p, 1)?;
+    check_points("reference", std::iter::once(input.reference))?;
+    check_points("neighbours", input.neighbours.iter().map(Vec::as_slice))
+}
+
+/// The deviation's means over the horizon: unconditional (for the
+/// back-off) and given `e(k) = x̂(k) − z(k)` (for the cost).
+struct DeviationMeans {
+    /// The estimate's bias `b(k + l)`, `l = 0 … N_p + 2`.
+    b_path: Vec<DVector<f64>>,
+    /// The mean true position's deviation `pos(μ_e + b)` at `k + l`,
+    /// `l = 0 … N_p + 1`.
+    mean_pos: Vec<[f64; 2]>,
+    /// `K μ_e(k + l)`, stacked over `l = 0 … N_p − 1`.
+    K_mu: DVector<f64>,
+    /// `K ē(k + l)`, stacked likewise.
+    K_ebar: DVector<f64>,
+    /// `ē(k + l)`, `l = 1 … N_p`, stacked.
+    E_bar: DVector<f64>,
+    /// `μ_e(k + 1)`.
+    mu_e_next: DVector<f64>,
+    /// Per facet of `W`, the largest mean of the rest of time
+    /// ([`terminal_tail`]).
+    tail: Vec<f64>,
+}
+
+impl DeviationMeans {
+    /// The means of a step from its nominal state and bias model.
+    fn new(
+        sg: &SafeguardModel,
+        dynamics: &MeanDynamics<'_>,
+        input: &RecursiveInput<'_>,
+        N_p: usize,
+    ) -> Self {
+        let (n, m) = (sg.A_K.nrows(), sg.K.nrows());
+        let mut b_path = vec![input.nominal.bias.clone()];
+        let mut drifts: Vec<DVector<f64>> = Vec::with_capacity(N_p + 2);
+        for l in 0..N_p + 2 {
+            let (mut b_next, mut c) = (DVector::zeros(n), DVector::zeros(n));
+            dynamics.drift_into(&b_path[l], &mut b_next, &mut c);
+            b_path.push(b_next);
+            drifts.push(c);
+        }
+        let z = &input.nominal.z;
+        let mut me = input.nominal.mu_e.clone();
+        let mut ebar = input.x_hat - z;
+        let mut mean_pos = Vec::with_capacity(N_p + 2);
+        let mut K_mu = DVector::zeros(m * N_p);
+        let mut K_ebar = DVector::zeros(m * N_p);
+        let mut E_bar = DVector::zeros(n * N_p);
+        let mut mu_e_next = drifts[0].clone();
+        mu_e_next.gemv(1.0, &sg.A_K, &me, 1.0);
+        let mut next = DVector::zeros(n);
+        let (ix, iy) = (sg.layout().x_index(), sg.layout().y_index());
+        for (l, (b, c)) in b_path.iter().zip(&drifts).enumerate() {
+            mean_pos.push([me[ix] + b[ix], me[iy] + b[iy]]);
+            if l < N_p {
+                K_mu.rows_mut(l * m, m).gemv(1.0, &sg.K, &me, 0.0);
+                K_ebar.rows_mut(l * m, m).gemv(1.0, &sg.K, &ebar, 0.0);
+            }
+            next.copy_from(c);
+            next.gemv(1.0, &sg.A_K, &ebar, 1.0);
+            std::mem::swap(&mut ebar, &mut next);
+            if l < N_p {
+                E_bar.rows_mut(l * n, n).copy_from(&ebar);
+            }
+            next.copy_from(c);
+            next.gemv(1.0, &sg.A_K, &me, 1.0);
+            std::mem::swap(&mut me, &mut next);
+        }
+        let tail_start = (me, b_path[N_p + 2].clone());
+        let normals = input.region.normals();
+        let tail = terminal_tail(sg, dynamics, &mean_pos[N_p..], tail_start, normals);
+        Self {
+            b_path,
+            mean_pos,
+            K_mu,
+            K_ebar,
+            E_bar,
+            mu_e_next,
+            tail,
+        }
+    }
+}
+
+/// The cost (11) of a safeguarded step on `z + ē` and `v + K ē`, in the
+/// reduced variables `w` (`V = S z + N w`).
+struct ReducedCost {
+    /// The linear term `q` of (11) in `V`.
+    q: DVector<f64>,
+    /// `S z`, the nominal inputs at `w = 0`.
+    V_p: DVector<f64>,
+    /// `Nᵀ q`, the linear term in `w`.
+    q_w: DVector<f64>,
+}
+
+/// The [`ReducedCost`] of a step.
+fn reduced_cost(
+    d: &super::Constant,
+    sg: &SafeguardModel,
+    input: &RecursiveInput<'_>,
+    means: &DeviationMeans,
+) -> Result<ReducedCost, ControllerError> {
+    let (n, m, N_p) = (sg.A_K.nrows(), sg.K.nrows(), d.settings.N_p);
+    let z = &input.nominal.z;
+    let mut deviation = means.E_bar.clone();
+    deviation.gemv(1.0, &d.prediction.F, z, 1.0);
+    for (i, v) in deviation.iter_mut().enumerate() {
+        *v -= input.objective.x0[i % n];
+    }
+    let U0 = input
+        .objective
+        .U0(N_p)
+        .unwrap_or_else(|| DVector::zeros(m * N_p))
+        - &means.K_ebar;
+    let mut q = d.cost.linear_term(&deviation, Some(&U0))?;
+    let V_p = &sg.S * z;
+    q.gemv(1.0, &d.cost.P, &V_p, 1.0);
+    let q_w = sg.N.tr_mul(&q);
+    Ok(ReducedCost { q, V_p, q_w })
+}
+
+/// The rows of a safeguarded step in `w`: per horizon step the cell's, then
+/// two per input entry, with what the report and the redundancy test read.
+struct SafeRows {
+    /// `G w ≤ base − λ backoff`.
+    reduced: Reduced,
+    /// The cell rows of each horizon step.
+    steps: Vec<Vec<SafeRow>>,
+    /// Per cell row, the back-off that does not scale with `λ` plus the
+    /// row's mean.
+    fixed_part: Vec<f64>,
+    /// Per cell row on an interior-point back end, its normal and
+    /// right-hand side in the nominal position at the full back-off.
+    planar: Vec<([f64; 2], f64)>,
+    /// The first step's cell, normals and right-hand sides.
+    first_cell: (Vec<[f64; 2]>, Vec<f64>),
+    /// Neighbour references that coincided with the agent's own.
+    coincident: usize,
+    /// The nominal positions at `w = 0`, `F_pos z`.
+    free_pos: DVector<f64>,
+}
+
+impl SafeRows {
+    /// The rows of a step at back-off `κ` with `V_p = S z`.
+    fn new(
+        d: &super::Constant,
+        sg: &SafeguardModel,
+        input: &RecursiveInput<'_>,
+        means: &DeviationMeans,
+        (kappa, V_p): (f64, &DVector<f64>),
+        interior_point: bool,
+    ) -> Result<Self, ControllerError> {
+        let (m, N_p) = (sg.K.nrows(), d.settings.N_p);
+        let (normals, offsets) = (input.region.normals(), input.region.offsets());
+        let r_free = sg.n_reduced();
+        let free_pos = &sg.F_pos * &input.nominal.z;
+        let mut coincident = 0;
+        let mut first_cell = (Vec::new(), Vec::new());
+        let steps: Vec<Vec<SafeRow>> = (0..N_p)
+            .map(|l| {
+                let (rows, c) = step_rows(
+                    sg,
+                    (normals, offsets),
+                    input.reference[l],
+                    &input.neighbours[l],
+                    d.settings.safety_radius,
+                );
+                coincident += c;
+                rows
+            })
+            .collect();
+        let n_cell: usize = steps.iter().map(Vec::len).sum();
+        let n_rows = n_cell + 2 * m * N_p;
+        let mut G = DMatrix::zeros(n_rows, r_free);
+        let mut base = DVector::zeros(n_rows);
+        let mut backoff = DVector::zeros(n_rows);
+        let mut fixed_part = Vec::with_capacity(n_cell);
+        let mut planar = Vec::with_capacity(if interior_point { n_cell } else { 0 });
+        let G_pos_t = &sg.G_pos_t;
+        let mut i = 0;
+        for (l, rows) in steps.iter().enumerate() {
+            for (j, row) in rows.iter().enumerate() {
+                let SafeRow {
+                    h,
+                    theta,
+                    fixed,
+                    sigma,
+                } = *row;
+                if l == 0 {
+                    first_cell.0.push(h);
+                    first_cell.1.push(theta);
+                }
+                let (gx, gy) = (G_pos_t.column(2 * l), G_pos_t.column(2 * l + 1));
+                for c in 0..r_free {
+                    G[(i, c)] = h[0] * gx[c] + h[1] * gy[c];
+                }
+                let mean = if l == N_p - 1 && j < normals.len() {
+                    means.tail[j]
+                } else {
+                    h[0] * means.mean_pos[l + 1][0] + h[1] * means.mean_pos[l + 1][1]
+                };
+                let free = h[0] * free_pos[2 * l] + h[1] * free_pos[2 * l + 1];
+                base[i] = theta - fixed - mean - free;
+                backoff[i] = kappa * sigma;
+                fixed_part.push(fixed + mean);
+                if interior_point {
+                    planar.push((h, theta - fixed - mean - kappa * sigma));
+                }
+                i += 1;
+            }
+        }
+        let mut reduced = Reduced {
+            G,
+            base,
+            backoff,
+            cell: n_cell,
+        };
+        input_rows(
+            &mut reduced,
+            sg,
+            &d.settings.u_max,
+            (&means.K_mu, V_p),
+            d.kappa_u,
+        );
+        check_finite_vec("the safeguard's right-hand sides", &reduced.base)?;
+        Ok(Self {
+            reduced,
+            steps,
+            fixed_part,
+            planar,
+            first_cell,
+            coincident,
+            free_pos,
+        })
+    }
+
+    /// The rows of the full problem that an interior-point back end keeps:
+    /// each step's cell rows that the step's others do not make redundant,
+    /// then every input row, of `rows` in all.
+    fn kept_rows(&self, rows: usize) -> Vec<usize> {
+        let mut keep = Vec::with_capacity(rows);
+        let mut start = 0;
+        for step in &self.steps {
+            let end = start + step.len();
+            for (k, redundant) in redundant_rows(&self.planar[start..end])
+                .into_iter()
+                .enumerate()
+            {
+                if !redundant {
+                    keep.push(start + k);
+                }
+            }
+            start = end;
+        }
+        keep.extend(self.reduced.cell..rows);
+        keep
+    }
+}
+
+/// Writes the two input rows per input entry of (10c) after the cell rows
+/// of `reduced`: `|v + K μ_e| ≤ u_max − κ_u σ_u` in `w`.
+fn input_rows(
+    reduced: &mut Reduced,
+    sg: &SafeguardModel,
+    u_max: &DVector<f64>,
+    (K_mu, V_p): (&DVector<f64>, &DVector<f64>),
+    kappa_u: f64,
+) {
+    let (m, n_cell, r_free) = (sg.K.nrows(), reduced.cell, sg.n_reduced());
+    let N_p = K_mu.len() / m;
+    for l in 0..N_p {
+        for j in 0..m {
+            let idx = l * m + j;
+            let (hi, lo) = (n_cell + 2 * idx, n_cell + 2 * idx + 1);
+            for c in 0..r_free {
+                let v = sg.N[(idx, c)];
+                reduced.G[(hi, c)] = v;
+                reduced.G[(lo, c)] = -v;
+            }
+            reduced.base[hi] = u_max[j] - K_mu[idx] - V_p[idx];
+            reduced.base[lo] = u_max[j] + K_mu[idx] + V_p[idx];
+            reduced.backoff[hi] = kappa_u * sg.sigma_u[j];
+            reduced.backoff[lo] = kappa_u * sg.sigma_u[j];
+        }
+    }
+}
+
+/// What a safeguarded step's plan `w` gives: the plan (the nominal inputs
+/// `V` and the applied input), the next nominal state and the next
+/// reference.
+struct PlannedStep {
+    plan: Plan,
+    next: NominalState,
+    reference_next: Vec<[f64; 2]>,
+    input_clipped: bool,
+}
+
+/// The [`PlannedStep`] of the plan `w`.
+fn planned_step(
+    d: &super::Constant,
+    sg: &SafeguardModel,
+    input: &RecursiveInput<'_>,
+    (means, cost, rows): (&DeviationMeans, &ReducedCost, &SafeRows),
+    w: &DVector<f64>,
+) -> PlannedStep {
+    let model = d.plant.model();
+    let (m, N_p) = (model.m(), d.settings.N_p);
+    let z = &input.nominal.z;
+    let V = &cost.V_p + &sg.N * w;
+    let v0 = V.rows(0, m).into_owned();
+    let e_k = input.x_hat - z;
+    let u_raw = &v0 + &sg.K * &e_k;
+    let u = u_raw.zip_map(&d.settings.u_max, |v, b| v.clamp(-b, b));
+    let input_clipped = u != u_raw;
+    let z_next = model.A() * z + model.B() * &v0;
+    let plan_pos = &rows.free_pos + &sg.G_pos * w;
+    // w(k + 1 + l | k) for l = 1 … N_p: the plan's positions at
+    // k + 2 … k + N_p, then its last one held at k + N_p + 1, each with
+    // the mean of its time.
+    let mean_pos = &means.mean_pos;
+    let reference_next: Vec<[f64; 2]> = (1..=N_p)
+        .map(|l| {
+            let p = l.min(N_p - 1);
+            [
+                plan_pos[2 * p] + mean_pos[l + 1][0],
+                plan_pos[2 * p + 1] + mean_pos[l + 1][1],
+            ]
+        })
+        .collect();
+    PlannedStep {
+        plan: Plan {
+            cost: d.cost.value(&cost.q, &V),
+            U: V,
+            u,
+        },
+        next: NominalState {
+            z: z_next,
+            mu_e: means.mu_e_next.clone(),
+            bias: means.b_path[1].clone(),
+        },
+        reference_next,
+        input_clipped,
     }
 }
 

@@ -29,29 +29,22 @@ pub struct CcmpcSettings {
     /// Extension beyond the paper: how the cell rows are tightened
     /// ([`crate::ext_tightening`]; default [`Tightening::Paper`], (13)–(17)).
     pub tightening: Tightening,
-    /// The settings of [`Tightening::RiskAllocation`] (ignored by the other
-    /// policies).
+    /// The settings of [`Tightening::RiskAllocation`] (else ignored).
     pub risk_allocation: RiskAllocationSettings,
-    /// Extension beyond the paper: the weights with which
-    /// [`Ccmpc::step`](super::Ccmpc::step) softens the cell rows (12) of a
-    /// QP (10) that has no feasible point
-    /// ([`crate::ext_soft_constraints`]); `None` (the default, the paper)
-    /// reports such a step as [`StepOutcome::Infeasible`](super::StepOutcome::Infeasible).
+    /// Extension beyond the paper: the weights that soften the cell rows (12)
+    /// of an infeasible QP (10) ([`crate::ext_soft_constraints`]); `None`
+    /// (default, the paper) reports [`StepOutcome::Infeasible`](super::StepOutcome::Infeasible).
     pub soften: Option<SoftWeights>,
-    /// Extension beyond the paper: how a constant disturbance's mean
-    /// enters the prediction ([`crate::ext_offset_free`]; default
-    /// [`DisturbancePolicy::Paper`], through `μ_Δ` of (15) only).
+    /// Extension beyond the paper: how a constant disturbance's mean enters
+    /// the prediction ([`crate::ext_offset_free`]; default
+    /// [`DisturbancePolicy::Paper`], `μ_Δ` of (15) only).
     pub disturbance: DisturbancePolicy,
-    /// Extension beyond the paper: whether the closed loop is made safe by
-    /// construction ([`crate::ext_safeguard`]; default [`Safeguard::None`],
-    /// the paper's problem). With [`Safeguard::Recursive`] the agent steps
-    /// by [`Ccmpc::step_recursive`](super::Ccmpc::step_recursive).
+    /// Extension beyond the paper: the closed-loop safeguard
+    /// ([`crate::ext_safeguard`]; default [`Safeguard::None`], the paper).
     pub safeguard: Safeguard,
-    /// Extension beyond the paper: the safety radius `r ≥ 0` of
-    /// [`Safeguard::Recursive`], m (default 0): each bisector of the cells
-    /// of the plans is retracted by `r` besides its stochastic back-off, so
-    /// that two agents in their cells are at least `2 r` apart (ignored
-    /// without the safeguard).
+    /// Extension beyond the paper: the safety radius `r ≥ 0` (m, default 0)
+    /// of [`Safeguard::Recursive`]: each bisector is retracted by `r` more,
+    /// so agents in their cells are at least `2 r` apart.
     pub safety_radius: f64,
 }
 
@@ -67,7 +60,7 @@ impl Default for CcmpcSettings {
             tightening: Tightening::Paper,
             risk_allocation: RiskAllocationSettings::default(),
             soften: None,
-            disturbance: DisturbancePolicy::Paper,
+            disturbance: DisturbancePolicy::default(),
             safeguard: Safeguard::None,
             safety_radius: 0.0,
         }
@@ -120,7 +113,7 @@ impl CcmpcSettings {
         self
     }
 
-    /// Sets the settings of the iterative risk allocation.
+    /// Sets the risk allocation's settings.
     #[must_use]
     pub fn with_risk_allocation(mut self, risk_allocation: RiskAllocationSettings) -> Self {
         self.risk_allocation = risk_allocation;
@@ -128,8 +121,7 @@ impl CcmpcSettings {
     }
 
     /// Extension beyond the paper: softens the cell rows (12) of an
-    /// infeasible QP (10) with `weights` ([`CcmpcSettings::soften`]); a
-    /// feasible QP is never softened.
+    /// infeasible QP (10) ([`CcmpcSettings::soften`]).
     ///
     /// # Example
     /// ```
@@ -144,8 +136,8 @@ impl CcmpcSettings {
         self
     }
 
-    /// Extension beyond the paper: sets how a constant disturbance's mean
-    /// enters the prediction ([`crate::ext_offset_free`]).
+    /// Extension beyond the paper: sets the disturbance policy
+    /// ([`crate::ext_offset_free`]).
     ///
     /// # Example
     /// ```
@@ -180,8 +172,8 @@ impl CcmpcSettings {
     /// Checks the settings against a model with `n` states and `m` inputs.
     ///
     /// # Errors
-    /// [`ControllerError`] naming the offending setting (for the softening
-    /// weights, [`ControllerError::Soft`] from [`SoftWeights::validate`]).
+    /// [`ControllerError`] naming the offending setting
+    /// ([`ControllerError::Soft`] for the softening weights).
     pub fn validate(&self, n: usize, m: usize) -> Result<(), ControllerError> {
         crate::eq09_block_toeplitz::check_horizon(self.N_p)?;
         alpha(1, self.P)?;

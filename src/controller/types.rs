@@ -15,9 +15,8 @@ use crate::prop1_error_covariance::{ErrorMoments, Prop1Error};
 use crate::prop2_positive_definite::Prop2Error;
 use crate::qp::{QpError, QpStatus};
 
-/// A controller that cannot be built or a step that cannot be posed.
-///
-/// An infeasible QP is *not* an error: it is [`StepOutcome::Infeasible`].
+/// A controller that cannot be built or a step that cannot be posed; an
+/// infeasible QP is *not* an error but [`StepOutcome::Infeasible`].
 #[derive(Debug, Clone, PartialEq, Error)]
 #[non_exhaustive]
 pub enum ControllerError {
@@ -39,17 +38,14 @@ pub enum ControllerError {
     /// The QP back end refused the problem.
     #[error(transparent)]
     Qp(#[from] QpError),
-    /// The cell `H_{i,W} x ≤ θ_i` contains no point (its Chebyshev LP is
-    /// infeasible).
+    /// The cell `H_{i,W} x ≤ θ_i` is empty (its Chebyshev LP is infeasible).
     #[error("the cell H_W x <= theta is empty: its Chebyshev LP is {status} (expected a non-empty cell)")]
     EmptyCell {
         /// The Chebyshev LP's status.
         status: QpStatus,
     },
-    /// The cell `H_{i,W} x ≤ θ_i` is not a bounded polygon: no rows, one
-    /// half-plane, a strip or a wedge leave a direction `d ≠ 0` with
-    /// `H_W d ≤ 0`, along which the cell is unbounded (when not empty), so
-    /// (12) would not keep the agent in a cell of the partition (6).
+    /// The cell `H_{i,W} x ≤ θ_i` is not a bounded polygon: some `d ≠ 0` has
+    /// `H_W d ≤ 0`, so (12) would not keep the agent in a cell of (6).
     #[error(
         "H_W has {rows} rows that do not bound the cell: H_W d <= 0 for d = ({}, {}); \
          expected a bounded cell (at least 3 rows whose normals positively span the plane)",
@@ -65,25 +61,23 @@ pub enum ControllerError {
     /// The cell could not be examined.
     #[error(transparent)]
     Geometry(#[from] GeometryError),
-    /// The tightening policy could not be computed
-    /// ([`crate::ext_tightening`]).
+    /// The tightening policy failed ([`crate::ext_tightening`]).
     #[error(transparent)]
     Tightening(#[from] TighteningError),
     /// The softening ([`super::CcmpcSettings::soften`]) has invalid weights
-    /// or could not be applied ([`crate::ext_soft_constraints`]).
+    /// or failed ([`crate::ext_soft_constraints`]).
     #[error("softening the cell rows: {0}")]
     Soft(#[from] SoftError),
     /// Extension beyond the paper: the safeguard
-    /// ([`super::CcmpcSettings::safeguard`]) cannot be built for this
-    /// controller ([`crate::ext_safeguard`]).
+    /// ([`super::CcmpcSettings::safeguard`]) cannot be built.
     #[error(transparent)]
     Safeguard(#[from] SafeguardError),
-    /// Extension beyond the paper: [`super::Ccmpc::step_recursive`] on a
-    /// controller whose settings have `safeguard = "none"`.
+    /// Extension beyond the paper: [`super::Ccmpc::step_recursive`] with
+    /// `safeguard = "none"`.
     #[error("a recursive step needs a controller with safeguard = \"recursive\" (found \"none\")")]
     SafeguardOff,
-    /// Extension beyond the paper: a safeguarded step could not be posed
-    /// (its back-off for the tightening policy).
+    /// Extension beyond the paper: a safeguarded step's back-off could not be
+    /// computed.
     #[error("the safeguarded step: {0}")]
     SafeguardStep(String),
 }
@@ -99,8 +93,8 @@ pub struct StepInput<'a> {
     pub theta: &'a DVector<f64>,
     /// The objective point `(x⁰, u⁰)`.
     pub objective: &'a ObjectivePoint,
-    /// The known mean `μ_d` of the process noise (`n`), taken constant
-    /// over the horizon.
+    /// The known mean `μ_d` of the process noise (`n`), constant over the
+    /// horizon.
     pub mu_d: &'a DVector<f64>,
     /// `Σ_ε(k−1)` and `μ_ε(k−1)`.
     pub moments_prev: &'a ErrorMoments,
@@ -111,7 +105,7 @@ pub struct StepInput<'a> {
 pub struct Plan {
     /// `U*(k)`, the optimal input sequence (`m N_p`).
     pub U: DVector<f64>,
-    /// `u*(k)`, its first input (`m`), the one applied.
+    /// `u*(k)`, its first input (`m`), applied.
     pub u: DVector<f64>,
     /// The optimal value of (11), `J(k) = ½ U*ᵀ P U* + qᵀ U*`.
     pub cost: f64,
@@ -122,9 +116,8 @@ pub struct Plan {
 pub enum StepOutcome {
     /// The QP was solved: apply `plan.u`.
     Optimal(Plan),
-    /// The tightened constraints (12) with (17) and (10c) admit no input
-    /// sequence (the solver found a certificate of infeasibility). The
-    /// caller chooses what to apply.
+    /// The tightened constraints (12) with (17) and (10c) are infeasible (a
+    /// solver certificate); the caller chooses what to apply.
     Infeasible {
         /// The back end's status ([`QpStatus::Infeasible`] or
         /// [`QpStatus::AlmostInfeasible`]).
@@ -133,26 +126,20 @@ pub enum StepOutcome {
     /// Extension beyond the paper ([`super::CcmpcSettings::soften`]): the
     /// QP (10) was infeasible, so its cell rows (12) were softened exactly
     /// ([`SoftenedQp::problem_10`](crate::ext_soft_constraints::SoftenedQp::problem_10),
-    /// the input set (10c) kept hard) and the softened QP solved: apply
-    /// `plan.u`, which violates the tightened cell by at most `max_slack`.
-    ///
-    /// A feasible QP (10) is never softened (it is
-    /// [`StepOutcome::Optimal`]), so a step reports a slack only when its
-    /// hard problem had no feasible point.
+    /// (10c) kept hard): apply `plan.u`, which violates the tightened cell by
+    /// at most `max_slack`. A feasible QP (10) is never softened.
     Softened {
-        /// The softened optimum `U`, its first input, and `plan.cost` the
-        /// value of (11) at `U` (without the slack penalty).
+        /// The softened optimum; `plan.cost` is (11) without the slack
+        /// penalty.
         plan: Plan,
-        /// `max_i σ_i`, the largest violation of a tightened cell row, m
-        /// for the unit normals of a polygon's rows.
+        /// `max_i σ_i`, the largest violation of a tightened cell row (m for
+        /// unit normals).
         max_slack: f64,
     },
-    /// Extension beyond the paper (`safeguard = "recursive"`,
-    /// [`super::Ccmpc::step_recursive`]): the full back-off admitted no
-    /// plan, so the back-offs were scaled down to the largest feasible
-    /// level and that problem solved: apply `plan.u`, a plan whose
-    /// constraints hold at the confidence `confidence < P`
-    /// ([`crate::ext_safeguard::SafeguardReport`]).
+    /// Extension beyond the paper ([`super::Ccmpc::step_recursive`]): the
+    /// full back-off admitted no plan, so the back-offs were scaled to the
+    /// largest feasible level: apply `plan.u`, whose constraints hold at
+    /// `confidence < P` ([`crate::ext_safeguard::SafeguardReport`]).
     Relaxed {
         /// The optimum of the relaxed problem.
         plan: Plan,
@@ -160,8 +147,8 @@ pub enum StepOutcome {
         confidence: f64,
     },
     /// The back end stopped without an optimum or a proof of infeasibility
-    /// (iteration limit, numerical error, reduced accuracy) — of the QP
-    /// (10), or of its softened version when it was softened.
+    /// (iteration limit, numerical error, reduced accuracy), of (10) or of
+    /// its softened version.
     SolverFailed {
         /// The back end's status.
         status: QpStatus,
@@ -171,8 +158,7 @@ pub enum StepOutcome {
 }
 
 impl StepOutcome {
-    /// The plan if the step was solved ([`StepOutcome::Optimal`]) or
-    /// softened ([`StepOutcome::Softened`]).
+    /// Returns the plan of an `Optimal`, `Softened` or `Relaxed` outcome.
     #[must_use]
     pub fn plan(&self) -> Option<&Plan> {
         match self {
@@ -183,10 +169,9 @@ impl StepOutcome {
         }
     }
 
-    /// The back end's status of the solve whose answer this is:
-    /// [`QpStatus::Solved`] for an optimum, of (10) or of its softened
-    /// version ([`StepOutcome::Softened`], whose hard problem was
-    /// infeasible: tell the two apart with [`StepOutcome::label`]).
+    /// Returns the status of the solve that gave this answer:
+    /// [`QpStatus::Solved`] for any plan (tell them apart with
+    /// [`StepOutcome::label`]).
     #[must_use]
     pub fn status(&self) -> QpStatus {
         match self {
@@ -199,12 +184,9 @@ impl StepOutcome {
         }
     }
 
-    /// A short name of the outcome, as reports print it: `"solved"` for
-    /// [`StepOutcome::Optimal`], `"softened"` for
-    /// [`StepOutcome::Softened`], `"relaxed"` for [`StepOutcome::Relaxed`],
-    /// and otherwise the status's own [`Display`](std::fmt::Display) text
-    /// (`"infeasible"`, `"max_iterations"`, …). Every outcome but `Softened`
-    /// and `Relaxed` is labelled `self.status().to_string()`.
+    /// Returns the outcome's name as reports print it: `"solved"`,
+    /// `"softened"`, `"relaxed"`, else `self.status().to_string()`
+    /// (`"infeasible"`, `"max_iterations"`, …).
     ///
     /// # Example
     /// ```
@@ -232,25 +214,21 @@ impl StepOutcome {
 pub struct StepReport {
     /// The outcome.
     pub outcome: StepOutcome,
-    /// The tightening `b` of (17) (`s N_p`), or of the policy of
-    /// [`crate::ext_tightening`] chosen in the settings: row `l s + j`
-    /// tightens facet `j` at horizon step `l + 1`.
+    /// The tightening `b` of (17) or of the chosen [`crate::ext_tightening`]
+    /// policy (`s N_p`): row `l s + j` tightens facet `j` at step `l + 1`.
     pub tightening: DVector<f64>,
     /// The right-hand side `θ_{i,u} − H_{i,u} F x̂ + b` of the cell rows.
     pub cell_rhs: DVector<f64>,
-    /// The back end's iteration count (of the hard and the softened solve
-    /// together for [`StepOutcome::Softened`]).
+    /// The back end's iterations (hard and softened solves together).
     pub iterations: u32,
-    /// A certified lower bound on the smallest eigenvalue of `Σ_Ξ(k)`
-    /// (Proposition 2): `λ_min` of `Σ_Ξ` at `Σ_ε(k−1) = 0`, which bounds it
-    /// for every `Σ_ε(k−1) ⪰ 0` (module docs).
+    /// A certified lower bound on `λ_min(Σ_Ξ(k))` (Proposition 2): `λ_min`
+    /// at `Σ_ε(k−1) = 0`, a bound for every `Σ_ε(k−1) ⪰ 0`.
     pub sigma_Xi_min_eigenvalue_bound: f64,
-    /// Extension beyond the paper: with
-    /// [`Tightening::RiskAllocation`](crate::ext_tightening::Tightening::RiskAllocation),
-    /// the allocation used and the QP solves it took
-    /// ([`RiskAllocationReport::iterations`]); `None` for the other policies.
+    /// Extension beyond the paper: the allocation of
+    /// [`Tightening::RiskAllocation`](crate::ext_tightening::Tightening::RiskAllocation)
+    /// and its QP solves ([`RiskAllocationReport::iterations`]); else `None`.
     pub risk_allocation: Option<RiskAllocationReport>,
-    /// Extension beyond the paper: what the safeguard made of the step
+    /// Extension beyond the paper: the safeguard's report
     /// ([`super::Ccmpc::step_recursive`]); `None` for the paper's step.
     pub safeguard: Option<SafeguardReport>,
 }

@@ -33,9 +33,9 @@ use crate::ext_safeguard::{BiasModel, MeanDynamics, NominalState, Safeguard};
 use crate::geometry::chebyshev::chebyshev_centre_fast;
 use crate::geometry::{chebyshev_centre, ChebyshevCentre, ConvexPolygon, GeometryError};
 use crate::linalg::check_vec_len;
-use crate::paper::{PositionSetup, SetupError};
 use crate::prop1_error_covariance::{ErrorMoments, Prop1Error};
 use crate::qp::{ClarabelBackend, QpBackend, QpStatus};
+use crate::setup::{PositionSetup, SetupError};
 
 /// A control step that could not be taken (an infeasible QP is not one:
 /// it is handled by the agent's [`InfeasiblePolicy`] and reported in
@@ -156,6 +156,12 @@ impl AgentStep {
     }
 }
 
+/// What a safeguarded step starts from ([`DeploymentAgent::recursive_parts`]).
+type RecursiveParts = (Vec<[f64; 2]>, NominalState, DVector<f64>, BiasModel);
+
+/// The applied input, how it was obtained, and the last plan kept.
+type AppliedPlan = (DVector<f64>, AppliedInput, Option<(DVector<f64>, usize)>);
+
 /// What a safeguarded step needs from the fleet: `W`, the neighbours'
 /// references per horizon step, and the number of agents.
 pub(crate) type Recursive<'a> = (&'a ConvexPolygon, &'a [Vec<[f64; 2]>], usize);
@@ -242,10 +248,10 @@ impl<B: QpBackend> DeploymentAgent<B> {
             return Err(AgentError::TargetConflict { disturbance });
         }
         // `estimated` waits for `with_disturbance_states`.
-        let target_map = match disturbance {
-            DisturbancePolicy::Feedforward => Some(TargetMap::new(plant.model())?),
-            _ => None,
-        };
+        let target_map = disturbance
+            .observer_adds_mean()
+            .then(|| TargetMap::new(plant.model()))
+            .transpose()?;
         let moments = plant.initial_moments()?;
         let estimator_bias = plant.steady_state_bias_map()?;
         let estimator_bias_step = plant.observer().A_L().clone();
@@ -311,7 +317,7 @@ impl<B: QpBackend> DeploymentAgent<B> {
     /// is not `estimated`.
     pub fn with_disturbance_states(mut self, n_d: usize) -> Result<Self, AgentError> {
         let disturbance = self.ctrl.settings().disturbance;
-        if disturbance != DisturbancePolicy::Estimated {
+        if !disturbance.estimates_mean() {
             return Err(AgentError::DisturbanceStates { disturbance });
         }
         self.target_map = Some(TargetMap::augmented(self.ctrl.plant().model(), n_d)?);
@@ -474,14 +480,10 @@ impl<B: QpBackend> DeploymentAgent<B> {
     /// steady-state bias, or 0 for a feedforward estimator, which adds the
     /// mean itself.
     fn bias_model(&self, mu_d: &DVector<f64>) -> BiasModel {
-        let feedforward = self.ctrl.settings().disturbance == DisturbancePolicy::Feedforward;
+        let disturbance = self.ctrl.settings().disturbance;
         BiasModel {
             Phi: self.estimator_bias_step.clone(),
-            b_ss: if feedforward {
-                DVector::zeros(mu_d.len())
-            } else {
-                &self.estimator_bias * mu_d
-            },
+            b_ss: disturbance.error_mean(&self.estimator_bias * mu_d),
         }
     }
 
@@ -618,32 +620,20 @@ impl<B: QpBackend> DeploymentAgent<B> {
         recursive: Option<Recursive<'_>>,
     ) -> Result<(AgentStep, Pending), AgentError> {
         let disturbance = self.ctrl.settings().disturbance;
-        if disturbance == DisturbancePolicy::Estimated && self.target_map.is_none() {
+        if disturbance.estimates_mean() && self.target_map.is_none() {
             return Err(AgentError::DisturbanceStates { disturbance });
         }
         let (H_W, theta) = cell.halfplanes();
-        let centre = match self.policies.centre {
-            CentreRoute::Clarabel => chebyshev_centre(&H_W, &theta)?,
-            CentreRoute::Enumeration => chebyshev_centre_fast(&H_W, &theta)?,
-        };
-        if !centre.status.is_solved() {
-            return Err(AgentError::NoCentre {
-                status: centre.status,
-            });
-        }
+        let centre = self.centre(&H_W, &theta)?;
         let mu_delta = self.ctrl.mu_delta(mu_d).map_err(ControllerError::from)?;
         let (objective, steady_state) = self.objective(&centre, x_hat, &mu_delta)?;
         let moments_prev = match self.policies.mu_eps {
             MuEpsPolicy::Propagated => Cow::Borrowed(&self.moments),
             // A feedforward estimator adds μ_δ itself: no bias.
-            MuEpsPolicy::FastObserverSteadyState
-                if disturbance == DisturbancePolicy::Feedforward =>
-            {
-                Cow::Owned(self.moments.with_mu_eps(DVector::zeros(mu_d.len()))?)
-            }
-            MuEpsPolicy::FastObserverSteadyState => {
-                Cow::Owned(self.moments.with_mu_eps(&self.estimator_bias * mu_d)?)
-            }
+            MuEpsPolicy::FastObserverSteadyState => Cow::Owned(
+                self.moments
+                    .with_mu_eps(disturbance.error_mean(&self.estimator_bias * mu_d))?,
+            ),
             MuEpsPolicy::Zero => Cow::Owned(self.moments.with_mu_eps(DVector::zeros(mu_d.len()))?),
         };
         let input = StepInput {
@@ -661,19 +651,7 @@ impl<B: QpBackend> DeploymentAgent<B> {
         let (report, step_mu_d) = match recursive {
             None => (self.ctrl.step(&input)?, None),
             Some((region, neighbours, n_agents)) => {
-                // A controller without the safeguard refuses the step
-                // (ControllerError::SafeguardOff).
-                let reference = self.reference(x_hat)?;
-                let sg = self
-                    .ctrl
-                    .safeguard_model()
-                    .ok_or(ControllerError::SafeguardOff)?;
-                let state = match &self.nominal {
-                    Some((state, _)) => sg.certain(state.clone(), x_hat),
-                    None => sg.start(x_hat, None),
-                };
-                let step_mu_d = sg.step_mean(x_hat, mu_d);
-                let bias = self.bias_model(&step_mu_d);
+                let (reference, state, step_mu_d, bias) = self.recursive_parts(x_hat, mu_d)?;
                 let report = self.ctrl.step_recursive(&RecursiveInput {
                     x_hat,
                     nominal: &state,
@@ -697,51 +675,10 @@ impl<B: QpBackend> DeploymentAgent<B> {
             let H = DMatrix::from_fn(h.len(), 2, |r, c| h[r][c]);
             safe_cell = ConvexPolygon::from_halfplanes(&H, &DVector::from_column_slice(theta)).ok();
         }
-        let (u, applied, last_plan) = match (report.outcome.plan(), &step_mu_d) {
-            // An optimal plan, or a softened or relaxed one (only a
-            // controller with softening or the safeguard returns those).
-            (Some(plan), _) => {
-                let applied = match report.outcome {
-                    StepOutcome::Softened { .. } => AppliedInput::Softened,
-                    StepOutcome::Relaxed { .. } => AppliedInput::Relaxed,
-                    _ => AppliedInput::Optimal,
-                };
-                (plan.u.clone(), applied, Some((plan.U.clone(), 0)))
-            }
-            (None, Some(step_mu_d)) => {
-                // The safeguard's back end failed: the shifted nominal plan
-                // is the candidate of the induction, so the nominal state
-                // advances with it.
-                let mut last_plan = self.last_plan.clone();
-                let (u, applied) =
-                    self.shift_nominal(&mut last_plan, &mut nominal, x_hat, &input, step_mu_d)?;
-                (u, applied, last_plan)
-            }
-            (None, None) => match self.policies.infeasible {
-                InfeasiblePolicy::ShiftPreviousPlan | InfeasiblePolicy::Soften => {
-                    let mut last_plan = self.last_plan.clone();
-                    let (u, applied) = shift_previous_plan(&mut last_plan, &self.ctrl, &input)?;
-                    (u, applied, last_plan)
-                }
-            },
-        };
+        let (u, applied, last_plan) =
+            self.applied_input(&report, step_mu_d.as_ref(), &mut nominal, x_hat, &input)?;
         let moments = self.ctrl.advance_moments(&self.moments, mu_d)?;
-        let plant = self.ctrl.plant();
-        let gamma = DVector::zeros(plant.model().p());
-        let (model, observer) = (plant.model(), plant.observer());
-        let predicted_estimate = if disturbance == DisturbancePolicy::Feedforward {
-            estimate_step_feedforward(
-                model,
-                observer,
-                x_hat,
-                &u,
-                moments.mu_eps(),
-                &gamma,
-                &mu_delta,
-            )?
-        } else {
-            estimate_step(model, observer, x_hat, &u, moments.mu_eps(), &gamma)?
-        };
+        let predicted_estimate = self.predicted_estimate(x_hat, &u, &moments, &mu_delta)?;
         let step = AgentStep {
             u,
             applied,
@@ -761,6 +698,129 @@ impl<B: QpBackend> DeploymentAgent<B> {
                 nominal,
             },
         ))
+    }
+
+    /// The Chebyshev centre of the cell `H_W x ≤ θ` by the agent's
+    /// [`CentreRoute`].
+    ///
+    /// # Errors
+    /// [`AgentError::Geometry`] for a malformed cell;
+    /// [`AgentError::NoCentre`] when the LP has no optimum.
+    fn centre(
+        &self,
+        H_W: &DMatrix<f64>,
+        theta: &DVector<f64>,
+    ) -> Result<ChebyshevCentre, AgentError> {
+        let centre = match self.policies.centre {
+            CentreRoute::Clarabel => chebyshev_centre(H_W, theta)?,
+            CentreRoute::Enumeration => chebyshev_centre_fast(H_W, theta)?,
+        };
+        if !centre.status.is_solved() {
+            return Err(AgentError::NoCentre {
+                status: centre.status,
+            });
+        }
+        Ok(centre)
+    }
+
+    /// What a safeguarded step starts from: the agent's reference, its
+    /// nominal state (the estimate's disturbance taken for the mean), the
+    /// step's mean ([`crate::ext_safeguard::SafeguardModel::step_mean`],
+    /// which the fallback uses too) and the estimator's bias model.
+    ///
+    /// # Errors
+    /// [`ControllerError::SafeguardOff`] for a controller without the
+    /// safeguard; as [`DeploymentAgent::reference`].
+    fn recursive_parts(
+        &self,
+        x_hat: &DVector<f64>,
+        mu_d: &DVector<f64>,
+    ) -> Result<RecursiveParts, AgentError> {
+        let reference = self.reference(x_hat)?;
+        let sg = self
+            .ctrl
+            .safeguard_model()
+            .ok_or(ControllerError::SafeguardOff)?;
+        let state = match &self.nominal {
+            Some((state, _)) => sg.certain(state.clone(), x_hat),
+            None => sg.start(x_hat, None),
+        };
+        let step_mu_d = sg.step_mean(x_hat, mu_d);
+        let bias = self.bias_model(&step_mu_d);
+        Ok((reference, state, step_mu_d, bias))
+    }
+
+    /// The input a step applies, how, and the last plan the agent keeps: the
+    /// step's plan, else the safeguard's shifted nominal plan
+    /// (`step_mu_d` given), else the agent's [`InfeasiblePolicy`].
+    ///
+    /// # Errors
+    /// [`ControllerError`] if the fallback cannot be computed.
+    fn applied_input(
+        &self,
+        report: &StepReport,
+        step_mu_d: Option<&DVector<f64>>,
+        nominal: &mut Option<(NominalState, Vec<[f64; 2]>)>,
+        x_hat: &DVector<f64>,
+        input: &StepInput<'_>,
+    ) -> Result<AppliedPlan, ControllerError> {
+        Ok(match (report.outcome.plan(), step_mu_d) {
+            // An optimal plan, or a softened or relaxed one (only a
+            // controller with softening or the safeguard returns those).
+            (Some(plan), _) => {
+                let applied = match report.outcome {
+                    StepOutcome::Softened { .. } => AppliedInput::Softened,
+                    StepOutcome::Relaxed { .. } => AppliedInput::Relaxed,
+                    _ => AppliedInput::Optimal,
+                };
+                (plan.u.clone(), applied, Some((plan.U.clone(), 0)))
+            }
+            (None, Some(step_mu_d)) => {
+                // The safeguard's back end failed: the shifted nominal plan
+                // is the candidate of the induction, so the nominal state
+                // advances with it.
+                let mut last_plan = self.last_plan.clone();
+                let (u, applied) =
+                    self.shift_nominal(&mut last_plan, nominal, x_hat, input, step_mu_d)?;
+                (u, applied, last_plan)
+            }
+            (None, None) => match self.policies.infeasible {
+                InfeasiblePolicy::ShiftPreviousPlan | InfeasiblePolicy::Soften => {
+                    let mut last_plan = self.last_plan.clone();
+                    let (u, applied) = shift_previous_plan(&mut last_plan, &self.ctrl, input)?;
+                    (u, applied, last_plan)
+                }
+            },
+        })
+    }
+
+    /// The estimate `x̂(k + 1)` that the step predicts for input `u` ((5),
+    /// with the mean added where the estimator adds it).
+    ///
+    /// # Errors
+    /// [`ObserverError`] for malformed data.
+    fn predicted_estimate(
+        &self,
+        x_hat: &DVector<f64>,
+        u: &DVector<f64>,
+        moments: &ErrorMoments,
+        mu_delta: &DVector<f64>,
+    ) -> Result<DVector<f64>, ObserverError> {
+        let plant = self.ctrl.plant();
+        let gamma = DVector::zeros(plant.model().p());
+        let (model, observer) = (plant.model(), plant.observer());
+        match self.ctrl.settings().disturbance.observer_input(mu_delta) {
+            Some(mu_delta) => estimate_step_feedforward(
+                model,
+                observer,
+                x_hat,
+                u,
+                moments.mu_eps(),
+                &gamma,
+                mu_delta,
+            ),
+            None => estimate_step(model, observer, x_hat, u, moments.mu_eps(), &gamma),
+        }
     }
 
     /// Makes a prepared step the agent's state.

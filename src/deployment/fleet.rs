@@ -1,17 +1,16 @@
-//! One control round of a whole fleet: the Voronoi cells (6) of all agents
-//! from their estimated positions, then every agent's
-//! [`DeploymentAgent::control`], agents in parallel (rayon).
+//! A fleet's control round: the cells (6) of the estimated positions, then
+//! every agent's [`DeploymentAgent::control`] in parallel.
 
 use nalgebra::DVector;
 use rayon::prelude::*;
 use thiserror::Error;
 
 use super::agent::{AgentError, AgentStep, DeploymentAgent};
-use crate::eq02_discretisation::DiscreteModel;
-use crate::eq06_voronoi_cell::{voronoi_partition, TieGroup, VoronoiCell};
-use crate::ext_safeguard::{plan_neighbours, PlanNeighbours, Safeguard};
+use super::round::{Member, Round};
+use crate::eq06_voronoi_cell::{TieGroup, VoronoiCell};
+use crate::ext_safeguard::Safeguard;
 use crate::geometry::{ConvexPolygon, GeometryError};
-use crate::linalg::{check_finite_vec, check_vec_len, InputError};
+use crate::linalg::InputError;
 use crate::qp::{ClarabelBackend, QpBackend};
 
 /// A round that could not be completed.
@@ -37,12 +36,12 @@ pub enum FleetError {
         /// What is wrong with it.
         source: InputError,
     },
-    /// The cells could not be computed (a cell numerically empty, or a
+    /// The cells could not be computed (a numerically empty cell, or a
     /// coordinate the triangulation refuses).
     #[error(transparent)]
     Geometry(#[from] GeometryError),
-    /// Extension beyond the paper: the agents with `safeguard =
-    /// "recursive"` exchange plans of one horizon, and this one's differs.
+    /// Extension beyond the paper: safeguarded agents must share one
+    /// horizon, and this one's differs.
     #[error("agent {agent}: safeguard = \"recursive\" needs one horizon for the fleet: N_p = {found}, expected {expected} (the first safeguarded agent's)")]
     SafeguardHorizon {
         /// The agent.
@@ -69,13 +68,13 @@ pub struct FleetRound {
     pub cells: Vec<VoronoiCell>,
     /// The agents' steps, in the same order.
     pub steps: Vec<AgentStep>,
-    /// Per agent: its estimated position lay outside `W`, so the nearest
-    /// point of `W` stood in for it in the tessellation.
+    /// Per agent: its estimate lay outside `W` and the nearest point of `W`
+    /// stood in for it.
     pub estimate_outside_region: Vec<bool>,
-    /// The groups of agents whose generators coincided (for example two
-    /// estimates outside `W` with the same nearest point), whose common
-    /// cell was split by the tie-break rule of [`voronoi_partition`]
-    /// (beyond the paper); empty in an ordinary round.
+    /// The groups of agents whose generators coincided, their common cell
+    /// split by the tie-break of
+    /// [`voronoi_partition`](crate::eq06_voronoi_cell::voronoi_partition)
+    /// (beyond the paper); usually empty.
     pub ties: Vec<TieGroup>,
 }
 
@@ -87,7 +86,7 @@ pub struct Fleet<B: QpBackend = ClarabelBackend> {
 }
 
 impl<B: QpBackend + Send> Fleet<B> {
-    /// The fleet of `agents` in `region`.
+    /// Builds the fleet of `agents` in `region`.
     ///
     /// # Errors
     /// [`FleetError::NoAgents`] for an empty fleet.
@@ -126,28 +125,24 @@ impl<B: QpBackend + Send> Fleet<B> {
         &self.agents
     }
 
-    /// One control round from the agents' estimates `x̂_i(k)` and the known
-    /// perturbation mean `μ_d`.
+    /// Runs one control round from the estimates `x̂_i(k)` and the known
+    /// mean `μ_d`.
     ///
-    /// 1. Each agent's estimated position (the position coordinates of its
-    ///    plant's state layout) is a generator of the tessellation;
-    ///    an estimate outside `W` is replaced, for the tessellation only, by
-    ///    its nearest point of `W`, and flagged
-    ///    ([`FleetRound::estimate_outside_region`]).
-    /// 2. The cells (6) by the Delaunay route, clipped in parallel
-    ///    ([`voronoi_partition`]); generators that coincide (to
-    ///    `GEOM_COINCIDENT_REL · scale(W)`) share their cell by its
-    ///    documented tie-break rule, reported in [`FleetRound::ties`],
-    ///    so that the cells always partition `W`.
-    /// 3. Every agent's [`DeploymentAgent::control`] with its own estimate
-    ///    and cell, agents in parallel. The agents are independent, so the
-    ///    result does not depend on the number of threads.
+    /// 1. Each estimated position is a generator; one outside `W` is
+    ///    replaced by its nearest point of `W` for the tessellation only,
+    ///    and flagged ([`FleetRound::estimate_outside_region`]).
+    /// 2. The cells (6)
+    ///    ([`voronoi_partition`](crate::eq06_voronoi_cell::voronoi_partition))
+    ///    always partition `W`: generators coinciding to
+    ///    `GEOM_COINCIDENT_REL · scale(W)` split their cell by its tie-break
+    ///    ([`FleetRound::ties`]).
+    /// 3. Every agent's [`DeploymentAgent::control`] in its cell, in
+    ///    parallel; the result does not depend on the number of threads.
     ///
     /// # Errors
     /// [`FleetError`]: a wrong number of estimates, a malformed estimate,
     /// cells that cannot be computed, or the first agent (by index) whose
-    /// step failed. No agent's state changes unless the whole round
-    /// succeeds.
+    /// step failed. No agent changes unless the whole round succeeds.
     pub fn round(
         &mut self,
         estimates: &[DVector<f64>],
@@ -160,45 +155,33 @@ impl<B: QpBackend + Send> Fleet<B> {
                 found: estimates.len(),
             });
         }
-        let mut estimate_outside_region = vec![false; n_agents];
-        let mut positions = Vec::with_capacity(n_agents);
-        for (i, (agent, x_hat)) in self.agents.iter().zip(estimates).enumerate() {
-            let (p, outside) = generator(&self.region, agent.plant().model(), x_hat)
-                .map_err(|source| FleetError::Estimate { agent: i, source })?;
-            estimate_outside_region[i] = outside;
-            positions.push(p);
+        let members: Vec<Member<'_>> = self
+            .agents
+            .iter()
+            .zip(estimates)
+            .enumerate()
+            .map(|(i, (agent, x_hat))| (i, agent.plant().model(), x_hat))
+            .collect();
+        let mut partitioned = Round::partition(&self.region, &members)?;
+        if let Some((references, N_p, guarded)) = self.references(estimates)? {
+            partitioned = partitioned.with_plans(&references, N_p, &guarded);
         }
-        let partition = voronoi_partition(&self.region, &positions)?;
-        let cells = partition.cells;
-        let neighbours = self.plan_neighbours(estimates)?;
-        let region = &self.region;
-        type Item<'a, B> = (
-            (
-                (&'a mut DeploymentAgent<B>, &'a VoronoiCell),
-                &'a DVector<f64>,
-            ),
-            &'a Option<PlanNeighbours>,
-        );
-        let prepare = |(((agent, cell), x_hat), nb): Item<'_, B>| match nb {
-            Some(nb) => {
-                agent.prepare_with(x_hat, &cell.polygon, mu_d, Some((region, nb, n_agents)))
-            }
-            None => agent.prepare(x_hat, &cell.polygon, mu_d),
+        let (round, region) = (&partitioned, &self.region);
+        let prepare = |(index, (agent, x_hat)): (usize, (&mut DeploymentAgent<B>, _))| {
+            round.prepare(index, agent, x_hat, region, mu_d)
         };
         let prepared: Vec<Result<_, AgentError>> = if crate::parallel::on_caller() {
             self.agents
                 .iter_mut()
-                .zip(cells.iter())
                 .zip(estimates.iter())
-                .zip(neighbours.iter())
+                .enumerate()
                 .map(prepare)
                 .collect()
         } else {
             self.agents
                 .par_iter_mut()
-                .zip(cells.par_iter())
                 .zip(estimates.par_iter())
-                .zip(neighbours.par_iter())
+                .enumerate()
                 .map(prepare)
                 .collect()
         };
@@ -213,33 +196,27 @@ impl<B: QpBackend + Send> Fleet<B> {
             steps.push(step);
         }
         Ok(FleetRound {
-            cells,
+            cells: partitioned.cells,
             steps,
-            estimate_outside_region,
-            ties: partition.ties,
+            estimate_outside_region: partitioned.outside,
+            ties: partitioned.ties,
         })
     }
 }
 
 impl<B: QpBackend + Send> Fleet<B> {
-    /// Extension beyond the paper (`safeguard = "recursive"`): per agent
-    /// with the safeguard, per horizon step `l`, the references
-    /// `w_j(k + l | k − 1)` of the agents whose bisector bounds its cell of
-    /// the plans ([`crate::ext_safeguard::reference_neighbours`]); `None`
-    /// for an agent without the safeguard. Every agent's reference is its
-    /// [`DeploymentAgent::reference`] (an agent without the safeguard: its
-    /// estimated position held).
-    fn plan_neighbours(
-        &self,
-        estimates: &[DVector<f64>],
-    ) -> Result<Vec<Option<PlanNeighbours>>, FleetError> {
+    /// Extension beyond the paper (`safeguard = "recursive"`): every agent's
+    /// reference ([`DeploymentAgent::reference`]; unsafeguarded: its
+    /// estimated position held), the horizon `N_p` and which agents are
+    /// safeguarded; `None` when none is.
+    fn references(&self, estimates: &[DVector<f64>]) -> Result<Option<References>, FleetError> {
         let guarded: Vec<bool> = self
             .agents
             .iter()
             .map(|a| a.controller().settings().safeguard == Safeguard::Recursive)
             .collect();
         let Some(first) = guarded.iter().position(|&g| g) else {
-            return Ok(vec![None; self.agents.len()]);
+            return Ok(None);
         };
         let N_p = self.agents[first].controller().settings().N_p;
         let mut refs = Vec::with_capacity(self.agents.len());
@@ -258,33 +235,9 @@ impl<B: QpBackend + Send> Fleet<B> {
                     .map_err(|source| FleetError::Agent { agent: i, source })?,
             );
         }
-        Ok(plan_neighbours(&refs, N_p)
-            .into_iter()
-            .zip(&guarded)
-            .map(|(nb, &g)| g.then_some(nb))
-            .collect())
+        Ok(Some((refs, N_p, guarded)))
     }
 }
 
-/// The generator of an agent's cell in a round: the position of its
-/// estimate `x_hat` of `model`'s state, or, for a position outside
-/// `region`, the nearest point of `region` (then `true`).
-///
-/// # Errors
-/// [`InputError`] for an estimate of the wrong length or with a non-finite
-/// entry.
-pub(crate) fn generator(
-    region: &ConvexPolygon,
-    model: &DiscreteModel,
-    x_hat: &DVector<f64>,
-) -> Result<([f64; 2], bool), InputError> {
-    check_vec_len("x_hat", x_hat, model.n())?;
-    check_finite_vec("x_hat", x_hat)?;
-    let layout = model.layout();
-    let p = [x_hat[layout.x_index()], x_hat[layout.y_index()]];
-    Ok(if region.violation(p) > 0.0 {
-        (region.nearest_point(p), true)
-    } else {
-        (p, false)
-    })
-}
+/// Every agent's reference, the horizon `N_p`, the safeguarded agents.
+type References = (Vec<Vec<[f64; 2]>>, usize, Vec<bool>);

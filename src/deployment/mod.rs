@@ -1,6 +1,5 @@
-//! The deployment loop of the paper as a library: a [`Plant`], one
-//! [`DeploymentAgent`] per vehicle, and a [`Fleet`] that runs a control
-//! round for all of them.
+//! The paper's deployment loop: a [`Plant`], a [`DeploymentAgent`] per
+//! vehicle, a [`Fleet`] running the rounds.
 //!
 //! ```text
 //! Fleet::round(estimates, μ_d)
@@ -12,18 +11,17 @@
 //!        └─ error moments, Proposition 1                    prop1_error_covariance
 //! ```
 //!
-//! The building blocks stay public one level down ([`crate::controller`],
-//! the `eqNN_*` modules) for those who need another loop.
+//! For another loop, use [`crate::controller`] and the `eqNN_*` modules.
 
 mod agent;
 mod fleet;
-mod plant;
 mod policy;
+mod round;
 
+pub use crate::plant::{Plant, PlantError};
 pub use agent::{AgentError, AgentStep, DeploymentAgent};
-pub(crate) use fleet::generator;
 pub use fleet::{Fleet, FleetError, FleetRound};
-pub use plant::{Plant, PlantError};
 pub use policy::{
     AgentPolicies, AppliedInput, CentreRoute, InfeasiblePolicy, MuEpsPolicy, TargetPolicy,
 };
+pub(crate) use round::{Member, Round};

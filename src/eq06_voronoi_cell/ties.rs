@@ -1,37 +1,23 @@
 //! Coincident generators: a partition of `W` when eq. (6) has none
 //! (beyond the paper).
 //!
-//! Eq. (6) needs distinct generators: two agents at one point have no
-//! bisector, and [`voronoi_cells`] refuses them
-//! ([`GeometryError::CoincidentAgents`]). A fleet meets them all the same,
-//! for example when two estimates outside `W` are both replaced by the
-//! same nearest corner of `W`. [`voronoi_partition`] then applies a
-//! deterministic tie-break rule, and still partitions `W`
-//! (`docs/robustness.md#coincident-generators` states the rule and proves
-//! it):
+//! Eq. (6) has no bisector for two agents at one point, and
+//! [`voronoi_cells`] refuses them ([`GeometryError::CoincidentAgents`]).
+//! [`voronoi_partition`] applies a deterministic tie-break rule that still
+//! partitions `W` (`docs/robustness.md#coincident-generators` proves it):
 //!
-//! 1. **Groups.** With `τ = GEOM_COINCIDENT_REL · scale(W)`, the tie groups
-//!    are the connected components of the graph joining every two agents
-//!    at most `τ` apart. They are found on the Delaunay triangulation of
-//!    the distinct positions (exact repeats joined first): the Euclidean
-//!    minimum spanning tree is a subgraph of the Delaunay graph, so the
-//!    Delaunay edges of length at most `τ` connect exactly those
-//!    components.
-//! 2. **One generator per group.** Each group is represented by its
-//!    lowest-index agent at that agent's position; two representatives
-//!    are more than `τ` apart, so their cells (6) are well defined and
-//!    partition `W`.
-//! 3. **Slabs.** The cell `V_G` of a group of `k ≥ 2` agents `g_0 < … <
-//!    g_{k−1}` is cut along the coordinate axis `e` on which it is wider
-//!    (`x` on a tie) into `k` slabs of equal width: with `[a, b]` the
-//!    range of `eᵀx` over `V_G` and `w = (b − a)/k`, agent `g_m` gets
-//!    `V_G ∩ {a + m w ≤ eᵀx ≤ a + (m + 1) w}`. Each cut is a row
-//!    `± eᵀx ≤ ±(a + (m + 1) w)` with the source [`FacetSource::Tie`].
+//! 1. **Groups**: the components of the graph joining agents at most
+//!    `τ = GEOM_COINCIDENT_REL · scale(W)` apart.
+//! 2. **One generator per group**: its lowest-index agent, at its position.
+//! 3. **Slabs**: the cell `V_G` of a group `g_0 < … < g_{k−1}` is cut along
+//!    its wider axis `e` (`x` on a tie): with `[a, b]` the range of `eᵀx`
+//!    over `V_G` and `w = (b − a)/k`, agent `g_m` gets
+//!    `V_G ∩ {a + m w ≤ eᵀx ≤ a + (m + 1) w}`, the cuts
+//!    `± eᵀx ≤ ±(a + (m + 1) w)` of source [`FacetSource::Tie`].
 //!
 //! Without a tie, the cells are those of [`voronoi_cells_par`], bit for
-//! bit (one triangulation, the same clipping). A tied agent's own
-//! position need not lie in its slab; the facets of the other agents'
-//! cells against a group name its representative.
+//! bit. A tied agent need not lie in its slab; other cells' facets against a
+//! group name its representative.
 
 use super::{
     check_all_inside, clip_all_par, finish_cell, triangulate, voronoi_cells_par, Facet,
@@ -45,9 +31,9 @@ use crate::prec::{GEOM_COINCIDENT_REL, GEOM_MERGE_REL, GEOM_ON_LINE_REL};
 /// and how [`voronoi_partition`] split their common cell.
 #[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct TieGroup {
-    /// The agents, in increasing index (at least two); the first is the
-    /// representative whose position generated the common cell, and the
-    /// slabs follow this order along [`TieGroup::axis`].
+    /// The agents, increasing (at least two); the first is the
+    /// representative, and the slabs follow this order along
+    /// [`TieGroup::axis`].
     pub agents: Vec<usize>,
     /// The axis the common cell was cut along: 0 for `x`, 1 for `y`.
     pub axis: usize,
@@ -59,15 +45,13 @@ pub struct TieGroup {
 pub struct Partition {
     /// The cells, agent by agent (`cells[i].agent == i`).
     pub cells: Vec<VoronoiCell>,
-    /// The tie groups whose common cell was split, in order of their first
-    /// agent; empty when every generator is distinct, and the cells are
-    /// then those of eq. (6) exactly.
+    /// The tie groups, in order of their first agent; empty when every
+    /// generator is distinct (the cells then those of eq. (6) exactly).
     pub ties: Vec<TieGroup>,
 }
 
-/// The Voronoi partition (6) of `W`, with the tie-break rule of this
-/// module for coincident or nearly coincident generators (an extension
-/// beyond the paper; see the module documentation).
+/// Computes the Voronoi partition (6) of `W`, with the module's tie-break
+/// rule for (nearly) coincident generators (an extension beyond the paper).
 ///
 /// # Errors
 /// [`GeometryError::NoAgents`], [`GeometryError::Input`] for a non-finite
@@ -144,9 +128,8 @@ pub fn voronoi_partition(
     })
 }
 
-/// The tie groups of at least two agents, each sorted, in order of their
-/// first agent: exact repeats, then Delaunay edges of length at most `τ`,
-/// joined by union–find.
+/// The tie groups (sorted, in order of their first agent): exact repeats and
+/// Delaunay edges of length at most `τ`, joined by union–find.
 fn tie_groups(
     region: &ConvexPolygon,
     positions: &[[f64; 2]],
@@ -187,8 +170,8 @@ fn tie_groups(
     members.into_iter().filter(|g| g.len() >= 2).collect()
 }
 
-/// Cuts `common` into `agents.len()` slabs of equal width along its wider
-/// axis, the `m`-th for `agents[m]`.
+/// Cuts `common` into equal slabs along its wider axis, the `m`-th for
+/// `agents[m]`.
 fn split(
     common: &VoronoiCell,
     agents: &[usize],

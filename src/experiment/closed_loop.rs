@@ -1,17 +1,13 @@
 //! The closed loop of Fig. 1 for a whole fleet.
 //!
-//! Per outer step `k` (every `T_s^out`), one [`Fleet::round`]: every
-//! agent's Voronoi cell (6) from the fleet's **estimated** positions
-//! (Assumption 2: each agent knows the others' positions; the estimates are
-//! what a fleet would share), and every agent's
-//! [`crate::DeploymentAgent::control`] with `x̂(k)` from its 1 ms observer
-//! and the known `μ_d(t)`; a step without an optimum is handled by the
-//! scenario's [`crate::InfeasiblePolicy`], and counted.
-//!
-//! Per inner step (every `T_s^in`), each vehicle's rate limiter, inner
-//! loops, RK4 step, process noise and measurement advance
-//! ([`crate::sim::Agent`]), and its fast observer (3) at `T_s^in` is driven
-//! by the rate-limited references and the measurement (Fig. 1).
+//! Per outer step `k` (every `T_s^out`), one [`Fleet::round`]: the cells (6)
+//! of the **estimated** positions (Assumption 2: each agent knows the
+//! others' positions), then every agent's [`crate::DeploymentAgent::control`]
+//! with `x̂(k)` from its 1 ms observer and the known `μ_d(t)`; a step without
+//! an optimum is counted and handled by the scenario's
+//! [`crate::InfeasiblePolicy`]. Per inner step (every `T_s^in`), each vehicle
+//! advances ([`crate::sim::Agent`]) and its fast observer (3) reads the
+//! rate-limited references and the measurement.
 
 mod build;
 mod collector;
@@ -34,12 +30,12 @@ use super::tally::AgentMetrics;
 use crate::deployment::{AgentError, AgentStep, Fleet, FleetError};
 use crate::eq03_observer::ObserverError;
 use crate::eq06_voronoi_cell::{TieGroup, VoronoiCell};
-use crate::ext_offset_free::{DisturbancePolicy, OffsetFreeError};
+use crate::ext_offset_free::OffsetFreeError;
 use crate::ext_safeguard::SafeguardCase;
 use crate::geometry::{ConvexPolygon, GeometryError};
-use crate::paper::{PositionSetup, SetupError};
 use crate::prop1_error_covariance::Prop1Error;
 use crate::qp::SelectedBackend;
+use crate::setup::{PositionSetup, SetupError};
 use crate::sim::quadrotor::{X, Y, Z};
 use crate::sim::{Agent, MeasurementNoise, ProcessNoise, SimError};
 
@@ -69,9 +65,8 @@ pub enum ExperimentError {
     /// The fast observer's steady-state error covariance (Proposition 1).
     #[error(transparent)]
     Prop1(#[from] Prop1Error),
-    /// A control round failed: cells that cannot be computed (two
-    /// estimates at one point), a cell without a Chebyshev centre, or a
-    /// controller step that cannot be posed.
+    /// A control round failed (coincident estimates, a cell without a
+    /// Chebyshev centre, a step that cannot be posed).
     #[error("at t = {t} s: {source}")]
     Round {
         /// The time.
@@ -89,19 +84,18 @@ pub enum ExperimentError {
         /// What failed.
         source: SimError,
     },
-    /// The run started but could not go on: `cause` says why, and
-    /// `partial` keeps every row, 10 ms sample and a summary of the part
-    /// simulated (its [`Summary::stopped`](super::Summary::stopped) says
-    /// why, when and which agent).
+    /// The run started but could not go on; `partial` keeps the rows,
+    /// samples and summary simulated
+    /// ([`Summary::stopped`](super::Summary::stopped): why, when, which agent).
     #[error("the run stopped at t = {t} s, after {outer_steps} outer steps")]
     Stopped {
         /// The simulated time of the failure, s.
         t: f64,
         /// The outer steps recorded before it.
         outer_steps: usize,
-        /// What failed: a [`ExperimentError::Round`],
+        /// What failed: [`ExperimentError::Round`],
         /// [`ExperimentError::Simulation`], [`ExperimentError::Observer`]
-        /// or [`ExperimentError::Setup`] of the disturbance's mean.
+        /// or [`ExperimentError::Setup`] (of the disturbance's mean).
         #[source]
         cause: Box<ExperimentError>,
         /// What was computed up to then.
@@ -116,22 +110,20 @@ pub enum ExperimentError {
         /// Why (the I/O error's message).
         message: String,
     },
-    /// Extension beyond the paper (vehicles run on their own:
-    /// [`VehicleRun`], [`RunCollector`]): what was handed over does not
-    /// match the fleet (a neighbour's estimate of an agent that is not
-    /// another of the fleet, steps or flights of a round not one per agent
-    /// in order, a flight before its round's step).
+    /// Extension beyond the paper ([`VehicleRun`], [`RunCollector`]): what
+    /// was handed over does not match the fleet (an unknown neighbour,
+    /// steps or flights not one per agent in order, a flight before its
+    /// round's step).
     #[error("{0}")]
     Vehicles(String),
-    /// Extension beyond the paper: a failure that a vehicle run in another
-    /// process reported, by its message (its `Display` chain).
+    /// Extension beyond the paper: a failure reported by a vehicle run in
+    /// another process (its `Display` chain).
     #[error("{0}")]
     Reported(String),
 }
 
-/// One simulated vehicle: the nonlinear quadrotor with its inner loops, its
-/// 1 ms observer's estimate, the last measurement, the command it holds and
-/// its own stream of the seeded noise generator.
+/// One simulated vehicle: quadrotor, 1 ms estimate, last measurement, held
+/// command, own noise stream.
 struct Vehicle {
     plant: Agent,
     /// `x̂` (`[x̂; d̂]` under `disturbance = "estimated"`).
@@ -139,8 +131,7 @@ struct Vehicle {
     y_prev: Vector2<f64>,
     command: Vector2<f64>,
     rng: ChaCha8Rng,
-    /// The observer's inputs `r`, `y` and its next estimate (buffers, so
-    /// that an inner step allocates nothing).
+    /// Buffers: the observer's `r`, `y` and next estimate.
     r: DVector<f64>,
     y: DVector<f64>,
     next: DVector<f64>,
@@ -161,8 +152,8 @@ fn sim_error(agent: usize, t: f64) -> impl Fn(SimError) -> ExperimentError {
     move |source| ExperimentError::Simulation { agent, t, source }
 }
 
-/// What stopped a run: what failed, when, and which agent's (none for a
-/// round, a law of the gust or the output).
+/// What stopped a run: what, when, and which agent's (none for a round, a
+/// gust law or the output).
 #[derive(Debug, Clone, PartialEq)]
 pub struct RunFailure {
     /// What failed.
@@ -179,34 +170,29 @@ impl RunFailure {
     }
 }
 
-/// What the loop runs on, built once before the first step.
+/// What the loop runs on, built once.
 struct Setup {
     scenario: Scenario,
     fast: PositionSetup,
     process_base: ProcessNoise,
     measurement: MeasurementNoise,
-    /// The 1 ms augmented plant of `disturbance = "estimated"`, whose
-    /// observer produces `[x̂; d̂]`.
+    /// The 1 ms augmented plant of `estimated` (estimates `[x̂; d̂]`).
     estimator: Option<PositionSetup>,
-    /// `W`, which the true positions are checked against at every inner
-    /// step.
+    /// `W`, checked against the true positions every inner step.
     region: ConvexPolygon,
 }
 
-/// Simulates `scenario`, and returns every row and sample with the
-/// summary.
+/// Simulates `scenario` and returns every row and sample with the summary.
 ///
 /// # Errors
 /// [`ExperimentError`] for an invalid scenario or a model, observer,
-/// controller or fleet that cannot be built: nothing was simulated. A run
-/// that cannot go on after it started (a round that cannot be completed:
-/// two estimates at one point, a controller step that cannot be posed; a
-/// failed nonlinear or observer step, such as the quadrotor's tilt guard)
-/// is [`ExperimentError::Stopped`], which keeps everything computed up to
-/// then, its summary saying why ([`super::Summary::stopped`]). An
-/// infeasible QP is not an error: it is counted and handled by the
-/// scenario's policy; an estimate outside `W` is counted
-/// ([`super::AgentSummary::outer_steps_estimate_outside_region`]).
+/// controller or fleet that cannot be built (nothing simulated);
+/// [`ExperimentError::Stopped`], keeping everything computed
+/// ([`super::Summary::stopped`]), for a run that cannot go on (a round
+/// that cannot be completed; a failed nonlinear or observer step, such as
+/// the tilt guard). An infeasible QP is not an error (counted, handled by
+/// the scenario's policy), nor an estimate outside `W` (counted:
+/// [`super::AgentSummary::outer_steps_estimate_outside_region`]).
 ///
 /// # Example
 /// ```
@@ -246,17 +232,14 @@ pub fn run(scenario: &Scenario) -> Result<RunResult, ExperimentError> {
     }
 }
 
-/// Simulates `scenario`, handing each row and 10 ms sample to `sink` as it
-/// is computed, and returns the summary: the same run and the same summary
-/// as [`run`], in memory that does not grow with the rows (an extension
-/// beyond the paper, for long runs and large fleets; the summary keeps
-/// per agent only what its windows still need).
+/// Simulates `scenario` as [`run`] does, handing each row and 10 ms sample
+/// to `sink`, and returns the same summary in memory that does not grow
+/// with the rows (extension beyond the paper, for long runs).
 ///
 /// # Errors
-/// As [`run`]; a sink that fails stops the run
-/// ([`ExperimentError::Stopped`] with [`ExperimentError::Output`] as its
-/// cause), and the partial result of a stop has the summary only (its rows
-/// and samples went to the sink).
+/// As [`run`]; a failing sink stops the run ([`ExperimentError::Stopped`],
+/// cause [`ExperimentError::Output`]); a stop's partial result holds only
+/// the summary.
 ///
 /// # Example
 /// ```
@@ -312,9 +295,8 @@ pub fn run_with(
     collector.finish(fleet.agents()[0].controller().alpha(), ends, failure)
 }
 
-/// The mean `μ_d` the controllers are given at `time`: the gust's, or, under
-/// `estimated`, none (the controller's plant has the disturbance as a
-/// state).
+/// The controllers' `μ_d` at `time`: the gust's, or zero under `estimated`
+/// (a plant state there).
 fn controller_mu_d(setup: &Setup, time: f64) -> DVector<f64> {
     match &setup.estimator {
         None => DVector::from_vec(setup.scenario.gust.mu_d(time)),
@@ -322,8 +304,8 @@ fn controller_mu_d(setup: &Setup, time: f64) -> DVector<f64> {
     }
 }
 
-/// Vehicle `i`'s record of its step of the round at `time` in `cell`: its
-/// row, and the round's counters in its metrics; the command it will hold.
+/// Records vehicle `i`'s step of the round at `time`: its row and counters;
+/// sets the command it holds.
 fn vehicle_step(
     (time, i): (f64, usize),
     v: &mut Vehicle,
@@ -371,8 +353,8 @@ fn vehicle_step(
     }
 }
 
-/// Outer step `k`: one round of the fleet, its rows, then `T_out / T_in`
-/// inner steps of every vehicle.
+/// Runs outer step `k`: one round, its rows, then `T_out / T_in` inner
+/// steps of every vehicle.
 fn outer_step(
     setup: &Setup,
     k: usize,
@@ -439,16 +421,13 @@ struct Laws {
     steps: Vec<(f64, usize)>,
     /// The distinct `(μ_d, μ_δ^in, process noise)` of the outer step.
     distinct: Vec<(Vec<f64>, DVector<f64>, ProcessNoise)>,
-    /// The law that could not be built, at the inner step after the last
-    /// of `steps`.
+    /// The law that could not be built (at the step after `steps`).
     failure: Option<Box<RunFailure>>,
 }
 
 impl Laws {
-    /// The laws of the outer step at `time`. The gust's mean is piecewise
-    /// constant, so each distinct `μ_d` is discretised once per outer step
-    /// (the same values as at every step; an error is met at the first step
-    /// with its `μ_d`).
+    /// The laws of the outer step at `time`, each distinct `μ_d` discretised
+    /// once.
     fn of(setup: &Setup, time: f64) -> Self {
         let t = &setup.scenario.timing;
         let ratio = (t.T_out / t.T_in).round() as usize;
@@ -492,12 +471,9 @@ impl Laws {
     }
 }
 
-/// Vehicle `i`'s inner steps of one outer step under `laws`, in its cell
-/// of the round with its centre: the plant with its inner loops and noise,
-/// then the 1 ms observer; its positions after each step, its 10 ms
-/// samples, and the failure that ended them early (its own, or the law's
-/// after the last step there is a law for), if one did. Its metrics record
-/// every step.
+/// Runs vehicle `i`'s inner steps of one outer step (plant, then 1 ms
+/// observer): its positions, 10 ms samples and the failure that ended them
+/// early, if any.
 fn fly(
     setup: &Setup,
     i: usize,
@@ -557,25 +533,15 @@ fn fly(
     flight
 }
 
-/// One step of a vehicle's 1 ms observer with its reference `v.r` and
-/// measurement `v.y`: (3) under the paper's policy, with the gust's mean
-/// `μ_δ^in` added under `feedforward`, the augmented predictor under
-/// `estimated` ([`crate::ext_offset_free`]).
+/// Steps a vehicle's 1 ms observer (3) on `v.r`, `v.y`: plus `μ_δ^in` under
+/// `feedforward`, augmented under `estimated` ([`crate::ext_offset_free`]).
 fn observe(setup: &Setup, v: &mut Vehicle, mu_in: &DVector<f64>) -> Result<(), ExperimentError> {
     let (model, observer) = match &setup.estimator {
         Some(e) => (e.plant.model(), e.plant.observer()),
         None => (setup.fast.plant.model(), setup.fast.plant.observer()),
     };
-    let feedforward = setup.estimator.is_none()
-        && setup.scenario.controller.disturbance == DisturbancePolicy::Feedforward;
-    observer.predict_into(
-        model,
-        &v.x_hat,
-        &v.r,
-        &v.y,
-        feedforward.then_some(mu_in),
-        &mut v.next,
-    )?;
+    let added = setup.scenario.controller.disturbance.observer_input(mu_in);
+    observer.predict_into(model, &v.x_hat, &v.r, &v.y, added, &mut v.next)?;
     std::mem::swap(&mut v.x_hat, &mut v.next);
     Ok(())
 }

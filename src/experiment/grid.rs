@@ -13,20 +13,18 @@ pub const GRID_SPACING: f64 = 10.0;
 pub const GRID_JITTER: f64 = 2.0;
 
 impl Scenario {
-    /// This scenario with `k × k` agents on a grid: the region becomes the
-    /// square `[0, 10 k]²` and agent `a = k i + j` starts at the centre
-    /// `(5 + 10 i, 5 + 10 j)` of its 10 m cell moved by up to 2 m along
-    /// each axis (uniform, `x` then `y`, from the generator seeded with
-    /// `seed`), hovering at the first agent's altitude and velocity (the
-    /// §4.4 start when the scenario has its default agents). Every other
-    /// field is kept. The fleet of `benches/whole_run.rs` and of
-    /// `docs/performance.md#large-fleets` (`four_uav --grid K`).
+    /// Returns this scenario with `k × k` agents on a grid: the region
+    /// becomes `[0, 10 k]²` and agent `a = k i + j` starts at
+    /// `(5 + 10 i, 5 + 10 j)` moved by up to 2 m along each axis (uniform,
+    /// `x` then `y`, seeded with `seed`), with the first agent's altitude
+    /// and velocity; other fields are kept. The fleet of
+    /// `benches/whole_run.rs` and `docs/performance.md#large-fleets`
+    /// (`four_uav --grid K`).
     ///
     /// # Errors
-    /// [`ScenarioError::Invalid`] (`grid`) for `k = 0`, or a `k` whose
-    /// square would reach beyond the admitted coordinates
-    /// ([`crate::prec::GEOM_MAX_COORD`]); and as [`Scenario::validate`]
-    /// for the result.
+    /// [`ScenarioError::Invalid`] (`grid`) for `k = 0` or a side beyond
+    /// [`crate::prec::GEOM_MAX_COORD`]; as [`Scenario::validate`] for the
+    /// result.
     ///
     /// # Example
     /// ```

@@ -1,13 +1,6 @@
 //! Where a run's files go: an output folder checked before the run and
-//! written atomically.
-//!
-//! [`OutputDir::prepare`] creates a staging folder beside the target
-//! (`<out>.tmp-<pid>`) before anything is simulated, so that an `--out`
-//! that cannot be created is refused at once, by name. Every file is
-//! written there; [`OutputDir::commit`] then renames it onto the target,
-//! replacing an old one. A staging folder dropped without a commit is
-//! removed: a failure never leaves a `trajectory.csv` and a `summary.json`
-//! that look complete beside a missing figure.
+//! written atomically ([`OutputDir`]), so that a failure never leaves files
+//! that look complete beside a missing one.
 
 use std::fs;
 use std::io;
@@ -61,10 +54,9 @@ pub enum OutputError {
     },
 }
 
-/// A staging folder beside an output folder: files are written into it
-/// ([`OutputDir::path`], [`OutputDir::file`], [`OutputDir::write_run`]) and
-/// appear in the output folder together at [`OutputDir::commit`]; dropped
-/// without a commit, it is removed and the output folder is left as it was.
+/// A staging folder beside an output folder: files written into it appear
+/// in the output folder together at [`OutputDir::commit`]; dropped without
+/// a commit, it is removed and the output folder is left as it was.
 ///
 /// # Example
 /// ```
@@ -97,10 +89,9 @@ impl OutputDir {
     /// folder `<out>.tmp-<pid>` beside it (and `out`'s parent folders).
     ///
     /// # Errors
-    /// [`OutputError::NotAFolder`] when `out` exists and is not a folder,
-    /// [`OutputError::Unnamed`] when it names none (`/`, `.`, `..`),
-    /// [`OutputError::Create`] when the folders cannot be created (a path
-    /// under a regular file, no permission); each names `out`.
+    /// [`OutputError::NotAFolder`] if `out` exists and is not a folder,
+    /// [`OutputError::Unnamed`] for `/`, `.`, `..`, [`OutputError::Create`]
+    /// if the folders cannot be created; each names `out`.
     pub fn prepare(out: &Path) -> Result<Self, OutputError> {
         if out.exists() && !out.is_dir() {
             return Err(OutputError::NotAFolder {
@@ -131,7 +122,7 @@ impl OutputDir {
         })
     }
 
-    /// The staging folder, where the files are written before the commit.
+    /// The staging folder.
     #[must_use]
     pub fn path(&self) -> &Path {
         &self.staging
@@ -143,9 +134,8 @@ impl OutputDir {
         self.staging.join(name)
     }
 
-    /// Writes `trajectory.csv` ([`write_csv`]) and `summary.json` (the
-    /// summary's serde form, with `stopped`) of `result` into the staging
-    /// folder.
+    /// Writes `result`'s `trajectory.csv` ([`write_csv`]) and
+    /// `summary.json` ([`OutputDir::write_summary`]) into the staging folder.
     ///
     /// # Errors
     /// [`OutputError::Write`] naming the file.
@@ -158,12 +148,11 @@ impl OutputDir {
         self.write_summary(&result.summary)
     }
 
-    /// `trajectory.csv` in the staging folder, as a sink that writes it
-    /// as a run goes ([`super::run_with`]). End it with
-    /// [`OutputDir::finish_trajectory`].
+    /// Creates `trajectory.csv` in the staging folder as a sink for
+    /// [`super::run_with`]; end it with [`OutputDir::finish_trajectory`].
     ///
     /// # Errors
-    /// [`OutputError::Write`] when the file cannot be created.
+    /// [`OutputError::Write`] if the file cannot be created.
     pub fn trajectory(&self) -> Result<CsvSink<io::BufWriter<fs::File>>, OutputError> {
         CsvSink::new(self.create("trajectory.csv")?)
             .map_err(|source| self.write_error("trajectory.csv", source))
@@ -189,8 +178,8 @@ impl OutputDir {
             .map_err(|source| self.write_error("trajectory.csv", source))
     }
 
-    /// Writes `summary.json` (the summary's serde form, with `stopped`)
-    /// into the staging folder.
+    /// Writes `summary.json` (`summary`'s serde form) into the staging
+    /// folder.
     ///
     /// # Errors
     /// [`OutputError::Write`] naming the file.
@@ -209,13 +198,12 @@ impl OutputDir {
         }
     }
 
-    /// Puts the staged files in place: the staging folder is renamed onto
-    /// the output folder, an old output folder being moved aside first and
-    /// then removed. Returns the output folder.
+    /// Renames the staging folder onto the output folder (an old one moved
+    /// aside, then removed) and returns the output folder.
     ///
     /// # Errors
-    /// [`OutputError::Commit`] when a rename fails (the old folder is then
-    /// put back where possible).
+    /// [`OutputError::Commit`] if a rename fails (the old folder is put back
+    /// where possible).
     pub fn commit(mut self) -> Result<PathBuf, OutputError> {
         let fail = |source| OutputError::Commit {
             from: self.staging.clone(),

@@ -1,29 +1,16 @@
 //! The smallest distance between two agents over every inner step, exact,
 //! in linear time per step.
 //!
-//! The run's summary reports `min over inner steps t, over pairs i < j of
-//! ‖p_i(t) − p_j(t)‖`. Scanning every pair at every 1 ms step costs
-//! `O(N²)` per step, which dominated large runs (10 000 agents: 5·10⁷
-//! pairs per step). [`Proximity`] keeps a list of candidate pairs instead
-//! (a Verlet list, Verlet 1967): at a rebuild, with every agent at its
-//! anchor `a_i`, the pairs with `‖a_i − a_j‖ ≤ r`, `r = d* + 2m`, `d*` the
-//! smallest distance found so far and `m > 0` a margin. Between rebuilds,
-//! with `D` the largest distance any agent has moved from its anchor, a
-//! pair outside the list is at least `r − 2D` apart (triangle inequality);
-//! while `r − 2D ≥ d*` no such pair can beat `d*`, so the candidates alone
-//! give the exact running minimum. When `r − 2D < d*` the list is rebuilt
-//! (`D` is then 0). Each step costs `O(N)` for `D` plus the candidates;
-//! a rebuild costs `O(N + pairs)` (a grid of cell size `r`). The first
-//! `d*` is the exact closest pair of the first positions, found on a grid
-//! whose cell size doubles until a pair lies within one cell size.
-//!
-//! The distance of a pair is computed as before (`hypot` of the coordinate
-//! differences of the lower index minus the higher), so the minimum and the
-//! time it is reached are bit-identical to the all-pairs scan
-//! (`proximity::tests`). Per step, a candidate's squared distance is
-//! compared first, and only a pair that may beat the best so far has its
-//! `hypot` taken; `D` is one square root of the largest squared
-//! displacement, rounded up.
+//! The summary reports `min over inner steps t, over pairs i < j of
+//! ‖p_i(t) − p_j(t)‖`. [`Proximity`] keeps a Verlet list (Verlet 1967): at
+//! a rebuild, with every agent at its anchor `a_i`, the pairs with
+//! `‖a_i − a_j‖ ≤ r`, `r = d* + 2m`, `d*` the smallest distance so far and
+//! `m > 0` a margin. With `D` the largest displacement from the anchors, a
+//! pair outside the list is at least `r − 2D` apart, so while `r − 2D ≥ d*`
+//! the candidates alone give the exact minimum; otherwise the list is
+//! rebuilt. A step costs `O(N)` plus the candidates, a rebuild
+//! `O(N + pairs)`. The minimum and its time are bit-identical to the
+//! all-pairs scan of `distance` (`proximity::tests`).
 
 use std::collections::HashMap;
 
@@ -38,7 +25,7 @@ pub(crate) struct Proximity {
     radius: f64,
     /// The smallest distance so far and when it was reached.
     best: (f64, f64),
-    /// Rebuilds done (for the tests and the docs).
+    /// Rebuilds done (for the tests).
     rebuilds: usize,
 }
 
@@ -58,9 +45,8 @@ fn cell(p: [f64; 2], s: f64) -> (i64, i64) {
     ((p[0] / s).floor() as i64, (p[1] / s).floor() as i64)
 }
 
-/// Every pair `i < j` whose points lie in the same or adjacent cells of a
-/// grid of cell size `s` (a superset of the pairs within `s`), with their
-/// distance.
+/// Every pair `i < j` in the same or adjacent cells of a grid of cell size
+/// `s` (a superset of the pairs within `s`), with its distance.
 fn near_pairs(points: &[[f64; 2]], s: f64) -> Vec<(usize, usize, f64)> {
     let mut grid: HashMap<(i64, i64), Vec<usize>> = HashMap::new();
     for (i, &p) in points.iter().enumerate() {
@@ -82,10 +68,9 @@ fn near_pairs(points: &[[f64; 2]], s: f64) -> Vec<(usize, usize, f64)> {
     out
 }
 
-/// The exact distance of the closest pair of `points` (at least two, all
-/// finite): on a grid of cell size `s`, a pair closer than `s` lies in
-/// adjacent cells; `s` doubles from a guess until some pair is found
-/// within `s`.
+/// The exact closest-pair distance of `points` (at least two, all
+/// finite), on a grid whose cell size `s` doubles until a pair lies within
+/// `s`.
 fn closest_pair(points: &[[f64; 2]]) -> f64 {
     let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
     for p in points {
@@ -111,8 +96,7 @@ fn closest_pair(points: &[[f64; 2]]) -> f64 {
 }
 
 impl Proximity {
-    /// A tracker that has seen nothing (its minimum is `(∞, 0)`, as for a
-    /// fleet of one).
+    /// A tracker that has seen nothing (minimum `(∞, 0)`, as for one agent).
     pub(crate) fn new() -> Self {
         Self {
             anchor: Vec::new(),
@@ -134,15 +118,14 @@ impl Proximity {
         self.rebuilds
     }
 
-    /// Forgets the positions of the last rebuild, keeping the smallest
-    /// distance so far: the next [`Proximity::observe`] may be of other
-    /// agents (an agent lost or back).
+    /// Forgets the anchors, keeping the minimum, so that the next
+    /// [`Proximity::observe`] may be of other agents (one lost or back).
     pub(crate) fn forget(&mut self) {
         self.anchor.clear();
     }
 
-    /// The positions at time `t` (the same agents, in the same order, at
-    /// every call since the first or the last [`Proximity::forget`]).
+    /// Observes the positions at time `t` (the same agents, in the same
+    /// order, since the first call or the last [`Proximity::forget`]).
     pub(crate) fn observe(&mut self, positions: &[[f64; 2]], t: f64) {
         if positions.len() < 2 {
             return;

@@ -1,7 +1,7 @@
-//! What a run of the §4 closed loop reports: one row per agent per outer
-//! step (`trajectory.csv`), a sample every 10 ms per agent (Fig. 3), and the
-//! summary of §4.4's claims (`summary.json`, built as the run goes:
-//! `tally.rs`), and the sinks that take rows as they come ([`RunSink`]).
+//! What a run of the §4 closed loop reports: a row per agent per outer step
+//! (`trajectory.csv`), a sample per agent every 10 ms (Fig. 3), the summary
+//! of §4.4's claims (`summary.json`), and the sinks that take rows as they
+//! come ([`RunSink`]).
 
 use std::collections::BTreeMap;
 use std::io::Write;
@@ -12,7 +12,7 @@ use super::scenario::{MuEpsPolicy, QpBackendChoice, TargetPolicy};
 use crate::deployment::AppliedInput;
 use crate::qp::QpStatus;
 
-/// The header of `trajectory.csv`, one row per agent per outer step.
+/// The header of `trajectory.csv`.
 pub const CSV_HEADER: &str =
     "t,agent,x,vx,y,vy,z,x_hat,vx_hat,y_hat,vy_hat,cx,cy,radius,status,solve_us";
 
@@ -33,34 +33,29 @@ pub struct StepRow {
     pub centre: [f64; 2],
     /// Its radius.
     pub radius: f64,
-    /// The status of the QP whose plan was returned, or why there is none
-    /// ([`crate::StepOutcome::status`]: `solved` for a softened step too).
+    /// Status of the QP whose plan was returned, or why none
+    /// ([`crate::StepOutcome::status`]; `solved` for a softened step).
     pub status: QpStatus,
     /// The outcome's label ([`crate::StepOutcome::label`]): `status`'s
-    /// text, or `softened` for a softened step; what `trajectory.csv`'s
-    /// `status` column and the status counts print.
+    /// text, or `softened`; printed in `trajectory.csv` and status counts.
     pub label: String,
     /// What was applied.
     pub applied: AppliedInput,
     /// The command `[φ, θ]` applied over the step, rad.
     pub command: [f64; 2],
-    /// The optimal (or softened) plan `U*(k)` when the step had one
-    /// (`m N_p`).
+    /// The optimal (or softened) plan `U*(k)` (`m N_p`), if any.
     pub plan: Option<Vec<f64>>,
     /// Wall time of the controller step, µs (not reproducible; excluded
     /// from golden snapshots).
     pub solve_us: f64,
-    /// The mean back-off `−b` of the step's tightening `b ≤ 0`
-    /// ([`crate::StepReport::tightening`]) over the cell rows of the
-    /// horizon, m (the rows have unit norm): how far inside its cell the
-    /// policy keeps the predicted estimates, the conservatism a campaign
-    /// plots. Not in `trajectory.csv`.
+    /// Mean back-off `−b` of the step's tightening `b ≤ 0`
+    /// ([`crate::StepReport::tightening`]) over the horizon's cell rows, m
+    /// (unit-norm rows). Not in `trajectory.csv`.
     #[serde(default)]
     pub mean_backoff: f64,
-    /// Extension beyond the paper (`safeguard = "recursive"`): the
-    /// confidence `P_k < P` of a relaxed step, 0 for a softened one (no
-    /// guarantee), `None` for a step in full or without the safeguard. Not
-    /// in `trajectory.csv`.
+    /// Extension beyond the paper (`safeguard = "recursive"`): confidence
+    /// `P_k < P` of a relaxed step, 0 if softened (no guarantee), `None` in
+    /// full or without the safeguard. Not in `trajectory.csv`.
     #[serde(default)]
     pub confidence: Option<f64>,
     /// The cell's vertices.
@@ -72,7 +67,7 @@ pub struct StepRow {
 pub struct FineSample {
     /// Time, s.
     pub t: f64,
-    /// Distance from the true position to the current Chebyshev centre, m.
+    /// Distance from the true position to the current centre, m.
     pub distance_to_centre: f64,
     /// Distance from the true to the estimated position, m.
     pub estimation_error: f64,
@@ -95,50 +90,44 @@ pub struct AgentSummary {
     pub rms_estimation_error: f64,
     /// First time the true position came within 0.1 m of its centre, s.
     pub first_within_0_1: Option<f64>,
-    /// Time after which it stayed within 0.1 m until the gust (or the end), s.
+    /// Start of its last stay within 0.1 m before the gust (or the end), s.
     pub settled_within_0_1: Option<f64>,
     /// First time within 0.01 m, s.
     pub first_within_0_01: Option<f64>,
-    /// Time after which it stayed within 0.01 m until the gust (or the end), s.
+    /// The same for 0.01 m, s.
     pub settled_within_0_01: Option<f64>,
     /// Mean of (position − centre) over the second half of the gust, m.
     pub gust_offset: Option<[f64; 2]>,
     /// Norm of `gust_offset`.
     pub gust_offset_norm: Option<f64>,
-    /// Mean distance to the centre over the last quarter of the time after
-    /// the gust, m.
+    /// Mean distance to the centre over the last quarter after the gust, m.
     pub recovered_distance: Option<f64>,
-    /// Outer steps per outcome label ([`StepRow::label`]: the QP's status,
-    /// or `softened`).
+    /// Outer steps per outcome label ([`StepRow::label`]).
     pub status_counts: BTreeMap<String, usize>,
-    /// Outer steps whose infeasible QP was softened and the softened plan
-    /// applied (extension beyond the paper, `infeasible = "soften"`).
+    /// Outer steps that applied a softened plan (extension beyond the
+    /// paper, `infeasible = "soften"`).
     pub softened_steps: usize,
-    /// Outer steps where the previous plan was applied shifted.
+    /// Outer steps that applied the shifted previous plan.
     pub shifted_plan_steps: usize,
-    /// Outer steps where the clipped unconstrained optimum was applied.
+    /// Outer steps that applied the clipped unconstrained optimum.
     pub clipped_unconstrained_steps: usize,
-    /// Inner steps with the true position outside the cell of the current
-    /// outer step.
+    /// Inner steps with the true position outside the current cell.
     pub inner_steps_outside_cell: usize,
     /// Largest distance outside that cell, m (0 if never outside).
     pub max_cell_violation: f64,
-    /// Outer steps at which the agent's estimate lay outside `W`, so that
-    /// its nearest point of `W` stood in for it in the tessellation.
+    /// Outer steps with the estimate outside `W` (its nearest point of `W`
+    /// stood in for it in the tessellation).
     pub outer_steps_estimate_outside_region: usize,
-    /// Inner steps with the true position outside `W` (each is also
-    /// outside its cell, so it is counted in
-    /// [`AgentSummary::inner_steps_outside_cell`] too).
+    /// Inner steps with the true position outside `W` (also counted in
+    /// [`AgentSummary::inner_steps_outside_cell`]).
     #[serde(default)]
     pub inner_steps_outside_region: usize,
-    /// Outer steps at which the agent's generator coincided with another's
-    /// (to `GEOM_COINCIDENT_REL · scale(W)`), so that their common cell was
-    /// split by the tie-break rule (beyond the paper;
-    /// `docs/robustness.md#coincident-generators`).
+    /// Outer steps with the generator coincident with another's (to
+    /// `GEOM_COINCIDENT_REL · scale(W)`), the cell split by the tie-break
+    /// rule (beyond the paper; `docs/robustness.md#coincident-generators`).
     pub outer_steps_tied: usize,
     /// Outer steps whose steady-state target (extension beyond the paper,
-    /// `disturbance = "feedforward"` or `"estimated"`) needed an input
-    /// outside (10c) and was clipped
+    /// `disturbance = "feedforward"` or `"estimated"`) was clipped to (10c)
     /// ([`crate::ext_offset_free::SteadyStateTarget::saturated`]); 0 under
     /// the paper's policy.
     pub outer_steps_target_saturated: usize,
@@ -171,17 +160,16 @@ pub struct Summary {
     pub centre_lp: crate::CentreRoute,
     /// The tightening policy (extension beyond the paper; `paper` for §4).
     pub tightening: crate::ext_tightening::Tightening,
-    /// How the gust's mean enters the controller (extension beyond the
-    /// paper, [`crate::ext_offset_free`]; `paper` for §4).
+    /// The disturbance policy (extension beyond the paper,
+    /// [`crate::ext_offset_free`]; `paper` for §4).
     pub disturbance: crate::ext_offset_free::DisturbancePolicy,
     /// `α` of (13).
     pub alpha: f64,
-    /// Outer steps per outcome label, all agents (as
-    /// [`AgentSummary::status_counts`]).
+    /// [`AgentSummary::status_counts`], all agents.
     pub status_counts: BTreeMap<String, usize>,
     /// Infeasible QPs that were not softened, all agents.
     pub infeasible_steps: usize,
-    /// Smallest distance between two true positions over every inner step, m.
+    /// Smallest distance between two true positions, inner steps, m.
     pub min_inter_agent_distance: f64,
     /// When it occurred, s.
     pub min_inter_agent_distance_t: f64,
@@ -190,59 +178,53 @@ pub struct Summary {
     /// Inner steps, all agents, with a true position outside `W`.
     #[serde(default)]
     pub inner_steps_outside_region: usize,
-    /// Outer steps (rounds) with at least one group of coincident
-    /// generators, whose cell the tie-break rule split
+    /// Rounds with coincident generators split by the tie-break rule
     /// (`docs/robustness.md#coincident-generators`).
     pub rounds_with_ties: usize,
-    /// The fast observer's theoretical steady-state RMS position error
-    /// `√(Σ_xx + Σ_yy)` from its discrete Lyapunov (Stein) equation, m
-    /// (`docs/errata.md#e15`; the paper's claim is
-    /// [`crate::paper::ESTIMATION_ERROR_CLAIM`]).
+    /// The fast observer's steady-state RMS position error `√(Σ_xx + Σ_yy)`
+    /// from its discrete Lyapunov (Stein) equation, m (`docs/errata.md#e15`;
+    /// the paper's claim: [`crate::paper::ESTIMATION_ERROR_CLAIM`]).
     pub fast_observer_theoretical_rms_error: f64,
     /// Per agent.
     pub per_agent: Vec<AgentSummary>,
     /// Wall time of the run, s (not reproducible).
     pub wall_time_s: f64,
-    /// Why the run stopped before the end of the scenario, when it did
-    /// ([`super::ExperimentError::Stopped`]); `null` in `summary.json` for
-    /// a complete run. The other fields then describe the part simulated.
+    /// Why the run stopped early ([`super::ExperimentError::Stopped`]);
+    /// `null` for a complete run. The other fields cover the part simulated.
     pub stopped: Option<RunStop>,
     /// The agents lost during the run, and when (extension beyond the
-    /// paper: a fleet of processes that loses one,
-    /// [`super::RunCollector::lose`]); absent from `summary.json` when
-    /// none was, as in every in-process run.
+    /// paper, [`super::RunCollector::lose`]); absent from `summary.json`
+    /// when none was.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub lost: Vec<LostAgent>,
 }
 
-/// An agent that left the run before its end ([`super::RunCollector::lose`];
-/// extension beyond the paper, which assumes every agent there throughout).
+/// An agent that left the run early ([`super::RunCollector::lose`];
+/// extension beyond the paper, which assumes every agent throughout).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct LostAgent {
     /// The agent (0-based, as [`StepRow::agent`]).
     pub agent: usize,
-    /// The time of the first outer step without it, s.
+    /// Time of the first outer step without it, s.
     pub t: f64,
-    /// The time of the outer step from which it was back, s, if it
-    /// rejoined ([`super::RunCollector::rejoin`]).
+    /// Time of the outer step it was back from, s, if it rejoined
+    /// ([`super::RunCollector::rejoin`]).
     pub rejoined: Option<f64>,
 }
 
 /// Why, when and where a run stopped before its end.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunStop {
-    /// What failed, as its message reads.
+    /// The failure's message.
     pub reason: String,
-    /// The simulated time of the failure, s.
+    /// Simulated time of the failure, s.
     pub t: f64,
-    /// The agent whose simulation failed, if the failure was one agent's
-    /// (0-based, as [`StepRow::agent`]).
+    /// The agent that failed, if one did ([`StepRow::agent`]).
     pub agent: Option<usize>,
 }
 
-/// Everything a run produced ([`super::run`]). The partial result of a
-/// run streamed to a [`RunSink`] ([`super::run_with`]) that stopped has
-/// neither rows nor samples: they went to the sink.
+/// Everything a run produced ([`super::run`]). A stopped run streamed to a
+/// [`RunSink`] ([`super::run_with`]) has no rows or samples here.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RunResult {
     /// One row per agent per outer step, in time then agent order.
@@ -253,32 +235,29 @@ pub struct RunResult {
     pub summary: Summary,
 }
 
-/// Where a run puts its rows and its 10 ms samples as it computes them
-/// ([`super::run_with`]), so that a long run or a large fleet need not
-/// hold them (an extension beyond the paper's experiment; [`super::run`]
-/// collects them into a [`RunResult`]).
+/// Where a run puts its rows and 10 ms samples as it computes them
+/// ([`super::run_with`]; extension beyond the paper's experiment).
 ///
-/// Each outer step hands over its rows, agent by agent, then the 10 ms
-/// samples of the inner steps that follow it, agent by agent and in time
-/// order for each agent. An error stops the run
-/// ([`super::ExperimentError::Output`], inside
+/// Each outer step hands over its rows in agent order, then its inner
+/// steps' samples, agent by agent, each in time order. An error stops the
+/// run ([`super::ExperimentError::Output`] in
 /// [`super::ExperimentError::Stopped`]).
 pub trait RunSink {
-    /// One agent at one outer step.
+    /// Takes one agent at one outer step.
     ///
     /// # Errors
-    /// Whatever keeps the sink from taking it (an I/O error).
+    /// An I/O error.
     fn row(&mut self, row: StepRow) -> std::io::Result<()>;
 
-    /// One 10 ms sample of `agent`.
+    /// Takes one 10 ms sample of `agent`.
     ///
     /// # Errors
-    /// Whatever keeps the sink from taking it (an I/O error).
+    /// An I/O error.
     fn fine(&mut self, agent: usize, sample: FineSample) -> std::io::Result<()>;
 }
 
-/// The sink that keeps everything, for [`super::run`]'s [`RunResult`]
-/// (`fine` made with one list per agent).
+/// The sink that keeps everything, for [`super::run`] (`fine` made with
+/// one list per agent).
 #[derive(Debug)]
 pub(crate) struct Collected {
     pub(crate) rows: Vec<StepRow>,
@@ -296,9 +275,8 @@ impl RunSink for Collected {
     }
 }
 
-/// `trajectory.csv` written as the run goes: [`CSV_HEADER`] when made,
-/// then one line per row ([`write_csv`]'s format); the 10 ms samples are
-/// not written.
+/// A sink writing `trajectory.csv` as the run goes ([`write_csv`]'s
+/// format); the 10 ms samples are dropped.
 ///
 /// # Example
 /// ```
@@ -317,7 +295,7 @@ pub struct CsvSink<W: Write> {
 }
 
 impl<W: Write> CsvSink<W> {
-    /// A sink writing to `out`, the header written.
+    /// Creates the sink, writing [`CSV_HEADER`] to `out`.
     ///
     /// # Errors
     /// Any I/O error of `out`.
@@ -345,8 +323,8 @@ impl<W: Write> RunSink for CsvSink<W> {
     }
 }
 
-/// Writes `trajectory.csv`: [`CSV_HEADER`], then one line per row (the
-/// `status` column is [`StepRow::label`]).
+/// Writes `trajectory.csv`: [`CSV_HEADER`], then a line per row (`status`
+/// is [`StepRow::label`]).
 ///
 /// # Errors
 /// Any I/O error of `out`.

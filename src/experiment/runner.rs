@@ -1,7 +1,5 @@
-//! What a command-line runner of scenarios needs beyond [`super::run`]
-//! (`examples/four_uav.rs` is one): reading a scenario file with errors
-//! that name it, errors printed as one line for people, and the exit
-//! codes.
+//! Helpers for runners of scenario files (`examples/four_uav.rs`): loading
+//! a file with errors that name it, and one-line error messages.
 
 use std::error::Error;
 use std::path::{Path, PathBuf};
@@ -9,16 +7,6 @@ use std::path::{Path, PathBuf};
 use thiserror::Error;
 
 use super::scenario::{Scenario, ScenarioError};
-
-/// The exit code of a runner whose run stopped mid-way
-/// ([`super::ExperimentError::Stopped`]) and whose partial outputs were
-/// written.
-pub const EXIT_STOPPED: u8 = 2;
-
-/// The exit code of a runner that wrote nothing: a bad argument, scenario
-/// or output folder, a run that could not start, or outputs that could not
-/// be written.
-pub const EXIT_ERROR: u8 = 1;
 
 /// A scenario file that cannot be used; its message starts with the file.
 #[derive(Debug, Error)]
@@ -47,8 +35,8 @@ pub enum LoadErrorKind {
 /// ([`Scenario::from_toml`]).
 ///
 /// # Errors
-/// [`LoadError`] naming `path`: the file cannot be read, or its text is not
-/// a valid scenario (TOML syntax errors keep their line and column).
+/// [`LoadError`] naming `path`: unreadable, or not a valid scenario (TOML
+/// syntax errors keep their line and column).
 ///
 /// # Example
 /// ```
@@ -65,9 +53,8 @@ pub fn load_scenario(path: &Path) -> Result<Scenario, LoadError> {
     Scenario::from_toml(&text).map_err(|e| fail(e.into()))
 }
 
-/// The message of `error` and of each of its [`Error::source`]s, joined by
-/// `": "`; a source whose message already ends the text so far (an error
-/// that prints its source itself) is not repeated.
+/// Joins the messages of `error` and its [`Error::source`]s with `": "`,
+/// skipping a source whose message already ends the text.
 ///
 /// # Example
 /// ```
@@ -88,25 +75,4 @@ pub fn error_chain(error: &(dyn Error + 'static)) -> String {
         next = e.source();
     }
     text
-}
-
-/// `Ok(())` for a write that failed because the reader went away (a
-/// closed pipe: `four_uav | head -1`), so that the runner ends quietly;
-/// any other result unchanged.
-///
-/// # Errors
-/// `result`'s error, unless it is [`std::io::ErrorKind::BrokenPipe`].
-///
-/// # Example
-/// ```
-/// use std::io::{Error, ErrorKind};
-/// use ccmpc::experiment::quiet_broken_pipe;
-/// assert!(quiet_broken_pipe(Err(Error::from(ErrorKind::BrokenPipe))).is_ok());
-/// assert!(quiet_broken_pipe(Err(Error::from(ErrorKind::Other))).is_err());
-/// ```
-pub fn quiet_broken_pipe(result: std::io::Result<()>) -> std::io::Result<()> {
-    match result {
-        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
-        other => other,
-    }
 }

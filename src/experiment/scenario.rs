@@ -15,9 +15,10 @@ use crate::ext_offset_free::{self, DisturbancePolicy};
 use crate::ext_safeguard::Safeguard;
 use crate::ext_soft_constraints::SoftWeights;
 use crate::ext_tightening::{RiskAllocationSettings, Tightening};
-use crate::paper::{self, PositionSetup, SetupError};
+use crate::paper;
 use crate::qp::active_set::ActiveSetBackend;
 use crate::qp::{ClarabelBackend, QpError, SelectedBackend};
+use crate::setup::{PositionSetup, SetupError};
 use crate::sim::AgentParams;
 
 /// A scenario that cannot be run.
@@ -28,8 +29,8 @@ pub enum ScenarioError {
     /// the line and column).
     #[error("cannot read the scenario: {0}")]
     Parse(String),
-    /// The text sets no field at all (empty, or only comments): refused
-    /// rather than run as §4.4, which is what every absent field means.
+    /// The text sets no field (empty, or only comments): refused rather
+    /// than run as §4.4.
     #[error(
         "the scenario sets no field (the file is empty or only comments); \
          to run §4.4 as it is, use scenarios/paper.toml"
@@ -64,8 +65,7 @@ pub struct AgentStart {
     pub altitude: f64,
 }
 
-/// toml's error on one line: `line L, column C: message` (toml's own
-/// `Display` spans several lines, with the offending line quoted).
+/// toml's error on one line: `line L, column C: message`.
 fn parse_error(text: &str, e: &toml::de::Error) -> ScenarioError {
     let message = e.message().trim_end();
     ScenarioError::Parse(match e.span() {
@@ -79,8 +79,8 @@ fn parse_error(text: &str, e: &toml::de::Error) -> ScenarioError {
     })
 }
 
-/// Planar points `[x, y]` read from TOML with exactly two values (serde's
-/// own `[f64; 2]` would drop a third one silently).
+/// Planar points `[x, y]` read with exactly two values (serde's `[f64; 2]`
+/// would drop a third silently).
 mod pair {
     use serde::de::{Deserializer, Error};
     use serde::Deserialize;
@@ -156,8 +156,7 @@ pub struct Noise {
     pub Sigma_d: Vec<f64>,
     /// Diagonal of `Σ_γ` (§4.1: `(0.0011, 0.0011)`).
     pub Sigma_gamma: Vec<f64>,
-    /// `false` simulates without noise (the controller still assumes the
-    /// noise above).
+    /// `false` simulates without noise (the controller still assumes it).
     pub enabled: bool,
     /// Seed of the noise generator (ChaCha8).
     pub seed: u64,
@@ -241,7 +240,7 @@ pub struct ControllerConfig {
     /// The QP back end.
     pub qp_backend: QpBackendChoice,
     /// How each agent computes its Chebyshev centre (`"clarabel"` by
-    /// default; `"enumeration"` is an extension for speed:
+    /// default; `"enumeration"`, an extension for speed;
     /// [`crate::CentreRoute`]).
     pub centre_lp: CentreRoute,
     /// Extension beyond the paper: the tightening policy
@@ -250,28 +249,25 @@ pub struct ControllerConfig {
     /// The settings of `tightening = "risk_allocation"` (a table
     /// `[controller.risk_allocation]`).
     pub risk_allocation: RiskAllocationSettings,
-    /// Extension beyond the paper: the L1 weight `ρ` of the softening of
-    /// `infeasible = "soften"` ([`SoftWeights::rho`]; default
-    /// [`crate::ext_soft_constraints::DEFAULT_RHO`]; ignored by the other
-    /// policies).
+    /// Extension beyond the paper: the L1 weight `ρ` ([`SoftWeights::rho`])
+    /// of `infeasible = "soften"` (default
+    /// [`crate::ext_soft_constraints::DEFAULT_RHO`]; ignored otherwise).
     pub soften_weight: f64,
     /// Extension beyond the paper: how the gust's mean enters the
     /// controller and the observers (`"paper"` by default, `"feedforward"`,
     /// `"estimated"`; [`crate::ext_offset_free`]).
     pub disturbance: DisturbancePolicy,
     /// Extension beyond the paper, `disturbance = "estimated"`: diagonal of
-    /// the LQE weight `Q_d` of the disturbance in the augmented prediction
-    /// observer (with `prediction_lqe_Q`, `prediction_lqe_R`;
-    /// [`crate::ext_offset_free::augmented_setup`]; default
+    /// the disturbance's LQE weight `Q_d` in the augmented prediction
+    /// observer ([`crate::ext_offset_free::augmented_setup`]; default
     /// [`ext_offset_free::DEFAULT_PREDICTION_Q_D`] per axis).
     pub prediction_disturbance_lqe_Q: Vec<f64>,
-    /// The same for the augmented 1 ms observer (with `fast_lqe_Q`,
-    /// `fast_lqe_R`; default [`ext_offset_free::DEFAULT_FAST_Q_D`]).
+    /// The same for the augmented 1 ms observer (default
+    /// [`ext_offset_free::DEFAULT_FAST_Q_D`]).
     pub fast_disturbance_lqe_Q: Vec<f64>,
-    /// Diagonal of `Σ_w`, the intensity of the random walk the augmented
-    /// model allows the disturbance, (m/s²)²/s: it enters `Σ_δ` of the
-    /// augmented plants, hence Proposition 1 and (15)–(16) (default
-    /// [`ext_offset_free::DEFAULT_DISTURBANCE_WALK`]).
+    /// Diagonal of `Σ_w`, the intensity of the disturbance's random walk in
+    /// the augmented model, (m/s²)²/s; it enters `Σ_δ`, hence Proposition 1
+    /// and (15)–(16) (default [`ext_offset_free::DEFAULT_DISTURBANCE_WALK`]).
     pub disturbance_walk: Vec<f64>,
     /// Extension beyond the paper: whether the closed loop is made safe by
     /// construction (`"none"` by default, `"recursive"`;
@@ -283,10 +279,9 @@ pub struct ControllerConfig {
 }
 
 impl ControllerConfig {
-    /// The CCMPC settings: `N_p`, `P`, the diagonal weights, the angle
-    /// bound (degrees here, radians in the settings), the tightening
-    /// policy, and with `infeasible = "soften"` the softening
-    /// ([`SoftWeights::default`] with `ρ = soften_weight`).
+    /// The CCMPC settings (the angle bound in radians; with
+    /// `infeasible = "soften"`, [`SoftWeights::default`] with
+    /// `ρ = soften_weight`).
     ///
     /// # Example
     /// ```
@@ -348,18 +343,16 @@ impl ControllerConfig {
     }
 }
 
-/// The diagonal matrix of a scenario's diagonal entries (the weights).
+/// The diagonal matrix of `v`.
 pub(crate) fn diag(v: &[f64]) -> DMatrix<f64> {
     DMatrix::from_diagonal(&DVector::from_column_slice(v))
 }
 
 impl QpBackendChoice {
-    /// A fresh back end of this kind (the active set with its default
-    /// settings).
+    /// A fresh back end of this kind, with default settings.
     ///
     /// # Errors
-    /// [`QpError`] if the back end's settings are refused (not with the
-    /// defaults).
+    /// [`QpError`] if its settings are refused (not with the defaults).
     pub fn backend(self) -> Result<SelectedBackend, QpError> {
         Ok(match self {
             QpBackendChoice::Clarabel => SelectedBackend::Clarabel(ClarabelBackend::default()),
@@ -390,7 +383,7 @@ impl Default for ControllerConfig {
             tightening: Tightening::Paper,
             risk_allocation: RiskAllocationSettings::default(),
             soften_weight: SoftWeights::default().rho,
-            disturbance: DisturbancePolicy::Paper,
+            disturbance: DisturbancePolicy::default(),
             prediction_disturbance_lqe_Q: vec![ext_offset_free::DEFAULT_PREDICTION_Q_D; 2],
             fast_disturbance_lqe_Q: vec![ext_offset_free::DEFAULT_FAST_Q_D; 2],
             disturbance_walk: vec![ext_offset_free::DEFAULT_DISTURBANCE_WALK; 2],
@@ -470,8 +463,7 @@ impl Default for Scenario {
 
 impl Scenario {
     /// The position subsystem of the scenario's quadrotor at `T_s`, with
-    /// the observer weights `weights` and the scenario's noise
-    /// ([`PositionSetup::new`]).
+    /// observer weights `weights` and the scenario's noise.
     ///
     /// # Errors
     /// [`SetupError`] if the data are invalid.
@@ -489,14 +481,14 @@ impl Scenario {
         )
     }
 
-    /// Reads and validates a scenario from TOML text; absent fields take
-    /// their §4.4 values, unknown fields are an error.
+    /// Reads and validates a scenario from TOML; absent fields take their
+    /// §4.4 values, unknown fields are an error.
     ///
     /// # Errors
     /// [`ScenarioError::Parse`] for text that is not a scenario (an unknown
-    /// field, a position without exactly two values, …),
-    /// [`ScenarioError::Empty`] for text that sets no field,
-    /// [`ScenarioError::Invalid`] for values [`Scenario::validate`] rejects.
+    /// field, a position without exactly two values, …);
+    /// [`ScenarioError::Empty`] if it sets no field;
+    /// [`ScenarioError::Invalid`] if [`Scenario::validate`] fails.
     ///
     /// # Example
     /// ```

@@ -1,10 +1,9 @@
 //! The summary of a run, built as the run goes: per agent, counters and
 //! the few samples its windows still need, never its rows.
 //!
-//! Every field of [`Summary`] is defined over the part of the run that was
-//! simulated, which ends at `end` (the scenario's duration, or the time of
-//! the failure of a run that stopped). Three fields look at windows that
-//! depend on `end`, so a stream cannot settle them before it ends:
+//! Every field of [`Summary`] covers the part of the run simulated, which
+//! ends at `end` (the scenario's duration, or the time of the failure that
+//! stopped the run). Three fields look at windows that depend on `end`:
 //!
 //! - the band times ([`AgentSummary::first_within_0_1`] and the others)
 //!   look at the 10 ms samples with `t < until`, `until` the gust's start,
@@ -14,15 +13,10 @@
 //! - the recovered distance averages the samples with `t ≥ end − (end −
 //!   gust end) / 4`.
 //!
-//! Each window's start only moves forward as `end` grows, and `end` is at
-//! least the time of the outer step being simulated, so a sample behind
-//! the window's start for that time can be settled (the band times) or
-//! dropped (the two means). What is kept per agent is then the samples of
-//! the last outer step and a half, the rows of half the gust, and the
-//! samples of a quarter of the time after the gust: bounded by the
-//! scenario's windows, not by the number of rows. The results are those of
-//! the definitions over all rows and samples, bit for bit (the sums are
-//! taken in the same order; the unit tests compare the two).
+//! Each window's start only moves forward as `end` grows, so each round
+//! settles or drops what falls behind it: memory is bounded by the
+//! windows, not the rows. The results equal the definitions over all rows
+//! and samples, bit for bit (`tally_tests.rs`).
 
 use std::collections::{BTreeMap, VecDeque};
 
@@ -31,9 +25,8 @@ use super::scenario::Scenario;
 use crate::deployment::AppliedInput;
 
 /// What the inner steps and rounds measure of one agent, accumulated as
-/// the run goes (opaque: the summary's [`super::AgentSummary`] reports it);
-/// a vehicle run on its own hands it to the [`super::RunCollector`] at the
-/// end ([`super::VehicleRun::end`]).
+/// the run goes (opaque; reported in [`super::AgentSummary`]), handed over
+/// at the end by a vehicle run on its own ([`super::VehicleRun::end`]).
 #[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct AgentMetrics {
     /// Largest estimation error, m.
@@ -69,8 +62,7 @@ impl AgentMetrics {
     }
 }
 
-/// How far a run went: the inner steps taken, the simulated time reached
-/// (`duration` for a complete run) and why it stopped, if it did.
+/// How far a run went (`end` is `duration` for a complete run).
 pub(crate) struct Extent {
     pub(crate) inner_steps: usize,
     pub(crate) end: f64,
@@ -101,7 +93,7 @@ impl Gust {
     fn within(self, end: f64) -> bool {
         self.start < end && self.end > self.start
     }
-    /// The end of the band times' window for a run that ended at `end`.
+    /// The end of the band times' window.
     fn until(self, end: f64) -> f64 {
         if self.within(end) {
             self.start
@@ -109,12 +101,11 @@ impl Gust {
             end
         }
     }
-    /// The start of the gust offset's window for a run that ended at `end`.
+    /// The start of the gust offset's window.
     fn offset_from(self, end: f64) -> f64 {
         0.5 * (self.start + self.end.min(end))
     }
-    /// The start of the recovered distance's window for a run that ended
-    /// at `end`.
+    /// The start of the recovered distance's window.
     fn recovery_from(self, end: f64) -> f64 {
         end - 0.25 * (end - self.end)
     }
@@ -185,9 +176,9 @@ impl AgentTally {
     }
 }
 
-/// The summary of a run so far: feed it each round's rows
-/// ([`Tally::row`]), then that round's samples ([`Tally::fine`]), and end
-/// it with [`Tally::finish`].
+/// The summary of a run so far: per round [`Tally::round`], the rows
+/// ([`Tally::row`]), then the samples ([`Tally::fine`]); end with
+/// [`Tally::finish`].
 pub(crate) struct Tally {
     gust: Gust,
     t_out: f64,
@@ -216,9 +207,8 @@ impl Tally {
         }
     }
 
-    /// The start of the round at `time`: the run's end is at least `time`,
-    /// so what lies behind every window's start for that end is settled
-    /// or dropped.
+    /// Starts the round at `time`, settling or dropping what lies behind
+    /// every window's start (the run's end is at least `time`).
     pub(crate) fn round(&mut self, time: f64) {
         self.rounds += 1;
         let gust = self.gust;

@@ -1,7 +1,6 @@
-//! The streamed summary against its definitions: the batch computation
-//! over every row and sample (the code the run used before it streamed),
-//! on random runs whose ends, gusts and samples fall on and about every
-//! window's edges.
+//! The streamed summary against its definitions computed over every row
+//! and sample, on random runs with ends, gusts and samples on and about
+//! every window's edges.
 
 use std::collections::BTreeMap;
 
@@ -12,9 +11,8 @@ use rand_chacha::ChaCha8Rng;
 use super::*;
 use crate::qp::QpStatus;
 
-/// The summary of a run: per agent from its rows (grouped in one pass),
-/// its 10 ms samples, its metrics and its final position, and the fleet's
-/// totals, over the part of the run that `extent` says was simulated.
+/// The summary by its definitions, over the part of the run `extent` says
+/// was simulated.
 fn summarise(
     scenario: &Scenario,
     rows: &[StepRow],
@@ -191,10 +189,8 @@ fn agent_summary(
     }
 }
 
-/// A random run of `n` agents, `k` outer steps of `period` with
-/// `per_round` samples each, stopped at `end` (the duration, or a failure
-/// within the last round: its samples after `end + T_in` dropped, as the
-/// loop drops them), and its gust.
+/// A random run and its gust, stopped at `end` (the duration, or a failure
+/// in the last round, samples after `end + T_in` dropped as the loop does).
 fn random_run(seed: u64) -> (Scenario, Vec<StepRow>, Vec<Vec<FineSample>>, Extent) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let n = rng.random_range(1..4);
@@ -379,9 +375,8 @@ fn the_random_runs_reach_every_window() {
     );
 }
 
-/// An inner step with the true position outside `W` is counted apart from
-/// the steps outside the cell (a position outside `W` is outside its cell
-/// too), and a position on `W`'s boundary is inside.
+/// A position outside `W` is counted apart from (and also as) one outside
+/// the cell; one on `W`'s boundary is inside.
 #[test]
 fn a_true_position_outside_w_is_counted_apart() {
     let mut m = AgentMetrics::default();

@@ -1,6 +1,6 @@
-//! [`Scenario::validate`]: what the types of a scenario cannot check, each
-//! refusal naming the field as a TOML path, the value found and what was
-//! expected (`controller.P = 1.5: expected a probability in (0, 1)`).
+//! [`Scenario::validate`]: each refusal names the field's TOML path, the
+//! value and what was expected (`controller.P = 1.5: expected a probability
+//! in (0, 1)`).
 
 use super::scenario::{Scenario, ScenarioError};
 use crate::geometry::ConvexPolygon;
@@ -15,12 +15,12 @@ fn invalid(field: &str, value: impl std::fmt::Display, expected: &str) -> Scenar
     }
 }
 
-/// `[x, y]` with each number as `Display` prints it (`[12, 0]`).
+/// `[x, y]` as `Display` prints the numbers (`[12, 0]`).
 fn pair(p: [f64; 2]) -> String {
     format!("[{}, {}]", p[0], p[1])
 }
 
-/// `[a, b, …]` with each number as `Display` prints it.
+/// `[a, b, …]`, likewise.
 fn list(v: &[f64]) -> String {
     let items: Vec<String> = v.iter().map(f64::to_string).collect();
     format!("[{}]", items.join(", "))
@@ -41,7 +41,7 @@ impl Scenario {
     /// weights (`Q_step` not all zero), `P ∈ (0, 1)`, `N_p ≥ 1`, the angle
     /// bound `u_max_deg` within the quadrotor's own `angle_limit`, and the
     /// quadrotor's parameters ([`crate::sim::AgentParams::validate`]).
-    /// Whether two agents start at one point is left to the run.
+    /// Agents starting at one point are left to the run.
     ///
     /// # Errors
     /// [`ScenarioError::Invalid`] naming the first offending field.
@@ -241,8 +241,8 @@ impl Scenario {
         Ok(())
     }
 
-    /// The quadrotor's parameters (`T_s_in` is `timing.T_in`), each named by
-    /// its TOML path under `quadrotor`.
+    /// The quadrotor's parameters (`T_s_in` is `timing.T_in`), named under
+    /// `quadrotor`.
     fn validate_quadrotor(&self) -> Result<(), ScenarioError> {
         let mut params = self.quadrotor;
         params.T_s_in = self.timing.T_in;

@@ -1,22 +1,21 @@
-//! The augmented model of `estimated`: the state and a constant input
-//! disturbance, with the paper's observer and noise statistics built on it.
+//! The augmented model of `estimated`: state and constant input disturbance.
 
 use nalgebra::DMatrix;
 
 use super::OffsetFreeError;
 use crate::controller::CcmpcSettings;
-use crate::deployment::Plant;
 use crate::eq01_continuous_model::{
     check_observable, numerical_rank, ContinuousModel, StateLayout,
 };
 use crate::eq02_discretisation::{sigma_delta, DiscreteModel};
 use crate::eq03_observer::{LqeWeights, Observer};
 use crate::linalg::{check_finite, check_shape};
-use crate::paper::{PositionSetup, SetupError};
+use crate::plant::Plant;
+use crate::setup::{PositionSetup, SetupError};
 
-/// The standard offset-free disturbance model (Pannocchia & Rawlings,
-/// *AIChE J.* 49, 2003; Maeder, Borrelli & Morari, *Automatica* 45, 2009)
-/// of the model (1) `cont`:
+/// Builds the standard offset-free disturbance model of (1) `cont`
+/// (Pannocchia & Rawlings, *AIChE J.* 49, 2003; Maeder, Borrelli & Morari,
+/// *Automatica* 45, 2009):
 ///
 /// $$ \begin{bmatrix} \dot x \\\\ \dot d \end{bmatrix} =
 ///    \begin{bmatrix} A\_C & B\_{d,C} \\\\ 0 & 0 \end{bmatrix}
@@ -24,15 +23,12 @@ use crate::paper::{PositionSetup, SetupError};
 ///    \begin{bmatrix} B\_C \\\\ 0 \end{bmatrix} u + w, \qquad
 ///    y = \begin{bmatrix} C & C\_d \end{bmatrix} \begin{bmatrix} x \\\\ d \end{bmatrix}, $$
 ///
-/// `d ∈ ℝ^{n_d}` a disturbance of the dynamics (a gust's acceleration), so
-/// that `B_{d,C} d` is the mean `μ_d` of (2); its zero-order hold is
-/// `A_a = [[A, B_d], [0, I]]` with `B_d = Φ B_{d,C}`. The state
-/// `[x; d] = [x, x₁ᵀ, y, x₂ᵀ, dᵀ]ᵀ` has the layout `(n₁, n₂ + n_d)`, so the
-/// position coordinates keep their indices. The model is not controllable
-/// (no input reaches `d`), which §2.1 asks of an agent's model but nothing
-/// downstream needs; it must instead be detectable
-/// ([`check_detectable`], checked here at `T_s`), and here it must be
-/// observable (the Krylov test of (1) on the augmented pair).
+/// `d ∈ ℝ^{n_d}`, `B_{d,C} d` being the mean `μ_d` of (2); its zero-order
+/// hold is `A_a = [[A, B_d], [0, I]]`, `B_d = Φ B_{d,C}`. The state
+/// `[x, x₁ᵀ, y, x₂ᵀ, dᵀ]ᵀ` has layout `(n₁, n₂ + n_d)`: the positions keep
+/// their indices. Not controllable (§2.1 asks it, nothing downstream needs
+/// it); it must be detectable at `T_s` ([`check_detectable`]) and
+/// observable.
 ///
 /// # Errors
 /// [`OffsetFreeError::Input`] for malformed `B_{d,C}`, `C_d`;
@@ -67,13 +63,13 @@ pub fn augmented_model(
     Ok(ContinuousModel::uncontrollable(A, B, C, layout))
 }
 
-/// The detectability condition of the disturbance model on the sampled
-/// model: with `B_d = Φ B_{d,C}`,
+/// Checks the disturbance model's detectability on the sampled model,
+/// `B_d = Φ B_{d,C}`:
 ///
 /// $$ \operatorname{rank} \begin{bmatrix} I - A & -B\_d \\\\ C & C\_d \end{bmatrix} = n + n\_d , $$
 ///
-/// which needs `n_d ≤ p` (Pannocchia & Rawlings 2003, Prop. 1; with `(A, C)`
-/// observable, as (1) requires, it is the whole condition).
+/// which needs `n_d ≤ p` (Pannocchia & Rawlings 2003, Prop. 1; the whole
+/// condition with `(A, C)` observable, as (1) requires).
 ///
 /// # Errors
 /// [`OffsetFreeError::NotDetectable`] naming the rank found;
@@ -121,31 +117,25 @@ pub fn check_detectable(
     Ok(())
 }
 
-/// The disturbance of the §4 position model (layout `(1, 1)`,
-/// `x = [x, v_x, y, v_y]`) used by `estimated`: an unknown acceleration
-/// along each planar axis, `B_{d,C} = [e₂ e₄]`, not measured, `C_d = 0`
-/// (the §4.4 gust enters exactly there).
+/// Returns `estimated`'s disturbance of the §4 model `[x, v_x, y, v_y]`: an
+/// unmeasured acceleration per planar axis, `B_{d,C} = [e₂ e₄]`, `C_d = 0`
+/// (where the §4.4 gust enters).
 #[must_use]
 pub fn planar_acceleration() -> (DMatrix<f64>, DMatrix<f64>) {
     let B_dC = DMatrix::from_row_slice(4, 2, &[0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0]);
     (B_dC, DMatrix::zeros(2, 2))
 }
 
-/// `setup` with its model augmented by the disturbance `(B_{d,C}, C_d)`
-/// ([`augmented_model`]) at the same `T_s`: the steady-state LQE predictor
-/// of the augmented model with `blkdiag(Q, Q_d)` and `R`, `(Q, R)` the
-/// weights `setup`'s observer was designed with ("the observer
-/// estimates a constant input disturbance"), and the noise
-/// `Σ_{d,a} = blkdiag(Σ_d, Σ_w)` discretised by (2) (Van Loan), so that
-/// Proposition 1 and (15)–(16) of the augmented plant account for the
-/// disturbance estimate's error `d − d̂` as part of `ε`. `Σ_w ≻ 0` is the
-/// intensity of the random walk the model allows `d` (`docs/offset_free.md`
-/// says how it was chosen): with `Σ_w ≻ 0`, `Σ_δ ≻ 0` and Proposition 2
-/// holds for the augmented plant as it stands.
+/// Augments `setup` by `(B_{d,C}, C_d)` ([`augmented_model`]) at its `T_s`:
+/// the steady-state LQE predictor with `blkdiag(Q, Q_d)`, `R` (`weights`:
+/// those of `setup`'s observer) and `Σ_{d,a} = blkdiag(Σ_d, Σ_w)` sampled
+/// by (2) (Van Loan), so Proposition 1 and (15)–(16) count `d − d̂` in `ε`.
+/// `Σ_w ≻ 0`, the random walk of `d` (chosen in `docs/offset_free.md`),
+/// makes `Σ_δ ≻ 0`: Proposition 2 holds for the augmented plant.
 ///
 /// # Errors
 /// [`OffsetFreeError`] if the model is not detectable, or the observer or
-/// the plant cannot be built (`Q_d` not `n_d × n_d`, `Σ_w` not positive
+/// plant cannot be built (`Q_d` not `n_d × n_d`, `Σ_w` not positive
 /// definite, …).
 ///
 /// # Example
@@ -205,14 +195,10 @@ pub fn augmented_setup(
     })
 }
 
-/// `settings` for the controller of the augmented plant of
-/// [`augmented_setup`] with `n_d` disturbance states: `Q_step` (`n × n`,
-/// for the states of the unaugmented plant) padded with zero rows and
-/// columns for the disturbance states, which no input moves and the cost
-/// therefore does not weigh, and the policy
-/// [`DisturbancePolicy::Estimated`](super::DisturbancePolicy::Estimated).
-/// A `Q_step` that is not square is left as it is, for the controller's
-/// checks to refuse by name.
+/// Adapts `settings` to [`augmented_setup`]'s plant with `n_d` disturbance
+/// states: `Q_step` (`n × n`) padded with zeros for them (no input moves
+/// them), policy [`DisturbancePolicy::Estimated`](super::DisturbancePolicy::Estimated).
+/// A non-square `Q_step` is left for the controller to refuse by name.
 ///
 /// # Example
 /// ```

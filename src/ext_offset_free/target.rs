@@ -13,12 +13,10 @@ use crate::linalg::{check_finite_vec, check_vec_len, InputError};
 ///    \begin{bmatrix} -\mu\_\delta \\\\ c \end{bmatrix}, \qquad
 ///    T = \begin{bmatrix} A - I & B \\\\ S & 0 \end{bmatrix}, $$
 ///
-/// `S` the two rows that pick the position coordinates of the model's
-/// layout and `T⁺` the Moore–Penrose pseudo-inverse. `T` is
-/// `(n + 2) × (n + m)`; it must have full row rank `n + 2` (checked once),
-/// so that `T T⁺ = I` and every `(μ_δ, c)` has a steady state; with `m = 2`
-/// (the §4 model) `T` is square and the steady state unique, with `m > 2` it
-/// is the one of least norm.
+/// `S` the position rows, `T⁺` the Moore–Penrose pseudo-inverse. `T`
+/// (`(n + 2) × (n + m)`) must have full row rank `n + 2`, so `T T⁺ = I` and
+/// every `(μ_δ, c)` has a steady state: unique for `m = 2` (§4), least-norm
+/// for `m > 2`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TargetMap {
     /// `T⁺` (`(n + m) × (n + 2)`).
@@ -45,17 +43,15 @@ pub struct SteadyStateTarget {
     pub x_s: DVector<f64>,
     /// `u_s` (`m`), clipped to the input bound when `saturated`.
     pub u_s: DVector<f64>,
-    /// The solution's `u_s` had an entry outside the input set (10c): no
-    /// admissible input holds this centre still against the disturbance
-    /// (when `m = 2`; with more inputs, the least-norm one does not). The
-    /// target is then `x_s` with `u_s` clipped entry-wise: the agent pushes
-    /// as hard as it may and drifts. Counted per agent in a run's summary
-    /// (`AgentSummary::outer_steps_target_saturated`).
+    /// `u_s` had an entry outside (10c): no admissible input holds the
+    /// centre still (for `m = 2`; else the least-norm one does not); `u_s`
+    /// is clipped entry-wise and the agent drifts. Counted in
+    /// `AgentSummary::outer_steps_target_saturated`.
     pub saturated: bool,
 }
 
 impl TargetMap {
-    /// The target map of `model` (module docs).
+    /// Builds the target map of `model`.
     ///
     /// # Errors
     /// [`OffsetFreeError::TargetRank`] if `T` has not full row rank `n + 2`.
@@ -86,11 +82,10 @@ impl TargetMap {
         )
     }
 
-    /// The target map of the model inside the augmented model `model_a`
-    /// of `estimated` ([`super::augmented_model`], its last `n_d` states the
-    /// disturbance): `A`, `B` its leading blocks, and `B_d` its block
-    /// `A_a[0..n, n..n+n_d]` kept to turn an estimate `d̂` into the mean
-    /// `μ_δ = B_d d̂` ([`TargetMap::augmented_mean`]).
+    /// Builds the target map of the model inside `estimated`'s augmented
+    /// `model_a` ([`super::augmented_model`], last `n_d` states the
+    /// disturbance), keeping `B_d = A_a[0..n, n..n+n_d]` for
+    /// [`TargetMap::augmented_mean`].
     ///
     /// # Errors
     /// [`OffsetFreeError::TargetRank`] as [`TargetMap::new`];
@@ -149,9 +144,8 @@ impl TargetMap {
         })
     }
 
-    /// For a map built by [`TargetMap::augmented`]: the mean
-    /// `μ_δ = B_d d̂` of the augmented estimate `x̂_a = [x̂; d̂]`, and `d̂`;
-    /// `None` for a map built by [`TargetMap::new`].
+    /// Returns `μ_δ = B_d d̂` and `d̂` of `x̂_a = [x̂; d̂]` for a map from
+    /// [`TargetMap::augmented`]; `None` for one from [`TargetMap::new`].
     ///
     /// # Errors
     /// [`InputError::Shape`] if `x_hat_a` has not `n + n_d` entries.
@@ -171,9 +165,8 @@ impl TargetMap {
         }))
     }
 
-    /// The steady state for the mean `μ_δ` and the centre `c`, with `u_s`
-    /// checked against the input bound `u_max` (see
-    /// [`SteadyStateTarget::saturated`]).
+    /// Computes the steady state for `μ_δ` and `c`, `u_s` checked against
+    /// `u_max` ([`SteadyStateTarget::saturated`]).
     ///
     /// # Errors
     /// [`InputError`] if `μ_δ` has not `n` finite entries, `c` is not

@@ -2,52 +2,40 @@
 //! (`[controller] safeguard = "recursive"`; `docs/safety.md`).
 //!
 //! The paper's chance constraint holds for one open-loop prediction; in
-//! closed loop the next problem is posed from a new estimate and new cells,
-//! and can be infeasible, after which nothing is guaranteed
-//! (`docs/errata.md#e9`, `docs/campaigns.md`). The safeguard changes the
-//! problem each agent solves so that every step has an optimum:
+//! closed loop the next problem can be infeasible, after which nothing is
+//! guaranteed (`docs/errata.md#e9`, `docs/campaigns.md`). The safeguard
+//! changes each agent's problem so that every step has an optimum
+//! (`docs/safety.md#the-formulation`):
 //!
 //! 1. **Indirect feedback** (Hewing, Wabersich & Zeilinger, Automatica 119,
-//!    109095, 2020). Each agent keeps a nominal state `z`, `z⁺ = A z + B v`,
-//!    started at its first estimate and never reset; it applies
-//!    `u = v + K (x̂ − z)` with the LQR gain `K` ([`SafeguardModel`]). The
-//!    deviation `e = x̂ − z` and the estimation error `ε` then form a linear
-//!    system driven by the noise alone, which no decision changes, so the
-//!    true position `z + e + ε` has a known mean and a covariance bounded by
-//!    the stationary `P̄` at every time. The constraints act on `z`,
-//!    tightened by that mean and `κ √(hᵀ P̄ h)`: a constraint on the *true*
-//!    position, for the closed loop.
+//!    109095, 2020): a nominal state `z⁺ = A z + B v`, started at the first
+//!    estimate and never reset, and `u = v + K (x̂ − z)` with the LQR gain
+//!    `K` ([`SafeguardModel`]). The deviation `e = x̂ − z` and the estimation
+//!    error `ε` are driven by the noise alone, so the true position
+//!    `z + e + ε` has a known mean and a covariance bounded by the
+//!    stationary `P̄` at every time; the constraints act on `z`, tightened by
+//!    that mean and `κ √(hᵀ P̄ h)`.
 //! 2. **Cells of the plans** (the safe-corridor argument of Park, Kim et
-//!    al., IEEE RA-L 2022, with the bisectors of the Voronoi cell (6)). The
-//!    agents share their previous nominal plans; at horizon step `l` agent
-//!    `i` keeps the mean of its true position on its side of the bisector of
-//!    its and agent `j`'s previous planned positions for that time, less
-//!    the margin `κ σ̄ + r` (`σ̄² = λ_max(P̄)`, `r` the safety radius), as in
-//!    the buffered Voronoi cells of Zhou, Wang, Bandyopadhyay & Schwager
-//!    (IEEE RA-L 2(2), 2017). This needs the neighbours' plans: an
-//!    extension of the paper's Assumption 2.
+//!    al., IEEE RA-L 2022, with the bisectors of the Voronoi cell (6)): at
+//!    horizon step `l`, agent `i`'s mean true position stays on its side of
+//!    the bisector of its and agent `j`'s previous planned positions, less
+//!    `κ σ̄ + r` (`σ̄² = λ_max(P̄)`, `r` the safety radius), as in the
+//!    buffered Voronoi cells of Zhou, Wang, Bandyopadhyay & Schwager (IEEE
+//!    RA-L 2(2), 2017). This needs the neighbours' plans: an extension of
+//!    the paper's Assumption 2.
 //! 3. **A terminal constraint**: the nominal state is at rest at the end of
-//!    the horizon, so a plan extended by one step of holding still is a
-//!    plan ([`SafeguardModel`] eliminates the constraint from the decision).
+//!    the horizon, so a plan extended by holding still is a plan.
 //! 4. **The largest feasible confidence**: where the full back-off admits no
-//!    plan (the start, a change of `μ_d`), the back-offs are scaled by the
-//!    largest `λ ∈ [0, 1]` for which the problem is feasible (one LP, or a
-//!    bisection on the back end's verdicts), and
-//!    the step reports `κ_k = λ κ` and the confidence `P_k ≤ P` it stands
-//!    for ([`SafeguardCase::Relaxed`]); only a problem infeasible without
-//!    any back-off is softened ([`SafeguardCase::Softened`]).
+//!    plan, the back-offs are scaled by the largest feasible `λ ∈ [0, 1]`
+//!    and the step reports `κ_k = λ κ` and its confidence `P_k ≤ P`
+//!    ([`SafeguardCase::Relaxed`]); only a problem infeasible without any
+//!    back-off is softened ([`SafeguardCase::Softened`]).
 //!
-//! Then the previous plan, shifted by one step and extended at rest,
-//! satisfies every constraint of the next step, so the problem stays
-//! feasible by induction (`docs/safety.md#recursive-feasibility`).
-//!
-//! Under `disturbance = "estimated"` the feedback and the deviation are
-//! those of the augmented plant's physical states, and the estimate's `d̂`
-//! stands for the disturbance mean ([`SafeguardModel::step_mean`],
-//! `docs/safety.md#under-estimated`).
-//!
-//! The agent's side (its nominal state and plan, the exchange of plans in a
-//! fleet) is in [`crate::deployment`]; the step itself is
+//! Then the previous plan, shifted and extended at rest, satisfies every
+//! constraint of the next step: the problem stays feasible by induction
+//! (`docs/safety.md#recursive-feasibility`). For `disturbance = "estimated"`
+//! see [`SafeguardModel::step_mean`] and `docs/safety.md#under-estimated`.
+//! The agent's side is in [`crate::deployment`]; the step is
 //! [`crate::Ccmpc::step_recursive`].
 
 mod model;
@@ -56,23 +44,19 @@ pub use model::{SafeguardModel, SAFEGUARD_CHECK_REL};
 
 use nalgebra::DVector;
 use serde::{Deserialize, Serialize};
-use statrs::distribution::{ChiSquared, ContinuousCDF};
 use thiserror::Error;
 
-use crate::eq13_chi_squared::alpha;
-use crate::ext_tightening::{bonferroni, individual, positions, upper_tail, Tightening};
+use crate::ext_tightening::{Level, Tightening};
 
-/// Whether the controller's closed loop is made safe by construction
-/// (module docs). `None` by default: the paper's problem (10), exactly.
+/// Whether the closed loop is made safe by construction (module docs);
+/// `None` by default: the paper's problem (10), exactly.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Safeguard {
-    /// The paper's problem (10) with the chosen tightening, fallbacks and
-    /// softening as configured.
+    /// The paper's problem (10), with the configured tightening and fallbacks.
     #[default]
     None,
-    /// Indirect feedback, cells of the plans, a terminal rest and the
-    /// largest feasible confidence (module docs).
+    /// The recursive safeguard of the module docs.
     Recursive,
 }
 
@@ -103,7 +87,7 @@ pub enum SafeguardError {
         /// What.
         what: String,
     },
-    /// Holding still is not an equilibrium of the model with zero input.
+    /// Rest is not an equilibrium of the model with zero input.
     #[error("safeguard = \"recursive\" needs rest at any position to be an equilibrium with zero input: A e_{coordinate} - e_{coordinate} has an entry of {residual:e} (expected 0)")]
     NoRest {
         /// The position coordinate (`"x"` or `"y"`).
@@ -125,8 +109,8 @@ pub enum SafeguardError {
     /// The deviation's stationary covariance could not be computed.
     #[error("safeguard = \"recursive\": the stationary covariance of the deviation: {0}")]
     Covariance(String),
-    /// `Σ_ε(0)` is larger than the stationary covariance, so `Σ_∞` does not
-    /// bound the first steps.
+    /// `Σ_ε(0)` exceeds the stationary covariance, so `Σ_∞` does not bound
+    /// the first steps.
     #[error("safeguard = \"recursive\" needs the initial error covariance below the stationary one: Σ_∞ − blkdiag(0, Σ_ε(0)) has eigenvalue {min_eigenvalue:e} (expected ≥ 0)")]
     InitialCovariance {
         /// The smallest eigenvalue of `Σ_∞ − blkdiag(0, Σ_ε(0))`.
@@ -144,15 +128,13 @@ pub enum SafeguardError {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum SafeguardCase {
-    /// The problem with the full back-off `κ` had an optimum: the step's
-    /// confidence is `P`.
+    /// The full back-off `κ` had an optimum: confidence `P`.
     Full,
-    /// Only a scaled back-off `κ_k = λ κ < κ` admits a plan (the largest
-    /// such `λ`): the optimum of that problem, at confidence
+    /// Only `κ_k = λ κ < κ` (the largest such `λ`) admits a plan: confidence
     /// [`SafeguardReport::confidence`] `P_k < P`.
     Relaxed,
-    /// Not even the problem without back-off (`λ = 0`) is feasible: its cell
-    /// rows were softened exactly and the least violation applied.
+    /// Not even `λ = 0` is feasible: the cell rows were softened exactly and
+    /// the least violation applied.
     Softened,
 }
 
@@ -173,18 +155,16 @@ impl SafeguardCase {
 pub struct NominalState {
     /// `z(k)` (`n`).
     pub z: DVector<f64>,
-    /// The mean `μ_e(k)` of the deviation `e(k) = x̂(k) − z(k)` over the
-    /// noise from the start (`0` at the start).
+    /// The mean `μ_e(k)` of the deviation `e(k) = x̂(k) − z(k)` (`0` at the
+    /// start).
     pub mu_e: DVector<f64>,
-    /// The mean `b(k)` of the estimation error `x(k) − x̂(k)` of the
-    /// observer that produces `x̂` (`0` at the start, where the estimate is
-    /// the true state's mean).
+    /// The mean `b(k)` of the estimation error `x(k) − x̂(k)` (`0` at the
+    /// start).
     pub bias: DVector<f64>,
 }
 
 impl NominalState {
-    /// The nominal state of an agent whose first estimate is `x_hat`:
-    /// `z(0) = x̂(0)`, `μ_e(0) = 0`, `b(0) = 0`.
+    /// Starts from a first estimate: `z(0) = x̂(0)`, `μ_e(0) = 0`, `b(0) = 0`.
     #[must_use]
     pub fn start(x_hat: &DVector<f64>) -> Self {
         Self {
@@ -195,17 +175,15 @@ impl NominalState {
     }
 }
 
-/// How the mean `b` of the estimation error of the observer that produces
-/// `x̂` moves over one control period under a constant `μ_d`:
-/// `b⁺ = Φ_b (b − b_ss) + b_ss`. For an observer at the control period
-/// itself `Φ_b = A_L` and `b_ss = (I − A_L)⁻¹ Φ μ_d` (Proposition 1's mean
-/// recursion); for §4's 1 ms observer `Φ_b = (A_L^in)^200` and `b_ss` its
-/// steady-state bias; for a feedforward observer `b_ss = 0`.
+/// The motion of the estimator's error mean `b` over one control period
+/// under a constant `μ_d`: `b⁺ = Φ_b (b − b_ss) + b_ss`. At the control
+/// period `Φ_b = A_L`, `b_ss = (I − A_L)⁻¹ Φ μ_d` (Proposition 1); for §4's
+/// 1 ms observer `Φ_b = (A_L^in)^200`; for a feedforward observer `b_ss = 0`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BiasModel {
     /// `Φ_b` (`n × n`).
     pub Phi: nalgebra::DMatrix<f64>,
-    /// `b_ss`, the bias the mean converges to under the current `μ_d`.
+    /// `b_ss`, the steady-state bias under the current `μ_d`.
     pub b_ss: DVector<f64>,
 }
 
@@ -218,7 +196,7 @@ impl BiasModel {
         out
     }
 
-    /// `b(k + 1) = Φ_b (b(k) − b_ss) + b_ss` written into `out`.
+    /// Writes `b(k + 1) = Φ_b (b(k) − b_ss) + b_ss` into `out`.
     pub fn next_into(&self, b: &DVector<f64>, out: &mut DVector<f64>) {
         out.gemv(1.0, &self.Phi, &(b - &self.b_ss), 0.0);
         *out += &self.b_ss;
@@ -226,11 +204,9 @@ impl BiasModel {
 }
 
 /// The means of a safeguarded agent over one control period with `μ_d`
-/// held (docs/safety.md, item 1 of the formulation): the estimator's bias
-/// moves as [`BiasModel`], and the deviation's mean as
-/// `μ_e⁺ = A_K μ_e + c`, with `c = μ_δ + A b − b⁺` the estimate's mean drift
-/// beyond `A x̂ + B u`. The one recursion of the step's means, its terminal
-/// tail and the agent's fallback.
+/// held (`docs/safety.md#the-formulation`, item 1): `b` moves as
+/// [`BiasModel`], and `μ_e⁺ = A_K μ_e + c`, with `c = μ_δ + A b − b⁺` the
+/// estimate's mean drift beyond `A x̂ + B u`.
 #[derive(Debug, Clone, Copy)]
 pub struct MeanDynamics<'a> {
     /// `A_K = A + B K`.
@@ -244,7 +220,7 @@ pub struct MeanDynamics<'a> {
 }
 
 impl MeanDynamics<'_> {
-    /// `b⁺` into `b_next` and the drift `c = μ_δ + A b − b⁺` into `c`.
+    /// Writes `b⁺` into `b_next` and the drift `c = μ_δ + A b − b⁺` into `c`.
     pub fn drift_into(&self, b: &DVector<f64>, b_next: &mut DVector<f64>, c: &mut DVector<f64>) {
         self.bias.next_into(b, b_next);
         c.copy_from(self.mu_delta);
@@ -252,9 +228,9 @@ impl MeanDynamics<'_> {
         c.gemv(1.0, self.A, b, 1.0);
     }
 
-    /// One step of `(μ_e, b)` in place; `scratch` holds three vectors of
-    /// the state's size, and after the call `scratch[0]` the previous `b`
-    /// and `scratch[2]` the previous `μ_e`.
+    /// Advances `(μ_e, b)` one step in place; `scratch` holds three vectors
+    /// of the state's size, afterwards `scratch[0]` the previous `b` and
+    /// `scratch[2]` the previous `μ_e`.
     pub fn advance(
         &self,
         mu_e: &mut DVector<f64>,
@@ -273,47 +249,41 @@ impl MeanDynamics<'_> {
 /// What the safeguard reports of a step ([`crate::StepReport::safeguard`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct SafeguardReport {
-    /// Which case the step was.
+    /// The step's case.
     pub case: SafeguardCase,
     /// The policy's full back-off `κ`.
     pub kappa_full: f64,
     /// The back-off the applied plan satisfies, `κ_k = λ κ` (`κ` for
     /// [`SafeguardCase::Full`], `0` for [`SafeguardCase::Softened`]).
     pub kappa: f64,
-    /// `P_k`, the policy's confidence level whose back-off is `κ_k`
-    /// ([`confidence`]): `P` for a full step, `< P` for a relaxed one, 0
-    /// for a softened one (no guarantee).
+    /// `P_k`, the level whose back-off is `κ_k` ([`confidence`]): `P` if
+    /// full, `< P` if relaxed, 0 if softened (no guarantee).
     pub confidence: f64,
     /// The nominal state and deviation mean of the next step.
     pub next: NominalState,
     /// The plan's mean true positions `w(k + 2 … k + N_p + 1 | k)`, the last
-    /// one the plan extended at rest: what the agent shares for the next
-    /// step's cells.
+    /// one at rest: what the agent shares for the next step's cells.
     pub reference_next: Vec<[f64; 2]>,
-    /// The first step's cell of the plans, without back-off: `W` and the
-    /// bisectors with every neighbour's reference for `k + 1` (rows `h`,
-    /// right-hand sides `θ`), the cell whose exits a run counts.
+    /// The first step's cell of the plans without back-off (rows `h`,
+    /// right-hand sides `θ`): `W` and the bisectors for `k + 1`.
     pub first_cell: (Vec<[f64; 2]>, Vec<f64>),
-    /// Whether the applied `v + K e` left the input set (10c) and was
-    /// clipped to it (the deviation is then not the linear process of the
-    /// proof for that step).
+    /// Whether the applied `v + K e` was clipped to the input set (10c) (the
+    /// deviation is then not the linear process of the proof).
     pub input_clipped: bool,
     /// Neighbour references that coincided with the agent's own at some
-    /// horizon step (no bisector: the row was left out).
+    /// horizon step (their rows left out).
     pub coincident_references: usize,
 }
 
-/// The back-off `κ` of `policy` at level `P` under the safeguard, for a
-/// horizon `N_p`, a state with `n` entries and `p` outputs, and a first-step
-/// cell of at most `rows` rows (the region's facets and the other agents).
+/// Computes the back-off `κ` of `policy` at level `P` under the safeguard
+/// (horizon `N_p`, `dof` = `n + p`, at most `rows` first-step cell rows).
 ///
 /// `paper`: `√α` of (13); `positions`: `√χ²_{2N_p}⁻¹(P)`; `bonferroni` and
-/// `risk_allocation` (whose uniform split the safeguard keeps: reallocating
-/// from step to step would break the induction): `Φ⁻¹(1 − (1 − P)/(rows
-/// N_p))`; `individual`: `Φ⁻¹(P)`.
+/// `risk_allocation` (uniform split kept: reallocating would break the
+/// induction): `Φ⁻¹(1 − (1 − P)/(rows N_p))`; `individual`: `Φ⁻¹(P)`.
 ///
 /// # Errors
-/// The policy's own refusal of `P` or of no rows, as its message.
+/// The policy's refusal of `P` or of no rows, as its message.
 pub fn kappa(
     policy: Tightening,
     P: f64,
@@ -321,64 +291,42 @@ pub fn kappa(
     dof: usize,
     rows: usize,
 ) -> Result<f64, String> {
-    match policy {
-        Tightening::Paper => alpha(dof, P).map(f64::sqrt).map_err(|e| e.to_string()),
-        Tightening::Positions => positions::kappa(N_p, P).map_err(|e| e.to_string()),
-        Tightening::Bonferroni | Tightening::RiskAllocation => {
-            bonferroni::kappa(P, rows, N_p).map_err(|e| e.to_string())
-        }
-        Tightening::Individual => individual::kappa(P).map_err(|e| e.to_string()),
-    }
+    Level::new(P, N_p, dof)
+        .and_then(|level| policy.rule().kappa(&level, rows))
+        .map_err(|e| e.to_string())
 }
 
-/// `P_k`, the level of `policy` whose back-off is `κ_k` (the inverse of
-/// [`kappa`] in `P`, with the same `N_p`, `dof` and `rows`), clamped to
-/// `[0, 1]`: `F_{χ²(dof)}(κ²)` (paper), `F_{χ²(2N_p)}(κ²)` (positions),
-/// `1 − rows N_p Φ̄(κ)` (bonferroni, risk allocation), `Φ(κ)` (individual).
+/// Computes `P_k`, the level whose back-off is `κ_k` (the inverse of
+/// [`kappa`] in `P`), clamped to `[0, 1]`: `F_{χ²(dof)}(κ²)` (paper),
+/// `F_{χ²(2N_p)}(κ²)` (positions), `1 − rows N_p Φ̄(κ)` (bonferroni, risk
+/// allocation), `Φ(κ)` (individual).
 #[must_use]
 pub fn confidence(policy: Tightening, kappa: f64, N_p: usize, dof: usize, rows: usize) -> f64 {
-    let k = kappa.max(0.0);
-    let chi = |dof: usize| {
-        ChiSquared::new(dof as f64)
-            .map(|d| d.cdf(k * k))
-            .unwrap_or(0.0)
-    };
-    let p = match policy {
-        Tightening::Paper => chi(dof),
-        Tightening::Positions => chi(2 * N_p),
-        Tightening::Bonferroni | Tightening::RiskAllocation => {
-            1.0 - (rows * N_p) as f64 * upper_tail(k)
-        }
-        Tightening::Individual => 1.0 - upper_tail(k),
-    };
-    p.clamp(0.0, 1.0)
+    policy.rule().confidence(N_p, dof, kappa, rows)
 }
 
 /// Per horizon step `l = 1 … N_p`, the references of the agents whose
 /// bisector bounds an agent's cell of the plans at `k + l`.
 pub type PlanNeighbours = Vec<Vec<[f64; 2]>>;
 
-/// One row of a horizon step of the safeguard's problem: the mean of the
-/// true position `p̄` must satisfy `hᵀ p̄ ≤ θ − fixed − λ κ σ`.
+/// One row of a horizon step: the mean true position `p̄` must satisfy
+/// `hᵀ p̄ ≤ θ − fixed − λ κ σ`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SafeRow {
     /// The unit normal `h`.
     pub h: [f64; 2],
-    /// The untightened right-hand side `θ` (a facet of `W`, or the bisector
-    /// of two references).
+    /// The untightened right-hand side `θ` (a facet of `W`, or a bisector).
     pub theta: f64,
-    /// The back-off that does not scale with `λ`: the safety radius `r` on
-    /// a bisector, 0 on a facet of `W`.
+    /// The unscaled back-off: `r` on a bisector, 0 on a facet of `W`.
     pub fixed: f64,
-    /// The standard deviation the back-off `λ κ σ` scales: `√(hᵀ P̄ h)` on
-    /// a facet of `W`, `σ̄` on a bisector.
+    /// `σ` of `λ κ σ`: `√(hᵀ P̄ h)` on a facet of `W`, `σ̄` on a bisector.
     pub sigma: f64,
 }
 
-/// The rows of one horizon step: `W`'s facets `(h_j, θ_j)` (unit normals),
-/// then one bisector per neighbour reference `b` of the agent's own
-/// reference `a` (normal `(b − a)/|b − a|`, through `(a + b)/2`), leaving
-/// out a neighbour at `a` itself (returned in the count).
+/// Builds the rows of one horizon step: `W`'s facets `(h_j, θ_j)` (unit
+/// normals), then per neighbour reference `b` the bisector with the own
+/// reference `a` (normal `(b − a)/|b − a|`, through `(a + b)/2`); a
+/// neighbour at `a` is left out and counted.
 #[must_use]
 pub fn step_rows(
     model: &SafeguardModel,
@@ -418,11 +366,9 @@ pub fn step_rows(
     (rows, coincident)
 }
 
-/// The agents whose references bound agent `i`'s cell at one horizon step,
-/// for every agent: every other agent for fleets of at most
-/// [`ALL_PAIRS_MAX`] agents, else the Delaunay neighbours of the references
-/// (every other agent again if the triangulation refuses them, e.g. two
-/// references at one point).
+/// Lists, per agent, the agents whose references bound its cell at one
+/// horizon step: all others up to [`ALL_PAIRS_MAX`] agents, else the
+/// Delaunay neighbours (all others if the triangulation fails).
 #[must_use]
 pub fn reference_neighbours(points: &[[f64; 2]]) -> Vec<Vec<usize>> {
     let n = points.len();
@@ -437,11 +383,9 @@ pub fn reference_neighbours(points: &[[f64; 2]]) -> Vec<Vec<usize>> {
     crate::eq06_voronoi_cell::delaunay_neighbours(points).unwrap_or_else(|_| all())
 }
 
-/// For every agent, per horizon step, the references of the agents whose
-/// bisector bounds its cell of the plans ([`reference_neighbours`] of each
-/// step's references): `refs[i]` is agent `i`'s reference, `N_p` points
-/// each (a shorter one is held at its last point; an empty one at
-/// `fill(i)`).
+/// Lists, per agent and horizon step, the neighbour references bounding its
+/// cell of the plans ([`reference_neighbours`] per step); `refs[i]` has
+/// `N_p` points (a shorter one is held at its last point).
 #[must_use]
 pub fn plan_neighbours(refs: &[Vec<[f64; 2]>], N_p: usize) -> Vec<PlanNeighbours> {
     let at = |r: &Vec<[f64; 2]>, l: usize| r.get(l).or(r.last()).copied().unwrap_or([0.0, 0.0]);
@@ -460,9 +404,8 @@ pub fn plan_neighbours(refs: &[Vec<[f64; 2]>], N_p: usize) -> Vec<PlanNeighbours
         .collect()
 }
 
-/// The largest fleet whose cells of the plans take every other agent's
-/// bisector ([`reference_neighbours`]); above it, the Delaunay neighbours
-/// only, which bound the same cells.
+/// The largest fleet whose cells take every other agent's bisector; above
+/// it the Delaunay neighbours only, which bound the same cells.
 pub const ALL_PAIRS_MAX: usize = 32;
 
 #[cfg(test)]

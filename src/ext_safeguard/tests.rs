@@ -7,7 +7,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
 use super::*;
-use crate::paper::PositionSetup;
+use crate::setup::PositionSetup;
 use crate::CcmpcSettings;
 
 fn paper_controller() -> crate::Ccmpc {
@@ -21,11 +21,9 @@ fn normal(rng: &mut ChaCha8Rng, n: usize) -> DVector<f64> {
     DVector::from_fn(n, |_, _| StandardNormal.sample(rng))
 }
 
-/// Every nominal input `V = S z + N w` brings the non-position states of
-/// `z(k + N_p)` to rest, whatever `z` and `w`; `N` has full column rank
-/// (the identity on the free inputs: its smallest singular value is at
-/// least 1) and only `n − 2 = 2` dense rows; the reduced Hessian is
-/// `Nᵀ P N`.
+/// Every `V = S z + N w` brings the non-position states of `z(k + N_p)` to
+/// rest; `N` has full column rank (smallest singular value ≥ 1) and only
+/// `n − 2 = 2` dense rows; the reduced Hessian is `Nᵀ P N`.
 #[test]
 fn the_terminal_elimination_brings_every_plan_to_rest() {
     let ctrl = paper_controller();
@@ -75,9 +73,8 @@ fn the_terminal_elimination_brings_every_plan_to_rest() {
     );
 }
 
-/// `K` is the LQR gain: the Riccati difference equation iterated backwards
-/// from `P = Q` (an independent algorithm) converges to the `K` of the
-/// doubling; and `A + B K` is stable.
+/// `K` is the LQR gain (the backward Riccati recursion from `P = Q`
+/// converges to it) and `A + B K` is stable.
 #[test]
 fn K_is_the_limit_of_the_riccati_recursion() {
     let ctrl = paper_controller();
@@ -102,9 +99,8 @@ fn K_is_the_limit_of_the_riccati_recursion() {
     assert!(rho < 1.0, "{rho}");
 }
 
-/// The stationary covariance is the limit of the covariance recursion of
-/// `ζ = (e, ε)` from `blkdiag(0, Σ_ε(0))`, which stays below it at every
-/// step (the monotonicity the back-off rests on).
+/// The stationary covariance is the limit of the recursion of `ζ = (e, ε)`
+/// from `blkdiag(0, Σ_ε(0))`, which stays below it at every step.
 #[test]
 fn the_deviation_covariance_is_bounded_by_its_limit_at_every_step() {
     let ctrl = paper_controller();
@@ -138,14 +134,13 @@ fn the_deviation_covariance_is_bounded_by_its_limit_at_every_step() {
     assert_relative_eq!(S, sg.Sigma, epsilon = 1e-12);
 }
 
-/// The deviation of the true position from the nominal one, simulated on
-/// the linear model with the controller's observer and `u = v + K (x̂ − z)`
-/// for arbitrary `v` (the decisions do not change it), has the covariance
-/// `P̄` of the safeguard (Monte Carlo, 4000 runs of 60 steps; the sample
-/// variance of a Gaussian has a relative standard error `√(2/4000) = 2.2 %`,
-/// so 10 % is above four of them).
+/// The true position's deviation from the nominal one, simulated on the
+/// linear model with `u = v + K (x̂ − z)` for arbitrary `v`, has the
+/// covariance `P̄` to 10 % (Monte Carlo, 4000 runs of 60 steps).
 #[test]
 fn the_simulated_deviation_has_the_covariance_of_the_model() {
+    // The sample variance of a Gaussian has a relative standard error
+    // `√(2/4000) = 2.2 %`, so 10 % is above four of them.
     let ctrl = paper_controller();
     let sg = ctrl.safeguard_model().unwrap().clone();
     let plant = ctrl.plant();
@@ -285,8 +280,8 @@ fn the_safeguard_refuses_what_it_does_not_support() {
     assert_eq!(Safeguard::Recursive.to_string(), "recursive");
 }
 
-/// The controller of §4.4 under `disturbance = "estimated"` with the
-/// safeguard: the augmented plant `[x, v_x, y, v_y, d_x, d_y]`.
+/// The §4.4 controller under `estimated` with the safeguard (augmented
+/// plant `[x, v_x, y, v_y, d_x, d_y]`).
 fn estimated_controller() -> crate::Ccmpc<crate::SelectedBackend> {
     let mut s = crate::experiment::Scenario::default();
     s.controller.disturbance = crate::ext_offset_free::DisturbancePolicy::Estimated;
@@ -295,10 +290,9 @@ fn estimated_controller() -> crate::Ccmpc<crate::SelectedBackend> {
 }
 
 /// Under `estimated` the safeguard finds the two disturbance states, puts
-/// no feedback on them (`K` is the LQR gain of the physical block, the
-/// unaugmented controller's), and takes an estimate `d̂` for the mean
-/// `μ_d = Φ⁻¹ [B_d; 0] d̂`, whose `μ_δ` is `B_d d̂` on the physical states
-/// and 0 on `d`.
+/// no feedback on them (`K` is the unaugmented controller's), and takes `d̂`
+/// for `μ_d = Φ⁻¹ [B_d; 0] d̂` (`μ_δ = B_d d̂` on the physical states, 0 on
+/// `d`).
 #[test]
 fn under_estimated_the_feedback_and_the_mean_are_on_the_physical_states() {
     let ctrl = estimated_controller();
@@ -332,14 +326,11 @@ fn under_estimated_the_feedback_and_the_mean_are_on_the_physical_states() {
     assert_eq!(start.z.rows(0, 4), x_hat.rows(0, 4));
 }
 
-/// Under `estimated`, the true position's deviation from the nominal one,
-/// simulated on the linear model (no disturbance, so the estimate's `d̂` is
-/// noise) with the augmented observer and `u = v + K (x̂ − z)` for arbitrary
-/// `v`, has the covariance `P̄` of the safeguard (Monte Carlo as in
-/// `the_simulated_deviation_has_the_covariance_of_the_model`); and the
-/// reduction to `ζ = (e_x, ε)` with `e_d = −ε_d` is exact against the
-/// closed loop's own covariance recursion, to 1e-9 once the walk `Σ_w` of
-/// `d` that only the model has is taken out.
+/// Under `estimated` (no disturbance: `d̂` is noise) the simulated deviation
+/// has the covariance `P̄` as in
+/// `the_simulated_deviation_has_the_covariance_of_the_model`, and the
+/// reduction to `ζ = (e_x, ε)` with `e_d = −ε_d` matches the closed loop's
+/// covariance recursion to 1e-9 once the model-only walk `Σ_w` is removed.
 #[test]
 fn under_estimated_the_simulated_deviation_has_the_covariance_of_the_model() {
     let ctrl = estimated_controller();

@@ -4,25 +4,38 @@
 //! $$ \delta = \frac{1 - P}{s\\,N\_p}, \qquad \kappa = \Phi^{-1}(1 - \delta), \qquad
 //!    b\_{l s + j} = -\kappa \sqrt{h\_j^\top P\_l h\_j} - h\_j^\top m\_l . $$
 //!
-//! **Guarantee: joint over the horizon.** Row `l s + j` is violated when
-//! the Gaussian `h_jᵀ Z_l ∼ N(h_jᵀ m_l, h_jᵀ P_l h_j)` exceeds its mean by
-//! more than `κ` standard deviations, with probability exactly
-//! `1 − Φ(κ) = δ`. By Boole's inequality the probability that any of the
-//! `s N_p` rows is violated is at most `s N_p δ = 1 − P`, whatever the
-//! correlation between rows (Blackmore & Ono, "Convex chance constrained
-//! predictive control without sampling", AIAA GNC 2009, §III; the union
-//! bound of Ono & Williams, AAAI 2008). It depends on the number of cell
-//! rows `s`, so the controller keeps `κ` for the last `s` it saw
-//! ([`KappaCache`]). With §4's quadrant cells (`s = 4`, `N_p = 10`,
-//! `P = 0.999`): `δ = 2.5e-5`, `κ = 4.0556`.
-//!
-//! **Cost.** `O(s N_p)` ([`RowMoments::bound_uniform`]), one quantile per
-//! change of `s`.
+//! **Guarantee: joint over the horizon.** Row `l s + j`,
+//! `h_jᵀ Z_l ∼ N(h_jᵀ m_l, h_jᵀ P_l h_j)`, is violated with probability
+//! exactly `1 − Φ(κ) = δ`, so by Boole's inequality some row is
+//! violated with probability at most `s N_p δ = 1 − P`, whatever the
+//! correlation (Blackmore & Ono, "Convex chance constrained predictive
+//! control without sampling", AIAA GNC 2009, §III; Ono & Williams, AAAI
+//! 2008). §4 (`s = 4`, `N_p = 10`, `P = 0.999`): `δ = 2.5e-5`,
+//! `κ = 4.0556`.
 
 use nalgebra::DVector;
 
-use super::{upper_quantile, RowMoments, TighteningError};
+use super::{upper_quantile, upper_tail, Level, RowMoments, TighteningError, TighteningRule};
 use crate::eq13_chi_squared::alpha;
+
+/// The rule of [`super::Tightening::Bonferroni`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Bonferroni;
+
+impl TighteningRule for Bonferroni {
+    fn kappa(&self, level: &Level, rows: usize) -> Result<f64, TighteningError> {
+        kappa(level.P, rows, level.N_p)
+    }
+
+    fn confidence(&self, N_p: usize, _dof: usize, kappa: f64, rows: usize) -> f64 {
+        level_of(kappa, rows, N_p)
+    }
+}
+
+/// `1 − rows N_p Φ̄(κ)` in `[0, 1]`: the level of the split with back-off `κ`.
+pub(super) fn level_of(kappa: f64, rows: usize, N_p: usize) -> f64 {
+    (1.0 - (rows * N_p) as f64 * upper_tail(kappa.max(0.0))).clamp(0.0, 1.0)
+}
 
 /// The risk per row, `δ = (1 − P)/(s N_p)`.
 ///
@@ -58,38 +71,12 @@ pub fn kappa(P: f64, s: usize, N_p: usize) -> Result<f64, TighteningError> {
     Ok(upper_quantile(risk_per_row(P, s, N_p)?)?)
 }
 
-/// The bound `b` of the policy for the row statistics `rows`.
+/// Computes the policy's bound `b` for `rows`.
 ///
 /// # Errors
 /// As [`risk_per_row`], with `s`, `N_p` those of `rows`.
 pub fn bound(rows: &RowMoments, P: f64) -> Result<DVector<f64>, TighteningError> {
     Ok(rows.bound_uniform(kappa(P, rows.s, rows.N_p())?))
-}
-
-/// `κ` of the Bonferroni policy for the last number of cell rows `s`: a
-/// controller's cells change their number of facets rarely, so the quantile
-/// is recomputed only when `s` changes.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct KappaCache {
-    last: Option<(usize, f64)>,
-}
-
-impl KappaCache {
-    /// `κ` for `s` rows, horizon `N_p` and level `P` (a controller's `P` and
-    /// `N_p` are fixed; the cache is keyed by `s`).
-    ///
-    /// # Errors
-    /// As [`kappa`].
-    pub fn kappa(&mut self, P: f64, s: usize, N_p: usize) -> Result<f64, TighteningError> {
-        match self.last {
-            Some((cached_s, k)) if cached_s == s => Ok(k),
-            _ => {
-                let k = kappa(P, s, N_p)?;
-                self.last = Some((s, k));
-                Ok(k)
-            }
-        }
-    }
 }
 
 #[cfg(test)]
@@ -109,11 +96,8 @@ mod tests {
     }
 
     #[test]
-    fn the_cache_follows_s_and_invalid_input_is_an_error() {
-        let mut c = KappaCache::default();
-        let k4 = c.kappa(0.999, 4, 10).unwrap();
-        assert_relative_eq!(k4, kappa(0.999, 4, 10).unwrap(), max_relative = 0.0);
-        let k6 = c.kappa(0.999, 6, 10).unwrap();
+    fn more_rows_give_a_larger_kappa_and_invalid_input_is_an_error() {
+        let (k4, k6) = (kappa(0.999, 4, 10).unwrap(), kappa(0.999, 6, 10).unwrap());
         assert!(k6 > k4, "more rows, less risk each, larger κ");
         assert_eq!(
             kappa(0.999, 0, 10).unwrap_err().to_string(),

@@ -3,25 +3,31 @@
 //! $$ \kappa = \Phi^{-1}(P), \qquad
 //!    b\_{l s + j} = -\kappa \sqrt{h\_j^\top P\_l h\_j} - h\_j^\top m\_l . $$
 //!
-//! **Guarantee: per row only.** Each row `l s + j` alone is violated with
-//! probability exactly `1 − P` (its left-hand side is Gaussian, and `κ` is
-//! its `P`-quantile in standard deviations). **The joint event — every row
-//! of the horizon at once — is NOT guaranteed**: with `s N_p` rows the
-//! probability that some row is violated can be up to `s N_p (1 − P)`
-//! (Boole), and on the §4 cells it is well above `1 − P`
-//! (`proofs_tests/tightening.rs` rejects it by Monte Carlo). It is the
-//! least conservative of the policies (§4: `κ = 3.09` at `P = 0.999`):
-//! the standard individual chance constraint, which Blackmore & Ono (AIAA
-//! GNC 2009) contrast with the joint one that [`super::bonferroni`] and
-//! [`super::risk_allocation`] keep.
-//!
-//! **Cost.** `κ` once per controller; the bound `O(s N_p)`
-//! ([`RowMoments::bound_uniform`]).
+//! **Guarantee: per row only.** Each row alone is violated with probability
+//! exactly `1 − P`. **Not joint**: some row may be violated with probability
+//! up to `s N_p (1 − P)` (Boole), well above `1 − P` on the §4 cells
+//! (`proofs_tests/tightening.rs`, Monte Carlo). The least conservative
+//! policy (§4: `κ = 3.09` at `P = 0.999`); Blackmore & Ono (AIAA GNC 2009)
+//! contrast it with the joint constraint.
 
 use nalgebra::DVector;
 
-use super::{upper_quantile, RowMoments, TighteningError};
+use super::{upper_quantile, upper_tail, Level, RowMoments, TighteningError, TighteningRule};
 use crate::eq13_chi_squared::alpha;
+
+/// The rule of [`super::Tightening::Individual`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Individual;
+
+impl TighteningRule for Individual {
+    fn kappa(&self, level: &Level, _rows: usize) -> Result<f64, TighteningError> {
+        kappa(level.P)
+    }
+
+    fn confidence(&self, _N_p: usize, _dof: usize, kappa: f64, _rows: usize) -> f64 {
+        (1.0 - upper_tail(kappa.max(0.0))).clamp(0.0, 1.0)
+    }
+}
 
 /// `κ = Φ⁻¹(P)`.
 ///
@@ -41,7 +47,7 @@ pub fn kappa(P: f64) -> Result<f64, TighteningError> {
     Ok(upper_quantile(1.0 - P)?)
 }
 
-/// The bound `b` of the policy for the row statistics `rows`.
+/// Computes the policy's bound `b` for `rows`.
 ///
 /// # Errors
 /// As [`kappa`].

@@ -1,8 +1,8 @@
 //! Extension beyond the paper: tightening policies for the cell rows (12).
 //!
-//! For row `h_j` of the cell at horizon step `l`, with the 2 × 2 position
-//! covariance `P_l` and the position mean `m_l` of the block route of
-//! [`crate::eq17_closed_form_bound`], every policy tightens the row by
+//! Every policy tightens cell row `h_j` at horizon step `l`, with the 2 × 2
+//! position covariance `P_l` and mean `m_l` of
+//! [`crate::eq17_closed_form_bound`], by
 //!
 //! $$ b\_{l s + j} = -\kappa\_{j,l}\\, \sqrt{h\_j^\top P\_l\\, h\_j} - h\_j^\top m\_l ; $$
 //!
@@ -16,21 +16,15 @@
 //! | `risk_allocation` | `Φ⁻¹(1 − δ_{j,l})`, `Σ δ_{j,l} ≤ 1 − P`, iterated | joint | [`risk_allocation`] |
 //! | `individual` | `Φ⁻¹(P)` | **each row alone, not joint** | [`individual`] |
 //!
-//! "Joint" means: the probability that *any* cell row of the horizon is
-//! violated by the predicted position is at most `1 − P`. With the §4 data
-//! (`s = 4`, `N_p = 10`, `P = 0.999`) the five `κ` are 9.98, 6.73, 4.06,
-//! between 4.06 and about 3.3 on the active rows, and 3.09.
-//!
-//! Every policy costs `O(s N_p)` per step on top of the block route
-//! ([`RowMoments::new`] computes the `s N_p` standard deviations
-//! `√(h_jᵀ P_l h_j)` and means `h_jᵀ m_l` once); the iterative risk
-//! allocation adds a QP solve per iteration. The default, `paper`, is the
-//! computation of (17) unchanged: the controller calls
-//! [`crate::eq17_closed_form_bound::block_bound`] with `α` as before.
-//! `docs/tightening.md` compares the policies on the scenarios of the crate.
+//! "Joint": *any* cell row of the horizon is violated with probability at
+//! most `1 − P`. On the §4 data (`s = 4`, `N_p = 10`, `P = 0.999`) the `κ`
+//! are 9.98, 6.73, 4.06, 4.06 to about 3.3 on active rows, and 3.09. Cost:
+//! `O(s N_p)` per step ([`RowMoments`]), plus a QP per risk-allocation
+//! iteration. Comparison: `docs/tightening.md`.
 
 pub mod bonferroni;
 pub mod individual;
+pub mod paper;
 pub mod positions;
 pub mod risk_allocation;
 
@@ -46,25 +40,23 @@ use crate::linalg::InputError;
 
 pub use risk_allocation::{RiskAllocationReport, RiskAllocationSettings};
 
-/// Extension beyond the paper: which tightening of the cell rows (12) the
-/// controller uses (module docs). `Paper` by default.
+/// Extension beyond the paper: the tightening policy of the cell rows (12);
+/// `Paper` by default.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Tightening {
     /// The paper's ellipsoid over all of `Ξ`, (13)–(17): `κ = √α`, joint.
     #[default]
     Paper,
-    /// The ellipsoid over the `2 N_p` predicted positions only, joint
-    /// ([`positions`]).
+    /// The ellipsoid over the `2 N_p` predicted positions, joint ([`positions`]).
     Positions,
-    /// Boole's inequality with the risk split evenly over the `s N_p` rows,
-    /// joint ([`bonferroni`]).
+    /// Boole's inequality, the risk split evenly over `s N_p` rows, joint
+    /// ([`bonferroni`]).
     Bonferroni,
-    /// Ono & Williams' iterative risk allocation from the Bonferroni split,
-    /// joint ([`risk_allocation`]).
+    /// Ono & Williams' iterative risk allocation, joint ([`risk_allocation`]).
     RiskAllocation,
-    /// `Φ⁻¹(P)` per row: each row alone holds with probability `P`; the
-    /// joint event is **not** guaranteed ([`individual`]).
+    /// `Φ⁻¹(P)`: each row alone holds with probability `P`; **not** joint
+    /// ([`individual`]).
     Individual,
 }
 
@@ -81,12 +73,109 @@ impl Tightening {
         }
     }
 
-    /// Whether the policy bounds the probability that any row of the
-    /// horizon is violated (all but [`Tightening::Individual`]).
+    /// Whether the guarantee is joint (all but [`Tightening::Individual`]).
     #[must_use]
     pub const fn is_joint(self) -> bool {
         !matches!(self, Tightening::Individual)
     }
+
+    /// Returns the policy's [`TighteningRule`].
+    #[must_use]
+    pub fn rule(self) -> &'static dyn TighteningRule {
+        match self {
+            Tightening::Paper => &paper::Paper,
+            Tightening::Positions => &positions::Positions,
+            Tightening::Bonferroni => &bonferroni::Bonferroni,
+            Tightening::RiskAllocation => &risk_allocation::RiskAllocation,
+            Tightening::Individual => &individual::Individual,
+        }
+    }
+}
+
+/// The level data a policy's back-off depends on besides the cell.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Level {
+    /// The probability level `P` of (10d).
+    pub P: f64,
+    /// The horizon `N_p`.
+    pub N_p: usize,
+    /// The degrees of freedom `(n + p) N_p` of (13).
+    pub dof: usize,
+    /// `α = χ²⁻¹_{dof}(P)` of (13).
+    pub alpha: f64,
+}
+
+impl Level {
+    /// Builds the level and computes its `α` (13).
+    ///
+    /// # Errors
+    /// [`TighteningError::Chance`] unless `0 < P < 1` and `dof ≥ 1`.
+    pub fn new(P: f64, N_p: usize, dof: usize) -> Result<Self, TighteningError> {
+        let alpha = crate::eq13_chi_squared::alpha(dof, P)?;
+        Ok(Self { P, N_p, dof, alpha })
+    }
+}
+
+/// A step's tightening: a bound `b` of (12), or the row statistics for
+/// [`risk_allocation::allocate`].
+#[derive(Debug, Clone, PartialEq)]
+pub enum RowBound {
+    /// The bound `b`, one entry per row of (12).
+    Fixed(DVector<f64>),
+    /// The statistics the risk allocation iterates on.
+    Allocated(RowMoments),
+}
+
+/// A tightening policy of the cell rows (12), as the controller and the
+/// safeguard use it.
+pub trait TighteningRule: Sync + std::fmt::Debug {
+    /// The uniform back-off `κ` at `level` for a cell of `rows` rows.
+    ///
+    /// # Errors
+    /// The policy's refusal of `level` or of `rows`.
+    fn kappa(&self, level: &Level, rows: usize) -> Result<f64, TighteningError>;
+
+    /// Returns the level `P` whose back-off is `kappa`: the inverse of
+    /// [`TighteningRule::kappa`] in `P`, clamped to `[0, 1]`.
+    fn confidence(&self, N_p: usize, dof: usize, kappa: f64, rows: usize) -> f64;
+
+    /// Computes the step's bound for this rule's `kappa`; by default
+    /// `b = −κ σ − mean` ([`RowMoments::bound_uniform`]).
+    ///
+    /// # Errors
+    /// [`TighteningError::Input`] for malformed statistics.
+    fn bound(
+        &self,
+        level: &Level,
+        cell: &CellStatistics<'_>,
+        kappa: f64,
+    ) -> Result<RowBound, TighteningError> {
+        let _ = level; // the default rule's back-off is `kappa` alone
+        let rows = RowMoments::new(cell.H_W, cell.covariances, cell.means)?;
+        Ok(RowBound::Fixed(rows.bound_uniform(kappa)))
+    }
+}
+
+/// The data of a step's bound: the cell `H_W` (`s × 2`) and, per horizon
+/// step, `P_l` and `m_l`.
+#[derive(Debug, Clone, Copy)]
+pub struct CellStatistics<'a> {
+    /// The cell's rows `H_W`.
+    pub H_W: &'a DMatrix<f64>,
+    /// `P_l`, `l = 1 … N_p`.
+    pub covariances: &'a [[[f64; 2]; 2]],
+    /// `m_l`, `l = 1 … N_p`.
+    pub means: &'a [[f64; 2]],
+}
+
+/// The level `F_{χ²(dof)}(κ²)` of a χ² back-off `κ`, in `[0, 1]`.
+fn chi_squared_level(dof: usize, kappa: f64) -> f64 {
+    use statrs::distribution::ChiSquared;
+    let k = kappa.max(0.0);
+    ChiSquared::new(dof as f64)
+        .map(|d| d.cdf(k * k))
+        .unwrap_or(0.0)
+        .clamp(0.0, 1.0)
 }
 
 impl std::fmt::Display for Tightening {
@@ -115,14 +204,9 @@ pub enum TighteningError {
     },
 }
 
-/// The upper-tail quantile `Φ⁻¹(1 − δ) = −Φ⁻¹(δ)` of the standard normal
-/// law, accurate for small `δ` (it never forms `1 − δ`).
-///
-/// statrs' `inverse_cdf` at `δ` (an inverse-erfc rational approximation,
-/// within a unit or two in the last place of Wichura's AS 241 on the values
-/// the tests pin). It is not refined by Newton steps as
-/// [`crate::eq13_chi_squared::alpha`] is: statrs' normal `cdf` is less
-/// accurate (about `4e-11` relative at `δ = 10⁻³`) than its inverse.
+/// Computes the upper-tail quantile `Φ⁻¹(1 − δ) = −Φ⁻¹(δ)` of the standard
+/// normal law, accurate for small `δ` (it never forms `1 − δ`): within a unit
+/// or two in the last place of Wichura's AS 241 on the tested values.
 ///
 /// # Errors
 /// [`InputError::OutOfRange`] unless `0 < δ < 1`.
@@ -142,19 +226,21 @@ pub fn upper_quantile(delta: f64) -> Result<f64, InputError> {
             expected: "a risk in (0, 1)".to_owned(),
         });
     }
+    // No Newton refinement (unlike eq13's `alpha`): statrs' normal cdf is
+    // less accurate (about 4e-11 relative at δ = 1e-3) than its inverse.
     Ok(-Normal::standard().inverse_cdf(delta))
 }
 
-/// The upper-tail probability `Φ̄(z) = 1 − Φ(z)` of the standard normal law.
+/// Computes the upper-tail probability `Φ̄(z) = 1 − Φ(z)` of the standard
+/// normal law.
 #[must_use]
 pub fn upper_tail(z: f64) -> f64 {
     Normal::standard().sf(z)
 }
 
-/// The `s N_p` row statistics that every policy shares, in the order of
-/// (12) (row `l s + j` is facet `j` at horizon step `l + 1`): the standard
-/// deviation `σ_{l s + j} = √(h_jᵀ P_l h_j)` and the mean `h_jᵀ m_l` of
-/// the disturbance's effect on the row.
+/// The `s N_p` row statistics every policy shares, in the order of (12)
+/// (row `l s + j`: facet `j` at step `l + 1`): `σ_{l s + j} = √(h_jᵀ P_l h_j)`
+/// and the mean `h_jᵀ m_l`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RowMoments {
     /// `σ_{l s + j}`.
@@ -166,14 +252,13 @@ pub struct RowMoments {
 }
 
 impl RowMoments {
-    /// The row statistics of the cell `H_W` (`s × 2`) for the position
-    /// covariances `P_l` and means `m_l`, one per horizon step, in
-    /// `O(s N_p)`.
+    /// Computes the row statistics of `H_W` (`s × 2`), one `P_l`, `m_l` per
+    /// horizon step.
     ///
     /// # Errors
-    /// [`InputError`] if `H_W` is not `s × 2` and finite, the two slices
-    /// differ in length, or a quadratic form `h_jᵀ P_l h_j` is negative or
-    /// not finite (`Σ_Ξ` not positive semidefinite).
+    /// [`InputError`] if `H_W` is not `s × 2` and finite, the slices differ
+    /// in length, or some `h_jᵀ P_l h_j` is negative or not finite (`Σ_Ξ` not
+    /// positive semidefinite).
     ///
     /// # Example
     /// ```
@@ -222,12 +307,11 @@ impl RowMoments {
         DVector::from_fn(self.len(), |i, _| -kappa * self.sd[i] - self.mean[i])
     }
 
-    /// `b_i = −κ_i σ_i − mean_i`, `κ_i = Φ⁻¹(1 − δ_i)`: each row tightened
-    /// for its own risk `δ_i`.
+    /// `b_i = −κ_i σ_i − mean_i`, `κ_i = Φ⁻¹(1 − δ_i)`: each row at its own
+    /// risk `δ_i`.
     ///
     /// # Errors
-    /// [`InputError`] if `delta` has not one entry per row, or an entry is
-    /// outside `(0, 1)`.
+    /// [`InputError`] unless `delta` has one entry per row, each in `(0, 1)`.
     pub fn bound_for_risks(&self, delta: &DVector<f64>) -> Result<DVector<f64>, InputError> {
         crate::linalg::check_vec_len("delta", delta, self.len())?;
         let mut b = DVector::zeros(self.len());

@@ -4,55 +4,50 @@
 //! $$ \kappa\_i = \Phi^{-1}(1 - \delta\_i), \qquad \sum\_{i=1}^{s N\_p} \delta\_i \le 1 - P,
 //!    \qquad b\_i = -\kappa\_i\\, \sigma\_i - h\_j^\top m\_l \quad (i = l s + j), $$
 //!
-//! with `σ_i = √(h_jᵀ P_l h_j)` ([`RowMoments`]). The risk `δ_i` of each row
-//! is allocated, at every control step, by Ono & Williams' Algorithm 1:
+//! with `σ_i = √(h_jᵀ P_l h_j)` ([`RowMoments`]): from the Bonferroni split
+//! ([`super::bonferroni`]), each inactive row gives up risk and the active
+//! rows share it, re-solving until the cost settles
+//! ([`RiskAllocationSettings`]; Ono & Williams' Algorithm 1, step by step
+//! in `docs/tightening.md#how-risk-allocation-iterates`).
 //!
-//! 1. start from the Bonferroni allocation `δ_i = (1 − P)/(s N_p)`
-//!    ([`super::bonferroni`]) and solve the QP;
-//! 2. at the solution, a row is *active* if its slack is at most
-//!    [`crate::prec::ACTIVE_ROW_SLACK`]; stop if no row or every row is
-//!    active (nothing to move);
-//! 3. take risk from each inactive row: `δ_i ← λ δ_i + (1 − λ) p_i`, with
-//!    `p_i = Φ̄(κ_i + slack_i/σ_i)` its violation probability at the current
-//!    solution (`p_i < δ_i`: the row holds with room to spare);
-//! 4. give the freed risk `1 − P − Σ_i δ_i` to the active rows, in equal
-//!    shares (Algorithm 1, line 11), re-solve, and repeat from 2 until the
-//!    cost changes by at most `cost_tolerance · max(1, |J|)` or
-//!    `max_iterations` QPs have been solved ([`RiskAllocationSettings`]).
-//!
-//! **Guarantee: joint over the horizon.** Every allocation sums to at most
-//! `1 − P` (checked in code, before each solve; [`RiskAllocationReport`]
-//! records the allocation used), and row `i` tightened by `κ_i` is violated
-//! with probability exactly `δ_i`, so by Boole's inequality (as for
-//! [`super::bonferroni`]) the probability that any row of the horizon is
-//! violated is at most `1 − P`. The allocation is a function of the data
-//! known at step `k` (estimate, cell, moments), not of the future noise, so
-//! the bound applies to the plan it returns.
-//!
-//! **Which iterate is returned.** The plan of the last re-solve that was
-//! solved and at which every active row has at least the Bonferroni risk
-//! (`δ_i ≥ (1 − P)/(s N_p)`, so no active row is tightened more than by
-//! [`super::bonferroni`]); the first iterate is the Bonferroni solve
-//! itself, so the step is never worse than that policy. If a re-solve is
-//! infeasible or fails, the last accepted allocation's plan is kept (the
-//! previous solution stays feasible in exact arithmetic — the inactive rows
-//! were loosened only up to their slack — so this guards rounding and
-//! solver failures). If the first, Bonferroni, solve is infeasible, the
-//! step is infeasible.
-//!
-//! **Why IRA and not the convex program.** Since `Φ⁻¹(1 − δ)` is convex for
-//! `δ ≤ ½`, choosing `U` and `δ` together is a convex program (Blackmore &
-//! Ono, AIAA GNC 2009), but not a QP: it needs a conic or general convex
-//! solver at every control step. IRA keeps the problem (10) a QP and
-//! re-solves it with the crate's back ends (clarabel, the warm-started dual
-//! active set), costs `O(s N_p)` per iteration on top of the solve, and
-//! bounds the work by `max_iterations`. It is suboptimal in general
-//! (Ono & Williams, §5), which costs optimality, not the guarantee.
+//! **Guarantee: joint over the horizon**: every allocation sums to at most
+//! `1 − P` and row `i` is violated with probability exactly `δ_i` (Boole's
+//! inequality); the returned iterate ([`RiskAllocationReport`]) is never
+//! worse than the Bonferroni solve. It costs optimality, not the guarantee.
 
 use nalgebra::DVector;
 use serde::{Deserialize, Serialize};
 
-use super::{bonferroni, upper_quantile, upper_tail, RowMoments, TighteningError};
+use super::{
+    bonferroni, upper_quantile, upper_tail, CellStatistics, Level, RowBound, RowMoments,
+    TighteningError, TighteningRule,
+};
+
+/// The rule of [`super::Tightening::RiskAllocation`]: the bound is iterated
+/// by [`allocate`]; the uniform back-off (kept by the safeguard) is the
+/// Bonferroni split.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct RiskAllocation;
+
+impl TighteningRule for RiskAllocation {
+    fn kappa(&self, level: &Level, rows: usize) -> Result<f64, TighteningError> {
+        bonferroni::kappa(level.P, rows, level.N_p)
+    }
+
+    fn confidence(&self, N_p: usize, _dof: usize, kappa: f64, rows: usize) -> f64 {
+        bonferroni::level_of(kappa, rows, N_p)
+    }
+
+    fn bound(
+        &self,
+        _level: &Level,
+        cell: &CellStatistics<'_>,
+        _kappa: f64,
+    ) -> Result<RowBound, TighteningError> {
+        let rows = RowMoments::new(cell.H_W, cell.covariances, cell.means)?;
+        Ok(RowBound::Allocated(rows))
+    }
+}
 use crate::linalg::InputError;
 use crate::prec::ACTIVE_ROW_SLACK;
 
@@ -63,9 +58,7 @@ pub struct RiskAllocationSettings {
     /// Most QP solves per control step, the Bonferroni solve included
     /// (default 8; 1 is the Bonferroni policy).
     pub max_iterations: u32,
-    /// The weight `λ ∈ [0, 1)` of the current risk when an inactive row
-    /// gives risk up, `δ ← λ δ + (1 − λ) p` (default 0.5; 0 gives up all
-    /// but the row's violation probability at once).
+    /// The weight `λ ∈ [0, 1)` in `δ ← λ δ + (1 − λ) p` (default 0.5).
     pub lambda: f64,
     /// Stop when the cost changes by at most `cost_tolerance · max(1, |J|)`
     /// (default `1e-6`).
@@ -90,8 +83,7 @@ impl RiskAllocationSettings {
         self
     }
 
-    /// Checks `max_iterations ≥ 1`, `0 ≤ λ < 1`, `cost_tolerance ≥ 0`
-    /// finite.
+    /// Checks `max_iterations ≥ 1`, `0 ≤ λ < 1`, finite `cost_tolerance ≥ 0`.
     ///
     /// # Errors
     /// [`InputError::OutOfRange`] naming the setting.
@@ -149,12 +141,12 @@ pub enum AllocationStop {
 /// What the iterative risk allocation did in one step.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RiskAllocationReport {
-    /// The risk `δ_i` of each row (`s N_p`, the order of (12)) in the
-    /// allocation whose plan is returned; `Σ δ_i ≤ budget`.
+    /// The risk `δ_i` of each row (order of (12)) of the returned plan;
+    /// `Σ δ_i ≤ budget`.
     pub delta: DVector<f64>,
     /// The budget `1 − P`.
     pub budget: f64,
-    /// The Bonferroni risk per row, `(1 − P)/(s N_p)`, the start.
+    /// The Bonferroni risk per row, `(1 − P)/(s N_p)`.
     pub bonferroni_delta: f64,
     /// QP solves made, the Bonferroni solve included (`≤ max_iterations`).
     pub iterations: u32,
@@ -179,8 +171,7 @@ pub struct Trial<T> {
     pub solved: bool,
     /// Its optimal cost (ignored when not solved).
     pub cost: f64,
-    /// The slack `h_i − G_i U*` of each cell row (`s N_p`) at the solution
-    /// (ignored when not solved).
+    /// The slack `h_i − G_i U*` of each cell row (ignored when not solved).
     pub slack: DVector<f64>,
     /// The caller's solution, handed back for the accepted trial.
     pub payload: T,
@@ -196,8 +187,7 @@ pub struct Allocated<T> {
     /// What the allocation did.
     pub report: RiskAllocationReport,
     /// Whether the accepted trial was the last `solve` call; if not, the
-    /// caller's QP holds the rows of a rejected trial and must be rewritten
-    /// with [`Allocated::b`].
+    /// caller's QP must be rewritten with [`Allocated::b`].
     pub is_last_trial: bool,
 }
 
@@ -205,9 +195,8 @@ fn active(slack: &DVector<f64>) -> Vec<bool> {
     slack.iter().map(|&v| v <= ACTIVE_ROW_SLACK).collect()
 }
 
-/// Runs the iterative risk allocation (module docs) for the rows `rows` at
-/// level `P`, calling `solve(b)` to solve the QP with the cell rows
-/// tightened by `b`.
+/// Runs the iterative risk allocation (module docs), `solve(b)` solving the
+/// QP with the cell rows tightened by `b`.
 ///
 /// # Errors
 /// [`TighteningError`] (through `E`) for invalid settings, `P ∉ (0, 1)`, no

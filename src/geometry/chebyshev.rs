@@ -1,19 +1,16 @@
-//! §2.2: the Chebyshev centre of a Voronoi cell, the target of each agent,
-//! by linear programming, made unique.
+//! §2.2: the Chebyshev centre of a Voronoi cell (each agent's target), by
+//! LP, made unique.
 //!
 //! $$ (c^\star, r^\star) \in \arg\max\_{c \in \mathbb{R}^2,\ r \ge 0} \\; r
 //!    \quad \text{s.t.} \quad h\_j^\top c + r \\|h\_j\\|\_2 \le \theta\_j,
 //!    \quad j = 1, \dots, s $$
 //!
-//! The maximiser `c*` is not always unique (`docs/errata.md#e13`): in a
-//! rectangle longer than it is wide, every point of a segment is the centre of a
-//! largest disc, and an LP solver returns some point of it that depends on
-//! the solver. [`chebyshev_centre`] therefore returns the **midpoint of the
-//! optimal set**
+//! The maximiser `c*` need not be unique (`docs/errata.md#e13`), so
+//! [`chebyshev_centre`] returns the **midpoint of the optimal set**
 //!
 //! $$ C^\star = \\{ c \mid h\_j^\top c + r^\star \\|h\_j\\|\_2 \le \theta\_j \ \forall j \\}, $$
 //!
-//! which is a point or a segment (it has no interior, else `r*` could grow).
+//! a point or a segment.
 
 use nalgebra::{DMatrix, DVector};
 
@@ -32,23 +29,22 @@ use crate::qp::{ClarabelBackend, DenseQp, QpBackend, QpError, QpStatus};
 /// The Chebyshev centre and radius of a polygon, with the LP's outcome.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ChebyshevCentre {
-    /// The centre: the midpoint of the optimal set when `status` is
-    /// [`QpStatus::Solved`], otherwise the LP's last iterate.
+    /// The midpoint of `C*` when solved, otherwise the LP's iterate.
     pub centre: [f64; 2],
-    /// The radius `min_j (θ_j − h_jᵀ c)/‖h_j‖` of the largest disc centred
-    /// at `centre` (when solved, the optimum `r*` to about
-    /// [`CHEBYSHEV_BRACKET_REL`] · scale), otherwise the LP's iterate.
+    /// The radius `min_j (θ_j − h_jᵀ c)/‖h_j‖` of the largest disc about
+    /// `centre` (`r*` to about [`CHEBYSHEV_BRACKET_REL`] · scale), or the
+    /// LP's iterate when not solved.
     pub radius: f64,
-    /// The LP's outcome, mapped from clarabel. Only
-    /// [`QpStatus::Solved`] makes `centre` and `radius` the optimum.
+    /// The LP's outcome; only [`QpStatus::Solved`] makes `centre` and
+    /// `radius` the optimum.
     pub status: QpStatus,
-    /// The endpoints of the optimal set `C*` (equal up to rounding when the
-    /// centre is unique); `centre` is their midpoint. When not solved, both
-    /// are the LP's iterate.
+    /// The endpoints of `C*` (equal up to rounding when the centre is
+    /// unique); both the LP's iterate when not solved.
     pub optimal_set: [[f64; 2]; 2],
-    /// The centre clarabel returned (some point of `C*`).
+    /// The LP's own centre, some point of `C*` (clarabel's, or the
+    /// enumeration's vertex for [`chebyshev_centre_fast`]).
     pub lp_centre: [f64; 2],
-    /// The radius clarabel returned.
+    /// The LP's own radius.
     pub lp_radius: f64,
     /// Rows `j` whose facet touches the disc:
     /// `θ_j/‖h_j‖ − n_jᵀ c − r ≤` [`CHEBYSHEV_TOUCH_REL`] · scale. Empty
@@ -56,46 +52,26 @@ pub struct ChebyshevCentre {
     pub touching: Vec<usize>,
 }
 
-/// The Chebyshev centre of `{x : H_W x ≤ θ}`: the centre of the largest disc
-/// inside the polygon, and its radius.
+/// Computes the Chebyshev centre of `{x : H_W x ≤ θ}`: the centre of the
+/// largest disc inside the polygon, and its radius.
 ///
-/// Implements the LP of §2.2 (`docs/errata.md#c8`):
-/// `max r` s.t. `h_jᵀ c + r ‖h_j‖₂ ≤ θ_j` for every row `j`, `r ≥ 0`,
-/// solved by clarabel through [`ClarabelBackend`] with `P = 0`, each row
-/// and its `θ_j` scaled by an exact power of two to a norm within `√2` of
-/// one (a no-op for unit rows, see the source of `equilibration`), and, for
-/// a polygon farther than [`GEOM_OFFSET_REL`] diagonals from the origin,
-/// posed about the centre of its bounding box; the status
-/// is mapped to [`QpStatus`] and returned, never hidden.
-///
-/// **Which centre.** When the LP is solved, the returned centre is the
-/// midpoint of the optimal set `C*`, computed without trusting the solver's
-/// point: the radius is bracketed by bisection on the emptiness of the inner
-/// parallel set `{c : n_jᵀ c ≤ θ_j/‖h_j‖ − r}` (each test an exact `O(s²)`
-/// line-interval computation), starting from the LP radius ±
-/// [`CHEBYSHEV_LP_BRACKET_REL`] · scale, down to a bracket of
-/// [`CHEBYSHEV_BRACKET_REL`] · scale; the inner set at the lower end is a
-/// sliver around `C*` and its two farthest vertices are the endpoints of
-/// `C*`. So a segment of centres gives its midpoint, a unique centre gives
-/// itself, and the answer does not depend on which optimal point the solver
-/// found. `scale` is the bounding-box diagonal of the polygon.
-///
-/// If the LP is not [`QpStatus::Solved`] (an empty polygon gives
-/// [`QpStatus::Infeasible`], a region holding arbitrarily large discs
-/// (a half-plane) [`QpStatus::Unbounded`], a numerical failure its own status), the LP's
-/// iterate is returned with that status and no refinement.
+/// Solves the LP of §2.2 (`docs/errata.md#c8`), `max r` s.t.
+/// `h_jᵀ c + r ‖h_j‖₂ ≤ θ_j` for every row `j`, `r ≥ 0`, by clarabel
+/// ([`ClarabelBackend`]). When [`QpStatus::Solved`], the centre is the
+/// midpoint of the optimal set `C*` whichever point clarabel found, the radius
+/// bracketed to [`CHEBYSHEV_BRACKET_REL`] · scale (the bounding-box
+/// diagonal). Otherwise the LP's iterate is returned with its status, never
+/// hidden (an empty polygon gives [`QpStatus::Infeasible`], a half-plane
+/// [`QpStatus::Unbounded`]).
 ///
 /// # Errors
-/// [`GeometryError::Input`] for a wrong shape or a non-finite entry,
-/// [`GeometryError::ZeroRow`] for a zero row of `H_W`,
-/// [`InputError::OutOfRange`] for a row farther than [`GEOM_MAX_COORD`]
-/// from the origin (where clarabel and [`chebyshev_centre_fast`] were
-/// measured to disagree), [`GeometryError::Lp`]
-/// if clarabel refuses the problem;
-/// when solved, [`GeometryError::Unbounded`] if the optimal set is
-/// unbounded (an infinite strip), [`GeometryError::ZeroArea`] if the
-/// optimal radius is zero (a degenerate polygon), [`GeometryError::Empty`]
-/// if the polygon is found empty in spite of the solver's claim.
+/// [`GeometryError::Input`]: a wrong shape, a non-finite entry, or
+/// ([`InputError::OutOfRange`]) a row beyond [`GEOM_MAX_COORD`] from the
+/// origin (where the two routes were measured to disagree);
+/// [`GeometryError::ZeroRow`]; [`GeometryError::Lp`] if clarabel refuses the
+/// problem; when solved, [`GeometryError::Unbounded`] (an infinite strip),
+/// [`GeometryError::ZeroArea`] (zero optimal radius),
+/// [`GeometryError::Empty`] (found empty despite the solver).
 ///
 /// # Example
 /// ```
@@ -127,6 +103,8 @@ pub fn chebyshev_centre(
     check_finite("H_W", H_W)?;
     check_finite_vec("theta", theta)?;
     let (normals, offsets) = unit_rows(H_W, theta)?;
+    // A polygon farther than GEOM_OFFSET_REL diagonals from the origin is
+    // posed about the centre of its bounding box.
     let frame = lp_frame(&normals, &offsets)?;
     let p0 = frame.unwrap_or([0.0, 0.0]);
 
@@ -135,6 +113,7 @@ pub fn chebyshev_centre(
     let mut G = DMatrix::zeros(s + 1, 3);
     let mut h = DVector::zeros(s + 1);
     for j in 0..s {
+        // Row and θ_j scaled by an exact power of two (a no-op for unit rows).
         let f = equilibration(H_W[(j, 0)].hypot(H_W[(j, 1)]));
         let (hx, hy) = (H_W[(j, 0)] * f.0 * f.1, H_W[(j, 1)] * f.0 * f.1);
         G[(j, 0)] = hx;
@@ -170,38 +149,28 @@ pub fn chebyshev_centre(
     if sol.status != QpStatus::Solved {
         return Ok(out);
     }
+    // C*'s midpoint by bisection from lp_radius ± CHEBYSHEV_LP_BRACKET_REL · scale.
     refine(&normals, &offsets, &[CHEBYSHEV_LP_BRACKET_REL], &mut out)?;
     Ok(out)
 }
 
-/// The exact scale factor `2^{−e} = f.0 · f.1` of a row of norm `len > 0`
-/// for the LP of [`chebyshev_centre`], `e = round(log₂ len)`, so that the
-/// scaled row has a norm in `[2^{−1/2}, 2^{1/2}]`.
-///
-/// clarabel's tolerances are absolute, so rows of very different norms
-/// (measured: norms spread over a factor 20 with coordinates near 10⁵)
-/// made it stop short (almost solved, insufficient progress) where the
-/// exact route of [`chebyshev_centre_fast`] solves. A power of two scales
-/// without rounding, and `e = 0` for every row within a factor `√2` of
-/// unit length: the rows of every [`super::ConvexPolygon`] (unit normals),
-/// so the LP the crate poses for its polygons, the paper's run included,
-/// is bit for bit the unscaled one. Two factors keep each power of two in
-/// the range of `f64` for any positive finite `len`.
+/// The exact factor `2^{−e} = f.0 · f.1`, `e = round(log₂ len)`, bringing a
+/// norm `len > 0` into `[2^{−1/2}, 2^{1/2}]`.
 fn equilibration(len: f64) -> (f64, f64) {
+    // clarabel's tolerances are absolute: rows of very different norms made
+    // it stop short (docs/robustness.md#library-calls). A power of two
+    // scales without rounding, and e = 0 for unit rows, so the LP of every
+    // ConvexPolygon is bit for bit the unscaled one. Two factors keep each
+    // power of two in f64's range.
     // |log₂ len| ≤ 1075 for positive finite len: the cast is exact.
     #[allow(clippy::cast_possible_truncation)]
     let e = len.log2().round() as i32;
     (2f64.powi(-(e / 2)), 2f64.powi(-(e - e / 2)))
 }
 
-/// Refuses a row at distance `|θ_j| / ‖h_j‖₂` from the origin beyond
-/// [`GEOM_MAX_COORD`] (where the clarabel route was measured to stop short
-/// of the exact one), and returns the frame the clarabel LP is posed in:
-/// `None` (the data as given) for a polygon within [`GEOM_OFFSET_REL`]
-/// times its bounding-box diagonal of the origin, every polygon of the
-/// crate's own regions and cells in practice; otherwise the centre `p₀` of
-/// its bounding box, the LP then being posed in `x − p₀`. An empty or
-/// unbounded set has no size and is posed as given.
+/// Refuses a row beyond [`GEOM_MAX_COORD`]; returns the LP's frame: the
+/// bounding-box centre `p₀` for a bounded polygon farther than
+/// [`GEOM_OFFSET_REL`] diagonals from the origin, else `None`.
 fn lp_frame(normals: &[[f64; 2]], offsets: &[f64]) -> Result<Option<[f64; 2]>, InputError> {
     let Some((j, far)) = offsets
         .iter()
@@ -230,35 +199,24 @@ fn lp_frame(normals: &[[f64; 2]], offsets: &[f64]) -> Result<Option<[f64; 2]>, I
     Ok(None)
 }
 
-/// Largest number of rows for which [`chebyshev_centre_fast`] enumerates
-/// facet triples (`O(s⁴)`); above it the clarabel route is used.
+/// The largest row count for which [`chebyshev_centre_fast`] enumerates
+/// (`O(s⁴)`); above, it uses clarabel.
 pub const FAST_ROUTE_MAX_ROWS: usize = 24;
 
-/// The Chebyshev centre of `{x : H_W x ≤ θ}` as [`chebyshev_centre`] defines
-/// it (the midpoint of the optimal set), with the LP solved exactly by
-/// enumerating facet triples instead of by clarabel.
+/// Computes the same Chebyshev centre as [`chebyshev_centre`] (the midpoint
+/// of `C*`), the LP solved exactly by enumerating facet triples.
 ///
-/// The LP `max r` s.t. `n_jᵀ c + r ≤ o_j` (unit normals `n_j`, offsets
-/// `o_j = θ_j/‖h_j‖`) over a bounded polygon of positive area is a bounded
-/// three-variable LP whose optimum has `r* > 0`, so `r ≥ 0` is inactive there
-/// and an optimal vertex is the solution of three active facet rows:
+/// Over a bounded polygon of positive area `r* > 0`, so an optimal vertex
+/// solves three active rows (unit normals `n_j`, `o_j = θ_j/‖h_j‖`):
 ///
 /// $$ r^\star = \max \\{\\, r : n_k^\top c + r = o_k \\ (k = a, b, c),
 ///    \\ n_j^\top c + r \le o_j \\ \forall j \\,\\} $$
 ///
-/// over the triples `a < b < c` with an invertible system (`O(s⁴)` in all).
-/// That radius replaces clarabel's in the same refinement, so the centre
-/// is defined exactly as in [`chebyshev_centre`]; being exact to rounding,
-/// it starts the bisection from a bracket of the final width
-/// ([`CHEBYSHEV_VERTEX_BRACKET_REL`] on either side, widened to
-/// [`CHEBYSHEV_LP_BRACKET_REL`], then to `[0, scale]`, where that does not
-/// bracket), so that a centre costs 4 emptiness tests instead of about
-/// 29. Whenever the enumeration
-/// cannot decide (a polygon that is empty, unbounded, of zero area, with
-/// more than [`FAST_ROUTE_MAX_ROWS`] rows, or no feasible triple), the
-/// clarabel route is called instead, so the outcome and the statuses are
-/// those of [`chebyshev_centre`]. `lp_centre`, `lp_radius` hold the optimal
-/// vertex of the enumeration.
+/// over the triples `a < b < c` with an invertible system (`O(s⁴)`), then
+/// refined as clarabel's (`docs/performance.md#centre-route`). Where it
+/// cannot decide (an empty, unbounded or zero-area polygon, over
+/// [`FAST_ROUTE_MAX_ROWS`] rows, no feasible triple) it calls
+/// [`chebyshev_centre`]. `lp_centre`, `lp_radius` are the vertex.
 ///
 /// # Errors
 /// As [`chebyshev_centre`].
@@ -312,7 +270,8 @@ pub fn chebyshev_centre_fast(
         touching: Vec::new(),
     };
     // The vertex's radius is exact to a few `ε · scale`: a bracket of the
-    // final width around it needs no bisection; clarabel's margin, then
+    // final width (CHEBYSHEV_VERTEX_BRACKET_REL) around it needs no
+    // bisection (4 emptiness tests, not about 29); clarabel's margin, then
     // `[0, scale]`, if it does not bracket.
     refine(
         &normals,
@@ -323,10 +282,8 @@ pub fn chebyshev_centre_fast(
     Ok(out)
 }
 
-/// The vertex of largest radius of the LP of [`chebyshev_centre_fast`]:
-/// every triple of rows with an invertible system, kept when feasible to
-/// [`CHEBYSHEV_TOUCH_REL`] · `scale` (the refinement then brackets the
-/// radius exactly).
+/// The first vertex of largest radius over the invertible row triples
+/// feasible to [`CHEBYSHEV_TOUCH_REL`] · `scale`.
 fn best_vertex(normals: &[[f64; 2]], offsets: &[f64], scale: f64) -> Option<([f64; 2], f64)> {
     let s = normals.len();
     let tol = CHEBYSHEV_TOUCH_REL * scale;
@@ -364,25 +321,22 @@ fn best_vertex(normals: &[[f64; 2]], offsets: &[f64], scale: f64) -> Option<([f6
 /// The most halvings of [`refine`]'s bisection.
 const BISECTION_CAP: usize = 200;
 
-/// Midpoint of the optimal set, by bisection on the radius (see
-/// [`chebyshev_centre`]), from a bracket around `out.lp_radius`: each end
-/// is the first of `margins` (relative half-widths, narrowest first) at
-/// which it brackets the optimum (the inner set non-empty at the lower
-/// end, empty at the upper), else `0` or `scale`. Returns the number of
-/// emptiness tests it made.
+/// Sets `out` to the midpoint of `C*` by bisection on the radius; returns
+/// the number of emptiness tests.
 ///
-/// The bisection halves the bracket down to `CHEBYSHEV_BRACKET_REL ·
-/// scale`, at most 44 halvings from a bracket of the size, and makes at
-/// most [`BISECTION_CAP`] passes: for a cell smaller than about
-/// `2.5e-311` the width underflows to 0 and the bracket stops shrinking
-/// once it is one float wide (the midpoint rounds to an end), so only the
-/// cap ends it.
+/// Each bracket end is the first of `margins` (relative half-widths about
+/// `out.lp_radius`, narrowest first) that brackets, else `0` or `scale`; the
+/// bisection stops at `CHEBYSHEV_BRACKET_REL · scale` or after
+/// [`BISECTION_CAP`] passes (the only stop below about `2.5e-311`).
 fn refine(
     normals: &[[f64; 2]],
     offsets: &[f64],
     margins: &[f64],
     out: &mut ChebyshevCentre,
 ) -> Result<usize, GeometryError> {
+    // Test: is the inner parallel set {c : n_jᵀ c ≤ o_j − r} non-empty (an
+    // exact O(s²) line-interval computation)? At the bracket's lower end it
+    // is a sliver around C*.
     let mut seg: Vec<LineSegment> = Vec::with_capacity(normals.len());
     let tests = std::cell::Cell::new(0);
     let nonempty = |r: f64, seg: &mut Vec<LineSegment>| -> Result<bool, GeometryError> {

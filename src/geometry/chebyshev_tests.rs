@@ -7,8 +7,7 @@ fn rect(x0: f64, x1: f64, y0: f64, y1: f64) -> (DMatrix<f64>, DVector<f64>) {
     (H, DVector::from_vec(vec![x1, -x0, y1, -y0]))
 }
 
-/// The rectangle `2a × 2b` centred at `(cx, cy)`, turned by 0.7 rad: its
-/// long axis along `(cos 0.7, sin 0.7)`.
+/// The rectangle `2a × 2b` about `(cx, cy)`, its long axis turned by 0.7 rad.
 fn turned_rectangle((cx, cy): (f64, f64), a: f64, b: f64) -> (DMatrix<f64>, DVector<f64>) {
     let (s, c) = 0.7_f64.sin_cos();
     let H = DMatrix::from_row_slice(4, 2, &[c, s, -c, -s, -s, c, s, -c]);
@@ -26,14 +25,9 @@ fn frame_of(H: &DMatrix<f64>, t: &DVector<f64>) -> Result<Option<[f64; 2]>, Inpu
     lp_frame(&normals, &offsets)
 }
 
-/// The frame rule as documented: a polygon is moved only when its
-/// farthest row, `max_j |θ_j| / ‖h_j‖`, lies beyond `GEOM_OFFSET_REL`
-/// times its bounding-box diagonal. `[4997, 5000] × [0, 4]` has diagonal
-/// 5 (a 3-4-5 box) and farthest row 5000 = `GEOM_OFFSET_REL` · 5 exactly
-/// (`GEOM_OFFSET_REL = 10³`): within, so not moved; half a metre further
-/// it is moved to its box's centre; at 2000 < 5000 + 5 it stays; and a
-/// farthest row of exactly
-/// `GEOM_MAX_COORD` is admitted, one beyond it refused.
+/// A polygon moves only beyond `GEOM_OFFSET_REL` (10³) diagonals:
+/// `[4997, 5000] × [0, 4]` stays, half a metre further it moves to its box's
+/// centre; a row at exactly `GEOM_MAX_COORD` is admitted, one beyond refused.
 #[test]
 fn the_lp_frame_moves_only_polygons_beyond_the_documented_offset() {
     let far = 5.0 * GEOM_OFFSET_REL; // 5000, exact
@@ -57,10 +51,8 @@ fn the_lp_frame_moves_only_polygons_beyond_the_documented_offset() {
     ));
 }
 
-/// The fast route is the enumeration up to `FAST_ROUTE_MAX_ROWS` rows: on
-/// the 3-4-5 triangle its LP vertex is the incentre `(1, 1)` (by hand) to
-/// rounding, not to an interior-point tolerance; above the limit it
-/// returns exactly what `chebyshev_centre` returns (a regular 30-gon).
+/// Up to `FAST_ROUTE_MAX_ROWS` rows the fast route enumerates (exact to
+/// rounding); above, it returns `chebyshev_centre`'s answer.
 #[test]
 fn the_fast_route_enumerates_up_to_its_row_limit_and_delegates_above() {
     let tri =
@@ -114,13 +106,9 @@ fn the_fast_route_enumerates_up_to_its_row_limit_and_delegates_above() {
 }
 
 /// Where the enumeration cannot decide, the fast route returns exactly
-/// `chebyshev_centre`'s answer: an unbounded strip `0 ≤ x ≤ 2, y ≥ 0`
-/// (refused as unbounded, though its largest disc has radius 1), a wedge,
-/// and a
-/// 1000 m × 1.5·10⁻⁹ m rectangle: its inradius 7.5·10⁻¹⁰ m is below
-/// `GEOM_ON_LINE_REL` times its diagonal (10⁻⁹ m), though far above that
-/// divided by it, and its area 1.5·10⁻⁶ m² above the zero-area
-/// tolerance `10⁻¹² · diagonal²`.
+/// `chebyshev_centre`'s answer: a strip, a wedge, and a 1000 m × 1.5·10⁻⁹ m
+/// rectangle (inradius below `GEOM_ON_LINE_REL` · diagonal, area above
+/// `10⁻¹² · diagonal²`).
 #[test]
 fn the_fast_route_delegates_what_it_cannot_decide() {
     let H = DMatrix::from_row_slice(3, 2, &[-1., 0., 1., 0., 0., -1.]);
@@ -229,12 +217,9 @@ fn malformed_input_is_named() {
     assert_eq!(e.to_string(), "theta[2,0] = inf is not finite");
 }
 
-/// The fast route on a triangle far from the origin, whose vertex has
-/// rounding residuals of about 3·10⁻¹¹ (within `CHEBYSHEV_TOUCH_REL` ·
-/// scale = 10⁻⁶): the 3-4-5 triangle scaled by 200 (legs 600 and 800) with
-/// its right angle at `(x₀, y₀) = (100000.3, 200000.7)`, whose hypotenuse
-/// row `(0.8, 0.6)` is not exact in binary. By hand: incentre
-/// `(x₀ + 200, y₀ + 200)`, inradius `(600 + 800 − 1000)/2 = 200`.
+/// The fast route far from the origin (residuals within
+/// `CHEBYSHEV_TOUCH_REL` · scale): the 3-4-5 triangle scaled by 200 at
+/// `(x₀, y₀)`, by hand incentre `(x₀ + 200, y₀ + 200)`, inradius 200.
 #[test]
 fn the_fast_route_solves_a_triangle_far_from_the_origin() {
     let H = DMatrix::from_row_slice(3, 2, &[-1., 0., 0., -1., 0.8, 0.6]);
@@ -252,19 +237,9 @@ fn the_fast_route_solves_a_triangle_far_from_the_origin() {
     }
 }
 
-/// The fast route's LP point is a vertex of the LP (module docs of
-/// [`chebyshev_centre_fast`]: `lp_centre` is the enumeration's optimal
-/// vertex), so on a rectangle, whose optimal set `C*` is a segment, it is an
-/// end of `C*`; clarabel's interior-point answer lies inside `C*`, away
-/// from both ends (checked too: that is what tells the routes apart). Three
-/// rectangles, each with an inradius far above the zero-radius threshold
-/// `GEOM_ON_LINE_REL · scale` and each vertex feasible to well within
-/// `CHEBYSHEV_TOUCH_REL · scale`: `10⁻³ × 10⁻¹⁰` at the origin, and
-/// `400 × 200` and `40 × 20` turned by 0.7 rad with their centres at
-/// `(100000.3, 200000.7)` and `(400000.3, 500000.7)`, where the rows'
-/// offsets and irrational normals carry rounding (with the mutated touch
-/// allowance `CHEBYSHEV_TOUCH_REL / scale`, no vertex of these is found
-/// feasible and the fast route fails).
+/// On a rectangle the fast route's `lp_centre`, an LP vertex, is an end of
+/// the segment `C*`, clarabel's lies inside it: `10⁻³ × 10⁻¹⁰` at the origin,
+/// and two turned rectangles far from it.
 #[test]
 fn the_fast_routes_lp_point_is_an_end_of_the_optimal_set() {
     let turned = |centre: (f64, f64), a: f64, b: f64| {
@@ -315,17 +290,10 @@ fn to_segment(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
     norm(sub(p, [a[0] + t * d[0], a[1] + t * d[1]]))
 }
 
-/// The clarabel route poses a polygon far from the origin in the frame of
-/// its bounding box's centre (`lp_frame`), and reports the LP's optimum
-/// back in the caller's frame: on two turned rectangles `2a × 2b` far
-/// from the origin (beyond `GEOM_OFFSET_REL` times their size, so that
-/// `p₀` is used, far from 0 in both coordinates), `lp_radius` is the
-/// half-width `b` and `lp_centre` lies on the optimal set, the segment of
-/// centres (by hand: `b` = 10, length `2 (a − b)`), to `10⁻⁶` of
-/// the size, the accuracy of an interior-point solve at clarabel's
-/// default tolerances (10⁻⁸ relative) with two orders to spare. A wrong
-/// shift of an offset `θ_j − h_jᵀ p₀` or of the result `x + p₀` moves
-/// them by the polygon's distance from the origin.
+/// The clarabel route, posed in the frame `p₀`, reports its optimum in the
+/// caller's frame: on turned rectangles `2a × 2b` far from the origin,
+/// `lp_radius` is `b` and `lp_centre` on the segment of centres, to `10⁻⁶` of
+/// the size (clarabel's 10⁻⁸ relative, with two orders to spare).
 #[test]
 fn the_clarabel_route_reports_its_lp_optimum_in_the_callers_frame() {
     let (s, c) = 0.7_f64.sin_cos();
@@ -355,16 +323,10 @@ fn the_clarabel_route_reports_its_lp_optimum_in_the_callers_frame() {
     }
 }
 
-/// The enumeration keeps the first vertex of largest radius: a later
-/// feasible vertex of smaller radius does not replace it. The trapezoid
-/// `0 ≤ x ≤ 10`, `0 ≤ y ≤ 2 + x/10` has two feasible vertices of the
-/// three-row system, the discs tangent to the bottom, the top and one of
-/// the sides; by hand, at the right side `r = 3 / (1.1 + √1.01)` ≈ 1.425
-/// at `(10 − r, r)`, at the left `r = 2 / (0.9 + √1.01)` ≈ 1.050 at
-/// `(r, r)`. In both row orders the fast route's LP point is the right
-/// disc, and the refined centre equals it (the optimum is unique), to
-/// `10⁻¹⁰` (the 2 × 2 elimination of unit rows rounds to about `10⁻¹¹`
-/// here; the left disc is 0.375 away).
+/// A later feasible vertex of smaller radius does not replace the largest:
+/// in the trapezoid `0 ≤ x ≤ 10`, `0 ≤ y ≤ 2 + x/10`, by hand
+/// `r = 3 / (1.1 + √1.01)` at `(10 − r, r)`, not `r = 2 / (0.9 + √1.01)` at
+/// `(r, r)`, in both row orders.
 #[test]
 fn the_enumeration_keeps_its_largest_vertex_in_any_row_order() {
     let r = 3.0 / (1.1 + 1.01_f64.sqrt());
@@ -389,10 +351,8 @@ fn the_enumeration_keeps_its_largest_vertex_in_any_row_order() {
     }
 }
 
-/// A polygon of zero width, the segment `x = 1`, `0 ≤ y ≤ 2` written as
-/// the strip `1 ≤ x ≤ 1`: both routes refuse it as of zero area, with the
-/// documented tolerance `GEOM_AREA_REL · scale²`, `scale` the diagonal of
-/// the segment's bounding box, 2.
+/// The strip `1 ≤ x ≤ 1`, `0 ≤ y ≤ 2` (a segment): both routes refuse it as
+/// of zero area, tolerance `GEOM_AREA_REL · scale²` with `scale` = 2.
 #[test]
 fn a_polygon_of_zero_width_is_refused_with_the_area_tolerance() {
     let (H, t) = rect(1.0, 1.0, 0.0, 2.0);
@@ -410,16 +370,9 @@ fn a_polygon_of_zero_width_is_refused_with_the_area_tolerance() {
     }
 }
 
-/// The enumeration's refinement starts from a bracket of the final width
-/// around the vertex's radius (`CHEBYSHEV_VERTEX_BRACKET_REL` on either
-/// side): on 500 random polygons (3 to 10 tangent lines of a disc at
-/// random angles and distances, sizes `10⁻³` to `10³`, up to ten sizes
-/// from the origin), it brackets at once, so a centre costs 4 emptiness
-/// tests (the empty check, one per end, the final sliver; no halving), and its centre and radius are those of the bracket
-/// around clarabel's margin `CHEBYSHEV_LP_BRACKET_REL` (the former start)
-/// to `1e-9 · size`, the agreement documented between the two routes. A
-/// guess off by `10⁻⁸ · scale`, which the narrow bracket cannot hold,
-/// falls back to the wider one and gives the same centre.
+/// On random polygons the bracket `CHEBYSHEV_VERTEX_BRACKET_REL` holds at
+/// once (4 emptiness tests), with the centre of the wider bracket to
+/// `1e-9 · size`; a guess off by `10⁻⁸ · scale` falls back to the wider one.
 #[test]
 fn the_vertex_bracket_needs_no_bisection_and_keeps_the_centre() {
     use rand::{Rng, SeedableRng};
@@ -492,20 +445,9 @@ fn the_vertex_bracket_needs_no_bisection_and_keeps_the_centre() {
     }
 }
 
-/// A cell so small (size below about `2.5e-311`) that
-/// `CHEBYSHEV_BRACKET_REL · scale` underflows to 0: the bisection cannot
-/// reach its width, and once its bracket is one float wide the midpoint
-/// rounds to an end, so only the cap of `refine` ends it. By hand, the
-/// square of side `1e-320` (an even number of the smallest floats, so its
-/// half is exact) has its centre at half the side and that radius, and its
-/// inner set at that radius is the centre alone, which counts as non-empty:
-/// the bisection stalls with its lower end there, and both routes give
-/// that point as the optimal set (a lower end below it would give two
-/// corners of a small square). The refinement from clarabel's margin makes
-/// 1 + 1 + 1 + 200 + 1 emptiness tests: non-empty at 0, one for each end
-/// of the bracket, the cap's 200 passes (about 12 halve the bracket of
-/// about 2 900 floats; the others test the same end again), the sliver at
-/// the end.
+/// A cell below about `2.5e-311` (`CHEBYSHEV_BRACKET_REL · scale`
+/// underflows) ends by `refine`'s cap: the square of side `1e-320` has, by
+/// hand, centre and radius half the side, after 1 + 1 + 1 + 200 + 1 tests.
 #[test]
 #[allow(clippy::float_cmp)] // exact values, by hand
 fn a_cell_of_subnormal_size_ends_by_the_bisection_cap() {

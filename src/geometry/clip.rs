@@ -4,8 +4,7 @@
 //! $$ P \cap \\{ x \mid n^\top x \le \theta \\}, \qquad
 //!    \bigcap\_j \\{ x \mid n\_j^\top x \le \theta\_j - r \\} $$
 //!
-//! Internal to the geometry module; the public entry points are
-//! [`ConvexPolygon`](super::ConvexPolygon),
+//! Internal; used by [`ConvexPolygon`](super::ConvexPolygon),
 //! [`voronoi_cell`](crate::eq06_voronoi_cell::voronoi_cell) and
 //! [`chebyshev_centre`](super::chebyshev_centre).
 
@@ -52,11 +51,9 @@ pub(crate) fn bbox_diagonal(pts: &[[f64; 2]]) -> f64 {
     bbox(pts).map_or(0.0, |(lo, hi)| (hi[0] - lo[0]).hypot(hi[1] - lo[1]))
 }
 
-/// Shoelace area and centroid of a counter-clockwise polygon, with the
-/// origin moved to the first vertex to avoid cancellation far from `0`.
-/// With no area (fewer than three vertices, or all on one line) the
-/// centroid is the first vertex (the origin `[0, 0]` for no vertex), never
-/// `0/0`.
+/// Shoelace area and centroid of a counter-clockwise polygon (about the first
+/// vertex, against cancellation). With no area the centroid is the first
+/// vertex (`[0, 0]` for none), never `0/0`.
 pub(crate) fn area_centroid(v: &[[f64; 2]]) -> (f64, [f64; 2]) {
     if v.len() < 3 {
         return (0.0, v.first().copied().unwrap_or([0.0, 0.0]));
@@ -97,15 +94,11 @@ fn side(f: f64, eps: f64) -> Side {
     }
 }
 
-/// Clips the counter-clockwise convex polygon `verts` (edge `k` runs from
-/// vertex `k` to vertex `k + 1` and carries `labels[k]`) by `nᵀx ≤ θ`,
-/// writing the result to `out_v`/`out_l`; the new edge along the line gets
-/// `label`. A vertex within `eps` of the line counts as on it: it is kept,
-/// and an edge lying on the line keeps its old label (the earlier facet
-/// wins a tie).
-///
-/// Returns `false`, leaving the outputs untouched, when no vertex is
-/// outside (nothing to cut).
+/// Clips the counter-clockwise convex polygon `verts` (edge `k`, from vertex
+/// `k` to `k + 1`, labelled `labels[k]`) by `nᵀx ≤ θ` into `out_v`/`out_l`;
+/// the new edge gets `label`. A vertex within `eps` of the line is on it
+/// (kept), and an edge on the line keeps its old label (the earlier facet
+/// wins a tie). Returns `false`, outputs untouched, when no vertex is outside.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn clip_labelled<L: Copy>(
     verts: &[[f64; 2]],
@@ -158,10 +151,9 @@ pub(crate) fn clip_labelled<L: Copy>(
     true
 }
 
-/// Removes, in place, vertices closer than `merge` to the next one (a
-/// zero-length edge) and vertices within `on_line` of the line through
-/// their neighbours (two edges on one line); the surviving edge keeps the
-/// label of the earlier edge.
+/// Removes, in place, vertices within `merge` of the next one and vertices
+/// within `on_line` of the line through their neighbours; the surviving edge
+/// keeps the earlier edge's label.
 pub(crate) fn simplify<L: Copy>(v: &mut Vec<[f64; 2]>, l: &mut Vec<L>, merge: f64, on_line: f64) {
     let mut changed = true;
     while changed && v.len() >= 3 {
@@ -199,8 +191,7 @@ pub(crate) fn simplify<L: Copy>(v: &mut Vec<[f64; 2]>, l: &mut Vec<L>, merge: f6
     }
 }
 
-/// One facet of `{x : n_jᵀx ≤ θ_j − shift}`: the row `j` and the segment
-/// `p + t d`, `t ∈ [t_lo, t_hi]`, `d = (−n_y, n_x)`, that it contributes.
+/// The segment row `j` contributes to `{x : n_jᵀx ≤ θ_j − shift}`.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct LineSegment {
     pub row: usize,
@@ -211,27 +202,19 @@ pub(crate) struct LineSegment {
 /// What [`halfplane_segments`] found.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(crate) enum HpOutcome {
-    /// Every facet segment is bounded (possibly none: the set is empty).
+    /// Every segment is bounded (none: the set is empty).
     Bounded,
-    /// Some facet line has an unbounded feasible part.
+    /// Some segment is unbounded.
     Unbounded,
 }
 
 /// For each unit row `n_j`, the part of the line `n_jᵀx = θ_j − shift` that
-/// satisfies every other row (`O(s²)`), pushed to `out` when non-empty
-/// (`t_lo ≤ t_hi`). Lines whose normals are within [`GEOM_PARALLEL_SIN`]
-/// of parallel count as parallel.
+/// satisfies every other row (`O(s²)`), pushed to `out` when non-empty.
+/// Normals within [`GEOM_PARALLEL_SIN`] of parallel count as parallel.
 ///
-/// Of parallel rows facing the same way only one is kept: of those whose
-/// offset is at most `θ_min + GEOM_REPEAT_REL · |θ_min|`, `θ_min` the
-/// smallest (see [`GEOM_REPEAT_REL`]), the lowest-index one. That is the
-/// tightest row, or the first of a row given several times, exactly or up
-/// to rounding. The choice compares the offsets `θ_j` themselves, so it
-/// does not depend on `shift`, and every row of the group computes the
-/// same `θ_min` and bound, so exactly one survives. (Deciding by the sign
-/// of `θ_k − n_kᵀ(θ_j n_j)`, as this did before, left near-equal rows, and
-/// even exact copies when `n·n ≠ 1` in `f64`, to rounding: both copies
-/// could be kept, or both dropped.)
+/// Of parallel rows facing the same way exactly one is kept, independent of
+/// `shift`: of those with offset at most `θ_min + GEOM_REPEAT_REL · |θ_min|`,
+/// `θ_min` the smallest, the lowest-index one.
 pub(crate) fn halfplane_segments(
     normals: &[[f64; 2]],
     offsets: &[f64],
@@ -275,12 +258,8 @@ pub(crate) fn halfplane_segments(
             }
         }
         if let Some(t) = tightest {
-            // Only here does this differ from the former rule, which the
-            // test `segments_are_unchanged_without_near_repeated_rows` keeps:
-            // without a parallel same-facing pair the output is the same bit
-            // for bit, and with offsets further apart than the tolerance
-            // (plus rounding) both rules drop the same rows; a parallel row
-            // never bounds the segment, so the kept segments are unchanged.
+            // Offsets, not the sign of θ_k − n_kᵀ(θ_j n_j), which rounding
+            // decides for near-equal rows (both copies kept, or both dropped).
             let limit = t + GEOM_REPEAT_REL * t.abs();
             if offsets[j] > limit || (0..j).any(|k| same_facing(j, k) && offsets[k] <= limit) {
                 // Row j is looser than the tightest, or repeats an earlier row.
@@ -324,15 +303,8 @@ mod tests {
         }
     }
 
-    /// A vertex within `eps` of the line, on either side and at exactly
-    /// `±eps`, counts as on it (the doc of `clip_labelled`): with nothing
-    /// beyond `eps` there is no cut (`false`, the outputs untouched), and
-    /// a vertex at `−eps` before one outside keeps its place and starts the
-    /// new edge, with no cut point beside it. By hand, `x ≤ 1` with
-    /// `eps = 2⁻¹⁰` (every number exact): the rectangle `[0, 1 + eps] × [0,
-    /// 1]` is not cut, `[0, 1 + 2 eps] × [0, 1]` is; the quadrilateral
-    /// `(0, 0), (1 − eps, 0), (2, 1), (0, 1)` is cut to `(0, 0), (1 − eps,
-    /// 0), (1, 1), (0, 1)` with labels `0, 9, 2, 3`.
+    /// A vertex within `eps` of the line, `±eps` included, is on it (by hand,
+    /// `x ≤ 1`, `eps = 2⁻¹⁰`).
     #[test]
     #[allow(clippy::float_cmp)] // exact values, by hand
     fn vertices_within_eps_of_the_line_are_on_it_up_to_eps_inclusive() {
@@ -355,12 +327,7 @@ mod tests {
         assert_eq!(l, vec![0, 9, 2, 3]);
     }
 
-    /// `simplify` removes a vertex repeated (to `merge`) and a vertex on the
-    /// line through its neighbours (to `on_line`), and the surviving edge
-    /// keeps the earlier label (its doc). By hand: the unit square with
-    /// `(1, 0)` given twice and `(0.5, 0)` on the bottom edge; the repeat
-    /// goes first (its first copy and the label 2 of the zero-length edge),
-    /// then the mid-edge vertex (the bottom edge keeps label 0).
+    /// A repeated and a mid-edge vertex go; the earlier labels stay.
     #[test]
     #[allow(clippy::float_cmp)] // exact values, by hand
     fn simplify_removes_repeated_and_collinear_vertices_keeping_the_earlier_label() {
@@ -384,8 +351,7 @@ mod tests {
         assert_eq!((v, l), (spike, vec![0, 1, 2, 3]));
     }
 
-    /// A polygon of zero area (here three collinear points) has its first
-    /// vertex as its centroid, not `0/0` (the doc of `area_centroid`).
+    /// Three collinear points: the centroid is the first vertex, not `0/0`.
     #[test]
     #[allow(clippy::float_cmp)] // exact values, by hand
     fn a_zero_area_polygon_has_its_first_vertex_as_centroid() {
@@ -423,8 +389,7 @@ mod tests {
         assert!((area - 0.5).abs() < 1e-15 && (c[0] - 0.25).abs() < 1e-15);
     }
 
-    /// The segments of `{x : n_jᵀ x ≤ θ_j}` (at shift 0), which must be
-    /// bounded, and the rows they lie on.
+    /// The rows and segments of the bounded `{x : n_jᵀ x ≤ θ_j}`.
     fn bounded_segments(normals: &[[f64; 2]], offsets: &[f64]) -> (Vec<usize>, Vec<LineSegment>) {
         let mut out = Vec::new();
         assert_eq!(
@@ -485,10 +450,9 @@ mod tests {
         );
     }
 
-    /// `halfplane_segments` as it was before parallel same-facing rows were
-    /// ranked by offset (drop row `j` when `b < 0`, or `b ≤ 0` for an
-    /// earlier same-facing `k`), kept to show the new rule changes nothing
-    /// else.
+    /// `halfplane_segments` without the offset rule for parallel same-facing
+    /// rows (drop row `j` when `b < 0`, or `b ≤ 0` for an earlier same-facing
+    /// `k`): the oracle that the rule changes nothing else.
     fn halfplane_segments_before(
         normals: &[[f64; 2]],
         offsets: &[f64],
@@ -534,14 +498,9 @@ mod tests {
         HpOutcome::Bounded
     }
 
-    /// Random rows (some bounded sets, some empty or unbounded), with
-    /// exactly parallel rows facing the same way at offsets at least
-    /// `1e-6` apart relative, and rows facing the opposite way, at random
-    /// shifts: the new rule gives the former output bit for bit. Without a
-    /// parallel same-facing pair the changed code is not reached; with
-    /// one whose offsets differ by more than `GEOM_REPEAT_REL` (plus the
-    /// few `ε` by which the former `b` rounds) both rules drop every row
-    /// but the tightest, and a parallel row never bounds a segment.
+    /// Random rows, with parallel same-facing rows at least `1e-6` apart
+    /// (relative) and opposite ones, at random shifts: the output of
+    /// `halfplane_segments_before`, bit for bit.
     #[test]
     fn segments_are_unchanged_without_near_repeated_rows() {
         use rand::{Rng, SeedableRng};
@@ -638,10 +597,10 @@ mod tests {
         halfplane_segments(&normals, &offsets, 0.0, &mut out);
         let rows: Vec<usize> = out.iter().map(|s| s.row).collect();
         assert_eq!(rows, vec![1, 2, 3, 5]);
-        // A square turned by `a` with row 0 given twice, exactly: the
-        // former rule saw `θ − n·(θ n) = θ (1 − n·n)` rounded below zero
-        // (both copies dropped, an edge lost) or above (both kept, two
-        // segments on one line).
+        // A square turned by `a` with row 0 given twice, exactly:
+        // `halfplane_segments_before` saw `θ − n·(θ n) = θ (1 − n·n)` rounded
+        // below zero (both copies dropped, an edge lost) or above (both kept,
+        // two segments on one line).
         for (a, th, before) in [(0.004, 7.1, 3), (0.002, 3.0, 5)] {
             let rot = |t: f64| [t.cos(), t.sin()];
             let q = std::f64::consts::FRAC_PI_2;

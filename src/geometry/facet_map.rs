@@ -4,10 +4,9 @@
 //! $$ j \mapsto k \iff \frac{h\_j}{\\|h\_j\\|\_2} = n\_k
 //!    \ \text{ and } \ \frac{\theta\_j}{\\|h\_j\\|\_2} = \theta\_k $$
 //!
-//! Row `k` of [`ConvexPolygon::halfplanes`] (edge `k`, from vertex `k` to
-//! vertex `k + 1`) is the normalised input row [`FacetMap::row_of_facet`]`(k)`,
-//! bit for bit; every other input row was dropped, and
-//! [`FacetMap::facet_of_row`] says why.
+//! Row `k` of [`ConvexPolygon::halfplanes`] (edge `k`) is the normalised
+//! input row [`FacetMap::row_of_facet`]`(k)`, bit for bit; for every other
+//! row, [`FacetMap::facet_of_row`] says why it was dropped.
 //!
 //! [`ConvexPolygon::from_halfplanes_mapped`]: super::ConvexPolygon::from_halfplanes_mapped
 //! [`ConvexPolygon::halfplanes`]: super::ConvexPolygon::halfplanes
@@ -23,32 +22,26 @@
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum RowFate {
-    /// The row is facet `k`: row `k` of the H-representation, the edge from
-    /// vertex `k` to vertex `k + 1`.
+    /// The row is facet `k` (edge `k`, row `k` of the H-representation).
     Facet(usize),
-    /// Dropped: the row's line does not meet the polygon along an edge of
-    /// positive length (it misses the polygon, touches it at a vertex, or
-    /// along less than [`GEOM_MERGE_REL`](crate::prec::GEOM_MERGE_REL) times
-    /// the scale). Repeats of a redundant row are redundant too, and so are
-    /// the rows that repeat a facet's row only up to a scale factor and
-    /// rounding (see
-    /// [`ConvexPolygon::from_halfplanes_mapped`](super::ConvexPolygon::from_halfplanes_mapped)).
+    /// Dropped: the row's line meets the polygon along no edge longer than
+    /// [`GEOM_MERGE_REL`](crate::prec::GEOM_MERGE_REL) times the scale; so
+    /// are repeats of a redundant row, and rows repeating a facet's row only
+    /// up to a scale factor and rounding.
     Redundant,
     /// Dropped: after normalisation the row equals (exactly) the earlier row
     /// `of_row`, which keeps the facet.
     Duplicate {
-        /// The lowest-index input row with the same normalised row; its
-        /// fate is [`RowFate::Facet`]`(facet)`.
+        /// The lowest-index such row, of fate [`RowFate::Facet`]`(facet)`.
         of_row: usize,
-        /// The facet that row `of_row`, and so this half-plane, supports.
+        /// The facet this half-plane supports.
         facet: usize,
     },
 }
 
 impl RowFate {
-    /// The facet whose half-plane this row describes: `Some(k)` for
-    /// `Facet(k)` and for a duplicate of facet `k`, `None` for a redundant
-    /// row.
+    /// The facet this row's half-plane supports: `Some(k)` for `Facet(k)` and
+    /// a duplicate of facet `k`, `None` for a redundant row.
     ///
     /// # Example
     /// ```
@@ -66,14 +59,12 @@ impl RowFate {
     }
 }
 
-/// The correspondence between the input rows of `H x ≤ θ` and the facets
-/// of the polygon built from them, both ways.
+/// The correspondence, both ways, between the input rows of `H x ≤ θ` and
+/// the facets of the polygon built from them.
 ///
-/// Returned by
-/// [`ConvexPolygon::from_halfplanes_mapped`](super::ConvexPolygon::from_halfplanes_mapped).
-/// The two maps are inverse on the kept rows:
-/// `facet_of_row(row_of_facet(k)) == RowFate::Facet(k)` for every facet `k`,
-/// and every other row is [`RowFate::Redundant`] or [`RowFate::Duplicate`].
+/// The maps are inverse on the kept rows:
+/// `facet_of_row(row_of_facet(k)) == RowFate::Facet(k)` for every facet `k`;
+/// every other row is [`RowFate::Redundant`] or [`RowFate::Duplicate`].
 ///
 /// # Example
 /// ```
@@ -96,9 +87,8 @@ pub struct FacetMap {
 }
 
 impl FacetMap {
-    /// The map for input rows whose first exact copy is `first_copy[j]`
-    /// (`j` itself for a row not repeated earlier) and facets whose rows are
-    /// `facet_rows` (each a first copy, all distinct).
+    /// The map for rows whose first exact copy is `first_copy[j]` and facets
+    /// of rows `facet_rows` (distinct first copies).
     pub(crate) fn new(first_copy: &[usize], facet_rows: Vec<usize>) -> Self {
         let mut fates = vec![RowFate::Redundant; first_copy.len()];
         for (k, &j) in facet_rows.iter().enumerate() {
@@ -136,8 +126,7 @@ impl FacetMap {
         self.fates[j]
     }
 
-    /// The input row that facet `k` (edge `k`, row `k` of the
-    /// H-representation) came from.
+    /// The input row facet `k` (edge `k`) came from.
     ///
     /// # Panics
     /// If `k ≥ n_facets()`.
@@ -173,7 +162,7 @@ impl FacetMap {
         self.fates.len()
     }
 
-    /// Number of facets (edges of the polygon, rows kept).
+    /// Number of facets (edges, rows kept).
     ///
     /// # Example
     /// ```

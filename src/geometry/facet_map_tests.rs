@@ -1,7 +1,6 @@
 //! Tests of [`FacetMap`](super::FacetMap) and of the rows
 //! [`ConvexPolygon::from_halfplanes_mapped`](super::super::ConvexPolygon::from_halfplanes_mapped)
-//! keeps: hand-written cases, exact repeats, near repeats (a row and a
-//! scaled copy) and random polygons.
+//! keeps.
 
 use nalgebra::{DMatrix, DVector};
 
@@ -9,9 +8,8 @@ use super::super::clip::{dot, norm, sub};
 use super::super::ConvexPolygon;
 use super::RowFate;
 
-/// The square `[0, 2]²` as seven rows, shuffled and scaled: the mapping
-/// written out by hand. Facets run counter-clockwise from the bottom
-/// edge (normal angles −π/2, 0, π/2, π).
+/// The square `[0, 2]²` as seven rows, shuffled and scaled, mapped by hand
+/// (facets counter-clockwise from the bottom edge).
 #[test]
 fn mapped_square_with_shuffled_scaled_redundant_and_repeated_rows() {
     #[rustfmt::skip]
@@ -70,11 +68,8 @@ fn mapped_square_with_shuffled_scaled_redundant_and_repeated_rows() {
 }
 
 /// Exact repeats of the rows of rotated regular polygons, and of a
-/// redundant row: the first copy keeps the facet, the polygon is the
-/// one without the repeats (bit for bit) and has the area
-/// `m t² tan(π/m)` of a regular `m`-gon with inradius `t`. (Before exact
-/// repeats were merged, many of these came out with a missing facet or
-/// a repeated vertex.)
+/// redundant row: the first copy keeps the facet, the polygon is the one
+/// without the repeats (bit for bit), of area `m t² tan(π/m)` (inradius `t`).
 #[test]
 fn exact_repeats_keep_the_first_row_and_the_same_polygon() {
     for i in 0..200 {
@@ -116,34 +111,26 @@ fn exact_repeats_keep_the_first_row_and_the_same_polygon() {
     }
 }
 
-/// Tolerance of the proptest below on a facet's normal: the reference
-/// `h / sqrt(h₀² + h₁²)` and the crate's `h / hypot(h₀, h₁)` are unit
-/// vectors that differ by rounding, a few `ε`; two unit normals closer
-/// than [`GEOM_PARALLEL_SIN`](crate::prec::GEOM_PARALLEL_SIN) (about
-/// 45 `ε`) are the same direction for the crate. Offsets and vertices
-/// are compared to [`GEOM_ON_LINE_REL`](crate::prec::GEOM_ON_LINE_REL)
-/// times the scale: the polygons lie within a few scales of the origin,
-/// so offsets round by a few `ε · scale`, and vertices are
-/// intersections of lines at least 0.3 rad apart.
+/// Tolerance of the proptest below on a facet's normal (`h / sqrt(h₀² + h₁²)`
+/// against `h / hypot(h₀, h₁)`: a few `ε`, within
+/// [`GEOM_PARALLEL_SIN`](crate::prec::GEOM_PARALLEL_SIN), about 45 `ε`);
+/// offsets and vertices are compared to
+/// [`GEOM_ON_LINE_REL`](crate::prec::GEOM_ON_LINE_REL) · scale.
 const NORMAL_TOL: f64 = crate::prec::GEOM_PARALLEL_SIN;
 
 /// Rows `(h, θ, what)` of a random polygon, as [`random_rows`] makes them.
 type Rows = Vec<([f64; 2], f64, Made)>;
 
-/// What a generated row is: the edge `e` of the reference polygon, or a
-/// row that must come out redundant.
+/// A generated row: edge `e` of the reference polygon, or redundant.
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Made {
     Edge(usize),
     Redundant,
 }
 
-/// A random convex polygon (vertices at random angles on a circle, gaps
-/// of at least 2π/21 ≈ 0.3 rad) given as its edges' outward normals with random
-/// positive scales in `[1e-3, 1e3]`, plus `extra` redundant rows
-/// (strictly outside, or tangent to the circle at a vertex, so touching
-/// the polygon at that vertex only) and `repeats` exact copies of
-/// random rows, shuffled. Returns the vertices, `(h, θ, what)` per row.
+/// A random convex polygon (gaps at least 2π/21) as scaled edge rows, plus
+/// `extra` redundant rows and `repeats` exact copies, shuffled; returns the
+/// vertices and the rows.
 fn random_rows(seed: u64, m: usize, extra: usize, repeats: usize) -> (Vec<[f64; 2]>, Rows) {
     use rand::seq::SliceRandom;
     use rand::{Rng, SeedableRng};
@@ -194,8 +181,7 @@ fn random_rows(seed: u64, m: usize, extra: usize, repeats: usize) -> (Vec<[f64; 
     (v, rows)
 }
 
-/// 256 cases from the fixed seed `seed`, failures kept in
-/// `proptest-regressions/geometry_facet_map.txt`.
+/// 256 cases from a fixed seed.
 fn config(seed: u64) -> proptest::test_runner::Config {
     proptest::test_runner::Config {
         rng_seed: proptest::test_runner::RngSeed::Fixed(seed),
@@ -212,11 +198,9 @@ fn config(seed: u64) -> proptest::test_runner::Config {
 proptest::proptest! {
     #![proptest_config(config(2021))]
 
-    /// Random shuffled, scaled rows with redundant rows and repeats:
-    /// facet `k`'s row is the normalised input row `row_of_facet(k)`
-    /// and its edge that edge of the reference polygon; every row is
-    /// kept, a duplicate of its first copy, or redundant as made; the
-    /// two maps are inverse on the kept rows.
+    /// Facet `k` is the normalised input row `row_of_facet(k)` and that
+    /// edge of the reference polygon; every row is kept, a duplicate of its
+    /// first copy, or redundant as made; the maps are inverse.
     #[test]
     fn facet_map_matches_the_input_rows_of_random_polygons(
         seed in proptest::prelude::any::<u64>(),
@@ -277,15 +261,12 @@ proptest::proptest! {
     }
 }
 
-/// Largest relative change of a near copy's offset in the proptest below: a
-/// quarter of [`GEOM_REPEAT_REL`](crate::prec::GEOM_REPEAT_REL), so that
-/// the copies of one row (each moved by at most this, plus a few `ε` of
-/// rounding) lie within `GEOM_REPEAT_REL · |θ|` of the tightest one and
-/// count as repeats.
+/// Largest relative change of a near copy's offset: a quarter of
+/// [`GEOM_REPEAT_REL`](crate::prec::GEOM_REPEAT_REL), so copies count as
+/// repeats.
 const NEAR_SHIFT: f64 = 0.25 * crate::prec::GEOM_REPEAT_REL;
 
-/// Shoelace area of a counter-clockwise polygon, written out here so that
-/// the proptest below does not rely on the crate's own.
+/// Shoelace area, independent of the crate's.
 fn shoelace(v: &[[f64; 2]]) -> f64 {
     let m = v.len();
     0.5 * (0..m)
@@ -296,10 +277,8 @@ fn shoelace(v: &[[f64; 2]]) -> f64 {
         .sum::<f64>()
 }
 
-/// `rows` plus `near` copies of random rows, each `(c h, c θ)` for a random
-/// `c ∈ [1e-3, 1e3]`, the offset of a copy of an edge row also multiplied
-/// by `1 + δ`, `|δ| ≤` [`NEAR_SHIFT`] (copies of redundant rows are not
-/// moved: one tangent at a vertex would cut a corner); shuffled.
+/// `rows` plus `near` copies `(c h, c θ)`, `c ∈ [1e-3, 1e3]`, an edge row's
+/// offset also times `1 + δ`, `|δ| ≤` [`NEAR_SHIFT`]; shuffled.
 fn with_near_copies(seed: u64, mut rows: Rows, near: usize) -> Rows {
     use rand::seq::SliceRandom;
     use rand::{Rng, SeedableRng};
@@ -320,23 +299,11 @@ fn with_near_copies(seed: u64, mut rows: Rows, near: usize) -> Rows {
 proptest::proptest! {
     #![proptest_config(config(2022))]
 
-    /// Rows repeated up to a scale factor and rounding (and an offset
-    /// change below the repeat tolerance) are one half-plane: the polygon
-    /// is the generated one (its vertices, and its area by a shoelace
-    /// written here) and the one built without the copies; each facet's
-    /// row is the lowest-index copy of its edge, and every other copy is
-    /// redundant or a duplicate of that row.
-    ///
-    /// Vertex tolerance: each facet moves by at most `NEAR_SHIFT · |θ|`
-    /// with `|θ| ≤ |c| + r ≤ 2.42 r ≤ 1.71 · scale` (the centre `c` is in
-    /// `[−r, r]²`, and the diameter of the vertices is at least `√2 r`),
-    /// i.e. by `0.43 GEOM_REPEAT_REL · scale`; a vertex where normals at an
-    /// angle `φ ≥ 2π/21` meet moves by at most `1 / sin(φ/2) ≤ 6.7` times
-    /// that, `2.9 GEOM_REPEAT_REL · scale`, plus the rounding the proptest
-    /// above allows (`GEOM_ON_LINE_REL · scale`, as large): `4 ·
-    /// GEOM_REPEAT_REL · scale`. The area moves by at most the perimeter
-    /// (`≤ 2π r ≤ 4.5 · scale`) times the facets' move: `2 ·
-    /// GEOM_REPEAT_REL · scale²`, allowed `4×` that.
+    /// Rows repeated up to a scale factor and rounding (and an offset change
+    /// below the repeat tolerance) are one half-plane: the polygon is the
+    /// generated one and the one built without the copies; each facet's row
+    /// is the lowest-index copy of its edge, every other copy redundant or a
+    /// duplicate of it.
     #[test]
     fn near_repeats_keep_the_lowest_index_row_and_the_same_polygon(
         seed in proptest::prelude::any::<u64>(),
@@ -359,6 +326,10 @@ proptest::proptest! {
         let rows = with_near_copies(seed, base.clone(), near);
         let (w, map) = build(&rows)?;
         prop_assert!(map.n_rows() == rows.len() && map.n_facets() == m && w.len() == m);
+        // A facet moves by at most NEAR_SHIFT · |θ|, |θ| ≤ |c| + r ≤ 2.42 r
+        // ≤ 1.71 · scale (centre c in [−r, r]², vertex diameter ≥ √2 r): by
+        // 0.43 GEOM_REPEAT_REL · scale; a vertex of normals φ ≥ 2π/21 apart by
+        // 1 / sin(φ/2) ≤ 6.7 times that, plus rounding GEOM_ON_LINE_REL · scale.
         let tol = 4.0 * GEOM_REPEAT_REL * w.scale();
         let edge = |rows: &Rows, j: usize| match rows[j].2 {
             Made::Edge(e) => Ok(e),
@@ -395,6 +366,8 @@ proptest::proptest! {
             prop_assert!(ok, "row {j} ({made:?}) is {fate:?}");
         }
         let area = shoelace(&v);
+        // The perimeter (≤ 2π r ≤ 4.5 · scale) times the facets' move:
+        // 2 · GEOM_REPEAT_REL · scale², allowed 4× that.
         let area_tol = 8.0 * GEOM_REPEAT_REL * w.scale() * w.scale();
         prop_assert!((shoelace(w.vertices()) - area).abs() <= area_tol, "area vs {area}");
         prop_assert!((shoelace(once.vertices()) - area).abs() <= area_tol);

@@ -6,17 +6,16 @@
 //!    \max\_{c,\\, r \ge 0} \\; r \quad \text{s.t.} \quad
 //!    h\_j^\top c + r \\|h\_j\\|\_2 \le \theta\_j \\;\\; \forall j $$
 //!
-//! - [`polygon::ConvexPolygon`]: a validated bounded convex polygon, built
-//!   from vertices or from half-planes.
-//! - [`facet_map::FacetMap`]: which input row became which facet, from
-//!   [`ConvexPolygon::from_halfplanes_mapped`].
+//! - [`polygon::ConvexPolygon`]: a validated bounded convex polygon, from
+//!   vertices or half-planes.
+//! - [`facet_map::FacetMap`]: which input row became which facet
+//!   ([`ConvexPolygon::from_halfplanes_mapped`]).
 //! - [`chebyshev::chebyshev_centre`]: the centre of the largest disc in a
 //!   polygon, by LP, made unique (`docs/errata.md#e13`).
-//! - The Voronoi cells themselves are in [`crate::eq06_voronoi_cell`].
+//! - The Voronoi cells: [`crate::eq06_voronoi_cell`].
 //!
-//! All tolerances are the `GEOM_*` and `CHEBYSHEV_*` constants of
-//! [`crate::prec`], relative to the polygon's scale (its bounding-box
-//! diagonal).
+//! Tolerances are the `GEOM_*` and `CHEBYSHEV_*` constants of
+//! [`crate::prec`], relative to the polygon's bounding-box diagonal.
 
 pub mod chebyshev;
 pub(crate) mod clip;
@@ -51,9 +50,9 @@ pub enum GeometryError {
         i: usize,
         /// Next vertex.
         j: usize,
-        /// Abscissa of the repeated vertex.
+        /// Its abscissa.
         x: f64,
-        /// Ordinate of the repeated vertex.
+        /// Its ordinate.
         y: f64,
     },
     /// The vertices are in clockwise order.
@@ -62,7 +61,7 @@ pub enum GeometryError {
         /// Signed (shoelace) area, negative.
         signed_area: f64,
     },
-    /// A vertex is a reflex corner: the polygon is not convex.
+    /// A vertex is a reflex corner.
     #[error(
         "the polygon is not convex at vertex {vertex}: it lies {distance:e} on the reflex side \
          of the line through its neighbours (tolerance {tolerance:e})"
@@ -70,9 +69,9 @@ pub enum GeometryError {
     NotConvex {
         /// The reflex vertex.
         vertex: usize,
-        /// Its distance from the line through its neighbours.
+        /// Its distance from its neighbours' line.
         distance: f64,
-        /// The tolerance applied ([`GEOM_CONVEXITY_REL`](crate::prec::GEOM_CONVEXITY_REL) · scale).
+        /// The tolerance, [`GEOM_CONVEXITY_REL`](crate::prec::GEOM_CONVEXITY_REL) · scale.
         tolerance: f64,
     },
     /// A vertex lies on the segment between its neighbours.
@@ -83,9 +82,9 @@ pub enum GeometryError {
     CollinearVertex {
         /// The collinear vertex.
         vertex: usize,
-        /// Its distance from the line through its neighbours.
+        /// Its distance from its neighbours' line.
         distance: f64,
-        /// The tolerance applied.
+        /// The tolerance.
         tolerance: f64,
     },
     /// Every corner turns left but the boundary winds around more than once.
@@ -99,10 +98,10 @@ pub enum GeometryError {
     ZeroArea {
         /// Its area.
         area: f64,
-        /// The tolerance applied ([`GEOM_AREA_REL`](crate::prec::GEOM_AREA_REL) · scale²).
+        /// The tolerance, [`GEOM_AREA_REL`](crate::prec::GEOM_AREA_REL) · scale².
         tolerance: f64,
     },
-    /// A row of `H` is zero, so it is no half-plane.
+    /// A row of `H` is zero.
     #[error("row {row} of H is zero: 0ᵀx ≤ θ is no half-plane")]
     ZeroRow {
         /// The zero row.
@@ -125,19 +124,19 @@ pub enum GeometryError {
         /// Number of agents.
         count: usize,
     },
-    /// Two agents are at the same position: their bisector does not exist.
+    /// Two agents are at the same position: no bisector.
     #[error(
         "agents {i} and {j} are at the same position (distance {distance:e} ≤ {tolerance:e}): \
          their bisector, and so the Voronoi cells, are undefined"
     )]
     CoincidentAgents {
-        /// The lower index of the pair.
+        /// The lower index.
         i: usize,
-        /// The higher index of the pair.
+        /// The higher index.
         j: usize,
         /// Their distance.
         distance: f64,
-        /// The tolerance applied ([`GEOM_COINCIDENT_REL`](crate::prec::GEOM_COINCIDENT_REL) · scale of W).
+        /// The tolerance, [`GEOM_COINCIDENT_REL`](crate::prec::GEOM_COINCIDENT_REL) · scale of W.
         tolerance: f64,
     },
     /// An agent lies outside the region `W`.
@@ -154,7 +153,7 @@ pub enum GeometryError {
         y: f64,
         /// `max_k (n_kᵀ p − θ_k)` over the facets of `W`.
         violation: f64,
-        /// The tolerance applied ([`GEOM_CONTAINS_REL`](crate::prec::GEOM_CONTAINS_REL) · scale of W).
+        /// The tolerance, [`GEOM_CONTAINS_REL`](crate::prec::GEOM_CONTAINS_REL) · scale of W.
         tolerance: f64,
     },
     /// The Voronoi cell of an agent has (numerically) zero area.
@@ -164,16 +163,16 @@ pub enum GeometryError {
         agent: usize,
         /// The cell's area.
         area: f64,
-        /// The tolerance applied.
+        /// The tolerance.
         tolerance: f64,
     },
-    /// clarabel refused the Chebyshev LP (its setup failed).
+    /// clarabel refused the Chebyshev LP.
     #[error("the Chebyshev LP could not be solved: {0}")]
     Lp(crate::qp::QpError),
     /// The Delaunay triangulation (spade) refused a position.
     #[error("the Delaunay triangulation refused agent {agent}: {message}")]
     Delaunay {
-        /// The agent whose position was refused.
+        /// The agent refused.
         agent: usize,
         /// spade's message.
         message: String,

@@ -5,11 +5,9 @@
 //!      = \\{ x \in \mathbb{R}^2 \mid n\_k^\top x \le \theta\_k,\ k = 0, \dots, s-1 \\},
 //!    \qquad \\|n\_k\\|\_2 = 1 $$
 //!
-//! Vertices are stored counter-clockwise; edge `k` runs from vertex `k` to
-//! vertex `k + 1` (cyclically) and row `k` of the H-representation is the
-//! outward unit normal `n_k` of that edge with `θ_k = n_kᵀ v_k`. Every row
-//! supports an edge of positive length, so the H-representation has no
-//! redundant row.
+//! Vertices are counter-clockwise; row `k` of the H-representation is the
+//! outward unit normal `n_k` of edge `k` (vertex `k` to `k + 1`),
+//! `θ_k = n_kᵀ v_k`; no row is redundant.
 
 use nalgebra::{DMatrix, DVector};
 
@@ -24,8 +22,7 @@ use crate::prec::{GEOM_AREA_REL, GEOM_CONVEXITY_REL, GEOM_MAX_COORD, GEOM_MERGE_
 /// A validated bounded convex polygon with non-zero area.
 ///
 /// Built by [`ConvexPolygon::from_vertices`], [`ConvexPolygon::from_halfplanes`]
-/// or [`ConvexPolygon::rectangle`]; all three validate and none repairs its
-/// input.
+/// or [`ConvexPolygon::rectangle`], which validate and never repair.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ConvexPolygon {
     vertices: Vec<[f64; 2]>,
@@ -37,22 +34,18 @@ pub struct ConvexPolygon {
 }
 
 impl ConvexPolygon {
-    /// The polygon with the given vertices, in counter-clockwise order.
+    /// Builds the polygon with the given vertices, in counter-clockwise order.
     ///
-    /// Checks, in this order: at least three vertices, all finite and of
-    /// magnitude at most [`GEOM_MAX_COORD`] (where the two Chebyshev routes
-    /// agree), no two
-    /// consecutive vertices equal, counter-clockwise orientation, non-zero
-    /// area, every vertex a strict convex corner (its distance from the line
-    /// through its neighbours, on the outer side, exceeds
-    /// [`GEOM_CONVEXITY_REL`] times the bounding-box diagonal), and a
-    /// boundary that winds once. The H-representation is computed from the
-    /// edges.
+    /// Checks: at least three vertices, finite, of magnitude at most
+    /// [`GEOM_MAX_COORD`] (where the Chebyshev routes agree), no two
+    /// consecutive equal, counter-clockwise, non-zero area, strictly convex
+    /// corners (more than [`GEOM_CONVEXITY_REL`] · diagonal outside their
+    /// neighbours' line), winding once.
     ///
     /// # Errors
     /// [`GeometryError::TooFewVertices`], [`GeometryError::Input`] (a
-    /// non-finite coordinate, named `vertices[k, c]`, or one beyond
-    /// [`GEOM_MAX_COORD`], [`InputError::OutOfRange`]),
+    /// non-finite coordinate, named `vertices[k, c]`, or
+    /// [`InputError::OutOfRange`]),
     /// [`GeometryError::RepeatedVertex`], [`GeometryError::Clockwise`],
     /// [`GeometryError::ZeroArea`], [`GeometryError::NotConvex`],
     /// [`GeometryError::CollinearVertex`], [`GeometryError::SelfIntersecting`].
@@ -80,21 +73,18 @@ impl ConvexPolygon {
         Ok(Self::from_parts(vertices, normals, offsets))
     }
 
-    /// The polygon `{x : H x ≤ θ}` for `H ∈ ℝ^{s×2}`, `θ ∈ ℝ^s`.
+    /// Builds the polygon `{x : H x ≤ θ}` for `H ∈ ℝ^{s×2}`, `θ ∈ ℝ^s`.
     ///
-    /// Rows are normalised to unit length (`θ` scaled with them); rows that
-    /// do not support an edge of positive length (redundant rows, repeated
-    /// rows) are dropped, and the remaining ones are ordered
-    /// counter-clockwise, so row `k` of [`ConvexPolygon::halfplanes`] is edge
-    /// `k` and generally not row `k` of the input;
-    /// [`ConvexPolygon::from_halfplanes_mapped`] returns the correspondence
-    /// (of rows equal after normalisation, exactly or up to rounding, the
-    /// first is kept). The set itself is never changed (beyond that rounding):
-    /// an unbounded, empty or zero-area intersection is an error.
+    /// Rows are normalised (`θ` with them); rows supporting no edge of
+    /// positive length are dropped, the rest ordered counter-clockwise: row
+    /// `k` of [`ConvexPolygon::halfplanes`] is edge `k`, generally not input
+    /// row `k` ([`ConvexPolygon::from_halfplanes_mapped`] maps them). The set
+    /// is never changed beyond rounding: an unbounded, empty or zero-area
+    /// intersection is an error.
     ///
     /// # Errors
-    /// [`GeometryError::Input`] (wrong shape or a non-finite entry of `H` or
-    /// `theta`), [`GeometryError::ZeroRow`], [`GeometryError::Unbounded`],
+    /// [`GeometryError::Input`] (wrong shape, non-finite entry),
+    /// [`GeometryError::ZeroRow`], [`GeometryError::Unbounded`],
     /// [`GeometryError::Empty`], [`GeometryError::ZeroArea`], or any error of
     /// [`ConvexPolygon::from_vertices`] for the vertices found.
     ///
@@ -113,28 +103,20 @@ impl ConvexPolygon {
         Self::from_halfplanes_mapped(H, theta).map(|(p, _)| p)
     }
 
-    /// The polygon `{x : H x ≤ θ}` of [`ConvexPolygon::from_halfplanes`],
-    /// with what became of each row of `H`.
+    /// Builds the polygon of [`ConvexPolygon::from_halfplanes`] (bit for
+    /// bit), with what became of each row of `H`.
     ///
-    /// The polygon is the one `from_halfplanes` returns, bit for bit. The
-    /// [`FacetMap`] gives, for input row `j`, the facet `k` it supports
-    /// (`n_k = h_j / ‖h_j‖₂` and `θ_k = θ_j / ‖h_j‖₂` exactly) or why it was
-    /// dropped, and for facet `k` the input row it came from.
-    ///
-    /// Rows that are equal after normalisation (normal and offset compared
-    /// exactly as `f64`, as for a row given twice) are one half-plane: the
-    /// lowest-index row keeps the facet and the later ones are
-    /// [`RowFate::Duplicate`](super::RowFate::Duplicate) of it (all are
-    /// [`RowFate::Redundant`](super::RowFate::Redundant) when that
-    /// half-plane is). Rows equal up to a scale factor and rounding
-    /// (`(h, θ)` and `(3h, 3θ)`, say: normals parallel to
+    /// Input row `j` supports facet `k` when `n_k = h_j / ‖h_j‖₂` and
+    /// `θ_k = θ_j / ‖h_j‖₂` exactly. Of rows equal after normalisation
+    /// (exactly), the lowest-index keeps the facet and the later are
+    /// [`RowFate::Duplicate`](super::RowFate::Duplicate) (all
+    /// [`RowFate::Redundant`](super::RowFate::Redundant) if it is). Of rows
+    /// equal up to scale and rounding (normals parallel to
     /// [`GEOM_PARALLEL_SIN`](crate::prec::GEOM_PARALLEL_SIN), offsets within
-    /// [`GEOM_REPEAT_REL`](crate::prec::GEOM_REPEAT_REL) times the tightest
-    /// one's `|θ|`) are one half-plane too: again the lowest-index row keeps
-    /// the facet, and the others are `Redundant`. The facet is then that
-    /// row's line, which may lie outside the tightest copy's by up to that
-    /// tolerance. Of parallel rows facing the same way and further apart,
-    /// the tightest is kept.
+    /// [`GEOM_REPEAT_REL`](crate::prec::GEOM_REPEAT_REL) · the tightest
+    /// `|θ|`), the lowest-index keeps the facet (its line up to that
+    /// tolerance outside the tightest) and the others are `Redundant`. Of
+    /// same-facing parallel rows further apart, the tightest is kept.
     ///
     /// # Errors
     /// As [`ConvexPolygon::from_halfplanes`].
@@ -238,8 +220,8 @@ impl ConvexPolygon {
         ])
     }
 
-    /// Assembles a polygon from parts known to be consistent (vertices
-    /// counter-clockwise, unit outward normals, one row per edge).
+    /// Assembles a polygon from consistent parts (vertices counter-clockwise,
+    /// unit outward normals, one row per edge).
     pub(crate) fn from_parts(
         vertices: Vec<[f64; 2]>,
         normals: Vec<[f64; 2]>,
@@ -287,8 +269,7 @@ impl ConvexPolygon {
         self.centroid
     }
 
-    /// The diagonal of the bounding box: the length scale every geometric
-    /// tolerance of the crate is relative to.
+    /// The bounding-box diagonal, the scale of every geometric tolerance.
     #[must_use]
     pub fn scale(&self) -> f64 {
         self.scale
@@ -309,10 +290,8 @@ impl ConvexPolygon {
     /// The largest facet violation `max_k (n_kᵀ p − θ_k)`: negative inside
     /// (minus the distance to the boundary), zero on it, positive outside.
     ///
-    /// NaN for a point with a NaN or infinite coordinate: such a point lies
-    /// in no polygon, and `NaN ≤ tol` is false for every `tol`, so
-    /// [`ConvexPolygon::contains`] is `false` for it whatever the tolerance
-    /// (a plain maximum would skip the NaN rows and could call it inside).
+    /// NaN for a point with a non-finite coordinate, so
+    /// [`ConvexPolygon::contains`] is `false` for it at every tolerance.
     ///
     /// # Example
     /// ```
@@ -325,6 +304,7 @@ impl ConvexPolygon {
     #[must_use]
     pub fn violation(&self, p: [f64; 2]) -> f64 {
         if !(p[0].is_finite() && p[1].is_finite()) {
+            // A plain maximum would skip NaN rows and could call p inside.
             return f64::NAN;
         }
         self.normals
@@ -334,17 +314,15 @@ impl ConvexPolygon {
             .fold(f64::NEG_INFINITY, f64::max)
     }
 
-    /// Whether `n_kᵀ p ≤ θ_k + tol` for every edge `k` (`tol` absolute, in
-    /// the polygon's length unit; `tol < 0` asks for a point at least
-    /// `|tol|` inside): `violation(p) ≤ tol`, so never for a non-finite `p`
-    /// (or a NaN `tol`).
+    /// Whether `violation(p) ≤ tol` (`tol` absolute, in the polygon's length
+    /// unit; `tol < 0` asks for a point at least `|tol|` inside): never for a
+    /// non-finite `p` or a NaN `tol`.
     #[must_use]
     pub fn contains(&self, p: [f64; 2], tol: f64) -> bool {
         self.violation(p) <= tol
     }
 
-    /// The point of the polygon nearest to `p` (`p` itself when inside):
-    /// the nearest of the projections of `p` onto the edges.
+    /// The point of the polygon nearest to `p` (`p` itself when inside).
     ///
     /// # Example
     /// ```
@@ -416,8 +394,7 @@ pub(crate) fn unit_rows(
     Ok((normals, offsets))
 }
 
-/// For each row, the lowest-index row equal to it (normal and offset, as
-/// `f64`); the row itself when no earlier one is.
+/// For each row, the lowest-index row exactly equal to it (itself if none).
 // Exact equality is what makes two rows the same half-plane here; rows
 // equal only to a tolerance are left to `halfplane_segments`, which keeps
 // the lowest-index one too (see `from_halfplanes_mapped`).

@@ -1,5 +1,5 @@
-//! Tests of [`ConvexPolygon`](super::ConvexPolygon): both representations,
-//! the named errors of its constructors, and points it cannot contain.
+//! Tests of [`ConvexPolygon`](super::ConvexPolygon): representations, named
+//! errors, non-finite points.
 
 use nalgebra::{DMatrix, DVector};
 
@@ -142,8 +142,7 @@ fn halfplanes_round_trip_and_unnormalised_rows() {
     assert!((c[0] - 4.0 / 3.0).abs() < 1e-12 && (c[1] - 1.0).abs() < 1e-12);
 }
 
-/// What `from_vertices` answers, as a short name, with the payload's
-/// tolerance where there is one.
+/// `from_vertices`'s verdict as a short name, with the payload's tolerance.
 fn verdict(v: Vec<[f64; 2]>) -> (&'static str, Option<usize>, f64) {
     match ConvexPolygon::from_vertices(v) {
         Ok(_) => ("ok", None, 0.0),
@@ -160,23 +159,10 @@ fn verdict(v: Vec<[f64; 2]>) -> (&'static str, Option<usize>, f64) {
     }
 }
 
-/// Every check of `from_vertices` is relative to the bounding-box diagonal
-/// `d` (module `prec`): the same shape at `s = 10⁻⁴, 1, 10⁴` gets the same
-/// verdict, on each side of each tolerance. On the rectangle `3s × 4s`
-/// (`d = 5s`), a vertex inserted after `(3s, 0)`:
-/// - at `(3s, δ)`: `δ = ½ · GEOM_MERGE_REL · d` is a repeated vertex, `2 ·`
-///   that is a distinct vertex on the right edge, so collinear (its distance
-///   from its neighbours' line is about `δ`, far below
-///   `GEOM_CONVEXITY_REL · d`);
-/// - at `(1.5s, ∓η)` on the bottom edge: `η = 2 · GEOM_CONVEXITY_REL · d`
-///   outwards is a convex corner, inwards a reflex one; `½ ·` that either
-///   way is collinear (distance `η`: the chord is horizontal).
-///
-/// And the triangle `(0, 0), (s, 0), (s/2, h)` (area `s h / 2`, `d = s`
-/// to within `h²/s`): `h = GEOM_AREA_REL · s` (area `½ GEOM_AREA_REL d²`)
-/// is of zero area either way round; `h = 4 GEOM_AREA_REL · s` passes the
-/// area test, so counter-clockwise it is collinear at its apex (`h ≪
-/// GEOM_CONVEXITY_REL · d`), clockwise it is clockwise.
+/// Every check of `from_vertices` is relative to the diagonal `d`: at
+/// `s = 10⁻⁴, 1, 10⁴` the same verdicts on each side of the merge, convexity
+/// and area tolerances (a vertex added to the rectangle `3s × 4s`, a thin
+/// triangle).
 #[test]
 fn every_vertex_check_is_relative_to_the_diagonal() {
     use crate::prec::{GEOM_AREA_REL, GEOM_CONVEXITY_REL, GEOM_MERGE_REL};
@@ -237,10 +223,8 @@ fn every_vertex_check_is_relative_to_the_diagonal() {
     }
 }
 
-/// A repeated vertex exactly at the tolerance is repeated (`≤`): on the
-/// `3 × 4` rectangle the diagonal is exactly 5 and the gap
-/// `GEOM_MERGE_REL · 5` is the computed tolerance itself, as is the length
-/// `hypot(0, gap)` of the edge. One float more is a distinct vertex.
+/// A gap of exactly the tolerance `GEOM_MERGE_REL · 5` (the `3 × 4`
+/// rectangle) is a repeated vertex (`≤`); one float more is distinct.
 #[test]
 fn a_gap_equal_to_the_merge_tolerance_is_a_repeated_vertex() {
     let gap = crate::prec::GEOM_MERGE_REL * 5.0;
@@ -250,11 +234,9 @@ fn a_gap_equal_to_the_merge_tolerance_is_a_repeated_vertex() {
     }
 }
 
-/// The turning number of a convex polygon is 1; a boundary that winds
-/// twice (the pentagram, 2) or three times (a heptagram `{7/3}`, 3) is
-/// refused with its turning number, and the convex polygons of 3 to 12
-/// sides, at a turn and an offset, are accepted with area and centroid by
-/// the regular polygon's closed form.
+/// The pentagram (2 turns) and the heptagram `{7/3}` (3) are refused with
+/// their turning number; regular 3- to 12-gons, turned and offset, are
+/// accepted with the closed-form area and centroid.
 #[test]
 fn star_polygons_are_refused_with_their_turning_number() {
     use std::f64::consts::TAU;
@@ -292,9 +274,8 @@ fn star_polygons_are_refused_with_their_turning_number() {
     }
 }
 
-/// A random convex polygon of 3 to 8 vertices on the circle of `radius`
-/// about `centre`, counter-clockwise (possibly with vertices too close to
-/// be kept: the callers skip what `from_vertices` refuses).
+/// 3 to 8 random vertices, counter-clockwise, on the circle of `radius`
+/// about `centre` (callers skip what `from_vertices` refuses).
 fn inscribed_polygon(
     rng: &mut rand_chacha::ChaCha8Rng,
     centre: [f64; 2],
@@ -312,12 +293,8 @@ fn inscribed_polygon(
         .collect()
 }
 
-/// `nearest_point` against a brute-force search: on random convex polygons
-/// (`inscribed_polygon`) and random points inside and
-/// outside, the answer lies in the polygon (violation at most rounding),
-/// is the point itself inside, and is no farther than the nearest of 2 000
-/// points sampled on each edge; inside, `−violation` is the distance to
-/// the boundary, against the same samples.
+/// `nearest_point` against 2 000 samples per edge on random polygons; inside,
+/// `−violation` is the distance to the boundary.
 #[test]
 #[allow(clippy::float_cmp)] // exact values are what the test is about
 fn the_nearest_point_is_nearest_to_brute_force() {
@@ -361,13 +338,8 @@ fn the_nearest_point_is_nearest_to_brute_force() {
     assert!(checked[0] > 2000 && checked[1] > 200, "{checked:?}");
 }
 
-/// The area test at its boundary, on both sides. The triangle `(0, 0),
-/// (3, 0), (0, b)` with `b = 6·10⁻¹²` has bounding-box diagonal
-/// `hypot(3, b) = 3` and shoelace area `½ · 3b`, which is the tolerance
-/// `GEOM_AREA_REL · 3 · 3` to the bit (both `9.000000000000001e-12`). An
-/// area equal to the tolerance is of zero area (`≤`), counter-clockwise or
-/// clockwise (area `−tol`, which is not below `−tol`); a little more area
-/// is a thin but proper triangle (collinear at the apex, or clockwise).
+/// A triangle of area `GEOM_AREA_REL · 3 · 3` to the bit is of zero area
+/// (`≤`) either way round; a little more is collinear, or clockwise.
 #[test]
 #[allow(clippy::float_cmp)] // exact values are what the test is about
 fn an_area_equal_to_the_tolerance_is_zero_area_either_way_round() {
@@ -390,16 +362,10 @@ fn an_area_equal_to_the_tolerance_is_zero_area_either_way_round() {
     );
 }
 
-/// The convexity test at its boundary, on both sides: a vertex whose
-/// distance from its neighbours' chord is exactly the tolerance, inwards
-/// or outwards, is collinear (both comparisons include the tolerance).
-/// On the `3 × 4` rectangle a vertex `(1.5, ±η)` on the bottom edge is at
-/// distance `fl(fl(3η)/3)` from the chord `(0, 0) → (3, 0)`, equal to `η`
-/// for the `η` below (checked). Inwards the bounding box is unchanged and
-/// the tolerance is `GEOM_CONVEXITY_REL · 5`; outwards the box grows to
-/// `3 × (4 + η)`, and `η` is the fixed point of `η = GEOM_CONVEXITY_REL ·
-/// hypot(3, 4 + η)` (two iterations reach it). One float beyond the
-/// tolerance is a reflex vertex inwards and a convex one outwards.
+/// A vertex at exactly the convexity tolerance from its chord
+/// (`GEOM_CONVEXITY_REL · 5` inwards; outwards the fixed point of
+/// `η = GEOM_CONVEXITY_REL · hypot(3, 4 + η)`) is collinear; one float beyond
+/// is reflex inwards, convex outwards.
 #[test]
 #[allow(clippy::float_cmp)] // exact values are what the test is about
 fn a_distance_equal_to_the_convexity_tolerance_is_collinear_either_side() {
@@ -426,10 +392,8 @@ fn a_distance_equal_to_the_convexity_tolerance_is_collinear_either_side() {
     assert_eq!(verdict(rect_with(-(outward.next_up()))).0, "ok");
 }
 
-/// A point in the normal cone of a vertex (beyond the vertex along any
-/// direction between its two edges' outward normals) has that vertex as
-/// its nearest point, to the bit, for every vertex of random polygons and
-/// any turn of the offset within the cone.
+/// A point in a vertex's normal cone has that vertex as its nearest point, to
+/// the bit (random polygons, every vertex, offsets across the cone).
 #[test]
 #[allow(clippy::float_cmp)] // exact values are what the test is about
 fn a_point_in_a_vertex_cone_gets_the_vertex_exactly() {
@@ -459,20 +423,10 @@ fn a_point_in_a_vertex_cone_gets_the_vertex_exactly() {
     assert!(checked > 3000, "{checked}");
 }
 
-/// A facet segment is dropped when its length is at most `GEOM_MERGE_REL`
-/// times the diagonal of the facets' ends (the rule of
-/// [`ConvexPolygon::from_halfplanes`], the same as `from_vertices`' merge
-/// of a repeated vertex), and kept above it. The rectangle `[0, 4] × [0, 3]`
-/// (diagonal 5) with its lower-left corner cut by the steep row
-/// `−1000 x + y ≤ c`: its left facet runs from `(0, 0)` to `(0, ≈c)`. The
-/// test finds, among consecutive floats `c` near `5 · GEOM_MERGE_REL`, the
-/// one at which that facet's length, computed as the constructor computes
-/// it, equals the tolerance to the bit: there the facet is dropped (4
-/// vertices). At the next float above, where it is longer, it is kept, and
-/// the five vertices are refused: the corner `(0, 0)` lies within the
-/// convexity tolerance `GEOM_CONVEXITY_REL · 5` of the line through its
-/// neighbours `(0, c)` and `(4, 0)` (a facet between the two tolerances
-/// cannot be kept or dropped: see `docs/verification.md`).
+/// A facet of length exactly `GEOM_MERGE_REL` times the diagonal is dropped
+/// by [`ConvexPolygon::from_halfplanes`]; one float longer, it is kept, and
+/// the vertices are refused as collinear (a facet between the two tolerances
+/// can be neither: `docs/verification.md`).
 #[test]
 #[allow(clippy::float_cmp)] // the fixture is an exact tie
 fn a_facet_exactly_at_the_merge_tolerance_is_dropped() {
@@ -529,10 +483,8 @@ fn a_facet_exactly_at_the_merge_tolerance_is_dropped() {
     }
 }
 
-/// A point with one non-finite coordinate lies in no polygon: its
-/// violation is NaN and `contains` is false at every tolerance (the
-/// documented rule; a plain maximum over the rows would skip their NaNs
-/// and return `−∞`, inside everything).
+/// A point with a non-finite coordinate lies in no polygon: violation NaN,
+/// `contains` false at every tolerance.
 #[test]
 fn a_point_with_one_non_finite_coordinate_is_in_no_polygon() {
     let w = ConvexPolygon::rectangle(-1.0, 1.0, -2.0, 2.0).unwrap();

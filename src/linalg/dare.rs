@@ -19,8 +19,7 @@ use crate::prec::{
     DARE_RESIDUAL_REL, DOUBLING_MAX_ITER, DOUBLING_STEP_REL, PD_MARGIN_FACTOR, STABILITY_MARGIN,
 };
 
-/// Most Newton (Hewer) steps tried to polish the doubling result; each is
-/// accepted only if it lowers the residual, and one normally suffices.
+/// Most Newton (Hewer) polishing steps after the doubling.
 const MAX_NEWTON_STEPS: usize = 3;
 
 /// The stabilising solution of the filter DARE and how it was obtained.
@@ -54,8 +53,8 @@ pub enum DareError {
         /// The rounding allowance `c · n · ε · ‖Q‖₂`.
         tolerance: f64,
     },
-    /// `I + G_k H_k` became singular or an iterate stopped being finite: the
-    /// problem has no stabilising solution or is numerically too hard.
+    /// `I + G_k H_k` became singular or an iterate non-finite (no stabilising
+    /// solution, or numerically too hard).
     #[error("structured doubling broke down at step {iteration}: {reason}")]
     Breakdown {
         /// The doubling step at which it happened.
@@ -63,9 +62,8 @@ pub enum DareError {
         /// What happened.
         reason: String,
     },
-    /// The doubling did not settle within the iteration cap: typically
-    /// `(A, C)` is not detectable or `(A, Q^{1/2})` not stabilisable, so the
-    /// Hamiltonian pencil has eigenvalues on the unit circle.
+    /// The doubling did not settle within the iteration cap (typically
+    /// `(A, C)` not detectable or `(A, Q^{1/2})` not stabilisable).
     #[error(
         "structured doubling did not converge in {iterations} steps \
          (last relative change {relative_change:e}); is (A, C) detectable and (A, Q^½) stabilisable?"
@@ -97,7 +95,7 @@ pub enum DareError {
     },
 }
 
-/// `S⁻¹ C P Aᵀ` with `S = C P Cᵀ + R`, i.e. the transpose of the predictor gain.
+/// `S⁻¹ C P Aᵀ` (`S = C P Cᵀ + R`), the predictor gain's transpose.
 fn gain_transpose(
     A: &DMatrix<f64>,
     C: &DMatrix<f64>,
@@ -113,13 +111,11 @@ fn gain_transpose(
 
 /// Steady-state Kalman predictor gain `L = A P Cᵀ (C P Cᵀ + R)⁻¹` for a given `P`.
 ///
-/// This is the gain that multiplies the innovation in the predictor form (3);
-/// MATLAB's `dlqe` returns the filter gain `M = P Cᵀ (C P Cᵀ + R)⁻¹`, and
-/// `L = A M` (`docs/errata.md#c3`).
+/// The innovation gain of the predictor form (3); MATLAB's `dlqe` returns the
+/// filter gain `M = P Cᵀ (C P Cᵀ + R)⁻¹`, and `L = A M` (`docs/errata.md#c3`).
 ///
 /// # Errors
-/// [`DareError::Input`] if the shapes do not match or `C P Cᵀ + R` is not
-/// positive definite.
+/// [`DareError::Input`] for mismatched shapes or `C P Cᵀ + R` not `≻ 0`.
 ///
 /// # Example
 /// ```
@@ -158,7 +154,7 @@ pub fn predictor_gain(
 
 /// Relative residual `‖A P Aᵀ − A P Cᵀ (C P Cᵀ + R)⁻¹ C P Aᵀ + Q − P‖_F / max(1, ‖P‖_F)`.
 ///
-/// Returns `+∞` if `C P Cᵀ + R` is not positive definite (no Cholesky factor).
+/// `+∞` if `C P Cᵀ + R` has no Cholesky factor.
 #[must_use]
 pub fn dare_residual(
     A: &DMatrix<f64>,
@@ -173,8 +169,8 @@ pub fn dare_residual(
     }
 }
 
-/// The residual matrix `A P Aᵀ − A P Cᵀ (C P Cᵀ + R)⁻¹ C P Aᵀ + Q − P`;
-/// `None` if `C P Cᵀ + R` has no Cholesky factor.
+/// The residual matrix `𝓡(P)` (under the norm in [`dare_residual`]); `None`
+/// if `C P Cᵀ + R` has no Cholesky factor.
 fn residual_matrix(
     A: &DMatrix<f64>,
     C: &DMatrix<f64>,
@@ -205,19 +201,18 @@ fn residual_matrix(
 ///    \end{aligned} $$
 ///
 /// from `𝒜₀ = Aᵀ`, `G₀ = Cᵀ R⁻¹ C`, `H₀ = Q`; `H_k → P` quadratically when
-/// `(A, C)` is detectable and `(A, Q^{1/2})` stabilisable. The result is
-/// then polished by at most three Newton (Hewer, 1971) steps in correction
-/// form, `P ← P + E` with `E = A_L E A_Lᵀ + 𝓡(P)` (`𝓡` the residual
-/// matrix), each kept unless it raises the residual. The answer is accepted only if `ρ(A − L C) <`
-/// [`STABILITY_MARGIN`] and the relative residual is at most
-/// [`DARE_RESIDUAL_REL`].
+/// `(A, C)` is detectable and `(A, Q^{1/2})` stabilisable. At most three
+/// Newton (Hewer, 1971) steps `P ← P + E`, `E = A_L E A_Lᵀ + 𝓡(P)` (`𝓡` the
+/// residual matrix), polish it, each kept unless it raises the residual. The
+/// answer is accepted only if `ρ(A − L C) <` [`STABILITY_MARGIN`] and the
+/// relative residual is at most [`DARE_RESIDUAL_REL`].
 ///
 /// # Errors
-/// [`DareError::Input`] for shapes, no state or no output
-/// ([`InputError::Empty`]), non-finite entries, an asymmetric `Q` or `R`, or
-/// `R` not `≻ 0`; [`DareError::QNotPositiveSemidefinite`];
-/// [`DareError::Breakdown`], [`DareError::NotConverged`],
-/// [`DareError::NotStabilising`], [`DareError::Residual`].
+/// [`DareError::Input`] (shapes, no state or output: [`InputError::Empty`],
+/// non-finite entries, asymmetric `Q` or `R`, `R` not `≻ 0`);
+/// [`DareError::QNotPositiveSemidefinite`]; [`DareError::Breakdown`],
+/// [`DareError::NotConverged`], [`DareError::NotStabilising`],
+/// [`DareError::Residual`].
 ///
 /// # Example
 /// ```
@@ -344,11 +339,8 @@ pub fn solve_filter_dare(
     })
 }
 
-/// The Newton (Hewer) polish of [`solve_filter_dare`]: at most
-/// [`MAX_NEWTON_STEPS`] steps from `P`, none once the relative residual is
-/// at most `ε`, each kept only if it lowers the relative residual; the first
-/// step not kept (or a step that fails) ends it. Returns the last kept `P`,
-/// its relative residual and the number of steps kept.
+/// Runs the Newton polish of [`solve_filter_dare`] from `P`, returning the last
+/// kept `P`, its relative residual and the steps kept.
 fn polish(
     A: &DMatrix<f64>,
     C: &DMatrix<f64>,
@@ -356,6 +348,7 @@ fn polish(
     R: &DMatrix<f64>,
     mut P: DMatrix<f64>,
 ) -> (DMatrix<f64>, f64, usize) {
+    // Stops at residual ≤ ε, or at the first step that fails or raises it.
     let mut relative_residual = dare_residual(A, C, Q, R, &P);
     let mut newton_steps = 0;
     for _ in 0..MAX_NEWTON_STEPS {
@@ -377,9 +370,8 @@ fn polish(
     (P, relative_residual, newton_steps)
 }
 
-/// The acceptance test of [`solve_filter_dare`]: `ρ(A − L C) <`
-/// [`STABILITY_MARGIN`], then a relative residual at most
-/// [`DARE_RESIDUAL_REL`]; a NaN passes neither.
+/// Applies [`solve_filter_dare`]'s acceptance test, stability first; a NaN
+/// passes neither.
 fn accept(rho: f64, relative_residual: f64) -> Result<(), DareError> {
     if rho.is_nan() || rho >= STABILITY_MARGIN {
         return Err(DareError::NotStabilising {
@@ -396,13 +388,10 @@ fn accept(rho: f64, relative_residual: f64) -> Result<(), DareError> {
     Ok(())
 }
 
-/// One Newton (Hewer) step in correction form: `P + E` with `E` the
-/// solution of `E = A_L E A_Lᵀ + 𝓡(P)`, `A_L = A − L C` for the gain `L`
-/// of `P` and `𝓡(P)` the residual matrix (the derivative of `𝓡` at `P` is
-/// `E ↦ A_L E A_Lᵀ − E`). Solving for the small correction rather than for
-/// the whole of `P` keeps the accuracy of `P`'s small eigenvalues. `None`
-/// if `A_L` is not stable or the doubling fails. The Stein residual is not
-/// tested here: the candidate is judged by the DARE residual it reaches.
+/// One Newton (Hewer) step in correction form: `P + E` with
+/// `E = A_L E A_Lᵀ + 𝓡(P)`, `A_L = A − L C` for `P`'s gain (`𝓡`'s derivative at
+/// `P` is `E ↦ A_L E A_Lᵀ − E`); `None` if `A_L` is not stable or the doubling
+/// fails.
 fn newton_step(
     A: &DMatrix<f64>,
     C: &DMatrix<f64>,
@@ -417,6 +406,8 @@ fn newton_step(
         return None;
     }
     let res = residual_matrix(A, C, Q, R, P)?;
+    // The small correction keeps `P`'s small eigenvalues accurate; its Stein
+    // residual is not checked: the caller judges the DARE residual.
     let E = smith_doubling(&A_L, &res).ok()?;
     Some(symmetrize(&(P + E)))
 }

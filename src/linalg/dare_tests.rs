@@ -1,7 +1,5 @@
-//! Tests of the filter DARE solver: closed forms of scalar and decoupled
-//! problems, the residual and the Newton step against independent
-//! computations (explicit inverses, a Kronecker solve, scalar Newton), the
-//! invariance under a change of units, and the documented errors.
+//! Tests of the filter DARE solver against closed forms and independent
+//! computations, under a change of units, and for the documented errors.
 
 use super::*;
 use approx::assert_relative_eq;
@@ -11,21 +9,20 @@ fn scalar(v: f64) -> DMatrix<f64> {
     DMatrix::from_element(1, 1, v)
 }
 
-/// Positive root of c² p² + (r − q c² − a² r) p − q r = 0, the scalar DARE
-/// multiplied out by (c² p + r) (hand derivation).
+/// Positive root of c² p² + (r − q c² − a² r) p − q r = 0 (the scalar DARE
+/// times c² p + r).
 fn scalar_dare(a: f64, c: f64, q: f64, r: f64) -> f64 {
     let b = r - q * c * c - a * a * r;
     (-b + (b * b + 4.0 * c * c * q * r).sqrt()) / (2.0 * c * c)
 }
 
 /// The scalar Riccati residual `r(p) = a² p − (a p c)² / (c² p + r) + q − p
-/// = a² r p / (c² p + r) + q − p` (hand simplification).
+/// = a² r p / (c² p + r) + q − p`.
 fn scalar_residual(a: f64, c: f64, q: f64, r: f64, p: f64) -> f64 {
     a * a * r * p / (c * c * p + r) + q - p
 }
 
-/// A coupled three-state, two-output problem: `A` has an unstable
-/// eigenvalue, `Q` and `R` are full and not diagonal.
+/// A coupled problem: `A` (3×3) unstable, `Q`, `R` full.
 fn coupled_problem() -> (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>, DMatrix<f64>) {
     let A = DMatrix::from_row_slice(3, 3, &[0.9, 0.5, 0.0, -0.2, 1.1, 0.3, 0.1, 0.0, 0.7]);
     let C = DMatrix::from_row_slice(2, 3, &[1.0, 0.0, 0.5, 0.0, 1.0, -0.3]);
@@ -58,12 +55,11 @@ fn stable_system_with_zero_q_has_zero_solution() {
     assert!(sol.P.amax() < 1e-300);
 }
 
-/// With `A = 0` the DARE reads `P = Q`: the first doubling step leaves
-/// `H₁ = Q + 𝒜₀ᵀ Q (I + G₀ Q)⁻¹ 𝒜₀ = Q` (every product with `𝒜₀ = 0` is an
-/// exact zero), so the change is 0 after one step, the residual is exactly
-/// 0 and no Newton step is tried.
 #[test]
 fn a_zero_gives_p_equal_to_q_after_one_doubling_step() {
+    // With `A = 0` the DARE reads `P = Q`: the first doubling step leaves
+    // `H₁ = Q + 𝒜₀ᵀ Q (I + G₀ Q)⁻¹ 𝒜₀ = Q` exactly, so the change and the
+    // residual are 0 after one step and no Newton step is tried.
     let Q = DMatrix::from_row_slice(2, 2, &[2.0, 0.5, 0.5, 1.0]);
     let C = DMatrix::from_row_slice(1, 2, &[1.0, -0.3]);
     let sol = solve_filter_dare(&DMatrix::zeros(2, 2), &C, &Q, &scalar(0.7)).unwrap();
@@ -94,12 +90,12 @@ fn undetectable_unstable_mode_is_an_error() {
     );
 }
 
-/// `a = ±1`, `c = 0`, `q = 1`: a mode on the unit circle that no output
-/// sees. By hand, `G₀ = 0` so `G_k = 0`, `𝒜_k = a^{2^k} = 1` and
-/// `H_{k+1} = 2 H_k`: the relative change is exactly `1/2` at every step and
-/// `H_64 = 2⁶⁴` is still finite, so the doubling stops at the cap and says so.
 #[test]
 fn a_marginal_mode_no_output_sees_reaches_the_iteration_cap() {
+    // `a = ±1`, `c = 0`, `q = 1`: a mode on the unit circle that no output
+    // sees. By hand, `G₀ = 0` so `G_k = 0`, `𝒜_k = a^{2^k} = 1` and
+    // `H_{k+1} = 2 H_k`: the relative change is exactly `1/2` at every step and
+    // `H_64 = 2⁶⁴` is still finite, so the doubling stops at the cap and says so.
     for a in [1.0, -1.0] {
         let err =
             solve_filter_dare(&scalar(a), &scalar(0.0), &scalar(1.0), &scalar(1.0)).unwrap_err();
@@ -111,11 +107,11 @@ fn a_marginal_mode_no_output_sees_reaches_the_iteration_cap() {
     }
 }
 
-/// `a = 1.5`, `c = 0`, `q = 0`: `p = a² p` has the one solution `p = 0`
-/// (hand derivation), reached exactly (the doubling changes nothing), but
-/// its gain is `0` and `A − L C = 1.5` is unstable: refused with that radius.
 #[test]
 fn a_solution_that_does_not_stabilise_is_refused() {
+    // `a = 1.5`, `c = 0`, `q = 0`: `p = a² p` has the one solution `p = 0`
+    // (hand derivation), reached exactly (the doubling changes nothing), but
+    // its gain is `0` and `A − L C = 1.5` is unstable: refused with that radius.
     let err =
         solve_filter_dare(&scalar(1.5), &scalar(0.0), &scalar(0.0), &scalar(1.0)).unwrap_err();
     let expected = DareError::NotStabilising {
@@ -125,12 +121,12 @@ fn a_solution_that_does_not_stabilise_is_refused() {
     assert_eq!(err, expected);
 }
 
-/// The documented acceptance rule at its boundaries: `ρ(A − L C)` strictly
-/// below [`STABILITY_MARGIN`], the relative residual at most
-/// [`DARE_RESIDUAL_REL`] (equal is accepted, one float above is not), a NaN
-/// passing neither, and the stability test first.
 #[test]
 fn acceptance_is_rho_below_the_margin_and_residual_at_most_the_tolerance() {
+    // The documented acceptance rule at its boundaries: `ρ(A − L C)` strictly
+    // below [`STABILITY_MARGIN`], the relative residual at most
+    // [`DARE_RESIDUAL_REL`] (equal is accepted, one float above is not), a NaN
+    // passing neither, and the stability test first.
     let residual_error = |relative_residual| DareError::Residual {
         relative_residual,
         tolerance: DARE_RESIDUAL_REL,
@@ -189,10 +185,10 @@ fn bad_weights_are_rejected_with_their_values() {
     assert_eq!(err.to_string(), "Q is 3×3, expected 2×2");
 }
 
-/// No state or no output is an error naming the matrix, not a panic of the
-/// eigensolver.
 #[test]
 fn empty_problems_are_refused() {
+    // No state or no output is an error naming the matrix, not a panic of the
+    // eigensolver.
     let z = DMatrix::<f64>::zeros(0, 0);
     let err = solve_filter_dare(&z, &z, &z, &z).unwrap_err();
     assert_eq!(err.to_string(), "A is 0×0: expected at least one state");
@@ -201,13 +197,13 @@ fn empty_problems_are_refused() {
     assert_eq!(err.to_string(), "C is 0×1: expected at least one output");
 }
 
-/// `Q = s · diag(1, 1, −1)`: smallest eigenvalue `−s`, and the documented
-/// allowance `c · n · ε · ‖Q‖₂ = 16 · 3 · ε · s`. With `s` a power of two
-/// both are exact, so they are compared exactly, at three scales (at `s = 1`
-/// the allowance would not show whether it is multiplied or divided by
-/// `‖Q‖₂`).
 #[test]
 fn an_indefinite_q_reports_its_eigenvalue_and_the_allowance_at_every_scale() {
+    // `Q = s · diag(1, 1, −1)`: smallest eigenvalue `−s`, and the documented
+    // allowance `c · n · ε · ‖Q‖₂ = 16 · 3 · ε · s`. With `s` a power of two
+    // both are exact, so they are compared exactly, at three scales (at `s = 1`
+    // the allowance would not show whether it is multiplied or divided by
+    // `‖Q‖₂`).
     let A = DMatrix::from_diagonal(&DVector::from_row_slice(&[0.5, 0.3, 0.2]));
     let C = DMatrix::identity(3, 3);
     for s in [2f64.powi(-20), 1.0, 2f64.powi(20)] {
@@ -221,14 +217,14 @@ fn an_indefinite_q_reports_its_eigenvalue_and_the_allowance_at_every_scale() {
     }
 }
 
-/// `Q = s · diag(1, 0, −10 ε)`, `R = s I`, `A = diag(0.5, −0.8, 1.5)`,
-/// `C = I`: a singular `Q` (as `Q = B Bᵀ` often is) with an eigenvalue
-/// `−10 ε s` that rounding could produce, inside the allowance
-/// `16 · 3 · ε · s` at every scale `s`. The problem decouples into three
-/// scalar DAREs, so `P` is diagonal with the closed form of each mode
-/// (`p = 0` for the stable mode without noise).
 #[test]
 fn a_semidefinite_q_at_rounding_level_is_accepted_at_every_scale() {
+    // `Q = s · diag(1, 0, −10 ε)`, `R = s I`, `A = diag(0.5, −0.8, 1.5)`,
+    // `C = I`: a singular `Q` (as `Q = B Bᵀ` often is) with an eigenvalue
+    // `−10 ε s` that rounding could produce, inside the allowance
+    // `16 · 3 · ε · s` at every scale `s`. The problem decouples into three
+    // scalar DAREs, so `P` is diagonal with the closed form of each mode
+    // (`p = 0` for the stable mode without noise).
     let a = [0.5, -0.8, 1.5];
     let A = DMatrix::from_diagonal(&DVector::from_row_slice(&a));
     let C = DMatrix::identity(3, 3);
@@ -247,15 +243,15 @@ fn a_semidefinite_q_at_rounding_level_is_accepted_at_every_scale() {
     }
 }
 
-/// A change of units: `Q → s Q`, `R → s R` gives `P → s P`. With `s` a
-/// power of two every operation of the doubling is scaled exactly (`G_k`
-/// by `1/s`, `H_k` by `s`, `𝒜_k` and `G_k H_k` unchanged, the Cholesky
-/// factor of `R` by `√s`, norms by `s`), so the relative changes are the
-/// same floats and the number of doubling steps is the same; the Newton
-/// polish judges the residual relative to `max(1, ‖P‖)`, so `P` itself is
-/// compared to rounding level only.
 #[test]
 fn scaling_q_and_r_by_a_power_of_two_scales_p_and_keeps_the_step_count() {
+    // A change of units: `Q → s Q`, `R → s R` gives `P → s P`. With `s` a
+    // power of two every operation of the doubling is scaled exactly (`G_k`
+    // by `1/s`, `H_k` by `s`, `𝒜_k` and `G_k H_k` unchanged, the Cholesky
+    // factor of `R` by `√s`, norms by `s`), so the relative changes are the
+    // same floats and the number of doubling steps is the same; the Newton
+    // polish judges the residual relative to `max(1, ‖P‖)`, so `P` itself is
+    // compared to rounding level only.
     let (A, C, Q, R) = coupled_problem();
     let base = solve_filter_dare(&A, &C, &Q, &R).unwrap();
     for s in [2f64.powi(-20), 2f64.powi(20), 2f64.powi(40)] {
@@ -265,15 +261,15 @@ fn scaling_q_and_r_by_a_power_of_two_scales_p_and_keeps_the_step_count() {
     }
 }
 
-/// The relative residual at points where it is known by hand: `a = 2`,
-/// `c = q = r = 1` gives `r(1) = 4 − 2 + 1 − 1 = 2` (normalised by
-/// `max(1, 1)`), `r(3) = 12 − 9 + 1 − 3 = 1` (normalised by 3), zero to
-/// rounding at the root `2 + √5` (a few `ε` times the terms `a² p ≈ 17`,
-/// relative to `p ≈ 4.2`), and `+∞` where `c² p + r = −1` has no
-/// Cholesky factor. A coupled problem is compared with the definition
-/// evaluated through an explicit inverse of `C P Cᵀ + R`.
 #[test]
 fn the_residual_matches_hand_values_and_the_definition() {
+    // The relative residual at points where it is known by hand: `a = 2`,
+    // `c = q = r = 1` gives `r(1) = 4 − 2 + 1 − 1 = 2` (normalised by
+    // `max(1, 1)`), `r(3) = 12 − 9 + 1 − 3 = 1` (normalised by 3), zero to
+    // rounding at the root `2 + √5` (a few `ε` times the terms `a² p ≈ 17`,
+    // relative to `p ≈ 4.2`), and `+∞` where `c² p + r = −1` has no
+    // Cholesky factor. A coupled problem is compared with the definition
+    // evaluated through an explicit inverse of `C P Cᵀ + R`.
     let (a, c, q, r) = (scalar(2.0), scalar(1.0), scalar(1.0), scalar(1.0));
     assert_relative_eq!(
         dare_residual(&a, &c, &q, &r, &scalar(1.0)),
@@ -304,12 +300,12 @@ fn the_residual_matches_hand_values_and_the_definition() {
     );
 }
 
-/// `predictor_gain` refuses a `P` for which `C P Cᵀ + R` is not positive
-/// definite and reports that matrix's smallest eigenvalue, by hand
-/// `c² p + r = 4 · (−1) + 1 = −3` for the scalar case and
-/// `[1 1] diag(−3, 1) [1 1]ᵀ + 1 = −1` for a two-state one.
 #[test]
 fn predictor_gain_reports_the_smallest_eigenvalue_of_c_p_ct_plus_r() {
+    // `predictor_gain` refuses a `P` for which `C P Cᵀ + R` is not positive
+    // definite and reports that matrix's smallest eigenvalue, by hand
+    // `c² p + r = 4 · (−1) + 1 = −3` for the scalar case and
+    // `[1 1] diag(−3, 1) [1 1]ᵀ + 1 = −1` for a two-state one.
     let cases = [
         (scalar(1.0), scalar(2.0), scalar(-1.0), -3.0),
         (
@@ -334,12 +330,12 @@ fn predictor_gain_reports_the_smallest_eigenvalue_of_c_p_ct_plus_r() {
     }
 }
 
-/// In one dimension the correction-form Newton step is Newton's method on
-/// the scalar residual: `E = a_L² E + r(p)` with `a_L = a − l c =
-/// a r / (c² p + r)` gives `E = r(p) / (1 − a_L²) = −r(p) / r'(p)`, since
-/// `r'(p) = a² r² / (c² p + r)² − 1` (hand derivation).
 #[test]
 fn the_newton_step_is_scalar_newton_on_the_residual() {
+    // In one dimension the correction-form Newton step is Newton's method on
+    // the scalar residual: `E = a_L² E + r(p)` with `a_L = a − l c =
+    // a r / (c² p + r)` gives `E = r(p) / (1 − a_L²) = −r(p) / r'(p)`, since
+    // `r'(p) = a² r² / (c² p + r)² − 1` (hand derivation).
     for &(a, c, q, r) in &[
         (2.0, 1.0, 1.0, 1.0),
         (0.5, 2.0, 0.1, 3.0),
@@ -355,12 +351,12 @@ fn the_newton_step_is_scalar_newton_on_the_residual() {
     }
 }
 
-/// The Newton step on a coupled problem against the definition solved
-/// independently: `L = A P Cᵀ (C P Cᵀ + R)⁻¹` by an explicit inverse,
-/// `A_L = A − L C`, the residual `𝓡(P)` written out, and
-/// `(I − A_L ⊗ A_L) vec E = vec 𝓡(P)` by LU.
 #[test]
 fn the_newton_step_solves_the_linearised_equation() {
+    // The Newton step on a coupled problem against the definition solved
+    // independently: `L = A P Cᵀ (C P Cᵀ + R)⁻¹` by an explicit inverse,
+    // `A_L = A − L C`, the residual `𝓡(P)` written out, and
+    // `(I − A_L ⊗ A_L) vec E = vec 𝓡(P)` by LU.
     let (A, C, Q, R) = coupled_problem();
     let P = DMatrix::from_row_slice(3, 3, &[4.0, 1.0, -0.5, 1.0, 3.0, 0.2, -0.5, 0.2, 2.0]);
     let L = &A * &P * C.transpose() * (&C * &P * C.transpose() + &R).try_inverse().unwrap();
@@ -375,13 +371,13 @@ fn the_newton_step_solves_the_linearised_equation() {
     assert_relative_eq!(step, expected, epsilon = 1e-12 * expected.norm());
 }
 
-/// `None` when `A − L C` is unstable, as documented, even where the Stein
-/// solve alone would succeed: `A = diag(2, 0.5)`, `C = [0 1]`,
-/// `Q = diag(0, 1)`, `P = diag(0, 1)` give `L = [0; 0.25]`,
-/// `A_L = diag(2, 0.25)` and the residual `diag(0, 1/8)` (by hand), which
-/// lives on the stable mode only.
 #[test]
 fn the_newton_step_refuses_an_unstable_closed_loop() {
+    // `None` when `A − L C` is unstable, as documented, even where the Stein
+    // solve alone would succeed: `A = diag(2, 0.5)`, `C = [0 1]`,
+    // `Q = diag(0, 1)`, `P = diag(0, 1)` give `L = [0; 0.25]`,
+    // `A_L = diag(2, 0.25)` and the residual `diag(0, 1/8)` (by hand), which
+    // lives on the stable mode only.
     let A = DMatrix::from_diagonal(&DVector::from_row_slice(&[2.0, 0.5]));
     let C = DMatrix::from_row_slice(1, 2, &[0.0, 1.0]);
     let Q = DMatrix::from_diagonal(&DVector::from_row_slice(&[0.0, 1.0]));
@@ -392,15 +388,15 @@ fn the_newton_step_refuses_an_unstable_closed_loop() {
     assert_eq!(newton_step(&A, &C, &Q, &scalar(1.0), &P), None);
 }
 
-/// From a 1 % error the polish converges quadratically: for `a = 2`,
-/// `c = q = r = 1` (root `p* = 2 + √5`) scalar Newton gives
-/// `e_{k+1} ≈ p* |r''| / (2 |r'|) e_k² ≈ 0.138 e_k²` in relative terms
-/// (`r' = −0.854`, `r'' = −0.0557` at `p*`, by hand), so the errors are
-/// about `1.4e-5` and `2.6e-11` after one and two steps: each lowers the
-/// residual, and the third is needed to reach rounding level. All three
-/// steps are kept and the result is `p*` to a few units in the last place.
 #[test]
 fn the_polish_converges_quadratically_from_a_one_percent_error() {
+    // From a 1 % error the polish converges quadratically: for `a = 2`,
+    // `c = q = r = 1` (root `p* = 2 + √5`) scalar Newton gives
+    // `e_{k+1} ≈ p* |r''| / (2 |r'|) e_k² ≈ 0.138 e_k²` in relative terms
+    // (`r' = −0.854`, `r'' = −0.0557` at `p*`, by hand), so the errors are
+    // about `1.4e-5` and `2.6e-11` after one and two steps: each lowers the
+    // residual, and the third is needed to reach rounding level. All three
+    // steps are kept and the result is `p*` to a few units in the last place.
     let (a, c, q, r) = (scalar(2.0), scalar(1.0), scalar(1.0), scalar(1.0));
     let root = 2.0 + 5f64.sqrt();
     let (P, relative_residual, steps) = polish(&a, &c, &q, &r, scalar(1.01 * root));

@@ -3,8 +3,8 @@
 //! $$ X = A X A^\top + Q, \qquad \rho(A) < 1, \qquad
 //!    X = \sum\_{j \ge 0} A^j Q A^{j\top} . $$
 //!
-//! Used for the steady state of the error-covariance recursion of
-//! Proposition 1 and for the Newton polish of the Riccati solver.
+//! Used for the steady-state error covariance of Proposition 1 and the
+//! Riccati solver's Newton polish.
 
 use nalgebra::DMatrix;
 use thiserror::Error;
@@ -20,13 +20,12 @@ pub enum SteinError {
     /// `A` or `Q` is malformed.
     #[error(transparent)]
     Input(#[from] InputError),
-    /// `ρ(A) ≥ 1`: the series does not converge and the solution, if any, is not the
-    /// steady-state covariance.
+    /// `ρ(A) ≥` [`STABILITY_MARGIN`]: `A` is not (numerically) stable.
     #[error("A has spectral radius {spectral_radius}, expected < {margin} for the Stein equation")]
     NotStable {
         /// `ρ(A)` as computed.
         spectral_radius: f64,
-        /// The bound it had to stay below ([`STABILITY_MARGIN`]).
+        /// [`STABILITY_MARGIN`].
         margin: f64,
     },
     /// The doubling iteration did not settle within [`DOUBLING_MAX_ITER`] steps.
@@ -59,13 +58,12 @@ pub fn stein_residual(A: &DMatrix<f64>, Q: &DMatrix<f64>, X: &DMatrix<f64>) -> f
     R.norm() / X.norm().max(1.0)
 }
 
-/// Smith's doubling without input checks or the residual test: the sum
+/// Smith's doubling without input checks or residual test: the sum
 /// `Σ_{j<2^k} A^j Q A^{jᵀ}` once its increment is at rounding level.
 ///
 /// # Errors
 /// [`SteinError::NotConverged`] if the increment does not settle within
-/// [`DOUBLING_MAX_ITER`] steps, or if the iterate or its change stops
-/// being finite (an overflow: the sum exceeds the largest `f64`).
+/// [`DOUBLING_MAX_ITER`] steps or overflows.
 pub(crate) fn smith_doubling(
     A: &DMatrix<f64>,
     Q: &DMatrix<f64>,
@@ -108,15 +106,13 @@ pub(crate) fn smith_doubling(
 ///
 /// $$ X\_0 = Q,\\; A\_0 = A, \qquad X\_{k+1} = X\_k + A\_k X\_k A\_k^\top,\\; A\_{k+1} = A\_k^2, $$
 ///
-/// so that `X_k = Σ_{j<2^k} A^j Q A^{jᵀ}`. It stops when the increment is at
-/// rounding level ([`DOUBLING_STEP_REL`]) and the answer is accepted only if
-/// its relative residual is below [`STEIN_RESIDUAL_REL`]. The solution is
-/// symmetric (symmetrised at each step); it is `⪰ 0` when `Q ⪰ 0`.
+/// so that `X_k = Σ_{j<2^k} A^j Q A^{jᵀ}`, stopped at [`DOUBLING_STEP_REL`] and
+/// accepted if the relative residual is at most [`STEIN_RESIDUAL_REL`]. `X` is
+/// symmetric, and `⪰ 0` when `Q ⪰ 0`.
 ///
 /// # Errors
-/// [`SteinError::Input`] if `A` is not square, `Q` not of its size,
-/// not finite or not symmetric; [`SteinError::NotStable`] if
-/// `ρ(A) ≥` [`STABILITY_MARGIN`]; [`SteinError::NotConverged`],
+/// [`SteinError::Input`] (`A` not square, `Q` not its size, non-finite or
+/// asymmetric); [`SteinError::NotStable`]; [`SteinError::NotConverged`];
 /// [`SteinError::Residual`].
 ///
 /// # Example
@@ -181,11 +177,11 @@ mod tests {
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
-    /// The residual of a candidate, by hand: for `a = ½`, `q = 3` the
-    /// solution `x = 4` has residual 0, `x = 0` has `|0 − 0 − 3| / 1 = 3`,
-    /// and `x = 8` has `|8 − 2 − 3| / 8 = 3/8`.
     #[test]
     fn the_residual_is_relative_to_the_candidate() {
+        // The residual of a candidate, by hand: for `a = ½`, `q = 3` the
+        // solution `x = 4` has residual 0, `x = 0` has `|0 − 0 − 3| / 1 = 3`,
+        // and `x = 8` has `|8 − 2 − 3| / 8 = 3/8`.
         let (a, q) = (
             DMatrix::from_element(1, 1, 0.5),
             DMatrix::from_element(1, 1, 3.0),
@@ -235,21 +231,21 @@ mod tests {
         }
     }
 
-    /// `Q = 0` has the solution `X = 0`; the relative change of a zero
-    /// iterate is taken as 0, not `0 / 0`.
     #[test]
     fn a_zero_right_hand_side_gives_zero() {
+        // `Q = 0` has the solution `X = 0`; the relative change of a zero
+        // iterate is taken as 0, not `0 / 0`.
         let A = DMatrix::from_row_slice(2, 2, &[0.5, 0.3, -0.2, 0.4]);
         let Z = DMatrix::zeros(2, 2);
         assert_eq!(smith_doubling(&A, &Z).unwrap(), Z);
         assert_eq!(solve_stein(&A, &Z).unwrap(), Z);
     }
 
-    /// The solution is linear in `Q`, so the doubling's stopping rule must
-    /// not depend on `Q`'s units: scaling `Q` by `1e-13` or `1e13` scales
-    /// the sum by the same factor, to rounding.
     #[test]
     fn the_doubling_stops_independently_of_the_scale_of_q() {
+        // The solution is linear in `Q`, so the doubling's stopping rule must
+        // not depend on `Q`'s units: scaling `Q` by `1e-13` or `1e13` scales
+        // the sum by the same factor, to rounding.
         let mut rng = ChaCha8Rng::seed_from_u64(11);
         let mut A = DMatrix::from_fn(3, 3, |_, _| rng.random_range(-1.0..1.0));
         A *= 0.95 / spectral_radius("A", &A).unwrap();
@@ -262,13 +258,13 @@ mod tests {
         }
     }
 
-    /// Near the top of the `f64` range the answer is either refused or
-    /// right, never a partial sum: `x = 0.81 x + q` has `x = q / 0.19`. For
-    /// `q = 1e308` that is beyond the largest `f64` and must be refused; for
-    /// `q = 1e154` it is representable but the square in its Frobenius norm
-    /// is not, so the doubling cannot measure its change and refuses too.
     #[test]
     fn an_overflowing_sum_is_refused_not_truncated() {
+        // Near the top of the `f64` range the answer is either refused or
+        // right, never a partial sum: `x = 0.81 x + q` has `x = q / 0.19`. For
+        // `q = 1e308` that is beyond the largest `f64` and must be refused; for
+        // `q = 1e154` it is representable but the square in its Frobenius norm
+        // is not, so the doubling cannot measure its change and refuses too.
         for q in [1e154, 1e308] {
             let (a, q_m) = (
                 DMatrix::from_element(1, 1, 0.9),

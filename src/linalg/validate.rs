@@ -5,8 +5,7 @@ use thiserror::Error;
 
 use crate::prec::{PD_MARGIN_FACTOR, SYMMETRY_REL};
 
-/// A malformed numerical input: the error every concern-specific error enum
-/// of the crate wraps when it is given a matrix or vector it cannot use.
+/// A malformed numerical input, wrapped by every concern-specific error enum.
 #[derive(Debug, Clone, PartialEq, Error)]
 #[non_exhaustive]
 pub enum InputError {
@@ -86,8 +85,7 @@ pub enum InputError {
         /// The margin it had to exceed.
         margin: f64,
     },
-    /// A quantity computed from one row of finite entries overflowed the
-    /// range of `f64` (the row's entries are too large for it).
+    /// A quantity computed from one row of finite entries overflowed `f64`.
     #[error(
         "{name} row {row}: {quantity} = {value} overflows f64; expected entries small enough \
          for it to be finite (scale the row and its right-hand side down together)"
@@ -114,9 +112,8 @@ pub enum InputError {
     },
 }
 
-/// A number as a person reads it in a message: as written for magnitudes
-/// in `[10⁻⁴, 10¹⁵)` (and zero), in scientific notation otherwise, so that
-/// `1e300` is not printed as its 301 decimal digits.
+/// A number for a message: plain for magnitudes in `[10⁻⁴, 10¹⁵)` (and zero),
+/// scientific otherwise.
 struct Readable(f64);
 
 impl std::fmt::Display for Readable {
@@ -241,7 +238,7 @@ pub(crate) fn check_square(name: &str, m: &DMatrix<f64>) -> Result<(), InputErro
 }
 
 /// Checks that the square matrix `m` is symmetric to
-/// [`SYMMETRY_REL`](crate::prec::SYMMETRY_REL) relative to `max(1, max|m|)`.
+/// [`SYMMETRY_REL`] relative to `max(1, max|m|)`.
 ///
 /// # Errors
 /// [`InputError::NotSymmetric`], or [`InputError::NotSquare`].
@@ -266,16 +263,14 @@ pub(crate) fn check_symmetric(name: &str, m: &DMatrix<f64>) -> Result<(), InputE
     }
 }
 
-/// Returns `(S + Sᵀ) / 2`, removing the rounding asymmetry of products such
-/// as `A Σ Aᵀ`.
+/// Returns `(S + Sᵀ) / 2`.
 #[must_use]
 pub(crate) fn symmetrize(s: &DMatrix<f64>) -> DMatrix<f64> {
     (s + s.transpose()) * 0.5
 }
 
-/// Whether two matrices (or vectors) have the same shape and the same
-/// entries to the bit: unlike `==`, `0.0` and `-0.0` differ. A cache keyed
-/// on it returns what recomputing would give, bit for bit.
+/// Whether two matrices (or vectors) have the same shape and entries to the
+/// bit (unlike `==`, `0.0` and `-0.0` differ).
 #[must_use]
 pub(crate) fn same_bits<R1, C1, S1, R2, C2, S2>(
     a: &nalgebra::Matrix<f64, R1, C1, S1>,
@@ -318,22 +313,19 @@ impl PdCertificate {
 
 /// Certifies that the symmetric matrix `s` is positive definite.
 ///
-/// Two independent tests must both pass: the Cholesky factorisation exists
-/// (nalgebra's `cholesky()` returns `Some`), and the smallest eigenvalue from
-/// the symmetric eigensolver exceeds the rounding margin
+/// The Cholesky factorisation must exist and the symmetric eigensolver's
+/// smallest eigenvalue must exceed the rounding margin
 ///
 /// $$ \lambda\_{\min}(S) > c \cdot \dim(S) \cdot \varepsilon \cdot \\|S\\|\_2, $$
 ///
-/// with `c` = [`PD_MARGIN_FACTOR`](crate::prec::PD_MARGIN_FACTOR) and `ε` the
-/// machine epsilon. Backward-stable factorisations are exact for a matrix
-/// within a few `dim · ε · ‖S‖₂` of `S`; a smallest eigenvalue above the
-/// margin cannot be produced by rounding alone, and a matrix that is singular
-/// or indefinite in exact arithmetic fails the test instead of passing by
-/// luck.
+/// with `c` = [`PD_MARGIN_FACTOR`] (whose docs give the reason) and `ε` the
+/// machine epsilon: a matrix singular or indefinite in exact arithmetic fails
+/// rather than passing by luck.
 ///
 /// # Errors
-/// [`InputError::NotSymmetric`], [`InputError::NonFinite`] or
-/// [`InputError::NotPositiveDefinite`] naming `name`.
+/// [`InputError::NonFinite`], [`InputError::NotSquare`],
+/// [`InputError::NotSymmetric`] or [`InputError::NotPositiveDefinite`],
+/// naming `name`.
 ///
 /// # Example
 /// ```
@@ -391,10 +383,10 @@ mod tests {
     use super::*;
     use approx::assert_relative_eq;
 
-    /// `same_bits` compares shapes first, then every entry's bits: a signed
-    /// zero or one ulp apart is a difference, a copy is not.
     #[test]
     fn same_bits_tells_apart_signed_zeros_ulps_and_shapes() {
+        // `same_bits` compares shapes first, then every entry's bits: a signed
+        // zero or one ulp apart is a difference, a copy is not.
         let a = DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 0.0, 2.0]);
         assert!(same_bits(&a, &a.clone()));
         let mut b = a.clone();
@@ -412,10 +404,10 @@ mod tests {
         assert!(same_bits(&v, &v.clone()));
     }
 
-    /// `check_finite` names the first non-finite entry in column-major
-    /// order, and passes a finite matrix.
     #[test]
     fn check_finite_names_the_first_non_finite_entry() {
+        // `check_finite` names the first non-finite entry in column-major
+        // order, and passes a finite matrix.
         let mut m = DMatrix::from_element(3, 2, 1.0);
         assert!(check_finite("M", &m).is_ok());
         m[(2, 1)] = f64::INFINITY;
@@ -458,10 +450,10 @@ mod tests {
         assert!((cert.condition_number() - 1.0).abs() < 1e-12);
     }
 
-    /// `λ_max / λ_min` of `R diag(8, 1/2) Rᵀ` for a rotation `R` is 16 by
-    /// hand (the eigenvalues are those of the diagonal; their product is 4).
     #[test]
     fn condition_number_is_the_eigenvalue_ratio() {
+        // `λ_max / λ_min` of `R diag(8, 1/2) Rᵀ` for a rotation `R` is 16 by
+        // hand (the eigenvalues are those of the diagonal; their product is 4).
         let (c, s) = (0.7_f64.cos(), 0.7_f64.sin());
         let r = DMatrix::from_row_slice(2, 2, &[c, -s, s, c]);
         let d = DMatrix::from_diagonal(&DVector::from_vec(vec![8.0, 0.5]));
@@ -470,11 +462,11 @@ mod tests {
         assert_relative_eq!(cert.condition_number(), 16.0, max_relative = 1e-13);
     }
 
-    /// The asymmetry allowed is `SYMMETRY_REL · max(1, max|m|)`: at entries of
-    /// order `1e6` half of `1e6 · SYMMETRY_REL` passes and twice it fails; at
-    /// entries below 1 the floor `SYMMETRY_REL` applies.
     #[test]
     fn the_symmetry_tolerance_scales_with_the_largest_entry() {
+        // The asymmetry allowed is `SYMMETRY_REL · max(1, max|m|)`: at entries of
+        // order `1e6` half of `1e6 · SYMMETRY_REL` passes and twice it fails; at
+        // entries below 1 the floor `SYMMETRY_REL` applies.
         let with_asymmetry = |scale: f64, asymmetry: f64| {
             DMatrix::from_row_slice(
                 2,

@@ -4,107 +4,33 @@
 //! $$ \min\_x \tfrac12 x^\top P x + q^\top x \quad \text{s.t.} \quad G x \le h,
 //!    \qquad P \succ 0 . $$
 //!
-//! # Method
-//!
-//! D. Goldfarb and A. Idnani, *A numerically stable dual method for solving
-//! strictly convex quadratic programs*, Math. Programming 27 (1983) 1–33,
-//! algorithm of §3 with the factorisation of §4 (the method of R's
-//! `quadprog` and of `eiquadprog`). Row `i` is used in the paper's form
-//! `n_iᵀ x ≥ b_i` with `n_i = −g_i`, `b_i = −h_i`.
-//!
-//! The method starts at the unconstrained minimum `x = −P⁻¹ q`, which is
-//! optimal for the empty active set, and keeps a pair `(x, A)` such that
-//! `x` minimises the objective subject to the rows in `A` holding with
-//! equality, with multipliers `u ≥ 0` and the normals of `A` linearly
-//! independent. Each outer step picks the most violated row `p`: of the
-//! rows whose violation `g_iᵀx − h_i` exceeds the allowance
-//! `feasibility_tol (1 + |h_i| + ‖g_i‖₁ ‖x‖_∞)`, the one of largest
-//! violation over `‖g_i‖₂` (the lowest index of a tie). It then moves along
-//!
-//! $$ z = J\_2 J\_2^\top n^+ \ \text{(primal)}, \qquad
-//!    r = R^{-1} J\_1^\top n^+ \ \text{(dual)} $$
-//!
-//! (see the `factor` submodule for `J`, `R`) with step `t = min(t₁, t₂)`:
-//! `t₂ = −s_p / (zᵀ n⁺)` makes row `p` tight (a *full* step: `p` joins
-//! `A`), `t₁ = min u_j / r_j` over the `r_j` with `r_j ‖g_{A_j}‖₂ >`
-//! `dependence_tol ‖g_p‖₂` is the largest step that keeps the
-//! multipliers non-negative (a *partial* step: the blocking row, the first
-//! in `A` of a tie, leaves `A` and the step is recomputed for the same `p`;
-//! a row exactly at the tolerance does not block; on a tie `t₁ = t₂` the
-//! full step is taken and the blocking row stays in `A` with a zero
-//! multiplier). When row `p` depends on `A` (no full step) and no `r_j`
-//! passes that test, `t₁` is taken over every `r_j > 0` instead (again the
-//! first in `A` of a tie), and only if
-//! every `r_j ≤ 0` is the QP reported [`QpStatus::Infeasible`]: then
-//! `g_p = Σ r_j g_{A_j}` with `r ≤ 0` and `x` on the rows of `A`, a
-//! certificate that rows `A ∪ {p}` have no common point (to the dependence
-//! tolerance: it certifies the rows with `g_p` moved by at most
-//! `dependence_tol ‖g_p‖` in the metric of `P`, which is why that tolerance
-//! is capped at [`ACTIVE_SET_DEPENDENCE_MAX`]). The dual objective rises
-//! at every step, so no active set repeats and the method terminates in
-//! exact arithmetic. Each add or drop is one iteration and costs `O(n² +
-//! n q)`; the violation scan costs `O(m n)`. DAQP (Arnström, Bemporad &
-//! Axehill, *A dual active-set solver for embedded quadratic
-//! programming using recursive LDLᵀ updates*, IEEE TAC 67 (2022)) is the
-//! same dual method with a different factorisation.
-//!
-//! # Warm start and caching
-//!
-//! When the previous solve of the same dimensions `(n, m)` ended
-//! [`QpStatus::Solved`], its active set `W` is tried first: the rows of `W`
-//! are added to the factorisation one by one (a row whose normal depends on
-//! those already added is skipped), the equality-constrained minimum
-//!
-//! $$ x = x\_u + J\_1 R^{-\top} w, \qquad u = R^{-1} R^{-\top} w, \qquad
-//!    w\_j = g\_{A\_j}^\top x\_u - h\_{A\_j}, \quad x\_u = -P^{-1} q, $$
-//!
-//! is computed, and while some multiplier is below `−tol (1 + ‖u‖_∞)`
-//! (`tol` = [`ActiveSetSettings::feasibility_tol`]) the row with the most
-//! negative one is dropped and `(x, u)` recomputed; the multipliers left
-//! are clipped at zero. What is left is a valid
-//! starting pair for the dual method (its rows independent, `u ≥ 0`), from
-//! which the iteration continues; if nothing is left, that is a cold start.
-//! [`ActiveSetBackend::last_start`] reports what happened.
-//!
-//! The Cholesky factor of `P` (certified by
-//! [`cholesky_certificate`]) and
-//! `L⁻ᵀ` are cached: [`QpBackend::solve`] compares `P` with the stored copy
-//! and refactors only when it differs; [`ActiveSetBackend::set_hessian`]
-//! with [`ActiveSetBackend::solve_with`] skips even the comparison. All
-//! workspaces are sized by `(n, m)` and reused.
+//! The method (Goldfarb & Idnani, *A numerically stable dual method for
+//! solving strictly convex quadratic programs*, Math. Programming 27 (1983)
+//! 1–33, §3 with the factorisation of §4), its tie and tolerance rules, the
+//! warm start and the handling of degenerate rows: `docs/qp.md`. From
+//! `x = −P⁻¹ q` and no active row it adds the most violated row (over
+//! `‖g_i‖₂`) at each step, dropping a row when a multiplier would turn
+//! negative; the dual objective rises at every step, so the method
+//! terminates in exact arithmetic. An add or drop (one iteration) costs
+//! `O(n² + n q)`, the violation scan `O(m n)`; a solve after a
+//! [`QpStatus::Solved`] one of the same `(n, m)` starts from its active set
+//! ([`ActiveSetBackend::last_start`] says whether it did).
 //!
 //! # Status mapping
 //!
-//! - [`QpStatus::Solved`] when no row is violated beyond
-//!   [`ACTIVE_SET_FEASIBILITY_REL`], and the answer, recomputed from the
-//!   factorisation, passes a stationarity check at
-//!   [`ACTIVE_SET_STATIONARITY_REL`].
-//! - [`QpStatus::Infeasible`] when the violated row `p` cannot be made feasible:
-//!   its normal is a combination `n⁺ = N r` of the active normals with
-//!   `r ≤ 0`, so (the stop of step 2(c) in Goldfarb & Idnani) the rows `A ∪ {p}` admit no
-//!   common point. A zero row with `h_i < 0` is the special case `A = ∅`.
-//! - [`QpStatus::MaxIterations`] when
-//!   [`ActiveSetSettings::max_iterations`] adds and drops were made.
-//! - [`QpStatus::NumericalError`] for a non-finite iterate, or an answer whose
-//!   stationarity residual is above tolerance (loss of accuracy in the
-//!   factor updates).
+//! - [`QpStatus::Solved`]: no row violated beyond
+//!   [`ActiveSetSettings::feasibility_tol`], and the answer, recomputed,
+//!   passes the stationarity check at [`ActiveSetSettings::stationarity_tol`].
+//! - [`QpStatus::Infeasible`]: a row dependent on the active ones with
+//!   multipliers that certify no common point (`docs/qp.md#method`; `A = ∅`
+//!   for a zero row with `h_i < 0`).
+//! - [`QpStatus::MaxIterations`]: as many adds and drops made as
+//!   [`ActiveSetSettings::max_iterations`].
+//! - [`QpStatus::NumericalError`]: a non-finite iterate, or a failed
+//!   stationarity check (accuracy lost in the updates).
 //!
-//! A `P` that is not positive definite, malformed dimensions and
-//! non-finite data are [`QpError`]s, not statuses.
-//!
-//! # Degeneracy
-//!
-//! - Duplicated, redundant and dependent rows: a row whose normal is
-//!   (numerically, [`ACTIVE_SET_DEPENDENCE_REL`]) in the span of the active
-//!   normals never enters the factorisation; the dual step alone runs until
-//!   a row of `A` leaves (or infeasibility is proved), as in Goldfarb &
-//!   Idnani, step 2(c). This covers `m > n` rows tight at one vertex.
-//! - Nearly parallel rows are independent and handled as such.
-//! - Zero rows: `0 ≤ h_i` is never violated; `0 ≤ h_i < 0` is infeasible.
-//! - Dual-degenerate steps (`t₁ = 0`) drop a row without moving.
-//! - Multipliers are clipped at zero after each step, and the final answer
-//!   is recomputed from the factorisation, so rounding in the step updates
-//!   does not accumulate into the result.
+//! A `P` that is not positive definite, malformed dimensions and non-finite
+//! data are [`QpError`]s, not statuses.
 
 mod factor;
 mod iteration;
@@ -128,16 +54,16 @@ const BACKEND: &str = "active_set";
 /// Settings of the dual active-set back end.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ActiveSetSettings {
-    /// Most adds and drops of one solve (default 1000; a solve of an
-    /// MPC-sized QP, `n = 20`, `m = 120`, takes a few tens).
+    /// Most adds and drops of one solve (default 1000; an MPC-sized QP,
+    /// `n = 20`, `m = 120`, takes a few tens).
     pub max_iterations: u32,
     /// Relative primal and dual feasibility tolerance (default
     /// [`ACTIVE_SET_FEASIBILITY_REL`]).
     pub feasibility_tol: f64,
     /// Relative linear-dependence tolerance (default
-    /// [`ACTIVE_SET_DEPENDENCE_REL`], at most [`ACTIVE_SET_DEPENDENCE_MAX`]:
-    /// it is a rounding allowance, and a larger one treats rows at visible
-    /// angles as parallel).
+    /// [`ACTIVE_SET_DEPENDENCE_REL`]; at most [`ACTIVE_SET_DEPENDENCE_MAX`],
+    /// a rounding allowance: a larger one treats rows at visible angles as
+    /// parallel).
     pub dependence_tol: f64,
     /// Relative stationarity tolerance of the final check (default
     /// [`ACTIVE_SET_STATIONARITY_REL`]).
@@ -194,9 +120,8 @@ impl ActiveSetSettings {
         self
     }
 
-    /// Checks that the feasibility and stationarity tolerances lie in
-    /// `(0, 1)`, the dependence tolerance in `(0, ACTIVE_SET_DEPENDENCE_MAX]`,
-    /// and that `max_iterations ≥ 1`.
+    /// Checks the tolerances (feasibility, stationarity in `(0, 1)`,
+    /// dependence in `(0, ACTIVE_SET_DEPENDENCE_MAX]`) and `max_iterations ≥ 1`.
     ///
     /// # Errors
     /// [`InputError::OutOfRange`] naming the setting.
@@ -237,12 +162,12 @@ impl ActiveSetSettings {
 pub enum Start {
     /// From the unconstrained minimum (no usable previous active set).
     Cold,
-    /// From the previous optimal active set, of which `kept` rows out of
-    /// `offered` survived the independence and dual-feasibility checks.
+    /// From the previous optimal active set: `kept` of its `offered` rows
+    /// passed the independence and dual-feasibility checks.
     Warm {
-        /// Rows of the previous active set that were kept.
+        /// Rows kept.
         kept: usize,
-        /// Size of the previous active set.
+        /// Rows offered.
         offered: usize,
     },
 }
@@ -304,11 +229,9 @@ impl Workspace {
     }
 }
 
-/// The dense dual active-set (Goldfarb–Idnani) back end, warm-started from
-/// the previous optimal active set and caching the factorisation of `P`.
-///
-/// Solves `min ½ xᵀ P x + qᵀ x` s.t. `G x ≤ h` for `P ≻ 0`; see the
-/// [module documentation](self) for the method.
+/// The dense dual active-set (Goldfarb–Idnani) back end for `P ≻ 0`,
+/// warm-started ([module documentation](self)); it keeps the factor of `P`
+/// between solves.
 ///
 /// # Example
 /// ```
@@ -372,8 +295,8 @@ impl ActiveSetBackend {
         &self.settings
     }
 
-    /// The active set of the last solve that ended [`QpStatus::Solved`]
-    /// (row indices into `G`), the warm start of the next solve.
+    /// The active set (rows of `G`) of the last [`QpStatus::Solved`] solve,
+    /// the next warm start.
     #[must_use]
     pub fn active_set(&self) -> &[usize] {
         &self.warm
@@ -395,10 +318,10 @@ impl ActiveSetBackend {
     /// (and for [`QpBackend::solve`] while its `P` equals this one).
     ///
     /// # Errors
-    /// [`QpError::Input`] when `P` is not square, not finite, not symmetric
-    /// or not positive definite
-    /// ([`InputError::NotPositiveDefinite`], from
-    /// [`cholesky_certificate`]). The stored Hessian is then cleared.
+    /// [`QpError::Input`] when `P` is not square, finite, symmetric or
+    /// positive definite ([`InputError::NotPositiveDefinite`], from
+    /// [`cholesky_certificate`]), [`QpError::Setup`] if the certified factor
+    /// is singular; the stored Hessian is then cleared.
     pub fn set_hessian(&mut self, P: &DMatrix<f64>) -> Result<(), QpError> {
         self.hessian = None;
         check_square("P", P)?;
@@ -421,10 +344,10 @@ impl ActiveSetBackend {
     }
 
     /// Solves the QP with the Hessian stored by
-    /// [`ActiveSetBackend::set_hessian`] and the given `q`, `G`, `h`.
+    /// [`ActiveSetBackend::set_hessian`].
     ///
     /// # Errors
-    /// [`QpError::Setup`] when no Hessian is stored; [`QpError::Input`] when
+    /// [`QpError::Setup`] without a stored Hessian; [`QpError::Input`] when
     /// `q`, `G`, `h` do not match its dimension or are not finite.
     ///
     /// # Example
@@ -492,8 +415,7 @@ impl QpBackend for ActiveSetBackend {
         BACKEND
     }
 
-    /// Solves `qp`, refactoring `P` only when it differs from the stored
-    /// Hessian.
+    /// Solves `qp`, refactoring `P` only when it differs from the stored one.
     ///
     /// # Errors
     /// [`QpError::Input`] for malformed data (from [`DenseQp::validate`])

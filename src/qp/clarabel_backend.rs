@@ -9,9 +9,8 @@ use nalgebra::{DMatrix, DVector};
 use super::{DenseQp, QpBackend, QpError, QpSolution, QpStatus};
 use crate::linalg::cholesky_certificate;
 
-/// Maps a clarabel status onto the crate's [`QpStatus`], one to one (the
-/// back end then corrects a dual-infeasibility verdict on a QP with
-/// `P ≻ 0`, [`status_for_hessian`]).
+/// Maps a clarabel status onto [`QpStatus`] one to one
+/// ([`status_for_hessian`] then corrects one verdict).
 pub(crate) fn map_clarabel_status(status: SolverStatus) -> QpStatus {
     match status {
         SolverStatus::Solved => QpStatus::Solved,
@@ -28,16 +27,13 @@ pub(crate) fn map_clarabel_status(status: SolverStatus) -> QpStatus {
     }
 }
 
-/// `status` corrected for what the Hessian `P` rules out: with `P ≻ 0` the
-/// objective `½ xᵀ P x + qᵀ x` grows without bound in every direction, so
-/// over a non-empty feasible set it has a minimiser and the QP cannot be
-/// unbounded below. A dual-infeasibility verdict ([`QpStatus::Unbounded`],
-/// [`QpStatus::AlmostUnbounded`]) on such a QP — clarabel gives one when the
-/// minimiser is very far out, e.g. `P = 10⁻⁸ I`, `q = −10⁸ 1`, `x ≥ 0` with
-/// `x* = 10¹⁶ 1` — is then a numerical failure, [`QpStatus::NumericalError`],
-/// not a property of the problem. `P ≻ 0` is decided by
-/// [`cholesky_certificate`] and only when that verdict is given, so no
-/// other solve pays for it; for an LP (`P = 0`) the verdict stands.
+/// `status` corrected for `P ≻ 0`, under which a feasible QP has a
+/// minimiser: a dual-infeasibility verdict ([`QpStatus::Unbounded`],
+/// [`QpStatus::AlmostUnbounded`]) becomes [`QpStatus::NumericalError`]
+/// (clarabel gives one for a far minimiser, e.g. `P = 10⁻⁸ I`,
+/// `q = −10⁸ 1`, `x ≥ 0`, `x* = 10¹⁶ 1`). `P ≻ 0` is decided by
+/// [`cholesky_certificate`] on that verdict only; for an LP (`P = 0`) the
+/// verdict stands.
 pub(crate) fn status_for_hessian(status: QpStatus, P: &DMatrix<f64>) -> QpStatus {
     match status {
         QpStatus::Unbounded | QpStatus::AlmostUnbounded if cholesky_certificate("P", P).is_ok() => {

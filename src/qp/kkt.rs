@@ -1,9 +1,7 @@
-//! KKT conditions of a [`DenseQp`], checked by code that
-//! shares nothing with the back ends.
+//! KKT conditions of a [`DenseQp`], checked independently of the back ends.
 //!
-//! For the convex QP `min ½ xᵀ P x + qᵀ x` s.t. `G x ≤ h`, a pair `(x, z)` is
-//! optimal iff (Nocedal & Wright, *Numerical Optimization*, 2nd ed.,
-//! Thm. 16.4)
+//! A pair `(x, z)` is optimal for the convex QP iff (Nocedal & Wright,
+//! *Numerical Optimization*, 2nd ed., Thm. 16.4)
 //!
 //! $$ P x + q + G^\top z = 0, \quad G x \le h, \quad z \ge 0, \quad
 //!    z\_i (h - G x)\_i = 0 . $$

@@ -1,13 +1,11 @@
-//! Quadratic programs in the dense form the condensed MPC problem (10)
-//! takes, the solver outcomes of the crate, and the back ends that solve
-//! them.
+//! Dense QPs of the condensed MPC problem (10), the crate's solver
+//! outcomes, and the back ends that solve them.
 //!
 //! $$ \min\_x \tfrac12 x^\top P x + q^\top x \quad \text{s.t.} \quad G x \le h $$
 //!
-//! A solver outcome is data, not an exception: every back end maps its own
-//! statuses onto [`QpStatus`], and only [`QpStatus::Solved`] is an optimum.
-//! [`kkt`] checks an optimum against the KKT conditions with code that
-//! shares nothing with any back end.
+//! Every back end maps its statuses onto [`QpStatus`] (data, not errors);
+//! only [`QpStatus::Solved`] is an optimum. [`kkt`] checks one with code
+//! shared with no back end.
 
 pub mod active_set;
 mod clarabel_backend;
@@ -73,19 +71,17 @@ impl DenseQp {
     }
 }
 
-/// Outcome of a QP solve, one variant per distinct conclusion a solver can
-/// reach. Only [`QpStatus::Solved`] carries an optimum to be trusted at the
+/// Outcome of a QP solve; only [`QpStatus::Solved`] is an optimum at the
 /// requested accuracy.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 #[non_exhaustive]
 pub enum QpStatus {
     /// Optimal to the solver's tolerances.
     Solved,
-    /// A point that meets the solver's relaxed tolerances only (clarabel's
-    /// `AlmostSolved`); never accepted silently as an optimum.
+    /// Meets the relaxed tolerances only (clarabel's `AlmostSolved`); never
+    /// accepted silently as an optimum.
     AlmostSolved,
-    /// The constraints admit no point: a certificate of primal
-    /// infeasibility was found.
+    /// A certificate of primal infeasibility was found.
     Infeasible,
     /// Infeasible to relaxed tolerances only.
     AlmostInfeasible,
@@ -113,8 +109,7 @@ impl QpStatus {
         self == QpStatus::Solved
     }
 
-    /// `true` for a proven ([`QpStatus::Infeasible`]) or nearly proven
-    /// ([`QpStatus::AlmostInfeasible`]) primal infeasibility.
+    /// `true` for [`QpStatus::Infeasible`] and [`QpStatus::AlmostInfeasible`].
     #[must_use]
     pub fn is_infeasible(self) -> bool {
         matches!(self, QpStatus::Infeasible | QpStatus::AlmostInfeasible)
@@ -148,9 +143,8 @@ impl std::fmt::Display for QpStatus {
     }
 }
 
-/// What a back end returns: a status and, whatever the status, the last
-/// iterate (meaningful as an optimum only when the status is
-/// [`QpStatus::Solved`]).
+/// A back end's answer: the status and the last iterate (an optimum only
+/// when [`QpStatus::Solved`]).
 #[derive(Debug, Clone)]
 pub struct QpSolution {
     /// The outcome.
@@ -182,25 +176,22 @@ pub enum QpError {
     },
 }
 
-/// A solver for [`DenseQp`]. Two implementations exist: [`ClarabelBackend`]
-/// (interior point, the reference) and the dual active-set solver of
-/// [`active_set`].
+/// A solver for [`DenseQp`]: [`ClarabelBackend`] (interior point, the
+/// reference) or the dual active-set solver of [`active_set`].
 pub trait QpBackend {
     /// Short name used in reports (`"clarabel"`, `"active_set"`).
     fn name(&self) -> &'static str;
 
-    /// Solves `qp`. Infeasibility and every other solver conclusion are
-    /// reported through [`QpSolution::status`], not as an error.
+    /// Solves `qp`; every solver conclusion, infeasibility included, is a
+    /// [`QpSolution::status`], not an error.
     ///
     /// # Errors
     /// [`QpError`] when the data are malformed or the back end refuses them.
     fn solve(&mut self, qp: &DenseQp) -> Result<QpSolution, QpError>;
 
-    /// Solves a QP whose data are already known to be well formed (the
-    /// right shapes, finite, `P` symmetric): [`DenseQp::validate`] is
-    /// skipped. The controller uses it for the QP it assembles from
-    /// validated inputs; a malformed `qp` gives an unspecified (but
-    /// memory-safe) result. The default forwards to [`QpBackend::solve`].
+    /// Solves a QP known to be well formed (shapes, finite, `P` symmetric),
+    /// skipping [`DenseQp::validate`]; a malformed `qp` gives an unspecified
+    /// but memory-safe result. The default forwards to [`QpBackend::solve`].
     ///
     /// # Errors
     /// As [`QpBackend::solve`], less the validation.
@@ -208,33 +199,30 @@ pub trait QpBackend {
         self.solve(qp)
     }
 
-    /// Whether every solve starts cold and costs with the problem's size,
-    /// as an interior-point method's does: the recursive safeguard then
-    /// drops the rows it proves redundant and finds its
-    /// largest feasible back-off scaling by one LP
-    /// (`docs/safety.md#the-formulation`); for a warm-started method (the
-    /// active set) it keeps a fixed row set and bisects. `false` unless
-    /// overridden.
+    /// Whether every solve starts cold at a cost growing with the problem
+    /// (interior point): the recursive safeguard then drops rows it proves
+    /// redundant and finds its largest feasible back-off scaling by one LP,
+    /// else bisects on a fixed row set (`docs/safety.md#the-formulation`).
+    /// `false` unless overridden.
     fn is_interior_point(&self) -> bool {
         false
     }
 }
 
-/// A back end chosen at run time (e.g. from a scenario file): one of the
-/// crate's two implementations, itself a [`QpBackend`].
+/// A back end chosen at run time (e.g. from a scenario file), itself a
+/// [`QpBackend`].
 #[derive(Debug, Clone)]
 // One per agent, never stored in bulk: the size difference is irrelevant.
 #[allow(clippy::large_enum_variant)]
 pub enum SelectedBackend {
     /// clarabel, the reference.
     Clarabel(ClarabelBackend),
-    /// The dual active-set solver (boxed: its workspaces make it large).
+    /// The dual active-set solver (boxed: it is large).
     ActiveSet(Box<active_set::ActiveSetBackend>),
 }
 
 impl SelectedBackend {
-    /// Both back ends with their default settings, named as in reports:
-    /// what the benchmarks compare.
+    /// Both back ends with default settings, under their report names.
     #[must_use]
     pub fn both() -> Vec<(&'static str, SelectedBackend)> {
         vec![
@@ -309,11 +297,10 @@ mod tests {
         }
     }
 
-    /// `SelectedBackend::both` is the two back ends under their report
-    /// names, each of which names itself so, and both solve `min ½x² − x`
-    /// s.t. `x ≤ ½` to `x = ½` (by hand).
     #[test]
     fn both_back_ends_are_named_and_solve() {
+        // Each back end names itself as `both` does; min ½x² − x s.t. x ≤ ½
+        // has x = ½ (by hand).
         let qp = DenseQp {
             P: DMatrix::from_element(1, 1, 1.0),
             q: DVector::from_element(1, -1.0),

@@ -8,12 +8,10 @@
 //!      + P^\top \delta\_k, \quad
 //!    y\_{k+1} = [x, y]\_{k+1}^\top + \gamma\_{k+1} $$
 //!
-//! with `P` the selection of the position subsystem `[x, v_x, y, v_y]`
-//! (see [`POSITION_SUBSYSTEM`]). Thrust and torques are computed
-//! once from the state at the start of the step and held over it (a
-//! zero-order hold, as a 1 ms discrete controller would). The rate-limited
-//! references `r_k` are what the fast observer of Fig. 1 is driven by, so
-//! every step returns them.
+//! with `P` the selection of `[x, v_x, y, v_y]` ([`POSITION_SUBSYSTEM`]).
+//! Thrust and torques are computed at the step's start and held over it (a
+//! zero-order hold). Each step returns the references `r_k`, which drive the
+//! fast observer of Fig. 1.
 
 use nalgebra::{Vector2, Vector4};
 use rand::Rng;
@@ -32,15 +30,14 @@ use crate::linalg::InputError;
 ///
 /// | field | value | source |
 /// |---|---|---|
-/// | `quadrotor` | `m = 1.4`, `I = diag(0.03, 0.03, 0.04)`, `g = 9.81` | §4.3 |
-/// | `inner_loop` | `K₁ = −200`, `K₂ = 100`, `K₃ = −3.6`, `K₄ = 4`, `z_ref = 5`, `ψ_ref = 0` | §4.3, §4.4 |
+/// | `quadrotor` | [`QuadrotorParams::default`] | §4.3 |
+/// | `inner_loop` | [`InnerLoopParams::default`] | §4.3, §4.4 |
 /// | `rate_limit` | 100°/s (in rad/s) | §4.2 |
 /// | `angle_limit` | 30° = π/6 (in rad) | §4.2 |
 /// | `T_s_in` | 1 ms | §4.2 |
 ///
-/// Read with serde (a scenario's `[quadrotor]` tables), an absent field
-/// takes its value above and an unknown field is refused, as in every
-/// other table of a scenario.
+/// Read with serde (a scenario's `[quadrotor]` tables), an absent field takes
+/// its value above and an unknown field is refused.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct AgentParams {
@@ -52,8 +49,7 @@ pub struct AgentParams {
     pub rate_limit: f64,
     /// Saturation of the angle references, rad, in `(0, π/2)`.
     pub angle_limit: f64,
-    /// Inner step `T_s^in`, s (the RK4 step and the sample time of the rate
-    /// limiter).
+    /// Inner step `T_s^in`, s (RK4 step and rate-limiter sample time).
     pub T_s_in: f64,
 }
 
@@ -72,10 +68,9 @@ impl Default for AgentParams {
 impl AgentParams {
     /// Checks every field.
     ///
-    /// `angle_limit` must lie in `(0, π/2)`; a limit with
-    /// `cos² (angle_limit) <` [`THRUST_TILT_COS_MIN`](crate::prec::THRUST_TILT_COS_MIN)
-    /// (about 77°) is accepted, but then the references themselves can trip
-    /// [`SimError::TiltGuard`] during a run.
+    /// `angle_limit` must lie in `(0, π/2)`; one with `cos² (angle_limit) <`
+    /// [`THRUST_TILT_COS_MIN`](crate::prec::THRUST_TILT_COS_MIN) (about 77°) is
+    /// accepted, but the references can then trip [`SimError::TiltGuard`].
     ///
     /// # Errors
     /// [`SimError::Input`] naming the first offending value.
@@ -108,8 +103,8 @@ impl AgentParams {
 /// What one inner step produced.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StepRecord {
-    /// The rate-limited references `r_k = [φ_ref, θ_ref]` applied over the
-    /// step `[t_k, t_{k+1})` (the input of the fast observer at time `k`).
+    /// The references `r_k = [φ_ref, θ_ref]` applied over `[t_k, t_{k+1})`
+    /// (the fast observer's input at `k`).
     pub reference: Vector2<f64>,
     /// Thrust and torques held over the step.
     pub actuation: Actuation,
@@ -190,17 +185,13 @@ impl Agent {
         Self::new(params, s, Vector2::zeros())
     }
 
-    /// Advances one inner step `T_s^in` under the held outer-loop command
-    /// `[φ_cmd, θ_cmd]` (module docs for the order of operations). Draws 4
-    /// standard normals for `δ_k`, then 2 for `γ_{k+1}`, from `rng`.
-    ///
-    /// On error the agent is left unchanged.
+    /// Advances one inner step `T_s^in` under the held command `[φ_cmd, θ_cmd]`
+    /// (order: module docs), drawing 4 standard normals for `δ_k`, then 2 for
+    /// `γ_{k+1}`, from `rng`. On error the agent is unchanged.
     ///
     /// # Errors
-    /// [`SimError::Input`] for a non-finite command,
-    /// [`SimError::TiltGuard`] when the current state is tilted past the
-    /// thrust guard, [`SimError::NonFiniteState`] when the step produced a
-    /// NaN or infinite entry.
+    /// [`SimError::Input`] for a non-finite command; [`SimError::TiltGuard`];
+    /// [`SimError::NonFiniteState`] when the step produced one.
     pub fn step<R: Rng + ?Sized>(
         &mut self,
         command: &Vector2<f64>,

@@ -11,28 +11,22 @@
 //! `(φ, θ, ψ) → (θ, ψ, φ)` of the printed `τ_x`, and `ψ_ref = 0` in §4.
 //!
 //! **Closed loops.** The first term cancels the gyroscopic term of
-//! `I ω̇ = −ω × (I ω) + τ` exactly, so `ω̇_x = K₁ ω_x + (K₂/I_x)(φ_ref − φ)`
-//! (`docs/errata.md#e8`: the printed `K₂` is not divided by `I_x`; we keep
-//! it so).
+//! `I ω̇ = −ω × (I ω) + τ`, so `ω̇_x = K₁ ω_x + (K₂/I_x)(φ_ref − φ)`
+//! (`docs/errata.md#e8`: the printed `K₂` is not divided by `I_x`; kept so).
 //! With `φ̇ ≈ ω_x` (exact when `θ = 0`) the roll loop is
 //! `φ̈ = K₁ φ̇ + (K₂/I_x)(φ_ref − φ)`, poles the roots of
 //! `s² − K₁ s + K₂/I_x`: for `K₁ = −200`, `K₂ = 100`, `I_x = 0.03`,
 //! `s = −100 ± √(10⁴ − 10⁴/3) ≈ −18.35, −181.65` rad/s (yaw, `I_z = 0.04`:
-//! `−13.40, −186.60`). The thrust makes the vertical acceleration
-//! `F cos φ cos θ / m − g = K₃ v_z + K₄ (z_ref − z)` exactly, whatever the
-//! tilt and yaw (the `(3,3)` entry of `R` is `cos φ cos θ`): poles
-//! `−1.8 ± 0.872 i` for `K₃ = −3.6`, `K₄ = 4`.
+//! `−13.40, −186.60`). The thrust gives exactly
+//! `F cos φ cos θ / m − g = K₃ v_z + K₄ (z_ref − z)` whatever the tilt and yaw
+//! (`R₃₃ = cos φ cos θ`): poles `−1.8 ± 0.872 i` for `K₃ = −3.6`, `K₄ = 4`.
 //!
-//! **The paper's typo.** §4.3 prints `… /(cos φ cos θ)⁻¹`, i.e. a
-//! multiplication by `cos φ cos θ`; that would make the vertical acceleration
-//! `(g + …) cos² φ cos² θ − g`, a sag of about 2.5 m/s² at 30° of roll.
-//! We divide (`docs/errata.md#e7`).
+//! **The paper's typo.** §4.3 prints `… /(cos φ cos θ)⁻¹`, a multiplication,
+//! giving the vertical acceleration `(g + …) cos² φ cos² θ − g` (a sag of about
+//! 2.5 m/s² at 30° of roll); we divide (`docs/errata.md#e7`).
 //!
-//! **Guard.** The division needs `cos φ cos θ` away from zero; below
-//! [`THRUST_TILT_COS_MIN`] the thrust law returns [`SimError::TiltGuard`]
-//! instead of a huge or sign-flipped thrust. With the §4 saturation of ±30°
-//! on both references, `cos φ cos θ ≥ cos² 30° = 0.75` in the tracking
-//! regime, far from the guard.
+//! **Guard.** Below [`THRUST_TILT_COS_MIN`] the thrust law returns
+//! [`SimError::TiltGuard`] instead of a huge or sign-flipped thrust.
 
 use nalgebra::{Vector2, Vector3};
 
@@ -101,9 +95,9 @@ fn check_sign(name: &str, value: f64, negative: bool) -> Result<(), InputError> 
 }
 
 impl InnerLoopParams {
-    /// Checks finiteness and the Hurwitz conditions of the two linearised
-    /// closed loops, `s² − K₁ s + K₂/I` and `s² − K₃ s + K₄`: `K₁ < 0`,
-    /// `K₂ > 0`, `K₃ < 0`, `K₄ > 0`.
+    /// Checks finiteness and the Hurwitz conditions of the linearised loops
+    /// `s² − K₁ s + K₂/I` and `s² − K₃ s + K₄`: `K₁ < 0`, `K₂ > 0`, `K₃ < 0`,
+    /// `K₄ > 0`.
     ///
     /// # Errors
     /// [`SimError::Input`] naming the first offending value.
@@ -181,15 +175,13 @@ impl InnerLoop {
     /// The thrust `F = m(g + K₃ v_z + K₄(z_ref − z)) / (cos φ cos θ)`.
     ///
     /// # Errors
-    /// [`SimError::TiltGuard`] when `cos φ cos θ <`
-    /// [`THRUST_TILT_COS_MIN`] (including an inverted vehicle, where the
-    /// product is negative).
+    /// [`SimError::TiltGuard`] when `cos φ cos θ <` [`THRUST_TILT_COS_MIN`]
+    /// (an inverted vehicle included) or is NaN.
     pub fn thrust(&self, s: &QuadState) -> Result<f64, SimError> {
         self.thrust_at(s, &Attitude::of(s))
     }
 
-    /// [`InnerLoop::thrust`] with the sines and cosines of `s`'s angles
-    /// given (`attitude` must be [`Attitude::of`]`(s)`).
+    /// [`InnerLoop::thrust`] with `attitude` given (must be [`Attitude::of`]`(s)`).
     fn thrust_at(&self, s: &QuadState, attitude: &Attitude) -> Result<f64, SimError> {
         let (phi, theta) = (s[PHI], s[THETA]);
         let cos_product = attitude.phi.1 * attitude.theta.1;
@@ -222,9 +214,8 @@ impl InnerLoop {
         self.actuation_at(s, &Attitude::of(s), reference)
     }
 
-    /// [`InnerLoop::actuation`] with the sines and cosines of `s`'s angles
-    /// given (`attitude` must be [`Attitude::of`]`(s)`), which the plant's
-    /// RK4 step then reuses.
+    /// [`InnerLoop::actuation`] with `attitude` given (must be
+    /// [`Attitude::of`]`(s)`).
     pub(crate) fn actuation_at(
         &self,
         s: &QuadState,

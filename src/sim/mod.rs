@@ -5,21 +5,18 @@
 //!    (\dot\phi, \dot\theta, \dot\psi)^\top = W(\phi, \theta) \omega, \qquad
 //!    I \dot\omega = -\omega \times (I \omega) + \tau $$
 //!
-//! The pieces, each in its own file:
-//!
-//! - [`quadrotor`]: the 12-state rigid-body model ([`quadrotor::Quadrotor`])
-//!   and its classical RK4 step;
-//! - [`inner_loop`]: the attitude and altitude controllers of §4.3
-//!   (feedback linearisation after Voos, 2009);
-//! - [`rate_limiter`]: the ±100°/s rate limit and ±30° saturation of the
-//!   angle references (§4.2);
-//! - [`noise`]: the additive process-noise sample on the position subsystem
-//!   and the noisy position measurement (§4.1);
+//! - [`quadrotor`]: the 12-state model ([`quadrotor::Quadrotor`]) and its RK4
+//!   step;
+//! - [`inner_loop`]: the §4.3 attitude and altitude controllers (feedback
+//!   linearisation after Voos, 2009);
+//! - [`rate_limiter`]: the ±100°/s rate limit and ±30° saturation of the angle
+//!   references (§4.2);
+//! - [`noise`]: process noise on the position subsystem and the noisy position
+//!   measurement (§4.1);
 //! - [`agent`]: one agent advanced by one inner step `T_s^in = 1 ms`.
 //!
-//! The position observers, the discretisation (18) and the outer-loop MPC
-//! live elsewhere in the crate; this module takes their outputs (a held
-//! angle command) and their noise covariances as plain parameters.
+//! The observers, the discretisation (18) and the MPC live elsewhere; their
+//! held angle command and noise covariances enter as parameters.
 
 pub mod agent;
 pub mod inner_loop;
@@ -44,8 +41,8 @@ pub enum SimError {
     #[error(transparent)]
     Input(#[from] InputError),
     /// The thrust law `F = m(g + K₃ v_z + K₄(z_ref − z)) / (cos φ cos θ)`
-    /// would divide by (nearly) zero or flip sign: the vehicle is tilted
-    /// past the guard [`THRUST_TILT_COS_MIN`](crate::prec::THRUST_TILT_COS_MIN).
+    /// is undefined: `cos φ cos θ` is below
+    /// [`THRUST_TILT_COS_MIN`](crate::prec::THRUST_TILT_COS_MIN).
     #[error(
         "thrust law undefined: cos φ cos θ = {cos_product:e} (φ = {phi} rad, θ = {theta} rad) \
          is below the guard {guard:e}; the vehicle is tilted too far for the altitude loop"
@@ -60,8 +57,8 @@ pub enum SimError {
         /// The guard it had to exceed.
         guard: f64,
     },
-    /// The integrated state has a NaN or infinite entry (the model was driven
-    /// outside its domain, e.g. through the Euler-angle singularity `cos θ = 0`).
+    /// The integrated state has a non-finite entry (e.g. through the
+    /// Euler-angle singularity `cos θ = 0`).
     #[error("state entry {index} = {value} is not finite after step {step}")]
     NonFiniteState {
         /// Index into the 12-state vector (see [`quadrotor`]).

@@ -5,15 +5,12 @@
 //!    \delta\_k \sim \mathcal N(\mu\_\delta, \Sigma\_\delta), \qquad
 //!    y\_k = [x\_k, y\_k]^\top + \gamma\_k, \quad \gamma\_k \sim \mathcal N(0, \Sigma\_\gamma). $$
 //!
-//! `Σ_δ` and `μ_δ` are those of one inner step `T_s^in` (the caller computes
-//! them from `Σ_d`, `μ_d` by the discretisation of the crate,
-//! `docs/errata.md#c4` and `docs/errata.md#c5`); this module only samples.
-//! A sample is `μ + S z` with `z` a vector of independent standard normals
-//! (rand_distr `StandardNormal`) and `S Sᵀ = Σ`, drawn from the generator
-//! the caller passes, so that a seeded generator gives a reproducible run.
-//!
-//! The samples are drawn even when `Σ = 0`, so that runs that differ only in
-//! the noise level use the same random stream (common random numbers).
+//! `Σ_δ`, `μ_δ` are those of one inner step `T_s^in`, computed by the caller
+//! from `Σ_d`, `μ_d` (`docs/errata.md#c4`, `docs/errata.md#c5`). A sample is
+//! `μ + S z`, `S Sᵀ = Σ`, `z` independent standard normals (rand_distr
+//! `StandardNormal`) from the caller's generator (a seeded one gives a
+//! reproducible run). They are drawn even when `Σ = 0`, so runs differing only
+//! in noise level share the random stream.
 
 use nalgebra::{DMatrix, DVector, SMatrix, SVector, Vector2, Vector4};
 use rand::Rng;
@@ -85,9 +82,8 @@ impl ProcessNoise {
     ///
     /// # Errors
     /// [`SimError::Input`]: wrong length or shape, a non-finite entry, or
-    /// `Σ_δ` not symmetric positive definite (see
-    /// [`cholesky_certificate`]); a
-    /// singular covariance must be given through [`ProcessNoise::from_factor`].
+    /// `Σ_δ` not symmetric positive definite ([`cholesky_certificate`]; give a
+    /// singular one through [`ProcessNoise::from_factor`]).
     pub fn from_covariance(
         mu_delta: &DVector<f64>,
         Sigma_delta: &DMatrix<f64>,
@@ -125,8 +121,7 @@ impl ProcessNoise {
         }
     }
 
-    /// The same covariance with another mean (e.g. the gust of §4.4 switching
-    /// on), without refactoring.
+    /// The same covariance with another mean (e.g. the §4.4 gust switching on).
     ///
     /// # Errors
     /// [`SimError::Input`]: wrong length or a non-finite entry.

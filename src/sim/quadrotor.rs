@@ -13,14 +13,12 @@
 //! |---|---|---|---|---|---|---|---|---|---|---|---|---|
 //! | symbol | `x` | `y` | `z` | `v_x` | `v_y` | `v_z` | `φ` | `θ` | `ψ` | `ω_x` | `ω_y` | `ω_z` |
 //!
-//! Position `p` and velocity `v` are in the world frame (`z` up), `φ, θ, ψ`
-//! are ZYX Euler angles (roll, pitch, yaw: `R = R_z(ψ) R_y(θ) R_x(φ)` maps
-//! body to world), `ω` is the body angular rate. The thrust `F` acts along
-//! the body `z` axis and `τ` is the body torque.
+//! `p`, `v` are in the world frame (`z` up); `φ, θ, ψ` are ZYX Euler angles
+//! (`R = R_z(ψ) R_y(θ) R_x(φ)` maps body to world); `ω` is the body rate, `F`
+//! the thrust along body `z`, `τ` the body torque.
 //!
-//! With `ψ = 0`, `F = m g` and small angles the horizontal accelerations are
-//! `ẍ ≈ g θ`, `ÿ ≈ −g φ`: the continuous form of the paper's position model
-//! (18), whose zero-order-hold discretisation is
+//! With `ψ = 0`, `F = m g` and small angles, `ẍ ≈ g θ`, `ÿ ≈ −g φ`: the
+//! continuous form of the position model (18), whose zero-order hold is
 //! `B = ½ g T_s [[0, 1], [−1, 0]] ⊗ [T_s; 2]` for the state `[x, v_x, y, v_y]`
 //! and the input `[φ, θ]`.
 
@@ -56,25 +54,19 @@ pub const WY: usize = 10;
 /// Index of the body rate `ω_z`.
 pub const WZ: usize = 11;
 
-/// `(sin x, cos x)` as the plant evaluates them: FreeBSD msun's `sincos`
-/// (the `libm` crate), which shares one range reduction between the two
-/// and whose error is below one ulp, as is the platform's `sin` and `cos`
-/// (glibc's, on Linux). The two differ in the last bit on about 2 % of the
-/// attitude angles of §4 (`sin_cos_is_faithful` below), which moves no
-/// value of the golden trajectories; msun's is about four times faster,
-/// and the plant's trigonometry was a third of the §4.4 run
-/// (`docs/performance.md#the-plants-trigonometry`). It is also the same
-/// on every platform.
+/// Returns `(sin x, cos x)` as the plant evaluates them: msun's `sincos` (the
+/// `libm` crate), below one ulp and the same on every platform.
+///
+/// It differs from the platform's `sin`/`cos` in the last bit on about 2 % of
+/// §4's attitude angles (`sin_cos_is_faithful`), moving no golden value
+/// (`docs/performance.md#the-plants-trigonometry`).
 #[inline]
 #[must_use]
 pub fn sin_cos(x: f64) -> (f64, f64) {
     libm::sincos(x)
 }
 
-/// The sines and cosines of a state's Euler angles, each pair by
-/// [`sin_cos`]. An inner step needs those of its current state twice, in
-/// the thrust law's `cos φ cos θ` and in the first stage of the RK4 step:
-/// computed once, they are shared ([`Agent::step`](super::Agent::step)).
+/// The sines and cosines of a state's Euler angles, each pair by [`sin_cos`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Attitude {
     /// `(sin φ, cos φ)`.
@@ -110,7 +102,7 @@ impl Attitude {
 /// [`QuadState`].
 pub const POSITION_SUBSYSTEM: [usize; 4] = [X, VX, Y, VY];
 
-/// Physical parameters of the quadrotor; `Default` is §4.3 of the paper.
+/// Physical parameters of the quadrotor; `Default` is §4.3.
 ///
 /// | field | §4.3 value |
 /// |---|---|
@@ -177,9 +169,8 @@ pub struct Actuation {
     pub F: f64,
     /// Body torque `τ = [τ_x, τ_y, τ_z]`, N·m.
     pub tau: Vector3<f64>,
-    /// External force in the world frame, N (zero in the §4 experiment,
-    /// where the disturbance enters through the discrete noise sample of
-    /// [`ProcessNoise`](super::ProcessNoise) instead).
+    /// External force in the world frame, N (zero in §4, whose disturbance is
+    /// [`ProcessNoise`](super::ProcessNoise)).
     pub f_ext: Vector3<f64>,
 }
 
@@ -195,10 +186,7 @@ impl Actuation {
     }
 }
 
-/// ZYX rotation matrix `R(φ, θ, ψ) = R_z(ψ) R_y(θ) R_x(φ)`, body to world.
-///
-/// $$ R = R\_z(\psi) R\_y(\theta) R\_x(\phi), $$
-///
+/// ZYX rotation matrix `R(φ, θ, ψ) = R_z(ψ) R_y(θ) R_x(φ)`, body to world;
 /// entry by entry (`c_φ = cos φ`, `s_φ = sin φ`, …):
 ///
 /// | | column 1 | column 2 | column 3 (thrust direction) |
@@ -256,8 +244,7 @@ pub fn euler_rate_matrix(phi: f64, theta: f64) -> Matrix3<f64> {
     Matrix3::new(1.0, sf * tt, cf * tt, 0.0, cf, -sf, 0.0, sf / ct, cf / ct)
 }
 
-/// What an [`Actuation`] contributes to the right-hand side, the same in
-/// the four stages of an RK4 step: `F/m`, `f_ext/m` and the torque.
+/// An [`Actuation`]'s `F/m`, `f_ext/m` and torque, shared by an RK4 step's stages.
 struct Forcing {
     F_over_m: f64,
     f_ext_over_m: Vector3<f64>,
@@ -315,9 +302,8 @@ impl Quadrotor {
         self.derivative_at(s, &Attitude::of(s), &Forcing::of(u, &self.params))
     }
 
-    /// [`Quadrotor::derivative`] with the sines and cosines of `s`'s angles
-    /// given (`attitude` must be [`Attitude::of`]`(s)`) and the actuation's
-    /// quotients by the mass computed once for the four stages of a step.
+    /// [`Quadrotor::derivative`] with `attitude` (must be [`Attitude::of`]`(s)`)
+    /// and the forcing given.
     fn derivative_at(&self, s: &QuadState, attitude: &Attitude, u: &Forcing) -> QuadState {
         let QuadrotorParams {
             I_x, I_y, I_z, g, ..
@@ -350,16 +336,15 @@ impl Quadrotor {
     ///
     /// $$ s\_{k+1} = s\_k + \tfrac{h}{6}(k\_1 + 2 k\_2 + 2 k\_3 + k\_4) $$
     ///
-    /// The global error is `O(h⁴)`; no input is checked here (the caller,
-    /// [`Agent`](super::Agent), validates its data once).
+    /// The global error is `O(h⁴)`; inputs are not checked
+    /// ([`Agent`](super::Agent) validates once).
     #[must_use]
     pub fn rk4_step(&self, s: &QuadState, u: &Actuation, h: f64) -> QuadState {
         self.rk4_step_at(s, &Attitude::of(s), u, h)
     }
 
-    /// [`Quadrotor::rk4_step`] with the sines and cosines of `s`'s angles
-    /// given (`attitude` must be [`Attitude::of`]`(s)`, which the first
-    /// stage needs): the inner loop's thrust law has computed them already.
+    /// [`Quadrotor::rk4_step`] with `attitude` given (must be
+    /// [`Attitude::of`]`(s)`).
     pub(crate) fn rk4_step_at(
         &self,
         s: &QuadState,
@@ -583,8 +568,7 @@ mod tests {
         }
     }
 
-    /// The distance in units in the last place between two finite doubles
-    /// of one sign.
+    /// Ulps between two finite doubles of one sign.
     fn ulps(a: f64, b: f64) -> u64 {
         assert_eq!(a.is_sign_negative(), b.is_sign_negative(), "{a} {b}");
         a.to_bits().abs_diff(b.to_bits())

@@ -6,10 +6,8 @@
 //!    \ {-\dot r\_{\max} T}, \ \dot r\_{\max} T\bigr),
 //!    \qquad \operatorname{sat}\_{\bar u}(u) = \operatorname{clamp}(u, -\bar u, \bar u), $$
 //!
-//! element-wise, the discrete rate limiter of Simulink (the output moves
-//! toward its input by at most `ṙ_max T` per sample). The command is
-//! saturated first; since the output starts inside `[−ū, ū]` and moves
-//! toward a point inside it, it stays inside, so saturating before or after
+//! element-wise, Simulink's discrete rate limiter. The output starts inside
+//! `[−ū, ū]` and moves toward a point inside it, so saturating before or after
 //! the rate limit gives the same output.
 
 use nalgebra::Vector2;
@@ -42,10 +40,9 @@ impl RateLimiter {
     /// (rad), sample time `dt` (s) and initial output `initial`.
     ///
     /// # Errors
-    /// [`SimError::Input`] with
-    /// [`InputError::OutOfRange`] when `rate`, `limit` or `dt` is not finite
-    /// and positive, or when `initial` has an entry outside `[−limit, limit]`
-    /// (or not finite).
+    /// [`SimError::Input`] with [`InputError::OutOfRange`] when `rate`, `limit`
+    /// or `dt` is not finite and positive, or an entry of `initial` is not
+    /// finite and within `[−limit, limit]`.
     pub fn new(rate: f64, limit: f64, dt: f64, initial: Vector2<f64>) -> Result<Self, SimError> {
         check_positive("rate_limit", rate)?;
         check_positive("angle_limit", limit)?;
@@ -71,8 +68,8 @@ impl RateLimiter {
     /// Advances one sample toward `command` and returns the new output.
     ///
     /// # Errors
-    /// [`SimError::Input`] with [`InputError::NonFinite`] when a command
-    /// entry is NaN or infinite (the output is then left unchanged).
+    /// [`SimError::Input`] with [`InputError::NonFinite`] for a non-finite
+    /// command entry (the output is then unchanged).
     pub fn step(&mut self, command: &Vector2<f64>) -> Result<Vector2<f64>, SimError> {
         if let Some(i) = command.iter().position(|v| !v.is_finite()) {
             return Err(InputError::NonFinite {

@@ -1,6 +1,5 @@
-//! The exact per-row miss probability of a linear bound, the Fréchet
-//! bounds on the joint coverage, the bounds (17) is compared with, and the
-//! Monte Carlo frequency of the joint event.
+//! Per-row miss probabilities, joint-coverage bounds and frequencies of a
+//! linear bound `b ≤ −M Ξ`.
 
 use nalgebra::{DMatrix, DVector};
 use rand::Rng;
@@ -40,13 +39,13 @@ fn row_moments(
     Ok((M * mu, sd))
 }
 
-/// The bound `b_l = −z σ_l − M_l μ`, `σ_l = √(M_l Σ M_lᵀ)`: each row
-/// tightened by `z` of its standard deviations.
+/// Tightens each row by `z` standard deviations: `b_l = −z σ_l − M_l μ`,
+/// `σ_l = √(M_l Σ M_lᵀ)`.
 ///
-/// `z = √α` is the closed form (17); `z = Φ⁻¹(P)` is the per-row Gaussian
-/// quantile (each row alone holds with probability `P`, the joint event
-/// with less); `z = Φ⁻¹(1 − (1 − P)/r)` for `r` rows is the Bonferroni
-/// bound (the joint event holds with probability at least `P`).
+/// `z = √α` is the closed form (17); `z = Φ⁻¹(P)` the per-row Gaussian
+/// quantile (each row holds with probability `P`, the joint event with
+/// less); `z = Φ⁻¹(1 − (1 − P)/r)` for `r` rows the Bonferroni bound (the
+/// joint event holds with probability at least `P`).
 ///
 /// # Errors
 /// [`VerificationError::Input`] for mismatched shapes, non-finite entries,
@@ -78,15 +77,13 @@ pub fn quantile_bound(
     Ok(-(sd * z) - mean)
 }
 
-/// The exact probability that row `l` of `b ≤ −M Ξ` fails for
-/// `Ξ ∼ N(μ, Σ)`:
+/// The exact probability that row `l` of `b ≤ −M Ξ` fails, `Ξ ∼ N(μ, Σ)`:
 ///
 /// $$ \mathbb P\big(M_l \Xi > -b_l\big) = 1 - \Phi\Big(\frac{-b_l - M_l \mu}{\sigma_l}\Big),
 ///    \qquad \sigma_l = \sqrt{M_l \Sigma M_l^\top}, $$
 ///
-/// (0 or 1 for a row with `σ_l = 0`). For `b` from (17) every row has
-/// `(−b_l − M_l μ)/σ_l = √α`, so every row misses with probability
-/// `1 − Φ(√α)`.
+/// (0 or 1 for `σ_l = 0`). For `b` from (17), `(−b_l − M_l μ)/σ_l = √α`:
+/// every row misses with probability `1 − Φ(√α)`.
 ///
 /// # Errors
 /// As [`quantile_bound`], and for `b` of the wrong length.
@@ -133,7 +130,7 @@ pub struct CoverageBounds {
 
 /// The Fréchet bounds `1 − Σ_l m_l ≤ P(every row holds) ≤ 1 − max_l m_l`
 /// from per-row miss probabilities `m_l` ([`row_miss_probabilities`]),
-/// valid whatever the correlation between rows.
+/// whatever the correlation between rows.
 ///
 /// # Example
 /// ```
@@ -159,13 +156,13 @@ pub struct JointCoverage {
     pub per_row: Vec<BinomialCount>,
 }
 
-/// Counts, over `samples` draws `Ξ ∼ law`, how often `b ≤ −M Ξ` holds
-/// (every row at once, and row by row): the event the bound (17) promises
-/// with probability at least `P`.
+/// Counts how often `b ≤ −M Ξ` holds over `samples` draws `Ξ ∼ law`, every
+/// row at once and row by row: the event (17) promises with probability at
+/// least `P`.
 ///
 /// # Errors
-/// [`VerificationError::Input`] if `M` is not `r × d` (`d` the law's
-/// dimension) or `b` not of length `r`, or an entry is not finite;
+/// [`VerificationError::Input`] if `M` is not `r × d` (`d = law.dim()`),
+/// `b` not of length `r`, or an entry not finite;
 /// [`VerificationError::NoSamples`] for `samples = 0`.
 ///
 /// # Example

@@ -1,34 +1,29 @@
-//! Eqs. (10b), (13) and (17) under Monte Carlo: how often the chance constraints hold, and the statistics that judge a measured frequency.
+//! Eqs. (10b), (13) and (17) under Monte Carlo: how often the chance
+//! constraints hold, and the statistics that judge a measured frequency.
 //!
-//! The controller replaces the chance constraint (10b) by the rows (12)
-//! tightened with the bound (17). That bound holds for every `Ξ` in the
-//! ellipsoid `{Y ≤ α}` of (13), so it holds with probability at least `P`
-//! (Gavilan et al., 2012):
+//! The controller replaces (10b) by the rows (12) tightened with (17), which
+//! holds for every `Ξ` in the ellipsoid `{Y ≤ α}` of (13), so with
+//! probability at least `P` (Gavilan et al., 2012):
 //!
 //! $$ \mathbb P\big(b \le -M \Xi\big) \ge \mathbb P(Y \le \alpha) = P, \qquad
 //!    Y = (\Xi - \mu_\Xi)^\top \Sigma_\Xi^{-1} (\Xi - \mu_\Xi) \sim \chi^2\big((n+p)N_p\big). $$
 //!
-//! This module measures that promise with seeded Gaussian draws and gives
-//! the means to judge what it measures:
-//!
-//! * [`Gaussian`]: seeded draws of `N(μ, Σ)` and the statistic `Y` of (13);
-//! * [`BinomialCount`]: hits out of trials, with the exact one-sided binomial
-//!   p-value of "the coverage is at least `P`" and Clopper–Pearson bounds;
+//! * [`Gaussian`]: seeded draws of `N(μ, Σ)`, the statistic `Y` of (13);
+//! * [`BinomialCount`]: the exact one-sided binomial p-value of "the
+//!   coverage is at least `P`", Clopper–Pearson bounds;
 //! * [`ks_statistic`], [`dkw_critical_value`], [`chi_squared_fit`]: the
-//!   Kolmogorov–Smirnov test with the Dvoretzky–Kiefer–Wolfowitz–Massart
-//!   critical value, whose false-alarm rate holds for every sample size;
+//!   Kolmogorov–Smirnov test at the Dvoretzky–Kiefer–Wolfowitz–Massart
+//!   critical value, a false-alarm bound at every sample size;
 //! * [`row_miss_probabilities`], [`joint_coverage_bounds`],
-//!   [`quantile_bound`]: the exact per-row miss probability of a linear
-//!   bound, the Fréchet bounds on the joint coverage, and the bounds that
-//!   (17) is compared with (per-row Gaussian quantile, Bonferroni);
-//! * [`joint_coverage`]: the Monte Carlo frequency of the joint event
-//!   `b ≤ −M Ξ`, every row at once;
-//! * [`PlanReplay`]: replays a planned `U*` open loop through the error and
-//!   estimate dynamics (4)–(5) and counts how often every `x̂(k+l)` (and
-//!   every true `x(k+l)`) stays in the cell, per horizon step and jointly.
+//!   [`quantile_bound`]: exact per-row miss probabilities, Fréchet bounds on
+//!   the joint coverage, the bounds (17) is compared with;
+//! * [`joint_coverage`]: the Monte Carlo frequency of `b ≤ −M Ξ`, every row
+//!   at once;
+//! * [`PlanReplay`]: a plan `U*` replayed open loop through (4)–(5), counting
+//!   how often every `x̂(k+l)` (and true `x(k+l)`) stays in the cell.
 //!
-//! `docs/verification.md` lists what the test suite checks with these tools
-//! and the results of the long runs.
+//! `docs/verification.md` lists what the tests check with these and the
+//! long runs' results.
 
 mod coverage;
 mod replay;
@@ -51,8 +46,8 @@ use crate::linalg::InputError;
 #[derive(Debug, Clone, PartialEq, Error)]
 #[non_exhaustive]
 pub enum VerificationError {
-    /// A matrix or vector is malformed, a covariance is not certified
-    /// positive definite, or a scalar is out of range.
+    /// Malformed data, a covariance not certified positive definite, or a
+    /// scalar out of range.
     #[error(transparent)]
     Input(#[from] InputError),
     /// A statistic was asked of an empty sample.

@@ -1,14 +1,14 @@
-//! Replay of a planned `U*` open loop through the error and estimate
-//! dynamics (4)–(5), with the coverage of the cell it promised.
+//! Open-loop replay of a plan `U*` through (4)–(5), and the cell coverage
+//! it measures.
 
 use nalgebra::{DMatrix, DVector};
 use rand::Rng;
 
-use crate::deployment::Plant;
 use crate::eq02_discretisation::DiscreteModel;
 use crate::eq03_observer::Observer;
 use crate::eq12_cell_constraint::extend_cell;
 use crate::linalg::{check_finite, check_finite_vec, check_vec_len, InputError};
+use crate::plant::Plant;
 use crate::prop1_error_covariance::ErrorMoments;
 
 use super::statistics::{BinomialCount, Gaussian};
@@ -23,8 +23,7 @@ pub struct PlanReplay {
     gamma: Gaussian,
 }
 
-/// One plan to replay: the state at step `k` and what the controller
-/// planned there.
+/// One plan to replay: the state at step `k` and the controller's plan.
 #[derive(Debug, Clone, Copy)]
 pub struct ReplayInput<'a> {
     /// The estimate `x̂(k)` (`n`).
@@ -35,7 +34,7 @@ pub struct ReplayInput<'a> {
     pub H_W: &'a DMatrix<f64>,
     /// Its right-hand side `θ_i` (`s`).
     pub theta: &'a DVector<f64>,
-    /// The moments of `ε(k)` (not `ε(k−1)`): `Σ_ε(k)`, `μ_ε(k)`.
+    /// The moments `Σ_ε(k)`, `μ_ε(k)` of `ε(k)` (not `ε(k−1)`).
     pub eps: &'a ErrorMoments,
     /// The known mean `μ_δ` of `δ` over the horizon (`n`).
     pub mu_delta: &'a DVector<f64>,
@@ -46,7 +45,7 @@ pub struct ReplayInput<'a> {
 pub struct PlanCoverage {
     /// Entry `l − 1`: draws with `x̂(k+l) ∈ V_{i,x}(k)`, `l = 1 … N_p`.
     pub estimate_per_step: Vec<BinomialCount>,
-    /// Draws with every `x̂(k+l)` in the cell: the event (10b) promises
+    /// Draws with every `x̂(k+l)` in the cell, the event (10b) promises
     /// with probability at least `P`.
     pub estimate_joint: BinomialCount,
     /// Entry `l − 1`: draws with the true `x(k+l) = x̂(k+l) + ε(k+l)` in the
@@ -62,13 +61,12 @@ pub struct PlanCoverage {
 }
 
 impl PlanReplay {
-    /// The replay model of `plant`: its model (`A`, `B`, `C`), its
-    /// observer's `L` and `A_L`, and the noise laws `δ ∼ N(μ_δ, Σ_δ)`,
-    /// `γ ∼ N(0, Σ_γ)`.
+    /// Builds the replay model of `plant`: `A`, `B`, `C`, the observer's
+    /// `L`, `A_L`, and the noise laws `δ ∼ N(μ_δ, Σ_δ)`, `γ ∼ N(0, Σ_γ)`.
     ///
     /// # Errors
     /// [`VerificationError::Input`] if a covariance has no Cholesky factor
-    /// for sampling (not for a plant [`Plant::new`] accepted).
+    /// (never for a plant [`Plant::new`] accepted).
     pub fn new(plant: &Plant) -> Result<Self, VerificationError> {
         let model = plant.model();
         let (n, p) = (model.n(), model.p());
@@ -80,7 +78,7 @@ impl PlanReplay {
         })
     }
 
-    /// Replays `input.U` open loop over `samples` noise draws and counts how
+    /// Replays `input.U` open loop over `samples` noise draws, counting how
     /// often the predicted estimates (and the true states) stay in the cell.
     ///
     /// Each draw starts from `ε(k) ∼ N(μ_ε(k), Σ_ε(k))` and runs, for
@@ -89,21 +87,20 @@ impl PlanReplay {
     /// $$ \hat x(k+l+1) = A \hat x(k+l) + B u(k+l) + L C \varepsilon(k+l) + L \gamma(k+l), $$
     /// $$ \varepsilon(k+l+1) = A_L \varepsilon(k+l) + \delta(k+l) - L \gamma(k+l), $$
     ///
-    /// with `γ, δ` drawn independently at every step. It uses none of the
-    /// stacked matrices (7)–(9) or (15)–(17) that the controller solves
-    /// with, so it checks them.
+    /// with `γ, δ` drawn independently each step. None of the controller's
+    /// stacked matrices (7)–(9), (15)–(17) is used, so the replay checks them.
     ///
     /// # Errors
-    /// [`VerificationError::Input`] for mismatched lengths (`U` must have
-    /// `m N_p` entries, `N_p ≥ 1`) or non-finite entries, or a `Σ_ε(k)` that
-    /// is not certified positive definite; [`VerificationError::NoSamples`]
-    /// for `samples = 0`.
+    /// [`VerificationError::Input`] for mismatched lengths (`U` needs
+    /// `m N_p` entries, `N_p ≥ 1`), non-finite entries, or a `Σ_ε(k)` not
+    /// certified positive definite; [`VerificationError::NoSamples`] for
+    /// `samples = 0`.
     ///
     /// # Example
     /// ```
     /// use nalgebra::{DMatrix, DVector};
     /// use rand::SeedableRng;
-    /// use ccmpc::paper::PositionSetup;
+    /// use ccmpc::setup::PositionSetup;
     /// use ccmpc::prop1_error_covariance::ErrorMoments;
     /// use ccmpc::verification::{PlanReplay, ReplayInput};
     /// let s = PositionSetup::paper_prediction().unwrap();

@@ -1,5 +1,4 @@
-//! Seeded Gaussian draws, binomial counts with exact bounds, and the
-//! Kolmogorov–Smirnov test with the DKW–Massart critical value.
+//! Seeded Gaussian draws, binomial counts, the Kolmogorov–Smirnov test.
 
 use nalgebra::{DMatrix, DVector};
 use rand::Rng;
@@ -13,8 +12,8 @@ use crate::linalg::{
 
 use super::{check_open_unit, VerificationError};
 
-/// The Gaussian law `N(μ, Σ)` with a certified Cholesky factor `Σ = L Lᵀ`:
-/// seeded draws, and the statistic (13).
+/// The Gaussian law `N(μ, Σ)`, `Σ = L Lᵀ` certified: seeded draws and the
+/// statistic (13).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Gaussian {
     mean: DVector<f64>,
@@ -22,13 +21,13 @@ pub struct Gaussian {
 }
 
 impl Gaussian {
-    /// `N(mean, Sigma)`, with `Σ` certified positive definite by
+    /// Builds `N(mean, Sigma)`, `Σ` certified positive definite by
     /// [`cholesky_certificate`].
     ///
     /// # Errors
-    /// [`VerificationError::Input`] if `mean` is not finite, `Sigma` is not
-    /// `d × d` (`d` the length of `mean`), not symmetric or not certified
-    /// positive definite (the message names `Sigma`).
+    /// [`VerificationError::Input`], naming `mean` or `Sigma`: `mean` not
+    /// finite, or `Sigma` not `d × d` (`d = mean.len()`), symmetric or
+    /// certified positive definite.
     ///
     /// # Example
     /// ```
@@ -71,16 +70,14 @@ impl Gaussian {
         &self.factor
     }
 
-    /// One draw `μ + L z`, `z` a vector of independent standard normals from
-    /// `rng` (pass a seeded `rand_chacha::ChaCha8Rng` for reproducibility).
+    /// One draw `μ + L z`, `z` independent standard normals from `rng` (seed
+    /// a `rand_chacha::ChaCha8Rng` to reproduce).
     pub fn sample(&self, rng: &mut impl Rng) -> DVector<f64> {
         let z = DVector::from_fn(self.mean.len(), |_, _| rng.sample::<f64, _>(StandardNormal));
         &self.mean + &self.factor * z
     }
 
-    /// The statistic `Y = (Ξ − μ)ᵀ Σ⁻¹ (Ξ − μ) = ‖L⁻¹ (Ξ − μ)‖²`.
-    ///
-    /// Implements Eq. (13).
+    /// The statistic (13), `Y = (Ξ − μ)ᵀ Σ⁻¹ (Ξ − μ) = ‖L⁻¹ (Ξ − μ)‖²`.
     ///
     /// # Errors
     /// [`VerificationError::Input`] if `Xi` has the wrong length or a
@@ -100,8 +97,8 @@ impl Gaussian {
     }
 }
 
-/// A count of hits out of independent trials, and what it says about the
-/// hit probability.
+/// Hits out of independent trials, and what they say about the hit
+/// probability.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct BinomialCount {
     /// Trials in which the event held.
@@ -155,16 +152,14 @@ impl BinomialCount {
         Ok(())
     }
 
-    /// The p-value of the observed misses against the hypothesis "the hit
-    /// probability is at least `P`": the probability of at least this many
-    /// misses if the miss probability were exactly `1 − P`,
+    /// The p-value of `f` misses in `N` trials against "hit probability
+    /// `≥ P`": the probability of `≥ f` misses at miss probability `1 − P`,
     ///
     /// $$ \mathbb P\big(\mathrm{Bin}(N, 1 - P) \ge f\big) = I_{1-P}(f, N - f + 1), $$
     ///
-    /// (`f` misses out of `N`, `I` the regularised incomplete beta function;
-    /// 1 for `f = 0`). It is the largest such probability over the whole
-    /// hypothesis, since more misses are less likely for a larger hit
-    /// probability, so rejecting when it falls below `a` raises a false alarm
+    /// (`I` the regularised incomplete beta function; 1 for `f = 0`). More
+    /// misses are less likely at a larger hit probability, so this is the
+    /// largest over the hypothesis: rejecting below `a` raises a false alarm
     /// with probability at most `a` whatever the true coverage `≥ P`.
     ///
     /// # Errors
@@ -190,11 +185,9 @@ impl BinomialCount {
         beta_reg(f as f64, (n - f + 1) as f64, 1.0 - P)
     }
 
-    /// The p-value against "the hit probability is at most `P`": the
-    /// probability of at least this many hits at hit probability `P`,
-    /// `I_P(k, N − k + 1)` (1 for `k = 0`). With
-    /// [`BinomialCount::p_value_at_least`] it gives a two-sided test of
-    /// "the hit probability is `P`".
+    /// The p-value of `k` hits against "hit probability `≤ P`":
+    /// `I_P(k, N − k + 1)` (1 for `k = 0`); with
+    /// [`BinomialCount::p_value_at_least`], a two-sided test of "it is `P`".
     ///
     /// # Errors
     /// As [`BinomialCount::p_value_at_least`].
@@ -208,10 +201,9 @@ impl BinomialCount {
         beta_reg(k as f64, (self.trials - k + 1) as f64, P)
     }
 
-    /// The one-sided Clopper–Pearson lower confidence bound on the hit
-    /// probability at level `confidence`: the `p_L` with
-    /// `P(Bin(N, p_L) ≥ k) = 1 − confidence` (0 when `k = 0`), by
-    /// bisection on `I_p(k, N − k + 1)`.
+    /// The one-sided Clopper–Pearson lower bound `p_L` on the hit probability
+    /// at level `confidence`: `P(Bin(N, p_L) ≥ k) = 1 − confidence` (0 when
+    /// `k = 0`).
     ///
     /// # Errors
     /// As [`BinomialCount::p_value_at_least`], for `confidence ∉ (0, 1)`.
@@ -236,7 +228,7 @@ impl BinomialCount {
         bisect(|p| beta_reg(a, b, p).map(|v| v - (1.0 - confidence)))
     }
 
-    /// The one-sided Clopper–Pearson upper confidence bound: the `p_U` with
+    /// The one-sided Clopper–Pearson upper bound `p_U`:
     /// `P(Bin(N, p_U) ≤ k) = 1 − confidence` (1 when `k = N`).
     ///
     /// # Errors
@@ -264,8 +256,7 @@ fn beta_reg(a: f64, b: f64, x: f64) -> Result<f64, VerificationError> {
     })
 }
 
-/// The root in `[0, 1]` of an increasing function, by bisection to the
-/// resolution of `f64`.
+/// The root in `[0, 1]` of an increasing function, to `f64` resolution.
 fn bisect(g: impl Fn(f64) -> Result<f64, VerificationError>) -> Result<f64, VerificationError> {
     let (mut lo, mut hi) = (0.0_f64, 1.0_f64);
     for _ in 0..200 {
@@ -283,9 +274,7 @@ fn bisect(g: impl Fn(f64) -> Result<f64, VerificationError>) -> Result<f64, Veri
 }
 
 /// The Kolmogorov–Smirnov statistic `D = sup_x |F_N(x) − F(x)|` of a sample
-/// against a continuous cdf `F`.
-///
-/// With the sorted sample `x_(1) ≤ … ≤ x_(N)`,
+/// against a continuous cdf `F`: with the sorted sample `x_(1) ≤ … ≤ x_(N)`,
 /// `D = max_i max(i/N − F(x_(i)), F(x_(i)) − (i−1)/N)`.
 ///
 /// # Errors
@@ -320,10 +309,9 @@ pub fn ks_statistic(samples: &[f64], cdf: impl Fn(f64) -> f64) -> Result<f64, Ve
 ///
 /// By the Dvoretzky–Kiefer–Wolfowitz inequality with Massart's constant
 /// (Massart, 1990, *Ann. Probab.* 18(3), Thm. 1),
-/// `P(sup_x |F_N(x) − F(x)| > ε) ≤ 2 exp(−2 N ε²) = a` for a sample of `N`
-/// independent draws from a continuous `F`, for every `N`: unlike the
-/// asymptotic Kolmogorov quantile, the false-alarm rate is a bound, not an
-/// approximation.
+/// `P(sup_x |F_N(x) − F(x)| > ε) ≤ 2 exp(−2 N ε²) = a` for `N` independent
+/// draws from a continuous `F`, every `N`: a bound, unlike Kolmogorov's
+/// asymptotic quantile.
 ///
 /// # Errors
 /// [`VerificationError`] if `N = 0` or `a ∉ (0, 1)`.
@@ -365,11 +353,9 @@ impl GoodnessOfFit {
     }
 }
 
-/// Kolmogorov–Smirnov test of a sample of `Y` (13) against
-/// `χ²(dof)` (statrs' cdf), with the DKW–Massart critical value at
-/// false-alarm rate `false_alarm`.
-///
-/// Implements the claim of Eq. (13): `Y ∼ χ²((n+p)N_p)`.
+/// Tests the claim of Eq. (13), `Y ∼ χ²((n+p)N_p)`: Kolmogorov–Smirnov of a
+/// sample of `Y` against `χ²(dof)` (statrs' cdf) at the DKW–Massart critical
+/// value for `false_alarm`.
 ///
 /// # Errors
 /// [`VerificationError`] for an empty sample, a non-finite entry,

@@ -17,7 +17,7 @@ use std::time::Duration;
 
 use std::time::{Instant, SystemTime, UNIX_EPOCH};
 
-use ccmpc::experiment::{AgentMetrics, VehicleRun};
+use ccmpc::experiment::{AgentMetrics, Scenario, VehicleRun};
 use ccmpc::nalgebra::DVector;
 use ccmpc_distributed::{
     agent_config, agent_of, decode, encode, key, scenario_with_grid, start_key, stop_key, End,
@@ -27,10 +27,15 @@ use zenoh::handlers::FifoChannelHandler;
 use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::qos::CongestionControl;
 use zenoh::sample::{Sample, SampleKind};
+use zenoh::Session;
+
+mod common;
+use common::{outer_steps, parse};
 
 /// How long an agent waits for anything before it gives up.
 const PATIENCE: Duration = Duration::from_secs(60);
 
+/// The command line.
 struct Arguments {
     scenario: PathBuf,
     id: usize,
@@ -44,6 +49,7 @@ struct Arguments {
     join: Option<(usize, u64)>,
 }
 
+/// Reads the command line.
 fn arguments() -> Result<Arguments, Error> {
     let mut args = std::env::args().skip(1);
     let (mut scenario, mut id, mut fleet, mut connect, mut duration) =
@@ -56,41 +62,14 @@ fn arguments() -> Result<Arguments, Error> {
         };
         match flag.as_str() {
             "--scenario" => scenario = Some(PathBuf::from(value()?)),
-            "--id" => {
-                let v = value()?;
-                id = Some(
-                    v.parse()
-                        .map_err(|_| Error::Other(format!("--id {v}: expected an agent index")))?,
-                );
-            }
+            "--id" => id = Some(parse(&flag, &value()?, "an agent index")?),
             "--fleet" => fleet = Some(value()?),
             "--connect" => connect = Some(value()?),
-            "--duration" => {
-                let v = value()?;
-                duration = Some(
-                    v.parse()
-                        .map_err(|_| Error::Other(format!("--duration {v}: expected seconds")))?,
-                );
-            }
-            "--grid" => {
-                let v = value()?;
-                grid = Some(
-                    v.parse::<usize>()
-                        .map_err(|_| Error::Other(format!("--grid {v}: expected a count")))?,
-                );
-            }
-            "--join" => {
-                let v = value()?;
-                join =
-                    Some(v.parse::<usize>().map_err(|_| {
-                        Error::Other(format!("--join {v}: expected an outer step"))
-                    })?);
-            }
+            "--duration" => duration = Some(parse(&flag, &value()?, "seconds")?),
+            "--grid" => grid = Some(parse(&flag, &value()?, "a count")?),
+            "--join" => join = Some(parse(&flag, &value()?, "an outer step")?),
             "--start-at" => {
-                let v = value()?;
-                start_at = Some(v.parse::<u64>().map_err(|_| {
-                    Error::Other(format!("--start-at {v}: expected ns since the Unix epoch"))
-                })?);
+                start_at = Some(parse(&flag, &value()?, "ns since the Unix epoch")?);
             }
             other => {
                 return Err(Error::Other(format!(
@@ -116,6 +95,7 @@ fn arguments() -> Result<Arguments, Error> {
     })
 }
 
+/// Runs the agent; exits with 1 on an error.
 #[tokio::main(flavor = "multi_thread", worker_threads = 1)]
 async fn main() -> ExitCode {
     match agent().await {
@@ -148,6 +128,21 @@ struct Agent {
 }
 
 impl Agent {
+    /// The vehicle `v` of agent `id` of a run of `n` agents and
+    /// `outer_steps` steps, every agent present, nothing sent yet.
+    fn new(v: VehicleRun, id: usize, n: usize, outer_steps: usize) -> Self {
+        Self {
+            v,
+            id,
+            n,
+            outer_steps,
+            sent: VecDeque::new(),
+            states: VecDeque::new(),
+            stop: None,
+            present: vec![true; n],
+        }
+    }
+
     /// Notes the state at the start of step `k` and this agent's estimate
     /// of it, returned encoded.
     fn begin(&mut self, k: usize) -> Vec<u8> {
@@ -219,6 +214,37 @@ impl Agent {
         }
         Ok((record, done))
     }
+
+    /// Stopped during a step: notes the state after it, should the fleet
+    /// ask for it.
+    fn after_stop(&mut self) {
+        if matches!(self.states.back(), Some(&(k, ..)) if k < self.outer_steps) {
+            let after = self.states.back().map_or(0, |s| s.0) + 1;
+            self.states
+                .push_back((after, self.v.position(), self.v.metrics().clone()));
+        }
+    }
+
+    /// The end the fleet asks for: the state at the start of the step of
+    /// its word (of the run's end without one).
+    fn end(&self) -> Result<End, Error> {
+        let after = self.stop.map_or(self.outer_steps, |s| s.after);
+        let Some((_, position, metrics)) = self.states.iter().find(|s| s.0 == after).cloned()
+        else {
+            return Err(Error::Other(format!(
+                "agent {}: the fleet asks for the state at the start of step {after}, which it does not have (it has {:?})",
+                self.id,
+                self.states.iter().map(|s| s.0).collect::<Vec<_>>()
+            )));
+        };
+        Ok(End {
+            agent: self.id,
+            after,
+            position,
+            metrics,
+            alpha: self.v.alpha(),
+        })
+    }
 }
 
 /// The Zenoh side of an agent.
@@ -229,9 +255,47 @@ struct Links {
     stops: Subscriber<FifoChannelHandler<Sample>>,
     estimate_pub: Publisher<'static>,
     record_pub: Publisher<'static>,
+    end_pub: Publisher<'static>,
 }
 
 impl Links {
+    /// The subscriptions and publishers of agent `id` of the fleet `fleet`
+    /// on `session`.
+    async fn open(session: &Session, fleet: &str, id: usize) -> Result<Self, Error> {
+        let own = id.to_string();
+        Ok(Self {
+            estimates: session
+                .declare_subscriber(key(fleet, "*", "estimate"))
+                .await
+                .map_err(Error::zenoh)?,
+            alive: session
+                .liveliness()
+                .declare_subscriber(key(fleet, "*", "alive"))
+                .history(true)
+                .await
+                .map_err(Error::zenoh)?,
+            stops: session
+                .declare_subscriber(stop_key(fleet))
+                .await
+                .map_err(Error::zenoh)?,
+            estimate_pub: session
+                .declare_publisher(key(fleet, &own, "estimate"))
+                .await
+                .map_err(Error::zenoh)?,
+            record_pub: session
+                .declare_publisher(key(fleet, &own, "record"))
+                .congestion_control(CongestionControl::Block)
+                .await
+                .map_err(Error::zenoh)?,
+            end_pub: session
+                .declare_publisher(key(fleet, &own, "end"))
+                .congestion_control(CongestionControl::Block)
+                .await
+                .map_err(Error::zenoh)?,
+        })
+    }
+
+    /// Publishes the estimates `sent` (encoded), in order.
     async fn publish(&self, sent: &VecDeque<Vec<u8>>) -> Result<(), Error> {
         for bytes in sent {
             self.estimate_pub
@@ -242,6 +306,7 @@ impl Links {
         Ok(())
     }
 
+    /// Publishes a record.
     async fn record(&self, record: &Record) -> Result<(), Error> {
         self.record_pub
             .put(encode(record))
@@ -278,6 +343,7 @@ impl Agent {
     }
 }
 
+/// The fleet's word, from its message.
 fn decode_stop(sample: Result<Sample, zenoh::Error>) -> Result<Stop, Error> {
     let sample = sample.map_err(Error::zenoh)?;
     decode(&sample.payload().to_bytes(), "stop")
@@ -311,41 +377,9 @@ async fn lockstep(a: &mut Agent, links: &Links) -> Result<(), Error> {
     for k in 0..a.outer_steps {
         a.begin(k);
         links.publish(&a.sent).await?;
-        // One fixed patience per step, and the estimates again every
-        // REPUBLISH from the step's start: the other agents' republished
-        // estimates, which come in all the while, re-arm neither.
-        let started = tokio::time::Instant::now();
-        let patience = started + PATIENCE;
-        let mut republish = started + REPUBLISH;
-        while (0..n).any(|j| j != id && a.present[j] && !known.contains_key(&(j, k))) {
-            tokio::select! {
-                sample = links.estimates.recv_async() => {
-                    let sample = sample.map_err(Error::zenoh)?;
-                    let e: Estimate = decode(&sample.payload().to_bytes(), "estimate")?;
-                    if e.agent != id && e.agent < n && e.k + 1 >= k {
-                        known.insert((e.agent, e.k), (e.x_hat, e.reference));
-                    }
-                }
-                sample = links.alive.recv_async() => {
-                    a.liveliness(sample, false)?;
-                }
-                sample = links.stops.recv_async() => {
-                    a.stop = Some(decode_stop(sample)?);
-                    return Ok(());
-                }
-                () = tokio::time::sleep_until(republish.min(patience)) => {
-                    let now = tokio::time::Instant::now();
-                    if now >= patience {
-                        return Err(Error::Timeout(format!(
-                            "agent {id}: no estimate of step {k} from some agent in {PATIENCE:?}"
-                        )));
-                    }
-                    if now >= republish {
-                        links.publish(&a.sent).await?;
-                        republish = next_republish(republish, now);
-                    }
-                }
-            }
+        if let Some(stop) = estimates_of(a, links, &mut known, k).await? {
+            a.stop = Some(stop);
+            return Ok(());
         }
         // A lost agent's estimate of this step, had it come before the
         // token went, is not used: it is lost from the moment it is known
@@ -370,6 +404,52 @@ async fn lockstep(a: &mut Agent, links: &Links) -> Result<(), Error> {
     Ok(())
 }
 
+/// Lockstep: waits until `known` holds the estimate of step `k` of every
+/// other agent present, publishing this agent's last estimates again
+/// meanwhile; the fleet's word, if it comes first.
+async fn estimates_of(
+    a: &mut Agent,
+    links: &Links,
+    known: &mut HashMap<(usize, usize), Payload>,
+    k: usize,
+) -> Result<Option<Stop>, Error> {
+    let (id, n) = (a.id, a.n);
+    // One fixed patience per step, and the estimates again every
+    // REPUBLISH from the step's start: the other agents' republished
+    // estimates, which come in all the while, re-arm neither.
+    let started = tokio::time::Instant::now();
+    let patience = started + PATIENCE;
+    let mut republish = started + REPUBLISH;
+    while (0..n).any(|j| j != id && a.present[j] && !known.contains_key(&(j, k))) {
+        tokio::select! {
+            sample = links.estimates.recv_async() => {
+                let sample = sample.map_err(Error::zenoh)?;
+                let e: Estimate = decode(&sample.payload().to_bytes(), "estimate")?;
+                if e.agent != id && e.agent < n && e.k + 1 >= k {
+                    known.insert((e.agent, e.k), (e.x_hat, e.reference));
+                }
+            }
+            sample = links.alive.recv_async() => {
+                a.liveliness(sample, false)?;
+            }
+            sample = links.stops.recv_async() => return Ok(Some(decode_stop(sample)?)),
+            () = tokio::time::sleep_until(republish.min(patience)) => {
+                let now = tokio::time::Instant::now();
+                if now >= patience {
+                    return Err(Error::Timeout(format!(
+                        "agent {id}: no estimate of step {k} from some agent in {PATIENCE:?}"
+                    )));
+                }
+                if now >= republish {
+                    links.publish(&a.sent).await?;
+                    republish = next_republish(republish, now);
+                }
+            }
+        }
+    }
+    Ok(None)
+}
+
 /// An estimate on its way to this agent through the injected network:
 /// usable from `at` on.
 struct Arriving {
@@ -378,6 +458,123 @@ struct Arriving {
     k: usize,
     x_hat: Vec<f64>,
     reference: Vec<[f64; 2]>,
+}
+
+/// `simulated` seconds in wall time, at `scale` wall seconds per simulated
+/// second.
+fn wall(simulated: f64, scale: f64) -> Duration {
+    Duration::from_secs_f64(simulated * scale)
+}
+
+/// Deadline: what an agent knows of the others' estimates, the newest
+/// usable of each and those still on their way.
+struct Inbox<'a> {
+    id: usize,
+    n: usize,
+    network: &'a Network,
+    /// Per agent, its newest usable estimate; `None` for an agent of which
+    /// none is known (lost, or back and not heard from since).
+    newest: Vec<Option<Newest>>,
+    arriving: Vec<Arriving>,
+}
+
+impl<'a> Inbox<'a> {
+    /// The estimates `newest` of the agents present in `a`, none on its
+    /// way yet.
+    fn new(a: &Agent, network: &'a Network, newest: Vec<Newest>) -> Self {
+        Self {
+            id: a.id,
+            n: a.n,
+            network,
+            newest: newest
+                .into_iter()
+                .enumerate()
+                .map(|(j, e)| a.present[j].then_some(e))
+                .collect(),
+            arriving: Vec::new(),
+        }
+    }
+
+    /// A message received: on its way through the injected network, unless
+    /// the link drops it or its sender is not `present`.
+    fn receive(&mut self, present: &[bool], sample: Sample) -> Result<(), Error> {
+        let e: Estimate = decode(&sample.payload().to_bytes(), "estimate")?;
+        if e.agent != self.id && e.agent < self.n && present[e.agent] {
+            if let Some(delay) = self.network.link(self.id, e.agent, e.k) {
+                self.arriving.push(Arriving {
+                    at: Instant::now() + wall(delay, self.network.time_scale),
+                    agent: e.agent,
+                    k: e.k,
+                    x_hat: e.x_hat,
+                    reference: e.reference,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// At step `k` and time `now`: the estimates arrived by now of a step
+    /// up to `k` become the newest where they are newer; those of agents
+    /// not `present`, or older than the newest, are dropped.
+    fn settle(&mut self, k: usize, present: &[bool], now: Instant) {
+        let newest = &mut self.newest;
+        self.arriving.retain(|m| {
+            if !present[m.agent] {
+                return false;
+            }
+            let newer = newest[m.agent].as_ref().is_none_or(|(kk, _, _)| m.k > *kk);
+            let usable = m.at <= now && m.k <= k;
+            if usable && newer {
+                newest[m.agent] =
+                    Some((m.k, DVector::from_vec(m.x_hat.clone()), m.reference.clone()));
+            }
+            !usable && newer
+        });
+    }
+
+    /// Whether the newest estimate of every other agent `present` is of
+    /// step `k`.
+    fn fresh(&self, k: usize, present: &[bool]) -> bool {
+        (0..self.n)
+            .filter(|&j| j != self.id && present[j])
+            .all(|j| self.newest[j].as_ref().is_some_and(|(kk, _, _)| *kk == k))
+    }
+
+    /// When the next estimate of a step up to `k` arrives, or `until` if
+    /// none does before.
+    fn wake(&self, k: usize, until: Instant) -> Instant {
+        self.arriving
+            .iter()
+            .filter(|m| m.k <= k)
+            .map(|m| m.at)
+            .fold(until, Instant::min)
+    }
+
+    /// The step of the newest estimate of each agent (in agent order; this
+    /// agent's: `k`).
+    fn used(&self, k: usize) -> Vec<Option<usize>> {
+        self.newest
+            .iter()
+            .enumerate()
+            .map(|(j, e)| {
+                if j == self.id {
+                    Some(k)
+                } else {
+                    e.as_ref().map(|e| e.0)
+                }
+            })
+            .collect()
+    }
+
+    /// The newest estimates and references of the other agents.
+    fn others(&self) -> Vec<Known> {
+        self.newest
+            .iter()
+            .enumerate()
+            .filter(|&(j, _)| j != self.id)
+            .filter_map(|(j, e)| e.as_ref().map(|(_, x, r)| (j, x.clone(), r.clone())))
+            .collect()
+    }
 }
 
 /// Deadline: the agents keep time from the fleet's start; at each step an
@@ -391,37 +588,10 @@ async fn deadline(
     (start, first): (Instant, usize),
     newest: Vec<Newest>,
 ) -> Result<(), Error> {
-    let (id, n) = (a.id, a.n);
     let scale = network.time_scale;
-    let wall = |simulated: f64| Duration::from_secs_f64(simulated * scale);
-    // None for an agent of which none is known (lost, or back and not
-    // heard from since).
-    let mut newest: Vec<Option<Newest>> = newest
-        .into_iter()
-        .enumerate()
-        .map(|(j, e)| a.present[j].then_some(e))
-        .collect();
-    let mut arriving: Vec<Arriving> = Vec::new();
-    // A message received: on its way through the injected network, unless
-    // the link drops it or its sender is lost.
-    let receive =
-        |arriving: &mut Vec<Arriving>, present: &[bool], sample: Sample| -> Result<(), Error> {
-            let e: Estimate = decode(&sample.payload().to_bytes(), "estimate")?;
-            if e.agent != id && e.agent < n && present[e.agent] {
-                if let Some(delay) = network.link(id, e.agent, e.k) {
-                    arriving.push(Arriving {
-                        at: Instant::now() + wall(delay),
-                        agent: e.agent,
-                        k: e.k,
-                        x_hat: e.x_hat,
-                        reference: e.reference,
-                    });
-                }
-            }
-            Ok(())
-        };
+    let mut inbox = Inbox::new(a, network, newest);
     for k in first..a.outer_steps {
-        let scheduled = start + wall(k as f64 * t_out);
+        let scheduled = start + wall(k as f64 * t_out, scale);
         if let Some(stop) = sleep_until(scheduled, links).await? {
             a.stop = Some(stop);
             return Ok(());
@@ -432,83 +602,60 @@ async fn deadline(
             / scale;
         let bytes = a.begin(k);
         links.estimate_pub.put(bytes).await.map_err(Error::zenoh)?;
-        let until = scheduled + wall(network.deadline);
-        loop {
-            // What has come in, even when the deadline has passed (a step
-            // that starts late still takes what arrived before it).
-            while let Some(sample) = links.alive.try_recv().map_err(Error::zenoh)? {
-                if let Some(j) = a.liveliness(Ok(sample), true)? {
-                    newest[j] = None;
-                }
-            }
-            while let Some(sample) = links.estimates.try_recv().map_err(Error::zenoh)? {
-                receive(&mut arriving, &a.present, sample)?;
-            }
-            let now = Instant::now();
-            let present = &a.present;
-            arriving.retain(|m| {
-                if !present[m.agent] {
-                    return false;
-                }
-                let newer = newest[m.agent].as_ref().is_none_or(|(kk, _, _)| m.k > *kk);
-                let usable = m.at <= now && m.k <= k;
-                if usable && newer {
-                    newest[m.agent] =
-                        Some((m.k, DVector::from_vec(m.x_hat.clone()), m.reference.clone()));
-                }
-                !usable && newer
-            });
-            let fresh = (0..n)
-                .filter(|&j| j != id && a.present[j])
-                .all(|j| newest[j].as_ref().is_some_and(|(kk, _, _)| *kk == k));
-            if fresh || now >= until {
-                break;
-            }
-            let wake = arriving
-                .iter()
-                .filter(|m| m.k <= k)
-                .map(|m| m.at)
-                .fold(until, Instant::min);
-            tokio::select! {
-                sample = links.estimates.recv_async() => {
-                    receive(&mut arriving, &a.present, sample.map_err(Error::zenoh)?)?;
-                }
-                sample = links.stops.recv_async() => {
-                    a.stop = Some(decode_stop(sample)?);
-                    return Ok(());
-                }
-                sample = links.alive.recv_async() => {
-                    if let Some(j) = a.liveliness(sample, true)? {
-                        newest[j] = None;
-                    }
-                }
-                () = tokio::time::sleep_until(wake.into()) => {}
-            }
+        let until = scheduled + wall(network.deadline, scale);
+        if let Some(stop) = until_deadline(a, links, &mut inbox, k, until).await? {
+            a.stop = Some(stop);
+            return Ok(());
         }
-        let used: Vec<Option<usize>> = newest
-            .iter()
-            .enumerate()
-            .map(|(j, e)| {
-                if j == id {
-                    Some(k)
-                } else {
-                    e.as_ref().map(|e| e.0)
-                }
-            })
-            .collect();
-        let others: Vec<Known> = newest
-            .iter()
-            .enumerate()
-            .filter(|&(j, _)| j != id)
-            .filter_map(|(j, e)| e.as_ref().map(|(_, x, r)| (j, x.clone(), r.clone())))
-            .collect();
-        let (record, done) = a.step(k, &others, used, lag)?;
+        let (record, done) = a.step(k, &inbox.others(), inbox.used(k), lag)?;
         links.record(&record).await?;
         if done {
             break;
         }
     }
     Ok(())
+}
+
+/// Deadline: takes in what comes until the newest estimate of every other
+/// agent present is of step `k`, or `until`; the fleet's word, if it comes
+/// first.
+async fn until_deadline(
+    a: &mut Agent,
+    links: &Links,
+    inbox: &mut Inbox<'_>,
+    k: usize,
+    until: Instant,
+) -> Result<Option<Stop>, Error> {
+    loop {
+        // What has come in, even when the deadline has passed (a step
+        // that starts late still takes what arrived before it).
+        while let Some(sample) = links.alive.try_recv().map_err(Error::zenoh)? {
+            if let Some(j) = a.liveliness(Ok(sample), true)? {
+                inbox.newest[j] = None;
+            }
+        }
+        while let Some(sample) = links.estimates.try_recv().map_err(Error::zenoh)? {
+            inbox.receive(&a.present, sample)?;
+        }
+        let now = Instant::now();
+        inbox.settle(k, &a.present, now);
+        if inbox.fresh(k, &a.present) || now >= until {
+            return Ok(None);
+        }
+        let wake = inbox.wake(k, until);
+        tokio::select! {
+            sample = links.estimates.recv_async() => {
+                inbox.receive(&a.present, sample.map_err(Error::zenoh)?)?;
+            }
+            sample = links.stops.recv_async() => return Ok(Some(decode_stop(sample)?)),
+            sample = links.alive.recv_async() => {
+                if let Some(j) = a.liveliness(sample, true)? {
+                    inbox.newest[j] = None;
+                }
+            }
+            () = tokio::time::sleep_until(wake.into()) => {}
+        }
+    }
 }
 
 /// Sleeps until `when`, unless the fleet's word comes first.
@@ -552,84 +699,29 @@ async fn start(
     }
 }
 
+/// Runs one vehicle: joins the fleet, takes its steps in the scenario's
+/// mode, and hands its end over when the fleet asks.
 async fn agent() -> Result<(), Error> {
     let args = arguments()?;
     let (s, network) = scenario_with_grid(&args.scenario, args.duration, args.grid)?;
     let v = VehicleRun::new(&s, args.id)?;
     let (n, id, fleet) = (s.agents.len(), args.id, args.fleet.as_str());
-    let outer_steps = (s.timing.duration / s.timing.T_out).round() as usize;
+    let outer_steps = outer_steps(&s);
 
     let session = zenoh::open(agent_config(&args.connect)?)
         .await
         .map_err(Error::zenoh)?;
-    let own = id.to_string();
-    let links = Links {
-        estimates: session
-            .declare_subscriber(key(fleet, "*", "estimate"))
-            .await
-            .map_err(Error::zenoh)?,
-        alive: session
-            .liveliness()
-            .declare_subscriber(key(fleet, "*", "alive"))
-            .history(true)
-            .await
-            .map_err(Error::zenoh)?,
-        stops: session
-            .declare_subscriber(stop_key(fleet))
-            .await
-            .map_err(Error::zenoh)?,
-        estimate_pub: session
-            .declare_publisher(key(fleet, &own, "estimate"))
-            .await
-            .map_err(Error::zenoh)?,
-        record_pub: session
-            .declare_publisher(key(fleet, &own, "record"))
-            .congestion_control(CongestionControl::Block)
-            .await
-            .map_err(Error::zenoh)?,
-    };
-    let end_pub = session
-        .declare_publisher(key(fleet, &own, "end"))
-        .congestion_control(CongestionControl::Block)
-        .await
-        .map_err(Error::zenoh)?;
-    let mut a = Agent {
-        v,
-        id,
-        n,
-        outer_steps,
-        sent: VecDeque::new(),
-        states: VecDeque::new(),
-        stop: None,
-        present: vec![true; n],
-    };
-    // Deadline: every agent's estimate of step 0 is its start, which the
-    // scenario gives: the newest of each until a later one arrives. The
-    // start subscription exists before the token that tells the fleet this
-    // agent is ready.
+    let links = Links::open(&session, fleet, id).await?;
+    let mut a = Agent::new(v, id, n, outer_steps);
+    // The start subscription exists before the token that tells the fleet
+    // this agent is ready.
     let starts = match network.mode {
-        Mode::Deadline => {
-            let mut newest = Vec::with_capacity(n);
-            for j in 0..n {
-                let (x, r) = if j == id {
-                    (a.v.estimate().clone(), a.v.reference())
-                } else {
-                    let v = VehicleRun::new(&s, j)?;
-                    (v.estimate().clone(), v.reference())
-                };
-                newest.push((0, x, r));
-            }
-            let sub = session
-                .declare_subscriber(start_key(fleet))
-                .await
-                .map_err(Error::zenoh)?;
-            Some((sub, newest))
-        }
+        Mode::Deadline => Some(deadline_setup(&a, &s, &session, fleet).await?),
         Mode::Lockstep => None,
     };
     let _alive = session
         .liveliness()
-        .declare_token(key(fleet, &own, "alive"))
+        .declare_token(key(fleet, &id.to_string(), "alive"))
         .await
         .map_err(Error::zenoh)?;
     match (starts, args.join) {
@@ -645,35 +737,80 @@ async fn agent() -> Result<(), Error> {
         },
         (Some((_, newest)), Some((k, at))) => {
             // Restarted: the agents there now are those with a token.
-            let replies = session
-                .liveliness()
-                .get(key(fleet, "*", "alive"))
-                .await
-                .map_err(Error::zenoh)?;
-            a.present = vec![false; n];
-            a.present[id] = true;
-            while let Ok(reply) = replies.recv_async().await {
-                if let Some(j) = reply
-                    .result()
-                    .ok()
-                    .and_then(|sample| agent_of(sample.key_expr().as_str()))
-                    .filter(|&j| j < n)
-                {
-                    a.present[j] = true;
-                }
-            }
+            a.present = present_now(&session, fleet, id, n).await?;
             let start = instant_of(at)?;
             deadline(&mut a, &links, &network, s.timing.T_out, (start, k), newest).await?;
         }
     }
-    if matches!(a.states.back(), Some(&(k, ..)) if k < outer_steps) {
-        // Stopped during a step: the state after it, should the fleet ask.
-        let after = a.states.back().map_or(0, |s| s.0) + 1;
-        a.states
-            .push_back((after, a.v.position(), a.v.metrics().clone()));
+    a.after_stop();
+    until_word(&mut a, &links, network.mode).await?;
+    let end = a.end()?;
+    links
+        .end_pub
+        .put(encode(&end))
+        .await
+        .map_err(Error::zenoh)?;
+    session.close().await.map_err(Error::zenoh)?;
+    Ok(())
+}
+
+/// Deadline: every agent's estimate of step 0, its start, which the
+/// scenario `s` gives (the newest of each until a later one arrives), and
+/// the subscription to the fleet's start.
+async fn deadline_setup(
+    a: &Agent,
+    s: &Scenario,
+    session: &Session,
+    fleet: &str,
+) -> Result<(Subscriber<FifoChannelHandler<Sample>>, Vec<Newest>), Error> {
+    let mut newest = Vec::with_capacity(a.n);
+    for j in 0..a.n {
+        let (x, r) = if j == a.id {
+            (a.v.estimate().clone(), a.v.reference())
+        } else {
+            let v = VehicleRun::new(s, j)?;
+            (v.estimate().clone(), v.reference())
+        };
+        newest.push((0, x, r));
     }
-    // Wait for the fleet's word, still serving the last estimates to the
-    // agents that may lack them (lockstep), for one fixed patience.
+    let sub = session
+        .declare_subscriber(start_key(fleet))
+        .await
+        .map_err(Error::zenoh)?;
+    Ok((sub, newest))
+}
+
+/// A restarted agent `id`: per agent of the `n`, whether it holds a token
+/// now (this one does).
+async fn present_now(
+    session: &Session,
+    fleet: &str,
+    id: usize,
+    n: usize,
+) -> Result<Vec<bool>, Error> {
+    let replies = session
+        .liveliness()
+        .get(key(fleet, "*", "alive"))
+        .await
+        .map_err(Error::zenoh)?;
+    let mut present = vec![false; n];
+    present[id] = true;
+    while let Ok(reply) = replies.recv_async().await {
+        if let Some(j) = reply
+            .result()
+            .ok()
+            .and_then(|sample| agent_of(sample.key_expr().as_str()))
+            .filter(|&j| j < n)
+        {
+            present[j] = true;
+        }
+    }
+    Ok(present)
+}
+
+/// Waits for the fleet's word, still serving the last estimates to the
+/// agents that may lack them (`mode` lockstep), for one fixed patience.
+async fn until_word(a: &mut Agent, links: &Links, mode: Mode) -> Result<(), Error> {
     let started = tokio::time::Instant::now();
     let patience = started + PATIENCE;
     let mut republish = started + REPUBLISH;
@@ -683,31 +820,15 @@ async fn agent() -> Result<(), Error> {
             () = tokio::time::sleep_until(republish.min(patience)) => {
                 let now = tokio::time::Instant::now();
                 if now >= patience {
-                    return Err(Error::Timeout(format!("agent {id}: no word from the fleet in {PATIENCE:?}")));
+                    return Err(Error::Timeout(format!("agent {}: no word from the fleet in {PATIENCE:?}", a.id)));
                 }
-                if network.mode == Mode::Lockstep {
+                if mode == Mode::Lockstep {
                     links.publish(&a.sent).await?;
                 }
                 republish = next_republish(republish, now);
             }
         }
     }
-    let after = a.stop.map_or(outer_steps, |s| s.after);
-    let Some((_, position, metrics)) = a.states.iter().find(|s| s.0 == after).cloned() else {
-        return Err(Error::Other(format!(
-            "agent {id}: the fleet asks for the state at the start of step {after}, which it does not have (it has {:?})",
-            a.states.iter().map(|s| s.0).collect::<Vec<_>>()
-        )));
-    };
-    let end = End {
-        agent: id,
-        after,
-        position,
-        metrics,
-        alpha: a.v.alpha(),
-    };
-    end_pub.put(encode(&end)).await.map_err(Error::zenoh)?;
-    session.close().await.map_err(Error::zenoh)?;
     Ok(())
 }
 

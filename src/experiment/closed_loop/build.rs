@@ -1,6 +1,4 @@
-//! What the closed loop is built from, once before the first step: the
-//! augmented plants of `estimated`, the fleet, the noise laws and the
-//! vehicles.
+//! What the closed loop is built from, once: plants, fleet, noise, vehicles.
 
 use nalgebra::{DVector, Vector2};
 use rand::SeedableRng;
@@ -10,19 +8,17 @@ use super::{sim_error, ExperimentError, Vehicle};
 use crate::deployment::{DeploymentAgent, Fleet};
 use crate::experiment::scenario::{diag, Scenario};
 use crate::experiment::tally::AgentMetrics;
-use crate::ext_offset_free::{
-    augmented_settings, augmented_setup, planar_acceleration, DisturbancePolicy,
-};
+use crate::ext_offset_free::{augmented_settings, augmented_setup, planar_acceleration};
 use crate::geometry::ConvexPolygon;
-use crate::paper::{PositionSetup, SetupError};
 use crate::qp::SelectedBackend;
+use crate::setup::{PositionSetup, SetupError};
 use crate::sim::quadrotor::{QuadState, VX, VY, X, Y, Z};
 use crate::sim::{Agent, MeasurementNoise, ProcessNoise};
 
-/// The augmented prediction and 1 ms plants of `disturbance = "estimated"`
-/// ([`augmented_setup`] with [`planar_acceleration`]): the scenario's
-/// observer weights with `Q_d` = `prediction_disturbance_lqe_Q`,
-/// `fast_disturbance_lqe_Q`, and the random walk `Σ_w` = `disturbance_walk`.
+/// Builds the augmented prediction and 1 ms plants of `estimated`
+/// ([`augmented_setup`], [`planar_acceleration`]), `Q_d` =
+/// `prediction_disturbance_lqe_Q`, `fast_disturbance_lqe_Q`, `Σ_w` =
+/// `disturbance_walk`.
 fn augmented(
     scenario: &Scenario,
     pred: &PositionSetup,
@@ -48,12 +44,10 @@ fn augmented(
     Ok((pred_a, fast_a))
 }
 
-/// What a run of a scenario is built on: the region, the plants at
-/// `T_out` (the controller's) and at `T_in` (the simulation's noise and
-/// the 1 ms observer's), under `disturbance = "estimated"` the augmented
-/// 1 ms plant whose observer produces `[x̂; d̂]` (and the controller's plant
-/// augmented too), and the number `n_d` of disturbance states (0
-/// otherwise) after the 4 of (18).
+/// What a run is built on: the region, the plants at `T_out` (controller)
+/// and `T_in` (noise, 1 ms observer), the augmented 1 ms plant of
+/// `estimated`, and its `n_d` disturbance states after the 4 of (18) (0
+/// otherwise).
 pub(super) struct Plants {
     pub(super) region: ConvexPolygon,
     pub(super) pred: PositionSetup,
@@ -62,7 +56,7 @@ pub(super) struct Plants {
     pub(super) n_d: usize,
 }
 
-/// The [`Plants`] of `scenario`, once it is validated.
+/// Builds the [`Plants`] of a validated `scenario`.
 pub(super) fn plants(scenario: &Scenario) -> Result<Plants, ExperimentError> {
     scenario.validate()?;
     let (c, t) = (&scenario.controller, &scenario.timing);
@@ -72,12 +66,11 @@ pub(super) fn plants(scenario: &Scenario) -> Result<Plants, ExperimentError> {
     let fast = scenario.position_setup(t.T_in, &c.fast_weights())?;
     // Under `estimated` the controller and the 1 ms observer run on the
     // augmented plants; the simulation's noise stays that of `fast`.
-    let (pred, estimator) = match c.disturbance {
-        DisturbancePolicy::Estimated => {
-            let (pred_a, fast_a) = augmented(scenario, &pred, &fast)?;
-            (pred_a, Some(fast_a))
-        }
-        _ => (pred, None),
+    let (pred, estimator) = if c.disturbance.estimates_mean() {
+        let (pred_a, fast_a) = augmented(scenario, &pred, &fast)?;
+        (pred_a, Some(fast_a))
+    } else {
+        (pred, None)
     };
     let estimating = estimator.as_ref().unwrap_or(&fast);
     let n_d = estimating.plant.model().n() - fast.plant.model().n();
@@ -90,9 +83,7 @@ pub(super) fn plants(scenario: &Scenario) -> Result<Plants, ExperimentError> {
     })
 }
 
-/// One [`DeploymentAgent`] per vehicle, each with the scenario's
-/// controller, back end and policies, and the fast observer as its
-/// estimator (and `n_d` disturbance states under `estimated`).
+/// Builds the fleet: one [`deployment_agent`] per vehicle.
 pub(super) fn fleet(
     scenario: &Scenario,
     region: ConvexPolygon,
@@ -104,9 +95,8 @@ pub(super) fn fleet(
         .map_err(|source| ExperimentError::Round { t: 0.0, source })
 }
 
-/// The agent of [`fleet`]: the controller on `pred` with the scenario's
-/// settings (augmented by `n_d` disturbance states under `estimated`),
-/// back end and policies, and `fast` as its estimator.
+/// Builds the agent of [`fleet`]: the controller on `pred` with the
+/// scenario's settings, back end and policies, `fast` its estimator.
 pub(super) fn deployment_agent(
     scenario: &Scenario,
     (pred, fast): (&PositionSetup, &PositionSetup),
@@ -117,34 +107,38 @@ pub(super) fn deployment_agent(
         .qp_backend
         .backend()
         .map_err(|e| SetupError::Controller(e.into()))?;
-    let settings = match c.disturbance {
-        DisturbancePolicy::Estimated => augmented_settings(c.settings(), n_d),
-        _ => c.settings(),
+    let estimated = c.disturbance.estimates_mean();
+    let settings = if estimated {
+        augmented_settings(c.settings(), n_d)
+    } else {
+        c.settings()
     };
     let ctrl = pred.controller_with_backend(settings, backend)?;
     DeploymentAgent::new(ctrl, c.policies())
         .and_then(|a| a.with_estimator(&fast.plant))
-        .and_then(|a| match c.disturbance {
-            DisturbancePolicy::Estimated => a.with_disturbance_states(n_d),
-            _ => Ok(a),
+        .and_then(|a| {
+            if estimated {
+                a.with_disturbance_states(n_d)
+            } else {
+                Ok(a)
+            }
         })
         .map_err(ExperimentError::Agent)
 }
 
 impl Scenario {
-    /// The [`DeploymentAgent`] that every vehicle of this scenario's closed
-    /// loop runs ([`run`](super::run)): the controller at `T_out` with the
-    /// scenario's settings, QP back end and policies, and the 1 ms observer
-    /// as its estimator; under `disturbance = "estimated"` (an extension,
-    /// [`crate::ext_offset_free`]) both on the augmented plants, whose
-    /// state `[x, v_x, y, v_y, d_x, d_y]` the estimate `x̂` then has.
+    /// Builds the [`DeploymentAgent`] each vehicle of [`run`](super::run)
+    /// runs: the controller at `T_out` with the scenario's settings, back end
+    /// and policies, the 1 ms observer its estimator; under `estimated`
+    /// ([`crate::ext_offset_free`]) both augmented, `x̂` then
+    /// `[x, v_x, y, v_y, d_x, d_y]`.
     ///
     /// # Errors
-    /// [`ExperimentError::Scenario`] for a scenario that
-    /// [`Scenario::validate`] rejects; [`ExperimentError::Setup`] if a model,
-    /// observer or controller cannot be built, [`ExperimentError::OffsetFree`]
-    /// if the augmented plants cannot; [`ExperimentError::Agent`] if the
-    /// agent refuses its estimator or disturbance states.
+    /// [`ExperimentError::Scenario`] if [`Scenario::validate`] fails;
+    /// [`ExperimentError::Setup`] if a model, observer or controller cannot
+    /// be built, [`ExperimentError::OffsetFree`] if the augmented plants
+    /// cannot; [`ExperimentError::Agent`] if the agent refuses its estimator
+    /// or disturbance states.
     ///
     /// # Example
     /// ```
@@ -161,19 +155,18 @@ impl Scenario {
         let (c, t) = (&self.controller, &self.timing);
         let pred = self.position_setup(t.T_out, &c.prediction_weights())?;
         let fast = self.position_setup(t.T_in, &c.fast_weights())?;
-        match c.disturbance {
-            DisturbancePolicy::Estimated => {
-                let (pred_a, fast_a) = augmented(self, &pred, &fast)?;
-                let n_d = pred_a.plant.model().n() - pred.plant.model().n();
-                deployment_agent(self, (&pred_a, &fast_a), n_d)
-            }
-            _ => deployment_agent(self, (&pred, &fast), 0),
+        if c.disturbance.estimates_mean() {
+            let (pred_a, fast_a) = augmented(self, &pred, &fast)?;
+            let n_d = pred_a.plant.model().n() - pred.plant.model().n();
+            deployment_agent(self, (&pred_a, &fast_a), n_d)
+        } else {
+            deployment_agent(self, (&pred, &fast), 0)
         }
     }
 }
 
-/// The process-noise law (its mean set per inner step) and the measurement
-/// noise of the fast observer's plant, or none.
+/// Builds the process noise (mean set per inner step) and measurement noise
+/// of the fast plant, or none.
 pub(super) fn noise(
     scenario: &Scenario,
     fast: &PositionSetup,
@@ -189,8 +182,8 @@ pub(super) fn noise(
     Ok((process, measurement))
 }
 
-/// Vehicle `i` at its start, hovering; its estimate initialised to the
-/// true position state (§4.4), its noise stream `i` of the scenario's seed.
+/// Builds vehicle `i` hovering at its start, its estimate the true state
+/// (§4.4), its noise stream `i` of the seed.
 pub(super) fn vehicle(
     scenario: &Scenario,
     measurement: &MeasurementNoise,

@@ -1,7 +1,6 @@
-//! What a run records, round by round, from its vehicles: the rows and 10 ms
-//! samples handed to a sink, the summary's tallies, the smallest distance
-//! between agents; the same for a fleet run in one process ([`super::run`])
-//! and for vehicles run on their own ([`super::VehicleRun`]).
+//! What a run records from its vehicles, round by round ([`RunCollector`]),
+//! in one process ([`super::run`]) or run on their own
+//! ([`super::VehicleRun`]).
 
 use std::time::Instant;
 
@@ -12,10 +11,9 @@ use crate::experiment::runner::error_chain;
 use crate::experiment::scenario::Scenario;
 use crate::experiment::tally::{AgentMetrics, Extent, Tally, Totals};
 use crate::experiment::Summary;
-use crate::paper::PositionSetup;
+use crate::setup::PositionSetup;
 
-/// What a vehicle hands over at the end of a run: its true position and
-/// what its inner steps measured.
+/// What a vehicle hands over at the end of a run.
 #[derive(Debug, Clone)]
 pub struct VehicleEnd {
     /// The true position `(x, y)` at the end, m.
@@ -24,13 +22,12 @@ pub struct VehicleEnd {
     pub metrics: AgentMetrics,
 }
 
-/// The recorder of one run (an extension beyond the paper, for vehicles
-/// that run on their own: [`super::VehicleRun`]): fed, per outer step, the
-/// vehicles' [`VehicleStep`]s ([`RunCollector::round`]) and then their
-/// [`VehicleFlight`]s ([`RunCollector::flights`]), it hands every row and
-/// 10 ms sample to its sink in the order [`super::run_with`] does and, at
-/// the end ([`RunCollector::finish`]), gives the same [`Summary`].
-/// [`super::run_with`] is this collector fed by a [`crate::Fleet`].
+/// The recorder of one run (extension beyond the paper, for vehicles run
+/// on their own: [`super::VehicleRun`]). Fed per outer step the vehicles'
+/// [`VehicleStep`]s ([`RunCollector::round`]), then their
+/// [`VehicleFlight`]s ([`RunCollector::flights`]), it hands rows and
+/// samples to its sink as [`super::run_with`] does and ends with the same
+/// [`Summary`] ([`RunCollector::finish`]).
 ///
 /// # Example
 /// Two outer steps of §4.4, the four vehicles in lockstep, give the
@@ -79,14 +76,12 @@ pub struct RunCollector<'s> {
 }
 
 impl<'s> RunCollector<'s> {
-    /// A collector of `scenario`'s run, whose rows and samples go to
-    /// `sink`.
+    /// Creates a collector of `scenario`'s run, feeding `sink`.
     ///
     /// # Errors
-    /// [`ExperimentError::Scenario`] for a scenario that
-    /// [`Scenario::validate`] rejects; [`ExperimentError::Setup`] or
-    /// [`ExperimentError::Prop1`] if the 1 ms observer (whose steady-state
-    /// error the summary reports) cannot be built.
+    /// [`ExperimentError::Scenario`] if [`Scenario::validate`] fails;
+    /// [`ExperimentError::Setup`] or [`ExperimentError::Prop1`] if the 1 ms
+    /// observer cannot be built.
     pub fn new(scenario: &'s Scenario, sink: &'s mut dyn RunSink) -> Result<Self, ExperimentError> {
         scenario.validate()?;
         let (c, t) = (&scenario.controller, &scenario.timing);
@@ -94,9 +89,8 @@ impl<'s> RunCollector<'s> {
         Self::with_fast(scenario, sink, &fast)
     }
 
-    /// [`RunCollector::new`] for a validated `scenario` whose 1 ms
-    /// position setup `fast` the caller has built already (its DARE is
-    /// not solved twice).
+    /// [`RunCollector::new`] for a validated `scenario`, its 1 ms position
+    /// setup `fast` built already.
     pub(super) fn with_fast(
         scenario: &'s Scenario,
         sink: &'s mut dyn RunSink,
@@ -118,17 +112,15 @@ impl<'s> RunCollector<'s> {
         })
     }
 
-    /// Agent `agent` is not in the run from the outer step at `time` on
-    /// (extension beyond the paper: a vehicle of a fleet of processes that
-    /// stopped answering). The rounds and flights from then on are of the
-    /// agents present; its rows and samples end where they are, and the
-    /// summary names it in [`Summary::lost`]. Its metrics and position in
-    /// the summary are those of its [`VehicleEnd`] at [`RunCollector::finish`]
-    /// (the last the caller has of it).
+    /// Removes `agent` from the run from the outer step at `time` on
+    /// (extension beyond the paper: a vehicle that stopped answering).
+    /// Later rounds and flights are of the agents present; [`Summary::lost`]
+    /// names it, with the metrics and position of its [`VehicleEnd`] at
+    /// [`RunCollector::finish`].
     ///
     /// # Errors
-    /// [`ExperimentError::Vehicles`] for an agent that is not one of the
-    /// scenario's or is lost already, or the last one present.
+    /// [`ExperimentError::Vehicles`] for an unknown or lost agent, or the
+    /// last one present.
     pub fn lose(&mut self, agent: usize, time: f64) -> Result<(), ExperimentError> {
         let n = self.present.len();
         if agent >= n {
@@ -157,9 +149,8 @@ impl<'s> RunCollector<'s> {
         Ok(())
     }
 
-    /// Agent `agent`, lost, is in the run again from the outer step at
-    /// `time` on ([`RunCollector::lose`]); [`Summary::lost`] keeps when it
-    /// left and when it came back.
+    /// Returns a lost `agent` to the run from the outer step at `time` on;
+    /// [`Summary::lost`] keeps when it left and came back.
     ///
     /// # Errors
     /// [`ExperimentError::Vehicles`] for an agent that is not lost.
@@ -181,8 +172,8 @@ impl<'s> RunCollector<'s> {
         Ok(())
     }
 
-    /// Whether the agents `got`, in order, are those present; if not, the
-    /// error saying what `what` needs.
+    /// Checks that `got` are the agents present, in order; else says what
+    /// `what` needs.
     fn check_agents(&self, got: &[usize], what: &str) -> Result<(), String> {
         let present: Vec<usize> = (0..self.present.len())
             .filter(|&i| self.present[i])
@@ -199,13 +190,13 @@ impl<'s> RunCollector<'s> {
         Err(format!("{needs}; got the {what}s of the agents {got:?}"))
     }
 
-    /// The round at `time`: every vehicle's step, in agent order.
+    /// Records the round at `time`: the steps of the agents present, in
+    /// agent order.
     ///
     /// # Errors
     /// [`ExperimentError::Output`] (in a [`RunFailure`] of no agent) if
-    /// the sink refuses a row; [`ExperimentError::Vehicles`] if `steps`
-    /// does not hold one step per agent of the scenario, in order (nothing
-    /// is recorded then).
+    /// the sink refuses a row; [`ExperimentError::Vehicles`], recording
+    /// nothing, unless `steps` holds one step per agent present, in order.
     pub fn round(&mut self, time: f64, steps: Vec<VehicleStep>) -> Result<(), Box<RunFailure>> {
         let n = self.scenario.agents.len();
         let got: Vec<usize> = steps.iter().map(|s| s.row.agent).collect();
@@ -226,16 +217,15 @@ impl<'s> RunCollector<'s> {
         Ok(())
     }
 
-    /// The inner steps of the outer step at `time`: every vehicle's
-    /// flight, in agent order. Returns the run's failure, if one ended the
-    /// flights: the first in (time, agent) order, as a sequential loop
-    /// would meet it, a vehicle's before a law's of the gust.
+    /// Records the inner steps of the outer step at `time`: the flights of
+    /// the agents present, in agent order.
     ///
     /// # Errors
-    /// The failure that ended the flights early, if one did (the samples
-    /// before it are recorded), or [`ExperimentError::Output`] if the sink
-    /// refuses a sample; [`ExperimentError::Vehicles`] if `flights` does
-    /// not hold one flight per agent, in order (nothing is recorded then).
+    /// The failure that ended the flights early, if one did: the first in
+    /// (time, agent) order, a vehicle's before the gust law's (the samples
+    /// before it are recorded); [`ExperimentError::Output`] if the sink
+    /// refuses a sample; [`ExperimentError::Vehicles`], recording nothing,
+    /// unless `flights` holds one flight per agent present, in order.
     pub fn flights(
         &mut self,
         time: f64,
@@ -302,15 +292,13 @@ impl<'s> RunCollector<'s> {
         failure.map_or(Ok(()), Err)
     }
 
-    /// The summary of the run, from what every vehicle hands over at its
-    /// end (in agent order), `α` of (13), and the failure that stopped the
-    /// run, if one did.
+    /// Returns the run's summary from the vehicles' ends (in agent order),
+    /// `α` of (13) and the failure that stopped the run, if any.
     ///
     /// # Errors
-    /// [`ExperimentError::Stopped`] for a run that `failure` stopped, with
-    /// the summary of the part simulated (its rows and samples went to the
-    /// sink); [`ExperimentError::Vehicles`] if `ends` does not hold one end
-    /// per agent.
+    /// [`ExperimentError::Stopped`] if `failure` stopped the run, with the
+    /// summary of the part simulated; [`ExperimentError::Vehicles`] unless
+    /// `ends` holds one end per agent.
     pub fn finish(
         mut self,
         alpha: f64,

@@ -7,12 +7,12 @@ use super::build::{deployment_agent, noise, plants, vehicle, Plants};
 use super::{
     controller_mu_d, fly, vehicle_step, ExperimentError, Laws, RunFailure, Setup, Vehicle,
 };
-use crate::deployment::{generator, DeploymentAgent, FleetError};
-use crate::eq06_voronoi_cell::{voronoi_partition, TieGroup};
+use crate::deployment::{DeploymentAgent, FleetError, Member, Round};
+use crate::eq06_voronoi_cell::TieGroup;
 use crate::experiment::report::{FineSample, StepRow};
 use crate::experiment::scenario::Scenario;
 use crate::experiment::tally::AgentMetrics;
-use crate::ext_safeguard::{plan_neighbours, Safeguard};
+use crate::ext_safeguard::Safeguard;
 use crate::geometry::ConvexPolygon;
 use crate::qp::SelectedBackend;
 use crate::sim::quadrotor::{X, Y};
@@ -22,8 +22,8 @@ use crate::sim::quadrotor::{X, Y};
 pub struct VehicleStep {
     /// Its row of the run's record (`trajectory.csv`).
     pub row: StepRow,
-    /// Whether the partition it computed split a common cell of coinciding
-    /// generators (a tie, [`crate::eq06_voronoi_cell::voronoi_partition`]).
+    /// Whether its partition split a cell of coinciding generators (a tie,
+    /// [`crate::eq06_voronoi_cell::voronoi_partition`]).
     pub partition_has_ties: bool,
 }
 
@@ -36,32 +36,23 @@ pub struct VehicleFlight {
     pub path: Vec<[f64; 2]>,
     /// Its 10 ms samples.
     pub fine: Vec<FineSample>,
-    /// What ended the inner steps before the end of the outer step, if
-    /// something did: the vehicle's own failure (its `agent` set), or the
-    /// gust's law at the step after the last of `path` (no agent).
+    /// What ended the inner steps early, if anything: the vehicle's failure
+    /// (`agent` set) or the gust's law after the last of `path` (no agent).
     pub failure: Option<Box<RunFailure>>,
 }
 
-/// One vehicle of a scenario's closed loop on its own (an extension beyond
-/// the paper, for a fleet whose vehicles run apart, one process each, and
-/// exchange their estimates): its nonlinear quadrotor with inner loops and
-/// noise (its own stream of the scenario's seed, as in [`super::run`]), its
-/// 1 ms observer, and its [`DeploymentAgent`].
+/// One vehicle of a scenario's closed loop (Fig. 1), run apart from the
+/// fleet (extension beyond the paper: one process per vehicle, exchanging
+/// estimates): quadrotor with inner loops and noise (its stream of the seed,
+/// as in [`super::run`]), 1 ms observer and [`DeploymentAgent`].
 ///
-/// The paper's loop (Fig. 1, [`super::run`]) is a fleet in one process:
-/// per outer step, one round of every agent from every estimate, then the
-/// inner steps of every vehicle. A `VehicleRun` is the part of one
-/// vehicle: [`VehicleRun::control`] computes the partition of `W` from its
-/// own estimate and its neighbours' (the whole partition, as
-/// [`crate::Fleet::round`] does, so that its cell is the in-process run's
-/// to the bit when it has the same estimates) and takes its step in its
-/// cell; [`VehicleRun::fly`] runs its inner steps. A
-/// [`super::RunCollector`] turns what the vehicles return into the rows,
-/// samples and summary of [`super::run_with`]: with every neighbour's
-/// estimate of the same step (lockstep), the run is the in-process run,
-/// bit for bit (the `vehicles` tests of `proofs_tests`). What a vehicle
-/// does with an estimate that is late or missing is the caller's choice:
-/// `control` partitions `W` among the agents it is given.
+/// [`VehicleRun::control`] takes its step in its cell of the partition of
+/// `W` among itself and the neighbours given; [`VehicleRun::fly`] runs its
+/// inner steps; a [`super::RunCollector`] turns what the vehicles return
+/// into the output of [`super::run_with`]. With every neighbour's estimate
+/// of the same step (lockstep), the run is the in-process run bit for bit
+/// (the `vehicles` tests of `proofs_tests`); late or missing estimates are
+/// the caller's choice.
 pub struct VehicleRun {
     id: usize,
     n_agents: usize,
@@ -84,13 +75,11 @@ impl std::fmt::Debug for VehicleRun {
 }
 
 impl VehicleRun {
-    /// Vehicle `id` of `scenario`, at its start.
+    /// Builds vehicle `id` of `scenario`, at its start.
     ///
     /// # Errors
-    /// As [`super::run`] before it simulates anything (an invalid scenario,
-    /// a model, observer or controller that cannot be built), and
-    /// [`ExperimentError::Vehicles`] for an `id` that is not one of the
-    /// scenario's agents.
+    /// As [`super::run`] before it simulates anything;
+    /// [`ExperimentError::Vehicles`] for an `id` not among the agents.
     ///
     /// # Example
     /// ```
@@ -140,8 +129,8 @@ impl VehicleRun {
         self.id
     }
 
-    /// Its 1 ms observer's estimate `x̂` (`[x̂; d̂]` under `disturbance =
-    /// "estimated"`): what it shares with its neighbours.
+    /// Its 1 ms estimate `x̂` (`[x̂; d̂]` under `estimated`), shared with
+    /// its neighbours.
     #[must_use]
     pub fn estimate(&self) -> &DVector<f64> {
         &self.vehicle.x_hat
@@ -166,7 +155,7 @@ impl VehicleRun {
         &self.agent
     }
 
-    /// What its inner steps and rounds have measured so far.
+    /// What its inner steps and rounds measured so far.
     #[must_use]
     pub fn metrics(&self) -> &AgentMetrics {
         &self.vehicle.metrics
@@ -181,21 +170,17 @@ impl VehicleRun {
         }
     }
 
-    /// Its step of the round of outer step `k` (at `t = k T_out`), from its
-    /// own estimate and `neighbours`, the estimates `(agent, x̂_j)` of the
-    /// other agents it knows of: the partition of `W` among it and them
-    /// (each estimate outside `W` replaced by its nearest point of `W`, as
-    /// in [`crate::Fleet::round`]), its cell, its
-    /// [`DeploymentAgent::control`] in that cell with the scenario's `μ_d`.
-    /// Its command is then held by [`VehicleRun::fly`].
+    /// Takes its step of outer step `k` (`t = k T_out`):
+    /// [`DeploymentAgent::control`] in its cell of the partition of `W`
+    /// among itself and `neighbours` `(agent, x̂_j)` (estimates outside `W`
+    /// clamped as in [`crate::Fleet::round`]); [`VehicleRun::fly`] holds the
+    /// command.
     ///
     /// # Errors
-    /// A [`RunFailure`] at `t`: [`ExperimentError::Vehicles`] for a
-    /// neighbour that is this vehicle, is named twice or is not an agent of
-    /// the scenario; [`ExperimentError::Round`] for a neighbour's estimate
-    /// that is malformed, cells that cannot be computed or a step that
-    /// cannot be posed (no agent named, as a failed round of
-    /// [`super::run`]). Nothing is changed then.
+    /// A [`RunFailure`] at `t`, nothing changed: [`ExperimentError::Vehicles`]
+    /// for a neighbour that is itself, repeated or unknown;
+    /// [`ExperimentError::Round`] (no agent named) for a malformed estimate,
+    /// cells that cannot be computed or a step that cannot be posed.
     pub fn control(
         &mut self,
         k: usize,
@@ -205,8 +190,8 @@ impl VehicleRun {
     }
 
     /// Extension beyond the paper (`safeguard = "recursive"`,
-    /// `docs/safety.md`): what the vehicle shares besides its estimate, its
-    /// reference for its next step ([`DeploymentAgent::reference`]).
+    /// `docs/safety.md`): its reference for the next step, shared besides
+    /// its estimate ([`DeploymentAgent::reference`]).
     #[must_use]
     pub fn reference(&self) -> Vec<[f64; 2]> {
         self.agent
@@ -214,17 +199,15 @@ impl VehicleRun {
             .unwrap_or_default()
     }
 
-    /// [`VehicleRun::control`] with the neighbours' references
-    /// `(agent, w_j)` ([`VehicleRun::reference`]), which a vehicle with
-    /// `safeguard = "recursive"` builds its cells of the plans from (a
-    /// neighbour without one counts as its estimated position held; a
-    /// vehicle without the safeguard ignores them). With every neighbour's
-    /// estimate and reference of the same step (lockstep), the step is the
-    /// in-process run's ([`crate::Fleet::round`]) bit for bit.
+    /// [`VehicleRun::control`] with the neighbours' references `(agent, w_j)`
+    /// ([`VehicleRun::reference`]) for `safeguard = "recursive"` (a missing
+    /// one counts as the estimated position held; ignored without the
+    /// safeguard). In lockstep the step is [`crate::Fleet::round`]'s bit for
+    /// bit.
     ///
     /// # Errors
-    /// As [`VehicleRun::control`], and [`ExperimentError::Vehicles`] for a
-    /// reference of an agent that is not a neighbour given.
+    /// As [`VehicleRun::control`]; [`ExperimentError::Vehicles`] for a
+    /// reference of an agent not among `neighbours`.
     pub fn control_with_references(
         &mut self,
         k: usize,
@@ -255,21 +238,14 @@ impl VehicleRun {
         }
         let round = |source| ExperimentError::Round { t: time, source };
         let model = self.agent.plant().model();
-        let mut positions = Vec::with_capacity(known.len());
-        let mut own = (0, false);
-        for (index, &(j, x_hat)) in known.iter().enumerate() {
-            let (p, outside) = generator(&self.setup.region, model, x_hat)
-                .map_err(|source| failed(round(FleetError::Estimate { agent: j, source })))?;
-            if j == self.id {
-                own = (index, outside);
-            }
-            positions.push(p);
-        }
-        let partition = voronoi_partition(&self.setup.region, &positions)
-            .map_err(|e| failed(round(FleetError::Geometry(e))))?;
-        let cell = &partition.cells[own.0];
-        let mu_d = controller_mu_d(&self.setup, time);
-        let step = if self.agent.controller().settings().safeguard == Safeguard::Recursive {
+        let members: Vec<Member<'_>> = known.iter().map(|&(j, x)| (j, model, x)).collect();
+        let mut partition =
+            Round::partition(&self.setup.region, &members).map_err(|e| failed(round(e)))?;
+        let own = known
+            .iter()
+            .position(|&(j, _)| j == self.id)
+            .unwrap_or_default();
+        if self.agent.controller().settings().safeguard == Safeguard::Recursive {
             for &(j, _) in references {
                 if !known.iter().any(|&(i, _)| i == j) || j == self.id {
                     return Err(refuse(
@@ -292,24 +268,24 @@ impl VehicleRun {
                     )
                 })
                 .collect();
-            let nb = plan_neighbours(&refs, N_p).swap_remove(own.0);
-            let n_agents = known.len();
-            self.agent.control_recursive(
+            let guarded: Vec<bool> = (0..known.len()).map(|i| i == own).collect();
+            partition = partition.with_plans(&refs, N_p, &guarded);
+        }
+        let mu_d = controller_mu_d(&self.setup, time);
+        let (step, pending) = partition
+            .prepare(
+                own,
+                &mut self.agent,
                 &self.vehicle.x_hat,
-                &cell.polygon,
                 &self.setup.region,
-                &nb,
-                n_agents,
                 &mu_d,
             )
-        } else {
-            self.agent
-                .control(&self.vehicle.x_hat, &cell.polygon, &mu_d)
-        }
-        .map_err(|source| {
-            let agent = self.id;
-            failed(round(FleetError::Agent { agent, source }))
-        })?;
+            .map_err(|source| {
+                let agent = self.id;
+                failed(round(FleetError::Agent { agent, source }))
+            })?;
+        self.agent.commit(pending);
+        let cell = &partition.cells[own];
         // The tie groups in the agents' indices.
         let ties: Vec<TieGroup> = partition
             .ties
@@ -324,7 +300,7 @@ impl VehicleRun {
             &mut self.vehicle,
             &step,
             cell,
-            own.1,
+            partition.outside[own],
             &ties,
         );
         let flown = step.safe_cell.as_ref().unwrap_or(&cell.polygon).clone();
@@ -332,14 +308,13 @@ impl VehicleRun {
         Ok(record)
     }
 
-    /// Its inner steps of the outer step of its last
-    /// [`VehicleRun::control`], holding that step's command.
+    /// Runs its inner steps after its last [`VehicleRun::control`], holding
+    /// that step's command.
     ///
     /// # Errors
     /// [`ExperimentError::Vehicles`] (in a [`RunFailure`] of this agent) if
-    /// there is no round to fly: no `control` since the last `fly`. A
-    /// failure of the inner steps themselves is not an error: it is the
-    /// flight's [`VehicleFlight::failure`], and the flight keeps the steps
+    /// no `control` came since the last `fly`. A failed inner step is not an
+    /// error but [`VehicleFlight::failure`]; the flight keeps the steps
     /// before it.
     pub fn fly(&mut self) -> Result<VehicleFlight, Box<RunFailure>> {
         let Some((time, cell, centre)) = self.round.take() else {

@@ -1,25 +1,21 @@
 //! The factorisation the Goldfarb–Idnani method updates as constraints
 //! enter and leave the active set (Goldfarb & Idnani 1983, §4).
 //!
-//! With `P = L Lᵀ` (Cholesky) and `N` the `n × q` matrix whose columns are
-//! the normals of the active constraints, the method keeps
+//! With `P = L Lᵀ` and `N` the `n × q` matrix of the active normals,
 //!
 //! $$ L^{-1} N = Q \begin{bmatrix} R \\\\ 0 \end{bmatrix}, \qquad
 //!    J = L^{-\top} Q = \begin{bmatrix} J\_1 & J\_2 \end{bmatrix}, $$
 //!
 //! `Q` orthogonal, `R` upper triangular (`q × q`), `J_1` the first `q`
-//! columns of `J`. Then the reduced inverse Hessian is `J_2 J_2ᵀ` and the
-//! pseudo-inverse of `N` in the metric of `P` is `R⁻¹ J_1ᵀ`. Adding a
-//! constraint appends a column to `R` after Givens rotations that zero the
-//! trailing part of `d = Jᵀ n⁺`; dropping one removes a column of `R` and
-//! restores its triangular shape with Givens rotations. Each update costs
-//! `O(n²)` and touches only preallocated storage.
+//! columns of `J`: the reduced inverse Hessian is `J_2 J_2ᵀ`, the
+//! pseudo-inverse of `N` in the metric of `P` is `R⁻¹ J_1ᵀ`. An add or a
+//! drop is a column of `R` appended or removed, with Givens rotations; each
+//! costs `O(n²)` in preallocated storage.
 
 use nalgebra::{DMatrix, DVector};
 
-/// `(c, s, ρ)` with `[c s; −s c] [a; b] = [ρ; 0]`: `ρ = hypot(a, b)`, or
-/// the identity (`s = 0`, `ρ = a`) when `b = 0`, so that a caller may skip
-/// the rotation exactly when `s = 0`.
+/// `(c, s, ρ)` with `[c s; −s c] [a; b] = [ρ; 0]`, `ρ = hypot(a, b)`; the
+/// identity (`s = 0`, `ρ = a`) when `b = 0`, so a caller may skip `s = 0`.
 fn givens(a: f64, b: f64) -> (f64, f64, f64) {
     if b == 0.0 {
         return (1.0, 0.0, a);
@@ -75,15 +71,14 @@ impl Factor {
         d.gemv_tr(1.0, &self.J, n_plus, 0.0);
     }
 
-    /// Primal step direction `z = J_2 d_2` (zero when `q = n`: `gemv` over
-    /// no columns with `β = 0` writes zeros).
+    /// Primal step direction `z = J_2 d_2` (zero when `q = n`).
     pub(super) fn primal_direction(&self, d: &DVector<f64>, z: &mut DVector<f64>) {
+        // At q = n, gemv over no columns with β = 0 writes zeros.
         let (n, q) = (self.n(), self.q);
         z.gemv(1.0, &self.J.columns(q, n - q), &d.rows(q, n - q), 0.0);
     }
 
-    /// Dual step direction: solves `R r = d_1` by back substitution into
-    /// `r[..q]`.
+    /// Dual step direction: solves `R r = d_1` into `r[..q]`.
     pub(super) fn dual_direction(&self, d: &DVector<f64>, r: &mut DVector<f64>) {
         for i in (0..self.q).rev() {
             let mut acc = d[i];
@@ -116,14 +111,13 @@ impl Factor {
         }
     }
 
-    /// Appends the constraint whose `d = Jᵀ n⁺` is given: rotates columns
-    /// `q..n` of `J` so that `d_{q+1..n} = 0`, then `R` gains the column
-    /// `d_{0..=q}`. `d` is overwritten. The caller has checked that `d_2`
-    /// is not (numerically) zero, i.e. that `n⁺` is independent of the
-    /// active normals.
+    /// Appends the constraint whose `d = Jᵀ n⁺` is given (overwritten):
+    /// rotates columns `q..n` of `J` to make `d_{q+1..n} = 0`; `R` gains the
+    /// column `d_{0..=q}`. The caller has checked that `n⁺` is independent
+    /// of the active normals (`d_2 ≠ 0`, numerically).
     ///
     /// # Panics
-    /// If `q = n` already (programmer misuse: the caller checks `d_2 ≠ 0`).
+    /// If `q = n` already (programmer misuse).
     pub(super) fn add(&mut self, d: &mut DVector<f64>) {
         let n = self.n();
         let q = self.q;
@@ -143,8 +137,8 @@ impl Factor {
     }
 
     /// Removes the `k`-th active constraint (0-based): deletes column `k`
-    /// of `R` and restores the triangle by Givens rotations on rows
-    /// `(j, j+1)` of `R` and columns `(j, j+1)` of `J`, `j = k, …, q−2`.
+    /// of `R` and restores the triangle by Givens rotations, applied to `J`
+    /// too.
     ///
     /// # Panics
     /// If `k ≥ q` (programmer misuse).
@@ -182,10 +176,9 @@ mod tests {
     use super::*;
     use approx::assert_relative_eq;
 
-    /// `L⁻¹ N = Q R` must hold after any sequence of adds and drops; with
-    /// `P = I` (`L = I`), `J = Q`, so `J_1 R = N` and `Jᵀ J = I`.
     #[test]
     fn adds_and_drops_keep_the_qr_identity() {
+        // L⁻¹ N = Q R; with P = I, J = Q, so J_1 R = N and Jᵀ J = I.
         let n = 4;
         let normals = [
             [1.0, 2.0, 0.0, -1.0],

@@ -1,5 +1,5 @@
 //! The Goldfarb–Idnani iteration (Goldfarb & Idnani 1983, §3, steps 0–2)
-//! on validated data, in the preallocated workspace of the back end.
+//! on validated data.
 //!
 //! $$ x \leftarrow x + t z, \qquad u^+ \leftarrow u^+ + t \begin{bmatrix} -r \\\\ 1
 //!    \end{bmatrix}, \qquad t = \min(t\_1, t\_2) . $$
@@ -22,18 +22,16 @@ fn load_normal(G: &DMatrix<f64>, i: usize, n_plus: &mut DVector<f64>) {
     }
 }
 
-/// `‖d₂‖ ≤ tol ‖d‖`: the normal whose `d = Jᵀ n⁺` this is lies in the span
-/// of the active normals. Returns `(dependent, ‖d₂‖)`; at `q = n`, `d₂` has
-/// no entries and `‖d₂‖ = 0`.
+/// `(‖d₂‖ ≤ tol ‖d‖, ‖d₂‖)`: whether the normal of `d = Jᵀ n⁺` is in the
+/// span of the active normals (always at `q = n`, where `‖d₂‖ = 0`).
 fn dependence(f: &Factor, d: &DVector<f64>, tol: f64) -> (bool, f64) {
     let q = f.q;
     let d2 = d.rows(q, f.n() - q).norm();
     (d2 <= tol * d.norm(), d2)
 }
 
-/// The equality-constrained minimum on the current active set and its
-/// multipliers, from the factorisation: `x = x_u + J₁ R⁻ᵀ w`,
-/// `u = R⁻¹ R⁻ᵀ w`, `w_j = g_{A_j}ᵀ x_u − h_{A_j}`.
+/// The equality-constrained minimum on the active set and its multipliers:
+/// `x = x_u + J₁ R⁻ᵀ w`, `u = R⁻¹ R⁻ᵀ w`, `w_j = g_{A_j}ᵀ x_u − h_{A_j}`.
 fn eqp_point(ws: &mut Workspace, G: &DMatrix<f64>, h: &DVector<f64>) {
     let q = ws.factor.q;
     for j in 0..q {
@@ -50,9 +48,8 @@ fn eqp_point(ws: &mut Workspace, G: &DMatrix<f64>, h: &DVector<f64>) {
     ws.factor.solve_r_in_place(&mut ws.u);
 }
 
-/// Recomputes `(x, u)` from the factorisation and drops rows with a
-/// multiplier below `−tol (1 + ‖u‖_∞)` (the most negative first) until none
-/// is left; clips the rest at zero.
+/// Recomputes `(x, u)`, dropping the most negative row while a multiplier
+/// is below `−tol (1 + ‖u‖_∞)`; clips the rest at zero.
 fn recompute_and_prune(ws: &mut Workspace, G: &DMatrix<f64>, h: &DVector<f64>, tol: f64) {
     loop {
         eqp_point(ws, G, h);
@@ -77,7 +74,7 @@ fn recompute_and_prune(ws: &mut Workspace, G: &DMatrix<f64>, h: &DVector<f64>, t
     }
 }
 
-/// Outcome of one solve, before it is packed into a [`QpSolution`].
+/// Packs the outcome of one solve into a [`QpSolution`].
 fn pack(
     status: QpStatus,
     ws: &Workspace,
@@ -293,8 +290,8 @@ pub(super) fn solve_core(
     }
 }
 
-/// The partial step of the exact rule: `min u_j / r_j` over every `r_j > 0`
-/// of the `qa` active rows, with the first index of a tie.
+/// The exact rule's partial step: `min u_j / r_j` over every `r_j > 0` of
+/// the `qa` active rows, the first index of a tie.
 fn exact_block(ws: &Workspace, qa: usize) -> Option<(f64, usize)> {
     let mut best: Option<(f64, usize)> = None;
     for j in 0..qa {

@@ -1,12 +1,6 @@
 //! The plant an agent's controller predicts with: the discrete model (2),
-//! its observer (3) and the noise covariances `Σ_δ`, `Σ_γ` of Proposition 1,
-//! validated once as one value.
-//!
-//! Everything downstream of the plant, the prediction (7)–(8), the moments
-//! of Proposition 1 and the statistics (15)–(16), reads these four together;
-//! [`Plant::new`] checks that they agree (dimensions, finiteness, symmetry,
-//! `Σ_δ ≻ 0`, `Σ_γ ≻ 0` by Cholesky certificate) so that no later step has
-//! to.
+//! its observer (3) and the covariances `Σ_δ`, `Σ_γ` of Proposition 1,
+//! validated once ([`Plant::new`]) for (7)–(8), Proposition 1 and (15)–(16).
 
 use nalgebra::{DMatrix, DVector};
 use thiserror::Error;
@@ -20,13 +14,12 @@ use crate::prop1_error_covariance::{steady_state_error_covariance, ErrorMoments,
 #[derive(Debug, Clone, PartialEq, Error)]
 #[non_exhaustive]
 pub enum PlantError {
-    /// A matrix is malformed, or a covariance is not certified positive
-    /// definite (the message names it: `L`, `Sigma_delta`, `Sigma_gamma`).
+    /// A matrix is malformed or a covariance not certified positive
+    /// definite (named: `L`, `Sigma_delta`, `Sigma_gamma`).
     #[error("plant: {0}")]
     Input(#[from] InputError),
-    /// The observer was designed for a model sampled at another period than
-    /// the plant's model: its `A_L = A − L C` is not the error dynamics of
-    /// this model.
+    /// The observer was designed at another sampling period than the model's
+    /// (its `A_L = A − L C` is not this model's error dynamics).
     #[error("plant: the observer was designed for T_s = {observer} s but the model is sampled at T_s = {model} s; expected the same sampling time")]
     SamplingTimeMismatch {
         /// The model's sampling period [`DiscreteModel::T_s`], s.
@@ -34,8 +27,7 @@ pub enum PlantError {
         /// The period the observer was designed for, [`Observer::T_s`], s.
         observer: f64,
     },
-    /// `I − A_L` could not be factorised, so the error mean has no computed
-    /// steady state.
+    /// `I − A_L` could not be factorised: no computed steady-state error mean.
     #[error("plant: I - A_L is numerically singular (spectral radius of A_L = {spectral_radius}): the estimation error's mean has no steady state")]
     NoSteadyState {
         /// `ρ(A_L)`.
@@ -43,12 +35,9 @@ pub enum PlantError {
     },
 }
 
-/// The model (2), the observer (3) that estimates its state, and the noise
-/// covariances `Σ_δ` (of the discretised process noise) and `Σ_γ` (of the
-/// measurement noise): the data Proposition 1 and (15)–(16) are built on.
-///
-/// Built only by [`Plant::new`], which validates the group; the fields are
-/// read through getters, so a `Plant` is always consistent.
+/// The model (2), its observer (3), and the covariances `Σ_δ` (discretised
+/// process noise) and `Σ_γ` (measurement noise); always consistent (built
+/// only by [`Plant::new`], read through getters).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Plant {
     model: DiscreteModel,
@@ -58,12 +47,10 @@ pub struct Plant {
 }
 
 impl Plant {
-    /// The plant `(model, observer, Σ_δ, Σ_γ)`.
-    ///
-    /// Checks: the observer's `L` is `n × p` for the model and the observer
-    /// was designed for the model's sampling time (equal `T_s`); `Σ_δ` is
-    /// `n × n`, `Σ_γ` is `p × p`, both finite, symmetric and certified
-    /// positive definite ([`cholesky_certificate`]).
+    /// Builds the plant, checking that `L` is `n × p`, the observer was
+    /// designed at the model's `T_s`, and `Σ_δ` (`n × n`), `Σ_γ` (`p × p`)
+    /// are finite, symmetric and certified positive definite
+    /// ([`cholesky_certificate`]).
     ///
     /// # Errors
     /// [`PlantError::Input`] naming the first offending matrix;
@@ -131,38 +118,34 @@ impl Plant {
         &self.observer
     }
 
-    /// `Σ_δ`, the covariance of the discretised process noise `δ(k)`.
+    /// `Σ_δ`, the covariance of `δ(k)`.
     #[must_use]
     pub fn Sigma_delta(&self) -> &DMatrix<f64> {
         &self.Sigma_delta
     }
 
-    /// `Σ_γ`, the covariance of the measurement noise `γ(k)`.
+    /// `Σ_γ`, the covariance of `γ(k)`.
     #[must_use]
     pub fn Sigma_gamma(&self) -> &DMatrix<f64> {
         &self.Sigma_gamma
     }
 
-    /// The initial moments of the estimation error this crate assumes where
-    /// the paper is silent: `Σ_ε(0) = Σ_δ`, `μ_ε(0) = 0`
-    /// ([`ErrorMoments::with_default_initial`]).
+    /// The crate's initial error moments, where the paper is silent:
+    /// `Σ_ε(0) = Σ_δ`, `μ_ε(0) = 0` ([`ErrorMoments::with_default_initial`]).
     ///
     /// # Errors
-    /// None in practice (`Σ_δ` was certified by [`Plant::new`]); the
-    /// `Result` is that of [`ErrorMoments::with_default_initial`].
+    /// None in practice (`Σ_δ` is certified); that of
+    /// [`ErrorMoments::with_default_initial`].
     pub fn initial_moments(&self) -> Result<ErrorMoments, Prop1Error> {
         ErrorMoments::with_default_initial(&self.Sigma_delta)
     }
 
-    /// One step of Proposition 1's recursions with this plant's `A_L`, `L`,
-    /// `Σ_δ`, `Σ_γ` and the known mean `μ_δ = Φ μ_d`
-    /// ([`ErrorMoments::step`]).
+    /// Steps Proposition 1's recursions with this plant and the known mean
+    /// `μ_δ = Φ μ_d` ([`ErrorMoments::step`]).
     ///
     /// # Errors
-    /// As [`ErrorMoments::step`]: a non-finite `μ_δ`, or moments that
-    /// overflow to non-finite values, are refused with
-    /// [`InputError::NonFinite`] naming `mu_delta`, `mu_eps(k)` or
-    /// `Sigma_eps(k)`.
+    /// As [`ErrorMoments::step`]: [`InputError::NonFinite`] naming
+    /// `mu_delta`, `mu_eps(k)` or `Sigma_eps(k)`.
     pub fn advance_moments(
         &self,
         prev: &ErrorMoments,
@@ -185,14 +168,12 @@ impl Plant {
         steady_state_error_covariance(&self.observer, &self.Sigma_delta, &self.Sigma_gamma)
     }
 
-    /// The steady-state mean of this plant's estimation error under a
-    /// constant known mean `μ_d`, as a map: `μ_ε^∞ = (I − A_L)⁻¹ Φ μ_d`, the
-    /// fixed point of `μ_ε(k) = A_L μ_ε(k−1) + Φ μ_d` (Proposition 1;
-    /// `I − A_L` is invertible because `ρ(A_L) < 1`).
+    /// The steady-state error mean under a constant known `μ_d`, as a map:
+    /// `μ_ε^∞ = (I − A_L)⁻¹ Φ μ_d`, the fixed point of
+    /// `μ_ε(k) = A_L μ_ε(k−1) + Φ μ_d` (Proposition 1; `ρ(A_L) < 1`).
     ///
     /// # Errors
-    /// [`PlantError::NoSteadyState`] if the LU factorisation of `I − A_L`
-    /// fails numerically.
+    /// [`PlantError::NoSteadyState`] if the LU of `I − A_L` fails.
     pub fn steady_state_bias_map(&self) -> Result<DMatrix<f64>, PlantError> {
         let n = self.model.n();
         (DMatrix::identity(n, n) - self.observer.A_L())
