@@ -441,7 +441,7 @@ mod tests {
         assert_eq!(err.to_string(), "L[1,1] = NaN is not finite");
     }
 
-    /// `next ← A_L x̂ + B u + L y` as nalgebra's three `gemv`s compute it.
+    // `next ← A_L x̂ + B u + L y` as nalgebra's three `gemv`s compute it.
     fn by_gemv(t: &[(DMatrix<f64>, DVector<f64>); 3]) -> DVector<f64> {
         let mut next = DVector::zeros(t[0].0.nrows());
         next.gemv(1.0, &t[0].0, &t[0].1, 0.0);

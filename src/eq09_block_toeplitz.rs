@@ -104,7 +104,7 @@ mod tests {
     use super::*;
     use approx::assert_relative_eq;
 
-    /// Block (l, j), 1-indexed, of a block matrix with `r × c` blocks.
+    // Block (l, j), 1-indexed, of a block matrix with `r × c` blocks.
     fn block(g: &DMatrix<f64>, l: usize, j: usize, r: usize, c: usize) -> DMatrix<f64> {
         g.view(((l - 1) * r, (j - 1) * c), (r, c)).into_owned()
     }

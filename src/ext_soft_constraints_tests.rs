@@ -1,13 +1,13 @@
-//! Tests on problems solved by hand: the augmented data, exactness above
-//! the multiplier and not below, validation, refused multipliers, the
-//! layout of (10).
+// Tests on problems solved by hand: the augmented data, exactness above
+// the multiplier and not below, validation, refused multipliers, the
+// layout of (10).
 
 use super::*;
 use crate::qp::active_set::ActiveSetBackend;
 use crate::qp::ClarabelBackend;
 
-/// `min ½(x − c)²` s.t. `x ≤ b`, with `c > b`: `x* = b`, `λ* = c − b`
-/// (by hand).
+// `min ½(x − c)²` s.t. `x ≤ b`, with `c > b`: `x* = b`, `λ* = c − b`
+// (by hand).
 fn one_row(c: f64, b: f64) -> DenseQp {
     DenseQp {
         P: DMatrix::identity(1, 1),

@@ -50,12 +50,13 @@
 //! [`controller::StepOutcome`]; [`DeploymentAgent::control`] adds the
 //! centre, objective point, fallback and moment update ([`deployment`]).
 //! [`experiment`] closes the §4 loop around the quadrotors of [`sim`];
-//! [`paper`] holds the §4 data.
+//! [`paper`] holds the §4 numbers, [`setup`] assembles them.
 //!
-//! **Extension beyond the paper.** [`ext_tightening`]: other tightenings of
-//! the cell rows (`positions`, `bonferroni`, `risk_allocation`: joint;
-//! `individual`: per row) via [`CcmpcSettings::with_tightening`]; default
-//! the paper's (17).
+//! **Extensions beyond the paper**, opt-in (the defaults are the paper's):
+//! tightenings of the cell rows ([`ext_tightening`]), exact softening
+//! ([`ext_soft_constraints`]), offset-free deployment ([`ext_offset_free`]),
+//! the closed-loop safeguard ([`ext_safeguard`]) and Monte Carlo campaigns
+//! ([`campaign`]).
 //!
 //! ## Equation index
 //!
@@ -70,10 +71,7 @@
 //! | (6) | [`eq06_voronoi_cell`], [`geometry`] | (16) | [`eq16_error_covariance`] |
 //! | (7) | [`eq07_prediction`] | (17) | [`eq17_closed_form_bound`] |
 //! | (8) | [`eq08_error_prediction`] | Prop. 2 | [`prop2_positive_definite`] |
-//! | (9) | [`eq09_block_toeplitz`] | (18) | [`paper`], [`eq02_discretisation::DiscreteModel::paper_model_18`] |
-//!
-//! Extension beyond the paper: [`ext_soft_constraints`], exact (L1)
-//! softening of the cell rows of (10) when the tightened cell is empty.
+//! | (9) | [`eq09_block_toeplitz`] | (18) | [`setup`], [`eq02_discretisation::DiscreteModel::paper_model_18`] |
 //!
 //! ## Error policy
 //!

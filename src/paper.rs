@@ -97,7 +97,7 @@ pub const ESTIMATION_ERROR_CLAIM: f64 = 6e-3;
 
 #[cfg(test)]
 mod tests {
-    //! The constants against the paper's printed values (§4.1–§4.4).
+    // The constants against the paper's printed values (§4.1–§4.4).
     use super::*;
 
     #[test]

@@ -239,7 +239,7 @@ mod tests {
     use crate::CcmpcSettings;
     use approx::assert_relative_eq;
 
-    /// The §4 prediction controller, its position rows and its split.
+    // The §4 prediction controller, its position rows and its split.
     fn section_4_split() -> (crate::Ccmpc, PositionRows, SigmaXiSplit) {
         let setup = PositionSetup::paper_prediction().unwrap();
         let ctrl = setup.controller(CcmpcSettings::default()).unwrap();

@@ -138,8 +138,8 @@ fn sigma_gamma() -> DVector<f64> {
 
 #[cfg(test)]
 mod tests {
-    //! One test per link from a default to [`crate::paper`], the expected
-    //! values written out from §4.1–§4.4 (so a wrong constant fails too).
+    // One test per link from a default to [`crate::paper`], the expected
+    // values written out from §4.1–§4.4 (so a wrong constant fails too).
     use super::*;
     use crate::experiment::Scenario;
     use crate::paper::{N_P, P};

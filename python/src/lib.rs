@@ -13,7 +13,6 @@ use ::ccmpc::eq03_observer::LqeWeights;
 use ::ccmpc::eq06_voronoi_cell::voronoi_cells as rust_voronoi_cells;
 use ::ccmpc::eq13_chi_squared::alpha as rust_alpha;
 use ::ccmpc::experiment::{error_chain, load_scenario, run, ExperimentError, RunResult, Scenario};
-use ::ccmpc::ext_offset_free::DisturbancePolicy;
 use ::ccmpc::geometry::chebyshev_centre;
 use ::ccmpc::nalgebra::{DMatrix, DVector};
 use ::ccmpc::qp::SelectedBackend;

@@ -13,9 +13,7 @@
 //!   intervals; [`CampaignReport`]: `summary.json`, `summary.md`.
 //!
 //! Trial `k` of every policy cell of a fleet draws the same fleet and noise
-//! (common random numbers). Command line, with progress bar and
-//! `frontier.svg`: `cargo run --release --example campaign --
-//! CAMPAIGN.toml --out DIR`.
+//! (common random numbers). The command line: `examples/campaign.rs`.
 
 mod fleet;
 mod report;
@@ -133,8 +131,8 @@ pub struct PolicyGrid {
     pub infeasible: Vec<InfeasiblePolicy>,
     /// The disturbance policies ([`DisturbancePolicy`]).
     pub disturbance: Vec<DisturbancePolicy>,
-    /// Extension beyond the paper: the safeguards ([`Safeguard`];
-    /// `["none"]` when absent).
+    /// The safeguards ([`Safeguard`]; `["none"]` when absent) (extension beyond
+    /// the paper).
     pub safeguard: Vec<Safeguard>,
 }
 

@@ -83,8 +83,8 @@ pub struct CellSummary {
     /// The median over trials (nearest rank) of each trial's 99th
     /// percentile, µs.
     pub solve_us_p99: Option<f64>,
-    /// Extension beyond the paper: the share of steps the safeguard relaxed
-    /// below confidence `P`.
+    /// The share of steps the safeguard relaxed below confidence `P` (extension
+    /// beyond the paper).
     #[serde(default)]
     pub relaxed_share: Option<f64>,
     /// The smallest confidence `P_k` of a relaxed or softened step
@@ -101,8 +101,8 @@ pub struct CellSummary {
     /// (a subset of those outside the cell).
     #[serde(default)]
     pub inner_steps_outside_region: u64,
-    /// Extension beyond the paper: of the safeguarded trials with radius
-    /// `r > 0`, those whose agents came closer than `2 r` (`None` if none).
+    /// Of the safeguarded trials with radius `r > 0`, those whose agents came
+    /// closer than `2 r` (`None` if none) (extension beyond the paper).
     #[serde(default)]
     pub trials_below_safety_distance: Option<Rate>,
 }

@@ -1,12 +1,12 @@
-//! Tests of a campaign's statistics and reports.
+// Tests of a campaign's statistics and reports.
 
 use super::tests::{scratch, tiny};
 use super::*;
 
-/// Clopper–Pearson at 95 %: closed forms at `k = 0` (upper `1 − 0.025^{1/n}`)
-/// and `k = n` (lower `0.025^{1/n}`), symmetry `k ↔ n − k`, R's
-/// `binom.test(5, 10)$conf.int` = `[0.1870860, 0.8129140]`, and `3 / 1000`
-/// against mpmath at 40 digits: `[0.00061909993165, 0.00874202323848]`.
+// Clopper–Pearson at 95 %: closed forms at `k = 0` (upper `1 − 0.025^{1/n}`)
+// and `k = n` (lower `0.025^{1/n}`), symmetry `k ↔ n − k`, R's
+// `binom.test(5, 10)$conf.int` = `[0.1870860, 0.8129140]`, and `3 / 1000`
+// against mpmath at 40 digits: `[0.00061909993165, 0.00874202323848]`.
 #[test]
 fn rates_have_exact_intervals() {
     let r = Rate::new(0, 10).unwrap();
@@ -26,9 +26,9 @@ fn rates_have_exact_intervals() {
     assert!(Rate::new(0, 0).is_none() && Rate::new(3, 2).is_none());
 }
 
-/// Exact coverage: for `p` on a grid, `n ∈ {1, 7, 30, 200}` and
-/// `k ~ Bin(n, p)`, `Σ_k C(n,k) p^k (1−p)^{n−k} 1[p ∈ CI(k)] ≥ 95 %`, each
-/// end missing with at most 2.5 %.
+// Exact coverage: for `p` on a grid, `n ∈ {1, 7, 30, 200}` and
+// `k ~ Bin(n, p)`, `Σ_k C(n,k) p^k (1−p)^{n−k} 1[p ∈ CI(k)] ≥ 95 %`, each
+// end missing with at most 2.5 %.
 #[test]
 fn the_intervals_cover_at_least_their_confidence() {
     for n in [1u64, 7, 30, 200] {
@@ -55,7 +55,7 @@ fn the_intervals_cover_at_least_their_confidence() {
     }
 }
 
-/// A record with round numbers, for the summaries by hand.
+// A record with round numbers, for the summaries by hand.
 fn hand_record(policy: Policy) -> TrialRecord {
     TrialRecord {
         fleet: 0,
@@ -85,7 +85,7 @@ fn hand_record(policy: Policy) -> TrialRecord {
     }
 }
 
-/// A cell's summary by hand: failed trials count as trials, not in rates.
+// A cell's summary by hand: failed trials count as trials, not in rates.
 #[test]
 fn a_cell_summary_adds_up_by_hand() {
     let base = hand_record(PolicyGrid::default().cells()[0]);
@@ -137,7 +137,7 @@ fn a_cell_summary_adds_up_by_hand() {
     assert_eq!((s.solve_us_p50, s.solve_us_p99), (Some(10.0), Some(30.0)));
 }
 
-/// The nearest-rank quantile: the `⌈q n⌉`-th smallest value.
+// The nearest-rank quantile: the `⌈q n⌉`-th smallest value.
 #[test]
 fn quantiles_are_nearest_rank() {
     let mut v: Vec<f64> = (1..=100).rev().map(f64::from).collect();
@@ -149,8 +149,8 @@ fn quantiles_are_nearest_rank() {
     assert_eq!(trial::quantile(&mut [], 0.5), None);
 }
 
-/// `summary.json` names each cell's fleet; `summary.md` has a row per cell
-/// in its three tables, with counts, intervals and the safeguard's columns.
+// `summary.json` names each cell's fleet; `summary.md` has a row per cell
+// in its three tables, with counts, intervals and the safeguard's columns.
 #[test]
 fn the_reports_name_every_cell() {
     let (campaign, fleets) = tiny();
@@ -202,8 +202,8 @@ fn the_reports_name_every_cell() {
     assert!(CampaignReport::new(&campaign, &fleets, bad).is_err());
 }
 
-/// Trials closer than `2 r` are counted over trials with a safety distance
-/// only (by hand: 1 of 2).
+// Trials closer than `2 r` are counted over trials with a safety distance
+// only (by hand: 1 of 2).
 #[test]
 fn trials_below_the_safety_distance_are_counted() {
     let (campaign, _) = tiny();

@@ -1,4 +1,4 @@
-//! The campaign file, the random fleets and one trial.
+// The campaign file, the random fleets and one trial.
 
 use std::path::Path;
 
@@ -121,9 +121,9 @@ fn random_fleet(starts: Starts) -> RandomFleet {
     }
 }
 
-/// Regions: `sides` vertices on the circle, neighbours at least half the
-/// regular spacing apart; starts: inside by half the separation, pairwise
-/// at least the separation apart.
+// Regions: `sides` vertices on the circle, neighbours at least half the
+// regular spacing apart; starts: inside by half the separation, pairwise
+// at least the separation apart.
 #[test]
 fn random_fleets_keep_their_law() {
     let base = Scenario::default();
@@ -202,8 +202,8 @@ fn short_paper() -> FleetSource {
     FleetSource::Scenario(Box::new(s))
 }
 
-/// A trial depends on its `(seed, fleet, k)` only; every policy cell's
-/// trial `k` runs the same noise; its counts add up.
+// A trial depends on its `(seed, fleet, k)` only; every policy cell's
+// trial `k` runs the same noise; its counts add up.
 #[test]
 fn a_trial_is_reproducible_and_its_counts_add_up() {
     let cells = PolicyGrid {
@@ -234,7 +234,7 @@ fn a_trial_is_reproducible_and_its_counts_add_up() {
     assert!(pa > pb && pb > 0.0, "{pa} {pb}");
 }
 
-/// A run that stops is a record of what it simulated, saying why.
+// A run that stops is a record of what it simulated, saying why.
 #[test]
 fn a_stopped_run_is_a_stopped_trial() {
     let mut s = Scenario::default();
@@ -261,7 +261,7 @@ fn a_stopped_run_is_a_stopped_trial() {
     assert!(r.agent_inner_steps > 0 && r.agent_inner_steps < 4 * 2000);
 }
 
-/// A fresh path in a temporary folder, removed on drop (also on panic).
+// A fresh path in a temporary folder, removed on drop (also on panic).
 pub(super) fn scratch(name: &str) -> (tempfile::TempDir, std::path::PathBuf) {
     let guard = tempfile::Builder::new()
         .prefix(&format!("ccmpc-campaign-{name}-"))
@@ -324,8 +324,8 @@ fn run_in(
     campaign_trials(&out.join("trials.csv"), c, f.len(), trials).unwrap()
 }
 
-/// Every trial once, in (fleet, cell, trial) order; `trials.csv` reads back
-/// to the same records; 1 and 2 threads agree.
+// Every trial once, in (fleet, cell, trial) order; `trials.csv` reads back
+// to the same records; 1 and 2 threads agree.
 #[test]
 fn a_campaign_runs_every_trial_once_on_any_thread_count() {
     let (c, f) = tiny();
@@ -353,8 +353,8 @@ fn a_campaign_runs_every_trial_once_on_any_thread_count() {
     assert!(one.iter().all(|r| r.outcome == TrialOutcome::Complete));
 }
 
-/// A resumed campaign runs only what `trials.csv` lacks (trials 2, 3 and a
-/// cut row) and ends with the records of a campaign run at once.
+// A resumed campaign runs only what `trials.csv` lacks (trials 2, 3 and a
+// cut row) and ends with the records of a campaign run at once.
 #[test]
 fn a_resumed_campaign_runs_only_the_missing_trials() {
     let (c, f) = tiny();

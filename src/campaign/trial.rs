@@ -66,8 +66,8 @@ pub struct TrialRecord {
     pub solve_us_p50: Option<f64>,
     /// Its 99th percentile, µs (not reproducible).
     pub solve_us_p99: Option<f64>,
-    /// Extension beyond the paper: outer steps relaxed below `P`
-    /// ([`crate::StepOutcome::Relaxed`]); 0 without the safeguard.
+    /// Outer steps relaxed below `P` ([`crate::StepOutcome::Relaxed`])
+    /// (extension beyond the paper); 0 without the safeguard.
     pub relaxed_steps: usize,
     /// Smallest relaxed `P_k` (`None` if none).
     pub min_confidence: Option<f64>,
@@ -75,8 +75,8 @@ pub struct TrialRecord {
     pub min_distance: Option<f64>,
     /// Outer steps with the estimate outside `W`.
     pub outer_steps_outside_region: usize,
-    /// Extension beyond the paper: the distance to keep, `2 r`, if
-    /// safeguarded with radius `r > 0`.
+    /// The distance to keep, `2 r`, if safeguarded with radius `r > 0`
+    /// (extension beyond the paper).
     pub safety_distance: Option<f64>,
     /// Inner steps with a true position outside `W` (also in
     /// [`TrialRecord::inner_steps_outside`]).

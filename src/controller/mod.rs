@@ -17,9 +17,9 @@
 //!    zero input), or (extension beyond the paper, [`CcmpcSettings::soften`])
 //!    [`StepOutcome::Softened`]. A feasible QP is never softened.
 //!
-//! The constant data are computed once in [`Ccmpc::new`] and shared by every
-//! clone. `Σ_Ξ(k)` is certified through its split `C + F̃ Σ_ε(k−1) F̃ᵀ`, `C`
-//! certified once ([`SigmaXiSplit`]). Cost of a step: `docs/performance.md`.
+//! Constant data are computed once and shared by clones. `Σ_Ξ(k)` is
+//! certified through its split `C + F̃ Σ_ε(k−1) F̃ᵀ`, `C` certified once
+//! ([`SigmaXiSplit`]). Cost of a step: `docs/performance.md`.
 
 mod parts;
 mod safeguard;
@@ -74,10 +74,9 @@ pub struct Ccmpc<B: QpBackend = ClarabelBackend> {
     qp: DenseQp,
     /// The tightening's `κ` for the last number of cell rows.
     kappa: Option<(usize, f64)>,
-    /// Extension: the safeguard's `κ` for the last row bound
-    /// ([`Ccmpc::step_recursive`]).
+    /// The safeguard's `κ` for the last row bound (extension).
     safe_kappa: Option<(usize, f64)>,
-    /// Extension: the safeguard's `λ` of the last step.
+    /// The safeguard's `λ` of the last step (extension).
     safe_lambda: Option<f64>,
 }
 
@@ -100,12 +99,11 @@ struct Constant {
     split: SigmaXiSplit,
     /// Cholesky factor of the Hessian `P` of (11).
     P_cholesky: nalgebra::Cholesky<f64, nalgebra::Dyn>,
-    /// Extension: the safeguard's input back-off `κ_u = Φ⁻¹(P)`.
+    /// The safeguard's input back-off `κ_u = Φ⁻¹(P)` (extension).
     kappa_u: f64,
-    /// Extension: the safeguard's data under
-    /// [`crate::ext_safeguard::Safeguard::Recursive`], else `None`.
+    /// The safeguard's data, if on (extension).
     safeguard: Option<SafeguardModel>,
-    /// Extension: `G_δ` under `feedforward` ([`crate::ext_offset_free`]).
+    /// `G_δ` under `feedforward` ([`crate::ext_offset_free`]) (extension).
     G_delta: Option<DMatrix<f64>>,
 }
 
@@ -143,9 +141,8 @@ impl<B: QpBackend> Ccmpc<B> {
     /// `Σ_δ`, `Σ_γ` in Proposition 1 and (15)–(16)) with `backend`.
     ///
     /// # Errors
-    /// [`ControllerError`] if the settings are invalid for the plant, or
-    /// `Σ_Ξ` at `Σ_ε = 0` or the Hessian of (11) is not certified positive
-    /// definite.
+    /// [`ControllerError`] for settings invalid for the plant, or `Σ_Ξ` at
+    /// `Σ_ε = 0` or the Hessian of (11) not certified positive definite.
     pub fn with_backend(
         plant: &Plant,
         settings: CcmpcSettings,
@@ -286,9 +283,8 @@ impl<B: QpBackend> Ccmpc<B> {
         Ok(model.Phi() * mu_d)
     }
 
-    /// Advances `Σ_ε(k−1)`, `μ_ε(k−1)` to `Σ_ε(k)`, `μ_ε(k)` by Proposition
-    /// 1's recursion; under `feedforward` ([`crate::ext_offset_free`])
-    /// `μ_ε(k) = A_L μ_ε(k−1)`.
+    /// Advances the moments to `Σ_ε(k)`, `μ_ε(k)` by Proposition 1; under
+    /// `feedforward` `μ_ε(k) = A_L μ_ε(k−1)`.
     ///
     /// # Errors
     /// [`ControllerError`] if the moments are malformed or `Σ_ε(k)` is not
@@ -346,6 +342,7 @@ impl<B: QpBackend> Ccmpc<B> {
         &mut self,
         Sigma_eps_prev: &DMatrix<f64>,
     ) -> Result<CovarianceCache, ControllerError> {
+        // Bit equality (`−0.0` is not `0.0`): a hit gives what recomputing would.
         if let Some(c) = self.cache.take() {
             if same_bits(&c.Sigma_eps_prev, Sigma_eps_prev) {
                 return Ok(c);
@@ -359,7 +356,7 @@ impl<B: QpBackend> Ccmpc<B> {
         })
     }
 
-    /// Performs one control step: builds and solves (10) with the bound (17).
+    /// Performs one control step: solves (10) with the bound (17).
     ///
     /// # Errors
     /// [`ControllerError`] for malformed input, an unbounded cell

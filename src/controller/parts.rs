@@ -12,10 +12,10 @@ use crate::linalg::{check_finite_vec, check_vec_len};
 use crate::qp::{QpBackend, QpSolution, QpStatus};
 
 impl<B: QpBackend> Ccmpc<B> {
-    /// Extension beyond the paper: solves the infeasible QP (10) with its
-    /// cell rows softened ([`SoftenedQp::problem_10`]), returning
-    /// [`StepOutcome::Softened`] or [`StepOutcome::SolverFailed`] and the
-    /// iterations; [`Ccmpc::last_qp`] keeps the hard QP.
+    /// Solves the infeasible QP (10) with its cell rows softened
+    /// ([`SoftenedQp::problem_10`]), returning [`StepOutcome::Softened`] or
+    /// [`StepOutcome::SolverFailed`] and the iterations (extension beyond the
+    /// paper); [`Ccmpc::last_qp`] keeps the hard QP.
     pub(super) fn soften(
         &mut self,
         weights: SoftWeights,

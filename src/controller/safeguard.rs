@@ -15,27 +15,21 @@ use crate::linalg::{check_finite, check_finite_vec, check_shape, InputError};
 use crate::prop1_error_covariance::ErrorMoments;
 use crate::qp::{ClarabelBackend, DenseQp, QpBackend, QpStatus};
 
-/// Steps after the horizon over which the terminal row's mean is bounded
-/// ([`Ccmpc::step_recursive`]): the means converge geometrically (the
-/// bias by its stable `Φ_b`, the deviation's mean by `A_K`, stable on the
-/// physical states; under `estimated` its disturbance part follows the
-/// bias's, `μ_{e,d} + b_d` constant), and the scan stops earlier once an
-/// increment is below `1e-13` of the mean.
+/// The most steps after the horizon over which the terminal rows' mean is
+/// bounded; the scan stops once an increment is below `1e-13` of the mean.
 pub const TAIL_STEPS: usize = 2000;
 
-/// How far below the LP's largest feasible `λ` the relaxed problem is
-/// solved, so that its feasible set has an interior for the back end.
+/// How far below the LP's largest `λ` the relaxed problem is solved (for an
+/// interior).
 pub const RELAX_GAP: f64 = 1e-6;
 
-/// The halvings of [`Ccmpc::step_recursive`]'s bisection on `λ` (the
-/// active-set back end's route, and clarabel's when its LP gives no usable
-/// `λ`): from the bracket `[λ_prev, 1]` when the previous step's `λ_prev`
-/// is still feasible (Theorem 1 of docs/safety.md: usually), else `[0, 1]`,
-/// so `λ` to `2⁻¹⁰ ≈ 10⁻³` of the bracket.
+/// The halvings of [`Ccmpc::step_recursive`]'s bisection on `λ` (active-set
+/// back end; clarabel's fallback), of `[λ_prev, 1]` if the previous `λ_prev`
+/// is still feasible (usually: Theorem 1 of `docs/safety.md`), else of
+/// `[0, 1]`: `λ` to `2⁻¹⁰ ≈ 10⁻³` of the bracket.
 pub const BISECTION_STEPS: usize = 10;
 
-/// What one step of a safeguarded controller takes
-/// ([`Ccmpc::step_recursive`]).
+/// What [`Ccmpc::step_recursive`] takes.
 #[derive(Debug, Clone, Copy)]
 pub struct RecursiveInput<'a> {
     /// The estimate `x̂(k)` (`n`).
@@ -44,37 +38,30 @@ pub struct RecursiveInput<'a> {
     pub nominal: &'a NominalState,
     /// The region `W`.
     pub region: &'a ConvexPolygon,
-    /// The agent's own reference `w_i(k + l | k − 1)`, `l = 1 … N_p`: its
-    /// previous plan's mean true positions shifted by one step and extended
-    /// at rest (at the start, its estimated position at every step).
+    /// The agent's reference `w_i(k + l | k − 1)`, `l = 1 … N_p` (the last
+    /// [`SafeguardReport::reference_next`]; at first, the estimated position).
     pub reference: &'a [[f64; 2]],
-    /// Per horizon step `l = 1 … N_p`, the references of the agents whose
-    /// bisector bounds the agent's cell at `k + l`
+    /// Per horizon step, the neighbour references bounding the cell
     /// ([`crate::ext_safeguard::reference_neighbours`]).
     pub neighbours: &'a [Vec<[f64; 2]>],
-    /// The number of agents of the fleet (for the row count of
-    /// `bonferroni`'s split: `W`'s facets and the other agents).
+    /// The fleet's size (the row count of `bonferroni`'s split).
     pub n_agents: usize,
     /// The objective point `(x⁰, u⁰)`.
     pub objective: &'a ObjectivePoint,
-    /// The known mean `μ_d` (`n`), taken constant over the horizon.
+    /// The known mean `μ_d` (`n`), constant over the horizon.
     pub mu_d: &'a DVector<f64>,
-    /// How the mean `b` of the estimation error of the observer that
-    /// produces `x̂` moves under the current `μ_d` (its value at `k` is
+    /// The motion of the estimator's error mean `b` (at `k`:
     /// `nominal.bias`).
     pub bias: &'a BiasModel,
-    /// `Σ_ε(k−1)` (its `μ_ε(k−1)` is not used: the mean is the bias), for
-    /// Proposition 2's certificate that the step reports.
+    /// `Σ_ε(k−1)`, for the Proposition 2 certificate (`μ_ε(k−1)` unused).
     pub moments_prev: &'a ErrorMoments,
 }
 
-/// A solve of the reduced problem: its optimum in `w` and its largest
-/// slack (0 unless softened), or the status and last iterate in `w` of the
-/// solve that failed.
+/// A reduced solve: the optimum in `w` and its largest slack, or the failed
+/// status and last iterate.
 type Solve = Result<(DVector<f64>, f64), (QpStatus, DVector<f64>)>;
 
-/// The reduced problem of a step before its back-off is chosen: rows
-/// `G w ≤ base − λ backoff`, the first `cell` of them the cell rows.
+/// The reduced rows `G w ≤ base − λ backoff`, the first `cell` cell rows.
 struct Reduced {
     G: DMatrix<f64>,
     base: DVector<f64>,
@@ -94,44 +81,31 @@ impl Reduced {
 }
 
 impl<B: QpBackend> Ccmpc<B> {
-    /// The safeguard's constant data, if the controller has
-    /// `safeguard = "recursive"`.
+    /// The safeguard's constant data, under `safeguard = "recursive"`.
     #[must_use]
     pub fn safeguard_model(&self) -> Option<&SafeguardModel> {
         self.data.safeguard.as_ref()
     }
 
-    /// Extension beyond the paper: one step of a controller with
-    /// `safeguard = "recursive"` ([`crate::ext_safeguard`],
-    /// `docs/safety.md#the-formulation`).
+    /// Performs one step under `safeguard = "recursive"`
+    /// (`docs/safety.md#the-formulation`) (extension beyond the paper).
     ///
-    /// Minimises (11) over the nominal inputs `V`, with the predicted
-    /// estimate `z + ē` (`ē` the deviation's mean given `x̂(k) − z(k)`) and
-    /// the applied inputs `v + K ē`, subject to: at every horizon step `l`,
-    /// the mean true position in the cell of the references (`W`'s facets
-    /// tightened by `κ √(hᵀ P̄ h)`, the bisectors by `κ σ̄ + r`; the last step's
-    /// facets by the largest mean of the rest of time), the inputs `|v + K
-    /// μ_e| ≤ u_max − κ_u σ_u` (`κ_u = Φ⁻¹(P)`), and the terminal rest. A
-    /// problem without a feasible point is solved at the largest feasible
-    /// scaling `λ` of the back-offs ([`SafeguardCase::Relaxed`]: on an
-    /// interior-point back end by one LP, on another by bisection on the
-    /// back end's own verdicts, [`BISECTION_STEPS`] halvings), or, if
-    /// even `λ = 0` admits no plan, softened ([`SafeguardCase::Softened`],
-    /// with [`crate::CcmpcSettings::soften`]'s weights or the defaults).
+    /// Minimises (11) over `V` on `z + ē` and `v + K ē` (`ē` the deviation's
+    /// mean given `x̂(k) − z(k)`), subject to the mean true position in the
+    /// cell of the references (`W`'s facets tightened by `κ √(hᵀ P̄ h)`, the
+    /// bisectors by `κ σ̄ + r`; the last step's facets for all later times),
+    /// `|v + K μ_e| ≤ u_max − κ_u σ_u` (`κ_u = Φ⁻¹(P)`) and the terminal
+    /// rest; if infeasible, relaxed or softened ([`SafeguardCase`];
+    /// [`crate::CcmpcSettings::soften`]'s weights or the defaults).
     ///
-    /// The outcome's plan holds the nominal inputs `V` and, in `u`, the
-    /// applied `v*(k) + K (x̂(k) − z(k))`, clipped to (10c).
-    /// [`Ccmpc::last_qp`] is then the problem with the full back-off in the
-    /// reduced variables `w` (`V = S z + N w`, [`SafeguardModel`]) as the
-    /// back end solved it: its cell rows, horizon step by horizon step (on
-    /// an interior-point back end, [`QpBackend::is_interior_point`],
-    /// without the rows that the step's other rows make redundant: the same
-    /// feasible set up to the geometry's tolerances, normals within
-    /// `1e-14` of parallel and repeated rows within `1e-12 |θ|`), then two
-    /// input rows per input entry.
+    /// The plan holds `V` and, in `u`, the applied `v*(k) + K (x̂(k) − z(k))`
+    /// clipped to (10c). [`Ccmpc::last_qp`] is the full-back-off problem in
+    /// `w` (`V = S z + N w`); an interior-point back end drops redundant cell
+    /// rows (same feasible set up to normals within `1e-14` of parallel and
+    /// repeated rows within `1e-12 |θ|`).
     ///
     /// # Errors
-    /// [`ControllerError::Safeguard`] on a controller without the safeguard;
+    /// [`ControllerError::SafeguardOff`] without the safeguard;
     /// [`ControllerError::Input`] for malformed input (lengths, non-finite
     /// values, `N_p` references); a back end that refuses the problem.
     pub fn step_recursive(
@@ -231,12 +205,8 @@ impl<B: QpBackend> Ccmpc<B> {
         Ok(report(outcome, Some(safeguard)))
     }
 
-    /// The full back-off, else the largest feasible `λ`, else softened: the
-    /// case, its `λ`, the plan in `w` with its largest slack (or the status
-    /// and last iterate of the solve that failed) and the iterations. On an
-    /// interior-point back end the full problem is solved without its
-    /// redundant cell rows (the same feasible set up to the geometry's
-    /// tolerances, a smaller KKT system).
+    /// Solves at the full back-off, else the largest feasible `λ`, else
+    /// softened: the case, `λ`, the [`Solve`] and the iterations.
     fn solve_safeguarded(
         &mut self,
         rows: &SafeRows,
@@ -306,9 +276,8 @@ impl<B: QpBackend> Ccmpc<B> {
         })
     }
 
-    /// The largest `λ` (to [`BISECTION_STEPS`] halvings) at which the back
-    /// end solves the reduced problem, with its optimum; `None` if it does
-    /// not solve it at `λ = 0`.
+    /// Bisects for the largest `λ` the back end solves, with its optimum;
+    /// `None` if it fails at `λ = 0`.
     #[allow(clippy::type_complexity)]
     fn bisect_lambda(
         &mut self,
@@ -347,17 +316,14 @@ impl<B: QpBackend> Ccmpc<B> {
         Ok((Some((lo, best)), its))
     }
 
-    /// `κ` of the controller's tightening for first-step cells of at most
-    /// `rows` rows ([`crate::ext_safeguard::kappa`]), kept for the last
-    /// `rows` (a fleet's is fixed).
+    /// `κ` of the tightening for at most `rows` first-step cell rows, cached.
     fn safeguard_kappa(&mut self, rows: usize) -> Result<f64, ControllerError> {
         let d = &*self.data;
         super::cached_kappa(&mut self.safe_kappa, d.rule, &d.level, rows)
             .map_err(|e| ControllerError::SafeguardStep(e.to_string()))
     }
 
-    /// The reduced problem at `λ = 0` with its cell rows softened: its plan
-    /// in `w` and largest slack, or its status and last iterate in `w`.
+    /// Solves the reduced problem at `λ = 0` with its cell rows softened.
     fn soften_reduced(
         &mut self,
         reduced: &Reduced,
@@ -379,9 +345,8 @@ impl<B: QpBackend> Ccmpc<B> {
     }
 }
 
-/// Refuses a safeguarded step's malformed input: the estimate, the nominal
-/// state, the objective, the bias model, and one reference point and one
-/// list of neighbours per horizon step, all finite.
+/// Refuses malformed or non-finite input, and references or neighbour lists
+/// not one per horizon step.
 fn check_recursive_input(
     model: &crate::eq02_discretisation::DiscreteModel,
     N_p: usize,
@@ -402,8 +367,8 @@ fn check_recursive_input(
     check_points("neighbours", input.neighbours.iter().map(Vec::as_slice))
 }
 
-/// The deviation's means over the horizon: unconditional (for the
-/// back-off) and given `e(k) = x̂(k) − z(k)` (for the cost).
+/// The deviation's means over the horizon: unconditional (back-off) and
+/// given `e(k) = x̂(k) − z(k)` (cost).
 struct DeviationMeans {
     /// The estimate's bias `b(k + l)`, `l = 0 … N_p + 2`.
     b_path: Vec<DVector<f64>>,
@@ -418,13 +383,12 @@ struct DeviationMeans {
     E_bar: DVector<f64>,
     /// `μ_e(k + 1)`.
     mu_e_next: DVector<f64>,
-    /// Per facet of `W`, the largest mean of the rest of time
-    /// ([`terminal_tail`]).
+    /// Per facet of `W`, [`terminal_tail`].
     tail: Vec<f64>,
 }
 
 impl DeviationMeans {
-    /// The means of a step from its nominal state and bias model.
+    /// Computes the step's means.
     fn new(
         sg: &SafeguardModel,
         dynamics: &MeanDynamics<'_>,
@@ -482,8 +446,7 @@ impl DeviationMeans {
     }
 }
 
-/// The cost (11) of a safeguarded step on `z + ē` and `v + K ē`, in the
-/// reduced variables `w` (`V = S z + N w`).
+/// The cost (11) on `z + ē` and `v + K ē`, in `w` (`V = S z + N w`).
 struct ReducedCost {
     /// The linear term `q` of (11) in `V`.
     q: DVector<f64>,
@@ -519,18 +482,16 @@ fn reduced_cost(
     Ok(ReducedCost { q, V_p, q_w })
 }
 
-/// The rows of a safeguarded step in `w`: per horizon step the cell's, then
-/// two per input entry, with what the report and the redundancy test read.
+/// The rows in `w`: per horizon step the cell's, then two per input entry.
 struct SafeRows {
     /// `G w ≤ base − λ backoff`.
     reduced: Reduced,
     /// The cell rows of each horizon step.
     steps: Vec<Vec<SafeRow>>,
-    /// Per cell row, the back-off that does not scale with `λ` plus the
-    /// row's mean.
+    /// Per cell row, the unscaled back-off plus the row's mean.
     fixed_part: Vec<f64>,
-    /// Per cell row on an interior-point back end, its normal and
-    /// right-hand side in the nominal position at the full back-off.
+    /// Per cell row (interior-point only), normal and full-back-off
+    /// right-hand side in the nominal position.
     planar: Vec<([f64; 2], f64)>,
     /// The first step's cell, normals and right-hand sides.
     first_cell: (Vec<[f64; 2]>, Vec<f64>),
@@ -634,9 +595,8 @@ impl SafeRows {
         })
     }
 
-    /// The rows of the full problem that an interior-point back end keeps:
-    /// each step's cell rows that the step's others do not make redundant,
-    /// then every input row, of `rows` in all.
+    /// The rows an interior-point back end keeps: the non-redundant cell
+    /// rows, then every input row.
     fn kept_rows(&self, rows: usize) -> Vec<usize> {
         let mut keep = Vec::with_capacity(rows);
         let mut start = 0;
@@ -657,8 +617,7 @@ impl SafeRows {
     }
 }
 
-/// Writes the two input rows per input entry of (10c) after the cell rows
-/// of `reduced`: `|v + K μ_e| ≤ u_max − κ_u σ_u` in `w`.
+/// Writes the input rows `|v + K μ_e| ≤ u_max − κ_u σ_u` of (10c) in `w`.
 fn input_rows(
     reduced: &mut Reduced,
     sg: &SafeguardModel,
@@ -685,9 +644,7 @@ fn input_rows(
     }
 }
 
-/// What a safeguarded step's plan `w` gives: the plan (the nominal inputs
-/// `V` and the applied input), the next nominal state and the next
-/// reference.
+/// What a plan `w` gives: the plan, next nominal state and reference.
 struct PlannedStep {
     plan: Plan,
     next: NominalState,
@@ -743,8 +700,7 @@ fn planned_step(
     }
 }
 
-/// Refuses `found` entries of `name` where `expected` (one per horizon
-/// step) are needed, as a shape `found × cols` against `expected × cols`.
+/// Refuses `found ≠ expected` entries of `name`, as a shape error.
 fn check_count(name: &str, found: usize, expected: usize, cols: usize) -> Result<(), InputError> {
     if found == expected {
         return Ok(());
@@ -780,9 +736,8 @@ fn check_points<'a>(
     Ok(())
 }
 
-/// The largest `λ ∈ [0, 1]` for which `G w ≤ base − λ backoff` has a point
-/// (an LP in `(w, λ)`, by clarabel), `None` if not even `λ = 0` has one or
-/// clarabel stops without an answer; and the LP's iterations.
+/// Solves the LP in `(w, λ)` for the largest feasible `λ ∈ [0, 1]` of
+/// `G w ≤ base − λ backoff`, with its iterations.
 fn largest_lambda(reduced: &Reduced) -> Result<(Option<f64>, u32), ControllerError> {
     let (rows, r) = reduced.G.shape();
     let mut G = DMatrix::zeros(rows + 2, r + 1);
@@ -812,13 +767,9 @@ fn largest_lambda(reduced: &Reduced) -> Result<(Option<f64>, u32), ControllerErr
     })
 }
 
-/// For each facet `h_j` of `W`, the largest mean `h_jᵀ d(t)` of the true
-/// position's deviation over `t ≥ k + N_p` (with `μ_d` held): the means at
-/// `k + N_p` and `k + N_p + 1` (`known`), then the recursion from
-/// `start = (μ_e, b)` at `k + N_p + 2`, scanned for at most [`TAIL_STEPS`]
-/// steps and stopped once an increment is below `1e-13` of the mean: the
-/// terminal rows' mean, so that the plan held at rest after the horizon
-/// keeps its facets for the rest of time.
+/// For each facet `h_j` of `W`, the largest mean `h_jᵀ d(t)` over
+/// `t ≥ k + N_p` with `μ_d` held, so that the plan held at rest keeps its
+/// facets for ever.
 fn terminal_tail(
     sg: &SafeguardModel,
     dynamics: &MeanDynamics<'_>,
@@ -867,12 +818,8 @@ fn terminal_tail(
     best
 }
 
-/// Which of one horizon step's unit rows `hᵀ p ≤ c` are redundant: those
-/// whose line meets the set of the others nowhere (the `O(s²)` line
-/// segments of the geometry's half-plane intersection; of rows that are
-/// one up to rounding, all but one). None if no row's line meets the set
-/// (an empty set: the problem is infeasible anyway, and every row stays)
-/// or a segment is unbounded.
+/// Flags the unit rows `hᵀ p ≤ c` whose line misses the set of the others
+/// (of duplicates, all but one); none if the set is empty or unbounded.
 fn redundant_rows(rows: &[([f64; 2], f64)]) -> Vec<bool> {
     use crate::geometry::clip::{halfplane_segments, HpOutcome};
     let normals: Vec<[f64; 2]> = rows.iter().map(|r| r.0).collect();
@@ -893,9 +840,8 @@ fn redundant_rows(rows: &[([f64; 2], f64)]) -> Vec<bool> {
 mod tests {
     use super::redundant_rows;
 
-    /// The square `|x|, |y| ≤ 1` with `x + y ≤ 10` (redundant), `x ≤ 1`
-    /// again (one of the two kept) and `x + y ≤ 1.5` (cuts a corner: kept);
-    /// an empty set keeps every row.
+    // The square `|x|, |y| ≤ 1` with `x + y ≤ 10` (redundant), `x ≤ 1` again
+    // (one kept) and `x + y ≤ 1.5` (kept); an empty set keeps every row.
     #[test]
     fn redundant_rows_are_those_whose_line_misses_the_set() {
         let r = std::f64::consts::FRAC_1_SQRT_2;

@@ -26,25 +26,26 @@ pub struct CcmpcSettings {
     pub R_step: DMatrix<f64>,
     /// Per-step input bound `u_max` of (10c) (§4.2: `π/6` rad per angle).
     pub u_max: DVector<f64>,
-    /// Extension beyond the paper: how the cell rows are tightened
-    /// ([`crate::ext_tightening`]; default [`Tightening::Paper`], (13)–(17)).
+    /// How the cell rows are tightened ([`crate::ext_tightening`]; default
+    /// [`Tightening::Paper`], (13)–(17)) (extension beyond the paper).
     pub tightening: Tightening,
     /// The settings of [`Tightening::RiskAllocation`] (else ignored).
     pub risk_allocation: RiskAllocationSettings,
-    /// Extension beyond the paper: the weights that soften the cell rows (12)
-    /// of an infeasible QP (10) ([`crate::ext_soft_constraints`]); `None`
-    /// (default, the paper) reports [`StepOutcome::Infeasible`](super::StepOutcome::Infeasible).
+    /// The weights softening the cell rows (12) of an infeasible QP (10)
+    /// ([`crate::ext_soft_constraints`]) (extension beyond the paper); `None`
+    /// (default) reports
+    /// [`StepOutcome::Infeasible`](super::StepOutcome::Infeasible).
     pub soften: Option<SoftWeights>,
-    /// Extension beyond the paper: how a constant disturbance's mean enters
-    /// the prediction ([`crate::ext_offset_free`]; default
-    /// [`DisturbancePolicy::Paper`], `μ_Δ` of (15) only).
+    /// The disturbance policy ([`crate::ext_offset_free`]; default
+    /// [`DisturbancePolicy::Paper`], `μ_Δ` of (15) only) (extension beyond the
+    /// paper).
     pub disturbance: DisturbancePolicy,
-    /// Extension beyond the paper: the closed-loop safeguard
-    /// ([`crate::ext_safeguard`]; default [`Safeguard::None`], the paper).
+    /// The closed-loop safeguard ([`crate::ext_safeguard`]; default
+    /// [`Safeguard::None`], the paper) (extension beyond the paper).
     pub safeguard: Safeguard,
-    /// Extension beyond the paper: the safety radius `r ≥ 0` (m, default 0)
-    /// of [`Safeguard::Recursive`]: each bisector is retracted by `r` more,
-    /// so agents in their cells are at least `2 r` apart.
+    /// The safety radius `r ≥ 0` (m, default 0) of [`Safeguard::Recursive`]:
+    /// bisectors retracted by `r`, so agents in their cells are `≥ 2 r` apart
+    /// (extension beyond the paper).
     pub safety_radius: f64,
 }
 
@@ -97,8 +98,8 @@ impl CcmpcSettings {
         self
     }
 
-    /// Extension beyond the paper: sets the tightening policy
-    /// ([`crate::ext_tightening`]).
+    /// Sets the tightening policy ([`crate::ext_tightening`]) (extension beyond
+    /// the paper).
     ///
     /// # Example
     /// ```
@@ -120,8 +121,8 @@ impl CcmpcSettings {
         self
     }
 
-    /// Extension beyond the paper: softens the cell rows (12) of an
-    /// infeasible QP (10) ([`CcmpcSettings::soften`]).
+    /// Softens the cell rows (12) of an infeasible QP (10)
+    /// ([`CcmpcSettings::soften`]) (extension beyond the paper).
     ///
     /// # Example
     /// ```
@@ -136,8 +137,8 @@ impl CcmpcSettings {
         self
     }
 
-    /// Extension beyond the paper: sets the disturbance policy
-    /// ([`crate::ext_offset_free`]).
+    /// Sets the disturbance policy ([`crate::ext_offset_free`]) (extension
+    /// beyond the paper).
     ///
     /// # Example
     /// ```
@@ -152,8 +153,8 @@ impl CcmpcSettings {
         self
     }
 
-    /// Extension beyond the paper: sets the safeguard
-    /// ([`crate::ext_safeguard`]) and its safety radius `r` (m).
+    /// Sets the safeguard ([`crate::ext_safeguard`]) and its safety radius `r`
+    /// (m) (extension beyond the paper).
     ///
     /// # Example
     /// ```

@@ -68,16 +68,15 @@ pub enum ControllerError {
     /// or failed ([`crate::ext_soft_constraints`]).
     #[error("softening the cell rows: {0}")]
     Soft(#[from] SoftError),
-    /// Extension beyond the paper: the safeguard
-    /// ([`super::CcmpcSettings::safeguard`]) cannot be built.
+    /// The safeguard cannot be built (extension beyond the paper).
     #[error(transparent)]
     Safeguard(#[from] SafeguardError),
-    /// Extension beyond the paper: [`super::Ccmpc::step_recursive`] with
-    /// `safeguard = "none"`.
+    /// [`super::Ccmpc::step_recursive`] with `safeguard = "none"` (extension
+    /// beyond the paper).
     #[error("a recursive step needs a controller with safeguard = \"recursive\" (found \"none\")")]
     SafeguardOff,
-    /// Extension beyond the paper: a safeguarded step's back-off could not be
-    /// computed.
+    /// A safeguarded step's back-off could not be computed (extension beyond
+    /// the paper).
     #[error("the safeguarded step: {0}")]
     SafeguardStep(String),
 }
@@ -93,8 +92,7 @@ pub struct StepInput<'a> {
     pub theta: &'a DVector<f64>,
     /// The objective point `(x⁰, u⁰)`.
     pub objective: &'a ObjectivePoint,
-    /// The known mean `μ_d` of the process noise (`n`), constant over the
-    /// horizon.
+    /// The known noise mean `μ_d` (`n`), constant over the horizon.
     pub mu_d: &'a DVector<f64>,
     /// `Σ_ε(k−1)` and `μ_ε(k−1)`.
     pub moments_prev: &'a ErrorMoments,
@@ -123,11 +121,11 @@ pub enum StepOutcome {
         /// [`QpStatus::AlmostInfeasible`]).
         status: QpStatus,
     },
-    /// Extension beyond the paper ([`super::CcmpcSettings::soften`]): the
-    /// QP (10) was infeasible, so its cell rows (12) were softened exactly
+    /// (10) was infeasible, so its cell rows (12) were softened exactly
     /// ([`SoftenedQp::problem_10`](crate::ext_soft_constraints::SoftenedQp::problem_10),
-    /// (10c) kept hard): apply `plan.u`, which violates the tightened cell by
-    /// at most `max_slack`. A feasible QP (10) is never softened.
+    /// (10c) kept hard): `plan.u` violates the tightened cell by at most
+    /// `max_slack` (extension beyond the paper,
+    /// [`super::CcmpcSettings::soften`]). A feasible QP is never softened.
     Softened {
         /// The softened optimum; `plan.cost` is (11) without the slack
         /// penalty.
@@ -136,10 +134,9 @@ pub enum StepOutcome {
         /// unit normals).
         max_slack: f64,
     },
-    /// Extension beyond the paper ([`super::Ccmpc::step_recursive`]): the
-    /// full back-off admitted no plan, so the back-offs were scaled to the
-    /// largest feasible level: apply `plan.u`, whose constraints hold at
-    /// `confidence < P` ([`crate::ext_safeguard::SafeguardReport`]).
+    /// The back-offs were scaled to the largest feasible level, so `plan`'s
+    /// constraints hold at `confidence < P` (extension beyond the paper,
+    /// [`super::Ccmpc::step_recursive`]).
     Relaxed {
         /// The optimum of the relaxed problem.
         plan: Plan,
@@ -147,8 +144,7 @@ pub enum StepOutcome {
         confidence: f64,
     },
     /// The back end stopped without an optimum or a proof of infeasibility
-    /// (iteration limit, numerical error, reduced accuracy), of (10) or of
-    /// its softened version.
+    /// (iteration limit, numerical error, reduced accuracy).
     SolverFailed {
         /// The back end's status.
         status: QpStatus,
@@ -224,11 +220,12 @@ pub struct StepReport {
     /// A certified lower bound on `λ_min(Σ_Ξ(k))` (Proposition 2): `λ_min`
     /// at `Σ_ε(k−1) = 0`, a bound for every `Σ_ε(k−1) ⪰ 0`.
     pub sigma_Xi_min_eigenvalue_bound: f64,
-    /// Extension beyond the paper: the allocation of
+    /// The allocation of
     /// [`Tightening::RiskAllocation`](crate::ext_tightening::Tightening::RiskAllocation)
-    /// and its QP solves ([`RiskAllocationReport::iterations`]); else `None`.
+    /// and its QP solves ([`RiskAllocationReport::iterations`]) (extension
+    /// beyond the paper); else `None`.
     pub risk_allocation: Option<RiskAllocationReport>,
-    /// Extension beyond the paper: the safeguard's report
-    /// ([`super::Ccmpc::step_recursive`]); `None` for the paper's step.
+    /// The safeguard's report ([`super::Ccmpc::step_recursive`]) (extension
+    /// beyond the paper); `None` for the paper's step.
     pub safeguard: Option<SafeguardReport>,
 }

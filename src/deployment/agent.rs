@@ -1,13 +1,5 @@
-//! One agent of the deployment, one call per control step.
-//!
-//! [`DeploymentAgent::control`] does what §3 asks of agent `i` at step `k`:
-//! the Chebyshev centre of its cell (the objective of §2.2), the objective
-//! point by its [`TargetPolicy`], `μ_ε(k−1)` by its [`MuEpsPolicy`], the
-//! CCMPC step (10)–(17) ([`Ccmpc::step`]), the fallback of its
-//! [`InfeasiblePolicy`] when the step has no optimum, and Proposition 1's
-//! update of its error moments. The agent owns its controller, its moments
-//! and its last plan, so the caller threads nothing by hand; the estimate
-//! `x̂(k)` comes from outside (the observer that runs beside the plant).
+//! One agent of the deployment: [`DeploymentAgent::control`] is what §3 asks
+//! of agent `i` at step `k`, given the estimate `x̂(k)` from outside.
 
 use std::borrow::Cow;
 use std::time::{Duration, Instant};
@@ -37,27 +29,24 @@ use crate::prop1_error_covariance::{ErrorMoments, Prop1Error};
 use crate::qp::{ClarabelBackend, QpBackend, QpStatus};
 use crate::setup::{PositionSetup, SetupError};
 
-/// A control step that could not be taken (an infeasible QP is not one:
-/// it is handled by the agent's [`InfeasiblePolicy`] and reported in
-/// [`AgentStep::applied`]).
+/// A control step that could not be taken; an infeasible QP is not one (see
+/// [`InfeasiblePolicy`], [`AgentStep::applied`]).
 #[derive(Debug, Clone, PartialEq, Error)]
 #[non_exhaustive]
 pub enum AgentError {
-    /// The controller refused the step (malformed input, an uncertified
-    /// `Σ_Ξ`, an empty cell, a back end that refused the problem).
+    /// The controller refused the step ([`Ccmpc::step`]'s errors).
     #[error(transparent)]
     Controller(#[from] ControllerError),
     /// The cell could not be examined.
     #[error(transparent)]
     Geometry(#[from] GeometryError),
-    /// The Chebyshev LP of the cell was not solved, so there is no
-    /// objective.
+    /// The cell's Chebyshev LP was not solved: no objective.
     #[error("the Chebyshev LP of the cell is {status}: the cell has no objective point")]
     NoCentre {
         /// The LP's status.
         status: QpStatus,
     },
-    /// The plant (or the estimator's plant) is unusable for a policy.
+    /// The (estimator's) plant is unusable for a policy.
     #[error(transparent)]
     Plant(#[from] PlantError),
     /// The §4 data could not be assembled ([`DeploymentAgent::paper`]).
@@ -69,9 +58,8 @@ pub enum AgentError {
     /// The estimate dynamics (5) could not be evaluated.
     #[error(transparent)]
     Observer(#[from] ObserverError),
-    /// [`TargetPolicy::WindCompensated`] needs `Bᵀ B ≻ 0` (an input for
-    /// every direction the wind can push), and the model's `B` has not full
-    /// column rank.
+    /// [`TargetPolicy::WindCompensated`] needs `Bᵀ B ≻ 0`, and `B` has not
+    /// full column rank.
     #[error("the wind-compensated target needs B with full column rank; B is {rows}×{cols} and B^T B has no Cholesky factor")]
     TargetUnavailable {
         /// Rows of `B`.
@@ -79,32 +67,30 @@ pub enum AgentError {
         /// Columns of `B`.
         cols: usize,
     },
-    /// [`InfeasiblePolicy::Soften`] was asked of a controller whose
-    /// settings do not soften ([`CcmpcSettings::soften`] is `None`).
+    /// [`InfeasiblePolicy::Soften`] on a controller whose
+    /// [`CcmpcSettings::soften`] is `None`.
     #[error("the infeasible policy `soften` needs a controller that softens: build it with CcmpcSettings::with_softening (found soften = None)")]
     SofteningDisabled,
-    /// Extension beyond the paper: an offset-free disturbance policy computes
-    /// its own objective point (a steady-state target), so it cannot be
-    /// combined with [`TargetPolicy::WindCompensated`].
+    /// An offset-free disturbance policy (its own steady-state target) with
+    /// [`TargetPolicy::WindCompensated`] (extension beyond the paper).
     #[error("the disturbance policy `{disturbance}` computes its own steady-state target; expected target = paper, found wind_compensated")]
     TargetConflict {
         /// The controller's disturbance policy.
         disturbance: DisturbancePolicy,
     },
-    /// Extension beyond the paper: the steady-state target of an
-    /// offset-free policy cannot be built for this model.
+    /// An offset-free policy's steady-state target cannot be built (extension
+    /// beyond the paper).
     #[error(transparent)]
     OffsetFree(#[from] OffsetFreeError),
-    /// Extension beyond the paper: disturbance states were declared
-    /// ([`DeploymentAgent::with_disturbance_states`]) for a controller whose
-    /// policy is not `estimated`, or a controller with `estimated` was used
-    /// without declaring them.
+    /// Disturbance states declared
+    /// ([`DeploymentAgent::with_disturbance_states`]) without `estimated`, or
+    /// `estimated` without them (extension beyond the paper).
     #[error("disturbance states: the controller's disturbance policy is `{disturbance}`; expected `estimated` with DeploymentAgent::with_disturbance_states")]
     DisturbanceStates {
         /// The controller's disturbance policy.
         disturbance: DisturbancePolicy,
     },
-    /// The estimator's plant does not have the controller's state size.
+    /// The estimator's plant has another state size.
     #[error("the estimator's plant has {found} states, the controller's has {expected}")]
     EstimatorSize {
         /// The controller's `n`.
@@ -119,37 +105,30 @@ pub enum AgentError {
 pub struct AgentStep {
     /// The input `u(k)` applied over the step (`m`).
     pub u: DVector<f64>,
-    /// Where `u(k)` came from: the optimal plan, or which fallback.
+    /// Where `u(k)` came from.
     pub applied: AppliedInput,
-    /// The Chebyshev centre of the cell (the objective's position).
+    /// The cell's Chebyshev centre (the objective's position).
     pub centre: ChebyshevCentre,
     /// The objective point `(x⁰, u⁰)` the step tracked.
     pub objective: ObjectivePoint,
-    /// Everything the CCMPC step computed: its outcome (the plan, or why
-    /// there is none), the tightening (17), the cell rows, the certificate
-    /// of Proposition 2.
+    /// Everything the CCMPC step computed.
     pub report: StepReport,
     /// Wall time of [`Ccmpc::step`] alone (not reproducible).
     pub solve_time: Duration,
-    /// `x̂(k+1)` by (5) with the applied `u(k)` and `ε(k)`, `γ(k)` at their
-    /// means `μ_ε(k)` (Proposition 1) and 0: the estimate's expected next
-    /// value under the prediction model (offset-free: with `μ_δ` added,
-    /// [`estimate_step_feedforward`]).
+    /// `x̂(k+1)` by (5) with the applied `u(k)`, `ε(k) = μ_ε(k)`, `γ(k) = 0`
+    /// (offset-free: plus `μ_δ`, [`estimate_step_feedforward`]).
     pub predicted_estimate: DVector<f64>,
-    /// Extension beyond the paper: the steady-state target of an
-    /// offset-free disturbance policy, whose `(x_s, u_s)` is
-    /// [`AgentStep::objective`] (`None` under the paper's policy).
+    /// An offset-free policy's steady-state target, whose `(x_s, u_s)` is
+    /// [`AgentStep::objective`] (extension beyond the paper); else `None`.
     pub steady_state: Option<SteadyStateTarget>,
-    /// Extension beyond the paper (`safeguard = "recursive"`): the cell the
-    /// step kept the agent's next true position in, before back-off: `W`
-    /// and the bisectors of the references for `k + 1`
-    /// ([`crate::ext_safeguard::SafeguardReport::first_cell`]); `None` for
-    /// the paper's step, whose cell is the Voronoi cell it was given.
+    /// Under `safeguard = "recursive"`, the cell of the next true position
+    /// before back-off ([`crate::ext_safeguard::SafeguardReport::first_cell`])
+    /// (extension beyond the paper); else `None`.
     pub safe_cell: Option<ConvexPolygon>,
 }
 
 impl AgentStep {
-    /// The optimal plan, if the step was solved.
+    /// The step's plan, if it has one ([`StepOutcome::plan`]).
     #[must_use]
     pub fn plan(&self) -> Option<&Plan> {
         self.report.outcome.plan()
@@ -162,8 +141,7 @@ type RecursiveParts = (Vec<[f64; 2]>, NominalState, DVector<f64>, BiasModel);
 /// The applied input, how it was obtained, and the last plan kept.
 type AppliedPlan = (DVector<f64>, AppliedInput, Option<(DVector<f64>, usize)>);
 
-/// What a safeguarded step needs from the fleet: `W`, the neighbours'
-/// references per horizon step, and the number of agents.
+/// `W`, the neighbours' references per horizon step, and the fleet's size.
 pub(crate) type Recursive<'a> = (&'a ConvexPolygon, &'a [Vec<[f64; 2]>], usize);
 
 /// The agent's state after a prepared step, not yet committed.
@@ -174,37 +152,32 @@ pub(crate) struct Pending {
     nominal: Option<(NominalState, Vec<[f64; 2]>)>,
 }
 
-/// One agent of a deployment: its CCMPC, its error moments, its last
-/// optimal plan and its policies. One [`DeploymentAgent::control`] call is
-/// one control step of the paper.
+/// One agent of a deployment: its CCMPC, error moments, last plan and
+/// policies.
 #[derive(Debug, Clone)]
 pub struct DeploymentAgent<B: QpBackend = ClarabelBackend> {
     ctrl: Ccmpc<B>,
     moments: ErrorMoments,
-    /// The last optimal (or softened) plan `U*` and how many steps it has
-    /// been shifted.
+    /// The last plan `U*` and how many steps it has been shifted.
     last_plan: Option<(DVector<f64>, usize)>,
     policies: AgentPolicies,
-    /// `(I − A_L^est)⁻¹ Φ^est` of the observer that produces `x̂`
-    /// ([`MuEpsPolicy::FastObserverSteadyState`]).
+    /// `(I − A_L^est)⁻¹ Φ^est` of the estimator.
     estimator_bias: DMatrix<f64>,
-    /// `Φ_b`: how the estimator's error mean moves over one control period
-    /// ([`crate::ext_safeguard::BiasModel`]): `A_L^N` of its observer, `N`
-    /// its steps per control period.
+    /// `Φ_b = A_L^N` of the estimator, `N` its steps per control period.
     estimator_bias_step: DMatrix<f64>,
     /// The Cholesky factor of `Bᵀ B` ([`TargetPolicy::WindCompensated`]).
     wind_factor: Option<nalgebra::Cholesky<f64, nalgebra::Dyn>>,
-    /// The steady-state target map of an offset-free disturbance policy.
+    /// The offset-free policy's target map.
     target_map: Option<TargetMap>,
-    /// Extension beyond the paper (`safeguard = "recursive"`): the nominal
-    /// state and the reference of the next step (`None` before the first).
+    /// The next step's nominal state and reference (extension beyond the
+    /// paper).
     nominal: Option<(NominalState, Vec<[f64; 2]>)>,
 }
 
 impl DeploymentAgent<ClarabelBackend> {
-    /// The agent of §4: the prediction plant of §4.2 ((18) at 0.2 s, its
-    /// LQE, the noise of §4.1), the controller settings of §4.2, the
-    /// default policies, and the 1 ms observer of Fig. 1 as the estimator.
+    /// Builds the agent of §4: the plant of §4.2 ((18) at 0.2 s, its LQE, the
+    /// noise of §4.1), the §4.2 settings, default policies, and the 1 ms
+    /// observer of Fig. 1 as estimator.
     ///
     /// # Errors
     /// None in practice (the data are fixed).
@@ -226,18 +199,14 @@ impl DeploymentAgent<ClarabelBackend> {
 }
 
 impl<B: QpBackend> DeploymentAgent<B> {
-    /// An agent with the controller `ctrl` and the policies `policies`; its
-    /// moments start at [`Plant::initial_moments`] and its estimate is
-    /// assumed to come from the controller's own observer (see
-    /// [`DeploymentAgent::with_estimator`]).
+    /// Builds an agent, moments at [`Plant::initial_moments`], estimate from
+    /// the controller's own observer (see [`DeploymentAgent::with_estimator`]).
     ///
     /// # Errors
-    /// [`AgentError::TargetUnavailable`] for
-    /// [`TargetPolicy::WindCompensated`] when `B` has not full column rank;
-    /// [`AgentError::Plant`] if the observer's error mean has no steady
-    /// state; [`AgentError::SofteningDisabled`] for
-    /// [`InfeasiblePolicy::Soften`] on a controller without
-    /// [`CcmpcSettings::soften`].
+    /// [`AgentError::TargetUnavailable`] (`B` without full column rank for
+    /// [`TargetPolicy::WindCompensated`]); [`AgentError::Plant`] (no steady
+    /// error mean); [`AgentError::SofteningDisabled`];
+    /// [`AgentError::TargetConflict`].
     pub fn new(ctrl: Ccmpc<B>, policies: AgentPolicies) -> Result<Self, AgentError> {
         if policies.infeasible == InfeasiblePolicy::Soften && ctrl.settings().soften.is_none() {
             return Err(AgentError::SofteningDisabled);
@@ -282,12 +251,9 @@ impl<B: QpBackend> DeploymentAgent<B> {
         })
     }
 
-    /// The same agent with `estimator` as the plant of the observer that
-    /// produces its estimate `x̂` (§4: the 1 ms observer of Fig. 1); it
-    /// matters for [`MuEpsPolicy::FastObserverSteadyState`] and for the
-    /// safeguard's model of the estimate's bias
-    /// ([`crate::ext_safeguard::BiasModel`], over the nearest whole number
-    /// of its steps per control period).
+    /// Sets the plant of the observer producing `x̂` (§4: the 1 ms observer
+    /// of Fig. 1), for [`MuEpsPolicy::FastObserverSteadyState`] and the
+    /// [`crate::ext_safeguard::BiasModel`].
     ///
     /// # Errors
     /// [`AgentError::EstimatorSize`] if `estimator` has another state size;
@@ -305,16 +271,15 @@ impl<B: QpBackend> DeploymentAgent<B> {
         Ok(self)
     }
 
-    /// Extension beyond the paper, for a controller with
-    /// [`DisturbancePolicy::Estimated`] on an augmented plant
-    /// ([`crate::ext_offset_free::augmented_setup`]): the last `n_d` states
-    /// of the plant's model are the disturbance, and the objective point is
-    /// `(x_s, d̂)`, `u_s` of [`TargetMap::augmented`].
+    /// Declares the last `n_d` states the disturbance
+    /// ([`DisturbancePolicy::Estimated`] on
+    /// [`crate::ext_offset_free::augmented_setup`]) (extension beyond the
+    /// paper); the objective point is then `(x_s, d̂)`, `u_s` of
+    /// [`TargetMap::augmented`].
     ///
     /// # Errors
-    /// [`AgentError::OffsetFree`] if the target map cannot be built for
-    /// `n_d`; [`AgentError::DisturbanceStates`] if the controller's policy
-    /// is not `estimated`.
+    /// [`AgentError::OffsetFree`] (no target map for `n_d`);
+    /// [`AgentError::DisturbanceStates`] (policy not `estimated`).
     pub fn with_disturbance_states(mut self, n_d: usize) -> Result<Self, AgentError> {
         let disturbance = self.ctrl.settings().disturbance;
         if !disturbance.estimates_mean() {
@@ -324,19 +289,16 @@ impl<B: QpBackend> DeploymentAgent<B> {
         Ok(self)
     }
 
-    /// The same agent with its error moments set to `moments`
-    /// (`Σ_ε(k−1)`, `μ_ε(k−1)` for the next step).
+    /// Sets the error moments `Σ_ε(k−1)`, `μ_ε(k−1)` of the next step.
     ///
     /// # Errors
-    /// [`AgentError::Moments`] if `moments` does not have the plant's state
-    /// size.
+    /// [`AgentError::Moments`] for a wrong state size.
     pub fn with_moments(mut self, moments: ErrorMoments) -> Result<Self, AgentError> {
         self.set_moments(moments)?;
         Ok(self)
     }
 
-    /// Sets the error moments the next step starts from, as
-    /// [`DeploymentAgent::with_moments`].
+    /// Sets the next step's error moments in place.
     ///
     /// # Errors
     /// As [`DeploymentAgent::with_moments`]; the agent is unchanged then.
@@ -359,8 +321,7 @@ impl<B: QpBackend> DeploymentAgent<B> {
         self.ctrl.plant()
     }
 
-    /// The error moments the next step starts from: `Σ_ε(k−1)` and the
-    /// propagated `μ_ε(k−1)`.
+    /// The next step's moments `Σ_ε(k−1)`, propagated `μ_ε(k−1)`.
     #[must_use]
     pub fn moments(&self) -> &ErrorMoments {
         &self.moments
@@ -372,30 +333,25 @@ impl<B: QpBackend> DeploymentAgent<B> {
         &self.policies
     }
 
-    /// The last optimal plan `U*` and how many steps it has been shifted
-    /// since it was computed.
+    /// The last plan `U*` and how many steps it has been shifted.
     #[must_use]
     pub fn last_plan(&self) -> Option<(&DVector<f64>, usize)> {
         self.last_plan.as_ref().map(|(U, k)| (U, *k))
     }
 
-    /// One control step: from the estimate `x̂(k)`, the agent's cell and the
-    /// known perturbation mean `μ_d`, the input to apply.
+    /// Performs one control step from `x̂(k)`, the cell and the known `μ_d`.
     ///
-    /// 1. The Chebyshev centre `c` of the cell; the objective point
-    ///    `x⁰ = c` at rest and `u⁰` by the [`TargetPolicy`].
-    /// 2. `μ_ε(k−1)` by the [`MuEpsPolicy`], with the agent's `Σ_ε(k−1)`.
+    /// 1. The objective point `x⁰ = c` at rest, `c` the cell's Chebyshev
+    ///    centre (§2.2), and `u⁰` by the [`TargetPolicy`].
+    /// 2. `μ_ε(k−1)` by the [`MuEpsPolicy`].
     /// 3. The CCMPC step (10)–(17) ([`Ccmpc::step`]).
-    /// 4. Its first input if it is optimal, or softened
-    ///    ([`StepOutcome::Softened`], from a controller with
-    ///    [`CcmpcSettings::soften`]); else the [`InfeasiblePolicy`]'s
-    ///    fallback (the shifted previous plan).
-    /// 5. The moments advance by Proposition 1: `Σ_ε(k)`, `μ_ε(k)`.
+    /// 4. Its first input if it has a plan, else the [`InfeasiblePolicy`]'s.
+    /// 5. `Σ_ε(k)`, `μ_ε(k)` by Proposition 1.
     ///
     /// # Errors
     /// [`AgentError`] if the cell has no Chebyshev centre, an input is
-    /// malformed (wrong length, non-finite), or the controller refuses the
-    /// step. The agent's state (moments, last plan) is unchanged then.
+    /// malformed, or the controller refuses the step; the agent is then
+    /// unchanged.
     ///
     /// # Example
     /// ```
@@ -421,12 +377,9 @@ impl<B: QpBackend> DeploymentAgent<B> {
         Ok(step)
     }
 
-    /// Extension beyond the paper (`safeguard = "recursive"`,
-    /// [`crate::ext_safeguard`]): the agent's reference for its next step,
-    /// `w(k + l | k − 1)` for `l = 1 … N_p` (its last plan's mean true
-    /// positions shifted and extended at rest), which its neighbours' cells
-    /// are built from; before its first step, its estimated position
-    /// `x_hat` at every step.
+    /// Extension beyond the paper: the reference `w(k + l | k − 1)`,
+    /// `l = 1 … N_p`, for the neighbours' cells; before the first step,
+    /// `x_hat`'s position.
     ///
     /// # Errors
     /// [`AgentError::Controller`] for an estimate of the wrong length.
@@ -441,26 +394,20 @@ impl<B: QpBackend> DeploymentAgent<B> {
         Ok(vec![p; self.ctrl.settings().N_p])
     }
 
-    /// Extension beyond the paper: the nominal state `z(k)` and deviation
-    /// mean of the next step under `safeguard = "recursive"` (`None`
-    /// before the first step).
+    /// The next step's nominal state (`None` before the first) (extension
+    /// beyond the paper).
     #[must_use]
     pub fn nominal(&self) -> Option<&NominalState> {
         self.nominal.as_ref().map(|(s, _)| s)
     }
 
-    /// Extension beyond the paper: one safeguarded control step in a fleet
-    /// ([`crate::ext_safeguard`], [`Ccmpc::step_recursive`]): the objective
-    /// from `cell` (the Voronoi cell (6) of the estimates, as
-    /// [`DeploymentAgent::control`]), the constraints from the region `W`
-    /// and `neighbours`, per horizon step the references of the agents
-    /// whose bisector bounds the agent's cell of the plans, among
-    /// `n_agents` agents. [`crate::Fleet::round`] gathers them.
+    /// Performs one safeguarded step in a fleet ([`Ccmpc::step_recursive`]),
+    /// the objective from the Voronoi `cell` (6), the constraints from `region`
+    /// (`W`) and `neighbours` (extension beyond the paper).
     ///
     /// # Errors
-    /// As [`DeploymentAgent::control`];
-    /// [`ControllerError::SafeguardOff`] for a controller without the
-    /// safeguard. The agent is unchanged then.
+    /// As [`DeploymentAgent::control`]; [`ControllerError::SafeguardOff`]
+    /// without the safeguard. The agent is unchanged then.
     pub fn control_recursive(
         &mut self,
         x_hat: &DVector<f64>,
@@ -476,9 +423,7 @@ impl<B: QpBackend> DeploymentAgent<B> {
         Ok(step)
     }
 
-    /// How the estimator's error mean moves under `μ_d`: towards its
-    /// steady-state bias, or 0 for a feedforward estimator, which adds the
-    /// mean itself.
+    /// The estimator's [`BiasModel`] under `μ_d` (`b_ss = 0` if feedforward).
     fn bias_model(&self, mu_d: &DVector<f64>) -> BiasModel {
         let disturbance = self.ctrl.settings().disturbance;
         BiasModel {
@@ -487,9 +432,8 @@ impl<B: QpBackend> DeploymentAgent<B> {
         }
     }
 
-    /// The means `d(k + j) = pos(μ_e + b)` of the true position's deviation
-    /// for `j = 0 … steps` from `state` at `k` under `μ_d` held, by the
-    /// recursion of [`Ccmpc::step_recursive`]; and the state at `k + 1`.
+    /// The means `d(k + j) = pos(μ_e + b)`, `j = 0 … steps`, and the state at
+    /// `k + 1`.
     fn mean_path(
         &self,
         state: &NominalState,
@@ -528,13 +472,9 @@ impl<B: QpBackend> DeploymentAgent<B> {
         Ok((path, next_state.expect("steps ≥ 0 gives one state")))
     }
 
-    /// The safeguard's fallback when its back end fails: the next input of
-    /// the last nominal plan (`v + K (x̂ − z)`, clipped) while it lasts, the
-    /// nominal state advanced with it and the reference shifted (its last
-    /// point held, moved by the change of the mean); else as
-    /// [`shift_previous_plan`] with the nominal state restarted at `x̂`
-    /// (the deviation's mean and the bias carried on); the means under
-    /// `mu_d`, the step's mean ([`SafeguardModel::step_mean`]).
+    /// The safeguard's fallback when its back end fails: the last nominal
+    /// plan's next `v + K (x̂ − z)`, clipped; once spent,
+    /// [`shift_previous_plan`] with the nominal state restarted at `x̂`.
     fn shift_nominal(
         &self,
         plan: &mut Option<(DVector<f64>, usize)>,
@@ -592,10 +532,8 @@ impl<B: QpBackend> DeploymentAgent<B> {
         Ok((u, applied))
     }
 
-    /// [`DeploymentAgent::control`] without its last move: the step, and
-    /// the moments and last plan the agent will hold once it is committed.
-    /// The controller's caches (covariance, QP buffer, warm start) are
-    /// updated, which changes no result.
+    /// [`DeploymentAgent::control`] without the commit: the step and the
+    /// [`Pending`] state.
     pub(crate) fn prepare(
         &mut self,
         x_hat: &DVector<f64>,
@@ -610,8 +548,7 @@ impl<B: QpBackend> DeploymentAgent<B> {
         self.prepare_with(x_hat, cell, mu_d, None)
     }
 
-    /// [`DeploymentAgent::prepare`], or with `recursive = (W, neighbours'
-    /// references per horizon step, agents)` the safeguarded step.
+    /// [`DeploymentAgent::prepare`], or with `recursive` the safeguarded step.
     pub(crate) fn prepare_with(
         &mut self,
         x_hat: &DVector<f64>,
@@ -700,12 +637,10 @@ impl<B: QpBackend> DeploymentAgent<B> {
         ))
     }
 
-    /// The Chebyshev centre of the cell `H_W x ≤ θ` by the agent's
-    /// [`CentreRoute`].
+    /// The Chebyshev centre of `H_W x ≤ θ` by the agent's [`CentreRoute`].
     ///
     /// # Errors
-    /// [`AgentError::Geometry`] for a malformed cell;
-    /// [`AgentError::NoCentre`] when the LP has no optimum.
+    /// [`AgentError::Geometry`] (malformed cell); [`AgentError::NoCentre`].
     fn centre(
         &self,
         H_W: &DMatrix<f64>,
@@ -723,14 +658,11 @@ impl<B: QpBackend> DeploymentAgent<B> {
         Ok(centre)
     }
 
-    /// What a safeguarded step starts from: the agent's reference, its
-    /// nominal state (the estimate's disturbance taken for the mean), the
-    /// step's mean ([`crate::ext_safeguard::SafeguardModel::step_mean`],
-    /// which the fallback uses too) and the estimator's bias model.
+    /// A safeguarded step's reference, nominal state, step mean
+    /// ([`crate::ext_safeguard::SafeguardModel::step_mean`]) and bias model.
     ///
     /// # Errors
-    /// [`ControllerError::SafeguardOff`] for a controller without the
-    /// safeguard; as [`DeploymentAgent::reference`].
+    /// [`ControllerError::SafeguardOff`]; as [`DeploymentAgent::reference`].
     fn recursive_parts(
         &self,
         x_hat: &DVector<f64>,
@@ -750,12 +682,11 @@ impl<B: QpBackend> DeploymentAgent<B> {
         Ok((reference, state, step_mu_d, bias))
     }
 
-    /// The input a step applies, how, and the last plan the agent keeps: the
-    /// step's plan, else the safeguard's shifted nominal plan
-    /// (`step_mu_d` given), else the agent's [`InfeasiblePolicy`].
+    /// The applied input: the step's plan, else the safeguard's shifted
+    /// nominal plan, else the [`InfeasiblePolicy`].
     ///
     /// # Errors
-    /// [`ControllerError`] if the fallback cannot be computed.
+    /// [`ControllerError`] if the fallback fails.
     fn applied_input(
         &self,
         report: &StepReport,
@@ -794,8 +725,7 @@ impl<B: QpBackend> DeploymentAgent<B> {
         })
     }
 
-    /// The estimate `x̂(k + 1)` that the step predicts for input `u` ((5),
-    /// with the mean added where the estimator adds it).
+    /// The predicted `x̂(k + 1)` by (5).
     ///
     /// # Errors
     /// [`ObserverError`] for malformed data.
@@ -830,12 +760,9 @@ impl<B: QpBackend> DeploymentAgent<B> {
         self.nominal = pending.nominal;
     }
 
-    /// The objective point of the [`TargetPolicy`] at the centre `c`:
-    /// `x⁰` with the position coordinates (the model's layout) at `c` and
-    /// every other coordinate 0, and `u⁰`; or, with an offset-free
-    /// disturbance policy, the steady-state target `(x_s, u_s)` of
-    /// [`TargetMap`] (under `estimated`, for `μ_δ = B_d d̂` and with
-    /// `x⁰ = (x_s, d̂)`), returned too.
+    /// The objective point: `x⁰` at the centre, at rest, and the
+    /// [`TargetPolicy`]'s `u⁰`; or an offset-free policy's target of
+    /// [`TargetMap`], returned too.
     fn objective(
         &self,
         centre: &ChebyshevCentre,
@@ -884,9 +811,8 @@ impl<B: QpBackend> DeploymentAgent<B> {
     }
 }
 
-/// [`InfeasiblePolicy::ShiftPreviousPlan`]: the next input of the last
-/// optimal plan while it lasts, else the unconstrained optimum of (11)
-/// clipped to the input set ([`Ccmpc::clipped_unconstrained_plan`]).
+/// [`InfeasiblePolicy::ShiftPreviousPlan`]: the last plan's next input while
+/// it lasts, else [`Ccmpc::clipped_unconstrained_plan`].
 fn shift_previous_plan<B: QpBackend>(
     plan: &mut Option<(DVector<f64>, usize)>,
     ctrl: &Ccmpc<B>,

@@ -40,8 +40,8 @@ pub enum FleetError {
     /// coordinate the triangulation refuses).
     #[error(transparent)]
     Geometry(#[from] GeometryError),
-    /// Extension beyond the paper: safeguarded agents must share one
-    /// horizon, and this one's differs.
+    /// Safeguarded agents must share one horizon, and this one's differs
+    /// (extension beyond the paper).
     #[error("agent {agent}: safeguard = \"recursive\" needs one horizon for the fleet: N_p = {found}, expected {expected} (the first safeguarded agent's)")]
     SafeguardHorizon {
         /// The agent.
@@ -205,10 +205,10 @@ impl<B: QpBackend + Send> Fleet<B> {
 }
 
 impl<B: QpBackend + Send> Fleet<B> {
-    /// Extension beyond the paper (`safeguard = "recursive"`): every agent's
-    /// reference ([`DeploymentAgent::reference`]; unsafeguarded: its
-    /// estimated position held), the horizon `N_p` and which agents are
-    /// safeguarded; `None` when none is.
+    /// Every agent's reference ([`DeploymentAgent::reference`]; unsafeguarded:
+    /// its estimated position held), the horizon `N_p` and which agents are
+    /// safeguarded (extension beyond the paper, `safeguard = "recursive"`);
+    /// `None` when none is.
     fn references(&self, estimates: &[DVector<f64>]) -> Result<Option<References>, FleetError> {
         let guarded: Vec<bool> = self
             .agents

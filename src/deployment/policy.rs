@@ -44,10 +44,10 @@ pub enum InfeasiblePolicy {
     /// unconstrained optimum of (11) clipped to (10c).
     #[default]
     ShiftPreviousPlan,
-    /// Extension beyond the paper: the softened plan of an infeasible QP
-    /// ([`crate::CcmpcSettings::soften`], [`crate::ext_soft_constraints`];
-    /// [`AppliedInput::Softened`]), kept as the last plan; a failed softened
-    /// solve ([`crate::StepOutcome::SolverFailed`]) falls back as
+    /// The softened plan of an infeasible QP ([`crate::CcmpcSettings::soften`],
+    /// [`crate::ext_soft_constraints`]; [`AppliedInput::Softened`]), kept as
+    /// the last plan (extension beyond the paper); a failed softened solve
+    /// ([`crate::StepOutcome::SolverFailed`]) falls back as
     /// [`InfeasiblePolicy::ShiftPreviousPlan`]. Needs a controller with
     /// softening ([`crate::AgentError::SofteningDisabled`]).
     Soften,
@@ -60,12 +60,13 @@ pub enum CentreRoute {
     /// clarabel's LP ([`crate::geometry::chebyshev_centre`]), the reference.
     #[default]
     Clarabel,
-    /// Extension beyond the paper, for speed: vertex enumeration
-    /// ([`crate::geometry::chebyshev::chebyshev_centre_fast`]), clarabel
-    /// where it cannot decide. Agrees to `1e-9 · scale` on random cells
-    /// (`proofs_tests/fast_routes.rs`); on nearly rectangular cells the
-    /// centre is ill-conditioned, and the noise-free §4.4 loops part by up
-    /// to `1.3e-4` m after the gust (`docs/performance.md#centre-route`).
+    /// Vertex enumeration
+    /// ([`crate::geometry::chebyshev::chebyshev_centre_fast`]), clarabel where
+    /// it cannot decide (extension beyond the paper, for speed). Agrees to
+    /// `1e-9 · scale` on random cells (`proofs_tests/fast_routes.rs`); on
+    /// nearly rectangular cells the centre is ill-conditioned, and the
+    /// noise-free §4.4 loops part by up to `1.3e-4` m after the gust
+    /// (`docs/performance.md#centre-route`).
     Enumeration,
 }
 
@@ -94,11 +95,11 @@ pub enum AppliedInput {
     ShiftedPlan(usize),
     /// The unconstrained optimum of (11), clipped to the input set (10c).
     ClippedUnconstrained,
-    /// Extension beyond the paper: the softened plan's first input
-    /// ([`crate::StepOutcome::Softened`], [`InfeasiblePolicy::Soften`]).
+    /// The softened plan's first input ([`crate::StepOutcome::Softened`],
+    /// [`InfeasiblePolicy::Soften`]) (extension beyond the paper).
     Softened,
-    /// Extension beyond the paper (`safeguard = "recursive"`): the first
-    /// input of the problem relaxed to its largest feasible confidence
-    /// ([`crate::StepOutcome::Relaxed`]).
+    /// The first input of the problem relaxed to its largest feasible
+    /// confidence ([`crate::StepOutcome::Relaxed`]) (extension beyond the
+    /// paper, `safeguard = "recursive"`).
     Relaxed,
 }

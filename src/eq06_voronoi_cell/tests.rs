@@ -1,4 +1,4 @@
-//! Unit tests of eq. (6).
+// Unit tests of eq. (6).
 
 use super::*;
 

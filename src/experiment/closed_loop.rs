@@ -55,8 +55,8 @@ pub enum ExperimentError {
     /// The region `W` is not a valid polygon.
     #[error("the region: {0}")]
     Region(GeometryError),
-    /// Extension beyond the paper: the augmented plants of
-    /// `disturbance = "estimated"` could not be built.
+    /// The augmented plants of `disturbance = "estimated"` could not be built
+    /// (extension beyond the paper).
     #[error("disturbance = \"estimated\": {0}")]
     OffsetFree(#[from] OffsetFreeError),
     /// The fast observer could not be stepped.
@@ -110,14 +110,13 @@ pub enum ExperimentError {
         /// Why (the I/O error's message).
         message: String,
     },
-    /// Extension beyond the paper ([`VehicleRun`], [`RunCollector`]): what
-    /// was handed over does not match the fleet (an unknown neighbour,
-    /// steps or flights not one per agent in order, a flight before its
-    /// round's step).
+    /// What was handed over does not match the fleet (an unknown neighbour,
+    /// steps or flights not one per agent in order, a flight before its round's
+    /// step) (extension beyond the paper, [`VehicleRun`], [`RunCollector`]).
     #[error("{0}")]
     Vehicles(String),
-    /// Extension beyond the paper: a failure reported by a vehicle run in
-    /// another process (its `Display` chain).
+    /// A failure reported by a vehicle run in another process (its `Display`
+    /// chain) (extension beyond the paper).
     #[error("{0}")]
     Reported(String),
 }

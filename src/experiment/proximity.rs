@@ -187,7 +187,7 @@ mod tests {
     use super::*;
     use rand::{Rng, SeedableRng};
 
-    /// The all-pairs scan the tracker replaces.
+    // The all-pairs scan the tracker replaces.
     fn brute(steps: &[Vec<[f64; 2]>]) -> (f64, f64) {
         let mut best = (f64::INFINITY, 0.0);
         for (k, p) in steps.iter().enumerate() {
@@ -203,7 +203,7 @@ mod tests {
         best
     }
 
-    /// Random walks of `n` agents over `k` steps with step length `v`.
+    // Random walks of `n` agents over `k` steps with step length `v`.
     fn walks(seed: u64, n: usize, k: usize, v: f64) -> Vec<Vec<[f64; 2]>> {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
         let mut p: Vec<[f64; 2]> = (0..n)

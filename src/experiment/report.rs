@@ -53,9 +53,9 @@ pub struct StepRow {
     /// (unit-norm rows). Not in `trajectory.csv`.
     #[serde(default)]
     pub mean_backoff: f64,
-    /// Extension beyond the paper (`safeguard = "recursive"`): confidence
-    /// `P_k < P` of a relaxed step, 0 if softened (no guarantee), `None` in
-    /// full or without the safeguard. Not in `trajectory.csv`.
+    /// Confidence `P_k < P` of a relaxed step, 0 if softened (no guarantee),
+    /// `None` in full or without the safeguard (extension beyond the paper,
+    /// `safeguard = "recursive"`). Not in `trajectory.csv`.
     #[serde(default)]
     pub confidence: Option<f64>,
     /// The cell's vertices.

@@ -243,24 +243,24 @@ pub struct ControllerConfig {
     /// default; `"enumeration"`, an extension for speed;
     /// [`crate::CentreRoute`]).
     pub centre_lp: CentreRoute,
-    /// Extension beyond the paper: the tightening policy
-    /// (`"paper"` by default; [`crate::ext_tightening`]).
+    /// The tightening policy (`"paper"` by default; [`crate::ext_tightening`])
+    /// (extension beyond the paper).
     pub tightening: Tightening,
     /// The settings of `tightening = "risk_allocation"` (a table
     /// `[controller.risk_allocation]`).
     pub risk_allocation: RiskAllocationSettings,
-    /// Extension beyond the paper: the L1 weight `ρ` ([`SoftWeights::rho`])
-    /// of `infeasible = "soften"` (default
-    /// [`crate::ext_soft_constraints::DEFAULT_RHO`]; ignored otherwise).
+    /// The L1 weight `ρ` ([`SoftWeights::rho`]) of `infeasible = "soften"`
+    /// (default [`crate::ext_soft_constraints::DEFAULT_RHO`]; ignored
+    /// otherwise) (extension beyond the paper).
     pub soften_weight: f64,
-    /// Extension beyond the paper: how the gust's mean enters the
-    /// controller and the observers (`"paper"` by default, `"feedforward"`,
-    /// `"estimated"`; [`crate::ext_offset_free`]).
+    /// How the gust's mean enters the controller and the observers (`"paper"`
+    /// by default, `"feedforward"`, `"estimated"`; [`crate::ext_offset_free`])
+    /// (extension beyond the paper).
     pub disturbance: DisturbancePolicy,
-    /// Extension beyond the paper, `disturbance = "estimated"`: diagonal of
-    /// the disturbance's LQE weight `Q_d` in the augmented prediction
-    /// observer ([`crate::ext_offset_free::augmented_setup`]; default
-    /// [`ext_offset_free::DEFAULT_PREDICTION_Q_D`] per axis).
+    /// Diagonal of the disturbance's LQE weight `Q_d` in the augmented
+    /// prediction observer ([`crate::ext_offset_free::augmented_setup`];
+    /// default [`ext_offset_free::DEFAULT_PREDICTION_Q_D`] per axis) (extension
+    /// beyond the paper, `disturbance = "estimated"`).
     pub prediction_disturbance_lqe_Q: Vec<f64>,
     /// The same for the augmented 1 ms observer (default
     /// [`ext_offset_free::DEFAULT_FAST_Q_D`]).
@@ -269,12 +269,12 @@ pub struct ControllerConfig {
     /// the augmented model, (m/s²)²/s; it enters `Σ_δ`, hence Proposition 1
     /// and (15)–(16) (default [`ext_offset_free::DEFAULT_DISTURBANCE_WALK`]).
     pub disturbance_walk: Vec<f64>,
-    /// Extension beyond the paper: whether the closed loop is made safe by
-    /// construction (`"none"` by default, `"recursive"`;
-    /// [`crate::ext_safeguard`], `docs/safety.md`).
+    /// Whether the closed loop is made safe by construction (`"none"` by
+    /// default, `"recursive"`; [`crate::ext_safeguard`], `docs/safety.md`)
+    /// (extension beyond the paper).
     pub safeguard: Safeguard,
-    /// Extension beyond the paper, `safeguard = "recursive"`: the safety
-    /// radius `r`, m (default 0; [`CcmpcSettings::safety_radius`]).
+    /// The safety radius `r`, m (default 0; [`CcmpcSettings::safety_radius`])
+    /// (extension beyond the paper, `safeguard = "recursive"`).
     pub safety_radius: f64,
 }
 

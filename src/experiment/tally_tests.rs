@@ -1,6 +1,6 @@
-//! The streamed summary against its definitions computed over every row
-//! and sample, on random runs with ends, gusts and samples on and about
-//! every window's edges.
+// The streamed summary against its definitions computed over every row
+// and sample, on random runs with ends, gusts and samples on and about
+// every window's edges.
 
 use std::collections::BTreeMap;
 
@@ -11,8 +11,8 @@ use rand_chacha::ChaCha8Rng;
 use super::*;
 use crate::qp::QpStatus;
 
-/// The summary by its definitions, over the part of the run `extent` says
-/// was simulated.
+// The summary by its definitions, over the part of the run `extent` says
+// was simulated.
 fn summarise(
     scenario: &Scenario,
     rows: &[StepRow],
@@ -84,8 +84,8 @@ fn count_statuses<'a>(rows: impl Iterator<Item = &'a StepRow>) -> BTreeMap<Strin
     m
 }
 
-/// First time within `band`, and the start of the last stretch within it
-/// that lasts until `until`.
+// First time within `band`, and the start of the last stretch within it
+// that lasts until `until`.
 fn band_times(fine: &[FineSample], band: f64, until: f64) -> (Option<f64>, Option<f64>) {
     let window: Vec<&FineSample> = fine.iter().filter(|s| s.t < until).collect();
     let first = window
@@ -189,8 +189,8 @@ fn agent_summary(
     }
 }
 
-/// A random run and its gust, stopped at `end` (the duration, or a failure
-/// in the last round, samples after `end + T_in` dropped as the loop does).
+// A random run and its gust, stopped at `end` (the duration, or a failure
+// in the last round, samples after `end + T_in` dropped as the loop does).
 fn random_run(seed: u64) -> (Scenario, Vec<StepRow>, Vec<Vec<FineSample>>, Extent) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let n = rng.random_range(1..4);
@@ -375,8 +375,8 @@ fn the_random_runs_reach_every_window() {
     );
 }
 
-/// A position outside `W` is counted apart from (and also as) one outside
-/// the cell; one on `W`'s boundary is inside.
+// A position outside `W` is counted apart from (and also as) one outside
+// the cell; one on `W`'s boundary is inside.
 #[test]
 fn a_true_position_outside_w_is_counted_apart() {
     let mut m = AgentMetrics::default();

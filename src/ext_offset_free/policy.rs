@@ -4,11 +4,12 @@
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
+use crate::eq02_discretisation::DiscreteModel;
 use crate::eq07_prediction::feedforward_matrix;
 use crate::linalg::InputError;
 
-/// Extension beyond the paper: how a constant disturbance's mean enters the
-/// controller; `Paper` by default.
+/// How a constant disturbance's mean enters the controller (extension beyond
+/// the paper); `Paper` by default.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum DisturbancePolicy {
@@ -62,6 +63,15 @@ impl DisturbancePolicy {
         }
     }
 
+    /// The number of trailing disturbance states of `model`: under
+    /// `estimated`, those of [`super::augmented_setup`]'s plant, found by
+    /// structure (possibly 0); `None` otherwise.
+    #[must_use]
+    pub fn disturbance_states(self, model: &DiscreteModel) -> Option<usize> {
+        self.estimates_mean()
+            .then(|| trailing_constant_states(model.A(), model.B()))
+    }
+
     /// `G_δ` of (7) ([`feedforward_matrix`]) under `feedforward`, else none
     /// (under `estimated` the mean is a plant state).
     ///
@@ -86,5 +96,89 @@ impl std::fmt::Display for DisturbancePolicy {
             Self::Feedforward => "feedforward",
             Self::Estimated => "estimated",
         })
+    }
+}
+
+/// Counts the trailing constant states: the largest `k < n − 1` with the
+/// last `k` rows of `A` equal to `[0, I_k]` and those of `B` zero.
+// Exact comparisons: the structure is exact, a disturbance state's rows
+// are `[0, …, 1, …, 0]` and 0 as the matrix exponential of the augmented
+// model gives them.
+#[allow(clippy::float_cmp)]
+fn trailing_constant_states(A: &DMatrix<f64>, B: &DMatrix<f64>) -> usize {
+    let n = A.nrows();
+    let constant = |r: usize| {
+        B.row(r).iter().all(|v| *v == 0.0)
+            && A.row(r)
+                .iter()
+                .enumerate()
+                .all(|(c, v)| if c == r { *v == 1.0 } else { *v == 0.0 })
+    };
+    let mut k = 0;
+    while k + 2 < n && constant(n - 1 - k) {
+        k += 1;
+    }
+    k
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::setup::PositionSetup;
+
+    // Each policy's answers, written out by hand from the module docs of
+    // `ext_offset_free`: only `feedforward` adds the mean in the observer
+    // and the prediction, only `estimated` carries it as plant states.
+    #[test]
+    fn each_policy_answers_as_its_docs_say() {
+        let mean = DVector::from_vec(vec![0.0, 0.4, 0.0, 0.4]);
+        let A = DMatrix::from_element(1, 1, 2.0);
+        for (policy, adds, states) in [
+            (DisturbancePolicy::Paper, false, false),
+            (DisturbancePolicy::Feedforward, true, false),
+            (DisturbancePolicy::Estimated, false, true),
+        ] {
+            assert_eq!(policy.observer_adds_mean(), adds, "{policy}");
+            assert_eq!(policy.estimates_mean(), states, "{policy}");
+            assert_eq!(policy.is_offset_free(), adds || states, "{policy}");
+            assert_eq!(policy.observer_input(&mean).is_some(), adds, "{policy}");
+            let expected = if adds {
+                DVector::zeros(4)
+            } else {
+                mean.clone()
+            };
+            assert_eq!(policy.error_mean(mean.clone()), expected, "{policy}");
+            // G_δ of a scalar A = 2 over 2 steps: [[1, 0], [2, 1]].
+            let g = policy.prediction_matrix(&A, 2).unwrap();
+            let want = DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 2.0, 1.0]);
+            assert_eq!(g, adds.then_some(want), "{policy}");
+        }
+    }
+
+    // The §4 plant has no disturbance state; its augmented plant
+    // (`augmented_setup`, `d ∈ ℝ²`) has two, and only `estimated` asks.
+    #[test]
+    fn the_disturbance_states_are_found_only_under_estimated() {
+        let plain = PositionSetup::paper_prediction().unwrap();
+        let model = plain.plant.model();
+        assert_eq!(
+            DisturbancePolicy::Estimated.disturbance_states(model),
+            Some(0)
+        );
+        assert_eq!(DisturbancePolicy::Paper.disturbance_states(model), None);
+        let weights = crate::eq03_observer::LqeWeights::paper_prediction();
+        let (b_dc, c_d) = super::super::planar_acceleration();
+        let (q_d, sigma_w) = (DMatrix::identity(2, 2), DMatrix::identity(2, 2) * 1e-2);
+        let augmented =
+            super::super::augmented_setup(&plain, &weights, (&b_dc, &c_d), &q_d, &sigma_w).unwrap();
+        let model = augmented.plant.model();
+        assert_eq!(
+            DisturbancePolicy::Estimated.disturbance_states(model),
+            Some(2)
+        );
+        assert_eq!(
+            DisturbancePolicy::Feedforward.disturbance_states(model),
+            None
+        );
     }
 }

@@ -2,40 +2,33 @@
 //! (`[controller] safeguard = "recursive"`; `docs/safety.md`).
 //!
 //! The paper's chance constraint holds for one open-loop prediction; in
-//! closed loop the next problem can be infeasible, after which nothing is
-//! guaranteed (`docs/errata.md#e9`, `docs/campaigns.md`). The safeguard
-//! changes each agent's problem so that every step has an optimum
+//! closed loop the next problem can be infeasible (`docs/errata.md#e9`,
+//! `docs/campaigns.md`). The safeguard makes every step have an optimum
 //! (`docs/safety.md#the-formulation`):
 //!
 //! 1. **Indirect feedback** (Hewing, Wabersich & Zeilinger, Automatica 119,
-//!    109095, 2020): a nominal state `z⁺ = A z + B v`, started at the first
-//!    estimate and never reset, and `u = v + K (x̂ − z)` with the LQR gain
-//!    `K` ([`SafeguardModel`]). The deviation `e = x̂ − z` and the estimation
-//!    error `ε` are driven by the noise alone, so the true position
-//!    `z + e + ε` has a known mean and a covariance bounded by the
-//!    stationary `P̄` at every time; the constraints act on `z`, tightened by
-//!    that mean and `κ √(hᵀ P̄ h)`.
-//! 2. **Cells of the plans** (the safe-corridor argument of Park, Kim et
-//!    al., IEEE RA-L 2022, with the bisectors of the Voronoi cell (6)): at
-//!    horizon step `l`, agent `i`'s mean true position stays on its side of
-//!    the bisector of its and agent `j`'s previous planned positions, less
-//!    `κ σ̄ + r` (`σ̄² = λ_max(P̄)`, `r` the safety radius), as in the
-//!    buffered Voronoi cells of Zhou, Wang, Bandyopadhyay & Schwager (IEEE
-//!    RA-L 2(2), 2017). This needs the neighbours' plans: an extension of
-//!    the paper's Assumption 2.
-//! 3. **A terminal constraint**: the nominal state is at rest at the end of
-//!    the horizon, so a plan extended by holding still is a plan.
-//! 4. **The largest feasible confidence**: where the full back-off admits no
-//!    plan, the back-offs are scaled by the largest feasible `λ ∈ [0, 1]`
-//!    and the step reports `κ_k = λ κ` and its confidence `P_k ≤ P`
-//!    ([`SafeguardCase::Relaxed`]); only a problem infeasible without any
-//!    back-off is softened ([`SafeguardCase::Softened`]).
+//!    109095, 2020): a nominal state `z⁺ = A z + B v`, never reset, and
+//!    `u = v + K (x̂ − z)` ([`SafeguardModel`]); `e = x̂ − z` and `ε` are
+//!    driven by the noise alone, so the true position `z + e + ε` has a
+//!    known mean and a covariance bounded by `P̄`; the constraints on `z` are
+//!    tightened by that mean and `κ √(hᵀ P̄ h)`.
+//! 2. **Cells of the plans** (Park, Kim et al., IEEE RA-L 2022, with the
+//!    bisectors of (6); the buffered Voronoi cells of Zhou, Wang,
+//!    Bandyopadhyay & Schwager, IEEE RA-L 2(2), 2017): the mean true
+//!    position stays behind the bisectors of the agents' previous plans,
+//!    less `κ σ̄ + r` (`σ̄² = λ_max(P̄)`, `r` the safety radius). Needs the
+//!    neighbours' plans: an extension of the paper's Assumption 2.
+//! 3. **A terminal constraint**: the nominal state at rest at the horizon's
+//!    end.
+//! 4. **The largest feasible confidence**: if the full back-off admits no
+//!    plan, it is scaled by the largest feasible `λ ∈ [0, 1]`, reporting
+//!    `κ_k = λ κ` and `P_k ≤ P` ([`SafeguardCase::Relaxed`]); only a
+//!    problem infeasible at `λ = 0` is softened ([`SafeguardCase::Softened`]).
 //!
-//! Then the previous plan, shifted and extended at rest, satisfies every
-//! constraint of the next step: the problem stays feasible by induction
-//! (`docs/safety.md#recursive-feasibility`). For `disturbance = "estimated"`
-//! see [`SafeguardModel::step_mean`] and `docs/safety.md#under-estimated`.
-//! The agent's side is in [`crate::deployment`]; the step is
+//! The previous plan, shifted and extended at rest, then satisfies the next
+//! step's constraints: feasibility by induction
+//! (`docs/safety.md#recursive-feasibility`; `estimated`:
+//! `docs/safety.md#under-estimated`). The step is
 //! [`crate::Ccmpc::step_recursive`].
 
 mod model;
@@ -48,12 +41,11 @@ use thiserror::Error;
 
 use crate::ext_tightening::{Level, Tightening};
 
-/// Whether the closed loop is made safe by construction (module docs);
-/// `None` by default: the paper's problem (10), exactly.
+/// Whether the closed loop is made safe by construction (module docs).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Safeguard {
-    /// The paper's problem (10), with the configured tightening and fallbacks.
+    /// The paper's problem (10), exactly (the default).
     #[default]
     None,
     /// The recursive safeguard of the module docs.
@@ -81,7 +73,7 @@ impl std::fmt::Display for Safeguard {
 #[derive(Debug, Clone, PartialEq, Error)]
 #[non_exhaustive]
 pub enum SafeguardError {
-    /// A combination the safeguard does not support.
+    /// An unsupported combination.
     #[error("safeguard = \"recursive\" does not support {what}")]
     Unsupported {
         /// What.
@@ -130,8 +122,7 @@ pub enum SafeguardError {
 pub enum SafeguardCase {
     /// The full back-off `κ` had an optimum: confidence `P`.
     Full,
-    /// Only `κ_k = λ κ < κ` (the largest such `λ`) admits a plan: confidence
-    /// [`SafeguardReport::confidence`] `P_k < P`.
+    /// Only `κ_k = λ κ < κ` admits a plan: confidence `P_k < P`.
     Relaxed,
     /// Not even `λ = 0` is feasible: the cell rows were softened exactly and
     /// the least violation applied.
@@ -150,16 +141,14 @@ impl SafeguardCase {
     }
 }
 
-/// The nominal state of an agent under the safeguard, between steps.
+/// An agent's nominal state under the safeguard, between steps.
 #[derive(Debug, Clone, PartialEq)]
 pub struct NominalState {
     /// `z(k)` (`n`).
     pub z: DVector<f64>,
-    /// The mean `μ_e(k)` of the deviation `e(k) = x̂(k) − z(k)` (`0` at the
-    /// start).
+    /// The mean `μ_e(k)` of the deviation `e(k) = x̂(k) − z(k)`.
     pub mu_e: DVector<f64>,
-    /// The mean `b(k)` of the estimation error `x(k) − x̂(k)` (`0` at the
-    /// start).
+    /// The mean `b(k)` of the estimation error `x(k) − x̂(k)`.
     pub bias: DVector<f64>,
 }
 
@@ -175,10 +164,10 @@ impl NominalState {
     }
 }
 
-/// The motion of the estimator's error mean `b` over one control period
-/// under a constant `μ_d`: `b⁺ = Φ_b (b − b_ss) + b_ss`. At the control
-/// period `Φ_b = A_L`, `b_ss = (I − A_L)⁻¹ Φ μ_d` (Proposition 1); for §4's
-/// 1 ms observer `Φ_b = (A_L^in)^200`; for a feedforward observer `b_ss = 0`.
+/// The estimator's error mean `b` over one control period, `μ_d` constant:
+/// `b⁺ = Φ_b (b − b_ss) + b_ss`. At the control period `Φ_b = A_L`,
+/// `b_ss = (I − A_L)⁻¹ Φ μ_d` (Proposition 1); for §4's 1 ms observer
+/// `Φ_b = (A_L^in)^200`; for a feedforward observer `b_ss = 0`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BiasModel {
     /// `Φ_b` (`n × n`).
@@ -228,9 +217,8 @@ impl MeanDynamics<'_> {
         c.gemv(1.0, self.A, b, 1.0);
     }
 
-    /// Advances `(μ_e, b)` one step in place; `scratch` holds three vectors
-    /// of the state's size, afterwards `scratch[0]` the previous `b` and
-    /// `scratch[2]` the previous `μ_e`.
+    /// Advances `(μ_e, b)`, leaving the previous `b` in `scratch[0]` and
+    /// `μ_e` in `scratch[2]`.
     pub fn advance(
         &self,
         mu_e: &mut DVector<f64>,
@@ -253,16 +241,15 @@ pub struct SafeguardReport {
     pub case: SafeguardCase,
     /// The policy's full back-off `κ`.
     pub kappa_full: f64,
-    /// The back-off the applied plan satisfies, `κ_k = λ κ` (`κ` for
-    /// [`SafeguardCase::Full`], `0` for [`SafeguardCase::Softened`]).
+    /// The applied plan's back-off `κ_k = λ κ` (`0` if softened).
     pub kappa: f64,
-    /// `P_k`, the level whose back-off is `κ_k` ([`confidence`]): `P` if
-    /// full, `< P` if relaxed, 0 if softened (no guarantee).
+    /// `P_k`, the level of `κ_k` ([`confidence`]); 0 if softened (no
+    /// guarantee).
     pub confidence: f64,
-    /// The nominal state and deviation mean of the next step.
+    /// The next step's nominal state.
     pub next: NominalState,
-    /// The plan's mean true positions `w(k + 2 … k + N_p + 1 | k)`, the last
-    /// one at rest: what the agent shares for the next step's cells.
+    /// The reference shared for the next step: the plan's mean true
+    /// positions `w(k + 2 … k + N_p + 1 | k)`, the last one at rest.
     pub reference_next: Vec<[f64; 2]>,
     /// The first step's cell of the plans without back-off (rows `h`,
     /// right-hand sides `θ`): `W` and the bisectors for `k + 1`.
@@ -276,11 +263,11 @@ pub struct SafeguardReport {
 }
 
 /// Computes the back-off `κ` of `policy` at level `P` under the safeguard
-/// (horizon `N_p`, `dof` = `n + p`, at most `rows` first-step cell rows).
+/// (`dof = (n + p) N_p`, at most `rows` first-step cell rows).
 ///
-/// `paper`: `√α` of (13); `positions`: `√χ²_{2N_p}⁻¹(P)`; `bonferroni` and
-/// `risk_allocation` (uniform split kept: reallocating would break the
-/// induction): `Φ⁻¹(1 − (1 − P)/(rows N_p))`; `individual`: `Φ⁻¹(P)`.
+/// The rule's uniform `κ` (the table of [`crate::ext_tightening`]);
+/// `risk_allocation` keeps its Bonferroni split (reallocating would break
+/// the induction).
 ///
 /// # Errors
 /// The policy's refusal of `P` or of no rows, as its message.
@@ -305,8 +292,7 @@ pub fn confidence(policy: Tightening, kappa: f64, N_p: usize, dof: usize, rows: 
     policy.rule().confidence(N_p, dof, kappa, rows)
 }
 
-/// Per horizon step `l = 1 … N_p`, the references of the agents whose
-/// bisector bounds an agent's cell of the plans at `k + l`.
+/// Per horizon step `l = 1 … N_p`, the neighbour references bounding a cell.
 pub type PlanNeighbours = Vec<Vec<[f64; 2]>>;
 
 /// One row of a horizon step: the mean true position `p̄` must satisfy

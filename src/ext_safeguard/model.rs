@@ -20,20 +20,17 @@ pub const SAFEGUARD_CHECK_REL: f64 = 1e-9;
 /// The recursive safeguard's data, computed once per controller
 /// ([`crate::ext_safeguard`], `docs/safety.md#the-formulation`).
 ///
-/// - `K`: the LQR gain of `(A, B)` with `Q_step`, `R_step`, so
-///   `A_K = A + B K` is stable;
+/// - `K`: the LQR gain of `(A, B)` with `Q_step`, `R_step` (`A_K = A + B K`
+///   stable);
 /// - `M = [[A_K, L C], [0, A_L]]`, the dynamics of the zero-mean part of
-///   `ζ = (e, ε)`, driven by `w = (L γ, δ − μ_δ − L γ)` of covariance `W`;
-///   under `disturbance = "estimated"` on the physical states only
-///   (`docs/safety.md#under-estimated`): `K = [K_x, 0]`, `ζ = (e_x, ε)`
-///   with the term `−B_d ε_d` in `e_x`'s row of `M`;
-/// - `Σ_∞ = M Σ_∞ Mᵀ + W` (a Stein equation), which bounds the covariance of
-///   `ζ(t)` at every `t` because `Σ_ζ(0) = blkdiag(0, Σ_ε(0)) ⪯ Σ_∞` is
-///   checked here;
-/// - `P̄`, the position block of the covariance of `e + ε`, `σ̄² = λ_max(P̄)`,
-///   and `σ_u`, the standard deviation of each entry of `K e`;
-/// - the terminal rest `T V = −T_F z` eliminated: `V = S z + N w`,
-///   `T N = 0`, `T S = −T_F`, and the reduced Hessian `Nᵀ P N`.
+///   `ζ = (e, ε)`, driven by `w = (L γ, δ − μ_δ − L γ)` of covariance `W`
+///   (under `estimated`, `docs/safety.md#under-estimated`: `K = [K_x, 0]`,
+///   `ζ = (e_x, ε)`, `−B_d ε_d` in `e_x`'s row);
+/// - `Σ_∞ = M Σ_∞ Mᵀ + W`, which bounds the covariance of `ζ(t)` at every
+///   `t` because `Σ_ζ(0) = blkdiag(0, Σ_ε(0)) ⪯ Σ_∞` is checked here;
+/// - `P̄`, the position block of `Cov(e + ε)`, and `σ_u`, the standard
+///   deviation of each entry of `K e`;
+/// - the terminal rest `T V = −T_F z` eliminated: `V = S z + N w`.
 #[derive(Debug, Clone)]
 pub struct SafeguardModel {
     /// `K` (`m × n`).
@@ -52,8 +49,7 @@ pub struct SafeguardModel {
     pub sigma_bar: f64,
     /// `σ_u`: the standard deviation of each entry of `K e` (`m`).
     pub sigma_u: DVector<f64>,
-    /// `S` (`m N_p × n`): the inputs bringing `z` to rest with the free
-    /// inputs at 0 (`T S = −T_F`), nonzero on the `n − 2` pivot inputs only.
+    /// `S` (`m N_p × n`, `T S = −T_F`), nonzero on the `n − 2` pivot inputs.
     pub S: DMatrix<f64>,
     /// `N` (`m N_p × r`, `r = m N_p − (n − 2)`): a basis of `T N = 0`, the
     /// identity on the free inputs.
@@ -68,9 +64,7 @@ pub struct SafeguardModel {
     pub G_pos_t: DMatrix<f64>,
     /// `n_d`: the trailing disturbance states under `estimated`, else 0.
     pub disturbance_states: usize,
-    /// `Φ⁻¹ [B_d; 0]` (`n × n_d`, empty without disturbance states): the
-    /// mean `μ_d` an estimate `d̂` stands for (`μ_δ = B_d d̂` on the physical
-    /// states, 0 on `d`).
+    /// `Φ⁻¹ [B_d; 0]` (`n × n_d`): the mean `μ_d` an estimate `d̂` stands for.
     pub estimate_mean: DMatrix<f64>,
     layout: StateLayout,
 }
@@ -155,9 +149,9 @@ impl SafeguardModel {
         })
     }
 
-    /// Starts (or restarts, carrying `bias`) the nominal state at the
-    /// estimate: `z = x̂` with disturbance states 0, `μ_e = 0`, `b = bias` or
-    /// 0, and the disturbance means of [`SafeguardModel::certain`].
+    /// Starts (or restarts, carrying `bias`) the nominal state at `x̂`:
+    /// `z = x̂` (disturbance states 0), `μ_e = 0`, `b = bias` or 0, then
+    /// [`SafeguardModel::certain`].
     #[must_use]
     pub fn start(&self, x_hat: &DVector<f64>, bias: Option<&DVector<f64>>) -> NominalState {
         let mut state = NominalState::start(x_hat);
@@ -193,9 +187,8 @@ impl SafeguardModel {
     }
 
     /// Returns the step's mean `μ_d`: under `estimated`, `mu_d` plus
-    /// `Φ⁻¹ [B_d; 0] d̂` ([`SafeguardModel::estimate_mean`]), so that
-    /// `μ_δ = B_d d̂(k)` is taken as known (certainty equivalence,
-    /// `docs/safety.md#under-estimated`); else `mu_d`.
+    /// `Φ⁻¹ [B_d; 0] d̂`, so `μ_δ = B_d d̂(k)` is taken as known (certainty
+    /// equivalence, `docs/safety.md#under-estimated`); else `mu_d`.
     #[must_use]
     pub fn step_mean(&self, x_hat: &DVector<f64>, mu_d: &DVector<f64>) -> DVector<f64> {
         let n_d = self.disturbance_states;
@@ -233,28 +226,6 @@ impl SafeguardModel {
     pub fn n_reduced(&self) -> usize {
         self.N.ncols()
     }
-}
-
-/// Counts the trailing constant states: the largest `k < n − 1` with the
-/// last `k` rows of `A` equal to `[0, I_k]` and those of `B` zero.
-// Exact comparisons: the structure is exact, a disturbance state's rows
-// are `[0, …, 1, …, 0]` and 0 as the matrix exponential of the augmented
-// model gives them.
-#[allow(clippy::float_cmp)]
-fn disturbance_states(A: &DMatrix<f64>, B: &DMatrix<f64>) -> usize {
-    let n = A.nrows();
-    let constant = |r: usize| {
-        B.row(r).iter().all(|v| *v == 0.0)
-            && A.row(r)
-                .iter()
-                .enumerate()
-                .all(|(c, v)| if c == r { *v == 1.0 } else { *v == 0.0 })
-    };
-    let mut k = 0;
-    while k + 2 < n && constant(n - 1 - k) {
-        k += 1;
-    }
-    k
 }
 
 /// The largest eigenvalue of a symmetric `2 × 2` matrix.
@@ -342,13 +313,11 @@ fn checked_disturbance_states(
     model: &DiscreteModel,
     disturbance: DisturbancePolicy,
 ) -> Result<usize, SafeguardError> {
-    if !disturbance.estimates_mean() {
+    let Some(n_d) = disturbance.disturbance_states(model) else {
         return Ok(0);
-    }
-    let (A, B, C) = (model.A(), model.B(), model.C());
+    };
     let n = model.n();
     let (ix, iy) = (model.layout().x_index(), model.layout().y_index());
-    let n_d = disturbance_states(A, B);
     if n_d == 0 || ix >= n - n_d || iy >= n - n_d {
         return Err(SafeguardError::Unsupported {
             what: "disturbance = \"estimated\" on a plant without disturbance states (expected the augmented plant of ext_offset_free::augmented_setup, whose last states d hold constant and no input reaches)".to_owned(),
@@ -356,7 +325,7 @@ fn checked_disturbance_states(
     }
     // The truth is taken with its disturbance mean in δ (its d is 0), which
     // needs an output that d does not enter.
-    if C.columns(n - n_d, n_d).iter().any(|v| *v != 0.0) {
+    if model.C().columns(n - n_d, n_d).iter().any(|v| *v != 0.0) {
         return Err(SafeguardError::Unsupported {
             what: "disturbance = \"estimated\" with a disturbance model whose C_d is not 0 (the disturbance must enter the states, as ext_offset_free::planar_acceleration's does, not the output)".to_owned(),
         });
@@ -400,9 +369,9 @@ fn lqr_gain(
     Ok(-gain.transpose())
 }
 
-/// Solves the Stein equation of `ζ⁺ = M ζ + w` for the stationary
-/// covariance of `ζ = (e_x, ε)`: `e_x⁺ = A_Kx e_x + (L C)_x ε + B_d e_d +
-/// L_x γ` with `e_d = −ε_d`, `ε⁺ = A_L ε + δ − L γ`.
+/// Solves the Stein equation of `ζ⁺ = M ζ + w`, `ζ = (e_x, ε)`:
+/// `e_x⁺ = A_Kx e_x + (L C)_x ε + B_d e_d + L_x γ` with `e_d = −ε_d`,
+/// `ε⁺ = A_L ε + δ − L γ`.
 fn deviation_covariance(
     plant: &Plant,
     (A_K, LC, A_L): (&DMatrix<f64>, &DMatrix<f64>, &DMatrix<f64>),
@@ -459,8 +428,7 @@ fn check_initial_covariance(
     Ok(())
 }
 
-/// The terminal rest (non-position physical states of `z(k + N_p)` zero)
-/// eliminated: `V = S z + N w` and `Nᵀ P N`.
+/// The terminal rest eliminated: `V = S z + N w` and `Nᵀ P N`.
 struct Terminal {
     S: DMatrix<f64>,
     N: DMatrix<f64>,

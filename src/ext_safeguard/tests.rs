@@ -1,4 +1,4 @@
-//! Unit tests of the safeguard's constant data, back-offs and rows.
+// Unit tests of the safeguard's constant data, back-offs and rows.
 
 use approx::assert_relative_eq;
 use nalgebra::{DMatrix, DVector};
@@ -21,9 +21,9 @@ fn normal(rng: &mut ChaCha8Rng, n: usize) -> DVector<f64> {
     DVector::from_fn(n, |_, _| StandardNormal.sample(rng))
 }
 
-/// Every `V = S z + N w` brings the non-position states of `z(k + N_p)` to
-/// rest; `N` has full column rank (smallest singular value ≥ 1) and only
-/// `n − 2 = 2` dense rows; the reduced Hessian is `Nᵀ P N`.
+// Every `V = S z + N w` brings `z(k + N_p)` to rest; `N` has full column
+// rank (singular values ≥ 1) and `n − 2 = 2` dense rows; the reduced
+// Hessian is `Nᵀ P N`.
 #[test]
 fn the_terminal_elimination_brings_every_plan_to_rest() {
     let ctrl = paper_controller();
@@ -73,8 +73,8 @@ fn the_terminal_elimination_brings_every_plan_to_rest() {
     );
 }
 
-/// `K` is the LQR gain (the backward Riccati recursion from `P = Q`
-/// converges to it) and `A + B K` is stable.
+// `K` is the LQR gain (the backward Riccati recursion from `P = Q`
+// converges to it) and `A + B K` is stable.
 #[test]
 fn K_is_the_limit_of_the_riccati_recursion() {
     let ctrl = paper_controller();
@@ -99,8 +99,8 @@ fn K_is_the_limit_of_the_riccati_recursion() {
     assert!(rho < 1.0, "{rho}");
 }
 
-/// The stationary covariance is the limit of the recursion of `ζ = (e, ε)`
-/// from `blkdiag(0, Σ_ε(0))`, which stays below it at every step.
+// The stationary covariance is the limit of the recursion of `ζ = (e, ε)`
+// from `blkdiag(0, Σ_ε(0))`, which stays below it at every step.
 #[test]
 fn the_deviation_covariance_is_bounded_by_its_limit_at_every_step() {
     let ctrl = paper_controller();
@@ -134,9 +134,9 @@ fn the_deviation_covariance_is_bounded_by_its_limit_at_every_step() {
     assert_relative_eq!(S, sg.Sigma, epsilon = 1e-12);
 }
 
-/// The true position's deviation from the nominal one, simulated on the
-/// linear model with `u = v + K (x̂ − z)` for arbitrary `v`, has the
-/// covariance `P̄` to 10 % (Monte Carlo, 4000 runs of 60 steps).
+// The true position's deviation from the nominal one, simulated on the
+// linear model with `u = v + K (x̂ − z)` for arbitrary `v`, has the
+// covariance `P̄` to 10 % (Monte Carlo, 4000 runs of 60 steps).
 #[test]
 fn the_simulated_deviation_has_the_covariance_of_the_model() {
     // The sample variance of a Gaussian has a relative standard error
@@ -182,7 +182,7 @@ fn the_simulated_deviation_has_the_covariance_of_the_model() {
     assert!((sxy / r).abs() < 0.1 * sg.P_pos[0][0], "{}", sxy / r);
 }
 
-/// `confidence` inverts `kappa` for every policy, and is monotone in `κ`.
+// `confidence` inverts `kappa` for every policy, and is monotone in `κ`.
 #[test]
 fn confidence_inverts_the_back_off_of_every_policy() {
     for policy in [
@@ -211,9 +211,9 @@ fn confidence_inverts_the_back_off_of_every_policy() {
     assert!(confidence(Tightening::Bonferroni, 0.0, 10, 60, 7).abs() < 1e-300);
 }
 
-/// A bisector row goes through the midpoint of the two references, with
-/// its normal towards the neighbour; the agent's own reference meets it
-/// with the slack `|b − a| / 2`; a coinciding reference gives no row.
+// A bisector row goes through the midpoint of the two references, with
+// its normal towards the neighbour; the agent's own reference meets it
+// with the slack `|b − a| / 2`; a coinciding reference gives no row.
 #[test]
 fn bisector_rows_pass_through_the_midpoint() {
     let ctrl = paper_controller();
@@ -234,8 +234,8 @@ fn bisector_rows_pass_through_the_midpoint() {
     assert_relative_eq!(rows[0].sigma, sg.P_pos[1][1].sqrt(), epsilon = 1e-15);
 }
 
-/// Above `ALL_PAIRS_MAX` agents only the Delaunay neighbours bound a cell;
-/// below, every other agent.
+// Above `ALL_PAIRS_MAX` agents only the Delaunay neighbours bound a cell;
+// below, every other agent.
 #[test]
 fn reference_neighbours_are_all_pairs_for_small_fleets() {
     let pts: Vec<[f64; 2]> = (0..4).map(|i| [i as f64, 0.0]).collect();
@@ -244,7 +244,7 @@ fn reference_neighbours_are_all_pairs_for_small_fleets() {
     assert_eq!(reference_neighbours(&line)[5], vec![4, 6]);
 }
 
-/// The safeguard refuses what it cannot support, naming it.
+// The safeguard refuses what it cannot support, naming it.
 #[test]
 fn the_safeguard_refuses_what_it_does_not_support() {
     let setup = PositionSetup::paper_prediction().unwrap();
@@ -280,8 +280,8 @@ fn the_safeguard_refuses_what_it_does_not_support() {
     assert_eq!(Safeguard::Recursive.to_string(), "recursive");
 }
 
-/// The §4.4 controller under `estimated` with the safeguard (augmented
-/// plant `[x, v_x, y, v_y, d_x, d_y]`).
+// The §4.4 controller under `estimated` with the safeguard (augmented
+// plant `[x, v_x, y, v_y, d_x, d_y]`).
 fn estimated_controller() -> crate::Ccmpc<crate::SelectedBackend> {
     let mut s = crate::experiment::Scenario::default();
     s.controller.disturbance = crate::ext_offset_free::DisturbancePolicy::Estimated;
@@ -289,10 +289,10 @@ fn estimated_controller() -> crate::Ccmpc<crate::SelectedBackend> {
     s.deployment_agent().unwrap().controller().clone()
 }
 
-/// Under `estimated` the safeguard finds the two disturbance states, puts
-/// no feedback on them (`K` is the unaugmented controller's), and takes `d̂`
-/// for `μ_d = Φ⁻¹ [B_d; 0] d̂` (`μ_δ = B_d d̂` on the physical states, 0 on
-/// `d`).
+// Under `estimated` the safeguard finds the two disturbance states, puts
+// no feedback on them (`K` is the unaugmented controller's), and takes `d̂`
+// for `μ_d = Φ⁻¹ [B_d; 0] d̂` (`μ_δ = B_d d̂` on the physical states, 0 on
+// `d`).
 #[test]
 fn under_estimated_the_feedback_and_the_mean_are_on_the_physical_states() {
     let ctrl = estimated_controller();
@@ -326,11 +326,11 @@ fn under_estimated_the_feedback_and_the_mean_are_on_the_physical_states() {
     assert_eq!(start.z.rows(0, 4), x_hat.rows(0, 4));
 }
 
-/// Under `estimated` (no disturbance: `d̂` is noise) the simulated deviation
-/// has the covariance `P̄` as in
-/// `the_simulated_deviation_has_the_covariance_of_the_model`, and the
-/// reduction to `ζ = (e_x, ε)` with `e_d = −ε_d` matches the closed loop's
-/// covariance recursion to 1e-9 once the model-only walk `Σ_w` is removed.
+// Under `estimated` (no disturbance: `d̂` is noise) the simulated deviation
+// has the covariance `P̄` as in
+// `the_simulated_deviation_has_the_covariance_of_the_model`, and the
+// reduction to `ζ = (e_x, ε)` with `e_d = −ε_d` matches the closed loop's
+// covariance recursion to 1e-9 once the model-only walk `Σ_w` is removed.
 #[test]
 fn under_estimated_the_simulated_deviation_has_the_covariance_of_the_model() {
     let ctrl = estimated_controller();

@@ -18,9 +18,8 @@
 //!
 //! "Joint": *any* cell row of the horizon is violated with probability at
 //! most `1 − P`. On the §4 data (`s = 4`, `N_p = 10`, `P = 0.999`) the `κ`
-//! are 9.98, 6.73, 4.06, 4.06 to about 3.3 on active rows, and 3.09. Cost:
-//! `O(s N_p)` per step ([`RowMoments`]), plus a QP per risk-allocation
-//! iteration. Comparison: `docs/tightening.md`.
+//! are 9.98, 6.73, 4.06, 4.06 to about 3.3 on active rows, and 3.09
+//! (costs and comparison: `docs/tightening.md`).
 
 pub mod bonferroni;
 pub mod individual;
@@ -40,7 +39,7 @@ use crate::linalg::InputError;
 
 pub use risk_allocation::{RiskAllocationReport, RiskAllocationSettings};
 
-/// Extension beyond the paper: the tightening policy of the cell rows (12);
+/// The tightening policy of the cell rows (12) (extension beyond the paper);
 /// `Paper` by default.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -127,7 +126,8 @@ pub enum RowBound {
 }
 
 /// A tightening policy of the cell rows (12), as the controller and the
-/// safeguard use it.
+/// safeguard use it; a new policy is one such type in its own file and one
+/// arm of [`Tightening::rule`].
 pub trait TighteningRule: Sync + std::fmt::Debug {
     /// The uniform back-off `κ` at `level` for a cell of `rows` rows.
     ///
@@ -326,6 +326,63 @@ impl RowMoments {
 mod tests {
     use super::*;
     use approx::assert_relative_eq;
+
+    // Each variant's rule is its policy's module: the back-off of the
+    // module's own function (and √α for the paper, the Bonferroni split for
+    // the risk allocation), the level that inverts it, and its step's bound
+    // (the paper's (17) with α; the allocation's statistics).
+    #[test]
+    fn each_rule_is_its_policys_module() {
+        let level = Level::new(0.999, 10, 60).unwrap();
+        let alpha = crate::eq13_chi_squared::alpha(60, 0.999).unwrap();
+        let rows = 7;
+        for (policy, kappa) in [
+            (Tightening::Paper, alpha.sqrt()),
+            (Tightening::Positions, positions::kappa(10, 0.999).unwrap()),
+            (
+                Tightening::Bonferroni,
+                bonferroni::kappa(0.999, rows, 10).unwrap(),
+            ),
+            (
+                Tightening::RiskAllocation,
+                bonferroni::kappa(0.999, rows, 10).unwrap(),
+            ),
+            (Tightening::Individual, individual::kappa(0.999).unwrap()),
+        ] {
+            let rule = policy.rule();
+            let k = rule.kappa(&level, rows).unwrap();
+            assert_relative_eq!(k, kappa, max_relative = 0.0);
+            assert_relative_eq!(rule.confidence(10, 60, k, rows), 0.999, max_relative = 1e-9);
+        }
+        // One row at one step: b = −κ σ − mean, σ = 2, mean 0.5.
+        let h = DMatrix::from_row_slice(1, 2, &[1.0, 0.0]);
+        let cell = CellStatistics {
+            H_W: &h,
+            covariances: &[[[4.0, 0.0], [0.0, 1.0]]],
+            means: &[[0.5, 0.0]],
+        };
+        let paper = Tightening::Paper.rule().bound(&level, &cell, 0.0).unwrap();
+        assert_eq!(
+            paper,
+            RowBound::Fixed(DVector::from_vec(vec![-(alpha * 4.0).sqrt() - 0.5]))
+        );
+        let uniform = Tightening::Bonferroni
+            .rule()
+            .bound(&level, &cell, 3.0)
+            .unwrap();
+        assert_eq!(uniform, RowBound::Fixed(DVector::from_vec(vec![-6.5])));
+        let allocated = Tightening::RiskAllocation
+            .rule()
+            .bound(&level, &cell, 3.0)
+            .unwrap();
+        let RowBound::Allocated(r) = allocated else {
+            panic!("the risk allocation iterates on the statistics, got {allocated:?}");
+        };
+        assert_eq!(
+            (r.sd, r.mean),
+            (DVector::from_vec(vec![2.0]), DVector::from_vec(vec![0.5]))
+        );
+    }
 
     #[test]
     fn upper_quantiles_match_published_tables() {

@@ -1,4 +1,4 @@
-//! Unit tests of the Chebyshev centre routes.
+// Unit tests of the Chebyshev centre routes.
 
 use super::*;
 
@@ -7,7 +7,7 @@ fn rect(x0: f64, x1: f64, y0: f64, y1: f64) -> (DMatrix<f64>, DVector<f64>) {
     (H, DVector::from_vec(vec![x1, -x0, y1, -y0]))
 }
 
-/// The rectangle `2a × 2b` about `(cx, cy)`, its long axis turned by 0.7 rad.
+// The rectangle `2a × 2b` about `(cx, cy)`, its long axis turned by 0.7 rad.
 fn turned_rectangle((cx, cy): (f64, f64), a: f64, b: f64) -> (DMatrix<f64>, DVector<f64>) {
     let (s, c) = 0.7_f64.sin_cos();
     let H = DMatrix::from_row_slice(4, 2, &[c, s, -c, -s, -s, c, s, -c]);
@@ -25,9 +25,9 @@ fn frame_of(H: &DMatrix<f64>, t: &DVector<f64>) -> Result<Option<[f64; 2]>, Inpu
     lp_frame(&normals, &offsets)
 }
 
-/// A polygon moves only beyond `GEOM_OFFSET_REL` (10³) diagonals:
-/// `[4997, 5000] × [0, 4]` stays, half a metre further it moves to its box's
-/// centre; a row at exactly `GEOM_MAX_COORD` is admitted, one beyond refused.
+// A polygon moves only beyond `GEOM_OFFSET_REL` (10³) diagonals:
+// `[4997, 5000] × [0, 4]` stays, half a metre further it moves to its box's
+// centre; a row at exactly `GEOM_MAX_COORD` is admitted, one beyond refused.
 #[test]
 fn the_lp_frame_moves_only_polygons_beyond_the_documented_offset() {
     let far = 5.0 * GEOM_OFFSET_REL; // 5000, exact
@@ -51,8 +51,8 @@ fn the_lp_frame_moves_only_polygons_beyond_the_documented_offset() {
     ));
 }
 
-/// Up to `FAST_ROUTE_MAX_ROWS` rows the fast route enumerates (exact to
-/// rounding); above, it returns `chebyshev_centre`'s answer.
+// Up to `FAST_ROUTE_MAX_ROWS` rows the fast route enumerates (exact to
+// rounding); above, it returns `chebyshev_centre`'s answer.
 #[test]
 fn the_fast_route_enumerates_up_to_its_row_limit_and_delegates_above() {
     let tri =
@@ -105,10 +105,10 @@ fn the_fast_route_enumerates_up_to_its_row_limit_and_delegates_above() {
     }
 }
 
-/// Where the enumeration cannot decide, the fast route returns exactly
-/// `chebyshev_centre`'s answer: a strip, a wedge, and a 1000 m × 1.5·10⁻⁹ m
-/// rectangle (inradius below `GEOM_ON_LINE_REL` · diagonal, area above
-/// `10⁻¹² · diagonal²`).
+// Where the enumeration cannot decide, the fast route returns exactly
+// `chebyshev_centre`'s answer: a strip, a wedge, and a 1000 m × 1.5·10⁻⁹ m
+// rectangle (inradius below `GEOM_ON_LINE_REL` · diagonal, area above
+// `10⁻¹² · diagonal²`).
 #[test]
 fn the_fast_route_delegates_what_it_cannot_decide() {
     let H = DMatrix::from_row_slice(3, 2, &[-1., 0., 1., 0., 0., -1.]);
@@ -217,9 +217,9 @@ fn malformed_input_is_named() {
     assert_eq!(e.to_string(), "theta[2,0] = inf is not finite");
 }
 
-/// The fast route far from the origin (residuals within
-/// `CHEBYSHEV_TOUCH_REL` · scale): the 3-4-5 triangle scaled by 200 at
-/// `(x₀, y₀)`, by hand incentre `(x₀ + 200, y₀ + 200)`, inradius 200.
+// The fast route far from the origin (residuals within
+// `CHEBYSHEV_TOUCH_REL` · scale): the 3-4-5 triangle scaled by 200 at
+// `(x₀, y₀)`, by hand incentre `(x₀ + 200, y₀ + 200)`, inradius 200.
 #[test]
 fn the_fast_route_solves_a_triangle_far_from_the_origin() {
     let H = DMatrix::from_row_slice(3, 2, &[-1., 0., 0., -1., 0.8, 0.6]);
@@ -237,9 +237,9 @@ fn the_fast_route_solves_a_triangle_far_from_the_origin() {
     }
 }
 
-/// On a rectangle the fast route's `lp_centre`, an LP vertex, is an end of
-/// the segment `C*`, clarabel's lies inside it: `10⁻³ × 10⁻¹⁰` at the origin,
-/// and two turned rectangles far from it.
+// On a rectangle the fast route's `lp_centre`, an LP vertex, is an end of
+// the segment `C*`, clarabel's lies inside it: `10⁻³ × 10⁻¹⁰` at the origin,
+// and two turned rectangles far from it.
 #[test]
 fn the_fast_routes_lp_point_is_an_end_of_the_optimal_set() {
     let turned = |centre: (f64, f64), a: f64, b: f64| {
@@ -283,17 +283,17 @@ fn the_fast_routes_lp_point_is_an_end_of_the_optimal_set() {
     }
 }
 
-/// Distance from `p` to the segment `[a, b]`.
+// Distance from `p` to the segment `[a, b]`.
 fn to_segment(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
     let d = sub(b, a);
     let t = (dot(sub(p, a), d) / dot(d, d)).clamp(0.0, 1.0);
     norm(sub(p, [a[0] + t * d[0], a[1] + t * d[1]]))
 }
 
-/// The clarabel route, posed in the frame `p₀`, reports its optimum in the
-/// caller's frame: on turned rectangles `2a × 2b` far from the origin,
-/// `lp_radius` is `b` and `lp_centre` on the segment of centres, to `10⁻⁶` of
-/// the size (clarabel's 10⁻⁸ relative, with two orders to spare).
+// The clarabel route, posed in the frame `p₀`, reports its optimum in the
+// caller's frame: on turned rectangles `2a × 2b` far from the origin,
+// `lp_radius` is `b` and `lp_centre` on the segment of centres, to `10⁻⁶` of
+// the size (clarabel's 10⁻⁸ relative, with two orders to spare).
 #[test]
 fn the_clarabel_route_reports_its_lp_optimum_in_the_callers_frame() {
     let (s, c) = 0.7_f64.sin_cos();
@@ -323,10 +323,10 @@ fn the_clarabel_route_reports_its_lp_optimum_in_the_callers_frame() {
     }
 }
 
-/// A later feasible vertex of smaller radius does not replace the largest:
-/// in the trapezoid `0 ≤ x ≤ 10`, `0 ≤ y ≤ 2 + x/10`, by hand
-/// `r = 3 / (1.1 + √1.01)` at `(10 − r, r)`, not `r = 2 / (0.9 + √1.01)` at
-/// `(r, r)`, in both row orders.
+// A later feasible vertex of smaller radius does not replace the largest:
+// in the trapezoid `0 ≤ x ≤ 10`, `0 ≤ y ≤ 2 + x/10`, by hand
+// `r = 3 / (1.1 + √1.01)` at `(10 − r, r)`, not `r = 2 / (0.9 + √1.01)` at
+// `(r, r)`, in both row orders.
 #[test]
 fn the_enumeration_keeps_its_largest_vertex_in_any_row_order() {
     let r = 3.0 / (1.1 + 1.01_f64.sqrt());
@@ -351,8 +351,8 @@ fn the_enumeration_keeps_its_largest_vertex_in_any_row_order() {
     }
 }
 
-/// The strip `1 ≤ x ≤ 1`, `0 ≤ y ≤ 2` (a segment): both routes refuse it as
-/// of zero area, tolerance `GEOM_AREA_REL · scale²` with `scale` = 2.
+// The strip `1 ≤ x ≤ 1`, `0 ≤ y ≤ 2` (a segment): both routes refuse it as
+// of zero area, tolerance `GEOM_AREA_REL · scale²` with `scale` = 2.
 #[test]
 fn a_polygon_of_zero_width_is_refused_with_the_area_tolerance() {
     let (H, t) = rect(1.0, 1.0, 0.0, 2.0);
@@ -370,9 +370,9 @@ fn a_polygon_of_zero_width_is_refused_with_the_area_tolerance() {
     }
 }
 
-/// On random polygons the bracket `CHEBYSHEV_VERTEX_BRACKET_REL` holds at
-/// once (4 emptiness tests), with the centre of the wider bracket to
-/// `1e-9 · size`; a guess off by `10⁻⁸ · scale` falls back to the wider one.
+// On random polygons the bracket `CHEBYSHEV_VERTEX_BRACKET_REL` holds at
+// once (4 emptiness tests), with the centre of the wider bracket to
+// `1e-9 · size`; a guess off by `10⁻⁸ · scale` falls back to the wider one.
 #[test]
 fn the_vertex_bracket_needs_no_bisection_and_keeps_the_centre() {
     use rand::{Rng, SeedableRng};
@@ -445,9 +445,9 @@ fn the_vertex_bracket_needs_no_bisection_and_keeps_the_centre() {
     }
 }
 
-/// A cell below about `2.5e-311` (`CHEBYSHEV_BRACKET_REL · scale`
-/// underflows) ends by `refine`'s cap: the square of side `1e-320` has, by
-/// hand, centre and radius half the side, after 1 + 1 + 1 + 200 + 1 tests.
+// A cell below about `2.5e-311` (`CHEBYSHEV_BRACKET_REL · scale`
+// underflows) ends by `refine`'s cap: the square of side `1e-320` has, by
+// hand, centre and radius half the side, after 1 + 1 + 1 + 200 + 1 tests.
 #[test]
 #[allow(clippy::float_cmp)] // exact values, by hand
 fn a_cell_of_subnormal_size_ends_by_the_bisection_cap() {

@@ -303,8 +303,8 @@ mod tests {
         }
     }
 
-    /// A vertex within `eps` of the line, `±eps` included, is on it (by hand,
-    /// `x ≤ 1`, `eps = 2⁻¹⁰`).
+    // A vertex within `eps` of the line, `±eps` included, is on it (by hand,
+    // `x ≤ 1`, `eps = 2⁻¹⁰`).
     #[test]
     #[allow(clippy::float_cmp)] // exact values, by hand
     fn vertices_within_eps_of_the_line_are_on_it_up_to_eps_inclusive() {
@@ -327,7 +327,7 @@ mod tests {
         assert_eq!(l, vec![0, 9, 2, 3]);
     }
 
-    /// A repeated and a mid-edge vertex go; the earlier labels stay.
+    // A repeated and a mid-edge vertex go; the earlier labels stay.
     #[test]
     #[allow(clippy::float_cmp)] // exact values, by hand
     fn simplify_removes_repeated_and_collinear_vertices_keeping_the_earlier_label() {
@@ -351,7 +351,7 @@ mod tests {
         assert_eq!((v, l), (spike, vec![0, 1, 2, 3]));
     }
 
-    /// Three collinear points: the centroid is the first vertex, not `0/0`.
+    // Three collinear points: the centroid is the first vertex, not `0/0`.
     #[test]
     #[allow(clippy::float_cmp)] // exact values, by hand
     fn a_zero_area_polygon_has_its_first_vertex_as_centroid() {
@@ -389,7 +389,7 @@ mod tests {
         assert!((area - 0.5).abs() < 1e-15 && (c[0] - 0.25).abs() < 1e-15);
     }
 
-    /// The rows and segments of the bounded `{x : n_jᵀ x ≤ θ_j}`.
+    // The rows and segments of the bounded `{x : n_jᵀ x ≤ θ_j}`.
     fn bounded_segments(normals: &[[f64; 2]], offsets: &[f64]) -> (Vec<usize>, Vec<LineSegment>) {
         let mut out = Vec::new();
         assert_eq!(
@@ -450,9 +450,9 @@ mod tests {
         );
     }
 
-    /// `halfplane_segments` without the offset rule for parallel same-facing
-    /// rows (drop row `j` when `b < 0`, or `b ≤ 0` for an earlier same-facing
-    /// `k`): the oracle that the rule changes nothing else.
+    // `halfplane_segments` without the offset rule for parallel same-facing
+    // rows (drop row `j` when `b < 0`, or `b ≤ 0` for an earlier same-facing
+    // `k`): the oracle that the rule changes nothing else.
     fn halfplane_segments_before(
         normals: &[[f64; 2]],
         offsets: &[f64],
@@ -498,9 +498,9 @@ mod tests {
         HpOutcome::Bounded
     }
 
-    /// Random rows, with parallel same-facing rows at least `1e-6` apart
-    /// (relative) and opposite ones, at random shifts: the output of
-    /// `halfplane_segments_before`, bit for bit.
+    // Random rows, with parallel same-facing rows at least `1e-6` apart
+    // (relative) and opposite ones, at random shifts: the output of
+    // `halfplane_segments_before`, bit for bit.
     #[test]
     fn segments_are_unchanged_without_near_repeated_rows() {
         use rand::{Rng, SeedableRng};

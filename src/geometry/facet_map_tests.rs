@@ -1,6 +1,6 @@
-//! Tests of [`FacetMap`](super::FacetMap) and of the rows
-//! [`ConvexPolygon::from_halfplanes_mapped`](super::super::ConvexPolygon::from_halfplanes_mapped)
-//! keeps.
+// Tests of [`FacetMap`](super::FacetMap) and of the rows
+// [`ConvexPolygon::from_halfplanes_mapped`](super::super::ConvexPolygon::from_halfplanes_mapped)
+// keeps.
 
 use nalgebra::{DMatrix, DVector};
 
@@ -8,8 +8,8 @@ use super::super::clip::{dot, norm, sub};
 use super::super::ConvexPolygon;
 use super::RowFate;
 
-/// The square `[0, 2]²` as seven rows, shuffled and scaled, mapped by hand
-/// (facets counter-clockwise from the bottom edge).
+// The square `[0, 2]²` as seven rows, shuffled and scaled, mapped by hand
+// (facets counter-clockwise from the bottom edge).
 #[test]
 fn mapped_square_with_shuffled_scaled_redundant_and_repeated_rows() {
     #[rustfmt::skip]
@@ -67,9 +67,9 @@ fn mapped_square_with_shuffled_scaled_redundant_and_repeated_rows() {
     assert_eq!(ConvexPolygon::from_halfplanes(&h, &t).unwrap(), w);
 }
 
-/// Exact repeats of the rows of rotated regular polygons, and of a
-/// redundant row: the first copy keeps the facet, the polygon is the one
-/// without the repeats (bit for bit), of area `m t² tan(π/m)` (inradius `t`).
+// Exact repeats of the rows of rotated regular polygons, and of a
+// redundant row: the first copy keeps the facet, the polygon is the one
+// without the repeats (bit for bit), of area `m t² tan(π/m)` (inradius `t`).
 #[test]
 fn exact_repeats_keep_the_first_row_and_the_same_polygon() {
     for i in 0..200 {
@@ -111,26 +111,26 @@ fn exact_repeats_keep_the_first_row_and_the_same_polygon() {
     }
 }
 
-/// Tolerance of the proptest below on a facet's normal (`h / sqrt(h₀² + h₁²)`
-/// against `h / hypot(h₀, h₁)`: a few `ε`, within
-/// [`GEOM_PARALLEL_SIN`](crate::prec::GEOM_PARALLEL_SIN), about 45 `ε`);
-/// offsets and vertices are compared to
-/// [`GEOM_ON_LINE_REL`](crate::prec::GEOM_ON_LINE_REL) · scale.
+// Tolerance of the proptest below on a facet's normal (`h / sqrt(h₀² + h₁²)`
+// against `h / hypot(h₀, h₁)`: a few `ε`, within
+// [`GEOM_PARALLEL_SIN`](crate::prec::GEOM_PARALLEL_SIN), about 45 `ε`);
+// offsets and vertices are compared to
+// [`GEOM_ON_LINE_REL`](crate::prec::GEOM_ON_LINE_REL) · scale.
 const NORMAL_TOL: f64 = crate::prec::GEOM_PARALLEL_SIN;
 
-/// Rows `(h, θ, what)` of a random polygon, as [`random_rows`] makes them.
+// Rows `(h, θ, what)` of a random polygon, as [`random_rows`] makes them.
 type Rows = Vec<([f64; 2], f64, Made)>;
 
-/// A generated row: edge `e` of the reference polygon, or redundant.
+// A generated row: edge `e` of the reference polygon, or redundant.
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Made {
     Edge(usize),
     Redundant,
 }
 
-/// A random convex polygon (gaps at least 2π/21) as scaled edge rows, plus
-/// `extra` redundant rows and `repeats` exact copies, shuffled; returns the
-/// vertices and the rows.
+// A random convex polygon (gaps at least 2π/21) as scaled edge rows, plus
+// `extra` redundant rows and `repeats` exact copies, shuffled; returns the
+// vertices and the rows.
 fn random_rows(seed: u64, m: usize, extra: usize, repeats: usize) -> (Vec<[f64; 2]>, Rows) {
     use rand::seq::SliceRandom;
     use rand::{Rng, SeedableRng};
@@ -181,7 +181,7 @@ fn random_rows(seed: u64, m: usize, extra: usize, repeats: usize) -> (Vec<[f64; 
     (v, rows)
 }
 
-/// 256 cases from a fixed seed.
+// 256 cases from a fixed seed.
 fn config(seed: u64) -> proptest::test_runner::Config {
     proptest::test_runner::Config {
         rng_seed: proptest::test_runner::RngSeed::Fixed(seed),
@@ -198,9 +198,9 @@ fn config(seed: u64) -> proptest::test_runner::Config {
 proptest::proptest! {
     #![proptest_config(config(2021))]
 
-    /// Facet `k` is the normalised input row `row_of_facet(k)` and that
-    /// edge of the reference polygon; every row is kept, a duplicate of its
-    /// first copy, or redundant as made; the maps are inverse.
+    // Facet `k` is the normalised input row `row_of_facet(k)` and that
+    // edge of the reference polygon; every row is kept, a duplicate of its
+    // first copy, or redundant as made; the maps are inverse.
     #[test]
     fn facet_map_matches_the_input_rows_of_random_polygons(
         seed in proptest::prelude::any::<u64>(),
@@ -261,12 +261,12 @@ proptest::proptest! {
     }
 }
 
-/// Largest relative change of a near copy's offset: a quarter of
-/// [`GEOM_REPEAT_REL`](crate::prec::GEOM_REPEAT_REL), so copies count as
-/// repeats.
+// Largest relative change of a near copy's offset: a quarter of
+// [`GEOM_REPEAT_REL`](crate::prec::GEOM_REPEAT_REL), so copies count as
+// repeats.
 const NEAR_SHIFT: f64 = 0.25 * crate::prec::GEOM_REPEAT_REL;
 
-/// Shoelace area, independent of the crate's.
+// Shoelace area, independent of the crate's.
 fn shoelace(v: &[[f64; 2]]) -> f64 {
     let m = v.len();
     0.5 * (0..m)
@@ -277,8 +277,8 @@ fn shoelace(v: &[[f64; 2]]) -> f64 {
         .sum::<f64>()
 }
 
-/// `rows` plus `near` copies `(c h, c θ)`, `c ∈ [1e-3, 1e3]`, an edge row's
-/// offset also times `1 + δ`, `|δ| ≤` [`NEAR_SHIFT`]; shuffled.
+// `rows` plus `near` copies `(c h, c θ)`, `c ∈ [1e-3, 1e3]`, an edge row's
+// offset also times `1 + δ`, `|δ| ≤` [`NEAR_SHIFT`]; shuffled.
 fn with_near_copies(seed: u64, mut rows: Rows, near: usize) -> Rows {
     use rand::seq::SliceRandom;
     use rand::{Rng, SeedableRng};
@@ -299,11 +299,11 @@ fn with_near_copies(seed: u64, mut rows: Rows, near: usize) -> Rows {
 proptest::proptest! {
     #![proptest_config(config(2022))]
 
-    /// Rows repeated up to a scale factor and rounding (and an offset change
-    /// below the repeat tolerance) are one half-plane: the polygon is the
-    /// generated one and the one built without the copies; each facet's row
-    /// is the lowest-index copy of its edge, every other copy redundant or a
-    /// duplicate of it.
+    // Rows repeated up to a scale factor and rounding (and an offset change
+    // below the repeat tolerance) are one half-plane: the polygon is the
+    // generated one and the one built without the copies; each facet's row
+    // is the lowest-index copy of its edge, every other copy redundant or a
+    // duplicate of it.
     #[test]
     fn near_repeats_keep_the_lowest_index_row_and_the_same_polygon(
         seed in proptest::prelude::any::<u64>(),

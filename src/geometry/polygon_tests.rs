@@ -1,5 +1,5 @@
-//! Tests of [`ConvexPolygon`](super::ConvexPolygon): representations, named
-//! errors, non-finite points.
+// Tests of [`ConvexPolygon`](super::ConvexPolygon): representations, named
+// errors, non-finite points.
 
 use nalgebra::{DMatrix, DVector};
 
@@ -142,7 +142,7 @@ fn halfplanes_round_trip_and_unnormalised_rows() {
     assert!((c[0] - 4.0 / 3.0).abs() < 1e-12 && (c[1] - 1.0).abs() < 1e-12);
 }
 
-/// `from_vertices`'s verdict as a short name, with the payload's tolerance.
+// `from_vertices`'s verdict as a short name, with the payload's tolerance.
 fn verdict(v: Vec<[f64; 2]>) -> (&'static str, Option<usize>, f64) {
     match ConvexPolygon::from_vertices(v) {
         Ok(_) => ("ok", None, 0.0),
@@ -159,10 +159,10 @@ fn verdict(v: Vec<[f64; 2]>) -> (&'static str, Option<usize>, f64) {
     }
 }
 
-/// Every check of `from_vertices` is relative to the diagonal `d`: at
-/// `s = 10⁻⁴, 1, 10⁴` the same verdicts on each side of the merge, convexity
-/// and area tolerances (a vertex added to the rectangle `3s × 4s`, a thin
-/// triangle).
+// Every check of `from_vertices` is relative to the diagonal `d`: at
+// `s = 10⁻⁴, 1, 10⁴` the same verdicts on each side of the merge, convexity
+// and area tolerances (a vertex added to the rectangle `3s × 4s`, a thin
+// triangle).
 #[test]
 fn every_vertex_check_is_relative_to_the_diagonal() {
     use crate::prec::{GEOM_AREA_REL, GEOM_CONVEXITY_REL, GEOM_MERGE_REL};
@@ -223,8 +223,8 @@ fn every_vertex_check_is_relative_to_the_diagonal() {
     }
 }
 
-/// A gap of exactly the tolerance `GEOM_MERGE_REL · 5` (the `3 × 4`
-/// rectangle) is a repeated vertex (`≤`); one float more is distinct.
+// A gap of exactly the tolerance `GEOM_MERGE_REL · 5` (the `3 × 4`
+// rectangle) is a repeated vertex (`≤`); one float more is distinct.
 #[test]
 fn a_gap_equal_to_the_merge_tolerance_is_a_repeated_vertex() {
     let gap = crate::prec::GEOM_MERGE_REL * 5.0;
@@ -234,9 +234,9 @@ fn a_gap_equal_to_the_merge_tolerance_is_a_repeated_vertex() {
     }
 }
 
-/// The pentagram (2 turns) and the heptagram `{7/3}` (3) are refused with
-/// their turning number; regular 3- to 12-gons, turned and offset, are
-/// accepted with the closed-form area and centroid.
+// The pentagram (2 turns) and the heptagram `{7/3}` (3) are refused with
+// their turning number; regular 3- to 12-gons, turned and offset, are
+// accepted with the closed-form area and centroid.
 #[test]
 fn star_polygons_are_refused_with_their_turning_number() {
     use std::f64::consts::TAU;
@@ -274,8 +274,8 @@ fn star_polygons_are_refused_with_their_turning_number() {
     }
 }
 
-/// 3 to 8 random vertices, counter-clockwise, on the circle of `radius`
-/// about `centre` (callers skip what `from_vertices` refuses).
+// 3 to 8 random vertices, counter-clockwise, on the circle of `radius`
+// about `centre` (callers skip what `from_vertices` refuses).
 fn inscribed_polygon(
     rng: &mut rand_chacha::ChaCha8Rng,
     centre: [f64; 2],
@@ -293,8 +293,8 @@ fn inscribed_polygon(
         .collect()
 }
 
-/// `nearest_point` against 2 000 samples per edge on random polygons; inside,
-/// `−violation` is the distance to the boundary.
+// `nearest_point` against 2 000 samples per edge on random polygons; inside,
+// `−violation` is the distance to the boundary.
 #[test]
 #[allow(clippy::float_cmp)] // exact values are what the test is about
 fn the_nearest_point_is_nearest_to_brute_force() {
@@ -338,8 +338,8 @@ fn the_nearest_point_is_nearest_to_brute_force() {
     assert!(checked[0] > 2000 && checked[1] > 200, "{checked:?}");
 }
 
-/// A triangle of area `GEOM_AREA_REL · 3 · 3` to the bit is of zero area
-/// (`≤`) either way round; a little more is collinear, or clockwise.
+// A triangle of area `GEOM_AREA_REL · 3 · 3` to the bit is of zero area
+// (`≤`) either way round; a little more is collinear, or clockwise.
 #[test]
 #[allow(clippy::float_cmp)] // exact values are what the test is about
 fn an_area_equal_to_the_tolerance_is_zero_area_either_way_round() {
@@ -362,10 +362,10 @@ fn an_area_equal_to_the_tolerance_is_zero_area_either_way_round() {
     );
 }
 
-/// A vertex at exactly the convexity tolerance from its chord
-/// (`GEOM_CONVEXITY_REL · 5` inwards; outwards the fixed point of
-/// `η = GEOM_CONVEXITY_REL · hypot(3, 4 + η)`) is collinear; one float beyond
-/// is reflex inwards, convex outwards.
+// A vertex at exactly the convexity tolerance from its chord
+// (`GEOM_CONVEXITY_REL · 5` inwards; outwards the fixed point of
+// `η = GEOM_CONVEXITY_REL · hypot(3, 4 + η)`) is collinear; one float beyond
+// is reflex inwards, convex outwards.
 #[test]
 #[allow(clippy::float_cmp)] // exact values are what the test is about
 fn a_distance_equal_to_the_convexity_tolerance_is_collinear_either_side() {
@@ -392,8 +392,8 @@ fn a_distance_equal_to_the_convexity_tolerance_is_collinear_either_side() {
     assert_eq!(verdict(rect_with(-(outward.next_up()))).0, "ok");
 }
 
-/// A point in a vertex's normal cone has that vertex as its nearest point, to
-/// the bit (random polygons, every vertex, offsets across the cone).
+// A point in a vertex's normal cone has that vertex as its nearest point, to
+// the bit (random polygons, every vertex, offsets across the cone).
 #[test]
 #[allow(clippy::float_cmp)] // exact values are what the test is about
 fn a_point_in_a_vertex_cone_gets_the_vertex_exactly() {
@@ -423,10 +423,10 @@ fn a_point_in_a_vertex_cone_gets_the_vertex_exactly() {
     assert!(checked > 3000, "{checked}");
 }
 
-/// A facet of length exactly `GEOM_MERGE_REL` times the diagonal is dropped
-/// by [`ConvexPolygon::from_halfplanes`]; one float longer, it is kept, and
-/// the vertices are refused as collinear (a facet between the two tolerances
-/// can be neither: `docs/verification.md`).
+// A facet of length exactly `GEOM_MERGE_REL` times the diagonal is dropped
+// by [`ConvexPolygon::from_halfplanes`]; one float longer, it is kept, and
+// the vertices are refused as collinear (a facet between the two tolerances
+// can be neither: `docs/verification.md`).
 #[test]
 #[allow(clippy::float_cmp)] // the fixture is an exact tie
 fn a_facet_exactly_at_the_merge_tolerance_is_dropped() {
@@ -483,8 +483,8 @@ fn a_facet_exactly_at_the_merge_tolerance_is_dropped() {
     }
 }
 
-/// A point with a non-finite coordinate lies in no polygon: violation NaN,
-/// `contains` false at every tolerance.
+// A point with a non-finite coordinate lies in no polygon: violation NaN,
+// `contains` false at every tolerance.
 #[test]
 fn a_point_with_one_non_finite_coordinate_is_in_no_polygon() {
     let w = ConvexPolygon::rectangle(-1.0, 1.0, -2.0, 2.0).unwrap();

@@ -190,20 +190,9 @@ fn residual_matrix(
 /// $$ P = A P A^\top - A P C^\top (C P C^\top + R)^{-1} C P A^\top + Q $$
 ///
 /// by the structured doubling algorithm (SDA; Chu, Fan, Lin & Wang, 2004,
-/// *Linear Algebra Appl.* 396; convergence: Lin & Xu, 2006, *SIAM J. Matrix
-/// Anal. Appl.* 28(1), Thm. 3.1) applied to the dual (control-form) equation
-/// `P = 𝒜ᵀ P (I + G P)⁻¹ 𝒜 + Q` with `𝒜 = Aᵀ`, `G = Cᵀ R⁻¹ C`:
-///
-/// $$ \begin{aligned}
-///    \mathcal{A}\_{k+1} &= \mathcal{A}\_k (I + G\_k H\_k)^{-1} \mathcal{A}\_k, \\\\
-///    G\_{k+1} &= G\_k + \mathcal{A}\_k (I + G\_k H\_k)^{-1} G\_k \mathcal{A}\_k^\top, \\\\
-///    H\_{k+1} &= H\_k + \mathcal{A}\_k^\top H\_k (I + G\_k H\_k)^{-1} \mathcal{A}\_k,
-///    \end{aligned} $$
-///
-/// from `𝒜₀ = Aᵀ`, `G₀ = Cᵀ R⁻¹ C`, `H₀ = Q`; `H_k → P` quadratically when
-/// `(A, C)` is detectable and `(A, Q^{1/2})` stabilisable. At most three
-/// Newton (Hewer, 1971) steps `P ← P + E`, `E = A_L E A_Lᵀ + 𝓡(P)` (`𝓡` the
-/// residual matrix), polish it, each kept unless it raises the residual. The
+/// *Linear Algebra Appl.* 396) on the dual equation, polished by at most
+/// three Newton (Hewer, 1971) steps, each kept unless it raises the
+/// residual (the iteration: `docs/solvers.md#the-riccati-equation`). The
 /// answer is accepted only if `ρ(A − L C) <` [`STABILITY_MARGIN`] and the
 /// relative residual is at most [`DARE_RESIDUAL_REL`].
 ///

@@ -1,5 +1,5 @@
-//! Tests of the filter DARE solver against closed forms and independent
-//! computations, under a change of units, and for the documented errors.
+// Tests of the filter DARE solver against closed forms and independent
+// computations, under a change of units, and for the documented errors.
 
 use super::*;
 use approx::assert_relative_eq;
@@ -9,20 +9,20 @@ fn scalar(v: f64) -> DMatrix<f64> {
     DMatrix::from_element(1, 1, v)
 }
 
-/// Positive root of c² p² + (r − q c² − a² r) p − q r = 0 (the scalar DARE
-/// times c² p + r).
+// Positive root of c² p² + (r − q c² − a² r) p − q r = 0 (the scalar DARE
+// times c² p + r).
 fn scalar_dare(a: f64, c: f64, q: f64, r: f64) -> f64 {
     let b = r - q * c * c - a * a * r;
     (-b + (b * b + 4.0 * c * c * q * r).sqrt()) / (2.0 * c * c)
 }
 
-/// The scalar Riccati residual `r(p) = a² p − (a p c)² / (c² p + r) + q − p
-/// = a² r p / (c² p + r) + q − p`.
+// The scalar Riccati residual `r(p) = a² p − (a p c)² / (c² p + r) + q − p
+// = a² r p / (c² p + r) + q − p`.
 fn scalar_residual(a: f64, c: f64, q: f64, r: f64, p: f64) -> f64 {
     a * a * r * p / (c * c * p + r) + q - p
 }
 
-/// A coupled problem: `A` (3×3) unstable, `Q`, `R` full.
+// A coupled problem: `A` (3×3) unstable, `Q`, `R` full.
 fn coupled_problem() -> (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>, DMatrix<f64>) {
     let A = DMatrix::from_row_slice(3, 3, &[0.9, 0.5, 0.0, -0.2, 1.1, 0.3, 0.1, 0.0, 0.7]);
     let C = DMatrix::from_row_slice(2, 3, &[1.0, 0.0, 0.5, 0.0, 1.0, -0.3]);

@@ -7,11 +7,11 @@
 //! The method (Goldfarb & Idnani, *A numerically stable dual method for
 //! solving strictly convex quadratic programs*, Math. Programming 27 (1983)
 //! 1–33, §3 with the factorisation of §4), its tie and tolerance rules, the
-//! warm start and the handling of degenerate rows: `docs/qp.md`. From
-//! `x = −P⁻¹ q` and no active row it adds the most violated row (over
-//! `‖g_i‖₂`) at each step, dropping a row when a multiplier would turn
-//! negative; the dual objective rises at every step, so the method
-//! terminates in exact arithmetic. An add or drop (one iteration) costs
+//! warm start and the handling of degenerate rows:
+//! `docs/solvers.md#the-qp-back-ends`. From `x = −P⁻¹ q` and no active row
+//! it adds the most violated row (over `‖g_i‖₂`) at each step, dropping a
+//! row when a multiplier would turn negative; the dual objective rises at
+//! every step, so the method terminates in exact arithmetic. An add or drop (one iteration) costs
 //! `O(n² + n q)`, the violation scan `O(m n)`; a solve after a
 //! [`QpStatus::Solved`] one of the same `(n, m)` starts from its active set
 //! ([`ActiveSetBackend::last_start`] says whether it did).
@@ -22,7 +22,7 @@
 //!   [`ActiveSetSettings::feasibility_tol`], and the answer, recomputed,
 //!   passes the stationarity check at [`ActiveSetSettings::stationarity_tol`].
 //! - [`QpStatus::Infeasible`]: a row dependent on the active ones with
-//!   multipliers that certify no common point (`docs/qp.md#method`; `A = ∅`
+//!   multipliers that certify no common point (`docs/solvers.md#method`; `A = ∅`
 //!   for a zero row with `h_i < 0`).
 //! - [`QpStatus::MaxIterations`]: as many adds and drops made as
 //!   [`ActiveSetSettings::max_iterations`].

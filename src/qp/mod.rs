@@ -283,8 +283,8 @@ mod tests {
         QpStatus::NotSolved,
     ];
 
-    /// Only `Solved` is an optimum; only the two infeasibility verdicts
-    /// are infeasible.
+    // Only `Solved` is an optimum; only the two infeasibility verdicts
+    // are infeasible.
     #[test]
     fn only_solved_is_solved() {
         for s in ALL {

@@ -26,18 +26,11 @@ use super::rate_limiter::RateLimiter;
 use super::{check_positive, SimError};
 use crate::linalg::InputError;
 
-/// Everything that defines one simulated agent; `Default` is §4.2–§4.3.
-///
-/// | field | value | source |
-/// |---|---|---|
-/// | `quadrotor` | [`QuadrotorParams::default`] | §4.3 |
-/// | `inner_loop` | [`InnerLoopParams::default`] | §4.3, §4.4 |
-/// | `rate_limit` | 100°/s (in rad/s) | §4.2 |
-/// | `angle_limit` | 30° = π/6 (in rad) | §4.2 |
-/// | `T_s_in` | 1 ms | §4.2 |
+/// Everything that defines one simulated agent; `Default` is §4.2–§4.3 (the
+/// constants of [`crate::paper`]).
 ///
 /// Read with serde (a scenario's `[quadrotor]` tables), an absent field takes
-/// its value above and an unknown field is refused.
+/// its default and an unknown field is refused.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct AgentParams {

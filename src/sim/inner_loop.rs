@@ -21,10 +21,6 @@
 //! `F cos φ cos θ / m − g = K₃ v_z + K₄ (z_ref − z)` whatever the tilt and yaw
 //! (`R₃₃ = cos φ cos θ`): poles `−1.8 ± 0.872 i` for `K₃ = −3.6`, `K₄ = 4`.
 //!
-//! **The paper's typo.** §4.3 prints `… /(cos φ cos θ)⁻¹`, a multiplication,
-//! giving the vertical acceleration `(g + …) cos² φ cos² θ − g` (a sag of about
-//! 2.5 m/s² at 30° of roll); we divide (`docs/errata.md#e7`).
-//!
 //! **Guard.** Below [`THRUST_TILT_COS_MIN`] the thrust law returns
 //! [`SimError::TiltGuard`] instead of a huge or sign-flipped thrust.
 
@@ -37,16 +33,8 @@ use super::{check_finite_scalar, SimError};
 use crate::linalg::InputError;
 use crate::prec::THRUST_TILT_COS_MIN;
 
-/// Gains and references of the §4.3 inner loops; `Default` is §4.3/§4.4.
-///
-/// | field | value | source |
-/// |---|---|---|
-/// | `K_1` | −200 | §4.3 |
-/// | `K_2` | 100 | §4.3 |
-/// | `K_3` | −3.6 | §4.3 |
-/// | `K_4` | 4 | §4.3 |
-/// | `z_ref` | 5 m | §4.4 (agents hover at `z = 5 m`) |
-/// | `psi_ref` | 0 | §4.3 |
+/// Gains and references of the §4.3 inner loops; `Default` is §4.3/§4.4
+/// (the constants of [`crate::paper`]).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct InnerLoopParams {

@@ -102,14 +102,8 @@ impl Attitude {
 /// [`QuadState`].
 pub const POSITION_SUBSYSTEM: [usize; 4] = [X, VX, Y, VY];
 
-/// Physical parameters of the quadrotor; `Default` is §4.3.
-///
-/// | field | §4.3 value |
-/// |---|---|
-/// | `m` | 1.4 kg |
-/// | `I_x`, `I_y` | 0.03 kg·m² |
-/// | `I_z` | 0.04 kg·m² |
-/// | `g` | 9.81 m·s⁻² |
+/// Physical parameters of the quadrotor; `Default` is §4.3 (the constants
+/// of [`crate::paper`]).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct QuadrotorParams {
@@ -568,7 +562,7 @@ mod tests {
         }
     }
 
-    /// Ulps between two finite doubles of one sign.
+    // Ulps between two finite doubles of one sign.
     fn ulps(a: f64, b: f64) -> u64 {
         assert_eq!(a.is_sign_negative(), b.is_sign_negative(), "{a} {b}");
         a.to_bits().abs_diff(b.to_bits())

@@ -308,12 +308,15 @@ async fn fleet() -> Result<Option<String>, Error> {
     fleet.reap(after, &gone)?;
     network_csv.flush()?;
     let out = write_outputs(staged, recorder, &tally.report(), &summary, &s)?;
-    println!(
+    // A closed stdout (`fleet … | head -0`) ends the run quietly.
+    cli::quiet_broken_pipe(writeln!(
+        std::io::stdout(),
         "{} agents, {} outer steps: {}",
         s.agents.len(),
         summary.outer_steps,
         out.display()
-    );
+    ))
+    .map_err(|e| Error::Other(format!("standard output: {e}")))?;
     Ok(stopped.map(|r| {
         format!(
             "{}: {r}; what it computed is in {}",

@@ -189,9 +189,9 @@ impl VehicleRun {
         self.control_with_references(k, neighbours, &[])
     }
 
-    /// Extension beyond the paper (`safeguard = "recursive"`,
-    /// `docs/safety.md`): its reference for the next step, shared besides
-    /// its estimate ([`DeploymentAgent::reference`]).
+    /// Its reference for the next step, shared besides its estimate
+    /// ([`DeploymentAgent::reference`]) (extension beyond the paper, `safeguard
+    /// = "recursive"`, `docs/safety.md`).
     #[must_use]
     pub fn reference(&self) -> Vec<[f64; 2]> {
         self.agent

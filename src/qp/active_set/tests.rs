@@ -1,4 +1,4 @@
-//! Unit tests of the dual active-set back end.
+// Unit tests of the dual active-set back end.
 
 use super::*;
 use approx::assert_relative_eq;
@@ -97,8 +97,8 @@ fn settings_out_of_range_are_rejected_by_name() {
     );
 }
 
-/// A tolerance outside its range (either end, NaN, negative) is refused by
-/// name; a value inside passes.
+// A tolerance outside its range (either end, NaN, negative) is refused by
+// name; a value inside passes.
 #[test]
 fn every_tolerance_is_checked_against_the_open_unit_interval() {
     type Set = fn(ActiveSetSettings, f64) -> ActiveSetSettings;
@@ -302,8 +302,8 @@ fn an_empty_remembered_active_set_is_a_cold_start() {
     }
 }
 
-/// `min ½‖x‖² − 3 x₀` s.t. `x₀ ≤ 2`, minimum `(2, 0)` on the row (by hand),
-/// and the start of a solve warm from that row.
+// `min ½‖x‖² − 3 x₀` s.t. `x₀ ≤ 2`, minimum `(2, 0)` on the row (by hand),
+// and the start of a solve warm from that row.
 fn on_the_row() -> (DenseQp, Start) {
     let qp = qp(
         DMatrix::identity(2, 2),
@@ -495,14 +495,14 @@ fn every_dependence_tolerance_gives_the_hand_solution() {
     }
 }
 
-/// Solves `first` and checks that it ends with the active set `active`, in
-/// that order.
+// Solves `first` and checks that it ends with the active set `active`, in
+// that order.
 fn solve_to_active_set(solver: &mut ActiveSetBackend, first: &DenseQp, active: &[usize]) {
     assert_eq!(solver.solve(first).unwrap().status, QpStatus::Solved);
     assert_eq!(solver.active_set(), active);
 }
 
-/// Solves `second` and checks that it started warm from all `kept` rows.
+// Solves `second` and checks that it started warm from all `kept` rows.
 fn solve_warm(solver: &mut ActiveSetBackend, second: &DenseQp, kept: usize) -> QpSolution {
     let sol = solver.solve(second).unwrap();
     assert_eq!(
@@ -578,8 +578,8 @@ fn of_two_rows_that_block_together_the_first_of_a_leaves() {
     }
 }
 
-/// Solves a first QP, then `(G, h)` from `x_u = u`, warm at `x = 0` with
-/// multipliers `u`, and returns the second solution.
+// Solves a first QP, then `(G, h)` from `x_u = u`, warm at `x = 0` with
+// multipliers `u`, and returns the second solution.
 fn warm_from_the_unit_rows(
     dependence_tol: f64,
     max_iterations: u32,
