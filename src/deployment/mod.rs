@@ -15,12 +15,14 @@
 
 mod agent;
 mod fleet;
+mod fleet_error;
 mod policy;
 mod round;
 
 pub use crate::plant::{Plant, PlantError};
 pub use agent::{AgentError, AgentStep, DeploymentAgent};
-pub use fleet::{Fleet, FleetError, FleetRound};
+pub use fleet::{Fleet, FleetRound};
+pub use fleet_error::FleetError;
 pub use policy::{
     AgentPolicies, AppliedInput, CentreRoute, InfeasiblePolicy, MuEpsPolicy, TargetPolicy,
 };

@@ -6,7 +6,7 @@
 use nalgebra::DVector;
 
 use super::agent::{AgentError, AgentStep, DeploymentAgent, Pending};
-use super::fleet::FleetError;
+use super::fleet_error::FleetError;
 use crate::eq02_discretisation::DiscreteModel;
 use crate::eq06_voronoi_cell::{voronoi_partition, TieGroup, VoronoiCell};
 use crate::ext_safeguard::{plan_neighbours, PlanNeighbours};
