@@ -370,17 +370,8 @@ impl<B: QpBackend> Ccmpc<B> {
         let model = d.plant.model();
         let (n, m, N_p) = (model.n(), model.m(), d.settings.N_p);
         let s = input.H_W.nrows();
-        check_vector("x_hat", input.x_hat, n)?;
-        check_shape("H_W", input.H_W, s, 2)?;
-        check_vec_len("theta", input.theta, s)?;
-        check_finite("H_W", input.H_W)?;
-        check_finite_vec("theta", input.theta)?;
-        if let Some(direction) = recession_direction(input.H_W) {
-            return Err(ControllerError::UnboundedCell { rows: s, direction });
-        }
-        check_objective(input.objective, n, m)?;
+        check_step_input(input, n, m)?;
         let moments = input.moments_prev;
-        check_vec_len("mu_eps", moments.mu_eps(), n)?;
 
         // (15)–(16) and Proposition 2, once per covariance.
         let cov = self.covariance_blocks(moments.Sigma_eps())?;
@@ -501,6 +492,22 @@ fn cached_kappa(
             Ok(k)
         }
     }
+}
+
+/// Refuses a step's malformed input: the estimate, the cell (`s × 2`,
+/// finite, bounded), the objective and the error mean.
+fn check_step_input(input: &StepInput<'_>, n: usize, m: usize) -> Result<(), ControllerError> {
+    let s = input.H_W.nrows();
+    check_vector("x_hat", input.x_hat, n)?;
+    check_shape("H_W", input.H_W, s, 2)?;
+    check_vec_len("theta", input.theta, s)?;
+    check_finite("H_W", input.H_W)?;
+    check_finite_vec("theta", input.theta)?;
+    if let Some(direction) = recession_direction(input.H_W) {
+        return Err(ControllerError::UnboundedCell { rows: s, direction });
+    }
+    check_objective(input.objective, n, m)?;
+    Ok(check_vec_len("mu_eps", input.moments_prev.mu_eps(), n)?)
 }
 
 /// Refuses a vector `v` named `name` that has not `n` finite entries.
