@@ -2,12 +2,15 @@
 //! paper, `ccmpc::ext_offset_free`): each agent's gust offset, the mean of
 //! position − centre over a window of the gust, noise-free and seeded, and
 //! the stationary offset of a gust held from 12 s to 60 s (mean over
-//! 50–60 s). Prints the markdown tables of `docs/offset_free.md`.
+//! 50–60 s), with the paper's input map and the exact tilt
+//! (`ccmpc::ext_input_map`), for the §4.4 gust and stronger ones. Prints the
+//! markdown tables of `docs/offset_free.md`.
 //!
 //! ```sh
 //! cargo run --release --example offset_free
 //! ```
 use ccmpc::experiment::{run, RunResult, Scenario};
+use ccmpc::ext_input_map::InputMap;
 use ccmpc::ext_offset_free::DisturbancePolicy;
 
 /// ‖mean(position − centre)‖ of each agent over `from ≤ t < to`.
@@ -34,38 +37,88 @@ fn list(v: &[f64]) -> String {
         .join(", ")
 }
 
+/// One row of the gust table: `policy` under `map` with the §4.4 gust's
+/// mean scaled by `scale`, noise-free or seeded.
+fn gust_row(
+    policy: DisturbancePolicy,
+    map: InputMap,
+    scale: f64,
+    noise: bool,
+) -> Result<(), Box<dyn std::error::Error>> {
+    let mut s = Scenario::default();
+    s.noise.enabled = noise;
+    s.controller.disturbance = policy;
+    s.controller.input_map = map;
+    s.gust.mu_d = s.gust.mu_d.iter().map(|m| m * scale).collect();
+    let r = run(&s)?;
+    let from = match (policy, map) {
+        (DisturbancePolicy::Estimated, InputMap::Linear) => 17.0,
+        (DisturbancePolicy::Estimated, InputMap::ExactTilt) => 19.0,
+        _ => 16.0,
+    };
+    let o = offsets(&r, from, 20.0);
+    let max = o.iter().copied().fold(0.0, f64::max);
+    s.timing.duration = 60.0;
+    s.gust.end = 60.0;
+    let long = run(&s)?;
+    println!(
+        "| {policy} | {map} | {scale} | {} | {from}–20 | {} | {max:.3} | {} | {:.2} | {} |",
+        if noise { "seeded" } else { "off" },
+        list(&o),
+        r.summary.infeasible_steps,
+        r.summary.alpha,
+        list(&offsets(&long, 50.0, 60.0)),
+    );
+    Ok(())
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    println!("| disturbance | noise | window s | gust offset per agent m | max m | infeasible QPs | α | offset, gust held to 60 s (50–60 s) per agent m |");
-    println!("|---|---|---|---|---|---|---|---|");
+    println!("| disturbance | input map | gust × | noise | window s | gust offset per agent m | max m | infeasible QPs | α | offset, gust held to 60 s (50–60 s) per agent m |");
+    println!("|---|---|---|---|---|---|---|---|---|---|");
     for policy in [
         DisturbancePolicy::Paper,
         DisturbancePolicy::Feedforward,
         DisturbancePolicy::Estimated,
     ] {
         for noise in [false, true] {
-            let mut s = Scenario::default();
-            s.noise.enabled = noise;
-            s.controller.disturbance = policy;
-            let r = run(&s)?;
-            let from = if policy == DisturbancePolicy::Estimated {
-                17.0
-            } else {
-                16.0
-            };
-            let o = offsets(&r, from, 20.0);
-            let max = o.iter().copied().fold(0.0, f64::max);
-            s.timing.duration = 60.0;
-            s.gust.end = 60.0;
-            let long = run(&s)?;
-            println!(
-                "| {policy} | {} | {from}–20 | {} | {max:.3} | {} | {:.2} | {} |",
-                if noise { "seeded" } else { "off" },
-                list(&o),
-                r.summary.infeasible_steps,
-                r.summary.alpha,
-                list(&offsets(&long, 50.0, 60.0)),
-            );
+            gust_row(policy, InputMap::Linear, 1.0, noise)?;
         }
+    }
+    for (policy, map, scale, noise) in [
+        (DisturbancePolicy::Feedforward, InputMap::Linear, 2.0, false),
+        (
+            DisturbancePolicy::Feedforward,
+            InputMap::ExactTilt,
+            1.0,
+            false,
+        ),
+        (
+            DisturbancePolicy::Feedforward,
+            InputMap::ExactTilt,
+            1.0,
+            true,
+        ),
+        (
+            DisturbancePolicy::Feedforward,
+            InputMap::ExactTilt,
+            2.0,
+            false,
+        ),
+        (
+            DisturbancePolicy::Feedforward,
+            InputMap::ExactTilt,
+            2.5,
+            false,
+        ),
+        (
+            DisturbancePolicy::Estimated,
+            InputMap::ExactTilt,
+            1.0,
+            false,
+        ),
+        (DisturbancePolicy::Estimated, InputMap::ExactTilt, 1.0, true),
+    ] {
+        gust_row(policy, map, scale, noise)?;
     }
     println!();
     println!("| estimated: Q_d (0.2 s observer) | Σ_w (m/s²)²/s | Q_d (1 ms observer) | noise | gust offset 17–20 s, max m | infeasible QPs |");

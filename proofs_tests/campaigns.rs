@@ -24,7 +24,9 @@ fn shipped(name: &str) -> (Campaign, Vec<ccmpc::campaign::FleetSource>) {
 /// agents; `crowded_fleets.toml` clusters them, with and without the
 /// safeguard; `safeguard_seeds.toml` and `safeguard_fleets.toml` are the
 /// first two with and without it, `safeguard_disturbance.toml` §4.4 under
-/// the offset-free policies with and without it. Two trials per cell run; every trial completes, and the reports
+/// the offset-free policies with and without it, `exact_tilt.toml` the
+/// offset-free policies under both input maps. Two trials per cell run;
+/// every trial completes, and the reports
 /// have one entry per cell with the trials counted.
 #[test]
 fn the_shipped_campaigns_read_and_run() {
@@ -35,6 +37,7 @@ fn the_shipped_campaigns_read_and_run() {
         ("safeguard_seeds.toml", 4, 1),
         ("safeguard_fleets.toml", 4, 2),
         ("safeguard_disturbance.toml", 4, 1),
+        ("exact_tilt.toml", 4, 1),
     ] {
         let (c, fleets) = shipped(name);
         assert_eq!(c.grid.cells().len(), cells, "{name}");

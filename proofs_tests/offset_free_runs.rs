@@ -5,6 +5,7 @@
 
 use super::offset_free::estimated_controller;
 use ccmpc::experiment::{run, RunResult, Scenario};
+use ccmpc::ext_input_map::InputMap;
 use ccmpc::ext_offset_free::DisturbancePolicy;
 use ccmpc::{AgentPolicies, ConvexPolygon, DeploymentAgent, PositionSetup};
 use nalgebra::DVector;
@@ -103,6 +104,70 @@ fn the_disturbance_policy_is_read_from_the_scenario() {
     assert!(err.to_string().contains("unknown variant `guess`"), "{err}");
 }
 
+/// The exact tilt (`input_map = "exact_tilt"`,
+/// `docs/offset_free.md#the-exact-tilt`) makes (18) exact at rest, so a
+/// known gust held to 60 s leaves no stationary offset (50–60 s): below
+/// 1 mm for the paper's 2 m/s² and for 5 m/s² (a 27° tilt), where the
+/// linear map leaves 0.1 m and more (`the_gust_offset_under_each_policy`);
+/// `estimated` too. Over 16–20 s what remains is the transient of the
+/// gust's onset (the rate-limited attitude lags the step, the fleet is
+/// displaced a few centimetres, its cells and centres relax over seconds):
+/// 0.012 m measured for the paper's gust, above the 0.01 m once targeted.
+#[test]
+fn the_exact_tilt_leaves_no_stationary_offset() {
+    let run_of = |policy, a: f64, long: bool| {
+        let mut s = Scenario::default();
+        s.noise.enabled = false;
+        s.controller.disturbance = policy;
+        s.controller.input_map = InputMap::ExactTilt;
+        s.gust.mu_d = vec![0.0, a, 0.0, a];
+        if long {
+            s.timing.duration = 60.0;
+            s.gust.end = 60.0;
+        }
+        run(&s).unwrap()
+    };
+    for a in [2.0, 5.0] {
+        let r = run_of(DisturbancePolicy::Feedforward, a, true);
+        let stationary = max_offset(&r, 50.0, 60.0);
+        assert!(stationary < 1e-3, "gust {a} m/s²: {stationary} m");
+        assert_eq!(r.summary.infeasible_steps, 0, "gust {a} m/s²");
+    }
+    let transient = max_offset(
+        &run_of(DisturbancePolicy::Feedforward, 2.0, false),
+        16.0,
+        20.0,
+    );
+    assert!((0.005..0.02).contains(&transient), "16–20 s: {transient} m");
+    let est = max_offset(&run_of(DisturbancePolicy::Estimated, 2.0, true), 50.0, 60.0);
+    assert!(est < 1e-3, "estimated: {est} m");
+}
+
+/// The input map is read from the scenario (`"linear"` by default, the
+/// paper's), and under `"exact_tilt"` the input bound (10c) is `tan 30°`,
+/// the image of the 30° tilt bound (the inscribed box).
+#[test]
+fn the_input_map_is_read_from_the_scenario() {
+    let s = Scenario::from_toml("[controller]\ninput_map = \"exact_tilt\"\n").unwrap();
+    assert_eq!(s.controller.input_map, InputMap::ExactTilt);
+    let tan30 = 1.0 / 3.0_f64.sqrt();
+    assert!(s
+        .controller
+        .settings()
+        .u_max
+        .iter()
+        .all(|b| (b - tan30).abs() < 1e-15));
+    let default = Scenario::default().controller;
+    assert_eq!(default.input_map, InputMap::Linear);
+    assert!(default
+        .settings()
+        .u_max
+        .iter()
+        .all(|b| b.to_bits() == 30.0_f64.to_radians().to_bits()));
+    let err = Scenario::from_toml("[controller]\ninput_map = \"cubic\"\n").unwrap_err();
+    assert!(err.to_string().contains("unknown variant `cubic`"), "{err}");
+}
+
 /// A gust beyond the input bound (6 m/s² needs a tilt of 0.55 rad, the
 /// bound is 30° = 0.52 rad): every step of it has a saturated target, and
 /// the summary counts them; the paper's policy counts none.
@@ -149,6 +214,14 @@ fn the_shipped_offset_free_scenarios_are_section_4_4_with_one_change() {
         s.name = expected.name.clone();
         assert_eq!(s, expected, "{file}");
     }
+    // The exact tilt's: feedforward and the input map, nothing else.
+    let text = std::fs::read_to_string(format!("{dir}paper_exact_tilt.toml")).unwrap();
+    let mut s = Scenario::from_toml(&text).unwrap();
+    let mut expected = Scenario::default();
+    expected.controller.disturbance = DisturbancePolicy::Feedforward;
+    expected.controller.input_map = InputMap::ExactTilt;
+    s.name = expected.name.clone();
+    assert_eq!(s, expected);
 }
 
 /// The chance constraint of `estimated` in its own model: a plan of the

@@ -143,6 +143,11 @@ class Step:
         """The input applied, shape (m,)."""
         ...
     @property
+    def references(self) -> npt.NDArray[np.float64]:
+        """The inner loops' angle references [phi_ref, theta_ref] of u under the
+        scenario's input_map (u itself under "linear"), shape (2,)."""
+        ...
+    @property
     def applied(self) -> str:
         """"optimal", "shifted_plan", "clipped_unconstrained", "softened" or
         (with the safeguard) "relaxed"."""

@@ -54,8 +54,9 @@
 //!
 //! **Extensions beyond the paper**, opt-in (the defaults are the paper's):
 //! tightenings of the cell rows ([`ext_tightening`]), exact softening
-//! ([`ext_soft_constraints`]), offset-free deployment ([`ext_offset_free`]),
-//! the closed-loop safeguard ([`ext_safeguard`]) and Monte Carlo campaigns
+//! ([`ext_soft_constraints`]), offset-free deployment ([`ext_offset_free`],
+//! with the exact tilt of [`ext_input_map`]), the closed-loop safeguard
+//! ([`ext_safeguard`]) and Monte Carlo campaigns
 //! ([`campaign`]).
 //!
 //! ## Equation index
@@ -118,6 +119,7 @@ pub mod prop2_positive_definite;
 
 pub mod plant;
 
+pub mod ext_input_map;
 pub mod ext_offset_free;
 pub mod ext_safeguard;
 pub mod ext_soft_constraints;

@@ -127,3 +127,12 @@ fn a_lockstep_fleet_of_processes_reproduces_the_whole_paper_run() {
 fn a_lockstep_fleet_with_the_safeguard_is_the_in_process_run() {
     lockstep_is_in_process("paper_recursive.toml", "recursive", false);
 }
+
+/// Extension beyond the paper: the known gust with the tilt inverted exactly
+/// (`scenarios/paper_exact_tilt.toml`, docs/offset_free.md): each agent
+/// process sends its inner loops the exact tilt of its input; 3 s in
+/// lockstep, the same rows and summary as in one process.
+#[test]
+fn a_lockstep_fleet_with_the_exact_tilt_is_the_in_process_run() {
+    lockstep_is_in_process("paper_exact_tilt.toml", "exact_tilt", false);
+}

@@ -13,6 +13,7 @@ use ::ccmpc::eq03_observer::LqeWeights;
 use ::ccmpc::eq06_voronoi_cell::voronoi_cells as rust_voronoi_cells;
 use ::ccmpc::eq13_chi_squared::alpha as rust_alpha;
 use ::ccmpc::experiment::{error_chain, load_scenario, run, ExperimentError, RunResult, Scenario};
+use ::ccmpc::ext_input_map::InputMap;
 use ::ccmpc::geometry::chebyshev_centre;
 use ::ccmpc::nalgebra::{DMatrix, DVector};
 use ::ccmpc::qp::SelectedBackend;
@@ -294,6 +295,7 @@ impl PyScenario {
 #[pyclass(name = "Step", module = "ccmpc", frozen)]
 struct PyStep {
     u: Vec<f64>,
+    references: Vec<f64>,
     applied: &'static str,
     status: &'static str,
     plan: Option<Vec<f64>>,
@@ -311,6 +313,12 @@ impl PyStep {
     #[getter]
     fn u<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
         array(py, &self.u)
+    }
+    /// The inner loops' angle references `[φ_ref, θ_ref]` of `u` under the
+    /// scenario's `input_map` (`u` itself under `"linear"`), shape (2,).
+    #[getter]
+    fn references<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        array(py, &self.references)
     }
     /// What was applied: `"optimal"`, `"shifted_plan"`,
     /// `"clipped_unconstrained"`, `"softened"` or (with `safeguard =
@@ -380,6 +388,8 @@ struct PyAgent {
     m: usize,
     mu_zero: DVector<f64>,
     weights: Option<LqeWeights>,
+    /// How `u` becomes the angle references.
+    input_map: InputMap,
     /// The last cell's vertices and polygon: a cell passed again (the usual
     /// case between two changes of the partition) is not checked again.
     last_cell: Option<(Vec<[f64; 2]>, ConvexPolygon)>,
@@ -446,6 +456,7 @@ impl PyAgent {
             // ones (with `Q_d`), which the plant does not keep.
             weights: (!s.controller.disturbance.estimates_mean())
                 .then(|| s.controller.prediction_weights()),
+            input_map: s.controller.input_map,
             last_cell: None,
         })
     }
@@ -488,6 +499,10 @@ impl PyAgent {
             status: step.report.outcome.label(),
             plan: step.plan().map(|p| p.U.as_slice().to_vec()),
             u: step.u.as_slice().to_vec(),
+            references: match step.u.as_slice() {
+                &[u_phi, u_theta] => self.input_map.references([u_phi, u_theta]).to_vec(),
+                u => u.to_vec(),
+            },
             tightening: step.report.tightening.as_slice().to_vec(),
             centre: step.centre.centre,
             radius: step.centre.radius,

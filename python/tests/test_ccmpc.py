@@ -175,6 +175,21 @@ def test_the_rust_step_baseline_runs_the_same_step():
     assert 0.0 < seconds < 1.0
 
 
+def test_references_are_the_input_or_its_exact_tilt():
+    cells = ccmpc.voronoi_cells(SQUARE, STARTS)
+    x_hat = np.array([1.0, 0.0, -1.0, 0.0])
+    linear = ccmpc.Agent().control(x_hat, cells[1])
+    np.testing.assert_array_equal(linear.references, linear.u)
+    tilt = ccmpc.Agent(ccmpc.Scenario.from_toml("[controller]\ninput_map = \"exact_tilt\"\n"))
+    step = tilt.control(x_hat, cells[1])
+    # theta_ref = atan(u_theta), phi_ref = atan(u_phi cos theta_ref), by hand.
+    u_phi, u_theta = step.u
+    theta = np.arctan(u_theta)
+    np.testing.assert_allclose(step.references, [np.arctan(u_phi * np.cos(theta)), theta], rtol=1e-14)
+    # The input bound is tan 30 degrees: (10c) in accelerations over g.
+    assert np.max(np.abs(step.u)) <= np.tan(np.pi / 6) + 1e-12
+
+
 def _section_4_continuous(g=9.81):
     # §4.1 per axis: x' = v_x, v_x' = g θ; y' = v_y, v_y' = -g φ; input (φ, θ).
     A_C = np.zeros((4, 4))

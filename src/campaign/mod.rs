@@ -38,6 +38,7 @@ pub use stats::{summarise, summarise_cell, CellSummary, Rate, CONFIDENCE};
 pub use trial::{run_trial, TrialOutcome, TrialRecord};
 
 use crate::experiment::{load_scenario, InfeasiblePolicy, QpBackendChoice, Scenario};
+use crate::ext_input_map::InputMap;
 use crate::ext_offset_free::DisturbancePolicy;
 use crate::ext_safeguard::Safeguard;
 use crate::ext_tightening::Tightening;
@@ -134,6 +135,9 @@ pub struct PolicyGrid {
     /// The safeguards ([`Safeguard`]; `["none"]` when absent) (extension beyond
     /// the paper).
     pub safeguard: Vec<Safeguard>,
+    /// The input maps ([`InputMap`]; `["linear"]` when absent) (extension
+    /// beyond the paper).
+    pub input_map: Vec<InputMap>,
 }
 
 impl Default for PolicyGrid {
@@ -144,6 +148,7 @@ impl Default for PolicyGrid {
             infeasible: vec![InfeasiblePolicy::ShiftPreviousPlan],
             disturbance: vec![DisturbancePolicy::default()],
             safeguard: vec![Safeguard::None],
+            input_map: vec![InputMap::Linear],
         }
     }
 }
@@ -160,10 +165,13 @@ pub struct Policy {
     /// The safeguard (`none` in records written without one).
     #[serde(default)]
     pub safeguard: Safeguard,
+    /// The input map (`linear` in records written without one).
+    #[serde(default)]
+    pub input_map: InputMap,
 }
 
 impl PolicyGrid {
-    /// The cells, tightening slowest, safeguard fastest.
+    /// The cells, tightening slowest, input map fastest.
     #[must_use]
     pub fn cells(&self) -> Vec<Policy> {
         let mut out = Vec::new();
@@ -171,12 +179,15 @@ impl PolicyGrid {
             for &infeasible in &self.infeasible {
                 for &disturbance in &self.disturbance {
                     for &safeguard in &self.safeguard {
-                        out.push(Policy {
-                            tightening,
-                            infeasible,
-                            disturbance,
-                            safeguard,
-                        });
+                        for &input_map in &self.input_map {
+                            out.push(Policy {
+                                tightening,
+                                infeasible,
+                                disturbance,
+                                safeguard,
+                                input_map,
+                            });
+                        }
                     }
                 }
             }
@@ -193,6 +204,7 @@ impl Policy {
         scenario.controller.infeasible = self.infeasible;
         scenario.controller.disturbance = self.disturbance;
         scenario.controller.safeguard = self.safeguard;
+        scenario.controller.input_map = self.input_map;
         scenario
     }
 }
@@ -267,6 +279,7 @@ impl Campaign {
             ("grid.tightening", g.tightening.len()),
             ("grid.infeasible", g.infeasible.len()),
             ("grid.safeguard", g.safeguard.len()),
+            ("grid.input_map", g.input_map.len()),
             ("grid.disturbance", g.disturbance.len()),
         ] {
             if len == 0 {

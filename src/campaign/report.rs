@@ -5,6 +5,7 @@ use std::path::Path;
 
 use serde::Serialize;
 
+use crate::ext_input_map::InputMap;
 use crate::ext_safeguard::Safeguard;
 
 use super::{Campaign, CampaignError, CellSummary, FleetSource, Policy, Rate, CONFIDENCE};
@@ -221,13 +222,17 @@ impl Policy {
 
 impl std::fmt::Display for Policy {
     /// `tightening / infeasibility / disturbance` ([`Policy::names`]), plus
-    /// `/ safeguard recursive` for a safeguarded cell.
+    /// `/ safeguard recursive` for a safeguarded cell and `/ input
+    /// exact_tilt` for the exact tilt.
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(&self.names().join(" / "))?;
-        // The default (the paper's loop) is not named.
-        match self.safeguard {
-            Safeguard::None => Ok(()),
-            s => write!(f, " / safeguard {s}"),
+        // The defaults (the paper's loop) are not named.
+        if self.safeguard != Safeguard::None {
+            write!(f, " / safeguard {}", self.safeguard)?;
+        }
+        match self.input_map {
+            InputMap::Linear => Ok(()),
+            m => write!(f, " / input {m}"),
         }
     }
 }

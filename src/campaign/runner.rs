@@ -20,12 +20,13 @@ use super::stats::CellAccumulator;
 use super::trial::{run_trial, TrialOutcome, TrialRecord};
 use super::{Campaign, CampaignError, CellSummary, FleetSource, Policy};
 use crate::experiment::InfeasiblePolicy;
+use crate::ext_input_map::InputMap;
 use crate::ext_offset_free::DisturbancePolicy;
 use crate::ext_safeguard::Safeguard;
 use crate::ext_tightening::Tightening;
 
 /// The header of `trials.csv`.
-pub const TRIALS_HEADER: &str = "fleet,tightening,infeasible,disturbance,safeguard,trial,seed,agents,outcome,reason,outer_steps,agent_inner_steps,inner_steps_outside,optimal_steps,softened_steps,fallback_steps,infeasible_steps,settled_distance,mean_backoff,gust_offset,solve_us_p50,solve_us_p99,relaxed_steps,min_confidence,min_distance,outer_steps_outside_region,safety_distance,inner_steps_outside_region";
+pub const TRIALS_HEADER: &str = "fleet,tightening,infeasible,disturbance,safeguard,input_map,trial,seed,agents,outcome,reason,outer_steps,agent_inner_steps,inner_steps_outside,optimal_steps,softened_steps,fallback_steps,infeasible_steps,settled_distance,mean_backoff,gust_offset,solve_us_p50,solve_us_p99,relaxed_steps,min_confidence,min_distance,outer_steps_outside_region,safety_distance,inner_steps_outside_region";
 
 /// One row of `trials.csv`: a [`TrialRecord`] flattened.
 #[derive(Debug, Serialize, Deserialize)]
@@ -35,6 +36,7 @@ struct Row {
     infeasible: InfeasiblePolicy,
     disturbance: DisturbancePolicy,
     safeguard: Safeguard,
+    input_map: InputMap,
     trial: usize,
     seed: u64,
     agents: usize,
@@ -73,6 +75,7 @@ impl From<&TrialRecord> for Row {
             infeasible: r.policy.infeasible,
             disturbance: r.policy.disturbance,
             safeguard: r.policy.safeguard,
+            input_map: r.policy.input_map,
             trial: r.trial,
             seed: r.seed,
             agents: r.agents,
@@ -119,6 +122,7 @@ impl Row {
                 infeasible: self.infeasible,
                 disturbance: self.disturbance,
                 safeguard: self.safeguard,
+                input_map: self.input_map,
             },
             trial: self.trial,
             seed: self.seed,

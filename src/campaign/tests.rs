@@ -420,3 +420,40 @@ fn a_resumed_campaign_runs_only_the_missing_trials() {
         "{msg}"
     );
 }
+
+// The input map is an axis of the grid, the fastest: two maps double the
+// cells, each cell's scenario carries its map, the exact tilt is named in
+// the reports and the default one is not; `trials.csv` has its column.
+#[test]
+fn the_input_map_is_an_axis_of_the_grid() {
+    let c = Campaign::from_toml(&CAMPAIGN.replace(
+        "infeasible = [\"shift_previous_plan\", \"soften\"]",
+        "infeasible = [\"shift_previous_plan\", \"soften\"]\ninput_map = [\"linear\", \"exact_tilt\"]",
+    ))
+    .unwrap();
+    let cells = c.grid.cells();
+    assert_eq!(cells.len(), 8);
+    assert_eq!(
+        cells
+            .iter()
+            .take(2)
+            .map(|p| p.input_map)
+            .collect::<Vec<_>>(),
+        [InputMap::Linear, InputMap::ExactTilt]
+    );
+    let s = cells[1].apply(Scenario::default());
+    assert_eq!(s.controller.input_map, InputMap::ExactTilt);
+    assert_eq!(cells[0].to_string(), "paper / shift_previous_plan / paper");
+    assert_eq!(
+        cells[1].to_string(),
+        "paper / shift_previous_plan / paper / input exact_tilt"
+    );
+    assert_eq!(
+        Campaign::from_toml(CAMPAIGN).unwrap().grid.input_map,
+        [InputMap::Linear]
+    );
+    assert!(TRIALS_HEADER.contains(",safeguard,input_map,trial,"));
+    let err =
+        Campaign::from_toml(&CAMPAIGN.replace("[grid]", "[grid]\ninput_map = []")).unwrap_err();
+    assert!(err.to_string().contains("grid.input_map"), "{err}");
+}

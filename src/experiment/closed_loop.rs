@@ -30,6 +30,7 @@ use super::tally::AgentMetrics;
 use crate::deployment::{AgentError, AgentStep, Fleet, FleetError};
 use crate::eq03_observer::ObserverError;
 use crate::eq06_voronoi_cell::{TieGroup, VoronoiCell};
+use crate::ext_input_map::InputMap;
 use crate::ext_offset_free::OffsetFreeError;
 use crate::ext_safeguard::SafeguardCase;
 use crate::geometry::{ConvexPolygon, GeometryError};
@@ -128,7 +129,11 @@ struct Vehicle {
     /// `x̂` (`[x̂; d̂]` under `disturbance = "estimated"`).
     x_hat: DVector<f64>,
     y_prev: Vector2<f64>,
+    /// The angle references `[φ_ref, θ_ref]` held until the next round.
     command: Vector2<f64>,
+    /// How the controller's input becomes `command` (and the observer reads
+    /// the references back).
+    input_map: InputMap,
     rng: ChaCha8Rng,
     /// Buffers: the observer's `r`, `y` and next estimate.
     r: DVector<f64>,
@@ -313,7 +318,7 @@ fn vehicle_step(
     estimate_outside_region: bool,
     ties: &[TieGroup],
 ) -> VehicleStep {
-    v.command = Vector2::from_column_slice(step.u.as_slice());
+    v.command = Vector2::from(v.input_map.references([step.u[0], step.u[1]]));
     let metrics = &mut v.metrics;
     metrics.tied += ties.iter().filter(|t| t.agents.contains(&i)).count();
     metrics.estimate_outside += usize::from(estimate_outside_region);
@@ -498,7 +503,10 @@ fn fly(
             .step(&v.command, process, measurement, &mut v.rng)
             .map_err(sim_error(i, t_in))
             .and_then(|rec| {
-                v.r.copy_from_slice(rec.reference.as_slice());
+                let u = v
+                    .input_map
+                    .model_input([rec.reference[0], rec.reference[1]]);
+                v.r.copy_from_slice(&u);
                 v.y.copy_from_slice(v.y_prev.as_slice());
                 observe(setup, v, mu_in)?;
                 Ok(rec)

@@ -163,6 +163,9 @@ pub struct Summary {
     /// The disturbance policy (extension beyond the paper,
     /// [`crate::ext_offset_free`]; `paper` for §4).
     pub disturbance: crate::ext_offset_free::DisturbancePolicy,
+    /// How the input became the angle references (extension beyond the
+    /// paper, [`crate::ext_input_map`]; `linear` for §4).
+    pub input_map: crate::ext_input_map::InputMap,
     /// `α` of (13).
     pub alpha: f64,
     /// [`AgentSummary::status_counts`], all agents.

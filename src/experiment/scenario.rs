@@ -11,6 +11,7 @@ use crate::deployment::AgentPolicies;
 #[doc(no_inline)]
 pub use crate::deployment::{CentreRoute, InfeasiblePolicy, MuEpsPolicy, TargetPolicy};
 use crate::eq03_observer::LqeWeights;
+use crate::ext_input_map::InputMap;
 use crate::ext_offset_free::{self, DisturbancePolicy};
 use crate::ext_safeguard::Safeguard;
 use crate::ext_soft_constraints::SoftWeights;
@@ -222,6 +223,10 @@ pub struct ControllerConfig {
     pub R_step: Vec<f64>,
     /// Bound on each angle command, degrees (30).
     pub u_max_deg: f64,
+    /// How the input becomes the angle references (`"linear"` by default,
+    /// the paper's; `"exact_tilt"`; [`crate::ext_input_map`]) (extension
+    /// beyond the paper).
+    pub input_map: InputMap,
     /// Diagonal of the LQE weight `Q` of the prediction observer `L`
     /// (`100 I₄`).
     pub prediction_lqe_Q: Vec<f64>,
@@ -302,7 +307,10 @@ impl ControllerConfig {
             P: self.P,
             Q_step: diag(&self.Q_step),
             R_step: diag(&self.R_step),
-            u_max: DVector::from_element(m, self.u_max_deg.to_radians()),
+            u_max: DVector::from_element(
+                m,
+                self.input_map.input_bound(self.u_max_deg.to_radians()),
+            ),
             tightening: self.tightening,
             risk_allocation: self.risk_allocation,
             soften: (self.infeasible == InfeasiblePolicy::Soften)
@@ -371,6 +379,7 @@ impl Default for ControllerConfig {
             Q_step: paper::Q_STEP_DIAG.to_vec(),
             R_step: paper::R_STEP_DIAG.to_vec(),
             u_max_deg: paper::U_MAX_DEG,
+            input_map: InputMap::default(),
             prediction_lqe_Q: vec![paper::PREDICTION_LQE_Q; 4],
             prediction_lqe_R: vec![paper::PREDICTION_LQE_R; 2],
             fast_lqe_Q: vec![paper::FAST_LQE_Q; 4],

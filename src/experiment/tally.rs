@@ -361,6 +361,7 @@ impl Tally {
             centre_lp: c.centre_lp,
             tightening: c.tightening,
             disturbance: c.disturbance,
+            input_map: c.input_map,
             alpha,
             status_counts: self.status_counts,
             infeasible_steps: self.infeasible,

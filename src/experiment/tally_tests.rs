@@ -60,6 +60,7 @@ fn summarise(
         centre_lp: c.centre_lp,
         tightening: c.tightening,
         disturbance: c.disturbance,
+        input_map: c.input_map,
         alpha: 99.0,
         status_counts: count_statuses(rows.iter()),
         infeasible_steps: rows.iter().filter(|r| r.status.is_infeasible()).count(),

@@ -216,6 +216,7 @@ pub(super) fn vehicle(
         y_prev,
         plant,
         command: Vector2::zeros(),
+        input_map: scenario.controller.input_map,
         rng,
         r: DVector::zeros(2),
         y: DVector::zeros(2),
