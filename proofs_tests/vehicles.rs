@@ -218,7 +218,36 @@ fn a_vehicle_refuses_neighbours_and_rounds_that_do_not_fit() {
         assert!(f.error.to_string().starts_with(message), "{}", f.error);
         assert_eq!((f.t, f.agent), (0.2, None));
     }
+    // Under the safeguard a neighbour's reference holds one finite point per
+    // horizon step, or the step is refused.
+    let mut safe = s.clone();
+    safe.controller.safeguard = ccmpc::ext_safeguard::Safeguard::Recursive;
+    let mut g = VehicleRun::new(&safe, 1).unwrap();
+    let all: Vec<(usize, &DVector<f64>)> = [0, 2, 3].into_iter().zip(&x).collect();
+    let short = vec![[0.0, 0.0]; 3];
+    let mut bad = vec![[0.0, 0.0]; 10];
+    bad[4][1] = f64::INFINITY;
+    for (reference, message) in [
+        (&short, "a reference of 3 points, expected 10 finite ones"),
+        (&bad, "a reference of 10 points, expected 10 finite ones"),
+    ] {
+        let f = g
+            .control_with_references(1, &all, &[(2, reference.as_slice())])
+            .unwrap_err();
+        assert_eq!(
+            f.error.to_string(),
+            format!(
+                "agent 1 at t = 0.2 s: a neighbour's estimate of agent 2, {message} (one per horizon step)"
+            )
+        );
+    }
     // Nothing was changed: no round to fly.
+    let f = g.fly().unwrap_err();
+    assert!(
+        f.error.to_string().contains("no round to fly"),
+        "{}",
+        f.error
+    );
     let f = v.fly().unwrap_err();
     assert_eq!(
         f.error.to_string(),

@@ -458,7 +458,8 @@ impl SoftenedQp {
     ///
     /// # Errors
     /// [`QpError`] if the back end refuses the problem (the dual active-set
-    /// method: `P` not positive definite).
+    /// method: `P` not positive definite), or [`QpError::Setup`] if its
+    /// solution has not the softened problem's dimensions.
     pub fn solve<B: QpBackend + ?Sized>(&self, backend: &mut B) -> Result<SoftSolution, QpError> {
         // The QP was assembled from validated data (`new`): finite, the
         // right shapes, P' symmetric by construction.

@@ -205,8 +205,9 @@ impl<B: QpBackend> DeploymentAgent<B> {
     /// # Errors
     /// [`AgentError::TargetUnavailable`] (`B` without full column rank for
     /// [`TargetPolicy::WindCompensated`]); [`AgentError::Plant`] (no steady
-    /// error mean); [`AgentError::SofteningDisabled`];
-    /// [`AgentError::TargetConflict`].
+    /// error mean); [`AgentError::Moments`] (the initial moments);
+    /// [`AgentError::OffsetFree`] (the target map of `feedforward`);
+    /// [`AgentError::SofteningDisabled`]; [`AgentError::TargetConflict`].
     pub fn new(ctrl: Ccmpc<B>, policies: AgentPolicies) -> Result<Self, AgentError> {
         if policies.infeasible == InfeasiblePolicy::Soften && ctrl.settings().soften.is_none() {
             return Err(AgentError::SofteningDisabled);

@@ -371,7 +371,10 @@ pub fn reference_neighbours(points: &[[f64; 2]]) -> Vec<Vec<usize>> {
 
 /// Lists, per agent and horizon step, the neighbour references bounding its
 /// cell of the plans ([`reference_neighbours`] per step); `refs[i]` has
-/// `N_p` points (a shorter one is held at its last point).
+/// `N_p` points (a shorter one is held at its last point, an empty one
+/// taken at the origin: callers pass `N_p` points, and
+/// [`crate::experiment::VehicleRun`] refuses any other reference it is
+/// given).
 #[must_use]
 pub fn plan_neighbours(refs: &[Vec<[f64; 2]>], N_p: usize) -> Vec<PlanNeighbours> {
     let at = |r: &Vec<[f64; 2]>, l: usize| r.get(l).or(r.last()).copied().unwrap_or([0.0, 0.0]);

@@ -74,10 +74,12 @@ impl SafeguardModel {
     /// Hessian `P` of (11), weights and policy.
     ///
     /// # Errors
-    /// [`SafeguardError`]: `estimated` on a plant without disturbance states
-    /// (`Unsupported`), rest not an equilibrium (`NoRest`), a terminal map
-    /// without full rank (`TerminalRank`), no stabilising LQR or Stein
-    /// solution (`Lqr`, `Covariance`), or `Σ_ε(0)` above the stationary
+    /// [`SafeguardError`]: `estimated` on a plant without disturbance
+    /// states, with `C_d ≠ 0` or with a singular `Φ` (`Unsupported`), rest
+    /// not an equilibrium (`NoRest`), a terminal map without full rank
+    /// (`TerminalRank`), no stabilising LQR or Stein solution (`Lqr`,
+    /// `Covariance`), a reduced Hessian `Nᵀ P N` or initial moments that
+    /// cannot be certified (`Covariance`), or `Σ_ε(0)` above the stationary
     /// covariance (`InitialCovariance`).
     pub fn new(
         plant: &Plant,

@@ -41,9 +41,9 @@ impl TighteningRule for Individual {
 /// assert!((k - 3.090_232).abs() < 1e-6);
 /// ```
 pub fn kappa(P: f64) -> Result<f64, TighteningError> {
-    alpha(1, P)?; // validates P ∈ (0, 1)
-                  // 1 − P is exact for P ≥ ½ (Sterbenz); below, upper_quantile works on
-                  // the other tail.
+    // Validates P ∈ (0, 1). Then 1 − P is exact for P ≥ ½ (Sterbenz);
+    // below, upper_quantile works on the other tail.
+    alpha(1, P)?;
     Ok(upper_quantile(1.0 - P)?)
 }
 

@@ -419,7 +419,9 @@ impl QpBackend for ActiveSetBackend {
     ///
     /// # Errors
     /// [`QpError::Input`] for malformed data (from [`DenseQp::validate`])
-    /// and for a `P` that is not positive definite.
+    /// and for a `P` that is not positive definite; [`QpError::Setup`] for
+    /// a certified Cholesky factor that is singular
+    /// ([`ActiveSetBackend::set_hessian`]).
     fn solve(&mut self, qp: &DenseQp) -> Result<QpSolution, QpError> {
         qp.validate()?;
         self.solve_validated(qp)

@@ -246,15 +246,22 @@ impl VehicleRun {
             .position(|&(j, _)| j == self.id)
             .unwrap_or_default();
         if self.agent.controller().settings().safeguard == Safeguard::Recursive {
-            for &(j, _) in references {
+            let N_p = self.agent.controller().settings().N_p;
+            for &(j, r) in references {
                 if !known.iter().any(|&(i, _)| i == j) || j == self.id {
                     return Err(refuse(
                         j,
                         "a reference of an agent without an estimate given",
                     ));
                 }
+                if r.len() != N_p || r.iter().flatten().any(|v| !v.is_finite()) {
+                    let why = format!(
+                        "a reference of {} points, expected {N_p} finite ones (one per horizon step)",
+                        r.len()
+                    );
+                    return Err(refuse(j, &why));
+                }
             }
-            let N_p = self.agent.controller().settings().N_p;
             let layout = model.layout();
             let refs: Vec<Vec<[f64; 2]>> = known
                 .iter()
