@@ -181,3 +181,52 @@ fn the_shipped_scenarios_load() {
     }
     assert!(n >= 4);
 }
+
+/// A step at which the inner loops diverge (`T_in = 0.05`: the roll loop's
+/// held-torque pole is `1 + K₁ T = −9`) ran and stopped at 0.15 s with
+/// `φ = −1264 rad`; it is refused, the field and the loop named.
+#[test]
+fn an_inner_step_at_which_the_loops_diverge_is_refused() {
+    let err = refusal("[timing]\nT_in = 0.05\n");
+    assert!(
+        err.starts_with("timing.T_in = 0.05: expected a step at which the roll loop is stable"),
+        "{err}"
+    );
+    assert!(Scenario::from_toml("[timing]\nT_in = 0.005\n").is_ok());
+}
+
+/// Sizes beyond the documented limits are refused before anything is built
+/// or allocated: a day of flight (`MAX_DURATION`), `MAX_AGENTS` agents,
+/// a grid of more than `MAX_AGENTS` agents.
+#[test]
+fn sizes_beyond_the_limits_are_refused() {
+    use ccmpc::experiment::{MAX_AGENTS, MAX_DURATION};
+    assert_eq!(
+        refusal("[timing]\nduration = 1e300\n"),
+        format!(
+            "timing.duration = 1e300: expected at most {MAX_DURATION} s (a day of simulated flight)"
+        )
+    );
+    let mut s = Scenario::default();
+    s.timing.duration = MAX_DURATION;
+    assert!(s.validate().is_ok());
+    let mut many = Scenario::default();
+    many.agents = vec![many.agents[0]; MAX_AGENTS + 1];
+    assert_eq!(
+        many.validate().unwrap_err().to_string(),
+        format!(
+            "agents = {} agents: expected at most {MAX_AGENTS} agents",
+            MAX_AGENTS + 1
+        )
+    );
+    let err = Scenario::default().with_grid(317, 1).unwrap_err();
+    assert!(
+        err.to_string()
+            .contains("at most 100000 agents in all (316 per side)"),
+        "{err}"
+    );
+    assert_eq!(
+        Scenario::default().with_grid(316, 1).unwrap().agents.len(),
+        316 * 316
+    );
+}

@@ -2,8 +2,15 @@
 reference implementation (crate `ccmpc`) from Python.
 
 Every error of the crate is raised as ``ValueError`` with the crate's message
-(file, field, value and what was expected). Arrays are ``numpy.float64``
-unless stated otherwise.
+(file, field, value and what was expected). Arrays returned are
+``numpy.float64`` unless stated otherwise. An array argument takes whatever
+``numpy.asarray(x, dtype=numpy.float64)`` takes (lists, tuples, integer or
+float32 arrays, non-contiguous views), with the same result as that float64
+array; one numpy cannot convert raises the ``ValueError`` or ``TypeError``
+of numpy naming the argument (``x_hat: could not convert str to a float64
+array (...)``), one of the wrong shape a ``ValueError`` naming it and both
+shapes, and a non-finite entry a ``ValueError`` naming it (``x_hat[2] = NaN
+is not finite``; ``positions[0,1]`` in a 2-D array).
 """
 
 from typing import Any, Dict, List, Tuple, Union
@@ -19,7 +26,7 @@ def alpha(dof: int, P: float) -> float:
     ...
 
 def voronoi_cells(
-    W_vertices: npt.NDArray[np.float64], positions: npt.NDArray[np.float64]
+    W_vertices: npt.ArrayLike, positions: npt.ArrayLike
 ) -> List[Dict[str, Any]]:
     """Every agent's Voronoi cell in the convex polygon ``W_vertices``
     (shape (k, 2), in order), eq. (6), for ``positions`` (shape (n, 2)).
@@ -35,13 +42,13 @@ def voronoi_cells(
     ...
 
 def model(
-    A_C: npt.NDArray[np.float64],
-    B_C: npt.NDArray[np.float64],
-    C: npt.NDArray[np.float64],
+    A_C: npt.ArrayLike,
+    B_C: npt.ArrayLike,
+    C: npt.ArrayLike,
     T_s: float,
     layout: Tuple[int, int],
-    Q: "npt.NDArray[np.float64] | None" = None,
-    R: "npt.NDArray[np.float64] | None" = None,
+    Q: "npt.ArrayLike | None" = None,
+    R: "npt.ArrayLike | None" = None,
 ) -> Dict[str, Any]:
     """The zero-order hold (2) at ``T_s`` of the continuous model (1)
     ``x' = A_C x + B_C u``, ``y = C x`` (shapes (n, n), (n, m), (p, n)), whose
@@ -64,8 +71,8 @@ def model(
 
 def paper_model(
     T_s: float = 0.2,
-    Q: "npt.NDArray[np.float64] | None" = None,
-    R: "npt.NDArray[np.float64] | None" = None,
+    Q: "npt.ArrayLike | None" = None,
+    R: "npt.ArrayLike | None" = None,
 ) -> Dict[str, Any]:
     """The model (18) of §4.1 as printed, at ``T_s``, and its observer (3)
     with the weights ``Q``, ``R`` (default: §4.2's prediction weights
@@ -94,7 +101,8 @@ class Scenario:
     @staticmethod
     def from_dict(d: Dict[str, Any]) -> "Scenario":
         """A scenario from a dict of the scenario file's tables (as
-        ``to_dict`` returns), checked. Raises ValueError."""
+        ``to_dict`` returns; its values may also be tuples, numpy arrays and
+        numpy scalars), checked. Raises ValueError."""
         ...
     def to_dict(self) -> Dict[str, Any]:
         """The scenario's tables as a dict: edit it, then ``from_dict``."""
@@ -113,8 +121,9 @@ class Scenario:
         Raises KeyError naming the fields that are there."""
         ...
     def __setitem__(self, path: str, value: Any) -> None:
-        """Sets a field by its dotted path, ``s["timing.duration"] = 2.0``.
-        The scenario is checked as ``from_dict`` checks it and left as it was
+        """Sets a field by its dotted path, ``s["timing.duration"] = 2.0``
+        (the value may also be a tuple, a numpy array or a numpy scalar:
+        ``s["agents.0.position"] = np.array([1.0, 1.0])``). The scenario is checked as ``from_dict`` checks it and left as it was
         if the value is refused: KeyError for a path that is not a field,
         ValueError for a value."""
         ...
@@ -198,9 +207,9 @@ class Agent:
     def __init__(self, scenario: "Scenario | None" = None) -> None: ...
     def control(
         self,
-        x_hat: npt.NDArray[np.float64],
-        cell: Union[npt.NDArray[np.float64], Dict[str, Any]],
-        mu_d: "npt.NDArray[np.float64] | None" = None,
+        x_hat: npt.ArrayLike,
+        cell: Union[npt.ArrayLike, Dict[str, Any]],
+        mu_d: "npt.ArrayLike | None" = None,
     ) -> "Step":
         """One control step from the estimate ``x_hat`` (shape (n,)) in the
         agent's cell (its (k, 2) vertices, or a dict of ``voronoi_cells``)
@@ -225,8 +234,8 @@ class Agent:
 
 def rust_control_seconds(
     agent: Agent,
-    x_hat: npt.NDArray[np.float64],
-    cell: Union[npt.NDArray[np.float64], Dict[str, Any]],
+    x_hat: npt.ArrayLike,
+    cell: Union[npt.ArrayLike, Dict[str, Any]],
     iterations: int,
 ) -> float:
     """The mean wall time in seconds of ``iterations`` calls, in Rust, of the

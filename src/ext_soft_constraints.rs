@@ -436,6 +436,21 @@ impl SoftenedQp {
         ))
     }
 
+    /// Returns each softened row's violation `max(0, g_iᵀ U − h_i)` at `U`,
+    /// recomputed from the plan (the returned slacks `σ` carry the back
+    /// end's rounding, by cancellation when `ρ/ε` is large).
+    #[must_use]
+    pub fn violations(&self, U: &DVector<f64>) -> DVector<f64> {
+        DVector::from_iterator(
+            self.rows.len(),
+            self.rows.clone().map(|i| {
+                let g = self.qp.G.row(i);
+                let v: f64 = (0..self.n).map(|c| g[c] * U[c]).sum();
+                (v - self.qp.h[i]).max(0.0)
+            }),
+        )
+    }
+
     /// Reads a solution of [`SoftenedQp::qp`] as `(U, σ)` and the hard
     /// rows' multipliers.
     ///
@@ -444,8 +459,10 @@ impl SoftenedQp {
     pub fn read(&self, sol: QpSolution) -> Result<SoftSolution, SoftError> {
         let (U, sigma) = self.split(&sol.x)?;
         check_vec_len("z", &sol.z, self.m + self.n_slacks())?;
+        let violation = self.violations(&U);
         Ok(SoftSolution {
             status: sol.status,
+            violation,
             U,
             sigma,
             z: sol.z.rows(0, self.m).into_owned(),
@@ -481,6 +498,9 @@ pub struct SoftSolution {
     /// The slacks `σ`, as returned (possibly below zero by the back end's
     /// feasibility tolerance).
     pub sigma: DVector<f64>,
+    /// Each softened row's violation at `U`, `max(0, g_iᵀ U − h_i)`
+    /// ([`SoftenedQp::violations`]).
+    pub violation: DVector<f64>,
     /// Multipliers of the hard QP's rows `G U ≤ h (+ σ)`.
     pub z: DVector<f64>,
     /// Objective of the softened QP, `½UᵀPU + qᵀU + ρ1ᵀσ + ½εσᵀσ`.
@@ -490,18 +510,18 @@ pub struct SoftSolution {
 }
 
 impl SoftSolution {
-    /// Returns `max_i σ_i`, the largest violation of a softened row (`0` if
-    /// the hard problem was feasible and `ρ` is large enough).
+    /// Returns the largest violation of a softened row by the plan `U`
+    /// (`0` if the hard problem was feasible and `ρ` is large enough).
     #[must_use]
     pub fn max_slack(&self) -> f64 {
-        self.sigma.max()
+        self.violation.max()
     }
 
-    /// Returns `1ᵀσ`, the total violation of the softened rows (the least,
-    /// `V*`, for `ρ` large enough).
+    /// Returns the total violation of the softened rows by the plan `U`
+    /// (the least, `V*`, for `ρ` large enough).
     #[must_use]
     pub fn total_slack(&self) -> f64 {
-        self.sigma.sum()
+        self.violation.sum()
     }
 }
 

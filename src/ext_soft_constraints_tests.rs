@@ -174,3 +174,39 @@ fn the_cell_rows_of_problem_10_are_found_and_other_layouts_refused() {
         Err(SoftError::EmptyRows { .. })
     ));
 }
+
+// The reported violation is the plan's own, `max(0, g_iᵀ U − h_i)`
+// recomputed from `U`, on both back ends, at a weight ratio `ρ/ε = 10¹⁴`
+// where the returned slacks carry cancellation: two soft rows `x ≤ −1`,
+// `y ≤ −2` against the hard `x ≥ 1`, `y ≥ 1` (least violations 2 and 3,
+// by hand), with a cost pulling towards `(3, −4)`.
+#[test]
+fn the_reported_violation_is_the_plans_own() {
+    let hard = DenseQp {
+        P: DMatrix::from_row_slice(2, 2, &[2.0, 0.5, 0.5, 1.0]),
+        q: DVector::from_vec(vec![-6.0, 4.0]),
+        G: DMatrix::from_row_slice(4, 2, &[1.0, 0.0, 0.0, 1.0, -1.0, 0.0, 0.0, -1.0]),
+        h: DVector::from_vec(vec![-1.0, -2.0, -1.0, -1.0]),
+    };
+    let weights = SoftWeights::default().with_rho(1e4).with_epsilon(1e-10);
+    let soft = SoftenedQp::new(&hard, 0..2, weights).unwrap();
+    let mut clarabel = ClarabelBackend::default();
+    let mut active = ActiveSetBackend::default();
+    for sol in [
+        soft.solve(&mut clarabel).unwrap(),
+        soft.solve(&mut active).unwrap(),
+    ] {
+        assert_eq!(sol.status, QpStatus::Solved);
+        // Independently of the crate's code: the rows' residuals at U.
+        let own: Vec<f64> = (0..2)
+            .map(|i| (hard.G.row(i) * &sol.U)[0] - hard.h[i])
+            .map(|v| v.max(0.0))
+            .collect();
+        let close = |a: f64, b: f64| (a - b).abs() <= 1e-15 * b.abs().max(1.0);
+        assert!(sol.violation.iter().zip(&own).all(|(&a, &b)| close(a, b)));
+        assert!(close(sol.max_slack(), own[0].max(own[1])));
+        assert!(close(sol.total_slack(), own[0] + own[1]));
+        // The least violations, by hand: U = (1, 1), violations 2 and 3.
+        assert!((sol.max_slack() - 3.0).abs() < 1e-6 && (sol.total_slack() - 5.0).abs() < 1e-6);
+    }
+}

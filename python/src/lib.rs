@@ -1,9 +1,11 @@
 //! Python bindings of `ccmpc` (module `ccmpc`): thin wrappers of the Rust
-//! crate's functions, numpy arrays in and out, every error of the crate a
-//! Python exception carrying its message (`ValueError` for input the crate
-//! refuses). The stubs with the docs of every function are `ccmpc.pyi`.
+//! crate's functions, numpy arrays out and anything `numpy.asarray` takes in
+//! (`arrays`), every error of the crate a Python exception carrying its
+//! message (`ValueError` for input the crate refuses). The stubs with the
+//! docs of every function are `ccmpc.pyi`.
 #![allow(non_snake_case)]
 
+mod arrays;
 mod model;
 
 use std::error::Error;
@@ -18,9 +20,10 @@ use ::ccmpc::geometry::chebyshev_centre;
 use ::ccmpc::nalgebra::{DMatrix, DVector};
 use ::ccmpc::qp::SelectedBackend;
 use ::ccmpc::{AppliedInput, ConvexPolygon, DeploymentAgent};
+use arrays::{dvector, points};
 use numpy::ndarray::{Array1, Array2};
-use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1, PyReadonlyArray2};
-use pyo3::exceptions::{PyKeyError, PyRuntimeError, PyValueError};
+use numpy::{IntoPyArray, PyArray1, PyUntypedArray};
+use pyo3::exceptions::{PyKeyError, PyRuntimeError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use serde_json::Value;
@@ -28,18 +31,6 @@ use serde_json::Value;
 /// The crate's error as a `ValueError` with its message chain.
 pub(crate) fn value_error(e: &(dyn Error + 'static)) -> PyErr {
     PyValueError::new_err(error_chain(e))
-}
-
-/// The rows of an `(k, 2)` float array as points.
-fn points(name: &str, a: &PyReadonlyArray2<'_, f64>) -> PyResult<Vec<[f64; 2]>> {
-    let a = a.as_array();
-    let (rows, cols) = a.dim();
-    if cols != 2 {
-        return Err(PyValueError::new_err(format!(
-            "{name} has shape ({rows}, {cols}), expected (k, 2)"
-        )));
-    }
-    Ok(a.rows().into_iter().map(|r| [r[0], r[1]]).collect())
 }
 
 pub(crate) fn matrix(m: &DMatrix<f64>) -> Array2<f64> {
@@ -59,12 +50,33 @@ fn pairs(p: &[[f64; 2]]) -> Array2<f64> {
     Array2::from_shape_fn((p.len(), 2), |(i, j)| p[i][j])
 }
 
-/// A Python object (dicts, lists, numbers, strings) as a JSON value, through
-/// the `json` module.
+/// `json.dumps`'s `default` for numpy values: an array (of any dtype) as
+/// its nested lists, a numpy scalar (`np.float32(2.0)`, `np.int64(3)`) as
+/// the Python number; anything else refused as `json` refuses it.
+#[pyfunction]
+fn json_default<'py>(obj: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+    let py = obj.py();
+    let generic = py.import("numpy")?.getattr("generic")?;
+    if obj.cast::<PyUntypedArray>().is_ok() || obj.is_instance(&generic)? {
+        return obj.call_method0("tolist");
+    }
+    let ty = obj.get_type().name()?;
+    Err(PyTypeError::new_err(format!(
+        "Object of type {ty} is not JSON serializable"
+    )))
+}
+
+/// A Python object (dicts, lists, tuples, numbers, strings, numpy arrays
+/// and scalars) as a JSON value, through the `json` module.
 fn from_python(py: Python<'_>, obj: &Bound<'_, PyAny>) -> PyResult<Value> {
+    let kwargs = PyDict::new(py);
+    kwargs.set_item("default", wrap_pyfunction!(json_default, py)?)?;
+    // JSON has no NaN or infinity: refused by `json` with its message
+    // rather than by serde_json's parser with a position in the text.
+    kwargs.set_item("allow_nan", false)?;
     let text: String = py
         .import("json")?
-        .call_method1("dumps", (obj,))?
+        .call_method("dumps", (obj,), Some(&kwargs))?
         .extract()?;
     serde_json::from_str(&text).map_err(|e| PyValueError::new_err(e.to_string()))
 }
@@ -96,12 +108,12 @@ fn alpha(dof: usize, P: f64) -> PyResult<f64> {
 #[pyfunction]
 fn voronoi_cells<'py>(
     py: Python<'py>,
-    W_vertices: PyReadonlyArray2<'py, f64>,
-    positions: PyReadonlyArray2<'py, f64>,
+    W_vertices: &Bound<'py, PyAny>,
+    positions: &Bound<'py, PyAny>,
 ) -> PyResult<Vec<Bound<'py, PyDict>>> {
-    let region = ConvexPolygon::from_vertices(points("W_vertices", &W_vertices)?)
+    let region = ConvexPolygon::from_vertices(points("W_vertices", W_vertices)?)
         .map_err(|e| value_error(&e))?;
-    let positions = points("positions", &positions)?;
+    let positions = points("positions", positions)?;
     let cells = rust_voronoi_cells(&region, &positions).map_err(|e| value_error(&e))?;
     cells
         .iter()
@@ -395,19 +407,18 @@ struct PyAgent {
     last_cell: Option<(Vec<[f64; 2]>, ConvexPolygon)>,
 }
 
-/// The vertices of a cell given as an `(k, 2)` array or as a dict of
+/// The vertices of a cell given as a `(k, 2)` array-like or as a dict of
 /// `voronoi_cells` (its `vertices`).
 fn cell_vertices(cell: &Bound<'_, PyAny>) -> PyResult<Vec<[f64; 2]>> {
-    let vertices = match cell.cast::<PyDict>() {
-        Ok(d) => d
-            .get_item(pyo3::intern!(cell.py(), "vertices"))?
-            .ok_or_else(|| PyValueError::new_err("cell has no key 'vertices'"))?,
-        Err(_) => cell.clone(),
-    };
-    let vertices: PyReadonlyArray2<'_, f64> = vertices.extract().map_err(|_| {
-        PyValueError::new_err("cell: expected a (k, 2) float array or a dict of voronoi_cells")
-    })?;
-    points("cell", &vertices)
+    match cell.cast::<PyDict>() {
+        Ok(d) => {
+            let vertices = d
+                .get_item(pyo3::intern!(cell.py(), "vertices"))?
+                .ok_or_else(|| PyValueError::new_err("cell has no key 'vertices'"))?;
+            points("cell", &vertices)
+        }
+        Err(_) => points("cell", cell),
+    }
 }
 
 impl PyAgent {
@@ -423,17 +434,6 @@ impl PyAgent {
         self.last_cell = Some((vertices, polygon));
         Ok(())
     }
-}
-
-fn vector_from(name: &str, a: &PyReadonlyArray1<'_, f64>, len: usize) -> PyResult<DVector<f64>> {
-    let a = a.as_array();
-    if a.len() != len {
-        return Err(PyValueError::new_err(format!(
-            "{name} has shape ({},), expected ({len},)",
-            a.len()
-        )));
-    }
-    Ok(DVector::from_iterator(len, a.iter().copied()))
 }
 
 #[pymethods]
@@ -469,14 +469,14 @@ impl PyAgent {
     #[pyo3(signature = (x_hat, cell, mu_d = None))]
     fn control<'py>(
         &mut self,
-        x_hat: PyReadonlyArray1<'py, f64>,
+        x_hat: &Bound<'py, PyAny>,
         cell: &Bound<'py, PyAny>,
-        mu_d: Option<PyReadonlyArray1<'py, f64>>,
+        mu_d: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<PyStep> {
-        let x_hat = vector_from("x_hat", &x_hat, self.n)?;
+        let x_hat = dvector("x_hat", x_hat, self.n)?;
         self.cache_cell(cell)?;
         let mu_d = match mu_d {
-            Some(m) => vector_from("mu_d", &m, self.n)?,
+            Some(m) => dvector("mu_d", m, self.n)?,
             None => self.mu_zero.clone(),
         };
         let (_, polygon) = self
@@ -540,11 +540,11 @@ impl PyAgent {
 #[pyo3(signature = (agent, x_hat, cell, iterations))]
 fn rust_control_seconds(
     agent: &mut PyAgent,
-    x_hat: PyReadonlyArray1<'_, f64>,
+    x_hat: &Bound<'_, PyAny>,
     cell: &Bound<'_, PyAny>,
     iterations: usize,
 ) -> PyResult<f64> {
-    let x_hat = vector_from("x_hat", &x_hat, agent.n)?;
+    let x_hat = dvector("x_hat", x_hat, agent.n)?;
     agent.cache_cell(cell)?;
     let polygon = agent
         .last_cell

@@ -5,19 +5,13 @@
 use ::ccmpc::eq01_continuous_model::{ContinuousModel, StateLayout};
 use ::ccmpc::eq02_discretisation::DiscreteModel;
 use ::ccmpc::eq03_observer::{LqeWeights, Observer};
-use ::ccmpc::nalgebra::DMatrix;
-use numpy::{IntoPyArray, PyReadonlyArray2};
+use numpy::IntoPyArray;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
+use crate::arrays::dmatrix;
 use crate::{matrix, value_error};
-
-/// A matrix from a 2-D float array.
-fn dmatrix(a: &PyReadonlyArray2<'_, f64>) -> DMatrix<f64> {
-    let a = a.as_array();
-    DMatrix::from_fn(a.nrows(), a.ncols(), |i, j| a[(i, j)])
-}
 
 /// The dict of a discrete model (2) and, when given, its observer (3) with
 /// the LQE weights it was computed from (when known): the one form of
@@ -64,13 +58,13 @@ fn model_with_weights<'py>(
 
 /// The weights `(Q, R)` given as two arrays, both or neither.
 fn weights(
-    Q: Option<PyReadonlyArray2<'_, f64>>,
-    R: Option<PyReadonlyArray2<'_, f64>>,
+    Q: Option<&Bound<'_, PyAny>>,
+    R: Option<&Bound<'_, PyAny>>,
 ) -> PyResult<Option<LqeWeights>> {
     match (Q, R) {
         (Some(Q), Some(R)) => Ok(Some(LqeWeights {
-            Q: dmatrix(&Q),
-            R: dmatrix(&R),
+            Q: dmatrix("Q", Q)?,
+            R: dmatrix("R", R)?,
         })),
         (None, None) => Ok(None),
         _ => Err(PyValueError::new_err(
@@ -87,18 +81,18 @@ fn weights(
 #[allow(clippy::too_many_arguments)] // the Python signature: seven arguments and `py`
 pub(crate) fn model<'py>(
     py: Python<'py>,
-    A_C: PyReadonlyArray2<'py, f64>,
-    B_C: PyReadonlyArray2<'py, f64>,
-    C: PyReadonlyArray2<'py, f64>,
+    A_C: &Bound<'py, PyAny>,
+    B_C: &Bound<'py, PyAny>,
+    C: &Bound<'py, PyAny>,
     T_s: f64,
     layout: (usize, usize),
-    Q: Option<PyReadonlyArray2<'py, f64>>,
-    R: Option<PyReadonlyArray2<'py, f64>>,
+    Q: Option<&Bound<'py, PyAny>>,
+    R: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let continuous = ContinuousModel::new(
-        dmatrix(&A_C),
-        dmatrix(&B_C),
-        dmatrix(&C),
+        dmatrix("A_C", A_C)?,
+        dmatrix("B_C", B_C)?,
+        dmatrix("C", C)?,
         StateLayout::new(layout.0, layout.1),
     )
     .map_err(|e| value_error(&e))?;
@@ -113,8 +107,8 @@ pub(crate) fn model<'py>(
 pub(crate) fn paper_model<'py>(
     py: Python<'py>,
     T_s: f64,
-    Q: Option<PyReadonlyArray2<'py, f64>>,
-    R: Option<PyReadonlyArray2<'py, f64>>,
+    Q: Option<&Bound<'py, PyAny>>,
+    R: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let discrete = DiscreteModel::paper_model_18(T_s).map_err(|e| value_error(&e))?;
     let w = weights(Q, R)?.unwrap_or_else(LqeWeights::paper_prediction);

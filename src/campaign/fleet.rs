@@ -64,11 +64,14 @@ impl RandomFleet {
             expected: expected.to_owned(),
         };
         let [lo, hi] = self.agents;
-        if lo == 0 || lo > hi {
+        if lo == 0 || lo > hi || hi > crate::experiment::MAX_AGENTS {
             return Err(invalid(
                 "agents",
                 format!("[{lo}, {hi}]"),
-                "[min, max] with 1 ≤ min ≤ max",
+                &format!(
+                    "[min, max] with 1 ≤ min ≤ max ≤ {}",
+                    crate::experiment::MAX_AGENTS
+                ),
             ));
         }
         if self.sides < 3 {

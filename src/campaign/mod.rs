@@ -122,6 +122,44 @@ impl FleetSource {
     }
 }
 
+/// The most trials per cell of a campaign file (`trials`).
+///
+/// It protects the memory and the calendar: the runner lists every trial
+/// before it starts, and 10⁶ trials per cell already bound a rate below
+/// `4 · 10⁻⁶` (Clopper–Pearson, none seen) in about a day per cell on two
+/// cores; a sharded run goes beyond.
+pub const MAX_TRIALS: usize = 1_000_000;
+
+/// The most trials of a whole campaign (cells × fleets × `trials`); the
+/// runner keeps a byte per trial, so this bounds that list at 100 MB.
+pub const MAX_CAMPAIGN_TRIALS: usize = 100_000_000;
+
+/// Refuses `trials` per cell beyond [`MAX_TRIALS`], or a campaign of `cells`
+/// cells and `fleets` fleets beyond [`MAX_CAMPAIGN_TRIALS`], before anything
+/// is allocated for them.
+///
+/// # Errors
+/// [`CampaignError::Invalid`] naming `trials`.
+pub fn check_trial_count(trials: usize, cells: usize, fleets: usize) -> Result<(), CampaignError> {
+    let invalid = |expected: String| CampaignError::Invalid {
+        field: "trials".to_owned(),
+        value: trials.to_string(),
+        expected,
+    };
+    if trials == 0 || trials > MAX_TRIALS {
+        return Err(invalid(format!(
+            "at least 1 and at most {MAX_TRIALS} trials per cell"
+        )));
+    }
+    let total = trials.saturating_mul(cells).saturating_mul(fleets);
+    if total > MAX_CAMPAIGN_TRIALS {
+        return Err(invalid(format!(
+            "at most {MAX_CAMPAIGN_TRIALS} trials in all ({cells} cells × {fleets} fleets × trials)"
+        )));
+    }
+    Ok(())
+}
+
 /// The grid of policies: every combination is a cell.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -264,13 +302,6 @@ impl Campaign {
             value,
             expected: expected.to_owned(),
         };
-        if self.trials == 0 {
-            return Err(invalid(
-                "trials",
-                "0".to_owned(),
-                "at least 1 trial per cell",
-            ));
-        }
         if self.fleets.is_empty() {
             return Err(invalid("fleets", "[]".to_owned(), "at least one fleet"));
         }
@@ -286,6 +317,17 @@ impl Campaign {
                 return Err(invalid(name, "[]".to_owned(), "at least one policy"));
             }
         }
+        let cells = [
+            g.tightening.len(),
+            g.infeasible.len(),
+            g.safeguard.len(),
+            g.input_map.len(),
+            g.disturbance.len(),
+        ]
+        .iter()
+        .try_fold(1_usize, |n, &l| n.checked_mul(l))
+        .unwrap_or(usize::MAX);
+        check_trial_count(self.trials, cells, self.fleets.len())?;
         for (i, f) in self.fleets.iter().enumerate() {
             if let FleetSpec::Random(r) = f {
                 r.validate(&format!("fleets[{i}].random"))?;

@@ -317,6 +317,8 @@ pub fn summarise_trials(
 /// # Errors
 /// [`CampaignError::Trials`] if `out/trials.csv` exists without
 /// `options.resume` or cannot be read or written; existing rows are kept.
+/// [`CampaignError::Invalid`] for a trial count beyond the limits of
+/// [`super::check_trial_count`].
 pub fn run_campaign(
     campaign: &Campaign,
     fleets: &[FleetSource],
@@ -340,6 +342,7 @@ pub fn run_campaign(
         });
     }
     let trials = options.trials.unwrap_or(campaign.trials);
+    super::check_trial_count(trials, campaign.grid.cells().len(), fleets.len())?;
     let slots = Slots::new(campaign, fleets.len(), trials);
     let done = if exists {
         drop_partial_row(&path).map_err(io_fail)?;

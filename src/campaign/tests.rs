@@ -457,3 +457,28 @@ fn the_input_map_is_an_axis_of_the_grid() {
         Campaign::from_toml(&CAMPAIGN.replace("[grid]", "[grid]\ninput_map = []")).unwrap_err();
     assert!(err.to_string().contains("grid.input_map"), "{err}");
 }
+
+// Trial counts beyond the limits are refused before anything is listed
+// (`trials = 100000000000000` aborted on an allocation of that many bytes).
+#[test]
+fn trial_counts_beyond_the_limits_are_refused() {
+    let err = Campaign::from_toml(&CAMPAIGN.replace("trials = 3", "trials = 100000000000000"))
+        .unwrap_err();
+    assert_eq!(
+        err.to_string(),
+        format!(
+            "trials = 100000000000000: expected at least 1 and at most {MAX_TRIALS} trials per cell"
+        )
+    );
+    // 4 cells × 2 fleets × 10⁶ trials is 8 · 10⁶, within the total; the
+    // total bound itself, by the function.
+    assert!(Campaign::from_toml(&CAMPAIGN.replace("trials = 3", "trials = 1000000")).is_ok());
+    let err = check_trial_count(MAX_TRIALS, 101, 1).unwrap_err();
+    assert!(
+        err.to_string()
+            .contains("at most 100000000 trials in all (101 cells × 1 fleets × trials)"),
+        "{err}"
+    );
+    assert!(check_trial_count(MAX_TRIALS, 100, 1).is_ok());
+    assert!(check_trial_count(usize::MAX, usize::MAX, usize::MAX).is_err());
+}

@@ -38,13 +38,16 @@ impl Scenario {
     /// ```
     pub fn with_grid(mut self, k: usize, seed: u64) -> Result<Self, ScenarioError> {
         let side = GRID_SPACING * k as f64;
-        if k == 0 || side > crate::prec::GEOM_MAX_COORD {
+        let agents = k.saturating_mul(k);
+        if k == 0 || side > crate::prec::GEOM_MAX_COORD || agents > super::MAX_AGENTS {
             return Err(ScenarioError::Invalid {
                 field: "grid".to_owned(),
                 value: k.to_string(),
                 expected: format!(
-                    "at least 1 agent per side and a side of at most {} m",
-                    crate::prec::GEOM_MAX_COORD
+                    "at least 1 agent per side, a side of at most {} m and at most {} agents in all ({} per side)",
+                    crate::prec::GEOM_MAX_COORD,
+                    super::MAX_AGENTS,
+                    super::MAX_AGENTS.isqrt()
                 ),
             });
         }

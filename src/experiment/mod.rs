@@ -22,6 +22,7 @@ mod runner;
 mod scenario;
 mod tally;
 mod validate;
+pub use validate::{MAX_AGENTS, MAX_DURATION};
 
 pub use tally::AgentMetrics;
 

@@ -4,8 +4,24 @@
 
 use super::scenario::{Scenario, ScenarioError};
 use crate::geometry::ConvexPolygon;
+use crate::linalg::Num;
 use crate::prec::{GEOM_CONTAINS_REL, WHOLE_STEPS_REL};
 use crate::sim::SimError;
+
+/// The longest run a scenario may ask for, s of simulated time (a day).
+///
+/// It protects against a typed exponent (`duration = 1e300`) running without
+/// end and filling the disk: a day is 86.4 million inner steps per agent,
+/// hours of computing, and `trajectory.csv` gains some 190 KB per second of
+/// computing for the four agents of §4.
+pub const MAX_DURATION: f64 = 86_400.0;
+
+/// The most agents a scenario may hold (a `--grid 316` fleet).
+///
+/// It protects the memory: every agent owns a controller, its estimate, a
+/// vehicle and a row per outer step in the streamed outputs; the crate's
+/// largest measured fleet is 10 000 agents (`docs/performance.md#large-fleets`).
+pub const MAX_AGENTS: usize = 100_000;
 
 fn invalid(field: &str, value: impl std::fmt::Display, expected: &str) -> ScenarioError {
     ScenarioError::Invalid {
@@ -17,12 +33,12 @@ fn invalid(field: &str, value: impl std::fmt::Display, expected: &str) -> Scenar
 
 /// `[x, y]` as `Display` prints the numbers (`[12, 0]`).
 fn pair(p: [f64; 2]) -> String {
-    format!("[{}, {}]", p[0], p[1])
+    format!("[{}, {}]", Num(p[0]), Num(p[1]))
 }
 
 /// `[a, b, …]`, likewise.
 fn list(v: &[f64]) -> String {
-    let items: Vec<String> = v.iter().map(f64::to_string).collect();
+    let items: Vec<String> = v.iter().map(|&x| Num(x).to_string()).collect();
     format!("[{}]", items.join(", "))
 }
 
@@ -64,7 +80,7 @@ impl Scenario {
         if self.gust.start.is_nan() || self.gust.end.is_nan() || self.gust.start > self.gust.end {
             return Err(invalid(
                 "gust.end",
-                self.gust.end,
+                Num(self.gust.end),
                 "a time not before gust.start",
             ));
         }
@@ -79,23 +95,30 @@ impl Scenario {
             ("timing.T_in", t.T_in),
         ] {
             if !(v.is_finite() && v > 0.0) {
-                return Err(invalid(f, v, "a positive finite time in seconds"));
+                return Err(invalid(f, Num(v), "a positive finite time in seconds"));
             }
+        }
+        if t.duration > MAX_DURATION {
+            return Err(invalid(
+                "timing.duration",
+                Num(t.duration),
+                &format!("at most {MAX_DURATION} s (a day of simulated flight)"),
+            ));
         }
         if !whole_steps(t.T_out, t.T_in) {
             return Err(invalid(
                 "timing.T_out",
-                t.T_out,
-                &format!("a whole number of timing.T_in = {} s", t.T_in),
+                Num(t.T_out),
+                &format!("a whole number of timing.T_in = {} s", Num(t.T_in)),
             ));
         }
         if !whole_steps(t.duration, t.T_out) {
             return Err(invalid(
                 "timing.duration",
-                t.duration,
+                Num(t.duration),
                 &format!(
                     "a whole number (at least 1) of timing.T_out = {} s",
-                    t.T_out
+                    Num(t.T_out)
                 ),
             ));
         }
@@ -114,6 +137,13 @@ impl Scenario {
         if self.agents.is_empty() {
             return Err(invalid("agents", "[]", "at least one agent"));
         }
+        if self.agents.len() > MAX_AGENTS {
+            return Err(invalid(
+                "agents",
+                format!("{} agents", self.agents.len()),
+                &format!("at most {MAX_AGENTS} agents"),
+            ));
+        }
         let tolerance = GEOM_CONTAINS_REL * region.scale();
         for (i, a) in self.agents.iter().enumerate() {
             for (name, v) in [("position", a.position), ("velocity", a.velocity)] {
@@ -128,7 +158,7 @@ impl Scenario {
             if !(a.altitude.is_finite() && a.altitude > 0.0) {
                 return Err(invalid(
                     &format!("agents[{i}].altitude"),
-                    a.altitude,
+                    Num(a.altitude),
                     "a positive altitude in m",
                 ));
             }
@@ -166,17 +196,17 @@ impl Scenario {
             }
             if f == "gust.mu_d" {
                 if let Some(x) = v.iter().find(|x| !x.is_finite()) {
-                    return Err(invalid(f, x, "finite numbers"));
+                    return Err(invalid(f, Num(*x), "finite numbers"));
                 }
             } else if f == "controller.Q_step" {
                 if let Some(x) = v.iter().find(|x| !(x.is_finite() && **x >= 0.0)) {
-                    return Err(invalid(f, x, "non-negative finite weights"));
+                    return Err(invalid(f, Num(*x), "non-negative finite weights"));
                 }
                 if v.iter().all(|x| *x == 0.0) {
                     return Err(invalid(f, list(v), "at least one positive weight"));
                 }
             } else if let Some(x) = v.iter().find(|x| !(x.is_finite() && **x > 0.0)) {
-                return Err(invalid(f, x, "positive finite numbers"));
+                return Err(invalid(f, Num(*x), "positive finite numbers"));
             }
         }
         Ok(())
@@ -192,12 +222,12 @@ impl Scenario {
             ));
         }
         if !(c.P > 0.0 && c.P < 1.0) {
-            return Err(invalid("controller.P", c.P, "a probability in (0, 1)"));
+            return Err(invalid("controller.P", Num(c.P), "a probability in (0, 1)"));
         }
         if !(c.u_max_deg > 0.0 && c.u_max_deg < 90.0) {
             return Err(invalid(
                 "controller.u_max_deg",
-                c.u_max_deg,
+                Num(c.u_max_deg),
                 "an angle in (0, 90) degrees",
             ));
         }
@@ -206,7 +236,7 @@ impl Scenario {
         if c.u_max_deg.to_radians() > limit * (1.0 + WHOLE_STEPS_REL) {
             return Err(invalid(
                 "controller.u_max_deg",
-                c.u_max_deg,
+                Num(c.u_max_deg),
                 &format!(
                     "at most the quadrotor's own limit quadrotor.angle_limit = {limit:.4} rad ({:.2}°)",
                     limit.to_degrees()
@@ -216,14 +246,14 @@ impl Scenario {
         if !(c.soften_weight.is_finite() && c.soften_weight > 0.0) {
             return Err(invalid(
                 "controller.soften_weight",
-                c.soften_weight,
+                Num(c.soften_weight),
                 "a positive finite L1 weight",
             ));
         }
         if !(c.safety_radius.is_finite() && c.safety_radius >= 0.0) {
             return Err(invalid(
                 "controller.safety_radius",
-                c.safety_radius,
+                Num(c.safety_radius),
                 "a finite length >= 0 (m)",
             ));
         }
@@ -249,13 +279,25 @@ impl Scenario {
         use crate::linalg::InputError;
         let (name, value, expected) = match params.validate() {
             Ok(()) => return Ok(()),
+            // The inner loops at the scenario's own step.
             Err(SimError::Input(InputError::OutOfRange {
                 name,
                 value,
                 expected,
-            })) => (name, value.to_string(), format!("a value in {expected}")),
+            })) if name == "T_s_in" => {
+                return Err(invalid("timing.T_in", Num(value), &expected));
+            }
+            Err(SimError::Input(InputError::OutOfRange {
+                name,
+                value,
+                expected,
+            })) => (
+                name,
+                Num(value).to_string(),
+                format!("a value in {expected}"),
+            ),
             Err(SimError::Input(InputError::NonFinite { name, value, .. })) => {
-                (name, value.to_string(), "a finite number".to_owned())
+                (name, Num(value).to_string(), "a finite number".to_owned())
             }
             Err(e) => ("".to_owned(), "its parameters".to_owned(), e.to_string()),
         };

@@ -89,7 +89,56 @@ impl AgentParams {
             }
             .into());
         }
+        self.check_inner_loops_at_step()
+    }
+
+    /// Refuses a step `T_s_in` at which an inner loop, its thrust or torque
+    /// held over the step (as [`Agent::step`] holds it), is unstable.
+    ///
+    /// Each loop is linearised at hover (`φ̇ ≈ ω_x`, exact at `θ = 0`):
+    /// `ẍ = c ẋ + k (r − x)` with `(c, k) = (K₁, K₂/I)` for roll, pitch and
+    /// yaw and `(K₃, K₄)` for the altitude; with the acceleration held, one
+    /// step is `x⁺ = x + T ẋ + ½ T² a`, `ẋ⁺ = ẋ + T a` (what RK4 gives for a
+    /// held input), whose poles must lie inside the unit circle.
+    fn check_inner_loops_at_step(&self) -> Result<(), SimError> {
+        let (q, l, T) = (&self.quadrotor, &self.inner_loop, self.T_s_in);
+        for (name, c, k) in [
+            ("roll", l.K_1, l.K_2 / q.I_x),
+            ("pitch", l.K_1, l.K_2 / q.I_y),
+            ("yaw", l.K_1, l.K_2 / q.I_z),
+            ("altitude", l.K_3, l.K_4),
+        ] {
+            let rho = held_loop_radius(c, k, T);
+            // NaN (a non-finite gain) fails too.
+            if rho.is_nan() || rho >= 1.0 {
+                return Err(InputError::OutOfRange {
+                    name: "T_s_in".to_owned(),
+                    value: T,
+                    expected: format!(
+                        "a step at which the {name} loop is stable: at {} s its discrete poles have modulus {rho:.3}, at least 1",
+                        crate::linalg::Num(T)
+                    ),
+                }
+                .into());
+            }
+        }
         Ok(())
+    }
+}
+
+/// The spectral radius of one step of `ẍ = c ẋ − k x` with the acceleration
+/// held over the step `T`: `[[1 − k T²/2, T + c T²/2], [−k T, 1 + c T]]`.
+fn held_loop_radius(c: f64, k: f64, T: f64) -> f64 {
+    let (a, b) = (1.0 - 0.5 * k * T * T, T + 0.5 * c * T * T);
+    let (cc, d) = (-k * T, 1.0 + c * T);
+    let (tr, det) = (a + d, a * d - b * cc);
+    let disc = 0.25 * tr * tr - det;
+    if disc >= 0.0 {
+        let r = disc.sqrt();
+        (0.5 * tr + r).abs().max((0.5 * tr - r).abs())
+    } else {
+        // Complex pair: |λ|² = det.
+        det.sqrt()
     }
 }
 
@@ -272,5 +321,47 @@ impl Agent {
     #[must_use]
     pub fn inner_loop(&self) -> &InnerLoop {
         &self.control
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::quadrotor::PHI;
+
+    // The roll loop's last stable step, by hand: with the torque held, one
+    // step of `φ̈ = K₁ φ̇ + (K₂/I_x)(r − φ)` has the pole `1 + K₁ T` on the
+    // rate, which reaches −1 at `T = 2/|K₁| = 10 ms` for §4.3's `K₁ = −200`;
+    // the refusal and the simulated loop agree on either side of it.
+    #[test]
+    fn a_step_at_which_the_inner_loops_diverge_is_refused() {
+        let mut p = AgentParams::default();
+        assert!(p.validate().is_ok());
+        let roll = |T: f64| {
+            // The simulated loop, by hand: inner loop at each step, its
+            // actuation held over an RK4 step, from rest to φ_ref = 0.1.
+            let quad = Quadrotor::new(p.quadrotor).unwrap();
+            let inner = InnerLoop::new(p.inner_loop, p.quadrotor).unwrap();
+            let mut s = QuadState::zeros();
+            s[Z] = p.inner_loop.z_ref;
+            for _ in 0..((1.0 / T) as usize) {
+                // A diverging loop trips the tilt guard: not converged.
+                let Ok(u) = inner.actuation(&s, &Vector2::new(0.1, 0.0)) else {
+                    return f64::INFINITY;
+                };
+                s = quad.rk4_step(&s, &u, T);
+            }
+            s[PHI]
+        };
+        for (T, stable) in [(0.009, true), (0.011, false), (0.05, false)] {
+            p.T_s_in = T;
+            let verdict = p.validate();
+            assert_eq!(verdict.is_ok(), stable, "T = {T}: {verdict:?}");
+            let phi = roll(T);
+            assert_eq!((phi - 0.1).abs() < 1e-3, stable, "T = {T}: φ = {phi}");
+            if let Err(e) = verdict {
+                assert!(e.to_string().contains("the roll loop is stable"), "{e}");
+            }
+        }
     }
 }
