@@ -26,7 +26,17 @@
 //!
 //! **Faults**: each agent holds a liveliness token; one whose token goes
 //! (its process died) is dropped from the others' partitions and recorded
-//! lost by `fleet` ([`ccmpc::experiment::RunCollector::lose`]).
+//! lost by `fleet` ([`ccmpc::experiment::RunCollector::lose`]). The fleet
+//! holds one too ([`fleet_key`]): an agent exits once it is gone.
+//!
+//! **Bounds and checks**: no send waits on a queue that nobody reads, every
+//! queue is bounded in count and in the size of what it holds, every wait
+//! has a patience. Every message received is decoded with a size limit and
+//! without trailing bytes ([`decode_checked`]) and checked against the run
+//! ([`RunShape`], [`Estimate::check`], [`Record::check`], [`End::check`]);
+//! one that fails is dropped and counted ([`Rejections`]), never the end of
+//! an agent or of the run. Well-formed forged messages pass: there is no
+//! authentication.
 //!
 //! **Network**: Zenoh over TCP on the loopback interface only; multicast
 //! scouting is off, and every endpoint is explicit: the `fleet` process
@@ -39,7 +49,8 @@
 //! [`Record`], [`End`], [`Stop`], [`Start`]), so that every `f64` arrives
 //! with its bits.
 //!
-//! **Layout**: `messages` (the wire messages and their keys), `error`
+//! **Layout**: `messages` (the wire messages and their keys), `checks`
+//! (their decoding and checks, [`Kind`], [`Reason`], [`Rejections`]), `error`
 //! ([`Error`]), `binaries` (where the binaries are looked for),
 //! `zenoh_config` (the Zenoh configurations), `network` (the `[network]`
 //! section and [`NetworkReport`]), `overlap` (the overlap of two cells),
@@ -47,6 +58,7 @@
 //! re-exported here.
 
 mod binaries;
+mod checks;
 mod error;
 mod messages;
 mod network;
@@ -55,12 +67,13 @@ mod scenario;
 mod zenoh_config;
 
 pub use binaries::{binary_beside_exe, binary_candidates};
+pub use checks::{decode_checked, Kind, Reason, Rejections, RunShape};
 pub use error::Error;
 pub use messages::{
-    agent_of, decode, encode, key, start_key, stop_key, End, Estimate, Record, Start, Stop,
-    WireFailure, REPUBLISH,
+    agent_of, decode, encode, fleet_key, key, start_key, stop_key, End, Estimate, Record, Start,
+    Stop, WireFailure, REPUBLISH,
 };
 pub use network::{Mode, Network, NetworkReport};
 pub use overlap::{overlap_area, OVERLAP_REL};
 pub use scenario::{scenario, scenario_with_grid};
-pub use zenoh_config::{agent_config, fleet_config};
+pub use zenoh_config::{agent_config, fleet_config, limited, MAX_ZENOH_MESSAGE};

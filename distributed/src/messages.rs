@@ -6,7 +6,7 @@ use std::time::Duration;
 use ccmpc::experiment::{AgentMetrics, FineSample, StepRow};
 use serde::{Deserialize, Serialize};
 
-use crate::Error;
+use crate::{decode_checked, Error, Kind, Rejections};
 
 /// How often a waiting agent publishes its last estimates again.
 pub const REPUBLISH: Duration = Duration::from_millis(20);
@@ -118,6 +118,9 @@ pub struct End {
     pub metrics: AgentMetrics,
     /// `α` of (13) of its controller.
     pub alpha: f64,
+    /// The messages it refused during the run (its estimates, the fleet's
+    /// words), per kind and reason (`network.json`'s `rejected`).
+    pub rejected: Rejections,
 }
 
 /// The `fleet` process's word to the agents: report your [`End`] as of the
@@ -156,6 +159,13 @@ pub fn start_key(fleet: &str) -> String {
     format!("ccmpc/{fleet}/start")
 }
 
+/// The key of the `fleet` process's liveliness token, which its agents
+/// watch (they exit once it is gone).
+#[must_use]
+pub fn fleet_key(fleet: &str) -> String {
+    format!("ccmpc/{fleet}/fleet/alive")
+}
+
 /// The key of the `fleet` process's [`Stop`].
 #[must_use]
 pub fn stop_key(fleet: &str) -> String {
@@ -172,14 +182,19 @@ pub fn encode<T: Serialize>(message: &T) -> Vec<u8> {
     bincode::serialize(message).expect("bincode encodes the messages of this crate")
 }
 
-/// Decodes a message.
+/// Decodes a message of `kind` as [`decode_checked`] does (a size limit,
+/// no trailing bytes).
 ///
 /// # Errors
-/// [`Error::Decode`] for bytes that are not a message of type `T`.
-pub fn decode<T: for<'de> Deserialize<'de>>(bytes: &[u8], what: &str) -> Result<T, Error> {
-    bincode::deserialize(bytes).map_err(|e| Error::Decode {
-        what: what.to_owned(),
-        message: e.to_string(),
+/// [`Error::Decode`] for bytes that are not a message of type `T`, naming
+/// the [`crate::Reason`].
+pub fn decode<T: serde::de::DeserializeOwned + Serialize>(
+    bytes: &[u8],
+    kind: Kind,
+) -> Result<T, Error> {
+    decode_checked(bytes, kind).map_err(|reason| Error::Decode {
+        what: format!("{kind:?}").to_lowercase(),
+        message: format!("{reason:?}"),
     })
 }
 
@@ -217,13 +232,19 @@ mod tests {
             metrics: v.metrics().clone(),
             lag: 0.0,
         };
-        let back: Record = decode(&encode(&r), "record").unwrap();
+        // A record of the paper's run is a few KiB, far under its limit.
+        assert!(
+            encode(&r).len() < Kind::Record.limit() / 64,
+            "{}",
+            encode(&r).len()
+        );
+        let back: Record = decode(&encode(&r), Kind::Record).unwrap();
         assert_eq!(format!("{back:?}"), format!("{r:?}"));
         let Record::Step { row: b, .. } = back else {
             panic!("{back:?}")
         };
         assert_eq!(b.mean_backoff.to_bits(), f64::NAN.to_bits());
-        let err = decode::<Estimate>(&[1, 2], "estimate").unwrap_err();
+        let err = decode::<Estimate>(&[1, 2], Kind::Estimate).unwrap_err();
         assert!(
             err.to_string()
                 .starts_with("a message (estimate) that cannot be decoded"),

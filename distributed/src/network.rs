@@ -173,6 +173,14 @@ pub struct NetworkReport {
     pub overlapping_pairs: usize,
     /// The largest such overlap, m².
     pub largest_overlap_m2: f64,
+    /// The messages refused as malformed or inconsistent with the run
+    /// (`crate::Rejections`), per kind and reason: those the `fleet`
+    /// process refused (records, ends) and those its agents report in
+    /// their ends (estimates, the fleet's words; an agent lost reports
+    /// none). An estimate refused by three agents counts three times.
+    /// Empty in a run that nobody disturbed.
+    #[serde(default)]
+    pub rejected: crate::Rejections,
 }
 
 #[cfg(test)]

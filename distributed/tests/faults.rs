@@ -160,3 +160,103 @@ fn killing_one_of_four_agents_at_10_s_of_the_paper_run() {
     assert_eq!(run.summary.inner_steps_outside_cell, 0);
     run.assert_replayed();
 }
+
+/// Three of four agents killed at once in lockstep, 30 s of the seeded
+/// §4.4 run (150 outer steps): the survivor, alone from step 3, finishes
+/// the run (its own estimates once filled a queue it no longer read, and
+/// its publishing blocked at step 135), the summary names the three lost,
+/// and the run is the replay.
+#[test]
+fn three_of_four_agents_killed_leave_the_survivor_to_finish() {
+    let _one = serial();
+    let (dir, file) = paper_with("kill-three", "");
+    let kills = ["--kill", "0@0.4", "--kill", "1@0.4", "--kill", "3@0.4"];
+    let run = FleetRun::of(dir, &file, 30.0, &kills);
+    let mut lost: Vec<usize> = run.summary.lost.iter().map(|l| l.agent).collect();
+    lost.sort_unstable();
+    assert_eq!(lost, [0, 1, 3], "{:?}", run.summary.lost);
+    assert!(run.summary.lost.iter().all(|l| l.rejoined.is_none()));
+    assert_eq!(run.summary.outer_steps, 150);
+    assert_eq!(rows(&run)[2], 150);
+    assert!((1..150).all(|k| run.used.steps[k][2].is_some()));
+    run.assert_replayed();
+}
+
+/// Every agent killed: the fleet stops at once (not after its patience of
+/// 60 s), with exit code 2, and the summary's stop names every agent lost.
+#[test]
+fn a_fleet_whose_agents_are_all_lost_stops_at_once() {
+    let _one = serial();
+    let (dir, file) = paper_with("kill-all", "");
+    let out = dir.path().join("out");
+    let kills = [
+        "--kill", "0@0.4", "--kill", "1@0.4", "--kill", "2@0.4", "--kill", "3@0.4",
+    ];
+    let started = std::time::Instant::now();
+    let (code, _, summary) = common::fleet_with(&file, 3.0, &out, &kills);
+    let took = started.elapsed();
+    assert_eq!(code, Some(2));
+    assert!(took < std::time::Duration::from_secs(20), "{took:?}");
+    let stopped = summary.stopped.expect("stopped");
+    assert!(stopped
+        .reason
+        .starts_with("every agent is lost: agent 0 (from step"));
+    for j in 0..4 {
+        assert!(
+            stopped.reason.contains(&format!("agent {j} (from step")),
+            "{stopped:?}"
+        );
+    }
+    dir.close().unwrap();
+}
+
+/// The fleet process killed mid-run, with SIGKILL in lockstep and SIGTERM
+/// in `deadline` mode: every agent process exits within 5 s (they watch
+/// the fleet's liveliness token and their parent process).
+#[test]
+fn agents_exit_when_their_fleet_is_killed() {
+    let _one = serial();
+    for (mode, signal) in [("", "KILL"), (DEADLINE, "TERM")] {
+        let (dir, file) = paper_with("fleet-killed", mode);
+        let out = dir.path().join("out");
+        let mut fleet = common::fleet_command(&file, 30.0, &out, &[])
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap();
+        let pid = fleet.id();
+        // Its four agents, running for a second.
+        let started = std::time::Instant::now();
+        let agents = loop {
+            let agents = common::children_of(pid);
+            if agents.len() == 4 {
+                break agents;
+            }
+            assert!(started.elapsed().as_secs() < 30, "agents {agents:?}");
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        };
+        std::thread::sleep(std::time::Duration::from_secs(1));
+        let killed = std::process::Command::new("kill")
+            .args([&format!("-{signal}"), &pid.to_string()])
+            .status()
+            .unwrap();
+        assert!(killed.success());
+        fleet.wait().unwrap();
+        let killed_at = std::time::Instant::now();
+        while agents.iter().any(|&a| common::running(a)) {
+            assert!(
+                killed_at.elapsed() < std::time::Duration::from_secs(5),
+                "SIG{signal}: agents still running: {:?}",
+                agents
+                    .iter()
+                    .filter(|&&a| common::running(a))
+                    .collect::<Vec<_>>()
+            );
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+        eprintln!(
+            "SIG{signal}: the agents exited {:?} after the fleet",
+            killed_at.elapsed()
+        );
+        dir.close().unwrap();
+    }
+}

@@ -8,25 +8,30 @@
 //! Started by `fleet`, one per agent; with `--join`, a restarted agent of a
 //! `deadline` run (a new vehicle from its start) that joins at outer step
 //! `K` of the run that started at `NS` (ns since the Unix epoch). Exits with
-//! 0 once the `fleet` process has its end, 1 on an error (said on stderr).
+//! 0 once the `fleet` process has its end, 1 on an error (said on stderr),
+//! 3 once the fleet is gone (its liveliness token ended, or this process's
+//! parent did). Every message it receives is checked
+//! ([`ccmpc_distributed::decode_checked`], [`Estimate::check`],
+//! [`Stop::check`]); one refused is counted and reported in its [`End`].
 
 use std::collections::{HashMap, VecDeque};
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::time::Duration;
-
-use std::time::{Instant, SystemTime, UNIX_EPOCH};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use ccmpc::experiment::{AgentMetrics, Scenario, VehicleRun};
 use ccmpc::nalgebra::DVector;
 use ccmpc_distributed::{
-    agent_config, agent_of, decode, encode, key, scenario_with_grid, start_key, stop_key, End,
-    Error, Estimate, Mode, Network, Record, Start, Stop, WireFailure, REPUBLISH,
+    agent_config, agent_of, decode_checked, encode, fleet_key, key, limited, scenario_with_grid,
+    start_key, stop_key, End, Error, Estimate, Kind, Mode, Network, Reason, Record, Rejections,
+    RunShape, Start, Stop, WireFailure, REPUBLISH,
 };
-use zenoh::handlers::FifoChannelHandler;
+use zenoh::handlers::{FifoChannel, FifoChannelHandler, RingChannel, RingChannelHandler};
 use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::qos::CongestionControl;
-use zenoh::sample::{Sample, SampleKind};
+use zenoh::sample::{Locality, Sample, SampleKind};
 use zenoh::Session;
 
 mod common;
@@ -34,6 +39,22 @@ use common::{outer_steps, parse};
 
 /// How long an agent waits for anything before it gives up.
 const PATIENCE: Duration = Duration::from_secs(60);
+
+/// How many estimates an agent's subscription holds unread (each at most
+/// [`Kind::limit`] bytes); a newer one pushes out the oldest, so that no
+/// sender ever waits on it.
+const ESTIMATE_QUEUE: usize = 256;
+
+/// How many of the fleet's words and of the liveliness changes an agent's
+/// subscriptions hold unread (drained in every wait).
+const WORD_QUEUE: usize = 64;
+
+/// How often an agent looks whether its parent process (the fleet) is
+/// still the one that started it.
+const PARENT_POLL: Duration = Duration::from_millis(250);
+
+/// The exit code of an agent whose fleet is gone.
+const EXIT_FLEET_GONE: i32 = 3;
 
 /// The command line.
 struct Arguments {
@@ -125,22 +146,57 @@ struct Agent {
     /// token is gone is lost; in `deadline` mode, present again when its
     /// token comes back (a restarted agent).
     present: Vec<bool>,
+    /// What the messages it receives are checked against.
+    shape: RunShape,
+    /// The messages it refused (reported in its [`End`]); those refused
+    /// for their size before they were queued are counted in
+    /// [`Links::too_large`].
+    rejected: Rejections,
 }
 
 impl Agent {
-    /// The vehicle `v` of agent `id` of a run of `n` agents and
-    /// `outer_steps` steps, every agent present, nothing sent yet.
-    fn new(v: VehicleRun, id: usize, n: usize, outer_steps: usize) -> Self {
+    /// The vehicle `v` of agent `id` of a run of the `shape`, every agent
+    /// present, nothing sent yet.
+    fn new(v: VehicleRun, id: usize, shape: RunShape) -> Self {
         Self {
             v,
             id,
-            n,
-            outer_steps,
+            n: shape.agents,
+            outer_steps: shape.outer_steps,
             sent: VecDeque::new(),
             states: VecDeque::new(),
             stop: None,
-            present: vec![true; n],
+            present: vec![true; shape.agents],
+            shape,
+            rejected: Rejections::default(),
         }
+    }
+
+    /// An estimate received, decoded and checked ([`Estimate::check`],
+    /// of a step up to `latest`); refused (counted), `None`. One on this
+    /// agent's own key is not its own (its subscription hears only other
+    /// sessions).
+    fn estimate(&mut self, sample: &Sample, latest: usize) -> Option<Estimate> {
+        let from = agent_of(sample.key_expr().as_str()).filter(|&j| j != self.id);
+        let checked = decode_checked::<Estimate>(&sample.payload().to_bytes(), Kind::Estimate)
+            .and_then(|e| e.check(from, &self.shape, latest).map(|()| e));
+        self.kept(Kind::Estimate, checked)
+    }
+
+    /// The fleet's word, decoded and checked ([`Stop::check`]); refused
+    /// (counted), `None`.
+    fn word(&mut self, sample: Result<Sample, zenoh::Error>) -> Result<Option<Stop>, Error> {
+        let sample = sample.map_err(Error::zenoh)?;
+        let checked = decode_checked::<Stop>(&sample.payload().to_bytes(), Kind::Stop)
+            .and_then(|s| s.check(&self.shape).map(|()| s));
+        Ok(self.kept(Kind::Stop, checked))
+    }
+
+    /// The message `checked`, or `None` with its refusal counted.
+    fn kept<T>(&mut self, kind: Kind, checked: Result<T, Reason>) -> Option<T> {
+        checked
+            .map_err(|reason| self.rejected.add(kind, reason))
+            .ok()
     }
 
     /// Notes the state at the start of step `k` and this agent's estimate
@@ -226,8 +282,9 @@ impl Agent {
     }
 
     /// The end the fleet asks for: the state at the start of the step of
-    /// its word (of the run's end without one).
-    fn end(&self) -> Result<End, Error> {
+    /// its word (of the run's end without one), with the messages refused
+    /// (and those refused for their size, `too_large`).
+    fn end(&self, too_large: &Rejections) -> Result<End, Error> {
         let after = self.stop.map_or(self.outer_steps, |s| s.after);
         let Some((_, position, metrics)) = self.states.iter().find(|s| s.0 == after).cloned()
         else {
@@ -237,22 +294,34 @@ impl Agent {
                 self.states.iter().map(|s| s.0).collect::<Vec<_>>()
             )));
         };
+        let mut rejected = self.rejected.clone();
+        rejected.merge(too_large);
         Ok(End {
             agent: self.id,
             after,
             position,
             metrics,
             alpha: self.v.alpha(),
+            rejected,
         })
     }
 }
 
-/// The Zenoh side of an agent.
+/// The Zenoh side of an agent. No send waits on a queue of its own: its
+/// estimates go to other sessions only, and each subscription either drops
+/// its oldest sample when full (the estimates, republished in lockstep) or
+/// is drained in every wait (the fleet's words, the tokens).
 struct Links {
-    estimates: Subscriber<FifoChannelHandler<Sample>>,
+    estimates: Subscriber<RingChannelHandler<Sample>>,
+    /// Estimates, words to stop and starts refused for their size before
+    /// they were queued, in that order ([`Links::too_large`]).
+    too_large: [Arc<AtomicU64>; 3],
     /// The agents' liveliness tokens.
     alive: Subscriber<FifoChannelHandler<Sample>>,
     stops: Subscriber<FifoChannelHandler<Sample>>,
+    /// The fleet's token, watched: this process exits once it is gone
+    /// ([`watch_fleet`]); undeclared before this agent's session closes.
+    fleet_watch: Subscriber<()>,
     estimate_pub: Publisher<'static>,
     record_pub: Publisher<'static>,
     end_pub: Publisher<'static>,
@@ -263,36 +332,71 @@ impl Links {
     /// on `session`.
     async fn open(session: &Session, fleet: &str, id: usize) -> Result<Self, Error> {
         let own = id.to_string();
+        let too_large: [Arc<AtomicU64>; 3] = Default::default();
         Ok(Self {
             estimates: session
                 .declare_subscriber(key(fleet, "*", "estimate"))
+                .allowed_origin(Locality::Remote)
+                .with(limited(
+                    RingChannel::new(ESTIMATE_QUEUE),
+                    Kind::Estimate.limit(),
+                    too_large[0].clone(),
+                ))
                 .await
                 .map_err(Error::zenoh)?,
             alive: session
                 .liveliness()
                 .declare_subscriber(key(fleet, "*", "alive"))
                 .history(true)
+                .with(FifoChannel::new(WORD_QUEUE))
                 .await
                 .map_err(Error::zenoh)?,
             stops: session
                 .declare_subscriber(stop_key(fleet))
+                .with(limited(
+                    FifoChannel::new(WORD_QUEUE),
+                    Kind::Stop.limit(),
+                    too_large[1].clone(),
+                ))
                 .await
                 .map_err(Error::zenoh)?,
+            fleet_watch: watch_fleet(session, fleet, id).await?,
+            // Drop (Zenoh's default for a put): a lost estimate is
+            // republished, or superseded by the next.
             estimate_pub: session
                 .declare_publisher(key(fleet, &own, "estimate"))
+                .congestion_control(CongestionControl::Drop)
+                .allowed_destination(Locality::Remote)
                 .await
                 .map_err(Error::zenoh)?,
+            // Block, bounded: Zenoh closes a link that cannot take a
+            // blocking message within 5 s (`wait_before_close`).
             record_pub: session
                 .declare_publisher(key(fleet, &own, "record"))
                 .congestion_control(CongestionControl::Block)
+                .allowed_destination(Locality::Remote)
                 .await
                 .map_err(Error::zenoh)?,
             end_pub: session
                 .declare_publisher(key(fleet, &own, "end"))
                 .congestion_control(CongestionControl::Block)
+                .allowed_destination(Locality::Remote)
                 .await
                 .map_err(Error::zenoh)?,
+            too_large,
         })
+    }
+
+    /// The messages refused for their size so far, per kind.
+    fn too_large(&self) -> Rejections {
+        let mut r = Rejections::default();
+        for (kind, count) in [Kind::Estimate, Kind::Stop, Kind::Start]
+            .into_iter()
+            .zip(&self.too_large)
+        {
+            r.add_n(kind, Reason::TooLarge, count.load(Ordering::Relaxed));
+        }
+        r
     }
 
     /// Publishes the estimates `sent` (encoded), in order.
@@ -313,6 +417,47 @@ impl Links {
             .await
             .map_err(Error::zenoh)
     }
+}
+
+/// Ends this process (agent `id`) with a word on stderr: its fleet is gone.
+fn fleet_gone(id: usize, why: &str) -> ! {
+    eprintln!("agent {id}: the fleet is gone ({why}); exiting");
+    std::process::exit(EXIT_FLEET_GONE)
+}
+
+/// Watches this process's parent (the fleet, which started it): once it is
+/// no longer the one that started it (looked at every [`PARENT_POLL`], from
+/// before anything else), this process exits.
+fn watch_parent(id: usize) {
+    #[cfg(unix)]
+    {
+        let parent = std::os::unix::process::parent_id();
+        std::thread::spawn(move || loop {
+            std::thread::sleep(PARENT_POLL);
+            if std::os::unix::process::parent_id() != parent {
+                fleet_gone(id, "this process's parent ended");
+            }
+        });
+    }
+    #[cfg(not(unix))]
+    let _ = id;
+}
+
+/// Watches the fleet `fleet`: once its liveliness token ends (within
+/// milliseconds of its process's death on the loopback interface), this
+/// process exits. The subscription to the token.
+async fn watch_fleet(session: &Session, fleet: &str, id: usize) -> Result<Subscriber<()>, Error> {
+    session
+        .liveliness()
+        .declare_subscriber(fleet_key(fleet))
+        .history(true)
+        .callback(move |sample: Sample| {
+            if sample.kind() == SampleKind::Delete {
+                fleet_gone(id, "its liveliness token is gone");
+            }
+        })
+        .await
+        .map_err(Error::zenoh)
 }
 
 impl Agent {
@@ -341,12 +486,6 @@ impl Agent {
         self.present[j] = now;
         Ok(Some(j))
     }
-}
-
-/// The fleet's word, from its message.
-fn decode_stop(sample: Result<Sample, zenoh::Error>) -> Result<Stop, Error> {
-    let sample = sample.map_err(Error::zenoh)?;
-    decode(&sample.payload().to_bytes(), "stop")
 }
 
 /// The next time to republish on the fixed `REPUBLISH` schedule that
@@ -423,16 +562,21 @@ async fn estimates_of(
     while (0..n).any(|j| j != id && a.present[j] && !known.contains_key(&(j, k))) {
         tokio::select! {
             sample = links.estimates.recv_async() => {
+                // No other agent can be past step k + 1 (it needs this
+                // one's estimate of it): `known` holds steps k − 1 to k + 1.
                 let sample = sample.map_err(Error::zenoh)?;
-                let e: Estimate = decode(&sample.payload().to_bytes(), "estimate")?;
-                if e.agent != id && e.agent < n && e.k + 1 >= k {
+                if let Some(e) = a.estimate(&sample, k + 1).filter(|e| e.k + 1 >= k) {
                     known.insert((e.agent, e.k), (e.x_hat, e.reference));
                 }
             }
             sample = links.alive.recv_async() => {
                 a.liveliness(sample, false)?;
             }
-            sample = links.stops.recv_async() => return Ok(Some(decode_stop(sample)?)),
+            sample = links.stops.recv_async() => {
+                if let Some(stop) = a.word(sample)? {
+                    return Ok(Some(stop));
+                }
+            }
             () = tokio::time::sleep_until(republish.min(patience)) => {
                 let now = tokio::time::Instant::now();
                 if now >= patience {
@@ -467,7 +611,10 @@ fn wall(simulated: f64, scale: f64) -> Duration {
 }
 
 /// Deadline: what an agent knows of the others' estimates, the newest
-/// usable of each and those still on their way.
+/// usable of each and those still on their way. What it holds is bounded:
+/// per other agent, one estimate of each step newer than its newest usable
+/// and not past the run's clock (the steps that can still come), each of
+/// the run's lengths.
 struct Inbox<'a> {
     id: usize,
     n: usize,
@@ -476,12 +623,19 @@ struct Inbox<'a> {
     /// none is known (lost, or back and not heard from since).
     newest: Vec<Option<Newest>>,
     arriving: Vec<Arriving>,
+    /// The start of outer step 0, and the wall time of an outer step.
+    clock: (Instant, Duration),
 }
 
 impl<'a> Inbox<'a> {
     /// The estimates `newest` of the agents present in `a`, none on its
-    /// way yet.
-    fn new(a: &Agent, network: &'a Network, newest: Vec<Newest>) -> Self {
+    /// way yet, in a run whose steps start every `clock.1` from `clock.0`.
+    fn new(
+        a: &Agent,
+        network: &'a Network,
+        newest: Vec<Newest>,
+        clock: (Instant, Duration),
+    ) -> Self {
         Self {
             id: a.id,
             n: a.n,
@@ -492,25 +646,42 @@ impl<'a> Inbox<'a> {
                 .map(|(j, e)| a.present[j].then_some(e))
                 .collect(),
             arriving: Vec::new(),
+            clock,
         }
     }
 
-    /// A message received: on its way through the injected network, unless
-    /// the link drops it or its sender is not `present`.
-    fn receive(&mut self, present: &[bool], sample: Sample) -> Result<(), Error> {
-        let e: Estimate = decode(&sample.payload().to_bytes(), "estimate")?;
-        if e.agent != self.id && e.agent < self.n && present[e.agent] {
-            if let Some(delay) = self.network.link(self.id, e.agent, e.k) {
-                self.arriving.push(Arriving {
-                    at: Instant::now() + wall(delay, self.network.time_scale),
-                    agent: e.agent,
-                    k: e.k,
-                    x_hat: e.x_hat,
-                    reference: e.reference,
-                });
-            }
+    /// The newest step another agent can have begun by `now`: the step of
+    /// the run's clock, and one more for the clocks' difference between
+    /// processes (an agent starts step `k` no earlier than its time).
+    fn latest(&self, now: Instant) -> usize {
+        let (start, step) = self.clock;
+        let elapsed = now.saturating_duration_since(start).as_secs_f64();
+        (elapsed / step.as_secs_f64()).floor() as usize + 1
+    }
+
+    /// A message received: checked ([`Agent::estimate`]), then on its way
+    /// through the injected network, unless the link drops it, its sender
+    /// is not `present`, or it is no newer than what this agent has of its
+    /// sender (its newest usable, or one on its way of the same step).
+    fn receive(&mut self, a: &mut Agent, sample: &Sample) {
+        let Some(e) = a.estimate(sample, self.latest(Instant::now())) else {
+            return;
+        };
+        let j = e.agent;
+        let newer = self.newest[j].as_ref().is_none_or(|(kk, _, _)| e.k > *kk);
+        let again = self.arriving.iter().any(|m| m.agent == j && m.k == e.k);
+        if !a.present[j] || !newer || again {
+            return;
         }
-        Ok(())
+        if let Some(delay) = self.network.link(self.id, j, e.k) {
+            self.arriving.push(Arriving {
+                at: Instant::now() + wall(delay, self.network.time_scale),
+                agent: j,
+                k: e.k,
+                x_hat: e.x_hat,
+                reference: e.reference,
+            });
+        }
     }
 
     /// At step `k` and time `now`: the estimates arrived by now of a step
@@ -589,10 +760,10 @@ async fn deadline(
     newest: Vec<Newest>,
 ) -> Result<(), Error> {
     let scale = network.time_scale;
-    let mut inbox = Inbox::new(a, network, newest);
+    let mut inbox = Inbox::new(a, network, newest, (start, wall(t_out, scale)));
     for k in first..a.outer_steps {
         let scheduled = start + wall(k as f64 * t_out, scale);
-        if let Some(stop) = sleep_until(scheduled, links).await? {
+        if let Some(stop) = sleep_until(a, links, &mut inbox, scheduled).await? {
             a.stop = Some(stop);
             return Ok(());
         }
@@ -616,6 +787,20 @@ async fn deadline(
     Ok(())
 }
 
+/// Deadline: a change of a token, as [`Agent::liveliness`] (a restarted
+/// agent rejoins); what is known of an agent whose presence changed is
+/// forgotten.
+fn token(
+    a: &mut Agent,
+    inbox: &mut Inbox<'_>,
+    sample: Result<Sample, zenoh::Error>,
+) -> Result<(), Error> {
+    if let Some(j) = a.liveliness(sample, true)? {
+        inbox.newest[j] = None;
+    }
+    Ok(())
+}
+
 /// Deadline: takes in what comes until the newest estimate of every other
 /// agent present is of step `k`, or `until`; the fleet's word, if it comes
 /// first.
@@ -628,14 +813,19 @@ async fn until_deadline(
 ) -> Result<Option<Stop>, Error> {
     loop {
         // What has come in, even when the deadline has passed (a step
-        // that starts late still takes what arrived before it).
-        while let Some(sample) = links.alive.try_recv().map_err(Error::zenoh)? {
-            if let Some(j) = a.liveliness(Ok(sample), true)? {
-                inbox.newest[j] = None;
-            }
+        // that starts late still takes what arrived before it): at most a
+        // queue's worth, so that a flood cannot hold the step.
+        for _ in 0..WORD_QUEUE {
+            let Some(sample) = links.alive.try_recv().map_err(Error::zenoh)? else {
+                break;
+            };
+            token(a, inbox, Ok(sample))?;
         }
-        while let Some(sample) = links.estimates.try_recv().map_err(Error::zenoh)? {
-            inbox.receive(&a.present, sample)?;
+        for _ in 0..ESTIMATE_QUEUE {
+            let Some(sample) = links.estimates.try_recv().map_err(Error::zenoh)? else {
+                break;
+            };
+            inbox.receive(a, &sample);
         }
         let now = Instant::now();
         inbox.settle(k, &a.present, now);
@@ -645,24 +835,37 @@ async fn until_deadline(
         let wake = inbox.wake(k, until);
         tokio::select! {
             sample = links.estimates.recv_async() => {
-                inbox.receive(&a.present, sample.map_err(Error::zenoh)?)?;
+                inbox.receive(a, &sample.map_err(Error::zenoh)?);
             }
-            sample = links.stops.recv_async() => return Ok(Some(decode_stop(sample)?)),
-            sample = links.alive.recv_async() => {
-                if let Some(j) = a.liveliness(sample, true)? {
-                    inbox.newest[j] = None;
+            sample = links.stops.recv_async() => {
+                if let Some(stop) = a.word(sample)? {
+                    return Ok(Some(stop));
                 }
             }
+            sample = links.alive.recv_async() => token(a, inbox, sample)?,
             () = tokio::time::sleep_until(wake.into()) => {}
         }
     }
 }
 
-/// Sleeps until `when`, unless the fleet's word comes first.
-async fn sleep_until(when: Instant, links: &Links) -> Result<Option<Stop>, Error> {
-    tokio::select! {
-        sample = links.stops.recv_async() => Ok(Some(decode_stop(sample)?)),
-        () = tokio::time::sleep_until(when.into()) => Ok(None),
+/// Deadline: sleeps until `when`, taking in the changes of the tokens,
+/// unless the fleet's word comes first.
+async fn sleep_until(
+    a: &mut Agent,
+    links: &Links,
+    inbox: &mut Inbox<'_>,
+    when: Instant,
+) -> Result<Option<Stop>, Error> {
+    loop {
+        tokio::select! {
+            sample = links.stops.recv_async() => {
+                if let Some(stop) = a.word(sample)? {
+                    return Ok(Some(stop));
+                }
+            }
+            sample = links.alive.recv_async() => token(a, inbox, sample)?,
+            () = tokio::time::sleep_until(when.into()) => return Ok(None),
+        }
     }
 }
 
@@ -681,21 +884,50 @@ fn instant_of(at: u64) -> Result<Instant, Error> {
     })
 }
 
-/// The fleet's start of a `deadline` run, as an instant of this process.
+/// The fleet's start `s` as an instant of this process, if it is within
+/// [`PATIENCE`] of now (the fleet's is [`REPUBLISH`]es ahead, or as far
+/// behind as the wait for the first records).
+fn start_of(s: &Start) -> Result<Instant, Reason> {
+    let now = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos());
+    if u128::from(s.at).abs_diff(now) > PATIENCE.as_nanos() {
+        return Err(Reason::WrongStep);
+    }
+    instant_of(s.at).map_err(|_| Reason::WrongStep)
+}
+
+/// The fleet's start of a `deadline` run, as an instant of this process,
+/// or its word to stop; within one [`PATIENCE`]. The subscription to the
+/// start ends with it (nothing reads it after).
 async fn start(
-    starts: &Subscriber<FifoChannelHandler<Sample>>,
+    a: &mut Agent,
+    starts: Subscriber<FifoChannelHandler<Sample>>,
     links: &Links,
 ) -> Result<Result<Instant, Stop>, Error> {
-    tokio::select! {
-        sample = starts.recv_async() => {
-            let sample = sample.map_err(Error::zenoh)?;
-            let s: Start = decode(&sample.payload().to_bytes(), "start")?;
-            Ok(Ok(instant_of(s.at)?))
+    let patience = tokio::time::Instant::now() + PATIENCE;
+    loop {
+        tokio::select! {
+            sample = starts.recv_async() => {
+                let sample = sample.map_err(Error::zenoh)?;
+                let checked = decode_checked::<Start>(&sample.payload().to_bytes(), Kind::Start)
+                    .and_then(|s| start_of(&s));
+                if let Some(at) = a.kept(Kind::Start, checked) {
+                    return Ok(Ok(at));
+                }
+            }
+            sample = links.stops.recv_async() => {
+                if let Some(stop) = a.word(sample)? {
+                    return Ok(Err(stop));
+                }
+            }
+            sample = links.alive.recv_async() => {
+                a.liveliness(sample, true)?;
+            }
+            () = tokio::time::sleep_until(patience) => {
+                return Err(Error::Timeout(format!("no start from the fleet in {PATIENCE:?}")));
+            }
         }
-        sample = links.stops.recv_async() => Ok(Err(decode_stop(sample)?)),
-        () = tokio::time::sleep(PATIENCE) => Err(Error::Timeout(format!(
-            "no start from the fleet in {PATIENCE:?}"
-        ))),
     }
 }
 
@@ -703,20 +935,21 @@ async fn start(
 /// mode, and hands its end over when the fleet asks.
 async fn agent() -> Result<(), Error> {
     let args = arguments()?;
+    watch_parent(args.id);
     let (s, network) = scenario_with_grid(&args.scenario, args.duration, args.grid)?;
     let v = VehicleRun::new(&s, args.id)?;
     let (n, id, fleet) = (s.agents.len(), args.id, args.fleet.as_str());
-    let outer_steps = outer_steps(&s);
+    let shape = RunShape::of(&s, outer_steps(&s))?;
 
     let session = zenoh::open(agent_config(&args.connect)?)
         .await
         .map_err(Error::zenoh)?;
     let links = Links::open(&session, fleet, id).await?;
-    let mut a = Agent::new(v, id, n, outer_steps);
+    let mut a = Agent::new(v, id, shape);
     // The start subscription exists before the token that tells the fleet
     // this agent is ready.
     let starts = match network.mode {
-        Mode::Deadline => Some(deadline_setup(&a, &s, &session, fleet).await?),
+        Mode::Deadline => Some(deadline_setup(&a, &s, (&session, &links), fleet).await?),
         Mode::Lockstep => None,
     };
     let _alive = session
@@ -731,12 +964,14 @@ async fn agent() -> Result<(), Error> {
                 "--join: a restarted agent rejoins a `deadline` run only".to_owned(),
             ))
         }
-        (Some((sub, newest)), None) => match start(&sub, &links).await? {
+        (Some((sub, newest)), None) => match start(&mut a, sub, &links).await? {
             Ok(at) => deadline(&mut a, &links, &network, s.timing.T_out, (at, 0), newest).await?,
             Err(stop) => a.stop = Some(stop),
         },
-        (Some((_, newest)), Some((k, at))) => {
-            // Restarted: the agents there now are those with a token.
+        (Some((sub, newest)), Some((k, at))) => {
+            // Restarted: it has the run's start; the agents there now are
+            // those with a token.
+            drop(sub);
             a.present = present_now(&session, fleet, id, n).await?;
             let start = instant_of(at)?;
             deadline(&mut a, &links, &network, s.timing.T_out, (start, k), newest).await?;
@@ -744,23 +979,26 @@ async fn agent() -> Result<(), Error> {
     }
     a.after_stop();
     until_word(&mut a, &links, network.mode).await?;
-    let end = a.end()?;
+    let end = a.end(&links.too_large())?;
     links
         .end_pub
         .put(encode(&end))
         .await
         .map_err(Error::zenoh)?;
+    // Its own close is not the fleet's end.
+    links.fleet_watch.undeclare().await.map_err(Error::zenoh)?;
     session.close().await.map_err(Error::zenoh)?;
     Ok(())
 }
 
 /// Deadline: every agent's estimate of step 0, its start, which the
 /// scenario `s` gives (the newest of each until a later one arrives), and
-/// the subscription to the fleet's start.
+/// the subscription to the fleet's start (on `session`, its refusals for
+/// size counted in `links`).
 async fn deadline_setup(
     a: &Agent,
     s: &Scenario,
-    session: &Session,
+    (session, links): (&Session, &Links),
     fleet: &str,
 ) -> Result<(Subscriber<FifoChannelHandler<Sample>>, Vec<Newest>), Error> {
     let mut newest = Vec::with_capacity(a.n);
@@ -775,6 +1013,11 @@ async fn deadline_setup(
     }
     let sub = session
         .declare_subscriber(start_key(fleet))
+        .with(limited(
+            FifoChannel::new(WORD_QUEUE),
+            Kind::Start.limit(),
+            links.too_large[2].clone(),
+        ))
         .await
         .map_err(Error::zenoh)?;
     Ok((sub, newest))
@@ -810,13 +1053,18 @@ async fn present_now(
 
 /// Waits for the fleet's word, still serving the last estimates to the
 /// agents that may lack them (`mode` lockstep), for one fixed patience.
+/// The estimates that come meanwhile are no longer read: their queue drops
+/// its oldest ([`ESTIMATE_QUEUE`]); the tokens' changes are drained.
 async fn until_word(a: &mut Agent, links: &Links, mode: Mode) -> Result<(), Error> {
     let started = tokio::time::Instant::now();
     let patience = started + PATIENCE;
     let mut republish = started + REPUBLISH;
     while a.stop.is_none() {
         tokio::select! {
-            sample = links.stops.recv_async() => a.stop = Some(decode_stop(sample)?),
+            sample = links.stops.recv_async() => a.stop = a.word(sample)?,
+            sample = links.alive.recv_async() => {
+                a.liveliness(sample, mode == Mode::Deadline)?;
+            }
             () = tokio::time::sleep_until(republish.min(patience)) => {
                 let now = tokio::time::Instant::now();
                 if now >= patience {

@@ -21,17 +21,23 @@
 //! `--restart AGENT@SECONDS` (`deadline` only, after a `--kill` of it)
 //! starts a new process for it, a new vehicle from its start that joins
 //! at that step.
-//! A run that stops mid-way writes the part simulated and exits with code
-//! 2; any other error writes nothing and exits with code 1.
+//! A run that stops mid-way (a failure, or every agent lost) writes the
+//! part simulated and exits with code 2; any other error writes nothing and
+//! exits with code 1. Every record and end it receives is checked
+//! ([`Record::check`], [`End::check`]); the messages refused, its own and
+//! those its agents report, are counted in `network.json`'s `rejected`.
 
 use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::PathBuf;
 use std::process::{Child, ExitCode};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
 use std::time::Duration;
 
-use zenoh::handlers::FifoChannelHandler;
+use zenoh::handlers::{FifoChannel, FifoChannelHandler};
+use zenoh::liveliness::LivelinessToken;
 use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::qos::CongestionControl;
 use zenoh::sample::{Sample, SampleKind};
@@ -51,12 +57,12 @@ use cli::{EXIT_ERROR, EXIT_STOPPED};
 
 use ccmpc::experiment::{
     error_chain, AgentMetrics, ExperimentError, OutputDir, RunCollector, RunFailure, Scenario,
-    Summary, VehicleEnd, VehicleFlight, VehicleStep,
+    Summary, VehicleEnd, VehicleFlight, VehicleRun, VehicleStep,
 };
 use ccmpc_distributed::{
-    agent_of, binary_beside_exe, decode, encode, fleet_config, key, overlap_area,
-    scenario_with_grid, start_key, stop_key, End, Error, Mode, Network, NetworkReport, Record,
-    Start, Stop, OVERLAP_REL, REPUBLISH,
+    agent_of, binary_beside_exe, decode_checked, encode, fleet_config, fleet_key, key, limited,
+    overlap_area, scenario_with_grid, start_key, stop_key, End, Error, Kind, Mode, Network,
+    NetworkReport, Reason, Record, Rejections, RunShape, Start, Stop, OVERLAP_REL, REPUBLISH,
 };
 
 /// How long the fleet waits for the agents' next message before it gives
@@ -66,6 +72,15 @@ const PATIENCE: Duration = Duration::from_secs(60);
 /// In `deadline` mode, how long after every agent is up outer step 0
 /// starts (wall time): for the agents to find each other.
 const START_MARGIN: Duration = Duration::from_millis(300);
+
+/// How many records (each at most [`Kind::limit`] bytes) and ends the
+/// fleet's subscriptions hold unread. They are drained in every wait; a
+/// full one makes its senders wait (a record is never dropped).
+const QUEUE: usize = 64;
+
+/// How long the fleet waits for an agent's process to exit once the run
+/// is over (its end is in, or it was lost) before it kills it.
+const EXIT_PATIENCE: Duration = Duration::from_secs(10);
 
 /// The command line.
 struct Arguments {
@@ -173,6 +188,8 @@ impl Drop for Agents {
 }
 
 /// What the fleet knows of the agents while it gathers their records.
+/// What it holds is bounded: one record per agent and step of the run not
+/// yet gathered, each checked against the run.
 struct Gathering {
     /// The records not yet gathered, per outer step, in agent order.
     pending: BTreeMap<usize, Vec<Option<Record>>>,
@@ -185,11 +202,21 @@ struct Gathering {
     /// Per agent: its position at the start (the last position of a
     /// record whose path is empty).
     starts: Vec<[f64; 2]>,
+    /// Per agent: whether its token has been seen.
+    up: Vec<bool>,
+    /// The first step not yet gathered: a record of an earlier one is
+    /// refused.
+    next: usize,
+    /// What the messages are checked against.
+    shape: RunShape,
+    /// The messages refused by the fleet.
+    rejected: Rejections,
 }
 
 impl Gathering {
-    /// Nothing gathered yet of agents that start at `starts`.
-    fn new(starts: Vec<[f64; 2]>) -> Self {
+    /// Nothing gathered yet of agents that start at `starts`, in a run of
+    /// the `shape`.
+    fn new(starts: Vec<[f64; 2]>, shape: RunShape) -> Self {
         let n = starts.len();
         Self {
             pending: BTreeMap::new(),
@@ -197,6 +224,10 @@ impl Gathering {
             lost_from: vec![None; n],
             back_from: vec![None; n],
             starts,
+            up: vec![false; n],
+            next: 0,
+            shape,
+            rejected: Rejections::default(),
         }
     }
 
@@ -215,46 +246,84 @@ impl Gathering {
         })
     }
 
-    /// A record: kept if its agent is in its step, and then its agent's
-    /// last.
-    fn take(&mut self, sample: Sample) -> Result<(), Error> {
-        let n = self.starts.len();
-        let r: Record = decode(&sample.payload().to_bytes(), "record")?;
-        let (rk, agent) = match &r {
-            Record::Step { k, row, .. } => (*k, row.agent),
-            Record::Failed { k, agent, .. } => (*k, *agent),
-        };
-        if agent >= n {
-            return Ok(());
-        }
-        if self.in_step(agent, rk) {
-            if let Record::Step { path, metrics, .. } = &r {
-                let position = path.last().copied().unwrap_or(self.starts[agent]);
-                self.last[agent] = Some((rk, position, metrics.clone()));
-            }
-            self.pending.entry(rk).or_insert_with(|| vec![None; n])[agent] = Some(r);
-        }
-        Ok(())
+    /// Whether no agent is in step `k` (every one lost).
+    fn nobody(&self, k: usize) -> bool {
+        (0..self.starts.len()).all(|j| !self.in_step(j, k))
     }
 
-    /// A change of a token; only an end matters (a token that comes back is
-    /// a restarted agent, whose records the restart already expects). An
-    /// agent's token is gone: every record it sent came before (one link,
-    /// in order), so the records still in `records` are taken, and it is
-    /// lost after the last of them. `kill`: the `--kill` flags, to say
-    /// whether it was killed.
+    /// A message of `kind` decoded and checked by `check` against the
+    /// run, the agent of its key and (for a record) the first step not
+    /// gathered; refused (counted), `None`.
+    fn checked<T: serde::de::DeserializeOwned + serde::Serialize>(
+        &mut self,
+        sample: &Sample,
+        kind: Kind,
+        check: impl FnOnce(&T, Option<usize>, &RunShape, usize) -> Result<(), Reason>,
+    ) -> Option<T> {
+        let from = agent_of(sample.key_expr().as_str());
+        decode_checked::<T>(&sample.payload().to_bytes(), kind)
+            .and_then(|m| check(&m, from, &self.shape, self.next).map(|()| m))
+            .map_err(|reason| self.rejected.add(kind, reason))
+            .ok()
+    }
+
+    /// A record: checked ([`Record::check`]), then kept if its agent is in
+    /// its step (the first of an agent and step; another is refused), and
+    /// then its agent's last.
+    fn take(&mut self, sample: &Sample) {
+        let n = self.starts.len();
+        let Some(r) = self.checked(sample, Kind::Record, Record::check) else {
+            return;
+        };
+        let (rk, agent) = r.step_and_agent();
+        if !self.in_step(agent, rk) {
+            return;
+        }
+        let slot = &mut self.pending.entry(rk).or_insert_with(|| vec![None; n])[agent];
+        if slot.is_some() {
+            self.rejected.add(Kind::Record, Reason::Duplicate);
+            return;
+        }
+        if let Record::Step { path, metrics, .. } = &r {
+            let position = path.last().copied().unwrap_or(self.starts[agent]);
+            self.last[agent] = Some((rk, position, metrics.clone()));
+        }
+        *slot = Some(r);
+    }
+
+    /// A record once the rounds are over: refused ones counted, the others
+    /// (of agents that ran ahead of a failure) dropped.
+    fn after_rounds(&mut self, sample: &Sample) {
+        let _ = self.checked(sample, Kind::Record, Record::check);
+    }
+
+    /// An end, checked ([`End::check`]) against the step `asked` (the
+    /// fleet's [`Stop`]; none yet during the rounds).
+    fn end(&mut self, sample: &Sample, asked: Option<usize>) -> Option<End> {
+        self.checked(sample, Kind::End, |e: &End, from, shape, _| {
+            e.check(from, shape, asked)
+        })
+    }
+
+    /// A change of a token. One that comes: its agent is up (a token that
+    /// comes back is a restarted agent, whose records the restart already
+    /// expects). One that goes: every record its agent sent came before
+    /// (one link, in order), so the records in `records` (at most a
+    /// queue's worth were there before it) are taken, and it is lost after
+    /// the last of them. `kill`: the `--kill` flags, to say whether it was
+    /// killed.
     fn on_liveliness(
         &mut self,
-        sample: Result<Sample, zenoh::Error>,
+        sample: &Sample,
         records: &Subscriber<FifoChannelHandler<Sample>>,
         kill: &[(usize, f64)],
     ) -> Result<(), Error> {
-        let sample = sample.map_err(Error::zenoh)?;
         let Some(j) = agent_of(sample.key_expr().as_str()).filter(|&j| j < self.starts.len())
         else {
             return Ok(());
         };
         if sample.kind() != SampleKind::Delete {
+            self.up[j] = true;
             return Ok(());
         }
         if self.lost_from[j].is_some() {
@@ -263,8 +332,11 @@ impl Gathering {
                  one loss per agent"
             )));
         }
-        while let Some(sample) = records.try_recv().map_err(Error::zenoh)? {
-            self.take(sample)?;
+        for _ in 0..QUEUE {
+            let Some(sample) = records.try_recv().map_err(Error::zenoh)? else {
+                break;
+            };
+            self.take(&sample);
         }
         let from = self.last[j].as_ref().map_or(0, |l| l.0 + 1);
         self.lost_from[j] = Some(from);
@@ -279,6 +351,16 @@ impl Gathering {
             from.saturating_sub(1)
         );
         Ok(())
+    }
+
+    /// The agents lost, in words: `agent 0 (from step 3), …`.
+    fn lost(&self) -> String {
+        self.lost_from
+            .iter()
+            .enumerate()
+            .filter_map(|(j, l)| l.map(|l| format!("agent {j} (from step {l})")))
+            .collect::<Vec<_>>()
+            .join(", ")
     }
 }
 
@@ -304,10 +386,13 @@ async fn fleet() -> Result<Option<String>, Error> {
         .rounds(&mut collector, &mut tally, &mut network_csv)
         .await?;
     let (got, gone) = fleet.ends(after).await?;
+    let rejected = fleet.rejected(&got);
     let (summary, stopped) = fleet.summary(collector, got, failure)?;
     fleet.reap(after, &gone)?;
     network_csv.flush()?;
-    let out = write_outputs(staged, recorder, &tally.report(), &summary, &s)?;
+    let mut report = tally.report();
+    report.rejected = rejected;
+    let out = write_outputs(staged, recorder, &report, &summary, &s)?;
     // A closed stdout (`fleet … | head -0`) ends the run quietly.
     cli::quiet_broken_pipe(writeln!(
         std::io::stdout(),
@@ -404,8 +489,20 @@ struct Links {
     stop_pub: Publisher<'static>,
     ends: Subscriber<FifoChannelHandler<Sample>>,
     records: Subscriber<FifoChannelHandler<Sample>>,
+    /// Records and ends refused for their size before they were queued.
+    too_large: [Arc<AtomicU64>; 2],
+    /// The fleet's own token, which its agents watch: they exit once it is
+    /// gone (this process died).
+    _token: LivelinessToken,
     /// The session, closed after everything declared on it.
     _session: zenoh::Session,
+}
+
+/// What came in ([`Links::next`]).
+enum Heard {
+    Record(Sample),
+    End(Sample),
+    Token(Sample),
 }
 
 impl Links {
@@ -414,12 +511,23 @@ impl Links {
         let session = zenoh::open(fleet_config(endpoint)?)
             .await
             .map_err(Error::zenoh)?;
+        let too_large = [Arc::new(AtomicU64::new(0)), Arc::new(AtomicU64::new(0))];
         let records = session
             .declare_subscriber(key(name, "*", "record"))
+            .with(limited(
+                FifoChannel::new(QUEUE),
+                Kind::Record.limit(),
+                too_large[0].clone(),
+            ))
             .await
             .map_err(Error::zenoh)?;
         let ends = session
             .declare_subscriber(key(name, "*", "end"))
+            .with(limited(
+                FifoChannel::new(QUEUE),
+                Kind::End.limit(),
+                too_large[1].clone(),
+            ))
             .await
             .map_err(Error::zenoh)?;
         let stop_pub = session
@@ -435,6 +543,12 @@ impl Links {
             .liveliness()
             .declare_subscriber(key(name, "*", "alive"))
             .history(true)
+            .with(FifoChannel::new(QUEUE))
+            .await
+            .map_err(Error::zenoh)?;
+        let token = session
+            .liveliness()
+            .declare_token(fleet_key(name))
             .await
             .map_err(Error::zenoh)?;
         Ok(Self {
@@ -443,8 +557,31 @@ impl Links {
             stop_pub,
             ends,
             records,
+            too_large,
+            _token: token,
             _session: session,
         })
+    }
+
+    /// What comes first of a record, an end and a change of a token, or
+    /// `None` at `until`. No subscription is favoured (a flood on one
+    /// delays the others, never the patience).
+    async fn next(&self, until: tokio::time::Instant) -> Result<Option<Heard>, Error> {
+        tokio::select! {
+            sample = self.records.recv_async() => Ok(Some(Heard::Record(sample.map_err(Error::zenoh)?))),
+            sample = self.ends.recv_async() => Ok(Some(Heard::End(sample.map_err(Error::zenoh)?))),
+            sample = self.alive.recv_async() => Ok(Some(Heard::Token(sample.map_err(Error::zenoh)?))),
+            () = tokio::time::sleep_until(until) => Ok(None),
+        }
+    }
+
+    /// The records and ends refused for their size so far.
+    fn too_large(&self) -> Rejections {
+        let mut r = Rejections::default();
+        for (kind, count) in [Kind::Record, Kind::End].into_iter().zip(&self.too_large) {
+            r.add_n(kind, Reason::TooLarge, count.load(Ordering::Relaxed));
+        }
+        r
     }
 }
 
@@ -491,27 +628,35 @@ impl Spawner<'_> {
     }
 }
 
-/// Deadline: waits until every one of the `n` agents is up (its token is
-/// there), then the common start, ns since the Unix epoch, and its
-/// message.
-async fn common_start(
-    alive: &Subscriber<FifoChannelHandler<Sample>>,
-    n: usize,
-) -> Result<(u64, Vec<u8>), Error> {
-    let mut up = vec![false; n];
-    while up.iter().any(|u| !u) {
-        let sample = tokio::time::timeout(PATIENCE, alive.recv_async())
-            .await
-            .map_err(|_| {
-                Error::Timeout(format!(
-                    "agents {:?} not up in {PATIENCE:?}",
-                    (0..n).filter(|&i| !up[i]).collect::<Vec<_>>()
-                ))
-            })?
-            .map_err(Error::zenoh)?;
-        if let Some(i) = agent_of(sample.key_expr().as_str()) {
-            if i < n && sample.kind() == SampleKind::Put {
-                up[i] = true;
+/// Deadline: waits until every agent is up (its token is there), within
+/// one [`PATIENCE`], taking in what else comes; then the common start, ns
+/// since the Unix epoch, and its message. An agent whose token goes before
+/// is an error at once.
+async fn common_start(links: &Links, gathering: &mut Gathering) -> Result<(u64, Vec<u8>), Error> {
+    let patience = tokio::time::Instant::now() + PATIENCE;
+    while gathering.up.iter().any(|u| !u) {
+        match links.next(patience).await? {
+            None => {
+                let down: Vec<usize> = (0..gathering.up.len())
+                    .filter(|&i| !gathering.up[i])
+                    .collect();
+                return Err(Error::Timeout(format!(
+                    "agents {down:?} not up in {PATIENCE:?}"
+                )));
+            }
+            Some(Heard::Token(sample)) if sample.kind() == SampleKind::Delete => {
+                if let Some(j) =
+                    agent_of(sample.key_expr().as_str()).filter(|&j| j < gathering.up.len())
+                {
+                    return Err(Error::Other(format!(
+                        "agent {j}'s liveliness token went before the run's start"
+                    )));
+                }
+            }
+            Some(Heard::Token(sample)) => gathering.on_liveliness(&sample, &links.records, &[])?,
+            Some(Heard::Record(sample)) => gathering.take(&sample),
+            Some(Heard::End(sample)) => {
+                gathering.end(&sample, None);
             }
         }
     }
@@ -696,9 +841,11 @@ impl<'a> Fleet<'a> {
         for i in 0..n {
             children.0.push(spawner.spawn(i, None)?);
         }
+        let shape = RunShape::of(s, outer_steps)?;
+        let mut gathering = Gathering::new(s.agents.iter().map(|a| a.position).collect(), shape);
         let start = match mode {
             Mode::Lockstep => None,
-            Mode::Deadline => Some(common_start(&links.alive, n).await?),
+            Mode::Deadline => Some(common_start(&links, &mut gathering).await?),
         };
         if let Some((_, bytes)) = &start {
             links
@@ -714,13 +861,14 @@ impl<'a> Fleet<'a> {
             children,
             spawner,
             links,
-            gathering: Gathering::new(s.agents.iter().map(|a| a.position).collect()),
+            gathering,
             start,
         })
     }
 
     /// Gathers and records the rounds until the run's end or a failure:
-    /// the step whose start the agents' ends are to be of, and the failure.
+    /// the step whose start the agents' ends are to be of, and the failure
+    /// (every agent lost is one, at once).
     async fn rounds(
         &mut self,
         collector: &mut RunCollector<'_>,
@@ -731,6 +879,19 @@ impl<'a> Fleet<'a> {
         for k in 0..self.outer_steps {
             let round = self.gather(k).await?;
             let time = k as f64 * self.s.timing.T_out;
+            let Some(round) = round else {
+                // The run stops here (the collector keeps its last agent):
+                // the reason names every agent lost, and when.
+                let lost = self.gathering.lost();
+                return Ok((
+                    k,
+                    Some(Box::new(RunFailure {
+                        error: ExperimentError::Reported(format!("every agent is lost: {lost}")),
+                        t: time,
+                        agent: None,
+                    })),
+                ));
+            };
             for j in (0..n).filter(|&j| self.gathering.lost_from[j] == Some(k)) {
                 collector.lose(j, time)?;
             }
@@ -759,47 +920,67 @@ impl<'a> Fleet<'a> {
         Ok((self.outer_steps, None))
     }
 
-    /// Waits for the record of step `k` of every agent not lost by then,
-    /// and returns them (in agent order).
-    async fn gather(&mut self, k: usize) -> Result<Vec<Option<Record>>, Error> {
-        let patience = tokio::time::Instant::now() + PATIENCE;
-        while !self.gathering.complete(k) {
-            // Until the first records, the start again and again: an agent
-            // may have missed it.
-            let tick = if k == 0 && self.start.is_some() {
-                REPUBLISH
-            } else {
-                PATIENCE
-            };
-            let links = &self.links;
-            // Records first: an agent's records reach the router before its
-            // token's end, and must be taken before the end is.
-            tokio::select! {
-                biased;
-                sample = links.records.recv_async() => {
-                    self.gathering.take(sample.map_err(Error::zenoh)?)?;
-                }
-                sample = links.alive.recv_async() => {
-                    self.gathering.on_liveliness(sample, &links.records, &self.args.kill)?;
-                }
-                () = tokio::time::sleep(tick.min(patience.saturating_duration_since(tokio::time::Instant::now()))) => {
-                    if tokio::time::Instant::now() >= patience {
-                        return Err(Error::Timeout(format!(
-                            "no record of step {k} from every agent in {PATIENCE:?}"
-                        )));
-                    }
-                    if let Some((_, bytes)) = self.start.as_ref().filter(|_| k == 0) {
-                        links.start_pub.put(bytes.clone()).await.map_err(Error::zenoh)?;
-                    }
-                }
+    /// Takes in what comes during the rounds, until `until`: records
+    /// (checked, kept), ends (none is asked for yet: refused), changes of
+    /// the tokens (an agent lost). Whether `until` came.
+    async fn hear(&mut self, until: tokio::time::Instant) -> Result<bool, Error> {
+        match self.links.next(until).await? {
+            None => return Ok(true),
+            Some(Heard::Record(sample)) => self.gathering.take(&sample),
+            Some(Heard::End(sample)) => {
+                self.gathering.end(&sample, None);
+            }
+            Some(Heard::Token(sample)) => {
+                self.gathering
+                    .on_liveliness(&sample, &self.links.records, &self.args.kill)?;
             }
         }
+        Ok(false)
+    }
+
+    /// Waits for the record of step `k` of every agent not lost by then,
+    /// and returns them (in agent order); `None` once every agent is lost.
+    async fn gather(&mut self, k: usize) -> Result<Option<Vec<Option<Record>>>, Error> {
+        self.gathering.next = k;
+        let started = tokio::time::Instant::now();
+        let patience = started + PATIENCE;
+        // Until the first records, the start again and again on a fixed
+        // schedule: an agent may have missed it.
+        let mut republish = (k == 0 && self.start.is_some()).then_some(started + REPUBLISH);
+        while !self.gathering.complete(k) {
+            if self.gathering.nobody(k) {
+                return Ok(None);
+            }
+            let now = tokio::time::Instant::now();
+            if now >= patience {
+                return Err(Error::Timeout(format!(
+                    "no record of step {k} from every agent in {PATIENCE:?}"
+                )));
+            }
+            if let Some(due) = republish.filter(|&due| now >= due) {
+                if let Some((_, bytes)) = &self.start {
+                    self.links
+                        .start_pub
+                        .put(bytes.clone())
+                        .await
+                        .map_err(Error::zenoh)?;
+                }
+                let mut next = due + REPUBLISH;
+                while next <= now {
+                    next += REPUBLISH;
+                }
+                republish = Some(next);
+            }
+            self.hear(republish.map_or(patience, |r| r.min(patience)))
+                .await?;
+        }
         let n = self.s.agents.len();
-        Ok(self
-            .gathering
-            .pending
-            .remove(&k)
-            .unwrap_or_else(|| vec![None; n]))
+        Ok(Some(
+            self.gathering
+                .pending
+                .remove(&k)
+                .unwrap_or_else(|| vec![None; n]),
+        ))
     }
 
     /// The steps and flights of the records of step `k` of the agents in
@@ -865,21 +1046,11 @@ impl<'a> Fleet<'a> {
     /// j@t`, before anything else is decided.
     async fn until_lost(&mut self, j: usize, t: f64) -> Result<(), Error> {
         let patience = tokio::time::Instant::now() + PATIENCE;
-        let links = &self.links;
         while self.gathering.lost_from[j].is_none() {
-            tokio::select! {
-                biased;
-                sample = links.records.recv_async() => {
-                    self.gathering.take(sample.map_err(Error::zenoh)?)?;
-                }
-                sample = links.alive.recv_async() => {
-                    self.gathering.on_liveliness(sample, &links.records, &self.args.kill)?;
-                }
-                () = tokio::time::sleep_until(patience) => {
-                    return Err(Error::Timeout(format!(
-                        "--kill {j}@{t}: its liveliness token did not go in {PATIENCE:?}"
-                    )));
-                }
+            if self.hear(patience).await? {
+                return Err(Error::Timeout(format!(
+                    "--kill {j}@{t}: its liveliness token did not go in {PATIENCE:?}"
+                )));
             }
         }
         Ok(())
@@ -916,49 +1087,100 @@ impl<'a> Fleet<'a> {
 
     /// Tells the agents to stop and gathers every agent's end as of the
     /// start of step `after` (of a lost agent, none); per agent, also
-    /// whether its process died after its last step without one.
-    async fn ends(&self, after: usize) -> Result<(Vec<Option<End>>, Vec<bool>), Error> {
+    /// whether its process died after its last step without one. The word
+    /// goes again every [`REPUBLISH`] on a fixed schedule, within one
+    /// [`PATIENCE`].
+    async fn ends(&mut self, after: usize) -> Result<(Vec<Option<End>>, Vec<bool>), Error> {
         let n = self.s.agents.len();
-        let links = &self.links;
         let stop = encode(&Stop { after });
-        links
+        self.links
             .stop_pub
             .put(stop.clone())
             .await
             .map_err(Error::zenoh)?;
         let mut got: Vec<Option<End>> = vec![None; n];
-        // The word again every REPUBLISH until every end is in; an agent that
-        // dies now, after its last step, ends as its last record says.
-        let patience = tokio::time::Instant::now() + PATIENCE;
+        let started = tokio::time::Instant::now();
+        let (patience, mut republish) = (started + PATIENCE, started + REPUBLISH);
         let mut gone = vec![false; n];
         while (0..n).any(|j| got[j].is_none() && !self.is_lost(j, after) && !gone[j]) {
-            tokio::select! {
-                sample = links.ends.recv_async() => {
-                    let sample = sample.map_err(Error::zenoh)?;
-                    let e: End = decode(&sample.payload().to_bytes(), "end")?;
-                    if e.agent < n && e.after == after {
-                        let agent = e.agent;
-                        got[agent] = Some(e);
+            match self.links.next(republish.min(patience)).await? {
+                Some(Heard::End(sample)) => self.take_end(&sample, after, &mut got),
+                Some(Heard::Record(sample)) => self.gathering.after_rounds(&sample),
+                Some(Heard::Token(sample)) => {
+                    if let Some(j) = self.ended(&sample, after, &mut got)? {
+                        gone[j] = true;
                     }
                 }
-                sample = links.alive.recv_async() => {
-                    let sample = sample.map_err(Error::zenoh)?;
-                    if let Some(j) = agent_of(sample.key_expr().as_str()).filter(|&j| j < n) {
-                        let ended_there = self.gathering.last[j].as_ref().is_some_and(|l| l.0 + 1 == after);
-                        if sample.kind() == SampleKind::Delete && got[j].is_none() && ended_there {
-                            gone[j] = true;
-                        }
+                None => {
+                    let now = tokio::time::Instant::now();
+                    if now >= patience {
+                        return Err(Error::Timeout(format!(
+                            "no end from every agent in {PATIENCE:?}"
+                        )));
                     }
-                }
-                () = tokio::time::sleep(REPUBLISH) => {
-                    if tokio::time::Instant::now() >= patience {
-                        return Err(Error::Timeout(format!("no end from every agent in {PATIENCE:?}")));
+                    self.links
+                        .stop_pub
+                        .put(stop.clone())
+                        .await
+                        .map_err(Error::zenoh)?;
+                    while republish <= now {
+                        republish += REPUBLISH;
                     }
-                    links.stop_pub.put(stop.clone()).await.map_err(Error::zenoh)?;
                 }
             }
         }
         Ok((got, gone))
+    }
+
+    /// An end received: checked ([`End::check`], of the step `after`),
+    /// then the first of its agent in `got` (another is refused).
+    fn take_end(&mut self, sample: &Sample, after: usize, got: &mut [Option<End>]) {
+        if let Some(e) = self.gathering.end(sample, Some(after)) {
+            let agent = e.agent;
+            if got[agent].is_some() {
+                self.gathering.rejected.add(Kind::End, Reason::Duplicate);
+            } else {
+                got[agent] = Some(e);
+            }
+        }
+    }
+
+    /// A change of a token while the fleet gathers the ends of step
+    /// `after`: a token that goes without its agent's end (the ends queued
+    /// before it taken first, at most a queue's worth) is an agent that
+    /// died after its last step, which ends as its last record says if
+    /// that was the step before `after` (`Some`), else an error at once.
+    fn ended(
+        &mut self,
+        sample: &Sample,
+        after: usize,
+        got: &mut [Option<End>],
+    ) -> Result<Option<usize>, Error> {
+        let n = got.len();
+        let Some(j) = agent_of(sample.key_expr().as_str()).filter(|&j| j < n) else {
+            return Ok(None);
+        };
+        if sample.kind() != SampleKind::Delete || self.is_lost(j, after) {
+            return Ok(None);
+        }
+        for _ in 0..QUEUE {
+            let Some(end) = self.links.ends.try_recv().map_err(Error::zenoh)? else {
+                break;
+            };
+            self.take_end(&end, after, got);
+        }
+        if got[j].is_some() {
+            return Ok(None);
+        }
+        if self.gathering.last[j]
+            .as_ref()
+            .is_some_and(|l| l.0 + 1 == after)
+        {
+            return Ok(Some(j));
+        }
+        Err(Error::Other(format!(
+            "agent {j}'s liveliness token went before its end of step {after} came"
+        )))
     }
 
     /// The run's summary from the agents' ends `got` (of an agent without
@@ -970,12 +1192,12 @@ impl<'a> Fleet<'a> {
         got: Vec<Option<End>>,
         failure: Option<Box<RunFailure>>,
     ) -> Result<(Summary, Option<String>), Error> {
-        let alpha = got
-            .iter()
-            .flatten()
-            .map(|e| e.alpha)
-            .next()
-            .ok_or_else(|| Error::Other("no agent is left at the end".to_owned()))?;
+        // Every agent's controller has the same α; without any end (every
+        // agent lost), a vehicle of the scenario says it.
+        let alpha = match got.iter().flatten().map(|e| e.alpha).next() {
+            Some(alpha) => alpha,
+            None => VehicleRun::new(self.s, 0)?.alpha(),
+        };
         let vehicle_ends = got
             .into_iter()
             .enumerate()
@@ -1004,12 +1226,26 @@ impl<'a> Fleet<'a> {
         }
     }
 
-    /// Waits for every agent's process to end: an error for one that
-    /// failed without being lost (at the start of step `after`, or `gone`
-    /// after its last step); said for one lost without a `--kill`.
+    /// Waits for every agent's process to end, within [`EXIT_PATIENCE`]
+    /// (one still running then is killed, and an error): an error for one
+    /// that failed without being lost (at the start of step `after`, or
+    /// `gone` after its last step); said for one lost without a `--kill`.
     fn reap(&mut self, after: usize, gone: &[bool]) -> Result<(), Error> {
+        let deadline = std::time::Instant::now() + EXIT_PATIENCE;
         for (j, mut child) in std::mem::take(&mut self.children.0).into_iter().enumerate() {
-            let status = child.wait().map_err(|e| Error::Other(e.to_string()))?;
+            let status = loop {
+                if let Some(status) = child.try_wait().map_err(|e| Error::Other(e.to_string()))? {
+                    break status;
+                }
+                if std::time::Instant::now() >= deadline {
+                    let _ = child.kill();
+                    let _ = child.wait();
+                    return Err(Error::Timeout(format!(
+                        "agent {j}'s process did not exit within {EXIT_PATIENCE:?} of the run's end"
+                    )));
+                }
+                std::thread::sleep(Duration::from_millis(5));
+            };
             let killed = self.args.kill.iter().any(|&(a, _)| a == j);
             let lost = self.is_lost(j, after);
             if !status.success() && (lost || gone[j]) && !killed {
@@ -1023,6 +1259,17 @@ impl<'a> Fleet<'a> {
             }
         }
         Ok(())
+    }
+
+    /// Every message refused: by the fleet, and by the agents whose ends
+    /// are in `got`.
+    fn rejected(&self, got: &[Option<End>]) -> Rejections {
+        let mut r = self.gathering.rejected.clone();
+        r.merge(&self.links.too_large());
+        for e in got.iter().flatten() {
+            r.merge(&e.rejected);
+        }
+        r
     }
 }
 

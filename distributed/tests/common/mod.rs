@@ -186,19 +186,85 @@ pub fn fleet_with(
     out: &Path,
     more: &[&str],
 ) -> (Option<i32>, String, Summary) {
-    let status = Command::new(env!("CARGO_BIN_EXE_fleet"))
-        .arg("--scenario")
+    let status = fleet_command(scenario, duration, out, more)
+        .status()
+        .unwrap();
+    let (csv, summary) = outputs(out);
+    (status.code(), csv, summary)
+}
+
+/// The command of [`fleet_with`], to start it.
+pub fn fleet_command(scenario: &Path, duration: f64, out: &Path, more: &[&str]) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_fleet"));
+    c.arg("--scenario")
         .arg(scenario)
         .arg("--out")
         .arg(out)
         .args(["--duration", &duration.to_string()])
-        .args(more)
-        .status()
-        .unwrap();
+        .args(more);
+    c
+}
+
+/// `out`'s `trajectory.csv` and `summary.json`.
+pub fn outputs(out: &Path) -> (String, Summary) {
     let csv = std::fs::read_to_string(out.join("trajectory.csv")).unwrap();
     let summary: Summary =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
-    (status.code(), csv, summary)
+    (csv, summary)
+}
+
+/// `out`'s `network.json`.
+pub fn network_report(out: &Path) -> ccmpc_distributed::NetworkReport {
+    serde_json::from_str(&std::fs::read_to_string(out.join("network.json")).unwrap()).unwrap()
+}
+
+/// The port on which the process `pid` listens on the loopback interface
+/// (TCP), found as any process of the machine can find it: the sockets of
+/// `/proc/PID/fd` among the listening ones of `/proc/net/tcp`. `None`
+/// until it listens.
+pub fn listening_port(pid: u32) -> Option<u16> {
+    let inodes: std::collections::HashSet<String> = std::fs::read_dir(format!("/proc/{pid}/fd"))
+        .ok()?
+        .filter_map(|e| std::fs::read_link(e.ok()?.path()).ok())
+        .filter_map(|l| {
+            let l = l.to_str()?;
+            Some(l.strip_prefix("socket:[")?.strip_suffix(']')?.to_owned())
+        })
+        .collect();
+    let tcp = std::fs::read_to_string("/proc/net/tcp").ok()?;
+    tcp.lines().skip(1).find_map(|line| {
+        let f: Vec<&str> = line.split_whitespace().collect();
+        let (local, state, inode) = (f.get(1)?, f.get(3)?, f.get(9)?);
+        let (address, port) = local.split_once(':')?;
+        (*state == "0A" && address == "0100007F" && inodes.contains(*inode))
+            .then(|| u16::from_str_radix(port, 16).ok())
+            .flatten()
+    })
+}
+
+/// The processes whose parent is `pid` (from `/proc/*/stat`).
+pub fn children_of(pid: u32) -> Vec<u32> {
+    let Ok(dir) = std::fs::read_dir("/proc") else {
+        return Vec::new();
+    };
+    dir.filter_map(|e| {
+        let child: u32 = e.ok()?.file_name().to_str()?.parse().ok()?;
+        let stat = std::fs::read_to_string(format!("/proc/{child}/stat")).ok()?;
+        // `pid (name) state ppid …`: the name may hold spaces.
+        let after = &stat[stat.rfind(')')? + 1..];
+        let ppid: u32 = after.split_whitespace().nth(1)?.parse().ok()?;
+        (ppid == pid).then_some(child)
+    })
+    .collect()
+}
+
+/// Whether the process `pid` still runs (it exists and is not a zombie).
+pub fn running(pid: u32) -> bool {
+    std::fs::read_to_string(format!("/proc/{pid}/stat")).is_ok_and(|stat| {
+        stat.rfind(')')
+            .and_then(|i| stat[i + 1..].split_whitespace().next())
+            .is_some_and(|state| state != "Z" && state != "X")
+    })
 }
 
 pub fn same_summary(mut a: Summary, mut b: Summary) {
