@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import ccmpc
+from test_ccmpc import _section_4_continuous
 
 REPO = pathlib.Path(__file__).resolve().parents[2]
 SQUARE = np.array([[-10.0, -10.0], [10.0, -10.0], [10.0, 10.0], [-10.0, 10.0]])
@@ -130,16 +131,6 @@ def test_the_rust_baseline_takes_any_array_like():
     cell = ccmpc.voronoi_cells(SQUARE, STARTS)[1]
     seconds = ccmpc.rust_control_seconds(agent, [1, 0, -1, 0], cell["vertices"].tolist(), 3)
     assert 0.0 < seconds < 1.0
-
-
-def _section_4_continuous(g=9.81):
-    A_C = np.zeros((4, 4))
-    A_C[0, 1] = A_C[2, 3] = 1.0
-    B_C = np.zeros((4, 2))
-    B_C[1, 1], B_C[3, 0] = g, -g
-    C = np.zeros((2, 4))
-    C[0, 0] = C[1, 2] = 1.0
-    return A_C, B_C, C
 
 
 def _assert_same_dict(got, want):

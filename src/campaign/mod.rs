@@ -209,6 +209,21 @@ pub struct Policy {
 }
 
 impl PolicyGrid {
+    /// The number of cells, the product of the axes' lengths (saturating),
+    /// without listing them.
+    #[must_use]
+    pub fn cell_count(&self) -> usize {
+        [
+            self.tightening.len(),
+            self.infeasible.len(),
+            self.disturbance.len(),
+            self.safeguard.len(),
+            self.input_map.len(),
+        ]
+        .into_iter()
+        .fold(1, usize::saturating_mul)
+    }
+
     /// The cells, tightening slowest, input map fastest.
     #[must_use]
     pub fn cells(&self) -> Vec<Policy> {
@@ -317,17 +332,7 @@ impl Campaign {
                 return Err(invalid(name, "[]".to_owned(), "at least one policy"));
             }
         }
-        let cells = [
-            g.tightening.len(),
-            g.infeasible.len(),
-            g.safeguard.len(),
-            g.input_map.len(),
-            g.disturbance.len(),
-        ]
-        .iter()
-        .try_fold(1_usize, |n, &l| n.checked_mul(l))
-        .unwrap_or(usize::MAX);
-        check_trial_count(self.trials, cells, self.fleets.len())?;
+        check_trial_count(self.trials, g.cell_count(), self.fleets.len())?;
         for (i, f) in self.fleets.iter().enumerate() {
             if let FleetSpec::Random(r) = f {
                 r.validate(&format!("fleets[{i}].random"))?;

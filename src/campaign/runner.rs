@@ -342,7 +342,7 @@ pub fn run_campaign(
         });
     }
     let trials = options.trials.unwrap_or(campaign.trials);
-    super::check_trial_count(trials, campaign.grid.cells().len(), fleets.len())?;
+    super::check_trial_count(trials, campaign.grid.cell_count(), fleets.len())?;
     let slots = Slots::new(campaign, fleets.len(), trials);
     let done = if exists {
         drop_partial_row(&path).map_err(io_fail)?;

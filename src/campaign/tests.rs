@@ -432,7 +432,7 @@ fn the_input_map_is_an_axis_of_the_grid() {
     ))
     .unwrap();
     let cells = c.grid.cells();
-    assert_eq!(cells.len(), 8);
+    assert_eq!((cells.len(), c.grid.cell_count()), (8, 8));
     assert_eq!(
         cells
             .iter()

@@ -139,7 +139,9 @@ impl<B: QpBackend> Ccmpc<B> {
         let kappa = self.safeguard_kappa(rows_bound)?;
         let interior_point = self.backend.is_interior_point();
         let rows = SafeRows::new(d, sg, input, &means, (kappa, &cost.V_p), interior_point)?;
-        let (case, lambda, solved, iterations) = self.solve_safeguarded(&rows, &cost.q_w)?;
+        let weights = d.settings.soften.unwrap_or_default();
+        let (case, lambda, solved, iterations) =
+            self.solve_safeguarded(&rows, (&sg.P_reduced, &cost.q_w), weights, interior_point)?;
         self.safe_lambda = solved.is_ok().then_some(lambda);
         let reduced = &rows.reduced;
         let h = &reduced.base - &reduced.backoff * lambda;
@@ -210,15 +212,11 @@ impl<B: QpBackend> Ccmpc<B> {
     fn solve_safeguarded(
         &mut self,
         rows: &SafeRows,
-        q_w: &DVector<f64>,
+        (P_w, q_w): (&DMatrix<f64>, &DVector<f64>),
+        weights: SoftWeights,
+        interior_point: bool,
     ) -> Result<(SafeguardCase, f64, Solve, u32), ControllerError> {
-        let data = std::sync::Arc::clone(&self.data);
-        let d = &*data;
-        let Some(sg) = d.safeguard.as_ref() else {
-            return Err(ControllerError::SafeguardOff);
-        };
-        let (reduced, P_w) = (&rows.reduced, &sg.P_reduced);
-        let interior_point = self.backend.is_interior_point();
+        let reduced = &rows.reduced;
         self.qp = reduced.qp(P_w, q_w, 1.0);
         if interior_point {
             let keep = rows.kept_rows(self.qp.h.len());
@@ -269,7 +267,6 @@ impl<B: QpBackend> Ccmpc<B> {
         Ok(match solved {
             Some((l, x)) => (SafeguardCase::Relaxed, l, Ok((x, 0.0)), iterations),
             None => {
-                let weights = d.settings.soften.unwrap_or_default();
                 let (sol, its) = self.soften_reduced(reduced, P_w, q_w, weights)?;
                 (SafeguardCase::Softened, 0.0, sol, iterations + its)
             }
