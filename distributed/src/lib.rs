@@ -35,15 +35,20 @@
 //! without trailing bytes ([`decode_checked`]) and checked against the run
 //! ([`RunShape`], [`Estimate::check`], [`Record::check`], [`End::check`]);
 //! one that fails is dropped and counted ([`Rejections`]), never the end of
-//! an agent or of the run. Well-formed forged messages pass: there is no
-//! authentication.
+//! an agent or of the run.
+//!
+//! **Who may join**: the router admits only the run's agents, by Zenoh's
+//! user/password authentication with [`Credentials`] made for the run and
+//! given to each agent in its environment ([`CREDENTIALS_ENV`]), and lets
+//! agent `i` publish under its own keys only ([`access_rules`]): a message
+//! of an agent speaking for another, or for the fleet, is dropped by the
+//! router.
 //!
 //! **Network**: Zenoh over TCP on the loopback interface only; multicast
 //! scouting is off, and every endpoint is explicit: the `fleet` process
-//! listens on one port of `127.0.0.1` as a router, the agents are peers that
-//! connect to it, listen on ports of `127.0.0.1` the system chooses, learn
-//! of each other by gossip through the router and connect to each other
-//! directly ([`agent_config`], [`fleet_config`]).
+//! listens on one port of `127.0.0.1` as a router, the agents are its
+//! clients and listen nowhere, so every message goes through it
+//! ([`agent_config`], [`fleet_config`]).
 //!
 //! The payloads are [`bincode`] encodings of the messages ([`Estimate`],
 //! [`Record`], [`End`], [`Stop`], [`Start`]), so that every `f64` arrives
@@ -75,5 +80,8 @@ pub use messages::{
 };
 pub use network::{Mode, Network, NetworkReport};
 pub use overlap::{overlap_area, OVERLAP_REL};
-pub use scenario::{scenario, scenario_with_grid};
-pub use zenoh_config::{agent_config, fleet_config, limited, MAX_ZENOH_MESSAGE};
+pub use scenario::{scenario, scenario_with_grid, MAX_FLEET_AGENTS};
+pub use zenoh_config::{
+    access_rules, agent_config, fleet_config, limited, user_of, Credentials, CREDENTIALS_ENV,
+    MAX_ZENOH_MESSAGE,
+};

@@ -26,7 +26,9 @@ pub fn scenario(
 ///
 /// # Errors
 /// As [`scenario`], and [`Error::Other`] naming `--grid` for a `k` that
-/// `with_grid` refuses.
+/// `with_grid` refuses or whose `k²` agents are more than
+/// [`MAX_FLEET_AGENTS`] (refused before the grid is made), or naming the
+/// file for a scenario of more agents than that.
 pub fn scenario_with_grid(
     path: &std::path::Path,
     duration: Option<f64>,
@@ -36,13 +38,35 @@ pub fn scenario_with_grid(
     let s = match grid {
         None => s,
         Some(k) => {
+            if k.checked_mul(k).is_none_or(|n| n > MAX_FLEET_AGENTS) {
+                return Err(Error::Other(format!(
+                    "--grid {k}: expected at most {MAX_FLEET_AGENTS} agents in all ({} per \
+                     side): one process each on this machine",
+                    MAX_FLEET_AGENTS.isqrt()
+                )));
+            }
             let seed = s.noise.seed;
             s.with_grid(k, seed)
                 .map_err(|e| Error::Other(format!("--grid {k}: {e}")))?
         }
     };
+    if s.agents.len() > MAX_FLEET_AGENTS {
+        return Err(Error::Other(format!(
+            "{}: {} agents, expected at most {MAX_FLEET_AGENTS}: one process each on this \
+             machine",
+            path.display(),
+            s.agents.len()
+        )));
+    }
     Ok((s, network))
 }
+
+/// The most agents a distributed run starts, one process each, on one
+/// machine: what it protects is the machine (each agent is a process with
+/// its Zenoh client and runtime threads, 12 MiB resident in the test
+/// profile, and the router serves every one); the largest fleet measured
+/// here is twelve agents.
+pub const MAX_FLEET_AGENTS: usize = 256;
 
 fn scenario_file(
     path: &std::path::Path,
@@ -154,6 +178,36 @@ mod tests {
             "{e}"
         );
         assert!(e.to_string().contains("duraton"), "{e}");
+    }
+
+    /// A fleet of more than [`MAX_FLEET_AGENTS`] processes is refused
+    /// before anything is made: by `--grid` (17² = 289; 2³² squared
+    /// overflows) and in a file (257 agents); 16² = 256 is taken.
+    #[test]
+    fn fleets_beyond_the_process_limit_are_refused() {
+        let paper =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/paper.toml");
+        for (k, expected) in [
+            (17, "--grid 17: expected at most 256 agents in all (16 per side): one process each on this machine"),
+            (1 << 32, "--grid 4294967296: expected at most 256 agents in all (16 per side): one process each on this machine"),
+        ] {
+            let e = scenario_with_grid(&paper, None, Some(k)).unwrap_err();
+            assert_eq!(e.to_string(), expected);
+        }
+        let (s, _) = scenario_with_grid(&paper, None, Some(16)).unwrap();
+        assert_eq!(s.agents.len(), 256);
+        let mut text = String::new();
+        for i in 0..257 {
+            let (x, y) = (f64::from(i % 16) - 7.5, f64::from(i / 16) * 0.5 - 4.0);
+            text.push_str(&format!("[[agents]]\nposition = [{x}, {y}]\n"));
+        }
+        let e = network(&text).unwrap_err().to_string();
+        assert!(
+            e.ends_with(
+                "scenario.toml: 257 agents, expected at most 256: one process each on this machine"
+            ),
+            "{e}"
+        );
     }
 
     /// The shipped `scenarios/paper_deadline.toml`: §4.4 but for its name,

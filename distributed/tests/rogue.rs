@@ -1,9 +1,12 @@
-//! Real processes on the loopback interface, and a stranger among them: a
-//! Zenoh session of this test joins the fleet's router (found as any
-//! process of the machine can find it: the fleet's name is `run<pid>`, its
-//! port the one it listens on) and floods the agents' keys with malformed
-//! and inconsistent messages while a short lockstep run goes on. Every one
-//! is refused and counted, and the run is the in-process run.
+//! Real processes on the loopback interface, and strangers among them. The
+//! fleet's name (`run<pid>`) and port (the one it listens on) are found as
+//! any process of the machine can find them. A Zenoh session without the
+//! run's credentials, or with a wrong password, is not admitted. An
+//! admitted one (agent 1's credentials, read from its environment as only
+//! its own user can) floods agent 1's keys with malformed and inconsistent
+//! messages, each refused and counted, and speaks for the other agents and
+//! the fleet with well-formed forged messages, which the router drops;
+//! in both, the run is the in-process run.
 
 mod common;
 
@@ -11,7 +14,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use ccmpc_distributed::{
-    encode, key, stop_key, End, Estimate, Kind, Reason, Record, Rejections, Stop, WireFailure,
+    encode, fleet_key, key, start_key, stop_key, Credentials, End, Estimate, Kind, Reason, Record,
+    Rejections, Start, Stop, WireFailure, CREDENTIALS_ENV,
 };
 use rand::{Rng, RngCore, SeedableRng};
 use zenoh::Wait;
@@ -72,7 +76,8 @@ fn truncated(bytes: &[u8]) -> Vec<u8> {
 
 /// Round `round` of the flood on fleet `fleet` (15 steps, estimates of the
 /// lengths `len`): `(key, payload)`, of the agent keys 0 to 3 and 9 in
-/// turn.
+/// turn. Sent with agent 1's credentials, only those on agent 1's keys
+/// pass the router; every other round, those over the size limits too.
 fn messages(
     fleet: &str,
     round: usize,
@@ -120,7 +125,7 @@ fn messages(
         (stop_key(fleet), random(8)),
         (stop_key(fleet), encode(&Stop { after: 1 << 40 })),
     ];
-    if round % 7 == 3 {
+    if round % 10 == 1 {
         // Over the limits: an estimate of 80 KB, a record of 1.5 MB.
         m.push((e, estimate(j, 1, (10_000, 0), 1.0)));
         let mut big = vec![0u8; 3 << 19];
@@ -130,10 +135,48 @@ fn messages(
     m
 }
 
+/// Agent `i`'s credentials, read from the environment of its process, a
+/// child of the fleet `fleet_pid` (`/proc/PID/environ`, readable by the
+/// processes' own user only); `None` until that process is there.
+fn stolen_credentials(fleet_pid: u32, i: usize) -> Option<Credentials> {
+    let user = format!("{CREDENTIALS_ENV}={}:", ccmpc_distributed::user_of(i));
+    common::children_of(fleet_pid)
+        .into_iter()
+        .find_map(|child| {
+            let environ = std::fs::read(format!("/proc/{child}/environ")).ok()?;
+            environ.split(|&b| b == 0).find_map(|entry| {
+                let entry = std::str::from_utf8(entry).ok()?;
+                entry.starts_with(&user).then(|| {
+                    Credentials::from_env_text(&entry[CREDENTIALS_ENV.len() + 1..]).unwrap()
+                })
+            })
+        })
+}
+
+/// The fleet `fleet_pid`'s router endpoint and agent `i`'s credentials,
+/// once both are there (within 30 s of `started`).
+fn endpoint_and_credentials(fleet_pid: u32, i: usize, started: Instant) -> (String, Credentials) {
+    loop {
+        let port = common::listening_port(fleet_pid);
+        if let (Some(port), Some(c)) = (port, stolen_credentials(fleet_pid, i)) {
+            return (format!("tcp/127.0.0.1:{port}"), c);
+        }
+        assert!(started.elapsed().as_secs() < 30, "the fleet does not start");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
 /// The flood on the router at `endpoint` of fleet `fleet` until `done`
-/// (estimates of the lengths `len`): the messages sent.
-fn flood(endpoint: &str, fleet: &str, len: (usize, usize), done: &AtomicBool) -> usize {
-    let config = ccmpc_distributed::agent_config(endpoint).unwrap();
+/// (estimates of the lengths `len`), admitted with `credentials`: the
+/// messages sent.
+fn flood(
+    endpoint: &str,
+    credentials: &Credentials,
+    fleet: &str,
+    len: (usize, usize),
+    done: &AtomicBool,
+) -> usize {
+    let config = ccmpc_distributed::agent_config(endpoint, credentials).unwrap();
     let session = zenoh::open(config).wait().unwrap();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(17);
     let mut sent = 0;
@@ -173,26 +216,11 @@ fn a_stranger_flooding_malformed_messages_changes_nothing() {
         .spawn()
         .unwrap();
     let pid = fleet.id();
-    let port = loop {
-        if let Some(port) = common::listening_port(pid) {
-            break port;
-        }
-        assert!(
-            started.elapsed().as_secs() < 30,
-            "the fleet does not listen"
-        );
-        std::thread::sleep(Duration::from_millis(5));
-    };
+    let (endpoint, credentials) = endpoint_and_credentials(pid, 1, started);
     let done = AtomicBool::new(false);
     let (status, sent) = std::thread::scope(|scope| {
-        let rogue = scope.spawn(|| {
-            flood(
-                &format!("tcp/127.0.0.1:{port}"),
-                &format!("run{pid}"),
-                len,
-                &done,
-            )
-        });
+        let rogue =
+            scope.spawn(|| flood(&endpoint, &credentials, &format!("run{pid}"), len, &done));
         let status = fleet.wait().unwrap();
         done.store(true, Ordering::Relaxed);
         (status, rogue.join().unwrap())
@@ -230,7 +258,6 @@ fn a_stranger_flooding_malformed_messages_changes_nothing() {
             Kind::End,
             &[Undecodable, TrailingBytes, WrongAgent, WrongStep],
         ),
-        (Kind::Stop, &[Undecodable, WrongStep]),
     ];
     for (kind, reasons) in expected {
         for &reason in reasons {
@@ -240,6 +267,9 @@ fn a_stranger_flooding_malformed_messages_changes_nothing() {
             );
         }
     }
+    // Its stops, undecodable or of a step to come, never reached an agent:
+    // agent 1 may not publish on the fleet's key.
+    assert_eq!(rejected.of(Kind::Stop), 0, "{rejected:?}");
     dir.close().unwrap();
 }
 
@@ -272,15 +302,16 @@ fn huge_messages_leave_no_memory_behind() {
         .spawn()
         .unwrap();
     let pid = fleet.id();
-    let (port, agents) = loop {
+    let agents = loop {
         let agents = common::children_of(pid);
-        if let Some(port) = common::listening_port(pid).filter(|_| agents.len() == 4) {
-            break (port, agents);
+        if agents.len() == 4 {
+            break agents;
         }
         assert!(started.elapsed().as_secs() < 30, "the fleet does not start");
         std::thread::sleep(Duration::from_millis(5));
     };
-    let config = ccmpc_distributed::agent_config(&format!("tcp/127.0.0.1:{port}")).unwrap();
+    let (endpoint, credentials) = endpoint_and_credentials(pid, 1, started);
+    let config = ccmpc_distributed::agent_config(&endpoint, &credentials).unwrap();
     let session = zenoh::open(config).wait().unwrap();
     std::thread::sleep(Duration::from_millis(700));
     let mut processes = agents.clone();
@@ -329,4 +360,232 @@ fn huge_messages_leave_no_memory_behind() {
     assert_eq!(rejected.count(Kind::Estimate, Reason::WrongAgent), 30);
     assert_eq!(rejected.count(Kind::Estimate, Reason::TooLarge), 4 * 30);
     dir.close().unwrap();
+}
+
+/// A client configuration of the router at `endpoint` with `credentials`
+/// (user, password), if any, that tries once.
+fn stranger_config(endpoint: &str, credentials: Option<(&str, &str)>) -> zenoh::Config {
+    let mut c = zenoh::Config::default();
+    for (path, value) in [
+        ("mode", r#""client""#.to_owned()),
+        ("connect/endpoints", format!(r#"["{endpoint}"]"#)),
+        ("connect/timeout_ms", "0".to_owned()),
+        ("scouting/multicast/enabled", "false".to_owned()),
+    ] {
+        c.insert_json5(path, &value).unwrap();
+    }
+    if let Some((user, password)) = credentials {
+        c.insert_json5("transport/auth/usrpwd/user", &format!("{user:?}"))
+            .unwrap();
+        c.insert_json5("transport/auth/usrpwd/password", &format!("{password:?}"))
+            .unwrap();
+    }
+    c
+}
+
+/// During a lockstep run of 3 s, sessions without the run's credentials
+/// (none, agent 1's user with another password, a user the fleet never
+/// made, a peer) try the router: none is admitted; and the run is the
+/// in-process run. Agent 1's own credentials are admitted (the test reads
+/// the right port).
+#[test]
+fn a_client_without_the_credentials_is_not_admitted() {
+    let _one = serial();
+    let (dir, file) = paper_with("stranger", "");
+    let out = dir.path().join("out");
+    let started = Instant::now();
+    let mut fleet = common::fleet_command(&file, 3.0, &out, &[])
+        .spawn()
+        .unwrap();
+    let pid = fleet.id();
+    let (endpoint, credentials) = endpoint_and_credentials(pid, 1, started);
+    let wrong = "0".repeat(64);
+    for (who, config) in [
+        ("no credentials", stranger_config(&endpoint, None)),
+        (
+            "agent 1 with a wrong password",
+            stranger_config(&endpoint, Some(("agent-1", &wrong))),
+        ),
+        (
+            "a user the fleet never made",
+            stranger_config(&endpoint, Some(("agent-9", &credentials.password))),
+        ),
+        ("a peer without credentials", {
+            let mut c = stranger_config(&endpoint, None);
+            c.insert_json5("mode", r#""peer""#).unwrap();
+            c.insert_json5("connect/timeout_ms", "0").unwrap();
+            c.insert_json5("connect/exit_on_failure", "true").unwrap();
+            c
+        }),
+    ] {
+        let opened = zenoh::open(config).wait();
+        assert!(opened.is_err(), "{who}: admitted");
+    }
+    let admitted = zenoh::open(stranger_config(
+        &endpoint,
+        Some((&credentials.user, &credentials.password)),
+    ))
+    .wait();
+    assert!(admitted.is_ok(), "agent 1's credentials: not admitted");
+    drop(admitted);
+    assert_eq!(fleet.wait().unwrap().code(), Some(0));
+    let (csv, summary) = outputs(&out);
+    let (reference_csv, reference) = in_process(&file, 3.0);
+    assert_eq!(without_solve_time(&csv), without_solve_time(&reference_csv));
+    same_summary(summary, reference);
+    dir.close().unwrap();
+}
+
+/// What an admitted agent publishing as agent `j` or as the fleet would
+/// send in a round of steps `0..15` of fleet `fleet` (estimates of the
+/// lengths `len`): well-formed messages that the checks would take, each
+/// one that changes the run were it delivered.
+fn forged(fleet: &str, j: usize, len: (usize, usize)) -> Vec<(String, Vec<u8>)> {
+    let mut m = Vec::new();
+    for k in 0..15 {
+        m.push((
+            key(fleet, &j.to_string(), "estimate"),
+            estimate(j, k, len, 500.0),
+        ));
+    }
+    m.push((key(fleet, &j.to_string(), "record"), failed(j, 14)));
+    m.push((key(fleet, &j.to_string(), "end"), end(j, 15, 9.0)));
+    m.push((stop_key(fleet), encode(&Stop { after: 2 })));
+    m.push((start_key(fleet), encode(&Start { at: 0 })));
+    m
+}
+
+/// During a lockstep run of 3 s, a session with agent 1's credentials
+/// speaks for agents 0, 2 and 3 and for the fleet (estimates at
+/// (500, 500) of every step, a failed step, an end at (9, 9), a stop after
+/// step 2, a start at 0, liveliness tokens on agent 2's key and the fleet's)
+/// while it reads every estimate of the run: the router drops all it says
+/// for others, so the run is the in-process run, and no agent or the fleet
+/// saw a forged message to refuse (`network.json` counts none but those on
+/// agent 1's own key, undecodable bytes sent to show that the session's
+/// messages are delivered where it may publish).
+#[test]
+fn an_admitted_agent_cannot_speak_for_another() {
+    let _one = serial();
+    let (dir, file) = paper_with("forger", "");
+    let out = dir.path().join("out");
+    let (s, _) = ccmpc_distributed::scenario(&file, Some(3.0)).unwrap();
+    let shape = ccmpc_distributed::RunShape::of(&s, 15).unwrap();
+    let len = (shape.estimate_len, shape.reference_len);
+    let started = Instant::now();
+    let mut fleet = common::fleet_command(&file, 3.0, &out, &[])
+        .spawn()
+        .unwrap();
+    let pid = fleet.id();
+    let name = format!("run{pid}");
+    let (endpoint, credentials) = endpoint_and_credentials(pid, 1, started);
+    let session = zenoh::open(ccmpc_distributed::agent_config(&endpoint, &credentials).unwrap())
+        .wait()
+        .unwrap();
+    let heard = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
+    let counter = heard.clone();
+    let _reader = session
+        .declare_subscriber(key(&name, "*", "estimate"))
+        .callback(move |_| {
+            counter.fetch_add(1, Ordering::Relaxed);
+        })
+        .wait()
+        .unwrap();
+    let mut tokens = Vec::new();
+    for k in [key(&name, "2", "alive"), fleet_key(&name)] {
+        // Declared as far as this session knows; never passed on.
+        tokens.push(session.liveliness().declare_token(k).wait().unwrap());
+    }
+    let done = AtomicBool::new(false);
+    let (status, sent) = std::thread::scope(|scope| {
+        let rogue = scope.spawn(|| {
+            let mut sent = 0;
+            while !done.load(Ordering::Relaxed) && sent < 100_000 {
+                for j in [0, 2, 3] {
+                    for (k, bytes) in forged(&name, j, len) {
+                        session
+                            .put(k, bytes)
+                            .congestion_control(zenoh::qos::CongestionControl::Block)
+                            .wait()
+                            .unwrap();
+                        sent += 1;
+                    }
+                }
+                session
+                    .put(key(&name, "1", "estimate"), vec![0xff; 7])
+                    .wait()
+                    .unwrap();
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            sent
+        });
+        let status = fleet.wait().unwrap();
+        done.store(true, Ordering::Relaxed);
+        (status, rogue.join().unwrap())
+    });
+    eprintln!(
+        "{sent} forged messages; {} estimates heard",
+        heard.load(Ordering::Relaxed)
+    );
+    assert!(sent > 0);
+    assert!(
+        heard.load(Ordering::Relaxed) > 0,
+        "the session read nothing"
+    );
+    assert_eq!(status.code(), Some(0));
+    let (csv, summary) = outputs(&out);
+    let (reference_csv, reference) = in_process(&file, 3.0);
+    assert_eq!(without_solve_time(&csv), without_solve_time(&reference_csv));
+    same_summary(summary, reference);
+    let rejected = common::network_report(&out).rejected;
+    eprintln!("rejected: {}", serde_json::to_string(&rejected).unwrap());
+    assert!(rejected.count(Kind::Estimate, Reason::Undecodable) > 0);
+    for kind in [Kind::Record, Kind::End, Kind::Stop] {
+        assert_eq!(rejected.of(kind), 0, "{kind:?}: {rejected:?}");
+    }
+    let estimates_refused = rejected.of(Kind::Estimate);
+    assert_eq!(
+        estimates_refused,
+        rejected.count(Kind::Estimate, Reason::Undecodable),
+        "{rejected:?}"
+    );
+    drop(tokens);
+    dir.close().unwrap();
+}
+
+/// An agent started without credentials in its environment, or with
+/// another agent's, says so and exits with 1 before it connects (the
+/// endpoint given has no router).
+#[test]
+fn an_agent_needs_its_own_credentials() {
+    let paper = common::repo().join("scenarios/paper.toml");
+    for (env, expected) in [
+        (
+            None,
+            "CCMPC_FLEET_CREDENTIALS is not set: an agent is started by the `fleet` binary, \
+             which gives it its credentials there",
+        ),
+        (
+            Some("agent-1:abc"),
+            "CCMPC_FLEET_CREDENTIALS is for the user agent-1, not agent-0 (agent 0's)",
+        ),
+    ] {
+        let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_agent"));
+        c.arg("--scenario").arg(&paper).args([
+            "--id",
+            "0",
+            "--fleet",
+            "nobody",
+            "--connect",
+            "tcp/127.0.0.1:9",
+        ]);
+        c.env_remove(CREDENTIALS_ENV);
+        if let Some(v) = env {
+            c.env(CREDENTIALS_ENV, v);
+        }
+        let out = c.output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{stderr}");
+        assert!(stderr.contains(expected), "{stderr}");
+    }
 }

@@ -13,6 +13,9 @@
 //! parent did). Every message it receives is checked
 //! ([`ccmpc_distributed::decode_checked`], [`Estimate::check`],
 //! [`Stop::check`]); one refused is counted and reported in its [`End`].
+//! Its Zenoh credentials come from the environment
+//! ([`ccmpc_distributed::CREDENTIALS_ENV`], set by `fleet`), never from the
+//! command line.
 
 use std::collections::{HashMap, VecDeque};
 use std::path::PathBuf;
@@ -25,8 +28,8 @@ use ccmpc::experiment::{AgentMetrics, Scenario, VehicleRun};
 use ccmpc::nalgebra::DVector;
 use ccmpc_distributed::{
     agent_config, agent_of, decode_checked, encode, fleet_key, key, limited, scenario_with_grid,
-    start_key, stop_key, End, Error, Estimate, Kind, Mode, Network, Reason, Record, Rejections,
-    RunShape, Start, Stop, WireFailure, REPUBLISH,
+    start_key, stop_key, user_of, Credentials, End, Error, Estimate, Kind, Mode, Network, Reason,
+    Record, Rejections, RunShape, Start, Stop, WireFailure, CREDENTIALS_ENV, REPUBLISH,
 };
 use zenoh::handlers::{FifoChannel, FifoChannelHandler, RingChannel, RingChannelHandler};
 use zenoh::pubsub::{Publisher, Subscriber};
@@ -941,7 +944,15 @@ async fn agent() -> Result<(), Error> {
     let (n, id, fleet) = (s.agents.len(), args.id, args.fleet.as_str());
     let shape = RunShape::of(&s, outer_steps(&s))?;
 
-    let session = zenoh::open(agent_config(&args.connect)?)
+    let credentials = Credentials::from_env()?;
+    if credentials.user != user_of(id) {
+        return Err(Error::Other(format!(
+            "{CREDENTIALS_ENV} is for the user {}, not {} (agent {id}'s)",
+            credentials.user,
+            user_of(id)
+        )));
+    }
+    let session = zenoh::open(agent_config(&args.connect, &credentials)?)
         .await
         .map_err(Error::zenoh)?;
     let links = Links::open(&session, fleet, id).await?;

@@ -26,6 +26,9 @@
 //! exits with code 1. Every record and end it receives is checked
 //! ([`Record::check`], [`End::check`]); the messages refused, its own and
 //! those its agents report, are counted in `network.json`'s `rejected`.
+//! Its router admits only the agents it starts, with credentials made for
+//! the run and given in their environment, each allowed its own keys
+//! ([`ccmpc_distributed::fleet_config`]).
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -61,8 +64,9 @@ use ccmpc::experiment::{
 };
 use ccmpc_distributed::{
     agent_of, binary_beside_exe, decode_checked, encode, fleet_config, fleet_key, key, limited,
-    overlap_area, scenario_with_grid, start_key, stop_key, End, Error, Kind, Mode, Network,
-    NetworkReport, Reason, Record, Rejections, RunShape, Start, Stop, OVERLAP_REL, REPUBLISH,
+    overlap_area, scenario_with_grid, start_key, stop_key, Credentials, End, Error, Kind, Mode,
+    Network, NetworkReport, Reason, Record, Rejections, RunShape, Start, Stop, CREDENTIALS_ENV,
+    OVERLAP_REL, REPUBLISH,
 };
 
 /// How long the fleet waits for the agents' next message before it gives
@@ -506,11 +510,21 @@ enum Heard {
 }
 
 impl Links {
-    /// A router listening on `endpoint`, for the fleet `name`.
-    async fn open(name: &str, endpoint: &str) -> Result<Self, Error> {
-        let session = zenoh::open(fleet_config(endpoint)?)
-            .await
-            .map_err(Error::zenoh)?;
+    /// A router listening on `endpoint`, for the fleet `name` of the agents
+    /// with `credentials` (agent `i` the `i`-th): the only users it admits,
+    /// each allowed its own keys ([`fleet_config`]).
+    async fn open(name: &str, endpoint: &str, credentials: &[Credentials]) -> Result<Self, Error> {
+        let dictionary = Dictionary::write(credentials)?;
+        let session = zenoh::open(fleet_config(
+            endpoint,
+            name,
+            credentials.len(),
+            &dictionary.file(),
+        )?)
+        .await
+        .map_err(Error::zenoh)?;
+        // Zenoh has read it: the secrets leave the disk.
+        drop(dictionary);
         let too_large = [Arc::new(AtomicU64::new(0)), Arc::new(AtomicU64::new(0))];
         let records = session
             .declare_subscriber(key(name, "*", "record"))
@@ -585,6 +599,54 @@ impl Links {
     }
 }
 
+/// The router's user/password file while Zenoh reads it: in a folder of
+/// the system's temporary folder that only this user may enter (mode
+/// 0700), the file itself mode 0600, both removed on drop.
+struct Dictionary(PathBuf);
+
+impl Dictionary {
+    /// The file of `credentials`, one `USER:PASSWORD` line each.
+    fn write(credentials: &[Credentials]) -> Result<Self, Error> {
+        let mut suffix = [0u8; 8];
+        rand::RngCore::fill_bytes(&mut rand::rng(), &mut suffix);
+        let suffix: String = suffix.iter().map(|b| format!("{b:02x}")).collect();
+        let folder =
+            std::env::temp_dir().join(format!("ccmpc-fleet-{}-{suffix}", std::process::id()));
+        let failed = |e: std::io::Error| Error::Other(format!("{}: {e}", folder.display()));
+        let mut builder = std::fs::DirBuilder::new();
+        #[cfg(unix)]
+        std::os::unix::fs::DirBuilderExt::mode(&mut builder, 0o700);
+        builder.create(&folder).map_err(failed)?;
+        let dictionary = Self(folder);
+        let mut options = std::fs::OpenOptions::new();
+        options.write(true).create_new(true);
+        #[cfg(unix)]
+        std::os::unix::fs::OpenOptionsExt::mode(&mut options, 0o600);
+        let text: String = credentials
+            .iter()
+            .map(|c| format!("{}\n", c.to_env()))
+            .collect();
+        options
+            .open(dictionary.file())
+            .and_then(|mut f| f.write_all(text.as_bytes()))
+            .map_err(|e| Error::Other(format!("{}: {e}", dictionary.file().display())))?;
+        Ok(dictionary)
+    }
+
+    /// The file's path.
+    fn file(&self) -> PathBuf {
+        self.0.join("users")
+    }
+}
+
+impl Drop for Dictionary {
+    fn drop(&mut self) {
+        // A folder left behind (the process killed) holds the secrets of a
+        // run that is over.
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
 /// What starts an agent's process: the `agent` binary, and what it is
 /// told.
 struct Spawner<'a> {
@@ -594,6 +656,8 @@ struct Spawner<'a> {
     name: String,
     /// The fleet's router.
     endpoint: String,
+    /// Agent `i`'s credentials, the `i`-th, given in its environment.
+    credentials: Vec<Credentials>,
 }
 
 impl Spawner<'_> {
@@ -619,6 +683,11 @@ impl Spawner<'_> {
         if let Some((k, at)) = join {
             c.args(["--join", &k.to_string(), "--start-at", &at.to_string()]);
         }
+        let credentials = self
+            .credentials
+            .get(i)
+            .ok_or_else(|| Error::Other(format!("agent {i}: not an agent of this run")))?;
+        c.env(CREDENTIALS_ENV, credentials.to_env());
         c.spawn().map_err(|e| {
             Error::Other(format!(
                 "starting agent {i} ({}): {e}",
@@ -830,12 +899,16 @@ impl<'a> Fleet<'a> {
         let n = s.agents.len();
         let endpoint = format!("tcp/127.0.0.1:{}", free_port()?);
         let name = format!("run{}", std::process::id());
-        let links = Links::open(&name, &endpoint).await?;
+        let mut rng = rand::rng();
+        let credentials: Vec<Credentials> =
+            (0..n).map(|i| Credentials::generate(i, &mut rng)).collect();
+        let links = Links::open(&name, &endpoint, &credentials).await?;
         let spawner = Spawner {
             agent: binary_beside_exe("agent")?,
             args,
             name,
             endpoint,
+            credentials,
         };
         let mut children = Agents(Vec::with_capacity(n));
         for i in 0..n {
