@@ -4,6 +4,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use ccmpc::linalg::Num;
+
 use crate::Error;
 
 /// How the agents exchange their estimates (`[network] mode`).
@@ -88,14 +90,15 @@ impl Network {
     pub fn validate(&self, t_out: f64) -> Result<(), Error> {
         let bad = |field: &str, value: f64, expected: &str| {
             Err(Error::Other(format!(
-                "[network] {field} = {value}: expected {expected}"
+                "[network] {field} = {}: expected {expected}",
+                Num(value)
             )))
         };
         if !(self.deadline > 0.0 && self.deadline < t_out) {
             return bad(
                 "deadline",
                 self.deadline,
-                &format!("a time in (0, T_out = {t_out}) s"),
+                &format!("a time in (0, T_out = {}) s", Num(t_out)),
             );
         }
         if !(self.latency >= 0.0 && self.latency.is_finite()) {
@@ -107,7 +110,7 @@ impl Network {
                 self.jitter,
                 &format!(
                     "a time in [0, latency = {}] s (the delay latency ± jitter is never negative)",
-                    self.latency
+                    Num(self.latency)
                 ),
             );
         }
@@ -121,7 +124,8 @@ impl Network {
             return Err(Error::Other(format!(
                 "[network] latency = {} and loss = {} need mode = \"deadline\": lockstep waits \
                  for every estimate and injects nothing",
-                self.latency, self.loss
+                Num(self.latency),
+                Num(self.loss)
             )));
         }
         Ok(())

@@ -156,7 +156,8 @@ mod tests {
             ("latency = 0.01\njitter = 0.02", "[network] jitter = 0.02: expected a time in [0, latency = 0.01] s (the delay latency ± jitter is never negative)"),
             ("loss = 1.5", "[network] loss = 1.5: expected a probability in [0, 1]"),
             ("time_scale = 0.0", "[network] time_scale = 0: expected a factor in (0, 1000]"),
-            ("time_scale = 1e20", "[network] time_scale = 100000000000000000000: expected a factor in (0, 1000]"),
+            ("time_scale = 1e20", "[network] time_scale = 1e20: expected a factor in (0, 1000]"),
+            ("deadline = 0.30000000000000004", "[network] deadline = 0.3: expected a time in (0, T_out = 0.2) s"),
         ] {
             let e = network(&format!("[network]\nmode = \"deadline\"\n{section}\n")).unwrap_err();
             assert!(e.to_string().ends_with(expected), "{e}");

@@ -260,3 +260,34 @@ fn agents_exit_when_their_fleet_is_killed() {
         dir.close().unwrap();
     }
 }
+
+/// Fault flags that name no agent or no step of the run, or a restart
+/// without its kill, are refused before any process starts, their times
+/// written as a person writes them.
+#[test]
+fn fault_flags_beyond_the_run_are_refused() {
+    let (dir, file) = paper_with("bad-faults", "[network]\nmode = \"deadline\"\n");
+    for (flags, expected) in [
+        (
+            &["--kill", "7@1e300"][..],
+            "--kill 7@1e300: expected an agent of the 4 (0 to 3) and a time of an outer step up \
+             to 2.6 s (the run's last outer step is at 2.8 s)",
+        ),
+        (
+            &["--kill", "1@0.4", "--kill", "1@0.6"][..],
+            "--kill 1@0.6: agent 1 is named twice (once each in this version)",
+        ),
+        (
+            &["--restart", "2@0.6000000000000001"][..],
+            "--restart 2@0.6: expected a --kill 2@T at least two steps earlier",
+        ),
+    ] {
+        let out = common::fleet_command(&file, 3.0, &dir.path().join("out"), flags)
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{stderr}");
+        assert_eq!(stderr.trim_end(), format!("error: {expected}"));
+    }
+    assert!(!dir.path().join("out").exists());
+}

@@ -62,6 +62,7 @@ use ccmpc::experiment::{
     error_chain, AgentMetrics, ExperimentError, OutputDir, RunCollector, RunFailure, Scenario,
     Summary, VehicleEnd, VehicleFlight, VehicleRun, VehicleStep,
 };
+use ccmpc::linalg::Num;
 use ccmpc_distributed::{
     agent_of, binary_beside_exe, decode_checked, encode, fleet_config, fleet_key, key, limited,
     overlap_area, scenario_with_grid, start_key, stop_key, Credentials, End, Error, Kind, Mode,
@@ -441,16 +442,18 @@ fn check_faults(
             };
             if j >= n || step_of(t) > last_step {
                 return Err(Error::Other(format!(
-                    "{flag} {j}@{t}: expected an agent of the {n} (0 to {}) and a time of an \
-                     outer step up to {:.3} s (the run's last outer step is at {:.3} s)",
+                    "{flag} {j}@{}: expected an agent of the {n} (0 to {}) and a time of an \
+                     outer step up to {} s (the run's last outer step is at {} s)",
+                    Num(t),
                     n - 1,
-                    last_step as f64 * s.timing.T_out,
-                    outer_steps.saturating_sub(1) as f64 * s.timing.T_out
+                    Num(last_step as f64 * s.timing.T_out),
+                    Num(outer_steps.saturating_sub(1) as f64 * s.timing.T_out)
                 )));
             }
             if list[..i].iter().any(|&(other, _)| other == j) {
                 return Err(Error::Other(format!(
-                    "{flag} {j}@{t}: agent {j} is named twice (once each in this version)"
+                    "{flag} {j}@{}: agent {j} is named twice (once each in this version)",
+                    Num(t)
                 )));
             }
         }
@@ -458,7 +461,8 @@ fn check_faults(
     for &(j, t) in &args.restart {
         if mode != Mode::Deadline {
             return Err(Error::Other(format!(
-                "--restart {j}@{t}: a restarted agent rejoins a `deadline` run only"
+                "--restart {j}@{}: a restarted agent rejoins a `deadline` run only",
+                Num(t)
             )));
         }
         if !args
@@ -467,7 +471,8 @@ fn check_faults(
             .any(|&(k, tk)| k == j && step_of(tk) + 1 < step_of(t))
         {
             return Err(Error::Other(format!(
-                "--restart {j}@{t}: expected a --kill {j}@T at least two steps earlier"
+                "--restart {j}@{}: expected a --kill {j}@T at least two steps earlier",
+                Num(t)
             )));
         }
     }
@@ -1108,7 +1113,7 @@ impl<'a> Fleet<'a> {
                 child
                     .kill()
                     .and_then(|()| child.wait().map(drop))
-                    .map_err(|e| Error::Other(format!("--kill {j}@{t}: {e}")))?;
+                    .map_err(|e| Error::Other(format!("--kill {j}@{}: {e}", Num(t))))?;
                 self.until_lost(j, t).await?;
             }
         }
@@ -1122,7 +1127,8 @@ impl<'a> Fleet<'a> {
         while self.gathering.lost_from[j].is_none() {
             if self.hear(patience).await? {
                 return Err(Error::Timeout(format!(
-                    "--kill {j}@{t}: its liveliness token did not go in {PATIENCE:?}"
+                    "--kill {j}@{}: its liveliness token did not go in {PATIENCE:?}",
+                    Num(t)
                 )));
             }
         }
@@ -1141,8 +1147,9 @@ impl<'a> Fleet<'a> {
                 let join = self.gathering.lost_from[j].map_or(k + 1, |l| l.max(k + 1));
                 if join >= self.outer_steps {
                     return Err(Error::Other(format!(
-                        "--restart {j}@{t}: agent {j} ran to the run's end before it was lost; \
-                         there is no step to rejoin at"
+                        "--restart {j}@{}: agent {j} ran to the run's end before it was lost; \
+                         there is no step to rejoin at",
+                        Num(t)
                     )));
                 }
                 let at = self.start.as_ref().map_or(0, |(at, _)| *at);
