@@ -7,6 +7,13 @@
 //! cargo run --release --example campaign -- campaigns/random_fleets.toml --out out/random_fleets --trials 20
 //! ```
 //!
+//! `--shard K/N` runs only shard `K` of `N` (the trials whose index in the
+//! campaign's trial list is `K` modulo `N`) and writes `trials.csv` and
+//! `shard.json` only; `campaign merge [--campaign FILE] --out DIR
+//! SHARD_DIR...` checks the `N` shards' folders and writes the campaign's
+//! `trials.csv`, in the trial order, and its summary and figure, as an
+//! unsharded run does (`docs/campaigns.md#shards-a-campaign-on-many-machines`).
+//!
 //! `--trials N` overrides the campaign's trials per cell; `--resume` keeps
 //! the rows of an existing `DIR/trials.csv` and runs only the trials it
 //! lacks (without it an existing file is refused); `--quiet` hides the
@@ -31,15 +38,19 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use ccmpc::campaign::{
-    run_campaign, summarise_trials, Campaign, CampaignReport, Policy, PolicyGrid, RunOptions,
+    campaign_hash, check_shards, merge_shards, run_campaign, Campaign, FleetSource, RunOptions,
+    Shard, ShardManifest, SHARD_MANIFEST,
 };
 use ccmpc::experiment::error_chain;
 
 #[path = "common/cli.rs"]
 mod cli;
+// The summary and figure of a campaign's trials.csv, shared with the tests.
+#[path = "common/campaign_report.rs"]
+mod campaign_report;
+use campaign_report::report;
 use cli::EXIT_ERROR;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use plotters::prelude::*;
 
 fn main() -> ExitCode {
     match campaign() {
@@ -51,7 +62,8 @@ fn main() -> ExitCode {
     }
 }
 
-/// `CAMPAIGN.toml`, `--out DIR`, `--trials N`, `--resume`, `--quiet`.
+/// `CAMPAIGN.toml`, `--out DIR`, `--trials N`, `--resume`, `--shard K/N`,
+/// `--quiet`.
 struct Arguments {
     file: PathBuf,
     out: Option<PathBuf>,
@@ -59,9 +71,44 @@ struct Arguments {
     quiet: bool,
 }
 
-const USAGE: &str = "use CAMPAIGN.toml [--out DIR] [--trials N] [--resume] [--quiet]";
+const USAGE: &str =
+    "use CAMPAIGN.toml [--out DIR] [--trials N] [--resume] [--shard K/N] [--quiet], \
+                     or merge [--campaign CAMPAIGN.toml] --out DIR SHARD_DIR...";
 
-fn arguments() -> Result<Arguments, String> {
+/// `merge [--campaign FILE] --out DIR SHARD_DIR...`.
+struct MergeArguments {
+    campaign: Option<PathBuf>,
+    out: PathBuf,
+    shards: Vec<PathBuf>,
+}
+
+fn merge_arguments(mut args: impl Iterator<Item = String>) -> Result<MergeArguments, String> {
+    let (mut campaign, mut out, mut shards) = (None, None, Vec::new());
+    while let Some(arg) = args.next() {
+        match arg.as_str() {
+            "--out" => out = Some(PathBuf::from(args.next().ok_or("--out needs a directory")?)),
+            "--campaign" => {
+                campaign = Some(PathBuf::from(
+                    args.next().ok_or("--campaign needs a campaign file")?,
+                ));
+            }
+            other if other.starts_with("--") => {
+                return Err(format!("unknown argument {other:?} ({USAGE})"))
+            }
+            other => shards.push(PathBuf::from(other)),
+        }
+    }
+    if shards.is_empty() {
+        return Err(format!("merge: no shard folder ({USAGE})"));
+    }
+    Ok(MergeArguments {
+        campaign,
+        out: out.ok_or_else(|| format!("merge: no --out DIR ({USAGE})"))?,
+        shards,
+    })
+}
+
+fn arguments(args: impl Iterator<Item = String>) -> Result<Arguments, String> {
     let mut file = None;
     let mut a = Arguments {
         file: PathBuf::new(),
@@ -69,9 +116,13 @@ fn arguments() -> Result<Arguments, String> {
         options: RunOptions::default(),
         quiet: false,
     };
-    let mut args = std::env::args().skip(1);
+    let mut args = args;
     while let Some(arg) = args.next() {
         match arg.as_str() {
+            "--shard" => {
+                let k = args.next().ok_or("--shard needs K/N")?;
+                a.options.shard = Some(Shard::parse(&k).map_err(|e| e.to_string())?);
+            }
             "--out" => a.out = Some(args.next().ok_or("--out needs a directory")?.into()),
             "--trials" => {
                 let n = args.next().ok_or("--trials needs a number")?;
@@ -98,21 +149,23 @@ fn arguments() -> Result<Arguments, String> {
 }
 
 fn campaign() -> Result<(), Box<dyn Error>> {
+    let mut args = std::env::args().skip(1).peekable();
+    if args.peek().map(String::as_str) == Some("merge") {
+        args.next();
+        return merge(merge_arguments(args)?);
+    }
     let Arguments {
         file,
         out,
         options,
         quiet,
-    } = arguments()?;
-    let text = std::fs::read_to_string(&file)
-        .map_err(|e| format!("{}: cannot be read: {e}", file.display()))?;
-    let campaign = Campaign::from_toml(&text)
-        .map_err(|e| format!("{}: {}", file.display(), error_chain(&e)))?;
-    let dir = file.parent().unwrap_or(Path::new("."));
-    let fleets = campaign
-        .fleet_sources(dir)
-        .map_err(|e| format!("{}: {}", file.display(), error_chain(&e)))?;
+    } = arguments(args)?;
+    let (bytes, campaign, fleets) = load(&file)?;
     let out = out.unwrap_or_else(|| Path::new("out").join(&campaign.name));
+    let trials = options.trials.unwrap_or(campaign.trials);
+    if let Some(shard) = options.shard {
+        ShardManifest::new(&campaign, &file, &bytes, shard, trials).prepare(&out)?;
+    }
 
     let bar = if quiet || !std::io::stderr().is_terminal() {
         ProgressBar::with_draw_target(None, ProgressDrawTarget::hidden())
@@ -128,12 +181,20 @@ fn campaign() -> Result<(), Box<dyn Error>> {
     let run = run_campaign(&campaign, &fleets, &out, options, &progress)?;
     bar.finish_and_clear();
 
-    let trials = options.trials.unwrap_or(campaign.trials);
-    let summaries = summarise_trials(&out.join("trials.csv"), &campaign, fleets.len(), trials)?;
-    let report = CampaignReport::new(&campaign, &fleets, summaries)?;
-    report.write(&out)?;
-    frontier(&report, &campaign.grid, &out.join("frontier.svg"))
-        .map_err(|e| format!("{}: {e}", out.join("frontier.svg").display()))?;
+    if let Some(shard) = options.shard {
+        // A shard's summary would be of part of every cell: the merge
+        // writes the campaign's.
+        println!(
+            "shard {shard}: {} trials ({} run now, {} kept from trials.csv); trials.csv and {SHARD_MANIFEST} in {}; \
+             merge the shards with `campaign merge --out DIR SHARD_DIR...`",
+            run.total,
+            run.ran,
+            run.kept,
+            out.display()
+        );
+        return Ok(());
+    }
+    let report = report(&campaign, &fleets, &out, trials)?;
     println!("{}", report.markdown());
     println!(
         "{} trials ({} run now, {} kept from trials.csv); trials.csv, summary.json, summary.md and frontier.svg in {}",
@@ -145,114 +206,61 @@ fn campaign() -> Result<(), Box<dyn Error>> {
     Ok(())
 }
 
-/// `frontier.svg`: per cell, the rate of inner steps with a true position
-/// outside its cell (dot) and its 95 % interval (bar), against the mean
-/// back-off of the tightened cell rows (the conservatism); one colour per
-/// fleet, each dot labelled with the axes of its policy that the grid
-/// varies, the labels of a fleet staggered so that dots at the same place
-/// stay readable. Cells without both figures (no trial ran) are left out.
-fn frontier(report: &CampaignReport, grid: &PolicyGrid, path: &Path) -> Result<(), Box<dyn Error>> {
-    let varies = [
-        grid.tightening.len() > 1,
-        grid.infeasible.len() > 1,
-        grid.disturbance.len() > 1,
-    ];
-    let label = |p: &Policy| {
-        let parts: Vec<String> = p
-            .names()
-            .into_iter()
-            .zip(varies)
-            .filter_map(|(n, v)| v.then_some(n))
-            .collect();
-        if parts.is_empty() {
-            p.to_string()
+/// A campaign file's bytes, the campaign and its fleets.
+type Loaded = (Vec<u8>, Campaign, Vec<FleetSource>);
+
+/// The campaign file's bytes, the campaign and its fleets.
+fn load(file: &Path) -> Result<Loaded, Box<dyn Error>> {
+    let bytes =
+        std::fs::read(file).map_err(|e| format!("{}: cannot be read: {e}", file.display()))?;
+    let text = std::str::from_utf8(&bytes)
+        .map_err(|e| format!("{}: cannot be read: {e}", file.display()))?;
+    let campaign = Campaign::from_toml(text)
+        .map_err(|e| format!("{}: {}", file.display(), error_chain(&e)))?;
+    let dir = file.parent().unwrap_or(Path::new("."));
+    let fleets = campaign
+        .fleet_sources(dir)
+        .map_err(|e| format!("{}: {}", file.display(), error_chain(&e)))?;
+    Ok((bytes, campaign, fleets))
+}
+
+/// `campaign merge`: the shards checked and merged into `out/trials.csv`,
+/// then the campaign's summary as a single run writes it.
+fn merge(args: MergeArguments) -> Result<(), Box<dyn Error>> {
+    let shards = check_shards(&args.shards)?;
+    let manifest = &shards[0].1;
+    let file = args
+        .campaign
+        .clone()
+        .unwrap_or_else(|| manifest.campaign_file.clone());
+    let (bytes, campaign, fleets) = load(&file).map_err(|e| {
+        if args.campaign.is_none() {
+            format!("{e} (the shards' campaign file; give it with --campaign FILE if it moved)")
         } else {
-            parts.join(" / ")
+            e.to_string()
         }
-    };
-    let points: Vec<(usize, f64, f64, f64, f64, String)> = report
-        .cells
-        .iter()
-        .filter_map(|c| {
-            let m = &c.summary;
-            let r = m.step_exit_rate?;
-            Some((
-                m.fleet,
-                m.mean_backoff?,
-                r.rate,
-                r.lower,
-                r.upper,
-                label(&m.policy),
-            ))
-        })
-        .collect();
-    let (mut x0, mut x1) = points
-        .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
-            (a.min(p.1), b.max(p.1))
-        });
-    if !(x0.is_finite() && x1.is_finite()) {
-        (x0, x1) = (0.0, 1.0);
-    }
-    let pad = 0.1 * (x1 - x0).max(1e-3);
-    let y1 = points.iter().map(|p| p.4).fold(1e-6, f64::max) * 1.1;
-    let root = SVGBackend::new(path, (900, 600)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(
-            format!(
-                "{}: exits against conservatism ({:.0} % intervals)",
-                report.campaign,
-                100.0 * report.confidence
-            ),
-            ("sans-serif", 18),
+    })?;
+    let hash = campaign_hash(&bytes);
+    if hash != manifest.campaign_sha256 {
+        return Err(format!(
+            "{}: sha256 {}, not the shards' {}: the campaign file changed since the shards ran",
+            file.display(),
+            &hash[..12],
+            manifest
+                .campaign_sha256
+                .get(..12)
+                .unwrap_or(&manifest.campaign_sha256)
         )
-        .margin(15)
-        .x_label_area_size(40)
-        .y_label_area_size(70)
-        .build_cartesian_2d((x0 - pad)..(x1 + 4.0 * pad), 0.0..y1)?;
-    chart
-        .configure_mesh()
-        .x_desc("mean back-off of the tightened cell rows (m)")
-        .y_desc("share of inner steps outside the cell")
-        .y_label_formatter(&|y| format!("{y:.1e}"))
-        .draw()?;
-    let mut names: Vec<(usize, String)> = Vec::new();
-    for c in &report.cells {
-        if !names.iter().any(|(f, _)| *f == c.summary.fleet) {
-            names.push((c.summary.fleet, c.fleet_name.clone()));
-        }
+        .into());
     }
-    for (i, (fleet, name)) in names.iter().enumerate() {
-        let colour = Palette99::pick(i).to_rgba();
-        let mine: Vec<_> = points.iter().filter(|p| p.0 == *fleet).collect();
-        chart.draw_series(
-            mine.iter()
-                .map(|p| ErrorBar::new_vertical(p.1, p.3, p.2, p.4, colour.stroke_width(1), 8)),
-        )?;
-        chart
-            .draw_series(
-                mine.iter()
-                    .map(|p| Circle::new((p.1, p.2), 4, colour.filled())),
-            )?
-            .label(name.as_str())
-            .legend(move |(x, y)| Circle::new((x, y), 4, colour.filled()));
-        chart.draw_series(mine.iter().enumerate().map(|(j, p)| {
-            let dy = 12 * (j % 4) as i32 - 18;
-            EmptyElement::at((p.1, p.2))
-                + Text::new(
-                    p.5.clone(),
-                    (6, dy),
-                    ("sans-serif", 11).into_font().color(&colour),
-                )
-        }))?;
-    }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()?;
-    root.present()?;
+    let merged = merge_shards(&campaign, fleets.len(), &args.shards, &args.out)?;
+    let report = report(&campaign, &fleets, &args.out, manifest.trials)?;
+    println!("{}", report.markdown());
+    println!(
+        "{} trials from {} shards; trials.csv, summary.json, summary.md and frontier.svg in {}",
+        merged.trials,
+        merged.shards,
+        args.out.display()
+    );
     Ok(())
 }

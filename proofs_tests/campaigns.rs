@@ -55,6 +55,7 @@ fn the_shipped_campaigns_read_and_run() {
         let options = RunOptions {
             trials: Some(2),
             resume: false,
+            ..RunOptions::default()
         };
         let run = run_campaign(&c, &fleets, &out, options, &|_, _| {}).unwrap();
         assert_eq!(

@@ -31,6 +31,7 @@ mod quadrotor;
 mod runner;
 mod safeguard;
 mod scenario_inputs;
+mod shards;
 mod soft_constraints;
 mod soft_policy;
 mod tightening;

@@ -9,6 +9,8 @@
 //! - [`run_campaign`]: trials in parallel, appended to `trials.csv`; a
 //!   resumed campaign runs only what the file lacks; [`campaign_trials`],
 //!   [`summarise_trials`] read it back;
+//! - [`Shard`], [`merge_shards`]: a campaign run in shards on many
+//!   machines and merged into the single run's `trials.csv`;
 //! - [`summarise`], [`Rate`]: exit rates with exact Clopper–Pearson
 //!   intervals; [`CampaignReport`]: `summary.json`, `summary.md`.
 //!
@@ -18,6 +20,7 @@
 mod fleet;
 mod report;
 mod runner;
+mod shard;
 mod stats;
 mod trial;
 
@@ -33,6 +36,9 @@ pub use report::{CampaignReport, CellReport};
 pub use runner::{
     campaign_trials, read_trials, run_campaign, summarise_trials, CampaignRun, RunOptions,
     TRIALS_HEADER,
+};
+pub use shard::{
+    campaign_hash, check_shards, merge_shards, MergeRun, Shard, ShardManifest, SHARD_MANIFEST,
 };
 pub use stats::{summarise, summarise_cell, CellSummary, Rate, CONFIDENCE};
 pub use trial::{run_trial, TrialOutcome, TrialRecord};

@@ -16,6 +16,7 @@ use std::sync::Mutex;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use super::shard::Shard;
 use super::stats::CellAccumulator;
 use super::trial::{run_trial, TrialOutcome, TrialRecord};
 use super::{Campaign, CampaignError, CellSummary, FleetSource, Policy};
@@ -169,12 +170,16 @@ pub struct RunOptions {
     /// Keep an existing `trials.csv` and run only what it lacks (else an
     /// existing file is an error).
     pub resume: bool,
+    /// Run only this shard's trials ([`Shard::holds`]); all of them
+    /// without one.
+    pub shard: Option<Shard>,
 }
 
 /// What [`run_campaign`] did.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct CampaignRun {
-    /// The campaign's trials: fleets × cells × trials per cell.
+    /// The campaign's trials: fleets × cells × trials per cell (of a
+    /// shard: those it holds).
     pub total: usize,
     /// Of those, the trials `trials.csv` already had.
     pub kept: usize,
@@ -182,15 +187,16 @@ pub struct CampaignRun {
     pub ran: usize,
 }
 
-/// A campaign's trials as slots `(fleet, cell, trial)`, trial fastest.
-struct Slots {
-    cells: Vec<Policy>,
+/// A campaign's trials as slots `(fleet, cell, trial)`, trial fastest:
+/// the campaign's trial list.
+pub(super) struct Slots {
+    pub(super) cells: Vec<Policy>,
     fleets: usize,
     trials: usize,
 }
 
 impl Slots {
-    fn new(campaign: &Campaign, fleets: usize, trials: usize) -> Self {
+    pub(super) fn new(campaign: &Campaign, fleets: usize, trials: usize) -> Self {
         Self {
             cells: campaign.grid.cells(),
             fleets,
@@ -198,19 +204,19 @@ impl Slots {
         }
     }
 
-    fn len(&self) -> usize {
+    pub(super) fn len(&self) -> usize {
         self.fleets * self.cells.len() * self.trials
     }
 
     /// The slot of a record, or none for a record of another campaign.
-    fn of(&self, r: &TrialRecord) -> Option<usize> {
+    pub(super) fn of(&self, r: &TrialRecord) -> Option<usize> {
         let c = self.cells.iter().position(|&p| p == r.policy)?;
         (r.fleet < self.fleets && r.trial < self.trials)
             .then(|| (r.fleet * self.cells.len() + c) * self.trials + r.trial)
     }
 
     /// `(fleet, cell, trial)` of slot `i`.
-    fn key(&self, i: usize) -> (usize, usize, usize) {
+    pub(super) fn key(&self, i: usize) -> (usize, usize, usize) {
         let k = i % self.trials;
         let c = (i / self.trials) % self.cells.len();
         (i / (self.trials * self.cells.len()), c, k)
@@ -237,6 +243,16 @@ fn stream_slots(
 
 /// Calls `f` with each record of a `trials.csv`, one row at a time.
 fn for_each_row(path: &Path, mut f: impl FnMut(TrialRecord)) -> Result<(), CampaignError> {
+    for_each_row_at(path, |r, _, _, _| f(r))
+}
+
+/// Calls `f(record, start, end, line)` with each record of a `trials.csv`,
+/// one row at a time: the row's bytes are `start..end` of the file (its
+/// line end included) and it begins on line `line`.
+pub(super) fn for_each_row_at(
+    path: &Path,
+    mut f: impl FnMut(TrialRecord, u64, u64, u64),
+) -> Result<(), CampaignError> {
     let fail = |line: Option<u64>, message: String| CampaignError::Trials {
         path: path.to_owned(),
         line,
@@ -255,11 +271,25 @@ fn for_each_row(path: &Path, mut f: impl FnMut(TrialRecord)) -> Result<(), Campa
             format!("the header is not that of trials.csv: {header}"),
         ));
     }
-    for row in reader.deserialize::<Row>() {
-        let row = row.map_err(|e| fail(e.position().map(|p| p.line()), e.to_string()))?;
-        f(row.record().map_err(|m| fail(None, m))?);
+    let headers = reader
+        .byte_headers()
+        .map_err(|e| fail(Some(1), e.to_string()))?
+        .clone();
+    let mut raw = csv::ByteRecord::new();
+    loop {
+        let more = reader
+            .read_byte_record(&mut raw)
+            .map_err(|e| fail(e.position().map(csv::Position::line), e.to_string()))?;
+        if !more {
+            return Ok(());
+        }
+        let (start, line) = raw.position().map_or((0, 0), |p| (p.byte(), p.line()));
+        let row: Row = raw
+            .deserialize(Some(&headers))
+            .map_err(|e| fail(Some(line), e.to_string()))?;
+        let record = row.record().map_err(|m| fail(Some(line), m))?;
+        f(record, start, reader.position().byte(), line);
     }
-    Ok(())
 }
 
 /// Reads the campaign's records from `path` in the order fleet, cell
@@ -350,7 +380,8 @@ pub fn run_campaign(
     } else {
         vec![false; slots.len()]
     };
-    let kept = done.iter().filter(|&&d| d).count();
+    let held = |i: usize| options.shard.is_none_or(|s| s.holds(i));
+    let kept = (0..slots.len()).filter(|&i| done[i] && held(i)).count();
     let file = OpenOptions::new()
         .create(true)
         .append(true)
@@ -366,12 +397,12 @@ pub fn run_campaign(
             .has_headers(false)
             .from_writer(writer),
     );
-    let total = slots.len();
+    let total = options.shard.map_or(slots.len(), |s| s.len_of(slots.len()));
     let finished = AtomicUsize::new(kept);
     progress(kept, total);
-    (0..total)
+    (0..slots.len())
         .into_par_iter()
-        .filter(|&i| !done[i])
+        .filter(|&i| held(i) && !done[i])
         .try_for_each(|i| {
             let (f, c, k) = slots.key(i);
             let record = run_trial(campaign.seed, f, &fleets[f], slots.cells[c], k);

@@ -367,6 +367,7 @@ fn a_resumed_campaign_runs_only_the_missing_trials() {
         RunOptions {
             trials: Some(2),
             resume: false,
+            ..RunOptions::default()
         },
     );
     // Cut the last row in half, as a kill while writing would.
@@ -381,6 +382,7 @@ fn a_resumed_campaign_runs_only_the_missing_trials() {
         RunOptions {
             trials: Some(4),
             resume: true,
+            ..RunOptions::default()
         },
         &|done, total| calls.lock().unwrap().push((done, total)),
     )
@@ -400,6 +402,7 @@ fn a_resumed_campaign_runs_only_the_missing_trials() {
         RunOptions {
             trials: Some(4),
             resume: false,
+            ..RunOptions::default()
         },
     );
     assert_eq!((resumed.total, resumed.kept, resumed.ran), (16, 7, 9));
