@@ -229,4 +229,20 @@ fn sizes_beyond_the_limits_are_refused() {
         Scenario::default().with_grid(316, 1).unwrap().agents.len(),
         316 * 316
     );
+    // A horizon beyond MAX_HORIZON, refused before any matrix is sized by
+    // it (it aborted in the allocator), in a scenario and in the
+    // controller's own settings; MAX_HORIZON itself is taken.
+    use ccmpc::eq09_block_toeplitz::MAX_HORIZON;
+    assert_eq!(
+        refusal("[controller]\nN_p = 1000000000000\n"),
+        "controller.N_p = 1000000000000: expected a horizon of at least 1 and at most 1000 steps"
+    );
+    let mut long = Scenario::default();
+    long.controller.N_p = MAX_HORIZON;
+    assert!(long.validate().is_ok());
+    let settings = ccmpc::CcmpcSettings::default().with_horizon(MAX_HORIZON + 1);
+    assert_eq!(
+        settings.validate(4, 2).unwrap_err().to_string(),
+        "N_p = 1001 is outside a prediction horizon of at least 1 and at most 1000 steps"
+    );
 }

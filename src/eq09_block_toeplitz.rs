@@ -11,15 +11,25 @@ use nalgebra::DMatrix;
 
 use crate::linalg::{check_finite, check_shape, check_square, InputError};
 
-/// Checks `N_p ≥ 1`.
+/// The longest prediction horizon the crate builds, steps. It protects the
+/// memory: the predictions' matrices grow as `N_p²` (for the §4 model
+/// `Σ_Ξ` alone is `6 N_p × 6 N_p`, 288 MB at 1000 steps, and its
+/// factorisation needs as much again), and a typed exponent would
+/// otherwise abort the process in the allocator. The paper's horizon is
+/// 10; the longest one a test builds is 100.
+pub const MAX_HORIZON: usize = 1000;
+
+/// Checks `1 ≤ N_p ≤ MAX_HORIZON`, before anything is sized by it.
 pub(crate) fn check_horizon(N_p: usize) -> Result<(), InputError> {
-    if N_p >= 1 {
+    if (1..=MAX_HORIZON).contains(&N_p) {
         Ok(())
     } else {
         Err(InputError::OutOfRange {
             name: "N_p".to_owned(),
-            value: 0.0,
-            expected: "a prediction horizon of at least 1 step".to_owned(),
+            value: N_p as f64,
+            expected: format!(
+                "a prediction horizon of at least 1 and at most {MAX_HORIZON} steps"
+            ),
         })
     }
 }

@@ -80,7 +80,8 @@ fn scenario_file(
         // The library's loader, on the file itself: its messages keep
         // their lines and columns.
         None => (
-            ccmpc::experiment::load_scenario(path).map_err(|e| Error::Other(e.to_string()))?,
+            ccmpc::experiment::load_scenario(path)
+                .map_err(|e| Error::Other(ccmpc::experiment::error_chain(&e)))?,
             Network::default(),
         ),
         Some(section) => {
@@ -209,6 +210,22 @@ mod tests {
             ),
             "{e}"
         );
+    }
+
+    /// An empty file (or one of comments only) is refused with the
+    /// library's reason, not its name alone.
+    #[test]
+    fn an_empty_file_is_refused_with_its_reason() {
+        for text in ["", "# nothing\n"] {
+            let e = network(text).unwrap_err().to_string();
+            assert!(
+                e.ends_with(
+                    "scenario.toml: the scenario sets no field (the file is empty or only \
+                     comments); to run §4.4 as it is, use scenarios/paper.toml"
+                ),
+                "{e}"
+            );
+        }
     }
 
     /// The shipped `scenarios/paper_deadline.toml`: §4.4 but for its name,

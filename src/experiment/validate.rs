@@ -214,11 +214,14 @@ impl Scenario {
 
     fn validate_controller(&self) -> Result<(), ScenarioError> {
         let c = &self.controller;
-        if c.N_p == 0 {
+        if c.N_p == 0 || c.N_p > crate::eq09_block_toeplitz::MAX_HORIZON {
             return Err(invalid(
                 "controller.N_p",
                 c.N_p,
-                "a horizon of at least 1 step",
+                &format!(
+                    "a horizon of at least 1 and at most {} steps",
+                    crate::eq09_block_toeplitz::MAX_HORIZON
+                ),
             ));
         }
         if !(c.P > 0.0 && c.P < 1.0) {
