@@ -21,6 +21,7 @@ mod fleet;
 mod report;
 mod runner;
 mod shard;
+mod spec;
 mod stats;
 mod trial;
 
@@ -34,12 +35,13 @@ use thiserror::Error;
 pub use fleet::{RandomFleet, Starts, CLUSTER_SPREAD, PLACEMENT_ATTEMPTS};
 pub use report::{CampaignReport, CellReport};
 pub use runner::{
-    campaign_trials, read_trials, run_campaign, summarise_trials, CampaignRun, RunOptions,
-    TRIALS_HEADER,
+    campaign_trials, read_trials, run_campaign, summarise_records, summarise_trials, CampaignRun,
+    RunOptions, TrialRow, TRIALS_HEADER,
 };
 pub use shard::{
     campaign_hash, check_shards, merge_shards, MergeRun, Shard, ShardManifest, SHARD_MANIFEST,
 };
+pub use spec::TrialSpec;
 pub use stats::{summarise, summarise_cell, CellSummary, Rate, CONFIDENCE};
 pub use trial::{run_trial, TrialOutcome, TrialRecord};
 
@@ -94,7 +96,8 @@ pub enum FleetSpec {
 }
 
 /// A fleet ready to run.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum FleetSource {
     /// A scenario, its noise seed replaced per trial.
     Scenario(Box<Scenario>),

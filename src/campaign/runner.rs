@@ -29,41 +29,47 @@ use crate::ext_tightening::Tightening;
 /// The header of `trials.csv`.
 pub const TRIALS_HEADER: &str = "fleet,tightening,infeasible,disturbance,safeguard,input_map,trial,seed,agents,outcome,reason,outer_steps,agent_inner_steps,inner_steps_outside,optimal_steps,softened_steps,fallback_steps,infeasible_steps,settled_distance,mean_backoff,gust_offset,solve_us_p50,solve_us_p99,relaxed_steps,min_confidence,min_distance,outer_steps_outside_region,safety_distance,inner_steps_outside_region";
 
-/// One row of `trials.csv`: a [`TrialRecord`] flattened.
-#[derive(Debug, Serialize, Deserialize)]
-struct Row {
-    fleet: usize,
-    tightening: Tightening,
-    infeasible: InfeasiblePolicy,
-    disturbance: DisturbancePolicy,
-    safeguard: Safeguard,
-    input_map: InputMap,
-    trial: usize,
-    seed: u64,
-    agents: usize,
-    outcome: String,
-    reason: String,
-    outer_steps: usize,
-    agent_inner_steps: u64,
-    inner_steps_outside: u64,
-    optimal_steps: usize,
-    softened_steps: usize,
-    fallback_steps: usize,
-    infeasible_steps: usize,
-    settled_distance: Option<f64>,
-    mean_backoff: Option<f64>,
-    gust_offset: Option<f64>,
-    solve_us_p50: Option<f64>,
-    solve_us_p99: Option<f64>,
-    relaxed_steps: usize,
-    min_confidence: Option<f64>,
-    min_distance: Option<f64>,
-    outer_steps_outside_region: usize,
-    safety_distance: Option<f64>,
-    inner_steps_outside_region: u64,
+/// One row of `trials.csv`: a [`TrialRecord`] flattened, its fields the
+/// columns of [`TRIALS_HEADER`] in order (each a field of
+/// [`TrialRecord`] or of its [`Policy`]; `outcome` is `complete`,
+/// `stopped` or `failed`, and `reason` the stop's or failure's words).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[allow(missing_docs)]
+pub struct TrialRow {
+    pub fleet: usize,
+    pub tightening: Tightening,
+    pub infeasible: InfeasiblePolicy,
+    pub disturbance: DisturbancePolicy,
+    pub safeguard: Safeguard,
+    pub input_map: InputMap,
+    pub trial: usize,
+    pub seed: u64,
+    pub agents: usize,
+    pub outcome: String,
+    pub reason: String,
+    pub outer_steps: usize,
+    pub agent_inner_steps: u64,
+    pub inner_steps_outside: u64,
+    pub optimal_steps: usize,
+    pub softened_steps: usize,
+    pub fallback_steps: usize,
+    pub infeasible_steps: usize,
+    pub settled_distance: Option<f64>,
+    pub mean_backoff: Option<f64>,
+    pub gust_offset: Option<f64>,
+    pub solve_us_p50: Option<f64>,
+    pub solve_us_p99: Option<f64>,
+    pub relaxed_steps: usize,
+    pub min_confidence: Option<f64>,
+    pub min_distance: Option<f64>,
+    pub outer_steps_outside_region: usize,
+    pub safety_distance: Option<f64>,
+    pub inner_steps_outside_region: u64,
 }
 
-impl From<&TrialRecord> for Row {
+type Row = TrialRow;
+
+impl From<&TrialRecord> for TrialRow {
     fn from(r: &TrialRecord) -> Self {
         let (outcome, reason) = match &r.outcome {
             TrialOutcome::Complete => ("complete", String::new()),
@@ -104,8 +110,13 @@ impl From<&TrialRecord> for Row {
     }
 }
 
-impl Row {
-    fn record(self) -> Result<TrialRecord, String> {
+impl TrialRow {
+    /// The record of this row.
+    ///
+    /// # Errors
+    /// The words of an `outcome` other than `complete`, `stopped` or
+    /// `failed`.
+    pub fn record(self) -> Result<TrialRecord, String> {
         let outcome = match self.outcome.as_str() {
             "complete" => TrialOutcome::Complete,
             "stopped" => TrialOutcome::Stopped(self.reason),
@@ -323,19 +334,82 @@ pub fn summarise_trials(
     trials: usize,
 ) -> Result<Vec<CellSummary>, CampaignError> {
     let slots = Slots::new(campaign, fleets, trials);
-    let n_cells = slots.cells.len();
-    let mut cells: Vec<Option<CellAccumulator>> = (0..fleets * n_cells).map(|_| None).collect();
-    stream_slots(path, &slots, |i, r| {
+    let mut cells = Cells::new(&slots, fleets, trials);
+    stream_slots(path, &slots, |i, r| cells.push(&slots, i, &r))?;
+    Ok(cells.finish())
+}
+
+/// Summarises the campaign from its records in any order, as
+/// [`summarise_trials`] does from a file: the first record of each trial
+/// counts and a repeat is left out (a trial run twice gives the same
+/// record, timing aside).
+///
+/// # Errors
+/// [`CampaignError::Invalid`] naming `records[i]` for the first record of
+/// another campaign (a fleet, cell or trial it does not have), and for a
+/// trial count beyond [`super::check_trial_count`]'s limits.
+pub fn summarise_records(
+    campaign: &Campaign,
+    fleets: usize,
+    trials: usize,
+    records: impl IntoIterator<Item = TrialRecord>,
+) -> Result<Vec<CellSummary>, CampaignError> {
+    super::check_trial_count(trials, campaign.grid.cell_count(), fleets)?;
+    let slots = Slots::new(campaign, fleets, trials);
+    let mut cells = Cells::new(&slots, fleets, trials);
+    let mut seen = vec![false; slots.len()];
+    for (n, r) in records.into_iter().enumerate() {
+        let Some(i) = slots.of(&r) else {
+            return Err(CampaignError::Invalid {
+                field: format!("records[{n}]"),
+                value: format!(
+                    "fleet {}, policy {}, trial {}",
+                    r.fleet, r.policy, r.trial
+                ),
+                expected: format!(
+                    "a trial of this campaign ({fleets} fleets, its {} cells, {trials} trials per cell)",
+                    slots.cells.len()
+                ),
+            });
+        };
+        if !std::mem::replace(&mut seen[i], true) {
+            cells.push(&slots, i, &r);
+        }
+    }
+    Ok(cells.finish())
+}
+
+/// The cells' accumulators, made as their first record comes.
+struct Cells {
+    cells: Vec<Option<CellAccumulator>>,
+    trials: usize,
+}
+
+impl Cells {
+    fn new(slots: &Slots, fleets: usize, trials: usize) -> Self {
+        Self {
+            cells: (0..fleets * slots.cells.len()).map(|_| None).collect(),
+            trials,
+        }
+    }
+
+    /// The record `r` of slot `i`.
+    fn push(&mut self, slots: &Slots, i: usize, r: &TrialRecord) {
         let (f, c, k) = slots.key(i);
-        cells[f * n_cells + c]
+        let trials = self.trials;
+        self.cells[f * slots.cells.len() + c]
             .get_or_insert_with(|| CellAccumulator::new(f, slots.cells[c], trials))
-            .push(k, &r);
-    })?;
-    Ok(cells
-        .into_iter()
-        .flatten()
-        .map(CellAccumulator::finish)
-        .collect())
+            .push(k, r);
+    }
+
+    /// The summaries, order fleet, cell; cells without a record left out.
+    fn finish(self) -> Vec<CellSummary> {
+        self.cells
+            .into_iter()
+            .flatten()
+            .map(CellAccumulator::finish)
+            .collect()
+    }
 }
 
 /// Runs, in parallel, the trials `out/trials.csv` lacks, appending each row
