@@ -37,6 +37,7 @@ use std::process::ExitCode;
 use ccmpc::experiment::{
     error_chain, load_scenario, run_with, ExperimentError, OutputDir, Summary,
 };
+use ccmpc::linalg::Num;
 
 #[path = "common/cli.rs"]
 mod cli;
@@ -119,7 +120,7 @@ fn four_uav() -> Result<ExitCode, Box<dyn Error>> {
         scenario.timing.duration = d;
         scenario
             .validate()
-            .map_err(|e| format!("--duration {d}: {}", error_chain(&e)))?;
+            .map_err(|e| format!("--duration {}: {}", Num(d), error_chain(&e)))?;
     }
     if let Some(k) = grid {
         let seed = scenario.noise.seed;

@@ -149,7 +149,7 @@ fn an_angle_bound_above_the_quadrotor_limit_is_refused() {
     assert_eq!(
         refusal("[controller]\nu_max_deg = 40.0\n"),
         "controller.u_max_deg = 40: expected at most the quadrotor's own limit \
-         quadrotor.angle_limit = 0.5236 rad (30.00°)"
+         quadrotor.angle_limit = 0.523599 rad (30°)"
     );
     // Equal (30° against π/6, one unit in the last place apart) is fine.
     assert!(Scenario::from_toml("[controller]\nu_max_deg = 30.0\n").is_ok());

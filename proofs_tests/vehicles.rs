@@ -218,6 +218,12 @@ fn a_vehicle_refuses_neighbours_and_rounds_that_do_not_fit() {
         assert!(f.error.to_string().starts_with(message), "{}", f.error);
         assert_eq!((f.t, f.agent), (0.2, None));
     }
+    // The time of step 3, `3 · 0.2 = 0.6000000000000001`, reads `0.6`.
+    let f = v.control(3, &[(0, &x[0]), (1, &own)]).unwrap_err();
+    assert_eq!(
+        f.error.to_string(),
+        "agent 1 at t = 0.6 s: a neighbour's estimate of agent 1, which is this vehicle"
+    );
     // Under the safeguard a neighbour's reference holds one finite point per
     // horizon step, or the step is refused.
     let mut safe = s.clone();
@@ -333,6 +339,11 @@ fn a_lost_agent_leaves_the_rounds_and_the_summary_names_it() {
             assert_eq!(
                 e.to_string(),
                 "agent 9 lost at t = 2 s: the scenario has 4 agents, 0 to 3"
+            );
+            let e = collector.lose(9, 3.0 * s.timing.T_out).unwrap_err();
+            assert_eq!(
+                e.to_string(),
+                "agent 9 lost at t = 0.6 s: the scenario has 4 agents, 0 to 3"
             );
         }
         let present: Vec<usize> = (0..n).filter(|&i| k < 10 || i != 2).collect();

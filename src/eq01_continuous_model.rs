@@ -6,7 +6,7 @@
 use nalgebra::DMatrix;
 use thiserror::Error;
 
-use crate::linalg::{check_finite, check_positive, check_shape, check_square, InputError};
+use crate::linalg::{check_finite, check_positive, check_shape, check_square, InputError, Num};
 use crate::prec::RANK_REL;
 
 /// Where the planar position sits in the state vector (§2.2):
@@ -65,7 +65,9 @@ pub enum ModelError {
     /// The pair `(A_C, B_C)` is not controllable (§2.1 assumes it is).
     #[error(
         "(A_C, B_C) is not controllable: the controllability matrix has numerical rank {rank}, \
-         expected n = {n} (smallest singular value {sigma_min:e} ≤ {threshold:e} = RANK_REL · σ_max)"
+         expected n = {n} (smallest singular value {sigma_min} ≤ {threshold} = RANK_REL · σ_max)",
+        sigma_min = Num(*sigma_min),
+        threshold = Num(*threshold)
     )]
     NotControllable {
         /// Numerical rank of `[B, A B, …, A^{n−1} B]`.
@@ -81,7 +83,9 @@ pub enum ModelError {
     /// (the paper assumes both).
     #[error(
         "{pair} is not observable: the observability matrix has numerical rank {rank}, \
-         expected n = {n} (smallest singular value {sigma_min:e} ≤ {threshold:e} = RANK_REL · σ_max)"
+         expected n = {n} (smallest singular value {sigma_min} ≤ {threshold} = RANK_REL · σ_max)",
+        sigma_min = Num(*sigma_min),
+        threshold = Num(*threshold)
     )]
     NotObservable {
         /// Which pair, e.g. `"(A_C, C)"` or `"(A, C) at T_s = 0.2"`.
@@ -96,7 +100,7 @@ pub enum ModelError {
         threshold: f64,
     },
     /// The sampling period is not finite and positive.
-    #[error("sampling period T_s = {T_s} is invalid, expected a finite T_s > 0")]
+    #[error("sampling period T_s = {T_s} is invalid, expected a finite T_s > 0", T_s = Num(*T_s))]
     BadSamplingPeriod {
         /// The value given.
         T_s: f64,

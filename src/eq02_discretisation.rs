@@ -16,7 +16,7 @@ use crate::eq01_continuous_model::{
     check_observable, check_sampling_period, ContinuousModel, ModelError, StateLayout, GRAVITY,
 };
 use crate::linalg::{
-    check_finite_vec, check_shape, check_vec_len, cholesky_certificate, symmetrize,
+    check_finite_vec, check_shape, check_vec_len, cholesky_certificate, symmetrize, Num,
 };
 
 /// The sampled agent model (2): `A`, `B`, `C`, the integral `Φ` and `T_s`,
@@ -69,7 +69,7 @@ impl DiscreteModel {
         crate::linalg::check_finite("A", &A)?;
         crate::linalg::check_finite("Phi", &Phi)?;
         let B = &Phi * model.B_C();
-        check_observable(&format!("(A, C) at T_s = {T_s}"), &A, model.C())?;
+        check_observable(&format!("(A, C) at T_s = {}", Num(T_s)), &A, model.C())?;
         Ok(Self {
             A,
             B,
@@ -315,14 +315,62 @@ mod tests {
         assert!(s[(0, 1)].abs() < 1e-16);
     }
 
+    // The model family's messages with computed and tiny values: `0.1 +
+    // 0.05` reads `0.15`, `√2 · 10⁻¹⁹` reads `1.41421e-19`, `1e-3` reads
+    // `0.001`.
+    #[test]
+    fn model_messages_write_computed_and_tiny_numbers_as_a_person_does() {
+        let uncontrollable = ModelError::NotControllable {
+            rank: 3,
+            n: 4,
+            sigma_min: 2f64.sqrt() * 1e-19,
+            threshold: crate::prec::RANK_REL,
+        };
+        assert_eq!(
+            uncontrollable.to_string(),
+            "(A_C, B_C) is not controllable: the controllability matrix has numerical rank 3, \
+             expected n = 4 (smallest singular value 1.41421e-19 ≤ 1e-10 = RANK_REL · σ_max)"
+        );
+        let chance = crate::eq13_chi_squared::alpha(60, 0.9 + (0.1 + 0.05)).unwrap_err();
+        assert_eq!(
+            chance.to_string(),
+            "P = 1.05 is outside (0, 1): the chance level must be a probability strictly \
+             between 0 and 1"
+        );
+        let mismatch = crate::plant::PlantError::SamplingTimeMismatch {
+            model: 0.1 + 0.1,
+            observer: 1e-3,
+        };
+        assert_eq!(
+            mismatch.to_string(),
+            "plant: the observer was designed for T_s = 0.001 s but the model is sampled at \
+             T_s = 0.2 s; expected the same sampling time"
+        );
+        let unstable = crate::eq03_observer::ObserverError::Unstable {
+            spectral_radius: 0.9 + (0.1 + 0.05),
+            margin: crate::prec::STABILITY_MARGIN,
+        };
+        assert_eq!(
+            unstable.to_string(),
+            "observer is not stable: A_L = A − L C has spectral radius 1.05, expected < 1 − 1e-9"
+        );
+    }
+
     #[test]
     fn bad_sampling_periods_are_named() {
         let model = ContinuousModel::quadrotor_position(GRAVITY).unwrap();
-        for T in [0.0, -0.2, f64::NAN, f64::INFINITY] {
+        for (T, shown) in [
+            (0.0, "0"),
+            (-0.2, "-0.2"),
+            (-(0.1 + 0.05), "-0.15"),
+            (-2f64.sqrt() * 1e-9, "-1.41421e-9"),
+            (f64::NAN, "NaN"),
+            (f64::INFINITY, "inf"),
+        ] {
             let err = DiscreteModel::from_continuous(&model, T).unwrap_err();
             assert_eq!(
                 err.to_string(),
-                format!("sampling period T_s = {T} is invalid, expected a finite T_s > 0")
+                format!("sampling period T_s = {shown} is invalid, expected a finite T_s > 0")
             );
             assert!(DiscreteModel::paper_model_18(T).is_err());
             let q = DMatrix::identity(4, 4);
@@ -383,7 +431,10 @@ mod tests {
             ModelError::NotObservable { rank: 1, n: 2, .. }
         ));
         assert!(
-            msg.starts_with(&format!("(A, C) at T_s = {T} is not observable")),
+            msg.starts_with(
+                "(A, C) at T_s = 1.5708 is not observable: the observability matrix has \
+                 numerical rank 1, expected n = 2 (smallest singular value "
+            ),
             "{msg}"
         );
         assert!(DiscreteModel::from_continuous(&model, 0.5 * T).is_ok());

@@ -20,8 +20,8 @@ use thiserror::Error;
 
 use crate::eq02_discretisation::DiscreteModel;
 use crate::linalg::dare::{predictor_gain, solve_filter_dare, DareError, DareSolution};
-use crate::linalg::InputError;
 use crate::linalg::{check_finite, check_finite_vec, check_shape, check_vec_len, spectral_radius};
+use crate::linalg::{InputError, Num};
 use crate::prec::STABILITY_MARGIN;
 
 /// `next ← Σ_t M_t v_t` (each `M_t` with `N` rows), bit-identical to
@@ -83,7 +83,11 @@ pub enum ObserverError {
     #[error("LQE Riccati equation: {0}")]
     Riccati(#[from] DareError),
     /// The observer is not stable: `ρ(A − L C) ≥` [`STABILITY_MARGIN`].
-    #[error("observer is not stable: A_L = A − L C has spectral radius {spectral_radius}, expected < {margin}")]
+    #[error(
+        "observer is not stable: A_L = A − L C has spectral radius {spectral_radius}, expected < 1 − {gap}",
+        spectral_radius = Num(*spectral_radius),
+        gap = Num(1.0 - *margin)
+    )]
     Unstable {
         /// `ρ(A_L)`.
         spectral_radius: f64,

@@ -16,7 +16,7 @@ use thiserror::Error;
 
 use crate::linalg::{
     check_finite, check_finite_vec, check_shape, check_symmetric, check_vec_len,
-    cholesky_certificate, symmetrize, InputError,
+    cholesky_certificate, symmetrize, InputError, Num,
 };
 
 /// Invalid cost weights.
@@ -27,7 +27,10 @@ pub enum CostError {
     #[error("invalid cost weight: {0}")]
     Input(#[from] InputError),
     /// `Q` has an eigenvalue below `−16 ε n max|Q_ij|` (rounding).
-    #[error("Q must be positive semidefinite, its smallest eigenvalue is {min_eigenvalue:e}")]
+    #[error(
+        "Q must be positive semidefinite, its smallest eigenvalue is {min_eigenvalue}",
+        min_eigenvalue = Num(*min_eigenvalue)
+    )]
     QNotPositiveSemidefinite {
         /// The smallest eigenvalue of `Q`.
         min_eigenvalue: f64,

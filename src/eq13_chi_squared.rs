@@ -9,12 +9,17 @@
 use statrs::distribution::{ChiSquared, Continuous, ContinuousCDF};
 use thiserror::Error;
 
+use crate::linalg::Num;
+
 /// Invalid data for the chance level.
 #[derive(Debug, Clone, PartialEq, Error)]
 #[non_exhaustive]
 pub enum ChanceError {
     /// `P` is not strictly between 0 and 1.
-    #[error("P = {P} is outside (0, 1): the chance level must be a probability strictly between 0 and 1")]
+    #[error(
+        "P = {P} is outside (0, 1): the chance level must be a probability strictly between 0 and 1",
+        P = Num(*P)
+    )]
     ProbabilityOutOfRange {
         /// The value given.
         P: f64,

@@ -44,7 +44,7 @@ use std::ops::Range;
 use nalgebra::{DMatrix, DVector};
 use thiserror::Error;
 
-use crate::linalg::{check_vec_len, InputError};
+use crate::linalg::{check_vec_len, InputError, Num};
 use crate::prec::SOFT_MULTIPLIER_KKT_REL;
 use crate::qp::kkt::kkt_residuals;
 use crate::qp::{DenseQp, QpBackend, QpError, QpSolution, QpStatus};
@@ -174,8 +174,10 @@ pub enum SoftError {
     },
     /// The hard QP's solution fails the KKT check of [`crate::qp::kkt`].
     #[error(
-        "the hard QP's solution fails the KKT check: residual {residual:e} exceeds \
-         {tolerance:e}, so its multipliers are not to be trusted"
+        "the hard QP's solution fails the KKT check: residual {residual} exceeds \
+         {tolerance}, so its multipliers are not to be trusted",
+        residual = Num(*residual),
+        tolerance = Num(*tolerance)
     )]
     Inaccurate {
         /// Largest scaled KKT residual.

@@ -7,7 +7,9 @@ use thiserror::Error;
 
 use crate::eq02_discretisation::DiscreteModel;
 use crate::eq03_observer::Observer;
-use crate::linalg::{check_finite, check_shape, check_symmetric, cholesky_certificate, InputError};
+use crate::linalg::{
+    check_finite, check_shape, check_symmetric, cholesky_certificate, InputError, Num,
+};
 use crate::prop1_error_covariance::{steady_state_error_covariance, ErrorMoments, Prop1Error};
 
 /// A plant that cannot be assembled.
@@ -20,7 +22,11 @@ pub enum PlantError {
     Input(#[from] InputError),
     /// The observer was designed at another sampling period than the model's
     /// (its `A_L = A − L C` is not this model's error dynamics).
-    #[error("plant: the observer was designed for T_s = {observer} s but the model is sampled at T_s = {model} s; expected the same sampling time")]
+    #[error(
+        "plant: the observer was designed for T_s = {observer} s but the model is sampled at T_s = {model} s; expected the same sampling time",
+        observer = Num(*observer),
+        model = Num(*model)
+    )]
     SamplingTimeMismatch {
         /// The model's sampling period [`DiscreteModel::T_s`], s.
         model: f64,
@@ -28,7 +34,10 @@ pub enum PlantError {
         observer: f64,
     },
     /// `I − A_L` could not be factorised: no computed steady-state error mean.
-    #[error("plant: I - A_L is numerically singular (spectral radius of A_L = {spectral_radius}): the estimation error's mean has no steady state")]
+    #[error(
+        "plant: I - A_L is numerically singular (spectral radius of A_L = {spectral_radius}): the estimation error's mean has no steady state",
+        spectral_radius = Num(*spectral_radius)
+    )]
     NoSteadyState {
         /// `ρ(A_L)`.
         spectral_radius: f64,

@@ -7,6 +7,7 @@
 //! The arrays read here may be non-contiguous: they are read through
 //! `as_array()` views, never as slices.
 
+use ::ccmpc::linalg::Num;
 use ::ccmpc::nalgebra::{DMatrix, DVector};
 use numpy::ndarray::{Dimension, Ix1, Ix2};
 use numpy::{PyArray, PyArrayMethods, PyReadonlyArray, PyUntypedArray, PyUntypedArrayMethods};
@@ -101,7 +102,8 @@ pub(crate) fn dvector(name: &str, obj: &Bound<'_, PyAny>, len: usize) -> PyResul
     }
     if let Some((i, v)) = a.iter().enumerate().find(|(_, v)| !v.is_finite()) {
         return Err(PyValueError::new_err(format!(
-            "{name}[{i}] = {v} is not finite"
+            "{name}[{i}] = {} is not finite",
+            Num(*v)
         )));
     }
     Ok(DVector::from_iterator(len, a.iter().copied()))

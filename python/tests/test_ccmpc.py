@@ -246,6 +246,31 @@ def test_a_single_integrator_pair_has_the_scalar_riccati_gain():
     np.testing.assert_allclose(m["L"], P / (P + r) * np.eye(2), rtol=1e-10, atol=1e-12)
 
 
+def test_numbers_in_messages_read_as_a_person_writes_them():
+    # Computed values as a person writes them (0.9 + 0.15 is 1.05, not
+    # 1.0500000000000003), tiny ones to six digits (1.41421e-9), as in Rust.
+    with pytest.raises(ValueError) as info:
+        ccmpc.alpha(60, 0.9 + (0.1 + 0.05))
+    assert str(info.value) == (
+        "P = 1.05 is outside (0, 1): the chance level must be a probability strictly "
+        "between 0 and 1"
+    )
+    A_C, B_C, C = _section_4_continuous()
+    for T, shown in [(-(0.1 + 0.05), "-0.15"), (-(2**0.5) * 1e-9, "-1.41421e-9")]:
+        with pytest.raises(ValueError) as info:
+            ccmpc.model(A_C, B_C, C, T, (1, 1))
+        assert str(info.value) == (
+            f"sampling period T_s = {shown} is invalid, expected a finite T_s > 0"
+        )
+    square = np.array([[-10.0, -10.0], [10.0, -10.0], [10.0, 10.0], [-10.0, 10.0]])
+    with pytest.raises(ValueError) as info:
+        ccmpc.voronoi_cells(square, np.array([[1.0, 1.0], [10.0 + (0.1 + 0.05), 0.0]]))
+    assert str(info.value) == (
+        "agent 1 at (10.15, 0) lies outside the region W: it violates a facet by 0.15 "
+        "(tolerance 2.82843e-8)"
+    )
+
+
 def test_a_model_the_crate_refuses_raises_with_its_message():
     A_C, B_C, C = _section_4_continuous()
     with pytest.raises(ValueError, match=r"^\(A_C, B_C\) is not controllable: .* rank 2, expected n = 4"):

@@ -7,6 +7,7 @@ use super::CampaignError;
 use crate::experiment::{AgentStart, Region, Scenario};
 use crate::geometry::clip::bbox;
 use crate::geometry::ConvexPolygon;
+use crate::linalg::Num;
 
 /// How the agents' starts are drawn inside the region.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -84,7 +85,7 @@ impl RandomFleet {
             if !(v.is_finite() && v > 0.0) {
                 return Err(invalid(
                     name,
-                    v.to_string(),
+                    Num(v).to_string(),
                     "a positive finite length in m",
                 ));
             }
@@ -118,8 +119,9 @@ impl RandomFleet {
                 .map_err(|e| CampaignError::Placement(format!("the region: {e}")));
         }
         Err(CampaignError::Placement(format!(
-            "no {} angles at least {gap} rad apart in {PLACEMENT_ATTEMPTS} draws",
-            self.sides
+            "no {} angles at least {} rad apart in {PLACEMENT_ATTEMPTS} draws",
+            self.sides,
+            Num(gap)
         )))
     }
 
@@ -181,7 +183,7 @@ impl RandomFleet {
                 None => {
                     return Err(CampaignError::Placement(format!(
                         "start {k} of {n}: no point {} m from the others and inside the region in {PLACEMENT_ATTEMPTS} draws",
-                        self.min_separation
+                        Num(self.min_separation)
                     )))
                 }
             }

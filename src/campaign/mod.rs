@@ -42,6 +42,7 @@ use crate::ext_input_map::InputMap;
 use crate::ext_offset_free::DisturbancePolicy;
 use crate::ext_safeguard::Safeguard;
 use crate::ext_tightening::Tightening;
+use crate::linalg::Num;
 use crate::CentreRoute;
 
 /// A campaign that cannot be read or run.
@@ -342,7 +343,7 @@ impl Campaign {
             if !(d.is_finite() && d > 0.0) {
                 return Err(invalid(
                     "duration",
-                    d.to_string(),
+                    Num(d).to_string(),
                     "a positive finite time in s",
                 ));
             }

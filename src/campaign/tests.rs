@@ -62,6 +62,28 @@ fn a_campaign_file_reads_and_resolves() {
     }
 }
 
+// A random fleet's refusals and placements with computed and tiny values:
+// `0.1 − 0.3` reads `-0.2`, `√2 · 10⁻⁹` reads `1.41421e-9`.
+#[test]
+fn random_fleet_messages_write_computed_and_tiny_numbers_as_a_person_does() {
+    let f = RandomFleet {
+        diameter: 0.1 - 0.3,
+        ..random_fleet(Starts::Uniform)
+    };
+    assert_eq!(
+        f.validate("fleets[1].random").unwrap_err().to_string(),
+        "fleets[1].random.diameter = -0.2: expected a positive finite length in m"
+    );
+    let f = RandomFleet {
+        min_separation: -2f64.sqrt() * 1e-9,
+        ..random_fleet(Starts::Uniform)
+    };
+    assert_eq!(
+        f.validate("fleets[1].random").unwrap_err().to_string(),
+        "fleets[1].random.min_separation = -1.41421e-9: expected a positive finite length in m"
+    );
+}
+
 #[test]
 fn bad_campaigns_are_refused_by_field() {
     let cases = [
@@ -175,8 +197,9 @@ fn random_fleets_keep_their_law() {
 
 #[test]
 fn a_fleet_that_cannot_be_placed_is_a_failed_trial_with_its_reason() {
+    // 30 m computed (`30.000000000000004`), read back as `30`.
     let f = RandomFleet {
-        min_separation: 30.0,
+        min_separation: 3.0 * 0.1 * 100.0,
         ..random_fleet(Starts::Uniform)
     };
     let src = FleetSource::Random {
@@ -187,7 +210,11 @@ fn a_fleet_that_cannot_be_placed_is_a_failed_trial_with_its_reason() {
     match &r.outcome {
         TrialOutcome::Failed(reason) => {
             assert!(
-                reason.starts_with("cannot place the random fleet: start "),
+                reason.starts_with("cannot place the random fleet: start ")
+                    && reason.ends_with(&format!(
+                        ": no point 30 m from the others and inside the region in \
+                         {PLACEMENT_ATTEMPTS} draws"
+                    )),
                 "{reason}"
             );
         }

@@ -10,7 +10,7 @@ use crate::ext_safeguard::{SafeguardError, SafeguardReport};
 use crate::ext_soft_constraints::SoftError;
 use crate::ext_tightening::{RiskAllocationReport, TighteningError};
 use crate::geometry::GeometryError;
-use crate::linalg::InputError;
+use crate::linalg::{InputError, Num};
 use crate::prop1_error_covariance::{ErrorMoments, Prop1Error};
 use crate::prop2_positive_definite::Prop2Error;
 use crate::qp::{QpError, QpStatus};
@@ -49,8 +49,8 @@ pub enum ControllerError {
     #[error(
         "H_W has {rows} rows that do not bound the cell: H_W d <= 0 for d = ({}, {}); \
          expected a bounded cell (at least 3 rows whose normals positively span the plane)",
-        direction[0],
-        direction[1]
+        Num(direction[0]),
+        Num(direction[1])
     )]
     UnboundedCell {
         /// The number of rows of `H_W`.

@@ -37,7 +37,12 @@ fn errors_name_the_agents() {
         matches!(e, GeometryError::AgentOutsideRegion { agent: 0, .. }),
         "{e}"
     );
-    assert!(e.to_string().contains("violates a facet by 1e0"), "{e}");
+    // The tolerance is 1e-9 times the diagonal √800 of W's bounding box.
+    assert_eq!(
+        e.to_string(),
+        "agent 0 at (11, 0) lies outside the region W: it violates a facet by 1 \
+         (tolerance 2.82843e-8)"
+    );
     // The other agent outside W does not stop agent 1's own cell …
     assert!(voronoi_cell(&w, &[[11.0, 0.0], [0.0, 0.0]], 1).is_ok());
     // … but all cells need all agents inside.

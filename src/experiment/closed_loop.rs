@@ -34,6 +34,7 @@ use crate::ext_input_map::InputMap;
 use crate::ext_offset_free::OffsetFreeError;
 use crate::ext_safeguard::SafeguardCase;
 use crate::geometry::{ConvexPolygon, GeometryError};
+use crate::linalg::Num;
 use crate::prop1_error_covariance::Prop1Error;
 use crate::qp::SelectedBackend;
 use crate::setup::{PositionSetup, SetupError};
@@ -68,7 +69,7 @@ pub enum ExperimentError {
     Prop1(#[from] Prop1Error),
     /// A control round failed (coincident estimates, a cell without a
     /// Chebyshev centre, a step that cannot be posed).
-    #[error("at t = {t} s: {source}")]
+    #[error("at t = {t} s: {source}", t = Num(*t))]
     Round {
         /// The time.
         t: f64,
@@ -76,7 +77,7 @@ pub enum ExperimentError {
         source: FleetError,
     },
     /// The nonlinear simulation failed.
-    #[error("agent {agent} at t = {t} s: {source}")]
+    #[error("agent {agent} at t = {t} s: {source}", t = Num(*t))]
     Simulation {
         /// The agent.
         agent: usize,
@@ -88,7 +89,7 @@ pub enum ExperimentError {
     /// The run started but could not go on; `partial` keeps the rows,
     /// samples and summary simulated
     /// ([`Summary::stopped`](super::Summary::stopped): why, when, which agent).
-    #[error("the run stopped at t = {t} s, after {outer_steps} outer steps")]
+    #[error("the run stopped at t = {t} s, after {outer_steps} outer steps", t = Num(*t))]
     Stopped {
         /// The simulated time of the failure, s.
         t: f64,
@@ -104,7 +105,7 @@ pub enum ExperimentError {
     },
     /// A [`super::RunSink`] could not take a row or sample
     /// ([`super::run_with`]).
-    #[error("writing the run's output at t = {t} s: {message}")]
+    #[error("writing the run's output at t = {t} s: {message}", t = Num(*t))]
     Output {
         /// The simulated time of the outer step, s.
         t: f64,
@@ -551,4 +552,40 @@ fn observe(setup: &Setup, v: &mut Vehicle, mu_in: &DVector<f64>) -> Result<(), E
     observer.predict_into(model, &v.x_hat, &v.r, &v.y, added, &mut v.next)?;
     std::mem::swap(&mut v.x_hat, &mut v.next);
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    // The times and values of a run's messages read as a person writes
+    // them: `3 · 0.2` is `0.6` (not `0.6000000000000001`), `0.1 + 0.05` is
+    // `0.15`, a cosine of `√2 · 10⁻⁹` is `1.41421e-9`.
+    #[test]
+    fn run_messages_write_computed_times_and_tiny_numbers_as_a_person_does() {
+        let output = ExperimentError::Output {
+            t: 3.0 * 0.2,
+            message: "the disk is full".to_owned(),
+        };
+        assert_eq!(
+            output.to_string(),
+            "writing the run's output at t = 0.6 s: the disk is full"
+        );
+        let simulation = ExperimentError::Simulation {
+            agent: 2,
+            t: 0.1 + 0.05,
+            source: SimError::TiltGuard {
+                phi: 0.1 + 0.05,
+                theta: -std::f64::consts::FRAC_PI_2,
+                cos_product: 2f64.sqrt() * 1e-9,
+                guard: crate::prec::THRUST_TILT_COS_MIN,
+            },
+        };
+        assert_eq!(
+            simulation.to_string(),
+            "agent 2 at t = 0.15 s: thrust law undefined: cos φ cos θ = 1.41421e-9 \
+             (φ = 0.15 rad, θ = -1.5708 rad) is below the guard 0.05; the vehicle is \
+             tilted too far for the altitude loop"
+        );
+    }
 }

@@ -45,7 +45,7 @@ impl Scenario {
                 value: k.to_string(),
                 expected: format!(
                     "at least 1 agent per side, a side of at most {} m and at most {} agents in all ({} per side)",
-                    crate::prec::GEOM_MAX_COORD,
+                    crate::linalg::Num(crate::prec::GEOM_MAX_COORD),
                     super::MAX_AGENTS,
                     super::MAX_AGENTS.isqrt()
                 ),

@@ -102,7 +102,10 @@ impl Scenario {
             return Err(invalid(
                 "timing.duration",
                 Num(t.duration),
-                &format!("at most {MAX_DURATION} s (a day of simulated flight)"),
+                &format!(
+                    "at most {} s (a day of simulated flight)",
+                    Num(MAX_DURATION)
+                ),
             ));
         }
         if !whole_steps(t.T_out, t.T_in) {
@@ -238,8 +241,9 @@ impl Scenario {
                 "controller.u_max_deg",
                 Num(c.u_max_deg),
                 &format!(
-                    "at most the quadrotor's own limit quadrotor.angle_limit = {limit:.4} rad ({:.2}°)",
-                    limit.to_degrees()
+                    "at most the quadrotor's own limit quadrotor.angle_limit = {} rad ({}°)",
+                    Num(limit),
+                    Num(limit.to_degrees())
                 ),
             ));
         }

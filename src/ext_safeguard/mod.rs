@@ -40,6 +40,7 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use crate::ext_tightening::{Level, Tightening};
+use crate::linalg::Num;
 
 /// Whether the closed loop is made safe by construction (module docs).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -80,7 +81,10 @@ pub enum SafeguardError {
         what: String,
     },
     /// Rest is not an equilibrium of the model with zero input.
-    #[error("safeguard = \"recursive\" needs rest at any position to be an equilibrium with zero input: A e_{coordinate} - e_{coordinate} has an entry of {residual:e} (expected 0)")]
+    #[error(
+        "safeguard = \"recursive\" needs rest at any position to be an equilibrium with zero input: A e_{coordinate} - e_{coordinate} has an entry of {residual} (expected 0)",
+        residual = Num(*residual)
+    )]
     NoRest {
         /// The position coordinate (`"x"` or `"y"`).
         coordinate: &'static str,
@@ -103,13 +107,16 @@ pub enum SafeguardError {
     Covariance(String),
     /// `Σ_ε(0)` exceeds the stationary covariance, so `Σ_∞` does not bound
     /// the first steps.
-    #[error("safeguard = \"recursive\" needs the initial error covariance below the stationary one: Σ_∞ − blkdiag(0, Σ_ε(0)) has eigenvalue {min_eigenvalue:e} (expected ≥ 0)")]
+    #[error(
+        "safeguard = \"recursive\" needs the initial error covariance below the stationary one: Σ_∞ − blkdiag(0, Σ_ε(0)) has eigenvalue {min_eigenvalue} (expected ≥ 0)",
+        min_eigenvalue = Num(*min_eigenvalue)
+    )]
     InitialCovariance {
         /// The smallest eigenvalue of `Σ_∞ − blkdiag(0, Σ_ε(0))`.
         min_eigenvalue: f64,
     },
     /// The safety radius is not a finite length `≥ 0`.
-    #[error("safety_radius = {value}: expected a finite length >= 0 (m)")]
+    #[error("safety_radius = {value}: expected a finite length >= 0 (m)", value = Num(*value))]
     SafetyRadius {
         /// The value given.
         value: f64,

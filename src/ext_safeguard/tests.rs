@@ -436,3 +436,44 @@ fn under_estimated_the_simulated_deviation_has_the_covariance_of_the_model() {
     // The walk only widens P̄, and by less than 1 %.
     assert!(sg.P_pos[0][0] >= full && sg.P_pos[0][0] < 1.01 * full);
 }
+
+// The extensions' messages with computed and tiny values: `0.1 + 0.05`
+// reads `0.15`, `√2 · 10⁻⁹` reads `1.41421e-9`, `1e-6` reads `1e-6`.
+#[test]
+fn extension_messages_write_computed_and_tiny_numbers_as_a_person_does() {
+    let tiny = 2f64.sqrt() * 1e-9;
+    let radius = SafeguardError::SafetyRadius {
+        value: -(0.1 + 0.05),
+    };
+    assert_eq!(
+        radius.to_string(),
+        "safety_radius = -0.15: expected a finite length >= 0 (m)"
+    );
+    let rest = SafeguardError::NoRest {
+        coordinate: "x",
+        residual: tiny,
+    };
+    assert_eq!(
+        rest.to_string(),
+        "safeguard = \"recursive\" needs rest at any position to be an equilibrium with zero \
+         input: A e_x - e_x has an entry of 1.41421e-9 (expected 0)"
+    );
+    let inaccurate = crate::ext_soft_constraints::SoftError::Inaccurate {
+        residual: 0.1 + 0.05,
+        tolerance: crate::prec::SOFT_MULTIPLIER_KKT_REL,
+    };
+    assert_eq!(
+        inaccurate.to_string(),
+        "the hard QP's solution fails the KKT check: residual 0.15 exceeds 1e-6, so its \
+         multipliers are not to be trusted"
+    );
+    let unbounded = crate::ControllerError::UnboundedCell {
+        rows: 2,
+        direction: [0.1 + 0.05, -tiny],
+    };
+    assert_eq!(
+        unbounded.to_string(),
+        "H_W has 2 rows that do not bound the cell: H_W d <= 0 for d = (0.15, -1.41421e-9); \
+         expected a bounded cell (at least 3 rows whose normals positively span the plane)"
+    );
+}

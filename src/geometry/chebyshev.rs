@@ -19,7 +19,7 @@ use super::clip::{
 };
 use super::polygon::unit_rows;
 use super::GeometryError;
-use crate::linalg::{check_finite, check_finite_vec, check_vec_len, InputError};
+use crate::linalg::{check_finite, check_finite_vec, check_vec_len, InputError, Num};
 use crate::prec::{
     CHEBYSHEV_BRACKET_REL, CHEBYSHEV_LP_BRACKET_REL, CHEBYSHEV_TOUCH_REL,
     CHEBYSHEV_VERTEX_BRACKET_REL, GEOM_MAX_COORD, GEOM_OFFSET_REL, GEOM_ON_LINE_REL,
@@ -184,7 +184,7 @@ fn lp_frame(normals: &[[f64; 2]], offsets: &[f64]) -> Result<Option<[f64; 2]>, I
         return Err(InputError::OutOfRange {
             name: format!("|theta[{j}]| / ‖H_W[{j}]‖₂"),
             value: far,
-            expected: format!("[0, {GEOM_MAX_COORD:e}] (prec::GEOM_MAX_COORD)"),
+            expected: format!("[0, {}] (prec::GEOM_MAX_COORD)", Num(GEOM_MAX_COORD)),
         });
     }
     let mut seg: Vec<LineSegment> = Vec::with_capacity(normals.len());

@@ -28,7 +28,7 @@ pub use polygon::ConvexPolygon;
 
 use thiserror::Error;
 
-use crate::linalg::InputError;
+use crate::linalg::{InputError, Num};
 
 /// Why a polygon, a Voronoi cell or a Chebyshev centre could not be built.
 #[derive(Debug, Clone, PartialEq, Error)]
@@ -44,7 +44,11 @@ pub enum GeometryError {
         count: usize,
     },
     /// Two consecutive vertices coincide.
-    #[error("vertices {i} and {j} coincide at ({x}, {y}); give each corner once")]
+    #[error(
+        "vertices {i} and {j} coincide at ({x}, {y}); give each corner once",
+        x = Num(*x),
+        y = Num(*y)
+    )]
     RepeatedVertex {
         /// First vertex.
         i: usize,
@@ -56,15 +60,20 @@ pub enum GeometryError {
         y: f64,
     },
     /// The vertices are in clockwise order.
-    #[error("the vertices are in clockwise order (signed area {signed_area}); give them counter-clockwise")]
+    #[error(
+        "the vertices are in clockwise order (signed area {signed_area}); give them counter-clockwise",
+        signed_area = Num(*signed_area)
+    )]
     Clockwise {
         /// Signed (shoelace) area, negative.
         signed_area: f64,
     },
     /// A vertex is a reflex corner.
     #[error(
-        "the polygon is not convex at vertex {vertex}: it lies {distance:e} on the reflex side \
-         of the line through its neighbours (tolerance {tolerance:e})"
+        "the polygon is not convex at vertex {vertex}: it lies {distance} on the reflex side \
+         of the line through its neighbours (tolerance {tolerance})",
+        distance = Num(*distance),
+        tolerance = Num(*tolerance)
     )]
     NotConvex {
         /// The reflex vertex.
@@ -76,8 +85,10 @@ pub enum GeometryError {
     },
     /// A vertex lies on the segment between its neighbours.
     #[error(
-        "vertex {vertex} is collinear with its neighbours (distance {distance:e} from the line \
-         through them, tolerance {tolerance:e}); remove it"
+        "vertex {vertex} is collinear with its neighbours (distance {distance} from the line \
+         through them, tolerance {tolerance}); remove it",
+        distance = Num(*distance),
+        tolerance = Num(*tolerance)
     )]
     CollinearVertex {
         /// The collinear vertex.
@@ -88,13 +99,20 @@ pub enum GeometryError {
         tolerance: f64,
     },
     /// Every corner turns left but the boundary winds around more than once.
-    #[error("the boundary winds {turns:.3} times around its interior, expected once (a star polygon is not convex)")]
+    #[error(
+        "the boundary winds {turns} times around its interior, expected once (a star polygon is not convex)",
+        turns = Num(*turns)
+    )]
     SelfIntersecting {
         /// Total turning divided by 2π.
         turns: f64,
     },
     /// The polygon has (numerically) zero area.
-    #[error("the polygon has zero area: {area:e} ≤ {tolerance:e}")]
+    #[error(
+        "the polygon has zero area: {area} ≤ {tolerance}",
+        area = Num(*area),
+        tolerance = Num(*tolerance)
+    )]
     ZeroArea {
         /// Its area.
         area: f64,
@@ -126,8 +144,10 @@ pub enum GeometryError {
     },
     /// Two agents are at the same position: no bisector.
     #[error(
-        "agents {i} and {j} are at the same position (distance {distance:e} ≤ {tolerance:e}): \
-         their bisector, and so the Voronoi cells, are undefined"
+        "agents {i} and {j} are at the same position (distance {distance} ≤ {tolerance}): \
+         their bisector, and so the Voronoi cells, are undefined",
+        distance = Num(*distance),
+        tolerance = Num(*tolerance)
     )]
     CoincidentAgents {
         /// The lower index.
@@ -142,7 +162,11 @@ pub enum GeometryError {
     /// An agent lies outside the region `W`.
     #[error(
         "agent {agent} at ({x}, {y}) lies outside the region W: it violates a facet by \
-         {violation:e} (tolerance {tolerance:e})"
+         {violation} (tolerance {tolerance})",
+        x = Num(*x),
+        y = Num(*y),
+        violation = Num(*violation),
+        tolerance = Num(*tolerance)
     )]
     AgentOutsideRegion {
         /// The agent.
@@ -157,7 +181,11 @@ pub enum GeometryError {
         tolerance: f64,
     },
     /// The Voronoi cell of an agent has (numerically) zero area.
-    #[error("the Voronoi cell of agent {agent} has zero area ({area:e} ≤ {tolerance:e})")]
+    #[error(
+        "the Voronoi cell of agent {agent} has zero area ({area} ≤ {tolerance})",
+        area = Num(*area),
+        tolerance = Num(*tolerance)
+    )]
     ZeroAreaCell {
         /// The agent.
         agent: usize,

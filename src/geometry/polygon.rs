@@ -16,7 +16,7 @@ use super::clip::{
 };
 use super::facet_map::FacetMap;
 use super::GeometryError;
-use crate::linalg::{check_finite, check_finite_vec, check_vec_len, InputError};
+use crate::linalg::{check_finite, check_finite_vec, check_vec_len, InputError, Num};
 use crate::prec::{GEOM_AREA_REL, GEOM_CONVEXITY_REL, GEOM_MAX_COORD, GEOM_MERGE_REL};
 
 /// A validated bounded convex polygon with non-zero area.
@@ -430,7 +430,9 @@ fn validate_vertices(v: &[[f64; 2]]) -> Result<(), GeometryError> {
                     name: format!("vertices[{k},{c}]"),
                     value: *x,
                     expected: format!(
-                        "[-{GEOM_MAX_COORD:e}, {GEOM_MAX_COORD:e}] (prec::GEOM_MAX_COORD)"
+                        "[{}, {}] (prec::GEOM_MAX_COORD)",
+                        Num(-GEOM_MAX_COORD),
+                        Num(GEOM_MAX_COORD)
                     ),
                 }
                 .into());

@@ -86,7 +86,10 @@ fn a_pentagram_turns_twice_and_is_refused() {
         .collect();
     let e = ConvexPolygon::from_vertices(v).unwrap_err();
     assert!(matches!(e, GeometryError::SelfIntersecting { .. }), "{e}");
-    assert!(e.to_string().contains("2.000 times"), "{e}");
+    assert_eq!(
+        e.to_string(),
+        "the boundary winds 2 times around its interior, expected once (a star polygon is not convex)"
+    );
 }
 
 #[test]
@@ -499,4 +502,35 @@ fn a_point_with_one_non_finite_coordinate_is_in_no_polygon() {
         assert!(!w.contains(p, f64::INFINITY), "{p:?}");
     }
     assert!((w.violation([0.5, 0.0]) + 0.5).abs() < 1e-15);
+}
+
+// Computed values read as a person writes them in the geometry messages:
+// `0.1 + 0.05` is `0.15`, its square `0.0225`, `√2 · 10⁻⁹` is `1.41421e-9`.
+#[test]
+fn geometry_messages_write_computed_and_tiny_numbers_as_a_person_does() {
+    let side = 0.1 + 0.05;
+    let e = ConvexPolygon::from_vertices(vec![[0.0, 0.0], [side, 0.0], [side, 0.0], [0.0, 1.0]])
+        .unwrap_err();
+    assert_eq!(
+        e.to_string(),
+        "vertices 1 and 2 coincide at (0.15, 0); give each corner once"
+    );
+    let clockwise = vec![[0.0, 0.0], [0.0, side], [side, side], [side, 0.0]];
+    let e = ConvexPolygon::from_vertices(clockwise).unwrap_err();
+    assert_eq!(
+        e.to_string(),
+        "the vertices are in clockwise order (signed area -0.0225); give them counter-clockwise"
+    );
+    let tiny = 2f64.sqrt() * 1e-9;
+    let e = GeometryError::CoincidentAgents {
+        i: 0,
+        j: 2,
+        distance: tiny,
+        tolerance: 2e-8,
+    };
+    assert_eq!(
+        e.to_string(),
+        "agents 0 and 2 are at the same position (distance 1.41421e-9 ≤ 2e-8): \
+         their bisector, and so the Voronoi cells, are undefined"
+    );
 }

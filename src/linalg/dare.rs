@@ -13,7 +13,7 @@ use thiserror::Error;
 use crate::linalg::stein::smith_doubling;
 use crate::linalg::{
     check_finite, check_shape, check_square, check_symmetric, cholesky_certificate,
-    spectral_radius, symmetrize, InputError,
+    spectral_radius, symmetrize, InputError, Num,
 };
 use crate::prec::{
     DARE_RESIDUAL_REL, DOUBLING_MAX_ITER, DOUBLING_STEP_REL, PD_MARGIN_FACTOR, STABILITY_MARGIN,
@@ -44,8 +44,10 @@ pub enum DareError {
     Input(#[from] InputError),
     /// `Q` has a negative eigenvalue beyond rounding.
     #[error(
-        "Q is not positive semidefinite: smallest eigenvalue {min_eigenvalue:e}, \
-         required ≥ −{tolerance:e}"
+        "Q is not positive semidefinite: smallest eigenvalue {min_eigenvalue}, \
+         required ≥ −{tolerance}",
+        min_eigenvalue = Num(*min_eigenvalue),
+        tolerance = Num(*tolerance)
     )]
     QNotPositiveSemidefinite {
         /// Smallest eigenvalue of `Q`.
@@ -66,7 +68,8 @@ pub enum DareError {
     /// `(A, C)` not detectable or `(A, Q^{1/2})` not stabilisable).
     #[error(
         "structured doubling did not converge in {iterations} steps \
-         (last relative change {relative_change:e}); is (A, C) detectable and (A, Q^½) stabilisable?"
+         (last relative change {relative_change}); is (A, C) detectable and (A, Q^½) stabilisable?",
+        relative_change = Num(*relative_change)
     )]
     NotConverged {
         /// Steps taken.
@@ -77,7 +80,9 @@ pub enum DareError {
     /// The solution found does not stabilise `A − L C`.
     #[error(
         "the Riccati solution is not stabilising: A − L C has spectral radius {spectral_radius}, \
-         expected < {margin}"
+         expected < 1 − {gap}",
+        spectral_radius = Num(*spectral_radius),
+        gap = Num(1.0 - *margin)
     )]
     NotStabilising {
         /// `ρ(A − L C)`.
@@ -86,7 +91,11 @@ pub enum DareError {
         margin: f64,
     },
     /// The residual of the final iterate is too large.
-    #[error("DARE relative residual {relative_residual:e} exceeds {tolerance:e}")]
+    #[error(
+        "DARE relative residual {relative_residual} exceeds {tolerance}",
+        relative_residual = Num(*relative_residual),
+        tolerance = Num(*tolerance)
+    )]
     Residual {
         /// The relative residual reached.
         relative_residual: f64,

@@ -169,10 +169,10 @@ fn bad_weights_are_rejected_with_their_values() {
     let C = DMatrix::identity(2, 2);
     let Q = DMatrix::from_diagonal(&DVector::from_row_slice(&[1.0, -0.5]));
     let err = solve_filter_dare(&A, &C, &Q, &DMatrix::identity(2, 2)).unwrap_err();
-    assert!(
-        err.to_string()
-            .starts_with("Q is not positive semidefinite: smallest eigenvalue -5e-1"),
-        "{err}"
+    // The allowance `16 · 2 · ε · ‖Q‖₂` with `‖Q‖₂ = 1`.
+    assert_eq!(
+        err.to_string(),
+        "Q is not positive semidefinite: smallest eigenvalue -0.5, required ≥ −7.10543e-15"
     );
     let R = DMatrix::from_diagonal(&DVector::from_row_slice(&[1.0, 0.0]));
     let err = solve_filter_dare(&A, &C, &DMatrix::identity(2, 2), &R).unwrap_err();

@@ -10,7 +10,7 @@ use nalgebra::DMatrix;
 use thiserror::Error;
 
 use crate::linalg::{check_finite, check_shape, check_square, check_symmetric, spectral_radius};
-use crate::linalg::{symmetrize, InputError};
+use crate::linalg::{symmetrize, InputError, Num};
 use crate::prec::{DOUBLING_MAX_ITER, DOUBLING_STEP_REL, STABILITY_MARGIN, STEIN_RESIDUAL_REL};
 
 /// Why the Stein equation could not be solved.
@@ -21,7 +21,11 @@ pub enum SteinError {
     #[error(transparent)]
     Input(#[from] InputError),
     /// `ρ(A) ≥` [`STABILITY_MARGIN`]: `A` is not (numerically) stable.
-    #[error("A has spectral radius {spectral_radius}, expected < {margin} for the Stein equation")]
+    #[error(
+        "A has spectral radius {spectral_radius}, expected < 1 − {gap} for the Stein equation",
+        spectral_radius = Num(*spectral_radius),
+        gap = Num(1.0 - *margin)
+    )]
     NotStable {
         /// `ρ(A)` as computed.
         spectral_radius: f64,
@@ -30,7 +34,8 @@ pub enum SteinError {
     },
     /// The doubling iteration did not settle within [`DOUBLING_MAX_ITER`] steps.
     #[error(
-        "Smith doubling did not converge in {iterations} steps (last relative change {relative_change:e})"
+        "Smith doubling did not converge in {iterations} steps (last relative change {relative_change})",
+        relative_change = Num(*relative_change)
     )]
     NotConverged {
         /// Steps taken.
@@ -40,7 +45,9 @@ pub enum SteinError {
     },
     /// The converged iterate does not satisfy the equation to tolerance.
     #[error(
-        "Stein residual ‖X − A X Aᵀ − Q‖_F / max(1, ‖X‖_F) = {relative_residual:e} exceeds {tolerance:e}"
+        "Stein residual ‖X − A X Aᵀ − Q‖_F / max(1, ‖X‖_F) = {relative_residual} exceeds {tolerance}",
+        relative_residual = Num(*relative_residual),
+        tolerance = Num(*tolerance)
     )]
     Residual {
         /// The relative residual reached.

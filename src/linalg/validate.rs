@@ -3,6 +3,7 @@
 use nalgebra::{DMatrix, DVector};
 use thiserror::Error;
 
+use crate::linalg::Num;
 use crate::prec::{PD_MARGIN_FACTOR, SYMMETRY_REL};
 
 /// A malformed numerical input, wrapped by every concern-specific error enum.
@@ -10,7 +11,7 @@ use crate::prec::{PD_MARGIN_FACTOR, SYMMETRY_REL};
 #[non_exhaustive]
 pub enum InputError {
     /// An entry is NaN or infinite.
-    #[error("{name}[{row},{col}] = {value} is not finite")]
+    #[error("{name}[{row},{col}] = {value} is not finite", value = Num(*value))]
     NonFinite {
         /// The symbol of the offending matrix, as in the paper.
         name: String,
@@ -59,8 +60,10 @@ pub enum InputError {
     },
     /// A matrix that must be symmetric is not.
     #[error(
-        "{name} is not symmetric: max |S - Sᵀ| = {asymmetry:e} exceeds {tolerance:e} \
-         (relative to max(1, max |S|))"
+        "{name} is not symmetric: max |S - Sᵀ| = {asymmetry} exceeds {tolerance} \
+         (relative to max(1, max |S|))",
+        asymmetry = Num(*asymmetry),
+        tolerance = Num(*tolerance)
     )]
     NotSymmetric {
         /// The symbol of the offending matrix.
@@ -73,9 +76,11 @@ pub enum InputError {
     /// A matrix that must be positive definite is not, to the certificate's
     /// margin (see [`cholesky_certificate`]).
     #[error(
-        "{name} is not positive definite: smallest eigenvalue {min_eigenvalue:e}, \
-         required > {margin:e} (= {factor} · dim · ε · ‖S‖₂)",
-        factor = PD_MARGIN_FACTOR
+        "{name} is not positive definite: smallest eigenvalue {min_eigenvalue}, \
+         required > {margin} (= {factor} · dim · ε · ‖S‖₂)",
+        min_eigenvalue = Num(*min_eigenvalue),
+        margin = Num(*margin),
+        factor = Num(PD_MARGIN_FACTOR)
     )]
     NotPositiveDefinite {
         /// The symbol of the offending matrix.
@@ -88,7 +93,8 @@ pub enum InputError {
     /// A quantity computed from one row of finite entries overflowed `f64`.
     #[error(
         "{name} row {row}: {quantity} = {value} overflows f64; expected entries small enough \
-         for it to be finite (scale the row and its right-hand side down together)"
+         for it to be finite (scale the row and its right-hand side down together)",
+        value = Num(*value)
     )]
     Overflow {
         /// The symbol of the matrix whose row it is.
@@ -101,7 +107,7 @@ pub enum InputError {
         value: f64,
     },
     /// A scalar parameter lies outside its admissible range.
-    #[error("{name} = {} is outside {expected}", Readable(*value))]
+    #[error("{name} = {value} is outside {expected}", value = Num(*value))]
     OutOfRange {
         /// The symbol of the parameter.
         name: String,
@@ -110,21 +116,6 @@ pub enum InputError {
         /// The admissible range, in words or interval notation.
         expected: String,
     },
-}
-
-/// A number for a message: plain for magnitudes in `[10⁻⁴, 10¹⁵)` (and zero),
-/// scientific otherwise.
-struct Readable(f64);
-
-impl std::fmt::Display for Readable {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        let a = self.0.abs();
-        if a == 0.0 || !a.is_finite() || (1e-4..1e15).contains(&a) {
-            write!(f, "{}", self.0)
-        } else {
-            write!(f, "{:e}", self.0)
-        }
-    }
 }
 
 /// Checks that a scalar parameter is finite and strictly positive.
@@ -438,6 +429,72 @@ mod tests {
         assert_eq!(e(1.5), "x = 1.5 is outside [0, 1]");
         assert_eq!(e(0.0), "x = 0 is outside [0, 1]");
         assert_eq!(e(f64::NAN), "x = NaN is outside [0, 1]");
+    }
+
+    // Computed values read as a person writes them: `0.1 + 0.05` is `0.15`
+    // (not `0.15000000000000002`), `√2 · 10⁻⁹` is `1.41421e-9`, a tolerance
+    // `1e-10`, the factor `16`, in every linalg message.
+    #[test]
+    fn linalg_messages_write_computed_and_tiny_numbers_as_a_person_does() {
+        let computed = 0.1 + 0.05;
+        let tiny = 2f64.sqrt() * 1e-9;
+        let out_of_range = InputError::OutOfRange {
+            name: "P".to_owned(),
+            value: computed,
+            expected: "(0.2, 1)".to_owned(),
+        };
+        assert_eq!(out_of_range.to_string(), "P = 0.15 is outside (0.2, 1)");
+        let asymmetric = DMatrix::from_row_slice(2, 2, &[1.0, tiny, 0.0, 1.0]);
+        assert_eq!(
+            check_symmetric("S", &asymmetric).unwrap_err().to_string(),
+            "S is not symmetric: max |S - Sᵀ| = 1.41421e-9 exceeds 1e-10 \
+             (relative to max(1, max |S|))"
+        );
+        // diag(−0.15, 1): ‖S‖₂ = 1, the margin 16 · 2 · ε.
+        let indefinite = DMatrix::from_diagonal(&DVector::from_vec(vec![-computed, 1.0]));
+        assert_eq!(
+            cholesky_certificate("S", &indefinite)
+                .unwrap_err()
+                .to_string(),
+            "S is not positive definite: smallest eigenvalue -0.15, \
+             required > 7.10543e-15 (= 16 · dim · ε · ‖S‖₂)"
+        );
+        let overflow = InputError::Overflow {
+            name: "H_W".to_owned(),
+            row: 2,
+            quantity: "‖h‖₂".to_owned(),
+            value: f64::INFINITY,
+        };
+        assert!(
+            overflow
+                .to_string()
+                .starts_with("H_W row 2: ‖h‖₂ = inf overflows f64;"),
+            "{overflow}"
+        );
+        let residual = crate::linalg::dare::DareError::Residual {
+            relative_residual: tiny,
+            tolerance: crate::prec::DARE_RESIDUAL_REL,
+        };
+        assert_eq!(
+            residual.to_string(),
+            "DARE relative residual 1.41421e-9 exceeds 1e-10"
+        );
+        let not_stable = crate::linalg::stein::SteinError::NotStable {
+            spectral_radius: 0.9 + computed,
+            margin: crate::prec::STABILITY_MARGIN,
+        };
+        assert_eq!(
+            not_stable.to_string(),
+            "A has spectral radius 1.05, expected < 1 − 1e-9 for the Stein equation"
+        );
+        let not_converged = crate::linalg::stein::SteinError::NotConverged {
+            iterations: 64,
+            relative_change: tiny,
+        };
+        assert_eq!(
+            not_converged.to_string(),
+            "Smith doubling did not converge in 64 steps (last relative change 1.41421e-9)"
+        );
     }
 
     #[test]

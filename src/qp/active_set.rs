@@ -40,7 +40,7 @@ use nalgebra::{DMatrix, DVector};
 use super::{DenseQp, QpBackend, QpError, QpSolution, QpStatus};
 use crate::linalg::{
     check_finite, check_finite_vec, check_shape, check_square, check_symmetric, check_vec_len,
-    cholesky_certificate, InputError,
+    cholesky_certificate, InputError, Num,
 };
 use crate::prec::{
     ACTIVE_SET_DEPENDENCE_MAX, ACTIVE_SET_DEPENDENCE_REL, ACTIVE_SET_FEASIBILITY_REL,
@@ -143,7 +143,10 @@ impl ActiveSetSettings {
             return Err(InputError::OutOfRange {
                 name: "dependence_tol".to_owned(),
                 value,
-                expected: format!("(0, {ACTIVE_SET_DEPENDENCE_MAX:e}], a rounding allowance"),
+                expected: format!(
+                    "(0, {}], a rounding allowance",
+                    Num(ACTIVE_SET_DEPENDENCE_MAX)
+                ),
             });
         }
         if self.max_iterations == 0 {

@@ -24,7 +24,7 @@ use super::quadrotor::{
 };
 use super::rate_limiter::RateLimiter;
 use super::{check_positive, SimError};
-use crate::linalg::InputError;
+use crate::linalg::{InputError, Num};
 
 /// Everything that defines one simulated agent; `Default` is §4.2–§4.3 (the
 /// constants of [`crate::paper`]).
@@ -115,8 +115,9 @@ impl AgentParams {
                     name: "T_s_in".to_owned(),
                     value: T,
                     expected: format!(
-                        "a step at which the {name} loop is stable: at {} s its discrete poles have modulus {rho:.3}, at least 1",
-                        crate::linalg::Num(T)
+                        "a step at which the {name} loop is stable: at {} s its discrete poles have modulus {}, at least 1",
+                        Num(T),
+                        Num(rho)
                     ),
                 }
                 .into());

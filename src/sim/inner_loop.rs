@@ -266,10 +266,13 @@ mod tests {
         s[PHI] = 89.9_f64.to_radians();
         let e = ctl().thrust(&s).unwrap_err();
         assert!(matches!(e, SimError::TiltGuard { .. }));
-        assert!(
-            e.to_string()
-                .starts_with("thrust law undefined: cos φ cos θ = "),
-            "{e}"
+        // Computed values to a few significant digits (cos 89.9° is
+        // 0.0017453283658983088, 89.9° is 1.5690509975429023 rad), the guard
+        // as written (0.05, not 5e-2).
+        assert_eq!(
+            e.to_string(),
+            "thrust law undefined: cos φ cos θ = 0.00174533 (φ = 1.56905 rad, θ = 0 rad) \
+             is below the guard 0.05; the vehicle is tilted too far for the altitude loop"
         );
         // inverted: the product is negative
         s[PHI] = std::f64::consts::PI;

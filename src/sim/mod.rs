@@ -30,7 +30,7 @@ pub use noise::{MeasurementNoise, ProcessNoise};
 pub use quadrotor::{QuadState, Quadrotor, QuadrotorParams};
 pub use rate_limiter::RateLimiter;
 
-use crate::linalg::InputError;
+use crate::linalg::{InputError, Num};
 use thiserror::Error;
 
 /// What can go wrong when building or stepping the simulated quadrotor.
@@ -44,8 +44,12 @@ pub enum SimError {
     /// is undefined: `cos φ cos θ` is below
     /// [`THRUST_TILT_COS_MIN`](crate::prec::THRUST_TILT_COS_MIN).
     #[error(
-        "thrust law undefined: cos φ cos θ = {cos_product:e} (φ = {phi} rad, θ = {theta} rad) \
-         is below the guard {guard:e}; the vehicle is tilted too far for the altitude loop"
+        "thrust law undefined: cos φ cos θ = {cos_product} (φ = {phi} rad, θ = {theta} rad) \
+         is below the guard {guard}; the vehicle is tilted too far for the altitude loop",
+        cos_product = Num(*cos_product),
+        phi = Num(*phi),
+        theta = Num(*theta),
+        guard = Num(*guard)
     )]
     TiltGuard {
         /// Roll angle `φ` of the offending state, rad.
@@ -59,7 +63,7 @@ pub enum SimError {
     },
     /// The integrated state has a non-finite entry (e.g. through the
     /// Euler-angle singularity `cos θ = 0`).
-    #[error("state entry {index} = {value} is not finite after step {step}")]
+    #[error("state entry {index} = {value} is not finite after step {step}", value = Num(*value))]
     NonFiniteState {
         /// Index into the 12-state vector (see [`quadrotor`]).
         index: usize,

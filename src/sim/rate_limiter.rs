@@ -13,7 +13,7 @@
 use nalgebra::Vector2;
 
 use super::{check_positive, SimError};
-use crate::linalg::InputError;
+use crate::linalg::{InputError, Num};
 
 /// A two-channel (`[φ_ref, θ_ref]`) rate limiter with saturation.
 ///
@@ -52,7 +52,7 @@ impl RateLimiter {
                 return Err(InputError::OutOfRange {
                     name: format!("initial reference[{i}]"),
                     value: *v,
-                    expected: format!("[-{limit}, {limit}] (the angle limit)"),
+                    expected: format!("[{}, {}] (the angle limit)", Num(-limit), Num(limit)),
                 }
                 .into());
             }
@@ -170,10 +170,15 @@ mod tests {
         let e = RateLimiter::new(0.0, 1.0, 1e-3, Vector2::zeros()).unwrap_err();
         assert_eq!(e.to_string(), "rate_limit = 0 is outside (0, ∞)");
         let e = RateLimiter::new(1.0, 0.5, 1e-3, Vector2::new(0.0, 0.6)).unwrap_err();
-        assert!(
-            e.to_string()
-                .starts_with("initial reference[1] = 0.6 is outside"),
-            "{e}"
+        assert_eq!(
+            e.to_string(),
+            "initial reference[1] = 0.6 is outside [-0.5, 0.5] (the angle limit)"
+        );
+        // The limit 30° in radians and a computed reference, to a few digits.
+        let e = RateLimiter::new(1.0, 30.0 * DEG, 1e-3, Vector2::new(0.1 * 6.0, 0.0)).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "initial reference[0] = 0.6 is outside [-0.523599, 0.523599] (the angle limit)"
         );
         let mut r = RateLimiter::new(1.0, 0.5, 1e-3, Vector2::zeros()).unwrap();
         let e = r.step(&Vector2::new(f64::NAN, 0.0)).unwrap_err();

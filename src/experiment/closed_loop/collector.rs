@@ -11,6 +11,7 @@ use crate::experiment::runner::error_chain;
 use crate::experiment::scenario::Scenario;
 use crate::experiment::tally::{AgentMetrics, Extent, Tally, Totals};
 use crate::experiment::Summary;
+use crate::linalg::Num;
 use crate::setup::PositionSetup;
 
 /// What a vehicle hands over at the end of a run.
@@ -126,17 +127,20 @@ impl<'s> RunCollector<'s> {
         if agent >= n {
             return Err(ExperimentError::Vehicles(format!(
                 "agent {agent} lost at t = {time} s: the scenario has {n} agents, 0 to {}",
-                n - 1
+                n - 1,
+                time = Num(time)
             )));
         }
         if !self.present[agent] {
             return Err(ExperimentError::Vehicles(format!(
-                "agent {agent} lost at t = {time} s: it was lost already"
+                "agent {agent} lost at t = {time} s: it was lost already",
+                time = Num(time)
             )));
         }
         if self.present.iter().filter(|&&p| p).count() == 1 {
             return Err(ExperimentError::Vehicles(format!(
-                "agent {agent} lost at t = {time} s: it is the last agent of the run"
+                "agent {agent} lost at t = {time} s: it is the last agent of the run",
+                time = Num(time)
             )));
         }
         self.present[agent] = false;
@@ -163,7 +167,8 @@ impl<'s> RunCollector<'s> {
             .filter(|_| !self.present[agent]);
         let Some(lost) = lost else {
             return Err(ExperimentError::Vehicles(format!(
-                "agent {agent} back at t = {time} s: it is not a lost agent of the run"
+                "agent {agent} back at t = {time} s: it is not a lost agent of the run",
+                time = Num(time)
             )));
         };
         lost.rejoined = Some(time);
@@ -202,7 +207,8 @@ impl<'s> RunCollector<'s> {
         let got: Vec<usize> = steps.iter().map(|s| s.row.agent).collect();
         if let Err(needs) = self.check_agents(&got, "step") {
             let error = ExperimentError::Vehicles(format!(
-                "the round at t = {time} s of {n} agents needs {needs}"
+                "the round at t = {time} s of {n} agents needs {needs}",
+                time = Num(time)
             ));
             return Err(RunFailure::at(time, None)(error));
         }
@@ -235,7 +241,8 @@ impl<'s> RunCollector<'s> {
         let got: Vec<usize> = flights.iter().map(|f| f.agent).collect();
         if let Err(needs) = self.check_agents(&got, "flight") {
             let error = ExperimentError::Vehicles(format!(
-                "the inner steps after t = {time} s of {n} agents need {needs}"
+                "the inner steps after t = {time} s of {n} agents need {needs}",
+                time = Num(time)
             ));
             return Err(RunFailure::at(time, None)(error));
         }

@@ -14,6 +14,7 @@ use crate::experiment::scenario::Scenario;
 use crate::experiment::tally::AgentMetrics;
 use crate::ext_safeguard::Safeguard;
 use crate::geometry::ConvexPolygon;
+use crate::linalg::Num;
 use crate::qp::SelectedBackend;
 use crate::sim::quadrotor::{X, Y};
 
@@ -219,7 +220,8 @@ impl VehicleRun {
         let refuse = |j: usize, why: &str| {
             failed(ExperimentError::Vehicles(format!(
                 "agent {} at t = {time} s: a neighbour's estimate of agent {j}, {why}",
-                self.id
+                self.id,
+                time = Num(time)
             )))
         };
         for &(j, _) in neighbours {
