@@ -410,13 +410,23 @@ fn every_merge_that_is_not_of_one_campaign_is_refused() {
             .unwrap()
             .to_owned()
     };
+    // A row's trial as the messages name it (rows are in the order the
+    // trials finished).
+    let what = |row: &str| {
+        let f: Vec<&str> = row.split(',').collect();
+        format!(
+            "fleet {}, policy {} / shift_previous_plan / paper, trial {}",
+            f[0], f[1], f[6]
+        )
+    };
     let (dirs, d) = broken("twice", 0);
     edit_rows(&d, |l| l.push(l[1].clone()));
     assert_eq!(
         merge(&dirs, "o8"),
         format!(
-            "{}, line 6: the trial (fleet 0, policy paper / shift_previous_plan / paper, trial 0) a second time: also line 2",
-            shown(&d.join("trials.csv"))
+            "{}, line 6: the trial ({}) a second time: also line 2",
+            shown(&d.join("trials.csv")),
+            what(&first_row(0))
         )
     );
     let (dirs, d) = broken("foreign", 0);
@@ -424,21 +434,22 @@ fn every_merge_that_is_not_of_one_campaign_is_refused() {
     assert_eq!(
         merge(&dirs, "o9"),
         format!(
-            "{}, line 6: the trial (fleet 0, policy paper / shift_previous_plan / paper, trial 1) is of shard 1/3, not of this folder's shard 0/3",
-            shown(&d.join("trials.csv"))
+            "{}, line 6: the trial ({}) is of shard 1/3, not of this folder's shard 0/3",
+            shown(&d.join("trials.csv")),
+            what(&first_row(1))
         )
     );
     let (dirs, d) = broken("not_this_campaign", 0);
-    edit_rows(&d, |l| {
-        let mut f: Vec<String> = l[1].split(',').map(str::to_owned).collect();
-        f[6] = "99".to_owned();
-        l.push(f.join(","));
-    });
+    let mut f: Vec<String> = first_row(0).split(',').map(str::to_owned).collect();
+    f[6] = "99".to_owned();
+    let foreign = f.join(",");
+    edit_rows(&d, |l| l.push(foreign.clone()));
     assert_eq!(
         merge(&dirs, "o10"),
         format!(
-            "{}, line 6: a trial of another campaign: fleet 0, policy paper / shift_previous_plan / paper, trial 99",
-            shown(&d.join("trials.csv"))
+            "{}, line 6: a trial of another campaign: {}",
+            shown(&d.join("trials.csv")),
+            what(&foreign)
         )
     );
     let (dirs, d) = broken("lacking", 0);

@@ -242,3 +242,76 @@ def rust_control_seconds(
     step that ``Agent.control`` wraps, with the same inputs: the baseline of
     ``python/benches/bench_control.py``. The agent's state moves on."""
     ...
+
+class TrialSpec:
+    """One trial of a campaign (extension beyond the paper): the campaign
+    seed, the fleet (its scenario included), the policy cell and the trial's
+    index. Picklable (as its JSON form), so it can be sent to any worker:
+    ``run_trial(spec)`` there gives the row the Rust runner gives."""
+
+    @staticmethod
+    def from_json(text: str) -> "TrialSpec":
+        """The spec of ``to_json``'s text. Raises ValueError."""
+        ...
+    def to_json(self) -> str:
+        """The spec as JSON text."""
+        ...
+    @property
+    def fleet(self) -> int:
+        """The fleet's index in the campaign."""
+        ...
+    @property
+    def trial(self) -> int:
+        """The trial's index in its cell."""
+        ...
+    @property
+    def policy(self) -> Dict[str, str]:
+        """The policy cell: ``tightening``, ``infeasible``, ``disturbance``,
+        ``safeguard``, ``input_map``."""
+        ...
+
+class Campaign:
+    """A Monte Carlo campaign file (extension beyond the paper; the crate's
+    ``docs/campaigns.md``): fleets × a grid of policies × seeded trials."""
+
+    @staticmethod
+    def from_toml(path_or_text: str) -> "Campaign":
+        """Reads a campaign file (a path; its scenario files relative to it)
+        or TOML text (scenario files relative to the current folder).
+        Raises ValueError naming the file, the field and the value."""
+        ...
+    @property
+    def name(self) -> str:
+        """The campaign's name."""
+        ...
+    @property
+    def seed(self) -> int:
+        """The campaign seed."""
+        ...
+    @property
+    def trials_per_cell(self) -> int:
+        """Trials per cell (fleet × policy)."""
+        ...
+    def trials(self, trials_per_cell: Union[int, None] = None) -> List[TrialSpec]:
+        """Every trial, in the campaign's order (fleet, cell, trial), at
+        the campaign's trials per cell or ``trials_per_cell``."""
+        ...
+    def summarize(
+        self, rows: Any, trials_per_cell: Union[int, None] = None
+    ) -> Tuple[Dict[str, Any], str]:
+        """The summary of ``rows`` (an iterable of ``run_trial``'s dicts, in
+        any order; a trial's first row counts): the dict of the runner's
+        ``summary.json`` and the text of its ``summary.md``. Raises
+        ValueError for a row that is not one, or of another campaign."""
+        ...
+    def run(self, out: str, trials_per_cell: Union[int, None] = None) -> None:
+        """Runs the campaign with the Rust runner into the folder ``out``
+        (``trials.csv``, ``summary.json``, ``summary.md``) on all cores.
+        Raises ValueError if ``out/trials.csv`` exists."""
+        ...
+
+def run_trial(spec: TrialSpec) -> Dict[str, Any]:
+    """Runs one trial, the GIL released: its row of ``trials.csv`` as a
+    dict, the columns in the file's order (None for an empty cell). A trial
+    that fails is a row with its reason, not an exception."""
+    ...

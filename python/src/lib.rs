@@ -6,6 +6,7 @@
 #![allow(non_snake_case)]
 
 mod arrays;
+mod campaign;
 mod model;
 
 use std::error::Error;
@@ -68,7 +69,7 @@ fn json_default<'py>(obj: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
 
 /// A Python object (dicts, lists, tuples, numbers, strings, numpy arrays
 /// and scalars) as a JSON value, through the `json` module.
-fn from_python(py: Python<'_>, obj: &Bound<'_, PyAny>) -> PyResult<Value> {
+pub(crate) fn from_python(py: Python<'_>, obj: &Bound<'_, PyAny>) -> PyResult<Value> {
     let kwargs = PyDict::new(py);
     kwargs.set_item("default", wrap_pyfunction!(json_default, py)?)?;
     // JSON has no NaN or infinity: refused by `json` with its message
@@ -91,7 +92,7 @@ fn checked_scenario(v: Value, what: &str) -> PyResult<Scenario> {
 }
 
 /// A serde value as a Python object, through the `json` module.
-fn to_python<T: serde::Serialize>(py: Python<'_>, value: &T) -> PyResult<Py<PyAny>> {
+pub(crate) fn to_python<T: serde::Serialize>(py: Python<'_>, value: &T) -> PyResult<Py<PyAny>> {
     let text = serde_json::to_string(value).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
     Ok(py.import("json")?.call_method1("loads", (text,))?.unbind())
 }
@@ -576,5 +577,8 @@ fn ccmpc_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyAgent>()?;
     m.add_class::<PyStep>()?;
     m.add_function(wrap_pyfunction!(rust_control_seconds, m)?)?;
+    m.add_class::<campaign::PyCampaign>()?;
+    m.add_class::<campaign::PyTrialSpec>()?;
+    m.add_function(wrap_pyfunction!(campaign::run_trial, m)?)?;
     Ok(())
 }
