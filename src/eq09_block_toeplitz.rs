@@ -27,9 +27,7 @@ pub(crate) fn check_horizon(N_p: usize) -> Result<(), InputError> {
         Err(InputError::OutOfRange {
             name: "N_p".to_owned(),
             value: N_p as f64,
-            expected: format!(
-                "a prediction horizon of at least 1 and at most {MAX_HORIZON} steps"
-            ),
+            expected: format!("a prediction horizon of at least 1 and at most {MAX_HORIZON} steps"),
         })
     }
 }
