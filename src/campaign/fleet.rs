@@ -28,6 +28,15 @@ pub const CLUSTER_SPREAD: f64 = 0.05;
 /// ([`CampaignError::Placement`]).
 pub const PLACEMENT_ATTEMPTS: usize = 10_000;
 
+/// The most sides of a random region. [`RandomFleet::region`] redraws `s`
+/// sorted uniform angles until every gap is at least half the even
+/// spacing, which a draw achieves with probability `2^-(s-1)` (the
+/// smallest of `s` spacings of the circle): at 16 sides one draw in 32 768,
+/// so about a quarter of the trials' regions come within
+/// [`PLACEMENT_ATTEMPTS`]; beyond, nearly none would, and a typed exponent
+/// would allocate its angles before failing.
+pub const MAX_SIDES: usize = 16;
+
 /// A random fleet's law: agents, region and starts.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -55,7 +64,8 @@ impl RandomFleet {
     ///
     /// # Errors
     /// [`CampaignError::Invalid`] naming the field: `agents` not `1 ≤ min ≤
-    /// max`, `sides < 3`, `diameter` or `min_separation` not positive and
+    /// max ≤` [`crate::experiment::MAX_AGENTS`], `sides` outside
+    /// `3..=`[`MAX_SIDES`], `diameter` or `min_separation` not positive and
     /// finite. (Starts that do not fit: [`CampaignError::Placement`] when
     /// drawn.)
     pub fn validate(&self, field: &str) -> Result<(), CampaignError> {
@@ -75,8 +85,15 @@ impl RandomFleet {
                 ),
             ));
         }
-        if self.sides < 3 {
-            return Err(invalid("sides", self.sides.to_string(), "at least 3"));
+        if !(3..=MAX_SIDES).contains(&self.sides) {
+            return Err(invalid(
+                "sides",
+                self.sides.to_string(),
+                &format!(
+                    "at least 3 and at most {MAX_SIDES} (a draw of s angles keeps its gaps with \
+                     probability 2^-(s-1))"
+                ),
+            ));
         }
         for (name, v) in [
             ("diameter", self.diameter),

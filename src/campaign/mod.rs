@@ -32,7 +32,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-pub use fleet::{RandomFleet, Starts, CLUSTER_SPREAD, PLACEMENT_ATTEMPTS};
+pub use fleet::{RandomFleet, Starts, CLUSTER_SPREAD, MAX_SIDES, PLACEMENT_ATTEMPTS};
 pub use report::{CampaignReport, CellReport};
 pub use runner::{
     campaign_trials, read_trials, run_campaign, summarise_records, summarise_trials, CampaignRun,

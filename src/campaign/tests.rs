@@ -97,7 +97,16 @@ fn bad_campaigns_are_refused_by_field() {
         ),
         (
             CAMPAIGN.replace("sides = 6", "sides = 2"),
-            "fleets[1].random.sides = 2: expected at least 3",
+            "fleets[1].random.sides = 2: expected at least 3 and at most 16 (a draw of s angles \
+             keeps its gaps with probability 2^-(s-1))",
+        ),
+        (
+            CAMPAIGN.replace("sides = 6", "sides = 17"),
+            "fleets[1].random.sides = 17: expected at least 3 and at most 16",
+        ),
+        (
+            CAMPAIGN.replace("sides = 6", "sides = 1000000000"),
+            "fleets[1].random.sides = 1000000000: expected at least 3 and at most 16",
         ),
         (
             CAMPAIGN.replace(
@@ -119,6 +128,7 @@ fn bad_campaigns_are_refused_by_field() {
         let msg = error_chain(&Campaign::from_toml(&text).unwrap_err());
         assert!(msg.starts_with(start), "{msg}");
     }
+    assert!(Campaign::from_toml(&CAMPAIGN.replace("sides = 6", "sides = 16")).is_ok());
     let missing = CAMPAIGN.replace("scenarios/paper.toml", "scenarios/none.toml");
     let msg = error_chain(
         &Campaign::from_toml(&missing)
