@@ -19,6 +19,7 @@
 
 mod fleet;
 mod report;
+mod rows;
 mod runner;
 mod shard;
 mod spec;
@@ -34,9 +35,9 @@ use thiserror::Error;
 
 pub use fleet::{RandomFleet, Starts, CLUSTER_SPREAD, MAX_SIDES, PLACEMENT_ATTEMPTS};
 pub use report::{CampaignReport, CellReport};
+pub use rows::{read_trials, TrialRow, TRIALS_HEADER};
 pub use runner::{
-    campaign_trials, read_trials, run_campaign, summarise_records, summarise_trials, CampaignRun,
-    RunOptions, TrialRow, TRIALS_HEADER,
+    campaign_trials, run_campaign, summarise_records, summarise_trials, CampaignRun, RunOptions,
 };
 pub use shard::{
     campaign_hash, check_shards, merge_shards, MergeRun, Shard, ShardManifest, SHARD_MANIFEST,

@@ -18,7 +18,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
-use super::runner::{for_each_row_at, Slots};
+use super::rows::{for_each_row_at, Slots};
 use super::{Campaign, CampaignError, TRIALS_HEADER};
 
 /// The name of a shard's manifest in its folder.

@@ -7,7 +7,7 @@ use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
-use super::runner::Slots;
+use super::rows::Slots;
 use super::{run_trial, Campaign, CampaignError, FleetSource, Policy, TrialRecord};
 
 /// One trial of a campaign: the campaign seed, the fleet (its index and
