@@ -200,6 +200,24 @@ fn flood(
     sent
 }
 
+/// The run in `out` of the 3 s lockstep scenario `file` is the in-process
+/// run to the bit (`trajectory.csv` but `solve_us`, `summary.json` but
+/// `wall_time_s`).
+fn is_the_in_process_run(out: &std::path::Path, file: &std::path::Path) {
+    let (csv, summary) = outputs(out);
+    let (reference_csv, reference) = in_process(file, 3.0);
+    assert_eq!(without_solve_time(&csv), without_solve_time(&reference_csv));
+    same_summary(summary, reference);
+}
+
+/// The lengths of an estimate's `x̂` and reference in the 3 s run of the
+/// scenario `file` (15 outer steps).
+fn lengths(file: &std::path::Path) -> (usize, usize) {
+    let (s, _) = ccmpc_distributed::scenario(file, Some(3.0)).unwrap();
+    let shape = ccmpc_distributed::RunShape::of(&s, 15).unwrap();
+    (shape.estimate_len, shape.reference_len)
+}
+
 /// A lockstep run of 3 s of the seeded §4.4 scenario under the flood: the
 /// in-process run to the bit, and in `network.json` every kind of message
 /// flooded counted refused, for each of its reasons.
@@ -208,9 +226,7 @@ fn a_stranger_flooding_malformed_messages_changes_nothing() {
     let _one = serial();
     let (dir, file) = paper_with("rogue", "");
     let out = dir.path().join("out");
-    let (s, _) = ccmpc_distributed::scenario(&file, Some(3.0)).unwrap();
-    let shape = ccmpc_distributed::RunShape::of(&s, 15).unwrap();
-    let len = (shape.estimate_len, shape.reference_len);
+    let len = lengths(&file);
     let started = Instant::now();
     let mut fleet = common::fleet_command(&file, 3.0, &out, &[])
         .spawn()
@@ -230,10 +246,7 @@ fn a_stranger_flooding_malformed_messages_changes_nothing() {
         started.elapsed()
     );
     assert_eq!(status.code(), Some(0));
-    let (csv, summary) = outputs(&out);
-    let (reference_csv, reference) = in_process(&file, 3.0);
-    assert_eq!(without_solve_time(&csv), without_solve_time(&reference_csv));
-    same_summary(summary, reference);
+    is_the_in_process_run(&out, &file);
     let rejected = common::network_report(&out).rejected;
     eprintln!("rejected: {}", serde_json::to_string(&rejected).unwrap());
     use Reason::*;
@@ -429,10 +442,7 @@ fn a_client_without_the_credentials_is_not_admitted() {
     assert!(admitted.is_ok(), "agent 1's credentials: not admitted");
     drop(admitted);
     assert_eq!(fleet.wait().unwrap().code(), Some(0));
-    let (csv, summary) = outputs(&out);
-    let (reference_csv, reference) = in_process(&file, 3.0);
-    assert_eq!(without_solve_time(&csv), without_solve_time(&reference_csv));
-    same_summary(summary, reference);
+    is_the_in_process_run(&out, &file);
     dir.close().unwrap();
 }
 
@@ -469,9 +479,7 @@ fn an_admitted_agent_cannot_speak_for_another() {
     let _one = serial();
     let (dir, file) = paper_with("forger", "");
     let out = dir.path().join("out");
-    let (s, _) = ccmpc_distributed::scenario(&file, Some(3.0)).unwrap();
-    let shape = ccmpc_distributed::RunShape::of(&s, 15).unwrap();
-    let len = (shape.estimate_len, shape.reference_len);
+    let len = lengths(&file);
     let started = Instant::now();
     let mut fleet = common::fleet_command(&file, 3.0, &out, &[])
         .spawn()
@@ -533,10 +541,7 @@ fn an_admitted_agent_cannot_speak_for_another() {
         "the session read nothing"
     );
     assert_eq!(status.code(), Some(0));
-    let (csv, summary) = outputs(&out);
-    let (reference_csv, reference) = in_process(&file, 3.0);
-    assert_eq!(without_solve_time(&csv), without_solve_time(&reference_csv));
-    same_summary(summary, reference);
+    is_the_in_process_run(&out, &file);
     let rejected = common::network_report(&out).rejected;
     eprintln!("rejected: {}", serde_json::to_string(&rejected).unwrap());
     assert!(rejected.count(Kind::Estimate, Reason::Undecodable) > 0);
