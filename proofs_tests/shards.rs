@@ -204,25 +204,59 @@ fn shards_run_as_processes_and_merged_are_the_single_run() {
     for mut w in workers {
         assert!(w.wait().unwrap().success());
     }
+    // The campaign's trial list: fleet, cell, trial.
+    let expected: Vec<String> = (0..2)
+        .flat_map(|f| {
+            ["paper", "bonferroni"]
+                .into_iter()
+                .flat_map(move |t| (0..3).map(move |k| format!("{f} {t} {k}")))
+        })
+        .collect();
+    // A finished shard's rows are its trials in the list's order.
+    let shard_order =
+        |k: usize| -> Vec<String> { expected.iter().skip(k).step_by(SHARDS).cloned().collect() };
     for (k, d) in shard_dirs.iter().enumerate() {
         let rows = std::fs::read_to_string(d.join("trials.csv")).unwrap();
-        assert_eq!(rows.lines().count(), 1 + 4, "shard {k}");
+        assert_eq!(trial_keys(&rows), shard_order(k), "shard {k}");
         let m = ShardManifest::read(d).unwrap();
         assert_eq!(m.shard, Shard::new(k, SHARDS).unwrap());
     }
 
-    // Shard 1 loses its last row (an interrupted run) and is resumed.
+    // Shard 1 loses its first row and is resumed: the trial is run again,
+    // appended, and the finished shard's rows put back in trial order.
     let path = shard_dirs[1].join("trials.csv");
     let text = std::fs::read_to_string(&path).unwrap();
-    let kept: Vec<&str> = text.lines().collect();
-    std::fs::write(&path, kept[..kept.len() - 1].join("\n") + "\n").unwrap();
+    let mut kept: Vec<&str> = text.lines().collect();
+    kept.remove(1);
+    std::fs::write(&path, kept.join("\n") + "\n").unwrap();
     run_shard(&file, &shard_dirs[1], Shard::new(1, SHARDS).unwrap(), true).unwrap();
-    assert_eq!(std::fs::read_to_string(&path).unwrap().lines().count(), 5);
+    let resumed = std::fs::read_to_string(&path).unwrap();
+    assert_eq!(trial_keys(&resumed), shard_order(1));
+    assert_eq!(without_timing(&resumed), without_timing(&text));
 
     let merged = dir.path().join("merged");
     let run = merge_shards(&campaign, fleets.len(), &shard_dirs, &merged).unwrap();
     assert_eq!((run.trials, run.shards), (12, SHARDS));
     campaign_report::report(&campaign, &fleets, &merged, campaign.trials).unwrap();
+
+    // Shards whose rows are in another order (shard 2's reversed) merge,
+    // from an index of the rows, into the same file to the byte.
+    let reordered: Vec<PathBuf> = shard_dirs
+        .iter()
+        .enumerate()
+        .map(|(k, d)| {
+            let to = dir.path().join(format!("reordered{k}"));
+            copy_dir(d, &to);
+            to
+        })
+        .collect();
+    edit_rows(&reordered[2], |lines| lines[1..].reverse());
+    let indexed = dir.path().join("indexed");
+    merge_shards(&campaign, fleets.len(), &reordered, &indexed).unwrap();
+    assert_eq!(
+        std::fs::read(indexed.join("trials.csv")).unwrap(),
+        std::fs::read(merged.join("trials.csv")).unwrap()
+    );
 
     let single_rows = without_timing(&std::fs::read_to_string(single.join("trials.csv")).unwrap());
     let merged_rows = without_timing(&std::fs::read_to_string(merged.join("trials.csv")).unwrap());
@@ -231,22 +265,11 @@ fn shards_run_as_processes_and_merged_are_the_single_run() {
     let mut merged_sorted = merged_rows.clone();
     merged_sorted[1..].sort();
     assert_eq!(merged_sorted, sorted, "the same rows");
-    // In the trial order: fleet, cell, trial.
-    let order: Vec<String> = merged_rows[1..]
-        .iter()
-        .map(|l| {
-            let f: Vec<&str> = l.split(',').collect();
-            format!("{} {} {}", f[0], f[1], f[6])
-        })
-        .collect();
-    let expected: Vec<String> = (0..2)
-        .flat_map(|f| {
-            ["paper", "bonferroni"]
-                .into_iter()
-                .flat_map(move |t| (0..3).map(move |k| format!("{f} {t} {k}")))
-        })
-        .collect();
-    assert_eq!(order, expected);
+    // In the trial order.
+    assert_eq!(
+        trial_keys(&std::fs::read_to_string(merged.join("trials.csv")).unwrap()),
+        expected
+    );
     assert_eq!(
         summary_without_timing(&merged),
         summary_without_timing(&single)
@@ -259,6 +282,18 @@ fn shards_run_as_processes_and_merged_are_the_single_run() {
         std::fs::read(merged.join("frontier.svg")).unwrap(),
         std::fs::read(single.join("frontier.svg")).unwrap()
     );
+}
+
+/// The trials of a `trials.csv`'s rows, in file order, as `fleet
+/// tightening trial`.
+fn trial_keys(csv: &str) -> Vec<String> {
+    csv.lines()
+        .skip(1)
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            format!("{} {} {}", f[0], f[1], f[6])
+        })
+        .collect()
 }
 
 /// A copy of the folder `from` as `to`.

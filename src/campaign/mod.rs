@@ -18,6 +18,8 @@
 //! (common random numbers). The command line: `examples/campaign.rs`.
 
 mod fleet;
+mod merge_copy;
+mod ordered;
 mod report;
 mod rows;
 mod runner;
@@ -435,6 +437,10 @@ pub fn trial_rng(seed: u64, fleet: usize, k: usize) -> ChaCha8Rng {
     ChaCha8Rng::from_seed(key)
 }
 
+#[cfg(test)]
+mod merge_copy_tests;
+#[cfg(test)]
+mod ordered_tests;
 #[cfg(test)]
 mod stats_tests;
 #[cfg(test)]

@@ -2,10 +2,12 @@
 //!
 //! One row per trial ([`TRIALS_HEADER`]), flushed as it finishes: an
 //! interrupted campaign keeps its finished trials, and a resumed one runs
-//! only the rest. Rows are in finishing order; [`campaign_trials`] reads
+//! only the rest. Rows are in finishing order (a finished shard's are put
+//! in trial order); [`campaign_trials`] reads
 //! them back in the thread-independent order `(fleet, cell, trial)` and
 //! [`summarise_trials`] streams them. Memory: one byte per trial, five
-//! numbers per trial when summarised.
+//! numbers per trial when summarised (none per trial for a file in trial
+//! order, a merged campaign's).
 
 use std::fs::OpenOptions;
 use std::io::{self, BufWriter, Write};
@@ -13,6 +15,8 @@ use std::path::Path;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 
+use super::merge_copy::put_in_trial_order;
+use super::ordered::summarise_in_order;
 use super::rows::{for_each_row, Slots, TrialRow, TRIALS_HEADER};
 use super::shard::Shard;
 use super::stats::CellAccumulator;
@@ -83,7 +87,16 @@ pub fn campaign_trials(
 }
 
 /// Summarises every cell of the campaign from `path` ([`super::summarise`],
-/// order fleet, cell), streamed; cells without a row are left out.
+/// order fleet, cell), streamed; cells without a row are left out; the
+/// first row of a trial counts and rows of other campaigns are left out.
+///
+/// A file in the campaign's trial order, each trial once (a merged
+/// campaign's, [`super::merge_shards`]), is summarised with memory that
+/// does not depend on the number of trials, reading it `1 + 64 / 8`
+/// times (its medians by a radix selection); any other file (a single
+/// run's, in the order its trials finished) with five numbers kept per
+/// trial, as [`summarise_records`] does. Both give the same summary to the
+/// bit.
 ///
 /// # Errors
 /// As [`super::read_trials`].
@@ -94,6 +107,9 @@ pub fn summarise_trials(
     trials: usize,
 ) -> Result<Vec<CellSummary>, CampaignError> {
     let slots = Slots::new(campaign, fleets, trials);
+    if let Some(cells) = summarise_in_order(path, &slots, fleets)? {
+        return Ok(cells);
+    }
     let mut cells = Cells::new(&slots, fleets, trials);
     stream_slots(path, &slots, |i, r| cells.push(&slots, i, &r))?;
     Ok(cells.finish())
@@ -173,7 +189,11 @@ impl Cells {
 }
 
 /// Runs, in parallel, the trials `out/trials.csv` lacks, appending each row
-/// (read back with [`campaign_trials`], [`summarise_trials`]). `progress`
+/// (read back with [`campaign_trials`], [`summarise_trials`]). A shard's
+/// run ([`RunOptions::shard`]) that finishes then rewrites its file with
+/// the same rows in trial order (unless a row is not one of the shard's
+/// trials, or one is there twice: then as it is, for the merge to name),
+/// so that [`super::merge_shards`] streams it. `progress`
 /// gets `(done, total)` before the first trial and after each. A failed
 /// trial is a record ([`run_trial`]). An unfinished last row of a resumed
 /// file is dropped and its trial run again.
@@ -253,6 +273,10 @@ pub fn run_campaign(
             progress(finished.fetch_add(1, Ordering::Relaxed) + 1, total);
             Ok(())
         })?;
+    drop(writer);
+    if let Some(shard) = options.shard {
+        put_in_trial_order(&path, &slots, shard)?;
+    }
     Ok(CampaignRun {
         total,
         kept,

@@ -11,15 +11,14 @@
 //! trials. A trial's row does not depend on the shard that runs it
 //! ([`super::trial_rng`]).
 
-use std::fs::File;
-use std::io::{BufWriter, Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
+use super::merge_copy::{copy_indexed, copy_interleaved, holds_its_trials_in_order, Found};
 use super::rows::{for_each_row_at, Slots};
-use super::{Campaign, CampaignError, TRIALS_HEADER};
+use super::{Campaign, CampaignError};
 
 /// The name of a shard's manifest in its folder.
 pub const SHARD_MANIFEST: &str = "shard.json";
@@ -334,21 +333,15 @@ pub struct MergeRun {
     pub shards: usize,
 }
 
-/// Where a trial's row is: its shard, its bytes in that shard's
-/// `trials.csv`, and its line there (for messages).
-#[derive(Debug, Clone, Copy)]
-struct Found {
-    start: u64,
-    len: u32,
-    line: u32,
-}
-
 /// Merges the shards `dirs` of `campaign` (`fleets` fleets) into
 /// `out/trials.csv`, every trial's row as its shard wrote it, in the
-/// campaign's trial order ([`check_shards`] first). Streaming: one pass
-/// reads and checks every row and keeps where it is (16 bytes per trial);
-/// a second copies the rows in order. The file is written beside its
-/// place and renamed onto it at the end.
+/// campaign's trial order ([`check_shards`] first). Streaming: if every
+/// shard's file holds its trials in trial order (as a finished shard's
+/// does, [`super::run_campaign`]), one pass checks each and a second
+/// interleaves them a row at a time, with memory per shard, not per trial;
+/// else one pass reads and checks every row and keeps where it is (16
+/// bytes per trial) and a second copies the rows in order. The file is
+/// written beside its place and renamed onto it at the end.
 ///
 /// # Errors
 /// [`check_shards`]'s, and [`CampaignError::Trials`] naming the file and
@@ -378,8 +371,50 @@ pub fn merge_shards(
             "already exists: merge into a new folder".to_owned(),
         ));
     }
+    let staged = out.join(format!("trials.csv.tmp-{}", std::process::id()));
+    let in_order = shards
+        .iter()
+        .all(|(dir, m)| holds_its_trials_in_order(&dir.join("trials.csv"), &slots, m.shard));
+    let written = if in_order {
+        create_dir(out)?;
+        copy_interleaved(&shards, slots.len(), &staged)
+    } else {
+        let found = index_rows(&shards, &slots)?;
+        create_dir(out)?;
+        copy_indexed(&shards, &found, &staged)
+    };
+    if let Err(e) = written {
+        let _ = std::fs::remove_file(&staged);
+        return Err(e);
+    }
+    std::fs::rename(&staged, &target).map_err(|e| out_fail(&target, e.to_string()))?;
+    Ok(MergeRun {
+        trials: slots.len(),
+        shards: shards.len(),
+    })
+}
+
+fn create_dir(out: &Path) -> Result<(), CampaignError> {
+    std::fs::create_dir_all(out).map_err(|e| CampaignError::Trials {
+        path: out.to_owned(),
+        line: None,
+        message: e.to_string(),
+    })
+}
+
+/// Where each trial's row is, from one pass over every shard's file that
+/// checks its rows ([`merge_shards`]'s refusals).
+fn index_rows(
+    shards: &[(PathBuf, ShardManifest)],
+    slots: &Slots,
+) -> Result<Vec<Option<Found>>, CampaignError> {
+    let out_fail = |path: &Path, message: String| CampaignError::Trials {
+        path: path.to_owned(),
+        line: None,
+        message,
+    };
     let mut found: Vec<Option<Found>> = vec![None; slots.len()];
-    for (dir, m) in &shards {
+    for (dir, m) in shards {
         let path = dir.join("trials.csv");
         let mut err: Option<CampaignError> = None;
         for_each_row_at(&path, |record, start, end, line| {
@@ -447,53 +482,5 @@ pub fn merge_shards(
             ));
         }
     }
-    std::fs::create_dir_all(out).map_err(|e| out_fail(out, e.to_string()))?;
-    let staged = out.join(format!("trials.csv.tmp-{}", std::process::id()));
-    let written = copy_in_order(&shards, &found, &staged);
-    if let Err(e) = written {
-        let _ = std::fs::remove_file(&staged);
-        return Err(e);
-    }
-    std::fs::rename(&staged, &target).map_err(|e| out_fail(&target, e.to_string()))?;
-    Ok(MergeRun {
-        trials: slots.len(),
-        shards: shards.len(),
-    })
-}
-
-/// Writes the header and every trial's row, in order, from its shard's
-/// file into `path`.
-fn copy_in_order(
-    shards: &[(PathBuf, ShardManifest)],
-    found: &[Option<Found>],
-    path: &Path,
-) -> Result<(), CampaignError> {
-    let fail = |path: &Path, e: std::io::Error| CampaignError::Trials {
-        path: path.to_owned(),
-        line: None,
-        message: e.to_string(),
-    };
-    let mut files: Vec<(PathBuf, File)> = Vec::with_capacity(shards.len());
-    for (dir, _) in shards {
-        let p = dir.join("trials.csv");
-        let f = File::open(&p).map_err(|e| fail(&p, e))?;
-        files.push((p, f));
-    }
-    let mut w = BufWriter::new(File::create(path).map_err(|e| fail(path, e))?);
-    writeln!(w, "{TRIALS_HEADER}").map_err(|e| fail(path, e))?;
-    let count = shards.len();
-    let mut row = Vec::new();
-    for (i, at) in found.iter().enumerate() {
-        let at = at.expect("every trial was found before the copy");
-        let (p, f) = &mut files[i % count];
-        row.resize(at.len as usize, 0);
-        f.seek(SeekFrom::Start(at.start))
-            .and_then(|_| f.read_exact(&mut row))
-            .map_err(|e| fail(p, e))?;
-        w.write_all(&row).map_err(|e| fail(path, e))?;
-        if !row.ends_with(b"\n") {
-            w.write_all(b"\n").map_err(|e| fail(path, e))?;
-        }
-    }
-    w.flush().map_err(|e| fail(path, e))
+    Ok(found)
 }

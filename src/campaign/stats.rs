@@ -130,14 +130,47 @@ pub(super) struct CellAccumulator {
     true_outside_region: u64,
     /// Trials with a safety distance, and those that came below it.
     safety: (u64, u64),
-    /// Per trial: settled distance, back-off, gust offset, p50, p99 (NaN
-    /// for none); indexed by trial so means sum in trial order.
-    values: Vec<[f64; 5]>,
+    /// What the means and medians are made from.
+    values: Values,
+}
+
+/// The values of a cell's means (settled distance, back-off, gust offset)
+/// and medians (the trials' p50 and p99 solve times).
+enum Values {
+    /// Per trial, all five (NaN for none), indexed by trial so that the
+    /// means sum in trial order whatever the records' order.
+    PerTrial(Vec<[f64; 5]>),
+    /// Records that come in trial order: each mean's running sum and count
+    /// (the same sums, in the same order, as [`Values::PerTrial`]'s), and
+    /// each median's count of values; the medians themselves are found by
+    /// later passes over the records ([`super::ordered`]).
+    InOrder {
+        sums: [(f64, usize); 3],
+        counts: [usize; 2],
+    },
 }
 
 impl CellAccumulator {
     /// An empty cell sized for `trials` (more grow it).
     pub(super) fn new(fleet: usize, policy: Policy, trials: usize) -> Self {
+        Self::with(fleet, policy, Values::PerTrial(vec![[f64::NAN; 5]; trials]))
+    }
+
+    /// An empty cell whose records will come in trial order, each trial at
+    /// most once: its memory does not depend on the number of trials, and
+    /// its medians are given to [`CellAccumulator::finish_with`].
+    pub(super) fn in_order(fleet: usize, policy: Policy) -> Self {
+        Self::with(
+            fleet,
+            policy,
+            Values::InOrder {
+                sums: [(0.0, 0); 3],
+                counts: [0; 2],
+            },
+        )
+    }
+
+    fn with(fleet: usize, policy: Policy, values: Values) -> Self {
         Self {
             fleet,
             policy,
@@ -158,11 +191,12 @@ impl CellAccumulator {
             outside_region: 0,
             true_outside_region: 0,
             safety: (0, 0),
-            values: vec![[f64::NAN; 5]; trials],
+            values,
         }
     }
 
-    /// Adds the record of the cell's trial at index `k`.
+    /// Adds the record of the cell's trial at index `k` (for a cell made
+    /// [`CellAccumulator::in_order`], after those of the trials before it).
     pub(super) fn push(&mut self, k: usize, r: &TrialRecord) {
         self.trials += 1;
         match r.outcome {
@@ -193,31 +227,84 @@ impl CellAccumulator {
             self.safety.0 += 1;
             self.safety.1 += u64::from(r.min_distance.is_some_and(|d| d < two_r));
         }
-        if k >= self.values.len() {
-            self.values.resize(k + 1, [f64::NAN; 5]);
+        let means = [r.settled_distance, r.mean_backoff, r.gust_offset];
+        let medians = median_values(r);
+        match &mut self.values {
+            Values::PerTrial(values) => {
+                if k >= values.len() {
+                    values.resize(k + 1, [f64::NAN; 5]);
+                }
+                let v = |x: Option<f64>| x.unwrap_or(f64::NAN);
+                values[k] = [
+                    v(means[0]),
+                    v(means[1]),
+                    v(means[2]),
+                    v(medians[0]),
+                    v(medians[1]),
+                ];
+            }
+            Values::InOrder { sums, counts } => {
+                for (sum, x) in sums.iter_mut().zip(means) {
+                    if let Some(x) = x.filter(|x| !x.is_nan()) {
+                        *sum = (sum.0 + x, sum.1 + 1);
+                    }
+                }
+                for (count, x) in counts.iter_mut().zip(medians) {
+                    *count += usize::from(x.is_some());
+                }
+            }
         }
-        let v = |x: Option<f64>| x.unwrap_or(f64::NAN);
-        self.values[k] = [
-            v(r.settled_distance),
-            v(r.mean_backoff),
-            v(r.gust_offset),
-            v(r.solve_us_p50),
-            v(r.solve_us_p99),
-        ];
     }
 
-    /// The summary.
+    /// How many values each median is taken over (those
+    /// [`median_values`] gives for the cell's records that ran).
+    pub(super) fn median_counts(&self) -> [usize; 2] {
+        match &self.values {
+            Values::PerTrial(values) => {
+                [3, 4].map(|j| values.iter().filter(|v| !v[j].is_nan()).count())
+            }
+            Values::InOrder { counts, .. } => *counts,
+        }
+    }
+
+    /// The summary of a cell made [`CellAccumulator::new`].
+    ///
+    /// # Panics
+    /// For a cell made [`CellAccumulator::in_order`], whose medians are
+    /// not kept: [`CellAccumulator::finish_with`].
     pub(super) fn finish(self) -> CellSummary {
+        let Values::PerTrial(values) = &self.values else {
+            panic!("a cell summarised in order needs its medians (finish_with)");
+        };
+        let column = |j: usize| -> Vec<f64> {
+            values
+                .iter()
+                .map(|v| v[j])
+                .filter(|x| !x.is_nan())
+                .collect()
+        };
+        let medians = [quantile(&mut column(3), 0.5), quantile(&mut column(4), 0.5)];
+        self.finish_with(medians)
+    }
+
+    /// The summary, with the medians of the trials' p50 and p99 solve times
+    /// (for a cell made [`CellAccumulator::in_order`]; a cell made
+    /// [`CellAccumulator::new`] computes its own, [`CellAccumulator::finish`]).
+    pub(super) fn finish_with(self, medians: [Option<f64>; 2]) -> CellSummary {
         let steps = self.optimal + self.softened + self.fallback;
         let share = |n: usize| (steps > 0).then(|| n as f64 / steps as f64);
-        let column = |j: usize| {
-            self.values
-                .iter()
-                .map(move |v| v[j])
-                .filter(|x| !x.is_nan())
+        let sums: [(f64, usize); 3] = match &self.values {
+            Values::PerTrial(values) => [0, 1, 2].map(|j| {
+                values
+                    .iter()
+                    .map(|v| v[j])
+                    .filter(|x| !x.is_nan())
+                    .fold((0.0, 0usize), |(s, n), x| (s + x, n + 1))
+            }),
+            Values::InOrder { sums, .. } => *sums,
         };
         let mean = |j: usize| {
-            let (s, n) = column(j).fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
+            let (s, n) = sums[j];
             (n > 0).then(|| s / n as f64)
         };
         CellSummary {
@@ -235,8 +322,8 @@ impl CellAccumulator {
             settled_distance: mean(0),
             mean_backoff: mean(1),
             gust_offset: mean(2),
-            solve_us_p50: quantile(&mut column(3).collect::<Vec<_>>(), 0.5),
-            solve_us_p99: quantile(&mut column(4).collect::<Vec<_>>(), 0.5),
+            solve_us_p50: medians[0],
+            solve_us_p99: medians[1],
             relaxed_share: share(self.relaxed),
             min_confidence: self.min_confidence,
             min_distance: self.min_distance,
@@ -245,6 +332,13 @@ impl CellAccumulator {
             trials_below_safety_distance: Rate::new(self.safety.1, self.safety.0),
         }
     }
+}
+
+/// The values of a record that a cell's two medians are taken over: its
+/// p50 and p99 solve times (none for NaN). The record of a trial that
+/// could not run adds none ([`CellAccumulator::push`]).
+pub(super) fn median_values(r: &TrialRecord) -> [Option<f64>; 2] {
+    [r.solve_us_p50, r.solve_us_p99].map(|x| x.filter(|x| !x.is_nan()))
 }
 
 /// Summarises one cell from its records (at most one per trial index).
