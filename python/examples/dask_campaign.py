@@ -7,7 +7,9 @@ then the summary the Rust runner writes.
         [--scheduler tcp://HOST:8786] [--trials N]
 
 Without ``--scheduler`` it starts a ``LocalCluster`` of one worker process
-per core. Writes ``OUT/trials.csv`` (in the campaign's trial order),
+per core, its scheduler sending every task to the workers at once
+(``distributed.scheduler.worker-saturation = inf``; a remote scheduler's is
+its own configuration). Writes ``OUT/trials.csv`` (in the campaign's trial order),
 ``OUT/summary.json`` and ``OUT/summary.md``: the rows' values and the
 summary are those of ``cargo run --release --example campaign`` on the same
 file, the solve-time columns aside (Python writes its numbers in its own
@@ -42,7 +44,15 @@ def main() -> int:
         print(f"error: {e}", file=sys.stderr)
         return 1
     os.makedirs(args.out, exist_ok=True)
-    cluster = None if args.scheduler else LocalCluster(processes=True, threads_per_worker=1)
+    cluster = None
+    if not args.scheduler:
+        # Every task to the workers at once: a campaign's trials are alike and
+        # independent, and Dask's default of holding tasks on the scheduler
+        # costs a round trip per trial (python/examples/dask_overhead.py).
+        import dask
+
+        with dask.config.set({"distributed.scheduler.worker-saturation": float("inf")}):
+            cluster = LocalCluster(processes=True, threads_per_worker=1)
     with Client(args.scheduler or cluster) as client:
         futures = client.map(ccmpc.run_trial, trials, pure=False)
         rows = client.gather(futures)
