@@ -18,7 +18,11 @@
 # run) and the mutant's name as `cargo mutants --list` prints it.
 # docs/mutants/summarize.sh counts the records per file or per folder.
 #
-# Environment: IN_PLACE=1 mutates the working tree itself (faster: no copy
+# Environment: SET=NAME FILES="GLOB..." runs only the files of those globs
+# (in place of the configuration's examine_globs; its exclusions kept),
+# sharded as the whole, into the record docs/mutants/COMMIT-NAME-shard-K.tsv
+# (a run of newly examined files, or a confirmation of some old ones);
+# IN_PLACE=1 mutates the working tree itself (faster: no copy
 # and no cold build per pass; cargo-mutants restores each file, but do not
 # edit the tree meanwhile); OUT=DIR keeps cargo-mutants' output folders
 # there (default: a folder under ${TMPDIR:-/tmp}); RECORDS=DIR writes the
@@ -41,7 +45,12 @@ HERE=$(cd "$(dirname "$0")" && pwd)
 OUT=${OUT:-$(mktemp -d "${TMPDIR:-/tmp}/ccmpc-mutants-XXXXXX")}
 RECORDS=${RECORDS:-docs/mutants}
 mkdir -p "$OUT" "$RECORDS"
-REC=$RECORDS/$C-shard-$K.tsv
+if [ -n "${FILES:-}" ]; then
+    [ -n "${SET:-}" ] || { echo "run.sh: FILES needs SET, the record's name" >&2; exit 2; }
+    REC=$RECORDS/$C-$SET-shard-$K.tsv
+else
+    REC=$RECORDS/$C-shard-$K.tsv
+fi
 PLACE=""
 if [ "${IN_PLACE:-0}" = 1 ]; then
     PLACE="--in-place"
@@ -62,6 +71,20 @@ awk '/^additional_cargo_test_args = / { print "additional_cargo_test_args = []";
      /^minimum_test_timeout = / { print "minimum_test_timeout = 30"; next }
      { print }' .cargo/mutants.toml > "$LIB"
 grep -q '^additional_cargo_args = \["--lib"\]' "$LIB" || { echo "run.sh: could not derive pass 1's configuration" >&2; exit 2; }
+# Both passes' configurations with FILES in place of examine_globs.
+only() {
+    awk -v files="$FILES" '
+        /^examine_globs = \[/ { skip = 1; n = split(files, f, " "); printf "examine_globs = ["
+            for (i = 1; i <= n; i++) printf "%s\"%s\"", (i > 1 ? ", " : ""), f[i]; print "]"; next }
+        skip && /^\]/ { skip = 0; next }
+        !skip { print }' "$1" > "$2"
+    grep -q '^examine_globs = \["' "$2" || { echo "run.sh: could not derive the configuration of FILES" >&2; exit 2; }
+}
+FULL=.cargo/mutants.toml
+if [ -n "${FILES:-}" ]; then
+    only "$LIB" "$OUT/lib-files.toml" && LIB="$OUT/lib-files.toml"
+    only .cargo/mutants.toml "$OUT/full-files.toml" && FULL="$OUT/full-files.toml"
+fi
 
 cargo mutants --config "$LIB" --list --shard "$K/$N" --sharding round-robin > "$OUT/list.txt"
 
@@ -119,7 +142,7 @@ if [ -s "$MISSED" ]; then
     # One regex that names each miss exactly.
     RE="^($(sed -e 's/[][\\.+*?(){}|^$]/\\&/g' "$MISSED" | paste -sd '|' -))\$"
     status=0
-    cargo mutants $PLACE -F "$RE" -o "$OUT/pass2" || status=$?
+    cargo mutants --config "$FULL" $PLACE -F "$RE" -o "$OUT/pass2" || status=$?
     case $status in 0|2|3) ;; *) echo "run.sh: pass 2 failed ($status); see $OUT/pass2" >&2; exit 1 ;; esac
     # shellcheck disable=SC2046
     record $(outcomes "$OUT/pass1") $(outcomes "$OUT/pass2") > "$REC"
