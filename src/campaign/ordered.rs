@@ -83,21 +83,21 @@ impl Select {
     }
 
     /// Settles the next digit from this pass's counts: the one whose
-    /// values hold the rank.
-    pub(super) fn settle(&mut self) {
+    /// values hold the rank. `false` if the values counted do not reach
+    /// the rank (the file changed since the first pass).
+    pub(super) fn settle(&mut self) -> bool {
         let mut before = 0;
-        let mut digit = self.counts.len() - 1;
         for (d, &c) in self.counts.iter().enumerate() {
             if before + c >= self.rank {
-                digit = d;
-                break;
+                self.rank -= before;
+                self.prefix = (self.prefix << DIGIT_BITS) | d as u64;
+                self.bits += DIGIT_BITS;
+                self.counts.fill(0);
+                return true;
             }
             before += c;
         }
-        self.rank -= before;
-        self.prefix = (self.prefix << DIGIT_BITS) | digit as u64;
-        self.bits += DIGIT_BITS;
-        self.counts.fill(0);
+        false
     }
 }
 
@@ -109,7 +109,8 @@ impl Select {
 /// [`super::summarise_trials`]).
 ///
 /// # Errors
-/// As [`super::read_trials`].
+/// As [`super::read_trials`]; [`CampaignError::Trials`] naming the file if
+/// it changed between the passes.
 pub(super) fn summarise_in_order(
     path: &Path,
     slots: &Slots,
@@ -141,7 +142,8 @@ pub(super) fn summarise_in_order(
         .iter()
         .map(|cell| {
             cell.as_ref()
-                .map_or([None, None], |c| c.median_counts().map(Select::new))
+                .and_then(CellAccumulator::median_counts)
+                .map_or([None, None], |n| n.map(Select::new))
         })
         .collect();
     if selects.iter().flatten().any(Option::is_some) {
@@ -158,8 +160,12 @@ pub(super) fn summarise_in_order(
                     }
                 }
             })?;
-            for s in selects.iter_mut().flatten().flatten() {
-                s.settle();
+            if !selects.iter_mut().flatten().flatten().all(Select::settle) {
+                return Err(CampaignError::Trials {
+                    path: path.to_owned(),
+                    line: None,
+                    message: "changed while its medians were read: summarise it again".to_owned(),
+                });
             }
         }
     }

@@ -43,9 +43,29 @@ fn select_median(xs: &[f64]) -> Option<f64> {
         for &x in xs {
             s.count(x);
         }
-        s.settle();
+        assert!(s.settle());
     }
     s.found()
+}
+
+// Values that do not reach the rank (a file that lost rows between the
+// passes) settle no digit, and the key is not whole before its last pass.
+#[test]
+fn a_selection_short_of_its_rank_settles_nothing() {
+    let mut s = Select::new(5).unwrap();
+    for x in [1.0, 2.0] {
+        s.count(x);
+    }
+    assert!(!s.settle());
+    let mut s = Select::new(1).unwrap();
+    for _ in 1..64 / DIGIT_BITS {
+        s.count(3.0);
+        assert!(s.settle());
+        assert_eq!(s.found(), None);
+    }
+    s.count(3.0);
+    assert!(s.settle());
+    assert_eq!(s.found(), Some(3.0));
 }
 
 proptest! {
@@ -130,7 +150,9 @@ fn json(cells: &[CellSummary]) -> String {
 // the same records in another order).
 #[test]
 fn a_file_in_trial_order_is_summarised_as_with_every_trial_kept() {
-    let (campaign, fleets) = tiny();
+    // Two fleets and three cells: six cells, more than 2 + 3.
+    let (mut campaign, fleets) = tiny();
+    campaign.grid.tightening.push(Tightening::Individual);
     let all = records(&campaign, fleets.len());
     let (_guard, dir) = scratch("ordered");
     std::fs::create_dir_all(&dir).unwrap();
@@ -144,7 +166,7 @@ fn a_file_in_trial_order_is_summarised_as_with_every_trial_kept() {
     shuffled.reverse();
     let kept = summarise_records(&campaign, fleets.len(), campaign.trials, shuffled).unwrap();
     assert_eq!(json(&ordered), json(&kept));
-    assert_eq!(ordered.len(), 4);
+    assert_eq!(ordered.len(), 6);
     // The order of the sums shows: fleet 0, cell 0's settled distances are
     // 1e16, −1e16, 1 in trial order (summed backwards, the mean would be 0).
     assert_eq!(ordered[0].settled_distance, Some(1.0 / 3.0));

@@ -257,13 +257,13 @@ impl CellAccumulator {
     }
 
     /// How many values each median is taken over (those
-    /// [`median_values`] gives for the cell's records that ran).
-    pub(super) fn median_counts(&self) -> [usize; 2] {
+    /// [`median_values`] gives for the cell's records that ran), for a cell
+    /// made [`CellAccumulator::in_order`]; none for one made
+    /// [`CellAccumulator::new`], which keeps the values themselves.
+    pub(super) fn median_counts(&self) -> Option<[usize; 2]> {
         match &self.values {
-            Values::PerTrial(values) => {
-                [3, 4].map(|j| values.iter().filter(|v| !v[j].is_nan()).count())
-            }
-            Values::InOrder { counts, .. } => *counts,
+            Values::PerTrial(_) => None,
+            Values::InOrder { counts, .. } => Some(*counts),
         }
     }
 

@@ -208,26 +208,72 @@ fn the_reports_name_every_cell() {
 fn trials_below_the_safety_distance_are_counted() {
     let (campaign, _) = tiny();
     let policy = campaign.grid.cells()[0];
-    let near = TrialRecord {
+    let at = |trial: usize, d: f64| TrialRecord {
+        trial,
         safety_distance: Some(2.0),
-        min_distance: Some(1.5),
-        ..hand_record(policy)
-    };
-    let far = TrialRecord {
-        trial: 1,
-        safety_distance: Some(2.0),
-        min_distance: Some(2.5),
+        min_distance: Some(d),
         ..hand_record(policy)
     };
     let without = TrialRecord {
-        trial: 2,
+        trial: 4,
         ..hand_record(policy)
     };
-    let s = summarise_cell(0, policy, &[&near, &far, &without]);
+    // Below 2 r: 1.5 and 1.9; at 2 r exactly and above: not.
+    let (near, nearer, on, far) = (at(0, 1.9), at(1, 1.5), at(2, 2.0), at(3, 2.5));
+    let s = summarise_cell(0, policy, &[&near, &nearer, &on, &far, &without]);
     let r = s.trials_below_safety_distance.unwrap();
-    assert_eq!((r.k, r.n), (1, 2));
+    assert_eq!((r.k, r.n), (2, 4));
     assert_eq!(
         summarise_cell(0, policy, &[&without]).trials_below_safety_distance,
         None
+    );
+}
+
+// Stopped trials and softened and relaxed steps by hand: a complete trial
+// (8 optimal, 2 fallback), a stopped one (5 optimal, 3 softened, 2
+// fallback; 4 relaxed) and a complete one (8, 1 softened, 2; 2 relaxed):
+// 31 outer steps, of which 4 softened and 6 relaxed.
+#[test]
+fn stopped_trials_and_softened_and_relaxed_steps_count_by_hand() {
+    let base = hand_record(PolicyGrid::default().cells()[0]);
+    let records = [
+        base.clone(),
+        TrialRecord {
+            trial: 1,
+            outcome: TrialOutcome::Stopped("a failed solve".to_owned()),
+            optimal_steps: 5,
+            softened_steps: 3,
+            relaxed_steps: 4,
+            ..base.clone()
+        },
+        TrialRecord {
+            trial: 2,
+            softened_steps: 1,
+            relaxed_steps: 2,
+            ..base.clone()
+        },
+    ];
+    let s = &summarise(&records)[0];
+    assert_eq!((s.trials, s.complete, s.stopped, s.failed), (3, 2, 1, 0));
+    assert_eq!(s.softened_share, Some(4.0 / 31.0));
+    assert_eq!(s.relaxed_share, Some(6.0 / 31.0));
+    assert_eq!(s.optimal_share, Some(21.0 / 31.0));
+    assert_eq!(s.fallback_share, Some(6.0 / 31.0));
+    assert_eq!(s.trial_exit_rate.map(|r| (r.k, r.n)), Some((0, 3)));
+    // A cell whose trials all failed has no steps, so no shares.
+    let failed = TrialRecord {
+        outcome: TrialOutcome::Failed("no fleet".to_owned()),
+        ..base
+    };
+    let s = &summarise(&[failed])[0];
+    assert_eq!((s.trials, s.failed), (1, 1));
+    assert_eq!(
+        [
+            s.optimal_share,
+            s.softened_share,
+            s.fallback_share,
+            s.relaxed_share
+        ],
+        [None; 4]
     );
 }

@@ -141,7 +141,6 @@ impl Band {
 /// One agent's summary so far.
 #[derive(Debug, Clone)]
 struct AgentTally {
-    rows: usize,
     last_centre: [f64; 2],
     status_counts: BTreeMap<String, usize>,
     softened: usize,
@@ -162,7 +161,6 @@ struct AgentTally {
 impl AgentTally {
     fn new() -> Self {
         Self {
-            rows: 0,
             last_centre: [f64::NAN; 2],
             status_counts: BTreeMap::new(),
             softened: 0,
@@ -240,7 +238,6 @@ impl Tally {
     /// One row.
     pub(crate) fn row(&mut self, r: &StepRow) {
         let a = &mut self.agents[r.agent];
-        a.rows += 1;
         a.last_centre = r.centre;
         *a.status_counts.entry(r.label.clone()).or_insert(0) += 1;
         *self.status_counts.entry(r.label.clone()).or_insert(0) += 1;

@@ -386,3 +386,101 @@ fn a_true_position_outside_w_is_counted_apart() {
     m.record(0.0, -0.1, 0.0);
     assert_eq!((m.outside, m.outside_region), (2, 1));
 }
+
+// One inner step at a time, by hand: the largest error and the sum of the
+// squared errors (0.09 + 0.16 + 0.01 + 0.04 + 0 = 0.30); a true position
+// on its cell's boundary (v = 0) or on W's (w = 0) is inside.
+#[test]
+fn inner_steps_are_measured_by_hand() {
+    let mut m = AgentMetrics::default();
+    m.record(0.3, 0.0, 0.0);
+    m.record(0.4, 0.2, -0.1);
+    m.record(0.1, -0.5, 0.3);
+    m.record(0.2, 0.1, 0.4);
+    m.record(0.0, -0.1, 0.5);
+    assert_eq!(m.err_max, 0.4);
+    assert!((m.err_sq - 0.30).abs() < 1e-15, "{}", m.err_sq);
+    assert_eq!((m.outside, m.violation), (2, 0.2));
+    assert_eq!(m.outside_region, 3);
+}
+
+// A row of `agent` at `t`, at its centre.
+fn row_at(t: f64) -> StepRow {
+    StepRow {
+        t,
+        agent: 0,
+        state: [0.5, 0.0, -0.5, 0.0],
+        z: 5.0,
+        x_hat: [0.0; 4],
+        centre: [0.0, 0.0],
+        radius: 1.0,
+        status: QpStatus::Solved,
+        label: "solved".to_owned(),
+        applied: AppliedInput::Optimal,
+        command: [0.0; 2],
+        plan: None,
+        solve_us: 1.0,
+        mean_backoff: 0.0,
+        confidence: None,
+        cell: Vec::new(),
+    }
+}
+
+// What the tally keeps after each round at `time` is what its windows may
+// still need, no more (memory bounded by the windows) and no less: the
+// samples from `time − T_out / 2` on; the rows in the gust, `start ≤ t <
+// end`, from the gust offset's start for a run that ends at `time` on; the
+// samples from the gust's end on and from the recovered distance's start,
+// less a period, on. Times are multiples of 1/16 s, so that samples and
+// rows fall exactly on every window's edge.
+#[test]
+fn a_round_keeps_what_its_windows_still_need() {
+    let mut s = Scenario::default();
+    s.timing.T_out = 0.25;
+    s.gust.start = 1.0;
+    s.gust.end = 2.0;
+    let mut tally = Tally::new(&s, 1);
+    let (mut samples, mut rows) = (Vec::new(), Vec::new());
+    for j in 0..=16 {
+        let time = f64::from(j) * 0.25;
+        tally.round(time);
+        let a = &tally.agents[0];
+        let pending: Vec<f64> = a.pending.iter().map(|s| s.t).collect();
+        let want: Vec<f64> = samples
+            .iter()
+            .copied()
+            .filter(|&t| t >= time - 0.125)
+            .collect();
+        assert_eq!(pending, want, "samples kept at {time}");
+        let offset_from = 0.5 * (1.0 + time.min(2.0));
+        let gust_rows: Vec<f64> = a.gust_rows.iter().map(|r| r.0).collect();
+        let want: Vec<f64> = rows
+            .iter()
+            .copied()
+            .filter(|&t| (1.0..2.0).contains(&t) && t >= offset_from)
+            .collect();
+        assert_eq!(gust_rows, want, "rows kept at {time}");
+        let recovery_from = time - 0.25 * (time - 2.0) - 0.25;
+        let recovery: Vec<f64> = a.recovery.iter().map(|r| r.0).collect();
+        let want: Vec<f64> = samples
+            .iter()
+            .copied()
+            .filter(|&t| t >= 2.0 && t >= recovery_from)
+            .collect();
+        assert_eq!(recovery, want, "recovery samples kept at {time}");
+        tally.row(&row_at(time));
+        rows.push(time);
+        for m in 1..=4 {
+            let t = time + f64::from(m) * 0.0625;
+            tally.fine(
+                0,
+                FineSample {
+                    t,
+                    distance_to_centre: 0.05,
+                    estimation_error: 0.0,
+                },
+            );
+            samples.push(t);
+        }
+    }
+}
