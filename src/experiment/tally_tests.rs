@@ -391,6 +391,7 @@ fn a_true_position_outside_w_is_counted_apart() {
 // squared errors (0.09 + 0.16 + 0.01 + 0.04 + 0 = 0.30); a true position
 // on its cell's boundary (v = 0) or on W's (w = 0) is inside.
 #[test]
+#[allow(clippy::float_cmp)] // the largest of the inputs is one of them, to the bit
 fn inner_steps_are_measured_by_hand() {
     let mut m = AgentMetrics::default();
     m.record(0.3, 0.0, 0.0);
