@@ -15,7 +15,6 @@ use std::io::{self, BufReader, BufWriter, Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
 use super::rows::{for_each_row_at, Slots};
-use super::shard::{Shard, ShardManifest};
 use super::{CampaignError, TRIALS_HEADER};
 
 /// Where a trial's row is: its bytes in its shard's `trials.csv`, and its
@@ -35,11 +34,11 @@ fn fail(path: &Path, message: impl ToString) -> CampaignError {
     }
 }
 
-/// Rewrites the `trials.csv` at `path` of a finished `shard` with its rows
+/// Rewrites the `trials.csv` at `path` of a finished shard with its rows
 /// in the campaign's trial order (the same rows, byte for byte), if every
-/// row parses and is a trial of the shard of the campaign `slots`, once; a
-/// file with a row that is not is left as it is, for
-/// [`super::merge_shards`] to name.
+/// row parses and is a trial of the campaign `slots` that the shard
+/// `holds` (by index in the trial list), once; a file with a row that is
+/// not is left as it is, for [`super::merge_shards`] to name.
 /// The file is written beside its place and renamed onto it.
 ///
 /// # Errors
@@ -48,13 +47,13 @@ fn fail(path: &Path, message: impl ToString) -> CampaignError {
 pub(super) fn put_in_trial_order(
     path: &Path,
     slots: &Slots,
-    shard: Shard,
+    holds: impl Fn(usize) -> bool,
 ) -> Result<(), CampaignError> {
     let mut rows: Vec<(usize, u64, u64)> = Vec::new();
     let mut seen = vec![false; slots.len()];
     let mut whole = true;
     let read = for_each_row_at(path, |record, start, end, _| match slots.of(&record) {
-        Some(i) if shard.holds(i) && !std::mem::replace(&mut seen[i], true) => {
+        Some(i) if holds(i) && !std::mem::replace(&mut seen[i], true) => {
             rows.push((i, start, end));
         }
         _ => whole = false,
@@ -88,16 +87,22 @@ pub(super) fn put_in_trial_order(
     std::fs::rename(&staged, path).map_err(|e| fail(path, e))
 }
 
-/// Whether the `trials.csv` at `path` holds exactly the trials of `shard`
-/// of the campaign `slots`, in trial order: its rows parse and are the
-/// trials `K, K + N, K + 2N, …` below `slots.len()`, each once, in that
-/// order. A file that cannot be read is not (the indexed merge names why).
-pub(super) fn holds_its_trials_in_order(path: &Path, slots: &Slots, shard: Shard) -> bool {
-    let mut next = shard.index;
+/// Whether the `trials.csv` at `path` holds exactly the trials of shard
+/// `K = index` of `N = count` of the campaign `slots`, in trial order: its
+/// rows parse and are the trials `K, K + N, K + 2N, …` below
+/// `slots.len()`, each once, in that order. A file that cannot be read is
+/// not (the indexed merge names why).
+pub(super) fn holds_its_trials_in_order(
+    path: &Path,
+    slots: &Slots,
+    index: usize,
+    count: usize,
+) -> bool {
+    let mut next = index;
     let mut ordered = true;
     let read = for_each_row_at(path, |record, _, _, _| {
         if ordered && slots.of(&record) == Some(next) {
-            next += shard.count;
+            next += count;
         } else {
             ordered = false;
         }
@@ -158,16 +163,16 @@ impl RawRows {
 }
 
 /// Writes the header and the `total` trials' rows into `path`, trial `i`'s
-/// the next row of shard `i mod N`'s file (every shard
+/// the next row of `files[i mod N]`, the `N` shards' `trials.csv` (each
 /// [`holds_its_trials_in_order`]).
 pub(super) fn copy_interleaved(
-    shards: &[(PathBuf, ShardManifest)],
+    files: &[PathBuf],
     total: usize,
     path: &Path,
 ) -> Result<(), CampaignError> {
-    let mut files = shards
+    let mut files = files
         .iter()
-        .map(|(dir, _)| RawRows::open(&dir.join("trials.csv")))
+        .map(|p| RawRows::open(p))
         .collect::<Result<Vec<_>, _>>()?;
     let mut w = BufWriter::new(File::create(path).map_err(|e| fail(path, e))?);
     let put = |w: &mut BufWriter<File>, bytes: &[u8]| w.write_all(bytes).map_err(|e| fail(path, e));
@@ -193,22 +198,21 @@ pub(super) fn copy_interleaved(
 }
 
 /// Writes the header and every trial's row, in order, from its shard's
-/// file into `path`, where `found` says it is (trial `i` in shard
-/// `i mod N`).
+/// file into `path`, where `found` says it is (trial `i` in
+/// `shard_files[i mod N]`).
 pub(super) fn copy_indexed(
-    shards: &[(PathBuf, ShardManifest)],
+    shard_files: &[PathBuf],
     found: &[Option<Found>],
     path: &Path,
 ) -> Result<(), CampaignError> {
-    let mut files: Vec<(PathBuf, File)> = Vec::with_capacity(shards.len());
-    for (dir, _) in shards {
-        let p = dir.join("trials.csv");
-        let f = File::open(&p).map_err(|e| fail(&p, e))?;
-        files.push((p, f));
+    let mut files: Vec<(PathBuf, File)> = Vec::with_capacity(shard_files.len());
+    for p in shard_files {
+        let f = File::open(p).map_err(|e| fail(p, e))?;
+        files.push((p.clone(), f));
     }
     let mut w = BufWriter::new(File::create(path).map_err(|e| fail(path, e))?);
     writeln!(w, "{TRIALS_HEADER}").map_err(|e| fail(path, e))?;
-    let count = shards.len();
+    let count = files.len();
     let mut row = Vec::new();
     for (i, at) in found.iter().enumerate() {
         let at = at.expect("every trial was found before the copy");

@@ -8,7 +8,7 @@ use super::ordered_tests::{records, write};
 use super::rows::{for_each_row_at, Slots};
 use super::tests::{scratch, tiny};
 use super::*;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 const N: usize = 3;
 
@@ -38,16 +38,6 @@ fn every_slot(campaign: &Campaign, fleets: usize) -> Vec<TrialRecord> {
         .collect()
 }
 
-fn manifest(campaign: &Campaign, k: usize) -> ShardManifest {
-    ShardManifest::new(
-        campaign,
-        Path::new("tiny.toml"),
-        b"tiny",
-        Shard::new(k, N).unwrap(),
-        campaign.trials,
-    )
-}
-
 // A file streams only if it is its shard's trials, each once, in trial
 // order: a swap, a missing trial, a trial twice, a trial of another shard
 // or campaign, or a row that does not parse make it go to the index.
@@ -59,15 +49,10 @@ fn only_a_shard_s_trials_in_order_stream() {
     let (_guard, dir) = scratch("streams");
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("trials.csv");
-    let shard = Shard::new(1, N).unwrap();
     let mine = shard_records(&all, &slots, 1);
     write(&path, &mine);
-    assert!(holds_its_trials_in_order(&path, &slots, shard));
-    assert!(!holds_its_trials_in_order(
-        &path,
-        &slots,
-        Shard::new(0, N).unwrap()
-    ));
+    assert!(holds_its_trials_in_order(&path, &slots, 1, N));
+    assert!(!holds_its_trials_in_order(&path, &slots, 0, N));
     let mut swapped = mine.clone();
     swapped.swap(0, 1);
     let mut twice = mine.clone();
@@ -88,12 +73,12 @@ fn only_a_shard_s_trials_in_order_stream() {
         ("short", short),
     ] {
         write(&path, &rows);
-        assert!(!holds_its_trials_in_order(&path, &slots, shard), "{what}");
+        assert!(!holds_its_trials_in_order(&path, &slots, 1, N), "{what}");
     }
     write(&path, &mine);
     let text = std::fs::read_to_string(&path).unwrap();
     std::fs::write(&path, text.replace(",paper,", ",nonsense,")).unwrap();
-    assert!(!holds_its_trials_in_order(&path, &slots, shard));
+    assert!(!holds_its_trials_in_order(&path, &slots, 1, N));
 }
 
 // A finished shard's file is rewritten in trial order, the same rows byte
@@ -107,7 +92,7 @@ fn a_finished_shard_is_put_in_trial_order() {
     let (_guard, dir) = scratch("sort");
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("trials.csv");
-    let shard = Shard::new(2, N).unwrap();
+    let shard = |i: usize| i % N == 2;
     let mine = shard_records(&all, &slots, 2);
     write(&path, &mine);
     let sorted = std::fs::read(&path).unwrap();
@@ -143,17 +128,18 @@ fn the_interleaved_copy_is_the_indexed_one() {
     let slots = Slots::new(&campaign, fleets.len(), campaign.trials);
     let all = every_slot(&campaign, fleets.len());
     let (_guard, dir) = scratch("copies");
-    let shards: Vec<(PathBuf, ShardManifest)> = (0..N)
+    let shards: Vec<PathBuf> = (0..N)
         .map(|k| {
             let d = dir.join(format!("shard{k}"));
             std::fs::create_dir_all(&d).unwrap();
-            write(&d.join("trials.csv"), &shard_records(&all, &slots, k));
-            (d, manifest(&campaign, k))
+            let file = d.join("trials.csv");
+            write(&file, &shard_records(&all, &slots, k));
+            file
         })
         .collect();
     let mut found: Vec<Option<Found>> = vec![None; slots.len()];
-    for (d, _) in &shards {
-        for_each_row_at(&d.join("trials.csv"), |r, start, end, line| {
+    for file in &shards {
+        for_each_row_at(file, |r, start, end, line| {
             found[slots.of(&r).unwrap()] = Some(Found {
                 start,
                 len: u32::try_from(end - start).unwrap(),
@@ -167,10 +153,7 @@ fn the_interleaved_copy_is_the_indexed_one() {
     copy_indexed(&shards, &found, &b).unwrap();
     assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
     assert_eq!(read_trials(&a).unwrap(), all);
-    write(
-        &shards[1].0.join("trials.csv"),
-        &shard_records(&all, &slots, 1)[..2],
-    );
+    write(&shards[1], &shard_records(&all, &slots, 1)[..2]);
     let e = copy_interleaved(&shards, slots.len(), &a).unwrap_err();
     assert!(
         e.to_string().contains("shard1") && e.to_string().contains("ended before trial 7"),

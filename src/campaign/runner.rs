@@ -275,7 +275,7 @@ pub fn run_campaign(
         })?;
     drop(writer);
     if let Some(shard) = options.shard {
-        put_in_trial_order(&path, &slots, shard)?;
+        put_in_trial_order(&path, &slots, |i| shard.holds(i))?;
     }
     Ok(CampaignRun {
         total,

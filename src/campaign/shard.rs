@@ -372,16 +372,18 @@ pub fn merge_shards(
         ));
     }
     let staged = out.join(format!("trials.csv.tmp-{}", std::process::id()));
+    let files: Vec<PathBuf> = shards.iter().map(|(d, _)| d.join("trials.csv")).collect();
     let in_order = shards
         .iter()
-        .all(|(dir, m)| holds_its_trials_in_order(&dir.join("trials.csv"), &slots, m.shard));
+        .zip(&files)
+        .all(|((_, m), f)| holds_its_trials_in_order(f, &slots, m.shard.index, m.shard.count));
     let written = if in_order {
         create_dir(out)?;
-        copy_interleaved(&shards, slots.len(), &staged)
+        copy_interleaved(&files, slots.len(), &staged)
     } else {
         let found = index_rows(&shards, &slots)?;
         create_dir(out)?;
-        copy_indexed(&shards, &found, &staged)
+        copy_indexed(&files, &found, &staged)
     };
     if let Err(e) = written {
         let _ = std::fs::remove_file(&staged);
