@@ -240,10 +240,7 @@ fn random_run(seed: u64) -> (Scenario, Vec<StepRow>, Vec<Vec<FineSample>>, Exten
                     rng.random_range(-1.0..1.0),
                     0.0,
                 ],
-                z: 5.0,
-                x_hat: [0.0; 4],
                 centre: [rng.random_range(-0.1..0.1), rng.random_range(-0.1..0.1)],
-                radius: 1.0,
                 status: if label == "infeasible" {
                     QpStatus::Infeasible
                 } else {
@@ -256,12 +253,7 @@ fn random_run(seed: u64) -> (Scenario, Vec<StepRow>, Vec<Vec<FineSample>>, Exten
                     AppliedInput::ClippedUnconstrained,
                     AppliedInput::Softened,
                 ][rng.random_range(0..4)],
-                command: [0.0; 2],
-                plan: None,
-                solve_us: 1.0,
-                mean_backoff: 0.0,
-                confidence: None,
-                cell: Vec::new(),
+                ..row_at(time)
             });
         }
         for (agent, f) in fine.iter_mut().enumerate() {
@@ -405,7 +397,8 @@ fn inner_steps_are_measured_by_hand() {
     assert_eq!(m.outside_region, 3);
 }
 
-// A row of `agent` at `t`, at its centre.
+// A row of agent 0 at `t`, the agent at `(0.5, −0.5)` and its centre at
+// the origin.
 fn row_at(t: f64) -> StepRow {
     StepRow {
         t,
