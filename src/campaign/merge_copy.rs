@@ -49,40 +49,36 @@ pub(super) fn put_in_trial_order(
     slots: &Slots,
     holds: impl Fn(usize) -> bool,
 ) -> Result<(), CampaignError> {
-    let mut rows: Vec<(usize, u64, u64)> = Vec::new();
+    let mut rows: Vec<(usize, Option<Found>)> = Vec::new();
     let mut seen = vec![false; slots.len()];
     let mut whole = true;
-    let read = for_each_row_at(path, |record, start, end, _| match slots.of(&record) {
+    let read = for_each_row_at(path, |record, start, end, line| match slots.of(&record) {
         Some(i) if holds(i) && !std::mem::replace(&mut seen[i], true) => {
-            rows.push((i, start, end));
+            rows.push((
+                i,
+                Some(Found {
+                    start,
+                    len: u32::try_from(end - start).unwrap_or(u32::MAX),
+                    line: u32::try_from(line).unwrap_or(u32::MAX),
+                }),
+            ));
         }
         _ => whole = false,
     });
     if read.is_err() || !whole || rows.windows(2).all(|w| w[0].0 < w[1].0) {
         return Ok(());
     }
-    rows.sort_unstable_by_key(|&(i, _, _)| i);
+    rows.sort_unstable_by_key(|&(i, _)| i);
+    let found: Vec<Option<Found>> = rows.into_iter().map(|(_, at)| at).collect();
     let staged = path.with_extension(format!("csv.tmp-{}", std::process::id()));
-    let written = (|| -> io::Result<()> {
-        let mut from = File::open(path)?;
-        let mut w = BufWriter::new(File::create(&staged)?);
-        writeln!(w, "{TRIALS_HEADER}")?;
-        let mut row = Vec::new();
-        for &(_, start, end) in &rows {
-            row.resize(usize::try_from(end - start).unwrap_or(usize::MAX), 0);
-            from.seek(SeekFrom::Start(start))?;
-            from.read_exact(&mut row)?;
-            w.write_all(&row)?;
-            if !row.ends_with(b"\n") {
-                w.write_all(b"\n")?;
-            }
-        }
-        w.flush()?;
-        w.get_ref().sync_all()
-    })();
+    let written = copy_indexed(&[path.to_owned()], &found, &staged).and_then(|()| {
+        File::open(&staged)
+            .and_then(|f| f.sync_all())
+            .map_err(|e| fail(&staged, e))
+    });
     if let Err(e) = written {
         let _ = std::fs::remove_file(&staged);
-        return Err(fail(&staged, e));
+        return Err(e);
     }
     std::fs::rename(&staged, path).map_err(|e| fail(path, e))
 }

@@ -377,13 +377,15 @@ pub fn merge_shards(
         .iter()
         .zip(&files)
         .all(|((_, m), f)| holds_its_trials_in_order(f, &slots, m.shard.index, m.shard.count));
-    let written = if in_order {
-        create_dir(out)?;
-        copy_interleaved(&files, slots.len(), &staged)
+    let found = if in_order {
+        None
     } else {
-        let found = index_rows(&shards, &slots)?;
-        create_dir(out)?;
-        copy_indexed(&files, &found, &staged)
+        Some(index_rows(&shards, &slots)?)
+    };
+    std::fs::create_dir_all(out).map_err(|e| out_fail(out, e.to_string()))?;
+    let written = match &found {
+        None => copy_interleaved(&files, slots.len(), &staged),
+        Some(found) => copy_indexed(&files, found, &staged),
     };
     if let Err(e) = written {
         let _ = std::fs::remove_file(&staged);
@@ -393,14 +395,6 @@ pub fn merge_shards(
     Ok(MergeRun {
         trials: slots.len(),
         shards: shards.len(),
-    })
-}
-
-fn create_dir(out: &Path) -> Result<(), CampaignError> {
-    std::fs::create_dir_all(out).map_err(|e| CampaignError::Trials {
-        path: out.to_owned(),
-        line: None,
-        message: e.to_string(),
     })
 }
 
